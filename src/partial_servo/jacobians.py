@@ -1,0 +1,110 @@
+"""Weak-perspective image Jacobians, their null spaces, and the Jacobian controller step.
+
+Sign convention: E = M - M_d, dP = -lam pinv(J) E (seed eq. 2). k = f / r [px/m].
+
+- 2-D task (seed eq. 3): J = k (cos th, sin th), shape (1, 2). Null space: (-sin th, cos th).
+- 3-D rod task (seed eq. 8), P = (X, Y, Z, alpha - alpha_d, beta - beta_d):
+      J = [[k c, 0, k s, 0, 0],
+           [0,   k, 0,   0, 0],
+           [0,   0, 0,   c, s]]          (c = cos th, s = sin th)
+  Null space (2-D): (-s, 0, c, 0, 0) and (0, 0, 0, -s, c).
+- The seed's printed eq. 9 (the pseudo-inverse) is garbled: its second column carries entries
+  along the null space ((-r/f) sin th and (r/f) cos th). The rows of J are mutually orthogonal,
+  so J J^T = diag(k^2, k^2, 1) and pinv(J) = J^T (J J^T)^-1 has columns
+  (c/k, 0, s/k, 0, 0), (0, 1/k, 0, 0, 0), (0, 0, 0, c, s): all orthogonal to the null space.
+  We never use the printed matrix; tests check the computed one against these properties.
+
+The pseudo-inverse takes an explicit relative rank tolerance instead of numpy's default rcond.
+"""
+
+import numpy as np
+from pydrake.math import inv
+
+from partial_servo.scalar import is_autodiff, values_of
+
+DEFAULT_RANK_TOLERANCE = 1e-9
+
+
+def weak_jacobian_2d(theta, k):
+    """Seed eq. 3. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 1, 2)."""
+    row = np.stack([k * np.cos(theta), k * np.sin(theta)], axis=-1)
+    return row[..., None, :]
+
+
+def weak_jacobian_3d(theta, k):
+    """Seed eq. 8. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 3, 5)."""
+    c, s = np.cos(theta), np.sin(theta)
+    zero = 0.0 * c
+    rows = [
+        np.stack([k * c, zero, k * s, zero, zero], axis=-1),
+        np.stack([zero, zero + k, zero, zero, zero], axis=-1),
+        np.stack([zero, zero, zero, c, s], axis=-1),
+    ]
+    return np.stack(rows, axis=-2)
+
+
+def weak_null_space_2d(theta):
+    """Unit null-space basis of seed eq. 3, shape (..., 2, 1)."""
+    return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)[..., None]
+
+
+def weak_null_space_3d(theta):
+    """Orthonormal null-space basis of seed eq. 8, shape (..., 5, 2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    zero = 0.0 * c
+    columns = [np.stack([-s, zero, c, zero, zero], axis=-1), np.stack([zero, zero, zero, -s, c], axis=-1)]
+    return np.stack(columns, axis=-1)
+
+
+def numerical_rank(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
+    """Number of singular values of J (m, n) above rank_tolerance * the largest one."""
+    sigma = np.linalg.svd(values_of(J), compute_uv=False)
+    if sigma.size == 0 or sigma[0] == 0.0:
+        return 0
+    return int(np.sum(sigma > rank_tolerance * sigma[0]))
+
+
+def pinv(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
+    """Moore-Penrose pseudo-inverse with an explicit relative rank tolerance.
+
+    Singular values below ``rank_tolerance * sigma_max`` are treated as zero.
+
+    Args:
+        J: (..., m, n) float array, or an (m, n) AutoDiffXd array.
+
+    Returns:
+        (..., n, m). On AutoDiffXd, J must have full row or column rank at its values; then
+        J^T (J J^T)^-1 or (J^T J)^-1 J^T is used so that derivatives propagate.
+    """
+    if is_autodiff(J):
+        m, n = J.shape
+        rank = numerical_rank(J, rank_tolerance)
+        if rank == m:
+            return J.T @ inv(J @ J.T)
+        if rank == n:
+            return inv(J.T @ J) @ J.T
+        raise ValueError(
+            f"pinv on AutoDiffXd needs full row or column rank; J is {m}x{n} of rank {rank}"
+        )
+    J = np.asarray(J, dtype=float)
+    U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
+    cutoff = rank_tolerance * np.max(sigma, axis=-1, keepdims=True)
+    inverse_sigma = np.divide(1.0, sigma, out=np.zeros_like(sigma), where=sigma > cutoff)
+    return np.swapaxes(Vt, -1, -2) @ (inverse_sigma[..., None] * np.swapaxes(U, -1, -2))
+
+
+def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
+    """Seed eq. 2: the look-and-move step dP = -lam pinv(J) E.
+
+    Args:
+        J: (..., m, n) Jacobian; E: (..., m) image error; lam: gain in (0, 2).
+
+    Returns:
+        (..., n) pose change.
+    """
+    return -lam * (pinv(J, rank_tolerance) @ np.asarray(E)[..., None])[..., 0]
+
+
+def observed_projector(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
+    """pinv(J) J: the orthogonal projector onto J's row space (the observed pose directions)."""
+    return pinv(J, rank_tolerance) @ J

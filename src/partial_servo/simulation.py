@@ -1,0 +1,132 @@
+"""Run a kinematic scenario with Drake's Simulator and collect the per-step record.
+
+The simulator advances at most ``max_steps`` periods; a monitor stops it at the first step
+whose true pose satisfies the scenario's tolerance (``converged``). Row j of the record holds
+the quantities of look-and-move step j: the pose and camera angle *before* the j-th move, the
+image error E_j, the move dP_j and the camera step dtheta_j.
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from partial_servo.kinematic_diagram import build_kinematic_diagram
+from partial_servo.projection import rod_direction
+from partial_servo.scenario import goal_pose
+
+_logger = logging.getLogger(__name__)
+
+
+def rod_angle_error_deg(q, alpha_d, beta_d):
+    """Angle [deg] between the rod's direction (alpha, 1, beta) and the pipe's, for q (..., 5)."""
+    q = np.asarray(q)
+    cosine = np.sum(rod_direction(q[..., 3], q[..., 4]) * rod_direction(np.asarray(alpha_d),
+                                                                          np.asarray(beta_d)), axis=-1)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def task_errors(scenario, q):
+    """Named true-pose errors of q (..., p): ``distance`` (2-D) or ``position``/``angle_deg``."""
+    P = np.asarray(q) - goal_pose(scenario)
+    if scenario.task == "point_2d":
+        return {"distance": np.linalg.norm(P, axis=-1)}
+    return {"position": np.linalg.norm(P[..., :3], axis=-1),
+            "angle_deg": rod_angle_error_deg(q, scenario.alpha_d, scenario.beta_d)}
+
+
+def is_converged(scenario, q):
+    """Whether the true pose q (..., p) meets the scenario's tolerance."""
+    errors = task_errors(scenario, q)
+    if scenario.task == "point_2d":
+        return errors["distance"] < scenario.eps
+    return (errors["position"] < scenario.position_tolerance) & (
+        errors["angle_deg"] < scenario.angle_tolerance_deg)
+
+
+@dataclass
+class RunRecord:
+    """The per-step record of one run; arrays have one row per step j = 0..n-1.
+
+    ``pose`` is the absolute pose q_j, ``pose_error`` P_j = q_j - q_d, ``theta`` the camera
+    angle, ``image_error`` E_j, ``valid`` whether E_j was measurable, ``move`` dP_j,
+    ``camera_step`` dtheta_j. ``steps`` is the number of moves made before convergence (the
+    index of the first converged row) or ``max_steps`` when it did not converge.
+    """
+    scenario: object
+    step: np.ndarray
+    pose: np.ndarray
+    pose_error: np.ndarray
+    theta: np.ndarray
+    image_error: np.ndarray
+    valid: np.ndarray
+    move: np.ndarray
+    camera_step: np.ndarray
+    converged: bool
+    steps: int
+    wall_time_s: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def travel(self):
+        """Distance travelled by the controlled point until convergence [m] (seed Fig. 4a)."""
+        moves = self.move[: self.steps, : (2 if self.scenario.task == "point_2d" else 3)]
+        return float(np.sum(np.linalg.norm(moves, axis=1)))
+
+    def errors(self):
+        return task_errors(self.scenario, self.pose)
+
+
+def run_scenario(scenario, stop_at_convergence=True):
+    """Simulate the kinematic diagram of ``scenario``.
+
+    Args:
+        scenario: a validated :class:`PointScenario` or :class:`RodScenario`.
+        stop_at_convergence: stop at the first converged step (else run max_steps).
+
+    Returns:
+        :class:`RunRecord`.
+    """
+    built = build_kinematic_diagram(scenario)
+    diagram = built.diagram
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    if scenario.pixel_noise > 0.0:
+        diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    robot = built.systems["robot"]
+    robot_context = robot.GetMyContextFromRoot(context)
+
+    if stop_at_convergence:
+        def monitor(root_context):
+            q = robot_context.get_discrete_state_vector().value()
+            if bool(is_converged(scenario, q)):
+                return EventStatus.ReachedTermination(diagram, "converged")
+            return EventStatus.DidNothing()
+        simulator.set_monitor(monitor)
+
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.max_steps * scenario.period)
+    wall_time = time.perf_counter() - start
+
+    logs = {name: logger.FindLog(context).data().T.copy() for name, logger in built.loggers.items()}
+    count = logs["pose"].shape[0]
+    pose = logs["pose"]
+    converged_rows = np.flatnonzero(is_converged(scenario, pose))
+    converged = converged_rows.size > 0
+    steps = int(converged_rows[0]) if converged else scenario.max_steps
+    if converged:
+        count = steps + 1
+    record = RunRecord(
+        scenario=scenario, step=np.arange(count), pose=pose[:count],
+        pose_error=pose[:count] - goal_pose(scenario), theta=logs["theta"][:count, 0],
+        image_error=logs["image_error"][:count], valid=logs["valid"][:count, 0] > 0.5,
+        move=logs["move"][:count], camera_step=logs["camera_step"][:count, 0],
+        converged=bool(converged), steps=steps, wall_time_s=wall_time)
+    _logger.info("%s: %s after %d steps (%.3f s wall)", scenario.task,
+                 "converged" if converged else "not converged", steps, wall_time)
+    return record

@@ -1,0 +1,104 @@
+"""The camera-moving policy as a Drake system: it remembers the previous image."""
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from partial_servo.camera_policies import camera_step, check_policy
+from partial_servo.scalar import values_of
+from partial_servo.tasks import get_task
+
+
+@TemplateSystem.define("CameraPolicy_", T_list=(float, AutoDiffXd))
+def CameraPolicy_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Chooses the camera step of each look-and-move step (seed secs. 4.1.3, 4.2.3).
+
+        .. pydrake_system::
+
+            name: CameraPolicy
+            input_ports:
+            - image_error
+            - theta
+            - move
+            - valid
+            output_ports:
+            - camera_step
+
+        Output (feedthrough of this step's image and the memory): the camera step [rad] of
+        :func:`partial_servo.camera_policies.camera_step`, from the previous valid image (in
+        the state), the current one, both camera angles and the robot's total move between
+        them. ``move`` is this step's commanded move dP_j; the state keeps it so that at the
+        next step it is "the last move".
+
+        Discrete state (one group): [E_prev (m), theta_prev, move_since_prev (p), step_index,
+        direction, has_previous]. On an invalid image the camera keeps its direction and the
+        memory keeps the last valid image (the moves since then accumulate).
+
+        Args:
+            params: :class:`partial_servo.camera_policies.PolicyParameters`.
+            task_name: "point_2d" or "rod_3d".
+            period: look-and-move period [s].
+        """
+
+        def _construct(self, params, task_name, period, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            check_policy(params.name)
+            self.params, self.task_name, self.period = params, task_name, float(period)
+            self.task = get_task(task_name)
+            m, p = self.task.error_size, self.task.pose_size
+            self._slices = {
+                "E_prev": slice(0, m), "theta_prev": m, "move_since": slice(m + 1, m + 1 + p),
+                "step_index": m + 1 + p, "direction": m + 2 + p, "has_previous": m + 3 + p,
+            }
+            initial = np.zeros(m + p + 4)
+            initial[self._slices["direction"]] = params.first_direction
+            self.DeclareVectorInputPort("image_error", m)
+            self.DeclareVectorInputPort("theta", 1)
+            self.DeclareVectorInputPort("move", p)
+            self.DeclareVectorInputPort("valid", 1)
+            self.DeclareDiscreteState(initial)
+            self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.task_name, other.period, converter=converter)
+
+        def _decide(self, context):
+            x = context.get_discrete_state_vector().value()
+            xv = values_of(x)
+            s = self._slices
+            E_now = values_of(self.get_input_port(0).Eval(context))
+            theta_now = values_of(self.get_input_port(1).Eval(context))[0]
+            valid = values_of(self.get_input_port(3).Eval(context))[0] > 0.5
+            step, direction = camera_step(
+                self.params, self.task, int(round(xv[s["step_index"]])),
+                bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
+                xv[s["E_prev"]], E_now, xv[s["theta_prev"]], theta_now, xv[s["move_since"]])
+            return float(step), float(direction), valid
+
+        def _calc_step(self, context, output):
+            output.set_value(np.array([self._decide(context)[0]]))
+
+        def _update(self, context, discrete_state):
+            _, direction, valid = self._decide(context)
+            x = np.array(context.get_discrete_state_vector().value())
+            s = self._slices
+            move = self.get_input_port(2).Eval(context)
+            if valid:
+                x[s["E_prev"]] = self.get_input_port(0).Eval(context)
+                x[s["theta_prev"]] = self.get_input_port(1).Eval(context)[0]
+                x[s["move_since"]] = move
+                x[s["has_previous"]] = 1.0
+            else:
+                x[s["move_since"]] = x[s["move_since"]] + move
+            x[s["step_index"]] = x[s["step_index"]] + 1.0
+            x[s["direction"]] = direction
+            discrete_state.get_mutable_vector().set_value(x)
+
+    return Impl
+
+
+CameraPolicy = CameraPolicy_[None]

@@ -1,0 +1,79 @@
+"""A camera on a turntable: discrete camera angle, commanded by a step each period."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from partial_servo.frames import POSE_VECTOR_SIZE, camera_pose_in_world
+
+
+@dataclass(frozen=True)
+class TurntableCameraParameters:
+    """Args:
+        r: radius of the camera's circle [m] (> 0).
+        theta0: initial camera angle [rad].
+        period: look-and-move period [s].
+        axis_offset: (x, z) of the turntable axis in the task frame T [m].
+        p_WT: position of the task frame's origin (the goal) in W [m].
+    """
+    r: float
+    theta0: float
+    period: float
+    axis_offset: tuple = (0.0, 0.0)
+    p_WT: tuple = (0.0, 0.0, 0.0)
+
+
+@TemplateSystem.define("TurntableCamera_", T_list=(float, AutoDiffXd))
+def TurntableCamera_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The camera on a circle about the vertical axis (seed eq. 11).
+
+        .. pydrake_system::
+
+            name: TurntableCamera
+            input_ports:
+            - camera_step
+            output_ports:
+            - theta
+            - X_WC
+
+        Update: theta[j+1] = theta[j] + camera_step[j] (one look-and-move period).
+        Outputs (from state only): theta [rad], and the camera pose X_WC as a 12-vector
+        (row-major [R_WC | p_WC], Drake camera frame: +x right, +y down, +z forward),
+        see :mod:`partial_servo.frames`.
+
+        Args:
+            params: :class:`TurntableCameraParameters`.
+        """
+
+        def _construct(self, params, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.params = params
+            self.DeclareVectorInputPort("camera_step", 1)
+            state_index = self.DeclareDiscreteState(np.array([params.theta0]))
+            self.DeclareStateOutputPort("theta", state_index)
+            self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, self._calc_pose,
+                                         prerequisites_of_calc={self.xd_ticket()})
+            self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _update(self, context, discrete_state):
+            theta = context.get_discrete_state_vector().value()
+            step = self.get_input_port(0).Eval(context)
+            discrete_state.get_mutable_vector().set_value(theta + step)
+
+        def _calc_pose(self, context, output):
+            theta = context.get_discrete_state_vector().value()[0]
+            output.set_value(camera_pose_in_world(theta, self.params.r, self.params.axis_offset,
+                                                  self.params.p_WT))
+
+    return Impl
+
+
+TurntableCamera = TurntableCamera_[None]

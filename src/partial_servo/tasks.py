@@ -1,0 +1,71 @@
+"""The two tasks of the seed as data: sizes, subprocesses and weak-perspective Jacobians.
+
+- ``point_2d`` (seed sec. 4.1): pose P = (X, Z) [m], error E = (ix,) [px].
+- ``rod_3d`` (seed sec. 4.2): pose P = (X, Y, Z, alpha - alpha_d, beta - beta_d), error
+  E = (ix, iy, i_alpha - i_alpha_d) [px, px, 1].
+
+A *subtask* is one of the 2-D "point on a plane" subprocesses of seed sec. 4.2.2, observed
+through one error row: ``observed = E[row] / k`` (or ``E[row]`` for the slope), with pose
+components ``pose_indices`` playing the roles of (X, Z) in seed sec. 4.1. The 3-D task's Y is
+observed fully through iy and needs no subtask.
+"""
+
+from dataclasses import dataclass
+
+from partial_servo.jacobians import (weak_jacobian_2d, weak_jacobian_3d, weak_null_space_2d,
+                                     weak_null_space_3d)
+
+
+@dataclass(frozen=True)
+class Subtask:
+    name: str
+    error_row: int
+    pose_indices: tuple
+    divide_by_k: bool
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    pose_size: int
+    error_size: int
+    noise_size: int
+    subtasks: tuple
+    pose_labels: tuple
+    error_labels: tuple
+
+    def weak_jacobian(self, theta, k):
+        """(..., error_size, pose_size) weak-perspective Jacobian (seed eq. 3 or 8)."""
+        return weak_jacobian_2d(theta, k) if self.name == "point_2d" else weak_jacobian_3d(theta, k)
+
+    def weak_null_space(self, theta):
+        """(..., pose_size, pose_size - error_size) orthonormal null-space basis."""
+        return weak_null_space_2d(theta) if self.name == "point_2d" else weak_null_space_3d(theta)
+
+    def subtask(self, name):
+        for subtask in self.subtasks:
+            if subtask.name == name:
+                return subtask
+        raise ValueError(f"task {self.name} has no subtask {name!r}; "
+                         f"expected one of {', '.join(s.name for s in self.subtasks)}")
+
+
+POINT_2D = Task(
+    name="point_2d", pose_size=2, error_size=1, noise_size=1,
+    subtasks=(Subtask("endpoint", 0, (0, 1), True),),
+    pose_labels=("X", "Z"), error_labels=("ix",),
+)
+
+ROD_3D = Task(
+    name="rod_3d", pose_size=5, error_size=3, noise_size=4,
+    subtasks=(Subtask("endpoint", 0, (0, 2), True), Subtask("slope", 2, (3, 4), False)),
+    pose_labels=("X", "Y", "Z", "dalpha", "dbeta"), error_labels=("ix", "iy", "i_alpha"),
+)
+
+TASKS = {task.name: task for task in (POINT_2D, ROD_3D)}
+
+
+def get_task(name):
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; expected one of {', '.join(TASKS)}")
+    return TASKS[name]
