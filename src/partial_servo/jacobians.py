@@ -87,10 +87,36 @@ def pinv(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
             f"pinv on AutoDiffXd needs full row or column rank; J is {m}x{n} of rank {rank}"
         )
     J = np.asarray(J, dtype=float)
+    if J.ndim > 2 and J.shape[-2] <= J.shape[-1]:
+        return _batched_pinv_wide(J, rank_tolerance)
+    return _svd_pinv(J, rank_tolerance)
+
+
+def _svd_pinv(J, rank_tolerance):
     U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
     cutoff = rank_tolerance * np.max(sigma, axis=-1, keepdims=True)
     inverse_sigma = np.divide(1.0, sigma, out=np.zeros_like(sigma), where=sigma > cutoff)
     return np.swapaxes(Vt, -1, -2) @ (inverse_sigma[..., None] * np.swapaxes(U, -1, -2))
+
+
+# Above this sigma_min / sigma_max the Gram-matrix route is as accurate as the SVD.
+_WELL_CONDITIONED = 1e-6
+
+
+def _batched_pinv_wide(J, rank_tolerance):
+    """pinv of a batch of wide matrices (..., m, n), m <= n: J^T (J J^T)^-1 through a batched
+    eigendecomposition of the small Gram matrix (several times faster than a batched SVD);
+    entries that are ill-conditioned fall back to the SVD with the stated tolerance."""
+    Jt = np.swapaxes(J, -1, -2)
+    eigenvalues, Q = np.linalg.eigh(J @ Jt)
+    largest = np.max(eigenvalues, axis=-1)
+    smallest = np.min(eigenvalues, axis=-1)
+    good = smallest > (_WELL_CONDITIONED ** 2) * largest
+    safe = np.where(good[..., None], eigenvalues, 1.0)
+    result = Jt @ (Q @ (np.swapaxes(Q, -1, -2) / safe[..., :, None]))
+    if not np.all(good):
+        result[~good] = _svd_pinv(J[~good], rank_tolerance)
+    return result
 
 
 def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):

@@ -119,7 +119,7 @@ def run_scenario(scenario, stop_at_convergence=True):
     converged_rows = np.flatnonzero(is_converged(scenario, pose))
     converged = converged_rows.size > 0
     steps = int(converged_rows[0]) if converged else scenario.max_steps
-    if converged:
+    if converged and stop_at_convergence:
         count = steps + 1
     record = RunRecord(
         scenario=scenario, step=np.arange(count), pose=pose[:count],
@@ -127,6 +127,6 @@ def run_scenario(scenario, stop_at_convergence=True):
         image_error=logs["image_error"][:count], valid=logs["valid"][:count, 0] > 0.5,
         move=logs["move"][:count], camera_step=logs["camera_step"][:count, 0],
         converged=bool(converged), steps=steps, wall_time_s=wall_time)
-    _logger.info("%s: %s after %d steps (%.3f s wall)", scenario.task,
+    _logger.debug("%s: %s after %d steps (%.3f s wall)", scenario.task,
                  "converged" if converged else "not converged", steps, wall_time)
     return record

@@ -77,15 +77,19 @@ def CameraPolicy_(T):
                 self.params, self.task, int(round(xv[s["step_index"]])),
                 bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
                 xv[s["E_prev"]], E_now, xv[s["theta_prev"]], theta_now, xv[s["move_since"]])
-            return float(step), float(direction), valid
+            return float(step), float(direction)
 
         def _calc_step(self, context, output):
             output.set_value(np.array([self._decide(context)[0]]))
 
         def _update(self, context, discrete_state):
-            _, direction, valid = self._decide(context)
+            # The step is the (cached) output; its sign is the direction to remember (a zero
+            # step, policy static, keeps the direction).
+            step = values_of(self.get_output_port(0).Eval(context))[0]
+            valid = values_of(self.get_input_port(3).Eval(context))[0] > 0.5
             x = np.array(context.get_discrete_state_vector().value())
             s = self._slices
+            direction = np.sign(step) if step != 0.0 else values_of(x[s["direction"]])
             move = self.get_input_port(2).Eval(context)
             if valid:
                 x[s["E_prev"]] = self.get_input_port(0).Eval(context)

@@ -4,7 +4,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.frames import POSE_VECTOR_SIZE
@@ -74,23 +75,33 @@ def WeakPerspectiveMeasurement_(T):
             self.DeclareVectorInputPort("object_pose", self.task.pose_size)
             self.DeclareVectorInputPort("X_WC", POSE_VECTOR_SIZE)
             self.DeclareVectorInputPort("pixel_noise", self.task.noise_size)
-            self.DeclareVectorOutputPort("image_error", self.task.error_size, self._calc_error)
-            self.DeclareVectorOutputPort("valid", 1, self._calc_valid)
+            # Both outputs come from one projection, computed once per context.
+            self._measurement_cache = self.DeclareCacheEntry(
+                "image measurement (E, valid)",
+                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)),
+                              calc=self._calc_measurement),
+                {self.all_input_ports_ticket()})
+            self.DeclareVectorOutputPort("image_error", self.task.error_size, self._calc_error,
+                                         {self._measurement_cache.ticket()})
+            self.DeclareVectorOutputPort("valid", 1, self._calc_valid,
+                                         {self._measurement_cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
 
-        def _measure(self, context):
+        def _calc_measurement(self, context, value):
             q = self.get_input_port(0).Eval(context)
             X_WC = self.get_input_port(1).Eval(context)
             noise = self.get_input_port(2).Eval(context)
-            return self.params.image_error(q, X_WC, noise)
+            E, valid = self.params.image_error(q, X_WC, noise)
+            value.set_value((E, bool(valid)))
 
         def _calc_error(self, context, output):
-            output.set_value(self._measure(context)[0])
+            output.set_value(self._measurement_cache.Eval(context)[0])
 
         def _calc_valid(self, context, output):
-            output.set_value(np.array([1.0 if self._measure(context)[1] else 0.0]))
+            valid = self._measurement_cache.Eval(context)[1]
+            output.set_value(np.array([1.0 if valid else 0.0]))
 
     return Impl
 

@@ -1,0 +1,81 @@
+"""Command line: ``partial-servo simulate|sweep SCENARIO [options]``."""
+
+import argparse
+import logging
+import sys
+
+from partial_servo.scenario import ScenarioError, load_scenario
+
+_logger = logging.getLogger("partial_servo")
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="partial-servo",
+        description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    def common(sub):
+        sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
+        sub.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                         help="override a scenario key (VALUE is YAML; dotted keys for nested ones); "
+                              "repeatable")
+        sub.add_argument("--out", help="output folder")
+
+    simulate = commands.add_parser("simulate", help="simulate one scenario, write summary, "
+                                   "trajectory and figures")
+    common(simulate)
+    sweep = commands.add_parser("sweep", help="run a scenario over values of one key (seed Fig. 4)")
+    common(sweep)
+    sweep.add_argument("--param", required=True, help="the key to sweep, e.g. lam")
+    sweep.add_argument("--values", required=True, help="comma list or start:stop:step")
+    sweep.add_argument("--no-fig5", action="store_true", help="skip the Fig. 5 rows (lam sweeps)")
+    return parser
+
+
+def _simulate(args):
+    from partial_servo.outputs import summarise, write_run
+    from partial_servo.simulation import run_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    record = run_scenario(scenario)
+    summary = write_run(record, args.out) if args.out else summarise(record)
+    _logger.info("converged: %s, steps: %d, travel: %.6g", summary["converged"], summary["steps"],
+                 summary["travel"])
+    if scenario.task == "rod_3d":
+        _logger.info("final position error %.3g mm, angle error %.3g deg",
+                     1000 * summary["final_position_error_m"], summary["final_angle_error_deg"])
+    return 0
+
+
+def _sweep(args):
+    from partial_servo.outputs import write_sweep
+    from partial_servo.sweep import parse_values, run_fig5_rows, run_sweep
+
+    values = parse_values(args.values)
+    records = run_sweep(args.scenario, args.param, values, args.overrides)
+    rows = None
+    if args.param == "lam" and not args.no_fig5:
+        rows = run_fig5_rows(args.scenario, args.overrides)
+    for value, record in zip(values, records):
+        _logger.info("%s = %g: steps %d, travel %.4g, converged %s", args.param, value, record.steps,
+                     record.travel, record.converged)
+    if args.out:
+        write_sweep(args.param, values, records, args.out, rows)
+    return 0
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return {"simulate": _simulate, "sweep": _sweep}[args.command](args)
+    except ScenarioError as error:
+        print(f"partial-servo: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
