@@ -138,6 +138,25 @@ def parse_overrides(overrides):
     return data
 
 
+def _typed_load(schema, data, defaults, where):
+    """yaml_load_typed with a message that names the offending key when it can."""
+    try:
+        if defaults is None:
+            return yaml_load_typed(schema=schema, data=yaml_dump(data))
+        return yaml_load_typed(schema=schema, data=yaml_dump(data), defaults=defaults)
+    except Exception as error:
+        message = _one_line(error)
+        base = defaults if defaults is not None else schema()
+        for key, value in data.items():
+            try:
+                yaml_load_typed(schema=schema, data=yaml_dump({key: value}), defaults=base)
+            except Exception as key_error:
+                if "unknown to the schema" not in str(key_error):
+                    message = f"key {key!r}: {_one_line(key_error)}"
+                break
+        raise ScenarioError(f"{where}: {message}")
+
+
 def load_scenario(path, overrides=None):
     """Load, override and validate a scenario file.
 
@@ -166,19 +185,12 @@ def load_scenario(path, overrides=None):
     if task not in SCHEMAS:
         raise ScenarioError(f"{path}: 'task' must be one of {', '.join(SCHEMAS)} (got {task!r})")
     schema = SCHEMAS[task]
-    try:
-        scenario = yaml_load_typed(schema=schema, data=text)
-    except Exception as error:
-        raise ScenarioError(f"{path}: {_one_line(error)}")
+    scenario = _typed_load(schema, raw, None, path)
     override_data = parse_overrides(overrides)
     if override_data:
         if "task" in override_data and override_data["task"] != task:
             raise ScenarioError("override: 'task' cannot be changed, use another scenario file")
-        try:
-            scenario = yaml_load_typed(schema=schema, data=yaml_dump(override_data),
-                                       defaults=scenario)
-        except Exception as error:
-            raise ScenarioError(f"override: {_one_line(error)}")
+        scenario = _typed_load(schema, override_data, scenario, "override")
     validate(scenario)
     return scenario
 

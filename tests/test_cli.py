@@ -1,0 +1,80 @@
+"""The command line, as a user runs it."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, scenario_path
+from partial_servo.cli import main
+from partial_servo.outputs import trajectory_columns
+
+
+def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
+    out = tmp_path / "rod"
+    assert main(["simulate", scenario_path("rod_3d.yaml"), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] is True
+    assert summary["final_position_error_m"] < 1e-3 and summary["final_angle_error_deg"] < 1.0
+    for key in ("steps", "travel", "final_image_error", "scenario", "unmeasurable_steps"):
+        assert key in summary
+    assert summary["scenario"]["lam"] == 0.3
+    with open(out / "trajectory.csv") as stream:
+        rows = list(csv.reader(stream))
+    assert rows[0] == trajectory_columns("rod_3d")
+    assert len(rows) == summary["steps"] + 2  # header + rows 0..steps
+    for name in ("image_error", "camera_angle", "path", "subtask_errors"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_simulate_with_overrides(tmp_path):
+    out = tmp_path / "p"
+    assert main(["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2", "--set", "p0=[3, -2]",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"]["lam"] == 0.2 and summary["scenario"]["p0"] == [3.0, -2.0]
+    assert summary["converged"] and summary["final_distance"] < 0.01
+
+
+def test_sweep_writes_csv_and_figures(tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.1:0.5:0.2",
+                 "--out", str(out)]) == 0
+    with open(out / "sweep.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [float(r["value"]) for r in rows] == [0.1, 0.3, 0.5]
+    assert all(r["converged"] == "1" for r in rows)
+    assert (out / "fig4.png").exists() and (out / "fig5.png").exists()
+
+
+def test_sweep_comma_values_of_a_nested_key(tmp_path):
+    out = tmp_path / "cal"
+    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "calibration.r_error",
+                 "--values", "0,0.5", "--out", str(out)]) == 0
+    assert (out / "sweep.csv").read_text().count("\n") == 3
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "no/such/file.yaml"], "cannot read scenario file"),
+    (["simulate", scenario_path("point_2d.yaml"), "--set", "lam=3"], "lam must lie in (0, 2)"),
+    (["simulate", scenario_path("point_2d.yaml"), "--set", "policy=nope"], "policy must be one of"),
+    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "a:b"], "--values"),
+    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.5,2.5"], "lam must lie"),
+])
+def test_bad_input_gives_one_line_and_exit_2(args, message, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("partial-servo: error:") and message in err
+    assert len(err.splitlines()) == 1
+
+
+def test_console_script_reports_errors_without_a_traceback():
+    result = subprocess.run([sys.executable, "-m", "partial_servo.cli", "simulate",
+                             scenario_path("point_2d.yaml"), "--set", "r=-2"],
+                            capture_output=True, text=True, cwd=ROOT, env={**os.environ})
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert "r (camera radius) must be positive" in result.stderr
