@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/point_2d.yaml --out out/point_2d
 	$(BIN)/partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d
+	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param lam --values 0.05:0.95:0.05 --out out/fig4
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
