@@ -100,3 +100,13 @@ def test_noise_moves_the_rod_image():
 def test_unknown_model_is_rejected():
     with pytest.raises(ValueError, match="unknown measurement model"):
         check_measurement_model("orthographic")
+
+
+def test_projection_runs_on_autodiff_and_its_gradient_is_J_weak():
+    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+    P = np.array([0.01, -0.02, 0.03, 0.1, -0.05])
+    q = InitializeAutoDiff(P + [0.0, 0.0, 0.0, ALPHA_D, BETA_D])[:, 0]
+    E, valid = rod_image_error(q, camera_pose_in_world(0.6, R), F, "weak", ALPHA_D, BETA_D, 0.1, 0.1)
+    assert valid
+    np.testing.assert_allclose(ExtractGradient(E), weak_jacobian_3d(0.6, F / R), atol=1e-9)
+    np.testing.assert_allclose(ExtractValue(E)[:, 0], weak_jacobian_3d(0.6, F / R) @ P, atol=1e-9)
