@@ -62,7 +62,7 @@ def rod_direction(alpha, beta):
     """Unit direction of a rod whose direction is (alpha, 1, beta) in T (seed Fig. 6)."""
     one = 0.0 * alpha + 1.0
     d = np.stack([alpha, one, beta], axis=-1)
-    return d / np.sqrt(alpha * alpha + 1.0 + beta * beta)[..., None]
+    return d / np.asarray(np.sqrt(alpha * alpha + 1.0 + beta * beta))[..., None]
 
 
 def rod_endpoints(q, rod_length):
