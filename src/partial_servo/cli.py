@@ -4,6 +4,10 @@ import argparse
 import logging
 import sys
 
+import numpy as np
+
+from partial_servo.analysis.appendix_a import AppendixAError
+from partial_servo.analysis.linearization import LinearizationError
 from partial_servo.scenario import ScenarioError, load_scenario
 
 _logger = logging.getLogger("partial_servo")
@@ -31,7 +35,26 @@ def _parser():
     sweep.add_argument("--param", required=True, help="the key to sweep, e.g. lam")
     sweep.add_argument("--values", required=True, help="comma list or start:stop:step")
     sweep.add_argument("--no-fig5", action="store_true", help="skip the Fig. 5 rows (lam sweeps)")
+    analyse = commands.add_parser("analyse", help="stability analysis by linearisation "
+                                  "(analysis.json and figures)")
+    common(analyse)
+    analyse.add_argument("--pose", help="pose error P, comma-separated (default: the goal)")
+    analyse.add_argument("--theta", type=float, help="camera angle [rad] (default: theta0)")
+    analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
     return parser
+
+
+def _analyse(args):
+    from partial_servo.analysis.report import analyse, parse_pose
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    pose = parse_pose(args.pose, scenario.task) if args.pose else None
+    result = analyse(scenario, pose, args.theta, args.out, quick=args.quick)
+    _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
+    _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
+    for policy, value in result["cycle"]["at_scenario"].items():
+        _logger.info("contraction per step, policy %s, lam %g: %.4f", policy, scenario.lam, value)
+    return 0
 
 
 def _simulate(args):
@@ -71,8 +94,8 @@ def main(argv=None):
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        return {"simulate": _simulate, "sweep": _sweep}[args.command](args)
-    except ScenarioError as error:
+        return {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse}[args.command](args)
+    except (ScenarioError, LinearizationError, AppendixAError) as error:
         print(f"partial-servo: error: {error}", file=sys.stderr)
         return 2
 

@@ -26,6 +26,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutput, RandomSource
 
+from partial_servo.frames import camera_pose_in_world
 from partial_servo.scenario import (camera_parameters, controller_parameters, initial_pose,
                                     measurement_parameters, policy_parameters)
 from partial_servo.systems import (CameraPolicy, JacobianController, LookAndMoveRobot,
@@ -106,3 +107,54 @@ def build_kinematic_diagram(scenario, log=True):
     diagram = builder.Build()
     diagram.set_name(f"kinematic_{scenario.task}")
     return KinematicDiagram(diagram=diagram, systems=systems, loggers=loggers)
+
+
+def build_fixed_camera_diagram(scenario, theta):
+    """The closed loop at a fixed camera, for linearisation (seed sec. 3: marginal stability).
+
+    Robot, measurement and controller; the camera angle and pose and the pixel noise are
+    ``ConstantVectorSource``s (named ``theta_source``, ``X_WC_source``). The robot's pose is
+    the only state, so ``IsDifferenceEquationSystem()`` holds and Drake's ``Linearize``
+    applies. The diagram exports the robot's ``pose`` as its output; it has no inputs.
+    Change theta with :func:`set_fixed_camera_angle`.
+
+    Returns:
+        :class:`KinematicDiagram` (no loggers).
+    """
+    task = get_task(scenario.task)
+    builder = DiagramBuilder()
+    camera = camera_parameters(scenario)
+    systems = {
+        "robot": LookAndMoveRobot(initial_pose(scenario), scenario.period),
+        "measurement": WeakPerspectiveMeasurement(measurement_parameters(scenario)),
+        "controller": JacobianController(controller_parameters(scenario)),
+        "theta_source": ConstantVectorSource(np.array([float(theta)])),
+        "X_WC_source": ConstantVectorSource(
+            camera_pose_in_world(float(theta), camera.r, camera.axis_offset, camera.p_WT)),
+        "noise": ConstantVectorSource(np.zeros(task.noise_size)),
+    }
+    for name, system in systems.items():
+        system.set_name(name)
+        builder.AddSystem(system)
+    robot, measurement, controller = systems["robot"], systems["measurement"], systems["controller"]
+    builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
+    builder.Connect(systems["X_WC_source"].get_output_port(0), measurement.GetInputPort("X_WC"))
+    builder.Connect(systems["noise"].get_output_port(0), measurement.GetInputPort("pixel_noise"))
+    builder.Connect(measurement.GetOutputPort("image_error"), controller.GetInputPort("image_error"))
+    builder.Connect(measurement.GetOutputPort("valid"), controller.GetInputPort("valid"))
+    builder.Connect(systems["theta_source"].get_output_port(0), controller.GetInputPort("theta"))
+    builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
+    builder.ExportOutput(robot.GetOutputPort("pose"), "pose")
+    diagram = builder.Build()
+    diagram.set_name(f"fixed_camera_{scenario.task}")
+    return KinematicDiagram(diagram=diagram, systems=systems, loggers={})
+
+
+def set_fixed_camera_angle(built, context, scenario, theta):
+    """Set the camera angle (and pose) of a :func:`build_fixed_camera_diagram` context."""
+    camera = camera_parameters(scenario)
+    for name, value in (("theta_source", np.array([float(theta)])),
+                        ("X_WC_source", camera_pose_in_world(float(theta), camera.r,
+                                                             camera.axis_offset, camera.p_WT))):
+        source = built.systems[name]
+        source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).set_value(value)

@@ -8,8 +8,10 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
+from partial_servo.analysis.theorem1 import block_margins, theorem1_report
 from partial_servo.plotting import plot_rows, plot_sweep, run_figures
 from partial_servo.scenario import scenario_as_dict
+from partial_servo.simulation import controller_jacobians
 from partial_servo.tasks import get_task
 
 _logger = logging.getLogger(__name__)
@@ -35,6 +37,7 @@ def summarise(record):
     else:
         summary["final_position_error_m"] = final["position"]
         summary["final_angle_error_deg"] = final["angle_deg"]
+    summary["theorem1"] = theorem1_report(controller_jacobians(record), get_task(scenario.task).pose_size)
     summary.update(record.extra)
     summary["scenario"] = scenario_as_dict(scenario)
     return summary
@@ -44,11 +47,21 @@ def trajectory_columns(task_name):
     task = get_task(task_name)
     return (["step", "theta"] + [f"E_{label}" for label in task.error_labels]
             + [f"P_{label}" for label in task.pose_labels]
-            + [f"dP_{label}" for label in task.pose_labels] + ["camera_step", "valid"])
+            + [f"dP_{label}" for label in task.pose_labels] + ["camera_step", "valid", "block_margin"])
 
 
 def write_trajectory(record, path):
-    """trajectory.csv: one row per step j (step, theta, E, true pose error P, dP, camera step)."""
+    """trajectory.csv: one row per step j (step, theta, E, true pose error P, dP, camera step,
+    valid, and Theorem 1's margin of the block of the N-partition that step j belongs to, N
+    the smallest block length that spans; blank where no complete block covers j)."""
+    jacobians = controller_jacobians(record)
+    report = theorem1_report(jacobians, get_task(record.scenario.task).pose_size)
+    margins = {}
+    if report["block_length"]:
+        N = report["block_length"]
+        for block, margin in enumerate(block_margins(jacobians, N, get_task(record.scenario.task).pose_size)):
+            for j in range(block * N, (block + 1) * N):
+                margins[j] = repr(float(margin))
     with open(path, "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
         writer.writerow(trajectory_columns(record.scenario.task))
@@ -57,7 +70,8 @@ def write_trajectory(record, path):
                             + [repr(float(v)) for v in record.image_error[j]]
                             + [repr(float(v)) for v in record.pose_error[j]]
                             + [repr(float(v)) for v in record.move[j]]
-                            + [repr(float(record.camera_step[j])), int(record.valid[j])])
+                            + [repr(float(record.camera_step[j])), int(record.valid[j]),
+                               margins.get(j, "")])
 
 
 def save_figure(fig, path):

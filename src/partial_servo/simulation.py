@@ -102,7 +102,7 @@ def run_scenario(scenario, stop_at_convergence=True):
 
     if stop_at_convergence:
         def monitor(root_context):
-            q = robot_context.get_discrete_state_vector().value()
+            q = robot_context.get_discrete_state_vector().CopyToVector()
             if bool(is_converged(scenario, q)):
                 return EventStatus.ReachedTermination(diagram, "converged")
             return EventStatus.DidNothing()
@@ -130,3 +130,16 @@ def run_scenario(scenario, stop_at_convergence=True):
     _logger.debug("%s: %s after %d steps (%.3f s wall)", scenario.task,
                  "converged" if converged else "not converged", steps, wall_time)
     return record
+
+
+def controller_jacobians(record):
+    """The controller's weak-perspective Jacobians J_j of the moves made (steps 0..steps-1);
+    a (0, p) array where the image was not measurable. For Theorem 1's spanning check."""
+    from partial_servo.scenario import controller_parameters
+    from partial_servo.tasks import get_task
+
+    task = get_task(record.scenario.task)
+    k = controller_parameters(record.scenario).k
+    count = min(record.steps, record.step.size)
+    return [task.weak_jacobian(record.theta[j], k) if record.valid[j]
+            else np.zeros((0, task.pose_size)) for j in range(count)]

@@ -67,7 +67,7 @@ def CameraPolicy_(T):
             Impl._construct(self, other.params, other.task_name, other.period, converter=converter)
 
         def _decide(self, context):
-            x = context.get_discrete_state_vector().value()
+            x = context.get_discrete_state_vector().CopyToVector()
             xv = values_of(x)
             s = self._slices
             E_now = values_of(self.get_input_port(0).Eval(context))
@@ -87,7 +87,7 @@ def CameraPolicy_(T):
             # step, policy static, keeps the direction).
             step = values_of(self.get_output_port(0).Eval(context))[0]
             valid = values_of(self.get_input_port(3).Eval(context))[0] > 0.5
-            x = np.array(context.get_discrete_state_vector().value())
+            x = np.array(context.get_discrete_state_vector().CopyToVector())
             s = self._slices
             direction = np.sign(step) if step != 0.0 else values_of(x[s["direction"]])
             move = self.get_input_port(2).Eval(context)

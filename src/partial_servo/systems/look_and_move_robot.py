@@ -43,7 +43,7 @@ def LookAndMoveRobot_(T):
             Impl._construct(self, other.q0, other.period, converter=converter)
 
         def _update(self, context, discrete_state):
-            q = context.get_discrete_state_vector().value()
+            q = context.get_discrete_state_vector().CopyToVector()
             move = self.get_input_port(0).Eval(context)
             discrete_state.get_mutable_vector().set_value(q + move)
 

@@ -64,12 +64,12 @@ def TurntableCamera_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def _update(self, context, discrete_state):
-            theta = context.get_discrete_state_vector().value()
+            theta = context.get_discrete_state_vector().CopyToVector()
             step = self.get_input_port(0).Eval(context)
             discrete_state.get_mutable_vector().set_value(theta + step)
 
         def _calc_pose(self, context, output):
-            theta = context.get_discrete_state_vector().value()[0]
+            theta = context.get_discrete_state_vector().CopyToVector()[0]
             output.set_value(camera_pose_in_world(theta, self.params.r, self.params.axis_offset,
                                                   self.params.p_WT))
 

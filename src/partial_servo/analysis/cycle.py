@@ -1,0 +1,94 @@
+"""The camera cycle: the product of the one-step maps along a sequence of camera angles.
+
+At a fixed camera the loop is only marginally stable (eigenvalue 1 on the null space of J); the
+product A(theta_{N-1}) ... A(theta_0) along the angles that a moving camera visits contracts.
+Its spectral radius per step, rho(prod)^(1/N), is the asymptotic contraction factor of the
+pose error near the goal.
+
+Each A(theta) comes from Drake's ``Linearize`` of the fixed-camera loop at the goal
+(:class:`FixedCameraLinearizer`). The map is affine in lam (the controller is lam times a
+fixed map), so A(theta; lam) = I - lam M(theta) with M(theta) = (I - A(theta; lam_0)) / lam_0
+from one linearisation per angle, cached.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from partial_servo.analysis.linearization import FixedCameraLinearizer
+from partial_servo.scenario import POSE_SIZES
+from partial_servo.simulation import run_scenario
+
+# The camera angles visited are theta0 + n * camera_step: cache M by the angle rounded here.
+_ANGLE_DECIMALS = 12
+
+
+class CycleAnalyser:
+    """Products of linearised one-step maps along camera-angle sequences for one scenario."""
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.linearizer = FixedCameraLinearizer(scenario)
+        self._maps = {}
+        self.p = POSE_SIZES[scenario.task]
+
+    def unit_map(self, theta):
+        """M(theta) = (I - A(theta)) / lam, from Drake's Linearize at the goal."""
+        key = round(float(theta), _ANGLE_DECIMALS)
+        if key not in self._maps:
+            A = self.linearizer.A(theta)
+            self._maps[key] = (np.eye(self.p) - A) / self.scenario.lam
+        return self._maps[key]
+
+    def A(self, theta, lam):
+        return np.eye(self.p) - lam * self.unit_map(theta)
+
+    def product(self, thetas, lam):
+        """A(theta_{N-1}) ... A(theta_0)."""
+        result = np.eye(self.p)
+        for theta in thetas:
+            result = self.A(theta, lam) @ result
+        return result
+
+    def contraction_per_step(self, thetas, lam):
+        """rho(product)^(1/N) for the angle sequence ``thetas``."""
+        rho = float(np.max(np.abs(np.linalg.eigvals(self.product(thetas, lam)))))
+        return rho ** (1.0 / len(thetas))
+
+
+def policy_angles(scenario, lam, steps, policy=None, camera_step=None, scale=1e-3):
+    """The camera angles a policy visits near the goal, from the kinematic diagram.
+
+    The run starts at ``scale * p0`` (near the goal) and is not stopped at convergence. Under
+    weak perspective the loop is homogeneous in P (E linear, the policy's sign rule scale-free),
+    so the sequence is that of any start along p0. lam is not range-checked here.
+    """
+    overrides = {"lam": float(lam), "max_steps": int(steps),
+                 "p0": [scale * v for v in scenario.p0]}
+    if policy is not None:
+        overrides["policy"] = policy
+    if camera_step is not None:
+        overrides["camera_step"] = float(camera_step)
+    record = run_scenario(replace(scenario, **overrides), stop_at_convergence=False)
+    return record.theta[:steps]
+
+
+def contraction_against(scenario, lams=None, camera_steps=None, policies=None, steps=120):
+    """Contraction per step for each policy against lam (at the scenario's camera step) and
+    against the camera step (at the scenario's lam). Returns a plain dictionary of lists."""
+    analyser = CycleAnalyser(scenario)
+    lams = np.round(np.arange(0.05, 2.2001, 0.05), 4) if lams is None else np.asarray(lams)
+    camera_steps = np.round(np.arange(0.05, 1.0001, 0.05), 4) if camera_steps is None else camera_steps
+    policies = policies or ["paper", "time_sharing", "fixed_rotation", "static"]
+    if scenario.task == "point_2d":
+        policies = [p for p in policies if p != "time_sharing"]
+    result = {"lam": [float(v) for v in lams], "camera_step": [float(v) for v in camera_steps],
+              "against_lam": {}, "against_camera_step": {}, "steps": steps}
+    for policy in policies:
+        result["against_lam"][policy] = [
+            analyser.contraction_per_step(policy_angles(scenario, lam, steps, policy), lam) for lam in lams]
+        result["against_camera_step"][policy] = [
+            analyser.contraction_per_step(policy_angles(scenario, scenario.lam, steps, policy, step),
+                                          scenario.lam)
+            for step in camera_steps]
+    return result

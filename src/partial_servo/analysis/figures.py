@@ -1,0 +1,101 @@
+"""Figures of the stability analysis; each returns a matplotlib Figure."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+TASK_TITLES = {"point_2d": "2-D point task", "rod_3d": "3-D rod task"}
+
+
+def plot_cycle_lambda(cycles):
+    """Contraction per step of the camera cycle against lam, one panel per task.
+
+    Args:
+        cycles: {task name: cycle study dict (report.cycle_study)}.
+    """
+    fig, axes = plt.subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
+    for ax, (task, cycle) in zip(axes[0], cycles.items()):
+        for policy, values in cycle["against_lam"].items():
+            ax.plot(cycle["lam"], values, ".-", label=policy)
+        ax.axhline(1.0, color="k", linewidth=0.8)
+        ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8, label="lam = 2")
+        ax.set_xlabel("lam")
+        ax.set_ylabel("contraction per step  rho(prod A)^(1/N)")
+        ax.set_title(f"{TASK_TITLES.get(task, task)}: camera cycle over {cycle['steps']} steps")
+        values = np.concatenate([np.asarray(v) for v in cycle["against_lam"].values()])
+        ax.set_ylim(max(0.0, np.nanmin(values) - 0.05), max(1.25, np.nanmax(values) * 1.02))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_cycle_camera_step(cycle, task):
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    for policy, values in cycle["against_camera_step"].items():
+        ax.plot(cycle["camera_step"], values, ".-", label=policy)
+    ax.axhline(1.0, color="k", linewidth=0.8)
+    ax.set_xlabel("camera step [rad]")
+    ax.set_ylabel("contraction per step")
+    ax.set_title(f"{TASK_TITLES.get(task, task)}: contraction against the camera step")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_calibration(study):
+    """Effective position gain against the error ratio k / k_hat, and what the simulation did."""
+    rows = study["rows"]
+    ratios = np.array([row["ratio"] for row in rows])
+    gains = np.array([max(row["linearised_gains"]) for row in rows])
+    decays = np.array([row["decays"] for row in rows])
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    ax.plot(ratios, gains, "-", color="0.5", label="lam_eff from linearisation")
+    ax.plot(ratios[decays], gains[decays], "go", label="simulation: error decays")
+    ax.plot(ratios[~decays], gains[~decays], "rx", markersize=9, label="simulation: does not decay")
+    ax.axhline(2.0, color="r", linestyle=":", label="lam_eff = 2")
+    ax.axvline(study["stable_ratio_limit"], color="b", linestyle="--", linewidth=0.8,
+               label=f"predicted limit k/k_hat = 2/lam = {study['stable_ratio_limit']:.3g}")
+    ax.set_xlabel("error ratio k / k_hat  (= (1 + r_error) / (1 + f_error))")
+    ax.set_ylabel("effective position gain")
+    ax.set_title(f"rough calibration, lam = {study['lam']:g}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_region(region, r):
+    """Where the weak-perspective controller's error decays on a perspective camera."""
+    arrays = region["arrays"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 4.8))
+    X, Z = np.meshgrid(arrays["X"], arrays["Z"])
+    positive = np.where(np.isfinite(arrays["xz"]), (arrays["xz"] > 0).astype(float), np.nan)
+    ax1.contourf(X, Z, positive, levels=[-0.5, 0.5, 1.5], colors=["#f4b6b6", "#b9e4b9"])
+    ax1.contour(X, Z, arrays["w_H"], levels=[0.0], colors="k", linewidths=1.5)
+    ax1.contour(X, Z, arrays["w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
+    theta = region["theta"]
+    ax1.plot([r * np.sin(theta)], [-r * np.cos(theta)], "ks", label="camera")
+    ax1.plot([0.0], [0.0], "k*", label="goal")
+    ax1.plot([], [], "k-", label="w_H = 0")
+    ax1.plot([], [], "b--", label="w_J = 0")
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("X [m]")
+    ax1.set_ylabel("Z [m]")
+    ax1.set_title(f"eigenvalues of J_pers pinv(J_weak) > 0 (green)\n"
+                  f"Y = {region['xz_height_Y']} m, tilt (dalpha, dbeta) = {tuple(region['xz_tilt'])}")
+    ax1.legend(fontsize=7, loc="lower right")
+    T, H = np.meshgrid(arrays["tilts"], arrays["heights"])
+    positive = np.where(np.isfinite(arrays["yt"]), (arrays["yt"] > 0).astype(float), np.nan)
+    ax2.contourf(T, H, positive, levels=[-0.5, 0.5, 1.5], colors=["#f4b6b6", "#b9e4b9"])
+    ax2.contour(T, H, arrays["yt_w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
+    ax2.plot([], [], "b--", label="w_J = 0")
+    ax2.legend(fontsize=7, loc="upper right")
+    ax2.set_xlabel("rod tilt towards the camera  t = dalpha sin th - dbeta cos th")
+    ax2.set_ylabel("height Y of the lower endpoint [m]")
+    ax2.set_title("at X = Z = 0: decay region over height and tilt\n(red: w_J <= 0 or unmeasurable)")
+    fig.tight_layout()
+    return fig
