@@ -11,6 +11,7 @@ import pytest
 from conftest import ROOT, scenario_path
 from partial_servo.cli import main
 from partial_servo.outputs import trajectory_columns
+from partial_servo.scenario import load_scenario
 
 
 def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
@@ -24,7 +25,7 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
     assert summary["scenario"]["lam"] == 0.3
     with open(out / "trajectory.csv") as stream:
         rows = list(csv.reader(stream))
-    assert rows[0] == trajectory_columns("rod_3d")
+    assert rows[0] == trajectory_columns(load_scenario(scenario_path("rod_3d.yaml")))
     assert len(rows) == summary["steps"] + 2  # header + rows 0..steps
     for name in ("image_error", "camera_angle", "path", "subtask_errors"):
         assert (out / f"{name}.png").stat().st_size > 10_000

@@ -7,13 +7,13 @@ import os
 import pytest
 
 from conftest import DIAGRAMS, scenario_path
-from partial_servo.scenario import PointScenario, RodScenario, ScenarioError, load_scenario
+from partial_servo.scenario import PointScenario, RodScenario, ScenarioError, StereoScenario, load_scenario
 
 
 @pytest.mark.parametrize("path", sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml"))))
 def test_every_scenario_file_loads(path):
     scenario = load_scenario(path)
-    assert isinstance(scenario, (PointScenario, RodScenario))
+    assert isinstance(scenario, (PointScenario, RodScenario, StereoScenario))
 
 
 def test_the_files_hold_the_seed_values():

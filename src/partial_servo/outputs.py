@@ -28,26 +28,39 @@ def summarise(record):
         "travel": record.travel,
         "final_image_error": record.image_error[-1].tolist(),
         "final_pose_error": record.pose_error[-1].tolist(),
-        "unmeasurable_steps": int(np.sum(~record.valid)),
+        "unmeasurable_steps": int(np.sum(~np.any(record.valid.reshape(record.step.size, -1), axis=1))),
         "wall_time_s": record.wall_time_s,
         "steps_simulated": int(record.step.size),
     }
+    if scenario.task == "stereo_rod_3d":
+        summary["camera_available_fraction"] = record.valid.mean(axis=0).tolist()
     if scenario.task == "point_2d":
         summary["final_distance"] = final["distance"]
     else:
         summary["final_position_error_m"] = final["position"]
         summary["final_angle_error_deg"] = final["angle_deg"]
-    summary["theorem1"] = theorem1_report(controller_jacobians(record), get_task(scenario.task).pose_size)
+    summary["theorem1"] = theorem1_report(controller_jacobians(record), len(scenario.p0))
     summary.update(record.extra)
     summary["scenario"] = scenario_as_dict(scenario)
     return summary
 
 
-def trajectory_columns(task_name):
-    task = get_task(task_name)
-    return (["step", "theta"] + [f"E_{label}" for label in task.error_labels]
+def error_labels(scenario):
+    """Names of the image-error components (per camera for the stereo pair)."""
+    if scenario.task == "stereo_rod_3d":
+        return [f"{label}_{i + 1}" for i in range(len(scenario.camera_angles))
+                for label in get_task("rod_3d").error_labels]
+    return list(get_task(scenario.task).error_labels)
+
+
+def trajectory_columns(scenario):
+    task = get_task("rod_3d" if scenario.task == "stereo_rod_3d" else scenario.task)
+    cameras = len(scenario.camera_angles) if scenario.task == "stereo_rod_3d" else 0
+    angles = [f"theta_{i + 1}" for i in range(cameras)] if cameras else ["theta"]
+    valid = [f"valid_{i + 1}" for i in range(cameras)] if cameras else ["valid"]
+    return (["step"] + angles + [f"E_{label}" for label in error_labels(scenario)]
             + [f"P_{label}" for label in task.pose_labels]
-            + [f"dP_{label}" for label in task.pose_labels] + ["camera_step", "valid", "block_margin"])
+            + [f"dP_{label}" for label in task.pose_labels] + ["camera_step"] + valid + ["block_margin"])
 
 
 def write_trajectory(record, path):
@@ -55,23 +68,26 @@ def write_trajectory(record, path):
     valid, and Theorem 1's margin of the block of the N-partition that step j belongs to, N
     the smallest block length that spans; blank where no complete block covers j)."""
     jacobians = controller_jacobians(record)
-    report = theorem1_report(jacobians, get_task(record.scenario.task).pose_size)
+    pose_size = len(record.scenario.p0)
+    report = theorem1_report(jacobians, pose_size)
     margins = {}
     if report["block_length"]:
         N = report["block_length"]
-        for block, margin in enumerate(block_margins(jacobians, N, get_task(record.scenario.task).pose_size)):
+        for block, margin in enumerate(block_margins(jacobians, N, pose_size)):
             for j in range(block * N, (block + 1) * N):
                 margins[j] = repr(float(margin))
     with open(path, "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
-        writer.writerow(trajectory_columns(record.scenario.task))
+        writer.writerow(trajectory_columns(record.scenario))
+        theta = record.theta.reshape(record.step.size, -1)
+        valid = record.valid.reshape(record.step.size, -1)
         for j in range(record.step.size):
-            writer.writerow([int(record.step[j]), repr(float(record.theta[j]))]
+            writer.writerow([int(record.step[j])] + [repr(float(v)) for v in theta[j]]
                             + [repr(float(v)) for v in record.image_error[j]]
                             + [repr(float(v)) for v in record.pose_error[j]]
                             + [repr(float(v)) for v in record.move[j]]
-                            + [repr(float(record.camera_step[j])), int(record.valid[j]),
-                               margins.get(j, "")])
+                            + [repr(float(record.camera_step[j]))] + [int(v) for v in valid[j]]
+                            + [margins.get(j, "")])
 
 
 def save_figure(fig, path):

@@ -14,14 +14,21 @@ import numpy as np  # noqa: E402
 from partial_servo.tasks import get_task  # noqa: E402
 
 
-def _error_labels(task_name):
+def _error_labels(scenario):
     units = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
-    return [units[label] for label in get_task(task_name).error_labels]
+    if scenario.task == "stereo_rod_3d":
+        return [f"{units[label]}\ncamera {i + 1}" for i in range(len(scenario.camera_angles))
+                for label in get_task("rod_3d").error_labels]
+    return [units[label] for label in get_task(scenario.task).error_labels]
+
+
+def _policy_name(scenario):
+    return getattr(scenario, "policy", "fixed stereo pair")
 
 
 def plot_image_error(record, ax=None):
     """Image error components against step; returns the Figure."""
-    labels = _error_labels(record.scenario.task)
+    labels = _error_labels(record.scenario)
     if ax is None:
         fig, axes = plt.subplots(len(labels), 1, figsize=(6.4, 1.9 + 1.6 * len(labels)), sharex=True,
                                  squeeze=False)
@@ -35,7 +42,7 @@ def plot_image_error(record, ax=None):
         axis.grid(True, alpha=0.3)
     axes[-1].set_xlabel("step j")
     if ax is None:
-        axes[0].set_title(f"image error (lam = {record.scenario.lam:g}, policy {record.scenario.policy})")
+        axes[0].set_title(f"image error (lam = {record.scenario.lam:g}, {_policy_name(record.scenario)})")
         fig.tight_layout()
     return fig
 
@@ -47,7 +54,7 @@ def plot_camera_angle(record, ax=None):
     ax.set_xlabel("step j")
     ax.set_ylabel("theta [rad]")
     ax.grid(True, alpha=0.3)
-    if record.scenario.task == "rod_3d" and record.scenario.policy == "time_sharing":
+    if record.scenario.task == "rod_3d" and _policy_name(record.scenario) == "time_sharing":
         period = record.scenario.switch_period
         for start in range(period, int(record.step[-1]) + 1, period):
             ax.axvline(start, color="0.8", linewidth=0.6, zorder=0)
@@ -130,8 +137,25 @@ def plot_subtask_errors(record):
     return fig
 
 
+def plot_availability(record):
+    """Which cameras of the stereo pair measured at each step."""
+    valid = record.valid.reshape(record.step.size, -1)
+    fig, ax = plt.subplots(figsize=(6.4, 1.6 + 0.5 * valid.shape[1]))
+    ax.imshow(valid.T, aspect="auto", interpolation="nearest", cmap="Greens", vmin=0, vmax=1,
+              extent=(-0.5, record.step.size - 0.5, valid.shape[1] + 0.5, 0.5))
+    ax.set_yticks(range(1, valid.shape[1] + 1))
+    ax.set_yticklabels([f"camera {i + 1} (th = {a:g})" for i, a in enumerate(record.scenario.camera_angles)])
+    ax.set_xlabel("step j")
+    ax.set_title("camera available (green) or occluded")
+    fig.tight_layout()
+    return fig
+
+
 def run_figures(record):
     """All figures of one run: {file stem: Figure}."""
+    if record.scenario.task == "stereo_rod_3d":
+        return {"image_error": plot_image_error(record), "availability": plot_availability(record),
+                "path": plot_path_3d(record), "subtask_errors": plot_subtask_errors(record)}
     figures = {
         "image_error": plot_image_error(record),
         "camera_angle": plot_camera_angle(record),

@@ -98,9 +98,41 @@ class RodScenario:
     rank_tolerance: float = 1e-9
 
 
-SCHEMAS = {"point_2d": PointScenario, "rod_3d": RodScenario}
-POSE_SIZES = {"point_2d": 2, "rod_3d": 5}
-SUBTASKS = {"point_2d": ("endpoint",), "rod_3d": ("endpoint", "slope")}
+@dataclass
+class Occlusion:
+    """Which cameras of the stereo pair are available at each step."""
+    probability: float = 0.5          # each camera occluded independently with this probability
+    pattern: list[list[float]] = field(default_factory=list)  # rows of 0/1, cycled; overrides
+    seed: int = 0
+
+
+@dataclass
+class StereoScenario:
+    """The rod task with two fixed cameras, occluded in turn (seed secs. 1 and 3): each step the
+    same generic controller uses the rows of the cameras that see the rods."""
+    task: str = "stereo_rod_3d"
+    lam: float = 0.5
+    p0: List[float] = field(default_factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2])
+    camera_angles: List[float] = field(default_factory=lambda: [0.0, 1.2])  # theta of each camera
+    occlusion: Occlusion = field(default_factory=Occlusion)
+    position_tolerance: float = 0.001
+    angle_tolerance_deg: float = 1.0
+    max_steps: int = 500
+    r: float = 0.35
+    f: float = 600.0
+    alpha_d: float = 0.2
+    beta_d: float = -0.1
+    rod_length: float = 0.1
+    pipe_length: float = 0.1
+    measurement: str = "weak"
+    calibration: Calibration = field(default_factory=Calibration)
+    period: float = 1.0
+    rank_tolerance: float = 1e-9
+
+
+SCHEMAS = {"point_2d": PointScenario, "rod_3d": RodScenario, "stereo_rod_3d": StereoScenario}
+POSE_SIZES = {"point_2d": 2, "rod_3d": 5, "stereo_rod_3d": 5}
+SUBTASKS = {"point_2d": ("endpoint",), "rod_3d": ("endpoint", "slope"), "stereo_rod_3d": ()}
 
 
 def _one_line(error):
@@ -212,21 +244,13 @@ def validate(scenario):
              f"lam must lie in (0, 2) for convergence (Theorem 1); got {scenario.lam}")
     _require(scenario.r > 0.0, f"r (camera radius) must be positive; got {scenario.r}")
     _require(scenario.f > 0.0, f"f (focal length) must be positive; got {scenario.f}")
-    _require(scenario.camera_step >= 0.0 and scenario.camera_step < math.pi,
-             f"camera_step must lie in [0, pi) rad; got {scenario.camera_step}")
-    _require(scenario.policy in POLICIES,
-             f"policy must be one of {', '.join(POLICIES)}; got {scenario.policy!r}")
     _require(scenario.measurement in MEASUREMENT_MODELS,
              f"measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {scenario.measurement!r}")
-    _require(scenario.first_direction in (1.0, -1.0),
-             f"first_direction must be +1 or -1; got {scenario.first_direction}")
     _require(len(scenario.p0) == POSE_SIZES[task],
              f"p0 must have {POSE_SIZES[task]} entries for task {task}; got {len(scenario.p0)}")
     _require(all(math.isfinite(v) for v in scenario.p0), "p0 must hold finite numbers")
-    _require(len(scenario.axis_offset) == 2, "axis_offset must be [x, z]")
     _require(scenario.max_steps >= 1, f"max_steps must be at least 1; got {scenario.max_steps}")
     _require(scenario.period > 0.0, f"period must be positive; got {scenario.period}")
-    _require(scenario.pixel_noise >= 0.0, f"pixel_noise must be >= 0; got {scenario.pixel_noise}")
     _require(0.0 < scenario.rank_tolerance < 1.0,
              f"rank_tolerance must lie in (0, 1); got {scenario.rank_tolerance}")
     for name in ("r_error", "f_error"):
@@ -236,19 +260,16 @@ def validate(scenario):
     if task == "point_2d":
         _require(scenario.eps > 0.0, f"eps must be positive; got {scenario.eps}")
     else:
-        _require(scenario.switch_period >= 1,
-                 f"switch_period must be at least 1; got {scenario.switch_period}")
-        _require(scenario.first_subtask in SUBTASKS[task],
-                 f"first_subtask must be one of {', '.join(SUBTASKS[task])}; got {scenario.first_subtask!r}")
         _require(scenario.position_tolerance > 0.0, "position_tolerance must be positive")
         _require(0.0 < scenario.angle_tolerance_deg < 90.0, "angle_tolerance_deg must lie in (0, 90)")
         _require(scenario.rod_length > 0.0 and scenario.pipe_length > 0.0,
                  "rod_length and pipe_length must be positive")
-    if scenario.policy != "static":
-        _require(scenario.camera_step > 0.0,
-                 f"camera_step must be positive for policy {scenario.policy!r}")
+    if task == "stereo_rod_3d":
+        _validate_stereo(scenario)
+    else:
+        _validate_moving_camera(scenario)
     _check_initial_view(scenario)
-    if scenario.policy == "static":
+    if task != "stereo_rod_3d" and scenario.policy == "static":
         _logger.warning(
             "policy 'static' with a rank-deficient image Jacobian (rank %d < %d): the pose error "
             "along the null space is never corrected, the loop cannot converge",
@@ -256,13 +277,44 @@ def validate(scenario):
     return scenario
 
 
+def _validate_moving_camera(scenario):
+    task = scenario.task
+    _require(scenario.camera_step >= 0.0 and scenario.camera_step < math.pi,
+             f"camera_step must lie in [0, pi) rad; got {scenario.camera_step}")
+    _require(scenario.policy in POLICIES,
+             f"policy must be one of {', '.join(POLICIES)}; got {scenario.policy!r}")
+    _require(scenario.first_direction in (1.0, -1.0),
+             f"first_direction must be +1 or -1; got {scenario.first_direction}")
+    _require(len(scenario.axis_offset) == 2, "axis_offset must be [x, z]")
+    _require(scenario.pixel_noise >= 0.0, f"pixel_noise must be >= 0; got {scenario.pixel_noise}")
+    if task == "rod_3d":
+        _require(scenario.switch_period >= 1,
+                 f"switch_period must be at least 1; got {scenario.switch_period}")
+        _require(scenario.first_subtask in SUBTASKS[task],
+                 f"first_subtask must be one of {', '.join(SUBTASKS[task])}; got {scenario.first_subtask!r}")
+    if scenario.policy != "static":
+        _require(scenario.camera_step > 0.0,
+                 f"camera_step must be positive for policy {scenario.policy!r}")
+
+
+def _validate_stereo(scenario):
+    _require(len(scenario.camera_angles) >= 1, "camera_angles must name at least one camera")
+    _require(all(math.isfinite(a) for a in scenario.camera_angles), "camera_angles must be finite")
+    occlusion = scenario.occlusion
+    _require(0.0 <= occlusion.probability < 1.0,
+             f"occlusion.probability must lie in [0, 1); got {occlusion.probability}")
+    for row in occlusion.pattern:
+        _require(len(row) == len(scenario.camera_angles) and all(v in (0.0, 1.0) for v in row),
+                 f"occlusion.pattern rows must hold one 0 or 1 per camera; got {row}")
+
+
 def _check_initial_view(scenario):
     """The object must start in front of the camera (else nothing is ever measured)."""
-    camera = camera_parameters(scenario)
-    X_WC = camera_pose_in_world(scenario.theta0, camera.r, camera.axis_offset, camera.p_WT)
-    _, valid = measurement_parameters(scenario).image_error(initial_pose(scenario), X_WC)
-    _require(bool(valid), "the initial pose p0 is not measurable from the initial camera "
-             "(behind the camera, or the rod is horizontal in the image)")
+    for camera in camera_parameters_list(scenario):
+        X_WC = camera_pose_in_world(camera.theta0, camera.r, camera.axis_offset, camera.p_WT)
+        _, valid = measurement_parameters(scenario).image_error(initial_pose(scenario), X_WC)
+        _require(bool(valid), "the initial pose p0 is not measurable from the initial camera "
+                 f"at theta = {camera.theta0:g} (behind the camera, or the rod is horizontal in the image)")
 
 
 def scenario_as_dict(scenario):
@@ -288,10 +340,19 @@ def camera_parameters(scenario):
                                      axis_offset=tuple(scenario.axis_offset))
 
 
+def camera_parameters_list(scenario):
+    """Every camera of the scenario (the stereo pair's fixed cameras, or the turntable's)."""
+    if scenario.task == "stereo_rod_3d":
+        return [TurntableCameraParameters(r=scenario.r, theta0=float(theta), period=scenario.period)
+                for theta in scenario.camera_angles]
+    return [camera_parameters(scenario)]
+
+
 def measurement_parameters(scenario):
     """The true camera model (geometric measurement)."""
     if scenario.task == "point_2d":
         return MeasurementParameters(task="point_2d", model=scenario.measurement, f=scenario.f)
+    # The rod task and the stereo pair's cameras measure the same rod.
     return MeasurementParameters(task="rod_3d", model=scenario.measurement, f=scenario.f,
                                  alpha_d=scenario.alpha_d, beta_d=scenario.beta_d,
                                  rod_length=scenario.rod_length, pipe_length=scenario.pipe_length)
@@ -299,10 +360,12 @@ def measurement_parameters(scenario):
 
 def controller_parameters(scenario):
     """The controller with its (possibly wrong) beliefs of r and f."""
-    return ControllerParameters(task=scenario.task, lam=scenario.lam,
+    stereo = scenario.task == "stereo_rod_3d"
+    return ControllerParameters(task="rod_3d" if stereo else scenario.task, lam=scenario.lam,
                                 r=scenario.r * (1.0 + scenario.calibration.r_error),
                                 f=scenario.f * (1.0 + scenario.calibration.f_error),
-                                rank_tolerance=scenario.rank_tolerance)
+                                rank_tolerance=scenario.rank_tolerance,
+                                camera_count=len(scenario.camera_angles) if stereo else 1)
 
 
 def policy_parameters(scenario):

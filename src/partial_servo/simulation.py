@@ -54,7 +54,8 @@ class RunRecord:
 
     ``pose`` is the absolute pose q_j, ``pose_error`` P_j = q_j - q_d, ``theta`` the camera
     angle, ``image_error`` E_j, ``valid`` whether E_j was measurable, ``move`` dP_j,
-    ``camera_step`` dtheta_j. ``steps`` is the number of moves made before convergence (the
+    ``camera_step`` dtheta_j. With fixed cameras (stereo) ``theta`` and ``valid`` have one
+    column per camera and ``camera_step`` is zero. ``steps`` is the number of moves made before convergence (the
     index of the first converged row) or ``max_steps`` when it did not converge.
     """
     scenario: object
@@ -91,11 +92,15 @@ def run_scenario(scenario, stop_at_convergence=True):
     Returns:
         :class:`RunRecord`.
     """
-    built = build_kinematic_diagram(scenario)
+    if scenario.task == "stereo_rod_3d":
+        from partial_servo.stereo_diagram import build_stereo_diagram
+        built = build_stereo_diagram(scenario)
+    else:
+        built = build_kinematic_diagram(scenario)
     diagram = built.diagram
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    if scenario.pixel_noise > 0.0:
+    if getattr(scenario, "pixel_noise", 0.0) > 0.0:
         diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     robot = built.systems["robot"]
     robot_context = robot.GetMyContextFromRoot(context)
@@ -121,11 +126,18 @@ def run_scenario(scenario, stop_at_convergence=True):
     steps = int(converged_rows[0]) if converged else scenario.max_steps
     if converged and stop_at_convergence:
         count = steps + 1
+    if "theta" in logs:
+        theta, camera_step = logs["theta"][:count, 0], logs["camera_step"][:count, 0]
+        valid = logs["valid"][:count, 0] > 0.5
+    else:  # fixed cameras: one angle per camera, per-camera validity
+        theta = np.tile(np.asarray(scenario.camera_angles, dtype=float), (count, 1))
+        camera_step = np.zeros(count)
+        valid = logs["valid"][:count] > 0.5
     record = RunRecord(
         scenario=scenario, step=np.arange(count), pose=pose[:count],
-        pose_error=pose[:count] - goal_pose(scenario), theta=logs["theta"][:count, 0],
-        image_error=logs["image_error"][:count], valid=logs["valid"][:count, 0] > 0.5,
-        move=logs["move"][:count], camera_step=logs["camera_step"][:count, 0],
+        pose_error=pose[:count] - goal_pose(scenario), theta=theta,
+        image_error=logs["image_error"][:count], valid=valid,
+        move=logs["move"][:count], camera_step=camera_step,
         converged=bool(converged), steps=steps, wall_time_s=wall_time)
     _logger.debug("%s: %s after %d steps (%.3f s wall)", scenario.task,
                  "converged" if converged else "not converged", steps, wall_time)
@@ -138,8 +150,13 @@ def controller_jacobians(record):
     from partial_servo.scenario import controller_parameters
     from partial_servo.tasks import get_task
 
-    task = get_task(record.scenario.task)
-    k = controller_parameters(record.scenario).k
+    controller = controller_parameters(record.scenario)
+    task = get_task(controller.task)
     count = min(record.steps, record.step.size)
-    return [task.weak_jacobian(record.theta[j], k) if record.valid[j]
-            else np.zeros((0, task.pose_size)) for j in range(count)]
+    theta = record.theta.reshape(record.step.size, -1)
+    valid = record.valid.reshape(record.step.size, -1)
+    jacobians = []
+    for j in range(count):
+        rows = [task.weak_jacobian(theta[j, i], controller.k) for i in range(theta.shape[1]) if valid[j, i]]
+        jacobians.append(np.concatenate(rows, axis=0) if rows else np.zeros((0, task.pose_size)))
+    return jacobians
