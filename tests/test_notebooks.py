@@ -37,3 +37,6 @@ def test_notebook_executes_in_short_mode(path, monkeypatch):
     if os.path.basename(path) == "01_point_2d.ipynb":
         assert "converged: True" in text
         assert "converged: False" in text  # the static camera
+    if os.path.basename(path) == "02_stability.ipynb":
+        assert "IsDifferenceEquationSystem: True" in text
+        assert "static converged: False" in text and "time_sharing converged: True" in text

@@ -51,9 +51,17 @@ class CycleAnalyser:
         return result
 
     def contraction_per_step(self, thetas, lam):
-        """rho(product)^(1/N) for the angle sequence ``thetas``."""
+        """rho(product)^(1/N) for the angle sequence ``thetas``: the worst case over the
+        directions of the initial error, for this sequence of angles."""
         rho = float(np.max(np.abs(np.linalg.eigvals(self.product(thetas, lam)))))
         return rho ** (1.0 / len(thetas))
+
+    def decay_along(self, thetas, lam, p0):
+        """(|prod p0| / |p0|)^(1/N): the decay per step of the error the sequence was chosen
+        for (an adaptive policy turns the camera for *this* error; the worst case can be slow)."""
+        p0 = np.asarray(p0, dtype=float)
+        ratio = np.linalg.norm(self.product(thetas, lam) @ p0) / np.linalg.norm(p0)
+        return float(ratio ** (1.0 / len(thetas)))
 
 
 def policy_angles(scenario, lam, steps, policy=None, camera_step=None, scale=1e-3):

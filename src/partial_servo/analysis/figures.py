@@ -17,17 +17,23 @@ def plot_cycle_lambda(cycles):
     """
     fig, axes = plt.subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
     for ax, (task, cycle) in zip(axes[0], cycles.items()):
-        for policy, values in cycle["against_lam"].items():
-            ax.plot(cycle["lam"], values, ".-", label=policy)
+        for index, (policy, values) in enumerate(cycle["against_lam"].items()):
+            color = f"C{index}"
+            ax.plot(cycle["lam"], values, ".-", color=color, label=f"{policy}: worst case rho^(1/N)")
+            along = cycle.get("decay_along_run_against_lam", {}).get(policy)
+            if along is not None:
+                ax.plot(cycle["lam"], along, "--", color=color, linewidth=1.0,
+                        label=f"{policy}: along its own run")
         ax.axhline(1.0, color="k", linewidth=0.8)
         ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8, label="lam = 2")
         ax.set_xlabel("lam")
         ax.set_ylabel("contraction per step  rho(prod A)^(1/N)")
         ax.set_title(f"{TASK_TITLES.get(task, task)}: camera cycle over {cycle['steps']} steps")
-        values = np.concatenate([np.asarray(v) for v in cycle["against_lam"].values()])
+        values = np.concatenate([np.asarray(v) for key in ("against_lam", "decay_along_run_against_lam")
+                                 for v in cycle.get(key, {}).values()])
         ax.set_ylim(max(0.0, np.nanmin(values) - 0.05), max(1.25, np.nanmax(values) * 1.02))
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=6)
     fig.tight_layout()
     return fig
 

@@ -97,16 +97,20 @@ def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True
     camera_steps = np.round(np.arange(0.05, 1.0001, 0.05), 4) if camera_steps is None else np.asarray(camera_steps)
     policies = POLICIES_BY_TASK[scenario.task]
     result = {"steps": steps, "lam": lams.tolist(), "camera_step": camera_steps.tolist(),
-              "against_lam": {}, "against_camera_step": {}, "at_scenario": {}}
+              "against_lam": {}, "against_camera_step": {}, "at_scenario": {},
+              "decay_along_run_against_lam": {}, "decay_along_run_at_scenario": {}}
     weak = replace(scenario, measurement="weak")
     for policy in tqdm(policies, desc="camera cycles", disable=not progress):
-        result["against_lam"][policy] = [
-            analyser.contraction_per_step(policy_angles(weak, lam, steps, policy), lam) for lam in lams]
+        angles = [policy_angles(weak, lam, steps, policy) for lam in lams]
+        result["against_lam"][policy] = [analyser.contraction_per_step(a, lam) for a, lam in zip(angles, lams)]
+        result["decay_along_run_against_lam"][policy] = [
+            analyser.decay_along(a, lam, scenario.p0) for a, lam in zip(angles, lams)]
         result["against_camera_step"][policy] = [
             analyser.contraction_per_step(policy_angles(weak, scenario.lam, steps, policy, step), scenario.lam)
             for step in camera_steps]
-        result["at_scenario"][policy] = analyser.contraction_per_step(
-            policy_angles(weak, scenario.lam, steps, policy), scenario.lam)
+        angles = policy_angles(weak, scenario.lam, steps, policy)
+        result["at_scenario"][policy] = analyser.contraction_per_step(angles, scenario.lam)
+        result["decay_along_run_at_scenario"][policy] = analyser.decay_along(angles, scenario.lam, scenario.p0)
     return result
 
 
@@ -118,6 +122,9 @@ def run_theorem1(scenario):
 
 def analyse(scenario, pose=None, theta=None, out_dir=None, quick=False, progress=True):
     """Run the whole analysis; write analysis.json and figures to out_dir when given."""
+    if scenario.task not in POLICIES_BY_TASK:
+        raise ScenarioError(f"analyse covers the moving-camera tasks ({', '.join(POLICIES_BY_TASK)}); "
+                            f"for {scenario.task} use simulate, whose summary.json reports Theorem 1")
     pose = np.zeros(POSE_SIZES[scenario.task]) if pose is None else np.asarray(pose, dtype=float)
     theta = scenario.theta0 if theta is None else float(theta)
     result = operating_point_analysis(scenario, pose, theta)
