@@ -91,7 +91,12 @@ def pipe_rotation_W(alpha_d, beta_d):
 
 def camera_info(params):
     return CameraInfo(width=params.width, height=params.height, focal_x=params.f, focal_y=params.f,
-                      center_x=params.width / 2.0 - 0.5, center_y=params.height / 2.0 - 0.5)
+                      center_x=params.width / 2.0, center_y=params.height / 2.0)
+
+
+def principal_point(params):
+    """(cx, cy) in Drake's continuous pixel coordinates (pixel i covers [i, i + 1))."""
+    return (params.width / 2.0, params.height / 2.0)
 
 
 def _add_pipe(plant, params):

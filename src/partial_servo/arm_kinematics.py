@@ -1,0 +1,131 @@
+"""The arm's rod pose as the paper's 5-D task, its Jacobian, and damped-least-squares IK.
+
+Task s(q) = (p (3), alpha, beta): p the rod's lower (far) end in the task frame T, and the rod's
+upward direction written (alpha, 1, beta) in T (seed Fig. 6). Its Jacobian comes from Drake's
+``CalcJacobianTranslationalVelocity`` (the tip) and ``CalcJacobianSpatialVelocity`` (the flange's
+angular velocity w; the direction d changes as w x d). The rod's spin about its own axis is the
+sixth, free direction: damped least squares leaves it alone.
+
+Drake's DiffIK QP is not used for the task itself: it returns kStuck with zero velocity when the
+requested task velocity is outside the Jacobian's range (DRAKE_NOTES), and our 5-D task never
+spans the 6-D joint velocity space.
+
+The IK runs in the controller's *believed* task frame (a yaw calibration error of the
+base-to-table direction rotates it about the vertical axis); moves are relative, so the frame's
+origin does not matter.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from partial_servo.frames import R_WT
+from partial_servo.robot_cell import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
+
+
+@dataclass
+class IkResult:
+    q: np.ndarray
+    success: bool
+    reason: str
+    iterations: int
+    residual: float
+
+
+class ArmKinematics:
+    """Rod-pose kinematics of the cell's arm, on a scratch context of the plant.
+
+    Args:
+        plant: the cell's finalised MultibodyPlant.
+        arm: the arm's model instance.
+        p_WT: origin of the task frame in W (the pipe top) [m].
+        yaw_error: rotation [rad] of the believed task frame about the vertical axis.
+    """
+
+    def __init__(self, plant, arm, p_WT, yaw_error=0.0):
+        self.plant = plant
+        self.arm = arm
+        self.context = plant.CreateDefaultContext()  # scratch: kinematics only, holds no state
+        self.flange = plant.GetBodyByName("link6", arm).body_frame()
+        c, s = np.cos(yaw_error), np.sin(yaw_error)
+        R_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self.R_WT = R_yaw @ R_WT
+        self.p_WT = np.asarray(p_WT, dtype=float)
+        joints = [plant.GetJointByName(name, arm) for name in ARM_JOINTS]
+        self.position_indices = np.array([j.position_start() for j in joints])
+        self.velocity_indices = np.array([j.velocity_start() for j in joints])
+        self.lower = np.array([j.position_lower_limits()[0] for j in joints])
+        self.upper = np.array([j.position_upper_limits()[0] for j in joints])
+
+    def _set(self, q_arm):
+        q = self.plant.GetPositions(self.context)
+        q[self.position_indices] = q_arm
+        self.plant.SetPositions(self.context, q)
+
+    def tip_and_axis_W(self, q_arm):
+        """(p_W of the rod's far end, unit rod axis flange->tip in W)."""
+        self._set(q_arm)
+        X_WE = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.flange)
+        return X_WE @ ROD_TIP_E, X_WE.rotation().matrix() @ ROD_AXIS_E
+
+    def task(self, q_arm):
+        """s(q) = (p_T (3), alpha, beta) in the believed task frame."""
+        tip_W, axis_W = self.tip_and_axis_W(q_arm)
+        p_T = self.R_WT.T @ (tip_W - self.p_WT)
+        up_T = self.R_WT.T @ (-axis_W)
+        if up_T[1] <= 1e-6:
+            raise ValueError("the rod does not point downwards: (alpha, 1, beta) is undefined")
+        return np.array([p_T[0], p_T[1], p_T[2], up_T[0] / up_T[1], up_T[2] / up_T[1]])
+
+    def task_jacobian(self, q_arm):
+        """d s / d q_arm (5, 6)."""
+        self._set(q_arm)
+        world = self.plant.world_frame()
+        J_v = self.plant.CalcJacobianTranslationalVelocity(
+            self.context, JacobianWrtVariable.kV, self.flange, ROD_TIP_E, world, world)[:, self.velocity_indices]
+        J_w = self.plant.CalcJacobianSpatialVelocity(
+            self.context, JacobianWrtVariable.kV, self.flange, np.zeros(3), world, world)[:3, self.velocity_indices]
+        _, axis_W = self.tip_and_axis_W(q_arm)
+        up_W = -axis_W
+        d_up_W = np.cross(J_w.T, up_W).T           # (3, 6): w x d for each joint
+        up_T = self.R_WT.T @ up_W
+        d_up_T = self.R_WT.T @ d_up_W
+        d_alpha = (d_up_T[0] * up_T[1] - up_T[0] * d_up_T[1]) / up_T[1] ** 2
+        d_beta = (d_up_T[2] * up_T[1] - up_T[2] * d_up_T[1]) / up_T[1] ** 2
+        return np.vstack([self.R_WT.T @ J_v, d_alpha, d_beta])
+
+    def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2):
+        """Damped least squares IK to the task target (5,) from q_seed (6,).
+
+        Each iteration: dq = J^T (J J^T + damping^2 I)^-1 (target - s(q)), at most ``max_step``
+        rad per joint; joints are clamped to their limits.
+
+        Returns:
+            :class:`IkResult` (success False with a reason: "joint limit", "not converged",
+            "singular" or a kinematic reason; q is then the seed).
+        """
+        q = np.array(q_seed, dtype=float)
+        target = np.asarray(target, dtype=float)
+        scale = np.array([1.0, 1.0, 1.0, 0.1, 0.1])  # metres against slope units (0.1 m ~ 1)
+        residual = np.inf
+        for iteration in range(1, max_iterations + 1):
+            try:
+                error = target - self.task(q)
+                J = self.task_jacobian(q)
+            except ValueError as problem:
+                return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
+            residual = float(np.linalg.norm(error / scale))
+            if residual < tolerance:
+                return IkResult(q, True, "", iteration, residual)
+            Js = J / scale[:, None]
+            dq = Js.T @ np.linalg.solve(Js @ Js.T + damping ** 2 * np.eye(5), error / scale)
+            dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
+            q_next = np.clip(q + dq, self.lower, self.upper)
+            if np.any(q_next != q + dq) and np.linalg.norm(q_next - q) < 1e-9:
+                return IkResult(np.array(q_seed, float), False, "joint limit", iteration, residual)
+            q = q_next
+        return IkResult(np.array(q_seed, float), False, "not converged", max_iterations, residual)
+
+    def at_limit(self, q_arm, margin=1e-6):
+        return bool(np.any(q_arm <= self.lower + margin) or np.any(q_arm >= self.upper - margin))

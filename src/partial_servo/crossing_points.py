@@ -1,0 +1,153 @@
+"""Image measurements from pixels (seed sec. 5, Fig. 8): crossing points, segments, endpoints.
+
+Only horizontal image lines every ``spacing`` pixels are read. A rod's *crossing point* on a line
+is the centre of its longest run of pixels there; a straight segment u = a v + b is fitted
+through a rod's crossing points (least squares). Pixel coordinates are Drake's: u to the right,
+v down, pixel i covering [i, i + 1) (its centre at i + 0.5; checked against the analytic
+projection of the rendered pipe's axis, which this convention matches to 0.05 px). The paper's image coordinates are (ix, iy) = (-(u - cx), -(v - cy))
+(:func:`to_paper`), and the paper's slope (ix - ix0) / (iy - iy0) equals du / dv = a.
+
+Endpoints: a rod's end cap (radius R in the image, measured from the runs) projects to an ellipse
+around the axis end with semi-axes R (across the image axis) and R |sin e| (along it), e the
+angle between the viewing ray and the plane normal to the rod. The extreme row of the rod's
+pixels therefore lies sqrt((R sin phi)^2 + (R sin e cos phi)^2) beyond the axis end (phi the
+image tilt). We take e as the ray's elevation, known from the row (assuming the rod is not tilted
+towards or away from the camera, the one direction a single image cannot tell): the endpoint is
+then within a pixel of the true projection for tilts of a few degrees towards the camera; a tilt
+tau towards the camera leaves a bias of up to R |sin tau| px, which the loop absorbs like any
+other calibration error.
+
+Measurements of the two stages:
+- alignment: goal = the point ``goal_offset`` px above the pipe's upper endpoint on the pipe's
+  image axis; moving point = the rod's lower endpoint.
+- insertion: goal = the pipe's uppermost crossing point; moving point = the rod's lowest
+  crossing point (their iy difference stays about one line spacing, so the same controller
+  keeps pushing the rod down).
+E = (ix_moving - ix_goal, iy_moving - iy_goal, a_rod - a_pipe).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+ALIGNMENT, INSERTION = 0, 1
+
+
+@dataclass
+class Segment:
+    """A rod's image: crossing points (v, u) and the fitted line u = slope v + offset."""
+    points: np.ndarray
+    slope: float
+    offset: float
+    radius: float
+    first_row: int
+    last_row: int
+
+    def u_at(self, v):
+        return self.slope * v + self.offset
+
+    def _cap_extent(self, v, focal, center_v):
+        phi = np.arctan(self.slope)
+        elevation = np.arctan((v - center_v) / focal)
+        return self.radius * np.hypot(np.sin(phi), np.sin(elevation) * np.cos(phi))
+
+    def upper_end(self, focal=np.inf, center_v=0.0):
+        """The axis end at the top of the image (smallest v)."""
+        v = float(self.first_row)  # the top edge of the first row
+        v = v + self._cap_extent(v, focal, center_v)
+        return np.array([self.u_at(v), v])
+
+    def lower_end(self, focal=np.inf, center_v=0.0):
+        """The axis end at the bottom of the image (largest v)."""
+        v = self.last_row + 1.0  # the bottom edge of the last row
+        v = v - self._cap_extent(v, focal, center_v)
+        return np.array([self.u_at(v), v])
+
+
+@dataclass
+class ImageMeasurement:
+    """E, whether it is valid (and why not), and what was seen, for figures."""
+    E: np.ndarray
+    valid: bool
+    reason: str = ""
+    rod: Segment = None
+    pipe: Segment = None
+    moving: np.ndarray = None
+    goal: np.ndarray = None
+    extra: dict = field(default_factory=dict)
+
+
+def longest_run_centres(mask_row):
+    """(centre, length) of the longest run of True in a 1-D bool array, or None (pixel i
+    covers [i, i + 1))."""
+    if not mask_row.any():
+        return None
+    padded = np.concatenate([[False], mask_row, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    starts, ends = edges[0::2], edges[1::2]
+    k = int(np.argmax(ends - starts))
+    return 0.5 * (starts[k] + ends[k]), float(ends[k] - starts[k])
+
+
+def crossing_points(mask, spacing=20, first_line=10):
+    """Crossing points (v, u) and run lengths of a mask with the pixel rows first_line + k
+    spacing (whose centres are at v = row + 0.5)."""
+    points, lengths = [], []
+    for row in range(first_line, mask.shape[0], spacing):
+        run = longest_run_centres(mask[row])
+        if run is not None:
+            points.append((row + 0.5, run[0]))
+            lengths.append(run[1])
+    return np.array(points).reshape(-1, 2), np.array(lengths)
+
+
+def fit_segment(mask, spacing=20, first_line=10, min_points=2):
+    """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings."""
+    points, lengths = crossing_points(mask, spacing, first_line)
+    if points.shape[0] < min_points:
+        return None
+    slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
+    rows = np.flatnonzero(mask.any(axis=1))
+    radius = 0.5 * float(np.median(lengths)) * np.cos(np.arctan(slope))
+    return Segment(points=points, slope=float(slope), offset=float(offset), radius=radius,
+                   first_row=int(rows[0]), last_row=int(rows[-1]))
+
+
+def to_paper(point_uv, center):
+    """Drake pixel (u, v) -> paper image (ix, iy) relative to the principal point (cx, cy)."""
+    return np.array([-(point_uv[0] - center[0]), -(point_uv[1] - center[1])])
+
+
+def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10,
+            goal_offset=80.0, border=1):
+    """The image error of one label image (H, W) for the given stage.
+
+    Returns:
+        :class:`ImageMeasurement`; not valid (E = 0) when a rod has fewer than two crossing
+        points, touches the image border at the end that is used, or is hidden.
+    """
+    height, width = labels.shape
+    zero = np.zeros(3)
+    rod = fit_segment(labels == rod_label, spacing, first_line)
+    pipe = fit_segment(labels == pipe_label, spacing, first_line)
+    if rod is None:
+        return ImageMeasurement(zero, False, "rod: fewer than two crossing points", rod, pipe)
+    if pipe is None:
+        return ImageMeasurement(zero, False, "pipe: fewer than two crossing points", rod, pipe)
+    if stage == ALIGNMENT:
+        if rod.last_row >= height - border:
+            return ImageMeasurement(zero, False, "rod's lower end out of view", rod, pipe)
+        if pipe.first_row <= border:
+            return ImageMeasurement(zero, False, "pipe's upper end out of view", rod, pipe)
+        moving = rod.lower_end(focal, center[1])
+        top = pipe.upper_end(focal, center[1])
+        goal_v = top[1] - goal_offset
+        goal = np.array([pipe.u_at(goal_v), goal_v])
+    else:
+        moving = rod.points[np.argmax(rod.points[:, 0]), ::-1]   # lowest crossing (u, v)
+        goal = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]   # uppermost crossing (u, v)
+    if not (0 <= moving[0] < width):
+        return ImageMeasurement(zero, False, "rod's end out of view", rod, pipe)
+    m, g = to_paper(moving, center), to_paper(goal, center)
+    E = np.array([m[0] - g[0], m[1] - g[1], rod.slope - pipe.slope])
+    return ImageMeasurement(E, True, "", rod, pipe, moving, goal)
