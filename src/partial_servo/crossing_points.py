@@ -20,9 +20,13 @@ other calibration error.
 Measurements of the two stages:
 - alignment: goal = the point ``goal_offset`` px above the pipe's upper endpoint on the pipe's
   image axis; moving point = the rod's lower endpoint.
-- insertion: goal = the pipe's uppermost crossing point; moving point = the rod's lowest
-  crossing point (their iy difference stays about one line spacing, so the same controller
-  keeps pushing the rod down).
+- insertion: moving point = the rod's lowest crossing point; goal = the pipe's uppermost
+  crossing point for iy (their iy difference stays about one line spacing, so the same
+  controller keeps pushing the rod down), and for ix the pipe's image axis *on the rod's line*.
+  The seed takes both coordinates from the pipe's crossing point; when the pipe's image is
+  tilted (slope a), that puts the goal a * (v_rod - v_pipe), often 5-10 px, off the pipe's
+  axis and drives the rod off it by as much (several millimetres here, more than the 2 mm
+  clearance). Reading ix on the same line removes that bias.
 E = (ix_moving - ix_goal, iy_moving - iy_goal, a_rod - a_pipe).
 """
 
@@ -145,7 +149,8 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
         goal = np.array([pipe.u_at(goal_v), goal_v])
     else:
         moving = rod.points[np.argmax(rod.points[:, 0]), ::-1]   # lowest crossing (u, v)
-        goal = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]   # uppermost crossing (u, v)
+        uppermost = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]   # uppermost crossing (u, v)
+        goal = np.array([pipe.u_at(moving[1]), uppermost[1]])
     if not (0 <= moving[0] < width):
         return ImageMeasurement(zero, False, "rod's end out of view", rod, pipe)
     m, g = to_paper(moving, center), to_paper(goal, center)

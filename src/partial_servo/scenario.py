@@ -130,9 +130,61 @@ class StereoScenario:
     rank_tolerance: float = 1e-9
 
 
-SCHEMAS = {"point_2d": PointScenario, "rod_3d": RodScenario, "stereo_rod_3d": StereoScenario}
-POSE_SIZES = {"point_2d": 2, "rod_3d": 5, "stereo_rod_3d": 5}
-SUBTASKS = {"point_2d": ("endpoint",), "rod_3d": ("endpoint", "slope"), "stereo_rod_3d": ()}
+@dataclass
+class CellCalibration:
+    """The cell's rough calibration (seed sec. 5): the controller believes the camera radius
+    r (1 + r_error) and the focal length f (1 + f_error); an error of the measured base-to-table
+    distance's lateral component [m] turns its task frame by atan(error / base distance)."""
+    r_error: float = 0.0
+    f_error: float = 0.0
+    base_to_table_error: float = 0.0
+
+
+@dataclass
+class InsertionScenario:
+    """The robot cell (seed sec. 5): a MultibodyPlant arm, a rendered camera on a turntable,
+    crossing-point measurements, alignment then insertion."""
+    task: str = "rod_insertion"
+    lam: float = 0.3
+    camera_step: float = 0.2
+    theta0: float = 0.0
+    # Start: the rod's lower end and direction relative to the pipe top (tilted, above it).
+    p0: List[float] = field(default_factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25])
+    policy: str = "time_sharing"
+    first_direction: float = 1.0
+    switch_period: int = 10
+    first_subtask: str = "endpoint"
+    r: float = 0.35                   # camera radius [m]
+    f: float = 500.0                  # focal length [px]
+    width: int = 640
+    height: int = 480
+    alpha_d: float = 0.2              # the pipe's direction (alpha_d, 1, beta_d)
+    beta_d: float = -0.1
+    pipe_length: float = 0.12
+    bore_radius: float = 0.007        # the rod's radius is 0.005 m (models/arm6.urdf)
+    outer_radius: float = 0.010
+    pipe_top_height: float = 0.30     # [m] above the floor
+    base_distance: float = 0.65       # the arm's base from the table's centre [m]
+    line_spacing: int = 20            # crossing-point lines [px]
+    goal_offset_px: float = 80.0      # alignment goal above the pipe's upper end [px]
+    aligned_px: float = 1.5           # stage switch: |ix|, |iy| errors below this ...
+    aligned_slope: float = 0.01       # ... and the slope error below this ...
+    aligned_steps: int = 6            # ... on this many consecutive images ...
+    aligned_span: float = 0.6         # ... whose camera angles span this much [rad]
+    insertion_depth: float = 0.02     # stop when the rod's end is this deep in the pipe [m]
+    push_along_rod: bool = True       # insertion: make the vertical move along the rod's axis
+    period: float = 0.4               # one look-and-move step [s] (the camera rate)
+    plant_time_step: float = 0.002
+    max_steps: int = 200
+    calibration: CellCalibration = field(default_factory=CellCalibration)
+    rank_tolerance: float = 1e-9
+
+
+SCHEMAS = {"point_2d": PointScenario, "rod_3d": RodScenario, "stereo_rod_3d": StereoScenario,
+           "rod_insertion": InsertionScenario}
+POSE_SIZES = {"point_2d": 2, "rod_3d": 5, "stereo_rod_3d": 5, "rod_insertion": 5}
+SUBTASKS = {"point_2d": ("endpoint",), "rod_3d": ("endpoint", "slope"), "stereo_rod_3d": (),
+            "rod_insertion": ("endpoint", "slope")}
 
 
 def _one_line(error):
@@ -244,8 +296,9 @@ def validate(scenario):
              f"lam must lie in (0, 2) for convergence (Theorem 1); got {scenario.lam}")
     _require(scenario.r > 0.0, f"r (camera radius) must be positive; got {scenario.r}")
     _require(scenario.f > 0.0, f"f (focal length) must be positive; got {scenario.f}")
-    _require(scenario.measurement in MEASUREMENT_MODELS,
-             f"measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {scenario.measurement!r}")
+    model = getattr(scenario, "measurement", "weak")  # the cell renders: always a real camera
+    _require(model in MEASUREMENT_MODELS,
+             f"measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {model!r}")
     _require(len(scenario.p0) == POSE_SIZES[task],
              f"p0 must have {POSE_SIZES[task]} entries for task {task}; got {len(scenario.p0)}")
     _require(all(math.isfinite(v) for v in scenario.p0), "p0 must hold finite numbers")
@@ -255,15 +308,21 @@ def validate(scenario):
              f"rank_tolerance must lie in (0, 1); got {scenario.rank_tolerance}")
     for name in ("r_error", "f_error"):
         value = getattr(scenario.calibration, name)
+        _require(value is not None, f"calibration.{name} must be set")
         _require(math.isfinite(value) and value > -1.0,
                  f"calibration.{name} must be > -1 (the belief must stay positive); got {value}")
     if task == "point_2d":
         _require(scenario.eps > 0.0, f"eps must be positive; got {scenario.eps}")
+    elif task == "rod_insertion":
+        _validate_cell(scenario)
     else:
         _require(scenario.position_tolerance > 0.0, "position_tolerance must be positive")
         _require(0.0 < scenario.angle_tolerance_deg < 90.0, "angle_tolerance_deg must lie in (0, 90)")
         _require(scenario.rod_length > 0.0 and scenario.pipe_length > 0.0,
                  "rod_length and pipe_length must be positive")
+    if task == "rod_insertion":
+        _validate_moving_camera(scenario)
+        return scenario
     if task == "stereo_rod_3d":
         _validate_stereo(scenario)
     else:
@@ -285,9 +344,10 @@ def _validate_moving_camera(scenario):
              f"policy must be one of {', '.join(POLICIES)}; got {scenario.policy!r}")
     _require(scenario.first_direction in (1.0, -1.0),
              f"first_direction must be +1 or -1; got {scenario.first_direction}")
-    _require(len(scenario.axis_offset) == 2, "axis_offset must be [x, z]")
-    _require(scenario.pixel_noise >= 0.0, f"pixel_noise must be >= 0; got {scenario.pixel_noise}")
-    if task == "rod_3d":
+    if task != "rod_insertion":
+        _require(len(scenario.axis_offset) == 2, "axis_offset must be [x, z]")
+        _require(scenario.pixel_noise >= 0.0, f"pixel_noise must be >= 0; got {scenario.pixel_noise}")
+    if task in ("rod_3d", "rod_insertion"):
         _require(scenario.switch_period >= 1,
                  f"switch_period must be at least 1; got {scenario.switch_period}")
         _require(scenario.first_subtask in SUBTASKS[task],
@@ -295,6 +355,28 @@ def _validate_moving_camera(scenario):
     if scenario.policy != "static":
         _require(scenario.camera_step > 0.0,
                  f"camera_step must be positive for policy {scenario.policy!r}")
+
+
+def _validate_cell(scenario):
+    _require(scenario.width >= 64 and scenario.height >= 64, "width and height must be at least 64 px")
+    _require(scenario.r > scenario.outer_radius + 0.05,
+             f"r = {scenario.r} m puts the camera inside or against the pipe (outer radius "
+             f"{scenario.outer_radius} m): the camera's circle must clear it by 5 cm")
+    _require(0.005 < scenario.bore_radius < scenario.outer_radius,
+             "bore_radius must exceed the rod's radius (0.005 m) and be below outer_radius")
+    _require(scenario.pipe_length > 0.0 and scenario.pipe_top_height > scenario.pipe_length,
+             "the pipe must have a positive length and stand above the floor")
+    _require(scenario.line_spacing >= 2, "line_spacing must be at least 2 px")
+    _require(scenario.goal_offset_px > 0.0, "goal_offset_px must be positive")
+    _require(scenario.aligned_px > 0.0 and scenario.aligned_slope > 0.0 and scenario.aligned_steps >= 1
+             and scenario.aligned_span >= 0.0,
+             "the alignment criterion (aligned_px, aligned_slope, aligned_steps, aligned_span) must be positive")
+    _require(0.0 < scenario.insertion_depth < scenario.pipe_length,
+             "insertion_depth must lie between 0 and the pipe's length")
+    _require(scenario.plant_time_step > 0.0 and scenario.period >= 20 * scenario.plant_time_step,
+             "period must hold at least 20 plant steps (the plant settles between images)")
+    _require(scenario.base_distance > 0.3, "base_distance must exceed 0.3 m")
+    _require(math.isfinite(scenario.calibration.base_to_table_error), "base_to_table_error must be finite")
 
 
 def _validate_stereo(scenario):

@@ -41,12 +41,15 @@ def CameraPolicy_(T):
             params: :class:`partial_servo.camera_policies.PolicyParameters`.
             task_name: "point_2d" or "rod_3d".
             period: look-and-move period [s].
+            offset: time of the update within the period [s] (0 in the kinematic diagrams; in
+                the robot cell just after the image's update, so that it reads the new image).
         """
 
-        def _construct(self, params, task_name, period, converter=None):
+        def _construct(self, params, task_name, period, offset=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             check_policy(params.name)
             self.params, self.task_name, self.period = params, task_name, float(period)
+            self.offset = float(offset)
             self.task = get_task(task_name)
             m, p = self.task.error_size, self.task.pose_size
             self._slices = {
@@ -61,10 +64,11 @@ def CameraPolicy_(T):
             self.DeclareVectorInputPort("valid", 1)
             self.DeclareDiscreteState(initial)
             self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.task_name, other.period, converter=converter)
+            Impl._construct(self, other.params, other.task_name, other.period, other.offset,
+                            converter=converter)
 
         def _decide(self, context):
             x = context.get_discrete_state_vector().CopyToVector()
