@@ -195,13 +195,16 @@ class InsertionRecord:
     summary: dict
 
 
-def run_insertion(scenario, meshcat=None, record_html=None, progress=True):
-    """Simulate the cell; returns :class:`InsertionRecord` (its ``summary`` is summary.json)."""
+def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realtime=False):
+    """Simulate the cell; returns (:class:`InsertionRecord`, :class:`CellDiagram`); the
+    record's ``summary`` is summary.json. ``realtime`` paces the simulation for live viewing."""
     start_wall = time.perf_counter()
     built = build_cell_diagram(scenario, meshcat)
     diagram, cell = built.diagram, built.cell
     plant = cell.plant
     simulator = Simulator(diagram)
+    if realtime:
+        simulator.set_target_realtime_rate(1.0)
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     q = plant.GetPositions(plant_context)

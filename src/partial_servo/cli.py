@@ -30,6 +30,12 @@ def _parser():
     simulate = commands.add_parser("simulate", help="simulate one scenario, write summary, "
                                    "trajectory and figures")
     common(simulate)
+    simulate.add_argument("--meshcat", action="store_true",
+                          help="robot cell: watch live in Meshcat (real time; prints the URL)")
+    simulate.add_argument("--meshcat-host", default="localhost",
+                          help="interface Meshcat binds to (default localhost only)")
+    simulate.add_argument("--record", metavar="HTML", help="robot cell: write a self-contained "
+                          "Meshcat replay to this file")
     sweep = commands.add_parser("sweep", help="run a scenario over values of one key (seed Fig. 4)")
     common(sweep)
     sweep.add_argument("--param", required=True, help="the key to sweep, e.g. lam")
@@ -62,6 +68,10 @@ def _simulate(args):
     from partial_servo.simulation import run_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
+    if scenario.task == "rod_insertion":
+        return _simulate_cell(scenario, args)
+    if args.meshcat or args.record:
+        raise ScenarioError("--meshcat and --record need the robot cell (task rod_insertion)")
     record = run_scenario(scenario)
     summary = write_run(record, args.out) if args.out else summarise(record)
     _logger.info("converged: %s, steps: %d, travel: %.6g", summary["converged"], summary["steps"],
@@ -69,6 +79,36 @@ def _simulate(args):
     if scenario.task == "rod_3d":
         _logger.info("final position error %.3g mm, angle error %.3g deg",
                      1000 * summary["final_position_error_m"], summary["final_angle_error_deg"])
+    return 0
+
+
+def _simulate_cell(scenario, args):
+    import os
+
+    from partial_servo.cell_diagram import run_insertion
+    from partial_servo.cell_outputs import write_insertion
+
+    meshcat = None
+    if args.meshcat or args.record:
+        from pydrake.geometry import Meshcat, MeshcatParams
+        meshcat = Meshcat(MeshcatParams(host=args.meshcat_host))
+        if args.meshcat:
+            _logger.info("Meshcat: %s", meshcat.web_url())
+    if args.record:
+        folder = os.path.dirname(os.path.abspath(args.record))
+        os.makedirs(folder, exist_ok=True)
+    record, built = run_insertion(scenario, meshcat=meshcat, record_html=args.record,
+                                  realtime=bool(args.meshcat))
+    summary = write_insertion(record, built, args.out) if args.out else record.summary
+    _logger.info("inserted: %s at step %d (insertion started at step %s), depth %.1f mm, angle %.2f deg, "
+                 "max axis offset %.2f mm (clearance %.1f mm), %d renders, %.1f s wall",
+                 summary["inserted"], summary["steps"], summary["insertion_step"], summary["insertion_depth_mm"],
+                 summary["final_angle_error_deg"], summary["max_axis_offset_mm"], summary["clearance_mm"],
+                 summary["renders"], summary["wall_time_s"])
+    if args.record:
+        _logger.info("wrote the Meshcat replay %s", args.record)
+    if args.meshcat and sys.stdin.isatty():
+        input("Meshcat is still serving the scene; press Enter to quit. ")
     return 0
 
 
