@@ -304,7 +304,7 @@ def _add_meshcat_markers(meshcat, scenario):
     if meshcat is None:
         return
     from pydrake.geometry import Rgba, Sphere
-    meshcat.SetObject("goal", Sphere(0.006), Rgba(1.0, 0.8, 0.0, 1.0))
+    meshcat.SetObject("goal", Sphere(0.01), Rgba(1.0, 0.8, 0.0, 1.0))
     meshcat.SetTransform("goal", RigidTransform([0.0, 0.0, scenario.pipe_top_height]))
 
 

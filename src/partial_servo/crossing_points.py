@@ -93,28 +93,44 @@ def longest_run_centres(mask_row):
     return 0.5 * (starts[k] + ends[k]), float(ends[k] - starts[k])
 
 
-def crossing_points(mask, spacing=20, first_line=10):
+# Runs shorter than this are specks, not a rod; crossing points further than OUTLIER px from
+# the first fit are dropped before the second.
+MIN_RUN = 2
+OUTLIER = 3.0
+
+
+def crossing_points(mask, spacing=20, first_line=10, min_run=MIN_RUN):
     """Crossing points (v, u) and run lengths of a mask with the pixel rows first_line + k
-    spacing (whose centres are at v = row + 0.5)."""
+    spacing (whose centres are at v = row + 0.5); runs shorter than ``min_run`` are ignored."""
     points, lengths = [], []
     for row in range(first_line, mask.shape[0], spacing):
         run = longest_run_centres(mask[row])
-        if run is not None:
+        if run is not None and run[1] >= min_run:
             points.append((row + 0.5, run[0]))
             lengths.append(run[1])
     return np.array(points).reshape(-1, 2), np.array(lengths)
 
 
 def fit_segment(mask, spacing=20, first_line=10, min_points=2):
-    """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings."""
+    """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings.
+
+    Two least-squares passes (outliers beyond OUTLIER px dropped); the segment's extent is that
+    of the mask's pixels within R + 2 px of the fitted line, so stray pixels elsewhere do not
+    move the endpoints."""
     points, lengths = crossing_points(mask, spacing, first_line)
     if points.shape[0] < min_points:
         return None
     slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
-    rows = np.flatnonzero(mask.any(axis=1))
+    keep = np.abs(points[:, 1] - (slope * points[:, 0] + offset)) <= OUTLIER
+    if keep.sum() >= min_points and not keep.all():
+        points, lengths = points[keep], lengths[keep]
+        slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
     radius = 0.5 * float(np.median(lengths)) * np.cos(np.arctan(slope))
+    ys, xs = np.nonzero(mask)
+    near = np.abs(xs + 0.5 - (slope * (ys + 0.5) + offset)) <= radius / np.cos(np.arctan(slope)) + 2.0
+    rows = ys[near]
     return Segment(points=points, slope=float(slope), offset=float(offset), radius=radius,
-                   first_row=int(rows[0]), last_row=int(rows[-1]))
+                   first_row=int(rows.min()), last_row=int(rows.max()))
 
 
 def to_paper(point_uv, center):
@@ -123,7 +139,7 @@ def to_paper(point_uv, center):
 
 
 def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10,
-            goal_offset=80.0, border=1):
+            goal_offset=80.0, border=2):
     """The image error of one label image (H, W) for the given stage.
 
     Returns:
