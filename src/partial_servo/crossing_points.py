@@ -96,7 +96,7 @@ def longest_run_centres(mask_row):
 # Runs shorter than this are specks, not a rod; crossing points further than OUTLIER px from
 # the first fit are dropped before the second.
 MIN_RUN = 2
-OUTLIER = 3.0
+OUTLIER = 1.5
 
 
 def crossing_points(mask, spacing=20, first_line=10, min_run=MIN_RUN):
@@ -114,12 +114,17 @@ def crossing_points(mask, spacing=20, first_line=10, min_run=MIN_RUN):
 def fit_segment(mask, spacing=20, first_line=10, min_points=2):
     """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings.
 
-    Two least-squares passes (outliers beyond OUTLIER px dropped); the segment's extent is that
+    Crossing points whose run is shorter than 0.85 of the median (lines through an end cap) are
+    dropped; then two least-squares passes (outliers beyond OUTLIER px dropped); the segment's extent is that
     of the mask's pixels within R + 2 px of the fitted line, so stray pixels elsewhere do not
     move the endpoints."""
     points, lengths = crossing_points(mask, spacing, first_line)
     if points.shape[0] < min_points:
         return None
+    # A line through an end cap cuts a short run whose centre is off the axis: drop it.
+    full = lengths >= 0.85 * np.median(lengths)
+    if full.sum() >= min_points:
+        points, lengths = points[full], lengths[full]
     slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
     keep = np.abs(points[:, 1] - (slope * points[:, 0] + offset)) <= OUTLIER
     if keep.sum() >= min_points and not keep.all():
