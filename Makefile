@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench notebooks clean
+.PHONY: demo test bench clean chromium
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,12 +17,19 @@ demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/point_2d.yaml --out out/point_2d
 	$(BIN)/partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d
 	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param lam --values 0.05:0.95:0.05 --out out/fig4
+	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
 
-test: $(STAMP)
+# Debian's chromium, for the test that opens the Meshcat replay headless (needs root, as on
+# these machines and in CI).
+chromium:
+	@command -v chromium >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null)
+
+test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
+	$(BIN)/python bench/bench_insertion.py --out out/bench
 
 clean:
 	rm -rf out .pytest_cache

@@ -109,7 +109,6 @@ def build_cell_diagram(scenario, meshcat=None):
         focal=params.f, spacing=scenario.line_spacing, goal_offset=scenario.goal_offset_px,
         aligned_px=scenario.aligned_px, aligned_slope=scenario.aligned_slope,
         aligned_steps=scenario.aligned_steps, aligned_span=scenario.aligned_span, period=scenario.period))
-    measurement.measure_image = _Timed(measurement.measure_image, timers, "measurement")
     r_hat = scenario.r * (1.0 + scenario.calibration.r_error)
     f_hat = scenario.f * (1.0 + scenario.calibration.f_error)
     controller = JacobianController(ControllerParameters(task="rod_3d", lam=scenario.lam, r=r_hat, f=f_hat,
@@ -273,7 +272,7 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
     counters = arm_motion.GetMyContextFromRoot(context).get_discrete_state(1).value()
     renders = int(contexts["measurement"].get_discrete_state_vector().value()[7])
     wall = time.perf_counter() - start_wall
-    render_and_measure = built.timers.get("measurement", 0.0)
+    n = max(len(rows["theta"]), 1)
     summary = {
         "converged": bool(inserted and arrays["angle_deg"][-1] < 1.0),
         "inserted": bool(inserted),
@@ -291,9 +290,13 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
         "simulated_time_s": float(context.get_time()),
         "real_time_factor": float(context.get_time()) / sim_wall,
         "time_per_step_s": {
-            "image_measurement_without_render": render_and_measure,
-            "arm_motion_ik": built.timers.get("arm_motion", 0.0),
-            "simulation_loop_total": sim_wall,
+            "render": measurement.timers["render"] / n,
+            "image_measurement": measurement.timers["measurement"] / n,
+            "arm_motion_ik": built.timers.get("arm_motion", 0.0) / n,
+            "plant_simulation_and_framework": (sim_wall - measurement.timers["render"]
+                                               - measurement.timers["measurement"]
+                                               - built.timers.get("arm_motion", 0.0)) / n,
+            "total": sim_wall / n,
         },
     }
     record = InsertionRecord(scenario=scenario, step=np.arange(len(rows["theta"])), summary=summary, **arrays)

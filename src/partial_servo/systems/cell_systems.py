@@ -11,6 +11,7 @@ Timing within one look-and-move period h (t_j = j h):
 """
 
 import logging
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,8 @@ class CrossingPointMeasurement(LeafSystem):
     def __init__(self, params):
         super().__init__()
         self.params = params
+        # Wall-time instrumentation (not state: it never changes what the system computes).
+        self.timers = {"render": 0.0, "measurement": 0.0}
         self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self.DeclareVectorInputPort("theta", 1)
         self._state = self.DeclareDiscreteState(np.zeros(10))
@@ -95,7 +98,10 @@ class CrossingPointMeasurement(LeafSystem):
 
     def _update(self, context, discrete_state):
         x = np.array(context.get_discrete_state_vector().value())
-        labels = self.get_input_port(0).Eval(context).data[:, :, 0]
+        start = time.perf_counter()
+        labels = self.get_input_port(0).Eval(context).data[:, :, 0]  # renders
+        rendered = time.perf_counter()
+        self.timers["render"] += rendered - start
         theta = self.get_input_port(1).Eval(context)[0]
         stage, aligned = int(x[4]), int(x[5])
         result = self.measure_image(labels, stage)
@@ -119,6 +125,7 @@ class CrossingPointMeasurement(LeafSystem):
         x[4], x[5] = stage, aligned
         x[6] = REASONS.index(result.reason) if result.reason in REASONS else len(REASONS)
         x[7] += 1.0
+        self.timers["measurement"] += time.perf_counter() - rendered
         discrete_state.get_mutable_vector().set_value(x)
 
 
