@@ -7,13 +7,14 @@ import os
 import pytest
 
 from conftest import DIAGRAMS, scenario_path
-from partial_servo.scenario import PointScenario, RodScenario, ScenarioError, StereoScenario, load_scenario
+from partial_servo.scenario import (InsertionScenario, PointScenario, RodScenario, ScenarioError,
+                                    StereoScenario, load_scenario)
 
 
 @pytest.mark.parametrize("path", sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml"))))
 def test_every_scenario_file_loads(path):
     scenario = load_scenario(path)
-    assert isinstance(scenario, (PointScenario, RodScenario, StereoScenario))
+    assert isinstance(scenario, (PointScenario, RodScenario, StereoScenario, InsertionScenario))
 
 
 def test_the_files_hold_the_seed_values():
