@@ -37,6 +37,8 @@ def test_notebook_executes_in_short_mode(path, monkeypatch):
     if os.path.basename(path) == "01_point_2d.ipynb":
         assert "converged: True" in text
         assert "converged: False" in text  # the static camera
+    if os.path.basename(path) == "03_rod_insertion.ipynb":
+        assert "Meshcat: http://localhost:" in text and "image error fell: True" in text
     if os.path.basename(path) == "02_stability.ipynb":
         assert "IsDifferenceEquationSystem: True" in text
         assert "static converged: False" in text and "time_sharing converged: True" in text
