@@ -124,6 +124,7 @@ def test_the_default_insertion_succeeds(insertion):
     assert np.all(record.axis_offset[inside] < SCENARIO.bore_radius - 0.005)
     assert s["renders"] == record.step.size  # one render per look-and-move step
     assert s["ik_failures"] == 0 and np.all(np.isfinite(record.image_error))
+    assert s["max_settling_error_rad"] < 0.01  # the plant settles between images
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):

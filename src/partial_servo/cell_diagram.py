@@ -225,6 +225,7 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
                                 "table_angle", "tip_W", "tip_B", "pose_error", "depth", "axis_offset", "angle_deg")}
     simulator.Initialize()
     inserted, insertion_step, max_offset_inside = False, None, 0.0
+    max_settling_error = 0.0
     steps = 0
     sim_start = time.perf_counter()
     bar = tqdm(range(scenario.max_steps), desc="look-and-move", disable=not progress)
@@ -233,6 +234,9 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
         x = contexts["measurement"].get_discrete_state_vector().value()
         stage = int(x[4])
         q_now = plant.GetPositions(plant_context)
+        # The arm should have reached the previous step's target before this image.
+        desired = contexts["arm_motion"].get_discrete_state(0).value()[:6]
+        max_settling_error = max(max_settling_error, float(np.max(np.abs(q_now[arm_index] - desired))))
         tip_W, axis_W = built.kinematics_true.tip_and_axis_W(q_now[arm_index])
         depth, offset, angle = insertion_geometry(scenario, tip_W, axis_W)
         true_task = built.kinematics_true.task(q_now[arm_index])
@@ -284,6 +288,7 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
         "insertion_depth_mm": 1000.0 * float(arrays["depth"][-1]),
         "renders": renders,
         "unmeasurable_steps": int(np.sum(~arrays["valid"])),
+        "max_settling_error_rad": max_settling_error,
         "ik_failures": int(counters[0]),
         "joint_limit_failures": int(counters[1]),
         "wall_time_s": wall,
