@@ -32,7 +32,7 @@ from partial_servo.arm_kinematics import ArmKinematics
 from partial_servo.camera_policies import PolicyParameters
 from partial_servo.crossing_points import INSERTION
 from partial_servo.frames import R_WT
-from partial_servo.projection import rod_direction
+from partial_servo.kinematic_diagram import connect_controller_and_policy
 from partial_servo.robot_cell import (ARM_JOINTS, ROD_RADIUS, CellParameters, build_cell,
                                       principal_point)
 from partial_servo.scenario import ScenarioError
@@ -128,14 +128,9 @@ def build_cell_diagram(scenario, meshcat=None):
 
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
-    for consumer in (controller, policy):
-        builder.Connect(measurement.GetOutputPort("image_error"), consumer.GetInputPort("image_error"))
-        builder.Connect(measurement.GetOutputPort("valid"), consumer.GetInputPort("valid"))
-        builder.Connect(table.GetOutputPort("theta"), consumer.GetInputPort("theta"))
-    builder.Connect(controller.GetOutputPort("move"), arm_motion.GetInputPort("move"))
+    connect_controller_and_policy(builder, measurement, table.GetOutputPort("theta"), controller, policy,
+                                  arm_motion.GetInputPort("move"), table.GetInputPort("camera_step"))
     builder.Connect(measurement.GetOutputPort("stage"), arm_motion.GetInputPort("stage"))
-    builder.Connect(controller.GetOutputPort("move"), policy.GetInputPort("move"))
-    builder.Connect(policy.GetOutputPort("camera_step"), table.GetInputPort("camera_step"))
     builder.Connect(arm_motion.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
     builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
     zero = builder.AddNamedSystem("zero_actuation", ConstantVectorSource(np.zeros(plant.num_actuators())))

@@ -40,14 +40,14 @@ def render_views(record, built, steps):
         sensor_context = cell.sensor.GetMyContextFromRoot(context)
         color = np.array(cell.sensor.color_image_output_port().Eval(sensor_context).data[:, :, :3])
         labels = np.array(cell.sensor.label_image_output_port().Eval(sensor_context).data[:, :, 0])
-        views.append((j, color, measurement.measure_image(labels, int(record.stage[j]))))
+        views.append((j, color, measurement.measure_image(labels, int(record.stage[j])), int(record.stage[j])))
     return views
 
 
 def plot_views(views, scenario):
     """Seed Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal."""
     fig, axes = plt.subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
-    for ax, (j, color, m) in zip(axes[0], views):
+    for ax, (j, color, m, stage) in zip(axes[0], views):
         ax.imshow(color)
         for segment, colour in ((m.rod, "yellow"), (m.pipe, "cyan")):
             if segment is None:
@@ -61,8 +61,8 @@ def plot_views(views, scenario):
         if m.valid:
             ax.plot(*m.goal, "r+", markersize=14, markeredgewidth=2, label="goal")
             ax.plot(*m.moving, "mx", markersize=10, markeredgewidth=2, label="moving point")
-        stage = "insertion" if m.valid and m.extra.get("stage", None) else ""
-        ax.set_title(f"step {j}: E = {np.round(m.E, 3).tolist()}" + (f" ({stage})" if stage else ""), fontsize=9)
+        name = "insertion" if stage else "alignment"
+        ax.set_title(f"step {j} ({name}): E = {np.round(m.E, 3).tolist()}", fontsize=9)
         ax.set_xlim(0, scenario.width)
         ax.set_ylim(scenario.height, 0)
         ax.legend(fontsize=7, loc="lower left")

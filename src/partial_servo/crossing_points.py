@@ -30,7 +30,7 @@ Measurements of the two stages:
 E = (ix_moving - ix_goal, iy_moving - iy_goal, a_rod - a_pipe).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,7 +78,6 @@ class ImageMeasurement:
     pipe: Segment = None
     moving: np.ndarray = None
     goal: np.ndarray = None
-    extra: dict = field(default_factory=dict)
 
 
 def longest_run_centres(mask_row):

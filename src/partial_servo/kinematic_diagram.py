@@ -51,6 +51,20 @@ class KinematicDiagram:
     loggers: dict
 
 
+def connect_controller_and_policy(builder, measurement, theta_port, controller, policy, move_sink,
+                                  camera_step_sink):
+    """The loop shared by every moving-camera diagram: the measurement's image_error and valid,
+    and the camera angle, into the JacobianController and the CameraPolicy; the move to the
+    robot (``move_sink``) and to the policy; the camera step to the camera (``camera_step_sink``)."""
+    for consumer in (controller, policy):
+        builder.Connect(measurement.GetOutputPort("image_error"), consumer.GetInputPort("image_error"))
+        builder.Connect(measurement.GetOutputPort("valid"), consumer.GetInputPort("valid"))
+        builder.Connect(theta_port, consumer.GetInputPort("theta"))
+    builder.Connect(controller.GetOutputPort("move"), move_sink)
+    builder.Connect(controller.GetOutputPort("move"), policy.GetInputPort("move"))
+    builder.Connect(policy.GetOutputPort("camera_step"), camera_step_sink)
+
+
 def build_kinematic_diagram(scenario, log=True):
     """Build the look-and-move diagram of a :class:`PointScenario` or :class:`RodScenario`.
 
@@ -89,13 +103,8 @@ def build_kinematic_diagram(scenario, log=True):
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
     builder.Connect(camera.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
     builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
-    for consumer in (controller, policy):
-        builder.Connect(measurement.GetOutputPort("image_error"), consumer.GetInputPort("image_error"))
-        builder.Connect(measurement.GetOutputPort("valid"), consumer.GetInputPort("valid"))
-        builder.Connect(camera.GetOutputPort("theta"), consumer.GetInputPort("theta"))
-    builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
-    builder.Connect(controller.GetOutputPort("move"), policy.GetInputPort("move"))
-    builder.Connect(policy.GetOutputPort("camera_step"), camera.GetInputPort("camera_step"))
+    connect_controller_and_policy(builder, measurement, camera.GetOutputPort("theta"), controller, policy,
+                                  robot.GetInputPort("move"), camera.GetInputPort("camera_step"))
 
     loggers = {}
     if log:
