@@ -165,6 +165,7 @@ def test_calibration_gain_and_predicted_stable_range():
     assert study["stable_ratio_limit"] == pytest.approx(2 / 0.3)
     for row in study["rows"]:
         assert row["predicted_stable"] == row["decays"]
+        assert row["linearised_position_gain"] == pytest.approx(0.3 * row["ratio"], rel=1e-9)
 
 
 def test_axis_offset_gain_range():

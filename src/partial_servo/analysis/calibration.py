@@ -31,6 +31,13 @@ def effective_gains(scenario, theta):
     return gains[np.abs(gains) > 1e-9]
 
 
+def position_gain(scenario, theta):
+    """The largest eigenvalue of the position block of I - A(theta): the gain on (X, Y, Z)."""
+    columns = 3 if scenario.task == "rod_3d" else 2
+    A = FixedCameraLinearizer(scenario).A(theta)
+    return float(np.max(np.real(np.linalg.eigvals(np.eye(columns) - A[:columns, :columns]))))
+
+
 def predicted_position_gain(lam, r_error, f_error):
     """lam * k / k_hat for the controller's relative errors of r and f."""
     return lam * (1.0 + r_error) / (1.0 + f_error)
@@ -59,6 +66,7 @@ def calibration_study(scenario, ratios, steps=600):
             "ratio": float(ratio),
             "predicted_position_gain": predicted_position_gain(scenario.lam, ratio - 1.0, 0.0),
             "linearised_gains": gains.tolist(),
+            "linearised_position_gain": position_gain(trial, scenario.theta0),
             "predicted_stable": bool(0.0 < scenario.lam * ratio < 2.0),
             "converged": bool(record.converged),
             "decays": bool(_position_error(scenario, record.pose_error[-1])

@@ -56,7 +56,7 @@ def plot_calibration(study):
     """Effective position gain against the error ratio k / k_hat, and what the simulation did."""
     rows = study["rows"]
     ratios = np.array([row["ratio"] for row in rows])
-    gains = np.array([max(row["linearised_gains"]) for row in rows])
+    gains = np.array([row["linearised_position_gain"] for row in rows])
     decays = np.array([row["decays"] for row in rows])
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     ax.plot(ratios, gains, "-", color="0.5", label="lam_eff from linearisation")
