@@ -19,7 +19,7 @@ stops at the configured insertion depth (checked on the true state) or after max
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -64,21 +64,6 @@ class CellDiagram:
     kinematics_true: ArmKinematics
     q0: np.ndarray
     offset: float
-    timers: dict = field(default_factory=dict)
-
-
-class _Timed:
-    """Wraps a callable and accumulates its wall time (instrumentation, not state)."""
-
-    def __init__(self, function, timers, key):
-        self.function, self.timers, self.key = function, timers, key
-
-    def __call__(self, *args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return self.function(*args, **kwargs)
-        finally:
-            self.timers[self.key] = self.timers.get(self.key, 0.0) + time.perf_counter() - start
 
 
 def start_configuration(kinematics, scenario):
@@ -102,7 +87,6 @@ def build_cell_diagram(scenario, meshcat=None):
     kinematics_true = ArmKinematics(plant, cell.arm, params.p_WT)
     believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error)
     q0 = start_configuration(kinematics_true, scenario)
-    timers = {}
 
     measurement = CrossingPointMeasurement(CrossingPointParameters(
         rod_label=cell.rod_label(), pipe_label=cell.pipe_label(), center=principal_point(params),
@@ -118,7 +102,6 @@ def build_cell_diagram(scenario, meshcat=None):
         switch_period=scenario.switch_period, first_subtask=("endpoint", "slope").index(scenario.first_subtask),
         k=f_hat / r_hat), "rod_3d", scenario.period, offset)
     arm_motion = ArmMotion(believed, q0, scenario.period, offset, scenario.push_along_rod)
-    believed.solve = _Timed(believed.solve, timers, "arm_motion")
     table = TableCommand(scenario.theta0, scenario.period, offset)
     systems = {"measurement": measurement, "controller": controller, "policy": policy,
                "arm_motion": arm_motion, "table_command": table}
@@ -141,7 +124,7 @@ def build_cell_diagram(scenario, meshcat=None):
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     return CellDiagram(diagram=diagram, cell=cell, systems=systems, kinematics_true=kinematics_true,
-                       q0=q0, offset=offset, timers=timers)
+                       q0=q0, offset=offset)
 
 
 def pipe_axis_W(scenario):
@@ -272,6 +255,7 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
     renders = int(contexts["measurement"].get_discrete_state_vector().value()[7])
     wall = time.perf_counter() - start_wall
     n = max(len(rows["theta"]), 1)
+    ik_time = arm_motion.timers["arm_motion_ik"]
     summary = {
         "converged": bool(inserted and arrays["angle_deg"][-1] < 1.0),
         "inserted": bool(inserted),
@@ -292,10 +276,9 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
         "time_per_step_s": {
             "render": measurement.timers["render"] / n,
             "image_measurement": measurement.timers["measurement"] / n,
-            "arm_motion_ik": built.timers.get("arm_motion", 0.0) / n,
+            "arm_motion_ik": ik_time / n,
             "plant_simulation_and_framework": (sim_wall - measurement.timers["render"]
-                                               - measurement.timers["measurement"]
-                                               - built.timers.get("arm_motion", 0.0)) / n,
+                                               - measurement.timers["measurement"] - ik_time) / n,
             "total": sim_wall / n,
         },
     }

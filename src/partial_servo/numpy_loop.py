@@ -50,6 +50,8 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
     Returns:
         :class:`BatchResult`.
     """
+    if scenario.task not in ("point_2d", "rod_3d"):
+        raise ValueError(f"the numpy loop covers the moving-camera tasks point_2d and rod_3d, not {scenario.task}")
     task = get_task(scenario.task)
     p0 = np.atleast_2d(np.asarray(scenario.p0 if p0 is None else p0, dtype=float))
     count = p0.shape[0]

@@ -37,6 +37,9 @@ def run_sweep(path, param, values, overrides=None, progress=True):
     if not values:
         raise ScenarioError("--values: no values given")
     scenarios = [load_scenario(path, list(overrides or []) + [f"{param}={value!r}"]) for value in values]
+    if scenarios[0].task == "rod_insertion":
+        raise ScenarioError("sweep runs the kinematic scenarios (point_2d, rod_3d, stereo_rod_3d); "
+                            "simulate the robot cell one scenario at a time")
     records = []
     for scenario in tqdm(scenarios, desc=f"sweep {param}", disable=not progress):
         records.append(run_scenario(scenario))

@@ -156,6 +156,7 @@ class ArmMotion(LeafSystem):
         super().__init__()
         self.kinematics = kinematics
         self.push_along_rod = push_along_rod
+        self.timers = {"arm_motion_ik": 0.0}  # wall-time instrumentation, not state
         self.DeclareVectorInputPort("move", 5)
         self.DeclareVectorInputPort("stage", 1)
         desired = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
@@ -173,7 +174,9 @@ class ArmMotion(LeafSystem):
                 move[0] += move[1] * current[3]
                 move[2] += move[1] * current[4]
             target = current + move
+            start = time.perf_counter()
             result = self.kinematics.solve(q_d, target)
+            self.timers["arm_motion_ik"] += time.perf_counter() - start
             if result.success:
                 q_d = result.q
                 counters[2] += 1
