@@ -18,6 +18,7 @@ demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d
 	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param lam --values 0.05:0.95:0.05 --out out/fig4
 	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
+	$(BIN)/partial-servo analyse diagrams/rod_3d.yaml --compare diagrams/point_2d.yaml --out out/analysis
 
 # Debian's chromium, for the test that opens the Meshcat replay headless (needs root, as on
 # these machines and in CI).

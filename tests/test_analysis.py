@@ -178,7 +178,7 @@ def test_axis_offset_gain_range():
 def test_analyse_writes_the_output_contract(tmp_path):
     out = tmp_path / "a"
     assert main(["analyse", scenario_path("rod_3d.yaml"), "--pose", "0.02,0.01,-0.03,0.1,0.05",
-                 "--theta", "0.3", "--quick", "--out", str(out)]) == 0
+                 "--theta", "0.3", "--quick", "--compare", scenario_path("point_2d.yaml"), "--out", str(out)]) == 0
     result = json.loads((out / "analysis.json").read_text())
     assert result["theta"] == 0.3 and result["pose"] == [0.02, 0.01, -0.03, 0.1, 0.05]
     for key in ("r", "f", "lam", "alpha_d", "beta_d"):
@@ -187,6 +187,8 @@ def test_analyse_writes_the_output_contract(tmp_path):
     assert np.shape(result["A"]) == (5, 5) and len(result["eig_A"]) == 5
     assert len(result["eig_Jpers_pinvJweak"]) == 3
     assert result["checks"]["A_linearize_vs_autodiff_max_abs"] < 1e-12
+    assert result["compare_cycle"]["task"] == "point_2d"
+    assert result["compare_cycle"]["at_scenario"]["paper"] < 1.0
     for name in ("cycle_lambda", "cycle_camera_step", "calibration", "region"):
         assert (out / f"{name}.png").exists()
 

@@ -47,6 +47,8 @@ def _parser():
     analyse.add_argument("--pose", help="pose error P, comma-separated (default: the goal)")
     analyse.add_argument("--theta", type=float, help="camera angle [rad] (default: theta0)")
     analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
+    analyse.add_argument("--compare", metavar="SCENARIO", help="also draw this scenario's camera-cycle "
+                         "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)")
     return parser
 
 
@@ -55,7 +57,8 @@ def _analyse(args):
 
     scenario = load_scenario(args.scenario, args.overrides)
     pose = parse_pose(args.pose, scenario.task) if args.pose else None
-    result = analyse(scenario, pose, args.theta, args.out, quick=args.quick)
+    compare = load_scenario(args.compare) if args.compare else None
+    result = analyse(scenario, pose, args.theta, args.out, quick=args.quick, compare=compare)
     _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
     _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
     for policy, value in result["cycle"]["at_scenario"].items():

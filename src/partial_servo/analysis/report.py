@@ -120,11 +120,16 @@ def run_theorem1(scenario):
     return theorem1_report(controller_jacobians(record), POSE_SIZES[scenario.task])
 
 
-def analyse(scenario, pose=None, theta=None, out_dir=None, quick=False, progress=True):
-    """Run the whole analysis; write analysis.json and figures to out_dir when given."""
-    if scenario.task not in POLICIES_BY_TASK:
-        raise ScenarioError(f"analyse covers the moving-camera tasks ({', '.join(POLICIES_BY_TASK)}); "
-                            f"for {scenario.task} use simulate, whose summary.json reports Theorem 1")
+def analyse(scenario, pose=None, theta=None, out_dir=None, quick=False, progress=True, compare=None):
+    """Run the whole analysis; write analysis.json and figures to out_dir when given.
+
+    ``compare``: another moving-camera scenario whose camera-cycle study is added (key
+    ``compare_cycle``) and drawn beside this one's in cycle_lambda.png.
+    """
+    for item in (scenario, compare):
+        if item is not None and item.task not in POLICIES_BY_TASK:
+            raise ScenarioError(f"analyse covers the moving-camera tasks ({', '.join(POLICIES_BY_TASK)}); "
+                                f"for {item.task} use simulate, whose summary.json reports Theorem 1")
     pose = np.zeros(POSE_SIZES[scenario.task]) if pose is None else np.asarray(pose, dtype=float)
     theta = scenario.theta0 if theta is None else float(theta)
     result = operating_point_analysis(scenario, pose, theta)
@@ -133,6 +138,10 @@ def analyse(scenario, pose=None, theta=None, out_dir=None, quick=False, progress
     result["cycle"] = cycle_study(scenario, steps=40 if quick else 100,
                                   lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
                                   camera_steps=[0.1, 0.2, 0.5] if quick else None, progress=progress)
+    if compare is not None:
+        result["compare_cycle"] = {"task": compare.task, **cycle_study(
+            compare, steps=40 if quick else 100, lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
+            camera_steps=[0.2], progress=progress)}
     ratios = [0.5, 1.0, 3.0, 6.0, 6.5, 6.9, 7.5] if not quick else [1.0, 6.0, 7.5]
     result["calibration"] = calibration_study(scenario, ratios, steps=200 if quick else 600)
     offset = 0.03 * scenario.r / 0.35
@@ -182,7 +191,10 @@ def write_analysis(result, region, out_dir):
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)
-    save_figure(plot_cycle_lambda({result["task"]: result["cycle"]}), os.path.join(out_dir, "cycle_lambda.png"))
+    cycles = {result["task"]: result["cycle"]}
+    if "compare_cycle" in result:
+        cycles = {result["compare_cycle"]["task"]: result["compare_cycle"], **cycles}
+    save_figure(plot_cycle_lambda(cycles), os.path.join(out_dir, "cycle_lambda.png"))
     save_figure(plot_cycle_camera_step(result["cycle"], result["task"]), os.path.join(out_dir, "cycle_camera_step.png"))
     save_figure(plot_calibration(result["calibration"]), os.path.join(out_dir, "calibration.png"))
     if region is not None:
