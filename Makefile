@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean chromium
+.PHONY: demo test bench clean chromium pictures
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ test: $(STAMP) chromium
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
 	$(BIN)/python bench/bench_insertion.py --out out/bench
+
+# The diagrams' pictures in diagrams/*.svg (needs Debian's graphviz for dot).
+pictures: $(STAMP)
+	@command -v dot >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null)
+	for f in point_2d rod_3d stereo_occluded rod_insertion; do $(BIN)/partial-servo draw diagrams/$$f.yaml --out diagrams/$$f.svg; done
 
 clean:
 	rm -rf out .pytest_cache

@@ -79,3 +79,19 @@ def test_console_script_reports_errors_without_a_traceback():
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert "r (camera radius) must be positive" in result.stderr
+
+
+def test_draw_writes_the_diagram_picture(tmp_path):
+    out = tmp_path / "rod.svg"
+    assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(out)]) == 0
+    dot = (tmp_path / "rod.dot").read_text()
+    for name in ("robot", "camera", "measurement", "controller", "policy"):
+        assert f"name={name}" in dot
+    import shutil
+    if shutil.which("dot"):
+        assert out.read_text().lstrip().startswith(("<?xml", "<svg"))
+
+
+def test_draw_rejects_an_unknown_picture_format(tmp_path, capsys):
+    assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(tmp_path / "rod.gif")]) == 2
+    assert ".svg, .png or .dot" in capsys.readouterr().err

@@ -49,7 +49,19 @@ def _parser():
     analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
     analyse.add_argument("--compare", metavar="SCENARIO", help="also draw this scenario's camera-cycle "
                          "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)")
+    drawing = commands.add_parser("draw", help="draw the scenario's Drake diagram (Graphviz)")
+    drawing.add_argument("scenario", help="scenario YAML file")
+    drawing.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    drawing.add_argument("--out", required=True, help="picture: .svg, .png or .dot")
     return parser
+
+
+def _draw(args):
+    from partial_servo.draw import draw
+
+    for path in draw(load_scenario(args.scenario, args.overrides), args.out):
+        _logger.info("wrote %s", path)
+    return 0
 
 
 def _analyse(args):
@@ -137,7 +149,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        return {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse}[args.command](args)
+        return {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw}[args.command](args)
     except (ScenarioError, LinearizationError, AppendixAError) as error:
         print(f"partial-servo: error: {error}", file=sys.stderr)
         return 2
