@@ -22,10 +22,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource
 from tqdm import tqdm
 
 from partial_servo.arm_kinematics import ArmKinematics
@@ -193,7 +193,7 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
     plant.SetPositions(plant_context, q)
     if meshcat is not None and record_html:
         meshcat.StartRecording(set_visualizations_while_recording=False)
-    _add_meshcat_markers(meshcat, scenario)
+    _add_meshcat_markers(meshcat, scenario, cell.params)
 
     measurement, controller, policy = (built.systems[k] for k in ("measurement", "controller", "policy"))
     arm_motion, table = built.systems["arm_motion"], built.systems["table_command"]
@@ -286,27 +286,24 @@ def run_insertion(scenario, meshcat=None, record_html=None, progress=True, realt
     return record, built
 
 
-def _add_meshcat_markers(meshcat, scenario):
+def _add_meshcat_markers(meshcat, scenario, params):
+    """The goal point and the camera's viewing frustum (line segments in the camera frame)."""
     if meshcat is None:
         return
     from pydrake.geometry import Rgba, Sphere
     meshcat.SetObject("goal", Sphere(0.01), Rgba(1.0, 0.8, 0.0, 1.0))
     meshcat.SetTransform("goal", RigidTransform([0.0, 0.0, scenario.pipe_top_height]))
-
-
-def _update_frustum(meshcat, plant, plant_context, cell, time_in_recording):
-    """The camera's viewing frustum as line segments, placed at the camera's pose."""
-    params = cell.params
     depth = 0.45
     half_w, half_h = 0.5 * params.width / params.f * depth, 0.5 * params.height / params.f * depth
     corners = np.array([[-half_w, -half_h, depth], [half_w, -half_h, depth], [half_w, half_h, depth],
                         [-half_w, half_h, depth]]).T
     starts = np.concatenate([np.zeros((3, 4)), corners], axis=1)
     ends = np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=1)
-    from pydrake.geometry import Rgba
-    if not hasattr(cell, "_frustum_drawn"):
-        meshcat.SetLineSegments("camera_frustum", starts, ends, 2.0, Rgba(0.1, 0.1, 0.1, 1.0))
-        cell._frustum_drawn = True
+    meshcat.SetLineSegments("camera_frustum", starts, ends, 2.0, Rgba(0.1, 0.1, 0.1, 1.0))
+
+
+def _update_frustum(meshcat, plant, plant_context, cell, time_in_recording):
+    """Place the frustum at the camera's pose (and key it into the recording)."""
     X_WC = plant.EvalBodyPoseInWorld(plant_context, cell.camera_body)
     if time_in_recording is None:
         meshcat.SetTransform("camera_frustum", X_WC)

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from partial_servo.cell_diagram import ARM_JOINTS  # noqa: E402
+from partial_servo.robot_cell import ARM_JOINTS  # noqa: E402
 from partial_servo.scenario import scenario_as_dict  # noqa: E402
 
 COLUMNS = (["step", "theta", "table_angle", "E_ix", "E_iy", "E_i_alpha", "valid", "stage"]

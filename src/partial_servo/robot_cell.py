@@ -173,10 +173,8 @@ def build_cell(builder, params):
                                  Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
 
     for joint_name in ARM_JOINTS:
-        joint = plant.GetJointByName(joint_name, arm)
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
         actuator.set_controller_gains(PdControllerGains(p=params.arm_kp, d=params.arm_kd))
-        del joint
     table_actuator = plant.GetJointActuatorByName("table_motor", table)
     plant.get_mutable_joint_actuator(table_actuator.index()).set_controller_gains(
         PdControllerGains(p=params.table_kp, d=params.table_kd))

@@ -16,7 +16,7 @@ from partial_servo.analysis.theorem1 import theorem1_report
 from partial_servo.jacobians import pinv
 from partial_servo.kinematic_diagram import build_kinematic_diagram
 from partial_servo.scenario import POSE_SIZES, ScenarioError, goal_pose
-from partial_servo.simulation import run_scenario
+from partial_servo.simulation import controller_jacobians, run_scenario
 
 _logger = logging.getLogger(__name__)
 
@@ -116,7 +116,6 @@ def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True
 
 def run_theorem1(scenario):
     record = run_scenario(scenario)
-    from partial_servo.simulation import controller_jacobians
     return theorem1_report(controller_jacobians(record), POSE_SIZES[scenario.task])
 
 
