@@ -1,39 +1,51 @@
 # The robot cell of seed sec. 5: a 6-DOF arm (models/arm6.urdf) holds a rod; a hollow, tilted
 # pipe stands at the centre of a turntable that carries the camera (an RgbdSensor rendered by
 # RenderEngineVtk). Crossing-point measurements, alignment then insertion.
-task: rod_insertion
-lam: 0.3
-camera_step: 0.2                   # [rad] per look-and-move step
-theta0: 0.0
-p0: [0.03, 0.08, -0.03, 0.3, -0.25]  # start: rod end relative to the pipe top [m], slope errors
-policy: time_sharing
-first_direction: 1.0
-switch_period: 10
-first_subtask: endpoint
-r: 0.35                            # camera radius [m]
-f: 500.0                           # focal length [px]
-width: 640
-height: 480
-alpha_d: 0.2                       # the pipe's direction (alpha_d, 1, beta_d): about 13 deg tilt
-beta_d: -0.1
-pipe_length: 0.12
-bore_radius: 0.007                 # rod radius 5 mm: 2 mm clearance
-outer_radius: 0.010
-pipe_top_height: 0.30
-base_distance: 0.65                # the arm's base from the table's centre [m]
-line_spacing: 20                   # [px]
-goal_offset_px: 80.0               # alignment goal above the pipe's upper end [px]
-aligned_px: 1.5                    # stage switch: |ix|, |iy| errors [px] ...
-aligned_span: 0.6                  # ... over images whose camera angles span 0.6 rad
-aligned_slope: 0.01                # ... slope error ...
-aligned_steps: 6                    # ... on 6 consecutive images
-insertion_depth: 0.02              # stop 20 mm deep [m]
-push_along_rod: true               # insertion: the vertical move is made along the rod's own axis
-period: 0.4                        # camera rate: one image per look-and-move step [s]
-plant_time_step: 0.002
-max_steps: 200
-calibration:                       # only rough calibration, as in the seed
+task: !InsertionCell
+  p0: [0.03, 0.08, -0.03, 0.3, -0.25]  # start: rod end relative to the pipe top [m], slope errors
+  alpha_d: 0.2                       # the pipe's direction (alpha_d, 1, beta_d): about 13 deg tilt
+  beta_d: -0.1
+  pipe_length: 0.12
+  bore_radius: 0.007                 # rod radius 5 mm: 2 mm clearance
+  outer_radius: 0.010
+  pipe_top_height: 0.30
+  base_distance: 0.65                # the arm's base from the table's centre [m]
+  width: 640                         # image [px]; the focal length is camera.f
+  height: 480
+  line_spacing: 20                   # [px]
+  goal_offset_px: 80.0               # alignment goal above the pipe's upper end [px]
+  alignment:                         # stage switch: |ix|, |iy| < px [px] and |i_alpha| < slope ...
+    px: 1.5
+    slope: 0.01
+    steps: 6                         # ... on 6 consecutive images ...
+    span: 0.6                        # ... whose camera angles span 0.6 rad
+  insertion_depth: 0.02              # stop 20 mm deep [m]
+  push_along_rod: true               # insertion: the vertical move is made along the rod's own axis
+  plant:                             # Drake's MultibodyPlantConfig
+    time_step: 0.002
+  visualization:                     # Drake's VisualizationConfig (Meshcat: --meshcat, --record)
+    publish_proximity: false
+    publish_contacts: false
+    publish_inertia: false
+camera:
+  theta0: 0.0
+  step: 0.2                          # [rad] per look-and-move step
+  r: 0.35                            # camera radius [m]
+  f: 500.0                           # focal length [px]
+  axis_offset: [0.0, 0.0]
+  period: 0.4                        # camera rate: one image per look-and-move step [s]
+controller:
+  lam: 0.3
+  rank_tolerance: 1.0e-9
+calibration:                         # only rough calibration, as in the seed
   r_error: 0.05
   f_error: -0.05
-  base_to_table_error: 0.02        # [m] lateral error of the measured base position
-rank_tolerance: 1.0e-9
+  base_to_table_error: 0.02          # [m] lateral error of the measured base position
+policy:
+  name: time_sharing
+  first_direction: 1.0
+  switch_period: 10
+  first_subtask: endpoint
+stop:
+  angle_tolerance_deg: 1.0           # converged: inserted and the rod-pipe angle below this
+  max_steps: 200

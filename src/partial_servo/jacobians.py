@@ -17,6 +17,8 @@ Sign convention: E = M - M_d, dP = -lam pinv(J) E (seed eq. 2). k = f / r [px/m]
 The pseudo-inverse takes an explicit relative rank tolerance instead of numpy's default rcond.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.math import inv
 
@@ -134,3 +136,48 @@ def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 def observed_projector(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
     """pinv(J) J: the orthogonal projector onto J's row space (the observed pose directions)."""
     return pinv(J, rank_tolerance) @ J
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """The Jacobian controller's law with its beliefs (seed eqs. 2, 4, 9).
+
+    Args:
+        task: the :class:`partial_servo.tasks.Task` (sizes and weak-perspective Jacobian).
+        lam: gain lambda (in (0, 2) for convergence).
+        k: the controller's belief of the image scale f / r [px/m].
+        rank_tolerance: relative singular-value cut-off of the pseudo-inverse.
+        camera_count: number of views stacked in E and theta (1 for the moving camera, n for
+            fixed cameras); E holds each view's error in turn.
+    """
+    task: object
+    lam: float
+    k: float
+    rank_tolerance: float = DEFAULT_RANK_TOLERANCE
+    camera_count: int = 1
+
+    def jacobian(self, theta, available=None):
+        """J stacking J_weak(theta_i; k) of every available view i, shape (rows, p)."""
+        if self.camera_count == 1 and available is None:
+            return self.task.weak_jacobian(theta, self.k)
+        theta = np.reshape(theta, (self.camera_count,))
+        views = [i for i in range(self.camera_count) if available is None or available[i]]
+        if not views:
+            return np.zeros((0, self.task.pose_size))
+        return np.concatenate([self.task.weak_jacobian(theta[i], self.k) for i in views], axis=0)
+
+    def move(self, E, theta, available=None):
+        """dP = -lam pinv(J) E on the rows of the available views (seed eq. 2), shape (p,).
+
+        With no view available the move is zero. For one view and ``available`` None this is
+        the plain controller (and works on a batch of E (N, m) and theta (N,)).
+        """
+        if self.camera_count == 1 and available is None:
+            return controller_step(self.jacobian(theta), E, self.lam, self.rank_tolerance)
+        available = np.ones(self.camera_count, dtype=bool) if available is None else np.asarray(available)
+        views = [i for i in range(self.camera_count) if available[i]]
+        if not views:
+            return np.zeros(self.task.pose_size)
+        m = self.task.error_size
+        E_views = np.concatenate([np.asarray(E)[i * m:(i + 1) * m] for i in views])
+        return controller_step(self.jacobian(theta, available), E_views, self.lam, self.rank_tolerance)

@@ -2,9 +2,9 @@
 
 Wiring (all discrete, one period = one look-and-move step j, every update at offset 0)::
 
-    LookAndMoveRobot.pose ----> WeakPerspectiveMeasurement.object_pose
-    TurntableCamera.X_WC -----> WeakPerspectiveMeasurement.X_WC
-    noise source -------------> WeakPerspectiveMeasurement.pixel_noise
+    LookAndMoveRobot.pose ----> ImageMeasurement.object_pose
+    TurntableCamera.X_WC -----> ImageMeasurement.X_WC
+    noise source -------------> ImageMeasurement.pixel_noise
     image_error, valid -------> JacobianController, CameraPolicy
     TurntableCamera.theta ----> JacobianController.theta, CameraPolicy.theta
     JacobianController.move --> LookAndMoveRobot.move, CameraPolicy.move
@@ -19,19 +19,16 @@ The policy's memory (previous image, angle, move) is a third state: one step of 
 Logs sampled every period read the pre-update context: row j holds step j's quantities.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutput, RandomSource
 
 from partial_servo.frames import camera_pose_in_world
-from partial_servo.scenario import (camera_parameters, controller_parameters, initial_pose,
-                                    measurement_parameters, policy_parameters)
-from partial_servo.systems import (CameraPolicy, JacobianController, LookAndMoveRobot,
-                                   TurntableCamera, WeakPerspectiveMeasurement)
-from partial_servo.tasks import get_task
+from partial_servo.systems import (CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot,
+                                   TurntableCamera)
 
 LOGGED_PORTS = {
     "pose": ("robot", "pose"),
@@ -44,11 +41,20 @@ LOGGED_PORTS = {
 
 
 @dataclass
-class KinematicDiagram:
-    """The built diagram and named handles: ``systems[name]``, ``loggers[name]``."""
+class BuiltDiagram:
+    """A built diagram and its named handles: ``systems[name]``, ``loggers[name]`` (the
+    ``VectorLogSink``s sampled once per look-and-move period), for the robot cell the ``cell``
+    handles (:class:`partial_servo.cell.model.Cell`) and ``extras``. The loggers are sampled at
+    t_j + ``sample_offset`` of every period; ``done`` and ``rows`` are the task's hooks, set by
+    :func:`partial_servo.pipeline.build`."""
     diagram: object
     systems: dict
     loggers: dict
+    cell: object = None
+    extras: dict = field(default_factory=dict)
+    sample_offset: float = 0.0
+    done: object = None
+    rows: object = None
 
 
 def connect_controller_and_policy(builder, measurement, theta_port, controller, policy, move_sink,
@@ -65,57 +71,68 @@ def connect_controller_and_policy(builder, measurement, theta_port, controller, 
     builder.Connect(policy.GetOutputPort("camera_step"), camera_step_sink)
 
 
+def add_pixel_noise(builder, name, scenario):
+    """Gaussian pixel noise of std camera.pixel_noise [px], one draw per period (a
+    ``RandomSource`` seeded by the context's RandomGenerator), or zeros."""
+    size = scenario.task.maths.noise_size
+    if scenario.camera.pixel_noise > 0.0:
+        source = builder.AddNamedSystem(
+            f"{name}_source", RandomSource(RandomDistribution.kGaussian, size, scenario.camera.period))
+        noise = builder.AddNamedSystem(name, Gain(scenario.camera.pixel_noise, size))
+        builder.Connect(source.get_output_port(0), noise.get_input_port(0))
+        return noise
+    return builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(size)))
+
+
+def add_loggers(builder, ports, period):
+    """``LogVectorOutput`` of each {name: output port}, sampled once per period by a forced
+    publish from the pipeline's monitor (:func:`partial_servo.pipeline.run`), at t_j +
+    ``sample_offset``: the one instant of each period at which every signal belongs to step j."""
+    loggers = {}
+    for name, port in ports.items():
+        loggers[name] = LogVectorOutput(port, builder, {TriggerType.kForced})
+        loggers[name].set_name(f"log_{name}")
+    return loggers
+
+
 def build_kinematic_diagram(scenario, log=True):
-    """Build the look-and-move diagram of a :class:`PointScenario` or :class:`RodScenario`.
+    """Build the look-and-move diagram of a point or rod scenario (one turntable camera).
 
     Args:
-        scenario: a validated scenario.
+        scenario: a validated :class:`partial_servo.scenario.Scenario` (PointTask or RodTask).
         log: add ``VectorLogSink``s (``LogVectorOutput``) sampled every period for LOGGED_PORTS.
 
     Returns:
-        :class:`KinematicDiagram`; systems are named robot, camera, measurement, controller,
+        :class:`BuiltDiagram`; systems are named robot, camera, measurement, controller,
         policy, noise.
     """
-    task = get_task(scenario.task)
+    task, camera = scenario.task, scenario.camera
     builder = DiagramBuilder()
     systems = {
-        "robot": LookAndMoveRobot(initial_pose(scenario), scenario.period),
-        "camera": TurntableCamera(camera_parameters(scenario)),
-        "measurement": WeakPerspectiveMeasurement(measurement_parameters(scenario)),
-        "controller": JacobianController(controller_parameters(scenario)),
-        "policy": CameraPolicy(policy_parameters(scenario), scenario.task, scenario.period),
+        "robot": LookAndMoveRobot(task.initial_pose(), camera.period),
+        "camera": TurntableCamera(camera),
+        "measurement": ImageMeasurement(task, camera),
+        "controller": JacobianController(scenario.controller_parameters()),
+        "policy": CameraPolicy(scenario.policy_parameters(), task.maths, camera.period),
     }
     for name, system in systems.items():
-        system.set_name(name)
-        builder.AddSystem(system)
-    robot, camera, measurement = systems["robot"], systems["camera"], systems["measurement"]
+        builder.AddNamedSystem(name, system)
+    robot, turntable, measurement = systems["robot"], systems["camera"], systems["measurement"]
     controller, policy = systems["controller"], systems["policy"]
-
-    if scenario.pixel_noise > 0.0:
-        source = builder.AddNamedSystem(
-            "noise_source", RandomSource(RandomDistribution.kGaussian, task.noise_size, scenario.period))
-        noise = builder.AddNamedSystem("noise", Gain(scenario.pixel_noise, task.noise_size))
-        builder.Connect(source.get_output_port(0), noise.get_input_port(0))
-    else:
-        noise = builder.AddNamedSystem("noise", ConstantVectorSource(np.zeros(task.noise_size)))
-    systems["noise"] = noise
+    systems["noise"] = noise = add_pixel_noise(builder, "noise", scenario)
 
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
-    builder.Connect(camera.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
+    builder.Connect(turntable.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
     builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
-    connect_controller_and_policy(builder, measurement, camera.GetOutputPort("theta"), controller, policy,
-                                  robot.GetInputPort("move"), camera.GetInputPort("camera_step"))
-
+    connect_controller_and_policy(builder, measurement, turntable.GetOutputPort("theta"), controller, policy,
+                                  robot.GetInputPort("move"), turntable.GetInputPort("camera_step"))
     loggers = {}
     if log:
-        for name, (system_name, port_name) in LOGGED_PORTS.items():
-            logger = LogVectorOutput(systems[system_name].GetOutputPort(port_name), builder,
-                                     scenario.period)
-            logger.set_name(f"log_{name}")
-            loggers[name] = logger
+        loggers = add_loggers(builder, {name: systems[system].GetOutputPort(port)
+                                        for name, (system, port) in LOGGED_PORTS.items()}, camera.period)
     diagram = builder.Build()
-    diagram.set_name(f"kinematic_{scenario.task}")
-    return KinematicDiagram(diagram=diagram, systems=systems, loggers=loggers)
+    diagram.set_name(f"kinematic_{task.maths.name}")
+    return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
 
 
 def build_fixed_camera_diagram(scenario, theta):
@@ -128,23 +145,20 @@ def build_fixed_camera_diagram(scenario, theta):
     Change theta with :func:`set_fixed_camera_angle`.
 
     Returns:
-        :class:`KinematicDiagram` (no loggers).
+        :class:`BuiltDiagram` (no loggers).
     """
-    task = get_task(scenario.task)
+    task, camera = scenario.task, scenario.camera
     builder = DiagramBuilder()
-    camera = camera_parameters(scenario)
     systems = {
-        "robot": LookAndMoveRobot(initial_pose(scenario), scenario.period),
-        "measurement": WeakPerspectiveMeasurement(measurement_parameters(scenario)),
-        "controller": JacobianController(controller_parameters(scenario)),
+        "robot": LookAndMoveRobot(task.initial_pose(), camera.period),
+        "measurement": ImageMeasurement(task, camera),
+        "controller": JacobianController(scenario.controller_parameters()),
         "theta_source": ConstantVectorSource(np.array([float(theta)])),
-        "X_WC_source": ConstantVectorSource(
-            camera_pose_in_world(float(theta), camera.r, camera.axis_offset, camera.p_WT)),
-        "noise": ConstantVectorSource(np.zeros(task.noise_size)),
+        "X_WC_source": ConstantVectorSource(camera_pose_in_world(float(theta), camera.r, camera.axis_offset)),
+        "noise": ConstantVectorSource(np.zeros(task.maths.noise_size)),
     }
     for name, system in systems.items():
-        system.set_name(name)
-        builder.AddSystem(system)
+        builder.AddNamedSystem(name, system)
     robot, measurement, controller = systems["robot"], systems["measurement"], systems["controller"]
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
     builder.Connect(systems["X_WC_source"].get_output_port(0), measurement.GetInputPort("X_WC"))
@@ -155,15 +169,14 @@ def build_fixed_camera_diagram(scenario, theta):
     builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
     builder.ExportOutput(robot.GetOutputPort("pose"), "pose")
     diagram = builder.Build()
-    diagram.set_name(f"fixed_camera_{scenario.task}")
-    return KinematicDiagram(diagram=diagram, systems=systems, loggers={})
+    diagram.set_name(f"fixed_camera_{task.maths.name}")
+    return BuiltDiagram(diagram=diagram, systems=systems, loggers={})
 
 
 def set_fixed_camera_angle(built, context, scenario, theta):
     """Set the camera angle (and pose) of a :func:`build_fixed_camera_diagram` context."""
-    camera = camera_parameters(scenario)
+    camera = scenario.camera
     for name, value in (("theta_source", np.array([float(theta)])),
-                        ("X_WC_source", camera_pose_in_world(float(theta), camera.r,
-                                                             camera.axis_offset, camera.p_WT))):
+                        ("X_WC_source", camera_pose_in_world(float(theta), camera.r, camera.axis_offset))):
         source = built.systems[name]
         source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).set_value(value)

@@ -11,9 +11,9 @@ observed fully through iy and needs no subtask.
 """
 
 from dataclasses import dataclass
+from typing import Callable
 
-from partial_servo.jacobians import (weak_jacobian_2d, weak_jacobian_3d, weak_null_space_2d,
-                                     weak_null_space_3d)
+from partial_servo.jacobians import weak_jacobian_2d, weak_jacobian_3d
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,8 @@ class Subtask:
 
 @dataclass(frozen=True)
 class Task:
+    """One task's sizes and Jacobian. ``position_size``: the leading pose entries that are a
+    position (the controlled point's travel is measured on them)."""
     name: str
     pose_size: int
     error_size: int
@@ -33,14 +35,17 @@ class Task:
     subtasks: tuple
     pose_labels: tuple
     error_labels: tuple
+    position_size: int
+    jacobian: Callable
 
     def weak_jacobian(self, theta, k):
         """(..., error_size, pose_size) weak-perspective Jacobian (seed eq. 3 or 8)."""
-        return weak_jacobian_2d(theta, k) if self.name == "point_2d" else weak_jacobian_3d(theta, k)
+        return self.jacobian(theta, k)
 
-    def weak_null_space(self, theta):
-        """(..., pose_size, pose_size - error_size) orthonormal null-space basis."""
-        return weak_null_space_2d(theta) if self.name == "point_2d" else weak_null_space_3d(theta)
+    @property
+    def rank(self):
+        """Rank of one view's weak-perspective Jacobian (its rows are orthogonal)."""
+        return self.error_size
 
     def subtask(self, name):
         for subtask in self.subtasks:
@@ -53,13 +58,14 @@ class Task:
 POINT_2D = Task(
     name="point_2d", pose_size=2, error_size=1, noise_size=1,
     subtasks=(Subtask("endpoint", 0, (0, 1), True),),
-    pose_labels=("X", "Z"), error_labels=("ix",),
+    pose_labels=("X", "Z"), error_labels=("ix",), position_size=2, jacobian=weak_jacobian_2d,
 )
 
 ROD_3D = Task(
     name="rod_3d", pose_size=5, error_size=3, noise_size=4,
     subtasks=(Subtask("endpoint", 0, (0, 2), True), Subtask("slope", 2, (3, 4), False)),
     pose_labels=("X", "Y", "Z", "dalpha", "dbeta"), error_labels=("ix", "iy", "i_alpha"),
+    position_size=3, jacobian=weak_jacobian_3d,
 )
 
 TASKS = {task.name: task for task in (POINT_2D, ROD_3D)}

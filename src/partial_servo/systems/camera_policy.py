@@ -7,7 +7,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.camera_policies import camera_step, check_policy
 from partial_servo.scalar import values_of
-from partial_servo.tasks import get_task
 
 
 @TemplateSystem.define("CameraPolicy_", T_list=(float, AutoDiffXd))
@@ -39,44 +38,43 @@ def CameraPolicy_(T):
 
         Args:
             params: :class:`partial_servo.camera_policies.PolicyParameters`.
-            task_name: "point_2d" or "rod_3d".
+            task: the :class:`partial_servo.tasks.Task` (sizes and subtasks).
             period: look-and-move period [s].
             offset: time of the update within the period [s] (0 in the kinematic diagrams; in
                 the robot cell just after the image's update, so that it reads the new image).
         """
 
-        def _construct(self, params, task_name, period, offset=0.0, converter=None):
+        def _construct(self, params, task, period, offset=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             check_policy(params.name)
-            self.params, self.task_name, self.period = params, task_name, float(period)
+            self.params, self.task, self.period = params, task, float(period)
             self.offset = float(offset)
-            self.task = get_task(task_name)
-            m, p = self.task.error_size, self.task.pose_size
+            m, p = task.error_size, task.pose_size
             self._slices = {
                 "E_prev": slice(0, m), "theta_prev": m, "move_since": slice(m + 1, m + 1 + p),
                 "step_index": m + 1 + p, "direction": m + 2 + p, "has_previous": m + 3 + p,
             }
             initial = np.zeros(m + p + 4)
             initial[self._slices["direction"]] = params.first_direction
-            self.DeclareVectorInputPort("image_error", m)
-            self.DeclareVectorInputPort("theta", 1)
-            self.DeclareVectorInputPort("move", p)
-            self.DeclareVectorInputPort("valid", 1)
+            self._image_error = self.DeclareVectorInputPort("image_error", m)
+            self._theta = self.DeclareVectorInputPort("theta", 1)
+            self._move = self.DeclareVectorInputPort("move", p)
+            self._valid = self.DeclareVectorInputPort("valid", 1)
             self.DeclareDiscreteState(initial)
-            self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
+            self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.task_name, other.period, other.offset,
+            Impl._construct(self, other.params, other.task, other.period, other.offset,
                             converter=converter)
 
         def _decide(self, context):
             x = context.get_discrete_state_vector().CopyToVector()
             xv = values_of(x)
             s = self._slices
-            E_now = values_of(self.get_input_port(0).Eval(context))
-            theta_now = values_of(self.get_input_port(1).Eval(context))[0]
-            valid = values_of(self.get_input_port(3).Eval(context))[0] > 0.5
+            E_now = values_of(self._image_error.Eval(context))
+            theta_now = values_of(self._theta.Eval(context))[0]
+            valid = values_of(self._valid.Eval(context))[0] > 0.5
             step, direction = camera_step(
                 self.params, self.task, int(round(xv[s["step_index"]])),
                 bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
@@ -89,15 +87,15 @@ def CameraPolicy_(T):
         def _update(self, context, discrete_state):
             # The step is the (cached) output; its sign is the direction to remember (a zero
             # step, policy static, keeps the direction).
-            step = values_of(self.get_output_port(0).Eval(context))[0]
-            valid = values_of(self.get_input_port(3).Eval(context))[0] > 0.5
+            step = values_of(self._camera_step.Eval(context))[0]
+            valid = values_of(self._valid.Eval(context))[0] > 0.5
             x = np.array(context.get_discrete_state_vector().CopyToVector())
             s = self._slices
             direction = np.sign(step) if step != 0.0 else values_of(x[s["direction"]])
-            move = self.get_input_port(2).Eval(context)
+            move = self._move.Eval(context)
             if valid:
-                x[s["E_prev"]] = self.get_input_port(0).Eval(context)
-                x[s["theta_prev"]] = self.get_input_port(1).Eval(context)[0]
+                x[s["E_prev"]] = self._image_error.Eval(context)
+                x[s["theta_prev"]] = self._theta.Eval(context)[0]
                 x[s["move_since"]] = move
                 x[s["has_previous"]] = 1.0
             else:

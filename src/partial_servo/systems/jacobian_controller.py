@@ -1,57 +1,14 @@
 """The Jacobian controller dP = -lam pinv(J_weak(theta)) E (seed eqs. 2, 4, 9)."""
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, controller_step
+from partial_servo.jacobians import ControllerParameters
 from partial_servo.scalar import values_of
-from partial_servo.tasks import get_task
 
-
-@dataclass(frozen=True)
-class ControllerParameters:
-    """Args:
-        task: "point_2d" or "rod_3d".
-        lam: gain lambda in (0, 2).
-        r: the controller's belief of the camera radius [m].
-        f: the controller's belief of the focal length [px].
-        rank_tolerance: relative singular-value cut-off of the pseudo-inverse.
-        camera_count: number of views stacked in E and theta (1 for the moving camera, 2 for a
-            stereo pair); E holds each view's error in turn.
-    """
-    task: str
-    lam: float
-    r: float
-    f: float
-    rank_tolerance: float = DEFAULT_RANK_TOLERANCE
-    camera_count: int = 1
-
-    @property
-    def k(self):
-        return self.f / self.r
-
-    def move(self, E, theta, available=None):
-        """dP = -lam pinv(J) E on the rows of the available views (seed eq. 2), shape (p,).
-
-        J stacks J_weak(theta_i; f/r) of every available view i; with no view available the
-        move is zero. For one view and ``available`` None this is the plain controller.
-        """
-        task = get_task(self.task)
-        if self.camera_count == 1 and available is None:
-            return controller_step(task.weak_jacobian(theta, self.k), E, self.lam, self.rank_tolerance)
-        theta = np.reshape(theta, (self.camera_count,))
-        available = np.ones(self.camera_count, dtype=bool) if available is None else np.asarray(available)
-        views = [i for i in range(self.camera_count) if available[i]]
-        if not views:
-            return np.zeros(task.pose_size)
-        m = task.error_size
-        J = np.concatenate([task.weak_jacobian(theta[i], self.k) for i in views], axis=0)
-        E_views = np.concatenate([np.asarray(E)[i * m:(i + 1) * m] for i in views])
-        return controller_step(J, E_views, self.lam, self.rank_tolerance)
+__all__ = ["ControllerParameters", "JacobianController", "JacobianController_"]
 
 
 @TemplateSystem.define("JacobianController_", T_list=(float, AutoDiffXd))
@@ -78,26 +35,25 @@ def JacobianController_(T):
         feedthrough.
 
         Args:
-            params: :class:`ControllerParameters`.
+            params: :class:`partial_servo.jacobians.ControllerParameters`.
         """
 
         def _construct(self, params, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.params = params
-            task = get_task(params.task)
             n = params.camera_count
-            self.DeclareVectorInputPort("image_error", task.error_size * n)
-            self.DeclareVectorInputPort("theta", n)
-            self.DeclareVectorInputPort("valid", n)
-            self.DeclareVectorOutputPort("move", task.pose_size, self._calc_move)
+            self._image_error = self.DeclareVectorInputPort("image_error", params.task.error_size * n)
+            self._theta = self.DeclareVectorInputPort("theta", n)
+            self._valid = self.DeclareVectorInputPort("valid", n)
+            self.DeclareVectorOutputPort("move", params.task.pose_size, self._calc_move)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
 
         def _calc_move(self, context, output):
-            E = self.get_input_port(0).Eval(context)
-            theta = self.get_input_port(1).Eval(context)
-            valid = values_of(self.get_input_port(2).Eval(context)) > 0.5
+            E = self._image_error.Eval(context)
+            theta = self._theta.Eval(context)
+            valid = values_of(self._valid.Eval(context)) > 0.5
             if self.params.camera_count == 1:
                 move = self.params.move(E, theta[0])
                 if not valid[0]:

@@ -22,7 +22,7 @@ def LookAndMoveRobot_(T):
 
         Update: q[j+1] = q[j] + move[j]. Output (state only): the absolute pose q (the 2-D
         point (X, Z) [m], or the rod (X, Y, Z [m], alpha, beta) in the task frame T).
-        The arm issue replaces this system with a MultibodyPlant arm.
+        The robot cell (:mod:`partial_servo.cell`) puts a MultibodyPlant arm in its place.
 
         Args:
             q0: (p,) initial pose.
@@ -34,7 +34,7 @@ def LookAndMoveRobot_(T):
             self.q0 = np.array(q0, dtype=float)
             self.period = float(period)
             size = self.q0.size
-            self.DeclareVectorInputPort("move", size)
+            self._move = self.DeclareVectorInputPort("move", size)
             state_index = self.DeclareDiscreteState(self.q0)
             self.DeclareStateOutputPort("pose", state_index)
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -44,7 +44,7 @@ def LookAndMoveRobot_(T):
 
         def _update(self, context, discrete_state):
             q = context.get_discrete_state_vector().CopyToVector()
-            move = self.get_input_port(0).Eval(context)
+            move = self._move.Eval(context)
             discrete_state.get_mutable_vector().set_value(q + move)
 
     return Impl

@@ -1,37 +1,11 @@
 """Which cameras of a stereo pair see the rods at each step (seed sec. 3: occluded stereo)."""
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.scalar import values_of
-
-
-@dataclass(frozen=True)
-class OcclusionParameters:
-    """Args:
-        camera_count: number of cameras n.
-        probability: each camera is occluded independently with this probability per step
-            (used when ``pattern`` is empty).
-        pattern: rows of n 0/1 availabilities, cycled step by step (overrides probability).
-        seed: seed of the random occlusions; step j's draw depends only on (seed, j).
-        period: look-and-move period [s].
-    """
-    camera_count: int
-    probability: float = 0.0
-    pattern: tuple = field(default_factory=tuple)
-    seed: int = 0
-    period: float = 1.0
-
-    def available(self, step_index):
-        """(n,) bool availability of each camera at step j."""
-        if self.pattern:
-            return np.asarray(self.pattern[step_index % len(self.pattern)], dtype=float) > 0.5
-        draw = np.random.default_rng([self.seed, step_index]).random(self.camera_count)
-        return draw >= self.probability
 
 
 @TemplateSystem.define("OcclusionSchedule_", T_list=(float, AutoDiffXd))
@@ -52,26 +26,29 @@ def OcclusionSchedule_(T):
         Deterministic: a pattern, or draws seeded by (seed, j). Update: j <- j + 1.
 
         Args:
-            params: :class:`OcclusionParameters`.
+            occlusion: the stereo task's occlusion block
+                (:class:`partial_servo.scenario.Occlusion`: a pattern, or seeded draws).
+            camera_count: number of cameras n.
+            period: look-and-move period [s].
         """
 
-        def _construct(self, params, converter=None):
+        def _construct(self, occlusion, camera_count, period, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            self.params = params
-            self.DeclareVectorInputPort("measured_valid", params.camera_count)
+            self.occlusion, self.camera_count, self.period = occlusion, int(camera_count), float(period)
+            self._measured_valid = self.DeclareVectorInputPort("measured_valid", self.camera_count)
             self._step_index = self.DeclareDiscreteState(1)
-            self.DeclareVectorOutputPort("valid", params.camera_count, self._calc_valid)
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+            self.DeclareVectorOutputPort("valid", self.camera_count, self._calc_valid)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.occlusion, other.camera_count, other.period, converter=converter)
 
         def _step(self, context):
             return int(round(values_of(context.get_discrete_state_vector().CopyToVector())[0]))
 
         def _calc_valid(self, context, output):
-            measured = values_of(self.get_input_port(0).Eval(context)) > 0.5
-            available = self.params.available(self._step(context))
+            measured = values_of(self._measured_valid.Eval(context)) > 0.5
+            available = self.occlusion.available(self._step(context), self.camera_count)
             output.set_value((measured & available).astype(float))
 
         def _update(self, context, discrete_state):

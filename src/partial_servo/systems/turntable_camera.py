@@ -1,29 +1,11 @@
 """A camera on a turntable: discrete camera angle, commanded by a step each period."""
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.frames import POSE_VECTOR_SIZE, camera_pose_in_world
-
-
-@dataclass(frozen=True)
-class TurntableCameraParameters:
-    """Args:
-        r: radius of the camera's circle [m] (> 0).
-        theta0: initial camera angle [rad].
-        period: look-and-move period [s].
-        axis_offset: (x, z) of the turntable axis in the task frame T [m].
-        p_WT: position of the task frame's origin (the goal) in W [m].
-    """
-    r: float
-    theta0: float
-    period: float
-    axis_offset: tuple = (0.0, 0.0)
-    p_WT: tuple = (0.0, 0.0, 0.0)
 
 
 @TemplateSystem.define("TurntableCamera_", T_list=(float, AutoDiffXd))
@@ -47,31 +29,32 @@ def TurntableCamera_(T):
         see :mod:`partial_servo.frames`.
 
         Args:
-            params: :class:`TurntableCameraParameters`.
+            camera: the scenario's camera block: ``r`` [m], ``theta0`` [rad], ``period`` [s],
+                ``axis_offset`` (x, z) of the turntable axis in the task frame T [m].
+            p_WT: position of the task frame's origin (the goal) in W [m].
         """
 
-        def _construct(self, params, converter=None):
+        def _construct(self, camera, p_WT=(0.0, 0.0, 0.0), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            self.params = params
-            self.DeclareVectorInputPort("camera_step", 1)
-            state_index = self.DeclareDiscreteState(np.array([params.theta0]))
+            self.camera, self.p_WT = camera, tuple(p_WT)
+            self._camera_step = self.DeclareVectorInputPort("camera_step", 1)
+            state_index = self.DeclareDiscreteState(np.array([float(camera.theta0)]))
             self.DeclareStateOutputPort("theta", state_index)
             self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, self._calc_pose,
                                          prerequisites_of_calc={self.xd_ticket()})
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(camera.period, 0.0, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.camera, other.p_WT, converter=converter)
 
         def _update(self, context, discrete_state):
             theta = context.get_discrete_state_vector().CopyToVector()
-            step = self.get_input_port(0).Eval(context)
+            step = self._camera_step.Eval(context)
             discrete_state.get_mutable_vector().set_value(theta + step)
 
         def _calc_pose(self, context, output):
             theta = context.get_discrete_state_vector().CopyToVector()[0]
-            output.set_value(camera_pose_in_world(theta, self.params.r, self.params.axis_offset,
-                                                  self.params.p_WT))
+            output.set_value(camera_pose_in_world(theta, self.camera.r, self.camera.axis_offset, self.p_WT))
 
     return Impl
 

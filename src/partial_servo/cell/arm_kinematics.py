@@ -6,9 +6,14 @@ upward direction written (alpha, 1, beta) in T (seed Fig. 6). Its Jacobian comes
 angular velocity w; the direction d changes as w x d). The rod's spin about its own axis is the
 sixth, free direction: damped least squares leaves it alone.
 
-Drake's DiffIK QP is not used for the task itself: it returns kStuck with zero velocity when the
-requested task velocity is outside the Jacobian's range (DRAKE_NOTES), and our 5-D task never
-spans the 6-D joint velocity space.
+Why a hand-written damped-least-squares solver rather than Drake's
+``DoDifferentialInverseKinematics``: the task Jacobian here is 5x6 and of full row rank (only the
+*image* Jacobian is rank-deficient, and it never reaches the IK), so Drake's task-Jacobian
+overload would solve these moves too. What it would not give is a *position* solve: it returns
+one joint-velocity step for one time step, whereas each look-and-move step asks for the joint
+positions that put the rod exactly at s(q_d) + dP (a few Newton iterations on the task error,
+with joint limits and a residual test). DLS does that in a dozen lines, leaves the free sixth
+direction (the rod's spin) alone through the minimum-norm step, and reports why it failed.
 
 The IK runs in the controller's *believed* task frame (a yaw calibration error of the
 base-to-table direction rotates it about the vertical axis); moves are relative, so the frame's
@@ -21,7 +26,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from partial_servo.frames import R_WT
-from partial_servo.robot_cell import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
+from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
 
 
 @dataclass
@@ -126,6 +131,3 @@ class ArmKinematics:
                 return IkResult(np.array(q_seed, float), False, "joint limit", iteration, residual)
             q = q_next
         return IkResult(np.array(q_seed, float), False, "not converged", max_iterations, residual)
-
-    def at_limit(self, q_arm, margin=1e-6):
-        return bool(np.any(q_arm <= self.lower + margin) or np.any(q_arm >= self.upper - margin))

@@ -69,7 +69,7 @@ class Segment:
 
 
 @dataclass
-class ImageMeasurement:
+class CrossingMeasurement:
     """E, whether it is valid (and why not), and what was seen, for figures."""
     E: np.ndarray
     valid: bool
@@ -147,7 +147,7 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
     """The image error of one label image (H, W) for the given stage.
 
     Returns:
-        :class:`ImageMeasurement`; not valid (E = 0) when a rod has fewer than two crossing
+        :class:`CrossingMeasurement`; not valid (E = 0) when a rod has fewer than two crossing
         points, touches the image border at the end that is used, or is hidden.
     """
     height, width = labels.shape
@@ -155,14 +155,14 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
     rod = fit_segment(labels == rod_label, spacing, first_line)
     pipe = fit_segment(labels == pipe_label, spacing, first_line)
     if rod is None:
-        return ImageMeasurement(zero, False, "rod: fewer than two crossing points", rod, pipe)
+        return CrossingMeasurement(zero, False, "rod: fewer than two crossing points", rod, pipe)
     if pipe is None:
-        return ImageMeasurement(zero, False, "pipe: fewer than two crossing points", rod, pipe)
+        return CrossingMeasurement(zero, False, "pipe: fewer than two crossing points", rod, pipe)
     if stage == ALIGNMENT:
         if rod.last_row >= height - border:
-            return ImageMeasurement(zero, False, "rod's lower end out of view", rod, pipe)
+            return CrossingMeasurement(zero, False, "rod's lower end out of view", rod, pipe)
         if pipe.first_row <= border:
-            return ImageMeasurement(zero, False, "pipe's upper end out of view", rod, pipe)
+            return CrossingMeasurement(zero, False, "pipe's upper end out of view", rod, pipe)
         moving = rod.lower_end(focal, center[1])
         top = pipe.upper_end(focal, center[1])
         goal_v = top[1] - goal_offset
@@ -172,7 +172,70 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
         uppermost = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]   # uppermost crossing (u, v)
         goal = np.array([pipe.u_at(moving[1]), uppermost[1]])
     if not (0 <= moving[0] < width):
-        return ImageMeasurement(zero, False, "rod's end out of view", rod, pipe)
+        return CrossingMeasurement(zero, False, "rod's end out of view", rod, pipe)
     m, g = to_paper(moving, center), to_paper(goal, center)
     E = np.array([m[0] - g[0], m[1] - g[1], rod.slope - pipe.slope])
-    return ImageMeasurement(E, True, "", rod, pipe, moving, goal)
+    return CrossingMeasurement(E, True, "", rod, pipe, moving, goal)
+
+
+# ---------------------------------------------------------------------------------------------
+# The cell's two rules around the measurement: when alignment turns into insertion, and how the
+# insertion's vertical move is made. Pure functions of numbers, unit-tested.
+
+
+@dataclass(frozen=True)
+class AlignmentRun:
+    """The stage and the current run of aligned images: their count and the lowest and highest
+    camera angle among them [rad]."""
+    stage: int = ALIGNMENT
+    count: int = 0
+    theta_low: float = 0.0
+    theta_high: float = 0.0
+
+
+def next_stage(run, E, valid, theta, alignment):
+    """The stage switch (seed sec. 5): from alignment to insertion once |ix|, |iy| <
+    ``alignment.px`` and |i_alpha| < ``alignment.slope`` on ``alignment.steps`` consecutive
+    images whose camera angles span at least ``alignment.span``. One view cannot tell an error
+    along its optical axis, so the switch needs the views of several angles (Theorem 1's
+    spanning condition, in the small). An unmeasurable image neither extends nor breaks a run;
+    the insertion stage is final.
+
+    Args:
+        run: :class:`AlignmentRun` before this image; E: (3,) its image error; valid: whether
+        E was measured; theta: its camera angle [rad]; alignment: the scenario's
+        :class:`partial_servo.scenario.Alignment`.
+
+    Returns:
+        The :class:`AlignmentRun` after this image.
+    """
+    if run.stage != ALIGNMENT or not valid:
+        return run
+    close = abs(E[0]) < alignment.px and abs(E[1]) < alignment.px and abs(E[2]) < alignment.slope
+    if not close:
+        return AlignmentRun(ALIGNMENT, 0, run.theta_low, run.theta_high)
+    if run.count == 0:
+        low, high = theta, theta
+    else:
+        low, high = min(run.theta_low, theta), max(run.theta_high, theta)
+    count = run.count + 1
+    stage = INSERTION if count >= alignment.steps and high - low >= alignment.span else ALIGNMENT
+    return AlignmentRun(stage, count, low, high)
+
+
+def push_along_rod(move, rod_slopes):
+    """The insertion's move with its vertical part dY made along the rod's own axis: dY (alpha,
+    1, beta) instead of dY (0, 1, 0). A pure vertical push into a tilted pipe drifts off its axis
+    by (alpha_d, beta_d) dY per step, which the image loop can only correct in the directions the
+    current view sees; the robot knows its rod's direction (alpha, beta) from its joints.
+
+    Args:
+        move: (5,) dP = (dX, dY, dZ, dalpha, dbeta); rod_slopes: the rod's (alpha, beta).
+
+    Returns:
+        (5,) the move with dX += dY alpha and dZ += dY beta.
+    """
+    move = np.array(move, dtype=float)
+    move[0] += move[1] * rod_slopes[0]
+    move[2] += move[1] * rod_slopes[1]
+    return move

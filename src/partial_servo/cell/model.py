@@ -5,7 +5,8 @@ Frame letters: W world (z up), T task frame (origin at the pipe's upper endpoint
 :mod:`partial_servo.frames`), B the arm's base, E the arm's flange (link6), R the rod body,
 C the camera (Drake's camera frame), P the turntable's platter.
 
-Models: ``models/arm6.urdf`` and ``models/turntable.urdf`` (package ``partial_servo_models``);
+Models: ``arm6.urdf`` and ``turntable.urdf`` of the package ``partial_servo_models`` (the
+top-level ``models/`` folder, installed as package data; loaded by ``package://`` URL);
 the pipe is built here from the scenario's tilt, length and radii (a ring of boxes around a
 bore), welded to the world as its own body so that it has its own render label. The cell has
 no collision geometry: insertion is checked geometrically on the true state, never by contact.
@@ -13,53 +14,74 @@ Gravity is off: the arm and the table are ideal position-controlled servos (the 
 PD on every joint); an industrial controller compensates gravity.
 """
 
-import os
+import importlib.resources
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import (Box, ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera,
-                              MakeRenderEngineVtk, RenderCameraCore, RenderEngineVtkParams, Rgba,
-                              SceneGraph)
+from pydrake.geometry import Box, MakeRenderEngineVtk, RenderEngineVtkParams, Rgba, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
-from pydrake.systems.sensors import CameraInfo, RgbdSensor
+from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
 from partial_servo.frames import R_WT, camera_pose_in_world, vector_to_pose
+from partial_servo.scenario.schema import CELL_ROD_LENGTH, CELL_ROD_RADIUS
 
-MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "models")
+MODELS_PACKAGE = "partial_servo_models"
+ARM_URL = f"package://{MODELS_PACKAGE}/arm6.urdf"
+TURNTABLE_URL = f"package://{MODELS_PACKAGE}/turntable.urdf"
 RENDERER = "vtk"
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 # The rod in the flange frame E: from 0.03 m to 0.13 m along +x; its far end is controlled.
 ROD_START_E = np.array([0.03, 0.0, 0.0])
 ROD_TIP_E = np.array([0.13, 0.0, 0.0])
 ROD_AXIS_E = np.array([1.0, 0.0, 0.0])
-ROD_RADIUS = 0.005
-ROD_LENGTH = 0.10
+ROD_RADIUS = CELL_ROD_RADIUS
+ROD_LENGTH = CELL_ROD_LENGTH
+# The joints' position servos (the plant's implicit PD) [N m / rad, N m s / rad].
+ARM_GAINS = PdControllerGains(p=400.0, d=40.0)
+TABLE_GAINS = PdControllerGains(p=200.0, d=30.0)
 
 
-@dataclass
-class CellParameters:
-    """Geometry of the cell [m, rad, px]. ``p_WT``: the pipe's upper endpoint in W."""
-    r: float = 0.35
-    p_WT: tuple = (0.0, 0.0, 0.30)
-    axis_offset: tuple = (0.0, 0.0)
-    base_position: tuple = (-0.65, 0.0, 0.0)
-    base_yaw: float = 0.0
-    alpha_d: float = 0.2
-    beta_d: float = -0.1
-    pipe_length: float = 0.12
-    bore_radius: float = 0.007
-    outer_radius: float = 0.010
-    width: int = 640
-    height: int = 480
-    f: float = 600.0
-    time_step: float = 0.002
-    arm_kp: float = 400.0
-    arm_kd: float = 40.0
-    table_kp: float = 200.0
-    table_kd: float = 30.0
+@dataclass(frozen=True)
+class CellGeometry:
+    """Where the cell's parts stand, derived once from the scenario [m, rad, px].
+
+    ``p_WT``: the pipe's upper endpoint in W (the task frame's origin); ``X_WB_translation``:
+    the arm's base; the camera's circle radius ``r``, ``axis_offset`` (x, z) in T, the image
+    ``width``, ``height`` and focal length ``f`` are the scenario's camera block and task.
+    """
+    r: float
+    p_WT: tuple
+    axis_offset: tuple
+    base_position: tuple
+    alpha_d: float
+    beta_d: float
+    pipe_length: float
+    bore_radius: float
+    outer_radius: float
+    width: int
+    height: int
+    f: float
+
+    @classmethod
+    def of(cls, scenario):
+        task, camera = scenario.task, scenario.camera
+        return cls(r=camera.r, p_WT=(0.0, 0.0, task.pipe_top_height), axis_offset=tuple(camera.axis_offset),
+                   base_position=(-task.base_distance, 0.0, 0.0), alpha_d=task.alpha_d, beta_d=task.beta_d,
+                   pipe_length=task.pipe_length, bore_radius=task.bore_radius,
+                   outer_radius=task.outer_radius, width=task.width, height=task.height, f=camera.f)
+
+
+def configure_package_map(package_map):
+    """Register the installed ``partial_servo_models`` package (its package.xml) and drop
+    ``drake_models``, so that a stray reference to it fails at once instead of downloading."""
+    if package_map.Contains("drake_models"):
+        package_map.Remove("drake_models")
+    if not package_map.Contains(MODELS_PACKAGE):
+        package_xml = importlib.resources.files(MODELS_PACKAGE).joinpath("package.xml")
+        package_map.AddPackageXml(str(package_xml))
 
 
 @dataclass
@@ -73,7 +95,7 @@ class Cell:
     rod_body: object
     pipe_body: object
     camera_body: object
-    params: CellParameters
+    params: CellGeometry
 
     def rod_label(self):
         return int(self.rod_body.index())
@@ -89,9 +111,13 @@ def pipe_rotation_W(alpha_d, beta_d):
     return RotationMatrix.MakeFromOneVector(d_W, 2)
 
 
-def camera_info(params):
-    return CameraInfo(width=params.width, height=params.height, focal_x=params.f, focal_y=params.f,
-                      center_x=params.width / 2.0, center_y=params.height / 2.0)
+def camera_config(params):
+    """Drake's CameraConfig of the cell's camera (no LCM, no compression: built by hand)."""
+    return CameraConfig(width=params.width, height=params.height,
+                        focal=CameraConfig.FocalLength(x=params.f, y=params.f),
+                        center_x=params.width / 2.0, center_y=params.height / 2.0,
+                        clipping_near=0.01, clipping_far=5.0, z_near=0.01, z_far=5.0,
+                        renderer_name=RENDERER, name="camera_sensor")
 
 
 def principal_point(params):
@@ -134,22 +160,21 @@ def table_position(params):
     return np.array([params.p_WT[0] + offset_W[0], params.p_WT[1] + offset_W[1], 0.0])
 
 
-def build_cell(builder, params):
-    """Add the plant, scene graph, renderer and camera of the cell to ``builder``.
+def build_cell(builder, scenario):
+    """Add the plant (``task.plant``: Drake's MultibodyPlantConfig), scene graph, renderer and
+    camera of the cell of ``scenario`` (an InsertionCell) to ``builder``.
 
     Returns:
         :class:`Cell`. The plant is finalised; arm and table joints have implicit PD gains.
     """
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=params.time_step)
+    params = CellGeometry.of(scenario)
+    plant, scene_graph = AddMultibodyPlant(scenario.task.plant, builder)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     parser = Parser(plant)
-    package_map = parser.package_map()
-    if package_map.Contains("drake_models"):
-        package_map.Remove("drake_models")  # a stray reference fails at once, offline
-    package_map.Add("partial_servo_models", MODELS)
-    arm = parser.AddModels(os.path.join(MODELS, "arm6.urdf"))[0]
-    table = parser.AddModels(os.path.join(MODELS, "turntable.urdf"))[0]
-    X_WB = RigidTransform(RotationMatrix.MakeZRotation(params.base_yaw), np.asarray(params.base_position, float))
+    configure_package_map(parser.package_map())
+    arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    table = parser.AddModelsFromUrl(TURNTABLE_URL)[0]
+    X_WB = RigidTransform(np.asarray(params.base_position, float))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_base", table),
                      RigidTransform(table_position(params)))
@@ -174,16 +199,14 @@ def build_cell(builder, params):
 
     for joint_name in ARM_JOINTS:
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
-        actuator.set_controller_gains(PdControllerGains(p=params.arm_kp, d=params.arm_kd))
+        actuator.set_controller_gains(ARM_GAINS)
     table_actuator = plant.GetJointActuatorByName("table_motor", table)
-    plant.get_mutable_joint_actuator(table_actuator.index()).set_controller_gains(
-        PdControllerGains(p=params.table_kp, d=params.table_kd))
+    plant.get_mutable_joint_actuator(table_actuator.index()).set_controller_gains(TABLE_GAINS)
     plant.Finalize()
 
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    core = RenderCameraCore(RENDERER, camera_info(params), ClippingRange(0.01, 5.0), RigidTransform())
-    sensor = RgbdSensor(plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(),
-                        ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(0.01, 5.0)))
+    color_camera, depth_camera = camera_config(params).MakeCameras()
+    sensor = RgbdSensor(plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(), color_camera, depth_camera)
     sensor.set_name("camera_sensor")
     builder.AddSystem(sensor)
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())

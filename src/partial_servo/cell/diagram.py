@@ -1,0 +1,235 @@
+"""The robot-cell diagram (seed sec. 5): alignment, then insertion.
+
+Wiring::
+
+    MultibodyPlant + SceneGraph (arm6, turntable, pipe) --> RgbdSensor (on the turntable)
+    RgbdSensor.label_image --> CrossingPointMeasurement (camera rate)
+    measurement E, valid --> JacobianController (believed r, f), CameraPolicy (time sharing)
+    TableCommand.theta -----> JacobianController, CameraPolicy, CrossingPointMeasurement
+    JacobianController.move -> ArmMotion (task-space IK), CameraPolicy
+    CameraPolicy.camera_step -> TableCommand
+    ArmMotion.desired_state, TableCommand.desired_state -> the plant's implicit PD
+
+The controller and the camera policy are the very systems of the kinematic diagrams. The run is
+the one pipeline's (:func:`partial_servo.pipeline.run`): loggers sample every camera period
+(timing in :mod:`partial_servo.cell.systems`), a monitor stops the simulator once the rod's end
+is ``task.insertion_depth`` deep, and the depth, the axis offset and the angle are computed
+afterwards from the logged plant state (:func:`cell_rows`).
+"""
+
+import math
+
+import numpy as np
+from pydrake.geometry import Rgba, Sphere
+from pydrake.lcm import DrakeLcm
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.visualization import ApplyVisualizationConfig
+
+from partial_servo.cell.arm_kinematics import ArmKinematics
+from partial_servo.cell.crossing_points import INSERTION
+from partial_servo.cell.model import ARM_JOINTS, CellGeometry, build_cell, principal_point
+from partial_servo.cell.systems import (ArmCounters, ArmMotion, CrossingPointMeasurement,
+                                        CrossingPointParameters, MeasurementState, TableCommand)
+from partial_servo.frames import R_WT
+from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers, connect_controller_and_policy
+from partial_servo.scenario import ScenarioError
+from partial_servo.systems import CameraPolicy, JacobianController
+
+# The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
+NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
+
+
+def start_configuration(kinematics, task):
+    """Arm joints that put the rod at the start pose task.p0 (relative to the pipe top)."""
+    result = kinematics.solve(NOMINAL_ARM, task.initial_pose(), max_iterations=200)
+    if not result.success:
+        raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
+                            f"({result.reason}, residual {result.residual:.3g})")
+    return result.q
+
+
+def build_cell_diagram(scenario, meshcat=None):
+    """Build the cell's closed loop for an InsertionCell scenario.
+
+    Args:
+        scenario: a validated :class:`partial_servo.scenario.Scenario` with an InsertionCell.
+        meshcat: a ``Meshcat`` to visualise in (``task.visualization``, Drake's
+            VisualizationConfig), or None.
+
+    Returns:
+        :class:`partial_servo.kinematic_diagram.BuiltDiagram` with ``cell`` (the plant and
+        sensor handles), the loggers of :func:`cell_rows`, and ``extras``: ``kinematics``
+        (the true rod kinematics), ``q0`` (the start joints), ``X_WB`` (the arm's base).
+    """
+    task, camera = scenario.task, scenario.camera
+    period, offset = camera.period, 0.5 * task.plant.time_step
+    builder = DiagramBuilder()
+    cell = build_cell(builder, scenario)
+    plant, params = cell.plant, cell.params
+    yaw_error = math.atan2(scenario.calibration.base_to_table_error, task.base_distance)
+    kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
+    believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error)
+    q0 = start_configuration(kinematics, task)
+    plant.SetDefaultPositions(cell.arm, q0)
+    plant.GetJointByName("table_joint", cell.table).set_default_angle(camera.theta0)
+
+    systems = {
+        "measurement": CrossingPointMeasurement(CrossingPointParameters(
+            rod_label=cell.rod_label(), pipe_label=cell.pipe_label(), center=principal_point(params),
+            focal=camera.f, spacing=task.line_spacing, goal_offset=task.goal_offset_px,
+            alignment=task.alignment, period=period)),
+        "controller": JacobianController(scenario.controller_parameters()),
+        "policy": CameraPolicy(scenario.policy_parameters(), task.maths, period, offset),
+        "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod),
+        "table_command": TableCommand(camera.theta0, period, offset),
+    }
+    for name, system in systems.items():
+        builder.AddNamedSystem(name, system)
+    measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
+    builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
+    builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
+    connect_controller_and_policy(builder, measurement, table.GetOutputPort("theta"), systems["controller"],
+                                  systems["policy"], arm_motion.GetInputPort("move"),
+                                  table.GetInputPort("camera_step"))
+    builder.Connect(measurement.GetOutputPort("stage"), arm_motion.GetInputPort("stage"))
+    builder.Connect(arm_motion.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
+    builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
+    zero = builder.AddNamedSystem("zero_actuation", ConstantVectorSource(np.zeros(plant.num_actuators())))
+    builder.Connect(zero.get_output_port(0), plant.get_actuation_input_port())
+    loggers = add_loggers(builder, {
+        "plant_state": plant.get_state_output_port(),
+        "theta": table.GetOutputPort("theta"),
+        "image_error": measurement.GetOutputPort("image_error"),
+        "valid": measurement.GetOutputPort("valid"),
+        "stage": measurement.GetOutputPort("stage"),
+        "move": systems["controller"].GetOutputPort("move"),
+        "camera_step": systems["policy"].GetOutputPort("camera_step"),
+        "desired_state": arm_motion.GetOutputPort("desired_state"),
+    }, period)
+    if meshcat is not None:
+        # Meshcat only: the LCM half of the visualisation goes to an in-memory bus.
+        ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=DrakeLcm("memq://"))
+    diagram = builder.Build()
+    diagram.set_name("rod_insertion_cell")
+    X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
+    return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers, cell=cell, sample_offset=offset,
+                        extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB})
+
+
+def pipe_axis_W(task):
+    """The pipe's upward unit axis in W."""
+    d_T = np.array([task.alpha_d, 1.0, task.beta_d])
+    return R_WT @ (d_T / np.linalg.norm(d_T))
+
+
+def insertion_geometry(task, tip_W, axis_W):
+    """(depth of the rod's end below the pipe top along the pipe axis [m], largest distance of
+    the rod's axis from the pipe's axis over the part inside [m], rod-pipe angle [deg])."""
+    top = np.array([0.0, 0.0, task.pipe_top_height])
+    a = pipe_axis_W(task)
+    depth = float(-(tip_W - top) @ a)
+    rod_up = -axis_W
+    angle = math.degrees(math.acos(np.clip(rod_up @ a, -1.0, 1.0)))
+
+    def off_axis(point):
+        v = point - top
+        return float(np.linalg.norm(v - (v @ a) * a))
+
+    offset = 0.0
+    if depth > 0.0:
+        # The rod's axis where it crosses the pipe top's plane, and at its end.
+        s = depth / max(rod_up @ a, 1e-9)
+        offset = max(off_axis(tip_W), off_axis(tip_W + s * rod_up))
+    return depth, offset, angle
+
+
+def _arm_and_table_indices(cell):
+    plant = cell.plant
+    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
+    return arm, plant.GetJointByName("table_joint", cell.table).position_start()
+
+
+def inserted_at(built, scenario, sample):
+    """Whether the rod's end is ``task.insertion_depth`` deep in the logged ``sample`` (for the
+    monitor)."""
+    arm, _ = _arm_and_table_indices(built.cell)
+    tip_W, axis_W = built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][arm])
+    return insertion_geometry(scenario.task, tip_W, axis_W)[0] >= scenario.task.insertion_depth
+
+
+def cell_rows(built, scenario, logs, root_context):
+    """The record's rows from the logs: the true rod pose and its errors from the logged plant
+    state (with the true kinematics), and the cell's own columns and summary entries.
+
+    Returns:
+        (rows: pose (n, 5), theta (n, 1), image_error, valid (n, 1), move, camera_step; extra:
+        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg; summary dict).
+    """
+    task, cell = scenario.task, built.cell
+    kinematics = built.extras["kinematics"]
+    arm, table = _arm_and_table_indices(cell)
+    positions = logs["plant_state"][:, : cell.plant.num_positions()]
+    q_arm = positions[:, arm]
+    geometry = []
+    for q in q_arm:
+        tip_W, axis_W = kinematics.tip_and_axis_W(q)
+        geometry.append((tip_W, *insertion_geometry(task, tip_W, axis_W)))
+    tip_W = np.array([g[0] for g in geometry])
+    depth, axis_offset, angle_deg = (np.array([g[i] for g in geometry]) for i in (1, 2, 3))
+    stage = logs["stage"][:, 0].astype(int)
+    X_BW = built.extras["X_WB"].inverse()
+    rows = {
+        "pose": np.array([kinematics.task(q) for q in q_arm]),
+        "theta": logs["theta"][:, :1], "image_error": logs["image_error"], "valid": logs["valid"] > 0.5,
+        "move": logs["move"], "camera_step": logs["camera_step"][:, 0],
+    }
+    extra = {"stage": stage, "q_arm": q_arm, "table_angle": positions[:, table], "tip_W": tip_W,
+             "tip_B": np.array([X_BW @ p for p in tip_W]), "depth": depth, "axis_offset": axis_offset,
+             "angle_deg": angle_deg}
+    counters = ArmCounters(built.systems["arm_motion"].GetMyContextFromRoot(root_context)
+                           .get_discrete_state(1).CopyToVector())
+    measured = MeasurementState(built.systems["measurement"].GetMyContextFromRoot(root_context)
+                                .get_discrete_state_vector().CopyToVector())
+    inserted = bool(np.any(depth >= task.insertion_depth))
+    converged = inserted and float(angle_deg[-1]) < scenario.stop.angle_tolerance_deg
+    starts = np.flatnonzero(stage == INSERTION)
+    inside = depth > 0.0
+    summary = {
+        "converged": converged,
+        "inserted": inserted,
+        "insertion_step": int(starts[0]) if starts.size else None,
+        "final_angle_error_deg": float(angle_deg[-1]),
+        "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
+        "clearance_mm": 1000.0 * task.clearance,
+        "insertion_depth_mm": 1000.0 * float(depth[-1]),
+        "renders": int(measured.renders),
+        "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
+        "ik_failures": int(counters.ik_failures),
+        "joint_limit_failures": int(counters.joint_limit_failures),
+    }
+    return rows, extra, summary, depth >= task.insertion_depth
+
+
+def add_meshcat_markers(meshcat, built, scenario):
+    """The goal point and the camera's viewing frustum; the frustum hangs under the camera
+    body's own Meshcat path, so the visualizer (and its recording) move it with the table."""
+    task, camera = scenario.task, scenario.camera
+    meshcat.SetObject("goal", Sphere(0.01), Rgba(1.0, 0.8, 0.0, 1.0))
+    meshcat.SetTransform("goal", RigidTransform([0.0, 0.0, task.pipe_top_height]))
+    depth = 0.45
+    half_w, half_h = 0.5 * task.width / camera.f * depth, 0.5 * task.height / camera.f * depth
+    corners = np.array([[-half_w, -half_h, depth], [half_w, -half_h, depth], [half_w, half_h, depth],
+                        [-half_w, half_h, depth]]).T
+    starts = np.concatenate([np.zeros((3, 4)), corners], axis=1)
+    ends = np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=1)
+    meshcat.SetLineSegments(f"{camera_body_path(built)}/frustum", starts, ends, 2.0, Rgba(0.1, 0.1, 0.1, 1.0))
+
+
+def camera_body_path(built):
+    """The Meshcat path of the camera body's frame under the illustration visualizer."""
+    cell = built.cell
+    inspector = cell.scene_graph.model_inspector()
+    frame = cell.plant.GetBodyFrameIdOrThrow(cell.camera_body.index())
+    return "/drake/illustration/" + inspector.GetName(frame).replace("::", "/")

@@ -1,0 +1,204 @@
+"""The one pipeline: ``build(scenario)`` picks the diagram's factory by the scenario's task
+type (the only dispatch on the kind of task); ``run(scenario)`` drives Drake's ``Simulator``
+for every task, the robot cell included.
+
+Every diagram logs with ``LogVectorOutput`` once per look-and-move period, so row j of every log
+holds step j: the true pose and the camera angle *before* the j-th move, the image error E_j,
+the move dP_j and the camera step dtheta_j. A monitor (``Simulator.set_monitor``) stops the
+run at the first step that is done (converged for the kinematic tasks, the configured insertion
+depth for the cell); after ``stop.max_steps`` moves the run ends anyway (max_steps + 1 images).
+The phases (build, simulation) are timed here, outside the systems.
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from partial_servo.cell.diagram import add_meshcat_markers, build_cell_diagram, cell_rows, inserted_at
+from partial_servo.kinematic_diagram import build_kinematic_diagram
+from partial_servo.scenario import InsertionCell, PointTask, RodTask, StereoRods
+from partial_servo.stereo_diagram import build_stereo_diagram
+
+_logger = logging.getLogger(__name__)
+
+
+@dataclass
+class RunRecord:
+    """The per-step record of one run; arrays have one row per step j = 0..n-1.
+
+    ``pose`` is the absolute true pose q_j, ``pose_error`` P_j = q_j - q_d, ``theta`` (n,
+    cameras) the camera angle(s), ``image_error`` E_j, ``valid`` (n, cameras) whether each view
+    was measurable, ``move`` dP_j, ``camera_step`` dtheta_j (zero for fixed cameras).
+    ``steps`` is the index of the first done row (the number of moves made before it) or
+    ``stop.max_steps``. ``extra``: per-row arrays of the task (the cell's stage, joints, depth,
+    ...); ``summary``: the task's own summary entries (the cell's ``inserted`` and others);
+    ``built``: the diagram that ran (the cell's figures render views with it).
+    """
+    scenario: object
+    step: np.ndarray
+    pose: np.ndarray
+    pose_error: np.ndarray
+    theta: np.ndarray
+    image_error: np.ndarray
+    valid: np.ndarray
+    move: np.ndarray
+    camera_step: np.ndarray
+    converged: bool
+    steps: int
+    timing: dict
+    extra: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+    built: object = None
+
+    @property
+    def wall_time_s(self):
+        return self.timing["simulation_s"]
+
+    @property
+    def travel(self):
+        """Distance travelled by the controlled point until convergence [m] (seed Fig. 4a)."""
+        moves = self.move[: self.steps, : self.scenario.task.maths.position_size]
+        return float(np.sum(np.linalg.norm(moves, axis=1)))
+
+    def errors(self):
+        """The task's named true errors of every row (distance, or position and angle)."""
+        return self.scenario.task.errors(self.pose)
+
+
+def _kinematic_rows(built, scenario, logs, root_context):
+    count = logs["pose"].shape[0]
+    if "theta" in logs:
+        theta, camera_step = logs["theta"], logs["camera_step"][:, 0]
+    else:  # fixed cameras: one angle per camera
+        theta = np.tile(np.asarray(scenario.camera_angles, dtype=float), (count, 1))
+        camera_step = np.zeros(count)
+    rows = {"pose": logs["pose"], "theta": theta, "image_error": logs["image_error"],
+            "valid": logs["valid"] > 0.5, "move": logs["move"], "camera_step": camera_step}
+    return rows, {}, {}, scenario.task.converged(logs["pose"], scenario.stop)
+
+
+def build(scenario, meshcat=None):
+    """The diagram of ``scenario``, chosen by its task type (the one dispatch on the kind of
+    task); returns a :class:`partial_servo.kinematic_diagram.BuiltDiagram` whose ``done``
+    (the latest logged sample {name: vector} -> bool, for the monitor) and ``rows`` (logs,
+    root context -> the record's rows) are the task's. ``meshcat``: robot cell only."""
+    task_type = type(scenario.task)
+    if meshcat is not None and task_type is not InsertionCell:
+        raise ValueError("Meshcat needs the robot cell (an InsertionCell scenario)")
+    if task_type in (PointTask, RodTask, StereoRods):
+        built = (build_stereo_diagram if task_type is StereoRods else build_kinematic_diagram)(scenario)
+        built.done = lambda sample: bool(scenario.task.converged(sample["pose"], scenario.stop))
+        built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
+    elif task_type is InsertionCell:
+        built = build_cell_diagram(scenario, meshcat)
+        built.done = lambda sample: inserted_at(built, scenario, sample)
+        built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
+    else:
+        raise TypeError(f"no diagram for a task of type {task_type.__name__}")
+    return built
+
+
+def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, progress=False,
+        realtime=False):
+    """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
+
+    Args:
+        scenario: a validated :class:`partial_servo.scenario.Scenario`.
+        stop_at_convergence: stop at the first done step (else run ``stop.max_steps`` moves).
+        meshcat: robot cell: a Meshcat to draw in; ``record_html``: write a self-contained
+            replay there (returns its text in ``record.extra["replay_html"]``, the caller writes it).
+        progress: show a progress bar of the looks (tqdm).
+        realtime: pace the simulation at real time (for live viewing).
+    """
+    start = time.perf_counter()
+    built = build(scenario, meshcat)
+    diagram = built.diagram
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    if realtime:
+        simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_mutable_context()
+    if scenario.camera.pixel_noise > 0.0:
+        diagram.SetRandomContext(context, RandomGenerator(scenario.camera.seed))
+    if meshcat is not None:
+        add_meshcat_markers(meshcat, built, scenario)
+        if record_html:
+            meshcat.StartRecording(set_visualizations_while_recording=False)
+    period, offset = scenario.camera.period, built.sample_offset
+    logger_contexts = [(logger, logger.GetMyContextFromRoot(context)) for logger in built.loggers.values()]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=scenario.stop.max_steps, desc="look-and-move", unit="look")
+
+    sampled = []
+
+    def monitor(root_context):
+        # The monitor runs after each simulator step, before the discrete updates due at that
+        # time: at t_j + sample_offset every signal belongs to step j. Sample it once, then
+        # judge the sample.
+        t = root_context.get_time() - offset
+        j = round(t / period)
+        if abs(t - j * period) > 1e-9 * max(1.0, j * period) or j in sampled:
+            return EventStatus.DidNothing()
+        sampled.append(j)
+        for logger, logger_context in logger_contexts:
+            logger.ForcedPublish(logger_context)
+        if bar is not None:
+            bar.update(j - bar.n)
+        sample = {name: logger.GetLog(logger_context).data()[:, -1]
+                  for (name, logger), (_, logger_context) in zip(built.loggers.items(), logger_contexts)}
+        if stop_at_convergence and built.done(sample):
+            return EventStatus.ReachedTermination(diagram, "done")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    built_at = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
+    simulated_at = time.perf_counter()
+    if bar is not None:
+        bar.close()
+    if meshcat is not None and record_html:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+
+    logs = {name: logger.FindLog(context).data().T.copy() for name, logger in built.loggers.items()}
+    rows, extra, summary, done_rows = built.rows(logs, context)
+    done_at = np.flatnonzero(done_rows)
+    finished = done_at.size > 0
+    steps = int(done_at[0]) if finished else scenario.stop.max_steps
+    count = steps + 1 if finished and stop_at_convergence else rows["pose"].shape[0]
+    converged = bool(summary.pop("converged", finished))
+    timing = {"build_s": built_at - start, "simulation_s": simulated_at - built_at,
+              "simulated_time_s": float(context.get_time())}
+    timing["real_time_factor"] = timing["simulated_time_s"] / max(timing["simulation_s"], 1e-12)
+    record = RunRecord(
+        scenario=scenario, step=np.arange(count), pose=rows["pose"][:count],
+        pose_error=rows["pose"][:count] - scenario.task.goal_pose(), theta=rows["theta"][:count],
+        image_error=rows["image_error"][:count], valid=rows["valid"][:count], move=rows["move"][:count],
+        camera_step=rows["camera_step"][:count], converged=converged, steps=steps, timing=timing,
+        extra={key: value[:count] for key, value in extra.items()}, summary=summary, built=built)
+    _logger.debug("%s: %s after %d steps (%.3f s simulation)", type(scenario.task).__name__,
+                  "done" if finished else "not done", steps, timing["simulation_s"])
+    return record
+
+
+def controller_jacobians(record):
+    """The controller's weak-perspective Jacobians J_j of the moves made (steps 0..steps-1),
+    stacked over the views measured at each step; a (0, p) array where none was. For Theorem
+    1's spanning check."""
+    law = record.scenario.controller_parameters()
+    count = min(record.steps, record.step.size)
+    theta = record.theta.reshape(record.step.size, -1)
+    valid = record.valid.reshape(record.step.size, -1)
+    jacobians = []
+    for j in range(count):
+        rows = [law.task.weak_jacobian(theta[j, i], law.k) for i in range(theta.shape[1]) if valid[j, i]]
+        jacobians.append(np.concatenate(rows, axis=0) if rows else np.zeros((0, law.task.pose_size)))
+    return jacobians

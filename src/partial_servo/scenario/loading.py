@@ -1,0 +1,246 @@
+"""Loading scenario files and overrides, with one-line errors; validated variants.
+
+Loading is Drake's ``yaml_load_typed`` twice, as in ``examples/hardware_sim``: the file, then the
+command-line overrides with ``defaults=`` the loaded scenario. An override ``KEY=VALUE`` uses a
+dotted path (``controller.lam=0.5``; VALUE is YAML). Overrides into the task are written with
+the loaded task's own tag (``task: !RodTask {p0: [...]}``): without it ``yaml_load_typed``
+silently picks the union's first alternative and drops the file's other task fields.
+
+Before the typed load, the keys of the file and of the overrides are walked against the schema,
+so that an unknown key is named with its full path and a suggestion (today's path for a flat
+name of the earlier schema, or the closest valid path).
+"""
+
+import copy
+import dataclasses
+import difflib
+import textwrap
+
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
+
+from partial_servo.scenario.schema import NOT_APPLICABLE, TASK_TYPES, Scenario, ScenarioError
+
+TAGS = {f"!{cls.__name__}": cls for cls in TASK_TYPES}
+
+# The flat keys of the earlier schema, and where they live now.
+RENAMED = {
+    "lam": "controller.lam", "rank_tolerance": "controller.rank_tolerance",
+    "camera_step": "camera.step", "theta0": "camera.theta0", "r": "camera.r", "f": "camera.f",
+    "measurement": "camera.measurement", "pixel_noise": "camera.pixel_noise", "seed": "camera.seed",
+    "axis_offset": "camera.axis_offset", "period": "camera.period",
+    "policy": "policy.name", "first_direction": "policy.first_direction",
+    "switch_period": "policy.switch_period", "first_subtask": "policy.first_subtask",
+    "eps": "stop.eps", "position_tolerance": "stop.eps", "angle_tolerance_deg": "stop.angle_tolerance_deg",
+    "max_steps": "stop.max_steps", "plant_time_step": "task.plant.time_step",
+    "aligned_px": "task.alignment.px", "aligned_slope": "task.alignment.slope",
+    "aligned_steps": "task.alignment.steps", "aligned_span": "task.alignment.span",
+}
+
+
+def one_line(error):
+    return " ".join(str(error).split())
+
+
+def _nested(dotted_key, value):
+    data = value
+    for part in reversed(dotted_key.split(".")):
+        data = {part: data}
+    return data
+
+
+def _merge(into, data):
+    for key, value in data.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
+
+
+def parse_overrides(overrides):
+    """["a.b=1", "task.p0=[7,7]"] -> nested dict; VALUE parsed as YAML."""
+    data = {}
+    for item in overrides or []:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ScenarioError(f"override {item!r} is not KEY=VALUE (KEY a dotted path such as controller.lam)")
+        try:
+            value = yaml_load(data=f"value: {text}")["value"]
+        except Exception as error:  # the yaml parser's errors are RuntimeError
+            raise ScenarioError(f"override {item!r}: cannot parse the value: {one_line(error)}")
+        _merge(data, _nested(key, value))
+    return data
+
+
+def _fields_of(schema):
+    """{name: type} of a dataclass or of one of Drake's config structs; None for a leaf type."""
+    if dataclasses.is_dataclass(schema):
+        return {f.name: f.type for f in dataclasses.fields(schema)}
+    if hasattr(schema, "__fields__"):
+        return {f.name: f.type for f in schema.__fields__}
+    return None
+
+
+def _valid_paths(schema, prefix=""):
+    """Every dotted path of a schema (for suggestions)."""
+    paths = []
+    for name, kind in (_fields_of(schema) or {}).items():
+        path = f"{prefix}{name}"
+        paths.append(path)
+        if _fields_of(kind) is not None:
+            paths.extend(_valid_paths(kind, path + "."))
+    return paths
+
+
+def _suggest(path, valid):
+    leaf = path.split(".")[-1]
+    renamed = RENAMED.get(path) or RENAMED.get(leaf)
+    if renamed:
+        return f"; it is now {renamed!r}"
+    close = difflib.get_close_matches(path, valid, n=1, cutoff=0.6)
+    close = close or [p for p in valid if p.split(".")[-1] == leaf][:1]
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _check_keys(data, schema, where, task_type, prefix=""):
+    """Unknown keys and non-mappings where a block is expected, named by their dotted path."""
+    fields = _fields_of(schema)
+    for key, value in data.items():
+        if key == "_tag":
+            continue
+        path = f"{prefix}{key}"
+        if key not in fields:
+            valid = _valid_paths(Scenario) + [f"task.{p}" for p in _valid_paths(task_type)]
+            raise ScenarioError(f"{where}: unknown key {path!r}{_suggest(path, valid)}")
+        kind = task_type if path == "task" else fields[key]
+        if _fields_of(kind) is not None:
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{where}: {path!r} must be a mapping of its keys "
+                                    f"({', '.join(_fields_of(kind))}); got {value!r}")
+            _check_keys(value, kind, where, task_type, path + ".")
+
+
+def _check_applicable(data, task_type, where):
+    """A key that the task does not use is an error, not silently ignored."""
+    for path, reason in NOT_APPLICABLE.get(task_type, {}).items():
+        node = data
+        for part in path.split("."):
+            if not isinstance(node, dict) or part not in node:
+                break
+            node = node[part]
+        else:
+            raise ScenarioError(f"{where}: {path} does not apply to a {task_type.__name__} scenario: {reason}")
+
+
+def _leaves(data, prefix=""):
+    for key, value in data.items():
+        if key == "_tag":
+            continue
+        if isinstance(value, dict) and value:
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def _yaml_text(data, task_tag):
+    """YAML of a nested dict whose ``task`` entry is written with ``task_tag``."""
+    data = dict(data)
+    task = data.pop("task", None)
+    text = yaml_dump(data) if data else ""
+    if task is not None:
+        task = {k: v for k, v in task.items() if k != "_tag"}
+        body = textwrap.indent(yaml_dump(task), "  ") if task else " {}"
+        text += f"task: {task_tag}\n{body}" if task else f"task: {task_tag}{body}\n"
+    return text
+
+
+def _typed_load(data, task_tag, defaults, where):
+    """yaml_load_typed of ``data`` onto ``defaults``; a failure names the offending key."""
+    try:
+        return yaml_load_typed(schema=Scenario, data=_yaml_text(data, task_tag), defaults=defaults)
+    except Exception as error:
+        message = one_line(error)
+        for path, value in _leaves(data):
+            try:
+                yaml_load_typed(schema=Scenario, data=_yaml_text(_nested(path, value), task_tag),
+                                defaults=defaults)
+            except Exception as key_error:
+                message = f"key {path!r}: {one_line(key_error)}"
+                break
+        raise ScenarioError(f"{where}: {message}")
+
+
+def _task_tag(raw, path):
+    task = raw.get("task")
+    tags = ", ".join(TAGS)
+    if not isinstance(task, dict) or task.get("_tag") not in TAGS:
+        raise ScenarioError(f"{path}: 'task' must be a tagged mapping, one of {tags} "
+                            f"(e.g. 'task: !RodTask {{p0: [0.05, 0.1, -0.06, 0.3, -0.2]}}')")
+    return task["_tag"]
+
+
+def load_scenario(path, overrides=None):
+    """Load a scenario file, apply ``KEY=VALUE`` overrides, validate.
+
+    Args:
+        path: YAML file: ``task: !Tag {...}`` and the shared blocks.
+        overrides: list of "dotted.key=VALUE" strings.
+
+    Returns:
+        A validated :class:`partial_servo.scenario.Scenario`.
+
+    Raises:
+        ScenarioError: with a one-line message naming the file or override and the problem.
+    """
+    try:
+        with open(path, encoding="utf-8") as stream:
+            text = stream.read()
+    except OSError as error:
+        raise ScenarioError(f"cannot read scenario file {path}: {error.strerror}")
+    try:
+        raw = yaml_load(data=text)
+    except Exception as error:
+        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}")
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: expected a mapping of scenario keys")
+    tag = _task_tag(raw, path)
+    task_type = TAGS[tag]
+    _check_keys(raw, Scenario, path, task_type)
+    _check_applicable(raw, task_type, path)
+    scenario = _typed_load(raw, tag, Scenario(task=task_type()), path)
+    override_data = parse_overrides(overrides)
+    if override_data:
+        task_override = override_data.get("task")
+        if isinstance(task_override, dict) and "_tag" in task_override and task_override["_tag"] != tag:
+            raise ScenarioError("override: the task's kind cannot be changed; use another scenario file")
+        _check_keys(override_data, Scenario, "override", task_type)
+        _check_applicable(override_data, task_type, "override")
+        scenario = _typed_load(override_data, tag, scenario, "override")
+    return scenario.validate()
+
+
+def variant(scenario, changes, check_gain=True):
+    """A validated copy of ``scenario`` with ``changes`` {dotted path: value} applied.
+
+    The analysis makes its variants with this (another lam, camera angle, start, calibration),
+    so each goes through the same range checks as a file; ``check_gain=False`` lets lam leave
+    (0, 2) (the cycle study crosses lam = 2 on purpose).
+    """
+    result = copy.deepcopy(scenario)
+    for path, value in changes.items():
+        *parents, leaf = path.split(".")
+        node = result
+        for part in parents:
+            node = getattr(node, part)
+        if not hasattr(node, leaf):
+            raise ScenarioError(f"variant: unknown key {path!r}")
+        setattr(node, leaf, copy.deepcopy(value))
+    return result.validate(check_gain=check_gain)
+
+
+def scenario_as_dict(scenario):
+    """Plain-JSON dictionary of the fully resolved scenario (the task's kind under ``task.kind``)."""
+    data = yaml_load(data=yaml_dump_typed(scenario))
+    data["task"].pop("_tag", None)
+    data["task"] = {"kind": type(scenario.task).__name__, **data["task"]}
+    return data

@@ -1,0 +1,536 @@
+"""The scenario: one dataclass of small config blocks, the task chosen by a YAML tag.
+
+Every default lives here, once. Each block checks its own ranges (``validate``); checks that
+need two blocks (the camera step and the policy, the camera's circle and the pipe) are
+:meth:`Scenario.validate`'s. SI units: metres, radians, seconds; focal lengths and image errors
+in pixels. ``task.p0`` is always the initial pose *error* P (seed notation); for the rod tasks
+P = (X, Y, Z, alpha - alpha_d, beta - beta_d).
+
+The task variants (YAML tags ``!PointTask``, ``!RodTask``, ``!StereoRods``, ``!InsertionCell``)
+also carry the task's geometry and its error measures (goal pose, convergence test), so nothing
+downstream compares task names: it asks the task.
+
+This module must not use ``from __future__ import annotations``: ``yaml_load_typed`` reads the
+annotations as types.
+"""
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.visualization import VisualizationConfig
+
+from partial_servo.camera_policies import POLICIES, PolicyParameters
+from partial_servo.frames import camera_pose_in_world
+from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, ControllerParameters
+from partial_servo.projection import MEASUREMENT_MODELS, point_image_error, rod_direction, rod_image_error
+from partial_servo.tasks import POINT_2D, ROD_3D
+
+_logger = logging.getLogger(__name__)
+
+# The rod held by the cell's arm (models/arm6.urdf): radius and length [m].
+CELL_ROD_RADIUS = 0.005
+CELL_ROD_LENGTH = 0.10
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that cannot be used; the message is one line for users."""
+
+
+def require(condition, message):
+    """Raise :class:`ScenarioError` with ``message`` unless ``condition``."""
+    if not condition:
+        raise ScenarioError(message)
+
+
+def _finite(name, value):
+    require(value is not None and math.isfinite(value), f"{name} must be a finite number (got {value})")
+
+
+def _finite_list(name, values, size=None):
+    require(values is not None, f"{name} must be set")
+    if size is not None:
+        require(len(values) == size, f"{name} must have {size} entries; got {len(values)}")
+    require(all(v is not None and math.isfinite(v) for v in values), f"{name} must hold finite numbers")
+
+
+# ---------------------------------------------------------------------------------------------
+# The task variants.
+
+
+@dataclass
+class PointTask:
+    """The reduced 2-D task (seed sec. 4.1): a point on a plane, a camera on a circle about it.
+
+    ``p0``: the initial position (X, Z) of the point [m] (the seed: (7, 7)).
+    """
+    p0: List[float] = field(default_factory=lambda: [7.0, 7.0])
+
+    maths = POINT_2D
+    label = "point task"
+
+    def validate(self):
+        _finite_list("task.p0", self.p0, self.maths.pose_size)
+
+    def goal_pose(self):
+        """Absolute pose of the goal in T: the origin."""
+        return np.zeros(2)
+
+    def initial_pose(self):
+        """Absolute initial pose q0 = goal + p0."""
+        return self.goal_pose() + np.asarray(self.p0, dtype=float)
+
+    def errors(self, q):
+        """Named true errors of poses q (..., 2): ``distance`` [m] to the goal."""
+        return {"distance": np.linalg.norm(np.asarray(q) - self.goal_pose(), axis=-1)}
+
+    def converged(self, q, stop):
+        """Whether poses q (..., 2) are within ``stop.eps`` of the goal."""
+        return self.errors(q)["distance"] < stop.eps
+
+    def image_error(self, q, X_WC, camera, noise=None):
+        """(E, valid) of the true pose q seen from X_WC by ``camera`` (seed eq. 3's ix)."""
+        return point_image_error(q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise)
+
+
+def rod_angle_error_deg(q, alpha_d, beta_d):
+    """Angle [deg] between the rod's direction (alpha, 1, beta) and the pipe's, for q (..., 5)."""
+    q = np.asarray(q)
+    cosine = np.sum(rod_direction(q[..., 3], q[..., 4])
+                    * rod_direction(np.asarray(alpha_d), np.asarray(beta_d)), axis=-1)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+@dataclass
+class RodGeometry:
+    """What the rod tasks share: a rod to align with a pipe whose direction is (alpha_d, 1,
+    beta_d), its pose error P = (X, Y, Z [m], alpha - alpha_d, beta - beta_d), the errors and
+    the convergence test. Not a task of its own (no YAML tag).
+
+    ``p0``: the initial P; ``rod_length``, ``pipe_length`` [m].
+    """
+    p0: List[float] = field(default_factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2])
+    alpha_d: float = 0.2
+    beta_d: float = -0.1
+    rod_length: float = 0.1
+    pipe_length: float = 0.1
+
+    maths = ROD_3D
+    label = "rod task"
+
+    def validate(self):
+        _finite_list("task.p0", self.p0, self.maths.pose_size)
+        _finite("task.alpha_d", self.alpha_d)
+        _finite("task.beta_d", self.beta_d)
+        _finite("task.rod_length", self.rod_length)
+        _finite("task.pipe_length", self.pipe_length)
+        require(self.rod_length > 0.0 and self.pipe_length > 0.0,
+                "task.rod_length and task.pipe_length must be positive")
+
+    def goal_pose(self):
+        """Absolute pose of the goal in T: the pipe's upper end and direction."""
+        return np.array([0.0, 0.0, 0.0, self.alpha_d, self.beta_d])
+
+    def initial_pose(self):
+        return self.goal_pose() + np.asarray(self.p0, dtype=float)
+
+    def errors(self, q):
+        """Named true errors of poses q (..., 5): ``position`` [m] of the rod's lower end from
+        the pipe's upper end, ``angle_deg`` between the rod and the pipe."""
+        P = np.asarray(q) - self.goal_pose()
+        return {"position": np.linalg.norm(P[..., :3], axis=-1),
+                "angle_deg": rod_angle_error_deg(q, self.alpha_d, self.beta_d)}
+
+    def converged(self, q, stop):
+        """|(X, Y, Z)| < ``stop.eps`` and the rod-pipe angle < ``stop.angle_tolerance_deg``."""
+        errors = self.errors(q)
+        return (errors["position"] < stop.eps) & (errors["angle_deg"] < stop.angle_tolerance_deg)
+
+    def image_error(self, q, X_WC, camera, noise=None):
+        """(E, valid) of the true pose q seen from X_WC by ``camera`` (seed eq. 8's measurements)."""
+        return rod_image_error(q, X_WC, camera.f, camera.measurement, self.alpha_d, self.beta_d,
+                               self.rod_length, self.pipe_length, (0.0, 0.0, 0.0), noise)
+
+
+@dataclass
+class RodTask(RodGeometry):
+    """The 3-D rod task (seed sec. 4.2) with the kinematic (ideal) robot and one camera on a
+    turntable."""
+
+
+@dataclass
+class Occlusion:
+    """Which cameras of the stereo pair are available at each step.
+
+    ``probability``: each camera occluded independently with this probability per step;
+    ``pattern``: rows of 0/1, one entry per camera, cycled step by step (overrides probability);
+    ``seed``: seed of the random occlusions (step j's draw depends only on (seed, j)).
+    """
+    probability: float = 0.5
+    pattern: List[List[float]] = field(default_factory=list)
+    seed: int = 0
+
+    def validate(self, camera_count):
+        require(self.probability is not None and 0.0 <= self.probability < 1.0,
+                f"task.occlusion.probability must lie in [0, 1); got {self.probability}")
+        for row in self.pattern:
+            require(len(row) == camera_count and all(v in (0.0, 1.0) for v in row),
+                    f"task.occlusion.pattern rows must hold one 0 or 1 per camera; got {row}")
+        require(self.seed is not None and self.seed >= 0, f"task.occlusion.seed must be >= 0; got {self.seed}")
+
+    def available(self, step_index, camera_count):
+        """(n,) bool availability of each of ``camera_count`` cameras at step j."""
+        if self.pattern:
+            return np.asarray(self.pattern[step_index % len(self.pattern)], dtype=float) > 0.5
+        draw = np.random.default_rng([self.seed, step_index]).random(camera_count)
+        return draw >= self.probability
+
+
+@dataclass
+class StereoRods(RodGeometry):
+    """The rod task with fixed cameras occluded in turn (seed secs. 1 and 3): each step the same
+    generic controller uses the rows of the cameras that see the rods.
+
+    ``camera_angles``: theta of each fixed camera on the circle of radius camera.r [rad].
+    """
+    camera_angles: List[float] = field(default_factory=lambda: [0.0, 1.2])
+    occlusion: Occlusion = field(default_factory=Occlusion)
+
+    label = "stereo pair"
+
+    def validate(self):
+        RodGeometry.validate(self)
+        require(len(self.camera_angles) >= 1, "task.camera_angles must name at least one camera")
+        _finite_list("task.camera_angles", self.camera_angles)
+        self.occlusion.validate(len(self.camera_angles))
+
+
+@dataclass
+class Alignment:
+    """The cell's switch from alignment to insertion: |ix|, |iy| < ``px`` [px] and |i_alpha|
+    < ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad]."""
+    px: float = 1.5
+    slope: float = 0.01
+    steps: int = 6
+    span: float = 0.6
+
+    def validate(self):
+        for name in ("px", "slope", "span"):
+            _finite(f"task.alignment.{name}", getattr(self, name))
+        require(self.px > 0.0 and self.slope > 0.0 and self.steps >= 1 and self.span >= 0.0,
+                "task.alignment: px, slope and steps must be positive and span >= 0")
+
+
+def _cell_plant_default():
+    return MultibodyPlantConfig(time_step=0.002)
+
+
+def _cell_visualization_default():
+    return VisualizationConfig(publish_proximity=False, publish_contacts=False, publish_inertia=False)
+
+
+@dataclass
+class InsertionCell(RodGeometry):
+    """The robot cell (seed sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
+    hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
+    crossing-point measurements, alignment then insertion.
+
+    ``p0``: the rod's lower end and direction relative to the pipe's top; ``bore_radius``,
+    ``outer_radius`` [m] of the pipe (the rod's radius is 0.005 m); ``pipe_top_height`` [m]
+    above the floor; ``base_distance``: the arm's base from the table's centre [m];
+    ``width``, ``height``: the image [px] (the focal length is camera.f); ``line_spacing``: of
+    the crossing-point lines [px]; ``goal_offset_px``: the alignment goal above the pipe's upper
+    end [px]; ``insertion_depth``: the run stops when the rod's end is this deep [m];
+    ``push_along_rod``: the insertion's vertical move follows the rod's own axis; ``plant``:
+    Drake's MultibodyPlantConfig; ``visualization``: Drake's VisualizationConfig (Meshcat).
+    """
+    p0: List[float] = field(default_factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25])
+    pipe_length: float = 0.12
+    rod_length: float = CELL_ROD_LENGTH
+    bore_radius: float = 0.007
+    outer_radius: float = 0.010
+    pipe_top_height: float = 0.30
+    base_distance: float = 0.65
+    width: int = 640
+    height: int = 480
+    line_spacing: int = 20
+    goal_offset_px: float = 80.0
+    alignment: Alignment = field(default_factory=Alignment)
+    insertion_depth: float = 0.02
+    push_along_rod: bool = True
+    plant: MultibodyPlantConfig = field(default_factory=_cell_plant_default)
+    visualization: VisualizationConfig = field(default_factory=_cell_visualization_default)
+
+    label = "robot cell"
+
+    def validate(self):
+        RodGeometry.validate(self)
+        require(self.rod_length == CELL_ROD_LENGTH,
+                f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell")
+        for name in ("bore_radius", "outer_radius", "pipe_top_height", "base_distance",
+                     "goal_offset_px", "insertion_depth"):
+            _finite(f"task.{name}", getattr(self, name))
+        require(64 <= self.width <= 8192 and 64 <= self.height <= 8192,
+                "task.width and task.height must lie in [64, 8192] px")
+        require(CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
+                f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below "
+                "task.outer_radius")
+        require(self.pipe_top_height > self.pipe_length,
+                "the pipe must stand above the floor (task.pipe_top_height > task.pipe_length)")
+        require(self.line_spacing >= 2, "task.line_spacing must be at least 2 px")
+        require(self.goal_offset_px > 0.0, "task.goal_offset_px must be positive")
+        self.alignment.validate()
+        require(0.0 < self.insertion_depth < self.pipe_length,
+                "task.insertion_depth must lie between 0 and the pipe's length")
+        require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
+        require(self.plant.time_step > 0.0, "task.plant.time_step must be positive (a discrete plant)")
+
+    @property
+    def clearance(self):
+        """Radial clearance between the rod and the bore [m]."""
+        return self.bore_radius - CELL_ROD_RADIUS
+
+    def image_error(self, q, X_WC, camera, noise=None):
+        raise TypeError("the robot cell measures rendered images (partial_servo.cell), not a model")
+
+
+# ---------------------------------------------------------------------------------------------
+# The blocks shared by every task.
+
+
+@dataclass
+class Camera:
+    """The true camera(s): on a turntable about the goal, or the stereo pair's fixed cameras.
+
+    ``theta0``: initial angle [rad] (seed eq. 11); ``step``: the camera step per look [rad];
+    ``r``: radius of the camera's circle [m]; ``f``: focal length [px]; ``measurement``: the
+    true camera model, ``weak`` or ``perspective``; ``pixel_noise``: std of Gaussian image noise
+    [px], seeded by ``seed``; ``axis_offset``: the turntable axis (x, z) in the task frame [m];
+    ``period``: one look-and-move step [s] (the camera rate).
+    """
+    theta0: float = 0.0
+    step: float = 0.2
+    r: float = 0.35
+    f: float = 600.0
+    measurement: str = "weak"
+    pixel_noise: float = 0.0
+    seed: int = 0
+    axis_offset: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    period: float = 1.0
+
+    def validate(self):
+        for name in ("theta0", "step", "r", "f", "pixel_noise", "period"):
+            _finite(f"camera.{name}", getattr(self, name))
+        require(self.r > 0.0, f"camera.r (camera radius) must be positive; got {self.r}")
+        require(self.f > 0.0, f"camera.f (focal length) must be positive; got {self.f}")
+        require(0.0 <= self.step < math.pi, f"camera.step must lie in [0, pi) rad; got {self.step}")
+        require(self.measurement in MEASUREMENT_MODELS,
+                f"camera.measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {self.measurement!r}")
+        require(self.pixel_noise >= 0.0, f"camera.pixel_noise must be >= 0; got {self.pixel_noise}")
+        require(self.seed is not None and 0 <= self.seed < 2**32,
+                f"camera.seed must lie in [0, 2^32); got {self.seed}")
+        _finite_list("camera.axis_offset", self.axis_offset, 2)
+        require(self.period > 0.0, f"camera.period must be positive; got {self.period}")
+
+
+@dataclass
+class Controller:
+    """The Jacobian controller dP = -lam pinv(J) E (seed eq. 2).
+
+    ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
+    relative singular-value cut-off of pinv(J).
+    """
+    lam: float = 0.3
+    rank_tolerance: float = DEFAULT_RANK_TOLERANCE
+
+    def validate(self, check_gain=True):
+        _finite("controller.lam", self.lam)
+        _finite("controller.rank_tolerance", self.rank_tolerance)
+        if check_gain:
+            require(0.0 < self.lam < 2.0,
+                    f"controller.lam must lie in (0, 2) for convergence (Theorem 1); got {self.lam}")
+        else:
+            require(self.lam > 0.0, f"controller.lam must be positive; got {self.lam}")
+        require(0.0 < self.rank_tolerance < 1.0,
+                f"controller.rank_tolerance must lie in (0, 1); got {self.rank_tolerance}")
+
+
+@dataclass
+class Calibration:
+    """The controller's beliefs: r_hat = r (1 + r_error), f_hat = f (1 + f_error). In the robot
+    cell, ``base_to_table_error`` [m] (the lateral error of the measured base-to-table distance)
+    turns the believed task frame by atan(error / base distance)."""
+    r_error: float = 0.0
+    f_error: float = 0.0
+    base_to_table_error: float = 0.0
+
+    def validate(self):
+        for name in ("r_error", "f_error"):
+            value = getattr(self, name)
+            _finite(f"calibration.{name}", value)
+            require(value > -1.0, f"calibration.{name} must be > -1 (the belief must stay positive); got {value}")
+        _finite("calibration.base_to_table_error", self.base_to_table_error)
+
+    def believed(self, camera):
+        """(r_hat, f_hat): the controller's belief of the camera's radius and focal length."""
+        return camera.r * (1.0 + self.r_error), camera.f * (1.0 + self.f_error)
+
+    def believed_scale(self, camera):
+        """k_hat = f_hat / r_hat [px/m]: the believed image scale of the weak-perspective model."""
+        r_hat, f_hat = self.believed(camera)
+        return f_hat / r_hat
+
+
+@dataclass
+class Policy:
+    """The camera-moving policy (seed secs. 4.1.3, 4.2.3).
+
+    ``name``: paper | time_sharing | fixed_rotation | static; ``first_direction``: the first
+    camera step's direction, +1 or -1; ``switch_period``: time sharing: steps between target
+    switches; ``first_subtask``: time sharing's first target, ``endpoint`` or ``slope``.
+    """
+    name: str = "time_sharing"
+    first_direction: float = 1.0
+    switch_period: int = 10
+    first_subtask: str = "endpoint"
+
+    def validate(self, task):
+        require(self.name in POLICIES, f"policy.name must be one of {', '.join(POLICIES)}; got {self.name!r}")
+        require(self.first_direction in (1.0, -1.0),
+                f"policy.first_direction must be +1 or -1; got {self.first_direction}")
+        require(self.switch_period is not None and self.switch_period >= 1,
+                f"policy.switch_period must be at least 1; got {self.switch_period}")
+        names = [subtask.name for subtask in task.maths.subtasks]
+        require(self.first_subtask in names,
+                f"policy.first_subtask must be one of {', '.join(names)} for the {task.label}; "
+                f"got {self.first_subtask!r}")
+
+    def first_subtask_index(self, task):
+        return [subtask.name for subtask in task.maths.subtasks].index(self.first_subtask)
+
+
+@dataclass
+class Stop:
+    """When a run ends: converged (true error within tolerance) or after ``max_steps`` looks.
+
+    ``eps``: the position tolerance [m] (point: |P|; rod: |(X, Y, Z)|); ``angle_tolerance_deg``:
+    the rod-pipe angle tolerance [deg] (rod tasks; the cell's ``converged`` also needs it).
+    """
+    eps: float = 0.001
+    angle_tolerance_deg: float = 1.0
+    max_steps: int = 2000
+
+    def validate(self):
+        _finite("stop.eps", self.eps)
+        _finite("stop.angle_tolerance_deg", self.angle_tolerance_deg)
+        require(self.eps > 0.0, f"stop.eps must be positive; got {self.eps}")
+        require(0.0 < self.angle_tolerance_deg < 90.0,
+                f"stop.angle_tolerance_deg must lie in (0, 90); got {self.angle_tolerance_deg}")
+        require(self.max_steps is not None and 1 <= self.max_steps <= 1_000_000,
+                f"stop.max_steps must lie in [1, 1000000]; got {self.max_steps}")
+
+
+@dataclass
+class Scenario:
+    """One run: the task (a tagged variant) and the shared blocks.
+
+    The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``controller``,
+    ``calibration``, ``policy``, ``stop`` and ``simulator`` (Drake's SimulatorConfig).
+    """
+    task: PointTask | RodTask | StereoRods | InsertionCell = field(default_factory=RodTask)
+    camera: Camera = field(default_factory=Camera)
+    controller: Controller = field(default_factory=Controller)
+    calibration: Calibration = field(default_factory=Calibration)
+    policy: Policy = field(default_factory=Policy)
+    stop: Stop = field(default_factory=Stop)
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+
+    @property
+    def moving_camera(self):
+        """Whether a turntable camera moves between looks (not the fixed stereo pair)."""
+        return not isinstance(self.task, StereoRods)
+
+    @property
+    def camera_angles(self):
+        """The initial angle of every camera: the fixed pair's, or the turntable camera's."""
+        if isinstance(self.task, StereoRods):
+            return [float(theta) for theta in self.task.camera_angles]
+        return [float(self.camera.theta0)]
+
+    def controller_parameters(self):
+        """The controller's law with its beliefs of r and f (one view per camera)."""
+        return ControllerParameters(task=self.task.maths, lam=self.controller.lam,
+                                    k=self.calibration.believed_scale(self.camera),
+                                    rank_tolerance=self.controller.rank_tolerance,
+                                    camera_count=len(self.camera_angles))
+
+    def policy_parameters(self):
+        """The camera policy's rule; it converts ix to cX with the controller's belief of f / r."""
+        return PolicyParameters(name=self.policy.name, camera_step=self.camera.step,
+                                first_direction=self.policy.first_direction,
+                                switch_period=self.policy.switch_period,
+                                first_subtask=self.policy.first_subtask_index(self.task),
+                                k=self.calibration.believed_scale(self.camera))
+
+    def validate(self, check_gain=True):
+        """Check every block and the checks across blocks; return self. Warn about a static
+        camera (with a rank-deficient J it cannot converge)."""
+        task = self.task
+        task.validate()
+        self.camera.validate()
+        self.controller.validate(check_gain)
+        self.calibration.validate()
+        self.stop.validate()
+        if self.moving_camera:
+            self.policy.validate(task)
+            if self.policy.name != "static":
+                require(self.camera.step > 0.0,
+                        f"camera.step must be positive for policy {self.policy.name!r}")
+        if isinstance(task, InsertionCell):
+            require(self.camera.r > task.outer_radius + 0.05,
+                    f"camera.r = {self.camera.r} m puts the camera inside or against the pipe (outer "
+                    f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm")
+            require(self.camera.period >= 20 * task.plant.time_step,
+                    "camera.period must hold at least 20 plant steps (the plant settles between images)")
+            return self
+        require(self.calibration.base_to_table_error == 0.0,
+                "calibration.base_to_table_error applies only to the robot cell")
+        self._check_initial_view()
+        if self.moving_camera and self.policy.name == "static":
+            _logger.warning(
+                "policy 'static' with a rank-deficient image Jacobian (rank %d < %d): the pose error "
+                "along the null space is never corrected, the loop cannot converge",
+                task.maths.rank, task.maths.pose_size)
+        return self
+
+    def _check_initial_view(self):
+        """The object must start in front of every camera (else nothing is ever measured)."""
+        for theta in self.camera_angles:
+            X_WC = camera_pose_in_world(theta, self.camera.r, self.camera.axis_offset)
+            _, valid = self.task.image_error(self.task.initial_pose(), X_WC, self.camera)
+            require(bool(valid), f"the initial pose task.p0 is not measurable from the camera at theta = "
+                    f"{theta:g} (behind the camera, or the rod is horizontal in the image)")
+
+
+TASK_TYPES = (PointTask, RodTask, StereoRods, InsertionCell)
+
+# Keys that a task does not use, with the reason; naming one in a file or an override is an error.
+NOT_APPLICABLE = {
+    PointTask: {"stop.angle_tolerance_deg": "the point task has no angle",
+                "policy.switch_period": "the point task has one subtask",
+                "calibration.base_to_table_error": "it applies only to the robot cell"},
+    RodTask: {"calibration.base_to_table_error": "it applies only to the robot cell"},
+    StereoRods: {"camera.theta0": "the stereo pair's cameras are fixed (task.camera_angles)",
+                 "camera.step": "the stereo pair's cameras are fixed (task.camera_angles)",
+                 "camera.axis_offset": "the stereo pair's cameras are fixed (task.camera_angles)",
+                 "policy": "the stereo pair's cameras are fixed (task.camera_angles)",
+                 "calibration.base_to_table_error": "it applies only to the robot cell"},
+    InsertionCell: {"camera.measurement": "the cell renders its images with a real (perspective) camera",
+                    "camera.pixel_noise": "the cell measures rendered images",
+                    "camera.seed": "the cell measures rendered images",
+                    "stop.eps": "the cell stops at task.insertion_depth"},
+}

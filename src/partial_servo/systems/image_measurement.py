@@ -1,0 +1,78 @@
+"""The geometric image measurement: the image error E of the object's true pose, under the
+weak-perspective or the full-perspective camera model."""
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from partial_servo.frames import POSE_VECTOR_SIZE
+
+
+@TemplateSystem.define("ImageMeasurement_", T_list=(float, AutoDiffXd))
+def ImageMeasurement_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Image error E = M - M_d from the object's true pose and the camera pose.
+
+        .. pydrake_system::
+
+            name: ImageMeasurement
+            input_ports:
+            - object_pose
+            - X_WC
+            - pixel_noise
+            output_ports:
+            - image_error
+            - valid
+
+        Output: E (seed eq. 8 for the rod, eq. 3's ix for the point) under the camera's model
+        (``camera.measurement``: ``weak`` or ``perspective``), with ``pixel_noise`` [px] added to
+        the moving object's image points; ``valid`` is 1 when E is defined (every point in front
+        of the camera, slopes defined) and 0 otherwise (then E = 0). Direct feedthrough: the
+        image of step j is taken of the pose of step j, before the j-th move.
+
+        Args:
+            task: the scenario's task block (:mod:`partial_servo.scenario`): its geometry and
+                ``image_error`` (:mod:`partial_servo.projection`).
+            camera: the scenario's camera block (the true f and camera model).
+        """
+
+        def _construct(self, task, camera, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.task, self.camera = task, camera
+            maths = task.maths
+            self._object_pose = self.DeclareVectorInputPort("object_pose", maths.pose_size)
+            self._X_WC = self.DeclareVectorInputPort("X_WC", POSE_VECTOR_SIZE)
+            self._pixel_noise = self.DeclareVectorInputPort("pixel_noise", maths.noise_size)
+            # Both outputs come from one projection, computed once per context.
+            self._measurement_cache = self.DeclareCacheEntry(
+                "image measurement (E, valid)",
+                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)),
+                              calc=self._calc_measurement),
+                {self.all_input_ports_ticket()})
+            self.DeclareVectorOutputPort("image_error", maths.error_size, self._calc_error,
+                                         {self._measurement_cache.ticket()})
+            self.DeclareVectorOutputPort("valid", 1, self._calc_valid,
+                                         {self._measurement_cache.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.task, other.camera, converter=converter)
+
+        def _calc_measurement(self, context, value):
+            E, valid = self.task.image_error(self._object_pose.Eval(context), self._X_WC.Eval(context),
+                                             self.camera, self._pixel_noise.Eval(context))
+            value.set_value((E, bool(valid)))
+
+        def _calc_error(self, context, output):
+            output.set_value(self._measurement_cache.Eval(context)[0])
+
+        def _calc_valid(self, context, output):
+            valid = self._measurement_cache.Eval(context)[1]
+            output.set_value(np.array([1.0 if valid else 0.0]))
+
+    return Impl
+
+
+ImageMeasurement = ImageMeasurement_[None]
