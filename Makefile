@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean chromium pictures
+.PHONY: demo test bench clean chromium pictures check-install
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/point_2d.yaml --out out/point_2d
 	$(BIN)/partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d
-	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param lam --values 0.05:0.95:0.05 --out out/fig4
+	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 --out out/fig4
 	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
 	$(BIN)/partial-servo analyse diagrams/rod_3d.yaml --compare diagrams/point_2d.yaml --out out/analysis
 
@@ -27,6 +27,16 @@ chromium:
 
 test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
+
+# A user's install: pip install . (not editable) into a fresh venv, then every scenario for a few
+# steps from another working directory.
+check-install:
+	@set -e; repo=$$(pwd); tmp=$$(mktemp -d); \
+	$(PYTHON) -m venv $$tmp/venv; $$tmp/venv/bin/pip install --quiet "$$repo"; \
+	cd $$tmp; for f in point_2d rod_3d stereo_occluded rod_insertion; do \
+	  $$tmp/venv/bin/partial-servo simulate $$repo/diagrams/$$f.yaml --set stop.max_steps=3 --out $$tmp/out/$$f; \
+	  test -s $$tmp/out/$$f/summary.json; done; \
+	echo "check-install: the installed package ran every scenario from $$tmp"; rm -rf $$tmp
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench

@@ -4,21 +4,20 @@ import json
 
 import numpy as np
 import pytest
-from dataclasses import replace
 
 from conftest import scenario_path
 from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study, effective_gains
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
+from partial_servo.analysis.study import analyse, cycle_policies, parse_pose
 from partial_servo.analysis.theorem1 import block_margin, spanning_block_length, theorem1_report
 from partial_servo.cli import main
 from partial_servo.jacobians import pinv, weak_jacobian_2d, weak_jacobian_3d
 from partial_servo.kinematic_diagram import build_fixed_camera_diagram, build_kinematic_diagram
 from partial_servo.numpy_loop import run_batch
-from partial_servo.outputs import summarise
-from partial_servo.scenario import Calibration, load_scenario
-from partial_servo.simulation import controller_jacobians, run_scenario
+from partial_servo.pipeline import controller_jacobians, run
+from partial_servo.scenario import ScenarioError, load_scenario, variant
 
 ROD = load_scenario(scenario_path("rod_3d.yaml"))
 POINT = load_scenario(scenario_path("point_2d.yaml"))
@@ -26,13 +25,14 @@ POINT = load_scenario(scenario_path("point_2d.yaml"))
 
 @pytest.mark.parametrize("theta", [0.0, 0.4, -1.7, 3.0])
 def test_fixed_camera_linearisation_is_I_minus_lam_pinvJ_J(theta):
-    for scenario, J in ((ROD, weak_jacobian_3d(theta, ROD.f / ROD.r)),
-                        (POINT, weak_jacobian_2d(theta, POINT.f / POINT.r))):
+    for scenario, J in ((ROD, weak_jacobian_3d(theta, ROD.camera.f / ROD.camera.r)),
+                        (POINT, weak_jacobian_2d(theta, POINT.camera.f / POINT.camera.r))):
+        lam = scenario.controller.lam
         A = FixedCameraLinearizer(scenario).A(theta)
-        np.testing.assert_allclose(A, np.eye(J.shape[1]) - scenario.lam * pinv(J) @ J, atol=1e-9)
+        np.testing.assert_allclose(A, np.eye(J.shape[1]) - lam * pinv(J) @ J, atol=1e-9)
         eig = np.sort(np.real(np.linalg.eigvals(A)))
         m, p = J.shape
-        expected = np.sort([1.0 - scenario.lam] * m + [1.0] * (p - m))
+        expected = np.sort([1.0 - lam] * m + [1.0] * (p - m))
         np.testing.assert_allclose(eig, expected, atol=1e-9)  # marginal: exactly 1 on the null space
 
 
@@ -43,13 +43,13 @@ def test_only_the_fixed_camera_diagram_is_a_difference_equation_system():
 
 @pytest.mark.parametrize("measurement", ["weak", "perspective"])
 def test_linearize_and_autodiff_routes_agree_and_match_finite_differences(measurement):
-    scenario = replace(ROD, measurement=measurement)
+    scenario = variant(ROD, {"camera.measurement": measurement})
     linearizer = FixedCameraLinearizer(scenario)
     P = np.array([0.02, 0.01, -0.03, 0.1, 0.05])
     A = linearizer.A(0.3, P)
     np.testing.assert_allclose(A, linearizer.A_autodiff(0.3, P), atol=1e-12)
     # Oracle: finite differences of one step of the plain numpy loop (static camera, one step).
-    fixed = replace(scenario, policy="static", theta0=0.3)
+    fixed = variant(scenario, {"policy.name": "static", "camera.theta0": 0.3})
     def step(x):
         return run_batch(fixed, p0=x[None], steps=1).final_pose[0]
     h = 1e-7
@@ -58,7 +58,7 @@ def test_linearize_and_autodiff_routes_agree_and_match_finite_differences(measur
 
 
 def test_whole_diagram_one_period_map_contains_the_fixed_camera_map():
-    built = build_kinematic_diagram(replace(ROD, theta0=0.7, p0=[0.0] * 5), log=False)
+    built = build_kinematic_diagram(variant(ROD, {"camera.theta0": 0.7, "task.p0": [0.0] * 5}), log=False)
     jacobian, _, blocks = one_period_jacobian(built.diagram, built.diagram.CreateDefaultContext())
     robot = dict(blocks)["robot"]
     np.testing.assert_allclose(jacobian[robot, robot], FixedCameraLinearizer(ROD).A(0.7), atol=1e-12)
@@ -68,12 +68,12 @@ def test_whole_diagram_one_period_map_contains_the_fixed_camera_map():
 
 
 def test_perspective_loop_eigenvalues_are_one_minus_lam_eig_Jpers_pinvJweak():
-    scenario = replace(ROD, measurement="perspective")
+    scenario = variant(ROD, {"camera.measurement": "perspective"})
     for P in (np.zeros(5), np.array([0.05, 0.08, -0.04, 0.3, -0.2])):
         theta = 0.5
         A = FixedCameraLinearizer(scenario).A(theta, P)
         _, mu = appendix_a.pers_times_pinv_weak(scenario, P, theta)
-        expected = np.sort(np.concatenate([1.0 - scenario.lam * np.real(mu), [1.0, 1.0]]))
+        expected = np.sort(np.concatenate([1.0 - scenario.controller.lam * np.real(mu), [1.0, 1.0]]))
         np.testing.assert_allclose(np.sort(np.real(np.linalg.eigvals(A))), expected, atol=1e-9)
 
 
@@ -90,7 +90,8 @@ def test_appendix_a_closed_form_against_automatic_differentiation():
         # Lower-triangular with a11 = a22 = r / w_H, a33 = w_H / w_J: a12 = 0, not the seed's.
         np.testing.assert_allclose(M[0, 1:], 0.0, atol=1e-9)
         np.testing.assert_allclose(M[1, 2], 0.0, atol=1e-9)
-        np.testing.assert_allclose(np.diag(M), [ROD.r / w_H, ROD.r / w_H, w_H / w_J], rtol=1e-9)
+        r = ROD.camera.r
+        np.testing.assert_allclose(np.diag(M), [r / w_H, r / w_H, w_H / w_J], rtol=1e-9)
         np.testing.assert_allclose(np.sort(np.real(mu)), np.sort(appendix_a.predicted_eigenvalues(ROD, P, theta)), rtol=1e-9)
 
 
@@ -98,8 +99,8 @@ def test_seed_printed_a22_disagrees_when_the_rod_is_raised():
     P = np.array([0.0, 0.1, 0.0, 0.0, 0.0])
     M, _ = appendix_a.pers_times_pinv_weak(ROD, P, 0.0)
     w_H, _ = appendix_a.depths(ROD, P, 0.0)
-    seed_a22 = ROD.r / w_H * (1.0 - 0.1 / w_H)
-    assert M[1, 1] == pytest.approx(ROD.r / w_H)
+    seed_a22 = ROD.camera.r / w_H * (1.0 - 0.1 / w_H)
+    assert M[1, 1] == pytest.approx(ROD.camera.r / w_H)
     assert abs(M[1, 1] - seed_a22) > 0.2
 
 
@@ -118,10 +119,12 @@ def test_a_pose_behind_the_camera_is_a_clear_error():
 def test_cycle_product_predicts_the_simulated_pose():
     """Under weak perspective the pose after N steps is exactly prod A(theta_j) p0."""
     steps = 30
-    thetas = policy_angles(ROD, ROD.lam, steps, scale=1.0)
-    product = CycleAnalyser(ROD).product(thetas, ROD.lam)
-    simulated = run_batch(ROD, steps=steps).final_pose[0] - np.array([0, 0, 0, ROD.alpha_d, ROD.beta_d])
-    np.testing.assert_allclose(product @ np.array(ROD.p0), simulated, atol=1e-12)
+    lam = ROD.controller.lam
+    thetas = policy_angles(ROD, lam, steps, scale=1.0)
+    assert thetas.shape == (steps,)
+    product = CycleAnalyser(ROD).product(thetas, lam)
+    simulated = run_batch(ROD, steps=steps).final_pose[0] - ROD.task.goal_pose()
+    np.testing.assert_allclose(product @ np.array(ROD.task.p0), simulated, atol=1e-12)
 
 
 def test_contraction_per_step_by_policy_and_gain():
@@ -148,17 +151,18 @@ def test_theorem1_margin_of_two_views():
     assert N == 3
 
 
-def test_every_run_reports_theorem1():
-    summary = summarise(run_scenario(ROD))
-    assert summary["theorem1"]["holds"] and summary["theorem1"]["block_length"] == 2
-    static = summarise(run_scenario(replace(ROD, policy="static", max_steps=50)))
-    assert static["theorem1"]["holds"] is False and static["theorem1"]["block_length"] is None
-    record = run_scenario(ROD)
+def test_theorem1_of_the_runs_moves():
+    record = run(ROD)
+    report = theorem1_report(controller_jacobians(record), ROD.task.maths.pose_size)
+    assert report["holds"] and report["block_length"] == 2
     assert len(controller_jacobians(record)) == record.steps
+    static = run(variant(ROD, {"policy.name": "static", "stop.max_steps": 50}))
+    report = theorem1_report(controller_jacobians(static), ROD.task.maths.pose_size)
+    assert report["holds"] is False and report["block_length"] is None
 
 
 def test_calibration_gain_and_predicted_stable_range():
-    scenario = replace(ROD, calibration=Calibration(r_error=0.5, f_error=-0.2))
+    scenario = variant(ROD, {"calibration.r_error": 0.5, "calibration.f_error": -0.2})
     gains = effective_gains(scenario, 0.3)
     np.testing.assert_allclose(gains, np.sort([0.3, 0.3 * 1.5 / 0.8, 0.3 * 1.5 / 0.8]), atol=1e-9)
     study = calibration_study(ROD, [1.0, 6.0, 7.0], steps=400)
@@ -196,10 +200,56 @@ def test_analyse_writes_the_output_contract(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--pose", "0,0,-0.5,0,0"], "behind the camera"),
     (["--pose", "1,2"], "needs 5"),
-    (["--set", "lam=2.5"], "lam must lie in (0, 2)"),
-    (["--set", "measurement=fisheye"], "measurement must be one of"),
+    (["--set", "controller.lam=2.5"], "lam must lie in (0, 2)"),
+    (["--set", "camera.measurement=fisheye"], "measurement must be one of"),
 ])
 def test_analyse_bad_input(args, message, capsys, tmp_path):
     assert main(["analyse", scenario_path("rod_3d.yaml"), "--quick", "--out", str(tmp_path)] + args) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_analyse_returns_the_result_and_the_region_arrays():
+    result, region = analyse(ROD, np.array([0.02, 0.01, -0.03, 0.1, 0.05]), 0.3, quick=True, progress=False,
+                             compare=POINT)
+    json.dumps(result)  # plain JSON: the arrays are in ``region`` only
+    assert result["task"] == "rod_3d" and result["compare_cycle"]["task"] == "point_2d"
+    np.testing.assert_allclose(result["eig_Jpers_pinvJweak"], [0.995694, 1.109598, 1.109598], atol=1e-6)
+    assert set(result["cycle"]["at_scenario"]) == {"paper", "time_sharing", "fixed_rotation", "static"}
+    assert set(result["compare_cycle"]["at_scenario"]) == {"paper", "fixed_rotation", "static"}
+    assert result["region"] == {key: value for key, value in region.items() if key != "arrays"}
+    assert region["arrays"]["xz"].shape == (15, 15)
+    point, no_region = analyse(POINT, quick=True, progress=False)
+    assert no_region is None and "region" not in point and "appendix_a" not in point
+
+
+def test_analyse_at_the_goal_and_its_cycle_baseline():
+    result, _ = analyse(ROD, quick=True, progress=False)
+    np.testing.assert_allclose(result["eig_A"], [0.7, 0.7, 0.7, 1.0, 1.0], atol=1e-9)
+    assert result["checks"]["A_linearize_vs_autodiff_max_abs"] < 1e-12
+    at = result["cycle"]["at_scenario"]
+    # lam 0.3, 40 steps near the goal (the baseline of the 100-step study: 0.9382, 0.8673, 0.8367, 1).
+    assert at["static"] == pytest.approx(1.0, abs=1e-9)
+    assert max(at["paper"], at["time_sharing"], at["fixed_rotation"]) < 0.97
+
+
+def test_cycle_contraction_baseline_at_lam_0_3():
+    analyser = CycleAnalyser(ROD)
+    expected = {"paper": 0.9382, "time_sharing": 0.8673, "fixed_rotation": 0.8367, "static": 1.0}
+    for policy in cycle_policies(ROD.task):
+        value = analyser.contraction_per_step(policy_angles(ROD, 0.3, 100, policy), 0.3)
+        assert value == pytest.approx(expected[policy], abs=5e-5), policy
+
+
+def test_parse_pose_uses_the_tasks_pose_size():
+    np.testing.assert_allclose(parse_pose("1,2", POINT.task), [1.0, 2.0])
+    with pytest.raises(ScenarioError, match="needs 5"):
+        parse_pose("1,2", ROD.task)
+    with pytest.raises(ScenarioError, match="comma-separated"):
+        parse_pose("a,b", POINT.task)
+
+
+def test_analyse_refuses_the_stereo_pair_and_the_cell():
+    for name in ("stereo_occluded.yaml", "rod_insertion.yaml"):
+        with pytest.raises(ScenarioError, match="analyse covers"):
+            analyse(load_scenario(scenario_path(name)), quick=True, progress=False)

@@ -1,4 +1,5 @@
-"""Scenario files: every file loads, overrides work, bad input gives one clear error."""
+"""Scenario files: every file loads, the --set contract holds on every file, overrides into the
+tagged task keep the file's other task fields, bad input gives one clear error."""
 
 import glob
 import logging
@@ -7,55 +8,131 @@ import os
 import pytest
 
 from conftest import DIAGRAMS, scenario_path
-from partial_servo.scenario import (InsertionScenario, PointScenario, RodScenario, ScenarioError,
-                                    StereoScenario, load_scenario)
+from partial_servo.scenario import (InsertionCell, PointTask, RodTask, Scenario, ScenarioError,
+                                    StereoRods, load_scenario, scenario_as_dict, variant)
+
+FILES = sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml")))
+KINDS = {"point_2d.yaml": PointTask, "rod_3d.yaml": RodTask, "stereo_occluded.yaml": StereoRods,
+         "rod_insertion.yaml": InsertionCell}
+
+# The public --set paths (README: the scenario contract), a value to set, and where it lands.
+CONTRACT = {
+    "task.p0": None,  # the task's own size, below
+    "camera.theta0": 0.1, "camera.step": 0.15, "camera.measurement": "perspective",
+    "camera.pixel_noise": 0.3, "camera.seed": 7, "controller.lam": 0.25, "calibration.r_error": 0.05,
+    "calibration.f_error": -0.05, "policy.name": "fixed_rotation", "policy.first_direction": -1.0,
+    "stop.eps": 0.002, "stop.max_steps": 12,
+}
 
 
-@pytest.mark.parametrize("path", sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml"))))
-def test_every_scenario_file_loads(path):
-    scenario = load_scenario(path)
-    assert isinstance(scenario, (PointScenario, RodScenario, StereoScenario, InsertionScenario))
+def _get(scenario, path):
+    node = scenario
+    for part in path.split("."):
+        node = getattr(node, part)
+    return node
+
+
+def test_every_file_has_its_task_kind():
+    assert {os.path.basename(f) for f in FILES} == set(KINDS)
+    for path in FILES:
+        scenario = load_scenario(path)
+        assert isinstance(scenario, Scenario) and type(scenario.task) is KINDS[os.path.basename(path)]
 
 
 def test_the_files_hold_the_seed_values():
     point = load_scenario(scenario_path("point_2d.yaml"))
-    assert (point.p0, point.camera_step, point.eps, point.theta0) == ([7.0, 7.0], 0.2, 0.01, 0.0)
+    assert (point.task.p0, point.camera.step, point.stop.eps, point.camera.theta0) == ([7.0, 7.0], 0.2, 0.01, 0.0)
     rod = load_scenario(scenario_path("rod_3d.yaml"))
-    assert rod.p0 == [0.05, 0.10, -0.06, 0.3, -0.2] and rod.lam == 0.3 and rod.switch_period == 10
-    assert rod.r == 0.35
+    assert rod.task.p0 == [0.05, 0.10, -0.06, 0.3, -0.2] and rod.controller.lam == 0.3
+    assert rod.policy.switch_period == 10 and rod.camera.r == 0.35
+    cell = load_scenario(scenario_path("rod_insertion.yaml"))
+    assert cell.camera.f == 500.0 and cell.task.plant.time_step == 0.002 and cell.camera.period == 0.4
 
 
-def test_overrides_parse_yaml_and_dotted_keys_keep_siblings():
-    scenario = load_scenario(scenario_path("rod_3d.yaml"),
-                             ["lam=0.5", "p0=[0.01, 0, 0, 0, 0]", "calibration.r_error=0.2",
-                              "calibration.f_error=-0.1", "policy=paper"])
-    assert scenario.lam == 0.5 and scenario.p0 == [0.01, 0.0, 0.0, 0.0, 0.0]
-    assert scenario.calibration.r_error == 0.2 and scenario.calibration.f_error == -0.1
-    assert scenario.policy == "paper" and scenario.switch_period == 10
-    partial = load_scenario(scenario_path("rod_3d.yaml"), ["calibration.r_error=0.3"])
-    assert partial.calibration.r_error == 0.3 and partial.calibration.f_error == 0.0
+@pytest.mark.parametrize("path", FILES, ids=os.path.basename)
+@pytest.mark.parametrize("key", sorted(CONTRACT))
+def test_the_set_contract_works_on_every_file_where_it_applies(path, key):
+    base = load_scenario(path)
+    value = CONTRACT[key]
+    if key == "task.p0":
+        value = [0.9 * v for v in base.task.p0]
+    text = repr(value) if not isinstance(value, str) else value
+    try:
+        scenario = load_scenario(path, [f"{key}={text}"])
+    except ScenarioError as error:
+        # Only a key the task does not use may be refused, and the message says so.
+        assert "does not apply to" in str(error), str(error)
+        return
+    assert _get(scenario, key) == value
+    # Everything else is the file's.
+    assert scenario.task.__class__ is base.task.__class__
+    if key != "task.p0":  # (Drake's config structs have no ==: compare the resolved data)
+        assert scenario_as_dict(scenario)["task"] == scenario_as_dict(base)["task"]
+
+
+def test_a_task_override_keeps_the_files_other_task_fields():
+    # yaml_load_typed picks a union's first alternative for an untagged override; the loader
+    # writes the loaded task's tag, so the rest of the task survives.
+    cell = load_scenario(scenario_path("rod_insertion.yaml"), ["task.p0=[0.02, 0.08, -0.03, 0.3, -0.25]"])
+    assert isinstance(cell.task, InsertionCell)
+    assert cell.task.bore_radius == 0.007 and cell.task.alignment.px == 1.5 and cell.task.pipe_length == 0.12
+    stereo = load_scenario(scenario_path("stereo_occluded.yaml"), ["task.occlusion.pattern=[[1, 0], [0, 1]]"])
+    assert stereo.task.camera_angles == [0.0, 1.2] and stereo.task.occlusion.probability == 0.5
+    plant = load_scenario(scenario_path("rod_insertion.yaml"), ["task.plant.time_step=0.001"])
+    assert plant.task.plant.time_step == 0.001 and plant.task.insertion_depth == 0.02
+
+
+def test_nested_overrides_keep_siblings():
+    scenario = load_scenario(scenario_path("rod_3d.yaml"), ["calibration.r_error=0.3"])
+    assert scenario.calibration.r_error == 0.3 and scenario.calibration.f_error == 0.0
+
+
+def test_variants_are_validated_and_leave_the_original_alone():
+    rod = load_scenario(scenario_path("rod_3d.yaml"))
+    other = variant(rod, {"controller.lam": 0.5, "camera.theta0": 0.3})
+    assert (other.controller.lam, other.camera.theta0) == (0.5, 0.3) and rod.controller.lam == 0.3
+    with pytest.raises(ScenarioError, match="controller.lam must lie in"):
+        variant(rod, {"controller.lam": 2.5})
+    assert variant(rod, {"controller.lam": 2.5}, check_gain=False).controller.lam == 2.5
+    with pytest.raises(ScenarioError, match="camera.r"):
+        variant(rod, {"camera.r": -1.0})
+    with pytest.raises(ScenarioError, match="unknown key"):
+        variant(rod, {"camera.radius": 1.0})
+
+
+def test_the_resolved_scenario_is_plain_json_and_names_its_task():
+    data = scenario_as_dict(load_scenario(scenario_path("rod_insertion.yaml")))
+    assert data["task"]["kind"] == "InsertionCell" and data["task"]["alignment"]["steps"] == 6
+    assert data["controller"]["lam"] == 0.3 and data["task"]["plant"]["time_step"] == 0.002
 
 
 BAD_OVERRIDES = [
-    (["lam=2.0"], "lam must lie in \\(0, 2\\)"),
-    (["lam=0"], "lam must lie in \\(0, 2\\)"),
-    (["lam=abc"], "key 'lam'"),
-    (["r=0"], "r \\(camera radius\\) must be positive"),
-    (["f=-5"], "f \\(focal length\\) must be positive"),
-    (["policy=spiral"], "policy must be one of"),
-    (["measurement=orthographic"], "measurement must be one of"),
-    (["unknown_key=1"], "unknown_key"),
-    (["calibration.typo=1"], "typo"),
-    (["p0=[1, 2]"], "p0 must have 5 entries"),
+    (["controller.lam=2.0"], "controller.lam must lie in \\(0, 2\\)"),
+    (["controller.lam=0"], "controller.lam must lie in \\(0, 2\\)"),
+    (["controller.lam=abc"], "key 'controller.lam'"),
+    (["camera.r=0"], "camera.r \\(camera radius\\) must be positive"),
+    (["camera.f=-5"], "camera.f \\(focal length\\) must be positive"),
+    (["policy.name=spiral"], "policy.name must be one of"),
+    (["camera.measurement=orthographic"], "camera.measurement must be one of"),
+    (["unknown_key=1"], "unknown key 'unknown_key'"),
+    (["calibration.typo=1"], "unknown key 'calibration.typo'"),
+    (["controller.lamm=1"], "did you mean 'controller.lam'"),
+    (["lam=0.5"], "it is now 'controller.lam'"),
+    (["camera_step=0.1"], "it is now 'camera.step'"),
+    (["p0=[1, 2]"], "it is now 'task.p0'"),
+    (["task.p0=[1, 2]"], "task.p0 must have 5 entries"),
     (["calibration.r_error=-1"], "calibration.r_error must be > -1"),
-    (["first_direction=0.5"], "first_direction must be"),
-    (["switch_period=0"], "switch_period"),
-    (["first_subtask=wrist"], "first_subtask"),
-    (["camera_step=0"], "camera_step must be positive"),
-    (["lam=.nan"], "finite"),
-    (["measurement=perspective", "p0=[0, 0, -0.5, 0, 0]"], "not measurable"),
-    (["task=point_2d"], "'task' cannot be changed"),
-    (["lam"], "not KEY=VALUE"),
+    (["policy.first_direction=0.5"], "policy.first_direction must be"),
+    (["policy.switch_period=0"], "policy.switch_period"),
+    (["policy.first_subtask=wrist"], "policy.first_subtask"),
+    (["camera.step=0"], "camera.step must be positive"),
+    (["controller.lam=.nan"], "finite"),
+    (["camera.seed=-1"], "camera.seed must lie in"),
+    (["camera.measurement=perspective", "task.p0=[0, 0, -0.5, 0, 0]"], "not measurable"),
+    (["calibration.base_to_table_error=0.01"], "applies only to the robot cell"),
+    (["controller=3"], "'controller' must be a mapping"),
+    (["controller.lam"], "not KEY=VALUE"),
+    (["task.plant.time_step=0.001"], "unknown key 'task.plant'"),
 ]
 
 
@@ -66,25 +143,37 @@ def test_bad_values_are_rejected_with_a_clear_message(overrides, message):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.parametrize("name, override, message", [
+    ("stereo_occluded.yaml", "policy.name=paper", "policy does not apply to a StereoRods scenario"),
+    ("stereo_occluded.yaml", "camera.step=0.1", "camera.step does not apply"),
+    ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to a InsertionCell"),
+    ("rod_insertion.yaml", "stop.eps=0.01", "stop.eps does not apply"),
+    ("point_2d.yaml", "stop.angle_tolerance_deg=2", "stop.angle_tolerance_deg does not apply"),
+])
+def test_keys_a_task_does_not_use_are_refused(name, override, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(scenario_path(name), [override])
+
+
 def test_bad_files(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read scenario file"):
         load_scenario(tmp_path / "missing.yaml")
-    (tmp_path / "a.yaml").write_text("task: rod_3d\nlam: [1\n")
-    with pytest.raises(ScenarioError, match="not valid YAML"):
-        load_scenario(tmp_path / "a.yaml")
-    (tmp_path / "b.yaml").write_text("task: helicopter\n")
-    with pytest.raises(ScenarioError, match="'task' must be one of"):
-        load_scenario(tmp_path / "b.yaml")
-    (tmp_path / "c.yaml").write_text("- 1\n- 2\n")
-    with pytest.raises(ScenarioError, match="mapping"):
-        load_scenario(tmp_path / "c.yaml")
-    (tmp_path / "d.yaml").write_text("task: point_2d\nlam: fast\n")
-    with pytest.raises(ScenarioError, match="key 'lam'"):
-        load_scenario(tmp_path / "d.yaml")
+    cases = {
+        "a.yaml": ("task: !RodTask {}\ncontroller: {lam: [1\n", "not valid YAML"),
+        "b.yaml": ("task: !Helicopter {}\n", "'task' must be a tagged mapping"),
+        "c.yaml": ("- 1\n- 2\n", "mapping"),
+        "d.yaml": ("task: !PointTask {}\ncontroller: {lam: fast}\n", "key 'controller.lam'"),
+        "e.yaml": ("task: {p0: [1, 2]}\n", "'task' must be a tagged mapping"),
+        "f.yaml": ("task: !PointTask {}\nlam: 0.3\n", "it is now 'controller.lam'"),
+    }
+    for name, (text, message) in cases.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(ScenarioError, match=message):
+            load_scenario(tmp_path / name)
 
 
 def test_a_static_camera_is_allowed_but_warned_about(caplog):
     with caplog.at_level(logging.WARNING):
-        scenario = load_scenario(scenario_path("point_2d.yaml"), ["policy=static"])
-    assert scenario.policy == "static"
+        scenario = load_scenario(scenario_path("point_2d.yaml"), ["policy.name=static"])
+    assert scenario.policy.name == "static"
     assert "cannot converge" in caplog.text

@@ -17,10 +17,10 @@ import numpy as np
 
 from partial_servo.camera_policies import camera_step
 from partial_servo.frames import camera_pose_in_world
-from partial_servo.scenario import (camera_parameters, controller_parameters, goal_pose,
-                                    measurement_parameters, policy_parameters)
-from partial_servo.simulation import is_converged
-from partial_servo.tasks import get_task
+from partial_servo.scenario import PointTask, RodTask
+
+# The tasks of one turntable camera and the kinematic robot (the loop below).
+BATCH_TASKS = (PointTask, RodTask)
 
 
 @dataclass
@@ -41,31 +41,36 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
     """Run the loop for N initial pose errors at once.
 
     Args:
-        scenario: a validated scenario (its p0/theta0 are used when p0/theta0 are None).
+        scenario: a validated PointTask or RodTask scenario (its task.p0 / camera.theta0 are
+            used when p0 / theta0 are None).
         p0: (N, p) initial pose errors; theta0: (N,) initial camera angles.
-        steps: number of look-and-move steps (default ``scenario.max_steps``).
+        steps: number of look-and-move steps (default ``stop.max_steps``).
         record: keep the whole trajectory (pose, theta, image_error, valid, move, camera_step),
-            each with a leading step axis.
+            each with a leading step axis (theta (steps, N), valid (steps, N)).
 
     Returns:
         :class:`BatchResult`.
-    """
-    if scenario.task not in ("point_2d", "rod_3d"):
-        raise ValueError(f"the numpy loop covers the moving-camera tasks point_2d and rod_3d, not {scenario.task}")
-    task = get_task(scenario.task)
-    p0 = np.atleast_2d(np.asarray(scenario.p0 if p0 is None else p0, dtype=float))
-    count = p0.shape[0]
-    theta = np.broadcast_to(np.asarray(scenario.theta0 if theta0 is None else theta0, dtype=float),
-                            (count,)).copy()
-    steps = scenario.max_steps if steps is None else int(steps)
-    camera = camera_parameters(scenario)
-    measurement = measurement_parameters(scenario)
-    controller = controller_parameters(scenario)
-    policy = policy_parameters(scenario)
-    rng = np.random.default_rng(scenario.seed)
-    point_columns = 2 if scenario.task == "point_2d" else 3
 
-    q = goal_pose(scenario) + p0
+    Raises:
+        ValueError: for the stereo pair or the robot cell (not this loop).
+    """
+    if not isinstance(scenario.task, BATCH_TASKS):
+        raise ValueError(f"the numpy loop covers the one-camera kinematic tasks "
+                         f"({', '.join(t.__name__ for t in BATCH_TASKS)}), not the {scenario.task.label} "
+                         f"({type(scenario.task).__name__}); use partial_servo.pipeline.run")
+    task_block, camera = scenario.task, scenario.camera
+    task = task_block.maths
+    p0 = np.atleast_2d(np.asarray(task_block.p0 if p0 is None else p0, dtype=float))
+    count = p0.shape[0]
+    theta = np.broadcast_to(np.asarray(camera.theta0 if theta0 is None else theta0, dtype=float),
+                            (count,)).copy()
+    steps = scenario.stop.max_steps if steps is None else int(steps)
+    controller = scenario.controller_parameters()
+    policy = scenario.policy_parameters()
+    rng = np.random.default_rng(camera.seed)
+    point_columns = task.position_size
+
+    q = task_block.goal_pose() + p0
     E_prev = np.zeros((count, task.error_size))
     theta_prev = np.zeros(count)
     move_since = np.zeros((count, task.pose_size))
@@ -76,15 +81,15 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
     trajectory = {key: [] for key in ("pose", "theta", "image_error", "valid", "move", "camera_step")}
 
     for j in range(steps + 1):
-        newly = (first_converged < 0) & is_converged(scenario, q)
+        newly = (first_converged < 0) & task_block.converged(q, scenario.stop)
         first_converged[newly] = j
         if j == steps:
             break
-        X_WC = camera_pose_in_world(theta, camera.r, camera.axis_offset, camera.p_WT)
+        X_WC = camera_pose_in_world(theta, camera.r, camera.axis_offset)
         noise = None
-        if scenario.pixel_noise > 0.0:
-            noise = scenario.pixel_noise * rng.standard_normal((count, task.noise_size))
-        E, valid = measurement.image_error(q, X_WC, noise)
+        if camera.pixel_noise > 0.0:
+            noise = camera.pixel_noise * rng.standard_normal((count, task.noise_size))
+        E, valid = task_block.image_error(q, X_WC, camera, noise)
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
         step, direction = camera_step(policy, task, j, has_previous & valid, direction,
                                       E_prev, E, theta_prev, theta, move_since)

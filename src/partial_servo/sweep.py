@@ -5,12 +5,13 @@ import logging
 import numpy as np
 from tqdm import tqdm
 
-from partial_servo.scenario import ScenarioError, load_scenario
-from partial_servo.simulation import run_scenario
+from partial_servo.pipeline import run
+from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
 
 _logger = logging.getLogger(__name__)
 
-# The rows of seed Fig. 5.
+# The rows of seed Fig. 5: runs at these gains, drawn when the swept key is FIG5_PARAM.
+FIG5_PARAM = "controller.lam"
 FIG5_LAMBDAS = (0.95, 0.5, 0.2, 0.05)
 
 
@@ -32,20 +33,34 @@ def parse_values(text):
         raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers")
 
 
+def _refuse_cell(scenario):
+    if isinstance(scenario.task, InsertionCell):
+        raise ScenarioError("sweep runs the kinematic scenarios (PointTask, RodTask, StereoRods); "
+                            "simulate the robot cell (InsertionCell) one scenario at a time")
+
+
 def run_sweep(path, param, values, overrides=None, progress=True):
-    """Run the scenario at ``path`` for each value of ``param``; return the run records."""
+    """Run the scenario at ``path`` for each value of ``param``; return the run records.
+
+    Args:
+        path: scenario file; overrides: its ``KEY=VALUE`` overrides (dotted paths).
+        param: the dotted path of the swept key (e.g. ``controller.lam``,
+            ``calibration.r_error``); values: its values.
+
+    Raises:
+        ScenarioError: no values, a bad key or value, or the robot cell.
+    """
     if not values:
         raise ScenarioError("--values: no values given")
+    _refuse_cell(load_scenario(path, overrides))
     scenarios = [load_scenario(path, list(overrides or []) + [f"{param}={value!r}"]) for value in values]
-    if scenarios[0].task == "rod_insertion":
-        raise ScenarioError("sweep runs the kinematic scenarios (point_2d, rod_3d, stereo_rod_3d); "
-                            "simulate the robot cell one scenario at a time")
     records = []
     for scenario in tqdm(scenarios, desc=f"sweep {param}", disable=not progress):
-        records.append(run_scenario(scenario))
+        records.append(run(scenario))
     return records
 
 
 def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS):
-    """The runs of seed Fig. 5: one per lambda."""
-    return [run_scenario(load_scenario(path, list(overrides or []) + [f"lam={lam!r}"])) for lam in lambdas]
+    """The runs of seed Fig. 5: one per lambda (``controller.lam``)."""
+    _refuse_cell(load_scenario(path, overrides))
+    return [run(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"])) for lam in lambdas]

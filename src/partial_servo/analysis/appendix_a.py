@@ -39,9 +39,7 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import pinv
-from partial_servo.scenario import camera_parameters, controller_parameters, goal_pose, measurement_parameters
-from partial_servo.systems.measurement import MeasurementParameters
-from partial_servo.tasks import get_task
+from partial_servo.scenario import variant
 
 
 class AppendixAError(ValueError):
@@ -50,10 +48,10 @@ class AppendixAError(ValueError):
 
 def depths(scenario, pose_error, theta):
     """(w_H, w_J) of seed Appendix A for the rod's pose error at camera angle theta."""
-    q = goal_pose(scenario) + np.asarray(pose_error, dtype=float)
+    q = scenario.task.goal_pose() + np.asarray(pose_error, dtype=float)
     X, Y, Z, alpha, beta = q
     c, s = np.cos(theta), np.sin(theta)
-    w_H = -X * s + Z * c + scenario.r
+    w_H = -X * s + Z * c + scenario.camera.r
     w_J = (alpha * s - beta * c) * Y + w_H
     return float(w_H), float(w_J)
 
@@ -61,12 +59,12 @@ def depths(scenario, pose_error, theta):
 def measurement_jacobian(scenario, pose_error, theta, model):
     """d E / d P of the true camera (``model``: "weak" or "perspective") by automatic
     differentiation through the projection. Raises AppendixAError where E is undefined."""
-    params = measurement_parameters(scenario)
-    params = MeasurementParameters(**{**params.__dict__, "model": model})
-    camera = camera_parameters(scenario)
-    X_WC = camera_pose_in_world(theta, camera.r, camera.axis_offset, camera.p_WT)
-    q = InitializeAutoDiff(goal_pose(scenario) + np.asarray(pose_error, dtype=float))[:, 0]
-    E, valid = params.image_error(q, X_WC)
+    if model != scenario.camera.measurement:
+        scenario = variant(scenario, {"camera.measurement": model}, check_gain=False)
+    task, camera = scenario.task, scenario.camera
+    X_WC = camera_pose_in_world(theta, camera.r, camera.axis_offset)
+    q = InitializeAutoDiff(task.goal_pose() + np.asarray(pose_error, dtype=float))[:, 0]
+    E, valid = task.image_error(q, X_WC, camera)
     if not valid:
         raise AppendixAError(
             "the pose is not measurable by a perspective camera at this angle: it is behind the "
@@ -76,9 +74,9 @@ def measurement_jacobian(scenario, pose_error, theta, model):
 
 def perspective_jacobian_closed_form(scenario, pose_error, theta):
     """J_pers (3, 5) of the rod task from the closed form in this module's docstring."""
-    q = goal_pose(scenario) + np.asarray(pose_error, dtype=float)
+    q = scenario.task.goal_pose() + np.asarray(pose_error, dtype=float)
     X, Y, Z, alpha, beta = q
-    f, r = scenario.f, scenario.r
+    f, r = scenario.camera.f, scenario.camera.r
     c, s = np.cos(theta), np.sin(theta)
     cX = X * c + Z * s
     w_H = -X * s + Z * c + r
@@ -95,21 +93,22 @@ def perspective_jacobian_closed_form(scenario, pose_error, theta):
 
 def controller_jacobian(scenario, theta):
     """The controller's J_weak (with its beliefs of r and f)."""
-    controller = controller_parameters(scenario)
-    return get_task(scenario.task).weak_jacobian(theta, controller.k)
+    controller = scenario.controller_parameters()
+    return controller.task.weak_jacobian(theta, controller.k)
 
 
 def pers_times_pinv_weak(scenario, pose_error, theta):
     """J_pers pinv(J_weak) (m, m) by automatic differentiation, and its eigenvalues."""
     J_pers = measurement_jacobian(scenario, pose_error, theta, "perspective")
-    M = J_pers @ pinv(controller_jacobian(scenario, theta), scenario.rank_tolerance)
+    M = J_pers @ pinv(controller_jacobian(scenario, theta), scenario.controller.rank_tolerance)
     return M, np.linalg.eigvals(M)
 
 
 def predicted_eigenvalues(scenario, pose_error, theta):
     """The diagonal (r/w_H, r/w_H, w_H/w_J) of the closed form (true r and f)."""
     w_H, w_J = depths(scenario, pose_error, theta)
-    return np.array([scenario.r / w_H, scenario.r / w_H, w_H / w_J])
+    r = scenario.camera.r
+    return np.array([r / w_H, r / w_H, w_H / w_J])
 
 
 def decay_region(scenario, theta, X, Z, Y, tilt):

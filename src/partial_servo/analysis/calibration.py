@@ -15,13 +15,11 @@ Here lam_eff is read off Drake's linearisation: the eigenvalues of I - A(theta) 
 directions.
 """
 
-from dataclasses import replace
-
 import numpy as np
 
 from partial_servo.analysis.linearization import FixedCameraLinearizer
-from partial_servo.scenario import Calibration
-from partial_servo.simulation import run_scenario
+from partial_servo.pipeline import run
+from partial_servo.scenario import variant
 
 
 def effective_gains(scenario, theta):
@@ -33,7 +31,7 @@ def effective_gains(scenario, theta):
 
 def position_gain(scenario, theta):
     """The largest eigenvalue of the position block of I - A(theta): the gain on (X, Y, Z)."""
-    columns = 3 if scenario.task == "rod_3d" else 2
+    columns = scenario.task.maths.position_size
     A = FixedCameraLinearizer(scenario).A(theta)
     return float(np.max(np.real(np.linalg.eigvals(np.eye(columns) - A[:columns, :columns]))))
 
@@ -49,46 +47,47 @@ def stable_ratio_limit(lam):
 
 
 def _position_error(scenario, pose_error):
-    return float(np.linalg.norm(pose_error[: 3 if scenario.task == "rod_3d" else 2]))
+    return float(np.linalg.norm(pose_error[: scenario.task.maths.position_size]))
 
 
 def calibration_study(scenario, ratios, steps=600):
     """For each error ratio rho = k / k_hat (set through r_error = rho - 1): the gains from
     linearisation, the prediction, and what the kinematic diagram does in ``steps`` steps
     (``decays``: the final position error is below a tenth of the initial one)."""
+    lam, theta0 = scenario.controller.lam, scenario.camera.theta0
     rows = []
     for ratio in ratios:
-        trial = replace(scenario, calibration=Calibration(r_error=float(ratio) - 1.0, f_error=0.0),
-                        max_steps=steps)
-        gains = effective_gains(trial, scenario.theta0)
-        record = run_scenario(trial)
+        trial = variant(scenario, {"calibration.r_error": float(ratio) - 1.0, "calibration.f_error": 0.0,
+                                   "stop.max_steps": int(steps)})
+        gains = effective_gains(trial, theta0)
+        record = run(trial)
         rows.append({
             "ratio": float(ratio),
-            "predicted_position_gain": predicted_position_gain(scenario.lam, ratio - 1.0, 0.0),
+            "predicted_position_gain": predicted_position_gain(lam, ratio - 1.0, 0.0),
             "linearised_gains": gains.tolist(),
-            "linearised_position_gain": position_gain(trial, scenario.theta0),
-            "predicted_stable": bool(0.0 < scenario.lam * ratio < 2.0),
+            "linearised_position_gain": position_gain(trial, theta0),
+            "predicted_stable": bool(0.0 < lam * ratio < 2.0),
             "converged": bool(record.converged),
             "decays": bool(_position_error(scenario, record.pose_error[-1])
                            < 0.1 * _position_error(scenario, record.pose_error[0])),
             "final_position_error": _position_error(scenario, record.pose_error[-1]),
         })
-    return {"lam": scenario.lam, "stable_ratio_limit": stable_ratio_limit(scenario.lam), "rows": rows}
+    return {"lam": lam, "stable_ratio_limit": stable_ratio_limit(lam), "rows": rows}
 
 
 def axis_offset_study(scenario, offset, thetas):
     """lam_eff on the position directions (the largest eigenvalue of the position block of
     I - A) against theta for a turntable axis offset [m], and the predicted range."""
-    trial = replace(scenario, axis_offset=[float(offset[0]), float(offset[1])])
+    trial = variant(scenario, {"camera.axis_offset": [float(offset[0]), float(offset[1])]})
     linearizer = FixedCameraLinearizer(trial)
-    columns = 3 if scenario.task == "rod_3d" else 2
+    columns = scenario.task.maths.position_size
     gains = []
     for theta in thetas:
         block = (np.eye(columns) - linearizer.A(theta)[:columns, :columns])
         eig = np.real(np.linalg.eigvals(block))
         gains.append(float(np.max(eig)))
     radius = float(np.hypot(*offset))
+    lam, r = scenario.controller.lam, scenario.camera.r
     return {"offset": [float(v) for v in offset], "theta": [float(t) for t in thetas],
             "position_gain": gains,
-            "predicted_range": [scenario.lam * scenario.r / (scenario.r + radius),
-                                scenario.lam * scenario.r / (scenario.r - radius)]}
+            "predicted_range": [lam * r / (r + radius), lam * r / (r - radius)]}

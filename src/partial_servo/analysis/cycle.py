@@ -11,13 +11,11 @@ fixed map), so A(theta; lam) = I - lam M(theta) with M(theta) = (I - A(theta; la
 from one linearisation per angle, cached.
 """
 
-from dataclasses import replace
-
 import numpy as np
 
 from partial_servo.analysis.linearization import FixedCameraLinearizer
-from partial_servo.scenario import POSE_SIZES
-from partial_servo.simulation import run_scenario
+from partial_servo.pipeline import run
+from partial_servo.scenario import variant
 
 # The camera angles visited are theta0 + n * camera_step: cache M by the angle rounded here.
 _ANGLE_DECIMALS = 12
@@ -30,14 +28,14 @@ class CycleAnalyser:
         self.scenario = scenario
         self.linearizer = FixedCameraLinearizer(scenario)
         self._maps = {}
-        self.p = POSE_SIZES[scenario.task]
+        self.p = scenario.task.maths.pose_size
 
     def unit_map(self, theta):
         """M(theta) = (I - A(theta)) / lam, from Drake's Linearize at the goal."""
         key = round(float(theta), _ANGLE_DECIMALS)
         if key not in self._maps:
             A = self.linearizer.A(theta)
-            self._maps[key] = (np.eye(self.p) - A) / self.scenario.lam
+            self._maps[key] = (np.eye(self.p) - A) / self.scenario.controller.lam
         return self._maps[key]
 
     def A(self, theta, lam):
@@ -69,34 +67,17 @@ def policy_angles(scenario, lam, steps, policy=None, camera_step=None, scale=1e-
 
     The run starts at ``scale * p0`` (near the goal) and is not stopped at convergence. Under
     weak perspective the loop is homogeneous in P (E linear, the policy's sign rule scale-free),
-    so the sequence is that of any start along p0. lam is not range-checked here.
+    so the sequence is that of any start along p0. lam is not range-checked here (the cycle
+    study crosses lam = 2).
+
+    Returns:
+        (steps,) the turntable camera's angle at steps 0..steps-1.
     """
-    overrides = {"lam": float(lam), "max_steps": int(steps),
-                 "p0": [scale * v for v in scenario.p0]}
+    changes = {"controller.lam": float(lam), "stop.max_steps": int(steps),
+               "task.p0": [scale * v for v in scenario.task.p0]}
     if policy is not None:
-        overrides["policy"] = policy
+        changes["policy.name"] = policy
     if camera_step is not None:
-        overrides["camera_step"] = float(camera_step)
-    record = run_scenario(replace(scenario, **overrides), stop_at_convergence=False)
-    return record.theta[:steps]
-
-
-def contraction_against(scenario, lams=None, camera_steps=None, policies=None, steps=120):
-    """Contraction per step for each policy against lam (at the scenario's camera step) and
-    against the camera step (at the scenario's lam). Returns a plain dictionary of lists."""
-    analyser = CycleAnalyser(scenario)
-    lams = np.round(np.arange(0.05, 2.2001, 0.05), 4) if lams is None else np.asarray(lams)
-    camera_steps = np.round(np.arange(0.05, 1.0001, 0.05), 4) if camera_steps is None else camera_steps
-    policies = policies or ["paper", "time_sharing", "fixed_rotation", "static"]
-    if scenario.task == "point_2d":
-        policies = [p for p in policies if p != "time_sharing"]
-    result = {"lam": [float(v) for v in lams], "camera_step": [float(v) for v in camera_steps],
-              "against_lam": {}, "against_camera_step": {}, "steps": steps}
-    for policy in policies:
-        result["against_lam"][policy] = [
-            analyser.contraction_per_step(policy_angles(scenario, lam, steps, policy), lam) for lam in lams]
-        result["against_camera_step"][policy] = [
-            analyser.contraction_per_step(policy_angles(scenario, scenario.lam, steps, policy, step),
-                                          scenario.lam)
-            for step in camera_steps]
-    return result
+        changes["camera.step"] = float(camera_step)
+    record = run(variant(scenario, changes, check_gain=False), stop_at_convergence=False)
+    return record.theta[:steps, 0]

@@ -15,15 +15,12 @@ Two routes, which agree where both apply (tested):
   ``EvalUniquePeriodicDiscreteUpdate`` and read the gradient (:func:`one_period_jacobian`).
 """
 
-from dataclasses import replace
-
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import InputPortSelection
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from partial_servo.kinematic_diagram import build_fixed_camera_diagram, set_fixed_camera_angle
-from partial_servo.scenario import goal_pose
 
 
 class LinearizationError(ValueError):
@@ -69,7 +66,6 @@ def one_period_jacobian(diagram, context):
         index = _group_index(diagram, system)
         next_values.append(updated.get_vector(index).CopyToVector())
     next_values = np.concatenate(next_values)
-    from pydrake.autodiffutils import ExtractValue
     return ExtractGradient(next_values), ExtractValue(next_values)[:, 0], names
 
 
@@ -87,13 +83,14 @@ class FixedCameraLinearizer:
     """Linearises the fixed-camera closed loop of a scenario at any camera angle.
 
     Args:
-        scenario: a scenario (its lam and calibration are those of the loop; any lam > 0 is
-            accepted here so that the analysis can cross lam = 2).
+        scenario: a PointTask or RodTask scenario (its controller.lam and calibration are
+            those of the loop; any lam > 0 is accepted here, see
+            ``variant(..., check_gain=False)``, so that the analysis can cross lam = 2).
     """
 
     def __init__(self, scenario):
         self.scenario = scenario
-        self.built = build_fixed_camera_diagram(scenario, scenario.theta0)
+        self.built = build_fixed_camera_diagram(scenario, scenario.camera.theta0)
         self.diagram = self.built.diagram
         self.context = self.diagram.CreateDefaultContext()
         self.robot = self.built.systems["robot"]
@@ -102,7 +99,7 @@ class FixedCameraLinearizer:
 
     def _set(self, theta, pose_error):
         set_fixed_camera_angle(self.built, self.context, self.scenario, theta)
-        q = goal_pose(self.scenario) + (0.0 if pose_error is None else np.asarray(pose_error, float))
+        q = self.scenario.task.goal_pose() + (0.0 if pose_error is None else np.asarray(pose_error, float))
         self.robot.GetMyMutableContextFromRoot(self.context).SetDiscreteState(q)
         _, valid = self.measure(theta, q)
         if not valid:
@@ -140,7 +137,3 @@ class FixedCameraLinearizer:
         jacobian, _, _ = one_period_jacobian(self.diagram, self.context)
         return jacobian
 
-
-def with_gain(scenario, lam):
-    """A copy of the scenario with another lam (no range check: for analysis only)."""
-    return replace(scenario, lam=float(lam))

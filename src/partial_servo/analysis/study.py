@@ -1,9 +1,8 @@
-"""``partial-servo analyse``: analysis.json and figures for one scenario, pose and camera angle."""
+"""The stability study behind ``partial-servo analyse``: one scenario, pose and camera angle.
 
-import json
-import logging
-import os
-from dataclasses import replace
+Computation only: :func:`analyse` returns the plain-JSON result and the region arrays; writing
+them (analysis.json and the figures) is :func:`partial_servo.report.outputs.write_analysis`'s.
+"""
 
 import numpy as np
 from tqdm import tqdm
@@ -13,25 +12,35 @@ from partial_servo.analysis.calibration import axis_offset_study, calibration_st
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.theorem1 import theorem1_report
+from partial_servo.camera_policies import POLICIES
 from partial_servo.jacobians import pinv
 from partial_servo.kinematic_diagram import build_kinematic_diagram
-from partial_servo.scenario import POSE_SIZES, ScenarioError, goal_pose
-from partial_servo.simulation import controller_jacobians, run_scenario
+from partial_servo.pipeline import controller_jacobians, run
+from partial_servo.scenario import PointTask, RodTask, ScenarioError, variant
+from partial_servo.tasks import ROD_3D
 
-_logger = logging.getLogger(__name__)
+# The tasks the study covers: one turntable camera and the kinematic robot (the fixed-camera
+# diagram that is linearised exists for these only).
+ANALYSED_TASKS = (PointTask, RodTask)
 
-POLICIES_BY_TASK = {"point_2d": ("paper", "fixed_rotation", "static"),
-                    "rod_3d": ("paper", "time_sharing", "fixed_rotation", "static")}
+
+def cycle_policies(task):
+    """The camera policies compared in the cycle study for ``task`` (a scenario's task block):
+    all of them, but time sharing only where the task has more than one subtask to share."""
+    return tuple(name for name in POLICIES if name != "time_sharing" or len(task.maths.subtasks) > 1)
 
 
 def parse_pose(text, task):
-    """"a,b,c,..." -> pose error of the task's size; ScenarioError otherwise."""
+    """"a,b,c,..." -> pose error of the task's size (``task``: the scenario's task block);
+    ScenarioError otherwise."""
+    size = task.maths.pose_size
     try:
         pose = np.array([float(v) for v in text.split(",")])
     except ValueError:
         raise ScenarioError(f"--pose {text!r}: expected comma-separated numbers")
-    if pose.size != POSE_SIZES[task] or not np.all(np.isfinite(pose)):
-        raise ScenarioError(f"--pose needs {POSE_SIZES[task]} finite numbers for task {task}")
+    if pose.size != size or not np.all(np.isfinite(pose)):
+        raise ScenarioError(f"--pose needs {size} finite numbers for the {task.label} "
+                            f"({', '.join(task.maths.pose_labels)})")
     return pose
 
 
@@ -44,19 +53,22 @@ def _eig_lists(matrix):
 
 def operating_point_analysis(scenario, pose, theta):
     """The output contract's matrices at (pose, theta)."""
+    task, camera, controller = scenario.task, scenario.camera, scenario.controller
     linearizer = FixedCameraLinearizer(scenario)
     A = linearizer.A(theta, pose)
     A_ad = linearizer.A_autodiff(theta, pose)
     J_weak = appendix_a.controller_jacobian(scenario, theta)
-    J_meas = appendix_a.measurement_jacobian(scenario, pose, theta, scenario.measurement)
+    J_meas = appendix_a.measurement_jacobian(scenario, pose, theta, camera.measurement)
     J_pers = appendix_a.measurement_jacobian(scenario, pose, theta, "perspective")
-    M = J_pers @ pinv(J_weak, scenario.rank_tolerance)
+    pinv_weak = pinv(J_weak, controller.rank_tolerance)
+    M = J_pers @ pinv_weak
     eig_M, eig_M_imag = _eig_lists(M)
     eig_A, eig_A_imag = _eig_lists(A)
-    expected_A = np.eye(A.shape[0]) - scenario.lam * pinv(J_weak, scenario.rank_tolerance) @ J_meas
+    expected_A = np.eye(A.shape[0]) - controller.lam * pinv_weak @ J_meas
     result = {
-        "task": scenario.task, "theta": float(theta), "pose": [float(v) for v in pose],
-        "r": scenario.r, "f": scenario.f, "lam": scenario.lam, "measurement": scenario.measurement,
+        "task": task.maths.name, "theta": float(theta), "pose": [float(v) for v in pose],
+        "r": float(camera.r), "f": float(camera.f), "lam": float(controller.lam),
+        "measurement": camera.measurement,
         "J_weak": J_weak.tolist(), "J_pers": J_pers.tolist(),
         "Jpers_pinvJweak": M.tolist(),
         "eig_Jpers_pinvJweak": eig_M, "eig_Jpers_pinvJweak_imag": eig_M_imag,
@@ -66,16 +78,16 @@ def operating_point_analysis(scenario, pose, theta):
             "A_vs_I_minus_lam_pinvJweak_Jmeas_max_abs": float(np.max(np.abs(A - expected_A))),
         },
     }
-    if scenario.task == "rod_3d":
+    if task.maths is ROD_3D:  # Appendix A is the rod task's perspective analysis
         w_H, w_J = appendix_a.depths(scenario, pose, theta)
         closed = appendix_a.perspective_jacobian_closed_form(scenario, pose, theta)
-        result.update({"alpha_d": scenario.alpha_d, "beta_d": scenario.beta_d})
+        result.update({"alpha_d": float(task.alpha_d), "beta_d": float(task.beta_d)})
         result["appendix_a"] = {
             "w_H": w_H, "w_J": w_J,
             "predicted_eigenvalues": sorted(appendix_a.predicted_eigenvalues(scenario, pose, theta).tolist()),
             "J_pers_closed_form_vs_autodiff_max_abs": float(np.max(np.abs(closed - J_pers))),
             "a12": float(M[0, 1]), "a22": float(M[1, 1]),
-            "seed_printed_a22": float(scenario.r / w_H * (1.0 - (goal_pose(scenario) + pose)[1] / w_H)),
+            "seed_printed_a22": float(camera.r / w_H * (1.0 - (task.goal_pose() + pose)[1] / w_H)),
         }
     return result
 
@@ -83,7 +95,9 @@ def operating_point_analysis(scenario, pose, theta):
 def full_diagram_check(scenario, theta):
     """The one-period map of the whole kinematic diagram (robot, turntable, policy memory) at
     the goal by the AD route; its robot block against the fixed-camera Linearize."""
-    built = build_kinematic_diagram(replace(scenario, theta0=float(theta), p0=[0.0] * len(scenario.p0)), log=False)
+    at_goal = variant(scenario, {"camera.theta0": float(theta),
+                                 "task.p0": [0.0] * scenario.task.maths.pose_size})
+    built = build_kinematic_diagram(at_goal, log=False)
     jacobian, _, blocks = one_period_jacobian(built.diagram, built.diagram.CreateDefaultContext())
     robot = dict(blocks)["robot"]
     A_fixed = FixedCameraLinearizer(scenario).A(theta)
@@ -92,72 +106,45 @@ def full_diagram_check(scenario, theta):
 
 
 def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True):
-    analyser = CycleAnalyser(replace(scenario, measurement="weak"))
+    """Contraction per step of the camera cycle (weak perspective) for each policy of the task:
+    against lam, against the camera step, at the scenario's lam; and the decay along the run."""
+    weak = variant(scenario, {"camera.measurement": "weak"})
+    analyser = CycleAnalyser(weak)
+    lam, p0 = scenario.controller.lam, scenario.task.p0
     lams = np.round(np.arange(0.05, 2.2001, 0.05), 4) if lams is None else np.asarray(lams)
     camera_steps = np.round(np.arange(0.05, 1.0001, 0.05), 4) if camera_steps is None else np.asarray(camera_steps)
-    policies = POLICIES_BY_TASK[scenario.task]
     result = {"steps": steps, "lam": lams.tolist(), "camera_step": camera_steps.tolist(),
               "against_lam": {}, "against_camera_step": {}, "at_scenario": {},
               "decay_along_run_against_lam": {}, "decay_along_run_at_scenario": {}}
-    weak = replace(scenario, measurement="weak")
-    for policy in tqdm(policies, desc="camera cycles", disable=not progress):
-        angles = [policy_angles(weak, lam, steps, policy) for lam in lams]
-        result["against_lam"][policy] = [analyser.contraction_per_step(a, lam) for a, lam in zip(angles, lams)]
+    for policy in tqdm(cycle_policies(scenario.task), desc="camera cycles", disable=not progress):
+        angles = [policy_angles(weak, value, steps, policy) for value in lams]
+        result["against_lam"][policy] = [analyser.contraction_per_step(a, value) for a, value in zip(angles, lams)]
         result["decay_along_run_against_lam"][policy] = [
-            analyser.decay_along(a, lam, scenario.p0) for a, lam in zip(angles, lams)]
+            analyser.decay_along(a, value, p0) for a, value in zip(angles, lams)]
         result["against_camera_step"][policy] = [
-            analyser.contraction_per_step(policy_angles(weak, scenario.lam, steps, policy, step), scenario.lam)
+            analyser.contraction_per_step(policy_angles(weak, lam, steps, policy, step), lam)
             for step in camera_steps]
-        angles = policy_angles(weak, scenario.lam, steps, policy)
-        result["at_scenario"][policy] = analyser.contraction_per_step(angles, scenario.lam)
-        result["decay_along_run_at_scenario"][policy] = analyser.decay_along(angles, scenario.lam, scenario.p0)
+        angles = policy_angles(weak, lam, steps, policy)
+        result["at_scenario"][policy] = analyser.contraction_per_step(angles, lam)
+        result["decay_along_run_at_scenario"][policy] = analyser.decay_along(angles, lam, p0)
     return result
 
 
 def run_theorem1(scenario):
-    record = run_scenario(scenario)
-    return theorem1_report(controller_jacobians(record), POSE_SIZES[scenario.task])
-
-
-def analyse(scenario, pose=None, theta=None, out_dir=None, quick=False, progress=True, compare=None):
-    """Run the whole analysis; write analysis.json and figures to out_dir when given.
-
-    ``compare``: another moving-camera scenario whose camera-cycle study is added (key
-    ``compare_cycle``) and drawn beside this one's in cycle_lambda.png.
-    """
-    for item in (scenario, compare):
-        if item is not None and item.task not in POLICIES_BY_TASK:
-            raise ScenarioError(f"analyse covers the moving-camera tasks ({', '.join(POLICIES_BY_TASK)}); "
-                                f"for {item.task} use simulate, whose summary.json reports Theorem 1")
-    pose = np.zeros(POSE_SIZES[scenario.task]) if pose is None else np.asarray(pose, dtype=float)
-    theta = scenario.theta0 if theta is None else float(theta)
-    result = operating_point_analysis(scenario, pose, theta)
-    result["full_diagram"] = full_diagram_check(scenario, theta)
-    result["theorem1_default_run"] = run_theorem1(scenario)
-    result["cycle"] = cycle_study(scenario, steps=40 if quick else 100,
-                                  lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
-                                  camera_steps=[0.1, 0.2, 0.5] if quick else None, progress=progress)
-    if compare is not None:
-        result["compare_cycle"] = {"task": compare.task, **cycle_study(
-            compare, steps=40 if quick else 100, lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
-            camera_steps=[0.2], progress=progress)}
-    ratios = [0.5, 1.0, 3.0, 6.0, 6.5, 6.9, 7.5] if not quick else [1.0, 6.0, 7.5]
-    result["calibration"] = calibration_study(scenario, ratios, steps=200 if quick else 600)
-    offset = 0.03 * scenario.r / 0.35
-    result["axis_offset"] = axis_offset_study(scenario, (offset, 0.0), np.linspace(0.0, 2 * np.pi, 25))
-    region = None
-    if scenario.task == "rod_3d":
-        region = region_study(scenario, theta, points=15 if quick else 41)
-        result["region"] = {key: value for key, value in region.items() if key != "arrays"}
-    if out_dir:
-        write_analysis(result, region, out_dir)
-    return result
+    """Theorem 1's spanning check on the controller's Jacobians of the scenario's run."""
+    record = run(scenario)
+    return theorem1_report(controller_jacobians(record), scenario.task.maths.pose_size)
 
 
 def region_study(scenario, theta, points=41):
     """Where J_pers pinv(J_weak) has positive eigenvalues: over (X, Z) for a raised, tilted rod,
-    and over (height Y, tilt towards the camera) at X = Z = 0."""
-    r = scenario.r
+    and over (height Y, tilt towards the camera) at X = Z = 0.
+
+    Returns:
+        {"theta", "xz_height_Y", "xz_tilt", "fraction_positive_xz" (plain JSON), "arrays":
+        {"X", "Z", "xz", "w_H", "w_J", "heights", "tilts", "yt", "yt_w_J"} (numpy arrays)}.
+    """
+    r = scenario.camera.r
     X = np.linspace(-1.6 * r, 1.6 * r, points)
     Z = np.linspace(-1.6 * r, 1.6 * r, points)
     Y, tilt = 0.1, (0.0, 2.0)
@@ -183,19 +170,51 @@ def region_study(scenario, theta, points=41):
                        "tilts": tilts, "yt": yt, "yt_w_J": yt_w_J}}
 
 
-def write_analysis(result, region, out_dir):
-    from partial_servo.analysis.figures import (plot_calibration, plot_cycle_camera_step,
-                                                plot_cycle_lambda, plot_region)
-    from partial_servo.outputs import save_figure
-    os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
-    cycles = {result["task"]: result["cycle"]}
-    if "compare_cycle" in result:
-        cycles = {result["compare_cycle"]["task"]: result["compare_cycle"], **cycles}
-    save_figure(plot_cycle_lambda(cycles), os.path.join(out_dir, "cycle_lambda.png"))
-    save_figure(plot_cycle_camera_step(result["cycle"], result["task"]), os.path.join(out_dir, "cycle_camera_step.png"))
-    save_figure(plot_calibration(result["calibration"]), os.path.join(out_dir, "calibration.png"))
-    if region is not None:
-        save_figure(plot_region(region, result["r"]), os.path.join(out_dir, "region.png"))
-    _logger.info("wrote %s", out_dir)
+def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare=None):
+    """Run the whole stability study of a point or rod scenario.
+
+    Args:
+        scenario: a validated PointTask or RodTask scenario.
+        pose: the pose error of the operating point (default: the goal, zeros).
+        theta: the camera angle of the operating point (default: camera.theta0).
+        quick: coarser grids and fewer steps.
+        progress: progress bars.
+        compare: another point or rod scenario whose camera-cycle study is added (key
+            ``compare_cycle``, with its ``task`` name) to be drawn beside this one's.
+
+    Returns:
+        (result, region): ``result`` the plain-JSON dictionary of analysis.json (for the rod
+        task its ``region`` entry is the region study's summary, without the arrays);
+        ``region`` the full :func:`region_study` dictionary with its numpy ``arrays`` for the
+        region figure (rod task), or None (point task).
+
+    Raises:
+        ScenarioError: for a task the study does not cover (the stereo pair, the robot cell).
+    """
+    for item in (scenario, compare):
+        if item is not None and not isinstance(item.task, ANALYSED_TASKS):
+            raise ScenarioError(
+                f"analyse covers the moving-camera kinematic tasks "
+                f"({', '.join(t.__name__ for t in ANALYSED_TASKS)}); for the {item.task.label} use "
+                f"simulate, whose summary.json reports Theorem 1")
+    pose = np.zeros(scenario.task.maths.pose_size) if pose is None else np.asarray(pose, dtype=float)
+    theta = scenario.camera.theta0 if theta is None else float(theta)
+    result = operating_point_analysis(scenario, pose, theta)
+    result["full_diagram"] = full_diagram_check(scenario, theta)
+    result["theorem1_default_run"] = run_theorem1(scenario)
+    result["cycle"] = cycle_study(scenario, steps=40 if quick else 100,
+                                  lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
+                                  camera_steps=[0.1, 0.2, 0.5] if quick else None, progress=progress)
+    if compare is not None:
+        result["compare_cycle"] = {"task": compare.task.maths.name, **cycle_study(
+            compare, steps=40 if quick else 100, lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
+            camera_steps=[0.2], progress=progress)}
+    ratios = [0.5, 1.0, 3.0, 6.0, 6.5, 6.9, 7.5] if not quick else [1.0, 6.0, 7.5]
+    result["calibration"] = calibration_study(scenario, ratios, steps=200 if quick else 600)
+    offset = 0.03 * scenario.camera.r / 0.35
+    result["axis_offset"] = axis_offset_study(scenario, (offset, 0.0), np.linspace(0.0, 2 * np.pi, 25))
+    region = None
+    if scenario.task.maths is ROD_3D:
+        region = region_study(scenario, theta, points=15 if quick else 41)
+        result["region"] = {key: value for key, value in region.items() if key != "arrays"}
+    return result, region

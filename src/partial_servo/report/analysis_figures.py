@@ -1,10 +1,8 @@
-"""Figures of the stability analysis; each returns a matplotlib Figure."""
+"""Figures of the stability analysis; each returns a matplotlib Figure. This module does not
+choose a matplotlib backend."""
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 TASK_TITLES = {"point_2d": "2-D point task", "rod_3d": "3-D rod task"}
 
@@ -13,7 +11,7 @@ def plot_cycle_lambda(cycles):
     """Contraction per step of the camera cycle against lam, one panel per task.
 
     Args:
-        cycles: {task name: cycle study dict (report.cycle_study)}.
+        cycles: {task name: cycle study dict (:func:`partial_servo.analysis.study.cycle_study`)}.
     """
     fig, axes = plt.subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
     for ax, (task, cycle) in zip(axes[0], cycles.items()):

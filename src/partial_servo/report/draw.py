@@ -17,15 +17,11 @@ _logger = logging.getLogger(__name__)
 
 
 def build_for_drawing(scenario):
-    """The diagram a scenario simulates (the cell's without Meshcat)."""
-    if scenario.task == "rod_insertion":
-        from partial_servo.cell_diagram import build_cell_diagram
-        return build_cell_diagram(scenario).diagram
-    if scenario.task == "stereo_rod_3d":
-        from partial_servo.stereo_diagram import build_stereo_diagram
-        return build_stereo_diagram(scenario).diagram
-    from partial_servo.kinematic_diagram import build_kinematic_diagram
-    return build_kinematic_diagram(scenario).diagram
+    """The diagram a scenario simulates (:func:`partial_servo.pipeline.build`; the cell's
+    without Meshcat)."""
+    from partial_servo.pipeline import build
+
+    return build(scenario).diagram
 
 
 def draw(scenario, out_path, max_depth=1):

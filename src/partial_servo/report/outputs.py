@@ -1,4 +1,9 @@
-"""What ``simulate`` and ``sweep`` write: summary.json, trajectory.csv, sweep.csv, figures."""
+"""What ``simulate``, ``sweep`` and ``analyse`` write: summary.json, trajectory.csv, sweep.csv,
+analysis.json and the figures. One writer for every task's :class:`partial_servo.pipeline.RunRecord`,
+the robot cell's included: what differs between the tasks is read from the record (its task's
+sizes and labels, whether its camera moves, its per-task ``extra`` columns and ``summary``
+entries), never from the task's name.
+"""
 
 import csv
 import json
@@ -9,66 +14,98 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
-from partial_servo.plotting import plot_rows, plot_sweep, run_figures
-from partial_servo.scenario import scenario_as_dict
-from partial_servo.simulation import controller_jacobians
-from partial_servo.tasks import get_task
+from partial_servo.pipeline import controller_jacobians
+from partial_servo.report.plotting import camera_suffixes, plot_rows, plot_sweep, run_figures
+from partial_servo.scenario import InsertionCell, scenario_as_dict
 
 _logger = logging.getLogger(__name__)
 
+# The names of the task's errors (RunRecord.errors()) in summary.json.
+FINAL_ERROR_KEYS = {"distance": "final_distance", "position": "final_position_error_m",
+                    "angle_deg": "final_angle_error_deg"}
 
-def summarise(record):
-    """The summary of one run as a plain-JSON dictionary."""
+# trajectory.csv's columns of the per-row extras (RunRecord.extra) that have one value per row,
+# named with their units; other one-value extras keep their own name.
+EXTRA_COLUMNS = {"table_angle": "table_angle", "stage": "stage", "depth": "depth_m",
+                 "axis_offset": "axis_offset_m", "angle_deg": "angle_deg"}
+
+
+def _is_cell(scenario):
+    return isinstance(scenario.task, InsertionCell)
+
+
+def summarise(record, figure_renders=0):
+    """The summary of one run as a plain-JSON dictionary (summary.json).
+
+    Every task: converged, steps, travel, the final image and pose errors, the unmeasurable
+    steps, the timing, Theorem 1's report and the resolved scenario; the task's final true
+    errors (``final_distance``, or ``final_position_error_m`` and ``final_angle_error_deg``);
+    fixed cameras: ``camera_available_fraction``; and the task's own entries
+    (``record.summary``: the cell's ``inserted``, ``insertion_step``, ...).
+    """
     scenario = record.scenario
-    final = {key: float(value[-1]) for key, value in record.errors().items()}
+    valid = record.valid.reshape(record.step.size, -1)
     summary = {
-        "task": scenario.task,
-        "converged": record.converged,
-        "steps": record.steps,
+        "converged": bool(record.converged),
+        "steps": int(record.steps),
         "travel": record.travel,
         "final_image_error": record.image_error[-1].tolist(),
         "final_pose_error": record.pose_error[-1].tolist(),
-        "unmeasurable_steps": int(np.sum(~np.any(record.valid.reshape(record.step.size, -1), axis=1))),
-        "wall_time_s": record.wall_time_s,
+        "unmeasurable_steps": int(np.sum(~np.any(valid, axis=1))),
+        "wall_time_s": float(record.wall_time_s),
+        "build_time_s": float(record.timing["build_s"]),
+        "simulated_time_s": float(record.timing["simulated_time_s"]),
+        "real_time_factor": float(record.timing["real_time_factor"]),
         "steps_simulated": int(record.step.size),
     }
-    if scenario.task == "stereo_rod_3d":
-        summary["camera_available_fraction"] = record.valid.mean(axis=0).tolist()
-    if scenario.task == "point_2d":
-        summary["final_distance"] = final["distance"]
-    else:
-        summary["final_position_error_m"] = final["position"]
-        summary["final_angle_error_deg"] = final["angle_deg"]
-    summary["theorem1"] = theorem1_report(controller_jacobians(record), len(scenario.p0))
-    summary.update(record.extra)
+    for name, values in record.errors().items():
+        summary[FINAL_ERROR_KEYS.get(name, f"final_{name}")] = float(values[-1])
+    if not scenario.moving_camera:
+        summary["camera_available_fraction"] = valid.mean(axis=0).tolist()
+    summary["theorem1"] = theorem1_report(controller_jacobians(record), scenario.task.maths.pose_size)
+    summary.update(record.summary)
+    if _is_cell(scenario):
+        summary["figure_renders"] = int(figure_renders)
     summary["scenario"] = scenario_as_dict(scenario)
     return summary
 
 
 def error_labels(scenario):
-    """Names of the image-error components (per camera for the stereo pair)."""
-    if scenario.task == "stereo_rod_3d":
-        return [f"{label}_{i + 1}" for i in range(len(scenario.camera_angles))
-                for label in get_task("rod_3d").error_labels]
-    return list(get_task(scenario.task).error_labels)
+    """Names of the image-error components (per camera for fixed cameras)."""
+    return [f"{label}{suffix}" for suffix in camera_suffixes(scenario)
+            for label in scenario.task.maths.error_labels]
 
 
-def trajectory_columns(scenario):
-    task = get_task("rod_3d" if scenario.task == "stereo_rod_3d" else scenario.task)
-    cameras = len(scenario.camera_angles) if scenario.task == "stereo_rod_3d" else 0
-    angles = [f"theta_{i + 1}" for i in range(cameras)] if cameras else ["theta"]
-    valid = [f"valid_{i + 1}" for i in range(cameras)] if cameras else ["valid"]
-    return (["step"] + angles + [f"E_{label}" for label in error_labels(scenario)]
-            + [f"P_{label}" for label in task.pose_labels]
-            + [f"dP_{label}" for label in task.pose_labels] + ["camera_step"] + valid + ["block_margin"])
+def _extra_columns(extra):
+    """[(column name, key)] of the one-value-per-row extras, in EXTRA_COLUMNS' order first."""
+    keys = [key for key in EXTRA_COLUMNS if key in extra]
+    keys += [key for key in extra if key not in EXTRA_COLUMNS and np.ndim(extra[key]) == 1]
+    return [(EXTRA_COLUMNS.get(key, key), key) for key in keys if np.ndim(extra[key]) == 1]
+
+
+def trajectory_columns(scenario, extra=None):
+    """trajectory.csv's header for ``scenario`` (and the record's ``extra`` per-row arrays)."""
+    suffixes = camera_suffixes(scenario)
+    pose_labels = scenario.task.maths.pose_labels
+    return (["step"] + [f"theta{s}" for s in suffixes] + [f"E_{label}" for label in error_labels(scenario)]
+            + [f"P_{label}" for label in pose_labels] + [f"dP_{label}" for label in pose_labels]
+            + ["camera_step"] + [f"valid{s}" for s in suffixes] + ["block_margin"]
+            + [name for name, _ in _extra_columns(extra or {})])
+
+
+def _cell(value):
+    if isinstance(value, (bool, np.bool_)) or np.issubdtype(np.asarray(value).dtype, np.integer):
+        return int(value)
+    return repr(float(value))
 
 
 def write_trajectory(record, path):
     """trajectory.csv: one row per step j (step, theta, E, true pose error P, dP, camera step,
-    valid, and Theorem 1's margin of the block of the N-partition that step j belongs to, N
-    the smallest block length that spans; blank where no complete block covers j)."""
+    valid, Theorem 1's margin of the block of the N-partition that step j belongs to, N the
+    smallest block length that spans, blank where no complete block covers j; then the task's
+    per-row extras, e.g. the cell's table angle, stage, depth, axis offset and angle)."""
     jacobians = controller_jacobians(record)
-    pose_size = len(record.scenario.p0)
+    pose_size = record.scenario.task.maths.pose_size
     report = theorem1_report(jacobians, pose_size)
     margins = {}
     if report["block_length"]:
@@ -76,9 +113,10 @@ def write_trajectory(record, path):
         for block, margin in enumerate(block_margins(jacobians, N, pose_size)):
             for j in range(block * N, (block + 1) * N):
                 margins[j] = repr(float(margin))
+    extras = _extra_columns(record.extra)
     with open(path, "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
-        writer.writerow(trajectory_columns(record.scenario))
+        writer.writerow(trajectory_columns(record.scenario, record.extra))
         theta = record.theta.reshape(record.step.size, -1)
         valid = record.valid.reshape(record.step.size, -1)
         for j in range(record.step.size):
@@ -87,7 +125,7 @@ def write_trajectory(record, path):
                             + [repr(float(v)) for v in record.pose_error[j]]
                             + [repr(float(v)) for v in record.move[j]]
                             + [repr(float(record.camera_step[j]))] + [int(v) for v in valid[j]]
-                            + [margins.get(j, "")])
+                            + [margins.get(j, "")] + [_cell(record.extra[key][j]) for _, key in extras])
 
 
 def save_figure(fig, path):
@@ -95,32 +133,78 @@ def save_figure(fig, path):
     plt.close(fig)
 
 
+def figures(record):
+    """The run's figures {file stem: Figure}: the cell's Figs. 9-11 (which render two more
+    images), or the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
+    if _is_cell(record.scenario):
+        from partial_servo.report.cell_figures import cell_figures
+
+        return cell_figures(record)
+    return run_figures(record)
+
+
 def write_run(record, out_dir):
     """Write summary.json, trajectory.csv and the run's figures into out_dir; return the summary."""
     os.makedirs(out_dir, exist_ok=True)
-    summary = summarise(record)
+    written = figures(record)
+    renders = 0
+    if _is_cell(record.scenario):
+        from partial_servo.report.cell_figures import FIGURE_RENDERS
+
+        renders = FIGURE_RENDERS
+    for stem, fig in written.items():
+        save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
+    summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=2)
     write_trajectory(record, os.path.join(out_dir, "trajectory.csv"))
-    for stem, fig in run_figures(record).items():
-        save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
     _logger.info("wrote %s", out_dir)
     return summary
 
 
+def scenario_value(scenario, path):
+    """The value at a dotted path of a scenario (``controller.lam``)."""
+    node = scenario
+    for part in path.split("."):
+        node = getattr(node, part)
+    return node
+
+
 def write_sweep(param, values, records, out_dir, row_records=None):
-    """Write sweep.csv, fig4.png (travel and steps against the parameter) and, given
-    ``row_records``, fig5.png (one row per run)."""
+    """Write sweep.csv, fig4.png (travel and steps against the parameter, a dotted path) and,
+    given ``row_records``, fig5.png (one row per run)."""
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "sweep.csv"), "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
         writer.writerow(["value", "steps", "travel", "converged"])
         for value, record in zip(values, records):
             writer.writerow([repr(value), record.steps, repr(record.travel), int(record.converged)])
-    max_steps = records[0].scenario.max_steps if records else 0
+    max_steps = records[0].scenario.stop.max_steps if records else 0
     save_figure(plot_sweep(param, values, [r.steps for r in records], [r.travel for r in records],
                            [r.converged for r in records], max_steps),
                 os.path.join(out_dir, "fig4.png"))
     if row_records:
-        save_figure(plot_rows(row_records, lambda r: f"{param} = {getattr(r.scenario, param):g}"),
+        label = param.split(".")[-1]
+        save_figure(plot_rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
                     os.path.join(out_dir, "fig5.png"))
+
+
+def write_analysis(result, region, out_dir):
+    """Write analysis.json and the analysis figures (cycle_lambda.png, cycle_camera_step.png,
+    calibration.png, and region.png given the ``region`` study with its arrays)."""
+    from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step,
+                                                       plot_cycle_lambda, plot_region)
+
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
+        json.dump(result, stream, indent=2)
+    cycles = {result["task"]: result["cycle"]}
+    if "compare_cycle" in result:
+        cycles = {result["compare_cycle"]["task"]: result["compare_cycle"], **cycles}
+    save_figure(plot_cycle_lambda(cycles), os.path.join(out_dir, "cycle_lambda.png"))
+    save_figure(plot_cycle_camera_step(result["cycle"], result["task"]),
+                os.path.join(out_dir, "cycle_camera_step.png"))
+    save_figure(plot_calibration(result["calibration"]), os.path.join(out_dir, "calibration.png"))
+    if region is not None:
+        save_figure(plot_region(region, result["r"]), os.path.join(out_dir, "region.png"))
+    _logger.info("wrote %s", out_dir)

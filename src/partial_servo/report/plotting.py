@@ -1,67 +1,99 @@
-"""Figures of runs and sweeps. Each function takes records and returns a matplotlib Figure.
+"""Figures of runs and sweeps. Each function takes records (:class:`partial_servo.pipeline.RunRecord`)
+and returns a matplotlib Figure.
 
-Run figures (seed Figs. 5, 10, 11 analogues): image error against step, camera angle against
-step, the path (2-D plane; 3-D endpoint path plus the slope errors), the subtasks' errors.
-Sweep figures: seed Fig. 4 (travel and steps against a parameter) and Fig. 5 (rows of runs).
+Run figures (seed Figs. 5, 10, 11 analogues): image error against step (the insertion's start
+marked when the run has one), camera angle against step (time sharing's target switches
+marked), the path (2-D plane; 3-D endpoint path plus the slope errors), the subtasks' errors,
+the fixed cameras' availability. Sweep figures: seed Fig. 4 (travel and steps against a
+parameter) and Fig. 5 (rows of runs).
+
+What to draw is read from the task's fields (its sizes, subtasks, whether its camera moves),
+never from its name. This module does not choose a matplotlib backend.
 """
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
 
-from partial_servo.tasks import get_task  # noqa: E402
+
+def camera_suffixes(scenario):
+    """Per-camera suffixes of the columns and labels: none for one turntable camera, 1..n for
+    fixed cameras."""
+    if scenario.moving_camera:
+        return [""]
+    return [f"_{i + 1}" for i in range(len(scenario.camera_angles))]
 
 
 def _error_labels(scenario):
-    units = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
-    if scenario.task == "stereo_rod_3d":
-        return [f"{units[label]}\ncamera {i + 1}" for i in range(len(scenario.camera_angles))
-                for label in get_task("rod_3d").error_labels]
-    return [units[label] for label in get_task(scenario.task).error_labels]
+    labels = scenario.task.maths.error_labels
+    if scenario.moving_camera:
+        return [UNITS.get(label, label) for label in labels]
+    return [f"{UNITS.get(label, label)}\ncamera {i + 1}" for i in range(len(scenario.camera_angles))
+            for label in labels]
 
 
 def _policy_name(scenario):
-    return getattr(scenario, "policy", "fixed stereo pair")
+    return scenario.policy.name if scenario.moving_camera else "fixed cameras"
 
 
-def plot_image_error(record, ax=None):
-    """Image error components against step; returns the Figure."""
+def _insertion_step(record):
+    return record.summary.get("insertion_step")
+
+
+def plot_image_error(record, ax=None, title=None):
+    """Image error components against step (the insertion's start marked); returns the Figure."""
     labels = _error_labels(record.scenario)
     if ax is None:
-        fig, axes = plt.subplots(len(labels), 1, figsize=(6.4, 1.9 + 1.6 * len(labels)), sharex=True,
+        fig, axes = plt.subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True,
                                  squeeze=False)
         axes = axes[:, 0]
     else:
         fig, axes = ax.figure, [ax]
+    start = _insertion_step(record)
     for index, axis in enumerate(axes):
         axis.plot(record.step, record.image_error[:, index], ".-", markersize=3)
         axis.axhline(0.0, color="0.6", linewidth=0.8)
+        if start is not None:
+            axis.axvline(start, color="r", linestyle="--", linewidth=0.8, label="insertion starts")
         axis.set_ylabel(labels[index])
         axis.grid(True, alpha=0.3)
     axes[-1].set_xlabel("step j")
     if ax is None:
-        axes[0].set_title(f"image error (lam = {record.scenario.lam:g}, {_policy_name(record.scenario)})")
+        if start is not None:
+            axes[0].legend(fontsize=8)
+        scenario = record.scenario
+        axes[0].set_title(title or f"image error (lam = {scenario.controller.lam:g}, {_policy_name(scenario)})")
         fig.tight_layout()
     return fig
 
 
 def plot_camera_angle(record, ax=None):
-    """Camera angle theta [rad] against step."""
-    fig, ax = (plt.subplots(figsize=(6.4, 3.2)) if ax is None else (ax.figure, ax))
-    ax.plot(record.step, record.theta, ".-", markersize=3)
+    """Camera angle theta [rad] against step; time sharing's target switches as vertical lines;
+    the turntable joint's angle too where the run logged it (``record.extra["table_angle"]``)."""
+    own = ax is None
+    fig, ax = (plt.subplots(figsize=(6.4, 3.2)) if own else (ax.figure, ax))
+    scenario = record.scenario
+    table_angle = record.extra.get("table_angle")
+    ax.plot(record.step, record.theta, ".-", markersize=3,
+            label="commanded" if table_angle is not None else None)
+    if table_angle is not None:
+        ax.plot(record.step, table_angle, "-", linewidth=0.8, label="table joint")
+        ax.legend(fontsize=8)
     ax.set_xlabel("step j")
-    ax.set_ylabel("theta [rad]")
+    ax.set_ylabel("camera angle theta [rad]")
     ax.grid(True, alpha=0.3)
-    if record.scenario.task == "rod_3d" and _policy_name(record.scenario) == "time_sharing":
-        period = record.scenario.switch_period
+    switches = (scenario.moving_camera and scenario.policy.name == "time_sharing"
+                and len(scenario.task.maths.subtasks) > 1)
+    if switches:
+        period = scenario.policy.switch_period
         for start in range(period, int(record.step[-1]) + 1, period):
             ax.axvline(start, color="0.8", linewidth=0.6, zorder=0)
         ax.set_title(f"camera angle (time sharing, target switches every {period} steps)")
     else:
         ax.set_title("camera angle")
-    fig.tight_layout()
+    if own:
+        fig.tight_layout()
     return fig
 
 
@@ -69,15 +101,16 @@ def plot_path_2d(record, ax=None):
     """Path of the point P in the (X, Z) plane, with the camera's optical axis at start and end."""
     fig, ax = (plt.subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax))
     P = record.pose_error
+    theta = record.theta[:, 0]
     ax.plot(P[:, 0], P[:, 1], ".-", markersize=3, label="P_j")
     ax.plot([0.0], [0.0], "k*", markersize=10, label="goal P_d")
     ax.plot(P[0, 0], P[0, 1], "go", label="start")
     extent = 1.1 * float(np.max(np.abs(P))) + 1e-9
-    for theta, style, name in ((record.theta[0], "g--", "optical axis, first"),
-                               (record.theta[-1], "r--", "optical axis, last")):
+    for angle, style, name in ((theta[0], "g--", "optical axis, first"),
+                               (theta[-1], "r--", "optical axis, last")):
         # The optical axis through the goal: direction (-sin th, cos th) in (X, Z).
-        ax.plot([extent * np.sin(theta), -extent * np.sin(theta)],
-                [-extent * np.cos(theta), extent * np.cos(theta)], style, linewidth=0.8, label=name)
+        ax.plot([extent * np.sin(angle), -extent * np.sin(angle)],
+                [-extent * np.cos(angle), extent * np.cos(angle)], style, linewidth=0.8, label=name)
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-extent, extent)
     ax.set_aspect("equal")
@@ -126,8 +159,7 @@ def plot_subtask_errors(record):
     ax.semilogy(record.step, np.linalg.norm(P[:, [0, 2]], axis=1) + tiny, label="|(X, Z)| [m] (endpoint)")
     ax.semilogy(record.step, np.abs(P[:, 1]) + tiny, label="|Y| [m] (fully observed)")
     ax.semilogy(record.step, np.linalg.norm(P[:, 3:5], axis=1) + tiny, label="|(alpha, beta) error| (slope)")
-    scenario = record.scenario
-    ax.axhline(scenario.position_tolerance, color="0.5", linestyle=":", label="position tolerance")
+    ax.axhline(record.scenario.stop.eps, color="0.5", linestyle=":", label="position tolerance")
     ax.set_xlabel("step j")
     ax.set_ylabel("true error")
     ax.set_title("subtask errors")
@@ -138,7 +170,7 @@ def plot_subtask_errors(record):
 
 
 def plot_availability(record):
-    """Which cameras of the stereo pair measured at each step."""
+    """Which of the fixed cameras measured at each step."""
     valid = record.valid.reshape(record.step.size, -1)
     fig, ax = plt.subplots(figsize=(6.4, 1.6 + 0.5 * valid.shape[1]))
     ax.imshow(valid.T, aspect="auto", interpolation="nearest", cmap="Greens", vmin=0, vmax=1,
@@ -152,18 +184,20 @@ def plot_availability(record):
 
 
 def run_figures(record):
-    """All figures of one run: {file stem: Figure}."""
-    if record.scenario.task == "stereo_rod_3d":
-        return {"image_error": plot_image_error(record), "availability": plot_availability(record),
-                "path": plot_path_3d(record), "subtask_errors": plot_subtask_errors(record)}
-    figures = {
-        "image_error": plot_image_error(record),
-        "camera_angle": plot_camera_angle(record),
-    }
-    if record.scenario.task == "point_2d":
+    """The figures of one kinematic run: {file stem: Figure} (the robot cell's are
+    :func:`partial_servo.report.cell_figures.cell_figures`)."""
+    scenario = record.scenario
+    maths = scenario.task.maths
+    figures = {"image_error": plot_image_error(record)}
+    if scenario.moving_camera:
+        figures["camera_angle"] = plot_camera_angle(record)
+    else:
+        figures["availability"] = plot_availability(record)
+    if maths.position_size == 2:
         figures["path"] = plot_path_2d(record)
     else:
         figures["path"] = plot_path_3d(record)
+    if len(maths.subtasks) > 1:
         figures["subtask_errors"] = plot_subtask_errors(record)
     return figures
 
@@ -192,14 +226,14 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
 
 
 def plot_rows(records, row_label):
-    """Seed Fig. 5: one row per run: image error, camera angle, path (2-D task)."""
+    """Seed Fig. 5: one row per run: image error, camera angle, path."""
     fig, axes = plt.subplots(len(records), 3, figsize=(11.0, 2.7 * len(records)), squeeze=False)
     for row, record in zip(axes, records):
         plot_image_error(record, ax=row[0])
-        row[0].set_ylabel(f"{row_label(record)}\nix [px]")
+        row[0].set_ylabel(f"{row_label(record)}\n{_error_labels(record.scenario)[0]}")
         plot_camera_angle(record, ax=row[1])
         row[1].set_title("")
-        if record.scenario.task == "point_2d":
+        if record.scenario.task.maths.position_size == 2:
             plot_path_2d(record, ax=row[2])
         else:
             row[2].plot(record.pose_error[:, 0], record.pose_error[:, 2], ".-", markersize=3)

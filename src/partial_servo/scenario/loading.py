@@ -24,7 +24,7 @@ TAGS = {f"!{cls.__name__}": cls for cls in TASK_TYPES}
 
 # The flat keys of the earlier schema, and where they live now.
 RENAMED = {
-    "lam": "controller.lam", "rank_tolerance": "controller.rank_tolerance",
+    "lam": "controller.lam", "rank_tolerance": "controller.rank_tolerance", "p0": "task.p0",
     "camera_step": "camera.step", "theta0": "camera.theta0", "r": "camera.r", "f": "camera.f",
     "measurement": "camera.measurement", "pixel_noise": "camera.pixel_noise", "seed": "camera.seed",
     "axis_offset": "camera.axis_offset", "period": "camera.period",

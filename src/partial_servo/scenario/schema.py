@@ -171,7 +171,7 @@ class Occlusion:
     ``seed``: seed of the random occlusions (step j's draw depends only on (seed, j)).
     """
     probability: float = 0.5
-    pattern: List[List[float]] = field(default_factory=list)
+    pattern: list[list[float]] = field(default_factory=list)
     seed: int = 0
 
     def validate(self, camera_count):
