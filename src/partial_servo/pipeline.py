@@ -18,6 +18,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
+from tqdm import tqdm
 
 from partial_servo.cell.diagram import add_meshcat_markers, build_cell_diagram, cell_rows, inserted_at
 from partial_servo.kinematic_diagram import build_kinematic_diagram
@@ -125,15 +126,12 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     context = simulator.get_mutable_context()
     if scenario.camera.pixel_noise > 0.0:
         diagram.SetRandomContext(context, RandomGenerator(scenario.camera.seed))
-    if meshcat is not None:
-        add_meshcat_markers(meshcat, built, scenario)
-        if record_html:
-            meshcat.StartRecording(set_visualizations_while_recording=False)
+    if meshcat is not None and record_html:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
     period, offset = scenario.camera.period, built.sample_offset
     logger_contexts = [(logger, logger.GetMyContextFromRoot(context)) for logger in built.loggers.values()]
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=scenario.stop.max_steps, desc="look-and-move", unit="look")
 
     sampled = []
@@ -160,6 +158,8 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     simulator.set_monitor(monitor)
     built_at = time.perf_counter()
     simulator.Initialize()
+    if meshcat is not None:  # after Initialize: the visualizer clears its tree there
+        add_meshcat_markers(meshcat, built, scenario)
     simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
     simulated_at = time.perf_counter()
     if bar is not None:

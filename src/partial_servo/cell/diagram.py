@@ -29,7 +29,7 @@ from pydrake.visualization import ApplyVisualizationConfig
 
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
-from partial_servo.cell.model import ARM_JOINTS, CellGeometry, build_cell, principal_point
+from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
 from partial_servo.cell.systems import (ArmCounters, ArmMotion, CrossingPointMeasurement,
                                         CrossingPointParameters, MeasurementState, TableCommand)
 from partial_servo.frames import R_WT
@@ -109,13 +109,16 @@ def build_cell_diagram(scenario, meshcat=None):
         "desired_state": arm_motion.GetOutputPort("desired_state"),
     }, period)
     if meshcat is not None:
-        # Meshcat only: the LCM half of the visualisation goes to an in-memory bus.
-        ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=DrakeLcm("memq://"))
+        # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
+        # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
+        lcm = DrakeLcm("memq://")
+        ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=lcm)
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers, cell=cell, sample_offset=offset,
-                        extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB})
+                        extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB,
+                                "visualization_lcm": lcm if meshcat is not None else None})
 
 
 def pipe_axis_W(task):

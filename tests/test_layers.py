@@ -1,0 +1,58 @@
+"""The package's layers (docs/ARCHITECTURE.md): no module imports from a layer above its own,
+function-local imports included."""
+
+import ast
+import pathlib
+
+import pytest
+
+SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
+
+# Lowest first. A module may import its own layer and the layers below.
+LAYERS = [
+    ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar"}),
+    ("scenario", {"scenario"}),
+    ("systems", {"systems"}),
+    ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell"}),
+    ("pipeline", {"pipeline"}),
+    ("studies", {"numpy_loop", "sweep", "analysis"}),
+    ("report", {"report"}),
+    ("cli", {"cli"}),
+]
+
+
+def layer_of(dotted):
+    """Layer index of a module path under partial_servo ('cell.model' -> its top name)."""
+    top = dotted.split(".")[0]
+    for index, (_, names) in enumerate(LAYERS):
+        if top in names:
+            return index
+    raise KeyError(dotted)
+
+
+def project_imports(path):
+    """The partial_servo modules a file imports (anywhere in it)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("partial_servo."):
+            yield node.module[len("partial_servo."):]
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("partial_servo."):
+                    yield alias.name[len("partial_servo."):]
+
+
+MODULES = sorted(p for p in SOURCE.rglob("*.py") if p.name != "__init__.py" or p.parent != SOURCE)
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(SOURCE)))
+def test_no_module_imports_from_a_layer_above(path):
+    own = layer_of(".".join(path.relative_to(SOURCE).with_suffix("").parts))
+    for imported in project_imports(path):
+        assert layer_of(imported) <= own, (
+            f"{path.relative_to(SOURCE)} ({LAYERS[own][0]}) imports {imported} ({LAYERS[layer_of(imported)][0]})")
+
+
+def test_every_module_has_a_layer():
+    for path in MODULES:
+        layer_of(".".join(path.relative_to(SOURCE).with_suffix("").parts))
