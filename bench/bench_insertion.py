@@ -2,9 +2,13 @@
 
     .venv/bin/python bench/bench_insertion.py [--out out/bench]
 
-Prints the wall time, the wall time per look-and-move step split into render, image
-measurement, arm motion (IK) and plant simulation (with the framework's overhead), the number
-of renders and the real-time factor, and writes them to OUT/bench_insertion.json.
+Runs the cell once with the pipeline (:func:`partial_servo.pipeline.run`) for the total time,
+then splits the wall time per look-and-move step *outside* the systems (they carry no timers):
+the renders (the sensor's label image evaluated again at every logged state), the
+crossing-point measurement (on those images, in each row's stage), the arm's IK
+(``ArmKinematics.solve`` on the logged moves, seeded at the logged joints), and the plant
+simulation with the framework's overhead as the remainder. Prints them with the number of
+renders and the real-time factor, and writes them to OUT/bench_insertion.json.
 """
 
 import argparse
@@ -13,11 +17,64 @@ import os
 import platform
 import time
 
-from partial_servo.cell_diagram import run_insertion
+import numpy as np
+
+from partial_servo.cell.crossing_points import INSERTION, push_along_rod
+from partial_servo.cell.model import ARM_JOINTS
+from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIO = os.path.join(HERE, "..", "diagrams", "rod_insertion.yaml")
+
+
+def label_images(record):
+    """(seconds, images): the label image rendered again at every logged state, as the loop did
+    (same diagram, a fresh context)."""
+    built = record.built
+    cell = built.cell
+    plant = cell.plant
+    context = built.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    sensor_context = cell.sensor.GetMyContextFromRoot(context)
+    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
+    table = plant.GetJointByName("table_joint", cell.table).position_start()
+    port = cell.sensor.label_image_output_port()
+    images, seconds = [], 0.0
+    for q_arm, angle in zip(record.extra["q_arm"], record.extra["table_angle"]):
+        q = plant.GetPositions(plant_context)
+        q[arm], q[table] = q_arm, angle
+        plant.SetPositions(plant_context, q)
+        start = time.perf_counter()
+        labels = port.Eval(sensor_context).data[:, :, 0]
+        seconds += time.perf_counter() - start
+        images.append(np.array(labels))
+    return seconds, images
+
+
+def measurement_seconds(record, images):
+    """Seconds of the crossing-point measurements of ``images`` in each row's stage."""
+    measurement = record.built.systems["measurement"]
+    start = time.perf_counter()
+    for labels, stage in zip(images, record.extra["stage"]):
+        measurement.measure_image(labels, int(stage))
+    return time.perf_counter() - start
+
+
+def ik_seconds(record):
+    """Seconds of the arm's IK steps on the logged moves, as ArmMotion makes them (in the
+    believed task frame, along the rod in the insertion stage), seeded at the logged joints."""
+    arm_motion = record.built.systems["arm_motion"]
+    kinematics = arm_motion.kinematics
+    start = time.perf_counter()
+    for q_arm, move, stage in zip(record.extra["q_arm"], record.move, record.extra["stage"]):
+        if not np.any(move != 0.0):
+            continue
+        current = kinematics.task(q_arm)
+        if arm_motion.push_along_rod and stage == INSERTION:
+            move = push_along_rod(move, current[3:5])
+        kinematics.solve(q_arm, current + move)
+    return time.perf_counter() - start
 
 
 def main():
@@ -25,21 +82,36 @@ def main():
     parser.add_argument("--out", default="out/bench")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
-    start = time.perf_counter()
-    record, _ = run_insertion(scenario, progress=False)
-    wall = time.perf_counter() - start
-    summary = record.summary
+    record = run(scenario, progress=False)
+    timing, summary = record.timing, record.summary
+    n = max(int(record.step.size), 1)
+    render, images = label_images(record)
+    measured = measurement_seconds(record, images)
+    ik = ik_seconds(record)
+    simulation = timing["simulation_s"]
+    per_step = {
+        "render": render / n,
+        "image_measurement": measured / n,
+        "arm_motion_ik": ik / n,
+        "plant_simulation_and_framework": max(simulation - render - measured - ik, 0.0) / n,
+        "total": simulation / n,
+    }
+    task = scenario.task
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "scenario": "diagrams/rod_insertion.yaml", "image": [scenario.width, scenario.height],
-        "inserted": summary["inserted"], "steps": int(record.step.size), "wall_time_s": wall,
-        "renders": summary["renders"], "simulated_time_s": summary["simulated_time_s"],
-        "real_time_factor": summary["real_time_factor"], "per_step_s": summary["time_per_step_s"],
+        "scenario": "diagrams/rod_insertion.yaml", "image": [task.width, task.height],
+        "inserted": summary["inserted"], "steps": int(record.step.size),
+        "wall_time_s": timing["build_s"] + simulation, "build_time_s": timing["build_s"],
+        "simulation_time_s": simulation, "renders": summary["renders"],
+        "simulated_time_s": timing["simulated_time_s"], "real_time_factor": timing["real_time_factor"],
+        "per_step_s": per_step,
+        "per_step_method": "total from pipeline.run; render, measurement and IK re-timed outside the "
+                           "systems on the logged states; plant and framework the remainder",
     }
     print(f"insertion: inserted={summary['inserted']} after {record.step.size} look-and-move steps, "
-          f"{summary['renders']} renders, wall {wall:.2f} s (build included), "
-          f"{summary['simulated_time_s']:.1f} s simulated, real-time factor {summary['real_time_factor']:.1f}")
-    for key, value in result["per_step_s"].items():
+          f"{summary['renders']} renders, wall {result['wall_time_s']:.2f} s (build included), "
+          f"{timing['simulated_time_s']:.1f} s simulated, real-time factor {timing['real_time_factor']:.1f}")
+    for key, value in per_step.items():
         print(f"  per step {key:32s} {1000 * value:8.2f} ms")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_insertion.json"), "w", encoding="utf-8") as stream:

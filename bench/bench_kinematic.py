@@ -24,14 +24,15 @@ SCENARIO = os.path.join(HERE, "..", "diagrams", "rod_3d.yaml")
 
 
 def diagram_steps_per_second(scenario, steps, repeats):
-    """Steps/s of Simulator.AdvanceTo over ``steps`` periods (no monitor, with the loggers)."""
+    """Steps/s of Simulator.AdvanceTo over ``steps`` periods of the kinematic diagram (no
+    monitor: the loggers, sampled by the pipeline's monitor, stay idle)."""
     best = 0.0
     for _ in range(repeats):
         diagram = build_kinematic_diagram(scenario).diagram
         simulator = Simulator(diagram)
         simulator.Initialize()
         start = time.perf_counter()
-        simulator.AdvanceTo(steps * scenario.period)
+        simulator.AdvanceTo(steps * scenario.camera.period)
         best = max(best, steps / (time.perf_counter() - start))
     return best
 
@@ -39,7 +40,7 @@ def diagram_steps_per_second(scenario, steps, repeats):
 def batch_steps_per_second(scenario, batch, steps, repeats, seed=0):
     """Sum over the batch of steps/s for ``batch`` random initial poses around the scenario's."""
     rng = np.random.default_rng(seed)
-    p0 = np.asarray(scenario.p0) * rng.uniform(-1.0, 1.0, (batch, len(scenario.p0)))
+    p0 = np.asarray(scenario.task.p0) * rng.uniform(-1.0, 1.0, (batch, scenario.task.maths.pose_size))
     best = 0.0
     for _ in range(repeats):
         start = time.perf_counter()

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import ROOT, scenario_path
 from partial_servo.cli import main
-from partial_servo.outputs import trajectory_columns
+from partial_servo.report.outputs import trajectory_columns
 from partial_servo.scenario import load_scenario
 
 
@@ -22,7 +22,8 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
     assert summary["final_position_error_m"] < 1e-3 and summary["final_angle_error_deg"] < 1.0
     for key in ("steps", "travel", "final_image_error", "scenario", "unmeasurable_steps"):
         assert key in summary
-    assert summary["scenario"]["lam"] == 0.3
+    assert summary["scenario"]["controller"]["lam"] == 0.3
+    assert summary["scenario"]["task"]["kind"] == "RodTask"
     with open(out / "trajectory.csv") as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == trajectory_columns(load_scenario(scenario_path("rod_3d.yaml")))
@@ -33,16 +34,16 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
 
 def test_simulate_with_overrides(tmp_path):
     out = tmp_path / "p"
-    assert main(["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2", "--set", "p0=[3, -2]",
-                 "--out", str(out)]) == 0
+    assert main(["simulate", scenario_path("point_2d.yaml"), "--set", "controller.lam=0.2",
+                 "--set", "task.p0=[3, -2]", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["scenario"]["lam"] == 0.2 and summary["scenario"]["p0"] == [3.0, -2.0]
+    assert summary["scenario"]["controller"]["lam"] == 0.2 and summary["scenario"]["task"]["p0"] == [3.0, -2.0]
     assert summary["converged"] and summary["final_distance"] < 0.01
 
 
 def test_sweep_writes_csv_and_figures(tmp_path):
     out = tmp_path / "sweep"
-    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.1:0.5:0.2",
+    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.1:0.5:0.2",
                  "--out", str(out)]) == 0
     with open(out / "sweep.csv") as stream:
         rows = list(csv.DictReader(stream))
@@ -60,10 +61,16 @@ def test_sweep_comma_values_of_a_nested_key(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["simulate", "no/such/file.yaml"], "cannot read scenario file"),
-    (["simulate", scenario_path("point_2d.yaml"), "--set", "lam=3"], "lam must lie in (0, 2)"),
-    (["simulate", scenario_path("point_2d.yaml"), "--set", "policy=nope"], "policy must be one of"),
-    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "a:b"], "--values"),
-    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.5,2.5"], "lam must lie"),
+    (["simulate", scenario_path("point_2d.yaml"), "--set", "controller.lam=3"],
+     "controller.lam must lie in (0, 2)"),
+    (["simulate", scenario_path("point_2d.yaml"), "--set", "policy.name=nope"], "policy.name must be one of"),
+    (["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
+     "unknown key 'lam'; it is now 'controller.lam'"),
+    (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need the robot cell"),
+    (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "a:b"], "--values"),
+    (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.5,2.5"],
+     "controller.lam must lie"),
+    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.5"], "it is now 'controller.lam'"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(args, message, capsys):
     assert main(args) == 2
@@ -74,11 +81,11 @@ def test_bad_input_gives_one_line_and_exit_2(args, message, capsys):
 
 def test_console_script_reports_errors_without_a_traceback():
     result = subprocess.run([sys.executable, "-m", "partial_servo.cli", "simulate",
-                             scenario_path("point_2d.yaml"), "--set", "r=-2"],
+                             scenario_path("point_2d.yaml"), "--set", "camera.r=-2"],
                             capture_output=True, text=True, cwd=ROOT, env={**os.environ})
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
-    assert "r (camera radius) must be positive" in result.stderr
+    assert "camera.r (camera radius) must be positive" in result.stderr
 
 
 def test_draw_writes_the_diagram_picture(tmp_path):
@@ -95,3 +102,17 @@ def test_draw_writes_the_diagram_picture(tmp_path):
 def test_draw_rejects_an_unknown_picture_format(tmp_path, capsys):
     assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(tmp_path / "rod.gif")]) == 2
     assert ".svg, .png or .dot" in capsys.readouterr().err
+
+
+def test_only_the_command_line_chooses_the_matplotlib_backend():
+    # Library modules must not call matplotlib.use (a notebook keeps its inline backend).
+    package = os.path.join(ROOT, "src", "partial_servo")
+    callers = []
+    for folder, _, names in os.walk(package):
+        for name in names:
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                with open(path, encoding="utf-8") as stream:
+                    if "matplotlib.use(" in stream.read():
+                        callers.append(os.path.relpath(path, package))
+    assert callers == ["cli.py"]

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from partial_servo.crossing_points import (ALIGNMENT, INSERTION, crossing_points, fit_segment,
-                                           longest_run_centres, measure, to_paper)
+from partial_servo.cell.crossing_points import (ALIGNMENT, INSERTION, CrossingMeasurement, crossing_points,
+                                                fit_segment, longest_run_centres, measure, to_paper)
 
 H, W = 480, 640
 ROD, PIPE = 7, 9
@@ -57,7 +57,7 @@ def scene(rod_v1=300.0, rod_v0=100.0, pipe_v0=330.0):
 
 def test_alignment_measurement_signs_and_goal():
     m = measure(scene(), ROD, PIPE, ALIGNMENT, center=(320.0, 240.0), focal=500.0)
-    assert m.valid
+    assert isinstance(m, CrossingMeasurement) and m.valid
     # Goal 80 px above the pipe's top on its axis; the rod's end is above and left of it.
     assert m.goal[1] == pytest.approx(m.pipe.upper_end(500.0, 240.0)[1] - 80.0)
     assert m.goal[0] == pytest.approx(m.pipe.u_at(m.goal[1]))

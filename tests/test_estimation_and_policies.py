@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from partial_servo.camera_policies import PolicyParameters, active_subtask, camera_step, check_policy
@@ -52,18 +52,36 @@ def test_no_estimate_without_a_camera_turn():
 
 
 @settings(max_examples=200, deadline=None)
-@given(P=st.lists(st.floats(-10, 10), min_size=2, max_size=2), theta=st.floats(-3, 3))
-def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(P, theta):
-    """Turning by camera_step * sign(cX cZ) reduces the angle between P and the cX axis
-    (the sign rule of seed sec. 4.1.3, with theta of eq. 11), when a small step cannot overshoot."""
-    P = np.array(P)
-    cx, cz = components(P, theta)
-    if abs(cx) < 1e-3 or abs(cz) < 1e-3:
-        return
-    step = 0.01 * min(1.0, abs(np.arctan(cz / cx)))
-    turned = theta + step * np.sign(cx * cz)
-    cx2, cz2 = components(P, turned)
+@given(P=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
+       move=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
+       theta_prev=st.floats(-3, 3), turn=st.floats(0.05, 1.0), sign=st.sampled_from([-1.0, 1.0]),
+       previous_direction=st.sampled_from([-1.0, 1.0]))
+def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(P, move, theta_prev, turn, sign,
+                                                                           previous_direction):
+    """The paper policy (camera_policies.camera_step), fed only the two images' ix and the known
+    move, turns the camera by camera_step * sign(cX cZ) of the true error (the sign rule of seed
+    sec. 4.1.3, theta of eq. 11); a small enough step then reduces the angle between the error
+    and the cX axis. The true components come from the pose directly, not from the project."""
+    k = 40.0
+    P_prev, move = np.array(P), np.array(move)
+    theta_now = theta_prev + sign * turn
+    P_now = P_prev + move
+    cx, cz = components(P_now, theta_now)
+    assume(abs(cx) > 1e-2 and abs(cz) > 1e-2)
+    E_prev = np.array([k * components(P_prev, theta_prev)[0]])
+    E_now = np.array([k * cx])
+    small = 0.01 * min(1.0, abs(np.arctan(cz / cx)))
+    params = PolicyParameters("paper", small, k=k)
+    step, direction = camera_step(params, POINT_2D, 1, True, previous_direction, E_prev, E_now,
+                                  theta_prev, theta_now, move)
+    assert direction == np.sign(cx * cz)
+    assert step == pytest.approx(small * np.sign(cx * cz))
+    cx2, cz2 = components(P_now, theta_now + step)
     assert abs(cz2) / np.hypot(cx2, cz2) < abs(cz) / np.hypot(cx, cz)
+    # Without a previous image the policy keeps the previous direction.
+    kept, _ = camera_step(params, POINT_2D, 1, False, previous_direction, E_prev, E_now,
+                          theta_prev, theta_now, move)
+    assert kept == pytest.approx(small * previous_direction)
 
 
 def memory(E_prev, theta_prev, move):

@@ -6,25 +6,55 @@ import subprocess
 
 import numpy as np
 import pytest
-from dataclasses import replace
 
 from conftest import scenario_path
-from partial_servo.cli import main
+from partial_servo.cli import _parser, main
+from partial_servo.report.meshcat import make_meshcat
 
 CHROMIUM = shutil.which("chromium")
+LOOPBACK = ("localhost", "127.0.0.1", "::1")
+
+
+def _listening_addresses(port):
+    """The local addresses of the TCP sockets listening on ``port`` (Linux /proc/net/tcp*)."""
+    addresses = []
+    for table, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+        if not os.path.exists(table):
+            continue
+        with open(table, encoding="ascii") as stream:
+            for line in stream.readlines()[1:]:
+                fields = line.split()
+                address, local_port = fields[1].split(":")
+                if int(local_port, 16) == port and fields[3] == "0A":  # 0A: LISTEN
+                    addresses.append(address)
+    return addresses
+
+
+def _is_loopback(hex_address):
+    if len(hex_address) == 8:  # IPv4, little-endian bytes
+        return bytes.fromhex(hex_address)[::-1][0] == 127
+    return hex_address in ("00000000000000000000000001000000",  # ::1
+                           "0000000000000000FFFF00000100007F")  # ::ffff:127.0.0.1
 
 
 def test_meshcat_binds_to_localhost_by_default():
-    from pydrake.geometry import Meshcat, MeshcatParams
-    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    # The command line's default host, through the project's own Meshcat factory.
+    host = _parser().parse_args(["simulate", scenario_path("rod_insertion.yaml")]).meshcat_host
+    assert host in LOOPBACK, f"the CLI's default --meshcat-host is {host!r}, not a loopback interface"
+    meshcat = make_meshcat(host)
     assert meshcat.web_url().startswith("http://localhost:")
+    if not os.path.exists("/proc/net/tcp"):
+        pytest.skip("no /proc/net/tcp to read the bound interface from")
+    addresses = _listening_addresses(meshcat.port())
+    assert addresses, f"nothing listens on Meshcat's port {meshcat.port()}"
+    assert all(_is_loopback(address) for address in addresses), addresses
 
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory):
     out = tmp_path_factory.mktemp("replay")
     html = out / "replay.html"
-    assert main(["simulate", scenario_path("rod_insertion.yaml"), "--set", "max_steps=6",
+    assert main(["simulate", scenario_path("rod_insertion.yaml"), "--set", "stop.max_steps=6",
                  "--record", str(html)]) == 0
     return html
 

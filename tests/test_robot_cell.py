@@ -1,29 +1,38 @@
 """The robot cell: models, camera mount, IK, rendered measurements, the closed loop."""
 
+import csv
+import json
+import os
+
 import numpy as np
 import pytest
-from dataclasses import replace
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
-from conftest import scenario_path
-from partial_servo.arm_kinematics import ArmKinematics
-from partial_servo.cell_diagram import NOMINAL_ARM, cell_parameters, run_insertion
+from conftest import ROOT, scenario_path
+from partial_servo.cell.arm_kinematics import ArmKinematics
+from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
+from partial_servo.cell.diagram import NOMINAL_ARM
+from partial_servo.cell.model import (ARM_URL, MODELS_PACKAGE, CellGeometry, build_cell,
+                                      configure_package_map, pipe_rotation_W, principal_point)
 from partial_servo.cli import main
-from partial_servo.crossing_points import ALIGNMENT, measure
 from partial_servo.frames import camera_pose_in_world, points_in_camera_frame
-from partial_servo.robot_cell import build_cell, principal_point, pipe_rotation_W
-from partial_servo.scenario import ScenarioError, load_scenario
+from partial_servo.pipeline import run
+from partial_servo.report.outputs import trajectory_columns
+from partial_servo.scenario import load_scenario, variant
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
+TASK = SCENARIO.task
 
 
 @pytest.fixture(scope="module")
 def cell():
     builder = DiagramBuilder()
-    params = cell_parameters(SCENARIO)
-    built = build_cell(builder, params)
+    built = build_cell(builder, SCENARIO)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
+    params = CellGeometry.of(SCENARIO)
     kinematics = ArmKinematics(built.plant, built.arm, params.p_WT)
     return built, diagram, context, kinematics, params
 
@@ -38,7 +47,36 @@ def set_state(cell, q_arm, theta):
     return plant_context
 
 
-def test_no_drake_models_package_and_the_arm_has_six_joints(cell):
+def test_the_models_load_without_the_drake_models_package(tmp_path):
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    package_map = parser.package_map()
+    configure_package_map(package_map)
+    assert not package_map.Contains("drake_models")
+    assert package_map.Contains(MODELS_PACKAGE)
+    assert parser.AddModelsFromUrl(ARM_URL)
+    # A stray reference to drake_models fails at once (no download).
+    stray = tmp_path / "stray.sdf"
+    stray.write_text('<?xml version="1.0"?><sdf version="1.7"><model name="stray"><include>'
+                     '<uri>package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf</uri>'
+                     '</include></model></sdf>')
+    with pytest.raises(Exception, match="drake_models"):
+        parser.AddModels(str(stray))
+    with pytest.raises(Exception, match="drake_models"):
+        parser.AddModelsFromUrl("package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf")
+    # And no model or source file names a drake_models URL.
+    mentions = []
+    for top in ("models", os.path.join("src", "partial_servo")):
+        for folder, _, names in os.walk(os.path.join(ROOT, top)):
+            for name in names:
+                path = os.path.join(folder, name)
+                with open(path, "rb") as stream:
+                    if b"package://drake_models" in stream.read():
+                        mentions.append(os.path.relpath(path, ROOT))
+    assert not mentions
+
+
+def test_the_arm_has_six_joints(cell):
     built = cell[0]
     assert built.plant.num_positions(built.arm) == 6
     assert built.plant.num_actuated_dofs() == 7  # six arm joints and the table
@@ -60,7 +98,7 @@ def test_task_jacobian_matches_finite_differences_and_ik_reaches_targets(cell):
     h = 1e-6
     fd = np.stack([(kinematics.task(q + h * e) - kinematics.task(q - h * e)) / (2 * h) for e in np.eye(6)], axis=1)
     np.testing.assert_allclose(J, fd, atol=1e-7)
-    goal = np.array([0.0, 0.0, 0.0, SCENARIO.alpha_d, SCENARIO.beta_d])
+    goal = TASK.goal_pose()
     for target in (goal + [0.02, 0.06, -0.02, 0.1, 0.1], goal + [0.0, 0.0, 0.0, 0.0, 0.0]):
         result = kinematics.solve(NOMINAL_ARM, target, max_iterations=200)
         assert result.success
@@ -88,8 +126,7 @@ POSES = [
 @pytest.mark.parametrize("theta, P", POSES)
 def test_rendered_measurements_agree_with_the_analytic_projection(cell, theta, P):
     built, diagram, context, kinematics, params = cell
-    goal = np.array([0.0, 0.0, 0.0, SCENARIO.alpha_d, SCENARIO.beta_d])
-    result = kinematics.solve(NOMINAL_ARM, goal + np.array(P), max_iterations=200)
+    result = kinematics.solve(NOMINAL_ARM, TASK.goal_pose() + np.array(P), max_iterations=200)
     assert result.success
     plant_context = set_state(cell, result.q, theta)
     labels = built.sensor.label_image_output_port().Eval(built.sensor.GetMyContextFromRoot(context)).data[:, :, 0]
@@ -98,8 +135,9 @@ def test_rendered_measurements_agree_with_the_analytic_projection(cell, theta, P
     X_WC = built.plant.EvalBodyPoseInWorld(plant_context, built.camera_body)
     tip_W, axis_W = kinematics.tip_and_axis_W(result.q)
     top_W = np.array(params.p_WT)
-    np.testing.assert_allclose(m.rod.lower_end(params.f, principal_point(params)[1]), analytic_uv(X_WC, tip_W, params), atol=1.0)
-    np.testing.assert_allclose(m.pipe.upper_end(params.f, principal_point(params)[1]), analytic_uv(X_WC, top_W, params), atol=1.0)
+    cy = principal_point(params)[1]
+    np.testing.assert_allclose(m.rod.lower_end(params.f, cy), analytic_uv(X_WC, tip_W, params), atol=1.0)
+    np.testing.assert_allclose(m.pipe.upper_end(params.f, cy), analytic_uv(X_WC, top_W, params), atol=1.0)
     # Slopes du/dv of both rods' images against their projected axes.
     for segment, a, b in ((m.rod, tip_W, tip_W - 0.05 * axis_W),
                           (m.pipe, top_W, top_W - 0.05 * pipe_rotation_W(params.alpha_d, params.beta_d).matrix()[:, 2])):
@@ -109,36 +147,62 @@ def test_rendered_measurements_agree_with_the_analytic_projection(cell, theta, P
 
 @pytest.fixture(scope="module")
 def insertion():
-    return run_insertion(SCENARIO, progress=False)
+    return run(SCENARIO, progress=False)
 
 
 def test_the_default_insertion_succeeds(insertion):
-    record, _ = insertion
+    record = insertion
     s = record.summary
-    assert s["inserted"] and s["converged"]
-    assert s["insertion_depth_mm"] >= 1000 * SCENARIO.insertion_depth
+    assert record.converged and s["inserted"]
+    assert s["insertion_depth_mm"] >= 1000 * TASK.insertion_depth
     assert s["final_angle_error_deg"] < 1.0
     assert 0.0 < s["max_axis_offset_mm"] < s["clearance_mm"]
     # The true rod never leaves the bore while inside (checked on every recorded step).
-    inside = record.depth > 0
-    assert np.all(record.axis_offset[inside] < SCENARIO.bore_radius - 0.005)
+    inside = record.extra["depth"] > 0
+    assert np.all(record.extra["axis_offset"][inside] < TASK.clearance)
     assert s["renders"] == record.step.size  # one render per look-and-move step
     assert s["ik_failures"] == 0 and np.all(np.isfinite(record.image_error))
     assert s["max_settling_error_rad"] < 0.01  # the plant settles between images
+    # The baseline of diagrams/rod_insertion.yaml.
+    assert record.steps == 58 and record.step.size == 59 and s["insertion_step"] == 50
+    assert s["final_angle_error_deg"] == pytest.approx(0.0812, abs=1e-3)
+    assert s["max_axis_offset_mm"] == pytest.approx(0.6135, abs=1e-3)
+    assert s["insertion_depth_mm"] == pytest.approx(20.0357, abs=1e-3)
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):
-    record, _ = insertion
+    record = insertion
+    stage = record.extra["stage"]
     start = record.summary["insertion_step"]
-    assert np.all(record.stage[:start] == 0) and np.all(record.stage[start:] == 1)
+    assert np.all(stage[:start] == ALIGNMENT) and np.all(stage[start:] == INSERTION)
     assert record.image_error[start, 1] - record.image_error[start - 1, 1] > 10.0
     # Before the switch the last images were aligned; after it iy stays near one line spacing.
-    assert abs(record.image_error[start - 1, 0]) < SCENARIO.aligned_px
-    assert np.all(np.abs(record.image_error[-3:, 1] - SCENARIO.line_spacing) < 1.0)
+    assert abs(record.image_error[start - 1, 0]) < TASK.alignment.px
+    assert np.all(np.abs(record.image_error[-3:, 1] - TASK.line_spacing) < 1.0)
+
+
+def test_the_one_writer_writes_the_cells_summary_trajectory_and_figures(insertion, tmp_path):
+    from partial_servo.report.outputs import write_run
+
+    summary = write_run(insertion, tmp_path)
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    for key in list(insertion.summary) + ["converged", "steps", "travel", "theorem1", "scenario", "wall_time_s",
+                                          "simulated_time_s", "real_time_factor", "figure_renders"]:
+        assert key in summary
+    assert summary["figure_renders"] == 2 and summary["scenario"]["task"]["kind"] == "InsertionCell"
+    with open(tmp_path / "trajectory.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert list(rows[0]) == trajectory_columns(SCENARIO, insertion.extra)
+    for column in ("table_angle", "stage", "depth_m", "axis_offset_m", "angle_deg"):
+        assert column in rows[0]
+    assert len(rows) == insertion.step.size
+    assert float(rows[-1]["depth_m"]) == pytest.approx(insertion.extra["depth"][-1])
+    for name in ("fig9_images", "fig10_trajectory", "fig11_image_errors"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
 
 
 def test_a_short_closed_loop_reduces_the_image_error():
-    record, _ = run_insertion(replace(SCENARIO, max_steps=12), progress=False)
+    record = run(variant(SCENARIO, {"stop.max_steps": 12}), progress=False)
     E = record.image_error
     assert np.all(record.valid)
     assert np.abs(E[-1, 0]) < 0.7 * np.abs(E[0, 0]) and np.abs(E[-1, 1]) < 0.2 * np.abs(E[0, 1])
@@ -147,19 +211,23 @@ def test_a_short_closed_loop_reduces_the_image_error():
 
 def test_unmeasurable_images_hold_the_arm_and_keep_the_camera_turning():
     # The rod starts high above the pipe, out of view: nothing is measurable.
-    high = replace(SCENARIO, p0=[0.0, 0.25, 0.0, 0.0, 0.0], max_steps=5)
-    record, _ = run_insertion(high, progress=False)
-    assert record.summary["unmeasurable_steps"] == 5
-    np.testing.assert_allclose(record.q_arm[-1], record.q_arm[0], atol=1e-4)
-    assert np.all(np.diff(record.theta) != 0.0)
+    high = variant(SCENARIO, {"task.p0": [0.0, 0.25, 0.0, 0.0, 0.0], "stop.max_steps": 5})
+    record = run(high, progress=False)
+    assert record.step.size == 6  # max_steps moves, max_steps + 1 images
+    assert not np.any(record.valid)
+    from partial_servo.report.outputs import summarise
+    assert summarise(record)["unmeasurable_steps"] == 6
+    q_arm = record.extra["q_arm"]
+    np.testing.assert_allclose(q_arm[-1], q_arm[0], atol=1e-4)
+    assert np.all(np.diff(record.theta[:, 0]) != 0.0)
     assert np.all(np.isfinite(record.image_error)) and np.all(record.move == 0.0)
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["r=0.03"], "inside or against the pipe"),
-    (["p0=[0.0, 1.5, 0.0, 0.0, 0.0]"], "unreachable"),
-    (["bore_radius=0.004"], "bore_radius"),
-    (["insertion_depth=0.5"], "insertion_depth"),
+    (["camera.r=0.03"], "inside or against the pipe"),
+    (["task.p0=[0.0, 1.5, 0.0, 0.0, 0.0]"], "unreachable"),
+    (["task.bore_radius=0.004"], "bore_radius"),
+    (["task.insertion_depth=0.5"], "insertion_depth"),
 ])
 def test_bad_cell_scenarios_give_clear_messages(overrides, message, capsys):
     assert main(["simulate", scenario_path("rod_insertion.yaml")] + sum((["--set", o] for o in overrides), [])) == 2

@@ -4,20 +4,20 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo.jacobians import controller_step, weak_jacobian_3d
-from partial_servo.outputs import summarise
-from partial_servo.scenario import ScenarioError, load_scenario
-from partial_servo.simulation import run_scenario
+from partial_servo.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
+from partial_servo.pipeline import run
+from partial_servo.report.outputs import summarise, trajectory_columns
+from partial_servo.scenario import Occlusion, ScenarioError, load_scenario
 from partial_servo.systems import JacobianController, OcclusionSchedule
-from partial_servo.systems.jacobian_controller import ControllerParameters
-from partial_servo.systems.occlusion import OcclusionParameters
+from partial_servo.tasks import ROD_3D
 
 K = 600.0 / 0.35
+STEREO = scenario_path("stereo_occluded.yaml")
 
 
 @pytest.mark.parametrize("valid, views", [([1, 1], [0, 1]), ([0, 1], [1]), ([1, 0], [0]), ([0, 0], [])])
 def test_controller_uses_the_rows_of_the_available_views(valid, views):
-    system = JacobianController(ControllerParameters(task="rod_3d", lam=0.5, r=0.35, f=600.0, camera_count=2))
+    system = JacobianController(ControllerParameters(task=ROD_3D, lam=0.5, k=K, camera_count=2))
     context = system.CreateDefaultContext()
     E = np.array([30.0, -20.0, 0.05, -12.0, -20.0, 0.02])
     thetas = np.array([0.0, 1.2])
@@ -34,23 +34,39 @@ def test_controller_uses_the_rows_of_the_available_views(valid, views):
 
 
 def test_occlusion_schedule_pattern_and_seeded_draws():
-    params = OcclusionParameters(camera_count=2, pattern=((1, 0), (0, 1), (1, 1)))
-    assert [params.available(j).tolist() for j in range(4)] == [[True, False], [False, True], [True, True], [True, False]]
-    random = OcclusionParameters(camera_count=2, probability=0.3, seed=4)
-    draws = np.array([random.available(j) for j in range(2000)])
+    pattern = Occlusion(pattern=[[1, 0], [0, 1], [1, 1]])
+    assert [pattern.available(j, 2).tolist() for j in range(4)] == [[True, False], [False, True], [True, True],
+                                                                   [True, False]]
+    random = Occlusion(probability=0.3, seed=4)
+    draws = np.array([random.available(j, 2) for j in range(2000)])
     assert abs(draws.mean() - 0.7) < 0.03
-    np.testing.assert_array_equal(draws[:50], [random.available(j) for j in range(50)])
-    system = OcclusionSchedule(params)
+    np.testing.assert_array_equal(draws[:50], [random.available(j, 2) for j in range(50)])
+    system = OcclusionSchedule(pattern, 2, 1.0)
     context = system.CreateDefaultContext()
     system.GetInputPort("measured_valid").FixValue(context, [1.0, 0.0])
     context.SetDiscreteState([2.0])
     np.testing.assert_array_equal(system.GetOutputPort("valid").Eval(context), [1.0, 0.0])
 
 
-@pytest.mark.parametrize("overrides", [[], ["occlusion.pattern=[[1, 0], [0, 1]]"], ["occlusion.probability=0.8"],
-                                       ["measurement=perspective"]])
+def test_the_default_run_and_its_summary():
+    record = run(load_scenario(STEREO))
+    assert record.converged and record.steps == 16
+    assert record.theta.shape == (17, 2) and record.valid.shape == (17, 2)
+    np.testing.assert_array_equal(record.theta, np.tile([0.0, 1.2], (17, 1)))
+    assert np.all(record.camera_step == 0.0)
+    summary = summarise(record)
+    fraction = summary["camera_available_fraction"]
+    assert len(fraction) == 2 and all(0.0 < f < 1.0 for f in fraction)
+    assert fraction == pytest.approx(record.valid.mean(axis=0).tolist())
+    columns = trajectory_columns(record.scenario)
+    for name in ("theta_1", "theta_2", "E_ix_1", "E_i_alpha_2", "valid_1", "valid_2"):
+        assert name in columns
+
+
+@pytest.mark.parametrize("overrides", [[], ["task.occlusion.pattern=[[1, 0], [0, 1]]"],
+                                       ["task.occlusion.probability=0.8"], ["camera.measurement=perspective"]])
 def test_converges_where_theorem1_holds(overrides):
-    record = run_scenario(load_scenario(scenario_path("stereo_occluded.yaml"), overrides))
+    record = run(load_scenario(STEREO, overrides))
     summary = summarise(record)
     assert summary["theorem1"]["holds"] and record.converged
     assert summary["final_position_error_m"] < 1e-3 and summary["final_angle_error_deg"] < 1.0
@@ -58,8 +74,7 @@ def test_converges_where_theorem1_holds(overrides):
 
 @pytest.mark.parametrize("pattern", ["[[1, 0]]", "[[0, 1], [0, 0]]"])
 def test_a_pattern_that_never_shows_one_camera_does_not_converge(pattern):
-    record = run_scenario(load_scenario(scenario_path("stereo_occluded.yaml"),
-                                        [f"occlusion.pattern={pattern}", "max_steps=300"]))
+    record = run(load_scenario(STEREO, [f"task.occlusion.pattern={pattern}", "stop.max_steps=300"]))
     summary = summarise(record)
     assert not record.converged and not summary["theorem1"]["holds"]
     # One fixed view leaves its 2-D null space: the error stalls well above the tolerance.
@@ -67,11 +82,12 @@ def test_a_pattern_that_never_shows_one_camera_does_not_converge(pattern):
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["occlusion.probability=1.0"], "occlusion.probability"),
-    (["occlusion.pattern=[[1, 0, 1]]"], "one 0 or 1 per camera"),
-    (["occlusion.pattern=[[2, 0]]"], "one 0 or 1 per camera"),
-    (["camera_angles=[0.0, 3.2]", "p0=[0, 0, -0.4, 0, 0]", "measurement=perspective"], "not measurable"),
+    (["task.occlusion.probability=1.0"], "task.occlusion.probability"),
+    (["task.occlusion.pattern=[[1, 0, 1]]"], "one 0 or 1 per camera"),
+    (["task.occlusion.pattern=[[2, 0]]"], "one 0 or 1 per camera"),
+    (["task.camera_angles=[0.0, 3.2]", "task.p0=[0, 0, -0.4, 0, 0]", "camera.measurement=perspective"],
+     "not measurable"),
 ])
 def test_bad_stereo_scenarios(overrides, message):
     with pytest.raises(ScenarioError, match=message):
-        load_scenario(scenario_path("stereo_occluded.yaml"), overrides)
+        load_scenario(STEREO, overrides)
