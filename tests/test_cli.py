@@ -23,7 +23,7 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
     for key in ("steps", "travel", "final_image_error", "scenario", "unmeasurable_steps"):
         assert key in summary
     assert summary["scenario"]["controller"]["lam"] == 0.3
-    assert summary["scenario"]["task"]["kind"] == "RodTask"
+    assert summary["scenario"]["task"]["kind"] == "RodTask" and summary["task"] == "RodTask"
     with open(out / "trajectory.csv") as stream:
         rows = list(csv.reader(stream))
     assert rows[0] == trajectory_columns(load_scenario(scenario_path("rod_3d.yaml")))

@@ -37,7 +37,7 @@ def _is_cell(scenario):
 def summarise(record, figure_renders=0):
     """The summary of one run as a plain-JSON dictionary (summary.json).
 
-    Every task: converged, steps, travel, the final image and pose errors, the unmeasurable
+    Every task: the task's kind (its YAML tag's name), converged, steps, travel, the final image and pose errors, the unmeasurable
     steps, the timing, Theorem 1's report and the resolved scenario; the task's final true
     errors (``final_distance``, or ``final_position_error_m`` and ``final_angle_error_deg``);
     fixed cameras: ``camera_available_fraction``; and the task's own entries
@@ -46,6 +46,7 @@ def summarise(record, figure_renders=0):
     scenario = record.scenario
     valid = record.valid.reshape(record.step.size, -1)
     summary = {
+        "task": type(scenario.task).__name__,
         "converged": bool(record.converged),
         "steps": int(record.steps),
         "travel": record.travel,
