@@ -10,6 +10,8 @@ import logging
 import os
 import sys
 
+import numpy as np
+
 from partial_servo.analysis.appendix_a import AppendixAError
 from partial_servo.analysis.linearization import LinearizationError
 from partial_servo.report.meshcat import DEFAULT_HOST, make_meshcat
@@ -79,8 +81,6 @@ def _draw(args):
 
 
 def _analyse(args):
-    import numpy as np
-
     _use_agg()
     # defer heavy imports
     from partial_servo.analysis.study import analyse, parse_pose

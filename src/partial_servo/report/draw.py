@@ -11,6 +11,7 @@ import os
 import shutil
 import subprocess
 
+from partial_servo.pipeline import build
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)
@@ -19,8 +20,6 @@ _logger = logging.getLogger(__name__)
 def build_for_drawing(scenario):
     """The diagram a scenario simulates (:func:`partial_servo.pipeline.build`; the cell's
     without Meshcat)."""
-    from partial_servo.pipeline import build
-
     return build(scenario).diagram
 
 

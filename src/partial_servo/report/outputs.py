@@ -15,6 +15,7 @@ import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
 from partial_servo.pipeline import controller_jacobians
+from partial_servo.report.cell_figures import FIGURE_RENDERS, cell_figures
 from partial_servo.report.plotting import camera_suffixes, plot_rows, plot_sweep, run_figures
 from partial_servo.scenario import InsertionCell, scenario_as_dict
 
@@ -138,8 +139,6 @@ def figures(record):
     """The run's figures {file stem: Figure}: the cell's Figs. 9-11 (which render two more
     images), or the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
     if _is_cell(record.scenario):
-        from partial_servo.report.cell_figures import cell_figures
-
         return cell_figures(record)
     return run_figures(record)
 
@@ -150,8 +149,6 @@ def write_run(record, out_dir):
     written = figures(record)
     renders = 0
     if _is_cell(record.scenario):
-        from partial_servo.report.cell_figures import FIGURE_RENDERS
-
         renders = FIGURE_RENDERS
     for stem, fig in written.items():
         save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
