@@ -108,7 +108,7 @@ def main():
         "per_step_method": "total from pipeline.run; render, measurement and IK re-timed outside the "
                            "systems on the logged states; plant and framework the remainder",
     }
-    print(f"insertion: inserted={summary['inserted']} after {record.step.size} look-and-move steps, "
+    print(f"insertion: inserted={summary['inserted']} at step {record.steps} ({record.step.size} images), "
           f"{summary['renders']} renders, wall {result['wall_time_s']:.2f} s (build included), "
           f"{timing['simulated_time_s']:.1f} s simulated, real-time factor {timing['real_time_factor']:.1f}")
     for key, value in per_step.items():
