@@ -29,10 +29,11 @@ test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
 
 # A user's install: pip install . (not editable) into a fresh venv, then every scenario for a few
-# steps from another working directory.
+# steps from another working directory. (setuptools builds in build/; a stale one would leak
+# removed modules into the wheel, so it is cleared before and after.)
 check-install:
 	@set -e; repo=$$(pwd); tmp=$$(mktemp -d); \
-	$(PYTHON) -m venv $$tmp/venv; $$tmp/venv/bin/pip install --quiet "$$repo"; \
+	rm -rf build; $(PYTHON) -m venv $$tmp/venv; $$tmp/venv/bin/pip install --quiet "$$repo"; rm -rf build; \
 	cd $$tmp; for f in point_2d rod_3d stereo_occluded rod_insertion; do \
 	  $$tmp/venv/bin/partial-servo simulate $$repo/diagrams/$$f.yaml --set stop.max_steps=3 --out $$tmp/out/$$f; \
 	  test -s $$tmp/out/$$f/summary.json; done; \
