@@ -10,7 +10,8 @@ SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
 
 # Lowest first. A module may import its own layer and the layers below.
 LAYERS = [
-    ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar"}),
+    ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar",
+               "multiview"}),
     ("scenario", {"scenario"}),
     ("systems", {"systems"}),
     ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell"}),
@@ -33,8 +34,16 @@ def layer_of(dotted):
 def project_imports(path):
     """The partial_servo modules a file imports (anywhere in it)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = path.relative_to(SOURCE).parent.parts
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("partial_servo."):
+        if isinstance(node, ast.ImportFrom) and node.level:  # relative: from .x import y
+            base = package[:len(package) - node.level + 1]
+            module = ".".join(base + tuple((node.module or "").split("."))).strip(".")
+            yield module or node.names[0].name
+        elif isinstance(node, ast.ImportFrom) and node.module == "partial_servo":
+            for alias in node.names:
+                yield alias.name
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("partial_servo."):
             yield node.module[len("partial_servo."):]
         elif isinstance(node, ast.Import):
             for alias in node.names:

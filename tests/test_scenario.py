@@ -13,14 +13,15 @@ from partial_servo.scenario import (InsertionCell, PointTask, RodTask, Scenario,
 
 FILES = sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml")))
 KINDS = {"point_2d.yaml": PointTask, "rod_3d.yaml": RodTask, "stereo_occluded.yaml": StereoRods,
-         "rod_insertion.yaml": InsertionCell}
+         "rod_insertion.yaml": InsertionCell, "point_2d_fewest_looks.yaml": PointTask,
+         "rod_3d_fewest_looks.yaml": RodTask}
 
-# The public --set paths (README: the scenario contract), a value to set, and where it lands.
+# The public --set paths (README: the scenario contract) and a value to set.
 CONTRACT = {
     "task.p0": None,  # the task's own size, below
     "camera.theta0": 0.1, "camera.step": 0.15, "camera.measurement": "perspective",
-    "camera.pixel_noise": 0.3, "camera.seed": 7, "controller.lam": 0.25, "calibration.r_error": 0.05,
-    "calibration.f_error": -0.05, "policy.name": "fixed_rotation", "policy.first_direction": -1.0,
+    "camera.pixel_noise": 0.3, "camera.seed": 7, "controller.lam": 0.25, "calibration.r_error": 0.07,
+    "calibration.f_error": -0.03, "policy.name": "fixed_rotation", "policy.first_direction": -1.0,
     "stop.eps": 0.002, "stop.max_steps": 12,
 }
 
@@ -49,6 +50,13 @@ def test_the_files_hold_the_seed_values():
     assert cell.camera.f == 500.0 and cell.task.plant.time_step == 0.002 and cell.camera.period == 0.4
 
 
+# The contract paths each kind of task refuses (it does not use them); every other one applies.
+REFUSED = {
+    StereoRods: {"camera.theta0", "camera.step", "policy.name", "policy.first_direction"},
+    InsertionCell: {"camera.measurement", "camera.pixel_noise", "camera.seed", "stop.eps"},
+}
+
+
 @pytest.mark.parametrize("path", FILES, ids=os.path.basename)
 @pytest.mark.parametrize("key", sorted(CONTRACT))
 def test_the_set_contract_works_on_every_file_where_it_applies(path, key):
@@ -56,14 +64,15 @@ def test_the_set_contract_works_on_every_file_where_it_applies(path, key):
     value = CONTRACT[key]
     if key == "task.p0":
         value = [0.9 * v for v in base.task.p0]
+    if key == "camera.measurement" and base.camera.measurement == value:
+        value = "weak"
     text = repr(value) if not isinstance(value, str) else value
-    try:
-        scenario = load_scenario(path, [f"{key}={text}"])
-    except ScenarioError as error:
-        # Only a key the task does not use may be refused, and the message says so.
-        assert "does not apply to" in str(error), str(error)
+    if key in REFUSED.get(type(base.task), ()):
+        with pytest.raises(ScenarioError, match=f"{key.split('.')[0]}.* does not apply to"):
+            load_scenario(path, [f"{key}={text}"])
         return
-    assert _get(scenario, key) == value
+    scenario = load_scenario(path, [f"{key}={text}"])
+    assert _get(scenario, key) == value != _get(base, key)
     # Everything else is the file's.
     assert scenario.task.__class__ is base.task.__class__
     if key != "task.p0":  # (Drake's config structs have no ==: compare the resolved data)
@@ -96,8 +105,16 @@ def test_variants_are_validated_and_leave_the_original_alone():
     assert variant(rod, {"controller.lam": 2.5}, check_gain=False).controller.lam == 2.5
     with pytest.raises(ScenarioError, match="camera.r"):
         variant(rod, {"camera.r": -1.0})
-    with pytest.raises(ScenarioError, match="unknown key"):
+    with pytest.raises(ScenarioError, match="unknown key 'camera.radius'"):
         variant(rod, {"camera.radius": 1.0})
+    # The same checks as an override: the keys that apply, the types.
+    stereo = load_scenario(scenario_path("stereo_occluded.yaml"))
+    with pytest.raises(ScenarioError, match="camera.step does not apply"):
+        variant(stereo, {"camera.step": 0.1})
+    with pytest.raises(ScenarioError, match="key 'stop.max_steps'"):
+        variant(rod, {"stop.max_steps": 2.5})
+    with pytest.raises(ScenarioError, match="key 'controller.lam'"):
+        variant(rod, {"controller.lam": "abc"})
 
 
 def test_the_resolved_scenario_is_plain_json_and_names_its_task():
@@ -133,6 +150,11 @@ BAD_OVERRIDES = [
     (["controller=3"], "'controller' must be a mapping"),
     (["controller.lam"], "not KEY=VALUE"),
     (["task.plant.time_step=0.001"], "unknown key 'task.plant'"),
+    (["simulator.publish_every_time_step=true"], "publish_every_time_step must be false"),
+    (["simulator.integration_scheme=foo"], "simulator.integration_scheme must be one of"),
+    (["simulator.target_realtime_rate=-1"], "target_realtime_rate must be >= 0"),
+    (["controller.name=magic"], "controller.name must be one of"),
+    (["estimator.pixel_noise=0"], "estimator.pixel_noise must be positive"),
 ]
 
 
@@ -146,13 +168,29 @@ def test_bad_values_are_rejected_with_a_clear_message(overrides, message):
 @pytest.mark.parametrize("name, override, message", [
     ("stereo_occluded.yaml", "policy.name=paper", "policy does not apply to a StereoRods scenario"),
     ("stereo_occluded.yaml", "camera.step=0.1", "camera.step does not apply"),
-    ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to a InsertionCell"),
+    ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to an InsertionCell"),
+    ("rod_insertion.yaml", "estimator.pixel_noise=1", "estimator does not apply"),
+    ("stereo_occluded.yaml", "controller.name=estimating", "need a turntable camera task"),
     ("rod_insertion.yaml", "stop.eps=0.01", "stop.eps does not apply"),
     ("point_2d.yaml", "stop.angle_tolerance_deg=2", "stop.angle_tolerance_deg does not apply"),
 ])
 def test_keys_a_task_does_not_use_are_refused(name, override, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(scenario_path(name), [override])
+
+
+@pytest.mark.parametrize("override, message", [
+    ("task.plant.contact_model=foo", "task.plant.contact_model must be one of"),
+    ("task.plant.discrete_contact_approximation=foo", "discrete_contact_approximation must be one of"),
+    ("task.plant.penetration_allowance=-1", "must be positive"),
+    ("task.plant.stiction_tolerance=.nan", "finite"),
+    ("task.plant.sap_near_rigid_threshold=-1", "must be >= 0"),
+    ("task.visualization.publish_period=0", "publish_period must be positive"),
+    ("task.visualization.lcm_bus=foo", "lcm_bus must stay 'default'"),
+])
+def test_the_cells_drake_configs_are_checked_before_drake_sees_them(override, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(scenario_path("rod_insertion.yaml"), [override])
 
 
 def test_bad_files(tmp_path):

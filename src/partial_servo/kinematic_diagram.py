@@ -27,8 +27,10 @@ from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutput, RandomSource
 
 from partial_servo.frames import camera_pose_in_world
+from partial_servo.multiview import tolerance_weights
 from partial_servo.systems import (CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot,
                                    TurntableCamera)
+from partial_servo.systems.multiview import ActiveCameraPolicy, EstimatingController, MultiViewEstimator
 
 LOGGED_PORTS = {
     "pose": ("robot", "pose"),
@@ -84,7 +86,7 @@ def add_pixel_noise(builder, name, scenario):
     return builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(size)))
 
 
-def add_loggers(builder, ports, period):
+def add_loggers(builder, ports):
     """``LogVectorOutput`` of each {name: output port}, sampled once per period by a forced
     publish from the pipeline's monitor (:func:`partial_servo.pipeline.run`), at t_j +
     ``sample_offset``: the one instant of each period at which every signal belongs to step j."""
@@ -112,9 +114,12 @@ def build_kinematic_diagram(scenario, log=True):
         "robot": LookAndMoveRobot(task.initial_pose(), camera.period),
         "camera": TurntableCamera(camera),
         "measurement": ImageMeasurement(task, camera),
-        "controller": JacobianController(scenario.controller_parameters()),
-        "policy": CameraPolicy(scenario.policy_parameters(), task.maths, camera.period),
     }
+    if scenario.uses_estimator:
+        systems.update(_fewest_looks_systems(scenario))
+    else:
+        systems["controller"] = JacobianController(scenario.controller_parameters())
+        systems["policy"] = CameraPolicy(scenario.policy_parameters(), task.maths, camera.period)
     for name, system in systems.items():
         builder.AddNamedSystem(name, system)
     robot, turntable, measurement = systems["robot"], systems["camera"], systems["measurement"]
@@ -124,15 +129,67 @@ def build_kinematic_diagram(scenario, log=True):
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
     builder.Connect(turntable.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
     builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
-    connect_controller_and_policy(builder, measurement, turntable.GetOutputPort("theta"), controller, policy,
-                                  robot.GetInputPort("move"), turntable.GetInputPort("camera_step"))
-    loggers = {}
-    if log:
-        loggers = add_loggers(builder, {name: systems[system].GetOutputPort(port)
-                                        for name, (system, port) in LOGGED_PORTS.items()}, camera.period)
+    ports = {name: systems[system].GetOutputPort(port) for name, (system, port) in LOGGED_PORTS.items()}
+    if scenario.uses_estimator:
+        ports.update(_connect_fewest_looks(builder, systems))
+    else:
+        connect_controller_and_policy(builder, measurement, turntable.GetOutputPort("theta"), controller, policy,
+                                      robot.GetInputPort("move"), turntable.GetInputPort("camera_step"))
+    loggers = add_loggers(builder, ports) if log else {}
     diagram = builder.Build()
     diagram.set_name(f"kinematic_{task.maths.name}")
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
+
+
+def _fewest_looks_systems(scenario):
+    """The estimator, and the estimating or seed controller and the active or seed policy."""
+    task, camera = scenario.task, scenario.camera
+    model = scenario.estimator_model()
+    weights = tolerance_weights(model, scenario.stop)
+    systems = {"estimator": MultiViewEstimator(model, scenario.estimator.confident_std, weights, camera.period)}
+    if scenario.controller.name == "estimating":
+        systems["controller"] = EstimatingController(scenario.controller_parameters(),
+                                                     scenario.controller.lam_estimate)
+    else:
+        systems["controller"] = JacobianController(scenario.controller_parameters())
+    if scenario.policy.name == "active":
+        systems["policy"] = ActiveCameraPolicy(model, camera.step, weights, scenario.policy.first_direction,
+                                               camera.period)
+    else:
+        systems["policy"] = CameraPolicy(scenario.policy_parameters(), task.maths, camera.period)
+    return systems
+
+
+def _connect_fewest_looks(builder, systems):
+    """Wire the estimator between the measurement and the controller and policy; return the
+    extra ports to log (the estimate, its spread, the innovation test, the law)."""
+    measurement, estimator = systems["measurement"], systems["estimator"]
+    controller, policy, robot, turntable = (systems[k] for k in ("controller", "policy", "robot", "camera"))
+    theta = turntable.GetOutputPort("theta")
+    for name in ("image_error", "valid"):
+        builder.Connect(measurement.GetOutputPort(name), estimator.GetInputPort(name))
+        builder.Connect(measurement.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(theta, estimator.GetInputPort("theta"))
+    builder.Connect(theta, controller.GetInputPort("theta"))
+    builder.Connect(controller.GetOutputPort("move"), estimator.GetInputPort("move"))
+    builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
+    builder.Connect(controller.GetOutputPort("move"), policy.GetInputPort("move"))
+    if isinstance(controller, EstimatingController):
+        builder.Connect(estimator.GetOutputPort("estimate"), controller.GetInputPort("estimate"))
+        builder.Connect(estimator.GetOutputPort("confident"), controller.GetInputPort("confident"))
+    builder.Connect(theta, policy.GetInputPort("theta"))
+    if isinstance(policy, ActiveCameraPolicy):
+        builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
+        builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
+    else:
+        for name in ("image_error", "valid"):
+            builder.Connect(measurement.GetOutputPort(name), policy.GetInputPort(name))
+    builder.Connect(policy.GetOutputPort("camera_step"), turntable.GetInputPort("camera_step"))
+    ports = {name: estimator.GetOutputPort(name)
+             for name in ("estimate", "covariance_trace", "innovation", "consistent", "confident")}
+    if isinstance(controller, EstimatingController):
+        ports["law"] = controller.GetOutputPort("law")
+    return ports
 
 
 def build_fixed_camera_diagram(scenario, theta):

@@ -8,6 +8,18 @@ camera policy) but none of the Drake framework, over a batch of N initial poses 
     dtheta_j    = policy(E_j, theta_j, memory_j)
     q_{j+1} = q_j + dP_j,  theta_{j+1} = theta_j + dtheta_j,  memory_{j+1} = (E_j, theta_j, dP_j)
 
+With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: estimating`` or
+``policy.name: active``) it is the twin of the fewest-looks diagram
+(:mod:`partial_servo.systems.multiview`), one calibration for the whole batch:
+
+    post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j, views_j)
+    views_{j+1} = views_j + fused_j
+    confident_j = multiview.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
+    dP_j        = -lam_e P_hat_j if estimating and confident_j, else the seed's law above
+    dtheta_j    = multiview.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
+                  (policy active; direction_j the sign of the last non-zero step), else the seed's
+    prior_{j+1} = multiview.predict(model, post_j, dP_j)
+
 Tests compare it with the diagram step by step; ``bench/`` times it against the diagram.
 """
 
@@ -15,12 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from partial_servo import multiview
 from partial_servo.camera_policies import camera_step
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.scenario import PointTask, RodTask
 
 # The tasks of one turntable camera and the kinematic robot (the loop below).
 BATCH_TASKS = (PointTask, RodTask)
+# The trajectory keys recorded on top of the seed's when the multi-view estimator runs.
+ESTIMATOR_KEYS = ("estimate", "law", "consistent", "confident", "covariance_trace", "innovation")
 
 
 @dataclass
@@ -46,7 +61,11 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
         p0: (N, p) initial pose errors; theta0: (N,) initial camera angles.
         steps: number of look-and-move steps (default ``stop.max_steps``).
         record: keep the whole trajectory (pose, theta, image_error, valid, move, camera_step),
-            each with a leading step axis (theta (steps, N), valid (steps, N)).
+            each with a leading step axis (theta (steps, N), valid (steps, N)); with the
+            multi-view estimator also ``estimate`` (steps, N, p) the posterior P_hat of each
+            image, ``law`` (steps, N) 1 where the move was -lam_e P_hat and 0 for the seed's
+            law, ``consistent`` and ``confident`` (steps, N) bool, ``covariance_trace`` and
+            ``innovation`` (steps, N), as the diagram logs them.
 
     Returns:
         :class:`BatchResult`.
@@ -78,7 +97,21 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
     has_previous = np.zeros(count, dtype=bool)
     first_converged = np.full(count, -1)
     travel = np.zeros(count)
-    trajectory = {key: [] for key in ("pose", "theta", "image_error", "valid", "move", "camera_step")}
+    keys = ("pose", "theta", "image_error", "valid", "move", "camera_step")
+    estimating = active_policy = False
+    if scenario.uses_estimator:
+        model = scenario.estimator_model()
+        weights = multiview.tolerance_weights(model, scenario.stop)
+        confident_std = scenario.estimator.confident_std
+        estimating = scenario.controller.name == "estimating"
+        active_policy = scenario.policy.name == "active"
+        lam_estimate = scenario.controller.lam_estimate
+        pose_size = task.pose_size
+        x_prior, sigma_prior = multiview.initial_belief(model, count)
+        views = np.zeros(count)
+        active_direction = np.full(count, float(scenario.policy.first_direction))
+        keys = keys + ESTIMATOR_KEYS
+    trajectory = {key: [] for key in keys}
 
     for j in range(steps + 1):
         newly = (first_converged < 0) & task_block.converged(q, scenario.stop)
@@ -91,12 +124,34 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
             noise = camera.pixel_noise * rng.standard_normal((count, task.noise_size))
         E, valid = task_block.image_error(q, X_WC, camera, noise)
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
-        step, direction = camera_step(policy, task, j, has_previous & valid, direction,
-                                      E_prev, E, theta_prev, theta, move_since)
+        if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
+            post = multiview.update(model, x_prior, sigma_prior, E, theta, valid, views)
+            views = views + post["fused"]
+            confident = multiview.is_confident(model, post["sigma"], views, post["consistent"],
+                                               confident_std, weights)
+            law = np.zeros(count)
+            if estimating:  # EstimatingController: the estimate once confident, the seed's law before
+                move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
+                law = np.where(confident, 1.0, 0.0)
+        if active_policy:  # ActiveCameraPolicy: the most informative next view
+            step, _ = multiview.choose_camera_step(model, post["x"], post["sigma"], move, theta, camera.step,
+                                                   active_direction, weights)
+            active_direction = np.where(step != 0.0, np.sign(step), active_direction)
+        else:
+            step, direction = camera_step(policy, task, j, has_previous & valid, direction,
+                                          E_prev, E, theta_prev, theta, move_since)
         if record:
-            for key, value in (("pose", q), ("theta", theta), ("image_error", E), ("valid", valid),
-                               ("move", move), ("camera_step", step)):
+            values = [("pose", q), ("theta", theta), ("image_error", E), ("valid", valid),
+                      ("move", move), ("camera_step", step)]
+            if scenario.uses_estimator:
+                block = post["sigma"][:, :pose_size, :pose_size] * np.outer(weights, weights)
+                values += [("estimate", post["x"][:, :pose_size]), ("law", law),
+                           ("consistent", post["consistent"]), ("confident", confident),
+                           ("covariance_trace", np.trace(block, axis1=1, axis2=2)), ("innovation", post["d2"])]
+            for key, value in values:
                 trajectory[key].append(np.array(value, copy=True))
+        if scenario.uses_estimator:  # the estimator's update: the prior of image j + 1
+            x_prior, sigma_prior = multiview.predict(model, post["x"], post["sigma"], move)
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
         E_prev = np.where(valid[:, None], E, E_prev)

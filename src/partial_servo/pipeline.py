@@ -80,7 +80,17 @@ def _kinematic_rows(built, scenario, logs, root_context):
         camera_step = np.zeros(count)
     rows = {"pose": logs["pose"], "theta": theta, "image_error": logs["image_error"],
             "valid": logs["valid"] > 0.5, "move": logs["move"], "camera_step": camera_step}
-    return rows, {}, {}, scenario.task.converged(logs["pose"], scenario.stop)
+    extra, summary = {}, {}
+    if "estimate" in logs:  # the multi-view estimator's columns
+        labels = scenario.task.maths.pose_labels
+        extra = {f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)}
+        for name in ("covariance_trace", "innovation"):
+            extra[name] = logs[name][:, 0]
+        extra["consistent"] = logs["consistent"][:, 0] > 0.5
+        extra["confident"] = logs["confident"][:, 0] > 0.5
+        if "law" in logs:
+            extra["law"] = logs["law"][:, 0].astype(int)
+    return rows, extra, summary, scenario.task.converged(logs["pose"], scenario.stop)
 
 
 def build(scenario, meshcat=None):
@@ -134,7 +144,7 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     if progress:
         bar = tqdm(total=scenario.stop.max_steps, desc="look-and-move", unit="look")
 
-    sampled = []
+    sampled = [-1]  # the last step sampled
 
     def monitor(root_context):
         # The monitor runs after each simulator step, before the discrete updates due at that
@@ -142,9 +152,9 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
         # judge the sample.
         t = root_context.get_time() - offset
         j = round(t / period)
-        if abs(t - j * period) > 1e-9 * max(1.0, j * period) or j in sampled:
+        if abs(t - j * period) > 1e-9 * max(1.0, j * period) or j <= sampled[0]:
             return EventStatus.DidNothing()
-        sampled.append(j)
+        sampled[0] = j
         for logger, logger_context in logger_contexts:
             logger.ForcedPublish(logger_context)
         if bar is not None:

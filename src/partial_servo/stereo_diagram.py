@@ -61,7 +61,7 @@ def build_stereo_diagram(scenario, log=True):
     if log:
         loggers = add_loggers(builder, {"pose": robot.GetOutputPort("pose"), "image_error": errors.get_output_port(0),
                                         "valid": occlusion.GetOutputPort("valid"),
-                                        "move": controller.GetOutputPort("move")}, camera.period)
+                                        "move": controller.GetOutputPort("move")})
     diagram = builder.Build()
     diagram.set_name("stereo_rods")
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)

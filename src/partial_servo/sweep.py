@@ -29,6 +29,8 @@ def parse_values(text):
             count = int(np.floor((stop - start) / step + 1e-9)) + 1
             return [round(start + i * step, 12) for i in range(count)]
         return [float(part) for part in text.split(",") if part.strip()]
+    except ScenarioError:
+        raise
     except ValueError:
         raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers")
 

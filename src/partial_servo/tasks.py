@@ -67,11 +67,3 @@ ROD_3D = Task(
     pose_labels=("X", "Y", "Z", "dalpha", "dbeta"), error_labels=("ix", "iy", "i_alpha"),
     position_size=3, jacobian=weak_jacobian_3d,
 )
-
-TASKS = {task.name: task for task in (POINT_2D, ROD_3D)}
-
-
-def get_task(name):
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; expected one of {', '.join(TASKS)}")
-    return TASKS[name]

@@ -31,7 +31,7 @@ from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
 from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
 from partial_servo.cell.systems import (ArmCounters, ArmMotion, CrossingPointMeasurement,
-                                        CrossingPointParameters, MeasurementState, TableCommand)
+                                        CrossingPointParameters, TableCommand)
 from partial_servo.frames import R_WT
 from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers, connect_controller_and_policy
 from partial_servo.scenario import ScenarioError
@@ -107,7 +107,7 @@ def build_cell_diagram(scenario, meshcat=None):
         "move": systems["controller"].GetOutputPort("move"),
         "camera_step": systems["policy"].GetOutputPort("camera_step"),
         "desired_state": arm_motion.GetOutputPort("desired_state"),
-    }, period)
+    })
     if meshcat is not None:
         # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
         # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
@@ -191,10 +191,9 @@ def cell_rows(built, scenario, logs, root_context):
     extra = {"stage": stage, "q_arm": q_arm, "table_angle": positions[:, table], "tip_W": tip_W,
              "tip_B": np.array([X_BW @ p for p in tip_W]), "depth": depth, "axis_offset": axis_offset,
              "angle_deg": angle_deg}
-    counters = ArmCounters(built.systems["arm_motion"].GetMyContextFromRoot(root_context)
-                           .get_discrete_state(1).CopyToVector())
-    measured = MeasurementState(built.systems["measurement"].GetMyContextFromRoot(root_context)
-                                .get_discrete_state_vector().CopyToVector())
+    arm_motion, measurement = built.systems["arm_motion"], built.systems["measurement"]
+    counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(arm_motion.GetMyContextFromRoot(root_context)))
+    renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
     inserted = bool(np.any(depth >= task.insertion_depth))
     converged = inserted and float(angle_deg[-1]) < scenario.stop.angle_tolerance_deg
     starts = np.flatnonzero(stage == INSERTION)
@@ -207,7 +206,7 @@ def cell_rows(built, scenario, logs, root_context):
         "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
         "clearance_mm": 1000.0 * task.clearance,
         "insertion_depth_mm": 1000.0 * float(depth[-1]),
-        "renders": int(measured.renders),
+        "renders": int(renders),
         "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),

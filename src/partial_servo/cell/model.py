@@ -26,19 +26,16 @@ from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInerti
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
 from partial_servo.frames import R_WT, camera_pose_in_world, vector_to_pose
-from partial_servo.scenario.schema import CELL_ROD_LENGTH, CELL_ROD_RADIUS
 
 MODELS_PACKAGE = "partial_servo_models"
 ARM_URL = f"package://{MODELS_PACKAGE}/arm6.urdf"
 TURNTABLE_URL = f"package://{MODELS_PACKAGE}/turntable.urdf"
 RENDERER = "vtk"
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
-# The rod in the flange frame E: from 0.03 m to 0.13 m along +x; its far end is controlled.
-ROD_START_E = np.array([0.03, 0.0, 0.0])
+# The rod in the flange frame E: from 0.03 m to 0.13 m along +x (task.rod_length, fixed by the
+# model); its far end is controlled.
 ROD_TIP_E = np.array([0.13, 0.0, 0.0])
 ROD_AXIS_E = np.array([1.0, 0.0, 0.0])
-ROD_RADIUS = CELL_ROD_RADIUS
-ROD_LENGTH = CELL_ROD_LENGTH
 # The joints' position servos (the plant's implicit PD) [N m / rad, N m s / rad].
 ARM_GAINS = PdControllerGains(p=400.0, d=40.0)
 TABLE_GAINS = PdControllerGains(p=200.0, d=30.0)

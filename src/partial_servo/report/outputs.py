@@ -15,6 +15,8 @@ import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
 from partial_servo.pipeline import controller_jacobians
+from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step,
+                                                       plot_cycle_lambda, plot_region)
 from partial_servo.report.cell_figures import FIGURE_RENDERS, cell_figures
 from partial_servo.report.plotting import camera_suffixes, plot_rows, plot_sweep, run_figures
 from partial_servo.scenario import InsertionCell, scenario_as_dict
@@ -190,8 +192,6 @@ def write_sweep(param, values, records, out_dir, row_records=None):
 def write_analysis(result, region, out_dir):
     """Write analysis.json and the analysis figures (cycle_lambda.png, cycle_camera_step.png,
     calibration.png, and region.png given the ``region`` study with its arrays)."""
-    from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step,
-                                                       plot_cycle_lambda, plot_region)
 
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:

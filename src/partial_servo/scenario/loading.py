@@ -129,7 +129,8 @@ def _check_applicable(data, task_type, where):
                 break
             node = node[part]
         else:
-            raise ScenarioError(f"{where}: {path} does not apply to a {task_type.__name__} scenario: {reason}")
+            article = "an" if task_type.__name__[0] in "AEIOU" else "a"
+            raise ScenarioError(f"{where}: {path} does not apply to {article} {task_type.__name__} scenario: {reason}")
 
 
 def _leaves(data, prefix=""):
@@ -222,20 +223,20 @@ def load_scenario(path, overrides=None):
 def variant(scenario, changes, check_gain=True):
     """A validated copy of ``scenario`` with ``changes`` {dotted path: value} applied.
 
-    The analysis makes its variants with this (another lam, camera angle, start, calibration),
-    so each goes through the same range checks as a file; ``check_gain=False`` lets lam leave
-    (0, 2) (the cycle study crosses lam = 2 on purpose).
+    The analysis makes its variants with this (another lam, camera angle, start, calibration):
+    each goes through the same path as a ``--set`` override (the keys, whether they apply to the
+    task, the types, then the ranges), so a variant is as valid as a file; ``check_gain=False``
+    lets lam leave (0, 2) (the cycle study crosses lam = 2 on purpose). The original is not
+    changed.
     """
-    result = copy.deepcopy(scenario)
+    data = {}
     for path, value in changes.items():
-        *parents, leaf = path.split(".")
-        node = result
-        for part in parents:
-            node = getattr(node, part)
-        if not hasattr(node, leaf):
-            raise ScenarioError(f"variant: unknown key {path!r}")
-        setattr(node, leaf, copy.deepcopy(value))
-    return result.validate(check_gain=check_gain)
+        value = value.tolist() if hasattr(value, "tolist") else value  # numpy scalars and arrays
+        _merge(data, _nested(path, value))
+    tag = f"!{type(scenario.task).__name__}"
+    _check_keys(data, Scenario, "variant", type(scenario.task))
+    _check_applicable(data, type(scenario.task), "variant")
+    return _typed_load(data, tag, copy.deepcopy(scenario), "variant").validate(check_gain=check_gain)
 
 
 def scenario_as_dict(scenario):

@@ -21,12 +21,13 @@ from typing import List
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
 from partial_servo.camera_policies import POLICIES, PolicyParameters
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, ControllerParameters
+from partial_servo.multiview import EstimatorModel
 from partial_servo.projection import MEASUREMENT_MODELS, point_image_error, rod_direction, rod_image_error
 from partial_servo.tasks import POINT_2D, ROD_3D
 
@@ -225,6 +226,44 @@ class Alignment:
                 "task.alignment: px, slope and steps must be positive and span >= 0")
 
 
+# The strings Drake's configs accept (checked here: Drake's own failure is a traceback).
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+DISCRETE_CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+CONTACT_SURFACES = ("triangle", "polygon")
+
+
+def validate_plant_config(config, where):
+    """Ranges of Drake's MultibodyPlantConfig (the cell's ``task.plant``)."""
+    for name in ("time_step", "penetration_allowance", "stiction_tolerance", "sap_near_rigid_threshold"):
+        _finite(f"{where}.{name}", getattr(config, name))
+    require(config.time_step > 0.0, f"{where}.time_step must be positive (a discrete plant)")
+    require(config.penetration_allowance > 0.0 and config.stiction_tolerance > 0.0,
+            f"{where}.penetration_allowance and {where}.stiction_tolerance must be positive")
+    require(config.sap_near_rigid_threshold >= 0.0, f"{where}.sap_near_rigid_threshold must be >= 0")
+    require(config.contact_model in CONTACT_MODELS,
+            f"{where}.contact_model must be one of {', '.join(CONTACT_MODELS)}; got {config.contact_model!r}")
+    require(config.discrete_contact_approximation in DISCRETE_CONTACT_APPROXIMATIONS,
+            f"{where}.discrete_contact_approximation must be one of "
+            f"{', '.join(repr(v) for v in DISCRETE_CONTACT_APPROXIMATIONS)}; got {config.discrete_contact_approximation!r}")
+    require(config.contact_surface_representation in CONTACT_SURFACES,
+            f"{where}.contact_surface_representation must be one of {', '.join(CONTACT_SURFACES)}")
+
+
+def validate_simulator_config(config):
+    """Ranges of Drake's SimulatorConfig (``simulator``)."""
+    require(config.integration_scheme in GetIntegrationSchemes(),
+            f"simulator.integration_scheme must be one of {', '.join(GetIntegrationSchemes())}; "
+            f"got {config.integration_scheme!r}")
+    for name in ("max_step_size", "accuracy", "target_realtime_rate", "start_time"):
+        _finite(f"simulator.{name}", getattr(config, name))
+    require(config.max_step_size > 0.0 and config.accuracy > 0.0,
+            "simulator.max_step_size and simulator.accuracy must be positive")
+    require(config.target_realtime_rate >= 0.0, "simulator.target_realtime_rate must be >= 0 (0: as fast as possible)")
+    require(config.start_time == 0.0, "simulator.start_time must be 0 (step j is at time j camera.period)")
+    require(not config.publish_every_time_step,
+            "simulator.publish_every_time_step must be false: the pipeline samples its loggers once per look")
+
+
 def _cell_plant_default():
     return MultibodyPlantConfig(time_step=0.002)
 
@@ -287,7 +326,12 @@ class InsertionCell(RodGeometry):
         require(0.0 < self.insertion_depth < self.pipe_length,
                 "task.insertion_depth must lie between 0 and the pipe's length")
         require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
-        require(self.plant.time_step > 0.0, "task.plant.time_step must be positive (a discrete plant)")
+        validate_plant_config(self.plant, "task.plant")
+        _finite("task.visualization.publish_period", self.visualization.publish_period)
+        require(self.visualization.publish_period > 0.0, "task.visualization.publish_period must be positive")
+        require(self.visualization.lcm_bus == "default",
+                "task.visualization.lcm_bus must stay 'default': the cell's visualization publishes "
+                "to Meshcat only (its LCM half goes to an in-memory bus)")
 
     @property
     def clearance(self):
@@ -337,18 +381,30 @@ class Camera:
         require(self.period > 0.0, f"camera.period must be positive; got {self.period}")
 
 
+CONTROLLERS = ("jacobian", "estimating")
+
+
 @dataclass
 class Controller:
-    """The Jacobian controller dP = -lam pinv(J) E (seed eq. 2).
+    """The controller: ``jacobian``, the seed's dP = -lam pinv(J) E (seed eq. 2), or
+    ``estimating``, dP = -lam_estimate P_hat on the multi-view estimate when it is confident and
+    the seed's law otherwise (:class:`partial_servo.systems.multiview.EstimatingController`).
 
     ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
-    relative singular-value cut-off of pinv(J).
+    relative singular-value cut-off of pinv(J); ``lam_estimate``: lam_e, in (0, 2).
     """
+    name: str = "jacobian"
     lam: float = 0.3
     rank_tolerance: float = DEFAULT_RANK_TOLERANCE
+    lam_estimate: float = 1.0
 
     def validate(self, check_gain=True):
+        require(self.name in CONTROLLERS,
+                f"controller.name must be one of {', '.join(CONTROLLERS)}; got {self.name!r}")
         _finite("controller.lam", self.lam)
+        _finite("controller.lam_estimate", self.lam_estimate)
+        require(0.0 < self.lam_estimate < 2.0,
+                f"controller.lam_estimate must lie in (0, 2); got {self.lam_estimate}")
         _finite("controller.rank_tolerance", self.rank_tolerance)
         if check_gain:
             require(0.0 < self.lam < 2.0,
@@ -389,7 +445,9 @@ class Calibration:
 class Policy:
     """The camera-moving policy (seed secs. 4.1.3, 4.2.3).
 
-    ``name``: paper | time_sharing | fixed_rotation | static; ``first_direction``: the first
+    ``name``: paper | time_sharing | fixed_rotation | static | active (the most informative next
+    view for the multi-view estimator, :func:`partial_servo.multiview.choose_camera_step`);
+    ``first_direction``: the first
     camera step's direction, +1 or -1; ``switch_period``: time sharing: steps between target
     switches; ``first_subtask``: time sharing's first target, ``endpoint`` or ``slope``.
     """
@@ -399,7 +457,8 @@ class Policy:
     first_subtask: str = "endpoint"
 
     def validate(self, task):
-        require(self.name in POLICIES, f"policy.name must be one of {', '.join(POLICIES)}; got {self.name!r}")
+        names = POLICIES + ("active",)
+        require(self.name in names, f"policy.name must be one of {', '.join(names)}; got {self.name!r}")
         require(self.first_direction in (1.0, -1.0),
                 f"policy.first_direction must be +1 or -1; got {self.first_direction}")
         require(self.switch_period is not None and self.switch_period >= 1,
@@ -411,6 +470,49 @@ class Policy:
 
     def first_subtask_index(self, task):
         return [subtask.name for subtask in task.maths.subtasks].index(self.first_subtask)
+
+
+ESTIMATOR_MODELS = ("perspective", "weak")
+GATE_PROBABILITIES = (0.99, 0.999, 0.9999)
+
+
+@dataclass
+class Estimator:
+    """The multi-view estimator (:mod:`partial_servo.multiview`), used by ``controller.name:
+    estimating`` and ``policy.name: active``.
+
+    ``model``: its measurement model, ``perspective`` or ``weak``; ``pixel_noise``: the image
+    noise it assumes [px] (> 0); ``prior_position_std`` [m], ``prior_slope_std``: its prior on
+    P; ``calibration_std``: its prior on the relative errors of r and f; ``move_noise``,
+    ``move_noise_abs`` [m]: a move dP is executed to within move_noise |dP| + move_noise_abs;
+    ``gate_probability``: the chi^2 probability of the innovation test (0.99, 0.999, 0.9999);
+    ``confident_std``: the estimate moves the robot once every direction of P is known to within
+    this many stop tolerances (one sigma); ``iterations``: Gauss-Newton iterations per image.
+    """
+    model: str = "perspective"
+    pixel_noise: float = 0.5
+    prior_position_std: float = 0.1
+    prior_slope_std: float = 0.5
+    calibration_std: float = 0.2
+    move_noise: float = 0.02
+    move_noise_abs: float = 1e-4
+    gate_probability: float = 0.999
+    confident_std: float = 10.0
+    iterations: int = 5
+
+    def validate(self):
+        require(self.model in ESTIMATOR_MODELS,
+                f"estimator.model must be one of {', '.join(ESTIMATOR_MODELS)}; got {self.model!r}")
+        for name in ("pixel_noise", "prior_position_std", "prior_slope_std", "calibration_std", "move_noise",
+                     "move_noise_abs", "confident_std"):
+            _finite(f"estimator.{name}", getattr(self, name))
+        for name in ("pixel_noise", "prior_position_std", "prior_slope_std", "calibration_std", "confident_std"):
+            require(getattr(self, name) > 0.0, f"estimator.{name} must be positive; got {getattr(self, name)}")
+        require(self.move_noise >= 0.0 and self.move_noise_abs >= 0.0, "estimator.move_noise must be >= 0")
+        require(self.gate_probability in GATE_PROBABILITIES,
+                f"estimator.gate_probability must be one of {', '.join(map(str, GATE_PROBABILITIES))}")
+        require(self.iterations is not None and 1 <= self.iterations <= 50,
+                f"estimator.iterations must lie in [1, 50]; got {self.iterations}")
 
 
 @dataclass
@@ -446,6 +548,7 @@ class Scenario:
     controller: Controller = field(default_factory=Controller)
     calibration: Calibration = field(default_factory=Calibration)
     policy: Policy = field(default_factory=Policy)
+    estimator: Estimator = field(default_factory=Estimator)
     stop: Stop = field(default_factory=Stop)
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
 
@@ -460,6 +563,24 @@ class Scenario:
         if isinstance(self.task, StereoRods):
             return [float(theta) for theta in self.task.camera_angles]
         return [float(self.camera.theta0)]
+
+    @property
+    def uses_estimator(self):
+        """Whether the diagram has the multi-view estimator (the estimating controller or the
+        active policy)."""
+        return self.controller.name == "estimating" or (self.moving_camera and self.policy.name == "active")
+
+    def estimator_model(self):
+        """The estimator's beliefs: its model, the believed r and f, its priors and noises."""
+        r_hat, f_hat = self.calibration.believed(self.camera)
+        block, maths = self.estimator, self.task.maths
+        prior = [block.prior_position_std if i < maths.position_size else block.prior_slope_std
+                 for i in range(maths.pose_size)]
+        return EstimatorModel(task=self.task, model=block.model, r_hat=r_hat, f_hat=f_hat,
+                              pixel_noise=block.pixel_noise, prior_std=tuple(prior),
+                              calibration_std=block.calibration_std,
+                              move_noise=(block.move_noise, block.move_noise_abs),
+                              gate=block.gate_probability, iterations=block.iterations)
 
     def controller_parameters(self):
         """The controller's law with its beliefs of r and f (one view per camera)."""
@@ -484,7 +605,13 @@ class Scenario:
         self.camera.validate()
         self.controller.validate(check_gain)
         self.calibration.validate()
+        self.estimator.validate()
         self.stop.validate()
+        validate_simulator_config(self.simulator)
+        if self.uses_estimator:
+            require(isinstance(task, (PointTask, RodTask)),
+                    "controller.name: estimating and policy.name: active need a turntable camera "
+                    f"task (PointTask or RodTask), not a {type(task).__name__}")
         if self.moving_camera:
             self.policy.validate(task)
             if self.policy.name != "static":
@@ -528,9 +655,11 @@ NOT_APPLICABLE = {
                  "camera.step": "the stereo pair's cameras are fixed (task.camera_angles)",
                  "camera.axis_offset": "the stereo pair's cameras are fixed (task.camera_angles)",
                  "policy": "the stereo pair's cameras are fixed (task.camera_angles)",
+                 "estimator": "the multi-view estimator runs with a turntable camera",
                  "calibration.base_to_table_error": "it applies only to the robot cell"},
     InsertionCell: {"camera.measurement": "the cell renders its images with a real (perspective) camera",
                     "camera.pixel_noise": "the cell measures rendered images",
                     "camera.seed": "the cell measures rendered images",
-                    "stop.eps": "the cell stops at task.insertion_depth"},
+                    "stop.eps": "the cell stops at task.insertion_depth",
+                    "estimator": "the cell does not run the multi-view estimator yet"},
 }

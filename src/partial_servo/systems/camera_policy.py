@@ -68,21 +68,18 @@ def CameraPolicy_(T):
             Impl._construct(self, other.params, other.task, other.period, other.offset,
                             converter=converter)
 
-        def _decide(self, context):
+        def _calc_step(self, context, output):
             x = context.get_discrete_state_vector().CopyToVector()
             xv = values_of(x)
             s = self._slices
             E_now = values_of(self._image_error.Eval(context))
             theta_now = values_of(self._theta.Eval(context))[0]
             valid = values_of(self._valid.Eval(context))[0] > 0.5
-            step, direction = camera_step(
+            step, _ = camera_step(
                 self.params, self.task, int(round(xv[s["step_index"]])),
                 bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
                 xv[s["E_prev"]], E_now, xv[s["theta_prev"]], theta_now, xv[s["move_since"]])
-            return float(step), float(direction)
-
-        def _calc_step(self, context, output):
-            output.set_value(np.array([self._decide(context)[0]]))
+            output.set_value(np.array([float(step)]))
 
         def _update(self, context, discrete_state):
             # The step is the (cached) output; its sign is the direction to remember (a zero

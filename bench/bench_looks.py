@@ -1,0 +1,242 @@
+"""Benchmark: looks (look-and-move steps until the true pose converges) per controller/policy pair.
+
+    .venv/bin/python bench/bench_looks.py [--out out/bench] [--trials 100] [--seed 2026] [--max-steps 300]
+
+Runs the 3-D rod task of diagrams/rod_3d_fewest_looks.yaml (perspective camera) with
+:func:`partial_servo.pipeline.run` from seeded random starts, the same draws for every pair (the
+comparison is paired), in two sets:
+
+- default: r_error, f_error uniform in [-0.15, 0.15], 0.5 px image noise (each draw its own
+  camera.seed), start (X, Y, Z) uniform in [-0.08, 0.08] m, slope errors in [-0.4, 0.4],
+  camera.theta0 in [-1, 1] rad; lam and camera.step as in the file (0.3, 0.2 rad);
+- hard: as default but r_error, f_error in [-0.30, 0.30] and 2 px noise (the estimating pairs'
+  estimator.pixel_noise 2 px too);
+
+and the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free.
+A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. For each set and
+pair prints the success rate (converged within --max-steps), looks median / p95 / max over the
+converged runs, the largest |camera_step| seen, and for the estimating controller the median
+(over all runs) of the steps moved by the seed's law (law == 0). Writes OUT/looks.json and
+OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
+"""
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from partial_servo.pipeline import run
+from partial_servo.scenario import ScenarioError, load_scenario, variant
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROD = os.path.join(HERE, "..", "diagrams", "rod_3d_fewest_looks.yaml")
+POINT = os.path.join(HERE, "..", "diagrams", "point_2d_fewest_looks.yaml")
+
+PAIRS = [("jacobian", "paper"), ("jacobian", "time_sharing"), ("jacobian", "fixed_rotation"),
+         ("estimating", "fixed_rotation"), ("estimating", "active"), ("jacobian", "active")]
+POINT_PAIRS = [("estimating", "active"), ("jacobian", "paper"), ("estimating", "fixed_rotation")]
+
+# set name -> (calibration error half-range, camera pixel noise [px], estimator pixel noise or None)
+SETS = {"default": (0.15, 0.5, None), "hard": (0.30, 2.0, 2.0)}
+
+TARGETS = "default 100 % converged, (estimating, active) median <= 6 and p95 <= 10; " \
+          "hard 100 % converged, median <= 15; point task <= 5 looks"
+
+
+def pair_name(pair):
+    return f"{pair[0]}/{pair[1]}"
+
+
+def pair_changes(pair, estimator_noise, max_steps):
+    controller, policy = pair
+    changes = {"controller.name": controller, "policy.name": policy, "stop.max_steps": max_steps}
+    if controller == "estimating" and estimator_noise is not None:
+        changes["estimator.pixel_noise"] = estimator_noise
+    return changes
+
+
+def draw_starts(scenario, rng, trials, calibration_range, pixel_noise, estimator_noise, max_steps):
+    """``trials`` random starts {dotted path: value}, each accepted by every pair's variant."""
+    starts, redrawn = [], 0
+    while len(starts) < trials:
+        start = {
+            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3),
+                                                          rng.uniform(-0.4, 0.4, 2)])],
+            "camera.theta0": float(rng.uniform(-1.0, 1.0)),
+            "calibration.r_error": float(rng.uniform(-calibration_range, calibration_range)),
+            "calibration.f_error": float(rng.uniform(-calibration_range, calibration_range)),
+            "camera.pixel_noise": pixel_noise,
+            "camera.seed": int(rng.integers(0, 2**31 - 1)),
+        }
+        try:
+            for pair in PAIRS:
+                variant(scenario, {**start, **pair_changes(pair, estimator_noise, max_steps)})
+        except ScenarioError:
+            redrawn += 1
+            continue
+        starts.append(start)
+    return starts, redrawn
+
+
+def one_run(scenario):
+    """(converged, looks, max |camera_step|, steps by the seed's law or None) of one run."""
+    record = run(scenario)
+    camera_step = float(np.max(np.abs(record.camera_step))) if record.camera_step.size else 0.0
+    law = record.extra.get("law")
+    seed_law = None if law is None else int(np.sum(law[: record.steps] == 0))
+    return bool(record.converged), int(record.steps), camera_step, seed_law
+
+
+def summarise(runs, max_steps):
+    """The printed numbers of one pair's runs (a list of one_run tuples)."""
+    converged = np.array([r[0] for r in runs])
+    looks = np.array([r[1] for r in runs])
+    good = looks[converged]
+    seed_law = [r[3] for r in runs if r[3] is not None]
+    return {
+        "runs": len(runs),
+        "converged": int(converged.sum()),
+        "success_rate": float(converged.mean()),
+        "looks_median": float(np.median(good)) if good.size else None,
+        "looks_p95": float(np.percentile(good, 95)) if good.size else None,
+        "looks_max": int(good.max()) if good.size else None,
+        "max_abs_camera_step": float(max(r[2] for r in runs)),
+        "seed_law_steps_median": float(np.median(seed_law)) if seed_law else None,
+        "looks": [int(v) for v in looks],
+        "converged_runs": [bool(v) for v in converged],
+        "max_steps": max_steps,
+    }
+
+
+def fmt(value, digits=1):
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def print_table(title, results, camera_step):
+    print(f"\n{title}")
+    print(f"  {'controller/policy':28s} {'success':>8s} {'median':>7s} {'p95':>7s} {'max':>5s} "
+          f"{'max|dtheta|':>11s} {'seed-law steps':>14s}")
+    for name, result in results.items():
+        flag = "" if result["max_abs_camera_step"] <= camera_step + 1e-12 else "  (> camera.step!)"
+        print(f"  {name:28s} {100 * result['success_rate']:7.1f}% {fmt(result['looks_median']):>7s} "
+              f"{fmt(result['looks_p95']):>7s} {fmt(result['looks_max'], 0):>5s} "
+              f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s}{flag}")
+
+
+def plot_cdf(sets, path, max_steps):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(sets), figsize=(6.5 * len(sets), 5.0), sharey=True)
+    axes = np.atleast_1d(axes)
+    colours = plt.get_cmap("tab10")
+    styles = ["-", "--", "-.", ":", "-", "--"]
+    for axis, (set_name, results) in zip(axes, sets.items()):
+        for i, (name, result) in enumerate(results.items()):
+            looks = np.sort([l for l, c in zip(result["looks"], result["converged_runs"]) if c])
+            n = result["runs"]
+            # a step function from 0 to the fraction converged (the unconverged never arrive)
+            x = np.concatenate([[0.8], looks, [max_steps]]) if looks.size else np.array([0.8, max_steps])
+            y = np.concatenate([[0.0], np.arange(1, looks.size + 1) / n, [looks.size / n]])
+            axis.step(np.maximum(x, 0.8), y, where="post", color=colours(i), linestyle=styles[i],
+                      linewidth=2.0, label=f"{name} ({100 * result['success_rate']:.0f}%)")
+        axis.set_xscale("log")
+        axis.set_xlim(0.8, max_steps)
+        axis.set_ylim(0.0, 1.02)
+        axis.set_xlabel("looks until converged (log scale)")
+        axis.set_title(f"{set_name} set ({results[next(iter(results))]['runs']} starts)")
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend(loc="lower right", fontsize=9, title="controller/policy (converged)")
+    axes[0].set_ylabel("fraction converged")
+    figure.suptitle("Empirical CDF of looks, rod 3-D task (rod_3d_fewest_looks.yaml)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=2026, help="master seed of the draws")
+    parser.add_argument("--max-steps", type=int, default=300)
+    args = parser.parse_args()
+    began = time.perf_counter()
+    rod = load_scenario(ROD)
+    point = load_scenario(POINT)
+    streams = np.random.SeedSequence(args.seed).spawn(len(SETS))
+
+    sets, draws = {}, {}
+    for (set_name, (calibration, noise, estimator_noise)), stream in zip(SETS.items(), streams):
+        rng = np.random.default_rng(stream)
+        starts, redrawn = draw_starts(rod, rng, args.trials, calibration, noise, estimator_noise,
+                                      args.max_steps)
+        draws[set_name] = {"starts": starts, "redrawn": redrawn, "calibration_range": calibration,
+                           "pixel_noise": noise, "estimator_pixel_noise": estimator_noise}
+        results = {}
+        for pair in PAIRS:
+            changes = pair_changes(pair, estimator_noise, args.max_steps)
+            runs = [one_run(variant(rod, {**start, **changes}))
+                    for start in tqdm(starts, desc=f"{set_name} {pair_name(pair)}", unit="run")]
+            results[pair_name(pair)] = summarise(runs, args.max_steps)
+        sets[set_name] = results
+
+    point_results = {}
+    for pair in POINT_PAIRS:
+        scenario = variant(point, {**pair_changes(pair, None, args.max_steps), "camera.pixel_noise": 0.0})
+        point_results[pair_name(pair)] = summarise([one_run(scenario)], args.max_steps)
+
+    camera_step = rod.camera.step
+    for set_name, results in sets.items():
+        calibration, noise, _ = SETS[set_name]
+        print_table(f"{set_name} set: {args.trials} starts ({draws[set_name]['redrawn']} redrawn), "
+                    f"r/f error in +-{calibration}, {noise} px noise, max {args.max_steps} steps",
+                    results, camera_step)
+    print_table(f"point task from (7, 7), noise-free, max {args.max_steps} steps", point_results,
+                point.camera.step)
+
+    default, hard = sets["default"], sets["hard"]
+    ea = default["estimating/active"]
+    targets = {
+        "default_all_converged": all(r["success_rate"] == 1.0 for r in default.values()),
+        "default_estimating_active_median_le_6": ea["looks_median"] is not None and ea["looks_median"] <= 6,
+        "default_estimating_active_p95_le_10": ea["looks_p95"] is not None and ea["looks_p95"] <= 10,
+        "hard_all_converged": all(r["success_rate"] == 1.0 for r in hard.values()),
+        "hard_estimating_active_median_le_15": hard["estimating/active"]["looks_median"] is not None
+        and hard["estimating/active"]["looks_median"] <= 15,
+        "point_estimating_active_le_5": point_results["estimating/active"]["converged"] == 1
+        and point_results["estimating/active"]["looks_max"] <= 5,
+        "camera_step_within_limit": all(r["max_abs_camera_step"] <= camera_step + 1e-12
+                                        for results in (default, hard, point_results)
+                                        for r in results.values()),
+    }
+    wall = time.perf_counter() - began
+    print(f"\ntargets ({TARGETS}):")
+    for key, met in targets.items():
+        print(f"  {key:40s} {'met' if met else 'NOT met'}")
+    print(f"wall time {wall:.1f} s")
+
+    result = {
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
+        "scenario": "diagrams/rod_3d_fewest_looks.yaml", "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
+        "master_seed": args.seed, "trials": args.trials, "max_steps": args.max_steps,
+        "camera_step_limit": camera_step,
+        "looks_definition": "record.steps of pipeline.run (moves before the first converged row), "
+                            "over converged runs; success = converged within max_steps",
+        "seed_law_definition": "median over all runs of the rows before record.steps with law == 0",
+        "sets": sets, "point": point_results, "draws": draws,
+        "targets": {"text": TARGETS, **targets}, "wall_time_s": wall,
+    }
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "looks.json"), "w", encoding="utf-8") as stream:
+        json.dump(result, stream, indent=2)
+    plot_cdf(sets, os.path.join(args.out, "looks_cdf.png"), args.max_steps)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,247 @@
+"""Multi-view estimation of the full pose error, with online calibration, and the choice of the
+next view: the "reconstruction based method" and "optimal camera motion" that the seed's
+conclusion names as the next steps. Pure, batched numpy (a leading batch axis N everywhere).
+
+The estimated state is x = (P (p), rho, phi): the pose error P (seed notation) and the
+calibration, r = r_hat exp(rho), f = f_hat exp(phi), where r_hat, f_hat are the controller's
+beliefs; log-parameters keep both positive. The measurement model is the task's own projection
+(:mod:`partial_servo.projection`) with the estimated r and f, perspective by default:
+
+    E_j = h(x_j; theta_j) + v_j,    v_j ~ N(0, R_j)
+    x_{j+1} = x_j + (dP_j, 0, 0) + w_j,   w_j ~ N(0, Q_j),   Q_j = diag((a |dP_j| + b)^2, 0, 0)
+
+R_j holds the believed pixel noise sigma on ix and iy and its effect on the image slope of eq. 7
+(sqrt(2) sigma / |iy - iy0| for the rod's segment). Each image is fused by an iterated extended
+Kalman filter (Gauss-Newton on the prior and the image: the first images are far from the
+prior's mean, where one linearisation is poor). The measurement Jacobian H = dh/dx comes from
+central differences of the same projection code.
+
+Consistency: the innovation nu = E - h(x^-) is tested against chi^2_m at the configured
+probability with S = H Sigma^- H^T + R, once at least two views are in. An image that disagrees
+(a move that did not happen as commanded, a bump) inflates the prior covariance by d^2 / gate
+before the update, so the image is believed over the stale prior instead of corrupting it; the
+step is flagged ``consistent = False`` and the estimating controller falls back to the seed's law.
+
+Next view (:func:`choose_camera_step`): among camera steps in [-step, +step], the one whose
+predicted posterior covariance of P, in units of the stop tolerances, has the smallest largest
+eigenvalue (the least-known direction after the next view is known best). The score depends on
+the covariance and the geometry only, not on the noise of this image: no chatter.
+"""
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+
+from partial_servo.frames import camera_pose_in_world
+
+# chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
+CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}
+FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class EstimatorModel:
+    """What the estimator believes.
+
+    Args:
+        task: the scenario's task block (geometry, goal pose and ``image_error``).
+        model: the projection of the estimator's measurement model, "perspective" or "weak".
+        r_hat, f_hat: the believed camera radius [m] and focal length [px] (the prior means).
+        pixel_noise: believed image noise sigma [px] (> 0).
+        prior_std: (p,) prior standard deviation of each component of P.
+        calibration_std: prior sigma of rho and phi (relative errors of r and f).
+        move_noise: (a, b): a move dP is executed to within a |dP| + b per component.
+        gate: the chi^2 probability of the consistency test (0.99, 0.999 or 0.9999).
+        iterations: Gauss-Newton iterations of each update.
+    """
+    task: object
+    model: str
+    r_hat: float
+    f_hat: float
+    pixel_noise: float
+    prior_std: tuple
+    calibration_std: float
+    move_noise: tuple
+    gate: float = 0.999
+    iterations: int = 5
+
+    @property
+    def pose_size(self):
+        return self.task.maths.pose_size
+
+    @property
+    def size(self):
+        return self.pose_size + 2
+
+    @property
+    def error_size(self):
+        return self.task.maths.error_size
+
+
+def initial_belief(model, count):
+    """(x (N, n), Sigma (N, n, n)): P = 0 (the goal), the believed calibration, the prior."""
+    x = np.zeros((count, model.size))
+    variances = np.concatenate([np.square(model.prior_std), [model.calibration_std ** 2] * 2])
+    return x, np.broadcast_to(np.diag(variances), (count, model.size, model.size)).copy()
+
+
+def predict_measurement(model, x, theta):
+    """(E (N, m), valid (N,)): the image error the state x (N, n) would give at theta (N,)."""
+    x = np.atleast_2d(x)
+    p = model.pose_size
+    r = model.r_hat * np.exp(x[:, p])
+    f = model.f_hat * np.exp(x[:, p + 1])
+    X_WC = camera_pose_in_world(np.asarray(theta, dtype=float), r)
+    camera = SimpleNamespace(f=f[:, None], measurement=model.model)
+    return model.task.image_error(model.task.goal_pose() + x[:, :p], X_WC, camera)
+
+
+def measurement_jacobian(model, x, theta):
+    """(h (N, m), H (N, m, n), valid (N,)) by central differences of the projection."""
+    x = np.atleast_2d(x)
+    count, n = x.shape
+    theta = np.broadcast_to(np.asarray(theta, dtype=float), (count,))
+    steps = FD_STEP * np.eye(n)
+    shifted = np.concatenate([x[:, None, :] + steps, x[:, None, :] - steps], axis=1).reshape(-1, n)
+    E, valid = predict_measurement(model, shifted, np.repeat(theta, 2 * n))
+    E = E.reshape(count, 2 * n, -1)
+    H = np.swapaxes((E[:, :n] - E[:, n:]) / (2.0 * FD_STEP), 1, 2)
+    h, valid_h = predict_measurement(model, x, theta)
+    return h, H, valid_h & valid.reshape(count, 2 * n).all(axis=1)
+
+
+def measurement_noise(model, h):
+    """R (N, m, m) for predicted measurements h (N, m): sigma^2 on the pixel rows; for the rod
+    the slope row's variance 2 sigma^2 (1 + slope^2) / (iy - iy0)^2 of its segment's image."""
+    count, m = h.shape
+    sigma2 = model.pixel_noise ** 2
+    diagonal = np.full((count, m), sigma2)
+    if m == 3:
+        rod = model.task.rod_length * model.f_hat / model.r_hat  # the rod's image length [px]
+        diagonal[:, 2] = 2.0 * sigma2 * (1.0 + np.square(h[:, 2])) / rod ** 2
+    return diagonal[:, :, None] * np.eye(m)
+
+
+def update(model, x_prior, sigma_prior, E, theta, valid, views):
+    """Fuse one image: the iterated EKF update with the consistency test.
+
+    Args:
+        x_prior (N, n), sigma_prior (N, n, n): the prior of this image; E (N, m) the image
+        error; theta (N,) its camera angle; valid (N,) whether it was measured; views (N,) how
+        many valid images were fused before it.
+
+    Returns:
+        dict: ``x`` (N, n) and ``sigma`` (N, n, n) the posterior (the prior where the image was
+        not measured or its prediction undefined), ``d2`` (N,) the innovation's squared
+        Mahalanobis distance (0 where not tested), ``consistent`` (N,) bool, ``fused`` (N,) bool.
+    """
+    E = np.atleast_2d(np.asarray(E, dtype=float))
+    count, m = E.shape
+    n = model.size
+    theta = np.broadcast_to(np.asarray(theta, dtype=float), (count,))
+    h0, H0, predictable = measurement_jacobian(model, x_prior, theta)
+    fused = np.asarray(valid, dtype=bool) & predictable
+    R = measurement_noise(model, h0)
+    S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + R
+    nu = E - h0
+    d2 = np.einsum("ni,ni->n", nu, np.linalg.solve(S0, nu[:, :, None])[:, :, 0])
+    tested = fused & (np.asarray(views) >= 2)
+    gate = CHI2[model.gate][m - 1]
+    inconsistent = tested & (d2 > gate)
+    inflation = np.where(inconsistent, d2 / gate, 1.0)
+    sigma = sigma_prior * inflation[:, None, None]
+    x = x_prior.copy()
+    for _ in range(model.iterations):
+        h, H, ok = measurement_jacobian(model, x, theta)
+        HT = np.swapaxes(H, 1, 2)
+        S = H @ sigma @ HT + R
+        K = np.swapaxes(np.linalg.solve(S, H @ sigma), 1, 2)  # Sigma H^T S^-1 (S symmetric)
+        innovation = E - h - np.einsum("nij,nj->ni", H, x_prior - x)
+        step = x_prior + np.einsum("nij,nj->ni", K, innovation)
+        x = np.where((fused & ok)[:, None], step, x)
+    h, H, ok = measurement_jacobian(model, x, theta)
+    HT = np.swapaxes(H, 1, 2)
+    S = H @ sigma @ HT + R
+    K = np.swapaxes(np.linalg.solve(S, H @ sigma), 1, 2)
+    I_KH = np.eye(n) - K @ H
+    posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
+    use = fused & ok
+    return {"x": np.where(use[:, None], x, x_prior),
+            "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma_prior),
+            "d2": np.where(tested, d2, 0.0), "consistent": ~inconsistent, "fused": use}
+
+
+def predict(model, x, sigma, move):
+    """The prior of the next image after the commanded move dP (N, p) (process noise Q)."""
+    move = np.atleast_2d(np.asarray(move, dtype=float))
+    p = model.pose_size
+    x_next = x.copy()
+    x_next[:, :p] = x[:, :p] + move
+    a, b = model.move_noise
+    q = np.zeros(x.shape)
+    q[:, :p] = np.square(a * np.abs(move) + b)
+    return x_next, sigma + q[:, :, None] * np.eye(model.size)
+
+
+def tolerance_weights(model, stop):
+    """(p,) weights that put P in units of the stop tolerances (eps [m]; the angle tolerance as a
+    slope for the direction entries)."""
+    slope = np.tan(np.radians(stop.angle_tolerance_deg))
+    return np.array([1.0 / stop.eps if i < model.task.maths.position_size else 1.0 / slope
+                     for i in range(model.pose_size)])
+
+
+def pose_spread(model, sigma, weights):
+    """(N,) the largest eigenvalue of the weighted covariance of P: the least-known direction's
+    variance, in squared tolerances."""
+    p = model.pose_size
+    block = sigma[:, :p, :p] * weights[:, None] * weights[None, :]
+    return np.linalg.eigvalsh(block)[:, -1]
+
+
+def is_confident(model, sigma, views, consistent, confident_std, weights):
+    """Whether the estimate can move the robot: at least two views, the last image consistent,
+    and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
+    return (np.asarray(views) >= 2) & np.asarray(consistent, dtype=bool) & (
+        pose_spread(model, sigma, weights) < confident_std ** 2)
+
+
+def candidate_steps(camera_step, direction):
+    """The camera steps considered, in the order that breaks ties: on along the last direction
+    first, full steps before half steps, no turn last."""
+    d = 1.0 if direction >= 0 else -1.0
+    return np.array([d, 0.5 * d, -d, -0.5 * d, 0.0]) * camera_step
+
+
+def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
+    """The camera step (N,) of the active policy: the candidate whose predicted posterior after
+    the next image has the smallest largest eigenvalue of the weighted P covariance.
+
+    Args:
+        x (N, n), sigma (N, n, n): the posterior of this image; move (N, p): this step's
+        command; theta (N,): this image's angle; camera_step: the largest step [rad];
+        direction (N,): the sign of the last step (ties go on along it); weights: (p,).
+
+    Returns:
+        (step (N,), score (N,) the chosen candidate's spread).
+    """
+    x_next, sigma_next = predict(model, x, sigma, move)
+    count = x.shape[0]
+    direction = np.broadcast_to(np.asarray(direction, dtype=float), (count,))
+    candidates = np.stack([candidate_steps(camera_step, d) for d in direction])  # (N, c)
+    c = candidates.shape[1]
+    theta_next = (np.asarray(theta, dtype=float)[:, None] + candidates).reshape(-1)
+    h, H, ok = measurement_jacobian(model, np.repeat(x_next, c, axis=0), theta_next)
+    S_prior = np.repeat(sigma_next, c, axis=0)
+    R = measurement_noise(model, h)
+    S = H @ S_prior @ np.swapaxes(H, 1, 2) + R
+    gain = np.swapaxes(np.linalg.solve(S, H @ S_prior), 1, 2)
+    posterior = S_prior - gain @ H @ S_prior
+    score = pose_spread(model, posterior, weights).reshape(count, c)
+    score = np.where(ok.reshape(count, c), score, np.inf)
+    # The first candidate within a part in a million of the best wins (the tie order).
+    best = np.min(score, axis=1, keepdims=True)
+    choice = np.argmax(score <= best * (1.0 + 1e-6) + 1e-300, axis=1)
+    rows = np.arange(count)
+    return candidates[rows, choice], score[rows, choice]
