@@ -14,9 +14,10 @@ comparison is paired), in two sets:
 
 and the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free.
 A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. For each set and
-pair prints the success rate (converged within --max-steps), looks median / p95 / max over the
-converged runs, the largest |camera_step| seen, and for the estimating controller the median
-(over all runs) of the steps moved by the seed's law (law == 0). Writes OUT/looks.json and
+pair prints the success rate (converged within --max-steps; a run that raises counts as failed,
+its error printed), looks median / p95 / max over the converged runs, the largest |camera_step|
+seen, and for the estimating controller the median (over all runs) of the steps moved by the
+seed's law (law == 0). Writes OUT/looks.json and
 OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
 """
 
@@ -83,12 +84,16 @@ def draw_starts(scenario, rng, trials, calibration_range, pixel_noise, estimator
 
 
 def one_run(scenario):
-    """(converged, looks, max |camera_step|, steps by the seed's law or None) of one run."""
-    record = run(scenario)
+    """(converged, looks, max |camera_step|, steps by the seed's law or None, error or None) of
+    one run; a run that raises counts as not converged (looks = max_steps), its error kept."""
+    try:
+        record = run(scenario)
+    except Exception as error:  # noqa: BLE001 - a crash in src/ is a failed run, reported
+        return False, int(scenario.stop.max_steps), 0.0, None, f"{type(error).__name__}: {error}"
     camera_step = float(np.max(np.abs(record.camera_step))) if record.camera_step.size else 0.0
     law = record.extra.get("law")
     seed_law = None if law is None else int(np.sum(law[: record.steps] == 0))
-    return bool(record.converged), int(record.steps), camera_step, seed_law
+    return bool(record.converged), int(record.steps), camera_step, seed_law, None
 
 
 def summarise(runs, max_steps):
@@ -106,6 +111,7 @@ def summarise(runs, max_steps):
         "looks_max": int(good.max()) if good.size else None,
         "max_abs_camera_step": float(max(r[2] for r in runs)),
         "seed_law_steps_median": float(np.median(seed_law)) if seed_law else None,
+        "errors": [{"run": i, "error": r[4]} for i, r in enumerate(runs) if r[4] is not None],
         "looks": [int(v) for v in looks],
         "converged_runs": [bool(v) for v in converged],
         "max_steps": max_steps,
@@ -125,6 +131,8 @@ def print_table(title, results, camera_step):
         print(f"  {name:28s} {100 * result['success_rate']:7.1f}% {fmt(result['looks_median']):>7s} "
               f"{fmt(result['looks_p95']):>7s} {fmt(result['looks_max'], 0):>5s} "
               f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s}{flag}")
+        for error in result["errors"]:
+            print(f"    run {error['run']} raised {error['error']} (counted as not converged)")
 
 
 def plot_cdf(sets, path, max_steps):

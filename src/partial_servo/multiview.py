@@ -32,12 +32,30 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
+from pydrake.math import inv
 
 from partial_servo.frames import camera_pose_in_world
+from partial_servo.scalar import is_autodiff, values_of
 
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
 CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}
 FD_STEP = 1e-6
+
+# Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
+# object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
+# decisions (validity, the innovation gate, confidence, the next view) are made on values.
+
+
+def _solve(A, B):
+    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats, pydrake.math.inv on AutoDiffXd."""
+    if is_autodiff(A) or is_autodiff(B):
+        return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
+    return np.linalg.solve(A, B)
+
+
+def _matvec(M, v):
+    """(N, i, j) @ (N, j) -> (N, i)."""
+    return (M @ v[:, :, None])[:, :, 0]
 
 
 @dataclass(frozen=True)
@@ -92,7 +110,7 @@ def predict_measurement(model, x, theta):
     p = model.pose_size
     r = model.r_hat * np.exp(x[:, p])
     f = model.f_hat * np.exp(x[:, p + 1])
-    X_WC = camera_pose_in_world(np.asarray(theta, dtype=float), r)
+    X_WC = camera_pose_in_world(np.asarray(theta), r)
     camera = SimpleNamespace(f=f[:, None], measurement=model.model)
     return model.task.image_error(model.task.goal_pose() + x[:, :p], X_WC, camera)
 
@@ -101,14 +119,14 @@ def measurement_jacobian(model, x, theta):
     """(h (N, m), H (N, m, n), valid (N,)) by central differences of the projection."""
     x = np.atleast_2d(x)
     count, n = x.shape
-    theta = np.broadcast_to(np.asarray(theta, dtype=float), (count,))
+    theta = np.broadcast_to(np.asarray(theta), (count,))
     steps = FD_STEP * np.eye(n)
     shifted = np.concatenate([x[:, None, :] + steps, x[:, None, :] - steps], axis=1).reshape(-1, n)
     E, valid = predict_measurement(model, shifted, np.repeat(theta, 2 * n))
     E = E.reshape(count, 2 * n, -1)
     H = np.swapaxes((E[:, :n] - E[:, n:]) / (2.0 * FD_STEP), 1, 2)
     h, valid_h = predict_measurement(model, x, theta)
-    return h, H, valid_h & valid.reshape(count, 2 * n).all(axis=1)
+    return h, H, np.asarray(valid_h) & np.asarray(valid).reshape(count, 2 * n).all(axis=1)
 
 
 def measurement_noise(model, h):
@@ -116,10 +134,10 @@ def measurement_noise(model, h):
     the slope row's variance 2 sigma^2 (1 + slope^2) / (iy - iy0)^2 of its segment's image."""
     count, m = h.shape
     sigma2 = model.pixel_noise ** 2
-    diagonal = np.full((count, m), sigma2)
+    diagonal = 0.0 * h + sigma2
     if m == 3:
         rod = model.task.rod_length * model.f_hat / model.r_hat  # the rod's image length [px]
-        diagonal[:, 2] = 2.0 * sigma2 * (1.0 + np.square(h[:, 2])) / rod ** 2
+        diagonal[:, 2] = 2.0 * sigma2 * (1.0 + h[:, 2] * h[:, 2]) / rod ** 2
     return diagonal[:, :, None] * np.eye(m)
 
 
@@ -136,17 +154,17 @@ def update(model, x_prior, sigma_prior, E, theta, valid, views):
         not measured or its prediction undefined), ``d2`` (N,) the innovation's squared
         Mahalanobis distance (0 where not tested), ``consistent`` (N,) bool, ``fused`` (N,) bool.
     """
-    E = np.atleast_2d(np.asarray(E, dtype=float))
+    E = np.atleast_2d(np.asarray(E))
     count, m = E.shape
     n = model.size
-    theta = np.broadcast_to(np.asarray(theta, dtype=float), (count,))
+    theta = np.broadcast_to(np.asarray(theta), (count,))
     h0, H0, predictable = measurement_jacobian(model, x_prior, theta)
     fused = np.asarray(valid, dtype=bool) & predictable
     R = measurement_noise(model, h0)
     S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + R
     nu = E - h0
-    d2 = np.einsum("ni,ni->n", nu, np.linalg.solve(S0, nu[:, :, None])[:, :, 0])
-    tested = fused & (np.asarray(views) >= 2)
+    d2 = values_of(np.sum(nu * _solve(S0, nu[:, :, None])[:, :, 0], axis=1))
+    tested = fused & (values_of(np.asarray(views)) >= 2)
     gate = CHI2[model.gate][m - 1]
     inconsistent = tested & (d2 > gate)
     inflation = np.where(inconsistent, d2 / gate, 1.0)
@@ -156,14 +174,14 @@ def update(model, x_prior, sigma_prior, E, theta, valid, views):
         h, H, ok = measurement_jacobian(model, x, theta)
         HT = np.swapaxes(H, 1, 2)
         S = H @ sigma @ HT + R
-        K = np.swapaxes(np.linalg.solve(S, H @ sigma), 1, 2)  # Sigma H^T S^-1 (S symmetric)
-        innovation = E - h - np.einsum("nij,nj->ni", H, x_prior - x)
-        step = x_prior + np.einsum("nij,nj->ni", K, innovation)
+        K = np.swapaxes(_solve(S, H @ sigma), 1, 2)  # Sigma H^T S^-1 (S symmetric)
+        innovation = E - h - _matvec(H, x_prior - x)
+        step = x_prior + _matvec(K, innovation)
         x = np.where((fused & ok)[:, None], step, x)
     h, H, ok = measurement_jacobian(model, x, theta)
     HT = np.swapaxes(H, 1, 2)
     S = H @ sigma @ HT + R
-    K = np.swapaxes(np.linalg.solve(S, H @ sigma), 1, 2)
+    K = np.swapaxes(_solve(S, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok
@@ -174,13 +192,14 @@ def update(model, x_prior, sigma_prior, E, theta, valid, views):
 
 def predict(model, x, sigma, move):
     """The prior of the next image after the commanded move dP (N, p) (process noise Q)."""
-    move = np.atleast_2d(np.asarray(move, dtype=float))
+    move = np.atleast_2d(np.asarray(move))
     p = model.pose_size
     x_next = x.copy()
     x_next[:, :p] = x[:, :p] + move
     a, b = model.move_noise
+    # |dP| on values: the process noise is a model of the execution, not differentiated.
     q = np.zeros(x.shape)
-    q[:, :p] = np.square(a * np.abs(move) + b)
+    q[:, :p] = np.square(a * np.abs(values_of(move)) + b)
     return x_next, sigma + q[:, :, None] * np.eye(model.size)
 
 
@@ -196,14 +215,14 @@ def pose_spread(model, sigma, weights):
     """(N,) the largest eigenvalue of the weighted covariance of P: the least-known direction's
     variance, in squared tolerances."""
     p = model.pose_size
-    block = sigma[:, :p, :p] * weights[:, None] * weights[None, :]
+    block = values_of(sigma)[:, :p, :p] * weights[:, None] * weights[None, :]
     return np.linalg.eigvalsh(block)[:, -1]
 
 
 def is_confident(model, sigma, views, consistent, confident_std, weights):
     """Whether the estimate can move the robot: at least two views, the last image consistent,
     and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
-    return (np.asarray(views) >= 2) & np.asarray(consistent, dtype=bool) & (
+    return (values_of(np.asarray(views)) >= 2) & np.asarray(consistent, dtype=bool) & (
         pose_spread(model, sigma, weights) < confident_std ** 2)
 
 
@@ -224,8 +243,9 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
         direction (N,): the sign of the last step (ties go on along it); weights: (p,).
 
     Returns:
-        (step (N,), score (N,) the chosen candidate's spread).
+        (step (N,), score (N,) the chosen candidate's spread). A choice, made on values.
     """
+    x, sigma, move = values_of(x), values_of(sigma), values_of(move)
     x_next, sigma_next = predict(model, x, sigma, move)
     count = x.shape[0]
     direction = np.broadcast_to(np.asarray(direction, dtype=float), (count,))
@@ -236,7 +256,7 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     S_prior = np.repeat(sigma_next, c, axis=0)
     R = measurement_noise(model, h)
     S = H @ S_prior @ np.swapaxes(H, 1, 2) + R
-    gain = np.swapaxes(np.linalg.solve(S, H @ S_prior), 1, 2)
+    gain = np.swapaxes(_solve(S, H @ S_prior), 1, 2)
     posterior = S_prior - gain @ H @ S_prior
     score = pose_spread(model, posterior, weights).reshape(count, c)
     score = np.where(ok.reshape(count, c), score, np.inf)

@@ -69,6 +69,25 @@ def one_period_jacobian(diagram, context):
     return ExtractGradient(next_values), ExtractValue(next_values)[:, 0], names
 
 
+def one_period_map(diagram, context, x):
+    """The stacked discrete state after one period of ``diagram`` from the stacked state ``x``
+    (float; same order as :func:`one_period_jacobian`). For checks by finite differences."""
+    scratch = context.Clone()
+    offset, blocks = 0, _discrete_blocks(diagram, context)
+    for system, size in blocks:
+        system.GetMyMutableContextFromRoot(scratch).SetDiscreteState(np.asarray(x[offset:offset + size]))
+        offset += size
+    updated = diagram.EvalUniquePeriodicDiscreteUpdate(scratch)
+    return np.concatenate([updated.get_vector(_group_index(diagram, system)).CopyToVector() for system, _ in blocks])
+
+
+def stacked_state(diagram, context):
+    """The stacked discrete state of ``diagram`` at ``context`` (the order of
+    :func:`one_period_jacobian`)."""
+    return np.concatenate([system.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+                           for system, _ in _discrete_blocks(diagram, context)])
+
+
 def _group_index(diagram, system):
     """Index of ``system``'s (single) discrete group among the diagram's groups."""
     index = 0

@@ -1,6 +1,10 @@
 """The fewest-looks loop's systems: a multi-view estimator, the controller that moves on its
 estimate, and the camera policy that picks the most informative next view. The mathematics is
-:mod:`partial_servo.multiview` (batched numpy, batch of one here); these systems are float only.
+:mod:`partial_servo.multiview` (batched numpy, batch of one here). Each system is a
+scalar-convertible TemplateSystem (float and AutoDiffXd), so the whole fewest-looks diagram can be
+linearised by Drake's AD route (:func:`partial_servo.analysis.linearization.one_period_jacobian`);
+the discrete decisions (the innovation gate, the confidence, the law, the next view) are made on
+values and are constant to first order.
 
 Timing (one period = one look-and-move step j, as in every kinematic diagram): at tick j the
 estimator fuses image j into its prior (feedthrough of E_j, valid_j, theta_j and its state), the
@@ -9,202 +13,244 @@ image j + 1, the posterior moved by the commanded dP_j.
 """
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo import multiview
+from partial_servo.scalar import values_of
 
 # The estimating controller's two laws, as logged.
 SEED_LAW, ESTIMATE_LAW = 0.0, 1.0
 
 
-class MultiViewEstimator(LeafSystem):
-    """The full pose error and the calibration from every image so far and the commanded moves.
+@TemplateSystem.define("MultiViewEstimator_", T_list=(float, AutoDiffXd))
+def MultiViewEstimator_(T):
 
-    .. pydrake_system::
+    class Impl(LeafSystem_[T]):
+        """The full pose error and the calibration from every image so far and the commanded moves.
 
-        name: MultiViewEstimator
-        input_ports:
-        - image_error
-        - valid
-        - theta
-        - move
-        output_ports:
-        - estimate
-        - state_estimate
-        - covariance
-        - confident
-        - innovation
-        - consistent
-        - covariance_trace
+        .. pydrake_system::
 
-    Outputs (feedthrough of image j and the state, not of ``move``): the posterior P_hat (p),
-    the whole state estimate (P, rho, phi) (n), its covariance (n x n, row-major), ``confident``
-    (:func:`partial_servo.multiview.is_confident`), the innovation's d^2 and ``consistent``, and
-    the trace of P's covariance weighted by the stop tolerances. Update: the prior of the next
-    image (:func:`partial_servo.multiview.predict` with the commanded move). Discrete state:
-    [x (n), Sigma (n x n), views].
+            name: MultiViewEstimator
+            input_ports:
+            - image_error
+            - valid
+            - theta
+            - move
+            output_ports:
+            - estimate
+            - state_estimate
+            - covariance
+            - confident
+            - innovation
+            - consistent
+            - covariance_trace
 
-    Args:
-        model: :class:`partial_servo.multiview.EstimatorModel`.
-        confident_std: the confidence threshold, in stop tolerances.
-        weights: (p,) tolerance weights (:func:`partial_servo.multiview.tolerance_weights`).
-        period: the look-and-move period [s].
-    """
+        Outputs (feedthrough of image j and the state, not of ``move``): the posterior P_hat (p),
+        the whole state estimate (P, rho, phi) (n), its covariance (n x n, row-major), ``confident``
+        (:func:`partial_servo.multiview.is_confident`), the innovation's d^2 and ``consistent``, and
+        the trace of P's covariance weighted by the stop tolerances. Update: the prior of the next
+        image (:func:`partial_servo.multiview.predict` with the commanded move). Discrete state:
+        [x (n), Sigma (n x n), views].
 
-    def __init__(self, model, confident_std, weights, period):
-        super().__init__()
-        self.model, self.confident_std, self.weights = model, float(confident_std), np.asarray(weights)
-        n, p, m = model.size, model.pose_size, model.error_size
-        self._image_error = self.DeclareVectorInputPort("image_error", m)
-        self._valid = self.DeclareVectorInputPort("valid", 1)
-        self._theta = self.DeclareVectorInputPort("theta", 1)
-        self._move = self.DeclareVectorInputPort("move", p)
-        x0, sigma0 = multiview.initial_belief(model, 1)
-        self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0]]))
-        image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
-        self._posterior = self.DeclareCacheEntry(
-            "posterior of this image", ValueProducer(allocate=lambda: AbstractValue.Make({}),
-                                                     calc=self._calc_posterior), image)
-        after = {self._posterior.ticket()}
-        outputs = {
-            "estimate": (p, lambda post: post["x"][0, :p]),
-            "state_estimate": (n, lambda post: post["x"][0]),
-            "covariance": (n * n, lambda post: post["sigma"][0].reshape(-1)),
-            "confident": (1, lambda post: [float(post["confident"])]),
-            "innovation": (1, lambda post: [post["d2"][0]]),
-            "consistent": (1, lambda post: [float(post["consistent"][0])]),
-            "covariance_trace": (1, lambda post: [post["weighted_trace"]]),
-        }
-        for name, (size, value) in outputs.items():
-            self.DeclareVectorOutputPort(
-                name, size, lambda context, output, value=value: output.set_value(
-                    np.asarray(value(self._posterior.Eval(context)), dtype=float)), after)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        Args:
+            model: :class:`partial_servo.multiview.EstimatorModel`.
+            confident_std: the confidence threshold, in stop tolerances.
+            weights: (p,) tolerance weights (:func:`partial_servo.multiview.tolerance_weights`).
+            period: the look-and-move period [s].
+        """
 
-    def _unpack(self, context):
-        n = self.model.size
-        state = context.get_discrete_state_vector().CopyToVector()
-        return state[None, :n], state[n:n + n * n].reshape(1, n, n), state[-1]
+        def _construct(self, model, confident_std, weights, period, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.model, self.confident_std, self.weights = model, float(confident_std), np.asarray(weights)
+            self.period = float(period)
+            n, p, m = model.size, model.pose_size, model.error_size
+            self._image_error = self.DeclareVectorInputPort("image_error", m)
+            self._valid = self.DeclareVectorInputPort("valid", 1)
+            self._theta = self.DeclareVectorInputPort("theta", 1)
+            self._move = self.DeclareVectorInputPort("move", p)
+            x0, sigma0 = multiview.initial_belief(model, 1)
+            self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0]]))
+            image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
+            self._posterior = self.DeclareCacheEntry(
+                "posterior of this image", ValueProducer(allocate=lambda: AbstractValue.Make({}),
+                                                         calc=self._calc_posterior), image)
+            after = {self._posterior.ticket()}
+            outputs = {
+                "estimate": (p, lambda post: post["x"][0, :p]),
+                "state_estimate": (n, lambda post: post["x"][0]),
+                "covariance": (n * n, lambda post: post["sigma"][0].reshape(-1)),
+                "confident": (1, lambda post: [float(post["confident"])]),
+                "innovation": (1, lambda post: [post["d2"][0]]),
+                "consistent": (1, lambda post: [float(post["consistent"][0])]),
+                "covariance_trace": (1, lambda post: [post["weighted_trace"]]),
+            }
+            for name, (size, value) in outputs.items():
+                self.DeclareVectorOutputPort(
+                    name, size, lambda context, output, value=value: output.set_value(
+                        np.asarray(value(self._posterior.Eval(context)))), after)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def _calc_posterior(self, context, value):
-        x, sigma, views = self._unpack(context)
-        valid = self._valid.Eval(context)[0] > 0.5
-        post = multiview.update(self.model, x, sigma, self._image_error.Eval(context)[None],
-                                self._theta.Eval(context), np.array([valid]), np.array([views]))
-        post["views"] = views + float(post["fused"][0])
-        post["confident"] = bool(multiview.is_confident(self.model, post["sigma"], [post["views"]],
-                                                        post["consistent"], self.confident_std, self.weights)[0])
-        p = self.model.pose_size
-        post["weighted_trace"] = float(np.trace(post["sigma"][0, :p, :p] * np.outer(self.weights, self.weights)))
-        value.set_value(post)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.confident_std, other.weights, other.period, converter=converter)
 
-    def _update(self, context, discrete_state):
-        post = self._posterior.Eval(context)
-        x, sigma = multiview.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
-        discrete_state.get_mutable_vector().set_value(np.concatenate([x[0], sigma[0].reshape(-1), [post["views"]]]))
+        def _unpack(self, context):
+            n = self.model.size
+            state = context.get_discrete_state_vector().CopyToVector()
+            return state[None, :n], state[n:n + n * n].reshape(1, n, n), state[-1]
+
+        def _calc_posterior(self, context, value):
+            x, sigma, views = self._unpack(context)
+            views = float(values_of(views))
+            valid = values_of(self._valid.Eval(context))[0] > 0.5
+            post = multiview.update(self.model, x, sigma, self._image_error.Eval(context)[None],
+                                    self._theta.Eval(context), np.array([valid]), np.array([views]))
+            post["views"] = views + float(post["fused"][0])
+            post["confident"] = bool(multiview.is_confident(self.model, post["sigma"], [post["views"]],
+                                                            post["consistent"], self.confident_std, self.weights)[0])
+            p = self.model.pose_size
+            post["weighted_trace"] = np.trace(post["sigma"][0, :p, :p] * np.outer(self.weights, self.weights))
+            value.set_value(post)
+
+        def _update(self, context, discrete_state):
+            post = self._posterior.Eval(context)
+            x, sigma = multiview.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
+            discrete_state.get_mutable_vector().set_value(
+                np.concatenate([x[0], sigma[0].reshape(-1), [0.0 * x[0, 0] + post["views"]]]))
+
+    return Impl
 
 
-class EstimatingController(LeafSystem):
-    """Moves on the multi-view estimate when it is confident, by the seed's law otherwise.
+MultiViewEstimator = MultiViewEstimator_[None]
 
-    .. pydrake_system::
 
-        name: EstimatingController
-        input_ports:
-        - image_error
-        - theta
-        - valid
-        - estimate
-        - confident
-        output_ports:
-        - move
-        - law
+@TemplateSystem.define("EstimatingController_", T_list=(float, AutoDiffXd))
+def EstimatingController_(T):
 
-    Output (feedthrough): dP = -lam_e P_hat when ``confident`` (at least two views, the last
-    image consistent, every direction known to within the threshold), else the seed's
-    dP = -lam pinv(J_weak(theta)) E (zero when the image is not valid). So every step that is not
-    backed by a full-rank, consistent estimate is a step of the seed's controller, and Theorem 1
-    covers the run whenever the estimate is never trusted. ``law``: 1 for the estimate, 0 for
-    the seed's law.
+    class Impl(LeafSystem_[T]):
+        """Moves on the multi-view estimate when it is confident, by the seed's law otherwise.
 
-    Args:
-        params: :class:`partial_servo.jacobians.ControllerParameters` (the seed's law).
-        lam_estimate: lam_e, the gain on the estimate (1 moves to where the estimate says the
-            goal is).
-    """
+        .. pydrake_system::
 
-    def __init__(self, params, lam_estimate):
-        super().__init__()
-        self.params, self.lam_estimate = params, float(lam_estimate)
-        task = params.task
-        self._image_error = self.DeclareVectorInputPort("image_error", task.error_size)
-        self._theta = self.DeclareVectorInputPort("theta", 1)
-        self._valid = self.DeclareVectorInputPort("valid", 1)
-        self._estimate = self.DeclareVectorInputPort("estimate", task.pose_size)
-        self._confident = self.DeclareVectorInputPort("confident", 1)
-        self._decision = self.DeclareCacheEntry(
-            "move and law", ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)), calc=self._calc),
-            {self.all_input_ports_ticket()})
-        self.DeclareVectorOutputPort("move", task.pose_size,
-                                     lambda c, o: o.set_value(self._decision.Eval(c)[0]), {self._decision.ticket()})
-        self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value([self._decision.Eval(c)[1]]),
-                                     {self._decision.ticket()})
+            name: EstimatingController
+            input_ports:
+            - image_error
+            - theta
+            - valid
+            - estimate
+            - confident
+            output_ports:
+            - move
+            - law
 
-    def _calc(self, context, value):
-        if self._confident.Eval(context)[0] > 0.5:
-            value.set_value((-self.lam_estimate * np.asarray(self._estimate.Eval(context)), ESTIMATE_LAW))
-            return
-        move = np.zeros(self.params.task.pose_size)
-        if self._valid.Eval(context)[0] > 0.5:
+        Output (feedthrough): dP = -lam_e P_hat when ``confident`` (at least two views, the last
+        image consistent, every direction known to within the threshold), else the seed's
+        dP = -lam pinv(J_weak(theta)) E (zero when the image is not valid). So every step that is not
+        backed by a full-rank, consistent estimate is a step of the seed's controller, and Theorem 1
+        covers the run whenever the estimate is never trusted. ``law``: 1 for the estimate, 0 for
+        the seed's law.
+
+        Args:
+            params: :class:`partial_servo.jacobians.ControllerParameters` (the seed's law).
+            lam_estimate: lam_e, the gain on the estimate (1 moves to where the estimate says the
+                goal is).
+        """
+
+        def _construct(self, params, lam_estimate, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.params, self.lam_estimate = params, float(lam_estimate)
+            task = params.task
+            self._image_error = self.DeclareVectorInputPort("image_error", task.error_size)
+            self._theta = self.DeclareVectorInputPort("theta", 1)
+            self._valid = self.DeclareVectorInputPort("valid", 1)
+            self._estimate = self.DeclareVectorInputPort("estimate", task.pose_size)
+            self._confident = self.DeclareVectorInputPort("confident", 1)
+            self._decision = self.DeclareCacheEntry(
+                "move and law", ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)), calc=self._calc),
+                {self.all_input_ports_ticket()})
+            self.DeclareVectorOutputPort("move", task.pose_size,
+                                         lambda c, o: o.set_value(self._decision.Eval(c)[0]), {self._decision.ticket()})
+            self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value(np.array([self._decision.Eval(c)[1]])),
+                                         {self._decision.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.lam_estimate, converter=converter)
+
+        def _calc(self, context, value):
+            if values_of(self._confident.Eval(context))[0] > 0.5:
+                value.set_value((-self.lam_estimate * np.asarray(self._estimate.Eval(context)), ESTIMATE_LAW))
+                return
             move = self.params.move(self._image_error.Eval(context), self._theta.Eval(context)[0])
-        value.set_value((move, SEED_LAW))
+            if not values_of(self._valid.Eval(context))[0] > 0.5:
+                move = 0.0 * move
+            value.set_value((move, SEED_LAW))
+
+    return Impl
 
 
-class ActiveCameraPolicy(LeafSystem):
-    """The camera step that makes the next view the most informative one.
+EstimatingController = EstimatingController_[None]
 
-    .. pydrake_system::
 
-        name: ActiveCameraPolicy
-        input_ports:
-        - state_estimate
-        - covariance
-        - move
-        - theta
-        output_ports:
-        - camera_step
+@TemplateSystem.define("ActiveCameraPolicy_", T_list=(float, AutoDiffXd))
+def ActiveCameraPolicy_(T):
 
-    Output (feedthrough): :func:`partial_servo.multiview.choose_camera_step`, a step in
-    [-camera_step, +camera_step] (full and half steps either way, or none), ties going on in the
-    last direction. State: the last direction (+1 or -1), first ``first_direction``.
+    class Impl(LeafSystem_[T]):
+        """The camera step that makes the next view the most informative one.
 
-    Args:
-        model: :class:`partial_servo.multiview.EstimatorModel`; camera_step: the largest step
-        [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s].
-    """
+        .. pydrake_system::
 
-    def __init__(self, model, camera_step, weights, first_direction, period):
-        super().__init__()
-        self.model, self.camera_step, self.weights = model, float(camera_step), np.asarray(weights)
-        n = model.size
-        self._state_estimate = self.DeclareVectorInputPort("state_estimate", n)
-        self._covariance = self.DeclareVectorInputPort("covariance", n * n)
-        self._move = self.DeclareVectorInputPort("move", model.pose_size)
-        self._theta = self.DeclareVectorInputPort("theta", 1)
-        self.DeclareDiscreteState(np.array([float(first_direction)]))
-        self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            name: ActiveCameraPolicy
+            input_ports:
+            - state_estimate
+            - covariance
+            - move
+            - theta
+            output_ports:
+            - camera_step
 
-    def _calc_step(self, context, output):
-        n = self.model.size
-        step, _ = multiview.choose_camera_step(
-            self.model, self._state_estimate.Eval(context)[None], self._covariance.Eval(context).reshape(1, n, n),
-            self._move.Eval(context)[None], self._theta.Eval(context), self.camera_step,
-            context.get_discrete_state_vector()[0], self.weights)
-        output.set_value(step)
+        Output (feedthrough): :func:`partial_servo.multiview.choose_camera_step`, a step in
+        [-camera_step, +camera_step] (full and half steps either way, or none), ties going on in the
+        last direction. State: the last direction (+1 or -1), first ``first_direction``.
 
-    def _update(self, context, discrete_state):
-        step = self._camera_step.Eval(context)[0]
-        if step != 0.0:
-            discrete_state.get_mutable_vector().set_value([np.sign(step)])
+        Args:
+            model: :class:`partial_servo.multiview.EstimatorModel`; camera_step: the largest step
+            [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s].
+        """
+
+        def _construct(self, model, camera_step, weights, first_direction, period, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.model, self.camera_step, self.weights = model, float(camera_step), np.asarray(weights)
+            self.first_direction, self.period = float(first_direction), float(period)
+            n = model.size
+            self._state_estimate = self.DeclareVectorInputPort("state_estimate", n)
+            self._covariance = self.DeclareVectorInputPort("covariance", n * n)
+            self._move = self.DeclareVectorInputPort("move", model.pose_size)
+            self._theta = self.DeclareVectorInputPort("theta", 1)
+            self.DeclareDiscreteState(np.array([float(first_direction)]))
+            self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.camera_step, other.weights, other.first_direction, other.period,
+                            converter=converter)
+
+        def _calc_step(self, context, output):
+            n = self.model.size
+            step, _ = multiview.choose_camera_step(
+                self.model, values_of(self._state_estimate.Eval(context))[None],
+                values_of(self._covariance.Eval(context)).reshape(1, n, n), values_of(self._move.Eval(context))[None],
+                values_of(self._theta.Eval(context)), self.camera_step,
+                values_of(context.get_discrete_state_vector().CopyToVector())[0], self.weights)
+            output.set_value(np.asarray(step, dtype=float))
+
+        def _update(self, context, discrete_state):
+            step = values_of(self._camera_step.Eval(context))[0]
+            direction = np.sign(step) if step != 0.0 else values_of(context.get_discrete_state_vector().CopyToVector())[0]
+            discrete_state.get_mutable_vector().set_value(np.array([direction]))
+
+    return Impl
+
+
+ActiveCameraPolicy = ActiveCameraPolicy_[None]

@@ -1,0 +1,149 @@
+"""The fewest-looks estimator, controller and policy: exact recovery, shrinking covariance, the
+image scale from a known move, the fallback on an inconsistent image, the policy's choice, and
+the linearised loop against finite differences."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from conftest import scenario_path
+from partial_servo import multiview as mv
+from partial_servo.analysis.fewest_looks import fewest_looks_study, mean_block, operating_context
+from partial_servo.analysis.linearization import one_period_jacobian, one_period_map, stacked_state
+from partial_servo.frames import camera_pose_in_world
+from partial_servo.pipeline import build, run
+from partial_servo.scenario import load_scenario, variant
+
+ROD = scenario_path("rod_3d_fewest_looks.yaml")
+POINT = scenario_path("point_2d_fewest_looks.yaml")
+
+
+def views(scenario, P, thetas, moves=None):
+    """Noise-free images of pose error P at the angles ``thetas``, the robot moving by ``moves``
+    between them; returns the estimator's posterior after each and the true poses."""
+    model = scenario.estimator_model()
+    x, sigma = mv.initial_belief(model, 1)
+    q = scenario.task.goal_pose() + np.asarray(P, float)
+    out, count = [], 0
+    for j, theta in enumerate(thetas):
+        E, valid = scenario.task.image_error(q, camera_pose_in_world(theta, scenario.camera.r), scenario.camera)
+        post = mv.update(model, x, sigma, E[None], [theta], [valid], [count])
+        count += int(post["fused"][0])
+        out.append((post, q - scenario.task.goal_pose()))
+        move = np.asarray(moves[j], float) if moves is not None and j < len(moves) else np.zeros(len(P))
+        x, sigma = mv.predict(model, post["x"], post["sigma"], move[None])
+        q = q + move
+    return model, out
+
+
+def test_two_noise_free_weak_views_recover_the_pose_error_exactly():
+    # A weak-perspective camera and estimator, the calibration believed exactly.
+    rod = variant(load_scenario(ROD), {"camera.measurement": "weak", "estimator.model": "weak",
+                                       "estimator.pixel_noise": 1e-4, "estimator.calibration_std": 1e-6})
+    P = np.array([0.03, -0.02, 0.05, 0.2, -0.15])
+    _, out = views(rod, P, [0.3, 0.5])
+    (first, _), (second, truth) = out
+    # One view leaves the null space at the prior; two views determine all five components.
+    assert np.abs(first["x"][0, :5] - P).max() > 0.01
+    np.testing.assert_allclose(second["x"][0, :5], truth, atol=1e-6)
+
+
+def test_the_covariance_shrinks_with_every_view():
+    rod = load_scenario(ROD)
+    model, out = views(rod, [0.03, -0.02, 0.05, 0.2, -0.15], [0.0, 0.2, 0.4, 0.6, 0.8])
+    weights = mv.tolerance_weights(model, rod.stop)
+    spread = [mv.pose_spread(model, post["sigma"], weights)[0] for post, _ in out]
+    traces = [np.trace(post["sigma"][0, :5, :5]) for post, _ in out]
+    assert all(b < a for a, b in zip(spread, spread[1:])) and all(b < a for a, b in zip(traces, traces[1:]))
+    assert spread[-1] < 0.05 * spread[0]  # without moves the image scale stays uncertain
+
+
+def test_the_image_scale_is_learnt_from_a_known_move():
+    # The controller believes r 15 % too long: k_hat = f / r_hat is 13 % too small. A known
+    # vertical move seen from one angle gives k (the iy row sees Y fully).
+    rod = variant(load_scenario(ROD), {"calibration.r_error": 0.15, "camera.measurement": "weak",
+                                       "estimator.model": "weak", "estimator.pixel_noise": 1e-3})
+    model, out = views(rod, [0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0], moves=[[0.0, 0.05, 0.0, 0.0, 0.0]])
+    post, _ = out[-1]
+    k_true = rod.camera.f / rod.camera.r
+    k_estimated = model.f_hat * np.exp(post["x"][0, 6]) / (model.r_hat * np.exp(post["x"][0, 5]))
+    assert abs(k_estimated / k_true - 1.0) < 1e-3
+    assert abs(model.f_hat / model.r_hat / k_true - 1.0) > 0.1
+
+
+def test_an_image_that_disagrees_triggers_the_fallback_and_the_run_still_converges():
+    # The robot is bumped 3 cm after the estimate became confident: the next image disagrees.
+    scenario = variant(load_scenario(ROD), {"stop.max_steps": 40})
+    built = build(scenario)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    period = scenario.camera.period
+    simulator.AdvanceTo(2 * period)
+    estimator, controller = built.systems["estimator"], built.systems["controller"]
+
+    def read(name, system=estimator):
+        return system.GetOutputPort(name).Eval(system.GetMyContextFromRoot(context))[0]
+
+    assert read("confident") == 1.0
+    robot = built.systems["robot"].GetMyMutableContextFromRoot(context)
+    robot.SetDiscreteState(robot.get_discrete_state_vector().CopyToVector() + [0.03, 0.0, 0.0, 0.0, 0.0])
+    assert read("consistent") == 0.0 and read("confident") == 0.0
+    assert read("law", controller) == 0.0  # the seed's law moves this step
+    converged = False
+    for j in range(3, 40):
+        simulator.AdvanceTo(j * period)
+        q = built.systems["robot"].GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+        if scenario.task.converged(q, scenario.stop):
+            converged = True
+            break
+    assert converged and j < 15
+
+
+def test_the_active_policy_looks_where_the_least_known_direction_is_seen():
+    point = load_scenario(POINT)
+    model = point.estimator_model()
+    weights = mv.tolerance_weights(model, point.stop)
+    theta = 0.4
+    x = np.zeros((1, 4))
+    for target in (theta - 0.2, theta + 0.2):
+        u = np.array([np.cos(target), np.sin(target)])  # the direction a view at `target` sees
+        sigma = np.diag([1e-6, 1e-6, 1e-10, 1e-10])[None].copy()
+        sigma[0, :2, :2] += 4.0 * np.outer(u, u)
+        step, _ = mv.choose_camera_step(model, x, sigma, np.zeros((1, 2)), [theta], 0.2, 1.0, weights)
+        assert step[0] == pytest.approx(target - theta)
+    # Nothing to learn anywhere (all candidates equal): it goes on in the last direction.
+    sigma = np.diag([1e-6, 1e-6, 1e-10, 1e-10])[None]
+    for direction in (1.0, -1.0):
+        step, _ = mv.choose_camera_step(model, x, sigma, np.zeros((1, 2)), [theta], 0.2, direction, weights)
+        assert abs(step[0]) <= 0.2
+
+
+@pytest.mark.parametrize("path", [ROD, POINT])
+def test_the_fewest_looks_scenarios_converge_in_a_few_looks(path):
+    record = run(load_scenario(path))
+    assert record.converged and record.steps <= 5
+    assert np.all(np.abs(record.camera_step) <= load_scenario(path).camera.step + 1e-12)
+    assert record.extra["law"][0] == 0 and record.extra["law"][record.steps - 1] == 1
+
+
+def test_the_linearised_loop_matches_finite_differences_of_the_diagram():
+    scenario = load_scenario(ROD)
+    built, context = operating_context(scenario, 3)
+    jacobian, _, blocks = one_period_jacobian(built.diagram, context)
+    A, indices = mean_block(jacobian, blocks, 5)
+    x = stacked_state(built.diagram, context)
+    h = 1e-7
+    columns = []
+    for i in indices:
+        step = np.zeros_like(x)
+        step[i] = h
+        columns.append((one_period_map(built.diagram, context, x + step)
+                        - one_period_map(built.diagram, context, x - step))[indices] / (2 * h))
+    np.testing.assert_allclose(A, np.array(columns).T, atol=1e-5)
+    study = fewest_looks_study(scenario)
+    # The estimating law removes the known error in one look: the pose modes are zero.
+    assert sum(abs(v) < 1e-9 for v in study["estimating"]["eig"]) >= 5
+    assert max(abs(v) for v in study["estimating"]["eig"]) <= 1.0 + 1e-9
+    # The fallback is the seed's loop: 1 - lam on the observed directions.
+    assert sum(abs(v - 0.7) < 1e-9 for v in study["fallback"]["eig"]) == 3
