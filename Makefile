@@ -42,6 +42,7 @@ check-install:
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
 	$(BIN)/python bench/bench_insertion.py --out out/bench
+	$(BIN)/python bench/bench_looks.py --out out/bench
 
 # The diagrams' pictures in diagrams/*.svg (needs Debian's graphviz for dot).
 pictures: $(STAMP)

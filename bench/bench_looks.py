@@ -22,9 +22,11 @@ OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
 """
 
 import argparse
+import hashlib
 import json
 import os
 import platform
+import subprocess
 import time
 
 import numpy as np
@@ -46,6 +48,25 @@ SETS = {"default": (0.15, 0.5, None), "hard": (0.30, 2.0, 2.0)}
 
 TARGETS = "default 100 % converged, (estimating, active) median <= 6 and p95 <= 10; " \
           "hard 100 % converged, median <= 15; point task <= 5 looks"
+
+
+def source_fingerprint():
+    """git HEAD and a hash of src/ as it is on disk (src/ is edited while benchmarks run)."""
+    root = os.path.join(HERE, "..")
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        head = None
+    digest = hashlib.sha256()
+    for folder, _, files in sorted(os.walk(os.path.join(root, "src"))):
+        for name in sorted(files):
+            if name.endswith((".py", ".yaml")):
+                path = os.path.join(folder, name)
+                digest.update(os.path.relpath(path, root).encode())
+                with open(path, "rb") as stream:
+                    digest.update(stream.read())
+    return {"git_head": head, "src_sha256": digest.hexdigest()}
 
 
 def pair_name(pair):
@@ -140,7 +161,7 @@ def plot_cdf(sets, path, max_steps):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, len(sets), figsize=(6.5 * len(sets), 5.0), sharey=True)
+    figure, axes = plt.subplots(1, len(sets), figsize=(6.5 * len(sets), 6.2), sharey=True)
     axes = np.atleast_1d(axes)
     colours = plt.get_cmap("tab10")
     styles = ["-", "--", "-.", ":", "-", "--"]
@@ -159,7 +180,8 @@ def plot_cdf(sets, path, max_steps):
         axis.set_xlabel("looks until converged (log scale)")
         axis.set_title(f"{set_name} set ({results[next(iter(results))]['runs']} starts)")
         axis.grid(True, which="both", alpha=0.3)
-        axis.legend(loc="lower right", fontsize=9, title="controller/policy (converged)")
+        axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=9,
+                    title="controller/policy (converged within max steps)", title_fontsize=9)
     axes[0].set_ylabel("fraction converged")
     figure.suptitle("Empirical CDF of looks, rod 3-D task (rod_3d_fewest_looks.yaml)")
     figure.tight_layout()
@@ -175,6 +197,7 @@ def main():
     parser.add_argument("--max-steps", type=int, default=300)
     args = parser.parse_args()
     began = time.perf_counter()
+    source = source_fingerprint()
     rod = load_scenario(ROD)
     point = load_scenario(POINT)
     streams = np.random.SeedSequence(args.seed).spawn(len(SETS))
@@ -231,6 +254,7 @@ def main():
 
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
+        "source": source,
         "scenario": "diagrams/rod_3d_fewest_looks.yaml", "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
         "master_seed": args.seed, "trials": args.trials, "max_steps": args.max_steps,
         "camera_step_limit": camera_step,

@@ -92,6 +92,11 @@ def _analyse(args):
     result, region = analyse(scenario, pose, args.theta, quick=args.quick, compare=compare)
     if args.out:
         write_analysis(result, region, args.out)
+    if "fewest_looks" in result:
+        study = result["fewest_looks"]
+        _logger.info("fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with "
+                     "the fallback", study["looks"], np.round(study["estimating"]["eig"], 4).tolist(),
+                     np.round(study["fallback"]["eig"], 4).tolist())
     _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
     _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
     for policy, value in result["cycle"]["at_scenario"].items():

@@ -40,6 +40,11 @@ from partial_servo.scalar import is_autodiff, values_of
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
 CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}
 FD_STEP = 1e-6
+# The estimator believes the calibration to within a factor e^CALIBRATION_LIMIT (2) of its
+# belief: rho and phi are kept in [-log 2, log 2] (a diverging estimate cannot overflow exp).
+CALIBRATION_LIMIT = float(np.log(2.0))
+# An inconsistent image inflates the prior by d^2 / gate, at most by this factor.
+MAX_INFLATION = 100.0
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
@@ -50,7 +55,25 @@ def _solve(A, B):
     """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats, pydrake.math.inv on AutoDiffXd."""
     if is_autodiff(A) or is_autodiff(B):
         return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
-    return np.linalg.solve(A, B)
+    try:
+        return np.linalg.solve(A, B)
+    except np.linalg.LinAlgError:  # a singular entry: its least-squares solution
+        return np.linalg.pinv(A) @ B
+
+
+def _finite(a):
+    """(N,) whether every entry of each batch element is finite."""
+    values = values_of(a)
+    return np.all(np.isfinite(values.reshape(values.shape[0], -1)), axis=1)
+
+
+def _bound_calibration(model, x):
+    """x with rho and phi kept within +-CALIBRATION_LIMIT (on values; works on AutoDiffXd)."""
+    p = model.pose_size
+    x = x.copy()
+    values = values_of(x[:, p:])
+    x[:, p:] = np.where(np.abs(values) > CALIBRATION_LIMIT, np.sign(values) * CALIBRATION_LIMIT, x[:, p:])
+    return x
 
 
 def _matvec(M, v):
@@ -167,7 +190,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, views):
     tested = fused & (values_of(np.asarray(views)) >= 2)
     gate = CHI2[model.gate][m - 1]
     inconsistent = tested & (d2 > gate)
-    inflation = np.where(inconsistent, d2 / gate, 1.0)
+    inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
     sigma = sigma_prior * inflation[:, None, None]
     x = x_prior.copy()
     for _ in range(model.iterations):
@@ -176,15 +199,15 @@ def update(model, x_prior, sigma_prior, E, theta, valid, views):
         S = H @ sigma @ HT + R
         K = np.swapaxes(_solve(S, H @ sigma), 1, 2)  # Sigma H^T S^-1 (S symmetric)
         innovation = E - h - _matvec(H, x_prior - x)
-        step = x_prior + _matvec(K, innovation)
-        x = np.where((fused & ok)[:, None], step, x)
+        step = _bound_calibration(model, x_prior + _matvec(K, innovation))
+        x = np.where((fused & ok & _finite(step))[:, None], step, x)
     h, H, ok = measurement_jacobian(model, x, theta)
     HT = np.swapaxes(H, 1, 2)
     S = H @ sigma @ HT + R
     K = np.swapaxes(_solve(S, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
-    use = fused & ok
+    use = fused & ok & _finite(x) & _finite(posterior)
     return {"x": np.where(use[:, None], x, x_prior),
             "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma_prior),
             "d2": np.where(tested, d2, 0.0), "consistent": ~inconsistent, "fused": use}
@@ -216,7 +239,11 @@ def pose_spread(model, sigma, weights):
     variance, in squared tolerances."""
     p = model.pose_size
     block = values_of(sigma)[:, :p, :p] * weights[:, None] * weights[None, :]
-    return np.linalg.eigvalsh(block)[:, -1]
+    finite = _finite(block)
+    spread = np.full(block.shape[0], np.inf)
+    if np.any(finite):
+        spread[finite] = np.linalg.eigvalsh(block[finite])[:, -1]
+    return spread
 
 
 def is_confident(model, sigma, views, consistent, confident_std, weights):

@@ -9,6 +9,7 @@ from tqdm import tqdm
 
 from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study
+from partial_servo.analysis.fewest_looks import fewest_looks_study
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.theorem1 import theorem1_report
@@ -28,6 +29,11 @@ def cycle_policies(task):
     """The camera policies compared in the cycle study for ``task`` (a scenario's task block):
     all of them, but time sharing only where the task has more than one subtask to share."""
     return tuple(name for name in POLICIES if name != "time_sharing" or len(task.maths.subtasks) > 1)
+
+
+def seed_policy(task):
+    """The seed's camera policy of the task: time sharing with subtasks, the paper's rule without."""
+    return "time_sharing" if len(task.maths.subtasks) > 1 else "paper"
 
 
 def parse_pose(text, task):
@@ -182,6 +188,12 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         compare: another point or rod scenario whose camera-cycle study is added (key
             ``compare_cycle``, with its ``task`` name) to be drawn beside this one's.
 
+    For a fewest-looks scenario (the estimating controller or the active policy) ``result``
+    also holds ``fewest_looks`` (:func:`partial_servo.analysis.fewest_looks.fewest_looks_study`:
+    the linearised loop of the robot's pose and the estimator's state, with the estimating law
+    and with the fallback), and the rest of the study is that of its fallback, the seed's
+    controller with the seed's policy.
+
     Returns:
         (result, region): ``result`` the plain-JSON dictionary of analysis.json (for the rod
         task its ``region`` entry is the region study's summary, without the arrays);
@@ -197,9 +209,17 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"analyse covers the moving-camera kinematic tasks "
                 f"({', '.join(t.__name__ for t in ANALYSED_TASKS)}); for the {item.task.label} use "
                 f"simulate, whose summary.json reports Theorem 1")
+    fewest_looks = None
+    if scenario.uses_estimator:
+        # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
+        # the seed's study of its fallback, the seed's controller and policy.
+        fewest_looks = fewest_looks_study(scenario)
+        scenario = variant(scenario, {"controller.name": "jacobian", "policy.name": seed_policy(scenario.task)})
     pose = np.zeros(scenario.task.maths.pose_size) if pose is None else np.asarray(pose, dtype=float)
     theta = scenario.camera.theta0 if theta is None else float(theta)
     result = operating_point_analysis(scenario, pose, theta)
+    if fewest_looks is not None:
+        result["fewest_looks"] = fewest_looks
     result["full_diagram"] = full_diagram_check(scenario, theta)
     result["theorem1_default_run"] = run_theorem1(scenario)
     result["cycle"] = cycle_study(scenario, steps=40 if quick else 100,
