@@ -16,6 +16,8 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/point_2d.yaml --out out/point_2d
 	$(BIN)/partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d
+	$(BIN)/partial-servo simulate diagrams/rod_3d_fewest_looks.yaml --out out/rod_3d_fewest_looks
+	$(BIN)/partial-servo simulate diagrams/point_2d_fewest_looks.yaml --out out/point_2d_fewest_looks
 	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 --out out/fig4
 	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
 	$(BIN)/partial-servo analyse diagrams/rod_3d.yaml --compare diagrams/point_2d.yaml --out out/analysis

@@ -147,3 +147,19 @@ def test_the_linearised_loop_matches_finite_differences_of_the_diagram():
     assert max(abs(v) for v in study["estimating"]["eig"]) <= 1.0 + 1e-9
     # The fallback is the seed's loop: 1 - lam on the observed directions.
     assert sum(abs(v - 0.7) < 1e-9 for v in study["fallback"]["eig"]) == 3
+
+
+def test_simulate_writes_the_estimators_columns_and_figure(tmp_path):
+    import csv
+
+    from partial_servo.cli import main
+
+    out = tmp_path / "fewest"
+    assert main(["simulate", ROD, "--set", "camera.pixel_noise=0.5", "--out", str(out)]) == 0
+    with open(out / "trajectory.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    for column in ("Phat_X", "Phat_dbeta", "covariance_trace", "innovation", "consistent", "confident", "law"):
+        assert column in rows[0]
+    assert rows[0]["law"] == "0" and rows[-2]["law"] == "1"
+    assert float(rows[-1]["covariance_trace"]) < float(rows[0]["covariance_trace"])
+    assert (out / "estimate.png").stat().st_size > 10_000

@@ -13,8 +13,8 @@ beliefs; log-parameters keep both positive. The measurement model is the task's 
 R_j holds the believed pixel noise sigma on ix and iy and its effect on the image slope of eq. 7
 (sqrt(2) sigma / |iy - iy0| for the rod's segment). Each image is fused by an iterated extended
 Kalman filter (Gauss-Newton on the prior and the image: the first images are far from the
-prior's mean, where one linearisation is poor). The measurement Jacobian H = dh/dx comes from
-central differences of the same projection code.
+prior's mean, where one linearisation is poor). The measurement Jacobian H = dh/dx is the
+automatic derivative (AutoDiffXd) of the same projection code.
 
 Consistency: the innovation nu = E - h(x^-) is tested against chi^2_m at the configured
 probability with S = H Sigma^- H^T + R, once at least two views are in. An image that disagrees
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.math import inv
 
 from partial_servo.frames import camera_pose_in_world
@@ -39,7 +40,6 @@ from partial_servo.scalar import is_autodiff, values_of
 
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
 CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}
-FD_STEP = 1e-6
 # The estimator believes the calibration to within a factor e^CALIBRATION_LIMIT (2) of its
 # belief: rho and phi are kept in [-log 2, log 2] (a diverging estimate cannot overflow exp).
 CALIBRATION_LIMIT = float(np.log(2.0))
@@ -139,17 +139,25 @@ def predict_measurement(model, x, theta):
 
 
 def measurement_jacobian(model, x, theta):
-    """(h (N, m), H (N, m, n), valid (N,)) by central differences of the projection."""
+    """(h (N, m), H (N, m, n), valid (N,)): the predicted image error and its Jacobian dh/dx by
+    automatic differentiation (pydrake's AutoDiffXd) of the same projection code.
+
+    When x itself is AutoDiffXd (Drake's linearisation of a diagram that holds the estimator), h
+    carries x's derivatives and H is evaluated at the values and held constant: at the
+    linearisation's operating point the innovation is zero, so the derivative of H does not
+    enter the mean's linearisation (only the covariance's, which the mean does not depend on
+    there).
+    """
     x = np.atleast_2d(x)
     count, n = x.shape
     theta = np.broadcast_to(np.asarray(theta), (count,))
-    steps = FD_STEP * np.eye(n)
-    shifted = np.concatenate([x[:, None, :] + steps, x[:, None, :] - steps], axis=1).reshape(-1, n)
-    E, valid = predict_measurement(model, shifted, np.repeat(theta, 2 * n))
-    E = E.reshape(count, 2 * n, -1)
-    H = np.swapaxes((E[:, :n] - E[:, n:]) / (2.0 * FD_STEP), 1, 2)
-    h, valid_h = predict_measurement(model, x, theta)
-    return h, H, np.asarray(valid_h) & np.asarray(valid).reshape(count, 2 * n).all(axis=1)
+    values, angles = values_of(x), values_of(theta)
+    H = np.empty((count, model.error_size, n))
+    for i in range(count):
+        E, _ = predict_measurement(model, InitializeAutoDiff(values[i])[:, 0][None], angles[i:i + 1])
+        H[i] = ExtractGradient(E[0]) if E[0][0].derivatives().size else 0.0
+    h, valid = predict_measurement(model, x, theta)
+    return h, H, np.asarray(valid)
 
 
 def measurement_noise(model, h):

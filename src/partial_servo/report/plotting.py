@@ -199,7 +199,45 @@ def run_figures(record):
         figures["path"] = plot_path_3d(record)
     if len(maths.subtasks) > 1:
         figures["subtask_errors"] = plot_subtask_errors(record)
+    if "covariance_trace" in record.extra:
+        figures["estimate"] = plot_estimate(record)
     return figures
+
+
+def plot_estimate(record):
+    """The multi-view estimator along a run: each component of the true pose error P and of
+    its estimate P_hat (after the step's image), the spread of the estimate (the trace of P's
+    covariance in squared stop tolerances, log scale), the innovation test and which law moved
+    the robot."""
+    scenario = record.scenario
+    labels = scenario.task.maths.pose_labels
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.2), sharex=True)
+    for index, label in enumerate(labels):
+        line, = axes[0].plot(record.step, record.pose_error[:, index], "-", linewidth=1.2, label=f"P_{label}")
+        axes[0].plot(record.step, record.extra[f"Phat_{label}"], "o", markersize=3.5, color=line.get_color(),
+                     markerfacecolor="none", label=f"P_hat_{label}")
+    axes[0].axhline(0.0, color="0.6", linewidth=0.8)
+    axes[0].set_ylabel("pose error P (lines), estimate (circles)")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].grid(True, alpha=0.3)
+    axes[0].set_title("multi-view estimate (after each image)")
+    axes[1].semilogy(record.step, record.extra["covariance_trace"], ".-", markersize=4,
+                     label="trace of P's covariance [tolerance^2]")
+    law = record.extra.get("law")
+    if law is not None:
+        moved = np.asarray(law) == 1
+        axes[1].semilogy(record.step[moved], record.extra["covariance_trace"][moved], "s", color="g",
+                         markersize=6, markerfacecolor="none", label="moved on the estimate")
+    inconsistent = ~np.asarray(record.extra["consistent"], dtype=bool)
+    if np.any(inconsistent):
+        axes[1].semilogy(record.step[inconsistent], record.extra["covariance_trace"][inconsistent], "rx",
+                         markersize=9, label="image failed the innovation test")
+    axes[1].set_xlabel("step j")
+    axes[1].set_ylabel("estimate spread")
+    axes[1].legend(fontsize=7)
+    axes[1].grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig
 
 
 def plot_sweep(param, values, steps, travel, converged, max_steps):
