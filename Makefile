@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean chromium pictures check-install
+.PHONY: demo test bench clean chromium pictures check-install notebooks
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,16 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
 	$(BIN)/python bench/bench_insertion.py --out out/bench
 	$(BIN)/python bench/bench_looks.py --out out/bench
+
+# Open the notebooks in JupyterLab (the optional [notebooks] extra), bound to this machine only;
+# it prints the URL with its token.
+NOTEBOOKS_STAMP := $(VENV)/.notebooks-installed
+$(NOTEBOOKS_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,notebooks]'
+	touch $(NOTEBOOKS_STAMP)
+
+notebooks: $(NOTEBOOKS_STAMP)
+	$(BIN)/jupyter lab --ip=127.0.0.1 --no-browser notebooks/
 
 # The diagrams' pictures in diagrams/*.svg (needs Debian's graphviz for dot).
 pictures: $(STAMP)

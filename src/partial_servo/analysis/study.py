@@ -208,7 +208,8 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
             raise ScenarioError(
                 f"analyse covers the moving-camera kinematic tasks "
                 f"({', '.join(t.__name__ for t in ANALYSED_TASKS)}); for the {item.task.label} use "
-                f"simulate, whose summary.json reports Theorem 1")
+                f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
+                f"'theorem1' entry) and trajectory.csv each step's block margin")
     fewest_looks = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then

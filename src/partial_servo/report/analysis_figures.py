@@ -3,6 +3,7 @@ choose a matplotlib backend."""
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Patch
 
 TASK_TITLES = {"point_2d": "2-D point task", "rod_3d": "3-D rod task"}
 
@@ -72,34 +73,57 @@ def plot_calibration(study):
     return fig
 
 
+# The region figure's colours: the error decays, does not decay, the analysis is undefined.
+DECAYS, GROWS, UNDEFINED = "#b9e4b9", "#f4b6b6", "0.8"
+
+
+def _region_patches(undefined_label):
+    return [Patch(facecolor=DECAYS, label="decays: eigenvalues > 0"),
+            Patch(facecolor=GROWS, label="does not decay: an eigenvalue <= 0"),
+            Patch(facecolor=UNDEFINED, label=undefined_label)]
+
+
 def plot_region(region, r):
-    """Where the weak-perspective controller's error decays on a perspective camera."""
+    """Where the weak-perspective controller's error decays on a perspective camera.
+
+    Green and red: the smallest real part of eig(J_pers pinv(J_weak)) is positive or not. Grey
+    (the axes' own colour, showing through where the study has no value): the analysis is
+    undefined there, at w_H <= 0 (the rod's lower end behind the camera) and on w_J = 0 (the
+    rod's image is horizontal: i_alpha = (...) / w_J has no value), so the grid points on the
+    w_J = 0 curve show as grey dots."""
     arrays = region["arrays"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 4.8))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 5.2))
+    for ax in (ax1, ax2):
+        ax.set_facecolor(UNDEFINED)
     X, Z = np.meshgrid(arrays["X"], arrays["Z"])
     positive = np.where(np.isfinite(arrays["xz"]), (arrays["xz"] > 0).astype(float), np.nan)
-    ax1.contourf(X, Z, positive, levels=[-0.5, 0.5, 1.5], colors=["#f4b6b6", "#b9e4b9"])
+    ax1.contourf(X, Z, positive, levels=[-0.5, 0.5, 1.5], colors=[GROWS, DECAYS])
     ax1.contour(X, Z, arrays["w_H"], levels=[0.0], colors="k", linewidths=1.5)
     ax1.contour(X, Z, arrays["w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
     theta = region["theta"]
-    ax1.plot([r * np.sin(theta)], [-r * np.cos(theta)], "ks", label="camera")
-    ax1.plot([0.0], [0.0], "k*", label="goal")
-    ax1.plot([], [], "k-", label="w_H = 0")
-    ax1.plot([], [], "b--", label="w_J = 0")
+    camera, = ax1.plot([r * np.sin(theta)], [-r * np.cos(theta)], "ks", label="camera")
+    goal, = ax1.plot([0.0], [0.0], "k*", label="goal")
+    w_H_line, = ax1.plot([], [], "k-", label="w_H = 0: the lower end in the camera's plane")
+    w_J_line, = ax1.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
     ax1.set_aspect("equal")
     ax1.set_xlabel("X [m]")
     ax1.set_ylabel("Z [m]")
     ax1.set_title(f"eigenvalues of J_pers pinv(J_weak) > 0 (green)\n"
                   f"Y = {region['xz_height_Y']} m, tilt (dalpha, dbeta) = {tuple(region['xz_tilt'])}")
-    ax1.legend(fontsize=7, loc="lower right")
+    ax1.legend(handles=[camera, goal, w_H_line, w_J_line]
+               + _region_patches("undefined: w_H <= 0 (behind the camera) or w_J = 0"),
+               fontsize=6.5, loc="upper left", framealpha=0.9)
     T, H = np.meshgrid(arrays["tilts"], arrays["heights"])
     positive = np.where(np.isfinite(arrays["yt"]), (arrays["yt"] > 0).astype(float), np.nan)
-    ax2.contourf(T, H, positive, levels=[-0.5, 0.5, 1.5], colors=["#f4b6b6", "#b9e4b9"])
+    ax2.contourf(T, H, positive, levels=[-0.5, 0.5, 1.5], colors=[GROWS, DECAYS])
     ax2.contour(T, H, arrays["yt_w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
-    ax2.plot([], [], "b--", label="w_J = 0")
-    ax2.legend(fontsize=7, loc="upper right")
+    w_J_line, = ax2.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
+    ax2.legend(handles=[w_J_line] + _region_patches(
+                   "undefined (grey dots on w_J = 0): i_alpha = (...) / w_J has no value"),
+               fontsize=6.5, loc="upper right", framealpha=0.9)
     ax2.set_xlabel("rod tilt towards the camera  t = dalpha sin th - dbeta cos th")
     ax2.set_ylabel("height Y of the lower endpoint [m]")
-    ax2.set_title("at X = Z = 0: decay region over height and tilt\n(red: w_J <= 0 or unmeasurable)")
+    ax2.set_title("at X = Z = 0: decay region over height and tilt\n"
+                  "(red: w_J < 0, the slope's gain w_H / w_J < 0)")
     fig.tight_layout()
     return fig

@@ -47,7 +47,8 @@ def render_views(record, steps):
 
 
 def plot_views(views, scenario):
-    """Seed Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal."""
+    """Seed Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal;
+    image axes in pixels (u right, v down). A legend only where something was drawn."""
     task = scenario.task
     fig, axes = plt.subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
     for ax, (j, color, m, stage) in zip(axes[0], views):
@@ -66,9 +67,17 @@ def plot_views(views, scenario):
             ax.plot(*m.moving, "mx", markersize=10, markeredgewidth=2, label="moving point")
         name = "insertion" if stage else "alignment"
         ax.set_title(f"step {j} ({name}): E = {np.round(m.E, 3).tolist()}", fontsize=9)
+        if not m.valid:
+            reason = getattr(m, "reason", "")
+            ax.text(0.5, 0.5, "no measurement in this image" + (f":\n{reason}" if reason else ""),
+                    transform=ax.transAxes, ha="center", va="center", color="w", fontsize=9,
+                    bbox={"facecolor": "k", "alpha": 0.5})
         ax.set_xlim(0, task.width)
         ax.set_ylim(task.height, 0)
-        ax.legend(fontsize=7, loc="lower left")
+        ax.set_xlabel("u [px]")
+        ax.set_ylabel("v [px]")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     return fig
 

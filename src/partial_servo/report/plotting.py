@@ -41,8 +41,19 @@ def _insertion_step(record):
     return record.summary.get("insertion_step")
 
 
+def _measured_columns(record, columns):
+    """(n, columns) bool: whether each column of E was measured at step j (its camera's
+    ``record.valid``; the columns are camera-major, ``error_size`` per camera)."""
+    valid = np.asarray(record.valid, dtype=bool).reshape(record.step.size, -1)
+    per_camera = max(1, columns // valid.shape[1])
+    return np.repeat(valid, per_camera, axis=1)[:, :columns]
+
+
 def plot_image_error(record, ax=None, title=None):
-    """Image error components against step (the insertion's start marked); returns the Figure."""
+    """Image error components against step (the insertion's start marked); returns the Figure.
+
+    A component is drawn only where its camera measured (``record.valid``): an occluded or
+    unmeasurable step leaves a gap, marked by a grey x on the zero line."""
     labels = _error_labels(record.scenario)
     if ax is None:
         fig, axes = plt.subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True,
@@ -51,16 +62,24 @@ def plot_image_error(record, ax=None, title=None):
     else:
         fig, axes = ax.figure, [ax]
     start = _insertion_step(record)
+    measured = _measured_columns(record, len(labels))
+    gaps = False
     for index, axis in enumerate(axes):
-        axis.plot(record.step, record.image_error[:, index], ".-", markersize=3)
+        error = np.where(measured[:, index], np.asarray(record.image_error[:, index], dtype=float), np.nan)
+        missing = ~measured[:, index]
+        axis.plot(record.step, error, ".-", markersize=3, label="measured" if np.any(missing) else None)
         axis.axhline(0.0, color="0.6", linewidth=0.8)
+        if np.any(missing):
+            gaps = True
+            axis.plot(record.step[missing], np.zeros(int(np.sum(missing))), "x", color="0.45", markersize=4,
+                      label="occluded / not measured")
         if start is not None:
             axis.axvline(start, color="r", linestyle="--", linewidth=0.8, label="insertion starts")
         axis.set_ylabel(labels[index])
         axis.grid(True, alpha=0.3)
     axes[-1].set_xlabel("step j")
     if ax is None:
-        if start is not None:
+        if start is not None or gaps:
             axes[0].legend(fontsize=8)
         scenario = record.scenario
         axes[0].set_title(title or f"image error (lam = {scenario.controller.lam:g}, {_policy_name(scenario)})")
@@ -102,7 +121,7 @@ def plot_path_2d(record, ax=None):
     fig, ax = (plt.subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax))
     P = record.pose_error
     theta = record.theta[:, 0]
-    ax.plot(P[:, 0], P[:, 1], ".-", markersize=3, label="P_j")
+    ax.plot(P[:, 0], P[:, 1], ".-", markersize=3, label="path P_j")
     ax.plot([0.0], [0.0], "k*", markersize=10, label="goal P_d")
     ax.plot(P[0, 0], P[0, 1], "go", label="start")
     extent = 1.1 * float(np.max(np.abs(P))) + 1e-9
@@ -152,19 +171,25 @@ def plot_path_3d(record):
 
 
 def plot_subtask_errors(record):
-    """Each subprocess's true error against step on a log scale (seed sec. 4.2.2)."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    """Each subprocess's true error against step on a log scale (seed sec. 4.2.2): the
+    positions [m] above, the dimensionless slope error below (two axes: one log axis cannot
+    carry both units)."""
+    fig, (ax_position, ax_slope) = plt.subplots(2, 1, figsize=(6.4, 5.4), sharex=True)
     P = record.pose_error
     tiny = 1e-12
-    ax.semilogy(record.step, np.linalg.norm(P[:, [0, 2]], axis=1) + tiny, label="|(X, Z)| [m] (endpoint)")
-    ax.semilogy(record.step, np.abs(P[:, 1]) + tiny, label="|Y| [m] (fully observed)")
-    ax.semilogy(record.step, np.linalg.norm(P[:, 3:5], axis=1) + tiny, label="|(alpha, beta) error| (slope)")
-    ax.axhline(record.scenario.stop.eps, color="0.5", linestyle=":", label="position tolerance")
-    ax.set_xlabel("step j")
-    ax.set_ylabel("true error")
-    ax.set_title("subtask errors")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax_position.semilogy(record.step, np.linalg.norm(P[:, [0, 2]], axis=1) + tiny, label="|(X, Z)| (endpoint subtask)")
+    ax_position.semilogy(record.step, np.abs(P[:, 1]) + tiny, label="|Y| (fully observed)")
+    ax_position.axhline(record.scenario.stop.eps, color="0.5", linestyle=":",
+                        label=f"position tolerance stop.eps = {record.scenario.stop.eps:g} m")
+    ax_position.set_ylabel("position error [m]")
+    ax_position.set_title("subtask errors (true pose)")
+    ax_slope.semilogy(record.step, np.linalg.norm(P[:, 3:5], axis=1) + tiny, color="C2",
+                      label="|(alpha - alpha_d, beta - beta_d)| (slope subtask)")
+    ax_slope.set_ylabel("slope error [1] (dimensionless)")
+    ax_slope.set_xlabel("step j")
+    for ax in (ax_position, ax_slope):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -245,20 +270,22 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
     values, steps, travel = np.asarray(values), np.asarray(steps, dtype=float), np.asarray(travel)
     converged = np.asarray(converged, dtype=bool)
     fig, (ax_travel, ax_steps) = plt.subplots(1, 2, figsize=(10.0, 3.8))
-    ax_travel.plot(values, travel, "o-")
+    ax_travel.plot(values[converged], travel[converged], "o-", label="converged")
+    ax_steps.plot(values[converged], steps[converged], "o-", label="converged")
+    if np.any(~converged):
+        ax_travel.plot(values[~converged], travel[~converged], "rx", markersize=8,
+                       label=f"not converged in {max_steps} (travel so far)")
+        ax_steps.plot(values[~converged], np.full(np.sum(~converged), max_steps), "rx", markersize=8,
+                      label=f"not converged in {max_steps}")
     ax_travel.set_xlabel(param)
     ax_travel.set_ylabel("travel distance [m]")
     ax_travel.set_title("(a) travel until convergence")
-    ax_steps.plot(values[converged], steps[converged], "o-", label="converged")
-    if np.any(~converged):
-        ax_steps.plot(values[~converged], np.full(np.sum(~converged), max_steps), "rx",
-                      label=f"not converged in {max_steps}")
     ax_steps.set_xlabel(param)
     ax_steps.set_ylabel("number of steps")
     ax_steps.set_title("(b) steps until convergence")
-    ax_steps.legend(fontsize=8)
     for ax in (ax_travel, ax_steps):
         ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -274,11 +301,24 @@ def plot_rows(records, row_label):
         if record.scenario.task.maths.position_size == 2:
             plot_path_2d(record, ax=row[2])
         else:
-            row[2].plot(record.pose_error[:, 0], record.pose_error[:, 2], ".-", markersize=3)
+            P = record.pose_error
+            row[2].plot(P[:, 0], P[:, 2], ".-", markersize=3, label="path P_j (X, Z)")
+            row[2].plot([0.0], [0.0], "k*", markersize=10, label="goal P_d")
+            row[2].plot(P[0, 0], P[0, 2], "go", label="start")
             row[2].set_xlabel("X [m]")
             row[2].set_ylabel("Z [m]")
     axes[0, 0].set_title("image error")
     axes[0, 1].set_title("camera angle")
     axes[0, 2].set_title("path of P")
-    fig.tight_layout()
+    # One legend for every row: the entries of all panels, each name once.
+    entries = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    columns = min(len(entries), 4) or 1
+    rows_of_legend = -(-len(entries) // columns) if entries else 0
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.1 + 0.2 * rows_of_legend) / fig.get_figheight()))
+    if entries:
+        fig.legend(list(entries.values()), list(entries.keys()), loc="upper center", ncol=columns,
+                   fontsize=8, frameon=False)
     return fig

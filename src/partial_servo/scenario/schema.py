@@ -26,7 +26,7 @@ from pydrake.visualization import VisualizationConfig
 
 from partial_servo.camera_policies import POLICIES, PolicyParameters
 from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, ControllerParameters
+from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, ControllerParameters, numerical_rank
 from partial_servo.multiview import EstimatorModel
 from partial_servo.projection import MEASUREMENT_MODELS, point_image_error, rod_direction, rod_image_error
 from partial_servo.tasks import POINT_2D, ROD_3D
@@ -208,6 +208,45 @@ class StereoRods(RodGeometry):
         require(len(self.camera_angles) >= 1, "task.camera_angles must name at least one camera")
         _finite_list("task.camera_angles", self.camera_angles)
         self.occlusion.validate(len(self.camera_angles))
+
+    def spanning_problem(self, k, rank_tolerance=DEFAULT_RANK_TOLERANCE):
+        """Why no block of views can span the pose space (Theorem 1), or None.
+
+        Every view the loop ever gets is one of the cameras that the occlusion makes available
+        at some step: all of them with a random occlusion (its probability is below 1), those of
+        the pattern's rows with a pattern. The weak-perspective Jacobians of those cameras
+        (``k``: the controller's image scale f / r [px/m]), stacked, must have rank
+        ``pose_size``; else the pose error along their common null space is never measured and
+        the loop cannot converge, however long it runs."""
+        size = self.maths.pose_size
+        if self.occlusion.pattern:
+            seen = sorted({i for row in self.occlusion.pattern for i, v in enumerate(row) if v > 0.5})
+            where = (f"task.occlusion.pattern {self.occlusion.pattern} makes "
+                     + (f"only camera(s) {', '.join(str(i + 1) for i in seen)} available" if seen
+                        else "no camera available"))
+        else:
+            seen = list(range(len(self.camera_angles)))
+            where = f"task.camera_angles {list(self.camera_angles)}"
+        if seen:
+            stacked = np.concatenate([self.maths.weak_jacobian(float(self.camera_angles[i]), k) for i in seen])
+            rank = numerical_rank(stacked, rank_tolerance)
+        else:
+            rank = 0
+        if rank >= size:
+            return None
+        if seen and self.occlusion.pattern:
+            # Say whether the cameras themselves could span it, had the pattern used them all.
+            every = np.concatenate([self.maths.weak_jacobian(float(t), k) for t in self.camera_angles])
+            if numerical_rank(every, rank_tolerance) < size:
+                where += f" (and task.camera_angles {list(self.camera_angles)} could not either)"
+        reason = ""
+        if len(seen) > 1:
+            reason = ("; cameras at the same angle, or pi apart (theta and theta + pi see the same "
+                      "rows), add no rows")
+        return (f"{where}: the stacked weak-perspective Jacobian of every view the loop ever gets has "
+                f"rank {rank} < {size}, so no block of views spans the {size}-D pose space (Theorem 1)"
+                f"{reason}; the pose error along its null space is never measured and the loop cannot "
+                "converge")
 
 
 @dataclass
@@ -599,7 +638,8 @@ class Scenario:
 
     def validate(self, check_gain=True):
         """Check every block and the checks across blocks; return self. Warn about a static
-        camera (with a rank-deficient J it cannot converge)."""
+        camera (with a rank-deficient J it cannot converge) and about fixed cameras whose views
+        never span the pose space (Theorem 1: :meth:`StereoRods.spanning_problem`)."""
         task = self.task
         task.validate()
         self.camera.validate()
@@ -632,6 +672,11 @@ class Scenario:
                 "policy 'static' with a rank-deficient image Jacobian (rank %d < %d): the pose error "
                 "along the null space is never corrected, the loop cannot converge",
                 task.maths.rank, task.maths.pose_size)
+        if isinstance(task, StereoRods):
+            problem = task.spanning_problem(self.calibration.believed_scale(self.camera),
+                                            self.controller.rank_tolerance)
+            if problem is not None:
+                _logger.warning("%s", problem)
         return self
 
     def _check_initial_view(self):
