@@ -27,7 +27,7 @@ def views(scenario, P, thetas, moves=None):
     out, count = [], 0
     for j, theta in enumerate(thetas):
         E, valid = scenario.task.image_error(q, camera_pose_in_world(theta, scenario.camera.r), scenario.camera)
-        post = mv.update(model, x, sigma, E[None], [theta], [valid], [count])
+        post = mv.update(model, x, sigma, E[None], [theta], [valid])
         count += int(post["fused"][0])
         out.append((post, q - scenario.task.goal_pose()))
         move = np.asarray(moves[j], float) if moves is not None and j < len(moves) else np.zeros(len(P))
@@ -112,11 +112,11 @@ def test_the_active_policy_looks_where_the_least_known_direction_is_seen():
         sigma[0, :2, :2] += 4.0 * np.outer(u, u)
         step, _ = mv.choose_camera_step(model, x, sigma, np.zeros((1, 2)), [theta], 0.2, 1.0, weights)
         assert step[0] == pytest.approx(target - theta)
-    # Nothing to learn anywhere (all candidates equal): it goes on in the last direction.
+    # Nothing to learn anywhere (both candidates equal): it goes on in the last direction.
     sigma = np.diag([1e-6, 1e-6, 1e-10, 1e-10])[None]
     for direction in (1.0, -1.0):
         step, _ = mv.choose_camera_step(model, x, sigma, np.zeros((1, 2)), [theta], 0.2, direction, weights)
-        assert abs(step[0]) <= 0.2
+        assert step[0] == 0.2 * direction
 
 
 @pytest.mark.parametrize("path", [ROD, POINT])
@@ -163,3 +163,31 @@ def test_simulate_writes_the_estimators_columns_and_figure(tmp_path):
     assert rows[0]["law"] == "0" and rows[-2]["law"] == "1"
     assert float(rows[-1]["covariance_trace"]) < float(rows[0]["covariance_trace"])
     assert (out / "estimate.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("path, theta, P", [
+    (ROD, 0.3, [0.03, -0.02, 0.05, 0.2, -0.15]),
+    (ROD, -1.1, [-0.06, 0.07, 0.02, -0.3, 0.25]),
+    (POINT, 0.4, [3.0, -2.0]),
+])
+def test_the_measurement_noise_model_matches_monte_carlo(path, theta, P):
+    # R = sigma^2 G G^T against the sample covariance of E under iid pixel noise of sigma.
+    scenario = load_scenario(path)
+    model = scenario.estimator_model()
+    x = np.concatenate([P, [0.0, 0.0]])[None]
+    _, _, R, valid = mv.linearize_measurement(model, x, [theta])
+    rng = np.random.default_rng(3)
+    samples = 20000
+    noise = model.pixel_noise * rng.standard_normal((samples, scenario.task.maths.noise_size))
+    E, ok = mv.predict_measurement(model, np.repeat(x, samples, axis=0), np.full(samples, theta), noise)
+    assert valid[0] and ok.all()
+    sample = np.cov(E.T).reshape(R.shape[1:])
+    np.testing.assert_allclose(sample, R[0], rtol=0.05, atol=1e-9 + 0.05 * np.sqrt(np.outer(np.diag(R[0]), np.diag(R[0]))).max())
+
+
+def test_a_large_start_still_converges():
+    # 30 cm off and 2 rad of slope error: the first Gauss-Newton steps leave the measurable region.
+    scenario = load_scenario(ROD, ["task.p0=[0.3, -0.3, 0.3, 2.0, -2.0]", "stop.max_steps=800"])
+    record = run(scenario)
+    assert record.converged, record.steps
+    assert np.all(np.abs(record.camera_step) == scenario.camera.step)

@@ -13,7 +13,7 @@ STEPS = 12
 FILES = ("rod_3d_fewest_looks.yaml", "point_2d_fewest_looks.yaml")
 COMBINATIONS = (("estimating", "active"), ("estimating", "fixed_rotation"), ("jacobian", "active"))
 # The seed's law differs between the diagram (one sample) and the twin (a batch of one) in the last
-# bit; the estimator's central differences (step 1e-6) amplify that to about 1e-12 relative in the
+# bit; the estimator's automatic differentiation (step 1e-6) amplify that to about 1e-12 relative in the
 # estimate and more in the covariance of its least-known directions: hence tolerances, not equality.
 TOL = 1e-9
 

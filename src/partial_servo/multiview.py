@@ -10,22 +10,28 @@ beliefs; log-parameters keep both positive. The measurement model is the task's 
     E_j = h(x_j; theta_j) + v_j,    v_j ~ N(0, R_j)
     x_{j+1} = x_j + (dP_j, 0, 0) + w_j,   w_j ~ N(0, Q_j),   Q_j = diag((a |dP_j| + b)^2, 0, 0)
 
-R_j holds the believed pixel noise sigma on ix and iy and its effect on the image slope of eq. 7
-(sqrt(2) sigma / |iy - iy0| for the rod's segment). Each image is fused by an iterated extended
-Kalman filter (Gauss-Newton on the prior and the image: the first images are far from the
-prior's mean, where one linearisation is poor). The measurement Jacobian H = dh/dx is the
-automatic derivative (AutoDiffXd) of the same projection code.
+R_j = sigma^2 G G^T, G = dh/dv the derivative of the image error with respect to iid pixel noise
+v of the believed sigma on the moving object's image points (so the correlation between ix and
+the slope of eq. 7, which share the rod's lower endpoint, is in it). Each image is fused by an
+iterated extended Kalman filter (Gauss-Newton on the prior and the image: the first images are
+far from the prior's mean, where one linearisation is poor), whose steps are halved back when
+they leave the region where the image is defined. H = dh/dx and G are automatic derivatives
+(AutoDiffXd) of the same projection code (:func:`linearize_measurement`).
 
 Consistency: the innovation nu = E - h(x^-) is tested against chi^2_m at the configured
-probability with S = H Sigma^- H^T + R, once at least two views are in. An image that disagrees
-(a move that did not happen as commanded, a bump) inflates the prior covariance by d^2 / gate
-before the update, so the image is believed over the stale prior instead of corrupting it; the
-step is flagged ``consistent = False`` and the estimating controller falls back to the seed's law.
+probability with S = H Sigma^- H^T + R, on every image. An image that disagrees (a move that did
+not happen as commanded, a bump) inflates the prior covariance by d^2 / gate (at most 100, and
+P's covariance never beyond 10 times the prior's) before the update, so the image is believed
+over the stale prior instead of corrupting it; the step is flagged ``consistent = False`` and the
+estimating controller falls back to the seed's law.
 
-Next view (:func:`choose_camera_step`): among camera steps in [-step, +step], the one whose
-predicted posterior covariance of P, in units of the stop tolerances, has the smallest largest
-eigenvalue (the least-known direction after the next view is known best). The score depends on
-the covariance and the geometry only, not on the noise of this image: no chatter.
+Next view (:func:`choose_camera_step`): a full camera step either way, the one whose predicted
+posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
+(the least-known direction after the next view is known best); ties go on in the last direction.
+The camera always turns by camera.step, so two consecutive views always span the pose space
+(Theorem 1 with blocks of two) whatever the estimator does. The choice depends on the estimate
+and its covariance, so noise can still reverse it; it does not depend on the sign of a noisy
+image difference, which is what makes ``paper`` and ``time_sharing`` chatter.
 """
 
 from dataclasses import dataclass
@@ -43,8 +49,14 @@ CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (
 # The estimator believes the calibration to within a factor e^CALIBRATION_LIMIT (2) of its
 # belief: rho and phi are kept in [-log 2, log 2] (a diverging estimate cannot overflow exp).
 CALIBRATION_LIMIT = float(np.log(2.0))
-# An inconsistent image inflates the prior by d^2 / gate, at most by this factor.
+# An inconsistent image inflates the prior by d^2 / gate, at most by this factor; and the
+# covariance of P never grows beyond this many times the prior's (inflations do not compound).
 MAX_INFLATION = 100.0
+MAX_PRIOR_MULTIPLE = 10.0
+# A floor on each image error's variance (a derivative of exactly zero must not make S singular).
+MIN_VARIANCE = 1e-12
+# Gauss-Newton halves a step that leaves the measurable region at most this many times.
+BACKTRACKS = 8
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
@@ -127,98 +139,107 @@ def initial_belief(model, count):
     return x, np.broadcast_to(np.diag(variances), (count, model.size, model.size)).copy()
 
 
-def predict_measurement(model, x, theta):
-    """(E (N, m), valid (N,)): the image error the state x (N, n) would give at theta (N,)."""
+def predict_measurement(model, x, theta, noise=None):
+    """(E (N, m), valid (N,)): the image error the state x (N, n) would give at theta (N,), with
+    pixel noise (N, noise_size) on the moving object's image points if given."""
     x = np.atleast_2d(x)
     p = model.pose_size
     r = model.r_hat * np.exp(x[:, p])
     f = model.f_hat * np.exp(x[:, p + 1])
     X_WC = camera_pose_in_world(np.asarray(theta), r)
     camera = SimpleNamespace(f=f[:, None], measurement=model.model)
-    return model.task.image_error(model.task.goal_pose() + x[:, :p], X_WC, camera)
+    return model.task.image_error(model.task.goal_pose() + x[:, :p], X_WC, camera, noise)
 
 
-def measurement_jacobian(model, x, theta):
-    """(h (N, m), H (N, m, n), valid (N,)): the predicted image error and its Jacobian dh/dx by
-    automatic differentiation (pydrake's AutoDiffXd) of the same projection code.
+def linearize_measurement(model, x, theta):
+    """(h (N, m), H (N, m, n), R (N, m, m), valid (N,)) of the image at theta for the state x.
+
+    H = dh/dx and G = dh/dv, v the pixel noise on the moving object's image points (the rod's two
+    endpoints, the point), are the automatic derivatives (pydrake's AutoDiffXd) of the same
+    projection code, taken together; R = sigma^2 G G^T is then the image error's covariance for
+    iid noise of the believed sigma on every image coordinate, correlations included (the lower
+    endpoint's noise moves both ix and the slope of eq. 7).
 
     When x itself is AutoDiffXd (Drake's linearisation of a diagram that holds the estimator), h
-    carries x's derivatives and H is evaluated at the values and held constant: at the
-    linearisation's operating point the innovation is zero, so the derivative of H does not
-    enter the mean's linearisation (only the covariance's, which the mean does not depend on
-    there).
+    carries x's derivatives and H, R are evaluated at the values and held constant: at the
+    linearisation's operating point the innovation is zero, so their derivatives do not enter
+    the mean's linearisation (only the covariance's, which the mean does not depend on there).
     """
     x = np.atleast_2d(x)
     count, n = x.shape
+    m, k = model.error_size, model.task.maths.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
-    H = np.empty((count, model.error_size, n))
+    H, G = np.zeros((count, m, n)), np.zeros((count, m, k))
     for i in range(count):
-        E, _ = predict_measurement(model, InitializeAutoDiff(values[i])[:, 0][None], angles[i:i + 1])
-        H[i] = ExtractGradient(E[0]) if E[0][0].derivatives().size else 0.0
+        seeded = InitializeAutoDiff(np.concatenate([values[i], np.zeros(k)]))[:, 0]
+        E, valid = predict_measurement(model, seeded[None, :n], angles[i:i + 1], seeded[None, n:])
+        if valid[0]:
+            gradient = ExtractGradient(E[0])
+            H[i], G[i] = gradient[:, :n], gradient[:, n:]
     h, valid = predict_measurement(model, x, theta)
-    return h, H, np.asarray(valid)
+    R = model.pixel_noise ** 2 * (G @ np.swapaxes(G, 1, 2)) + MIN_VARIANCE * np.eye(m)
+    return h, H, R, np.asarray(valid)
 
 
-def measurement_noise(model, h):
-    """R (N, m, m) for predicted measurements h (N, m): sigma^2 on the pixel rows; for the rod
-    the slope row's variance 2 sigma^2 (1 + slope^2) / (iy - iy0)^2 of its segment's image."""
-    count, m = h.shape
-    sigma2 = model.pixel_noise ** 2
-    diagonal = 0.0 * h + sigma2
-    if m == 3:
-        rod = model.task.rod_length * model.f_hat / model.r_hat  # the rod's image length [px]
-        diagonal[:, 2] = 2.0 * sigma2 * (1.0 + h[:, 2] * h[:, 2]) / rod ** 2
-    return diagonal[:, :, None] * np.eye(m)
-
-
-def update(model, x_prior, sigma_prior, E, theta, valid, views):
+def update(model, x_prior, sigma_prior, E, theta, valid):
     """Fuse one image: the iterated EKF update with the consistency test.
 
     Args:
         x_prior (N, n), sigma_prior (N, n, n): the prior of this image; E (N, m) the image
-        error; theta (N,) its camera angle; valid (N,) whether it was measured; views (N,) how
-        many valid images were fused before it.
+        error; theta (N,) its camera angle; valid (N,) whether it was measured.
 
     Returns:
         dict: ``x`` (N, n) and ``sigma`` (N, n, n) the posterior (the prior where the image was
         not measured or its prediction undefined), ``d2`` (N,) the innovation's squared
-        Mahalanobis distance (0 where not tested), ``consistent`` (N,) bool, ``fused`` (N,) bool.
+        Mahalanobis distance (0 where the image was not measured), ``consistent`` (N,) bool, ``fused`` (N,) bool.
     """
     E = np.atleast_2d(np.asarray(E))
     count, m = E.shape
     n = model.size
     theta = np.broadcast_to(np.asarray(theta), (count,))
-    h0, H0, predictable = measurement_jacobian(model, x_prior, theta)
+    h0, H0, R0, predictable = linearize_measurement(model, x_prior, theta)
     fused = np.asarray(valid, dtype=bool) & predictable
-    R = measurement_noise(model, h0)
-    S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + R
+    S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + R0
     nu = E - h0
     d2 = values_of(np.sum(nu * _solve(S0, nu[:, :, None])[:, :, 0], axis=1))
-    tested = fused & (values_of(np.asarray(views)) >= 2)
     gate = CHI2[model.gate][m - 1]
-    inconsistent = tested & (d2 > gate)
+    inconsistent = fused & (d2 > gate)
     inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
-    sigma = sigma_prior * inflation[:, None, None]
+    sigma = bound_covariance(model, sigma_prior * inflation[:, None, None])
     x = x_prior.copy()
     for _ in range(model.iterations):
-        h, H, ok = measurement_jacobian(model, x, theta)
-        HT = np.swapaxes(H, 1, 2)
-        S = H @ sigma @ HT + R
-        K = np.swapaxes(_solve(S, H @ sigma), 1, 2)  # Sigma H^T S^-1 (S symmetric)
-        innovation = E - h - _matvec(H, x_prior - x)
-        step = _bound_calibration(model, x_prior + _matvec(K, innovation))
-        x = np.where((fused & ok & _finite(step))[:, None], step, x)
-    h, H, ok = measurement_jacobian(model, x, theta)
-    HT = np.swapaxes(H, 1, 2)
-    S = H @ sigma @ HT + R
-    K = np.swapaxes(_solve(S, H @ sigma), 1, 2)
+        h, H, R, ok = linearize_measurement(model, x, theta)
+        K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)  # Sigma H^T S^-1
+        step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
+        # A step into the region where the image is undefined (a point behind the camera, a rod
+        # horizontal in the image) is halved back towards the last iterate.
+        for _ in range(BACKTRACKS):
+            good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
+            if np.all(good | ~(fused & ok)):
+                break
+            step = np.where(good[:, None], step, 0.5 * (step + x))
+        good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
+        x = np.where((fused & ok & good)[:, None], step, x)
+    h, H, R, ok = linearize_measurement(model, x, theta)
+    K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok & _finite(x) & _finite(posterior)
+    # Where the image cannot be used the prior stands, inflated if the image disagreed with it.
     return {"x": np.where(use[:, None], x, x_prior),
-            "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma_prior),
-            "d2": np.where(tested, d2, 0.0), "consistent": ~inconsistent, "fused": use}
+            "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma),
+            "d2": np.where(fused, d2, 0.0), "consistent": ~inconsistent, "fused": use}
+
+
+def bound_covariance(model, sigma):
+    """sigma, scaled down where the trace of its P block exceeds MAX_PRIOR_MULTIPLE times the
+    prior's (a uniform scale keeps it positive definite)."""
+    p = model.pose_size
+    limit = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(model.prior_std)))
+    trace = np.trace(values_of(sigma)[:, :p, :p], axis1=1, axis2=2)
+    scale = np.where(trace > limit, limit / np.maximum(trace, 1e-300), 1.0)
+    return sigma * scale[:, None, None]
 
 
 def predict(model, x, sigma, move):
@@ -231,7 +252,7 @@ def predict(model, x, sigma, move):
     # |dP| on values: the process noise is a model of the execution, not differentiated.
     q = np.zeros(x.shape)
     q[:, :p] = np.square(a * np.abs(values_of(move)) + b)
-    return x_next, sigma + q[:, :, None] * np.eye(model.size)
+    return x_next, bound_covariance(model, sigma + q[:, :, None] * np.eye(model.size))
 
 
 def tolerance_weights(model, stop):
@@ -262,10 +283,12 @@ def is_confident(model, sigma, views, consistent, confident_std, weights):
 
 
 def candidate_steps(camera_step, direction):
-    """The camera steps considered, in the order that breaks ties: on along the last direction
-    first, full steps before half steps, no turn last."""
+    """The camera steps considered: a full step either way, the last direction first (it wins
+    ties). The camera always turns by the full step, so any two consecutive views differ by
+    camera.step and span the pose space: when the estimate is never trusted, the seed's law
+    runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``."""
     d = 1.0 if direction >= 0 else -1.0
-    return np.array([d, 0.5 * d, -d, -0.5 * d, 0.0]) * camera_step
+    return np.array([d, -d]) * camera_step
 
 
 def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
@@ -287,9 +310,8 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     candidates = np.stack([candidate_steps(camera_step, d) for d in direction])  # (N, c)
     c = candidates.shape[1]
     theta_next = (np.asarray(theta, dtype=float)[:, None] + candidates).reshape(-1)
-    h, H, ok = measurement_jacobian(model, np.repeat(x_next, c, axis=0), theta_next)
+    h, H, R, ok = linearize_measurement(model, np.repeat(x_next, c, axis=0), theta_next)
     S_prior = np.repeat(sigma_next, c, axis=0)
-    R = measurement_noise(model, h)
     S = H @ S_prior @ np.swapaxes(H, 1, 2) + R
     gain = np.swapaxes(_solve(S, H @ S_prior), 1, 2)
     posterior = S_prior - gain @ H @ S_prior

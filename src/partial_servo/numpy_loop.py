@@ -12,7 +12,7 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
 ``policy.name: active``) it is the twin of the fewest-looks diagram
 (:mod:`partial_servo.systems.multiview`), one calibration for the whole batch:
 
-    post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j, views_j)
+    post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j)
     views_{j+1} = views_j + fused_j
     confident_j = multiview.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
     dP_j        = -lam_e P_hat_j if estimating and confident_j, else the seed's law above
@@ -125,7 +125,7 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
         E, valid = task_block.image_error(q, X_WC, camera, noise)
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
         if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
-            post = multiview.update(model, x_prior, sigma_prior, E, theta, valid, views)
+            post = multiview.update(model, x_prior, sigma_prior, E, theta, valid)
             views = views + post["fused"]
             confident = multiview.is_confident(model, post["sigma"], views, post["consistent"],
                                                confident_std, weights)

@@ -106,7 +106,7 @@ def MultiViewEstimator_(T):
             views = float(values_of(views))
             valid = values_of(self._valid.Eval(context))[0] > 0.5
             post = multiview.update(self.model, x, sigma, self._image_error.Eval(context)[None],
-                                    self._theta.Eval(context), np.array([valid]), np.array([views]))
+                                    self._theta.Eval(context), np.array([valid]))
             post["views"] = views + float(post["fused"][0])
             post["confident"] = bool(multiview.is_confident(self.model, post["sigma"], [post["views"]],
                                                             post["consistent"], self.confident_std, self.weights)[0])
