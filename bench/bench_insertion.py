@@ -79,7 +79,7 @@ def ik_seconds(record):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--out", default="out/bench", help="folder for bench_insertion.json (default out/bench)")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
     record = run(scenario, progress=False)

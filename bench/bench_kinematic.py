@@ -51,11 +51,15 @@ def batch_steps_per_second(scenario, batch, steps, repeats, seed=0):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out/bench")
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--batch", type=int, default=10000)
-    parser.add_argument("--batch-steps", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", default="out/bench", help="folder for bench_kinematic.json (default out/bench)")
+    parser.add_argument("--steps", type=int, default=2000,
+                        help="look-and-move steps of the Drake diagram run (default 2000)")
+    parser.add_argument("--batch", type=int, default=10000,
+                        help="initial poses in the numpy batch (default 10000)")
+    parser.add_argument("--batch-steps", type=int, default=100,
+                        help="look-and-move steps of the numpy batch (default 100)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="timed repeats of each; the best is kept (default 3)")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
     diagram_rate = diagram_steps_per_second(scenario, args.steps, args.repeats)

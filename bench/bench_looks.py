@@ -9,8 +9,9 @@ comparison is paired), in two sets:
 - default: r_error, f_error uniform in [-0.15, 0.15], 0.5 px image noise (each draw its own
   camera.seed), start (X, Y, Z) uniform in [-0.08, 0.08] m, slope errors in [-0.4, 0.4],
   camera.theta0 in [-1, 1] rad; lam and camera.step as in the file (0.3, 0.2 rad);
-- hard: as default but r_error, f_error in [-0.30, 0.30] and 2 px noise (the estimating pairs'
-  estimator.pixel_noise 2 px too);
+- hard: as default but r_error, f_error in [-0.30, 0.30] and 2 px noise (estimator.pixel_noise
+  2 px too for every pair that runs the estimator: the estimating controller or the active
+  policy);
 
 and the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free.
 A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. For each set and
@@ -76,7 +77,7 @@ def pair_name(pair):
 def pair_changes(pair, estimator_noise, max_steps):
     controller, policy = pair
     changes = {"controller.name": controller, "policy.name": policy, "stop.max_steps": max_steps}
-    if controller == "estimating" and estimator_noise is not None:
+    if (controller == "estimating" or policy == "active") and estimator_noise is not None:
         changes["estimator.pixel_noise"] = estimator_noise
     return changes
 
@@ -191,10 +192,11 @@ def plot_cdf(sets, path, max_steps):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out/bench")
-    parser.add_argument("--trials", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=2026, help="master seed of the draws")
-    parser.add_argument("--max-steps", type=int, default=300)
+    parser.add_argument("--out", default="out/bench", help="folder for looks.json and looks_cdf.png (default out/bench)")
+    parser.add_argument("--trials", type=int, default=100, help="random starts per set (default 100)")
+    parser.add_argument("--seed", type=int, default=2026, help="master seed of the draws (default 2026)")
+    parser.add_argument("--max-steps", type=int, default=300,
+                        help="steps a run may take to converge (stop.max_steps, default 300)")
     args = parser.parse_args()
     began = time.perf_counter()
     source = source_fingerprint()

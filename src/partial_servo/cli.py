@@ -1,67 +1,153 @@
 """Command line: ``partial-servo simulate|sweep|analyse|draw SCENARIO [options]``.
 
 Every task runs through the one pipeline (:func:`partial_servo.pipeline.run`) and the one
-writer (:func:`partial_servo.report.outputs.write_run`). A bad scenario, override or option is
-one line ``partial-servo: error: ...`` on stderr and exit status 2.
+writer (:func:`partial_servo.report.outputs.write_run`). A bad scenario, override, option or
+output path is one line ``partial-servo: error: ...`` on stderr and exit status 2, given before
+any simulation where it can be checked up front; Ctrl-C is ``partial-servo: interrupted`` and
+exit status 130; an output that cannot be written while running is one line and exit status 1.
+Output folders and files are written whole (a temporary sibling renamed into place), so an
+earlier run's outputs stay intact until the new ones are complete.
+
+The heavy imports (Drake, matplotlib) happen inside :func:`main`, so that ``--help`` and
+``--version`` are quick and an interrupt during them is handled too.
 """
 
 import argparse
 import logging
+import math
 import os
+import re
 import sys
-
-import numpy as np
-
-from partial_servo.analysis.appendix_a import AppendixAError
-from partial_servo.analysis.linearization import LinearizationError
-from partial_servo.report.meshcat import DEFAULT_HOST, make_meshcat
-from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
 
 _logger = logging.getLogger("partial_servo")
 
+# Matches DEFAULT_HOST of partial_servo.report.meshcat (not imported here: it loads Drake).
+_MESHCAT_HOST = "localhost"
+
+EXIT_OK, EXIT_WRITE_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+EXAMPLES = {
+    "simulate": ["partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
+                 "partial-servo simulate diagrams/point_2d.yaml --set controller.lam=0.2 --set 'task.p0=[3, -2]'"],
+    "sweep": ["partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 "
+              "--out out/fig4"],
+    "analyse": ["partial-servo analyse diagrams/rod_3d.yaml --pose -0.04,0.03,0.05,-0.2,0.15 --theta 0.3 "
+                "--out out/a1"],
+    "draw": ["partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg"],
+}
+
+POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for the rod, X,Z for the point
+(the stereo pair and the robot cell use the rod's)."""
+
+EXIT_STATUS = """exit status: 0 done; 2 a bad scenario, option or output path; 1 an output could not be
+written; 130 interrupted (Ctrl-C). An output folder is replaced whole when the run completes."""
+
+
+def _epilog(*commands):
+    lines = [line for command in commands for line in EXAMPLES[command]]
+    return "examples:\n" + "".join(f"  {line}\n" for line in lines) + f"\n{POSE_ORDER}\n\n{EXIT_STATUS}\n"
+
+
+# Options whose value may be a negative number or a list of them ("-0.2,0,0.2", "-1:1:0.5"),
+# which argparse would otherwise take for an option.
+_NUMERIC_OPTIONS = ("--pose", "--values", "--theta")
+_NUMBERS = re.compile(r"-(?:\.?\d|inf|nan)[0-9a-zA-Z.+\-,:]*", re.IGNORECASE)
+
+
+class _UsageError(Exception):
+    """argparse's error, turned into the one-line message and exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _UsageError(f"{message} (see {self.prog} --help)")
+
+
+def _verbosity(parser, top_level):
+    """-v/--verbose and -q/--quiet, before or after the subcommand."""
+    default = {} if top_level else {"default": argparse.SUPPRESS}
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", action="store_true", help="also log debug messages",
+                       **({"default": False} if top_level else default))
+    group.add_argument("-q", "--quiet", action="store_true", help="log warnings and errors only",
+                       **({"default": False} if top_level else default))
+
 
 def _parser():
-    parser = argparse.ArgumentParser(
-        prog="partial-servo",
-        description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    commands = parser.add_subparsers(dest="command", required=True)
+    import partial_servo
 
-    def common(sub):
-        sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
+    parser = _Parser(
+        prog="partial-servo", epilog=_epilog(*EXAMPLES), formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).")
+    parser.add_argument("--version", action="version", version=f"partial-servo {partial_servo.__version__}")
+    _verbosity(parser, top_level=True)
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def overrides(sub):
         sub.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                          help="override a scenario key by its dotted path (controller.lam=0.2; VALUE "
                               "is YAML); repeatable")
-        sub.add_argument("--out", help="output folder")
 
-    simulate = commands.add_parser("simulate", help="simulate one scenario, write summary, "
-                                   "trajectory and figures")
-    common(simulate)
+    def command(name, help_text):
+        sub = commands.add_parser(name, help=help_text, description=help_text, epilog=_epilog(name),
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+        _verbosity(sub, top_level=False)
+        return sub
+
+    def common(sub, out_help):
+        sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
+        overrides(sub)
+        sub.add_argument("--out", metavar="DIR", help=out_help)
+
+    simulate = command("simulate", "simulate one scenario, write summary, trajectory and figures")
+    common(simulate, "output folder: summary.json, trajectory.csv and the figures (without it "
+                     "nothing is written); an earlier run's folder is replaced whole")
     simulate.add_argument("--meshcat", action="store_true",
                           help="robot cell: watch live in Meshcat (real time; prints the URL)")
-    simulate.add_argument("--meshcat-host", default=DEFAULT_HOST,
-                          help=f"interface Meshcat binds to (default {DEFAULT_HOST} only)")
+    simulate.add_argument("--meshcat-host", default=_MESHCAT_HOST,
+                          help=f"interface Meshcat binds to (default {_MESHCAT_HOST} only)")
     simulate.add_argument("--record", metavar="HTML", help="robot cell: write a self-contained "
                           "Meshcat replay to this file")
-    sweep = commands.add_parser("sweep", help="run a scenario over values of one key (seed Fig. 4)")
-    common(sweep)
+    sweep = command("sweep", "run a scenario over values of one key (seed Fig. 4)")
+    common(sweep, "output folder: sweep.csv, fig4.png and (lam sweeps) fig5.png")
     sweep.add_argument("--param", required=True, help="the dotted path of the key to sweep, "
                        "e.g. controller.lam")
-    sweep.add_argument("--values", required=True, help="comma list or start:stop:step")
+    sweep.add_argument("--values", required=True, help="comma list or start:stop:step "
+                       "(negative numbers allowed; at most 10000 values)")
     sweep.add_argument("--no-fig5", action="store_true", help="skip the Fig. 5 rows (lam sweeps)")
-    analyse = commands.add_parser("analyse", help="stability analysis by linearisation "
-                                  "(analysis.json and figures)")
-    common(analyse)
-    analyse.add_argument("--pose", help="pose error P, comma-separated (default: the goal)")
+    analyse = command("analyse", "stability analysis by linearisation (analysis.json and figures)")
+    common(analyse, "output folder: analysis.json and the analysis figures")
+    analyse.add_argument("--pose", help="pose error P, comma-separated: X,Y,Z,dalpha,dbeta for the rod, "
+                         "X,Z for the point (default: the goal)")
     analyse.add_argument("--theta", type=float, help="camera angle [rad] (default: camera.theta0)")
     analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
     analyse.add_argument("--compare", metavar="SCENARIO", help="also draw this scenario's camera-cycle "
                          "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)")
-    drawing = commands.add_parser("draw", help="draw the scenario's Drake diagram (Graphviz)")
+    drawing = command("draw", "draw the scenario's Drake diagram (Graphviz)")
     drawing.add_argument("scenario", help="scenario YAML file")
-    drawing.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    drawing.add_argument("--out", required=True, help="picture: .svg, .png or .dot")
+    overrides(drawing)
+    drawing.add_argument("--out", required=True, metavar="PICTURE",
+                         help="picture: .svg or .png (rendered by Graphviz's dot, Debian: graphviz; "
+                              "the .dot is written beside it) or .dot only")
     return parser
+
+
+def _join_negative_numbers(argv):
+    """``--pose -0.04,0.03`` -> ``--pose=-0.04,0.03`` (likewise --values, --theta)."""
+    joined = []
+    index = 0
+    while index < len(argv):
+        token = argv[index]
+        if token == "--":
+            joined.extend(argv[index:])
+            break
+        if token in _NUMERIC_OPTIONS and index + 1 < len(argv) and _NUMBERS.fullmatch(argv[index + 1]):
+            joined.append(f"{token}={argv[index + 1]}")
+            index += 2
+            continue
+        joined.append(token)
+        index += 1
+    return joined
 
 
 def _use_agg():
@@ -73,61 +159,103 @@ def _use_agg():
 
 
 def _draw(args):
-    from partial_servo.report.draw import draw  # defer heavy imports
+    _use_agg()
+    from partial_servo.report import draw as drawing  # defer heavy imports
+    from partial_servo.scenario import load_scenario
 
-    for path in draw(load_scenario(args.scenario, args.overrides), args.out):
+    drawing.check_draw_paths(args.out)
+    for path in drawing.draw(load_scenario(args.scenario, args.overrides), args.out):
         _logger.info("wrote %s", path)
-    return 0
+    return EXIT_OK
 
 
 def _analyse(args):
     _use_agg()
     # defer heavy imports
-    from partial_servo.analysis.study import analyse, parse_pose
-    from partial_servo.report.outputs import write_analysis
+    import numpy as np
 
+    from partial_servo.analysis import study
+    from partial_servo.report.outputs import check_output_folder, write_analysis
+    from partial_servo.scenario import ScenarioError, load_scenario
+
+    if args.theta is not None and not math.isfinite(args.theta):
+        raise ScenarioError(f"--theta must be a finite number (radians); got {args.theta}")
+    if args.out:
+        check_output_folder(args.out)
     scenario = load_scenario(args.scenario, args.overrides)
-    pose = parse_pose(args.pose, scenario.task) if args.pose else None
+    pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
     compare = load_scenario(args.compare) if args.compare else None
-    result, region = analyse(scenario, pose, args.theta, quick=args.quick, compare=compare)
+    result, region = study.analyse(scenario, pose, args.theta, quick=args.quick, compare=compare)
     if args.out:
         write_analysis(result, region, args.out)
     if "fewest_looks" in result:
-        study = result["fewest_looks"]
+        fewest = result["fewest_looks"]
         _logger.info("fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with "
-                     "the fallback", study["looks"], np.round(study["estimating"]["eig"], 4).tolist(),
-                     np.round(study["fallback"]["eig"], 4).tolist())
+                     "the fallback", fewest["looks"], np.round(fewest["estimating"]["eig"], 4).tolist(),
+                     np.round(fewest["fallback"]["eig"], 4).tolist())
     _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
     _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
     for policy, value in result["cycle"]["at_scenario"].items():
         _logger.info("contraction per step, policy %s, lam %g: %.4f", policy, scenario.controller.lam, value)
-    return 0
+    if not args.out:
+        _logger.info("nothing written: give --out DIR to write analysis.json and the figures")
+    return EXIT_OK
+
+
+def _inside(path, folder):
+    """``path`` relative to ``folder`` when it lies inside it, else None."""
+    path, folder = os.path.abspath(path), os.path.abspath(folder)
+    if path != folder and os.path.commonpath([path, folder]) == folder:
+        return os.path.relpath(path, folder)
+    return None
+
+
+def _write_text(path, text):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w", encoding="utf-8") as stream:
+        stream.write(text)
 
 
 def _simulate(args):
     _use_agg()
     # defer heavy imports
-    from partial_servo.pipeline import run
-    from partial_servo.report.outputs import summarise, write_run
+    from partial_servo import pipeline
+    from partial_servo.report import meshcat as viewer
+    from partial_servo.report.outputs import (check_output_file, check_output_folder, staged_file,
+                                              staged_folder, summarise, write_run)
+    from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
 
+    if args.out:
+        check_output_folder(args.out)
+    if args.record:
+        check_output_file(args.record, "--record")
     scenario = load_scenario(args.scenario, args.overrides)
     cell = isinstance(scenario.task, InsertionCell)
     if (args.meshcat or args.record) and not cell:
         raise ScenarioError("--meshcat and --record need the robot cell (a task: !InsertionCell scenario)")
     meshcat = None
     if args.meshcat or args.record:
-        meshcat = make_meshcat(args.meshcat_host)
+        meshcat = viewer.make_meshcat(args.meshcat_host)
         if args.meshcat:
             _logger.info("Meshcat: %s", meshcat.web_url())
-    if args.record:
-        os.makedirs(os.path.dirname(os.path.abspath(args.record)), exist_ok=True)
-    record = run(scenario, meshcat=meshcat, record_html=args.record, progress=sys.stderr.isatty(),
-                 realtime=bool(args.meshcat))
-    if args.record:
-        with open(args.record, "w", encoding="utf-8") as stream:
-            stream.write(meshcat.StaticHtml())
+    record = pipeline.run(scenario, meshcat=meshcat, record_html=args.record,
+                          progress=sys.stderr.isatty() and not args.quiet, realtime=bool(args.meshcat))
+    replay = meshcat.StaticHtml() if args.record else None
+    replay_in_out = _inside(args.record, args.out) if args.record and args.out else None
+    if args.record and replay_in_out is None:
+        with staged_file(args.record) as temp:
+            _write_text(temp, replay)
         _logger.info("wrote the Meshcat replay %s", args.record)
-    summary = write_run(record, args.out) if args.out else summarise(record)
+    if args.out:
+        with staged_folder(args.out) as folder:
+            summary = write_run(record, folder, stage=False)
+            if replay_in_out is not None:
+                _write_text(os.path.join(folder, replay_in_out), replay)
+        _logger.info("wrote %s", args.out)
+        if replay_in_out is not None:
+            _logger.info("wrote the Meshcat replay %s", args.record)
+    else:
+        summary = summarise(record)
     _logger.info("converged: %s, steps: %d, travel: %.6g, %.2f s simulation", summary["converged"],
                  summary["steps"], summary["travel"], summary["wall_time_s"])
     if "inserted" in summary:
@@ -138,39 +266,120 @@ def _simulate(args):
     elif "final_position_error_m" in summary:
         _logger.info("final position error %.3g mm, angle error %.3g deg",
                      1000 * summary["final_position_error_m"], summary["final_angle_error_deg"])
+    if not args.out:
+        _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat is still serving the scene; press Enter to quit. ")
-    return 0
+    return EXIT_OK
 
 
 def _sweep(args):
     _use_agg()
     # defer heavy imports
-    from partial_servo.report.outputs import write_sweep
-    from partial_servo.sweep import FIG5_PARAM, parse_values, run_fig5_rows, run_sweep
+    from partial_servo import sweep
+    from partial_servo.report.outputs import check_output_folder, write_sweep
 
-    values = parse_values(args.values)
-    records = run_sweep(args.scenario, args.param, values, args.overrides)
+    values = sweep.parse_values(args.values)
+    if args.out:
+        check_output_folder(args.out)
+    records = sweep.run_sweep(args.scenario, args.param, values, args.overrides, progress=not args.quiet)
     rows = None
-    if args.param == FIG5_PARAM and not args.no_fig5:
-        rows = run_fig5_rows(args.scenario, args.overrides)
+    if args.param == sweep.FIG5_PARAM and not args.no_fig5:
+        rows = sweep.run_fig5_rows(args.scenario, args.overrides)
     for value, record in zip(values, records):
         _logger.info("%s = %g: steps %d, travel %.4g, converged %s", args.param, value, record.steps,
                      record.travel, record.converged)
     if args.out:
         write_sweep(args.param, values, records, args.out, rows)
-    return 0
+    else:
+        _logger.info("nothing written: give --out DIR to write sweep.csv and the figures")
+    return EXIT_OK
+
+
+COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw}
+
+
+def _bad_input_errors():
+    """The exceptions that are a bad input (exit status 2)."""
+    from partial_servo.analysis.appendix_a import AppendixAError
+    from partial_servo.analysis.linearization import LinearizationError
+    from partial_servo.scenario import ScenarioError
+
+    return ScenarioError, LinearizationError, AppendixAError
+
+
+def _error(message):
+    print(f"partial-servo: error: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _not_an_interrupted_import(record):
+    """Drop pydrake's own report of a Ctrl-C during its initialisation (main says 'interrupted')."""
+    return "KeyboardInterrupt" not in str(record.msg)
+
+
+def _configure_logging(args):
+    """Root logging as before (INFO, or WARNING with --quiet); the package's own logger at the
+    chosen level; matplotlib's and PIL's kept at WARNING (their debug lines are noise)."""
+    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    logging.basicConfig(level=max(level, logging.INFO), format="%(levelname)s %(name)s: %(message)s")
+    for name in ("matplotlib", "PIL"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    logging.getLogger("drake").addFilter(_not_an_interrupted_import)
+    previous = _logger.level
+    _logger.setLevel(level)
+    return previous
+
+
+def _main(argv):
+    try:
+        args = _parser().parse_args(_join_negative_numbers(argv))
+    except _UsageError as error:
+        _error(error)
+        return EXIT_BAD_INPUT
+    except SystemExit as done:  # --help, --version
+        return done.code if isinstance(done.code, int) else EXIT_OK
+    if getattr(args, "verbose", False) and getattr(args, "quiet", False):
+        _error("-v/--verbose and -q/--quiet: choose one")
+        return EXIT_BAD_INPUT
+    previous = _configure_logging(args)
+    try:
+        bad_input = _bad_input_errors()
+        try:
+            return COMMANDS[args.command](args)
+        except bad_input as error:
+            _error(error)
+            return EXIT_BAD_INPUT
+        except OSError as error:  # the output paths were checked; the disk filled, a folder went away
+            where = f"{error.filename}: " if error.filename else ""
+            _error(f"cannot write the outputs: {where}{error.strerror or error}")
+            return EXIT_WRITE_FAILED
+    finally:
+        _logger.setLevel(previous)
+
+
+def _interrupted(error):
+    """Whether ``error`` is, or was raised because of, a KeyboardInterrupt (Ctrl-C while a
+    compiled module such as pydrake's initialises comes back as an ImportError caused by it)."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
 
 
 def main(argv=None):
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
+    """Run the command line on ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     try:
-        return {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw}[args.command](args)
-    except (ScenarioError, LinearizationError, AppendixAError) as error:
-        print(f"partial-servo: error: {error}", file=sys.stderr)
-        return 2
+        return _main(sys.argv[1:] if argv is None else list(argv))
+    except BaseException as error:
+        if not _interrupted(error):
+            raise
+        if sys.stderr.isatty():
+            print(file=sys.stderr)  # after a progress bar's line
+        print("partial-servo: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

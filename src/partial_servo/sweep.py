@@ -15,8 +15,22 @@ FIG5_PARAM = "controller.lam"
 FIG5_LAMBDAS = (0.95, 0.5, 0.2, 0.05)
 
 
+# The most values one sweep runs (each a simulation); more is refused before any is made.
+MAX_SWEEP_VALUES = 10_000
+
+# Sweeps of at most this many values check every value's scenario before the first run; longer
+# ones check the first, the last, the smallest and the largest (the schema's ranges are
+# intervals), and load the others as they run.
+CHECK_ALL_UP_TO = 100
+
+
 def parse_values(text):
-    """"a,b,c" or "start:stop:step" (stop included when on the grid) -> list of floats."""
+    """"a,b,c" or "start:stop:step" (stop included when on the grid) -> list of floats.
+
+    Raises:
+        ScenarioError: not numbers, not finite, an empty or backward range, or more than
+            MAX_SWEEP_VALUES values (counted from the range before any list is built).
+    """
     text = text.strip()
     try:
         if ":" in text:
@@ -24,11 +38,22 @@ def parse_values(text):
             if len(parts) != 3:
                 raise ValueError
             start, stop, step = parts
+            if not all(np.isfinite(parts)):
+                raise ScenarioError(f"--values {text!r}: start, stop and step must be finite numbers")
             if step <= 0.0 or stop < start:
                 raise ScenarioError(f"--values {text!r}: need start <= stop and step > 0")
-            count = int(np.floor((stop - start) / step + 1e-9)) + 1
-            return [round(start + i * step, 12) for i in range(count)]
-        return [float(part) for part in text.split(",") if part.strip()]
+            count = np.floor((stop - start) / step + 1e-9) + 1
+            if not np.isfinite(count) or count > MAX_SWEEP_VALUES:
+                raise ScenarioError(f"--values {text!r}: {count:.3g} values; a sweep runs at most "
+                                    f"{MAX_SWEEP_VALUES} (a larger step or a shorter range)")
+            return [round(start + i * step, 12) for i in range(int(count))]
+        parts = [part for part in text.split(",") if part.strip()]
+        if len(parts) > MAX_SWEEP_VALUES:
+            raise ScenarioError(f"--values: {len(parts)} values; a sweep runs at most {MAX_SWEEP_VALUES}")
+        values = [float(part) for part in parts]
+        if not all(np.isfinite(values)):
+            raise ScenarioError(f"--values {text!r}: the values must be finite numbers")
+        return values
     except ScenarioError:
         raise
     except ValueError:
@@ -54,10 +79,22 @@ def run_sweep(path, param, values, overrides=None, progress=True):
     """
     if not values:
         raise ScenarioError("--values: no values given")
+    if len(values) > MAX_SWEEP_VALUES:
+        raise ScenarioError(f"--values: {len(values)} values; a sweep runs at most {MAX_SWEEP_VALUES}")
     _refuse_cell(load_scenario(path, overrides))
-    scenarios = [load_scenario(path, list(overrides or []) + [f"{param}={value!r}"]) for value in values]
+
+    def scenario_at(value):
+        return load_scenario(path, list(overrides or []) + [f"{param}={value!r}"])
+
+    # Check up front what can be checked cheaply; load the rest inside the progress bar.
+    if len(values) <= CHECK_ALL_UP_TO:
+        checked = {index: scenario_at(value) for index, value in enumerate(values)}
+    else:
+        ends = {0, len(values) - 1, int(np.argmin(values)), int(np.argmax(values))}
+        checked = {index: scenario_at(values[index]) for index in sorted(ends)}
     records = []
-    for scenario in tqdm(scenarios, desc=f"sweep {param}", disable=not progress):
+    for index, value in enumerate(tqdm(values, desc=f"sweep {param}", disable=not progress)):
+        scenario = checked.pop(index, None) or scenario_at(value)
         records.append(run(scenario))
     return records
 

@@ -3,7 +3,9 @@
     partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg
 
 Writes the DOT text next to the picture; ``dot`` (Debian's graphviz) renders SVG or PNG by the
-file's ending. Without ``dot`` only the .dot file is written, and the command says so.
+file's ending. Without ``dot`` only the .dot file is written, and the command fails with a
+one-line error saying so (exit status 2). Each file is written whole (a temporary file in its
+folder, then ``os.replace``).
 """
 
 import logging
@@ -12,9 +14,12 @@ import shutil
 import subprocess
 
 from partial_servo.pipeline import build
+from partial_servo.report.outputs import check_output_file, staged_file
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)
+
+EXTENSIONS = ("svg", "png", "dot")
 
 
 def build_for_drawing(scenario):
@@ -23,23 +28,46 @@ def build_for_drawing(scenario):
     return build(scenario).diagram
 
 
-def draw(scenario, out_path, max_depth=1):
-    """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written."""
+def picture_paths(out_path):
+    """(picture's extension, .dot path) of ``out_path``; ScenarioError for another ending."""
     extension = os.path.splitext(out_path)[1].lower().lstrip(".")
-    if extension not in ("svg", "png", "dot"):
+    if extension not in EXTENSIONS:
         raise ScenarioError(f"--out {out_path!r}: the picture must end in .svg, .png or .dot")
+    return extension, os.path.splitext(out_path)[0] + ".dot"
+
+
+def check_draw_paths(out_path):
+    """Refuse, before the diagram is built, a bad picture path or ending (ScenarioError)."""
+    _, dot_path = picture_paths(out_path)
+    check_output_file(out_path)
+    if dot_path != out_path:
+        check_output_file(dot_path, "--out (its .dot file)")
+
+
+def draw(scenario, out_path, max_depth=1):
+    """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written.
+
+    Raises:
+        ScenarioError: a bad path or ending (before the diagram is built); Graphviz's ``dot``
+            missing (after the .dot file is written) or failing.
+    """
+    extension, dot_path = picture_paths(out_path)
+    check_draw_paths(out_path)
+    dot = shutil.which("dot") if extension != "dot" else None
     dot_text = build_for_drawing(scenario).GetGraphvizString(max_depth=max_depth)
-    folder = os.path.dirname(os.path.abspath(out_path))
-    os.makedirs(folder, exist_ok=True)
-    dot_path = os.path.splitext(out_path)[0] + ".dot"
-    with open(dot_path, "w", encoding="utf-8") as stream:
-        stream.write(dot_text)
     written = [dot_path]
-    if extension != "dot":
-        dot = shutil.which("dot")
-        if dot is None:
-            _logger.warning("Graphviz's dot is not installed (Debian: graphviz); wrote only %s", dot_path)
-            return written
-        subprocess.run([dot, f"-T{extension}", dot_path, "-o", out_path], check=True, capture_output=True)
-        written.append(out_path)
+    with staged_file(dot_path) as dot_temp:
+        with open(dot_temp, "w", encoding="utf-8") as stream:
+            stream.write(dot_text)
+        if extension != "dot" and dot is not None:
+            with staged_file(out_path) as picture_temp:
+                result = subprocess.run([dot, f"-T{extension}", dot_temp, "-o", picture_temp],
+                                        capture_output=True, text=True)
+                if result.returncode != 0:
+                    detail = " ".join((result.stderr or "").split()) or f"exit status {result.returncode}"
+                    raise ScenarioError(f"Graphviz's dot could not render {out_path}: {detail}")
+            written.append(out_path)
+    if extension != "dot" and dot is None:
+        raise ScenarioError(f"Graphviz's dot is not installed (Debian: apt install graphviz); wrote only "
+                            f"{dot_path} (--out a .dot file draws only the description)")
     return written

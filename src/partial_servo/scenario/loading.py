@@ -8,7 +8,9 @@ silently picks the union's first alternative and drops the file's other task fie
 
 Before the typed load, the keys of the file and of the overrides are walked against the schema,
 so that an unknown key is named with its full path and a suggestion (today's path for a flat
-name of the earlier schema, or the closest valid path).
+name of the earlier schema, or the closest valid path). A key given twice in one mapping (which
+YAML loaders silently resolve to the last value) is refused with its line, and a key set to
+null is named as unset.
 """
 
 import copy
@@ -16,6 +18,7 @@ import dataclasses
 import difflib
 import textwrap
 
+import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 from partial_servo.scenario.schema import NOT_APPLICABLE, TASK_TYPES, Scenario, ScenarioError
@@ -41,6 +44,41 @@ def one_line(error):
     return " ".join(str(error).split())
 
 
+def _check_duplicate_keys(text, where):
+    """A key given twice in one mapping of the YAML ``text``: ScenarioError naming it and its line.
+
+    Composes the node tree with PyYAML (no construction: the task's tags need no constructor);
+    text PyYAML cannot compose is left to the loader's own error."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return
+    stack, seen_nodes = [root], set()
+    while stack:
+        node = stack.pop()
+        if node is None or id(node) in seen_nodes:
+            continue
+        seen_nodes.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            keys = {}
+            for key, value in node.value:
+                if isinstance(key, yaml.ScalarNode) and key.tag != "tag:yaml.org,2002:merge":
+                    if key.value in keys:
+                        raise ScenarioError(
+                            f"{where}: duplicate key {key.value!r} at line {key.start_mark.line + 1} "
+                            f"(first given at line {keys[key.value] + 1})")
+                    keys[key.value] = key.start_mark.line
+                stack.extend((key, value))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+
+
+def _is_empty(text):
+    """Nothing but blank lines, comments and document markers."""
+    return all(not line.strip() or line.lstrip().startswith("#") or line.strip() in ("---", "...")
+               for line in text.splitlines())
+
+
 def _nested(dotted_key, value):
     data = value
     for part in reversed(dotted_key.split(".")):
@@ -64,6 +102,7 @@ def parse_overrides(overrides):
         key = key.strip()
         if not sep or not key or any(not part for part in key.split(".")):
             raise ScenarioError(f"override {item!r} is not KEY=VALUE (KEY a dotted path such as controller.lam)")
+        _check_duplicate_keys(f"value: {text}", f"override {item!r}")
         try:
             value = yaml_load(data=f"value: {text}")["value"]
         except Exception as error:  # the yaml parser's errors are RuntimeError
@@ -167,6 +206,8 @@ def _typed_load(data, task_tag, defaults, where):
                                 defaults=defaults)
             except Exception as key_error:
                 message = f"key {path!r}: {one_line(key_error)}"
+                if value is None:  # yaml_load_typed's own error is a TypeError about NoneType
+                    message = f"{path} must be set (got null)"
                 break
         raise ScenarioError(f"{where}: {message}")
 
@@ -196,8 +237,14 @@ def load_scenario(path, overrides=None):
     try:
         with open(path, encoding="utf-8") as stream:
             text = stream.read()
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (UTF-8) file; a scenario is a YAML file") from None
     except OSError as error:
-        raise ScenarioError(f"cannot read scenario file {path}: {error.strerror}")
+        raise ScenarioError(f"cannot read scenario file {path}: {error.strerror}") from None
+    if _is_empty(text):
+        raise ScenarioError(f"{path}: the file is empty; a scenario needs at least "
+                            f"'task: !Tag {{...}}' (see diagrams/*.yaml)")
+    _check_duplicate_keys(text, path)
     try:
         raw = yaml_load(data=text)
     except Exception as error:
