@@ -75,3 +75,9 @@ def test_push_along_rod_moves_the_vertical_step_along_the_rods_axis():
     added = pushed[:3] - move[:3] + np.array([0.0, move[1], 0.0])
     np.testing.assert_allclose(np.cross(added, [0.2, 1.0, -0.1]), 0.0, atol=1e-15)
     np.testing.assert_array_equal(move, [0.001, -0.004, 0.002, 0.01, -0.02])  # not modified
+
+
+def test_a_run_that_stops_early_ends_its_progress_bar_at_100_percent(capsys):
+    record = run(load_scenario(scenario_path("rod_3d.yaml")), progress=True)
+    err = capsys.readouterr().err
+    assert record.steps == 26 and "100%" in err and "26/26" in err

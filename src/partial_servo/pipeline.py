@@ -10,6 +10,7 @@ depth for the cell); after ``stop.max_steps`` moves the run ends anyway (max_ste
 The phases (build, simulation) are timed here, outside the systems.
 """
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from partial_servo.cell.diagram import add_meshcat_markers, build_cell_diagram, cell_rows, inserted_at
 from partial_servo.kinematic_diagram import build_kinematic_diagram
@@ -167,12 +169,16 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
 
     simulator.set_monitor(monitor)
     built_at = time.perf_counter()
-    simulator.Initialize()
-    if meshcat is not None:  # after Initialize: the visualizer clears its tree there
-        add_meshcat_markers(meshcat, built, scenario)
-    simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
+    # Log lines go through tqdm while the bar is shown, so that they do not split its line.
+    with logging_redirect_tqdm() if bar is not None else contextlib.nullcontext():
+        simulator.Initialize()
+        if meshcat is not None:  # after Initialize: the visualizer clears its tree there
+            add_meshcat_markers(meshcat, built, scenario)
+        simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
     simulated_at = time.perf_counter()
     if bar is not None:
+        bar.total = bar.n  # a run that stopped early ends its bar at 100 %
+        bar.refresh()
         bar.close()
     if meshcat is not None and record_html:
         meshcat.StopRecording()
