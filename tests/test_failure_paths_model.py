@@ -142,3 +142,12 @@ def test_region_explains_where_the_analysis_is_undefined():
         assert ax.get_facecolor()[:3] != (1.0, 1.0, 1.0)
         labels = " ".join(text.get_text() for text in ax.get_legend().get_texts())
         assert "undefined" in labels and "w_J = 0" in labels
+
+
+def test_the_point_tasks_messages_do_not_mention_the_rod():
+    from partial_servo.scenario import ScenarioError, load_scenario
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(scenario_path("point_2d.yaml"), ["task.p0=[0, -25]"])
+    assert "rod" not in str(info.value) and "the point is behind the camera" in str(info.value)
+    with pytest.raises(ScenarioError, match="a rod is horizontal"):
+        load_scenario(scenario_path("rod_3d.yaml"), ["camera.measurement=perspective", "task.p0=[0, 0, -0.5, 0, 0]"])

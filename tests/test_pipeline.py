@@ -81,3 +81,22 @@ def test_a_run_that_stops_early_ends_its_progress_bar_at_100_percent(capsys):
     record = run(load_scenario(scenario_path("rod_3d.yaml")), progress=True)
     err = capsys.readouterr().err
     assert record.steps == 26 and "100%" in err and "26/26" in err
+
+
+def test_log_lines_go_through_the_progress_bar(monkeypatch):
+    import contextlib
+
+    import partial_servo.pipeline as pipeline
+
+    entered = []
+
+    @contextlib.contextmanager
+    def spy():
+        entered.append(True)
+        yield
+
+    monkeypatch.setattr(pipeline, "logging_redirect_tqdm", spy)
+    run(load_scenario(scenario_path("point_2d.yaml")), progress=True)
+    assert entered == [True]
+    run(load_scenario(scenario_path("point_2d.yaml")), progress=False)
+    assert entered == [True]

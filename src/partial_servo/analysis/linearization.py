@@ -123,8 +123,7 @@ class FixedCameraLinearizer:
         _, valid = self.measure(theta, q)
         if not valid:
             raise LinearizationError(
-                "the pose is not measurable from this camera (behind the camera, w_H <= 0, or "
-                "the rod is horizontal in the image)")
+                f"the pose is not measurable from this camera ({self.scenario.task.unmeasurable})")
 
     def measure(self, theta, q):
         measurement = self.built.systems["measurement"]

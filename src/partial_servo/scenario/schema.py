@@ -73,6 +73,7 @@ class PointTask:
 
     maths = POINT_2D
     label = "point task"
+    unmeasurable = "the point is behind the camera"
 
     def validate(self):
         _finite_list("task.p0", self.p0, self.maths.pose_size)
@@ -122,6 +123,7 @@ class RodGeometry:
 
     maths = ROD_3D
     label = "rod task"
+    unmeasurable = "a point of the rods is behind the camera, or a rod is horizontal in the image"
 
     def validate(self):
         _finite_list("task.p0", self.p0, self.maths.pose_size)
@@ -685,7 +687,7 @@ class Scenario:
             X_WC = camera_pose_in_world(theta, self.camera.r, self.camera.axis_offset)
             _, valid = self.task.image_error(self.task.initial_pose(), X_WC, self.camera)
             require(bool(valid), f"the initial pose task.p0 is not measurable from the camera at theta = "
-                    f"{theta:g} (behind the camera, or the rod is horizontal in the image)")
+                    f"{theta:g} ({self.task.unmeasurable})")
 
 
 TASK_TYPES = (PointTask, RodTask, StereoRods, InsertionCell)
