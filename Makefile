@@ -36,8 +36,8 @@ test: $(STAMP) chromium
 check-install:
 	@set -e; repo=$$(pwd); tmp=$$(mktemp -d); \
 	rm -rf build; $(PYTHON) -m venv $$tmp/venv; $$tmp/venv/bin/pip install --quiet "$$repo"; rm -rf build; \
-	cd $$tmp; for f in point_2d rod_3d stereo_occluded rod_insertion; do \
-	  $$tmp/venv/bin/partial-servo simulate $$repo/diagrams/$$f.yaml --set stop.max_steps=3 --out $$tmp/out/$$f; \
+	cd $$tmp; for path in $$repo/diagrams/*.yaml; do f=$$(basename $$path .yaml); \
+	  $$tmp/venv/bin/partial-servo simulate $$path --set stop.max_steps=3 --out $$tmp/out/$$f; \
 	  test -s $$tmp/out/$$f/summary.json; done; \
 	echo "check-install: the installed package ran every scenario from $$tmp"; rm -rf $$tmp
 
