@@ -18,7 +18,8 @@ A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. F
 pair prints the success rate (converged within --max-steps; a run that raises counts as failed,
 its error printed), looks median / p95 / max over the converged runs, the largest |camera_step|
 seen, and for the estimating controller the median (over all runs) of the steps moved by the
-seed's law (law == 0). Writes OUT/looks.json and
+seed's law (law == 0), and the camera's reversals (turns back) per run, median and max. Writes
+OUT/looks.json and
 OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
 """
 
@@ -105,17 +106,25 @@ def draw_starts(scenario, rng, trials, calibration_range, pixel_noise, estimator
     return starts, redrawn
 
 
+def camera_reversals(camera_step):
+    """How often the camera turned back: sign changes between consecutive non-zero steps."""
+    signs = np.sign(camera_step[camera_step != 0.0])
+    return int(np.sum(signs[1:] != signs[:-1]))
+
+
 def one_run(scenario):
-    """(converged, looks, max |camera_step|, steps by the seed's law or None, error or None) of
-    one run; a run that raises counts as not converged (looks = max_steps), its error kept."""
+    """(converged, looks, max |camera_step|, steps by the seed's law or None, error or None,
+    camera reversals before convergence) of one run; a run that raises counts as not converged
+    (looks = max_steps), its error kept."""
     try:
         record = run(scenario)
     except Exception as error:  # noqa: BLE001 - a crash in src/ is a failed run, reported
-        return False, int(scenario.stop.max_steps), 0.0, None, f"{type(error).__name__}: {error}"
+        return False, int(scenario.stop.max_steps), 0.0, None, f"{type(error).__name__}: {error}", 0
     camera_step = float(np.max(np.abs(record.camera_step))) if record.camera_step.size else 0.0
     law = record.extra.get("law")
     seed_law = None if law is None else int(np.sum(law[: record.steps] == 0))
-    return bool(record.converged), int(record.steps), camera_step, seed_law, None
+    reversals = camera_reversals(np.asarray(record.camera_step[: record.steps]))
+    return bool(record.converged), int(record.steps), camera_step, seed_law, None, reversals
 
 
 def summarise(runs, max_steps):
@@ -133,6 +142,8 @@ def summarise(runs, max_steps):
         "looks_max": int(good.max()) if good.size else None,
         "max_abs_camera_step": float(max(r[2] for r in runs)),
         "seed_law_steps_median": float(np.median(seed_law)) if seed_law else None,
+        "camera_reversals_median": float(np.median([r[5] for r in runs])),
+        "camera_reversals_max": int(max(r[5] for r in runs)),
         "errors": [{"run": i, "error": r[4]} for i, r in enumerate(runs) if r[4] is not None],
         "looks": [int(v) for v in looks],
         "converged_runs": [bool(v) for v in converged],
@@ -147,12 +158,13 @@ def fmt(value, digits=1):
 def print_table(title, results, camera_step):
     print(f"\n{title}")
     print(f"  {'controller/policy':28s} {'success':>8s} {'median':>7s} {'p95':>7s} {'max':>5s} "
-          f"{'max|dtheta|':>11s} {'seed-law steps':>14s}")
+          f"{'max|dtheta|':>11s} {'seed-law steps':>14s} {'reversals med/max':>18s}")
     for name, result in results.items():
         flag = "" if result["max_abs_camera_step"] <= camera_step + 1e-12 else "  (> camera.step!)"
         print(f"  {name:28s} {100 * result['success_rate']:7.1f}% {fmt(result['looks_median']):>7s} "
               f"{fmt(result['looks_p95']):>7s} {fmt(result['looks_max'], 0):>5s} "
-              f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s}{flag}")
+              f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s} "
+              f"{fmt(result['camera_reversals_median']):>10s} / {result['camera_reversals_max']:<5d}{flag}")
         for error in result["errors"]:
             print(f"    run {error['run']} raised {error['error']} (counted as not converged)")
 
