@@ -151,3 +151,15 @@ def test_the_point_tasks_messages_do_not_mention_the_rod():
     assert "rod" not in str(info.value) and "the point is behind the camera" in str(info.value)
     with pytest.raises(ScenarioError, match="a rod is horizontal"):
         load_scenario(scenario_path("rod_3d.yaml"), ["camera.measurement=perspective", "task.p0=[0, 0, -0.5, 0, 0]"])
+
+
+def test_the_cycle_studys_static_camera_is_not_warned_about(caplog):
+    from partial_servo.analysis.cycle import policy_angles
+    from partial_servo.scenario import load_scenario
+    rod = load_scenario(scenario_path("rod_3d.yaml"))
+    with caplog.at_level(logging.WARNING):
+        angles = policy_angles(rod, 0.3, 5, "static")
+    assert len(angles) == 5 and "cannot converge" not in caplog.text
+    with caplog.at_level(logging.WARNING):
+        load_scenario(scenario_path("rod_3d.yaml"), ["policy.name=static"])
+    assert "cannot converge" in caplog.text  # a user's static camera still is

@@ -79,5 +79,6 @@ def policy_angles(scenario, lam, steps, policy=None, camera_step=None, scale=1e-
         changes["policy.name"] = policy
     if camera_step is not None:
         changes["camera.step"] = float(camera_step)
-    record = run(variant(scenario, changes, check_gain=False), stop_at_convergence=False)
+    # The static camera is one of the policies compared: its warning is the study's point, not news.
+    record = run(variant(scenario, changes, check_gain=False, warn=False), stop_at_convergence=False)
     return record.theta[:steps, 0]

@@ -267,14 +267,15 @@ def load_scenario(path, overrides=None):
     return scenario.validate()
 
 
-def variant(scenario, changes, check_gain=True):
+def variant(scenario, changes, check_gain=True, warn=True):
     """A validated copy of ``scenario`` with ``changes`` {dotted path: value} applied.
 
     The analysis makes its variants with this (another lam, camera angle, start, calibration):
     each goes through the same path as a ``--set`` override (the keys, whether they apply to the
     task, the types, then the ranges), so a variant is as valid as a file; ``check_gain=False``
-    lets lam leave (0, 2) (the cycle study crosses lam = 2 on purpose). The original is not
-    changed.
+    lets lam leave (0, 2) (the cycle study crosses lam = 2 on purpose); ``warn=False`` keeps
+    the warnings about runs that cannot converge quiet (a study that makes such variants on
+    purpose, the static camera of the cycle study). The original is not changed.
     """
     data = {}
     for path, value in changes.items():
@@ -283,7 +284,7 @@ def variant(scenario, changes, check_gain=True):
     tag = f"!{type(scenario.task).__name__}"
     _check_keys(data, Scenario, "variant", type(scenario.task))
     _check_applicable(data, type(scenario.task), "variant")
-    return _typed_load(data, tag, copy.deepcopy(scenario), "variant").validate(check_gain=check_gain)
+    return _typed_load(data, tag, copy.deepcopy(scenario), "variant").validate(check_gain=check_gain, warn=warn)
 
 
 def scenario_as_dict(scenario):

@@ -638,10 +638,11 @@ class Scenario:
                                 first_subtask=self.policy.first_subtask_index(self.task),
                                 k=self.calibration.believed_scale(self.camera))
 
-    def validate(self, check_gain=True):
-        """Check every block and the checks across blocks; return self. Warn about a static
-        camera (with a rank-deficient J it cannot converge) and about fixed cameras whose views
-        never span the pose space (Theorem 1: :meth:`StereoRods.spanning_problem`)."""
+    def validate(self, check_gain=True, warn=True):
+        """Check every block and the checks across blocks; return self. With ``warn``, warn
+        about a static camera (with a rank-deficient J it cannot converge) and about fixed
+        cameras whose views never span the pose space (Theorem 1:
+        :meth:`StereoRods.spanning_problem`)."""
         task = self.task
         task.validate()
         self.camera.validate()
@@ -669,12 +670,12 @@ class Scenario:
         require(self.calibration.base_to_table_error == 0.0,
                 "calibration.base_to_table_error applies only to the robot cell")
         self._check_initial_view()
-        if self.moving_camera and self.policy.name == "static":
+        if warn and self.moving_camera and self.policy.name == "static":
             _logger.warning(
                 "policy 'static' with a rank-deficient image Jacobian (rank %d < %d): the pose error "
                 "along the null space is never corrected, the loop cannot converge",
                 task.maths.rank, task.maths.pose_size)
-        if isinstance(task, StereoRods):
+        if warn and isinstance(task, StereoRods):
             problem = task.spanning_problem(self.calibration.believed_scale(self.camera),
                                             self.controller.rank_tolerance)
             if problem is not None:
