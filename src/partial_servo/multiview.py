@@ -208,8 +208,10 @@ def update(model, x_prior, sigma_prior, E, theta, valid):
     inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
     sigma = bound_covariance(model, sigma_prior * inflation[:, None, None])
     x = x_prior.copy()
-    for _ in range(model.iterations):
-        h, H, R, ok = linearize_measurement(model, x, theta)
+    h, H, R, ok = h0, H0, R0, predictable  # the first iterate is the prior: linearised above
+    for iteration in range(model.iterations):
+        if iteration:
+            h, H, R, ok = linearize_measurement(model, x, theta)
         K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)  # Sigma H^T S^-1
         step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
         # A step into the region where the image is undefined (a point behind the camera, a rod
