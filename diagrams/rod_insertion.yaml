@@ -18,14 +18,18 @@ task: !InsertionCell
     px: 1.5
     slope: 0.01
     steps: 6                         # ... on 6 consecutive images ...
-    span: 0.6                        # ... whose camera angles span 0.6 rad
+    span: 1.2                        # ... whose camera angles span 1.2 rad (the final check;
+                                     # the camera sweeps on while the run lasts, docs/ROBOT_CELL.md)
   insertion_depth: 0.02              # stop 20 mm deep [m]
   push_along_rod: true               # insertion: the vertical move is made along the rod's own axis
-  plant:                             # Drake's MultibodyPlantConfig
+  jam_force_n: 2.0                   # stuck short of the depth while pressed harder than this: jammed
+  plant:                             # Drake's MultibodyPlantConfig: SAP (lagged) with point contact
     time_step: 0.002
+    contact_model: point             # or hydroelastic_with_fallback (same outcomes, 2x slower in contact)
+    discrete_contact_approximation: lagged
   visualization:                     # Drake's VisualizationConfig (Meshcat: --meshcat, --record)
     publish_proximity: false
-    publish_contacts: false
+    publish_contacts: true             # contact forces (ContactVisualizer)
     publish_inertia: false
 camera:
   theta0: 0.0

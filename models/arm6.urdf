@@ -2,8 +2,11 @@
 <!-- A 6-DOF arm of industrial proportions (PUMA-like: yaw, shoulder, elbow, spherical wrist),
      primitive shapes only, holding a short rod welded to its flange. Frames: base frame at the
      floor, z up; the flange's +x axis is the tool axis; the rod runs along it. Link masses are
-     nominal (the joints are position controlled by the plant's implicit PD). -->
-<robot name="arm6">
+     nominal. Collision geometry (the forearm, the wrist, the flange and the rod) repeats the
+     visual shapes; the rod's is also a compliant hydroelastic cylinder (used only when
+     task.plant.contact_model asks for hydroelastic contact; point contact is the default).
+     Joint effort limits are the actuators' torque limits (enforced by the plant's PD). -->
+<robot name="arm6" xmlns:drake="http://drake.mit.edu">
   <material name="arm_grey"><color rgba="0.55 0.57 0.60 1"/></material>
   <material name="arm_dark"><color rgba="0.25 0.26 0.28 1"/></material>
   <material name="rod_red"><color rgba="0.85 0.10 0.10 1"/></material>
@@ -23,24 +26,29 @@
   <link name="link3">
     <inertial><origin xyz="0.17 0 0"/><mass value="2"/><inertia ixx="0.003" iyy="0.03" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.17 0 0"/><geometry><box size="0.36 0.05 0.05"/></geometry><material name="arm_grey"/></visual>
+    <collision><origin xyz="0.17 0 0"/><geometry><box size="0.36 0.05 0.05"/></geometry><drake:proximity_properties><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
   <link name="link4">
     <inertial><origin xyz="0.03 0 0"/><mass value="0.5"/><inertia ixx="0.0005" iyy="0.0005" izz="0.0005" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.03 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.03" length="0.06"/></geometry><material name="arm_dark"/></visual>
+    <collision><origin xyz="0.03 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.03" length="0.06"/></geometry><drake:proximity_properties><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
   <link name="link5">
     <inertial><origin xyz="0.03 0 0"/><mass value="0.4"/><inertia ixx="0.0004" iyy="0.0004" izz="0.0004" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.02 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.025" length="0.05"/></geometry><material name="arm_dark"/></visual>
+    <collision><origin xyz="0.02 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.025" length="0.05"/></geometry><drake:proximity_properties><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
   <link name="link6">
     <inertial><origin xyz="0.02 0 0"/><mass value="0.2"/><inertia ixx="0.0002" iyy="0.0002" izz="0.0002" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.015 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.02" length="0.03"/></geometry><material name="arm_grey"/></visual>
+    <collision><origin xyz="0.015 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.02" length="0.03"/></geometry><drake:proximity_properties><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
   <!-- The rod: radius 5 mm, length 0.10 m, from 0.03 m to 0.13 m along the flange axis. Its
        far end (x = 0.13) is the controlled point; the rod's own body gives it its own label. -->
   <link name="rod">
     <inertial><origin xyz="0.08 0 0"/><mass value="0.02"/><inertia ixx="1e-6" iyy="2e-5" izz="2e-5" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0.08 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.005" length="0.10"/></geometry><material name="rod_red"/></visual>
+    <collision><origin xyz="0.08 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.005" length="0.10"/></geometry><drake:proximity_properties><drake:compliant_hydroelastic/><drake:hydroelastic_modulus value="5e7"/><drake:mesh_resolution_hint value="0.002"/><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
 
   <joint name="joint1" type="revolute"><parent link="base"/><child link="link1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>

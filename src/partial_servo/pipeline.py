@@ -22,7 +22,7 @@ from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from partial_servo.cell.diagram import add_meshcat_markers, build_cell_diagram, cell_rows, inserted_at
+from partial_servo.cell.diagram import CellStop, add_meshcat_markers, build_cell_diagram, cell_rows
 from partial_servo.kinematic_diagram import build_kinematic_diagram
 from partial_servo.scenario import InsertionCell, PointTask, RodTask, StereoRods
 from partial_servo.stereo_diagram import build_stereo_diagram
@@ -109,7 +109,7 @@ def build(scenario, meshcat=None):
         built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
     elif task_type is InsertionCell:
         built = build_cell_diagram(scenario, meshcat)
-        built.done = lambda sample: inserted_at(built, scenario, sample)
+        built.done = CellStop(built, scenario)
         built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
     else:
         raise TypeError(f"no diagram for a task of type {task_type.__name__}")

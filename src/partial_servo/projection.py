@@ -123,10 +123,12 @@ def point_image_error(q, X_WC_vector, f, model, p_WT=(0.0, 0.0, 0.0), noise=None
 
 
 def rod_image_error(q, X_WC_vector, f, model, alpha_d, beta_d, rod_length, pipe_length,
-                    p_WT=(0.0, 0.0, 0.0), noise=None):
+                    p_WT=(0.0, 0.0, 0.0), noise=None, goal_offset=0.0):
     """Image error of the 3-D rod task (seed eq. 8): E = (ix, iy, i_alpha - i_alpha_d).
 
     ix, iy are the lower endpoint's image minus the goal's (the pipe's upper endpoint) image.
+    With ``goal_offset`` g [px] the goal is g above the pipe's upper end along the pipe's image
+    line, as the robot cell's alignment stage measures it: E -= (g i_alpha_pipe, g, 0).
 
     Args:
         q: (..., 5) absolute rod pose (X, Y, Z, alpha, beta) in T.
@@ -159,6 +161,6 @@ def rod_image_error(q, X_WC_vector, f, model, alpha_d, beta_d, rod_length, pipe_
     safe = np.where(valid[..., None, None], image, 0.0 * image + np.array([[0.0, 1.0], [0.0, 0.0]] * 2))
     slope_pipe = image_slope(safe[..., 0, :], safe[..., 1, :])
     slope_rod = image_slope(safe[..., 2, :], safe[..., 3, :])
-    E = np.stack([image[..., 2, 0] - image[..., 0, 0], image[..., 2, 1] - image[..., 0, 1],
-                  slope_rod - slope_pipe], axis=-1)
+    E = np.stack([image[..., 2, 0] - image[..., 0, 0] - goal_offset * slope_pipe,
+                  image[..., 2, 1] - image[..., 0, 1] - goal_offset, slope_rod - slope_pipe], axis=-1)
     return np.where(valid[..., None], E, 0.0 * E), valid

@@ -193,7 +193,7 @@ class AlignmentRun:
     theta_high: float = 0.0
 
 
-def next_stage(run, E, valid, theta, alignment):
+def next_stage(run, E, valid, theta, alignment, confirmed=True):
     """The stage switch (seed sec. 5): from alignment to insertion once |ix|, |iy| <
     ``alignment.px`` and |i_alpha| < ``alignment.slope`` on ``alignment.steps`` consecutive
     images whose camera angles span at least ``alignment.span``. One view cannot tell an error
@@ -204,14 +204,15 @@ def next_stage(run, E, valid, theta, alignment):
     Args:
         run: :class:`AlignmentRun` before this image; E: (3,) its image error; valid: whether
         E was measured; theta: its camera angle [rad]; alignment: the scenario's
-        :class:`partial_servo.scenario.Alignment`.
+        :class:`partial_servo.scenario.Alignment`; confirmed: a further condition on the image
+        being aligned (the fewest-looks controller's: the estimate agrees).
 
     Returns:
         The :class:`AlignmentRun` after this image.
     """
     if run.stage != ALIGNMENT or not valid:
         return run
-    close = abs(E[0]) < alignment.px and abs(E[1]) < alignment.px and abs(E[2]) < alignment.slope
+    close = confirmed and abs(E[0]) < alignment.px and abs(E[1]) < alignment.px and abs(E[2]) < alignment.slope
     if not close:
         return AlignmentRun(ALIGNMENT, 0, run.theta_low, run.theta_high)
     if run.count == 0:

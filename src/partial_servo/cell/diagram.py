@@ -9,12 +9,14 @@ Wiring::
     JacobianController.move -> ArmMotion (task-space IK), CameraPolicy
     CameraPolicy.camera_step -> TableCommand
     ArmMotion.desired_state, TableCommand.desired_state -> the plant's implicit PD
+    ArmMotion.feedforward (gravity compensation) -> the plant's actuation
+    plant.contact_results -> ContactMonitor (every plant step) -> logged contact force
 
 The controller and the camera policy are the very systems of the kinematic diagrams. The run is
 the one pipeline's (:func:`partial_servo.pipeline.run`): loggers sample every camera period
 (timing in :mod:`partial_servo.cell.systems`), a monitor stops the simulator once the rod's end
-is ``task.insertion_depth`` deep, and the depth, the axis offset and the angle are computed
-afterwards from the logged plant state (:func:`cell_rows`).
+is ``task.insertion_depth`` deep or has jammed (:class:`CellStop`), and the depth, the axis
+offset and the angle are computed afterwards from the logged plant state (:func:`cell_rows`).
 """
 
 import math
@@ -24,21 +26,31 @@ from pydrake.geometry import Rgba, Sphere
 from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.visualization import ApplyVisualizationConfig
 
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
+from partial_servo.cell.fewest_looks import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
-from partial_servo.cell.systems import (ArmCounters, ArmMotion, CrossingPointMeasurement,
+from partial_servo.cell.systems import (ArmCounters, ArmMotion, ContactMonitor, CrossingPointMeasurement,
                                         CrossingPointParameters, TableCommand)
-from partial_servo.frames import R_WT
+from partial_servo.frames import R_WT, camera_pose_in_world, points_in_camera_frame
 from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers, connect_controller_and_policy
 from partial_servo.scenario import ScenarioError
+from partial_servo.multiview import tolerance_weights
 from partial_servo.systems import CameraPolicy, JacobianController
+from partial_servo.systems.multiview import ActiveCameraPolicy, MultiViewEstimator
 
 # The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
 NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
+# Jammed: in the insertion stage, JAM_LOOKS consecutive looks whose moves each pressed the robot
+# with more than task.jam_force_n and together took the rod's end less than JAM_PROGRESS deeper.
+JAM_LOOKS = 4
+JAM_PROGRESS = 0.0005  # [m]
+# The contact monitor reads the plant's contact results every this many plant steps (10 ms at
+# the default 2 ms: a contact lasts longer than that in these quasi-static moves; every step
+# costs 10 ms of Python per look, see bench/bench_insertion.py).
+CONTACT_SAMPLE_STEPS = 5
 
 
 def start_configuration(kinematics, task):
@@ -48,6 +60,26 @@ def start_configuration(kinematics, task):
         raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
                             f"({result.reason}, residual {result.residual:.3g})")
     return result.q
+
+
+def check_start_in_view(scenario, kinematics, q0):
+    """Refuse (ScenarioError) a start the camera cannot measure from camera.theta0: the rod's
+    lower end and the pipe's upper end must project in front of the true camera and inside the
+    image with a margin of one line spacing (the measurement needs crossing lines on both sides).
+    Analytic pinhole projection of the true poses (the renderer's model, the cell's camera)."""
+    task, camera = scenario.task, scenario.camera
+    tip_W, _ = kinematics.tip_and_axis_W(q0)
+    points = {"the rod's lower end": tip_W, "the pipe's upper end": np.array([0.0, 0.0, task.pipe_top_height])}
+    X_WC = camera_pose_in_world(camera.theta0, camera.r, camera.axis_offset, (0.0, 0.0, task.pipe_top_height))
+    margin = task.line_spacing
+    for name, p_W in points.items():
+        x, y, z = points_in_camera_frame(p_W[None, :], X_WC)[0]
+        u, v = (camera.f * x / z + 0.5 * task.width, camera.f * y / z + 0.5 * task.height) if z > 0 else (np.nan, np.nan)
+        if not (z > 0 and margin <= u <= task.width - margin and margin <= v <= task.height - margin):
+            where = f"projects to ({u:.0f}, {v:.0f}) px" if z > 0 else "is behind the camera"
+            raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is not in the camera's view from "
+                                f"camera.theta0 = {camera.theta0}: {name} {where}, outside the "
+                                f"{task.width}x{task.height} image less a {margin} px margin")
 
 
 def build_cell_diagram(scenario, meshcat=None):
@@ -72,41 +104,60 @@ def build_cell_diagram(scenario, meshcat=None):
     kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
     believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error)
     q0 = start_configuration(kinematics, task)
+    check_start_in_view(scenario, kinematics, q0)
     plant.SetDefaultPositions(cell.arm, q0)
     plant.GetJointByName("table_joint", cell.table).set_default_angle(camera.theta0)
 
+    fewest = scenario.uses_estimator
     systems = {
         "measurement": CrossingPointMeasurement(CrossingPointParameters(
             rod_label=cell.rod_label(), pipe_label=cell.pipe_label(), center=principal_point(params),
             focal=camera.f, spacing=task.line_spacing, goal_offset=task.goal_offset_px,
-            alignment=task.alignment, period=period)),
-        "controller": JacobianController(scenario.controller_parameters()),
-        "policy": CameraPolicy(scenario.policy_parameters(), task.maths, period, offset),
+            alignment=task.alignment, period=period, switch=not fewest)),
         "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod),
-        "table_command": TableCommand(camera.theta0, period, offset),
+        "table_command": TableCommand(camera.theta0, period, offset, sweep_step=camera.step,
+                                      first_direction=scenario.policy.first_direction),
     }
+    if fewest:
+        systems.update(_fewest_looks_systems(scenario, offset))
+    else:
+        systems["controller"] = JacobianController(scenario.controller_parameters())
+        systems["policy"] = CameraPolicy(scenario.policy_parameters(), task.maths, period, offset)
     for name, system in systems.items():
         builder.AddNamedSystem(name, system)
     measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
-    connect_controller_and_policy(builder, measurement, table.GetOutputPort("theta"), systems["controller"],
-                                  systems["policy"], arm_motion.GetInputPort("move"),
-                                  table.GetInputPort("camera_step"))
-    builder.Connect(measurement.GetOutputPort("stage"), arm_motion.GetInputPort("stage"))
+    if fewest:
+        stage, extra_ports = _connect_fewest_looks(builder, systems)
+    else:
+        connect_controller_and_policy(builder, measurement, table.GetOutputPort("theta"), systems["controller"],
+                                      systems["policy"], arm_motion.GetInputPort("move"),
+                                      table.GetInputPort("camera_step"))
+        stage, extra_ports = measurement.GetOutputPort("stage"), {}
+        builder.Connect(measurement.GetOutputPort("sweep"), table.GetInputPort("sweep"))
+    builder.Connect(stage, arm_motion.GetInputPort("stage"))
     builder.Connect(arm_motion.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
     builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
-    zero = builder.AddNamedSystem("zero_actuation", ConstantVectorSource(np.zeros(plant.num_actuators())))
-    builder.Connect(zero.get_output_port(0), plant.get_actuation_input_port())
+    builder.Connect(arm_motion.GetOutputPort("feedforward"), plant.get_actuation_input_port())
+    robot_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(cell.arm)]
+    contact = builder.AddNamedSystem("contact_monitor", ContactMonitor(
+        [body.index() for body in robot_bodies],
+        [g for body in robot_bodies for g in plant.GetCollisionGeometriesForBody(body)],
+        CONTACT_SAMPLE_STEPS * task.plant.time_step, period, offset))
+    builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port(0))
+    systems["contact_monitor"] = contact
     loggers = add_loggers(builder, {
         "plant_state": plant.get_state_output_port(),
         "theta": table.GetOutputPort("theta"),
         "image_error": measurement.GetOutputPort("image_error"),
         "valid": measurement.GetOutputPort("valid"),
-        "stage": measurement.GetOutputPort("stage"),
+        "stage": stage,
         "move": systems["controller"].GetOutputPort("move"),
         "camera_step": systems["policy"].GetOutputPort("camera_step"),
         "desired_state": arm_motion.GetOutputPort("desired_state"),
+        "contact_force": contact.GetOutputPort("contact_force"),
+        **extra_ports,
     })
     if meshcat is not None:
         # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
@@ -119,6 +170,53 @@ def build_cell_diagram(scenario, meshcat=None):
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers, cell=cell, sample_offset=offset,
                         extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB,
                                 "visualization_lcm": lcm if meshcat is not None else None})
+
+
+def _fewest_looks_systems(scenario, offset):
+    """The estimator on the cell's measurements, the cell's estimating controller (it runs the
+    stages) and the active or seed camera policy (:mod:`partial_servo.cell.fewest_looks`)."""
+    camera, period = scenario.camera, scenario.camera.period
+    model = cell_estimator_model(scenario)
+    weights = tolerance_weights(model, scenario.stop)
+    systems = {
+        "estimator": MultiViewEstimator(model, scenario.estimator.confident_std, weights, period, offset),
+        "controller": CellEstimatingController(scenario.controller_parameters(), scenario.controller.lam_estimate,
+                                               model, scenario.task, period, offset),
+    }
+    if scenario.policy.name == "active":
+        systems["policy"] = ActiveCameraPolicy(model, camera.step, weights, scenario.policy.first_direction,
+                                               period, offset)
+    else:
+        systems["policy"] = CameraPolicy(scenario.policy_parameters(), scenario.task.maths, period, offset)
+    return systems
+
+
+def _connect_fewest_looks(builder, systems):
+    """Wire measurement -> estimator -> controller -> arm, and the policy; return the stage
+    port (the controller's) and the extra ports to log (the estimate, the law)."""
+    measurement, estimator, controller, policy = (systems[k] for k in ("measurement", "estimator", "controller",
+                                                                        "policy"))
+    arm_motion, table = systems["arm_motion"], systems["table_command"]
+    theta = table.GetOutputPort("theta")
+    for name in ("image_error", "valid"):
+        builder.Connect(measurement.GetOutputPort(name), estimator.GetInputPort(name))
+        builder.Connect(measurement.GetOutputPort(name), controller.GetInputPort(name))
+    for system in (estimator, controller, policy):
+        builder.Connect(theta, system.GetInputPort("theta"))
+    builder.Connect(estimator.GetOutputPort("state_estimate"), controller.GetInputPort("state_estimate"))
+    builder.Connect(estimator.GetOutputPort("confident"), controller.GetInputPort("confident"))
+    for system in (estimator, arm_motion, policy):
+        builder.Connect(controller.GetOutputPort("move"), system.GetInputPort("move"))
+    if isinstance(policy, ActiveCameraPolicy):
+        builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
+        builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
+    else:
+        for name in ("image_error", "valid"):
+            builder.Connect(measurement.GetOutputPort(name), policy.GetInputPort(name))
+    builder.Connect(policy.GetOutputPort("camera_step"), table.GetInputPort("camera_step"))
+    ports = {"estimate": estimator.GetOutputPort("estimate"), "confident": estimator.GetOutputPort("confident"),
+             "law": controller.GetOutputPort("law")}
+    return controller.GetOutputPort("stage"), ports
 
 
 def pipe_axis_W(task):
@@ -154,12 +252,42 @@ def _arm_and_table_indices(cell):
     return arm, plant.GetJointByName("table_joint", cell.table).position_start()
 
 
-def inserted_at(built, scenario, sample):
-    """Whether the rod's end is ``task.insertion_depth`` deep in the logged ``sample`` (for the
-    monitor)."""
-    arm, _ = _arm_and_table_indices(built.cell)
-    tip_W, axis_W = built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][arm])
-    return insertion_geometry(scenario.task, tip_W, axis_W)[0] >= scenario.task.insertion_depth
+def jammed_rows(depth, force, stage, jam_force):
+    """Rows j at which the rod has jammed: the last :data:`JAM_LOOKS` moves (rows j - JAM_LOOKS
+    + 1 .. j) were all in the insertion stage and each pressed the robot with more than
+    ``jam_force`` [N] (the window's largest contact force), and together took the rod's end
+    less than :data:`JAM_PROGRESS` deeper (depth[j] - depth[j - JAM_LOOKS]). Arrays (n,)."""
+    depth, force, stage = np.asarray(depth, float), np.asarray(force, float), np.asarray(stage)
+    rows = np.zeros(depth.size, dtype=bool)
+    for j in range(JAM_LOOKS, depth.size):
+        window = slice(j - JAM_LOOKS + 1, j + 1)
+        rows[j] = bool(np.all(stage[window] == INSERTION) and np.all(force[window] > jam_force)
+                       and depth[j] - depth[j - JAM_LOOKS] < JAM_PROGRESS)
+    return rows
+
+
+class CellStop:
+    """The monitor's rule for the cell (``built.done``): the sample's rod end is
+    ``task.insertion_depth`` deep, or the rod has jammed (:func:`jammed_rows` on the samples so
+    far). Called once per sample, in order."""
+
+    def __init__(self, built, scenario):
+        self.built, self.task = built, scenario.task
+        self.depth, self.force, self.stage = [], [], []
+
+    def __call__(self, sample):
+        arm, _ = _arm_and_table_indices(self.built.cell)
+        tip_W, axis_W = self.built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][arm])
+        depth = insertion_geometry(self.task, tip_W, axis_W)[0]
+        self.depth.append(depth)
+        self.force.append(sample["contact_force"][0])
+        self.stage.append(sample["stage"][0])
+        if depth >= self.task.insertion_depth:
+            return True
+        if len(self.depth) <= JAM_LOOKS:
+            return False
+        recent = slice(-JAM_LOOKS - 1, None)
+        return bool(jammed_rows(self.depth[recent], self.force[recent], self.stage[recent], self.task.jam_force_n)[-1])
 
 
 def cell_rows(built, scenario, logs, root_context):
@@ -182,6 +310,7 @@ def cell_rows(built, scenario, logs, root_context):
     tip_W = np.array([g[0] for g in geometry])
     depth, axis_offset, angle_deg = (np.array([g[i] for g in geometry]) for i in (1, 2, 3))
     stage = logs["stage"][:, 0].astype(int)
+    force = logs["contact_force"][:, 0]
     X_BW = built.extras["X_WB"].inverse()
     rows = {
         "pose": np.array([kinematics.task(q) for q in q_arm]),
@@ -190,17 +319,29 @@ def cell_rows(built, scenario, logs, root_context):
     }
     extra = {"stage": stage, "q_arm": q_arm, "table_angle": positions[:, table], "tip_W": tip_W,
              "tip_B": np.array([X_BW @ p for p in tip_W]), "depth": depth, "axis_offset": axis_offset,
-             "angle_deg": angle_deg}
+             "angle_deg": angle_deg, "contact_force_n": force}
+    if "estimate" in logs:  # the fewest-looks loop's estimate (P from the pipe's top) and law
+        labels = task.maths.pose_labels
+        extra.update({f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)})
+        extra["confident"] = logs["confident"][:, 0] > 0.5
+        extra["law"] = logs["law"][:, 0].astype(int)
     arm_motion, measurement = built.systems["arm_motion"], built.systems["measurement"]
     counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(arm_motion.GetMyContextFromRoot(root_context)))
     renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
-    inserted = bool(np.any(depth >= task.insertion_depth))
+    reached = depth >= task.insertion_depth
+    inserted = bool(np.any(reached))
+    jammed = jammed_rows(depth, force, stage, task.jam_force_n) & ~np.logical_or.accumulate(reached)
     converged = inserted and float(angle_deg[-1]) < scenario.stop.angle_tolerance_deg
     starts = np.flatnonzero(stage == INSERTION)
     inside = depth > 0.0
+    touched = np.flatnonzero(force > 0.0)
     summary = {
         "converged": converged,
         "inserted": inserted,
+        "jammed": bool(np.any(jammed)),
+        "first_contact_step": int(touched[0]) if touched.size else None,
+        "max_contact_force_n": float(logs["contact_force"][-1, 2]),
+        "contact_steps": int(touched.size),
         "insertion_step": int(starts[0]) if starts.size else None,
         "final_angle_error_deg": float(angle_deg[-1]),
         "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
@@ -211,7 +352,7 @@ def cell_rows(built, scenario, logs, root_context):
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),
     }
-    return rows, extra, summary, depth >= task.insertion_depth
+    return rows, extra, summary, reached | jammed
 
 
 def add_meshcat_markers(meshcat, built, scenario):

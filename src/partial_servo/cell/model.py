@@ -8,20 +8,32 @@ C the camera (Drake's camera frame), P the turntable's platter.
 Models: ``arm6.urdf`` and ``turntable.urdf`` of the package ``partial_servo_models`` (the
 top-level ``models/`` folder, installed as package data; loaded by ``package://`` URL);
 the pipe is built here from the scenario's tilt, length and radii (a ring of boxes around a
-bore), welded to the world as its own body so that it has its own render label. The cell has
-no collision geometry: insertion is checked geometrically on the true state, never by contact.
-Gravity is off: the arm and the table are ideal position-controlled servos (the plant's implicit
-PD on every joint); an industrial controller compensates gravity.
+bore), welded to the world as its own body so that it has its own render label.
+
+Contact: the rod, the distal arm links (forearm, wrist, flange), the pipe's wall boxes and the
+platter carry collision geometry; MultibodyPlant's discrete contact solver (SAP, Drake's
+``discrete_contact_approximation``) resolves it with Coulomb friction mu = 0.3. The bore is
+free: its wall is the ring of boxes (a 16-gon of inradius ``bore_radius``). Point contact is the
+default (``task.plant.contact_model``; the choice is argued in docs/ROBOT_CELL.md); the rod is
+also a compliant hydroelastic cylinder and the wall boxes rigid hydroelastic, for
+``hydroelastic_with_fallback``. The arm's own bodies never collide with each other.
+
+Gravity is on. The arm and the table are position-controlled industrial joints: the plant's
+implicit joint PD (``set_controller_gains``) towards the desired state, plus a gravity
+feed-forward on the actuation input (:func:`gravity_feedforward`), the sum clamped by the
+plant to the URDF's effort limits.
 """
 
 import importlib.resources
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box, MakeRenderEngineVtk, RenderEngineVtkParams, Rgba, SceneGraph
+from pydrake.geometry import (AddContactMaterial, AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration,
+                             GeometryInstance, IllustrationProperties, MakeRenderEngineVtk, PerceptionProperties,
+                             ProximityProperties, RenderEngineVtkParams, RenderLabel, Rgba, SceneGraph)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
@@ -39,6 +51,11 @@ ROD_AXIS_E = np.array([1.0, 0.0, 0.0])
 # The joints' position servos (the plant's implicit PD) [N m / rad, N m s / rad].
 ARM_GAINS = PdControllerGains(p=400.0, d=40.0)
 TABLE_GAINS = PdControllerGains(p=200.0, d=30.0)
+# Contact: the wall's point-contact stiffness [N/m] (1 N presses it 10 um), Hunt-Crossley
+# dissipation [s/m] and Coulomb friction; the URDFs carry the same values for their shapes.
+CONTACT_STIFFNESS = 1.0e5
+CONTACT_DISSIPATION = 10.0
+FRICTION = CoulombFriction(0.3, 0.3)
 
 
 @dataclass(frozen=True)
@@ -122,8 +139,30 @@ def principal_point(params):
     return (params.width / 2.0, params.height / 2.0)
 
 
+def _register_visual(plant, body, X_BG, shape, name, color, label=None):
+    """Visual geometry on ``body``: illustration (Meshcat) always; perception (the camera's
+    renderer) only when a render ``label`` is given. Geometry the camera never needs to see
+    stays out of the renderer, which re-poses every dynamic perception geometry at every plant
+    step (SceneGraph updates its render engines with each geometry query)."""
+    instance = GeometryInstance(X_BG, shape, name)
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", Rgba(*color))
+    instance.set_illustration_properties(illustration)
+    if label is not None:
+        perception = PerceptionProperties()
+        perception.AddProperty("phong", "diffuse", Rgba(*color))
+        perception.AddProperty("label", "id", RenderLabel(label))
+        instance.set_perception_properties(perception)
+    return plant.RegisterVisualGeometry(body, instance)
+
+
 def _add_pipe(plant, params):
-    """A hollow pipe: a ring of boxes between the bore and the outer radius, top at p_WT."""
+    """A hollow pipe: a ring of boxes between the bore and the outer radius, top at p_WT.
+
+    The pipe is its own body (welded to the world; its index is its render label), but its
+    shapes are registered on the world body: anchored geometry is never re-posed, neither by
+    the broadphase nor by the renderer, at the plant's rate (on the pipe body, its 16 boxes
+    more than doubled the plant's cost per look)."""
     instance = plant.AddModelInstance("pipe")
     pipe = plant.AddRigidBody("pipe", instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.02, 0.02, 0.1)))
     X_WPipe = RigidTransform(pipe_rotation_W(params.alpha_d, params.beta_d), np.asarray(params.p_WT, float))
@@ -133,11 +172,18 @@ def _add_pipe(plant, params):
     thickness = params.outer_radius - params.bore_radius
     width = 2.0 * np.pi * params.outer_radius / segments * 1.05
     color = np.array([0.15, 0.45, 0.85, 1.0])
+    proximity = ProximityProperties()
+    AddContactMaterial(dissipation=CONTACT_DISSIPATION, point_stiffness=CONTACT_STIFFNESS, friction=FRICTION,
+                       properties=proximity)
+    AddRigidHydroelasticProperties(properties=proximity)
+    world = plant.world_body()
     for k in range(segments):
         angle = 2.0 * np.pi * k / segments
-        X = RigidTransform(RotationMatrix.MakeZRotation(angle),
-                           [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length])
-        plant.RegisterVisualGeometry(pipe, X, Box(thickness, width, params.pipe_length), f"pipe_wall_{k}", color)
+        X = X_WPipe @ RigidTransform(RotationMatrix.MakeZRotation(angle),
+                                     [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length])
+        wall = Box(thickness, width, params.pipe_length)
+        _register_visual(plant, world, X, wall, f"pipe_wall_{k}", color, label=int(pipe.index()))
+        plant.RegisterCollisionGeometry(world, X, wall, f"pipe_wall_{k}", proximity)
     return pipe
 
 
@@ -166,7 +212,6 @@ def build_cell(builder, scenario):
     """
     params = CellGeometry.of(scenario)
     plant, scene_graph = AddMultibodyPlant(scenario.task.plant, builder)
-    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     parser = Parser(plant)
     configure_package_map(parser.package_map())
     arm = parser.AddModelsFromUrl(ARM_URL)[0]
@@ -182,17 +227,17 @@ def build_cell(builder, scenario):
     X_PC = camera_mount(params)
     plant.WeldFrames(platter.body_frame(), camera.body_frame(), X_PC)
     black = np.array([0.05, 0.05, 0.05, 1.0])
-    plant.RegisterVisualGeometry(camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black)
-    # Post and bar from the platter up to the camera, behind it (outside its view).
+    _register_visual(plant, camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black)
+    # Post and bar from the platter up to the camera, behind it (outside its view: Meshcat only).
     p_PC = X_PC.translation()
     radial = np.array([p_PC[0], p_PC[1], 0.0]) / max(np.hypot(p_PC[0], p_PC[1]), 1e-9)
     post_xy = p_PC[:2] + 0.06 * radial[:2]
     post_height = p_PC[2] - 0.03
-    plant.RegisterVisualGeometry(platter, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
-                                 Box(0.03, 0.03, post_height), "post", np.array([0.3, 0.3, 0.32, 1.0]))
-    plant.RegisterVisualGeometry(platter, RigidTransform([post_xy[0] - 0.03 * radial[0], post_xy[1] - 0.03 * radial[1],
-                                                          post_height + 0.01]),
-                                 Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
+    _register_visual(plant, platter, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
+                     Box(0.03, 0.03, post_height), "post", np.array([0.3, 0.3, 0.32, 1.0]))
+    _register_visual(plant, platter, RigidTransform([post_xy[0] - 0.03 * radial[0], post_xy[1] - 0.03 * radial[1],
+                                                     post_height + 0.01]),
+                     Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
 
     for joint_name in ARM_JOINTS:
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
@@ -200,6 +245,8 @@ def build_cell(builder, scenario):
     table_actuator = plant.GetJointActuatorByName("table_motor", table)
     plant.get_mutable_joint_actuator(table_actuator.index()).set_controller_gains(TABLE_GAINS)
     plant.Finalize()
+    arm_geometries = plant.CollectRegisteredGeometries([plant.get_body(i) for i in plant.GetBodyIndices(arm)])
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(arm_geometries))
 
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
     color_camera, depth_camera = camera_config(params).MakeCameras()
@@ -209,3 +256,13 @@ def build_cell(builder, scenario):
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     return Cell(plant=plant, scene_graph=scene_graph, sensor=sensor, arm=arm, table=table,
                 rod_body=plant.GetBodyByName("rod", arm), pipe_body=pipe, camera_body=camera, params=params)
+
+
+def gravity_feedforward(plant, context, q):
+    """The actuation u_ff (num_actuators,) [N m] that holds the plant still at positions ``q``
+    against gravity: u_ff = -B^T tau_g(q), with tau_g Drake's ``CalcGravityGeneralizedForces``
+    (generalized forces on the right-hand side of M v' + C v = tau_g + B u) and B the actuation
+    matrix (one actuator per joint, reduction 1). ``context`` is a scratch context of ``plant``.
+    """
+    plant.SetPositions(context, q)
+    return -plant.MakeActuationMatrix().T @ plant.CalcGravityGeneralizedForces(context)

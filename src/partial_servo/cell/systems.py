@@ -13,15 +13,18 @@ So row j of every log holds step j's quantities, as in the kinematic diagrams.
 """
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
+from pydrake.multibody.plant import ContactResults
 from pydrake.systems.sensors import ImageLabel16I
 
-from partial_servo.cell.crossing_points import INSERTION, AlignmentRun, measure, next_stage, push_along_rod
+from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, measure, next_stage, push_along_rod
+from partial_servo.cell.model import gravity_feedforward
 
 _logger = logging.getLogger(__name__)
 
@@ -31,6 +34,7 @@ REASONS = ["", "rod: fewer than two crossing points", "pipe: fewer than two cros
 MeasurementState = namedview("MeasurementState", ["ix", "iy", "i_alpha", "valid", "stage", "aligned_count",
                                                   "reason", "renders", "theta_low", "theta_high"])
 ArmCounters = namedview("ArmCounters", ["ik_failures", "joint_limit_failures", "moves"])
+ContactState = namedview("ContactState", ["period_max", "latest", "window", "run_max"])
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,8 @@ class CrossingPointParameters:
         spacing: line spacing [px] (seed: 20); goal_offset: alignment goal above the pipe [px].
         alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
         period: camera period h [s].
+        switch: make the stage switch here (the seed's loop); False keeps the alignment
+            stage's measurement (the fewest-looks controller runs the stages itself).
     """
     rod_label: int
     pipe_label: int
@@ -50,6 +56,7 @@ class CrossingPointParameters:
     goal_offset: float
     alignment: object
     period: float
+    switch: bool = True
 
 
 class CrossingPointMeasurement(LeafSystem):
@@ -66,6 +73,10 @@ class CrossingPointMeasurement(LeafSystem):
         - valid
         - stage
         - renders
+        - sweep
+
+    ``sweep``: 1 while the alignment stage has a run of aligned images (the final check is in
+    progress), for :class:`TableCommand`.
 
     Update (every period at offset 0): render, extract
     crossing points, segments, endpoints (:func:`partial_servo.cell.crossing_points.measure`),
@@ -86,6 +97,11 @@ class CrossingPointMeasurement(LeafSystem):
                 lambda context, output, entries=entries: output.set_value(
                     context.get_discrete_state_vector().value()[entries]),
                 {self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "sweep", 1, lambda context, output: output.set_value(
+                [float(context.get_discrete_state_vector().value()[4] == ALIGNMENT
+                       and context.get_discrete_state_vector().value()[5] >= 1)]),
+            {self.xd_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
 
     def measure_image(self, labels, stage):
@@ -100,7 +116,7 @@ class CrossingPointMeasurement(LeafSystem):
         theta = self._theta.Eval(context)[0]
         run = AlignmentRun(int(x.stage), int(x.aligned_count), x.theta_low, x.theta_high)
         result = self.measure_image(labels, run.stage)
-        after = next_stage(run, result.E, result.valid, theta, self.params.alignment)
+        after = next_stage(run, result.E, result.valid, theta, self.params.alignment) if self.params.switch else run
         if after.stage != run.stage:
             _logger.info("t = %.2f s: aligned, insertion starts", context.get_time())
             result = self.measure_image(labels, after.stage)
@@ -126,6 +142,7 @@ class ArmMotion(LeafSystem):
         - stage
         output_ports:
         - desired_state
+        - feedforward
         - counters
 
     Update (every period at ``offset``, after the image): target = s(q_d) + dP in the believed task frame, solved
@@ -134,7 +151,10 @@ class ArmMotion(LeafSystem):
     ``push_along_rod`` the insertion stage's move follows the rod's axis
     (:func:`partial_servo.cell.crossing_points.push_along_rod`). State group 0: the desired
     state [q_d (6), 0 (6)] (a state output, read by the plant's implicit PD at the plant rate
-    without Python); group 1: :data:`ArmCounters`.
+    without Python); group 1: :data:`ArmCounters`; group 2: ``feedforward``, the plant's whole
+    actuation vector [N m]: the gravity compensation at q_d
+    (:func:`partial_servo.cell.model.gravity_feedforward`), so that at rest (q = q_d) the PD
+    needs no error to hold the arm.
     """
 
     def __init__(self, kinematics, q0, period, offset, push_along_rod=True):
@@ -145,9 +165,18 @@ class ArmMotion(LeafSystem):
         self._stage = self.DeclareVectorInputPort("stage", 1)
         desired = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
         counters = self.DeclareDiscreteState(len(ArmCounters._fields))
+        feedforward = self.DeclareDiscreteState(self.feedforward(q0))
         self.DeclareStateOutputPort("desired_state", desired)
         self.DeclareStateOutputPort("counters", counters)
+        self.DeclareStateOutputPort("feedforward", feedforward)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+
+    def feedforward(self, q_arm):
+        """The plant's actuation (num_actuators,) that holds the arm at ``q_arm`` [N m]."""
+        k = self.kinematics
+        q = k.plant.GetPositions(k.context)
+        q[k.position_indices] = q_arm
+        return gravity_feedforward(k.plant, k.context, q)
 
     def _update(self, context, discrete_state):
         q_d = np.array(context.get_discrete_state(0).value()[:6])
@@ -169,34 +198,111 @@ class ArmMotion(LeafSystem):
                 _logger.info("t = %.2f s: IK step failed (%s); the arm holds", context.get_time(), result.reason)
         discrete_state.get_mutable_vector(0).set_value(np.concatenate([q_d, np.zeros(6)]))
         discrete_state.get_mutable_vector(1).set_value(counters[:])
+        discrete_state.get_mutable_vector(2).set_value(self.feedforward(q_d))
 
 
 class TableCommand(LeafSystem):
-    """The turntable's commanded angle, stepped by the camera policy.
+    """The turntable's commanded angle, stepped by the camera policy, or swept for the check.
 
     .. pydrake_system::
 
         name: TableCommand
         input_ports:
         - camera_step
+        - sweep
         output_ports:
         - desired_state
         - theta
 
-    Update (every period at ``offset``, after the image): theta <- theta + camera_step. ``desired_state`` =
-    [theta, 0] for the table joint's implicit PD (state output); ``theta`` [rad].
+    Update (every period at ``offset``, after the image): theta <- theta + camera_step; while
+    ``sweep`` is 1 (the seed's loop has a run of aligned images: the final check) the step is
+    instead ``sweep_step`` in the direction of the last step, so that the aligned run's views
+    spread over the switch's ``alignment.span`` (the seed's camera rule may turn back and forth
+    near the goal). ``sweep`` unconnected: never. ``desired_state`` = [theta, 0] for the table
+    joint's implicit PD (state output); ``theta`` [rad]. State: [theta, 0], then the direction.
     """
 
-    def __init__(self, theta0, period, offset):
+    def __init__(self, theta0, period, offset, sweep_step=0.0, first_direction=1.0):
         super().__init__()
+        self.sweep_step = float(sweep_step)
         self._camera_step = self.DeclareVectorInputPort("camera_step", 1)
+        self._sweep = self.DeclareVectorInputPort("sweep", 1)
         state = self.DeclareDiscreteState(np.array([theta0, 0.0]))
+        self.DeclareDiscreteState(np.array([1.0 if first_direction >= 0 else -1.0]))
         self.DeclareStateOutputPort("desired_state", state)
-        self.DeclareVectorOutputPort("theta", 1, lambda c, o: o.set_value(c.get_discrete_state_vector().value()[:1]),
+        self.DeclareVectorOutputPort("theta", 1, lambda c, o: o.set_value(c.get_discrete_state(0).value()[:1]),
                                      {self.xd_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
     def _update(self, context, discrete_state):
-        x = np.array(context.get_discrete_state_vector().value())
-        x[0] += self._camera_step.Eval(context)[0]
-        discrete_state.get_mutable_vector().set_value(x)
+        x = np.array(context.get_discrete_state(0).value())
+        direction = context.get_discrete_state(1).value()[0]
+        sweeping = self._sweep.HasValue(context) and self._sweep.Eval(context)[0] > 0.5
+        step = direction * self.sweep_step if sweeping else self._camera_step.Eval(context)[0]
+        x[0] += step
+        discrete_state.get_mutable_vector(0).set_value(x)
+        if step != 0.0:
+            discrete_state.get_mutable_vector(1).set_value([np.sign(step)])
+
+
+def robot_contact_force(contact_results, robot_bodies, robot_geometries):
+    """The sum of the magnitudes of the contact forces [N] on the robot (the arm's bodies and
+    the rod), from a plant's ``ContactResults``: point pairs whose body A or B is in
+    ``robot_bodies`` (body indices), and hydroelastic surfaces one of whose geometries is in
+    ``robot_geometries`` (GeometryIds). A sum of magnitudes, not the net force: a rod pinched
+    on two sides of the bore counts both."""
+    total = 0.0
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyA_index() in robot_bodies or info.bodyB_index() in robot_bodies:
+            total += float(np.linalg.norm(info.contact_force()))
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        if surface.id_M() in robot_geometries or surface.id_N() in robot_geometries:
+            total += float(np.linalg.norm(info.F_Ac_W().translational()))
+    return total
+
+
+class ContactMonitor(LeafSystem):
+    """The contact force on the robot, read every ``time_step`` (a multiple of the plant's),
+    kept per look-and-move period.
+
+    .. pydrake_system::
+
+        name: ContactMonitor
+        input_ports:
+        - contact_results
+        output_ports:
+        - contact_force
+
+    Update (every ``time_step``): f = :func:`robot_contact_force` of the plant's
+    contact results. ``contact_force`` = [the largest f of the current window, the latest f,
+    the largest f of the run] [N]. Window j holds the plant steps in (t_{j-1} + d, t_j + d]
+    (d = ``offset``, the pipeline's sampling instant): the motion that led to image j, so
+    row j of the logs holds it.
+    """
+
+    def __init__(self, robot_bodies, robot_geometries, time_step, period, offset):
+        super().__init__()
+        self.robot_bodies = frozenset(robot_bodies)
+        self.robot_geometries = frozenset(robot_geometries)
+        self.period, self.offset = period, offset
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        state = self.DeclareDiscreteState(len(ContactState._fields))
+        self.DeclareVectorOutputPort(
+            "contact_force", 3,
+            lambda context, output: output.set_value(context.get_discrete_state_vector().value()[[0, 1, 3]]),
+            {self.xd_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        x = ContactState(context.get_discrete_state_vector().CopyToVector())
+        force = robot_contact_force(self._results.Eval(context), self.robot_bodies, self.robot_geometries)
+        window = math.ceil((context.get_time() - self.offset) / self.period)
+        if window != x.window:
+            x.window, x.period_max = window, 0.0
+        x.period_max = max(x.period_max, force)
+        x.latest = force
+        x.run_max = max(x.run_max, force)
+        discrete_state.get_mutable_vector().set_value(x[:])

@@ -254,11 +254,13 @@ class StereoRods(RodGeometry):
 @dataclass
 class Alignment:
     """The cell's switch from alignment to insertion: |ix|, |iy| < ``px`` [px] and |i_alpha|
-    < ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad]."""
+    < ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (the
+    seed's loop sweeps the camera on while such a run lasts; with the estimating controller iy
+    is not checked and the estimate must agree, see :mod:`partial_servo.cell.fewest_looks`)."""
     px: float = 1.5
     slope: float = 0.01
     steps: int = 6
-    span: float = 0.6
+    span: float = 1.6
 
     def validate(self):
         for name in ("px", "slope", "span"):
@@ -306,11 +308,11 @@ def validate_simulator_config(config):
 
 
 def _cell_plant_default():
-    return MultibodyPlantConfig(time_step=0.002)
+    return MultibodyPlantConfig(time_step=0.002, contact_model="point", discrete_contact_approximation="lagged")
 
 
 def _cell_visualization_default():
-    return VisualizationConfig(publish_proximity=False, publish_contacts=False, publish_inertia=False)
+    return VisualizationConfig(publish_proximity=False, publish_contacts=True, publish_inertia=False)
 
 
 @dataclass
@@ -325,6 +327,10 @@ class InsertionCell(RodGeometry):
     ``width``, ``height``: the image [px] (the focal length is camera.f); ``line_spacing``: of
     the crossing-point lines [px]; ``goal_offset_px``: the alignment goal above the pipe's upper
     end [px]; ``insertion_depth``: the run stops when the rod's end is this deep [m];
+    ``jam_force_n``: the contact force [N] above which a rod that stops advancing in the
+    insertion stage is jammed (the run stops; see :func:`partial_servo.cell.diagram.jammed_rows`);
+    ``insertion_push``: with controller.name estimating, the longest push per look of the
+    insertion, made open loop on the estimate [m] (:mod:`partial_servo.cell.fewest_looks`);
     ``push_along_rod``: the insertion's vertical move follows the rod's own axis; ``plant``:
     Drake's MultibodyPlantConfig; ``visualization``: Drake's VisualizationConfig (Meshcat).
     """
@@ -341,6 +347,8 @@ class InsertionCell(RodGeometry):
     goal_offset_px: float = 80.0
     alignment: Alignment = field(default_factory=Alignment)
     insertion_depth: float = 0.02
+    jam_force_n: float = 2.0
+    insertion_push: float = 0.025
     push_along_rod: bool = True
     plant: MultibodyPlantConfig = field(default_factory=_cell_plant_default)
     visualization: VisualizationConfig = field(default_factory=_cell_visualization_default)
@@ -352,7 +360,7 @@ class InsertionCell(RodGeometry):
         require(self.rod_length == CELL_ROD_LENGTH,
                 f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell")
         for name in ("bore_radius", "outer_radius", "pipe_top_height", "base_distance",
-                     "goal_offset_px", "insertion_depth"):
+                     "goal_offset_px", "insertion_depth", "jam_force_n", "insertion_push"):
             _finite(f"task.{name}", getattr(self, name))
         require(64 <= self.width <= 8192 and 64 <= self.height <= 8192,
                 "task.width and task.height must lie in [64, 8192] px")
@@ -367,6 +375,8 @@ class InsertionCell(RodGeometry):
         require(0.0 < self.insertion_depth < self.pipe_length,
                 "task.insertion_depth must lie between 0 and the pipe's length")
         require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
+        require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
+        require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
         validate_plant_config(self.plant, "task.plant")
         _finite("task.visualization.publish_period", self.visualization.publish_period)
         require(self.visualization.publish_period > 0.0, "task.visualization.publish_period must be positive")
@@ -652,9 +662,14 @@ class Scenario:
         self.stop.validate()
         validate_simulator_config(self.simulator)
         if self.uses_estimator:
-            require(isinstance(task, (PointTask, RodTask)),
+            require(isinstance(task, (PointTask, RodTask, InsertionCell)),
                     "controller.name: estimating and policy.name: active need a turntable camera "
-                    f"task (PointTask or RodTask), not a {type(task).__name__}")
+                    f"task (PointTask, RodTask or InsertionCell), not a {type(task).__name__}")
+            require(not isinstance(task, InsertionCell) or self.controller.name == "estimating",
+                    "the robot cell runs the multi-view estimator only with controller.name: estimating "
+                    "(policy.name: active alone is not supported in the cell)")
+            require(not isinstance(task, InsertionCell) or self.estimator.model == "perspective",
+                    "the robot cell's camera is a real (perspective) one: estimator.model must be perspective")
         if self.moving_camera:
             self.policy.validate(task)
             if self.policy.name != "static":
@@ -708,6 +723,5 @@ NOT_APPLICABLE = {
     InsertionCell: {"camera.measurement": "the cell renders its images with a real (perspective) camera",
                     "camera.pixel_noise": "the cell measures rendered images",
                     "camera.seed": "the cell measures rendered images",
-                    "stop.eps": "the cell stops at task.insertion_depth",
-                    "estimator": "the cell does not run the multi-view estimator yet"},
+                    "stop.eps": "the cell stops at task.insertion_depth"},
 }

@@ -59,13 +59,14 @@ def MultiViewEstimator_(T):
             model: :class:`partial_servo.multiview.EstimatorModel`.
             confident_std: the confidence threshold, in stop tolerances.
             weights: (p,) tolerance weights (:func:`partial_servo.multiview.tolerance_weights`).
-            period: the look-and-move period [s].
+            period: the look-and-move period [s]; offset: of the update in the period [s] (the
+                robot cell's systems update half a plant step after the image).
         """
 
-        def _construct(self, model, confident_std, weights, period, converter=None):
+        def _construct(self, model, confident_std, weights, period, offset=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.model, self.confident_std, self.weights = model, float(confident_std), np.asarray(weights)
-            self.period = float(period)
+            self.period, self.offset = float(period), float(offset)
             n, p, m = model.size, model.pose_size, model.error_size
             self._image_error = self.DeclareVectorInputPort("image_error", m)
             self._valid = self.DeclareVectorInputPort("valid", 1)
@@ -91,10 +92,11 @@ def MultiViewEstimator_(T):
                 self.DeclareVectorOutputPort(
                     name, size, lambda context, output, value=value: output.set_value(
                         np.asarray(value(self._posterior.Eval(context)))), after)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.confident_std, other.weights, other.period, converter=converter)
+            Impl._construct(self, other.model, other.confident_std, other.weights, other.period, other.offset,
+                            converter=converter)
 
         def _unpack(self, context):
             n = self.model.size
@@ -216,13 +218,14 @@ def ActiveCameraPolicy_(T):
 
         Args:
             model: :class:`partial_servo.multiview.EstimatorModel`; camera_step: the largest step
-            [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s].
+            [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s]; offset:
+            of the update in the period [s].
         """
 
-        def _construct(self, model, camera_step, weights, first_direction, period, converter=None):
+        def _construct(self, model, camera_step, weights, first_direction, period, offset=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.model, self.camera_step, self.weights = model, float(camera_step), np.asarray(weights)
-            self.first_direction, self.period = float(first_direction), float(period)
+            self.first_direction, self.period, self.offset = float(first_direction), float(period), float(offset)
             n = model.size
             self._state_estimate = self.DeclareVectorInputPort("state_estimate", n)
             self._covariance = self.DeclareVectorInputPort("covariance", n * n)
@@ -230,11 +233,11 @@ def ActiveCameraPolicy_(T):
             self._theta = self.DeclareVectorInputPort("theta", 1)
             self.DeclareDiscreteState(np.array([float(first_direction)]))
             self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.camera_step, other.weights, other.first_direction, other.period,
-                            converter=converter)
+                            other.offset, converter=converter)
 
         def _calc_step(self, context, output):
             n = self.model.size

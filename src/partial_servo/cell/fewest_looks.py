@@ -1,0 +1,183 @@
+"""The robot cell in few looks: the multi-view estimator of :mod:`partial_servo.multiview` on
+the cell's alignment-stage measurements, a hover target computed from its estimate, and an
+insertion pushed along the rod in a few long moves.
+
+The estimator's measurement model (:class:`CellAlignmentModel`) is the analytic form of what
+:func:`partial_servo.cell.crossing_points.measure` returns in the alignment stage: the rod
+task's image error (seed eq. 8, full perspective) with the goal ``goal_offset_px`` above the
+pipe's upper end along the pipe's image line (:func:`partial_servo.projection.rod_image_error`
+with ``goal_offset``). Its pose is P relative to the pipe's top (the goal pose of the rod
+tasks), so the estimate says where the rod is; the hover target is where that goal point is
+under the *estimated* calibration, s = goal_offset_px r_est / f_est along the pipe's axis.
+
+:class:`CellEstimatingController` then runs the cell's two stages itself (the measurement's
+own switch is off):
+
+- alignment: dP = -lam_e (P_hat - P_hover) once the estimate is confident, the seed's
+  dP = -lam pinv(J) E before that. The stage switches when the estimate is confident, within
+  the alignment tolerances of the hover (|position| < ``alignment.px`` / k_hat, |slopes| <
+  ``alignment.slope``), and the images agree: |ix| < ``alignment.px`` [px], |i_alpha| <
+  ``alignment.slope`` on ``alignment.steps`` consecutive images spanning ``alignment.span``
+  rad (:func:`partial_servo.cell.crossing_points.next_stage`: at least two views far apart).
+  iy is not checked: the height above the pipe does not matter for the entry (the push plan
+  takes it from the estimate), and the rods' thickness biases the rendered iy by up to 5 px
+  from view to view;
+- insertion: open loop on the estimate, pushes of at most ``task.insertion_push`` [m] (as dY,
+  made along the rod's own axis by ArmMotion) until s + the insertion depth (+4 mm) has been
+  pushed, then 4 mm per look until the plant's rod end is at depth (the pipeline stops) or has
+  jammed.
+"""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import LeafSystem
+
+from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
+from partial_servo.projection import rod_image_error
+from partial_servo.tasks import ROD_3D
+
+# The law used at each step, as logged (as the kinematic EstimatingController's).
+SEED_LAW, ESTIMATE_LAW, PUSH_LAW = 0.0, 1.0, 2.0
+# Pushes beyond the planned distance [m of dY per look], and the planned overshoot [m].
+EXTRA_PUSH = 0.004
+PUSH_MARGIN = 0.004
+
+ControllerState = namedview("ControllerState", ["stage", "count", "theta_low", "theta_high", "pushed", "planned"])
+
+
+@dataclass(frozen=True)
+class CellAlignmentModel:
+    """The estimator's task: the cell's alignment-stage image error as a function of the pose.
+
+    Duck-types the rod tasks' ``maths``, ``goal_pose`` and ``image_error`` for
+    :class:`partial_servo.multiview.EstimatorModel`. Pose: absolute (X, Y, Z, alpha, beta) of
+    the rod's lower end in the task frame (origin at the pipe's top).
+    """
+    alpha_d: float
+    beta_d: float
+    rod_length: float
+    pipe_length: float
+    goal_offset_px: float
+
+    maths = ROD_3D
+
+    @classmethod
+    def of(cls, task):
+        return cls(task.alpha_d, task.beta_d, task.rod_length, task.pipe_length, task.goal_offset_px)
+
+    def goal_pose(self):
+        return np.array([0.0, 0.0, 0.0, self.alpha_d, self.beta_d])
+
+    def image_error(self, q, X_WC, camera, noise=None):
+        return rod_image_error(q, X_WC, camera.f, camera.measurement, self.alpha_d, self.beta_d,
+                               self.rod_length, self.pipe_length, (0.0, 0.0, 0.0), noise,
+                               goal_offset=self.goal_offset_px)
+
+
+def cell_estimator_model(scenario):
+    """The scenario's :class:`partial_servo.multiview.EstimatorModel` with the cell's model."""
+    return replace(scenario.estimator_model(), task=CellAlignmentModel.of(scenario.task))
+
+
+def hover_offset(model, state_estimate):
+    """P_hover - P_goal (5,): the point ``goal_offset_px`` above the pipe's top along its axis
+    under the estimated calibration (r_hat e^rho, f_hat e^phi): s (alpha_d, 1, beta_d, 0, 0) with
+    s = goal_offset_px r / f (the camera's distance to the pipe's top is r)."""
+    p = model.pose_size
+    r = model.r_hat * np.exp(state_estimate[p])
+    f = model.f_hat * np.exp(state_estimate[p + 1])
+    s = model.task.goal_offset_px * r / f
+    return np.array([s * model.task.alpha_d, s, s * model.task.beta_d, 0.0, 0.0])
+
+
+class CellEstimatingController(LeafSystem):
+    """The cell's two stages on the multi-view estimate (see the module's docstring).
+
+    .. pydrake_system::
+
+        name: CellEstimatingController
+        input_ports:
+        - image_error
+        - theta
+        - valid
+        - state_estimate
+        - confident
+        output_ports:
+        - move
+        - stage
+        - law
+
+    Outputs (feedthrough of image j and the state): the move dP_j, the stage in which it is made
+    (the switch decided on image j applies to move j) and the law (:data:`SEED_LAW`,
+    :data:`ESTIMATE_LAW`, :data:`PUSH_LAW`). Update (every period at ``offset``, with the arm):
+    the stage, the run of aligned images, the distance pushed and planned
+    (:data:`ControllerState`).
+
+    Args:
+        params: the seed's law (:class:`partial_servo.jacobians.ControllerParameters`).
+        lam_estimate: lam_e; model: the estimator's model (:func:`cell_estimator_model`).
+        task: the InsertionCell (alignment tolerances, insertion depth and push).
+        period, offset: the look-and-move period and the update's offset [s].
+    """
+
+    def __init__(self, params, lam_estimate, model, task, period, offset):
+        super().__init__()
+        self.params, self.lam_estimate, self.model, self.task = params, float(lam_estimate), model, task
+        self._image_error = self.DeclareVectorInputPort("image_error", 3)
+        self._theta = self.DeclareVectorInputPort("theta", 1)
+        self._valid = self.DeclareVectorInputPort("valid", 1)
+        self._state_estimate = self.DeclareVectorInputPort("state_estimate", model.size)
+        self._confident = self.DeclareVectorInputPort("confident", 1)
+        self.DeclareDiscreteState(np.array([ALIGNMENT, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        self.DeclareVectorOutputPort("move", 5, lambda c, o: o.set_value(self.decide(c)[0]),
+                                     {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclareVectorOutputPort("stage", 1, lambda c, o: o.set_value([self.decide(c)[1].stage]),
+                                     {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value([self.decide(c)[2]]),
+                                     {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+
+    def decide(self, context):
+        """(move (5,), the state after image j (ControllerState), law) for the image at hand."""
+        x = ControllerState(context.get_discrete_state_vector().CopyToVector())
+        E = np.asarray(self._image_error.Eval(context))
+        valid = self._valid.Eval(context)[0] > 0.5
+        theta = self._theta.Eval(context)[0]
+        estimate = np.asarray(self._state_estimate.Eval(context))
+        confident = self._confident.Eval(context)[0] > 0.5
+        task, alignment = self.task, self.task.alignment
+        if x.stage == ALIGNMENT:
+            error = estimate[:5] - hover_offset(self.model, estimate)
+            k_hat = self.params.k
+            close = bool(confident and np.all(np.abs(error[:3]) < alignment.px / k_hat)
+                         and np.all(np.abs(error[3:]) < alignment.slope))
+            # The images' iy is not checked: the height above the pipe does not matter for the
+            # entry, and the rods' thickness biases it by several px from view to view.
+            lateral = np.array([E[0], 0.0, E[2]])
+            run = next_stage(AlignmentRun(ALIGNMENT, int(x.count), x.theta_low, x.theta_high), lateral, valid,
+                             theta, alignment, confirmed=close)
+            x.count, x.theta_low, x.theta_high = run.count, run.theta_low, run.theta_high
+            if run.stage == ALIGNMENT:
+                if confident:
+                    return -self.lam_estimate * error, x, ESTIMATE_LAW
+                move = self.params.move(E, theta) if valid else np.zeros(5)
+                return move, x, SEED_LAW
+            # Switch: plan the push down to the depth from where the estimate puts the rod's end
+            # (P_hat's Y is its height above the pipe's top); the first push also removes the
+            # remaining lateral and slope errors.
+            x.stage = INSERTION
+            axis = np.array([task.alpha_d, 1.0, task.beta_d])
+            x.planned = float(estimate[1] + task.insertion_depth / np.linalg.norm(axis) + PUSH_MARGIN)
+            correction = -self.lam_estimate * error
+        else:
+            correction = np.zeros(5)
+        remaining = x.planned - x.pushed
+        push = min(task.insertion_push, remaining) if remaining > EXTRA_PUSH else EXTRA_PUSH
+        x.pushed += push
+        correction[1] = -push
+        return correction, x, PUSH_LAW
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector().set_value(self.decide(context)[1][:])
