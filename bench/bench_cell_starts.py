@@ -48,10 +48,10 @@ def reproducer(path, overrides):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default=DEFAULT)
-    parser.add_argument("--starts", type=int, default=60)
-    parser.add_argument("--seed", type=int, default=2026)
-    parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--scenario", default=DEFAULT, help="the cell's scenario file (default diagrams/rod_insertion.yaml)")
+    parser.add_argument("--starts", type=int, default=60, help="how many accepted starts to run (default 60)")
+    parser.add_argument("--seed", type=int, default=2026, help="seed of the draws (default 2026)")
+    parser.add_argument("--out", default="out/bench", help="folder for cell_starts_<name>.json (default out/bench)")
     args = parser.parse_args()
     base = load_scenario(args.scenario)
     rng = np.random.default_rng(args.seed)

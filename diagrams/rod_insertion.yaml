@@ -14,11 +14,11 @@ task: !InsertionCell
   height: 480
   line_spacing: 20                   # [px]
   goal_offset_px: 80.0               # alignment goal above the pipe's upper end [px]
-  alignment:                         # stage switch: |ix|, |iy| < px [px] and |i_alpha| < slope ...
+  alignment:                         # stage switch: |ix| < px [px] and |i_alpha| < slope (iy unchecked) ...
     px: 1.5
     slope: 0.01
     steps: 6                         # ... on 6 consecutive images ...
-    span: 1.2                        # ... whose camera angles span 1.2 rad (the final check;
+    span: 1.6                        # ... whose camera angles span 1.6 rad (> 90 deg: the final check;
                                      # the camera sweeps on while the run lasts, docs/ROBOT_CELL.md)
   insertion_depth: 0.02              # stop 20 mm deep [m]
   push_along_rod: true               # insertion: the vertical move is made along the rod's own axis

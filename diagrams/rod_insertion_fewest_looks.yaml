@@ -16,7 +16,7 @@ task: !InsertionCell
   height: 480
   line_spacing: 20                   # [px]
   goal_offset_px: 40.0               # hover goal above the pipe's upper end [px] (28 mm)
-  alignment:                         # stage switch: the estimate confident and within these of the hover,
+  alignment:                         # stage switch: the estimate confident and within these of the hover, (iy unchecked)
     px: 1.5                          # and |ix| < px [px], |i_alpha| < slope ...
     slope: 0.01
     steps: 3                         # ... on 3 consecutive images ...

@@ -163,11 +163,11 @@ def test_the_default_insertion_succeeds(insertion):
     assert s["renders"] == record.step.size  # one render per look-and-move step
     assert s["ik_failures"] == 0 and np.all(np.isfinite(record.image_error))
     assert s["max_settling_error_rad"] < 0.01  # the plant settles between images
-    # The baseline of diagrams/rod_insertion.yaml.
-    assert record.steps == 58 and record.step.size == 59 and s["insertion_step"] == 50
-    assert s["final_angle_error_deg"] == pytest.approx(0.0812, abs=1e-3)
-    assert s["max_axis_offset_mm"] == pytest.approx(0.6135, abs=1e-3)
-    assert s["insertion_depth_mm"] == pytest.approx(20.0357, abs=1e-3)
+    # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep).
+    assert record.steps == 45 and record.step.size == 46 and s["insertion_step"] == 36
+    assert s["final_angle_error_deg"] == pytest.approx(0.0570, abs=1e-3)
+    assert s["max_axis_offset_mm"] == pytest.approx(0.9609, abs=1e-3)
+    assert s["insertion_depth_mm"] == pytest.approx(22.9869, abs=1e-3)
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):
@@ -210,11 +210,12 @@ def test_a_short_closed_loop_reduces_the_image_error():
 
 
 def test_unmeasurable_images_hold_the_arm_and_keep_the_camera_turning():
-    # The rod starts high above the pipe, out of view: nothing is measurable.
-    high = variant(SCENARIO, {"task.p0": [0.0, 0.25, 0.0, 0.0, 0.0], "stop.max_steps": 5})
-    record = run(high, progress=False)
+    # The start is in view, but the crossing lines are 400 px apart: fewer than two cross the
+    # rod, nothing is measurable. (A start out of view is refused: tests/test_cell_physics.py.)
+    sparse = variant(SCENARIO, {"task.line_spacing": 400, "stop.max_steps": 5})
+    record = run(sparse, progress=False)
     assert record.step.size == 6  # max_steps moves, max_steps + 1 images
-    assert not np.any(record.valid)
+    assert not np.any(record.valid) and not record.summary["inserted"]
     from partial_servo.report.outputs import summarise
     assert summarise(record)["unmeasurable_steps"] == 6
     q_arm = record.extra["q_arm"]

@@ -14,7 +14,7 @@ from partial_servo.scenario import (InsertionCell, PointTask, RodTask, Scenario,
 FILES = sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml")))
 KINDS = {"point_2d.yaml": PointTask, "rod_3d.yaml": RodTask, "stereo_occluded.yaml": StereoRods,
          "rod_insertion.yaml": InsertionCell, "point_2d_fewest_looks.yaml": PointTask,
-         "rod_3d_fewest_looks.yaml": RodTask}
+         "rod_3d_fewest_looks.yaml": RodTask, "rod_insertion_fewest_looks.yaml": InsertionCell}
 
 # The public --set paths (README: the scenario contract) and a value to set.
 CONTRACT = {

@@ -194,12 +194,15 @@ class AlignmentRun:
 
 
 def next_stage(run, E, valid, theta, alignment, confirmed=True):
-    """The stage switch (seed sec. 5): from alignment to insertion once |ix|, |iy| <
-    ``alignment.px`` and |i_alpha| < ``alignment.slope`` on ``alignment.steps`` consecutive
-    images whose camera angles span at least ``alignment.span``. One view cannot tell an error
-    along its optical axis, so the switch needs the views of several angles (Theorem 1's
-    spanning condition, in the small). An unmeasurable image neither extends nor breaks a run;
-    the insertion stage is final.
+    """The stage switch (seed sec. 5): from alignment to insertion once |ix| < ``alignment.px``
+    and |i_alpha| < ``alignment.slope`` on ``alignment.steps`` consecutive images whose camera
+    angles span at least ``alignment.span``. One view cannot tell an error along its optical
+    axis, so the switch needs the views of several angles (Theorem 1's spanning condition, in
+    the small); the cell's camera sweeps on while such a run lasts (the final check). iy, the
+    height above the goal, is not checked: it does not matter for the entry (the insertion
+    pushes down anyway), and the rods' thickness biases the rendered iy by up to 5 px from view
+    to view, which broke the runs of aligned views as the camera swept. An unmeasurable image
+    neither extends nor breaks a run; the insertion stage is final.
 
     Args:
         run: :class:`AlignmentRun` before this image; E: (3,) its image error; valid: whether
@@ -212,7 +215,7 @@ def next_stage(run, E, valid, theta, alignment, confirmed=True):
     """
     if run.stage != ALIGNMENT or not valid:
         return run
-    close = confirmed and abs(E[0]) < alignment.px and abs(E[1]) < alignment.px and abs(E[2]) < alignment.slope
+    close = confirmed and abs(E[0]) < alignment.px and abs(E[2]) < alignment.slope
     if not close:
         return AlignmentRun(ALIGNMENT, 0, run.theta_low, run.theta_high)
     if run.count == 0:

@@ -43,6 +43,8 @@ from partial_servo.systems.multiview import ActiveCameraPolicy, MultiViewEstimat
 
 # The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
 NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
+# A start is refused unless the rod's end and the pipe's top project this far inside the image [px].
+VIEW_MARGIN = 10
 # Jammed: in the insertion stage, JAM_LOOKS consecutive looks whose moves each pressed the robot
 # with more than task.jam_force_n and together took the rod's end less than JAM_PROGRESS deeper.
 JAM_LOOKS = 4
@@ -64,14 +66,14 @@ def start_configuration(kinematics, task):
 
 def check_start_in_view(scenario, kinematics, q0):
     """Refuse (ScenarioError) a start the camera cannot measure from camera.theta0: the rod's
-    lower end and the pipe's upper end must project in front of the true camera and inside the
-    image with a margin of one line spacing (the measurement needs crossing lines on both sides).
+    lower end and the pipe's upper end must project in front of the true camera and at least
+    :data:`VIEW_MARGIN` px inside the image.
     Analytic pinhole projection of the true poses (the renderer's model, the cell's camera)."""
     task, camera = scenario.task, scenario.camera
     tip_W, _ = kinematics.tip_and_axis_W(q0)
     points = {"the rod's lower end": tip_W, "the pipe's upper end": np.array([0.0, 0.0, task.pipe_top_height])}
     X_WC = camera_pose_in_world(camera.theta0, camera.r, camera.axis_offset, (0.0, 0.0, task.pipe_top_height))
-    margin = task.line_spacing
+    margin = VIEW_MARGIN
     for name, p_W in points.items():
         x, y, z = points_in_camera_frame(p_W[None, :], X_WC)[0]
         u, v = (camera.f * x / z + 0.5 * task.width, camera.f * y / z + 0.5 * task.height) if z > 0 else (np.nan, np.nan)

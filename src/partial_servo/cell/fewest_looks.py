@@ -18,10 +18,8 @@ own switch is off):
   the alignment tolerances of the hover (|position| < ``alignment.px`` / k_hat, |slopes| <
   ``alignment.slope``), and the images agree: |ix| < ``alignment.px`` [px], |i_alpha| <
   ``alignment.slope`` on ``alignment.steps`` consecutive images spanning ``alignment.span``
-  rad (:func:`partial_servo.cell.crossing_points.next_stage`: at least two views far apart).
-  iy is not checked: the height above the pipe does not matter for the entry (the push plan
-  takes it from the estimate), and the rods' thickness biases the rendered iy by up to 5 px
-  from view to view;
+  rad (:func:`partial_servo.cell.crossing_points.next_stage`: at least two views far apart;
+  iy is not checked, the push plan takes the height from the estimate);
 - insertion: open loop on the estimate, pushes of at most ``task.insertion_push`` [m] (as dY,
   made along the rod's own axis by ArmMotion) until s + the insertion depth (+4 mm) has been
   pushed, then 4 mm per look until the plant's rod end is at depth (the pipeline stops) or has
@@ -153,10 +151,7 @@ class CellEstimatingController(LeafSystem):
             k_hat = self.params.k
             close = bool(confident and np.all(np.abs(error[:3]) < alignment.px / k_hat)
                          and np.all(np.abs(error[3:]) < alignment.slope))
-            # The images' iy is not checked: the height above the pipe does not matter for the
-            # entry, and the rods' thickness biases it by several px from view to view.
-            lateral = np.array([E[0], 0.0, E[2]])
-            run = next_stage(AlignmentRun(ALIGNMENT, int(x.count), x.theta_low, x.theta_high), lateral, valid,
+            run = next_stage(AlignmentRun(ALIGNMENT, int(x.count), x.theta_low, x.theta_high), E, valid,
                              theta, alignment, confirmed=close)
             x.count, x.theta_low, x.theta_high = run.count, run.theta_low, run.theta_high
             if run.stage == ALIGNMENT:

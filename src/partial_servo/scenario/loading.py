@@ -79,6 +79,17 @@ def _is_empty(text):
                for line in text.splitlines())
 
 
+def _plain(value):
+    """Python values for YAML: numpy scalars and arrays, also inside lists, become floats/lists."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
 def _nested(dotted_key, value):
     data = value
     for part in reversed(dotted_key.split(".")):
@@ -277,10 +288,11 @@ def variant(scenario, changes, check_gain=True, warn=True):
     the warnings about runs that cannot converge quiet (a study that makes such variants on
     purpose, the static camera of the cycle study). The original is not changed.
     """
+    if not changes:
+        return copy.deepcopy(scenario).validate(check_gain=check_gain, warn=warn)
     data = {}
     for path, value in changes.items():
-        value = value.tolist() if hasattr(value, "tolist") else value  # numpy scalars and arrays
-        _merge(data, _nested(path, value))
+        _merge(data, _nested(path, _plain(value)))
     tag = f"!{type(scenario.task).__name__}"
     _check_keys(data, Scenario, "variant", type(scenario.task))
     _check_applicable(data, type(scenario.task), "variant")

@@ -253,10 +253,10 @@ class StereoRods(RodGeometry):
 
 @dataclass
 class Alignment:
-    """The cell's switch from alignment to insertion: |ix|, |iy| < ``px`` [px] and |i_alpha|
-    < ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (the
-    seed's loop sweeps the camera on while such a run lasts; with the estimating controller iy
-    is not checked and the estimate must agree, see :mod:`partial_servo.cell.fewest_looks`)."""
+    """The cell's switch from alignment to insertion: |ix| < ``px`` [px] and |i_alpha| <
+    ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (iy is
+    not checked; the seed's loop sweeps the camera on while such a run lasts; with the
+    estimating controller the estimate must agree, see :mod:`partial_servo.cell.fewest_looks`)."""
     px: float = 1.5
     slope: float = 0.01
     steps: int = 6

@@ -1,0 +1,206 @@
+"""The robot cell as physics: contact between rod and pipe, gravity held by the arm's
+controller, success judged from the plant, the refusal of an unseen start, the cell in few
+looks, contact forces in Meshcat."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from conftest import scenario_path
+from partial_servo.cell.arm_kinematics import ArmKinematics
+from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
+from partial_servo.cell.diagram import (CONTACT_SAMPLE_STEPS, JAM_LOOKS, NOMINAL_ARM, insertion_geometry,
+                                        jammed_rows, pipe_axis_W)
+from partial_servo.cell.model import build_cell, gravity_feedforward
+from partial_servo.cell.systems import ContactMonitor
+from partial_servo.cli import main
+from partial_servo.frames import R_WT, camera_pose_in_task_frame
+from partial_servo.pipeline import build, run
+from partial_servo.scenario import load_scenario, variant
+
+SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
+TASK = SCENARIO.task
+# Gravity compensation holds the arm to this [rad] with no visual feedback (docs/ROBOT_CELL.md).
+HOLD_TOLERANCE = 1e-4
+
+
+class Plant:
+    """The cell's plant alone, its joints commanded directly (no camera loop): the arm's PD
+    towards q_d with the gravity feed-forward, and the contact monitor."""
+
+    def __init__(self, scenario=SCENARIO):
+        builder = DiagramBuilder()
+        self.cell = build_cell(builder, scenario)
+        plant = self.plant = self.cell.plant
+        bodies = [plant.get_body(i) for i in plant.GetBodyIndices(self.cell.arm)]
+        self.monitor = builder.AddSystem(ContactMonitor(
+            [b.index() for b in bodies], [g for b in bodies for g in plant.GetCollisionGeometriesForBody(b)],
+            CONTACT_SAMPLE_STEPS * scenario.task.plant.time_step, scenario.camera.period, 0.0))
+        builder.Connect(plant.get_contact_results_output_port(), self.monitor.get_input_port(0))
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self.kinematics = ArmKinematics(plant, self.cell.arm, self.cell.params.p_WT)
+        self.task = scenario.task
+        self.axis_T = R_WT.T @ pipe_axis_W(self.task)
+
+    def above_the_pipe(self, off_axis, height):
+        """Arm joints with the rod on the pipe's axis direction, its end ``height`` [m] above
+        the pipe's top along the axis and ``off_axis`` [m] from it (horizontally)."""
+        side = np.cross(self.axis_T, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        p = off_axis * side + height * self.axis_T
+        target = np.array([*p, self.task.alpha_d, self.task.beta_d])
+        result = self.kinematics.solve(NOMINAL_ARM, target, max_iterations=200)
+        assert result.success
+        return result.q
+
+    def command(self, q_arm, feedforward=True):
+        plant, cell = self.plant, self.cell
+        plant.get_desired_state_input_port(cell.arm).FixValue(self.plant_context, np.concatenate([q_arm, np.zeros(6)]))
+        plant.get_desired_state_input_port(cell.table).FixValue(self.plant_context, np.zeros(2))
+        q = plant.GetPositions(self.plant_context).copy()
+        q[self.kinematics.position_indices] = q_arm
+        u = gravity_feedforward(plant, self.kinematics.context, q) if feedforward else np.zeros(plant.num_actuators())
+        plant.get_actuation_input_port().FixValue(self.plant_context, u)
+
+    def start(self, q_arm, feedforward=True):
+        self.plant.SetPositions(self.plant_context, self.cell.arm, q_arm)
+        self.command(q_arm, feedforward)
+        self.simulator.Initialize()
+
+    def q_arm(self):
+        return self.plant.GetPositions(self.plant_context, self.cell.arm)
+
+    def depth(self):
+        tip, axis = self.kinematics.tip_and_axis_W(self.q_arm())
+        return insertion_geometry(self.task, tip, axis)[0]
+
+    def force(self):
+        """[largest in the current window, latest, largest of the run] [N]."""
+        return self.monitor.get_output_port(0).Eval(self.monitor.GetMyContextFromRoot(self.context))
+
+    def push(self, off_axis, depth, step=0.002, period=0.4):
+        """Lower the rod along the pipe's axis from 10 mm above the top to ``depth``, ``step``
+        per ``period``, ``off_axis`` from it; return the depths reached."""
+        q = self.above_the_pipe(off_axis, 0.01)
+        self.start(q)
+        depths = []
+        for k, height in enumerate(np.arange(0.01 - step, -depth - 1e-9, -step), start=1):
+            q = self.kinematics.solve(q, np.concatenate([self.kinematics.task(q)[:3] - step * self.axis_T,
+                                                         [self.task.alpha_d, self.task.beta_d]])).q
+            self.command(q)
+            self.simulator.AdvanceTo(k * period)
+            depths.append(self.depth())
+        return np.array(depths)
+
+
+def test_a_rod_sliding_down_the_bore_on_axis_makes_no_contact():
+    plant = Plant()
+    depths = plant.push(off_axis=0.0, depth=TASK.insertion_depth)
+    assert depths[-1] == pytest.approx(TASK.insertion_depth, abs=2e-4)
+    assert plant.force()[2] == 0.0
+
+
+def test_a_rod_within_the_clearance_but_off_axis_enters_without_contact():
+    plant = Plant()
+    depths = plant.push(off_axis=0.0018, depth=TASK.insertion_depth)
+    assert depths[-1] == pytest.approx(TASK.insertion_depth, abs=2e-4) and plant.force()[2] == 0.0
+
+
+def test_a_rod_3_mm_off_axis_hits_the_rim_and_does_not_reach_the_depth():
+    plant = Plant()
+    depths = plant.push(off_axis=0.003, depth=TASK.insertion_depth)
+    # Beyond the 2 mm clearance: the rim stops it at the top, pressed harder with each push.
+    assert np.all(depths < 0.5e-3)
+    assert plant.force()[1] > TASK.jam_force_n
+    # Without contact geometry the rod would have gone through the wall to the commanded depth.
+
+
+def test_gravity_compensation_holds_the_arm_still_without_visual_feedback():
+    plant = Plant()
+    q = plant.above_the_pipe(0.0, 0.05)
+    plant.start(q)
+    plant.simulator.AdvanceTo(2.0)
+    assert np.max(np.abs(plant.q_arm() - q)) < HOLD_TOLERANCE
+    # Gravity is on: without the feed-forward the same PD sags by centiradians.
+    sagging = Plant()
+    sagging.start(q, feedforward=False)
+    sagging.simulator.AdvanceTo(2.0)
+    assert np.max(np.abs(sagging.q_arm() - q)) > 100 * HOLD_TOLERANCE
+
+
+def test_the_jam_rule_on_constructed_logs():
+    n = 12
+    stage = np.array([ALIGNMENT] * 4 + [INSERTION] * 8)
+    depth = np.array([-0.05] * 4 + [-0.03, -0.01, 0.0, 0.0001, 0.0002, 0.0002, 0.0003, 0.0003])
+    force = np.array([0.0] * 6 + [5.0] * 6)
+    rows = jammed_rows(depth, force, stage, jam_force=2.0)
+    # Pressed above 2 N on JAM_LOOKS moves in a row with less than 0.5 mm progress over them:
+    # the rod stalls at row 6, so row 6 + JAM_LOOKS is the first jammed one.
+    assert not np.any(rows[:6 + JAM_LOOKS]) and np.all(rows[6 + JAM_LOOKS:])
+    # Progressing (sliding along the wall) is not jammed, nor is pressing below the threshold.
+    sliding = np.concatenate([depth[:6], 0.002 * np.arange(1, 7)])
+    assert not np.any(jammed_rows(sliding, force, stage, 2.0))
+    assert not np.any(jammed_rows(depth, 0.5 * force / 5.0 * 2.0, stage, 2.0))
+    # No jam in the alignment stage, whatever the force.
+    assert not np.any(jammed_rows(depth, force, np.full(n, ALIGNMENT), 2.0))
+
+
+def test_the_default_insertion_is_judged_from_the_plant():
+    record = run(SCENARIO, progress=False)
+    s = record.summary
+    assert s["inserted"] and not s["jammed"] and s["first_contact_step"] is None
+    assert s["max_contact_force_n"] == 0.0 and s["max_axis_offset_mm"] < s["clearance_mm"]
+    assert record.extra["depth"][record.steps] >= TASK.insertion_depth
+    assert np.all(record.extra["depth"][:record.steps] < TASK.insertion_depth)
+
+
+def test_a_rod_pushed_onto_the_rim_jams_and_is_not_inserted():
+    # The seed's loop with one view only (a static camera, the switch on the first image): the
+    # rod starts on the pipe's axis line but 4 mm off it along the camera's optical axis, which
+    # that view cannot see. It is pushed onto the rim and the run stops jammed.
+    _, p_TC = camera_pose_in_task_frame(0.0, SCENARIO.camera.r)
+    towards_camera = p_TC / np.linalg.norm(p_TC)
+    height = 0.05
+    start = height * np.array([TASK.alpha_d, 1.0, TASK.beta_d]) + 0.004 * towards_camera
+    blind = variant(SCENARIO, {"policy.name": "static", "task.alignment.px": 40.0, "task.alignment.slope": 0.2,
+                               "task.alignment.steps": 1, "task.alignment.span": 0.0,
+                               "task.p0": [*start, 0.0, 0.0]}, warn=False)
+    record = run(blind, progress=False)
+    s = record.summary
+    assert s["jammed"] and not s["inserted"] and not record.converged
+    assert s["first_contact_step"] is not None and s["max_contact_force_n"] > TASK.jam_force_n
+    assert np.all(record.extra["contact_force_n"][: s["first_contact_step"]] == 0.0)
+    assert record.step.size < blind.stop.max_steps  # the run stopped at the jam
+    assert np.all(record.extra["depth"] < 0.001)
+
+
+def test_a_start_the_camera_cannot_see_is_refused(capsys):
+    code = main(["simulate", scenario_path("rod_insertion.yaml"), "--set", "task.p0=[0.03,0.2,-0.03,0.3,-0.25]"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("partial-servo: error: the start pose task.p0") and "not in the camera's view" in err[0]
+
+
+def test_the_cell_in_few_looks():
+    scenario = load_scenario(scenario_path("rod_insertion_fewest_looks.yaml"))
+    record = run(scenario, progress=False)
+    s = record.summary
+    assert s["inserted"] and not s["jammed"] and s["first_contact_step"] is None
+    assert s["renders"] <= 15 and s["max_axis_offset_mm"] < s["clearance_mm"]
+    law = record.extra["law"]
+    assert law[0] == 0 and np.all(law[s["insertion_step"]:] == 2)  # the seed's law, the estimate, the pushes
+    assert np.all(record.extra["confident"][1:s["insertion_step"] + 1])
+
+
+def test_meshcat_gets_drakes_contact_visualizer():
+    from pydrake.multibody.meshcat import ContactVisualizer
+
+    from partial_servo.report.meshcat import make_meshcat
+
+    built = build(SCENARIO, meshcat=make_meshcat("localhost"))
+    systems = built.diagram.GetSystems()
+    assert any(isinstance(system, ContactVisualizer) for system in systems)
