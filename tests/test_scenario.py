@@ -169,7 +169,7 @@ def test_bad_values_are_rejected_with_a_clear_message(overrides, message):
     ("stereo_occluded.yaml", "policy.name=paper", "policy does not apply to a StereoRods scenario"),
     ("stereo_occluded.yaml", "camera.step=0.1", "camera.step does not apply"),
     ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to an InsertionCell"),
-    ("rod_insertion.yaml", "estimator.pixel_noise=1", "estimator does not apply"),
+    ("rod_insertion.yaml", "policy.name=active", "only with controller.name: estimating"),
     ("stereo_occluded.yaml", "controller.name=estimating", "need a turntable camera task"),
     ("rod_insertion.yaml", "stop.eps=0.01", "stop.eps does not apply"),
     ("point_2d.yaml", "stop.angle_tolerance_deg=2", "stop.angle_tolerance_deg does not apply"),
