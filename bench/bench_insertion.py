@@ -6,8 +6,10 @@ Runs the cell once with the pipeline (:func:`partial_servo.pipeline.run`) for th
 then splits the wall time per look-and-move step *outside* the systems (they carry no timers):
 the renders (the sensor's label image evaluated again at every logged state), the
 crossing-point measurement (on those images, in each row's stage), the arm's IK
-(``ArmKinematics.solve`` on the logged moves, seeded at the logged joints), and the plant
-simulation with the framework's overhead as the remainder. Prints them with the number of
+(``ArmKinematics.solve`` on the logged moves, seeded at the logged joints, with the gravity
+feed-forward), the contact monitor (the plant's contact results and their sum, as often per
+step as the monitor reads them, at the logged states), and the plant simulation (SAP contact,
+gravity) with the framework's overhead as the remainder. Prints them with the number of
 renders and the real-time factor, and writes them to OUT/bench_insertion.json.
 """
 
@@ -20,7 +22,9 @@ import time
 import numpy as np
 
 from partial_servo.cell.crossing_points import INSERTION, push_along_rod
+from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS
 from partial_servo.cell.model import ARM_JOINTS
+from partial_servo.cell.systems import robot_contact_force
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 
@@ -77,6 +81,28 @@ def ik_seconds(record):
     return time.perf_counter() - start
 
 
+def contact_monitor_seconds(record):
+    """Seconds of the contact monitor's readings: the plant's contact results evaluated (and
+    summed over the robot) at every logged state, times the readings per look-and-move step."""
+    built = record.built
+    cell, monitor = built.cell, built.systems["contact_monitor"]
+    plant = cell.plant
+    context = built.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
+    port = plant.get_contact_results_output_port()
+    readings = round(record.scenario.camera.period / (CONTACT_SAMPLE_STEPS * record.scenario.task.plant.time_step))
+    seconds = 0.0
+    for q_arm in record.extra["q_arm"]:
+        q = plant.GetPositions(plant_context)
+        q[arm] = q_arm
+        plant.SetPositions(plant_context, q)
+        start = time.perf_counter()
+        robot_contact_force(port.Eval(plant_context), monitor.robot_bodies, monitor.robot_geometries)
+        seconds += time.perf_counter() - start
+    return seconds * readings
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench", help="folder for bench_insertion.json (default out/bench)")
@@ -88,12 +114,14 @@ def main():
     render, images = label_images(record)
     measured = measurement_seconds(record, images)
     ik = ik_seconds(record)
+    contact = contact_monitor_seconds(record) if "contact_monitor" in record.built.systems else 0.0
     simulation = timing["simulation_s"]
     per_step = {
         "render": render / n,
         "image_measurement": measured / n,
         "arm_motion_ik": ik / n,
-        "plant_simulation_and_framework": max(simulation - render - measured - ik, 0.0) / n,
+        "contact_monitor": contact / n,
+        "plant_simulation_and_framework": max(simulation - render - measured - ik - contact, 0.0) / n,
         "total": simulation / n,
     }
     task = scenario.task
@@ -105,8 +133,9 @@ def main():
         "simulation_time_s": simulation, "renders": summary["renders"],
         "simulated_time_s": timing["simulated_time_s"], "real_time_factor": timing["real_time_factor"],
         "per_step_s": per_step,
-        "per_step_method": "total from pipeline.run; render, measurement and IK re-timed outside the "
-                           "systems on the logged states; plant and framework the remainder",
+        "per_step_method": "total from pipeline.run; render, measurement, IK and the contact monitor "
+                           "re-timed outside the systems on the logged states; plant and framework the remainder",
+        "contact": {key: summary.get(key) for key in ("first_contact_step", "max_contact_force_n", "jammed")},
     }
     print(f"insertion: inserted={summary['inserted']} at step {record.steps} ({record.step.size} images), "
           f"{summary['renders']} renders, wall {result['wall_time_s']:.2f} s (build included), "

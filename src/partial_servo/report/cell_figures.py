@@ -101,8 +101,25 @@ def plot_trajectory(record):
 
 
 def plot_image_errors(record):
-    """Seed Fig. 11: ix, iy, i_alpha against step, the insertion's start marked."""
-    return plot_image_error(record, title="image errors from the rendered images")
+    """Seed Fig. 11: ix, iy, i_alpha against step, the insertion's start marked, and every
+    step whose move touched (the rod or the arm in contact: ``contact_force_n`` > 0) shaded,
+    with the largest contact force and whether the rod jammed in the title."""
+    summary = record.summary
+    title = "image errors from the rendered images"
+    touched = np.flatnonzero(record.extra.get("contact_force_n", np.zeros(record.step.size)) > 0.0)
+    if touched.size:
+        title += (f"\ncontact at {touched.size} steps (max {summary.get('max_contact_force_n', 0.0):.1f} N)"
+                  + (", jammed" if summary.get("jammed") else ""))
+    else:
+        title += "\nno contact"
+    fig = plot_image_error(record, title=title)
+    for axis in fig.axes:
+        for index, j in enumerate(touched):
+            axis.axvspan(record.step[j] - 0.5, record.step[j] + 0.5, color="orange", alpha=0.35, linewidth=0,
+                         label="contact" if index == 0 else None)
+    if touched.size:
+        fig.axes[0].legend(fontsize=8)
+    return fig
 
 
 def cell_figures(record):
