@@ -20,6 +20,7 @@ demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/point_2d_fewest_looks.yaml --out out/point_2d_fewest_looks
 	$(BIN)/partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 --out out/fig4
 	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
+	$(BIN)/partial-servo simulate diagrams/rod_insertion_fewest_looks.yaml --out out/insertion_fewest_looks
 	$(BIN)/partial-servo analyse diagrams/rod_3d.yaml --compare diagrams/point_2d.yaml --out out/analysis
 
 # Debian's chromium, for the test that opens the Meshcat replay headless (needs root, as on
