@@ -1,4 +1,5 @@
-"""Command line: ``partial-servo simulate|sweep|analyse|draw SCENARIO [options]``.
+"""Command line: ``partial-servo simulate|sweep|analyse|draw SCENARIO [options]`` and
+``partial-servo campaign CAMPAIGN --out DIR [options]``.
 
 Every task runs through the one pipeline (:func:`partial_servo.pipeline.run`) and the one
 writer (:func:`partial_servo.report.outputs.write_run`). A bad scenario, override, option or
@@ -34,6 +35,8 @@ EXAMPLES = {
     "analyse": ["partial-servo analyse diagrams/rod_3d.yaml --pose -0.04,0.03,0.05,-0.2,0.15 --theta 0.3 "
                 "--out out/a1"],
     "draw": ["partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg"],
+    "campaign": ["partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 50 --out out/quick",
+                 "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tcp://HOST:8786"],
 }
 
 POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for the rod, X,Z for the point
@@ -123,6 +126,19 @@ def _parser():
     analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
     analyse.add_argument("--compare", metavar="SCENARIO", help="also draw this scenario's camera-cycle "
                          "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)")
+    campaign = command("campaign", "Monte Carlo campaign over scenario distributions on Dask (resumable; "
+                                   "results.csv, report.md, report.json, figures)")
+    campaign.add_argument("campaign", help="campaign YAML file (diagrams/campaigns/*.yaml)")
+    campaign.add_argument("--out", required=True, metavar="DIR",
+                          help="campaign folder: results.csv (appended as trials finish), campaign.json, "
+                               "report.md, report.json and the figures; rerun on it to resume")
+    campaign.add_argument("--trials", type=int, help="the number of trials (overrides the file's; a larger "
+                          "one on a finished folder adds trials with the same draws)")
+    campaign.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    campaign.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler "
+                          "(tcp://HOST:8786) instead of a local cluster")
+    campaign.add_argument("--dashboard", action="store_true",
+                          help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off)")
     drawing = command("draw", "draw the scenario's Drake diagram (Graphviz)")
     drawing.add_argument("scenario", help="scenario YAML file")
     overrides(drawing)
@@ -296,7 +312,38 @@ def _sweep(args):
     return EXIT_OK
 
 
-COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw}
+def _campaign(args):
+    _use_agg()
+    # defer heavy imports
+    from partial_servo.campaign import load_campaign
+    from partial_servo.campaign.runner import run_campaign
+    from partial_servo.report.campaign_report import write_campaign_report
+    from partial_servo.report.outputs import check_output_folder
+    from partial_servo.scenario import ScenarioError
+
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ScenarioError(f"--workers must lie in [1, 1024]; got {args.workers}")
+    if args.scheduler and args.workers is not None:
+        raise ScenarioError("--workers applies to the local cluster; with --scheduler the cluster has its own")
+    if args.scheduler and args.dashboard:
+        raise ScenarioError("--dashboard applies to the local cluster; a remote scheduler serves its own")
+    if not (os.path.isdir(args.out) and os.listdir(args.out)):
+        check_output_folder(args.out)
+    campaign = load_campaign(args.campaign, trials=args.trials)
+    counts = run_campaign(campaign, args.out, scheduler=args.scheduler, workers=args.workers,
+                          dashboard=args.dashboard, progress=not args.quiet)
+    report = write_campaign_report(campaign, args.out)
+    _logger.info("%d runs made, %d found finished, of %d", counts["ran"], counts["skipped"], counts["total"])
+    for name, stats in report["variants"].items():
+        rate = "-" if stats["success_rate"] is None else f"{100 * stats['success_rate']:.1f} %"
+        looks = stats["looks"]["median"] if stats["looks"] else float("nan")
+        _logger.info("%s: %d / %d converged (%s), median looks %g, %d crashes, %d refused", name,
+                     stats["successes"], stats["trials"], rate, looks, stats["crashes"], stats["refusals"])
+    _logger.info("wrote %s (report.md, report.json, results.csv)", args.out)
+    return EXIT_OK
+
+
+COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw, "campaign": _campaign}
 
 
 def _bad_input_errors():

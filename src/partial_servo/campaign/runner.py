@@ -1,0 +1,284 @@
+"""Running a campaign on Dask distributed: one task per (trial, variant), results appended to a
+table as they finish, resumable.
+
+Engine: ``dask.distributed``. With no address, a ``LocalCluster`` of worker processes on this
+machine (default one per core, one thread each, the scheduler and the workers bound to
+127.0.0.1, the dashboard off unless asked for, then on 127.0.0.1); with ``scheduler`` an
+existing cluster's address (``tcp://HOST:8786``; its workers need partial-servo installed).
+Each trial is one task (:func:`run_trial`). A task lost with its worker is rescheduled by
+Dask's scheduler (``distributed.scheduler.allowed-failures``, 3 by default; after that the
+trial is recorded as a crash, ``KilledWorker``). A trial that raises is never retried: the
+trial function catches the error and returns a row that records it.
+
+The table is ``results.csv`` in the output folder, one row per (trial, variant), appended and
+flushed (``os.fsync``) as each finishes. CSV rather than Parquet: a CSV file can be appended a
+row at a time and stays readable after a kill (a torn last line is dropped on resume), with no
+extra dependency; Parquet files are written whole (appending means part files). Rerunning on
+the same folder resumes: the finished (trial, variant) pairs are skipped, none is run twice.
+When every run is done the table is rewritten sorted by trial and variant (a temporary file
+renamed over it), so it equals that of an uninterrupted run with the same seed, column
+``wall_s`` (the trial's own time) aside. ``campaign.json`` in the folder holds the campaign's
+fingerprint: a folder started by another campaign file (or base scenario) is refused.
+"""
+
+import csv
+import functools
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import tempfile
+import time
+
+from partial_servo.scenario import ScenarioError
+
+_logger = logging.getLogger(__name__)
+
+TABLE = "results.csv"
+MANIFEST = "campaign.json"
+# Columns after the drawn paths, in this order.
+OUTCOME_COLUMNS = ["status", "converged", "looks", "final_position_error", "final_angle_error_deg", "inserted",
+                   "jammed", "max_contact_force_n", "max_axis_offset_mm", "wall_s", "error"]
+# status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
+# crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
+STATUSES = ("ok", "refused", "crash", "nan")
+
+
+def columns(campaign):
+    return ["trial", "variant", *campaign.distributions, *OUTCOME_COLUMNS]
+
+
+@functools.lru_cache(maxsize=8)
+def _base_scenario(scenario_text):
+    """The base scenario on this worker, loaded once from its text (the workers of a remote
+    cluster need not see the client's files)."""
+    from partial_servo.scenario import load_scenario
+
+    logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
+    folder = tempfile.mkdtemp(prefix="partial-servo-campaign-")
+    path = os.path.join(folder, "scenario.yaml")
+    with open(path, "w", encoding="utf-8") as stream:
+        stream.write(scenario_text)
+    return load_scenario(path)
+
+
+def _finite_or_blank(value):
+    if value is None:
+        return ""
+    return value
+
+
+def run_trial(scenario_text, trial, variant_name, overrides):
+    """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
+    by :func:`partial_servo.pipeline.run`. Never raises: a refused draw or an error is returned
+    in the row (``status``, ``error``).
+
+    Returns:
+        {column: value} for :data:`OUTCOME_COLUMNS` plus trial and variant. ``looks``: the
+        look-and-move steps until done (the record's ``steps``), blank when not converged.
+    """
+    import numpy as np
+
+    from partial_servo.pipeline import run
+    from partial_servo.scenario import variant
+
+    start = time.perf_counter()
+    row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
+    try:
+        scenario = variant(_base_scenario(scenario_text), overrides, warn=False)
+        record = run(scenario, progress=False)
+    except ScenarioError as error:
+        row.update(status="refused", error=" ".join(str(error).split()))
+    except Exception as error:  # a trial that raises is recorded, not retried
+        row.update(status="crash", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
+    else:
+        errors = {name: float(np.asarray(values)[min(record.steps, len(values) - 1)])
+                  for name, values in record.errors().items()}
+        summary = record.summary
+        row.update(
+            converged=bool(record.converged), looks=int(record.steps) if record.converged else "",
+            final_position_error=errors.get("position", errors.get("distance")),
+            final_angle_error_deg=_finite_or_blank(errors.get("angle_deg")),
+            inserted=_finite_or_blank(summary.get("inserted")), jammed=_finite_or_blank(summary.get("jammed")),
+            max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
+            max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")))
+        numbers = [v for k, v in row.items() if isinstance(v, float)]
+        if not all(math.isfinite(v) for v in numbers):
+            row.update(status="nan", error="a result is not finite")
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def _cell(value):
+    """A CSV cell at full precision: floats by repr, lists as JSON, booleans as 0/1."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    return "" if value is None else str(value)
+
+
+def _line(row, names):
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow([_cell(row.get(name, "")) for name in names])
+    return buffer.getvalue()
+
+
+def read_table(path):
+    """The finished rows of a results table [{column: text}] and its header; a torn last line
+    (the run was killed while writing it) is dropped."""
+    if not os.path.exists(path):
+        return [], None
+    with open(path, encoding="utf-8", newline="") as stream:
+        text = stream.read()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    rows = [dict(zip(header, values)) for values in reader if len(values) == len(header)]
+    return rows, header
+
+
+def _prepare_folder(campaign, out):
+    """Create the campaign folder, or check that an existing one is this campaign's; return the
+    finished (trial, variant) pairs."""
+    manifest_path, table_path = os.path.join(out, MANIFEST), os.path.join(out, TABLE)
+    names = columns(campaign)
+    if os.path.isdir(out) and os.listdir(out):
+        if not os.path.exists(manifest_path):
+            raise ScenarioError(f"--out {out}: the folder is not empty and holds no {MANIFEST}: "
+                                "it is not a campaign's; name a new or empty folder")
+        with open(manifest_path, encoding="utf-8") as stream:
+            manifest = json.load(stream)
+        if manifest.get("fingerprint") != campaign.fingerprint:
+            raise ScenarioError(
+                f"--out {out}: the folder was started by another campaign: {campaign.path} or its base "
+                f"scenario changed since (only trials may change to resume); name a new folder to run it")
+        rows, header = read_table(table_path)
+        if header is not None and header != names:
+            raise ScenarioError(f"--out {out}: {TABLE} has other columns than this campaign's")
+        # Rewrite without a torn last line, so that appended rows start on a line of their own.
+        with open(table_path, "w", encoding="utf-8", newline="") as stream:
+            stream.write(_line(dict(zip(names, names)), names))
+            for row in rows:
+                stream.write(_line(row, names))
+        return {(int(row["trial"]), row["variant"]) for row in rows}
+    os.makedirs(out, exist_ok=True)
+    manifest = {"fingerprint": campaign.fingerprint, "campaign": os.path.abspath(campaign.path),
+                "scenario": campaign.scenario_path, "seed": campaign.seed, "variants": list(campaign.variants),
+                "distributions": list(campaign.distributions)}
+    with open(manifest_path + ".tmp", "w", encoding="utf-8") as stream:
+        json.dump(manifest, stream, indent=2)
+    os.replace(manifest_path + ".tmp", manifest_path)
+    with open(table_path, "w", encoding="utf-8", newline="") as stream:
+        stream.write(_line(dict(zip(names, names)), names))
+    return set()
+
+
+def _sort_table(campaign, out):
+    """Rewrite the finished table sorted by (trial, variant in the file's order)."""
+    path = os.path.join(out, TABLE)
+    rows, _ = read_table(path)
+    order = {name: index for index, name in enumerate(campaign.variants)}
+    rows.sort(key=lambda row: (int(row["trial"]), order.get(row["variant"], len(order))))
+    names = columns(campaign)
+    with open(path + ".tmp", "w", encoding="utf-8", newline="") as stream:
+        stream.write(_line(dict(zip(names, names)), names))
+        for row in rows:
+            stream.write(_line(row, names))
+    os.replace(path + ".tmp", path)
+
+
+def make_client(scheduler=None, workers=None, dashboard=False):
+    """(client, cluster or None): a Client of the cluster at ``scheduler``, or of a new
+    LocalCluster with ``workers`` processes (default: one per core), one thread each, bound
+    to 127.0.0.1, its dashboard on 127.0.0.1:8787 only if ``dashboard``."""
+    from dask.distributed import Client, LocalCluster
+
+    for name in ("distributed", "bokeh", "tornado"):  # the engine's start and stop lines are noise here
+        logging.getLogger(name).setLevel(logging.WARNING)
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, TimeoutError) as error:
+            raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
+    count = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:8787" if dashboard else None,
+                           worker_dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    if dashboard:
+        _logger.info("Dask dashboard: %s", client.dashboard_link)
+    return client, cluster
+
+
+def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, progress=True,
+                 trial_function=run_trial):
+    """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
+
+    Args:
+        campaign: :class:`partial_servo.campaign.spec.Campaign`.
+        out: the campaign folder (created, or resumed).
+        scheduler, workers, dashboard: see :func:`make_client`.
+        progress: a progress bar (trials done, failures so far, the time left).
+        trial_function: the task (tests substitute one that fails on purpose); same signature
+            and row as :func:`run_trial`.
+
+    Returns:
+        {"ran": runs made now, "skipped": runs found finished, "total": all runs}.
+    Ctrl-C (KeyboardInterrupt) cancels the tasks and stops the workers; every finished row
+    is kept, and it propagates.
+    """
+    from dask.distributed import as_completed
+    from tqdm import tqdm
+
+    finished = _prepare_folder(campaign, out)
+    todo = [(trial, name) for trial in range(campaign.trials) for name in campaign.variants
+            if (trial, name) not in finished]
+    total = campaign.trials * len(campaign.variants)
+    names = columns(campaign)
+    ran = 0
+    if todo:
+        client, cluster = make_client(scheduler, workers, dashboard)
+        futures = {}
+        try:
+            tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
+            for trial, name in todo:
+                future = client.submit(trial_function, campaign.scenario_text, trial, name,
+                                       campaign.overrides(trial, name), key=f"trial-{trial}-{name}-{tag}",
+                                       pure=False)
+                futures[future] = (trial, name)
+            failures = 0
+            bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
+            with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
+                for future in as_completed(futures):
+                    trial, name = futures[future]
+                    try:
+                        row = future.result()
+                    except Exception as error:  # the worker was lost too often (KilledWorker), ...
+                        row = {"trial": trial, "variant": name, "status": "crash",
+                               "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
+                    row.update(campaign.draws(trial))
+                    table.write(_line(row, names))
+                    table.flush()
+                    os.fsync(table.fileno())
+                    ran += 1
+                    failures += row.get("status") != "ok" or not row.get("converged")
+                    bar.update(1)
+                    bar.set_postfix(failures=failures)
+                    future.release()
+            bar.close()
+        except BaseException:
+            client.cancel(list(futures))
+            raise
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    if len(finished) + ran >= total:
+        _sort_table(campaign, out)
+    return {"ran": ran, "skipped": len(finished), "total": total}

@@ -1,0 +1,278 @@
+"""A campaign's robustness report: report.json, report.md and figures, from its results table.
+
+Per variant (``report.json["variants"][name]``): ``trials`` (runs that ran: refusals apart),
+``successes`` (converged), ``success_rate`` = successes / trials, ``success_ci95`` (Wilson's
+score interval, z = 1.959964), ``looks`` (``median``, ``p90``, ``p95``, ``max`` of the
+look-and-move steps to convergence over the successful trials; percentiles by numpy's default
+linear interpolation), ``crashes``, ``nan_results``, ``refusals``. ``paired``: for every two
+variants, on the trials both ran: how many both / only the first / only the second solved,
+the difference of success rates, McNemar's exact two-sided p-value on the discordant pairs,
+and the median and mean of the paired difference of looks where both converged. ``failures``:
+every failed run (not converged, crash, NaN) with a one-line reproducer.
+
+Figures: ``looks_cdf.png`` (the empirical distribution of looks per variant),
+``by_parameter.png`` (success rate and median looks per variant against each drawn scalar, in
+equal-count bins), ``failures.png`` (failed runs per variant and kind). Every file is written
+through a temporary sibling renamed into place.
+"""
+
+import json
+import math
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from partial_servo.campaign.runner import TABLE, read_table
+from partial_servo.report.outputs import staged_file
+
+Z95 = 1.959963984540054
+BINS = 5
+
+
+def wilson_interval(successes, trials, z=Z95):
+    """Wilson's score interval [low, high] of a binomial proportion; [0, 1] with no trial."""
+    if trials == 0:
+        return [0.0, 1.0]
+    p = successes / trials
+    denominator = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def mcnemar_exact(only_first, only_second):
+    """McNemar's exact two-sided p-value: the discordant pairs against Binomial(n, 1/2)."""
+    n = only_first + only_second
+    if n == 0:
+        return 1.0
+    k = min(only_first, only_second)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)
+
+
+def _float(text):
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _flag(text):
+    return text in ("1", "True", "true")
+
+
+def variant_statistics(rows):
+    """The statistics of one variant's rows (see the module's docstring)."""
+    ran = [r for r in rows if r["status"] != "refused"]
+    successes = [r for r in ran if r["status"] == "ok" and _flag(r["converged"])]
+    looks = np.array([_float(r["looks"]) for r in successes])
+    stats = {
+        "trials": len(ran), "successes": len(successes),
+        "success_rate": len(successes) / len(ran) if ran else None,
+        "success_ci95": wilson_interval(len(successes), len(ran)),
+        "looks": ({"median": float(np.median(looks)), "p90": float(np.percentile(looks, 90)),
+                   "p95": float(np.percentile(looks, 95)), "max": float(np.max(looks))} if looks.size else None),
+        "crashes": sum(r["status"] == "crash" for r in rows),
+        "nan_results": sum(r["status"] == "nan" for r in rows),
+        "refusals": sum(r["status"] == "refused" for r in rows),
+    }
+    return stats
+
+
+def paired_statistics(by_variant, first, second):
+    """Paired comparison of two variants on the trials both ran."""
+    a = {int(r["trial"]): r for r in by_variant[first] if r["status"] != "refused"}
+    b = {int(r["trial"]): r for r in by_variant[second] if r["status"] != "refused"}
+    common = sorted(set(a) & set(b))
+
+    def solved(row):
+        return row["status"] == "ok" and _flag(row["converged"])
+
+    both = [t for t in common if solved(a[t]) and solved(b[t])]
+    only_a = sum(solved(a[t]) and not solved(b[t]) for t in common)
+    only_b = sum(solved(b[t]) and not solved(a[t]) for t in common)
+    difference = np.array([_float(a[t]["looks"]) - _float(b[t]["looks"]) for t in both])
+    n = len(common)
+    return {
+        "first": first, "second": second, "trials": n, "both_succeeded": len(both),
+        "only_first": only_a, "only_second": only_b,
+        "success_rate_difference": (only_a - only_b) / n if n else None,
+        "mcnemar_p": mcnemar_exact(only_a, only_b),
+        "looks_difference_median": float(np.median(difference)) if difference.size else None,
+        "looks_difference_mean": float(np.mean(difference)) if difference.size else None,
+    }
+
+
+def reproducer(scenario_path, row, paths, variant_overrides):
+    """``partial-servo simulate FILE --set PATH=VALUE ...`` of one run (its draws, then the
+    variant's overrides)."""
+    sets = [(path, row[path]) for path in paths]
+    sets += [(path, json.dumps(value)) for path, value in variant_overrides.items()]
+    words = " ".join(f"--set '{path}={value}'" for path, value in sets)
+    return f"partial-servo simulate {os.path.relpath(scenario_path)} {words}"
+
+
+def campaign_report(campaign, out):
+    """The report dict of the campaign folder ``out`` (rows of trials < campaign.trials)."""
+    rows, _ = read_table(os.path.join(out, TABLE))
+    rows = [r for r in rows if int(r["trial"]) < campaign.trials]
+    by_variant = {name: [r for r in rows if r["variant"] == name] for name in campaign.variants}
+    names = list(campaign.variants)
+    failures = []
+    for r in rows:
+        if r["status"] in ("crash", "nan") or (r["status"] == "ok" and not _flag(r["converged"])):
+            failures.append({"trial": int(r["trial"]), "variant": r["variant"], "status": r["status"],
+                             "error": r["error"],
+                             "reproducer": reproducer(campaign.scenario_path, r, list(campaign.distributions),
+                                                      campaign.variants[r["variant"]])})
+    return {
+        "campaign": os.path.relpath(campaign.path), "scenario": os.path.relpath(campaign.scenario_path),
+        "seed": campaign.seed, "trials": campaign.trials, "runs": len(rows),
+        "complete": len(rows) == campaign.trials * len(names),
+        "variants": {name: variant_statistics(by_variant[name]) for name in names},
+        "paired": [paired_statistics(by_variant, a, b) for i, a in enumerate(names) for b in names[i + 1:]],
+        "failures": failures,
+    }
+
+
+def _markdown(report):
+    lines = [f"# Campaign {report['campaign']}", "",
+             f"Base scenario `{report['scenario']}`, seed {report['seed']}, {report['trials']} trials, "
+             f"{report['runs']} runs{'' if report['complete'] else ' (incomplete: rerun the command to resume)'}.",
+             "", "| variant | trials | successes | success rate | 95 % CI | looks median | p90 | p95 | max | crashes | NaN | refused |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, s in report["variants"].items():
+        looks = s["looks"] or {}
+        rate = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f} %"
+        low, high = s["success_ci95"]
+        lines.append(f"| {name} | {s['trials']} | {s['successes']} | {rate} | [{100 * low:.1f}, {100 * high:.1f}] % | "
+                     + " | ".join(f"{looks[k]:g}" if k in looks else "-" for k in ("median", "p90", "p95", "max"))
+                     + f" | {s['crashes']} | {s['nan_results']} | {s['refusals']} |")
+    if report["paired"]:
+        lines += ["", "Paired (same draws): solved by both / only the first / only the second, McNemar's exact p, "
+                      "and the median paired difference of looks (first - second) where both converged.", "",
+                  "| first | second | both | only first | only second | p | looks difference (median) |",
+                  "|---|---|---|---|---|---|---|"]
+        for p in report["paired"]:
+            median = "-" if p["looks_difference_median"] is None else f"{p['looks_difference_median']:g}"
+            lines.append(f"| {p['first']} | {p['second']} | {p['both_succeeded']} | {p['only_first']} | "
+                         f"{p['only_second']} | {p['mcnemar_p']:.3g} | {median} |")
+    lines += ["", f"## Failures ({len(report['failures'])})", ""]
+    for f in report["failures"][:50]:
+        why = f" ({f['error']})" if f["error"] else ""
+        lines.append(f"- trial {f['trial']}, {f['variant']}: {f['status'] if f['status'] != 'ok' else 'not converged'}"
+                     f"{why}: `{f['reproducer']}`")
+    if len(report["failures"]) > 50:
+        lines.append(f"- ... and {len(report['failures']) - 50} more in report.json")
+    return "\n".join(lines) + "\n"
+
+
+def _scalar_columns(campaign, rows):
+    """(label, values) of every drawn scalar and vector component, as floats."""
+    out = []
+    for path in campaign.distributions:
+        values = [json.loads(r[path]) if r[path] else math.nan for r in rows]
+        if values and isinstance(values[0], list):
+            for i in range(len(values[0])):
+                out.append((f"{path}[{i}]", np.array([v[i] for v in values], float)))
+        elif values and all(isinstance(v, (int, float)) for v in values):
+            out.append((path, np.array(values, float)))
+    return [(label, v) for label, v in out if np.ptp(v) > 0]
+
+
+def plot_looks_cdf(report, rows_by_variant):
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, rows in rows_by_variant.items():
+        looks = np.sort([_float(r["looks"]) for r in rows if r["status"] == "ok" and _flag(r["converged"])])
+        ran = sum(r["status"] != "refused" for r in rows)
+        if looks.size:
+            ax.step(looks, np.arange(1, looks.size + 1) / max(ran, 1), where="post", label=name)
+    ax.set_xlabel("looks to convergence")
+    ax.set_ylabel("fraction of trials converged")
+    ax.set_ylim(0.0, 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("looks per variant (the curve ends at the success rate)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_by_parameter(campaign, rows_by_variant):
+    some = next(iter(rows_by_variant.values()))
+    parameters = _scalar_columns(campaign, some)
+    count = max(len(parameters), 1)
+    fig, axes = plt.subplots(2, count, figsize=(3.2 * count + 1.0, 5.4), squeeze=False)
+    for column, (label, _) in enumerate(parameters):
+        for name, rows in rows_by_variant.items():
+            ran = [r for r in rows if r["status"] != "refused"]
+            values = dict(_scalar_columns(campaign, ran)).get(label)
+            if values is None or not ran:
+                continue
+            edges = np.quantile(values, np.linspace(0.0, 1.0, BINS + 1))
+            index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1)
+            centres, rates, medians = [], [], []
+            for b in range(BINS):
+                members = [r for r, i in zip(ran, index) if i == b]
+                if not members:
+                    continue
+                centres.append(0.5 * (edges[b] + edges[b + 1]))
+                ok = [r for r in members if r["status"] == "ok" and _flag(r["converged"])]
+                rates.append(len(ok) / len(members))
+                medians.append(np.median([_float(r["looks"]) for r in ok]) if ok else np.nan)
+            axes[0, column].plot(centres, rates, "o-", markersize=3, label=name)
+            axes[1, column].plot(centres, medians, "o-", markersize=3, label=name)
+        axes[0, column].set_title(label, fontsize=9)
+        axes[0, column].set_ylim(-0.02, 1.02)
+        axes[1, column].set_xlabel(label, fontsize=8)
+        for row in (0, 1):
+            axes[row, column].grid(True, alpha=0.3)
+    axes[0, 0].set_ylabel("success rate")
+    axes[1, 0].set_ylabel("median looks")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"success and looks against each drawn parameter ({BINS} equal-count bins)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_failures(report):
+    names = list(report["variants"])
+    kinds = {"not converged": [], "crash": [], "nan": [], "refused": []}
+    for name in names:
+        s = report["variants"][name]
+        kinds["not converged"].append(s["trials"] - s["successes"] - s["crashes"] - s["nan_results"])
+        kinds["crash"].append(s["crashes"])
+        kinds["nan"].append(s["nan_results"])
+        kinds["refused"].append(s["refusals"])
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    bottom = np.zeros(len(names))
+    for kind, counts in kinds.items():
+        ax.bar(names, counts, bottom=bottom, label=kind)
+        bottom += np.array(counts, float)
+    ax.set_ylabel("runs")
+    ax.set_title(f"failed runs per variant ({len(report['failures'])} failures; refusals apart)")
+    ax.legend(fontsize=8)
+    ax.tick_params(axis="x", labelsize=8, rotation=15)
+    fig.tight_layout()
+    return fig
+
+
+def write_campaign_report(campaign, out):
+    """Write report.json, report.md and the figures into ``out``; return the report."""
+    report = campaign_report(campaign, out)
+    with staged_file(os.path.join(out, "report.json")) as path:
+        with open(path, "w", encoding="utf-8") as stream:
+            json.dump(report, stream, indent=2)
+    with staged_file(os.path.join(out, "report.md")) as path:
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(_markdown(report))
+    rows, _ = read_table(os.path.join(out, TABLE))
+    rows = [r for r in rows if int(r["trial"]) < campaign.trials]
+    by_variant = {name: [r for r in rows if r["variant"] == name] for name in campaign.variants}
+    for stem, fig in (("looks_cdf", plot_looks_cdf(report, by_variant)),
+                      ("by_parameter", plot_by_parameter(campaign, by_variant)),
+                      ("failures", plot_failures(report))):
+        with staged_file(os.path.join(out, f"{stem}.png")) as path:
+            fig.savefig(path, dpi=110, format="png")
+        plt.close(fig)
+    return report
