@@ -16,7 +16,7 @@ LAYERS = [
     ("systems", {"systems"}),
     ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell"}),
     ("pipeline", {"pipeline"}),
-    ("studies", {"numpy_loop", "sweep", "analysis"}),
+    ("studies", {"numpy_loop", "sweep", "analysis", "campaign"}),
     ("report", {"report"}),
     ("cli", {"cli"}),
 ]

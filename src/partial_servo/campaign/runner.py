@@ -200,7 +200,7 @@ def make_client(scheduler=None, workers=None, dashboard=False):
     from dask.distributed import Client, LocalCluster
 
     for name in ("distributed", "bokeh", "tornado"):  # the engine's start and stop lines are noise here
-        logging.getLogger(name).setLevel(logging.WARNING)
+        logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler:
         try:
             return Client(scheduler, timeout="20s"), None
@@ -209,7 +209,8 @@ def make_client(scheduler=None, workers=None, dashboard=False):
     count = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:8787" if dashboard else None,
-                           worker_dashboard_address=None, silence_logs=logging.ERROR)
+                           worker_dashboard_address=None, silence_logs=logging.ERROR,
+                           preload=["partial_servo.campaign.worker"])
     client = Client(cluster)
     if dashboard:
         _logger.info("Dask dashboard: %s", client.dashboard_link)
@@ -245,6 +246,7 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     if todo:
         client, cluster = make_client(scheduler, workers, dashboard)
         futures = {}
+        bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
             tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
             for trial, name in todo:
@@ -253,7 +255,6 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                                        pure=False)
                 futures[future] = (trial, name)
             failures = 0
-            bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
                 for future in as_completed(futures):
                     trial, name = futures[future]
@@ -271,11 +272,12 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                     bar.update(1)
                     bar.set_postfix(failures=failures)
                     future.release()
-            bar.close()
         except BaseException:
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet teardown after Ctrl-C
             client.cancel(list(futures))
             raise
         finally:
+            bar.close()
             client.close()
             if cluster is not None:
                 cluster.close()

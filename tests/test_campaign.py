@@ -1,0 +1,226 @@
+"""Campaigns on Dask: a real LocalCluster, determinism whatever the worker count, resume after an
+interruption, a worker killed mid-trial, a trial that raises, a changed campaign file, the
+report's statistics, bad campaign files."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import cloudpickle
+import pytest
+
+from conftest import ROOT, scenario_path
+from partial_servo.campaign import load_campaign
+from partial_servo.campaign.runner import TABLE, read_table, run_campaign, run_trial
+from partial_servo.cli import main
+from partial_servo.report.campaign_report import campaign_report, mcnemar_exact, wilson_interval, write_campaign_report
+from partial_servo.scenario import ScenarioError
+
+# The workers unpickle this module's trial functions by value (they cannot import tests/).
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+CAMPAIGN = """scenario: {scenario}
+trials: {trials}
+seed: 7
+distributions:
+  task.p0: !Uniform {{low: [-8.0, -8.0], high: [8.0, 8.0]}}
+  camera.theta0: !Uniform {{low: -1.0, high: 1.0}}
+  calibration.r_error: !Normal {{mean: 0.0, std: 0.05}}
+  policy.first_direction: !Choice {{values: [1.0, -1.0]}}
+variants:
+  lam03: {{controller.lam: 0.3}}
+  lam05: {{controller.lam: 0.5}}
+"""
+
+
+def write_campaign(folder, trials=20, text=CAMPAIGN, name="campaign.yaml"):
+    path = folder / name
+    path.write_text(text.format(scenario=scenario_path("point_2d.yaml"), trials=trials))
+    return str(path)
+
+
+def table_without_wall_time(folder):
+    rows, header = read_table(os.path.join(folder, TABLE))
+    return [{k: v for k, v in row.items() if k != "wall_s"} for row in rows], header
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("campaign")
+    campaign = load_campaign(write_campaign(folder))
+    out = folder / "out"
+    counts = run_campaign(campaign, str(out), workers=2, progress=False)
+    return campaign, out, counts
+
+
+def test_a_20_trial_campaign_on_a_local_cluster_of_2_workers(uninterrupted):
+    campaign, out, counts = uninterrupted
+    assert counts == {"ran": 40, "skipped": 0, "total": 40}
+    rows, header = read_table(os.path.join(out, TABLE))
+    assert header[:2] == ["trial", "variant"] and len(rows) == 40
+    assert [(int(r["trial"]), r["variant"]) for r in rows] == [(t, v) for t in range(20) for v in ("lam03", "lam05")]
+    assert all(r["status"] == "ok" and r["converged"] == "1" for r in rows)
+    report = write_campaign_report(campaign, str(out))
+    for name in ("report.md", "report.json", "looks_cdf.png", "by_parameter.png", "failures.png"):
+        assert (out / name).stat().st_size > 200
+    stats = report["variants"]["lam03"]
+    assert stats["trials"] == 20 and stats["successes"] == 20 and stats["crashes"] == 0
+    # Paired: both variants ran on the same draws.
+    draws = {(r["trial"], r["task.p0"], r["camera.theta0"]) for r in rows}
+    assert len(draws) == 20
+
+
+def test_the_draws_and_results_do_not_depend_on_the_worker_count(uninterrupted, tmp_path):
+    campaign, out, _ = uninterrupted
+    run_campaign(campaign, str(tmp_path / "one"), workers=1, progress=False)
+    assert table_without_wall_time(tmp_path / "one") == table_without_wall_time(out)
+    # A campaign of fewer trials draws the first ones of the longer campaign.
+    assert campaign.draws(3) == load_campaign(campaign.path, trials=5).draws(3)
+
+
+def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(uninterrupted, tmp_path):
+    campaign, out, _ = uninterrupted
+    folder = tmp_path / "interrupted"
+    command = [os.path.join(os.path.dirname(sys.executable), "partial-servo"), "campaign", campaign.path,
+               "--out", str(folder), "--workers", "2", "--quiet"]
+    process = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        rows, _ = read_table(os.path.join(folder, TABLE))
+        if len(rows) >= 4 or process.poll() is not None:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    finished, _ = read_table(os.path.join(folder, TABLE))
+    assert process.returncode == 130 and err.strip().splitlines() == ["partial-servo: interrupted"], err
+    assert 4 <= len(finished) < 40
+    # A torn last line (a kill while writing) is dropped on resume.
+    with open(os.path.join(folder, TABLE), "a", encoding="utf-8") as stream:
+        stream.write("39,lam05,[0.1")
+    counts = run_campaign(load_campaign(campaign.path), str(folder), workers=2, progress=False)
+    assert counts["skipped"] == len(finished) and counts["ran"] == 40 - len(finished)
+    assert table_without_wall_time(folder) == table_without_wall_time(out)
+
+
+def test_a_larger_trial_count_adds_trials_with_the_same_draws(uninterrupted, tmp_path):
+    campaign, out, _ = uninterrupted
+    folder = str(tmp_path / "grown")
+    run_campaign(load_campaign(campaign.path, trials=8), folder, workers=2, progress=False)
+    counts = run_campaign(load_campaign(campaign.path, trials=20), folder, workers=2, progress=False)
+    assert counts == {"ran": 24, "skipped": 16, "total": 40}
+    assert table_without_wall_time(folder) == table_without_wall_time(out)
+
+
+def killing_and_raising_trial(scenario_text, trial, variant_name, overrides):
+    """Trial 3's first attempt kills its worker process; trial 5 raises; the others run. Each
+    attempt leaves a marker file (the folder is in the environment)."""
+    marks = os.environ["CAMPAIGN_TEST_MARKS"]
+    attempt = len([f for f in os.listdir(marks) if f.startswith(f"{trial}-{variant_name}-")])
+    with open(os.path.join(marks, f"{trial}-{variant_name}-{attempt}"), "w"):
+        pass
+    if trial == 3 and variant_name == "lam03" and attempt == 0:
+        os._exit(1)
+    if trial == 5 and variant_name == "lam05":
+        raise RuntimeError("a trial that raises")
+    return run_trial(scenario_text, trial, variant_name, overrides)
+
+
+def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path, monkeypatch):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    monkeypatch.setenv("CAMPAIGN_TEST_MARKS", str(marks))
+    campaign = load_campaign(write_campaign(tmp_path, trials=8))
+    out = str(tmp_path / "out")
+    run_campaign(campaign, out, workers=2, progress=False, trial_function=killing_and_raising_trial)
+    rows = {(int(r["trial"]), r["variant"]): r for r in read_table(os.path.join(out, TABLE))[0]}
+    assert len(rows) == 16
+    assert rows[(3, "lam03")]["status"] == "ok" and rows[(3, "lam03")]["converged"] == "1"
+    assert sorted(f for f in os.listdir(marks) if f.startswith("3-lam03-")) == ["3-lam03-0", "3-lam03-1"]
+    raised = rows[(5, "lam05")]
+    assert raised["status"] == "crash" and "RuntimeError: a trial that raises" in raised["error"]
+    assert os.listdir(marks).count("5-lam05-0") == 1 and "5-lam05-1" not in os.listdir(marks)  # not retried
+    report = write_campaign_report(campaign, out)
+    assert report["variants"]["lam05"]["crashes"] == 1
+    failure = next(f for f in report["failures"] if f["trial"] == 5)
+    assert failure["reproducer"].startswith("partial-servo simulate ") and "--set 'controller.lam=0.5'" in failure["reproducer"]
+
+
+def test_a_changed_campaign_file_is_refused(tmp_path):
+    path = write_campaign(tmp_path, trials=2)
+    out = str(tmp_path / "out")
+    run_campaign(load_campaign(path), out, workers=1, progress=False)
+    changed = CAMPAIGN.replace("std: 0.05", "std: 0.06")
+    write_campaign(tmp_path, trials=2, text=changed)
+    with pytest.raises(ScenarioError, match="started by another campaign"):
+        run_campaign(load_campaign(path), out, workers=1, progress=False)
+    # The trial count alone may change: that resumes.
+    write_campaign(tmp_path, trials=3)
+    assert run_campaign(load_campaign(path), out, workers=1, progress=False)["ran"] == 2
+
+
+def test_the_reports_statistics_on_a_hand_made_table(tmp_path):
+    campaign = load_campaign(write_campaign(tmp_path, trials=10))
+    out = tmp_path / "out"
+    out.mkdir()
+    header = ["trial", "variant", *campaign.distributions, "status", "converged", "looks", "final_position_error",
+              "final_angle_error_deg", "inserted", "jammed", "max_contact_force_n", "max_axis_offset_mm", "wall_s",
+              "error"]
+    rows = []
+    for trial in range(10):
+        draws = campaign.draws(trial)
+        a = {"status": "ok", "converged": "1", "looks": str(10 + trial)}
+        if trial in (8, 9):
+            a = {"status": "ok", "converged": "0", "looks": ""}
+        b = {"status": "ok", "converged": "1", "looks": str(5 + trial)}
+        if trial == 0:
+            b = {"status": "refused", "converged": "", "looks": "", "error": "not in view"}
+        if trial == 1:
+            b = {"status": "crash", "converged": "", "looks": "", "error": "RuntimeError: x"}
+        if trial == 2:
+            b = {"status": "nan", "converged": "", "looks": "", "error": "a result is not finite"}
+        for name, outcome in (("lam03", a), ("lam05", b)):
+            rows.append({"trial": str(trial), "variant": name, **{p: str(v) for p, v in draws.items()}, **outcome})
+    with open(out / TABLE, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, header, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+    report = campaign_report(campaign, str(out))
+    a, b = report["variants"]["lam03"], report["variants"]["lam05"]
+    assert (a["trials"], a["successes"], a["crashes"], a["nan_results"], a["refusals"]) == (10, 8, 0, 0, 0)
+    assert a["success_rate"] == 0.8 and a["success_ci95"] == pytest.approx([0.4902, 0.9433], abs=1e-4)
+    assert a["looks"] == {"median": 13.5, "p90": pytest.approx(16.3), "p95": pytest.approx(16.65), "max": 17.0}
+    assert (b["trials"], b["successes"], b["crashes"], b["nan_results"], b["refusals"]) == (9, 7, 1, 1, 1)
+    paired = report["paired"][0]
+    # Trials 1..9 ran in both: both solved 3..7; only lam03: 1, 2; only lam05: 8, 9.
+    assert (paired["trials"], paired["both_succeeded"], paired["only_first"], paired["only_second"]) == (9, 5, 2, 2)
+    assert paired["mcnemar_p"] == 1.0 and paired["looks_difference_median"] == 5.0
+    assert len(report["failures"]) == 4  # two not converged, a crash, a NaN; the refusal is not a failure
+    assert wilson_interval(0, 0) == [0.0, 1.0] and mcnemar_exact(0, 6) == pytest.approx(2 / 64)
+
+
+@pytest.mark.parametrize("change, message", [
+    (("task.p0: !Uniform", "task.p00: !Uniform"), "task.p00"),
+    (("low: -1.0, high: 1.0", "low: 1.0, high: 1.0"), "the range is empty"),
+    (("trials: {trials}", "trials: -3"), "trials must be a whole number"),
+    (("!Normal {{mean: 0.0, std: 0.05}}", "!Normal {{mean: 0.0, std: -1}}"), "std must be positive"),
+    (("!Choice {{values: [1.0, -1.0]}}", "!Gamma {{k: 1}}"), "expected one of !Uniform"),
+    (("lam05: {{controller.lam: 0.5}}", "lam05: {{controller.lamm: 0.5}}"), "did you mean 'controller.lam'"),
+    (("seed: 7", "seed: 7\nworkers: 2"), "unknown key 'workers'"),
+])
+def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
+    path = write_campaign(tmp_path, text=CAMPAIGN.replace(*change))
+    code = main(["campaign", path, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("partial-servo: error:") and message in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_shipped_campaigns_load():
+    for name in ("rod_3d_policies", "stereo_occlusion", "insertion"):
+        campaign = load_campaign(os.path.join(ROOT, "diagrams", "campaigns", f"{name}.yaml"))
+        assert campaign.trials >= 100 and len(campaign.variants) >= 2
+    assert len(load_campaign(os.path.join(ROOT, "diagrams", "campaigns", "rod_3d_policies.yaml")).variants) == 4
