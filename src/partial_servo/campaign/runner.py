@@ -218,7 +218,7 @@ def make_client(scheduler=None, workers=None, dashboard=False):
 
 
 def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, progress=True,
-                 trial_function=run_trial):
+                 trial_function=run_trial, client=None):
     """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
 
     Args:
@@ -228,6 +228,7 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
         progress: a progress bar (trials done, failures so far, the time left).
         trial_function: the task (tests substitute one that fails on purpose); same signature
             and row as :func:`run_trial`.
+        client: a ``dask.distributed.Client`` to use (and leave open) instead of making one.
 
     Returns:
         {"ran": runs made now, "skipped": runs found finished, "total": all runs}.
@@ -244,7 +245,9 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     names = columns(campaign)
     ran = 0
     if todo:
-        client, cluster = make_client(scheduler, workers, dashboard)
+        own = client is None
+        if own:
+            client, cluster = make_client(scheduler, workers, dashboard)
         futures = {}
         bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
@@ -278,9 +281,10 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
             raise
         finally:
             bar.close()
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            if own:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
     if len(finished) + ran >= total:
         _sort_table(campaign, out)
     return {"ran": ran, "skipped": len(finished), "total": total}
