@@ -66,18 +66,19 @@ def measurement_seconds(record, images):
 
 
 def ik_seconds(record):
-    """Seconds of the arm's IK steps on the logged moves, as ArmMotion makes them (in the
-    believed task frame, along the rod in the insertion stage), seeded at the logged joints."""
+    """Seconds of the arm's IK on the logged moves, as ArmMotion makes them (the waypoints of
+    each move in the believed task frame, along the rod in the insertion stage, and the gravity
+    feed-forward), seeded at the logged joints."""
     arm_motion = record.built.systems["arm_motion"]
     kinematics = arm_motion.kinematics
     start = time.perf_counter()
     for q_arm, move, stage in zip(record.extra["q_arm"], record.move, record.extra["stage"]):
         if not np.any(move != 0.0):
             continue
-        current = kinematics.task(q_arm)
         if arm_motion.push_along_rod and stage == INSERTION:
-            move = push_along_rod(move, current[3:5])
-        kinematics.solve(q_arm, current + move)
+            move = push_along_rod(move, kinematics.task(q_arm)[3:5])
+        points, _ = arm_motion.waypoints(q_arm, move)
+        arm_motion.feedforward(q_arm if points is None else points[-1])
     return time.perf_counter() - start
 
 

@@ -11,7 +11,7 @@ from conftest import scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
 from partial_servo.cell.diagram import (CONTACT_SAMPLE_STEPS, JAM_LOOKS, NOMINAL_ARM, insertion_geometry,
-                                        jammed_rows, pipe_axis_W)
+                                        inserted_rows, jammed_rows, pipe_axis_W)
 from partial_servo.cell.model import build_cell, gravity_feedforward
 from partial_servo.cell.systems import ContactMonitor
 from partial_servo.cli import main
@@ -106,7 +106,7 @@ def test_a_rod_sliding_down_the_bore_on_axis_makes_no_contact():
 
 def test_a_rod_within_the_clearance_but_off_axis_enters_without_contact():
     plant = Plant()
-    depths = plant.push(off_axis=0.0018, depth=TASK.insertion_depth)
+    depths = plant.push(off_axis=0.0015, depth=TASK.insertion_depth)
     assert depths[-1] == pytest.approx(TASK.insertion_depth, abs=2e-4) and plant.force()[2] == 0.0
 
 
@@ -122,7 +122,9 @@ def test_a_rod_3_mm_off_axis_hits_the_rim_and_does_not_reach_the_depth():
 def test_gravity_compensation_holds_the_arm_still_without_visual_feedback():
     plant = Plant()
     q = plant.above_the_pipe(0.0, 0.05)
-    plant.start(q)
+    # Released 5 mrad away from the commanded joints: it returns and holds there.
+    plant.start(q + 0.005)
+    plant.command(q)
     plant.simulator.AdvanceTo(2.0)
     assert np.max(np.abs(plant.q_arm() - q)) < HOLD_TOLERANCE
     # Gravity is on: without the feed-forward the same PD sags by centiradians.
@@ -130,6 +132,15 @@ def test_gravity_compensation_holds_the_arm_still_without_visual_feedback():
     sagging.start(q, feedforward=False)
     sagging.simulator.AdvanceTo(2.0)
     assert np.max(np.abs(sagging.q_arm() - q)) > 100 * HOLD_TOLERANCE
+
+
+def test_the_insertion_rule_on_constructed_logs():
+    depth = np.array([-0.01, 0.01, 0.021, 0.021])
+    # In the bore (within the clearance of the axis) at the depth: inserted; beside the pipe
+    # at the same depth (its axis 22 mm from the pipe's): not.
+    inside = inserted_rows(TASK, depth, np.array([0.0, 0.001, 0.0015, 0.002]))
+    beside = inserted_rows(TASK, depth, np.full(4, 0.022))
+    assert list(inside) == [False, False, True, True] and not np.any(beside)
 
 
 def test_the_jam_rule_on_constructed_logs():
@@ -183,6 +194,38 @@ def test_a_start_the_camera_cannot_see_is_refused(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert err[0].startswith("partial-servo: error: the start pose task.p0") and "not in the camera's view" in err[0]
+
+
+def test_a_rod_passing_beside_the_pipe_is_not_inserted():
+    # One static view, the start 22 mm off the pipe's axis along the optical axis: the rod goes
+    # down beside the pipe to the depth. Not inserted; the run stops there.
+    _, p_TC = camera_pose_in_task_frame(0.0, SCENARIO.camera.r)
+    start = 0.05 * np.array([TASK.alpha_d, 1.0, TASK.beta_d]) + 0.022 * p_TC / np.linalg.norm(p_TC)
+    blind = variant(SCENARIO, {"policy.name": "static", "task.alignment.px": 40.0, "task.alignment.slope": 0.2,
+                               "task.alignment.steps": 1, "task.alignment.span": 0.0,
+                               "task.p0": [*start, 0.0, 0.0]}, warn=False)
+    record = run(blind, progress=False)
+    s = record.summary
+    assert not s["inserted"] and not record.converged and s["max_axis_offset_mm"] > 20.0
+    assert record.extra["depth"][-1] >= TASK.insertion_depth
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["task.p0=[0.0085, -0.005, 0.0, 0.0, 0.0]"], "puts the arm inside another body"),
+    (["task.plant.contact_model=hydroelastic"], "point-contact shapes only"),
+    (["task.pipe_top_height=0.125"], "must clear the turntable's platter"),
+    (["camera.period=0.1"], "camera.period must be at least"),
+])
+def test_cell_inputs_that_cannot_work_are_refused(overrides, message, capsys):
+    code = main(["simulate", scenario_path("rod_insertion.yaml")] + sum((["--set", o] for o in overrides), []))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0], err
+
+
+def test_the_images_are_taken_with_the_arm_and_the_table_settled():
+    record = run(SCENARIO, progress=False)
+    s = record.summary
+    assert s["unsettled_images"] == 0 and s["max_settling_error_rad"] < 1e-3 and s["max_table_settling_error_rad"] < 1e-3
 
 
 def test_the_cell_in_few_looks():

@@ -164,10 +164,10 @@ def test_the_default_insertion_succeeds(insertion):
     assert s["ik_failures"] == 0 and np.all(np.isfinite(record.image_error))
     assert s["max_settling_error_rad"] < 0.01  # the plant settles between images
     # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep).
-    assert record.steps == 45 and record.step.size == 46 and s["insertion_step"] == 36
-    assert s["final_angle_error_deg"] == pytest.approx(0.0570, abs=1e-3)
-    assert s["max_axis_offset_mm"] == pytest.approx(0.9609, abs=1e-3)
-    assert s["insertion_depth_mm"] == pytest.approx(22.9869, abs=1e-3)
+    assert record.steps == 58 and record.step.size == 59 and s["insertion_step"] == 49
+    assert s["final_angle_error_deg"] == pytest.approx(0.1227, abs=1e-3)
+    assert s["max_axis_offset_mm"] == pytest.approx(0.3227, abs=1e-3)
+    assert s["insertion_depth_mm"] == pytest.approx(24.3675, abs=1e-3)
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):

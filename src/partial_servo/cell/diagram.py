@@ -19,6 +19,7 @@ is ``task.insertion_depth`` deep or has jammed (:class:`CellStop`), and the dept
 offset and the angle are computed afterwards from the logged plant state (:func:`cell_rows`).
 """
 
+import logging
 import math
 
 import numpy as np
@@ -41,18 +42,24 @@ from partial_servo.multiview import tolerance_weights
 from partial_servo.systems import CameraPolicy, JacobianController
 from partial_servo.systems.multiview import ActiveCameraPolicy, MultiViewEstimator
 
+_logger = logging.getLogger(__name__)
+
 # The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
 NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
 # A start is refused unless the rod's end and the pipe's top project this far inside the image [px].
 VIEW_MARGIN = 10
+# Inserted: the rod's end at the depth and the rod's axis within the clearance of the pipe's,
+# plus this [m] (the bore is a 16-gon: its corners are 0.14 mm further out; contact compliance).
+BORE_TOLERANCE = 0.0003
+# An image is taken settled when every arm and table joint is this close to its command [rad].
+SETTLED = 1e-3
 # Jammed: in the insertion stage, JAM_LOOKS consecutive looks whose moves each pressed the robot
 # with more than task.jam_force_n and together took the rod's end less than JAM_PROGRESS deeper.
 JAM_LOOKS = 4
 JAM_PROGRESS = 0.0005  # [m]
-# The contact monitor reads the plant's contact results every this many plant steps (10 ms at
-# the default 2 ms: a contact lasts longer than that in these quasi-static moves; every step
-# costs 10 ms of Python per look, see bench/bench_insertion.py).
-CONTACT_SAMPLE_STEPS = 5
+# The contact monitor reads the plant's contact results every this many plant steps (every one:
+# a graze or an impact peak between readings would be missed; see bench/bench_insertion.py).
+CONTACT_SAMPLE_STEPS = 1
 
 
 def start_configuration(kinematics, task):
@@ -82,6 +89,23 @@ def check_start_in_view(scenario, kinematics, q0):
             raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is not in the camera's view from "
                                 f"camera.theta0 = {camera.theta0}: {name} {where}, outside the "
                                 f"{task.width}x{task.height} image less a {margin} px margin")
+
+
+def check_start_free(scenario, cell, diagram):
+    """Refuse (ScenarioError) a start whose rod or arm already penetrates the pipe or the
+    table: SceneGraph's point-pair penetration query in the built diagram's default context
+    (the arm at the start joints)."""
+    plant = cell.plant
+    context = diagram.CreateDefaultContext()
+    query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
+    inspector = query.inspector()
+    robot = {plant.GetBodyFrameIdOrThrow(i) for i in plant.GetBodyIndices(cell.arm)}
+    for pair in query.ComputePointPairPenetration():
+        frames = {inspector.GetFrameId(pair.id_A), inspector.GetFrameId(pair.id_B)}
+        if frames & robot:
+            names = " and ".join(inspector.GetName(g) for g in (pair.id_A, pair.id_B))
+            raise ScenarioError(f"the start pose task.p0 = {list(scenario.task.p0)} puts the arm inside another "
+                                f"body ({names} overlap by {1000 * pair.depth:.1f} mm)")
 
 
 def build_cell_diagram(scenario, meshcat=None):
@@ -117,7 +141,8 @@ def build_cell_diagram(scenario, meshcat=None):
             focal=camera.f, spacing=task.line_spacing, goal_offset=task.goal_offset_px,
             alignment=task.alignment, period=period, switch=not fewest)),
         "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod),
-        "table_command": TableCommand(camera.theta0, period, offset, sweep_step=camera.step,
+        "table_command": TableCommand(camera.theta0, period, offset,
+                                      sweep_step=0.0 if scenario.policy.name == "static" else camera.step,
                                       first_direction=scenario.policy.first_direction),
     }
     if fewest:
@@ -157,7 +182,7 @@ def build_cell_diagram(scenario, meshcat=None):
         "stage": stage,
         "move": systems["controller"].GetOutputPort("move"),
         "camera_step": systems["policy"].GetOutputPort("camera_step"),
-        "desired_state": arm_motion.GetOutputPort("desired_state"),
+        "desired_state": arm_motion.GetOutputPort("target"),
         "contact_force": contact.GetOutputPort("contact_force"),
         **extra_ports,
     })
@@ -168,6 +193,7 @@ def build_cell_diagram(scenario, meshcat=None):
         ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=lcm)
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
+    check_start_free(scenario, cell, diagram)
     X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers, cell=cell, sample_offset=offset,
                         extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB,
@@ -268,6 +294,13 @@ def jammed_rows(depth, force, stage, jam_force):
     return rows
 
 
+def inserted_rows(task, depth, axis_offset):
+    """Rows at which the rod is inserted: its end ``task.insertion_depth`` deep along the pipe's
+    axis and its axis within the clearance (+ :data:`BORE_TOLERANCE`) of the pipe's over the
+    part below the top, i.e. in the bore, not beside the pipe. Arrays (n,) [m]."""
+    return (np.asarray(depth) >= task.insertion_depth) & (np.asarray(axis_offset) <= task.clearance + BORE_TOLERANCE)
+
+
 class CellStop:
     """The monitor's rule for the cell (``built.done``): the sample's rod end is
     ``task.insertion_depth`` deep, or the rod has jammed (:func:`jammed_rows` on the samples so
@@ -330,9 +363,12 @@ def cell_rows(built, scenario, logs, root_context):
     arm_motion, measurement = built.systems["arm_motion"], built.systems["measurement"]
     counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(arm_motion.GetMyContextFromRoot(root_context)))
     renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
-    reached = depth >= task.insertion_depth
-    inserted = bool(np.any(reached))
-    jammed = jammed_rows(depth, force, stage, task.jam_force_n) & ~np.logical_or.accumulate(reached)
+    at_depth = depth >= task.insertion_depth
+    reached = inserted_rows(task, depth, axis_offset)
+    jammed = jammed_rows(depth, force, stage, task.jam_force_n) & ~np.logical_or.accumulate(at_depth)
+    # Inserted only if it got there inside the bore and before any jam.
+    before_jam = ~np.logical_or.accumulate(jammed)
+    inserted = bool(np.any(reached & before_jam))
     converged = inserted and float(angle_deg[-1]) < scenario.stop.angle_tolerance_deg
     starts = np.flatnonzero(stage == INSERTION)
     inside = depth > 0.0
@@ -351,10 +387,16 @@ def cell_rows(built, scenario, logs, root_context):
         "insertion_depth_mm": 1000.0 * float(depth[-1]),
         "renders": int(renders),
         "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
+        "max_table_settling_error_rad": float(np.max(np.abs(positions[:, table] - logs["theta"][:, 0]))),
+        "unsettled_images": int(np.sum((np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) > SETTLED)
+                                       | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED))),
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),
     }
-    return rows, extra, summary, reached | jammed
+    if summary["unsettled_images"]:
+        _logger.warning("%d images were taken before the arm and the table had settled (a joint more than %g rad "
+                        "from its command): lengthen camera.period", summary["unsettled_images"], SETTLED)
+    return rows, extra, summary, at_depth | jammed
 
 
 def add_meshcat_markers(meshcat, built, scenario):

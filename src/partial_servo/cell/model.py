@@ -49,8 +49,13 @@ ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 ROD_TIP_E = np.array([0.13, 0.0, 0.0])
 ROD_AXIS_E = np.array([1.0, 0.0, 0.0])
 # The joints' position servos (the plant's implicit PD) [N m / rad, N m s / rad].
-ARM_GAINS = PdControllerGains(p=400.0, d=40.0)
-TABLE_GAINS = PdControllerGains(p=200.0, d=30.0)
+# Shoulder and elbow joints (1-3) and wrist joints (4-6): each near or above critical damping
+# for its inertia without being overdamped, so that every joint settles within a look (the
+# wrist's former d = 40 was 45 times critical: a 10 1/s pole, 2.6 mrad left after 0.4 s).
+ARM_GAINS = (PdControllerGains(p=1000.0, d=60.0),) * 3 + (PdControllerGains(p=200.0, d=4.0),) * 3
+# The table: near critical damping for its inertia (about 0.13 kg m^2: zeta 1.04, slowest pole
+# 42 1/s), so that it has settled at every image (docs/ROBOT_CELL.md).
+TABLE_GAINS = PdControllerGains(p=400.0, d=15.0)
 # Contact: the wall's point-contact stiffness [N/m] (1 N presses it 10 um), Hunt-Crossley
 # dissipation [s/m] and Coulomb friction; the URDFs carry the same values for their shapes.
 CONTACT_STIFFNESS = 1.0e5
@@ -239,9 +244,9 @@ def build_cell(builder, scenario):
                                                      post_height + 0.01]),
                      Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
 
-    for joint_name in ARM_JOINTS:
+    for joint_name, gains in zip(ARM_JOINTS, ARM_GAINS):
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
-        actuator.set_controller_gains(ARM_GAINS)
+        actuator.set_controller_gains(gains)
     table_actuator = plant.GetJointActuatorByName("table_motor", table)
     plant.get_mutable_joint_actuator(table_actuator.index()).set_controller_gains(TABLE_GAINS)
     plant.Finalize()

@@ -34,6 +34,9 @@ REASONS = ["", "rod: fewer than two crossing points", "pipe: fewer than two cros
 MeasurementState = namedview("MeasurementState", ["ix", "iy", "i_alpha", "valid", "stage", "aligned_count",
                                                   "reason", "renders", "theta_low", "theta_high"])
 ArmCounters = namedview("ArmCounters", ["ik_failures", "joint_limit_failures", "moves"])
+# ArmMotion's Cartesian waypoints: one per this much of the move's position [m], at most so many.
+WAYPOINT_SPACING = 0.005
+MAX_WAYPOINTS = 12
 ContactState = namedview("ContactState", ["period_max", "latest", "window", "run_max"])
 
 
@@ -132,7 +135,8 @@ class CrossingPointMeasurement(LeafSystem):
 
 
 class ArmMotion(LeafSystem):
-    """Moves the arm's desired joint positions by the commanded rod move (task-space IK).
+    """Moves the arm by the commanded rod move: task-space IK at Cartesian waypoints, and a joint
+    trajectory through them, as an industrial arm's trajectory generator does.
 
     .. pydrake_system::
 
@@ -142,31 +146,44 @@ class ArmMotion(LeafSystem):
         - stage
         output_ports:
         - desired_state
+        - target
         - feedforward
         - counters
 
-    Update (every period at ``offset``, after the image): target = s(q_d) + dP in the believed task frame, solved
-    by :meth:`partial_servo.cell.arm_kinematics.ArmKinematics.solve`; on failure (no
-    convergence, a joint limit) the arm holds and the failure is counted. With
-    ``push_along_rod`` the insertion stage's move follows the rod's axis
-    (:func:`partial_servo.cell.crossing_points.push_along_rod`). State group 0: the desired
-    state [q_d (6), 0 (6)] (a state output, read by the plant's implicit PD at the plant rate
-    without Python); group 1: :data:`ArmCounters`; group 2: ``feedforward``, the plant's whole
-    actuation vector [N m]: the gravity compensation at q_d
-    (:func:`partial_servo.cell.model.gravity_feedforward`), so that at rest (q = q_d) the PD
-    needs no error to hold the arm.
+    Update (every period at ``offset``, after the image): the move dP (in the insertion stage
+    along the rod's axis with ``push_along_rod``,
+    :func:`partial_servo.cell.crossing_points.push_along_rod`) is cut into K = ceil(|dP's
+    position| / :data:`WAYPOINT_SPACING`) equal parts (at most :data:`MAX_WAYPOINTS`), and each
+    waypoint s(q_target) + k dP / K is solved by
+    :meth:`partial_servo.cell.arm_kinematics.ArmKinematics.solve` in the believed task frame,
+    seeded by the previous one. On a failure (no convergence, a joint limit) the arm holds and
+    the failure is counted.
+
+    ``desired_state`` [q (6), v (6)], read by the plant's implicit PD at every plant step: the
+    piecewise-linear joint path through the waypoints, traversed at constant speed in the first
+    ``motion_fraction`` of the period, then the target held. So the rod's end follows the
+    straight line of the move to within the joint-space chord of one waypoint interval, rather
+    than the curve a joint step would make (a 25 mm push stepped at once swung the rod into the
+    pipe's rim). ``target``: [the last waypoint (6), 0 (6)] (state). ``feedforward``: the
+    plant's whole actuation vector [N m], the gravity compensation at the target
+    (:func:`partial_servo.cell.model.gravity_feedforward`): at rest (q = target) the PD needs no
+    error to hold the arm. ``counters``: :data:`ArmCounters`.
     """
 
-    def __init__(self, kinematics, q0, period, offset, push_along_rod=True):
+    def __init__(self, kinematics, q0, period, offset, push_along_rod=True, motion_fraction=0.5):
         super().__init__()
         self.kinematics = kinematics
         self.push_along_rod = push_along_rod
+        self.duration = motion_fraction * period
         self._move = self.DeclareVectorInputPort("move", 5)
         self._stage = self.DeclareVectorInputPort("stage", 1)
-        desired = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
+        target = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
         counters = self.DeclareDiscreteState(len(ArmCounters._fields))
         feedforward = self.DeclareDiscreteState(self.feedforward(q0))
-        self.DeclareStateOutputPort("desired_state", desired)
+        # The path: [start time, K, q_start (6), waypoints (MAX_WAYPOINTS x 6)].
+        self._path = self.DeclareDiscreteState(np.concatenate([[-1.0, 1.0], q0, np.tile(q0, MAX_WAYPOINTS)]))
+        self.DeclareVectorOutputPort("desired_state", 12, self._desired, {self.time_ticket(), self.xd_ticket()})
+        self.DeclareStateOutputPort("target", target)
         self.DeclareStateOutputPort("counters", counters)
         self.DeclareStateOutputPort("feedforward", feedforward)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
@@ -178,27 +195,54 @@ class ArmMotion(LeafSystem):
         q[k.position_indices] = q_arm
         return gravity_feedforward(k.plant, k.context, q)
 
+    def _desired(self, context, output):
+        path = context.get_discrete_state(self._path).value()
+        start, count = path[0], int(path[1])
+        points = path[2:].reshape(-1, 6)[: count + 1]          # q_start, then the waypoints
+        progress = (context.get_time() - start) / self.duration if start >= 0.0 else 1.0
+        if progress >= 1.0:
+            output.set_value(np.concatenate([points[count], np.zeros(6)]))
+            return
+        progress = max(progress, 0.0) * count
+        k = min(int(progress), count - 1)
+        segment = points[k + 1] - points[k]
+        output.set_value(np.concatenate([points[k] + (progress - k) * segment, segment * count / self.duration]))
+
+    def waypoints(self, q_target, move):
+        """The joints of the waypoints of ``move`` from ``q_target`` ((K, 6), None, reason)."""
+        current = self.kinematics.task(q_target)
+        count = int(min(MAX_WAYPOINTS, max(1, np.ceil(np.linalg.norm(move[:3]) / WAYPOINT_SPACING))))
+        points, seed = [], q_target
+        for k in range(1, count + 1):
+            result = self.kinematics.solve(seed, current + move * k / count)
+            if not result.success:
+                return None, result.reason
+            points.append(result.q)
+            seed = result.q
+        return np.array(points), ""
+
     def _update(self, context, discrete_state):
-        q_d = np.array(context.get_discrete_state(0).value()[:6])
+        q_target = np.array(context.get_discrete_state(0).value()[:6])
         counters = ArmCounters(context.get_discrete_state(1).CopyToVector())
         move = np.array(self._move.Eval(context))
+        path = np.concatenate([[-1.0, 1.0], q_target, np.tile(q_target, MAX_WAYPOINTS)])
         if np.any(move != 0.0):
-            current = self.kinematics.task(q_d)
             if self.push_along_rod and self._stage.Eval(context)[0] == INSERTION:
-                move = push_along_rod(move, current[3:5])
-            result = self.kinematics.solve(q_d, current + move)
-            if result.success:
-                q_d = result.q
+                move = push_along_rod(move, self.kinematics.task(q_target)[3:5])
+            points, reason = self.waypoints(q_target, move)
+            if points is not None:
                 counters.moves += 1
-            elif result.reason == "joint limit":
-                counters.joint_limit_failures += 1
+                path[0], path[1] = context.get_time(), len(points)
+                path[8:8 + 6 * len(points)] = points.reshape(-1)
+                q_target = points[-1]
             else:
-                counters.ik_failures += 1
-            if not result.success:
-                _logger.info("t = %.2f s: IK step failed (%s); the arm holds", context.get_time(), result.reason)
-        discrete_state.get_mutable_vector(0).set_value(np.concatenate([q_d, np.zeros(6)]))
+                counters.joint_limit_failures += reason == "joint limit"
+                counters.ik_failures += reason != "joint limit"
+                _logger.info("t = %.2f s: IK step failed (%s); the arm holds", context.get_time(), reason)
+        discrete_state.get_mutable_vector(0).set_value(np.concatenate([q_target, np.zeros(6)]))
         discrete_state.get_mutable_vector(1).set_value(counters[:])
-        discrete_state.get_mutable_vector(2).set_value(self.feedforward(q_d))
+        discrete_state.get_mutable_vector(2).set_value(self.feedforward(q_target))
+        discrete_state.get_mutable_vector(self._path).set_value(path)
 
 
 class TableCommand(LeafSystem):

@@ -102,7 +102,8 @@ def plot_trajectory(record):
 
 def plot_image_errors(record):
     """Seed Fig. 11: ix, iy, i_alpha against step, the insertion's start marked, and every
-    step whose move touched (the rod or the arm in contact: ``contact_force_n`` > 0) shaded,
+    step j whose incoming move (the one that led to image j) touched (the rod or the arm in
+    contact: ``contact_force_n`` > 0) shaded,
     with the largest contact force and whether the rod jammed in the title."""
     summary = record.summary
     title = "image errors from the rendered images"
