@@ -11,7 +11,7 @@ from partial_servo.analysis.calibration import axis_offset_study, calibration_st
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.study import analyse, cycle_policies, parse_pose
-from partial_servo.analysis.theorem1 import block_margin, spanning_block_length, theorem1_report
+from partial_servo.analysis.theorem1 import block_margin, block_margins, spanning_block_length, theorem1_report
 from partial_servo.cli import main
 from partial_servo.jacobians import pinv, weak_jacobian_2d, weak_jacobian_3d
 from partial_servo.kinematic_diagram import build_fixed_camera_diagram, build_kinematic_diagram
@@ -149,6 +149,16 @@ def test_theorem1_margin_of_two_views():
     # A step with no measurement contributes no rows.
     N, _ = spanning_block_length([np.zeros((0, 2)), weak_jacobian_2d(0.0, 1.0), weak_jacobian_2d(1.0, 1.0)] * 4, 2)
     assert N == 3
+
+
+def test_theorem1_block_margins_agree_with_the_stacked_bases_definition(rng):
+    # The linear-time margins (the projectors' summed least eigenvalue) against the direct
+    # definition (the stacked row-space bases' p-th singular value), on random views and gaps.
+    jacobians = [weak_jacobian_3d(theta, 1000.0) if theta > -2.5 else np.zeros((0, 5))
+                 for theta in rng.uniform(-3.0, 3.0, 40)]
+    for N in (2, 3, 5, 8):
+        direct = [block_margin(jacobians[i * N:(i + 1) * N], 5) for i in range(len(jacobians) // N)]
+        np.testing.assert_allclose(block_margins(jacobians, N, 5), direct, atol=1e-9)
 
 
 def test_theorem1_of_the_runs_moves():

@@ -7,6 +7,14 @@ converges. The *margin* of a block is the smallest singular value (the p-th) of 
 orthonormal bases of its row spaces: 0 when the block misses a direction, up to sqrt(N) when
 the views cover all directions evenly. Row spaces, not rows, are stacked so that the margin does
 not depend on the image scale f / r.
+
+The check is linear in the run length: each step's row space is found once (one SVD of its
+Jacobian), as its orthogonal projector P_j = B_j^T B_j (p x p); a block's margin is then
+sqrt(lambda_min(sum of its P_j)) (the stacked bases' p-th singular value squared is the least
+eigenvalue of their Gram matrix), so each block length N costs a batched sum and a batched
+p x p eigenvalue problem per block, not an SVD of the stacked bases of every block for every N
+(1.8 million SVDs for a 2,000-step run, before). :func:`block_margin` keeps the direct
+definition; a test checks that both agree.
 """
 
 import numpy as np
@@ -37,11 +45,29 @@ def block_margin(jacobians, pose_size):
     return float(np.linalg.svd(stacked, compute_uv=False)[pose_size - 1])
 
 
+def step_projectors(jacobians, pose_size):
+    """(n, p, p): the orthogonal projector onto each step's row space (zero for no view)."""
+    projectors = np.zeros((len(jacobians), pose_size, pose_size))
+    for j, J in enumerate(jacobians):
+        if np.size(J):
+            B = row_space_basis(J)
+            projectors[j] = B.T @ B
+    return projectors
+
+
+def _margins(projectors, block_length):
+    """Margins of the complete blocks of the N-partition, from the step projectors."""
+    count = projectors.shape[0] // block_length
+    if count == 0:
+        return np.array([])
+    p = projectors.shape[-1]
+    sums = projectors[:count * block_length].reshape(count, block_length, p, p).sum(axis=1)
+    return np.sqrt(np.clip(np.linalg.eigvalsh(sums)[:, 0], 0.0, None))
+
+
 def block_margins(jacobians, block_length, pose_size):
     """Margins of the complete blocks of the N-partition of ``jacobians``."""
-    count = len(jacobians) // block_length
-    return np.array([block_margin(jacobians[i * block_length:(i + 1) * block_length], pose_size)
-                     for i in range(count)])
+    return _margins(step_projectors(jacobians, pose_size), block_length)
 
 
 def spanning_block_length(jacobians, pose_size, max_block_length=None, tolerance=SPAN_TOLERANCE):
@@ -58,8 +84,15 @@ def spanning_block_length(jacobians, pose_size, max_block_length=None, tolerance
     count = len(jacobians)
     if max_block_length is None:
         max_block_length = max(1, count // 2)
-    for N in range(1, min(max_block_length, count) + 1):
-        margins = block_margins(jacobians, N, pose_size)
+    projectors = step_projectors(jacobians, pose_size)
+    # No block can span before the projectors' running sum does: skip the N below that.
+    total = np.cumsum(projectors, axis=0)
+    ranks = np.linalg.eigvalsh(total)[:, 0] if count else np.array([])
+    first = int(np.argmax(np.sqrt(np.clip(ranks, 0.0, None)) > tolerance)) + 1 if np.any(ranks > tolerance ** 2) else None
+    if first is None:
+        return None, np.array([])
+    for N in range(first, min(max_block_length, count) + 1):
+        margins = _margins(projectors, N)
         if margins.size and np.all(margins > tolerance):
             return N, margins
     return None, np.array([])
