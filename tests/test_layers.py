@@ -11,10 +11,10 @@ SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
 # Lowest first. A module may import its own layer and the layers below.
 LAYERS = [
     ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar",
-               "multiview"}),
+               "multiview", "ibvs"}),
     ("scenario", {"scenario"}),
     ("systems", {"systems"}),
-    ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell"}),
+    ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell", "ibvs_diagram"}),
     ("pipeline", {"pipeline"}),
     ("studies", {"numpy_loop", "sweep", "analysis", "campaign"}),
     ("report", {"report"}),

@@ -8,13 +8,14 @@ import os
 import pytest
 
 from conftest import DIAGRAMS, scenario_path
-from partial_servo.scenario import (InsertionCell, PointTask, RodTask, Scenario, ScenarioError,
+from partial_servo.scenario import (IbvsPoints, InsertionCell, PointTask, RodTask, Scenario, ScenarioError,
                                     StereoRods, load_scenario, scenario_as_dict, variant)
 
 FILES = sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml")))
 KINDS = {"point_2d.yaml": PointTask, "rod_3d.yaml": RodTask, "stereo_occluded.yaml": StereoRods,
          "rod_insertion.yaml": InsertionCell, "point_2d_fewest_looks.yaml": PointTask,
-         "rod_3d_fewest_looks.yaml": RodTask, "rod_insertion_fewest_looks.yaml": InsertionCell}
+         "rod_3d_fewest_looks.yaml": RodTask, "rod_insertion_fewest_looks.yaml": InsertionCell,
+         "ibvs_4points.yaml": IbvsPoints, "ibvs_2points.yaml": IbvsPoints}
 
 # The public --set paths (README: the scenario contract) and a value to set.
 CONTRACT = {
@@ -54,6 +55,8 @@ def test_the_files_hold_the_seed_values():
 REFUSED = {
     StereoRods: {"camera.theta0", "camera.step", "policy.name", "policy.first_direction"},
     InsertionCell: {"camera.measurement", "camera.pixel_noise", "camera.seed", "stop.eps"},
+    IbvsPoints: {"camera.theta0", "camera.step", "camera.measurement", "camera.pixel_noise", "camera.seed",
+                 "calibration.r_error", "calibration.f_error", "policy.name", "policy.first_direction"},
 }
 
 

@@ -23,8 +23,9 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from partial_servo.cell.diagram import CellStop, add_meshcat_markers, build_cell_diagram, cell_rows
+from partial_servo.ibvs_diagram import build_ibvs_diagram, ibvs_rows
 from partial_servo.kinematic_diagram import build_kinematic_diagram
-from partial_servo.scenario import InsertionCell, PointTask, RodTask, StereoRods
+from partial_servo.scenario import IbvsPoints, InsertionCell, PointTask, RodTask, StereoRods
 from partial_servo.stereo_diagram import build_stereo_diagram
 
 _logger = logging.getLogger(__name__)
@@ -64,7 +65,11 @@ class RunRecord:
 
     @property
     def travel(self):
-        """Distance travelled by the controlled point until convergence [m] (seed Fig. 4a)."""
+        """Distance travelled by the controlled point until convergence [m] (seed Fig. 4a); a
+        task that defines ``travel(poses)`` measures it itself (the IBVS camera's centre)."""
+        own = getattr(self.scenario.task, "travel", None)
+        if own is not None:
+            return own(self.pose[: self.steps + 1])
         moves = self.move[: self.steps, : self.scenario.task.maths.position_size]
         return float(np.sum(np.linalg.norm(moves, axis=1)))
 
@@ -107,6 +112,11 @@ def build(scenario, meshcat=None):
         built = (build_stereo_diagram if task_type is StereoRods else build_kinematic_diagram)(scenario)
         built.done = lambda sample: bool(scenario.task.converged(sample["pose"], scenario.stop))
         built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
+    elif task_type is IbvsPoints:
+        built = build_ibvs_diagram(scenario)
+        built.done = lambda sample: bool(sample["valid"][0] > 0.5
+                                         and scenario.task.done(sample["image_error"], scenario.stop))
+        built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
     elif task_type is InsertionCell:
         built = build_cell_diagram(scenario, meshcat)
         built.done = CellStop(built, scenario)
@@ -208,9 +218,15 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
 def controller_jacobians(record):
     """The controller's weak-perspective Jacobians J_j of the moves made (steps 0..steps-1),
     stacked over the views measured at each step; a (0, p) array where none was. For Theorem
-    1's spanning check."""
+    1's spanning check. A run that logged the Jacobians its controller was fed
+    (``record.extra["jacobian"]``, row-major: the IBVS interaction matrices) gives those."""
     law = record.scenario.controller_parameters()
     count = min(record.steps, record.step.size)
+    if "jacobian" in record.extra:
+        size = (law.task.error_size, law.task.pose_size)
+        valid = record.valid.reshape(record.step.size, -1)[:, 0]
+        return [np.reshape(record.extra["jacobian"][j], size) if valid[j] else np.zeros((0, size[1]))
+                for j in range(count)]
     theta = record.theta.reshape(record.step.size, -1)
     valid = record.valid.reshape(record.step.size, -1)
     jacobians = []

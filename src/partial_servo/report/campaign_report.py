@@ -250,7 +250,10 @@ def plot_failures(report):
         ax.bar(names, counts, bottom=bottom, label=kind)
         bottom += np.array(counts, float)
     ax.set_ylabel("runs")
-    ax.set_title(f"failed runs per variant ({len(report['failures'])} failures; refusals apart)")
+    ax.set_ylim(0.0, max(1.0, 1.15 * float(np.max(bottom, initial=0.0))))
+    if not np.any(bottom):
+        ax.text(0.5, 0.5, "no failed or refused run", transform=ax.transAxes, ha="center", va="center")
+    ax.set_title(f"failed runs per variant ({len(report['failures'])} failures; refused draws shown apart)")
     ax.legend(fontsize=8)
     ax.tick_params(axis="x", labelsize=8, rotation=15)
     fig.tight_layout()

@@ -28,14 +28,16 @@ from partial_servo.pipeline import controller_jacobians
 from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step,
                                                        plot_cycle_lambda, plot_region)
 from partial_servo.report.cell_figures import FIGURE_RENDERS, cell_figures
-from partial_servo.report.plotting import camera_suffixes, plot_rows, plot_sweep, run_figures
+from partial_servo.report.plotting import (camera_suffixes, plot_point_feature_rows, plot_rows, plot_sweep,
+                                           point_feature_figures, run_figures)
 from partial_servo.scenario import InsertionCell, ScenarioError, scenario_as_dict
 
 _logger = logging.getLogger(__name__)
 
 # The names of the task's errors (RunRecord.errors()) in summary.json.
 FINAL_ERROR_KEYS = {"distance": "final_distance", "position": "final_position_error_m",
-                    "angle_deg": "final_angle_error_deg"}
+                    "angle_deg": "final_angle_error_deg", "translation": "final_translation_error_m",
+                    "rotation": "final_rotation_error_rad"}
 
 # trajectory.csv's columns of the per-row extras (RunRecord.extra) that have one value per row,
 # named with their units; other one-value extras keep their own name.
@@ -234,7 +236,7 @@ def summarise(record, figure_renders=0):
     }
     for name, values in record.errors().items():
         summary[FINAL_ERROR_KEYS.get(name, f"final_{name}")] = float(values[-1])
-    if not scenario.moving_camera:
+    if not scenario.moving_camera and scenario.camera_on_circle:
         summary["camera_available_fraction"] = valid.mean(axis=0).tolist()
     summary["theorem1"] = theorem1_report(controller_jacobians(record), scenario.task.maths.pose_size)
     summary.update(record.summary)
@@ -261,9 +263,11 @@ def trajectory_columns(scenario, extra=None):
     """trajectory.csv's header for ``scenario`` (and the record's ``extra`` per-row arrays)."""
     suffixes = camera_suffixes(scenario)
     pose_labels = scenario.task.maths.pose_labels
-    return (["step"] + [f"theta{s}" for s in suffixes] + [f"E_{label}" for label in error_labels(scenario)]
+    angles = scenario.camera_on_circle
+    return (["step"] + ([f"theta{s}" for s in suffixes] if angles else [])
+            + [f"E_{label}" for label in error_labels(scenario)]
             + [f"P_{label}" for label in pose_labels] + [f"dP_{label}" for label in pose_labels]
-            + ["camera_step"] + [f"valid{s}" for s in suffixes] + ["block_margin"]
+            + (["camera_step"] if angles else []) + [f"valid{s}" for s in suffixes] + ["block_margin"]
             + [name for name, _ in _extra_columns(extra or {})])
 
 
@@ -277,7 +281,9 @@ def write_trajectory(record, path):
     """trajectory.csv: one row per step j (step, theta, E, true pose error P, dP, camera step,
     valid, Theorem 1's margin of the block of the N-partition that step j belongs to, N the
     smallest block length that spans, blank where no complete block covers j; then the task's
-    per-row extras, e.g. the cell's table angle, stage, depth, axis offset and angle)."""
+    per-row extras, e.g. the cell's table angle, stage, depth, axis offset and angle; the IBVS
+    task has no camera angle (no theta, camera_step) and adds err_norm, the velocity vx ... wz,
+    the camera's centre and the points' pixels)."""
     jacobians = controller_jacobians(record)
     pose_size = record.scenario.task.maths.pose_size
     report = theorem1_report(jacobians, pose_size)
@@ -293,12 +299,13 @@ def write_trajectory(record, path):
         writer.writerow(trajectory_columns(record.scenario, record.extra))
         theta = record.theta.reshape(record.step.size, -1)
         valid = record.valid.reshape(record.step.size, -1)
+        angles = record.scenario.camera_on_circle
         for j in range(record.step.size):
-            writer.writerow([int(record.step[j])] + [repr(float(v)) for v in theta[j]]
+            writer.writerow([int(record.step[j])] + ([repr(float(v)) for v in theta[j]] if angles else [])
                             + [repr(float(v)) for v in record.image_error[j]]
                             + [repr(float(v)) for v in record.pose_error[j]]
                             + [repr(float(v)) for v in record.move[j]]
-                            + [repr(float(record.camera_step[j]))] + [int(v) for v in valid[j]]
+                            + ([repr(float(record.camera_step[j]))] if angles else []) + [int(v) for v in valid[j]]
                             + [margins.get(j, "")] + [_cell(record.extra[key][j]) for _, key in extras])
 
 
@@ -309,9 +316,12 @@ def save_figure(fig, path):
 
 def figures(record):
     """The run's figures {file stem: Figure}: the cell's Figs. 9-11 (which render two more
-    images), or the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
+    images), the IBVS run's (:func:`partial_servo.report.plotting.point_feature_figures`), or
+    the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
     if _is_cell(record.scenario):
         return cell_figures(record)
+    if not record.scenario.camera_on_circle:
+        return point_feature_figures(record)
     return run_figures(record)
 
 
@@ -368,7 +378,8 @@ def _write_sweep(param, values, records, out_dir, row_records):
                 os.path.join(out_dir, "fig4.png"))
     if row_records:
         label = param.split(".")[-1]
-        save_figure(plot_rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
+        rows = plot_rows if row_records[0].scenario.camera_on_circle else plot_point_feature_rows
+        save_figure(rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
                     os.path.join(out_dir, "fig5.png"))
 
 

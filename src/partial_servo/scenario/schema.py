@@ -6,9 +6,9 @@ need two blocks (the camera step and the policy, the camera's circle and the pip
 in pixels. ``task.p0`` is always the initial pose *error* P (seed notation); for the rod tasks
 P = (X, Y, Z, alpha - alpha_d, beta - beta_d).
 
-The task variants (YAML tags ``!PointTask``, ``!RodTask``, ``!StereoRods``, ``!InsertionCell``)
-also carry the task's geometry and its error measures (goal pose, convergence test), so nothing
-downstream compares task names: it asks the task.
+The task variants (YAML tags ``!PointTask``, ``!RodTask``, ``!StereoRods``, ``!InsertionCell``,
+``!IbvsPoints``) also carry the task's geometry and its error measures (goal pose, convergence
+test), so nothing downstream compares task names: it asks the task.
 
 This module must not use ``from __future__ import annotations``: ``yaml_load_typed`` reads the
 annotations as types.
@@ -24,6 +24,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
+from partial_servo import ibvs
 from partial_servo.camera_policies import POLICIES, PolicyParameters
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, ControllerParameters, numerical_rank
@@ -393,6 +394,97 @@ class InsertionCell(RodGeometry):
         raise TypeError("the robot cell measures rendered images (partial_servo.cell), not a model")
 
 
+@dataclass
+class IbvsPoints:
+    """Image-based visual servoing of point features with a free-flying eye-in-hand camera
+    (ViSP's ``tutorial-ibvs-4pts``; the mathematics in :mod:`partial_servo.ibvs`): the seed's
+    general controller dP = -lam pinv(J) E on its classic full-information instance, J the
+    interaction matrix L of the points' normalised image coordinates.
+
+    ``points``: the object's points in its frame O [m] (four for ViSP's square; two give the
+    partial-information variant, rank 4 of 6); ``desired_pose``: the desired camera pose cdMo as
+    ViSP's pose vector (tx, ty, tz [m], tux, tuy, tuz [rad], a theta-u rotation vector);
+    ``p0``: the initial pose error in the same coordinates (the initial cMo is desired_pose +
+    p0, entry by entry); ``interaction``: the interaction matrix fed to the controller,
+    ``current`` (at the current features and true depths), ``desired`` or ``mean`` (ViSP's
+    CURRENT, DESIRED, MEAN); ``principal_point`` (u0, v0) [px] and ``image_size`` (width,
+    height) [px]: the intrinsics of the pixel figures, with the focal length camera.f [px].
+
+    The shared blocks: camera.period is the sampling time dt [s]; controller.lam the gain
+    [1/s] of V = -lam pinv(L) E (the seed's gain per step is lam dt); stop.eps the tolerance on
+    |E| (normalised image units); stop.max_steps the most velocity commands.
+    """
+    points: list[list[float]] = field(default_factory=lambda: [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0],
+                                                               [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])
+    desired_pose: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.75, 0.0, 0.0, 0.0])
+    p0: List[float] = field(default_factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180,
+                                                     50 * math.pi / 180])
+    interaction: str = "current"
+    principal_point: List[float] = field(default_factory=lambda: [320.0, 240.0])
+    image_size: List[int] = field(default_factory=lambda: [640, 480])
+
+    label = "IBVS task"
+    unmeasurable = "a point is behind the camera"
+
+    @property
+    def maths(self):
+        """The task's sizes (:func:`partial_servo.ibvs.point_feature_task`): pose 6, E 2n."""
+        return ibvs.point_feature_task(len(self.points))
+
+    def validate(self):
+        require(self.points is not None and 1 <= len(self.points) <= 1000,
+                "task.points must list between 1 and 1000 points")
+        for index, point in enumerate(self.points):
+            _finite_list(f"task.points[{index}]", point, 3)
+        require(len({tuple(point) for point in self.points}) == len(self.points),
+                "task.points must be distinct (a repeated point repeats its rows of L)")
+        _finite_list("task.desired_pose", self.desired_pose, 6)
+        _finite_list("task.p0", self.p0, 6)
+        require(self.interaction in ibvs.INTERACTIONS,
+                f"task.interaction must be one of {', '.join(ibvs.INTERACTIONS)}; got {self.interaction!r}")
+        _finite_list("task.principal_point", self.principal_point, 2)
+        require(self.image_size is not None and len(self.image_size) == 2
+                and all(isinstance(v, int) and 16 <= v <= 16384 for v in self.image_size),
+                f"task.image_size must be two whole numbers of pixels in [16, 16384]; got {self.image_size}")
+        for name, pose in (("task.desired_pose", self.goal_pose()),
+                           ("task.p0 (the initial pose is task.desired_pose + task.p0)", self.initial_pose())):
+            _, _, valid = ibvs.project_points(ibvs.camera_pose_vector(pose), self.object_points())
+            require(valid, f"{name}: {self.unmeasurable} (every point needs a positive depth)")
+
+    def object_points(self):
+        """(n, 3) the points in O [m] (O is the IBVS diagram's world frame)."""
+        return np.asarray(self.points, dtype=float)
+
+    def goal_pose(self):
+        """The desired pose vector of cMo (6,)."""
+        return np.asarray(self.desired_pose, dtype=float)
+
+    def initial_pose(self):
+        """The initial pose vector of cMo, goal + p0 (6,)."""
+        return self.goal_pose() + np.asarray(self.p0, dtype=float)
+
+    def desired_features(self):
+        """(s* (2n,), Z* (n,) [m]) of the points seen from the desired pose."""
+        s_star, Z_star, _ = ibvs.project_points(ibvs.camera_pose_vector(self.goal_pose()), self.object_points())
+        return s_star, Z_star
+
+    def errors(self, q):
+        """Named true errors of pose vectors q (..., 6): the camera's ``translation`` [m] and
+        ``rotation`` [rad] from the desired camera pose (:func:`partial_servo.ibvs.camera_pose_error`)."""
+        q = np.asarray(q, dtype=float)
+        rows = np.array([ibvs.camera_pose_error(row, self.goal_pose()) for row in q.reshape(-1, 6)])
+        return {"translation": rows[:, 0].reshape(q.shape[:-1]), "rotation": rows[:, 1].reshape(q.shape[:-1])}
+
+    def done(self, image_error, stop):
+        """Whether |E| < stop.eps (normalised image units), for E (..., 2n)."""
+        return np.linalg.norm(np.asarray(image_error), axis=-1) < stop.eps
+
+    def travel(self, q):
+        """The camera centre's path length [m] through pose vectors q (n, 6)."""
+        centres = np.array([ibvs.camera_centre(row) for row in np.asarray(q, dtype=float).reshape(-1, 6)])
+        return float(np.sum(np.linalg.norm(np.diff(centres, axis=0), axis=1)))
+
+
 # ---------------------------------------------------------------------------------------------
 # The blocks shared by every task.
 
@@ -594,7 +686,7 @@ class Scenario:
     The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``controller``,
     ``calibration``, ``policy``, ``stop`` and ``simulator`` (Drake's SimulatorConfig).
     """
-    task: PointTask | RodTask | StereoRods | InsertionCell = field(default_factory=RodTask)
+    task: PointTask | RodTask | StereoRods | InsertionCell | IbvsPoints = field(default_factory=RodTask)
     camera: Camera = field(default_factory=Camera)
     controller: Controller = field(default_factory=Controller)
     calibration: Calibration = field(default_factory=Calibration)
@@ -605,8 +697,15 @@ class Scenario:
 
     @property
     def moving_camera(self):
-        """Whether a turntable camera moves between looks (not the fixed stereo pair)."""
-        return not isinstance(self.task, StereoRods)
+        """Whether a turntable camera moves between looks (not the fixed stereo pair, nor the
+        free-flying IBVS camera, which has no camera angle)."""
+        return not isinstance(self.task, (StereoRods, IbvsPoints))
+
+    @property
+    def camera_on_circle(self):
+        """Whether the camera(s) sit on the circle about the goal with an angle theta (every
+        task but the free-flying IBVS camera)."""
+        return not isinstance(self.task, IbvsPoints)
 
     @property
     def camera_angles(self):
@@ -654,6 +753,8 @@ class Scenario:
         cameras whose views never span the pose space (Theorem 1:
         :meth:`StereoRods.spanning_problem`)."""
         task = self.task
+        if isinstance(task, IbvsPoints):
+            return self._validate_ibvs(check_gain, warn)
         task.validate()
         self.camera.validate()
         self.controller.validate(check_gain)
@@ -697,6 +798,30 @@ class Scenario:
                 _logger.warning("%s", problem)
         return self
 
+    def _validate_ibvs(self, check_gain, warn):
+        """The IBVS task's checks: its own blocks, the gain per sampling period lam dt in
+        (0, 2) (the seed's gain of the twist V dt), and a warning when fewer than three points
+        leave the pose partly unobserved."""
+        task = self.task
+        task.validate()
+        self.camera.validate()
+        self.controller.validate(check_gain=False)
+        self.stop.validate()
+        validate_simulator_config(self.simulator)
+        gain = self.controller.lam * self.camera.period
+        if check_gain:
+            require(0.0 < gain < 2.0,
+                    f"controller.lam * camera.period (the gain per step, lam dt) must lie in (0, 2) for "
+                    f"convergence (Theorem 1); got {self.controller.lam:g} * {self.camera.period:g} = {gain:g}")
+        rank = task.maths.rank
+        if warn and rank < task.maths.pose_size:
+            _logger.warning(
+                "%d point(s): the interaction matrix has rank at most %d < %d; the features can converge but "
+                "the camera's pose along its %d-D null space is never observed (it ends where the loop "
+                "leaves it, not at task.desired_pose)", len(task.points), rank, task.maths.pose_size,
+                task.maths.pose_size - rank)
+        return self
+
     def _check_initial_view(self):
         """The object must start in front of every camera (else nothing is ever measured)."""
         for theta in self.camera_angles:
@@ -706,7 +831,7 @@ class Scenario:
                     f"{theta:g} ({self.task.unmeasurable})")
 
 
-TASK_TYPES = (PointTask, RodTask, StereoRods, InsertionCell)
+TASK_TYPES = (PointTask, RodTask, StereoRods, InsertionCell, IbvsPoints)
 
 # Keys that a task does not use, with the reason; naming one in a file or an override is an error.
 NOT_APPLICABLE = {
@@ -720,6 +845,19 @@ NOT_APPLICABLE = {
                  "policy": "the stereo pair's cameras are fixed (task.camera_angles)",
                  "estimator": "the multi-view estimator runs with a turntable camera",
                  "calibration.base_to_table_error": "it applies only to the robot cell"},
+    IbvsPoints: {"camera.theta0": "the IBVS camera flies freely (its start is task.desired_pose + task.p0)",
+                 "camera.step": "the IBVS camera flies freely (the controller commands its velocity)",
+                 "camera.r": "the IBVS camera flies freely (no turntable)",
+                 "camera.axis_offset": "the IBVS camera flies freely (no turntable)",
+                 "camera.measurement": "the IBVS features are perspective projections (normalised image coordinates)",
+                 "camera.pixel_noise": "the IBVS task measures noise-free features, as ViSP's tutorial",
+                 "camera.seed": "the IBVS task measures noise-free features, as ViSP's tutorial",
+                 "calibration": "the IBVS controller uses the true depths and normalised coordinates",
+                 "policy": "the IBVS camera is moved by the controller itself",
+                 "estimator": "the multi-view estimator runs with a turntable camera",
+                 "controller.name": "the IBVS task runs the seed's Jacobian controller",
+                 "controller.lam_estimate": "the IBVS task runs the seed's Jacobian controller",
+                 "stop.angle_tolerance_deg": "the IBVS task stops on the image error, |E| < stop.eps"},
     InsertionCell: {"camera.measurement": "the cell renders its images with a real (perspective) camera",
                     "camera.pixel_noise": "the cell measures rendered images",
                     "camera.seed": "the cell measures rendered images",

@@ -5,7 +5,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.jacobians import ControllerParameters
+from partial_servo.jacobians import ControllerParameters, controller_step
 from partial_servo.scalar import values_of
 
 __all__ = ["ControllerParameters", "JacobianController", "JacobianController_"]
@@ -34,24 +34,47 @@ def JacobianController_(T):
         the information available at this step (seed sec. 3, occluded stereo). Direct
         feedthrough.
 
+        With ``jacobian_input`` the controller is fed J instead of computing it: the port
+        ``jacobian`` (m x p, row-major; m = error_size, p = pose_size) replaces ``theta``
+        (ports image_error, jacobian, valid), and dP = -lam pinv(J) E with the parameters'
+        gain and rank tolerance: the same law on a Jacobian that depends on more than a camera
+        angle (the interaction matrix of image-based visual servoing,
+        :class:`partial_servo.systems.point_features.PointFeatureMeasurement`). One view only.
+
         Args:
             params: :class:`partial_servo.jacobians.ControllerParameters`.
+            jacobian_input: declare the ``jacobian`` input port (default False: the ports above).
         """
 
-        def _construct(self, params, converter=None):
+        def _construct(self, params, jacobian_input=False, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            self.params = params
+            self.params, self.jacobian_input = params, bool(jacobian_input)
             n = params.camera_count
             self._image_error = self.DeclareVectorInputPort("image_error", params.task.error_size * n)
-            self._theta = self.DeclareVectorInputPort("theta", n)
+            if self.jacobian_input:
+                if n != 1:
+                    raise ValueError("a JacobianController fed its Jacobian takes one view (camera_count 1)")
+                self._jacobian = self.DeclareVectorInputPort(
+                    "jacobian", params.task.error_size * params.task.pose_size)
+            else:
+                self._theta = self.DeclareVectorInputPort("theta", n)
             self._valid = self.DeclareVectorInputPort("valid", n)
             self.DeclareVectorOutputPort("move", params.task.pose_size, self._calc_move)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.params, other.jacobian_input, converter=converter)
 
         def _calc_move(self, context, output):
             E = self._image_error.Eval(context)
+            if self.jacobian_input:
+                task = self.params.task
+                if not values_of(self._valid.Eval(context))[0] > 0.5:
+                    # No image: hold (J is zero then, and its pseudo-inverse says nothing).
+                    output.set_value(np.array([0.0 * E[0]] * task.pose_size))
+                    return
+                J = np.reshape(self._jacobian.Eval(context), (task.error_size, task.pose_size))
+                output.set_value(controller_step(J, E, self.params.lam, self.params.rank_tolerance))
+                return
             theta = self._theta.Eval(context)
             valid = values_of(self._valid.Eval(context)) > 0.5
             if self.params.camera_count == 1:
