@@ -1,0 +1,81 @@
+"""Compare the project's IBVS runs with ViSP's (the peer built by bench/peers/build.sh):
+iteration counts, first velocities and whole velocity trajectories per interaction choice, and
+the two-point variant. Never run by the test suite (it needs ViSP); docs/IBVS.md records its
+output.
+
+    sh bench/peers/build.sh && .venv/bin/python bench/peers/compare_visp.py [--out out/visp]
+
+Prints one line per case and writes OUT/compare_visp.json and the peer's trajectories.
+"""
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from partial_servo.ibvs import VELOCITY_LABELS
+from partial_servo.pipeline import run
+from partial_servo.scenario import load_scenario
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PEER = os.path.join(HERE, "build", "ibvs_4pts_visp")
+DIAGRAMS = os.path.join(HERE, "..", "..", "diagrams")
+CASES = [("current", 4), ("desired", 4), ("mean", 4), ("current", 2), ("desired", 2), ("mean", 2)]
+
+
+def peer(choice, points, trajectory):
+    """ViSP's run: (its JSON summary, its per-step [err_norm, vx..wz] (n, 7))."""
+    output = subprocess.run([PEER, "--interaction", choice, "--points", str(points), "--trajectory", trajectory],
+                            capture_output=True, text=True, check=True)
+    with open(trajectory, encoding="utf-8") as stream:
+        rows = [[float(row[key]) for key in ("err_norm",) + VELOCITY_LABELS] for row in csv.DictReader(stream)]
+    return json.loads(output.stdout), np.array(rows)
+
+
+def ours(choice, points):
+    """The project's run through the pipeline: (record, per-step [err_norm, vx..wz] (n, 7))."""
+    name = "ibvs_4points.yaml" if points == 4 else "ibvs_2points.yaml"
+    record = run(load_scenario(os.path.join(DIAGRAMS, name), [f"task.interaction={choice}"]))
+    rows = np.stack([record.extra["err_norm"]] + [record.extra[label] for label in VELOCITY_LABELS], axis=1)
+    return record, rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/visp", help="folder for compare_visp.json and ViSP's trajectories "
+                        "(default out/visp)")
+    args = parser.parse_args()
+    if not os.path.exists(PEER):
+        sys.exit(f"compare_visp.py: {PEER} is not built (sh bench/peers/build.sh; needs libvisp-dev)")
+    os.makedirs(args.out, exist_ok=True)
+    results = []
+    for choice, points in CASES:
+        visp, visp_rows = peer(choice, points, os.path.join(args.out, f"visp_{choice}_{points}points.csv"))
+        record, rows = ours(choice, points)
+        same_length = rows.shape == visp_rows.shape
+        difference = np.abs(rows - visp_rows) if same_length else None
+        result = {
+            "interaction": choice, "points": points, "visp_version": visp["visp_version"],
+            "steps_visp": visp["steps"], "steps_partial_servo": record.steps,
+            "first_velocity_visp": visp["first_velocity"], "first_velocity_partial_servo": rows[0, 1:].tolist(),
+            "first_velocity_max_abs_difference": float(np.max(np.abs(rows[0, 1:] - visp_rows[0, 1:]))),
+            "velocity_max_abs_difference": float(np.max(difference[:, 1:])) if same_length else None,
+            "error_norm_max_abs_difference": float(np.max(difference[:, 0])) if same_length else None,
+            "final_translation_error_m": [visp["final_translation_error_m"],
+                                          float(record.errors()["translation"][-1])],
+            "final_rotation_error_rad": [visp["final_rotation_error_rad"], float(record.errors()["rotation"][-1])],
+        }
+        results.append(result)
+        print(f"{choice:8s} {points} points: steps ViSP {visp['steps']}, partial-servo {record.steps}; "
+              f"first velocity max |diff| {result['first_velocity_max_abs_difference']:.1e}; whole run max |dV| "
+              f"{result['velocity_max_abs_difference'] if same_length else float('nan'):.1e}")
+    with open(os.path.join(args.out, "compare_visp.json"), "w", encoding="utf-8") as stream:
+        json.dump(results, stream, indent=2)
+
+
+if __name__ == "__main__":
+    main()
