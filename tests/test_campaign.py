@@ -219,6 +219,23 @@ def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_the_local_cluster_listens_on_localhost_only():
+    from test_meshcat_replay import _is_loopback, _listening_addresses
+
+    from partial_servo.campaign.runner import make_client
+
+    client, cluster = make_client(workers=1)
+    try:
+        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+        ports = [int(client.scheduler.address.rsplit(":", 1)[1]), *client.scheduler_info()["services"].values()]
+        for port in ports:  # the scheduler, and its HTTP endpoint (no dashboard: bokeh is not installed)
+            addresses = _listening_addresses(port)
+            assert addresses and all(_is_loopback(a) for a in addresses), (port, addresses)
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_the_shipped_campaigns_load():
     for name in ("rod_3d_policies", "stereo_occlusion", "insertion"):
         campaign = load_campaign(os.path.join(ROOT, "diagrams", "campaigns", f"{name}.yaml"))

@@ -138,7 +138,8 @@ def _parser():
     campaign.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler "
                           "(tcp://HOST:8786) instead of a local cluster")
     campaign.add_argument("--dashboard", action="store_true",
-                          help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off)")
+                          help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off; needs "
+                               "bokeh: pip install 'bokeh>=3.1')")
     drawing = command("draw", "draw the scenario's Drake diagram (Graphviz)")
     drawing.add_argument("scenario", help="scenario YAML file")
     overrides(drawing)
