@@ -36,6 +36,8 @@ _logger = logging.getLogger(__name__)
 
 # The rod held by the cell's arm (models/arm6.urdf): radius and length [m].
 CELL_ROD_RADIUS = 0.005
+CELL_PLATTER_TOP = 0.02  # [m], models/turntable.urdf
+CELL_MIN_PERIOD = 0.3    # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
 CELL_ROD_LENGTH = 0.10
 
 
@@ -368,8 +370,11 @@ class InsertionCell(RodGeometry):
         require(CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
                 f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below "
                 "task.outer_radius")
-        require(self.pipe_top_height > self.pipe_length,
-                "the pipe must stand above the floor (task.pipe_top_height > task.pipe_length)")
+        tilt = math.atan(math.hypot(self.alpha_d, self.beta_d))
+        lowest = self.pipe_top_height - self.pipe_length * math.cos(tilt) - self.outer_radius * math.sin(tilt)
+        require(lowest > CELL_PLATTER_TOP + 0.01,
+                f"the pipe's lowest point ({lowest:.3f} m) must clear the turntable's platter (top at "
+                f"{CELL_PLATTER_TOP} m) by 10 mm: raise task.pipe_top_height or shorten task.pipe_length")
         require(self.line_spacing >= 2, "task.line_spacing must be at least 2 px")
         require(self.goal_offset_px > 0.0, "task.goal_offset_px must be positive")
         self.alignment.validate()
@@ -379,6 +384,9 @@ class InsertionCell(RodGeometry):
         require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
         require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
         validate_plant_config(self.plant, "task.plant")
+        require(self.plant.contact_model != "hydroelastic",
+                "task.plant.contact_model: the cell's arm links and platter have point-contact shapes only; "
+                "use point (the default) or hydroelastic_with_fallback (the rod and the pipe hydroelastic)")
         _finite("task.visualization.publish_period", self.visualization.publish_period)
         require(self.visualization.publish_period > 0.0, "task.visualization.publish_period must be positive")
         require(self.visualization.lcm_bus == "default",
@@ -782,6 +790,9 @@ class Scenario:
                     f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm")
             require(self.camera.period >= 20 * task.plant.time_step,
                     "camera.period must hold at least 20 plant steps (the plant settles between images)")
+            require(self.camera.period >= CELL_MIN_PERIOD,
+                    f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
+                    "table settle to their commands within it (docs/ROBOT_CELL.md)")
             return self
         require(self.calibration.base_to_table_error == 0.0,
                 "calibration.base_to_table_error applies only to the robot cell")
