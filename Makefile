@@ -22,6 +22,8 @@ demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/rod_insertion.yaml --out out/insertion --record out/insertion/replay.html
 	$(BIN)/partial-servo simulate diagrams/rod_insertion_fewest_looks.yaml --out out/insertion_fewest_looks
 	$(BIN)/partial-servo analyse diagrams/rod_3d.yaml --compare diagrams/point_2d.yaml --out out/analysis
+	$(BIN)/partial-servo simulate diagrams/ibvs_4points.yaml --out out/ibvs_4points
+	$(BIN)/partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 20 --out out/campaign_quick
 
 # Debian's chromium, for the test that opens the Meshcat replay headless (needs root, as on
 # these machines and in CI).
@@ -46,6 +48,9 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
 	$(BIN)/python bench/bench_insertion.py --out out/bench
 	$(BIN)/python bench/bench_looks.py --out out/bench
+	$(BIN)/python bench/bench_ibvs.py --out out/bench
+	$(BIN)/python bench/bench_campaign.py --out out/bench
+	$(BIN)/python bench/bench_cell_starts.py --out out/bench
 
 # Open the notebooks in JupyterLab (the optional [notebooks] extra), bound to this machine only;
 # it prints the URL with its token.

@@ -280,6 +280,9 @@ def _simulate(args):
                      "(clearance %.1f mm), %d renders, real-time factor %.1f", summary["inserted"],
                      summary["insertion_step"], summary["insertion_depth_mm"], summary["max_axis_offset_mm"],
                      summary["clearance_mm"], summary["renders"], summary["real_time_factor"])
+    elif "final_translation_error_m" in summary:
+        _logger.info("final camera pose error %.3g mm, %.3g mrad", 1000 * summary["final_translation_error_m"],
+                     1000 * summary["final_rotation_error_rad"])
     elif "final_position_error_m" in summary:
         _logger.info("final position error %.3g mm, angle error %.3g deg",
                      1000 * summary["final_position_error_m"], summary["final_angle_error_deg"])
