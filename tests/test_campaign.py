@@ -84,8 +84,9 @@ def test_the_draws_and_results_do_not_depend_on_the_worker_count(uninterrupted, 
 def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(uninterrupted, tmp_path):
     campaign, out, _ = uninterrupted
     folder = tmp_path / "interrupted"
+    # 200 trials (400 runs) on the command line, so that Ctrl-C surely comes mid-campaign.
     command = [os.path.join(os.path.dirname(sys.executable), "partial-servo"), "campaign", campaign.path,
-               "--out", str(folder), "--workers", "2", "--quiet"]
+               "--out", str(folder), "--workers", "2", "--trials", "200", "--quiet"]
     process = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -97,13 +98,16 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(uninterrupted, tmp_p
     _, err = process.communicate(timeout=120)
     finished, _ = read_table(os.path.join(folder, TABLE))
     assert process.returncode == 130 and err.strip().splitlines() == ["partial-servo: interrupted"], err
-    assert 4 <= len(finished) < 40
+    assert 4 <= len(finished) < 400
     # A torn last line (a kill while writing) is dropped on resume.
     with open(os.path.join(folder, TABLE), "a", encoding="utf-8") as stream:
-        stream.write("39,lam05,[0.1")
-    counts = run_campaign(load_campaign(campaign.path), str(folder), workers=2, progress=False)
-    assert counts["skipped"] == len(finished) and counts["ran"] == 40 - len(finished)
-    assert table_without_wall_time(folder) == table_without_wall_time(out)
+        stream.write("199,lam05,[0.1")
+    counts = run_campaign(load_campaign(campaign.path, trials=200), str(folder), workers=2, progress=False)
+    assert counts["skipped"] == len(finished) and counts["ran"] == 400 - len(finished)
+    # The first 20 trials are those of the uninterrupted 20-trial campaign, row for row.
+    resumed, header = table_without_wall_time(folder)
+    expected, expected_header = table_without_wall_time(out)
+    assert header == expected_header and resumed[:40] == expected and len(resumed) == 400
 
 
 def test_a_larger_trial_count_adds_trials_with_the_same_draws(uninterrupted, tmp_path):

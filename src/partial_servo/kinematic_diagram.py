@@ -160,6 +160,17 @@ def _fewest_looks_systems(scenario):
     return systems
 
 
+def connect_policy_inputs(builder, policy, estimator, measurement):
+    """The camera policy's view of the loop: the estimate and its covariance for the active
+    policy, the image error and its validity for the seed's policies."""
+    if isinstance(policy, ActiveCameraPolicy):
+        builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
+        builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
+    else:
+        for name in ("image_error", "valid"):
+            builder.Connect(measurement.GetOutputPort(name), policy.GetInputPort(name))
+
+
 def _connect_fewest_looks(builder, systems):
     """Wire the estimator between the measurement and the controller and policy; return the
     extra ports to log (the estimate, its spread, the innovation test, the law)."""
@@ -178,12 +189,7 @@ def _connect_fewest_looks(builder, systems):
         builder.Connect(estimator.GetOutputPort("estimate"), controller.GetInputPort("estimate"))
         builder.Connect(estimator.GetOutputPort("confident"), controller.GetInputPort("confident"))
     builder.Connect(theta, policy.GetInputPort("theta"))
-    if isinstance(policy, ActiveCameraPolicy):
-        builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
-        builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
-    else:
-        for name in ("image_error", "valid"):
-            builder.Connect(measurement.GetOutputPort(name), policy.GetInputPort(name))
+    connect_policy_inputs(builder, policy, estimator, measurement)
     builder.Connect(policy.GetOutputPort("camera_step"), turntable.GetInputPort("camera_step"))
     ports = {name: estimator.GetOutputPort(name)
              for name in ("estimate", "covariance_trace", "innovation", "consistent", "confident")}

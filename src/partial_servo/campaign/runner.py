@@ -196,7 +196,8 @@ def _sort_table(campaign, out):
 def make_client(scheduler=None, workers=None, dashboard=False):
     """(client, cluster or None): a Client of the cluster at ``scheduler``, or of a new
     LocalCluster with ``workers`` processes (default: one per core), one thread each, bound
-    to 127.0.0.1, its dashboard on 127.0.0.1:8787 only if ``dashboard``."""
+    to 127.0.0.1, its dashboard on 127.0.0.1:8787 only if ``dashboard`` (else the scheduler's
+    HTTP endpoint on a free port of 127.0.0.1)."""
     from dask.distributed import Client, LocalCluster
 
     for name in ("distributed", "bokeh", "tornado"):  # the engine's start and stop lines are noise here
@@ -208,7 +209,10 @@ def make_client(scheduler=None, workers=None, dashboard=False):
             raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
     count = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:8787" if dashboard else None,
+                           # No dashboard (bokeh is not installed) but the scheduler's HTTP endpoint
+                           # (health, metrics), on a free loopback port: 8787 would clash with another
+                           # campaign's and warn.
+                           dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
                            worker_dashboard_address=None, silence_logs=logging.ERROR,
                            preload=["partial_servo.campaign.worker"])
     client = Client(cluster)

@@ -35,7 +35,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load
 
 from partial_servo.scenario import ScenarioError, load_scenario, variant
-from partial_servo.scenario.loading import _check_duplicate_keys, _is_empty, one_line
+from partial_servo.scenario.loading import _check_duplicate_keys, _is_empty, one_line, read_text
 
 KEYS = ("scenario", "trials", "seed", "distributions", "variants")
 DISTRIBUTIONS = {"!Uniform": ("low", "high"), "!Normal": ("mean", "std"), "!Choice": ("values",),
@@ -169,13 +169,7 @@ def load_campaign(path, trials=None):
     Raises:
         ScenarioError: one line naming the file and the key.
     """
-    try:
-        with open(path, encoding="utf-8") as stream:
-            text = stream.read()
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not a text (UTF-8) file; a campaign is a YAML file") from None
-    except OSError as error:
-        raise ScenarioError(f"cannot read campaign file {path}: {error.strerror}") from None
+    text = read_text(path, "campaign")
     _require(not _is_empty(text), f"{path}: the file is empty; a campaign needs scenario, trials, seed, "
                                   "distributions (see diagrams/campaigns/*.yaml)")
     _check_duplicate_keys(text, path)
@@ -206,8 +200,7 @@ def load_campaign(path, trials=None):
                  f"{path}: variant name {name!r} must be letters, digits, '_' or '-'")
     scenario_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), raw["scenario"]))
     base = load_scenario(scenario_path)
-    with open(scenario_path, encoding="utf-8") as stream:
-        scenario_text = stream.read()
+    scenario_text = read_text(scenario_path, "scenario")
     campaign = Campaign(path=path, scenario_path=scenario_path, trials=count, seed=raw["seed"],
                         distributions={p: _distribution(p, d, path) for p, d in distributions.items()},
                         variants={name: dict(v or {}) for name, v in variants.items()},

@@ -36,7 +36,8 @@ from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
 from partial_servo.cell.systems import (ArmCounters, ArmMotion, ContactMonitor, CrossingPointMeasurement,
                                         CrossingPointParameters, TableCommand)
 from partial_servo.frames import R_WT, camera_pose_in_world, points_in_camera_frame
-from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers, connect_controller_and_policy
+from partial_servo.kinematic_diagram import (BuiltDiagram, add_loggers, connect_controller_and_policy,
+                                             connect_policy_inputs)
 from partial_servo.scenario import ScenarioError
 from partial_servo.multiview import tolerance_weights
 from partial_servo.systems import CameraPolicy, JacobianController
@@ -235,12 +236,7 @@ def _connect_fewest_looks(builder, systems):
     builder.Connect(estimator.GetOutputPort("confident"), controller.GetInputPort("confident"))
     for system in (estimator, arm_motion, policy):
         builder.Connect(controller.GetOutputPort("move"), system.GetInputPort("move"))
-    if isinstance(policy, ActiveCameraPolicy):
-        builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
-        builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
-    else:
-        for name in ("image_error", "valid"):
-            builder.Connect(measurement.GetOutputPort(name), policy.GetInputPort(name))
+    connect_policy_inputs(builder, policy, estimator, measurement)
     builder.Connect(policy.GetOutputPort("camera_step"), table.GetInputPort("camera_step"))
     ports = {"estimate": estimator.GetOutputPort("estimate"), "confident": estimator.GetOutputPort("confident"),
              "law": controller.GetOutputPort("law")}

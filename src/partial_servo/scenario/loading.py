@@ -90,6 +90,17 @@ def _plain(value):
     return value
 
 
+def read_text(path, kind):
+    """The text of a YAML ``kind`` file ("scenario", "campaign"); ScenarioError if unreadable."""
+    try:
+        with open(path, encoding="utf-8") as stream:
+            return stream.read()
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (UTF-8) file; a {kind} is a YAML file") from None
+    except OSError as error:
+        raise ScenarioError(f"cannot read {kind} file {path}: {error.strerror}") from None
+
+
 def _nested(dotted_key, value):
     data = value
     for part in reversed(dotted_key.split(".")):
@@ -245,13 +256,7 @@ def load_scenario(path, overrides=None):
     Raises:
         ScenarioError: with a one-line message naming the file or override and the problem.
     """
-    try:
-        with open(path, encoding="utf-8") as stream:
-            text = stream.read()
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not a text (UTF-8) file; a scenario is a YAML file") from None
-    except OSError as error:
-        raise ScenarioError(f"cannot read scenario file {path}: {error.strerror}") from None
+    text = read_text(path, "scenario")
     if _is_empty(text):
         raise ScenarioError(f"{path}: the file is empty; a scenario needs at least "
                             f"'task: !Tag {{...}}' (see diagrams/*.yaml)")
