@@ -87,7 +87,10 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(uninterrupted, tmp_p
     # 200 trials (400 runs) on the command line, so that Ctrl-C surely comes mid-campaign.
     command = [os.path.join(os.path.dirname(sys.executable), "partial-servo"), "campaign", campaign.path,
                "--out", str(folder), "--workers", "2", "--trials", "200", "--quiet"]
-    process = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default in the child, as in a terminal (a background job, as CI may be, starts
+    # with SIGINT ignored, and Python then never raises KeyboardInterrupt).
+    process = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline:
         rows, _ = read_table(os.path.join(folder, TABLE))
@@ -220,6 +223,27 @@ def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
     code = main(["campaign", path, "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("partial-servo: error:") and message in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_choice_of_names_is_reported(tmp_path):
+    text = CAMPAIGN.replace("policy.first_direction: !Choice {{values: [1.0, -1.0]}}",
+                            "policy.name: !Choice {{values: [paper, fixed_rotation]}}")
+    campaign = load_campaign(write_campaign(tmp_path, trials=4, text=text))
+    out = str(tmp_path / "out")
+    run_campaign(campaign, out, workers=1, progress=False)
+    report = write_campaign_report(campaign, out)
+    assert report["variants"]["lam03"]["trials"] == 4 and os.path.exists(os.path.join(out, "by_parameter.png"))
+    rows, _ = read_table(os.path.join(out, TABLE))
+    assert {r["policy.name"] for r in rows} <= {"paper", "fixed_rotation"}
+
+
+@pytest.mark.parametrize("address", ["foo", "tcp://[::1"])
+def test_a_malformed_scheduler_address_is_one_line_and_leaves_nothing(tmp_path, capsys, address):
+    path = write_campaign(tmp_path, trials=2)
+    code = main(["campaign", path, "--out", str(tmp_path / "out"), "--scheduler", address])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--scheduler" in err[0], err
     assert not (tmp_path / "out").exists()
 
 

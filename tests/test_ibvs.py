@@ -388,3 +388,16 @@ def test_bad_input_is_one_clear_line(override, message):
     with pytest.raises(ScenarioError, match=message) as info:
         load_scenario(scenario_path("ibvs_4points.yaml"), [override])
     assert "\n" not in str(info.value)
+
+
+def test_a_run_that_loses_its_features_stops_and_says_so():
+    # Rotated by 3.1 rad about the optical axis (the classic IBVS failure): the camera retreats
+    # through the object plane and every point ends behind it.
+    from partial_servo.pipeline import run
+    from partial_servo.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path("ibvs_4points.yaml"), ["task.p0=[0, 0, 0, 0, 0, 3.1]"])
+    record = run(scenario, progress=False)
+    s = record.summary
+    assert not record.converged and s["features_lost_step"] == record.steps < 100
+    assert s["final_error_norm"] is not None and np.isnan(record.extra["err_norm"][record.steps])

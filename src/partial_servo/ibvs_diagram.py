@@ -17,6 +17,8 @@ Frames: W = O, the object's frame (the object is fixed at the origin); C the cam
 +y down, +z forward). The record's pose q_j is ViSP's pose vector of cMo = X_CO = X_WC^-1.
 """
 
+import logging
+
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
@@ -24,6 +26,8 @@ from partial_servo import ibvs
 from partial_servo.jacobians import numerical_rank
 from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers
 from partial_servo.systems import FreeFlyingCamera, JacobianController, PointFeatureMeasurement
+
+_logger = logging.getLogger(__name__)
 
 LOGGED_PORTS = {
     "pose": ("camera", "pose"),
@@ -101,7 +105,8 @@ def ibvs_rows(built, scenario, logs, root_context):
     rows = {"pose": logs["pose"], "theta": np.zeros((count, 1)), "image_error": logs["image_error"],
             "valid": valid, "move": pose_changes(logs["X_WC"], velocity, camera.period),
             "camera_step": np.zeros(count)}
-    error_norm = np.linalg.norm(logs["image_error"], axis=1)
+    # Where the features were lost (a point behind the camera) there is no error to report: NaN.
+    error_norm = np.where(valid[:, 0], np.linalg.norm(logs["image_error"], axis=1), np.nan)
     extra = {"err_norm": error_norm}
     extra.update({label: velocity[:, i] for i, label in enumerate(ibvs.VELOCITY_LABELS)})
     centres = logs["X_WC"].reshape(count, 3, 4)[:, :, 3]
@@ -112,14 +117,20 @@ def ibvs_rows(built, scenario, logs, root_context):
         extra[f"v{i + 1}_px"] = np.where(valid[:, 0], pixels[:, i, 1], np.nan)
     extra["jacobian"] = logs["jacobian"]
     done = task.done(logs["image_error"], scenario.stop) & valid[:, 0]
-    last = int(np.flatnonzero(done)[0]) if np.any(done) else count - 1
+    lost = np.flatnonzero(~valid[:, 0])
+    # The run stops at the first row whose features are lost (the monitor's rule too).
+    stop_rows = done | (np.arange(count) == lost[0] if lost.size else np.zeros(count, dtype=bool))
+    measured = np.flatnonzero(valid[:, 0])
+    last = int(np.flatnonzero(done)[0]) if np.any(done) else (int(measured[-1]) if measured.size else 0)
     L_last = logs["jacobian"][last].reshape(task.maths.error_size, task.maths.pose_size)
     width, height = task.image_size
     inside = (pixels[..., 0] >= 0.0) & (pixels[..., 0] <= width) & (pixels[..., 1] >= 0.0) & (pixels[..., 1] <= height)
     summary = {
         "interaction": task.interaction,
         "first_velocity": velocity[0].tolist(),
-        "final_error_norm": float(error_norm[last]),
+        "converged": bool(np.any(done)),
+        "final_error_norm": float(error_norm[last]) if valid[last, 0] else None,
+        "features_lost_step": int(lost[0]) if lost.size else None,
         "interaction_rank": numerical_rank(L_last, scenario.controller.rank_tolerance),
         "features_in_image": bool(np.all(inside[: last + 1][valid[: last + 1, 0]])),
     }
@@ -134,4 +145,7 @@ def ibvs_rows(built, scenario, logs, root_context):
                      "the pose space only at the level of that motion (Theorem 1's margin stays near its "
                      "tolerance): the features converge, the pose need not reach task.desired_pose"),
         }
-    return rows, extra, summary, done
+    if lost.size:
+        _logger.warning("the features were lost at step %d (a point behind the camera): the run stops there",
+                        int(lost[0]))
+    return rows, extra, summary, stop_rows

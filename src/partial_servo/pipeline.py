@@ -114,8 +114,9 @@ def build(scenario, meshcat=None):
         built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
     elif task_type is IbvsPoints:
         built = build_ibvs_diagram(scenario)
-        built.done = lambda sample: bool(sample["valid"][0] > 0.5
-                                         and scenario.task.done(sample["image_error"], scenario.stop))
+        # Done when converged, or when the features are lost (the run cannot go on).
+        built.done = lambda sample: bool(sample["valid"][0] <= 0.5
+                                         or scenario.task.done(sample["image_error"], scenario.stop))
         built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
     elif task_type is InsertionCell:
         built = build_cell_diagram(scenario, meshcat)

@@ -152,8 +152,12 @@ def _prepare_folder(campaign, out):
         if not os.path.exists(manifest_path):
             raise ScenarioError(f"--out {out}: the folder is not empty and holds no {MANIFEST}: "
                                 "it is not a campaign's; name a new or empty folder")
-        with open(manifest_path, encoding="utf-8") as stream:
-            manifest = json.load(stream)
+        try:
+            with open(manifest_path, encoding="utf-8") as stream:
+                manifest = json.load(stream)
+        except (OSError, ValueError) as error:
+            raise ScenarioError(f"--out {out}: cannot read its {MANIFEST} ({' '.join(str(error).split())}); "
+                                "name a new folder") from None
         if manifest.get("fingerprint") != campaign.fingerprint:
             raise ScenarioError(
                 f"--out {out}: the folder was started by another campaign: {campaign.path} or its base "
@@ -205,7 +209,7 @@ def make_client(scheduler=None, workers=None, dashboard=False):
     if scheduler:
         try:
             return Client(scheduler, timeout="20s"), None
-        except (OSError, TimeoutError) as error:
+        except (OSError, TimeoutError, ValueError, TypeError) as error:
             raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
     count = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -239,19 +243,30 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     Ctrl-C (KeyboardInterrupt) cancels the tasks and stops the workers; every finished row
     is kept, and it propagates.
     """
-    from dask.distributed import as_completed
+    from dask.distributed import KilledWorker, as_completed
     from tqdm import tqdm
 
-    finished = _prepare_folder(campaign, out)
+    own = client is None
+    if own and scheduler:  # connect before the folder is made: a wrong address leaves nothing
+        client, cluster = make_client(scheduler, workers, dashboard)
+    try:
+        finished = _prepare_folder(campaign, out)
+    except BaseException:
+        if own and scheduler:
+            client.close()
+        raise
     todo = [(trial, name) for trial in range(campaign.trials) for name in campaign.variants
             if (trial, name) not in finished]
     total = campaign.trials * len(campaign.variants)
     names = columns(campaign)
     ran = 0
+    if not todo and own and scheduler:
+        client.close()
     if todo:
-        own = client is None
-        if own:
+        if own and not scheduler:
             client, cluster = make_client(scheduler, workers, dashboard)
+        elif own:
+            cluster = None
         futures = {}
         bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
@@ -267,9 +282,11 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                     trial, name = futures[future]
                     try:
                         row = future.result()
-                    except Exception as error:  # the worker was lost too often (KilledWorker), ...
+                    except KilledWorker as error:  # its worker was lost too often: the trial's own fault
                         row = {"trial": trial, "variant": name, "status": "crash",
                                "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
+                    # Anything else (a lost scheduler, a cancelled task) is the engine's: it
+                    # propagates, and the trial stays unfinished, to run again on resume.
                     row.update(campaign.draws(trial))
                     table.write(_line(row, names))
                     table.flush()

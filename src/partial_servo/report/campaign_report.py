@@ -170,13 +170,20 @@ def _markdown(report):
 
 def _scalar_columns(campaign, rows):
     """(label, values) of every drawn scalar and vector component, as floats."""
+    def decode(text):
+        try:
+            return json.loads(text) if text else math.nan
+        except ValueError:  # a bare string (a !Choice of names): not a number to bin
+            return text
+
     out = []
     for path in campaign.distributions:
-        values = [json.loads(r[path]) if r[path] else math.nan for r in rows]
-        if values and isinstance(values[0], list):
+        values = [decode(r[path]) for r in rows]
+        if values and all(isinstance(v, list) for v in values) and len({len(v) for v in values}) == 1:
             for i in range(len(values[0])):
-                out.append((f"{path}[{i}]", np.array([v[i] for v in values], float)))
-        elif values and all(isinstance(v, (int, float)) for v in values):
+                if all(isinstance(v[i], (int, float)) for v in values):
+                    out.append((f"{path}[{i}]", np.array([v[i] for v in values], float)))
+        elif values and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
             out.append((path, np.array(values, float)))
     return [(label, v) for label, v in out if np.ptp(v) > 0]
 
