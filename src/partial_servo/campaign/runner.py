@@ -282,11 +282,15 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                     trial, name = futures[future]
                     try:
                         row = future.result()
-                    except KilledWorker as error:  # its worker was lost too often: the trial's own fault
+                    except Exception as error:
+                        # The task erred (the trial function raised, or its worker was lost too
+                        # often: KilledWorker): a crash row. Anything else (a lost scheduler, a
+                        # cancelled task) is the engine's: it propagates, and the trial stays
+                        # unfinished, to run again on resume.
+                        if future.status != "error" and not isinstance(error, KilledWorker):
+                            raise
                         row = {"trial": trial, "variant": name, "status": "crash",
                                "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
-                    # Anything else (a lost scheduler, a cancelled task) is the engine's: it
-                    # propagates, and the trial stays unfinished, to run again on resume.
                     row.update(campaign.draws(trial))
                     table.write(_line(row, names))
                     table.flush()
