@@ -209,6 +209,21 @@ def _is_cell(scenario):
     return isinstance(scenario.task, InsertionCell)
 
 
+def _theorem1(record):
+    """(Theorem 1's report, the margins of its blocks) of the record's moves, computed once per
+    record (the summary and the trajectory both need them)."""
+    cached = getattr(record, "_theorem1_cache", None)
+    if cached is None:
+        jacobians = controller_jacobians(record)
+        pose_size = record.scenario.task.maths.pose_size
+        report = theorem1_report(jacobians, pose_size)
+        values = (block_margins(jacobians, report["block_length"], pose_size) if report["block_length"]
+                  else np.array([]))
+        cached = (report, values)
+        record._theorem1_cache = cached
+    return cached
+
+
 def summarise(record, figure_renders=0):
     """The summary of one run as a plain-JSON dictionary (summary.json).
 
@@ -238,7 +253,7 @@ def summarise(record, figure_renders=0):
         summary[FINAL_ERROR_KEYS.get(name, f"final_{name}")] = float(values[-1])
     if not scenario.moving_camera and scenario.camera_on_circle:
         summary["camera_available_fraction"] = valid.mean(axis=0).tolist()
-    summary["theorem1"] = theorem1_report(controller_jacobians(record), scenario.task.maths.pose_size)
+    summary["theorem1"] = _theorem1(record)[0]
     summary.update(record.summary)
     if _is_cell(scenario):
         summary["figure_renders"] = int(figure_renders)
@@ -284,13 +299,11 @@ def write_trajectory(record, path):
     per-row extras, e.g. the cell's table angle, stage, depth, axis offset and angle; the IBVS
     task has no camera angle (no theta, camera_step) and adds err_norm, the velocity vx ... wz,
     the camera's centre and the points' pixels)."""
-    jacobians = controller_jacobians(record)
-    pose_size = record.scenario.task.maths.pose_size
-    report = theorem1_report(jacobians, pose_size)
+    report, block_values = _theorem1(record)
     margins = {}
     if report["block_length"]:
         N = report["block_length"]
-        for block, margin in enumerate(block_margins(jacobians, N, pose_size)):
+        for block, margin in enumerate(block_values):
             for j in range(block * N, (block + 1) * N):
                 margins[j] = repr(float(margin))
     extras = _extra_columns(record.extra)
