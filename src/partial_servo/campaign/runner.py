@@ -11,7 +11,8 @@ trial is recorded as a crash, ``KilledWorker``). A trial that raises is never re
 trial function catches the error and returns a row that records it.
 
 The table is ``results.csv`` in the output folder, one row per (trial, variant), appended and
-flushed (``os.fsync``) as each finishes. CSV rather than Parquet: a CSV file can be appended a
+flushed as each finishes (a killed process loses no finished row; ``os.fsync`` at most once a
+second and at the end, so a power cut loses at most the last second's). CSV rather than Parquet: a CSV file can be appended a
 row at a time and stays readable after a kill (a torn last line is dropped on resume), with no
 extra dependency; Parquet files are written whole (appending means part files). Rerunning on
 the same folder resumes: the finished (trial, variant) pairs are skipped, none is run twice.
@@ -276,7 +277,7 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                                        campaign.overrides(trial, name), key=f"trial-{trial}-{name}-{tag}",
                                        pure=False)
                 futures[future] = (trial, name)
-            failures = 0
+            failures, synced = 0, time.monotonic()
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
                 for future in as_completed(futures):
                     trial, name = futures[future]
@@ -293,13 +294,16 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
                                "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
                     row.update(campaign.draws(trial))
                     table.write(_line(row, names))
-                    table.flush()
-                    os.fsync(table.fileno())
+                    table.flush()  # in the kernel: a killed process loses no row
+                    if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
+                        os.fsync(table.fileno())
+                        synced = time.monotonic()
                     ran += 1
                     failures += row.get("status") != "ok" or not row.get("converged")
                     bar.update(1)
                     bar.set_postfix(failures=failures)
                     future.release()
+                os.fsync(table.fileno())
         except BaseException:
             logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet teardown after Ctrl-C
             client.cancel(list(futures))
