@@ -1,9 +1,19 @@
 """Benchmark: look-and-move steps per second of the kinematic 3-D diagram (Drake Simulator)
-and of the vectorised numpy batch (10,000 initial poses), on this machine.
+beside two plain loops of the same equations in the same process, and of the vectorised numpy
+batch (10,000 initial poses), on this machine.
 
     .venv/bin/python bench/bench_kinematic.py [--out out/bench] [--steps 2000] [--batch 10000]
 
-Prints both numbers and their ratio, and writes them to OUT/bench_kinematic.json.
+- ``diagram``: ``Simulator.AdvanceTo`` of :func:`build_kinematic_diagram` (its LeafSystems on
+  the float path, :mod:`partial_servo.float_kernels`).
+- ``plain loop``: :func:`partial_servo.numpy_loop.run_batch` on a batch of one start (the
+  vectorised twin, no Drake).
+- ``kernel loop``: a Python loop calling the float kernels directly (no Drake, no numpy): the
+  cost of the arithmetic alone, so diagram minus kernel loop is the framework's share.
+- ``batch``: ``run_batch`` on ``--batch`` starts, steps/s summed over the batch.
+
+Prints each rate, microseconds per step and the ratios, checks that the diagram and the kernel
+loop end at the same pose, and writes everything to OUT/bench_kinematic.json.
 """
 
 import argparse
@@ -15,6 +25,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from partial_servo import float_kernels
 from partial_servo.kinematic_diagram import build_kinematic_diagram
 from partial_servo.numpy_loop import run_batch
 from partial_servo.scenario import load_scenario
@@ -25,16 +36,69 @@ SCENARIO = os.path.join(HERE, "..", "diagrams", "rod_3d.yaml")
 
 def diagram_steps_per_second(scenario, steps, repeats):
     """Steps/s of Simulator.AdvanceTo over ``steps`` periods of the kinematic diagram (no
-    monitor: the loggers, sampled by the pipeline's monitor, stay idle)."""
+    monitor: the loggers, sampled by the pipeline's monitor, stay idle), and its final pose."""
     best = 0.0
     for _ in range(repeats):
-        diagram = build_kinematic_diagram(scenario).diagram
-        simulator = Simulator(diagram)
+        built = build_kinematic_diagram(scenario)
+        simulator = Simulator(built.diagram)
         simulator.Initialize()
         start = time.perf_counter()
         simulator.AdvanceTo(steps * scenario.camera.period)
         best = max(best, steps / (time.perf_counter() - start))
+        robot = built.systems["robot"]
+        pose = robot.GetMyContextFromRoot(simulator.get_context()).get_discrete_state_vector().CopyToVector()
+    return best, pose
+
+
+def plain_loop_steps_per_second(scenario, steps, repeats):
+    """Steps/s of the numpy twin (:func:`run_batch`) on the scenario's one start."""
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run_batch(scenario, steps=steps)
+        best = max(best, steps / (time.perf_counter() - start))
     return best
+
+
+def kernel_loop(scenario, steps):
+    """The diagram's loop as plain Python on the float kernels (rod task, no pixel noise):
+    returns the final pose. The same order as the diagram: image j of pose j, then the move
+    and the camera step, then the memory (kinematic_diagram's docstring)."""
+    task, camera = scenario.task, scenario.camera
+    maths = task.maths
+    controller, policy = scenario.controller_parameters(), scenario.policy_parameters()
+    geometry = (task.alpha_d, task.beta_d, task.rod_length, task.pipe_length)
+    m, p = maths.error_size, maths.pose_size
+    q, theta = list(task.initial_pose()), float(camera.theta0)
+    E_prev, theta_prev, move_since = [0.0] * m, 0.0, [0.0] * p
+    direction, has_previous, noise = float(policy.first_direction), False, [0.0] * maths.noise_size
+    for j in range(steps):
+        X_WC = float_kernels.camera_pose_vector(theta, camera.r, camera.axis_offset)
+        E, valid = float_kernels.rod_image_error(q, X_WC, camera.f, camera.measurement, *geometry,
+                                                 (0.0, 0.0, 0.0), noise)
+        move = (float_kernels.weak_move(maths.name, E, theta, controller.k, controller.lam,
+                                        controller.rank_tolerance) if valid else (0.0,) * p)
+        step, _ = float_kernels.camera_step(policy, maths, j, has_previous and valid, direction, E_prev, E,
+                                            theta_prev, theta, move_since)
+        if valid:
+            E_prev, theta_prev, move_since, has_previous = E, theta, move, True
+        else:
+            move_since = [a + b for a, b in zip(move_since, move)]
+        if step != 0.0:
+            direction = float_kernels.sign(step)
+        q = [a + b for a, b in zip(q, move)]
+        theta += step
+    return np.array(q)
+
+
+def kernel_loop_steps_per_second(scenario, steps, repeats):
+    """Steps/s of :func:`kernel_loop`, and its final pose."""
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        pose = kernel_loop(scenario, steps)
+        best = max(best, steps / (time.perf_counter() - start))
+    return best, pose
 
 
 def batch_steps_per_second(scenario, batch, steps, repeats, seed=0):
@@ -61,21 +125,37 @@ def main():
     parser.add_argument("--repeats", type=int, default=3,
                         help="timed repeats of each; the best is kept (default 3)")
     args = parser.parse_args()
-    scenario = load_scenario(SCENARIO)
-    diagram_rate = diagram_steps_per_second(scenario, args.steps, args.repeats)
+    scenario = load_scenario(SCENARIO, [f"stop.max_steps={args.steps}"])
+    diagram_rate, diagram_pose = diagram_steps_per_second(scenario, args.steps, args.repeats)
+    plain_rate = plain_loop_steps_per_second(scenario, args.steps, args.repeats)
+    kernel_rate, kernel_pose = kernel_loop_steps_per_second(scenario, args.steps, args.repeats)
+    pose_difference = float(np.max(np.abs(diagram_pose - kernel_pose)))
     batch_rate, converged = batch_steps_per_second(scenario, args.batch, args.batch_steps, args.repeats)
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "scenario": "diagrams/rod_3d.yaml",
         "diagram_steps_per_second": diagram_rate,
+        "diagram_us_per_step": 1e6 / diagram_rate,
         "diagram_steps": args.steps,
+        "plain_loop_steps_per_second": plain_rate,
+        "plain_loop_us_per_step": 1e6 / plain_rate,
+        "kernel_loop_steps_per_second": kernel_rate,
+        "kernel_loop_us_per_step": 1e6 / kernel_rate,
+        "diagram_over_plain_loop_time": plain_rate / diagram_rate,
+        "diagram_minus_kernel_loop_us": 1e6 / diagram_rate - 1e6 / kernel_rate,
+        "diagram_kernel_loop_final_pose_difference": pose_difference,
         "batch_size": args.batch,
         "batch_steps": args.batch_steps,
         "batch_steps_per_second": batch_rate,
         "batch_converged_fraction": converged,
         "batch_over_diagram": batch_rate / diagram_rate,
     }
-    print(f"kinematic 3-D diagram : {diagram_rate:10.0f} look-and-move steps/s")
+    print(f"kinematic 3-D diagram : {diagram_rate:10.0f} look-and-move steps/s ({1e6 / diagram_rate:6.1f} us/step)")
+    print(f"plain numpy loop (1)  : {plain_rate:10.0f} steps/s ({1e6 / plain_rate:6.1f} us/step); "
+          f"diagram time / plain loop time {plain_rate / diagram_rate:.2f}")
+    print(f"float kernel loop     : {kernel_rate:10.0f} steps/s ({1e6 / kernel_rate:6.1f} us/step); "
+          f"framework share {1e6 / diagram_rate - 1e6 / kernel_rate:.1f} us/step; "
+          f"final poses differ by {pose_difference:.1e}")
     print(f"numpy batch of {args.batch:5d}: {batch_rate:10.0f} steps/s (summed over the batch; "
           f"{100 * converged:.1f}% converged in {args.batch_steps} steps)")
     print(f"ratio batch / diagram : {batch_rate / diagram_rate:10.1f}")

@@ -245,10 +245,15 @@ def test_analyse_at_the_goal_and_its_cycle_baseline():
 
 def test_cycle_contraction_baseline_at_lam_0_3():
     analyser = CycleAnalyser(ROD)
-    expected = {"paper": 0.9382, "time_sharing": 0.8673, "fixed_rotation": 0.8367, "static": 1.0}
+    expected = {"paper": 0.9273, "time_sharing": 0.8673, "fixed_rotation": 0.8367, "static": 1.0}
     for policy in cycle_policies(ROD.task):
-        value = analyser.contraction_per_step(policy_angles(ROD, 0.3, 100, policy), 0.3)
+        # The paper's endpoint rule: from step 79 on its subtask's error is at round-off (1e-14 m
+        # beside a slope error of 1e-7), and round-off picks the direction (MATHEMATICS.md); its
+        # baseline is taken over the 78 steps before that.
+        steps = 78 if policy == "paper" else 100
+        value = analyser.contraction_per_step(policy_angles(ROD, 0.3, steps, policy), 0.3)
         assert value == pytest.approx(expected[policy], abs=5e-5), policy
+    assert 0.93 < analyser.contraction_per_step(policy_angles(ROD, 0.3, 100, "paper"), 0.3) < 0.95
 
 
 def test_parse_pose_uses_the_tasks_pose_size():

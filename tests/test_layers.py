@@ -11,12 +11,12 @@ SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
 # Lowest first. A module may import its own layer and the layers below.
 LAYERS = [
     ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar",
-               "multiview", "ibvs"}),
+               "multiview", "ibvs", "float_kernels"}),
     ("scenario", {"scenario"}),
     ("systems", {"systems"}),
     ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell", "ibvs_diagram"}),
     ("pipeline", {"pipeline"}),
-    ("studies", {"numpy_loop", "sweep", "analysis", "campaign"}),
+    ("studies", {"numpy_loop", "batch_kernels", "sweep", "analysis", "campaign"}),
     ("report", {"report"}),
     ("cli", {"cli"}),
 ]

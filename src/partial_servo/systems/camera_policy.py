@@ -5,6 +5,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from partial_servo import float_kernels
 from partial_servo.camera_policies import camera_step, check_policy
 from partial_servo.scalar import values_of
 
@@ -34,7 +35,8 @@ def CameraPolicy_(T):
 
         Discrete state (one group): [E_prev (m), theta_prev, move_since_prev (p), step_index,
         direction, has_previous]. On an invalid image the camera keeps its direction and the
-        memory keeps the last valid image (the moves since then accumulate).
+        memory keeps the last valid image (the moves since then accumulate). On float the step
+        is :func:`partial_servo.float_kernels.camera_step` (the same rule on one sample).
 
         Args:
             params: :class:`partial_servo.camera_policies.PolicyParameters`.
@@ -61,8 +63,11 @@ def CameraPolicy_(T):
             self._move = self.DeclareVectorInputPort("move", p)
             self._valid = self.DeclareVectorInputPort("valid", 1)
             self.DeclareDiscreteState(initial)
-            self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+            lean = T == float
+            self._camera_step = self.DeclareVectorOutputPort(
+                "camera_step", 1, self._calc_step_float if lean else self._calc_step)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset,
+                                                    self._update_float if lean else self._update)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.task, other.period, other.offset,
@@ -80,6 +85,34 @@ def CameraPolicy_(T):
                 bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
                 xv[s["E_prev"]], E_now, xv[s["theta_prev"]], theta_now, xv[s["move_since"]])
             output.set_value(np.array([float(step)]))
+
+        def _calc_step_float(self, context, output):
+            x = context.get_discrete_state_vector().get_value().tolist()
+            m, p = self.task.error_size, self.task.pose_size
+            step, _ = float_kernels.camera_step(
+                self.params, self.task, int(round(x[m + 1 + p])),
+                x[m + 3 + p] > 0.5 and self._valid.Eval(context)[0] > 0.5, x[m + 2 + p],
+                x[:m], self._image_error.Eval(context).tolist(), x[m], self._theta.Eval(context)[0],
+                x[m + 1:m + 1 + p])
+            output.SetAtIndex(0, step)
+
+        def _update_float(self, context, discrete_state):
+            # As _update, on one float sample: the memory of this step's image, angle and move.
+            step = self._camera_step.Eval(context)[0]
+            x = context.get_discrete_state_vector().get_value().tolist()
+            m, p = self.task.error_size, self.task.pose_size
+            move = self._move.Eval(context).tolist()
+            if self._valid.Eval(context)[0] > 0.5:
+                x[:m] = self._image_error.Eval(context).tolist()
+                x[m] = self._theta.Eval(context)[0]
+                x[m + 1:m + 1 + p] = move
+                x[m + 3 + p] = 1.0
+            else:
+                x[m + 1:m + 1 + p] = [a + b for a, b in zip(x[m + 1:m + 1 + p], move)]
+            x[m + 1 + p] += 1.0
+            if step != 0.0:
+                x[m + 2 + p] = float_kernels.sign(step)
+            discrete_state.get_mutable_vector().set_value(x)
 
         def _update(self, context, discrete_state):
             # The step is the (cached) output; its sign is the direction to remember (a zero

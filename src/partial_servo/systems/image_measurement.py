@@ -1,13 +1,29 @@
 """The geometric image measurement: the image error E of the object's true pose, under the
 weak-perspective or the full-perspective camera model."""
 
-import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from partial_servo import float_kernels
 from partial_servo.frames import POSE_VECTOR_SIZE
+from partial_servo.scenario import PointTask
+from partial_servo.scenario.schema import RodGeometry
+
+
+def float_image_error(task, camera):
+    """The float kernel (:mod:`partial_servo.float_kernels`) of ``task.image_error`` as a
+    function (q, X_WC, noise) -> (E tuple, valid), or None when the task has none (then the
+    general function serves floats too)."""
+    if type(task).image_error is PointTask.image_error:
+        return lambda q, X_WC, noise: float_kernels.point_image_error(
+            q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise)
+    if type(task).image_error is RodGeometry.image_error:
+        geometry = (task.alpha_d, task.beta_d, task.rod_length, task.pipe_length)
+        return lambda q, X_WC, noise: float_kernels.rod_image_error(
+            q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise)
+    return None
 
 
 @TemplateSystem.define("ImageMeasurement_", T_list=(float, AutoDiffXd))
@@ -31,7 +47,9 @@ def ImageMeasurement_(T):
         (``camera.measurement``: ``weak`` or ``perspective``), with ``pixel_noise`` [px] added to
         the moving object's image points; ``valid`` is 1 when E is defined (every point in front
         of the camera, slopes defined) and 0 otherwise (then E = 0). Direct feedthrough: the
-        image of step j is taken of the pose of step j, before the j-th move.
+        image of step j is taken of the pose of step j, before the j-th move. On float the
+        point and rod tasks use their kernels in :mod:`partial_servo.float_kernels` (the same
+        E and validity, tested against the general functions).
 
         Args:
             task: the scenario's task block (:mod:`partial_servo.scenario`): its geometry and
@@ -46,11 +64,12 @@ def ImageMeasurement_(T):
             self._object_pose = self.DeclareVectorInputPort("object_pose", maths.pose_size)
             self._X_WC = self.DeclareVectorInputPort("X_WC", POSE_VECTOR_SIZE)
             self._pixel_noise = self.DeclareVectorInputPort("pixel_noise", maths.noise_size)
+            self._float_image_error = float_image_error(task, camera) if T == float else None
+            calc = self._calc_measurement if self._float_image_error is None else self._calc_measurement_float
             # Both outputs come from one projection, computed once per context.
             self._measurement_cache = self.DeclareCacheEntry(
                 "image measurement (E, valid)",
-                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)),
-                              calc=self._calc_measurement),
+                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=calc),
                 {self.all_input_ports_ticket()})
             self.DeclareVectorOutputPort("image_error", maths.error_size, self._calc_error,
                                          {self._measurement_cache.ticket()})
@@ -65,12 +84,16 @@ def ImageMeasurement_(T):
                                              self.camera, self._pixel_noise.Eval(context))
             value.set_value((E, bool(valid)))
 
+        def _calc_measurement_float(self, context, value):
+            value.set_value(self._float_image_error(self._object_pose.Eval(context).tolist(),
+                                                    self._X_WC.Eval(context).tolist(),
+                                                    self._pixel_noise.Eval(context).tolist()))
+
         def _calc_error(self, context, output):
             output.set_value(self._measurement_cache.Eval(context)[0])
 
         def _calc_valid(self, context, output):
-            valid = self._measurement_cache.Eval(context)[1]
-            output.set_value(np.array([1.0 if valid else 0.0]))
+            output.SetAtIndex(0, 1.0 if self._measurement_cache.Eval(context)[1] else 0.0)
 
     return Impl
 

@@ -5,6 +5,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from partial_servo import float_kernels
 from partial_servo.jacobians import ControllerParameters, controller_step
 from partial_servo.scalar import values_of
 
@@ -41,6 +42,11 @@ def JacobianController_(T):
         angle (the interaction matrix of image-based visual servoing,
         :class:`partial_servo.systems.point_features.PointFeatureMeasurement`). One view only.
 
+        On float with one view and the computed J, the pseudo-inverse is the closed form of
+        J's orthogonal rows (:func:`partial_servo.float_kernels.weak_move`, with the same rank
+        tolerance); stacked views and a fed Jacobian keep the SVD pseudo-inverse of
+        :func:`partial_servo.jacobians.pinv`, as does AutoDiffXd (through J^T (J J^T)^-1).
+
         Args:
             params: :class:`partial_servo.jacobians.ControllerParameters`.
             jacobian_input: declare the ``jacobian`` input port (default False: the ports above).
@@ -59,10 +65,21 @@ def JacobianController_(T):
             else:
                 self._theta = self.DeclareVectorInputPort("theta", n)
             self._valid = self.DeclareVectorInputPort("valid", n)
-            self.DeclareVectorOutputPort("move", params.task.pose_size, self._calc_move)
+            closed_form = T == float and n == 1 and not self.jacobian_input
+            self.DeclareVectorOutputPort("move", params.task.pose_size,
+                                         self._calc_move_float if closed_form else self._calc_move)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.jacobian_input, converter=converter)
+
+        def _calc_move_float(self, context, output):
+            if not self._valid.Eval(context)[0] > 0.5:
+                output.SetZero()
+                return
+            params = self.params
+            output.set_value(float_kernels.weak_move(params.task.name, self._image_error.Eval(context).tolist(),
+                                                     self._theta.Eval(context)[0], params.k, params.lam,
+                                                     params.rank_tolerance))
 
         def _calc_move(self, context, output):
             E = self._image_error.Eval(context)

@@ -5,6 +5,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from partial_servo import float_kernels
 from partial_servo.frames import POSE_VECTOR_SIZE, camera_pose_in_world
 
 
@@ -28,6 +29,9 @@ def TurntableCamera_(T):
         (row-major [R_WC | p_WC], Drake camera frame: +x right, +y down, +z forward),
         see :mod:`partial_servo.frames`.
 
+        On float the pose comes from :func:`partial_servo.float_kernels.camera_pose_vector`
+        (the same pose, without numpy's per-call overhead).
+
         Args:
             camera: the scenario's camera block: ``r`` [m], ``theta0`` [rad], ``period`` [s],
                 ``axis_offset`` (x, z) of the turntable axis in the task frame T [m].
@@ -40,7 +44,8 @@ def TurntableCamera_(T):
             self._camera_step = self.DeclareVectorInputPort("camera_step", 1)
             state_index = self.DeclareDiscreteState(np.array([float(camera.theta0)]))
             self.DeclareStateOutputPort("theta", state_index)
-            self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, self._calc_pose,
+            calc_pose = self._calc_pose_float if T == float else self._calc_pose
+            self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, calc_pose,
                                          prerequisites_of_calc={self.xd_ticket()})
             self.DeclarePeriodicDiscreteUpdateEvent(camera.period, 0.0, self._update)
 
@@ -55,6 +60,11 @@ def TurntableCamera_(T):
         def _calc_pose(self, context, output):
             theta = context.get_discrete_state_vector().CopyToVector()[0]
             output.set_value(camera_pose_in_world(theta, self.camera.r, self.camera.axis_offset, self.p_WT))
+
+        def _calc_pose_float(self, context, output):
+            theta = context.get_discrete_state_vector().GetAtIndex(0)
+            output.set_value(float_kernels.camera_pose_vector(theta, self.camera.r, self.camera.axis_offset,
+                                                              self.p_WT))
 
     return Impl
 
