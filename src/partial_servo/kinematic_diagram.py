@@ -30,7 +30,6 @@ from partial_servo.frames import camera_pose_in_world
 from partial_servo.multiview import tolerance_weights
 from partial_servo.systems import (CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot,
                                    TurntableCamera)
-from partial_servo.systems.multiview import ActiveCameraPolicy, EstimatingController, MultiViewEstimator
 
 LOGGED_PORTS = {
     "pose": ("robot", "pose"),
@@ -143,6 +142,7 @@ def build_kinematic_diagram(scenario, log=True):
 
 def _fewest_looks_systems(scenario):
     """The estimator, and the estimating or seed controller and the active or seed policy."""
+    from partial_servo.systems.multiview import ActiveCameraPolicy, EstimatingController, MultiViewEstimator
     task, camera = scenario.task, scenario.camera
     model = scenario.estimator_model()
     weights = tolerance_weights(model, scenario.stop)
@@ -163,6 +163,7 @@ def _fewest_looks_systems(scenario):
 def connect_policy_inputs(builder, policy, estimator, measurement):
     """The camera policy's view of the loop: the estimate and its covariance for the active
     policy, the image error and its validity for the seed's policies."""
+    from partial_servo.systems.multiview import ActiveCameraPolicy
     if isinstance(policy, ActiveCameraPolicy):
         builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
         builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
@@ -174,6 +175,7 @@ def connect_policy_inputs(builder, policy, estimator, measurement):
 def _connect_fewest_looks(builder, systems):
     """Wire the estimator between the measurement and the controller and policy; return the
     extra ports to log (the estimate, its spread, the innovation test, the law)."""
+    from partial_servo.systems.multiview import EstimatingController
     measurement, estimator = systems["measurement"], systems["estimator"]
     controller, policy, robot, turntable = (systems[k] for k in ("controller", "policy", "robot", "camera"))
     theta = turntable.GetOutputPort("theta")

@@ -1,20 +1,32 @@
 """Drake LeafSystems of the look-and-move loop. Each is a scalar-convertible TemplateSystem
 (float and AutoDiffXd) so that diagrams built from them can be linearised (the free-flying
 camera and the point-feature measurement are image-based visual servoing's). The robot cell's
-double-only systems are in :mod:`partial_servo.cell.systems`."""
+double-only systems are in :mod:`partial_servo.cell.systems`.
 
-from partial_servo.systems.camera_policy import CameraPolicy, CameraPolicy_
-from partial_servo.systems.free_flying_camera import FreeFlyingCamera, FreeFlyingCamera_
-from partial_servo.systems.image_measurement import ImageMeasurement, ImageMeasurement_
-from partial_servo.systems.jacobian_controller import JacobianController, JacobianController_
-from partial_servo.systems.look_and_move_robot import LookAndMoveRobot, LookAndMoveRobot_
-from partial_servo.systems.occlusion import OcclusionSchedule, OcclusionSchedule_
-from partial_servo.systems.point_features import PointFeatureMeasurement, PointFeatureMeasurement_
-from partial_servo.systems.turntable_camera import TurntableCamera, TurntableCamera_
+The names below are imported on first use (PEP 562): each TemplateSystem costs a few
+milliseconds to define (pydrake inspects the call stack), and a run needs only its own.
+"""
 
-__all__ = [
-    "CameraPolicy", "CameraPolicy_", "FreeFlyingCamera", "FreeFlyingCamera_", "ImageMeasurement",
-    "ImageMeasurement_", "JacobianController", "JacobianController_", "LookAndMoveRobot",
-    "LookAndMoveRobot_", "OcclusionSchedule", "OcclusionSchedule_", "PointFeatureMeasurement",
-    "PointFeatureMeasurement_", "TurntableCamera", "TurntableCamera_",
-]
+import importlib
+
+_MODULE_OF = {
+    "CameraPolicy": "camera_policy", "FreeFlyingCamera": "free_flying_camera",
+    "ImageMeasurement": "image_measurement", "JacobianController": "jacobian_controller",
+    "LookAndMoveRobot": "look_and_move_robot", "OcclusionSchedule": "occlusion",
+    "PointFeatureMeasurement": "point_features", "TurntableCamera": "turntable_camera",
+}
+_MODULE_OF.update({f"{name}_": module for name, module in _MODULE_OF.items()})
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name):
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -1,5 +1,7 @@
 """The camera-moving policy as a Drake system: it remembers the previous image."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -10,7 +12,7 @@ from partial_servo.camera_policies import camera_step, check_policy
 from partial_servo.scalar import values_of
 
 
-@TemplateSystem.define("CameraPolicy_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("CameraPolicy_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def CameraPolicy_(T):
 
     class Impl(LeafSystem_[T]):

@@ -1,5 +1,7 @@
 """A free-flying camera: its pose is its discrete state, its command the camera's velocity."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -8,7 +10,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from partial_servo.ibvs import TWIST_SIZE, integrate_camera, object_pose_vector
 
 
-@TemplateSystem.define("FreeFlyingCamera_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("FreeFlyingCamera_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def FreeFlyingCamera_(T):
 
     class Impl(LeafSystem_[T]):

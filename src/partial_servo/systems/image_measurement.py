@@ -1,6 +1,8 @@
 """The geometric image measurement: the image error E of the object's true pose, under the
 weak-perspective or the full-perspective camera model."""
 
+import sys
+
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
@@ -26,7 +28,7 @@ def float_image_error(task, camera):
     return None
 
 
-@TemplateSystem.define("ImageMeasurement_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("ImageMeasurement_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def ImageMeasurement_(T):
 
     class Impl(LeafSystem_[T]):

@@ -1,5 +1,7 @@
 """The Jacobian controller dP = -lam pinv(J_weak(theta)) E (seed eqs. 2, 4, 9)."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -12,7 +14,7 @@ from partial_servo.scalar import values_of
 __all__ = ["ControllerParameters", "JacobianController", "JacobianController_"]
 
 
-@TemplateSystem.define("JacobianController_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("JacobianController_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def JacobianController_(T):
 
     class Impl(LeafSystem_[T]):

@@ -1,12 +1,14 @@
 """The ideal robot of the kinematic diagrams: each period it adds the commanded move exactly."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 
-@TemplateSystem.define("LookAndMoveRobot_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("LookAndMoveRobot_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def LookAndMoveRobot_(T):
 
     class Impl(LeafSystem_[T]):

@@ -12,6 +12,8 @@ controller and the policy read that posterior; at the update the estimator store
 image j + 1, the posterior moved by the commanded dP_j.
 """
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
@@ -25,7 +27,7 @@ from partial_servo.scalar import values_of
 SEED_LAW, ESTIMATE_LAW = 0.0, 1.0
 
 
-@TemplateSystem.define("MultiViewEstimator_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("MultiViewEstimator_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def MultiViewEstimator_(T):
 
     class Impl(LeafSystem_[T]):
@@ -128,7 +130,7 @@ def MultiViewEstimator_(T):
 MultiViewEstimator = MultiViewEstimator_[None]
 
 
-@TemplateSystem.define("EstimatingController_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("EstimatingController_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def EstimatingController_(T):
 
     class Impl(LeafSystem_[T]):
@@ -195,7 +197,7 @@ def EstimatingController_(T):
 EstimatingController = EstimatingController_[None]
 
 
-@TemplateSystem.define("ActiveCameraPolicy_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("ActiveCameraPolicy_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def ActiveCameraPolicy_(T):
 
     class Impl(LeafSystem_[T]):

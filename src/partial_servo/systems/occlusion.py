@@ -1,5 +1,7 @@
 """Which cameras of a stereo pair see the rods at each step (seed sec. 3: occluded stereo)."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -8,7 +10,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from partial_servo.scalar import values_of
 
 
-@TemplateSystem.define("OcclusionSchedule_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("OcclusionSchedule_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def OcclusionSchedule_(T):
 
     class Impl(LeafSystem_[T]):

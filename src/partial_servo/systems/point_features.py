@@ -1,6 +1,8 @@
 """The point-feature measurement of image-based visual servoing: features, error and the
 interaction matrix of the points seen from the camera."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
@@ -11,7 +13,7 @@ from partial_servo.frames import POSE_VECTOR_SIZE
 from partial_servo.ibvs import INTERACTIONS, TWIST_SIZE, interaction_matrix, project_points
 
 
-@TemplateSystem.define("PointFeatureMeasurement_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("PointFeatureMeasurement_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def PointFeatureMeasurement_(T):
 
     class Impl(LeafSystem_[T]):

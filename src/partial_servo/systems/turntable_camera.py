@@ -1,5 +1,7 @@
 """A camera on a turntable: discrete camera angle, commanded by a step each period."""
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -9,7 +11,7 @@ from partial_servo import float_kernels
 from partial_servo.frames import POSE_VECTOR_SIZE, camera_pose_in_world
 
 
-@TemplateSystem.define("TurntableCamera_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("TurntableCamera_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def TurntableCamera_(T):
 
     class Impl(LeafSystem_[T]):
