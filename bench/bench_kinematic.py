@@ -10,6 +10,9 @@ batch (10,000 initial poses), on this machine.
   vectorised twin, no Drake).
 - ``kernel loop``: a Python loop calling the float kernels directly (no Drake, no numpy): the
   cost of the arithmetic alone, so diagram minus kernel loop is the framework's share.
+- ``replica``: a diagram of the same topology (five Python LeafSystems with the same ports,
+  states, periodic updates, caches and port ``Eval``s) whose functions do no arithmetic: the
+  framework's floor for this loop in Python.
 - ``batch``: ``run_batch`` on ``--batch`` starts, steps/s summed over the batch.
 
 Prints each rate, microseconds per step and the ratios, checks that the diagram and the kernel
@@ -23,7 +26,10 @@ import platform
 import time
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import ConstantVectorSource
 
 from partial_servo import float_kernels
 from partial_servo.kinematic_diagram import build_kinematic_diagram
@@ -48,6 +54,88 @@ def diagram_steps_per_second(scenario, steps, repeats):
         robot = built.systems["robot"]
         pose = robot.GetMyContextFromRoot(simulator.get_context()).get_discrete_state_vector().CopyToVector()
     return best, pose
+
+
+class _Replica(LeafSystem):
+    """One system of the replica: the named vector inputs (each Eval'd once per call), an
+    optional state with its periodic update, outputs of zeros (through a cache entry when
+    ``cached``; of the state only when ``from_state``)."""
+
+    def __init__(self, inputs, outputs, state_size=0, state_output=None, cached=False, from_state=False,
+                 period=1.0):
+        super().__init__()
+        self._inputs = [self.DeclareVectorInputPort(name, size) for name, size in inputs]
+        if state_size:
+            index = self.DeclareDiscreteState(np.zeros(state_size))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            if state_output:
+                self.DeclareStateOutputPort(state_output, index)
+        self._cache = None
+        if cached:
+            self._cache = self.DeclareCacheEntry(
+                "cache", ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=self._fill),
+                {self.all_input_ports_ticket()})
+        for name, size in outputs:
+            if from_state:
+                self.DeclareVectorOutputPort(name, size, self._calc_from_state,
+                                             prerequisites_of_calc={self.xd_ticket()})
+            else:
+                self.DeclareVectorOutputPort(name, size, self._calc)
+
+    def _calc_from_state(self, context, output):
+        context.get_discrete_state_vector().get_value().tolist()
+        output.SetZero()
+
+    def _read(self, context):
+        return [port.Eval(context).tolist() for port in self._inputs]
+
+    def _fill(self, context, value):
+        value.set_value((self._read(context), True))
+
+    def _calc(self, context, output):
+        if self._cache is not None:
+            self._cache.Eval(context)
+        else:
+            self._read(context)
+        output.SetZero()
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state_vector().get_value().tolist()
+        self._read(context)
+        discrete_state.get_mutable_vector().set_value(x)
+
+
+def replica_steps_per_second(steps, repeats):
+    """Steps/s of the arithmetic-free replica of the rod diagram's topology."""
+    builder = DiagramBuilder()
+    robot = builder.AddSystem(_Replica([("move", 5)], [], 5, "pose"))
+    camera = builder.AddSystem(_Replica([("camera_step", 1)], [("X_WC", 12)], 1, "theta", from_state=True))
+    measurement = builder.AddSystem(_Replica([("pose", 5), ("X_WC", 12), ("noise", 4)],
+                                             [("image_error", 3), ("valid", 1)], cached=True))
+    controller = builder.AddSystem(_Replica([("image_error", 3), ("theta", 1), ("valid", 1)], [("move", 5)]))
+    policy = builder.AddSystem(_Replica([("image_error", 3), ("theta", 1), ("move", 5), ("valid", 1)],
+                                        [("camera_step", 1)], 12))
+    noise = builder.AddSystem(ConstantVectorSource(np.zeros(4)))
+    connect = builder.Connect
+    connect(robot.GetOutputPort("pose"), measurement.GetInputPort("pose"))
+    connect(camera.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
+    connect(noise.get_output_port(0), measurement.GetInputPort("noise"))
+    for consumer in (controller, policy):
+        for name in ("image_error", "valid"):
+            connect(measurement.GetOutputPort(name), consumer.GetInputPort(name))
+        connect(camera.GetOutputPort("theta"), consumer.GetInputPort("theta"))
+    connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
+    connect(controller.GetOutputPort("move"), policy.GetInputPort("move"))
+    connect(policy.GetOutputPort("camera_step"), camera.GetInputPort("camera_step"))
+    diagram = builder.Build()
+    best = 0.0
+    for _ in range(repeats):
+        simulator = Simulator(diagram)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(float(steps))
+        best = max(best, steps / (time.perf_counter() - start))
+    return best
 
 
 def plain_loop_steps_per_second(scenario, steps, repeats):
@@ -130,6 +218,7 @@ def main():
     plain_rate = plain_loop_steps_per_second(scenario, args.steps, args.repeats)
     kernel_rate, kernel_pose = kernel_loop_steps_per_second(scenario, args.steps, args.repeats)
     pose_difference = float(np.max(np.abs(diagram_pose - kernel_pose)))
+    replica_rate = replica_steps_per_second(args.steps, args.repeats)
     batch_rate, converged = batch_steps_per_second(scenario, args.batch, args.batch_steps, args.repeats)
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
@@ -143,6 +232,7 @@ def main():
         "kernel_loop_us_per_step": 1e6 / kernel_rate,
         "diagram_over_plain_loop_time": plain_rate / diagram_rate,
         "diagram_minus_kernel_loop_us": 1e6 / diagram_rate - 1e6 / kernel_rate,
+        "replica_us_per_step": 1e6 / replica_rate,
         "diagram_kernel_loop_final_pose_difference": pose_difference,
         "batch_size": args.batch,
         "batch_steps": args.batch_steps,
@@ -156,6 +246,8 @@ def main():
     print(f"float kernel loop     : {kernel_rate:10.0f} steps/s ({1e6 / kernel_rate:6.1f} us/step); "
           f"framework share {1e6 / diagram_rate - 1e6 / kernel_rate:.1f} us/step; "
           f"final poses differ by {pose_difference:.1e}")
+    print(f"arithmetic-free replica: {replica_rate:8.0f} steps/s ({1e6 / replica_rate:6.1f} us/step): "
+          f"the framework's floor for this topology")
     print(f"numpy batch of {args.batch:5d}: {batch_rate:10.0f} steps/s (summed over the batch; "
           f"{100 * converged:.1f}% converged in {args.batch_steps} steps)")
     print(f"ratio batch / diagram : {batch_rate / diagram_rate:10.1f}")
