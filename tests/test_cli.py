@@ -104,15 +104,35 @@ def test_draw_rejects_an_unknown_picture_format(tmp_path, capsys):
     assert ".svg, .png or .dot" in capsys.readouterr().err
 
 
-def test_only_the_command_line_chooses_the_matplotlib_backend():
-    # Library modules must not call matplotlib.use (a notebook keeps its inline backend).
+def test_no_module_chooses_a_matplotlib_backend_or_uses_pyplot():
+    # The figures are Figure objects on their own Agg canvas (report/canvas.py): nothing calls
+    # matplotlib.use (a notebook keeps its inline backend) and nothing uses pyplot's global state.
+    import ast
+
+    def offends(node):
+        if isinstance(node, ast.Import):
+            return any(alias.name == "matplotlib.pyplot" for alias in node.names)
+        if isinstance(node, ast.ImportFrom):
+            return node.module == "matplotlib.pyplot" or (
+                node.module == "matplotlib" and any(alias.name == "pyplot" for alias in node.names))
+        return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use"
+                and isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib")
+
     package = os.path.join(ROOT, "src", "partial_servo")
-    callers = []
+    users = []
     for folder, _, names in os.walk(package):
         for name in names:
             if name.endswith(".py"):
                 path = os.path.join(folder, name)
                 with open(path, encoding="utf-8") as stream:
-                    if "matplotlib.use(" in stream.read():
-                        callers.append(os.path.relpath(path, package))
-    assert callers == ["cli.py"]
+                    tree = ast.parse(stream.read())
+                if any(offends(node) for node in ast.walk(tree)):
+                    users.append(os.path.relpath(path, package))
+    assert users == []
+
+
+def test_simulate_no_figures_writes_the_summary_and_trajectory_only(tmp_path):
+    out = tmp_path / "rod"
+    assert main(["simulate", scenario_path("rod_3d.yaml"), "--out", str(out), "--no-figures"]) == 0
+    assert sorted(os.listdir(out)) == ["summary.json", "trajectory.csv"]
+    assert json.loads((out / "summary.json").read_text())["converged"] is True

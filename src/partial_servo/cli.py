@@ -10,7 +10,12 @@ Output folders and files are written whole (a temporary sibling renamed into pla
 earlier run's outputs stay intact until the new ones are complete.
 
 The heavy imports (Drake, matplotlib) happen inside :func:`main`, so that ``--help`` and
-``--version`` are quick and an interrupt during them is handled too.
+``--version`` are quick and an interrupt during them is handled too; and each command imports
+only what it uses: a kinematic ``simulate`` loads neither the analysis, nor the robot cell's
+Drake modules (pydrake.visualization, pydrake.multibody), nor Dask; matplotlib only when it
+draws (the figures are ``Figure`` objects on an Agg canvas, :mod:`partial_servo.report.canvas`,
+so no backend is chosen). ``simulate --no-figures`` writes the summary and the trajectory only
+(benchmarks, batch runs: the figures are most of a kinematic run's wall time).
 """
 
 import argparse
@@ -111,6 +116,8 @@ def _parser():
                           help=f"interface Meshcat binds to (default {_MESHCAT_HOST} only)")
     simulate.add_argument("--record", metavar="HTML", help="robot cell: write a self-contained "
                           "Meshcat replay to this file")
+    simulate.add_argument("--no-figures", action="store_true", help="with --out: write summary.json and "
+                          "trajectory.csv only (no figure: the figures take most of a kinematic run's time)")
     sweep = command("sweep", "run a scenario over values of one key (seed Fig. 4)")
     common(sweep, "output folder: sweep.csv, fig4.png and (lam sweeps) fig5.png")
     sweep.add_argument("--param", required=True, help="the dotted path of the key to sweep, "
@@ -167,16 +174,7 @@ def _join_negative_numbers(argv):
     return joined
 
 
-def _use_agg():
-    """Figures go to files: the non-interactive backend, chosen before any report module (and
-    with it pyplot) is imported."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-
-
 def _draw(args):
-    _use_agg()
     from partial_servo.report import draw as drawing  # defer heavy imports
     from partial_servo.scenario import load_scenario
 
@@ -187,7 +185,6 @@ def _draw(args):
 
 
 def _analyse(args):
-    _use_agg()
     # defer heavy imports
     import numpy as np
 
@@ -234,10 +231,8 @@ def _write_text(path, text):
 
 
 def _simulate(args):
-    _use_agg()
     # defer heavy imports
     from partial_servo import pipeline
-    from partial_servo.report import meshcat as viewer
     from partial_servo.report.outputs import (check_output_file, check_output_folder, staged_file,
                                               staged_folder, summarise, write_run)
     from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
@@ -252,6 +247,8 @@ def _simulate(args):
         raise ScenarioError("--meshcat and --record need the robot cell (a task: !InsertionCell scenario)")
     meshcat = None
     if args.meshcat or args.record:
+        from partial_servo.report import meshcat as viewer  # Drake's geometry: the cell's alone
+
         meshcat = viewer.make_meshcat(args.meshcat_host)
         if args.meshcat:
             _logger.info("Meshcat: %s", meshcat.web_url())
@@ -265,7 +262,7 @@ def _simulate(args):
         _logger.info("wrote the Meshcat replay %s", args.record)
     if args.out:
         with staged_folder(args.out) as folder:
-            summary = write_run(record, folder, stage=False)
+            summary = write_run(record, folder, stage=False, draw_figures=not args.no_figures)
             if replay_in_out is not None:
                 _write_text(os.path.join(folder, replay_in_out), replay)
         _logger.info("wrote %s", args.out)
@@ -294,7 +291,6 @@ def _simulate(args):
 
 
 def _sweep(args):
-    _use_agg()
     # defer heavy imports
     from partial_servo import sweep
     from partial_servo.report.outputs import check_output_folder, write_sweep
@@ -317,7 +313,6 @@ def _sweep(args):
 
 
 def _campaign(args):
-    _use_agg()
     # defer heavy imports
     from partial_servo.campaign import load_campaign
     from partial_servo.campaign.runner import run_campaign
@@ -350,13 +345,21 @@ def _campaign(args):
 COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw, "campaign": _campaign}
 
 
-def _bad_input_errors():
-    """The exceptions that are a bad input (exit status 2)."""
-    from partial_servo.analysis.appendix_a import AppendixAError
-    from partial_servo.analysis.linearization import LinearizationError
-    from partial_servo.scenario import ScenarioError
+# The exceptions that are a bad input (exit status 2), by module: (module, class name).
+_BAD_INPUT_ERRORS = (("partial_servo.scenario.schema", "ScenarioError"),
+                     ("partial_servo.analysis.linearization", "LinearizationError"),
+                     ("partial_servo.analysis.appendix_a", "AppendixAError"))
 
-    return ScenarioError, LinearizationError, AppendixAError
+
+def _bad_input_errors():
+    """The bad-input exception classes of the modules loaded so far: one that was not
+    imported cannot have raised, so the analysis is not imported for a ``simulate``."""
+    errors = []
+    for module, name in _BAD_INPUT_ERRORS:
+        error = getattr(sys.modules.get(module), name, None)
+        if isinstance(error, type):
+            errors.append(error)
+    return tuple(errors)
 
 
 def _error(message):
@@ -394,16 +397,17 @@ def _main(argv):
         return EXIT_BAD_INPUT
     previous = _configure_logging(args)
     try:
-        bad_input = _bad_input_errors()
         try:
             return COMMANDS[args.command](args)
-        except bad_input as error:
-            _error(error)
-            return EXIT_BAD_INPUT
-        except OSError as error:  # the output paths were checked; the disk filled, a folder went away
-            where = f"{error.filename}: " if error.filename else ""
-            _error(f"cannot write the outputs: {where}{error.strerror or error}")
-            return EXIT_WRITE_FAILED
+        except Exception as error:
+            if isinstance(error, _bad_input_errors()):
+                _error(error)
+                return EXIT_BAD_INPUT
+            if isinstance(error, OSError):  # the output paths were checked; the disk filled, a folder went away
+                where = f"{error.filename}: " if error.filename else ""
+                _error(f"cannot write the outputs: {where}{error.strerror or error}")
+                return EXIT_WRITE_FAILED
+            raise
     finally:
         _logger.setLevel(previous)
 

@@ -19,16 +19,21 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
-from partial_servo.cell.diagram import CellStop, add_meshcat_markers, build_cell_diagram, cell_rows
-from partial_servo.ibvs_diagram import build_ibvs_diagram, ibvs_rows
-from partial_servo.kinematic_diagram import build_kinematic_diagram
 from partial_servo.scenario import IbvsPoints, InsertionCell, PointTask, RodTask, StereoRods
-from partial_servo.stereo_diagram import build_stereo_diagram
+
+# The diagram factories are imported by build() for the task that runs (the robot cell's load
+# Drake's multibody, geometry and visualization modules: most of a kinematic run's start-up
+# otherwise), and tqdm only for a progress bar.
 
 _logger = logging.getLogger(__name__)
+
+
+def logging_redirect_tqdm():
+    """tqdm's ``logging_redirect_tqdm()`` (log lines through the progress bar), imported when used."""
+    from tqdm.contrib.logging import logging_redirect_tqdm as redirect
+
+    return redirect()
 
 
 @dataclass
@@ -109,16 +114,24 @@ def build(scenario, meshcat=None):
     if meshcat is not None and task_type is not InsertionCell:
         raise ValueError("Meshcat needs the robot cell (an InsertionCell scenario)")
     if task_type in (PointTask, RodTask, StereoRods):
-        built = (build_stereo_diagram if task_type is StereoRods else build_kinematic_diagram)(scenario)
+        if task_type is StereoRods:
+            from partial_servo.stereo_diagram import build_stereo_diagram as factory
+        else:
+            from partial_servo.kinematic_diagram import build_kinematic_diagram as factory
+        built = factory(scenario)
         built.done = lambda sample: bool(scenario.task.converged(sample["pose"], scenario.stop))
         built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
     elif task_type is IbvsPoints:
+        from partial_servo.ibvs_diagram import build_ibvs_diagram, ibvs_rows
+
         built = build_ibvs_diagram(scenario)
         # Done when converged, or when the features are lost (the run cannot go on).
         built.done = lambda sample: bool(sample["valid"][0] <= 0.5
                                          or scenario.task.done(sample["image_error"], scenario.stop))
         built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
     elif task_type is InsertionCell:
+        from partial_servo.cell.diagram import CellStop, build_cell_diagram, cell_rows
+
         built = build_cell_diagram(scenario, meshcat)
         built.done = CellStop(built, scenario)
         built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
@@ -155,6 +168,8 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     logger_contexts = [(logger, logger.GetMyContextFromRoot(context)) for logger in built.loggers.values()]
     bar = None
     if progress:
+        from tqdm import tqdm
+
         bar = tqdm(total=scenario.stop.max_steps, desc="look-and-move", unit="look")
 
     sampled = [-1]  # the last step sampled
@@ -184,6 +199,8 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     with logging_redirect_tqdm() if bar is not None else contextlib.nullcontext():
         simulator.Initialize()
         if meshcat is not None:  # after Initialize: the visualizer clears its tree there
+            from partial_servo.cell.diagram import add_meshcat_markers
+
             add_meshcat_markers(meshcat, built, scenario)
         simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
     simulated_at = time.perf_counter()

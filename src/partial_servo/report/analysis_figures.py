@@ -1,9 +1,10 @@
-"""Figures of the stability analysis; each returns a matplotlib Figure. This module does not
-choose a matplotlib backend."""
+"""Figures of the stability analysis; each returns a matplotlib ``Figure`` on its own Agg canvas
+(:mod:`partial_servo.report.canvas`): no pyplot state, no backend chosen."""
 
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Patch
+
+from partial_servo.report.canvas import subplots
 
 TASK_TITLES = {"point_2d": "2-D point task", "rod_3d": "3-D rod task"}
 
@@ -14,7 +15,7 @@ def plot_cycle_lambda(cycles):
     Args:
         cycles: {task name: cycle study dict (:func:`partial_servo.analysis.study.cycle_study`)}.
     """
-    fig, axes = plt.subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
+    fig, axes = subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
     for ax, (task, cycle) in zip(axes[0], cycles.items()):
         for index, (policy, values) in enumerate(cycle["against_lam"].items()):
             color = f"C{index}"
@@ -38,7 +39,7 @@ def plot_cycle_lambda(cycles):
 
 
 def plot_cycle_camera_step(cycle, task):
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = subplots(figsize=(6.0, 4.0))
     for policy, values in cycle["against_camera_step"].items():
         ax.plot(cycle["camera_step"], values, ".-", label=policy)
     ax.axhline(1.0, color="k", linewidth=0.8)
@@ -57,7 +58,7 @@ def plot_calibration(study):
     ratios = np.array([row["ratio"] for row in rows])
     gains = np.array([row["linearised_position_gain"] for row in rows])
     decays = np.array([row["decays"] for row in rows])
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = subplots(figsize=(6.0, 4.0))
     ax.plot(ratios, gains, "-", color="0.5", label="lam_eff from linearisation")
     ax.plot(ratios[decays], gains[decays], "go", label="simulation: error decays")
     ax.plot(ratios[~decays], gains[~decays], "rx", markersize=9, label="simulation: does not decay")
@@ -92,7 +93,7 @@ def plot_region(region, r):
     rod's image is horizontal: i_alpha = (...) / w_J has no value), so the grid points on the
     w_J = 0 curve show as grey dots."""
     arrays = region["arrays"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 5.2))
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(11.0, 5.2))
     for ax in (ax1, ax2):
         ax.set_facecolor(UNDEFINED)
     X, Z = np.meshgrid(arrays["X"], arrays["Z"])

@@ -12,7 +12,8 @@ every failed run (not converged, crash, NaN) with a one-line reproducer.
 
 Figures: ``looks_cdf.png`` (the empirical distribution of looks per variant),
 ``by_parameter.png`` (success rate and median looks per variant against each drawn scalar, in
-equal-count bins), ``failures.png`` (failed runs per variant and kind). Every file is written
+equal-count bins), ``failures.png`` (failed runs per variant and kind), drawn on ``Figure``
+objects with their own Agg canvas (:mod:`partial_servo.report.canvas`). Every file is written
 through a temporary sibling renamed into place.
 """
 
@@ -20,10 +21,10 @@ import json
 import math
 import os
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from partial_servo.campaign.runner import TABLE, read_table
+from partial_servo.report.canvas import save_png, subplots
 from partial_servo.report.outputs import staged_file
 
 Z95 = 1.959963984540054
@@ -189,7 +190,7 @@ def _scalar_columns(campaign, rows):
 
 
 def plot_looks_cdf(report, rows_by_variant):
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = subplots(figsize=(6.4, 4.0))
     for name, rows in rows_by_variant.items():
         looks = np.sort([_float(r["looks"]) for r in rows if r["status"] == "ok" and _flag(r["converged"])])
         ran = sum(r["status"] != "refused" for r in rows)
@@ -209,7 +210,7 @@ def plot_by_parameter(campaign, rows_by_variant):
     some = next(iter(rows_by_variant.values()))
     parameters = _scalar_columns(campaign, some)
     count = max(len(parameters), 1)
-    fig, axes = plt.subplots(2, count, figsize=(3.2 * count + 1.0, 5.4), squeeze=False)
+    fig, axes = subplots(2, count, figsize=(3.2 * count + 1.0, 5.4), squeeze=False)
     for column, (label, _) in enumerate(parameters):
         for name, rows in rows_by_variant.items():
             ran = [r for r in rows if r["status"] != "refused"]
@@ -251,7 +252,7 @@ def plot_failures(report):
         kinds["crash"].append(s["crashes"])
         kinds["nan"].append(s["nan_results"])
         kinds["refused"].append(s["refusals"])
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    fig, ax = subplots(figsize=(6.4, 3.8))
     bottom = np.zeros(len(names))
     for kind, counts in kinds.items():
         ax.bar(names, counts, bottom=bottom, label=kind)
@@ -283,6 +284,5 @@ def write_campaign_report(campaign, out):
                       ("by_parameter", plot_by_parameter(campaign, by_variant)),
                       ("failures", plot_failures(report))):
         with staged_file(os.path.join(out, f"{stem}.png")) as path:
-            fig.savefig(path, dpi=110, format="png")
-        plt.close(fig)
+            save_png(fig, path)
     return report

@@ -3,13 +3,14 @@ measurements drawn; the rod tip's path in the arm's base frame beside the camera
 iy, i_alpha against step with the insertion's start marked. The camera-angle and image-error
 panels are :mod:`partial_servo.report.plotting`'s, shared with the kinematic runs.
 
-This module does not choose a matplotlib backend.
+The figures are ``Figure`` objects on their own Agg canvas (:mod:`partial_servo.report.canvas`):
+no pyplot state, no backend chosen.
 """
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from partial_servo.cell.model import ARM_JOINTS
+from partial_servo.report.canvas import new_figure, subplots
 from partial_servo.report.plotting import plot_camera_angle, plot_image_error
 
 # The extra renders of :func:`cell_figures` (Fig. 9's two images), outside the loop.
@@ -50,7 +51,7 @@ def plot_views(views, scenario):
     """Seed Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal;
     image axes in pixels (u right, v down). A legend only where something was drawn."""
     task = scenario.task
-    fig, axes = plt.subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
+    fig, axes = subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
     for ax, (j, color, m, stage) in zip(axes[0], views):
         ax.imshow(color)
         for segment, colour in ((m.rod, "yellow"), (m.pipe, "cyan")):
@@ -84,7 +85,7 @@ def plot_views(views, scenario):
 
 def plot_trajectory(record):
     """Seed Fig. 10: (a) the rod tip in the arm's base frame, (c) the camera angle."""
-    fig = plt.figure(figsize=(11.0, 4.6))
+    fig = new_figure(figsize=(11.0, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     tip = record.extra["tip_B"] * 1000.0
     ax.plot(tip[:, 0], tip[:, 1], tip[:, 2], ".-", markersize=3)

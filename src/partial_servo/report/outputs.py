@@ -14,23 +14,21 @@ line checks its output paths up front (:func:`check_output_folder`, :func:`check
 
 import contextlib
 import csv
+import gc
 import json
 import logging
 import os
 import shutil
 import tempfile
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
 from partial_servo.pipeline import controller_jacobians
-from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step,
-                                                       plot_cycle_lambda, plot_region)
-from partial_servo.report.cell_figures import FIGURE_RENDERS, cell_figures
-from partial_servo.report.plotting import (camera_suffixes, plot_point_feature_rows, plot_rows, plot_sweep,
-                                           point_feature_figures, run_figures)
 from partial_servo.scenario import InsertionCell, ScenarioError, scenario_as_dict
+
+# The figure modules (matplotlib, and the cell's Drake models for its figures) are imported by
+# the writers that draw, not with this module: a run that writes no figure does not load them.
 
 _logger = logging.getLogger(__name__)
 
@@ -261,6 +259,14 @@ def summarise(record, figure_renders=0):
     return summary
 
 
+def camera_suffixes(scenario):
+    """Per-camera suffixes of the columns and labels: none for one turntable camera (or the
+    free-flying IBVS camera), 1..n for fixed cameras."""
+    if scenario.moving_camera or not scenario.camera_on_circle:
+        return [""]
+    return [f"_{i + 1}" for i in range(len(scenario.camera_angles))]
+
+
 def error_labels(scenario):
     """Names of the image-error components (per camera for fixed cameras)."""
     return [f"{label}{suffix}" for suffix in camera_suffixes(scenario)
@@ -322,9 +328,27 @@ def write_trajectory(record, path):
                             + [margins.get(j, "")] + [_cell(record.extra[key][j]) for _, key in extras])
 
 
+@contextlib.contextmanager
+def drawing():
+    """Python's cyclic garbage collector paused while figures are made and written (as it was
+    before, after): matplotlib makes ~10^5 small objects (ticks, texts, paths, transforms) that
+    live until their figure is written, and the collector's passes over them and over all that
+    was loaded before were ~0.09 s of a kinematic run's ~0.7 s of figures. What the figures leave
+    is bounded (a few figures) and collected once the collector runs again."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def save_figure(fig, path):
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """Write a Figure as a PNG (:func:`partial_servo.report.canvas.save_png`: one draw, 110 dpi)."""
+    from partial_servo.report.canvas import save_png
+
+    save_png(fig, path)
 
 
 def figures(record):
@@ -332,29 +356,38 @@ def figures(record):
     images), the IBVS run's (:func:`partial_servo.report.plotting.point_feature_figures`), or
     the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
     if _is_cell(record.scenario):
+        from partial_servo.report.cell_figures import cell_figures
+
         return cell_figures(record)
+    from partial_servo.report.plotting import point_feature_figures, run_figures
+
     if not record.scenario.camera_on_circle:
         return point_feature_figures(record)
     return run_figures(record)
 
 
-def write_run(record, out_dir, stage=True):
+def write_run(record, out_dir, stage=True, draw_figures=True):
     """Write summary.json, trajectory.csv and the run's figures into out_dir; return the summary.
 
     The folder is written whole (:func:`staged_folder`); ``stage=False``: write straight into
-    ``out_dir`` (the caller stages it, e.g. to add the Meshcat replay)."""
+    ``out_dir`` (the caller stages it, e.g. to add the Meshcat replay); ``draw_figures=False``:
+    no figure (the command line's ``--no-figures``; the cell's summary then says 0
+    ``figure_renders``)."""
     if stage:
         with staged_folder(out_dir) as folder:
-            summary = write_run(record, folder, stage=False)
+            summary = write_run(record, folder, stage=False, draw_figures=draw_figures)
         _logger.info("wrote %s", out_dir)
         return summary
     os.makedirs(out_dir, exist_ok=True)
-    written = figures(record)
     renders = 0
-    if _is_cell(record.scenario):
-        renders = FIGURE_RENDERS
-    for stem, fig in written.items():
-        save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
+    if draw_figures:
+        with drawing():
+            for stem, fig in figures(record).items():
+                save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
+        if _is_cell(record.scenario):
+            from partial_servo.report.cell_figures import FIGURE_RENDERS
+
+            renders = FIGURE_RENDERS
     summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=2)
@@ -374,12 +407,14 @@ def write_sweep(param, values, records, out_dir, row_records=None):
     """Write sweep.csv, fig4.png (travel and steps against the parameter, a dotted path) and,
     given ``row_records``, fig5.png (one row per run); the folder is written whole
     (:func:`staged_folder`)."""
-    with staged_folder(out_dir) as folder:
+    with staged_folder(out_dir) as folder, drawing():
         _write_sweep(param, values, records, folder, row_records)
     _logger.info("wrote %s", out_dir)
 
 
 def _write_sweep(param, values, records, out_dir, row_records):
+    from partial_servo.report.plotting import plot_point_feature_rows, plot_rows, plot_sweep
+
     with open(os.path.join(out_dir, "sweep.csv"), "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
         writer.writerow(["value", "steps", "travel", "converged"])
@@ -400,12 +435,15 @@ def write_analysis(result, region, out_dir):
     """Write analysis.json and the analysis figures (cycle_lambda.png, cycle_camera_step.png,
     calibration.png, and region.png given the ``region`` study with its arrays); the folder is
     written whole (:func:`staged_folder`)."""
-    with staged_folder(out_dir) as folder:
+    with staged_folder(out_dir) as folder, drawing():
         _write_analysis(result, region, folder)
     _logger.info("wrote %s", out_dir)
 
 
 def _write_analysis(result, region, out_dir):
+    from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step, plot_cycle_lambda,
+                                                       plot_region)
+
     with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)
     cycles = {result["task"]: result["cycle"]}

@@ -8,23 +8,17 @@ the fixed cameras' availability. Sweep figures: seed Fig. 4 (travel and steps ag
 parameter) and Fig. 5 (rows of runs).
 
 What to draw is read from the task's fields (its sizes, subtasks, whether its camera moves),
-never from its name. This module does not choose a matplotlib backend.
+never from its name. The figures are ``Figure`` objects on their own Agg canvas
+(:mod:`partial_servo.report.canvas`): no pyplot state, no backend chosen.
 """
 
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Rectangle
 
 from partial_servo.ibvs import camera_pose_vector
+from partial_servo.report.canvas import new_figure, subplots
 
 UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
-
-
-def camera_suffixes(scenario):
-    """Per-camera suffixes of the columns and labels: none for one turntable camera (or the
-    free-flying IBVS camera), 1..n for fixed cameras."""
-    if scenario.moving_camera or not scenario.camera_on_circle:
-        return [""]
-    return [f"_{i + 1}" for i in range(len(scenario.camera_angles))]
 
 
 def _error_labels(scenario):
@@ -58,7 +52,7 @@ def plot_image_error(record, ax=None, title=None):
     unmeasurable step leaves a gap, marked by a grey x on the zero line."""
     labels = _error_labels(record.scenario)
     if ax is None:
-        fig, axes = plt.subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True,
+        fig, axes = subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True,
                                  squeeze=False)
         axes = axes[:, 0]
     else:
@@ -93,7 +87,7 @@ def plot_camera_angle(record, ax=None):
     """Camera angle theta [rad] against step; time sharing's target switches as vertical lines;
     the turntable joint's angle too where the run logged it (``record.extra["table_angle"]``)."""
     own = ax is None
-    fig, ax = (plt.subplots(figsize=(6.4, 3.2)) if own else (ax.figure, ax))
+    fig, ax = (subplots(figsize=(6.4, 3.2)) if own else (ax.figure, ax))
     scenario = record.scenario
     table_angle = record.extra.get("table_angle")
     ax.plot(record.step, record.theta, ".-", markersize=3,
@@ -120,7 +114,7 @@ def plot_camera_angle(record, ax=None):
 
 def plot_path_2d(record, ax=None):
     """Path of the point P in the (X, Z) plane, with the camera's optical axis at start and end."""
-    fig, ax = (plt.subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax))
+    fig, ax = (subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax))
     P = record.pose_error
     theta = record.theta[:, 0]
     ax.plot(P[:, 0], P[:, 1], ".-", markersize=3, label="path P_j")
@@ -147,7 +141,7 @@ def plot_path_2d(record, ax=None):
 
 def plot_path_3d(record):
     """The rod's lower endpoint in 3-D (task frame, y up) and the slope errors against step."""
-    fig = plt.figure(figsize=(11.0, 4.6))
+    fig = new_figure(figsize=(11.0, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     P = record.pose_error * 1000.0
     # Plot with the vertical (Y) axis up.
@@ -176,7 +170,7 @@ def plot_subtask_errors(record):
     """Each subprocess's true error against step on a log scale (seed sec. 4.2.2): the
     positions [m] above, the dimensionless slope error below (two axes: one log axis cannot
     carry both units)."""
-    fig, (ax_position, ax_slope) = plt.subplots(2, 1, figsize=(6.4, 5.4), sharex=True)
+    fig, (ax_position, ax_slope) = subplots(2, 1, figsize=(6.4, 5.4), sharex=True)
     P = record.pose_error
     tiny = 1e-12
     ax_position.semilogy(record.step, np.linalg.norm(P[:, [0, 2]], axis=1) + tiny, label="|(X, Z)| (endpoint subtask)")
@@ -199,7 +193,7 @@ def plot_subtask_errors(record):
 def plot_availability(record):
     """Which of the fixed cameras measured at each step."""
     valid = record.valid.reshape(record.step.size, -1)
-    fig, ax = plt.subplots(figsize=(6.4, 1.6 + 0.5 * valid.shape[1]))
+    fig, ax = subplots(figsize=(6.4, 1.6 + 0.5 * valid.shape[1]))
     ax.imshow(valid.T, aspect="auto", interpolation="nearest", cmap="Greens", vmin=0, vmax=1,
               extent=(-0.5, record.step.size - 0.5, valid.shape[1] + 0.5, 0.5))
     ax.set_yticks(range(1, valid.shape[1] + 1))
@@ -238,7 +232,7 @@ def plot_estimate(record):
     the robot."""
     scenario = record.scenario
     labels = scenario.task.maths.pose_labels
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.2), sharex=True)
+    fig, axes = subplots(2, 1, figsize=(7.0, 6.2), sharex=True)
     for index, label in enumerate(labels):
         line, = axes[0].plot(record.step, record.pose_error[:, index], "-", linewidth=1.2, label=f"P_{label}")
         axes[0].plot(record.step, record.extra[f"Phat_{label}"], "o", markersize=3.5, color=line.get_color(),
@@ -271,7 +265,7 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
     """Seed Fig. 4: (a) travel and (b) number of steps against the swept parameter."""
     values, steps, travel = np.asarray(values), np.asarray(steps, dtype=float), np.asarray(travel)
     converged = np.asarray(converged, dtype=bool)
-    fig, (ax_travel, ax_steps) = plt.subplots(1, 2, figsize=(10.0, 3.8))
+    fig, (ax_travel, ax_steps) = subplots(1, 2, figsize=(10.0, 3.8))
     ax_travel.plot(values[converged], travel[converged], "o-", label="converged")
     ax_steps.plot(values[converged], steps[converged], "o-", label="converged")
     if np.any(~converged):
@@ -294,7 +288,7 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
 
 def plot_rows(records, row_label):
     """Seed Fig. 5: one row per run: image error, camera angle, path."""
-    fig, axes = plt.subplots(len(records), 3, figsize=(11.0, 2.7 * len(records)), squeeze=False)
+    fig, axes = subplots(len(records), 3, figsize=(11.0, 2.7 * len(records)), squeeze=False)
     for row, record in zip(axes, records):
         plot_image_error(record, ax=row[0])
         row[0].set_ylabel(f"{row_label(record)}\n{_error_labels(record.scenario)[0]}")
@@ -342,8 +336,8 @@ def plot_feature_trajectories(record):
     width, height = task.image_size
     s_star, _ = task.desired_features()
     desired = task.principal_point + camera.f * np.asarray(s_star).reshape(-1, 2)
-    fig, ax = plt.subplots(figsize=(6.6, 5.4))
-    ax.add_patch(plt.Rectangle((0.0, 0.0), width, height, fill=False, color="0.4", linewidth=1.0))
+    fig, ax = subplots(figsize=(6.6, 5.4))
+    ax.add_patch(Rectangle((0.0, 0.0), width, height, fill=False, color="0.4", linewidth=1.0))
     for i in range(_point_count(record)):
         u, v = record.extra[f"u{i + 1}_px"], record.extra[f"v{i + 1}_px"]
         line, = ax.plot(u, v, "-", linewidth=1.4, label=f"point {i + 1}")
@@ -367,7 +361,7 @@ def plot_feature_trajectories(record):
 def plot_feature_error(record):
     """The feature errors E = s - s* (normalised units) and |E| on a log scale, with stop.eps."""
     task, stop = record.scenario.task, record.scenario.stop
-    fig, (ax_error, ax_norm) = plt.subplots(2, 1, figsize=(6.6, 6.0), sharex=True)
+    fig, (ax_error, ax_norm) = subplots(2, 1, figsize=(6.6, 6.0), sharex=True)
     for index, label in enumerate(task.maths.error_labels):
         ax_error.plot(record.step, record.image_error[:, index], linewidth=1.0, label=label)
     ax_error.axhline(0.0, color="0.6", linewidth=0.8)
@@ -391,7 +385,7 @@ def plot_feature_error(record):
 def plot_camera_velocity(record):
     """The commanded camera velocity V = (v, w) in the camera frame: linear [m/s] above,
     angular [rad/s] below."""
-    fig, (ax_linear, ax_angular) = plt.subplots(2, 1, figsize=(6.6, 5.6), sharex=True)
+    fig, (ax_linear, ax_angular) = subplots(2, 1, figsize=(6.6, 5.6), sharex=True)
     for label in ("vx", "vy", "vz"):
         ax_linear.plot(record.step, record.extra[label], linewidth=1.2, label=label)
     for label in ("wx", "wy", "wz"):
@@ -426,7 +420,7 @@ def plot_camera_path(record):
     points = task.object_points()
     X_WD = camera_pose_vector(task.goal_pose())
     X_WC = [camera_pose_vector(record.pose[0]), camera_pose_vector(record.pose[-1])]
-    fig = plt.figure(figsize=(6.8, 6.0))
+    fig = new_figure(figsize=(6.8, 6.0))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     ax.plot(centre[:, 0], centre[:, 1], centre[:, 2], "-", color="C0", linewidth=1.6, label="camera centre")
     ax.scatter(*centre[0], color="g", s=30, label="start")
@@ -469,7 +463,7 @@ def point_feature_figures(record):
 def plot_point_feature_rows(records, row_label):
     """Seed Fig. 5 for IBVS runs: one row per run: |E| (log), the camera velocity, the
     feature trajectories in the image [px]."""
-    fig, axes = plt.subplots(len(records), 3, figsize=(12.0, 2.9 * len(records)), squeeze=False)
+    fig, axes = subplots(len(records), 3, figsize=(12.0, 2.9 * len(records)), squeeze=False)
     for row, record in zip(axes, records):
         task, stop = record.scenario.task, record.scenario.stop
         row[0].semilogy(record.step, np.maximum(record.extra["err_norm"], 1e-300))
@@ -479,7 +473,7 @@ def plot_point_feature_rows(records, row_label):
             row[1].plot(record.step, record.extra[label], linewidth=1.0, label=label)
         row[1].set_ylabel("V [m/s, rad/s]")
         width, height = task.image_size
-        row[2].add_patch(plt.Rectangle((0.0, 0.0), width, height, fill=False, color="0.4"))
+        row[2].add_patch(Rectangle((0.0, 0.0), width, height, fill=False, color="0.4"))
         for i in range(_point_count(record)):
             row[2].plot(record.extra[f"u{i + 1}_px"], record.extra[f"v{i + 1}_px"], "-", linewidth=1.2)
         row[2].set_xlim(-20.0, width + 20.0)

@@ -21,7 +21,8 @@ import textwrap
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
-from partial_servo.scenario.schema import NOT_APPLICABLE, TASK_TYPES, Scenario, ScenarioError
+from partial_servo.scenario.schema import (NOT_APPLICABLE, TASK_TYPES, InsertionCell, Scenario, ScenarioError,
+                                          cell_config_types)
 
 TAGS = {f"!{cls.__name__}": cls for cls in TASK_TYPES}
 
@@ -135,6 +136,8 @@ def parse_overrides(overrides):
 
 def _fields_of(schema):
     """{name: type} of a dataclass or of one of Drake's config structs; None for a leaf type."""
+    if schema is InsertionCell:
+        cell_config_types()  # its Drake config fields' types, imported on first use
     if dataclasses.is_dataclass(schema):
         return {f.name: f.type for f in dataclasses.fields(schema)}
     if hasattr(schema, "__fields__"):
@@ -306,6 +309,8 @@ def variant(scenario, changes, check_gain=True, warn=True):
 
 def scenario_as_dict(scenario):
     """Plain-JSON dictionary of the fully resolved scenario (the task's kind under ``task.kind``)."""
+    if isinstance(scenario.task, InsertionCell):
+        cell_config_types()
     data = yaml_load(data=yaml_dump_typed(scenario))
     data["task"].pop("_tag", None)
     data["task"] = {"kind": type(scenario.task).__name__, **data["task"]}

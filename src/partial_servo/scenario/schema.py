@@ -20,9 +20,7 @@ from dataclasses import dataclass, field
 from typing import List
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
-from pydrake.visualization import VisualizationConfig
 
 from partial_servo import ibvs
 from partial_servo.camera_policies import POLICIES, PolicyParameters
@@ -310,11 +308,32 @@ def validate_simulator_config(config):
             "simulator.publish_every_time_step must be false: the pipeline samples its loggers once per look")
 
 
+def cell_config_types():
+    """(MultibodyPlantConfig, VisualizationConfig): Drake's types of the cell's ``task.plant``
+    and ``task.visualization``, imported on first use and then set as those fields' types.
+
+    Not imported with this module: pydrake.visualization (which loads matplotlib) and
+    pydrake.multibody are most of a kinematic run's start-up. The two fields are annotated by
+    name; their default factories call this, so the types are in place before
+    ``yaml_load_typed`` reads them (it makes the task, then reads its fields), and the loader's
+    key checks call it before they walk the cell's fields."""
+    from pydrake.multibody.plant import MultibodyPlantConfig
+    from pydrake.visualization import VisualizationConfig
+
+    fields = InsertionCell.__dataclass_fields__
+    for name, kind in (("plant", MultibodyPlantConfig), ("visualization", VisualizationConfig)):
+        if fields[name].type is not kind:
+            fields[name].type = InsertionCell.__annotations__[name] = kind
+    return MultibodyPlantConfig, VisualizationConfig
+
+
 def _cell_plant_default():
+    MultibodyPlantConfig, _ = cell_config_types()
     return MultibodyPlantConfig(time_step=0.002, contact_model="point", discrete_contact_approximation="lagged")
 
 
 def _cell_visualization_default():
+    _, VisualizationConfig = cell_config_types()
     return VisualizationConfig(publish_proximity=False, publish_contacts=True, publish_inertia=False)
 
 
@@ -353,8 +372,8 @@ class InsertionCell(RodGeometry):
     jam_force_n: float = 2.0
     insertion_push: float = 0.025
     push_along_rod: bool = True
-    plant: MultibodyPlantConfig = field(default_factory=_cell_plant_default)
-    visualization: VisualizationConfig = field(default_factory=_cell_visualization_default)
+    plant: "MultibodyPlantConfig" = field(default_factory=_cell_plant_default)  # see cell_config_types
+    visualization: "VisualizationConfig" = field(default_factory=_cell_visualization_default)
 
     label = "robot cell"
 
