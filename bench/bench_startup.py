@@ -15,6 +15,9 @@ a change in the machine's load touches them all alike; min and median of ``--rep
 - ``baseline_all``: ``import numpy, pydrake.all`` (every pydrake module; for reference);
 - ``simulate``: the console script ``partial-servo simulate SCENARIO --out TMP`` (as a user runs it);
 - ``simulate_no_figures``: the same with ``--no-figures`` (summary.json and trajectory.csv);
+- ``simulate_long``: the same with ``--set policy.name=static``: 2,000 steps that never converge
+  (a static camera cannot), so the Theorem 1 check of summary.json and trajectory.csv covers
+  2,000 steps (the issue's second target: at most 2 x ``simulate``);
 - ``simulate_before`` (with ``--before-src DIR``): ``python -m partial_servo.cli simulate ...``
   with ``PYTHONPATH=DIR``, another copy of the package's ``src`` (e.g. ``git archive HEAD src |
   tar -x -C /tmp/before``), for a before/after comparison in the same interleaved runs.
@@ -132,12 +135,17 @@ def main():
             "simulate": console_script() + ["simulate", args.scenario, "--out", run_out],
             "simulate_no_figures": console_script() + ["simulate", args.scenario, "--out", run_out,
                                                        "--no-figures"],
+            "simulate_long": console_script() + ["simulate", args.scenario, "--out", run_out,
+                                                 "--set", "policy.name=static", "--quiet"],
         }
         envs = {}
         if args.before_src:
             commands["simulate_before"] = [sys.executable, "-m", "partial_servo.cli", "simulate", args.scenario,
                                            "--out", run_out]
-            envs["simulate_before"] = {"PYTHONPATH": os.path.abspath(args.before_src)}
+            commands["simulate_long_before"] = commands["simulate_before"] + ["--set", "policy.name=static",
+                                                                              "--quiet"]
+            for name in ("simulate_before", "simulate_long_before"):
+                envs[name] = {"PYTHONPATH": os.path.abspath(args.before_src)}
         for name, command in commands.items():  # warm the file cache and the bytecode once
             wall(command, envs.get(name))
         times = {name: [] for name in commands}
@@ -162,6 +170,11 @@ def main():
             ratios[f"{name} / {base}"] = {
                 key: results[name][key] / results[base][key] for key in ("min_s", "median_s")}
     target = ratios["simulate / baseline"]["median_s"]
+    for long, default in (("simulate_long", "simulate"), ("simulate_long_before", "simulate_before")):
+        if long in results:
+            ratios[f"{long} / {default}"] = {
+                key: results[long][key] / results[default][key] for key in ("min_s", "median_s")}
+    long_ratio = ratios["simulate_long / simulate"]["median_s"]
     report = {
         "scenario": args.scenario, "repeats": args.repeats, "python": platform.python_version(),
         "machine": platform.machine(), "cpus": os.cpu_count(),
@@ -171,6 +184,8 @@ def main():
         "before_src": os.path.abspath(args.before_src) if args.before_src else None,
         "target": {"ratio": TARGET_RATIO, "against": "baseline", "measured_median_ratio": target,
                    "met": target <= TARGET_RATIO},
+        "long_run_target": {"ratio": TARGET_RATIO, "against": "simulate", "measured_median_ratio": long_ratio,
+                            "met": long_ratio <= TARGET_RATIO},
         "phases_median_s": breakdown,
         "simulation_s_median": statistics.median(p["simulation_s"] for p in phases),
         "importtime_top_level": tops,
@@ -184,6 +199,8 @@ def main():
         print(f"  {name:40s} {ratio['min_s']:5.2f} / {ratio['median_s']:5.2f}")
     print(f"target: simulate <= {TARGET_RATIO:g} x baseline ({BASELINE!r}): "
           f"{'met' if report['target']['met'] else 'NOT met'} ({target:.2f} x, medians)")
+    print(f"target: a 2,000-step static run <= {TARGET_RATIO:g} x the default simulate: "
+          f"{'met' if report['long_run_target']['met'] else 'NOT met'} ({long_ratio:.2f} x, medians)")
     print("phases of one run (medians, in-process; the interpreter's own start is apart):")
     for name, seconds in breakdown.items():
         print(f"  {name:58s} {seconds:6.3f} s")
