@@ -1,17 +1,20 @@
 """Benchmark: the robot cell from seeded random starts (alignment robustness and looks).
 
     .venv/bin/python bench/bench_cell_starts.py [--scenario diagrams/rod_insertion.yaml]
-        [--starts 60] [--seed 2026] [--out out/bench]
+        [--starts 60] [--seed 2026] [--set KEY=VALUE ...] [--out out/bench]
 
 Each start draws, around the scenario file's own values: the start pose task.p0 (X, Y, Z within
 +-4 cm, slopes within +-0.3), camera.theta0 uniform in [-3, 3] rad, calibration.r_error and
 calibration.f_error uniform in [-0.10, 0.10], calibration.base_to_table_error uniform in
-[-0.02, 0.02] m. A start the scenario refuses (ScenarioError: not in view, unreachable) is
+[-0.02, 0.02] m (``--set`` overrides, e.g. ``task.plant.time_step=0.002``, apply to the file first,
+and the output's name then carries them). A start the scenario refuses (ScenarioError: not in view, unreachable) is
 counted and drawn again. Each start runs with :func:`partial_servo.pipeline.run` (contact
 physics on). Prints, and writes to OUT/cell_starts_<scenario name>.json: how many inserted,
 jammed, touched (any contact), the largest axis offset inside the pipe against the clearance,
-the looks (images) to full depth over the inserted runs (median, p95, max) and every failure
-with its --set reproducer.
+the looks (images) to full depth over the inserted runs (median, p95, max), the settling at the
+images over all runs (the largest arm and table joint errors, the rod's end's distance from
+where its commanded joints put it, the unsettled images), the
+simulation's wall time per look, and every failure with its --set reproducer.
 """
 
 import argparse
@@ -41,8 +44,9 @@ def draws(scenario, rng):
                "calibration.base_to_table_error": float(rng.uniform(-0.02, 0.02))}
 
 
-def reproducer(path, overrides):
-    sets = " ".join(f"--set '{key}={value}'" for key, value in overrides.items())
+def reproducer(path, overrides, base_sets=()):
+    items = list(base_sets) + [f"{key}={value}" for key, value in overrides.items()]
+    sets = " ".join(f"--set '{item}'" for item in items)
     return f"partial-servo simulate {os.path.relpath(path)} {sets}"
 
 
@@ -51,9 +55,11 @@ def main():
     parser.add_argument("--scenario", default=DEFAULT, help="the cell's scenario file (default diagrams/rod_insertion.yaml)")
     parser.add_argument("--starts", type=int, default=60, help="how many accepted starts to run (default 60)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the draws (default 2026)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override the scenario file's values (repeatable), e.g. task.plant.time_step=0.002")
     parser.add_argument("--out", default="out/bench", help="folder for cell_starts_<name>.json (default out/bench)")
     args = parser.parse_args()
-    base = load_scenario(args.scenario)
+    base = load_scenario(args.scenario, args.set)
     rng = np.random.default_rng(args.seed)
     stream = draws(base, rng)
     runs, refused = [], 0
@@ -73,13 +79,21 @@ def main():
                          "first_contact_step": s["first_contact_step"],
                          "max_contact_force_n": s["max_contact_force_n"],
                          "max_axis_offset_mm": s["max_axis_offset_mm"], "clearance_mm": s["clearance_mm"],
-                         "insertion_step": s["insertion_step"], "wall_s": record.timing["simulation_s"]})
+                         "insertion_step": s["insertion_step"],
+                         "max_settling_error_rad": s["max_settling_error_rad"],
+                         "max_settling_error_mm": s["max_settling_error_mm"],
+                         "max_table_settling_error_rad": s["max_table_settling_error_rad"],
+                         "unsettled_images": s["unsettled_images"],
+                         "wall_s": record.timing["simulation_s"],
+                         "ms_per_look": 1000.0 * record.timing["simulation_s"] / max(int(record.step.size), 1)})
             bar.update(1)
             bar.set_postfix(failed=sum(not r["inserted"] for r in runs))
     looks = np.array([r["looks"] for r in runs if r["inserted"]])
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "scenario": os.path.relpath(args.scenario), "starts": len(runs), "seed": args.seed,
+        "scenario": os.path.relpath(args.scenario), "overrides": args.set,
+        "time_step_s": base.task.plant.time_step, "camera_period_s": base.camera.period,
+        "starts": len(runs), "seed": args.seed,
         "refused_starts": refused,
         "inserted": sum(r["inserted"] for r in runs), "jammed": sum(r["jammed"] for r in runs),
         "touched": sum(r["first_contact_step"] is not None for r in runs),
@@ -87,8 +101,13 @@ def main():
         "max_axis_offset_mm": max(r["max_axis_offset_mm"] for r in runs),
         "looks": ({"median": float(np.median(looks)), "p95": float(np.percentile(looks, 95)), "max": int(looks.max())}
                   if looks.size else None),
+        "max_settling_error_rad": max(r["max_settling_error_rad"] for r in runs),
+        "max_settling_error_mm": max(r["max_settling_error_mm"] for r in runs),
+        "max_table_settling_error_rad": max(r["max_table_settling_error_rad"] for r in runs),
+        "unsettled_images": sum(r["unsettled_images"] for r in runs),
+        "ms_per_look_median": float(np.median([r["ms_per_look"] for r in runs])),
         "wall_s": time.perf_counter() - start_time,
-        "failures": [dict(r, reproducer=reproducer(args.scenario, r["overrides"])) for r in runs
+        "failures": [dict(r, reproducer=reproducer(args.scenario, r["overrides"], args.set)) for r in runs
                      if not r["inserted"] or r["max_axis_offset_mm"] > r["clearance_mm"]],
         "runs": runs,
     }
@@ -98,11 +117,17 @@ def main():
     if result["looks"]:
         print(f"  looks to full depth: median {result['looks']['median']:.0f}, p95 {result['looks']['p95']:.1f}, "
               f"max {result['looks']['max']}")
+    print(f"  settling at the images (time step {base.task.plant.time_step:g} s, period {base.camera.period:g} s): "
+          f"arm {result['max_settling_error_rad']:.2e} rad (the rod's end {result['max_settling_error_mm']:.3f} mm), "
+          f"table {result['max_table_settling_error_rad']:.2e} rad, "
+          f"{result['unsettled_images']} unsettled images; {result['ms_per_look_median']:.1f} ms per look (median)")
     for failure in result["failures"]:
         print(f"  {'inserted' if failure['inserted'] else 'FAILED'} offset {failure['max_axis_offset_mm']:.2f} mm: "
               f"{failure['reproducer']}")
     os.makedirs(args.out, exist_ok=True)
     name = os.path.splitext(os.path.basename(args.scenario))[0]
+    if args.set:
+        name += "_" + "_".join(item.replace("=", "-").replace(".", "_").replace("/", "_") for item in args.set)
     with open(os.path.join(args.out, f"cell_starts_{name}.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)
 

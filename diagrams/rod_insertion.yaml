@@ -24,7 +24,7 @@ task: !InsertionCell
   push_along_rod: true               # insertion: the vertical move is made along the rod's own axis
   jam_force_n: 2.0                   # stuck short of the depth while pressed harder than this: jammed
   plant:                             # Drake's MultibodyPlantConfig: SAP (lagged) with point contact
-    time_step: 0.002
+    time_step: 0.02                  # 20 steps per look; measured against 2 ms (docs/ROBOT_CELL.md)
     contact_model: point             # or hydroelastic_with_fallback (same outcomes, 2x slower in contact)
     discrete_contact_approximation: lagged
   visualization:                     # Drake's VisualizationConfig (Meshcat: --meshcat, --record)

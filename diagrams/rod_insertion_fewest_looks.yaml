@@ -26,7 +26,8 @@ task: !InsertionCell
   push_along_rod: true               # insertion: the vertical move is made along the rod's own axis
   jam_force_n: 2.0                   # stuck short of the depth while pressed harder than this: jammed
   plant:                             # Drake's MultibodyPlantConfig: SAP (lagged) with point contact
-    time_step: 0.002
+    time_step: 0.002                 # kept: this loop's image count moves with the step (8 at 2 ms, 12
+                                     # at 20 ms) and its look is the estimator's (docs/ROBOT_CELL.md)
     contact_model: point             # or hydroelastic_with_fallback (same outcomes, 2x slower in contact)
     discrete_contact_approximation: lagged
   visualization:                     # Drake's VisualizationConfig (Meshcat: --meshcat, --record)

@@ -10,10 +10,10 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
-from partial_servo.cell.diagram import (CONTACT_SAMPLE_STEPS, JAM_LOOKS, NOMINAL_ARM, insertion_geometry,
+from partial_servo.cell.diagram import (CONTACT_SAMPLE_STEPS, JAM_LOOKS, NOMINAL_ARM, SETTLED, insertion_geometry,
                                         inserted_rows, jammed_rows, pipe_axis_W)
 from partial_servo.cell.model import build_cell, gravity_feedforward
-from partial_servo.cell.systems import ContactMonitor
+from partial_servo.cell.systems import ArmMotion, ContactMonitor
 from partial_servo.cli import main
 from partial_servo.frames import R_WT, camera_pose_in_task_frame
 from partial_servo.pipeline import build, run
@@ -214,12 +214,61 @@ def test_a_rod_passing_beside_the_pipe_is_not_inserted():
     (["task.p0=[0.0085, -0.005, 0.0, 0.0, 0.0]"], "puts the arm inside another body"),
     (["task.plant.contact_model=hydroelastic"], "point-contact shapes only"),
     (["task.pipe_top_height=0.125"], "must clear the turntable's platter"),
-    (["camera.period=0.1"], "camera.period must be at least"),
+    (["camera.period=0.3"], "camera.period must hold at least 20 plant steps"),  # 15 steps of 20 ms
+    (["camera.period=0.25", "task.plant.time_step=0.002"], "camera.period must be at least 0.3 s"),
 ])
 def test_cell_inputs_that_cannot_work_are_refused(overrides, message, capsys):
     code = main(["simulate", scenario_path("rod_insertion.yaml")] + sum((["--set", o] for o in overrides), []))
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0], err
+
+
+def test_periods_measured_settled_are_accepted():
+    # Measured settled (docs/ROBOT_CELL.md, "The plant's step"): 0.3 s looks with 15 or 2 ms steps.
+    for step in (0.015, 0.002):
+        overrides = ["camera.period=0.3", f"task.plant.time_step={step}"]
+        scenario = load_scenario(scenario_path("rod_insertion.yaml"), overrides)
+        assert scenario.camera.period == 0.3
+
+
+def image_after_move(time_step, move):
+    """The cell's plant driven by ArmMotion (as in the loop: the move taken at half a plant
+    step, the trajectory, the gravity feed-forward) for one look from a rest 5 cm above the
+    pipe: (arm joints at the next image, their command, the rod's end there [m])."""
+    scenario = variant(SCENARIO, {"task.plant.time_step": time_step}, warn=False)
+    builder = DiagramBuilder()
+    cell = build_cell(builder, scenario)
+    plant, period = cell.plant, scenario.camera.period
+    kinematics = ArmKinematics(plant, cell.arm, cell.params.p_WT)
+    q0 = kinematics.solve(NOMINAL_ARM, np.array([0.0, 0.05, 0.0, TASK.alpha_d, TASK.beta_d]), max_iterations=200).q
+    plant.SetDefaultPositions(cell.arm, q0)
+    arm = builder.AddSystem(ArmMotion(kinematics, q0, period, 0.5 * time_step))
+    builder.Connect(arm.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
+    builder.Connect(arm.GetOutputPort("feedforward"), plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    plant_context, arm_context = plant.GetMyContextFromRoot(context), arm.GetMyContextFromRoot(context)
+    plant.get_desired_state_input_port(cell.table).FixValue(plant_context, np.zeros(2))
+    arm.GetInputPort("stage").FixValue(arm_context, [ALIGNMENT])
+    arm.GetInputPort("move").FixValue(arm_context, move)
+    simulator.AdvanceTo(0.5 * time_step + 1e-9)  # ArmMotion has taken the move
+    arm.GetInputPort("move").FixValue(arm_context, np.zeros(5))
+    simulator.AdvanceTo(period)
+    q = plant.GetPositions(plant_context, cell.arm)
+    return q, arm.GetOutputPort("target").Eval(arm_context)[:6], kinematics.tip_and_axis_W(q)[0]
+
+
+def test_the_plant_step_follows_a_move_as_a_fine_step_does():
+    # A 25 mm move with a slope change, at the scenario's plant step and at 0.5 ms: at the next
+    # image both have settled to SETTLED, and the rod's end is where the fine step puts it to
+    # within 0.5 mm (measured: 0.31 mm at 20 ms, 0.02 mm at 2 ms; the step's numerical damping
+    # slows the arm's settling, docs/ROBOT_CELL.md).
+    move = np.array([0.0, -0.025, 0.01, 0.05, -0.05])
+    q, target, tip = image_after_move(TASK.plant.time_step, move)
+    q_fine, target_fine, tip_fine = image_after_move(0.0005, move)
+    np.testing.assert_allclose(target, target_fine, atol=1e-12)
+    assert np.max(np.abs(q - target)) < SETTLED and np.max(np.abs(q_fine - target_fine)) < SETTLED
+    assert 0.0 < np.linalg.norm(tip - tip_fine) < 0.0005
 
 
 def test_the_images_are_taken_with_the_arm_and_the_table_settled():

@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import ROOT, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM
+from partial_servo.cell.diagram import NOMINAL_ARM, SETTLED
 from partial_servo.cell.model import (ARM_URL, MODELS_PACKAGE, CellGeometry, build_cell,
                                       configure_package_map, pipe_rotation_W, principal_point)
 from partial_servo.cli import main
@@ -91,6 +91,24 @@ def test_the_camera_on_the_turntable_has_the_pose_of_eq_11(cell, theta):
                                camera_pose_in_world(theta, params.r, params.axis_offset, params.p_WT), atol=1e-12)
 
 
+@pytest.mark.parametrize("theta", [0.0, -2.3])
+def test_the_camera_renders_a_copy_of_the_cell_posed_from_the_plant(cell, theta):
+    # The renderer is on the camera's own scene graph (not re-posed at every plant step); the
+    # copy's bodies sit where the plant's are: the sensor's frame, the rod (its render label).
+    built, _, context, _, _ = cell
+    assert not built.scene_graph.HasRenderer("vtk") and built.render_scene_graph.HasRenderer("vtk")
+    plant_context = set_state(cell, NOMINAL_ARM + 0.1, theta)
+    render_scene_graph = built.render_scene_graph
+    query = render_scene_graph.get_query_output_port().Eval(render_scene_graph.GetMyContextFromRoot(context))
+    render_plant = built.render_plant
+    for body in (built.camera_body, built.rod_body):
+        copy = render_plant.get_body(body.index())
+        assert copy.name() == body.name()
+        X_WF = query.GetPoseInWorld(render_plant.GetBodyFrameIdOrThrow(copy.index()))
+        X_WB = built.plant.EvalBodyPoseInWorld(plant_context, body)
+        np.testing.assert_allclose(X_WF.GetAsMatrix4(), X_WB.GetAsMatrix4(), atol=1e-12)
+
+
 def test_task_jacobian_matches_finite_differences_and_ik_reaches_targets(cell):
     kinematics = cell[3]
     q = NOMINAL_ARM + 0.05
@@ -162,12 +180,15 @@ def test_the_default_insertion_succeeds(insertion):
     assert np.all(record.extra["axis_offset"][inside] < TASK.clearance)
     assert s["renders"] == record.step.size  # one render per look-and-move step
     assert s["ik_failures"] == 0 and np.all(np.isfinite(record.image_error))
-    assert s["max_settling_error_rad"] < 0.01  # the plant settles between images
-    # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep).
+    # The plant settles between images: every joint within SETTLED of its command at every image.
+    assert s["max_settling_error_rad"] < SETTLED and s["unsettled_images"] == 0
+    # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep;
+    # the plant's 20 ms step; with 2 ms: the same 58 steps and switch at 49, angle 0.1227 deg,
+    # offset 0.3227 mm, depth 24.3675 mm, docs/ROBOT_CELL.md).
     assert record.steps == 58 and record.step.size == 59 and s["insertion_step"] == 49
-    assert s["final_angle_error_deg"] == pytest.approx(0.1227, abs=1e-3)
-    assert s["max_axis_offset_mm"] == pytest.approx(0.3227, abs=1e-3)
-    assert s["insertion_depth_mm"] == pytest.approx(24.3675, abs=1e-3)
+    assert s["final_angle_error_deg"] == pytest.approx(0.0366, abs=1e-3)
+    assert s["max_axis_offset_mm"] == pytest.approx(0.4429, abs=1e-3)
+    assert s["insertion_depth_mm"] == pytest.approx(24.3391, abs=1e-3)
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):

@@ -48,7 +48,7 @@ def test_the_files_hold_the_seed_values():
     assert rod.task.p0 == [0.05, 0.10, -0.06, 0.3, -0.2] and rod.controller.lam == 0.3
     assert rod.policy.switch_period == 10 and rod.camera.r == 0.35
     cell = load_scenario(scenario_path("rod_insertion.yaml"))
-    assert cell.camera.f == 500.0 and cell.task.plant.time_step == 0.002 and cell.camera.period == 0.4
+    assert cell.camera.f == 500.0 and cell.task.plant.time_step == 0.02 and cell.camera.period == 0.4
 
 
 # The contract paths each kind of task refuses (it does not use them); every other one applies.
@@ -123,7 +123,7 @@ def test_variants_are_validated_and_leave_the_original_alone():
 def test_the_resolved_scenario_is_plain_json_and_names_its_task():
     data = scenario_as_dict(load_scenario(scenario_path("rod_insertion.yaml")))
     assert data["task"]["kind"] == "InsertionCell" and data["task"]["alignment"]["steps"] == 6
-    assert data["controller"]["lam"] == 0.3 and data["task"]["plant"]["time_step"] == 0.002
+    assert data["controller"]["lam"] == 0.3 and data["task"]["plant"]["time_step"] == 0.02
 
 
 BAD_OVERRIDES = [

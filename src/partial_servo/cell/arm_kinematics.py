@@ -71,29 +71,43 @@ class ArmKinematics:
     def tip_and_axis_W(self, q_arm):
         """(p_W of the rod's far end, unit rod axis flange->tip in W)."""
         self._set(q_arm)
+        return self._tip_and_axis_W()
+
+    def _tip_and_axis_W(self):
         X_WE = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.flange)
         return X_WE @ ROD_TIP_E, X_WE.rotation().matrix() @ ROD_AXIS_E
 
-    def task(self, q_arm):
-        """s(q) = (p_T (3), alpha, beta) in the believed task frame."""
-        tip_W, axis_W = self.tip_and_axis_W(q_arm)
+    def _task(self, tip_W, axis_W):
         p_T = self.R_WT.T @ (tip_W - self.p_WT)
         up_T = self.R_WT.T @ (-axis_W)
         if up_T[1] <= 1e-6:
             raise ValueError("the rod does not point downwards: (alpha, 1, beta) is undefined")
         return np.array([p_T[0], p_T[1], p_T[2], up_T[0] / up_T[1], up_T[2] / up_T[1]])
 
+    def task(self, q_arm):
+        """s(q) = (p_T (3), alpha, beta) in the believed task frame."""
+        return self._task(*self.tip_and_axis_W(q_arm))
+
     def task_jacobian(self, q_arm):
         """d s / d q_arm (5, 6)."""
+        return self.task_and_jacobian(q_arm)[1]
+
+    def task_and_jacobian(self, q_arm):
+        """(s(q) (5,), d s / d q_arm (5, 6)) from one kinematics evaluation at q_arm."""
         self._set(q_arm)
+        tip_W, axis_W = self._tip_and_axis_W()
+        return self._task(tip_W, axis_W), self._jacobian(axis_W)
+
+    def _jacobian(self, axis_W):
+        """d s / d q_arm at the scratch context's positions (rod axis ``axis_W`` there)."""
         world = self.plant.world_frame()
         J_v = self.plant.CalcJacobianTranslationalVelocity(
             self.context, JacobianWrtVariable.kV, self.flange, ROD_TIP_E, world, world)[:, self.velocity_indices]
         J_w = self.plant.CalcJacobianSpatialVelocity(
             self.context, JacobianWrtVariable.kV, self.flange, np.zeros(3), world, world)[:3, self.velocity_indices]
-        _, axis_W = self.tip_and_axis_W(q_arm)
         up_W = -axis_W
-        d_up_W = np.cross(J_w.T, up_W).T           # (3, 6): w x d for each joint
+        (w0, w1, w2), (u0, u1, u2) = J_w, up_W     # w x d for each joint (3, 6); np.cross costs more
+        d_up_W = np.array([w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0])
         up_T = self.R_WT.T @ up_W
         d_up_T = self.R_WT.T @ d_up_W
         d_alpha = (d_up_T[0] * up_T[1] - up_T[0] * d_up_T[1]) / up_T[1] ** 2
@@ -115,15 +129,16 @@ class ArmKinematics:
         scale = np.array([1.0, 1.0, 1.0, 0.1, 0.1])  # metres against slope units (0.1 m ~ 1)
         residual = np.inf
         for iteration in range(1, max_iterations + 1):
+            self._set(q)
+            tip_W, axis_W = self._tip_and_axis_W()
             try:
-                error = target - self.task(q)
-                J = self.task_jacobian(q)
+                error = target - self._task(tip_W, axis_W)
             except ValueError as problem:
                 return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
             residual = float(np.linalg.norm(error / scale))
             if residual < tolerance:
                 return IkResult(q, True, "", iteration, residual)
-            Js = J / scale[:, None]
+            Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
             dq = Js.T @ np.linalg.solve(Js @ Js.T + damping ** 2 * np.eye(5), error / scale)
             dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
             q_next = np.clip(q + dq, self.lower, self.upper)

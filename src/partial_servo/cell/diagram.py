@@ -2,7 +2,8 @@
 
 Wiring::
 
-    MultibodyPlant + SceneGraph (arm6, turntable, pipe) --> RgbdSensor (on the turntable)
+    MultibodyPlant + SceneGraph (arm6, turntable, pipe; contact, Meshcat)
+    plant.state --> the camera's copy of the cell + its SceneGraph --> RgbdSensor (on the turntable)
     RgbdSensor.label_image --> CrossingPointMeasurement (camera rate)
     measurement E, valid --> JacobianController (believed r, f), CameraPolicy (time sharing)
     TableCommand.theta -----> JacobianController, CameraPolicy, CrossingPointMeasurement
@@ -304,11 +305,11 @@ class CellStop:
 
     def __init__(self, built, scenario):
         self.built, self.task = built, scenario.task
+        self.arm = _arm_and_table_indices(built.cell)[0]
         self.depth, self.force, self.stage = [], [], []
 
     def __call__(self, sample):
-        arm, _ = _arm_and_table_indices(self.built.cell)
-        tip_W, axis_W = self.built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][arm])
+        tip_W, axis_W = self.built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][self.arm])
         depth = insertion_geometry(self.task, tip_W, axis_W)[0]
         self.depth.append(depth)
         self.force.append(sample["contact_force"][0])
@@ -342,6 +343,8 @@ def cell_rows(built, scenario, logs, root_context):
     depth, axis_offset, angle_deg = (np.array([g[i] for g in geometry]) for i in (1, 2, 3))
     stage = logs["stage"][:, 0].astype(int)
     force = logs["contact_force"][:, 0]
+    # Settling at the images: the rod's end against where the commanded joints put it.
+    target_tip_W = np.array([kinematics.tip_and_axis_W(q)[0] for q in logs["desired_state"][:, :6]])
     X_BW = built.extras["X_WB"].inverse()
     rows = {
         "pose": np.array([kinematics.task(q) for q in q_arm]),
@@ -383,6 +386,7 @@ def cell_rows(built, scenario, logs, root_context):
         "insertion_depth_mm": 1000.0 * float(depth[-1]),
         "renders": int(renders),
         "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
+        "max_settling_error_mm": 1000.0 * float(np.max(np.linalg.norm(tip_W - target_tip_W, axis=1))),
         "max_table_settling_error_rad": float(np.max(np.abs(positions[:, table] - logs["theta"][:, 0]))),
         "unsettled_images": int(np.sum((np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) > SETTLED)
                                        | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED))),

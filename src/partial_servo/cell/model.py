@@ -18,6 +18,12 @@ default (``task.plant.contact_model``; the choice is argued in docs/ROBOT_CELL.m
 also a compliant hydroelastic cylinder and the wall boxes rigid hydroelastic, for
 ``hydroelastic_with_fallback``. The arm's own bodies never collide with each other.
 
+The camera renders from its own scene graph: a kinematic copy of the cell (the same models,
+bodies and render labels, in a plant that is never simulated) posed from the plant's state by
+Drake's ``MultibodyPositionToGeometryPose``. SceneGraph re-poses every dynamic geometry of its
+render engines whenever its query is evaluated; on the plant's scene graph that is every plant
+step (the contact query), on the camera's only when the sensor renders, once per look.
+
 Gravity is on. The arm and the table are position-controlled industrial joints: the plant's
 implicit joint PD (``set_controller_gains``) towards the desired state, plus a gravity
 feed-forward on the actuation input (:func:`gravity_feedforward`), the sum clamped by the
@@ -34,7 +40,8 @@ from pydrake.geometry import (AddContactMaterial, AddRigidHydroelasticProperties
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import BodyIndex, PdControllerGains, SpatialInertia, UnitInertia
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
 from partial_servo.frames import R_WT, camera_pose_in_world, vector_to_pose
@@ -105,7 +112,9 @@ def configure_package_map(package_map):
 
 @dataclass
 class Cell:
-    """Handles of the built cell."""
+    """Handles of the built cell: the plant and its scene graph (contact, Meshcat), the sensor,
+    and the camera's kinematic copy of the plant with its own scene graph (``render_plant``,
+    ``render_scene_graph``: the renderer; see :func:`build_cell`)."""
     plant: MultibodyPlant
     scene_graph: SceneGraph
     sensor: RgbdSensor
@@ -115,6 +124,8 @@ class Cell:
     pipe_body: object
     camera_body: object
     params: CellGeometry
+    render_plant: MultibodyPlant = None
+    render_scene_graph: SceneGraph = None
 
     def rod_label(self):
         return int(self.rod_body.index())
@@ -147,8 +158,8 @@ def principal_point(params):
 def _register_visual(plant, body, X_BG, shape, name, color, label=None):
     """Visual geometry on ``body``: illustration (Meshcat) always; perception (the camera's
     renderer) only when a render ``label`` is given. Geometry the camera never needs to see
-    stays out of the renderer, which re-poses every dynamic perception geometry at every plant
-    step (SceneGraph updates its render engines with each geometry query)."""
+    stays out of the renderer, which re-poses every dynamic perception geometry whenever its
+    scene graph is queried (the camera's own: once per render, see :func:`build_cell`)."""
     instance = GeometryInstance(X_BG, shape, name)
     illustration = IllustrationProperties()
     illustration.AddProperty("phong", "diffuse", Rgba(*color))
@@ -161,8 +172,9 @@ def _register_visual(plant, body, X_BG, shape, name, color, label=None):
     return plant.RegisterVisualGeometry(body, instance)
 
 
-def _add_pipe(plant, params):
-    """A hollow pipe: a ring of boxes between the bore and the outer radius, top at p_WT.
+def _add_pipe(plant, params, collision=True):
+    """A hollow pipe: a ring of boxes between the bore and the outer radius, top at p_WT
+    (visual and, with ``collision``, collision shapes).
 
     The pipe is its own body (welded to the world; its index is its render label), but its
     shapes are registered on the world body: anchored geometry is never re-posed, neither by
@@ -188,7 +200,8 @@ def _add_pipe(plant, params):
                                      [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length])
         wall = Box(thickness, width, params.pipe_length)
         _register_visual(plant, world, X, wall, f"pipe_wall_{k}", color, label=int(pipe.index()))
-        plant.RegisterCollisionGeometry(world, X, wall, f"pipe_wall_{k}", proximity)
+        if collision:
+            plant.RegisterCollisionGeometry(world, X, wall, f"pipe_wall_{k}", proximity)
     return pipe
 
 
@@ -208,6 +221,43 @@ def table_position(params):
     return np.array([params.p_WT[0] + offset_W[0], params.p_WT[1] + offset_W[1], 0.0])
 
 
+def _add_bodies(plant, params, camera_copy=False):
+    """The cell's models in ``plant``: the arm, the turntable, the pipe, the camera body welded
+    to the platter; returns (arm, table, pipe body, camera body). Called for the plant and for
+    the camera's kinematic copy of it (``camera_copy``: without the pipe's collision shapes and
+    the illustration-only camera housing, post and bar), so both have the same bodies, in the
+    same order: the same indices, hence the same render labels (:func:`build_cell`)."""
+    parser = Parser(plant)
+    configure_package_map(parser.package_map())
+    arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    table = parser.AddModelsFromUrl(TURNTABLE_URL)[0]
+    X_WB = RigidTransform(np.asarray(params.base_position, float))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_base", table),
+                     RigidTransform(table_position(params)))
+    pipe = _add_pipe(plant, params, collision=not camera_copy)
+
+    platter = plant.GetBodyByName("platter", table)
+    camera = plant.AddRigidBody("camera", table, SpatialInertia(0.2, np.zeros(3), UnitInertia.SolidBox(0.05, 0.05, 0.05)))
+    X_PC = camera_mount(params)
+    plant.WeldFrames(platter.body_frame(), camera.body_frame(), X_PC)
+    if not camera_copy:  # Meshcat's (illustration only)
+        black = np.array([0.05, 0.05, 0.05, 1.0])
+        _register_visual(plant, camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing",
+                         black)
+        # Post and bar from the platter up to the camera, behind it (outside its view: Meshcat only).
+        p_PC = X_PC.translation()
+        radial = np.array([p_PC[0], p_PC[1], 0.0]) / max(np.hypot(p_PC[0], p_PC[1]), 1e-9)
+        post_xy = p_PC[:2] + 0.06 * radial[:2]
+        post_height = p_PC[2] - 0.03
+        _register_visual(plant, platter, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
+                         Box(0.03, 0.03, post_height), "post", np.array([0.3, 0.3, 0.32, 1.0]))
+        _register_visual(plant, platter, RigidTransform([post_xy[0] - 0.03 * radial[0],
+                                                         post_xy[1] - 0.03 * radial[1], post_height + 0.01]),
+                         Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
+    return arm, table, pipe, camera
+
+
 def build_cell(builder, scenario):
     """Add the plant (``task.plant``: Drake's MultibodyPlantConfig), scene graph, renderer and
     camera of the cell of ``scenario`` (an InsertionCell) to ``builder``.
@@ -217,33 +267,7 @@ def build_cell(builder, scenario):
     """
     params = CellGeometry.of(scenario)
     plant, scene_graph = AddMultibodyPlant(scenario.task.plant, builder)
-    parser = Parser(plant)
-    configure_package_map(parser.package_map())
-    arm = parser.AddModelsFromUrl(ARM_URL)[0]
-    table = parser.AddModelsFromUrl(TURNTABLE_URL)[0]
-    X_WB = RigidTransform(np.asarray(params.base_position, float))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_base", table),
-                     RigidTransform(table_position(params)))
-    pipe = _add_pipe(plant, params)
-
-    platter = plant.GetBodyByName("platter", table)
-    camera = plant.AddRigidBody("camera", table, SpatialInertia(0.2, np.zeros(3), UnitInertia.SolidBox(0.05, 0.05, 0.05)))
-    X_PC = camera_mount(params)
-    plant.WeldFrames(platter.body_frame(), camera.body_frame(), X_PC)
-    black = np.array([0.05, 0.05, 0.05, 1.0])
-    _register_visual(plant, camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black)
-    # Post and bar from the platter up to the camera, behind it (outside its view: Meshcat only).
-    p_PC = X_PC.translation()
-    radial = np.array([p_PC[0], p_PC[1], 0.0]) / max(np.hypot(p_PC[0], p_PC[1]), 1e-9)
-    post_xy = p_PC[:2] + 0.06 * radial[:2]
-    post_height = p_PC[2] - 0.03
-    _register_visual(plant, platter, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
-                     Box(0.03, 0.03, post_height), "post", np.array([0.3, 0.3, 0.32, 1.0]))
-    _register_visual(plant, platter, RigidTransform([post_xy[0] - 0.03 * radial[0], post_xy[1] - 0.03 * radial[1],
-                                                     post_height + 0.01]),
-                     Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
-
+    arm, table, pipe, camera = _add_bodies(plant, params)
     for joint_name, gains in zip(ARM_JOINTS, ARM_GAINS):
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
         actuator.set_controller_gains(gains)
@@ -253,14 +277,33 @@ def build_cell(builder, scenario):
     arm_geometries = plant.CollectRegisteredGeometries([plant.get_body(i) for i in plant.GetBodyIndices(arm)])
     scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(arm_geometries))
 
-    scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    # The camera's own scene graph (see the module's docstring): a kinematic copy of the cell
+    # posed from the plant's state only when it is queried, i.e. when the sensor renders.
+    render_scene_graph = builder.AddNamedSystem("render_scene_graph", SceneGraph())
+    render_plant = MultibodyPlant(0.0)
+    render_plant.RegisterAsSourceForSceneGraph(render_scene_graph)
+    render_camera = _add_bodies(render_plant, params, camera_copy=True)[3]
+    render_plant.Finalize()
+    same = (render_plant.num_positions() == plant.num_positions() and render_plant.num_bodies() == plant.num_bodies()
+            and all(render_plant.get_body(BodyIndex(i)).scoped_name().get_full()
+                    == plant.get_body(BodyIndex(i)).scoped_name().get_full()
+                    for i in range(plant.num_bodies())))
+    if not same:
+        raise RuntimeError("the camera's copy of the cell does not match the plant")  # a programming error
+    render_scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    poses = builder.AddNamedSystem("render_poses", MultibodyPositionToGeometryPose(render_plant,
+                                                                                   input_multibody_state=True))
+    builder.Connect(plant.get_state_output_port(), poses.get_input_port())
+    builder.Connect(poses.get_output_port(), render_scene_graph.get_source_pose_port(render_plant.get_source_id()))
     color_camera, depth_camera = camera_config(params).MakeCameras()
-    sensor = RgbdSensor(plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(), color_camera, depth_camera)
+    sensor = RgbdSensor(render_plant.GetBodyFrameIdOrThrow(render_camera.index()), RigidTransform(), color_camera,
+                        depth_camera)
     sensor.set_name("camera_sensor")
     builder.AddSystem(sensor)
-    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    builder.Connect(render_scene_graph.get_query_output_port(), sensor.query_object_input_port())
     return Cell(plant=plant, scene_graph=scene_graph, sensor=sensor, arm=arm, table=table,
-                rod_body=plant.GetBodyByName("rod", arm), pipe_body=pipe, camera_body=camera, params=params)
+                rod_body=plant.GetBodyByName("rod", arm), pipe_body=pipe, camera_body=camera, params=params,
+                render_plant=render_plant, render_scene_graph=render_scene_graph)
 
 
 def gravity_feedforward(plant, context, q):

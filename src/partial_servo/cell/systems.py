@@ -196,17 +196,20 @@ class ArmMotion(LeafSystem):
         return gravity_feedforward(k.plant, k.context, q)
 
     def _desired(self, context, output):
-        path = context.get_discrete_state(self._path).value()
+        # Evaluated at every plant step (the plant's PD reads it): kept lean.
+        path = context.get_discrete_state(self._path).get_value()   # [start, K, q_start, waypoints]
         start, count = path[0], int(path[1])
-        points = path[2:].reshape(-1, 6)[: count + 1]          # q_start, then the waypoints
         progress = (context.get_time() - start) / self.duration if start >= 0.0 else 1.0
+        value = output.get_mutable_value()
         if progress >= 1.0:
-            output.set_value(np.concatenate([points[count], np.zeros(6)]))
+            value[:6] = path[2 + 6 * count: 8 + 6 * count]
+            value[6:] = 0.0
             return
         progress = max(progress, 0.0) * count
         k = min(int(progress), count - 1)
-        segment = points[k + 1] - points[k]
-        output.set_value(np.concatenate([points[k] + (progress - k) * segment, segment * count / self.duration]))
+        a, b = path[2 + 6 * k: 8 + 6 * k], path[8 + 6 * k: 14 + 6 * k]
+        value[:6] = a + (progress - k) * (b - a)
+        value[6:] = (b - a) * (count / self.duration)
 
     def waypoints(self, q_target, move):
         """The joints of the waypoints of ``move`` from ``q_target`` ((K, 6), None, reason)."""
@@ -341,12 +344,17 @@ class ContactMonitor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
 
     def _update(self, context, discrete_state):
-        x = ContactState(context.get_discrete_state_vector().CopyToVector())
-        force = robot_contact_force(self._results.Eval(context), self.robot_bodies, self.robot_geometries)
+        # Runs at every plant step: kept lean (no namedview, no copies; the update's
+        # discrete_state arrives holding the current state, written in place).
+        results = self._results.Eval(context)
+        force = (robot_contact_force(results, self.robot_bodies, self.robot_geometries)
+                 if results.num_point_pair_contacts() or results.num_hydroelastic_contacts() else 0.0)
+        x = discrete_state.get_mutable_vector().get_mutable_value()  # ContactState, in place
         window = math.ceil((context.get_time() - self.offset) / self.period)
-        if window != x.window:
-            x.window, x.period_max = window, 0.0
-        x.period_max = max(x.period_max, force)
-        x.latest = force
-        x.run_max = max(x.run_max, force)
-        discrete_state.get_mutable_vector().set_value(x[:])
+        if window != x[2]:
+            x[2], x[0] = window, 0.0
+        x[1] = force
+        if force > x[0]:
+            x[0] = force
+        if force > x[3]:
+            x[3] = force

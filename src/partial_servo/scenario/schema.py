@@ -329,7 +329,9 @@ def cell_config_types():
 
 def _cell_plant_default():
     MultibodyPlantConfig, _ = cell_config_types()
-    return MultibodyPlantConfig(time_step=0.002, contact_model="point", discrete_contact_approximation="lagged")
+    # A 20 ms step: 20 plant steps per 0.4 s look; settling, contact and insertion measured
+    # against the former 2 ms in docs/ROBOT_CELL.md ("The plant's step").
+    return MultibodyPlantConfig(time_step=0.02, contact_model="point", discrete_contact_approximation="lagged")
 
 
 def _cell_visualization_default():
@@ -807,8 +809,10 @@ class Scenario:
             require(self.camera.r > task.outer_radius + 0.05,
                     f"camera.r = {self.camera.r} m puts the camera inside or against the pipe (outer "
                     f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm")
-            require(self.camera.period >= 20 * task.plant.time_step,
-                    "camera.period must hold at least 20 plant steps (the plant settles between images)")
+            require(self.camera.period >= 20 * task.plant.time_step * (1.0 - 1e-12),
+                    f"camera.period must hold at least 20 plant steps of task.plant.time_step (the plant settles "
+                    f"between images; fewer were measured unsettled, docs/ROBOT_CELL.md); got "
+                    f"{self.camera.period:g} s with {task.plant.time_step:g} s steps")
             require(self.camera.period >= CELL_MIN_PERIOD,
                     f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
                     "table settle to their commands within it (docs/ROBOT_CELL.md)")
