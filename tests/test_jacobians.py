@@ -155,3 +155,15 @@ def test_a_weak_perspective_step_never_increases_the_pose_error(P, theta, lam):
     # Only the observed part changes, by the factor (1 - lam); the null-space part is kept.
     N = weak_null_space_3d(theta)
     np.testing.assert_allclose(N.T @ P_next, N.T @ P, atol=1e-9)
+
+
+def test_batched_pinv_drops_the_rows_a_single_svd_drops():
+    """A batch follows the rank tolerance as one matrix does: with rank_tolerance 0.5 the rod's
+    slope row (singular value 1 beside k = 1714) is dropped in both (the Gram route inverted it)."""
+    thetas = np.linspace(-3.0, 3.0, 7)
+    J = weak_jacobian_3d(thetas, 600.0 / 0.35)
+    for tolerance in (1e-9, 0.5, 1e-3, 1e-4):
+        batched = pinv(J, tolerance)
+        for index in range(thetas.size):
+            np.testing.assert_allclose(batched[index], pinv(J[index], tolerance), atol=1e-15)
+    assert np.allclose(pinv(J, 0.5)[:, 3:, 2], 0.0) and not np.allclose(pinv(J, 1e-4)[:, 3:, 2], 0.0)

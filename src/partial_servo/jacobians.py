@@ -108,12 +108,16 @@ _WELL_CONDITIONED = 1e-6
 def _batched_pinv_wide(J, rank_tolerance):
     """pinv of a batch of wide matrices (..., m, n), m <= n: J^T (J J^T)^-1 through a batched
     eigendecomposition of the small Gram matrix (several times faster than a batched SVD);
-    entries that are ill-conditioned fall back to the SVD with the stated tolerance."""
+    entries that are ill-conditioned, or have a singular value at or below the rank tolerance,
+    fall back to the SVD with the stated tolerance (so a batch drops the rows a single
+    matrix's SVD drops)."""
     Jt = np.swapaxes(J, -1, -2)
     eigenvalues, Q = np.linalg.eigh(J @ Jt)
     largest = np.max(eigenvalues, axis=-1)
     smallest = np.min(eigenvalues, axis=-1)
-    good = smallest > (_WELL_CONDITIONED ** 2) * largest
+    # The Gram route inverts every singular value: only where none is below the rank tolerance
+    # (the eigenvalues are the squared singular values) and the Gram matrix is well conditioned.
+    good = smallest > (max(_WELL_CONDITIONED, rank_tolerance) ** 2) * largest
     safe = np.where(good[..., None], eigenvalues, 1.0)
     result = Jt @ (Q @ (np.swapaxes(Q, -1, -2) / safe[..., :, None]))
     if not np.all(good):

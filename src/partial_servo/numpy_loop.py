@@ -20,14 +20,21 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
                   (policy active; direction_j the sign of the last non-zero step), else the seed's
     prior_{j+1} = multiview.predict(model, post_j, dP_j)
 
-Tests compare it with the diagram step by step; ``bench/`` times it against the diagram.
+The seed's loop (no estimator) has a fast path, :mod:`partial_servo.batch_kernels`: the same
+step in closed form on per-sample columns (pinv(J) E = J^T diag(1/|J_i|^2) E, the rows of the
+weak-perspective J being orthogonal), the batch processed in cache-sized chunks, the pixel noise
+drawn as here. ``run_batch`` takes it whenever it applies (``kernel="auto"``); ``kernel="general"``
+runs the loop above, the reference that tests compare the fast path with to round-off.
+
+Tests compare it with the diagram step by step; ``bench/`` times it against the diagram
+(``bench/bench_kinematic.py``) and the two paths against each other (``bench/bench_batch.py``).
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from partial_servo import multiview
+from partial_servo import batch_kernels, multiview
 from partial_servo.camera_policies import camera_step
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.scenario import PointTask, RodTask
@@ -36,6 +43,8 @@ from partial_servo.scenario import PointTask, RodTask
 BATCH_TASKS = (PointTask, RodTask)
 # The trajectory keys recorded on top of the seed's when the multi-view estimator runs.
 ESTIMATOR_KEYS = ("estimate", "law", "consistent", "confident", "covariance_trace", "innovation")
+# run_batch's choice of path: the fast kernels where they apply, or the general loop.
+KERNELS = ("auto", "fast", "general")
 
 
 @dataclass
@@ -52,7 +61,8 @@ class BatchResult:
     trajectory: dict = None
 
 
-def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
+def run_batch(scenario, p0=None, theta0=None, steps=None, record=False, kernel="auto",
+              chunk_size=batch_kernels.DEFAULT_CHUNK_SIZE):
     """Run the loop for N initial pose errors at once.
 
     Args:
@@ -66,24 +76,58 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False):
             image, ``law`` (steps, N) 1 where the move was -lam_e P_hat and 0 for the seed's
             law, ``consistent`` and ``confident`` (steps, N) bool, ``covariance_trace`` and
             ``innovation`` (steps, N), as the diagram logs them.
+        kernel: ``"auto"`` (the fast path of :mod:`partial_servo.batch_kernels` for the seed's
+            loop, the general one with the multi-view estimator), ``"fast"`` (the fast path, or
+            ValueError) or ``"general"`` (the general loop, the reference).
+        chunk_size: samples per chunk of the fast path (the results do not depend on it).
 
     Returns:
         :class:`BatchResult`.
 
     Raises:
-        ValueError: for the stereo pair or the robot cell (not this loop).
+        ValueError: for the stereo pair or the robot cell (not this loop); for an unknown
+            ``kernel``, or ``kernel="fast"`` where the fast path does not apply.
     """
     if not isinstance(scenario.task, BATCH_TASKS):
         raise ValueError(f"the numpy loop covers the one-camera kinematic tasks "
                          f"({', '.join(t.__name__ for t in BATCH_TASKS)}), not the {scenario.task.label} "
                          f"({type(scenario.task).__name__}); use partial_servo.pipeline.run")
+    if kernel not in KERNELS:
+        raise ValueError(f"unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
+    if kernel != "general":
+        reason = batch_kernels.unsupported_reason(scenario)
+        if reason is None:
+            return _run_fast(scenario, p0, theta0, steps, record, chunk_size)
+        if kernel == "fast":
+            raise ValueError(f"the fast batch kernels do not apply: {reason}; use kernel='general'")
+    return _run_general(scenario, p0, theta0, steps, record)
+
+
+def _initial_values(scenario, p0, theta0, steps):
+    """(p0 (N, p), theta0 (N,), steps) with the scenario's defaults, as both paths read them."""
+    p0 = np.atleast_2d(np.asarray(scenario.task.p0 if p0 is None else p0, dtype=float))
+    theta = np.broadcast_to(np.asarray(scenario.camera.theta0 if theta0 is None else theta0, dtype=float),
+                            (p0.shape[0],)).copy()
+    return p0, theta, scenario.stop.max_steps if steps is None else int(steps)
+
+
+def _run_fast(scenario, p0, theta0, steps, record, chunk_size):
+    """The seed's loop through :func:`partial_servo.batch_kernels.run_columns`."""
+    p0, theta, steps = _initial_values(scenario, p0, theta0, steps)
+    constants = batch_kernels.LoopConstants.from_scenario(scenario)
+    rng = np.random.default_rng(scenario.camera.seed)
+    first_converged, travel, final_pose, trajectory = batch_kernels.run_columns(
+        constants, p0, scenario.task.goal_pose(), theta, steps, rng, record, chunk_size)
+    return BatchResult(steps=first_converged, travel=travel, final_pose=final_pose, steps_simulated=steps,
+                       trajectory=trajectory)
+
+
+def _run_general(scenario, p0, theta0, steps, record):
+    """The loop of the module docstring on the shared pure functions (the reference path)."""
     task_block, camera = scenario.task, scenario.camera
     task = task_block.maths
-    p0 = np.atleast_2d(np.asarray(task_block.p0 if p0 is None else p0, dtype=float))
+    p0, theta, steps = _initial_values(scenario, p0, theta0, steps)
     count = p0.shape[0]
-    theta = np.broadcast_to(np.asarray(camera.theta0 if theta0 is None else theta0, dtype=float),
-                            (count,)).copy()
-    steps = scenario.stop.max_steps if steps is None else int(steps)
     controller = scenario.controller_parameters()
     policy = scenario.policy_parameters()
     rng = np.random.default_rng(camera.seed)

@@ -1,0 +1,684 @@
+"""The seed's look-and-move step in closed form on per-column arrays: the numpy twin's fast path.
+
+:func:`partial_servo.numpy_loop.run_batch` runs the loop of the seed (one turntable camera, the
+Jacobian controller, a camera policy of :mod:`partial_servo.camera_policies`) for N initial
+poses. Its general path calls the shared pure functions on (N, n, 3) point stacks, (N, 12)
+camera poses and a batched pseudo-inverse of (N, m, p) Jacobians. This module computes the same
+step with every quantity a column of N numbers: one array per coordinate, no small matrices,
+no stacking. The batch runs in chunks of at most ``DEFAULT_CHUNK_SIZE`` samples, each chunk all
+its steps at once while its state (:class:`ChunkState`) and the preallocated scratch columns
+(:class:`Workspace`) stay in the CPU cache, so the time per trial-step does not grow with N and
+the memory is the outputs plus one chunk's (:func:`run_columns`).
+
+Frame letters: T the task frame (origin at the goal, +y up the turntable's axis), the paper's
+camera axes at angle theta (c = cos th, s = sin th; :mod:`partial_servo.frames`):
+
+    cx = (c, 0, s),  cy = (0, 1, 0),  cz = (-s, 0, c),  camera centre p_TC = (ox + r s, 0, oz - r c)
+
+so a point p_T = (x, y, z) has the paper's camera coordinates (seed eq. 11 with the axis offset
+(ox, oz)):
+
+    cX = c (x - ox) + s (z - oz),   cY = y,   cZ = c (z - oz) - s (x - ox) + r.
+
+Image points (:mod:`partial_servo.projection`): ix = f cX / D, iy = f cY / D, with D = cZ
+(perspective) or D = cZ of the goal (weak perspective; the constant r for the seed's axis
+offset 0). Rod task: points 0, 1 the pipe's upper (the goal, T's
+origin) and lower ends, points 2, 3 the rod's lower end (X, Y, Z) and upper end
+(X, Y, Z) + L (alpha, 1, beta) / |(alpha, 1, beta)|; pixel noise (n0, n1, n2, n3) is added to
+(ix2, iy2, ix3, iy3); then (seed eqs. 7-8)
+
+    E = (ix2 - ix0,  iy2 - iy0,  (ix2 - ix3) / (iy2 - iy3) - (ix0 - ix1) / (iy0 - iy1)),
+
+zero (and the image not valid) where a depth is at most ``MIN_DEPTH`` or a slope's denominator
+at most ``MIN_SLOPE_DENOMINATOR``. Point task: point 0 the goal, point 1 (X, 0, Z);
+E = ix1 - ix0 + n0.
+
+Controller (seed eq. 2 with the weak-perspective Jacobian of eq. 3 or 8 at the believed scale
+k = f_hat / r_hat). The rows J_i of J are mutually orthogonal, so pinv(J) = J^T diag(1/|J_i|^2)
+and
+
+    dP = -lam pinv(J) E = sum_i (-lam E_i / |J_i|^2) J_i^T:
+    rod:   dP = (g0 E0 c, g1 E1, g0 E0 s, g2 E2 c, g2 E2 s),  g0 = g1 = -lam / k, g2 = -lam;
+    point: dP = (g0 E0 c, g0 E0 s),                           g0 = -lam / k.
+
+A row that the general pseudo-inverse drops under its rank tolerance has g_i = 0: the rank is
+decided once, by :func:`partial_servo.jacobians.pinv` itself (:func:`row_gains`), because the
+row norms |J_i| (k, k, 1 or k) do not depend on theta.
+
+Camera policy (:func:`partial_servo.camera_policies.camera_step`): only the subtask that is the
+target at step j is evaluated (the target is the same for every sample at a given step), with
+the estimate of seed eq. 5 (:func:`partial_servo.estimation.estimate_unobserved`) written out
+on the columns; the turn D = theta - theta_prev since the last valid image enters through
+sin D = s c' - c s', cos D = c c' + s s' (c', s' of theta_prev, kept from that image), which
+saves two of the four sines and cosines per sample and step.
+
+Convergence: |(X, Y, Z)| < eps and the rod-pipe angle below the tolerance, tested as
+cos(angle) > cos(tolerance) (the same set: arccos is decreasing on [-1, 1], and the tolerance
+lies in (0, 180) degrees); the point: |(X, Z)| < eps.
+
+Equal results: every formula above is the general path's to round-off, a few ulps per step
+(theta, its sine and cosine, and the policy's arithmetic but sin D and cos D are even the same
+operations in the same order). The validity flags and the camera directions sign(cX cZ) are
+the same except where what they read is itself round-off: once a noise-free error that a
+policy reads has decayed to about 1e-15 of its start, both paths choose the camera direction
+from round-off and their camera paths part (tests/test_batch_twin.py). Pixel noise is drawn
+exactly as the general path draws it, ``pixel_noise * rng.standard_normal((N, noise_size))`` at
+every step for the whole batch, so the numbers do not depend on the chunks.
+"""
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+
+from partial_servo.camera_policies import POLICIES, active_subtask
+from partial_servo.estimation import MIN_SIN_CAMERA_TURN
+from partial_servo.jacobians import pinv
+from partial_servo.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR, pipe_points, rod_direction
+from partial_servo.scenario import PointTask, RodTask
+
+# The most samples per chunk: its state and scratch, ~60 columns of 8 bytes (2.4 MB), stay in the L2
+# cache; on a 2 MiB-L2 machine the time per trial-step is flat from 4,000 to 16,000 samples.
+DEFAULT_CHUNK_SIZE = 5000
+# The most bytes of pixel noise drawn ahead of a block of steps (run_columns).
+NOISE_BLOCK_BYTES = 64 * 2**20
+
+
+def unsupported_reason(scenario):
+    """Why the fast path cannot run ``scenario`` (a validated Scenario), or None when it can."""
+    task = scenario.task
+    if type(task) not in (PointTask, RodTask):
+        return f"the task is a {type(task).__name__}, not a PointTask or RodTask"
+    if scenario.uses_estimator:
+        return "the multi-view estimator (controller.name: estimating or policy.name: active) runs"
+    if scenario.controller.name != "jacobian":
+        return f"controller {scenario.controller.name!r} is not the seed's Jacobian controller"
+    if scenario.policy.name not in POLICIES:
+        return f"policy {scenario.policy.name!r} is not one of {', '.join(POLICIES)}"
+    if scenario.controller_parameters().camera_count != 1:
+        return "more than one camera"
+    if not 0.0 < scenario.stop.angle_tolerance_deg < 180.0:
+        return "stop.angle_tolerance_deg outside (0, 180)"
+    return None
+
+
+def row_gains(controller):
+    """The gains g_i of the closed-form controller step dP = sum_i g_i E_i u_i (module
+    docstring): -lam J_i^T / |J_i|^2 is (-lam / k) u_i for a row of norm k (u_i = (c, s) on
+    (X, Z), or 1 on Y) and -lam u_i for the slope row of norm 1 (u_i = (c, s) on (alpha, beta));
+    g_i = 0 for a row that the general pseudo-inverse drops.
+
+    Args:
+        controller: :class:`partial_servo.jacobians.ControllerParameters` (one camera).
+
+    Returns:
+        (g0,) for the point task, (g0, g1, g2) = (-lam / k, -lam / k, -lam) for the rod.
+    """
+    task, lam, k = controller.task, controller.lam, controller.k
+    gains = {"point_2d": (-lam / k,), "rod_3d": (-lam / k, -lam / k, -lam)}[task.name]
+    # The rank decision of the general path's batched pseudo-inverse (the rows' norms do not
+    # depend on theta): a column of pinv(J) that is zero belongs to a row it dropped.
+    J = task.weak_jacobian(np.zeros(1), k)
+    kept = np.any(pinv(J, controller.rank_tolerance)[0] != 0.0, axis=0)
+    return tuple(float(g) if keep else 0.0 for g, keep in zip(gains, kept))
+
+
+@dataclass(frozen=True)
+class LoopConstants:
+    """Everything the kernels read, taken once from the scenario (:meth:`from_scenario`).
+
+    ``task``: the :class:`partial_servo.tasks.Task`; ``f`` [px], ``r`` [m], ``axis_offset``
+    (ox, oz) [m], ``measurement`` and ``pixel_noise`` [px]: the true camera; ``gains``:
+    :func:`row_gains`; ``policy``: :class:`partial_servo.camera_policies.PolicyParameters`;
+    ``eps`` [m] and ``cos_angle_tolerance``: the convergence test; the rod's ``pipe`` (2, 3)
+    (:func:`partial_servo.projection.pipe_points`), ``goal_direction`` (3,) and
+    ``rod_length`` [m].
+    """
+    task: object
+    f: float
+    r: float
+    axis_offset: tuple
+    measurement: str
+    pixel_noise: float
+    gains: tuple
+    policy: object
+    eps: float
+    cos_angle_tolerance: float = 1.0
+    pipe: np.ndarray = None
+    goal_direction: np.ndarray = None
+    rod_length: float = 0.0
+
+    @staticmethod
+    def from_scenario(scenario):
+        camera, task_block, task = scenario.camera, scenario.task, scenario.task.maths
+        rod = task.name == "rod_3d"
+        return LoopConstants(
+            task=task, f=float(camera.f), r=float(camera.r),
+            axis_offset=(float(camera.axis_offset[0]), float(camera.axis_offset[1])),
+            measurement=camera.measurement, pixel_noise=float(camera.pixel_noise),
+            gains=row_gains(scenario.controller_parameters()), policy=scenario.policy_parameters(),
+            eps=float(scenario.stop.eps),
+            cos_angle_tolerance=float(np.cos(np.radians(scenario.stop.angle_tolerance_deg))),
+            pipe=pipe_points(task_block.alpha_d, task_block.beta_d, task_block.pipe_length) if rod else None,
+            goal_direction=(rod_direction(np.asarray(task_block.alpha_d), np.asarray(task_block.beta_d))
+                            if rod else None),
+            rod_length=float(task_block.rod_length) if rod else 0.0)
+
+
+def policy_subtasks(policy, task):
+    """The subtasks whose estimate the camera policy may read: none for ``static`` and
+    ``fixed_rotation``, the one fixed target of ``paper``, every subtask for ``time_sharing``."""
+    if policy.name in ("static", "fixed_rotation"):
+        return ()
+    if policy.name == "paper":
+        return (task.subtasks[int(active_subtask(policy, 0, len(task.subtasks)))],)
+    return tuple(task.subtasks)
+
+
+class ChunkState:
+    """The loop's state of the samples start..stop-1 as columns: one contiguous (n,) array per
+    quantity, small enough to stay in the cache while the chunk runs.
+
+    ``q``: p columns of the absolute pose; ``theta`` (n,) [rad]; the policy's memory of the last
+    valid image, kept for the subtasks it reads (:func:`policy_subtasks`): ``E_prev`` {row: (n,)}
+    their error rows, ``cos_prev`` and ``sin_prev`` (n,) of its camera angle, ``move_since``
+    {pose column: (n,)} the move since it, summed; ``direction`` (n,) the last camera direction; ``has_previous`` (n,) bool;
+    ``first_converged`` (n,) int (-1: not yet); ``travel`` (n,) [m]; ``active`` (n,) bool
+    (first_converged < 0) with ``all_active`` and ``any_active``, updated when one converges.
+
+    Args:
+        constants: :class:`LoopConstants`; start, stop: the samples' indices in the batch.
+        q0: (n, p) absolute initial poses; theta0: (n,) initial camera angles [rad].
+    """
+
+    def __init__(self, constants, start, stop, q0, theta0):
+        count = stop - start
+        subtasks = policy_subtasks(constants.policy, constants.task)
+        self.start, self.stop = start, stop
+        self.q = list(np.array(q0.T, dtype=float))
+        self.theta = np.array(theta0, dtype=float)
+        self.E_prev = {row: np.zeros(count) for row in sorted({subtask.error_row for subtask in subtasks})}
+        self.cos_prev, self.sin_prev = np.ones(count), np.zeros(count)
+        self.move_since = {column: np.zeros(count)
+                           for column in sorted({i for subtask in subtasks for i in subtask.pose_indices})}
+        self.direction = np.full(count, float(constants.policy.first_direction))
+        self.has_previous = np.zeros(count, dtype=bool)
+        self.first_converged = np.full(count, -1)
+        self.travel = np.zeros(count)
+        self.active = np.ones(count, dtype=bool)
+        self.all_active = True
+        self.any_active = count > 0
+
+
+# The scratch columns of one chunk's step (Workspace): floats, then booleans.
+FLOAT_BUFFERS = ("c", "s", "root", "dx", "dy", "dz", "a", "b", "x", "z",
+                 "cX0", "cZ0", "cX1", "cZ1", "cX2", "cZ2", "cX3", "cZ3", "upper_x", "upper_y", "upper_z",
+                 "iy1", "pipe_denominator", "rod_denominator", "E0", "E1", "E2",
+                 "move0", "move1", "move2", "move3", "move4",
+                 "observed_prev", "observed_now", "sin_turn", "cos_turn", "u_move", "n_move", "cz",
+                 "candidate", "step")
+BOOL_BUFFERS = ("valid", "flag", "flag2", "use")
+# Padding of each scratch row [elements], so that the rows do not all start at the same offset
+# within a 4 KiB page (loads and stores 4 KiB apart look dependent to the CPU: 4K aliasing).
+_ROW_PADDING = 8
+
+
+class Workspace:
+    """Preallocated scratch columns of the kernels, so that the loop allocates no array: fresh
+    temporaries of a few tens of kB each make glibc's malloc give pages back to the system and
+    fault them in again, which can cost as much as the arithmetic.
+
+    Args:
+        size: the most samples of a chunk.
+    """
+
+    def __init__(self, size):
+        stride = size + _ROW_PADDING
+        self._floats = np.empty((len(FLOAT_BUFFERS), stride))
+        self._bools = np.empty((len(BOOL_BUFFERS), stride), dtype=bool)
+        self._views = {}
+
+    def columns(self, n):
+        """A namespace of (n,) views, one per name of FLOAT_BUFFERS and BOOL_BUFFERS."""
+        if n not in self._views:
+            views = {name: self._floats[i, :n] for i, name in enumerate(FLOAT_BUFFERS)}
+            views.update({name: self._bools[i, :n] for i, name in enumerate(BOOL_BUFFERS)})
+            self._views[n] = SimpleNamespace(**views)
+        return self._views[n]
+
+
+def _scratch(n, work):
+    return Workspace(n).columns(n) if work is None else work
+
+
+def _has_axis_offset(constants):
+    return constants.axis_offset[0] != 0.0 or constants.axis_offset[1] != 0.0
+
+
+def _camera_coordinates(c, s, x, z, constants, cX, cZ, w):
+    """cX = c (x - ox) + s (z - oz) and cZ = c (z - oz) - s (x - ox) + r (module docstring)
+    into the (n,) buffers cX, cZ, for x, z columns or scalars; w: the scratch namespace."""
+    if _has_axis_offset(constants):
+        ox, oz = constants.axis_offset
+        x = x - ox if np.isscalar(x) else np.subtract(x, ox, out=w.x)
+        z = z - oz if np.isscalar(z) else np.subtract(z, oz, out=w.z)
+    np.multiply(c, x, out=cX)
+    cX += np.multiply(s, z, out=w.a)
+    np.multiply(c, z, out=cZ)
+    cZ -= np.multiply(s, x, out=w.a)
+    cZ += constants.r
+    return cX, cZ
+
+
+def _goal_camera_coordinates(c, s, constants, w):
+    """(cX0, cZ0) of the goal (T's origin): the scalars (0, r) for a zero axis offset, else
+    the columns w.cX0, w.cZ0."""
+    if not _has_axis_offset(constants):
+        return 0.0, constants.r
+    return _camera_coordinates(c, s, 0.0, 0.0, constants, w.cX0, w.cZ0, w)
+
+
+def _mark_converged(view, converged, j):
+    """first_converged = j where a running sample has converged (``converged``, a scratch
+    bool column, is overwritten); updates the view's masks."""
+    newly = np.logical_and(converged, view.active, out=converged)
+    if newly.any():
+        view.first_converged[newly] = j
+        np.less(view.first_converged, 0, out=view.active)
+        view.all_active = False
+        view.any_active = bool(view.active.any())
+
+
+def rod_direction_columns(q, work=None):
+    """(dx, dy, dz): the rod's unit direction (alpha, 1, beta) / |(alpha, 1, beta)|
+    (:func:`partial_servo.projection.rod_direction`) from the pose columns q, in scratch."""
+    w = _scratch(len(q[3]), work)
+    alpha, beta = q[3], q[4]
+    root = np.multiply(alpha, alpha, out=w.root)
+    root += 1.0
+    root += np.multiply(beta, beta, out=w.a)
+    np.sqrt(root, out=root)
+    return np.divide(alpha, root, out=w.dx), np.divide(1.0, root, out=w.dy), np.divide(beta, root, out=w.dz)
+
+
+def _rod_converged(q, direction, constants, w):
+    """|(X, Y, Z)| < eps and cos(rod-pipe angle) > cos(tolerance), into w.flag."""
+    X, Y, Z = q[0], q[1], q[2]
+    squares = np.multiply(X, X, out=w.a)
+    squares += np.multiply(Y, Y, out=w.b)
+    squares += np.multiply(Z, Z, out=w.b)
+    converged = np.less(np.sqrt(squares, out=squares), constants.eps, out=w.flag)
+    (gx, gy, gz), (dx, dy, dz) = constants.goal_direction, direction
+    cosine = np.multiply(dx, gx, out=w.a)
+    cosine += np.multiply(dy, gy, out=w.b)
+    cosine += np.multiply(dz, gz, out=w.b)
+    converged &= np.greater(cosine, constants.cos_angle_tolerance, out=w.flag2)
+    return converged
+
+
+def _point_converged(q, constants, w):
+    """|(X, Z)| < eps, into w.flag."""
+    X, Z = q
+    squares = np.multiply(X, X, out=w.a)
+    squares += np.multiply(Z, Z, out=w.b)
+    return np.less(np.sqrt(squares, out=squares), constants.eps, out=w.flag)
+
+
+def _zero_where_not_valid(columns, valid, w):
+    if not valid.all():
+        invalid = np.logical_not(valid, out=w.flag)
+        for column in columns:
+            np.copyto(column, 0.0, where=invalid)
+
+
+def rod_image_error_columns(c, s, q, direction, constants, noise=None, work=None):
+    """Seed eq. 8's E of the rod task on columns (module docstring).
+
+    Args:
+        c, s: (n,) cos and sin of the camera angle.
+        q: five (n,) columns of the absolute pose (X, Y, Z, alpha, beta).
+        direction: (dx, dy, dz) (n,) columns of the rod's unit direction.
+        constants: :class:`LoopConstants`.
+        noise: None or (n, 4) pixel noise on (ix, iy) of the rod's lower and upper ends.
+        work: the scratch namespace (:meth:`Workspace.columns`); a new one when None.
+
+    Returns:
+        (E0, E1, E2, valid): three (n,) columns (0 where not valid) and (n,) bool, all views of
+        the scratch (the next step overwrites them).
+    """
+    w = _scratch(len(c), work)
+    f, L = constants.f, constants.rod_length
+    X, Y, Z = q[0], q[1], q[2]
+    dx, dy, dz = direction
+    (bx, by, bz) = constants.pipe[1]
+    cX0, cZ0 = _goal_camera_coordinates(c, s, constants, w)
+    cX1, cZ1 = _camera_coordinates(c, s, bx, bz, constants, w.cX1, w.cZ1, w)
+    cX2, cZ2 = _camera_coordinates(c, s, X, Z, constants, w.cX2, w.cZ2, w)
+    upper_x = np.multiply(dx, L, out=w.upper_x)
+    upper_x += X
+    upper_y = np.multiply(dy, L, out=w.upper_y)
+    upper_y += Y
+    upper_z = np.multiply(dz, L, out=w.upper_z)
+    upper_z += Z
+    cX3, cZ3 = _camera_coordinates(c, s, upper_x, upper_z, constants, w.cX3, w.cZ3, w)
+    # The depths' test comes first: below, the depths become the image scales f / D in place.
+    valid = np.greater(cZ1, MIN_DEPTH, out=w.valid)
+    for depth in (cZ2, cZ3) + ((cZ0,) if np.ndim(cZ0) else ()):
+        valid &= np.greater(depth, MIN_DEPTH, out=w.flag)
+    if np.ndim(cZ0) == 0 and not cZ0 > MIN_DEPTH:
+        valid[...] = False
+    g0 = f / cZ0 if np.ndim(cZ0) == 0 else np.divide(f, cZ0, out=cZ0)
+    if constants.measurement == "perspective":
+        g1, g2, g3 = (np.divide(f, depth, out=depth) for depth in (cZ1, cZ2, cZ3))
+    else:
+        g1 = g2 = g3 = g0
+    ix0 = g0 * cX0 if np.ndim(cX0) == 0 else np.multiply(cX0, g0, out=cX0)
+    ix1 = np.multiply(cX1, g1, out=cX1)
+    iy1 = g1 * by if np.ndim(g1) == 0 else np.multiply(g1, by, out=w.iy1)
+    ix2 = np.multiply(cX2, g2, out=cX2)
+    iy2 = np.multiply(Y, g2, out=w.E1)
+    ix3 = np.multiply(cX3, g3, out=cX3)
+    iy3 = np.multiply(upper_y, g3, out=upper_y)
+    if noise is not None:
+        ix2 += noise[:, 0]
+        iy2 += noise[:, 1]
+        ix3 += noise[:, 2]
+        iy3 += noise[:, 3]
+    # The pipe's upper end is T's origin: cY0 = 0, so iy0 = 0 and E1 = iy2.
+    pipe_denominator = -iy1 if np.ndim(iy1) == 0 else np.negative(iy1, out=w.pipe_denominator)
+    rod_denominator = np.subtract(iy2, iy3, out=w.rod_denominator)
+    if np.ndim(pipe_denominator) == 0:
+        if not abs(pipe_denominator) > MIN_SLOPE_DENOMINATOR:
+            valid[...] = False
+    else:
+        valid &= np.greater(np.abs(pipe_denominator, out=w.a), MIN_SLOPE_DENOMINATOR, out=w.flag)
+    valid &= np.greater(np.abs(rod_denominator, out=w.a), MIN_SLOPE_DENOMINATOR, out=w.flag)
+    E0 = np.subtract(ix2, ix0, out=w.E0)
+    slope_rod = np.subtract(ix2, ix3, out=ix3)
+    slope_rod /= rod_denominator
+    slope_pipe = np.subtract(ix0, ix1, out=ix1)
+    slope_pipe /= pipe_denominator
+    E2 = np.subtract(slope_rod, slope_pipe, out=w.E2)
+    _zero_where_not_valid((E0, iy2, E2), valid, w)
+    return E0, iy2, E2, valid
+
+
+def point_image_error_columns(c, s, q, constants, noise=None, work=None):
+    """Seed eq. 3's E = ix(P) - ix(P_d) (+ noise) of the point task on columns.
+
+    Args:
+        c, s: (n,) cos and sin of the camera angle; q: the two (n,) columns (X, Z).
+        constants: :class:`LoopConstants`; noise: None or (n, 1) pixel noise on E.
+        work: the scratch namespace (:meth:`Workspace.columns`); a new one when None.
+
+    Returns:
+        (E0 (n,), valid (n,) bool), E0 = 0 where not valid (a point behind the camera); views
+        of the scratch.
+    """
+    w = _scratch(len(c), work)
+    f = constants.f
+    cX0, cZ0 = _goal_camera_coordinates(c, s, constants, w)
+    cX1, cZ1 = _camera_coordinates(c, s, q[0], q[1], constants, w.cX1, w.cZ1, w)
+    valid = np.greater(cZ1, MIN_DEPTH, out=w.valid)
+    if np.ndim(cZ0):
+        valid &= np.greater(cZ0, MIN_DEPTH, out=w.flag)
+    elif not cZ0 > MIN_DEPTH:
+        valid[...] = False
+    g0 = f / cZ0 if np.ndim(cZ0) == 0 else np.divide(f, cZ0, out=cZ0)
+    g1 = np.divide(f, cZ1, out=cZ1) if constants.measurement == "perspective" else g0
+    E0 = np.multiply(g1, cX1, out=w.E0)
+    E0 -= g0 * cX0 if np.ndim(cX0) == 0 else np.multiply(g0, cX0, out=cX0)
+    if noise is not None:
+        E0 += noise[:, 0]
+    _zero_where_not_valid((E0,), valid, w)
+    return E0, valid
+
+
+def controller_move_columns(gains, E, c, s, work=None):
+    """Seed eq. 2, dP = -lam pinv(J_weak(theta; k)) E, in closed form (module docstring).
+
+    Args:
+        gains: :func:`row_gains`; E: the error_size (n,) columns; c, s: (n,) cos, sin of theta.
+        work: the scratch namespace (:meth:`Workspace.columns`); a new one when None.
+
+    Returns:
+        the pose_size (n,) columns of dP: (dX, dZ) for the point task, (dX, dY, dZ, dalpha,
+        dbeta) for the rod; views of the scratch.
+    """
+    w = _scratch(len(c), work)
+    if len(gains) == 1:
+        t0 = np.multiply(E[0], gains[0], out=w.a)
+        return np.multiply(t0, c, out=w.move0), np.multiply(t0, s, out=w.move1)
+    g0, g1, g2 = gains
+    t0 = np.multiply(E[0], g0, out=w.a)
+    t2 = np.multiply(E[2], g2, out=w.b)
+    return (np.multiply(t0, c, out=w.move0), np.multiply(E[1], g1, out=w.move1), np.multiply(t0, s, out=w.move2),
+            np.multiply(t2, c, out=w.move3), np.multiply(t2, s, out=w.move4))
+
+
+def camera_step_columns(constants, j, view, E, valid, c, s, work=None):
+    """The policy's camera step (:func:`partial_servo.camera_policies.camera_step`) on columns;
+    updates ``view.direction`` in place.
+
+    Args:
+        constants: :class:`LoopConstants`; j: the step index; view: :class:`ChunkState`.
+        E: the (n,) error columns of this image; valid: (n,) bool; c, s: (n,) cos, sin of theta.
+        work: the scratch namespace (:meth:`Workspace.columns`); a new one when None.
+
+    Returns:
+        the camera step [rad]: an (n,) column (a view of the scratch), or a float when it is
+        the same for every sample.
+    """
+    policy = constants.policy
+    if policy.name == "static":
+        return 0.0
+    if policy.name == "fixed_rotation":
+        view.direction[...] = policy.first_direction
+        return policy.camera_step * float(policy.first_direction)
+    w = _scratch(len(c), work)
+    subtasks = constants.task.subtasks
+    subtask = subtasks[int(active_subtask(policy, j, len(subtasks)))]
+    scale = 1.0 / policy.k if subtask.divide_by_k else 1.0
+    observed_prev = np.multiply(view.E_prev[subtask.error_row], scale, out=w.observed_prev)
+    observed_now = np.multiply(E[subtask.error_row], scale, out=w.observed_now)
+    first, second = subtask.pose_indices
+    move_first, move_second = view.move_since[first], view.move_since[second]
+    # Seed eq. 5 (estimation.estimate_unobserved): cZ at this image from the last valid one. The
+    # turn D = theta - theta_prev enters by sin D = s c' - c s' and cos D = c c' + s s' (c', s' of
+    # theta_prev): a few ulps from sin and cos of the rounded difference, and half the cost.
+    sin_turn = np.multiply(s, view.cos_prev, out=w.sin_turn)
+    sin_turn -= np.multiply(c, view.sin_prev, out=w.a)
+    cos_turn = np.multiply(c, view.cos_prev, out=w.cos_turn)
+    cos_turn += np.multiply(s, view.sin_prev, out=w.a)
+    use = np.greater(np.abs(sin_turn, out=w.a), MIN_SIN_CAMERA_TURN, out=w.use)  # the camera turned
+    u_move = np.multiply(c, move_first, out=w.u_move)
+    u_move += np.multiply(s, move_second, out=w.a)
+    # c m2 - s m1 is -s m1 + c m2 to the last bit (negation and addition commute exactly).
+    n_move = np.multiply(c, move_second, out=w.n_move)
+    n_move -= np.multiply(s, move_first, out=w.a)
+    # cz_prev = (cX_now - u.move - cos D cX_prev) / sin D; where the camera did not turn the
+    # quotient is inf or NaN, and ``use`` leaves it out.
+    cz = np.subtract(observed_now, u_move, out=w.cz)
+    cz -= np.multiply(cos_turn, observed_prev, out=w.a)
+    cz /= sin_turn
+    # cz_now = -sin D cX_prev + cos D cz_prev + n.move; the direction is sign(cX_now cz_now).
+    np.multiply(cos_turn, cz, out=cz)
+    cz -= np.multiply(sin_turn, observed_prev, out=w.a)
+    cz += n_move
+    cz *= observed_now
+    candidate = np.sign(cz, out=w.candidate)
+    use &= np.not_equal(candidate, 0.0, out=w.flag)
+    use &= view.has_previous
+    use &= valid
+    if use.all():
+        view.direction[...] = candidate
+    else:
+        np.copyto(view.direction, candidate, where=use)
+    return np.multiply(view.direction, policy.camera_step, out=w.step)
+
+
+def _remember(view, E, valid, move, step, c, s):
+    """The policy's memory and the state after the move (the general loop's last lines)."""
+    if not view.E_prev:  # a policy that reads no memory
+        pass
+    elif valid.all():  # the usual case: plain copies instead of masked ones
+        for row, E_prev in view.E_prev.items():
+            E_prev[...] = E[row]
+        view.cos_prev[...], view.sin_prev[...] = c, s
+        for column, move_since in view.move_since.items():
+            move_since[...] = move[column]
+        view.has_previous[...] = True
+    else:
+        for row, E_prev in view.E_prev.items():
+            np.copyto(E_prev, E[row], where=valid)
+        np.copyto(view.cos_prev, c, where=valid)
+        np.copyto(view.sin_prev, s, where=valid)
+        for column, move_since in view.move_since.items():
+            move_since += move[column]
+            np.copyto(move_since, move[column], where=valid)
+        view.has_previous |= valid
+    for q, dq in zip(view.q, move):
+        q += dq
+    if not (isinstance(step, float) and step == 0.0):
+        view.theta += step
+
+
+def look_and_move(constants, view, j, noise=None, record=None, work=None):
+    """One look-and-move step j of the chunk ``view``, in place: the convergence test at the
+    pose before the step, the image, the move, the camera step, the memory.
+
+    Args:
+        constants: :class:`LoopConstants`; view: :class:`ChunkState`; j: step index.
+        noise: None or (n, noise_size) pixel noise [px] of this image.
+        record: None, or the trajectory dict of (steps, N, ...) arrays to write row j of.
+        work: the scratch namespace (:meth:`Workspace.columns`); a new one when None.
+    """
+    q = view.q
+    w = _scratch(len(view.theta), work)
+    c, s = np.cos(view.theta, out=w.c), np.sin(view.theta, out=w.s)
+    # Samples that have converged keep running; only the test and the travel skip them.
+    if constants.task.name == "rod_3d":
+        direction = rod_direction_columns(q, w)
+        if view.any_active:
+            _mark_converged(view, _rod_converged(q, direction, constants, w), j)
+        *E, valid = rod_image_error_columns(c, s, q, direction, constants, noise, w)
+    else:
+        if view.any_active:
+            _mark_converged(view, _point_converged(q, constants, w), j)
+        *E, valid = point_image_error_columns(c, s, q, constants, noise, w)
+    move = controller_move_columns(constants.gains, E, c, s, w)
+    step = camera_step_columns(constants, j, view, E, valid, c, s, w)
+    if record is not None:
+        part = slice(view.start, view.stop)
+        for i, column in enumerate(q):
+            record["pose"][j, part, i] = column
+        record["theta"][j, part] = view.theta
+        for i, column in enumerate(E):
+            record["image_error"][j, part, i] = column
+        record["valid"][j, part] = valid
+        for i, column in enumerate(move):
+            record["move"][j, part, i] = column
+        record["camera_step"][j, part] = step
+    if view.any_active:
+        # |dP| of the controlled point (the pose's position columns), summed until converged.
+        squares = np.multiply(move[0], move[0], out=w.a)
+        for column in move[1:constants.task.position_size]:
+            squares += np.multiply(column, column, out=w.b)
+        length = np.sqrt(squares, out=squares)
+        if view.all_active:
+            view.travel += length
+        else:
+            np.add(view.travel, length, out=view.travel, where=view.active)
+    _remember(view, E, valid, move, step, c, s)
+
+
+def mark_converged(constants, view, j, work=None):
+    """The convergence test alone (after the last step)."""
+    if not view.any_active:
+        return
+    w = _scratch(len(view.theta), work)
+    if constants.task.name == "rod_3d":
+        converged = _rod_converged(view.q, rod_direction_columns(view.q, w), constants, w)
+    else:
+        converged = _point_converged(view.q, constants, w)
+    _mark_converged(view, converged, j)
+
+
+def chunk_bounds(count, chunk_size):
+    """[(start, stop), ...]: the samples 0..count-1 in ceil(count / chunk_size) chunks of
+    nearly equal sizes (none much smaller than the others)."""
+    chunks = max(1, -(-count // max(1, int(chunk_size))))
+    edges = np.linspace(0, count, chunks + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def steps_per_block(steps, count, noise_size, noisy, budget=NOISE_BLOCK_BYTES):
+    """Steps run chunk by chunk between two draws of the pixel noise: all of them without
+    noise; with noise, as many as the (steps, N, noise_size) noise of a block fits ``budget``."""
+    if not noisy:
+        return max(1, steps)
+    return max(1, min(steps, budget // max(1, 8 * count * noise_size)))
+
+
+def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False,
+                chunk_size=DEFAULT_CHUNK_SIZE):
+    """Run ``steps`` look-and-move steps of N samples.
+
+    The steps go in blocks; within a block, each chunk of samples runs every step of the block
+    while its state (:class:`ChunkState`) stays in the cache. Without pixel noise a block is the
+    whole run, and a chunk's state lives only while it runs. With noise, a block's noise is
+    drawn first, step by step for the whole batch exactly as the general path draws it
+    (``pixel_noise * rng.standard_normal((N, noise_size))`` per step), so the numbers do not
+    depend on the chunks or blocks.
+
+    Memory: the outputs and one chunk's state and scratch without noise; with noise also every
+    chunk's state (about 20 columns of N) and one block's noise (at most NOISE_BLOCK_BYTES).
+
+    Args:
+        constants: :class:`LoopConstants`.
+        p0: (N, p) initial pose errors; goal_pose: (p,) the goal (q0 = goal_pose + p0);
+            theta0: (N,) initial camera angles [rad].
+        steps: number of steps; rng: numpy Generator of the pixel noise.
+        record: also return the trajectory (steps, N, ...) as the general path records it.
+        chunk_size: the most samples per chunk (the results do not depend on it).
+
+    Returns:
+        (first_converged (N,) int, travel (N,) [m], final pose (N, p), trajectory dict or None).
+    """
+    task = constants.task
+    count = p0.shape[0]
+    first_converged, travel = np.empty(count, dtype=int), np.empty(count)
+    final_pose = np.empty((count, task.pose_size))
+    trajectory = None
+    if record:
+        trajectory = {"pose": np.empty((steps, count, task.pose_size)), "theta": np.empty((steps, count)),
+                      "image_error": np.empty((steps, count, task.error_size)),
+                      "valid": np.empty((steps, count), dtype=bool),
+                      "move": np.empty((steps, count, task.pose_size)), "camera_step": np.empty((steps, count))}
+    noisy = constants.pixel_noise > 0.0
+    block = steps_per_block(steps, count, task.noise_size, noisy, NOISE_BLOCK_BYTES)
+    blocks = [range(first, min(first + block, steps)) for first in range(0, steps, block)] or [range(0)]
+    bounds = chunk_bounds(count, chunk_size)
+    states = [None] * len(bounds)
+    workspace = Workspace(max((stop - start for start, stop in bounds), default=0))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for block_steps in blocks:
+            noise = ([constants.pixel_noise * rng.standard_normal((count, task.noise_size)) for _ in block_steps]
+                     if noisy else None)
+            last_block = block_steps.stop == steps
+            for index, (start, stop) in enumerate(bounds):
+                state = states[index]
+                if state is None:
+                    state = ChunkState(constants, start, stop, goal_pose + p0[start:stop], theta0[start:stop])
+                work = workspace.columns(stop - start)
+                for j in block_steps:
+                    look_and_move(constants, state, j, noise[j - block_steps.start][start:stop] if noisy else None,
+                                  trajectory, work)
+                if last_block:
+                    mark_converged(constants, state, steps, work)
+                    first_converged[start:stop] = state.first_converged
+                    travel[start:stop] = state.travel
+                    final_pose[start:stop] = np.column_stack(state.q)
+                    state = None
+                states[index] = state
+    return first_converged, travel, final_pose, trajectory
