@@ -46,6 +46,8 @@ check-install:
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
+	$(BIN)/python bench/bench_batch.py --out out/bench
+	$(BIN)/python bench/bench_startup.py --out out/bench
 	$(BIN)/python bench/bench_insertion.py --out out/bench
 	$(BIN)/python bench/bench_looks.py --out out/bench
 	$(BIN)/python bench/bench_ibvs.py --out out/bench
