@@ -346,11 +346,19 @@ def test_a_duplicate_key_in_an_override_is_refused(no_work, capsys):
 # 6. Sweeps are bounded and load their scenarios lazily.
 
 @pytest.mark.parametrize("values", ["0.01:1.99:0.0001", "0:1:1e-12", ",".join(["0.5"] * 10_001)])
-def test_too_many_sweep_values_are_refused_at_once(values, no_work, capsys):
-    start = time.perf_counter()
+def test_too_many_sweep_values_are_refused_at_once(values, no_work, capsys, monkeypatch):
+    import partial_servo.sweep as sweep
+
+    loaded, real_load = [], sweep.load_scenario
+
+    def counting_load(*args, **kwargs):
+        loaded.append(args)
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(sweep, "load_scenario", counting_load)
     assert main(["sweep", POINT, "--param", "controller.lam", "--values", values]) == 2
     one_error_line(capsys, "at most 10000")
-    assert time.perf_counter() - start < 5.0
+    assert len(loaded) <= 1  # refused before a scenario per value was made
 
 
 def test_a_sweep_loads_its_scenarios_as_it_runs(monkeypatch):
