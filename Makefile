@@ -1,15 +1,27 @@
-# The README names these targets. Each one creates the local .venv it needs.
-PYTHON ?= python3
-VENV := .venv
+# The README names these targets. Each one creates the local .venv it needs; none needs root.
+#
+# The Python of .venv: the first of python3.12, python3.13 (on PATH, or a pyenv version) that
+# runs, else python3.11, else python3. On Python 3.12 and 3.13 pip installs the newest Drake,
+# which frees the diagrams a process builds; for Python 3.11 the registry's newest is 1.51.1,
+# which leaks every Python LeafSystem (Drake issue #22515). Override: make test PYTHON=python3.11
+PYENV_ROOT_DIR := $(shell pyenv root 2>/dev/null)
+PYTHON_CANDIDATES := python3.12 python3.13 $(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.12*/bin/python3)) \
+	$(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.13*/bin/python3)) python3.11 python3
+PYTHON ?= $(firstword $(foreach p,$(PYTHON_CANDIDATES),$(shell $(p) -c 'import sys; assert (3, 11) <= sys.version_info[:2] < (3, 14)' >/dev/null 2>&1 && echo $(p))))
+VENV ?= .venv
+# An extra requirement for the venv's install, e.g. DRAKE=drake==1.51.1 (the oldest supported).
+DRAKE ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean chromium pictures check-install notebooks
+.PHONY: demo test test-oldest lint format bench clean chromium pictures check-install notebooks
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
+	@test -n "$(PYTHON)" || { echo "make: no Python 3.11 to 3.13 found (set PYTHON=...)"; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[test]' $(DRAKE)
+	@$(BIN)/python -c "import sys, importlib.metadata as m; print('$(VENV): Python %d.%d.%d,' % sys.version_info[:3], 'drake', m.version('drake'))"
 	touch $(STAMP)
 
 # The main demonstration: the 2-D task and the 3-D rod task on their default scenarios.
@@ -25,24 +37,33 @@ demo: $(STAMP)
 	$(BIN)/partial-servo simulate diagrams/ibvs_4points.yaml --out out/ibvs_4points
 	$(BIN)/partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 20 --out out/campaign_quick
 
-# Debian's chromium, for the test that opens the Meshcat replay headless (needs root, as on
-# these machines and in CI).
+# The test suite. The browser test runs where Debian's chromium is installed and is skipped,
+# with its reason, where it is not (make chromium installs it, as root).
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+# The suite on the oldest supported pair: Python 3.11 and drake 1.51.1, in .venv-oldest.
+test-oldest:
+	$(MAKE) test VENV=.venv-oldest PYTHON=python3.11 DRAKE=drake==1.51.1
+
+# ruff: the lint rules and the format of [tool.ruff] in pyproject.toml.
+lint: $(STAMP)
+	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff format --check src tests bench
+
+format: $(STAMP)
+	$(BIN)/ruff check --fix src tests bench
+	$(BIN)/ruff format src tests bench
+
+# Debian's chromium, for the test that opens the Meshcat replay headless (needs root; CI runs it).
 chromium:
 	@command -v chromium >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null)
 
-test: $(STAMP) chromium
-	$(BIN)/python -m pytest -q
-
-# A user's install: pip install . (not editable) into a fresh venv, then every scenario for a few
-# steps from another working directory. (setuptools builds in build/; a stale one would leak
-# removed modules into the wheel, so it is cleared before and after.)
+# A user's install: the wheel built from this checkout (pip install ., not editable) in a fresh
+# venv, then every subcommand from another working folder, with the models from the installed
+# package data (tests/check_install.sh).
 check-install:
-	@set -e; repo=$$(pwd); tmp=$$(mktemp -d); \
-	rm -rf build; $(PYTHON) -m venv $$tmp/venv; $$tmp/venv/bin/pip install --quiet "$$repo"; rm -rf build; \
-	cd $$tmp; for path in $$repo/diagrams/*.yaml; do f=$$(basename $$path .yaml); \
-	  $$tmp/venv/bin/partial-servo simulate $$path --set stop.max_steps=3 --out $$tmp/out/$$f; \
-	  test -s $$tmp/out/$$f/summary.json; done; \
-	echo "check-install: the installed package ran every scenario from $$tmp"; rm -rf $$tmp
+	PYTHON="$(PYTHON)" bash tests/check_install.sh
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kinematic.py --out out/bench
@@ -64,9 +85,9 @@ $(NOTEBOOKS_STAMP): $(STAMP)
 notebooks: $(NOTEBOOKS_STAMP)
 	$(BIN)/jupyter lab --ip=127.0.0.1 --no-browser notebooks/
 
-# The diagrams' pictures in diagrams/*.svg (needs Debian's graphviz for dot).
+# The diagrams' pictures in diagrams/*.svg (needs Graphviz's dot: Debian's graphviz).
 pictures: $(STAMP)
-	@command -v dot >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null)
+	@command -v dot >/dev/null || { echo "make pictures: Graphviz's dot is not installed (Debian: apt install graphviz)"; exit 2; }
 	for f in point_2d rod_3d stereo_occluded rod_insertion; do $(BIN)/partial-servo draw diagrams/$$f.yaml --out diagrams/$$f.svg; done
 
 clean:

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -88,15 +89,35 @@ def test_console_script_reports_errors_without_a_traceback():
     assert "camera.r (camera radius) must be positive" in result.stderr
 
 
-def test_draw_writes_the_diagram_picture(tmp_path):
-    out = tmp_path / "rod.svg"
+def test_draw_writes_the_diagram_description(tmp_path):
+    # A .dot picture needs no Graphviz.
+    out = tmp_path / "rod.dot"
     assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(out)]) == 0
-    dot = (tmp_path / "rod.dot").read_text()
+    dot = out.read_text()
     for name in ("robot", "camera", "measurement", "controller", "policy"):
         assert f"name={name}" in dot
-    import shutil
-    if shutil.which("dot"):
-        assert out.read_text().lstrip().startswith(("<?xml", "<svg"))
+
+
+def test_draw_hands_the_description_to_graphviz(tmp_path, monkeypatch):
+    # A stand-in for Graphviz's dot on PATH (the real one may be missing): the picture is what
+    # dot wrote, rendered from the .dot file written beside it.
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "dot"
+    fake.write_text('#!/bin/sh\n# dot -Tsvg IN -o OUT\nprintf "<svg>%s</svg>" "$1" > "$4"\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    out = tmp_path / "rod.svg"
+    assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(out)]) == 0
+    assert out.read_text() == "<svg>-Tsvg</svg>"
+    assert "name=controller" in (tmp_path / "rod.dot").read_text()
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot is not installed (Debian: graphviz)")
+def test_draw_renders_an_svg_with_graphviz(tmp_path):
+    out = tmp_path / "rod.svg"
+    assert main(["draw", scenario_path("rod_3d.yaml"), "--out", str(out)]) == 0
+    assert out.read_text().lstrip().startswith(("<?xml", "<svg"))
 
 
 def test_draw_rejects_an_unknown_picture_format(tmp_path, capsys):
@@ -134,5 +155,5 @@ def test_no_module_chooses_a_matplotlib_backend_or_uses_pyplot():
 def test_simulate_no_figures_writes_the_summary_and_trajectory_only(tmp_path):
     out = tmp_path / "rod"
     assert main(["simulate", scenario_path("rod_3d.yaml"), "--out", str(out), "--no-figures"]) == 0
-    assert sorted(os.listdir(out)) == ["summary.json", "trajectory.csv"]
+    assert sorted(os.listdir(out)) == ["manifest.json", "summary.json", "trajectory.csv"]
     assert json.loads((out / "summary.json").read_text())["converged"] is True

@@ -47,12 +47,16 @@ def snapshot(folder):
     return files
 
 
-def earlier_run(folder, names=("summary.json", "trajectory.csv", "image_error.png", "subtask_errors.png")):
-    """A folder as an earlier run left it (contents marked 'old')."""
+def earlier_run(folder, names=("summary.json", "trajectory.csv", "image_error.png", "subtask_errors.png"),
+                command="simulate"):
+    """A folder as an earlier run of ``command`` left it (contents marked 'old', its manifest)."""
+    from partial_servo.output_folders import write_manifest
+
     os.makedirs(folder)
     for name in names:
         with open(os.path.join(folder, name), "w") as stream:
             stream.write(f"old {name}")
+    write_manifest(str(folder), command, names)
     return snapshot(folder)
 
 
@@ -157,10 +161,10 @@ def test_a_failure_while_writing_keeps_the_earlier_folder(tmp_path, monkeypatch,
 
 def test_a_sweep_over_another_key_leaves_no_old_fig5(tmp_path):
     out = tmp_path / "sweep"
-    earlier_run(out, ("sweep.csv", "fig4.png", "fig5.png"))
+    earlier_run(out, ("sweep.csv", "fig4.png", "fig5.png"), command="sweep")
     assert main(["sweep", POINT, "--param", "calibration.r_error", "--values", "0,0.5",
                  "--set", "stop.max_steps=50", "--out", str(out)]) == 0
-    assert sorted(os.listdir(out)) == ["fig4.png", "sweep.csv"]
+    assert sorted(os.listdir(out)) == ["fig4.png", "manifest.json", "sweep.csv"]
     assert leftovers(tmp_path) == []
 
 
@@ -222,14 +226,17 @@ def test_the_staged_folder_is_all_or_nothing(tmp_path):
     out = tmp_path / "run"
     before = earlier_run(out)
     with pytest.raises(KeyboardInterrupt):
-        with staged_folder(str(out)) as folder:
+        with staged_folder(str(out), "simulate") as folder:
             (open(os.path.join(folder, "summary.json"), "w")).close()
             raise KeyboardInterrupt
     assert snapshot(out) == before and leftovers(tmp_path) == []
-    with staged_folder(str(out)) as folder:
+    with staged_folder(str(out), "simulate") as folder:
         with open(os.path.join(folder, "analysis.json"), "w") as stream:
             stream.write("new")
-    assert snapshot(out) == {"analysis.json": b"new"} and leftovers(tmp_path) == []
+    after = snapshot(out)
+    assert sorted(after) == ["analysis.json", "manifest.json"] and after["analysis.json"] == b"new"
+    assert json.loads(after["manifest.json"])["files"] == ["analysis.json"]
+    assert leftovers(tmp_path) == []
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o777 & ~umask  # as mkdir makes it, not mkdtemp's 0o700
@@ -240,6 +247,7 @@ def test_draw_replaces_its_files_whole(tmp_path):
     out.write_text("old")
     assert main(["draw", ROD, "--out", str(out)]) == 0
     assert "name=controller" in out.read_text()
+    assert out.read_text().startswith("// written by partial-servo draw\n")
     assert os.listdir(tmp_path) == ["rod.dot"]
 
 

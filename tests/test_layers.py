@@ -13,6 +13,7 @@ LAYERS = [
     ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar",
                "multiview", "ibvs", "float_kernels"}),
     ("scenario", {"scenario"}),
+    ("files", {"output_folders"}),
     ("systems", {"systems"}),
     ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell", "ibvs_diagram"}),
     ("pipeline", {"pipeline"}),

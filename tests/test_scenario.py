@@ -6,6 +6,7 @@ import logging
 import os
 
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 
 from conftest import DIAGRAMS, scenario_path
 from partial_servo.scenario import (IbvsPoints, InsertionCell, PointTask, RodTask, Scenario, ScenarioError,
@@ -153,12 +154,19 @@ BAD_OVERRIDES = [
     (["controller=3"], "'controller' must be a mapping"),
     (["controller.lam"], "not KEY=VALUE"),
     (["task.plant.time_step=0.001"], "unknown key 'task.plant'"),
-    (["simulator.publish_every_time_step=true"], "publish_every_time_step must be false"),
     (["simulator.integration_scheme=foo"], "simulator.integration_scheme must be one of"),
     (["simulator.target_realtime_rate=-1"], "target_realtime_rate must be >= 0"),
     (["controller.name=magic"], "controller.name must be one of"),
     (["estimator.pixel_noise=0"], "estimator.pixel_noise must be positive"),
 ]
+
+
+# A key of Drake's SimulatorConfig that newer Drakes dropped: refused by value where the
+# installed Drake has it, and as an unknown key where it does not.
+if hasattr(SimulatorConfig(), "publish_every_time_step"):
+    BAD_OVERRIDES.append((["simulator.publish_every_time_step=true"], "publish_every_time_step must be false"))
+else:
+    BAD_OVERRIDES.append((["simulator.publish_every_time_step=true"], "publish_every_time_step"))
 
 
 @pytest.mark.parametrize("overrides, message", BAD_OVERRIDES)

@@ -55,7 +55,7 @@ def test_a_kinematic_simulate_without_figures_loads_none_of_them(tmp_path):
         assert main(["-q", "simulate", {scenario_path("rod_3d.yaml")!r}, "--out", {str(out)!r}, "--no-figures"]) == 0
     """)
     assert offending(names) == []
-    assert sorted(os.listdir(out)) == ["summary.json", "trajectory.csv"]
+    assert sorted(os.listdir(out)) == ["manifest.json", "summary.json", "trajectory.csv"]
 
 
 def test_a_kinematic_simulate_draws_without_pyplot_or_the_cells_modules(tmp_path):

@@ -106,10 +106,13 @@ def _parser():
         sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
         overrides(sub)
         sub.add_argument("--out", metavar="DIR", help=out_help)
+        sub.add_argument("--force", action="store_true", help="let --out replace a folder of another "
+                         "partial-servo command (a sweep's given to simulate); a folder holding files "
+                         "partial-servo did not write is never replaced")
 
     simulate = command("simulate", "simulate one scenario, write summary, trajectory and figures")
-    common(simulate, "output folder: summary.json, trajectory.csv and the figures (without it "
-                     "nothing is written); an earlier run's folder is replaced whole")
+    common(simulate, "output folder: summary.json, trajectory.csv, the figures and manifest.json "
+                     "(without it nothing is written); an earlier simulate's folder is replaced whole")
     simulate.add_argument("--meshcat", action="store_true",
                           help="robot cell: watch live in Meshcat (real time; prints the URL)")
     simulate.add_argument("--meshcat-host", default=_MESHCAT_HOST,
@@ -153,6 +156,8 @@ def _parser():
     drawing.add_argument("--out", required=True, metavar="PICTURE",
                          help="picture: .svg or .png (rendered by Graphviz's dot, Debian: graphviz; "
                               "the .dot is written beside it) or .dot only")
+    drawing.add_argument("--force", action="store_true", help="let the .dot written beside a picture replace "
+                         "a .dot file that partial-servo draw did not write")
     return parser
 
 
@@ -178,8 +183,8 @@ def _draw(args):
     from partial_servo.report import draw as drawing  # defer heavy imports
     from partial_servo.scenario import load_scenario
 
-    drawing.check_draw_paths(args.out)
-    for path in drawing.draw(load_scenario(args.scenario, args.overrides), args.out):
+    drawing.check_draw_paths(args.out, force=args.force)
+    for path in drawing.draw(load_scenario(args.scenario, args.overrides), args.out, force=args.force):
         _logger.info("wrote %s", path)
     return EXIT_OK
 
@@ -189,19 +194,20 @@ def _analyse(args):
     import numpy as np
 
     from partial_servo.analysis import study
-    from partial_servo.report.outputs import check_output_folder, write_analysis
+    from partial_servo.output_folders import check_output_folder
+    from partial_servo.report.outputs import write_analysis
     from partial_servo.scenario import ScenarioError, load_scenario
 
     if args.theta is not None and not math.isfinite(args.theta):
         raise ScenarioError(f"--theta must be a finite number (radians); got {args.theta}")
     if args.out:
-        check_output_folder(args.out)
+        check_output_folder(args.out, "analyse", force=args.force)
     scenario = load_scenario(args.scenario, args.overrides)
     pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
     compare = load_scenario(args.compare) if args.compare else None
     result, region = study.analyse(scenario, pose, args.theta, quick=args.quick, compare=compare)
     if args.out:
-        write_analysis(result, region, args.out)
+        write_analysis(result, region, args.out, force=args.force)
     if "fewest_looks" in result:
         fewest = result["fewest_looks"]
         _logger.info("fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with "
@@ -233,12 +239,12 @@ def _write_text(path, text):
 def _simulate(args):
     # defer heavy imports
     from partial_servo import pipeline
-    from partial_servo.report.outputs import (check_output_file, check_output_folder, staged_file,
-                                              staged_folder, summarise, write_run)
+    from partial_servo.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
+    from partial_servo.report.outputs import summarise, write_run
     from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
 
     if args.out:
-        check_output_folder(args.out)
+        check_output_folder(args.out, "simulate", force=args.force)
     if args.record:
         check_output_file(args.record, "--record")
     scenario = load_scenario(args.scenario, args.overrides)
@@ -261,7 +267,7 @@ def _simulate(args):
             _write_text(temp, replay)
         _logger.info("wrote the Meshcat replay %s", args.record)
     if args.out:
-        with staged_folder(args.out) as folder:
+        with staged_folder(args.out, "simulate", force=args.force) as folder:
             summary = write_run(record, folder, stage=False, draw_figures=not args.no_figures)
             if replay_in_out is not None:
                 _write_text(os.path.join(folder, replay_in_out), replay)
@@ -293,11 +299,12 @@ def _simulate(args):
 def _sweep(args):
     # defer heavy imports
     from partial_servo import sweep
-    from partial_servo.report.outputs import check_output_folder, write_sweep
+    from partial_servo.output_folders import check_output_folder
+    from partial_servo.report.outputs import write_sweep
 
     values = sweep.parse_values(args.values)
     if args.out:
-        check_output_folder(args.out)
+        check_output_folder(args.out, "sweep", force=args.force)
     records = sweep.run_sweep(args.scenario, args.param, values, args.overrides, progress=not args.quiet)
     rows = None
     if args.param == sweep.FIG5_PARAM and not args.no_fig5:
@@ -306,7 +313,7 @@ def _sweep(args):
         _logger.info("%s = %g: steps %d, travel %.4g, converged %s", args.param, value, record.steps,
                      record.travel, record.converged)
     if args.out:
-        write_sweep(args.param, values, records, args.out, rows)
+        write_sweep(args.param, values, records, args.out, rows, force=args.force)
     else:
         _logger.info("nothing written: give --out DIR to write sweep.csv and the figures")
     return EXIT_OK
@@ -317,7 +324,7 @@ def _campaign(args):
     from partial_servo.campaign import load_campaign
     from partial_servo.campaign.runner import run_campaign
     from partial_servo.report.campaign_report import write_campaign_report
-    from partial_servo.report.outputs import check_output_folder
+    from partial_servo.output_folders import check_output_folder
     from partial_servo.scenario import ScenarioError
 
     if args.workers is not None and not 1 <= args.workers <= 1024:
@@ -326,8 +333,8 @@ def _campaign(args):
         raise ScenarioError("--workers applies to the local cluster; with --scheduler the cluster has its own")
     if args.scheduler and args.dashboard:
         raise ScenarioError("--dashboard applies to the local cluster; a remote scheduler serves its own")
-    if not (os.path.isdir(args.out) and os.listdir(args.out)):
-        check_output_folder(args.out)
+    if not (os.path.isdir(args.out) and os.listdir(args.out)):  # else the runner checks it is this campaign's
+        check_output_folder(args.out, "campaign")
     campaign = load_campaign(args.campaign, trials=args.trials)
     counts = run_campaign(campaign, args.out, scheduler=args.scheduler, workers=args.workers,
                           dashboard=args.dashboard, progress=not args.quiet)

@@ -33,12 +33,13 @@ import os
 import tempfile
 import time
 
+from partial_servo.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)
 
 TABLE = "results.csv"
-MANIFEST = "campaign.json"
+FINGERPRINT = "campaign.json"  # the campaign's fingerprint (the folder's manifest.json is output_folders')
 # Columns after the drawn paths, in this order.
 OUTCOME_COLUMNS = ["status", "converged", "looks", "final_position_error", "final_angle_error_deg", "inserted",
                    "jammed", "max_contact_force_n", "max_axis_offset_mm", "wall_s", "error"]
@@ -147,17 +148,21 @@ def read_table(path):
 def _prepare_folder(campaign, out):
     """Create the campaign folder, or check that an existing one is this campaign's; return the
     finished (trial, variant) pairs."""
-    manifest_path, table_path = os.path.join(out, MANIFEST), os.path.join(out, TABLE)
+    fingerprint_path, table_path = os.path.join(out, FINGERPRINT), os.path.join(out, TABLE)
     names = columns(campaign)
     if os.path.isdir(out) and os.listdir(out):
-        if not os.path.exists(manifest_path):
-            raise ScenarioError(f"--out {out}: the folder is not empty and holds no {MANIFEST}: "
+        other = read_manifest(out)
+        if other is not None and other["command"] != "campaign":
+            raise ScenarioError(f"--out {out}: the folder holds the outputs of 'partial-servo {other['command']}', "
+                                "not a campaign's; name a new or empty folder")
+        if not os.path.exists(fingerprint_path):
+            raise ScenarioError(f"--out {out}: the folder is not empty and holds no {FINGERPRINT}: "
                                 "it is not a campaign's; name a new or empty folder")
         try:
-            with open(manifest_path, encoding="utf-8") as stream:
+            with open(fingerprint_path, encoding="utf-8") as stream:
                 manifest = json.load(stream)
         except (OSError, ValueError) as error:
-            raise ScenarioError(f"--out {out}: cannot read its {MANIFEST} ({' '.join(str(error).split())}); "
+            raise ScenarioError(f"--out {out}: cannot read its {FINGERPRINT} ({' '.join(str(error).split())}); "
                                 "name a new folder") from None
         if manifest.get("fingerprint") != campaign.fingerprint:
             raise ScenarioError(
@@ -171,16 +176,18 @@ def _prepare_folder(campaign, out):
             stream.write(_line(dict(zip(names, names)), names))
             for row in rows:
                 stream.write(_line(row, names))
+        add_to_manifest(out, "campaign", [FINGERPRINT, TABLE])
         return {(int(row["trial"]), row["variant"]) for row in rows}
     os.makedirs(out, exist_ok=True)
     manifest = {"fingerprint": campaign.fingerprint, "campaign": os.path.abspath(campaign.path),
                 "scenario": campaign.scenario_path, "seed": campaign.seed, "variants": list(campaign.variants),
                 "distributions": list(campaign.distributions)}
-    with open(manifest_path + ".tmp", "w", encoding="utf-8") as stream:
+    with open(fingerprint_path + ".tmp", "w", encoding="utf-8") as stream:
         json.dump(manifest, stream, indent=2)
-    os.replace(manifest_path + ".tmp", manifest_path)
+    os.replace(fingerprint_path + ".tmp", fingerprint_path)
     with open(table_path, "w", encoding="utf-8", newline="") as stream:
         stream.write(_line(dict(zip(names, names)), names))
+    add_to_manifest(out, "campaign", [FINGERPRINT, TABLE])
     return set()
 
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from partial_servo.campaign.runner import TABLE, read_table
 from partial_servo.report.canvas import save_png, subplots
-from partial_servo.report.outputs import staged_file
+from partial_servo.output_folders import add_to_manifest, staged_file
 
 Z95 = 1.959963984540054
 BINS = 5
@@ -285,4 +285,6 @@ def write_campaign_report(campaign, out):
                       ("failures", plot_failures(report))):
         with staged_file(os.path.join(out, f"{stem}.png")) as path:
             save_png(fig, path)
+    add_to_manifest(out, "campaign", ["report.json", "report.md", "looks_cdf.png", "by_parameter.png",
+                                      "failures.png"])
     return report

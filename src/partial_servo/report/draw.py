@@ -14,12 +14,15 @@ import shutil
 import subprocess
 
 from partial_servo.pipeline import build
-from partial_servo.report.outputs import check_output_file, staged_file
+from partial_servo.output_folders import OutputPathError, check_output_file, staged_file
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)
 
 EXTENSIONS = ("svg", "png", "dot")
+# The first line of every .dot file this command writes: a .dot file written beside a picture
+# (which the user did not name) replaces only one that begins with it, or with ``force``.
+DOT_MARKER = "// written by partial-servo draw"
 
 
 def build_for_drawing(scenario):
@@ -36,25 +39,39 @@ def picture_paths(out_path):
     return extension, os.path.splitext(out_path)[0] + ".dot"
 
 
-def check_draw_paths(out_path):
-    """Refuse, before the diagram is built, a bad picture path or ending (ScenarioError)."""
+def _written_by_draw(path):
+    try:
+        with open(path, encoding="utf-8", errors="replace") as stream:
+            return stream.readline().rstrip("\n") == DOT_MARKER
+    except OSError:
+        return False
+
+
+def check_draw_paths(out_path, force=False):
+    """Refuse, before the diagram is built, a bad picture path or ending, or a .dot file beside
+    the picture that this command did not write (without ``force``): OutputPathError."""
     _, dot_path = picture_paths(out_path)
     check_output_file(out_path)
     if dot_path != out_path:
         check_output_file(dot_path, "--out (its .dot file)")
+        if os.path.lexists(dot_path) and not force and not _written_by_draw(dot_path):
+            raise OutputPathError(f"--out {out_path}: its .dot file {dot_path} exists and was not written by "
+                                  "partial-servo draw; move it, or add --force to replace it")
 
 
-def draw(scenario, out_path, max_depth=1):
-    """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written.
+def draw(scenario, out_path, max_depth=1, force=False):
+    """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written. The
+    .dot file begins with :data:`DOT_MARKER`.
 
     Raises:
-        ScenarioError: a bad path or ending (before the diagram is built); Graphviz's ``dot``
-            missing (after the .dot file is written) or failing.
+        ScenarioError: a bad path or ending, or a .dot file in the way (before the diagram is
+            built; :func:`check_draw_paths`); Graphviz's ``dot`` missing (after the .dot file is
+            written) or failing.
     """
     extension, dot_path = picture_paths(out_path)
-    check_draw_paths(out_path)
+    check_draw_paths(out_path, force=force)
     dot = shutil.which("dot") if extension != "dot" else None
-    dot_text = build_for_drawing(scenario).GetGraphvizString(max_depth=max_depth)
+    dot_text = f"{DOT_MARKER}\n" + build_for_drawing(scenario).GetGraphvizString(max_depth=max_depth)
     written = [dot_path]
     with staged_file(dot_path) as dot_temp:
         with open(dot_temp, "w", encoding="utf-8") as stream:

@@ -4,12 +4,8 @@ the robot cell's included: what differs between the tasks is read from the recor
 sizes and labels, whether its camera moves, its per-task ``extra`` columns and ``summary``
 entries), never from the task's name.
 
-Every output folder is written whole or not at all: into a temporary sibling
-(``.NAME.tmp-XXXX``, :func:`staged_folder`), renamed into place when complete; an earlier
-run's folder stays intact until then, and is replaced whole (no stale file of it is left
-beside the new ones). Files outside a folder (the Meshcat replay, the diagram pictures) go
-through a temporary file in their folder and ``os.replace`` (:func:`staged_file`). The command
-line checks its output paths up front (:func:`check_output_folder`, :func:`check_output_file`).
+Every output folder is written whole or not at all, with its manifest, and replaces only a
+folder that is provably the same command's (:mod:`partial_servo.output_folders`).
 """
 
 import contextlib
@@ -18,14 +14,13 @@ import gc
 import json
 import logging
 import os
-import shutil
-import tempfile
 
 import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
+from partial_servo.output_folders import staged_folder
 from partial_servo.pipeline import controller_jacobians
-from partial_servo.scenario import InsertionCell, ScenarioError, scenario_as_dict
+from partial_servo.scenario import InsertionCell, scenario_as_dict
 
 # The figure modules (matplotlib, and the cell's Drake models for its figures) are imported by
 # the writers that draw, not with this module: a run that writes no figure does not load them.
@@ -41,166 +36,6 @@ FINAL_ERROR_KEYS = {"distance": "final_distance", "position": "final_position_er
 # named with their units; other one-value extras keep their own name.
 EXTRA_COLUMNS = {"table_angle": "table_angle", "stage": "stage", "depth": "depth_m",
                  "axis_offset": "axis_offset_m", "angle_deg": "angle_deg"}
-
-
-class OutputPathError(ScenarioError):
-    """An output path that cannot be written (a bad input: the command line's exit status 2)."""
-
-
-# The files an output folder may already hold for it to be replaced whole: what the writers
-# write (and the Meshcat replay the cell's run records beside them). A folder holding anything
-# else (a user's files, subfolders: ``--out .``) is refused, never deleted.
-OUTPUT_SUFFIXES = (".json", ".csv", ".png", ".html")
-
-
-def _nearest_existing(path):
-    """The closest existing ancestor of ``path`` (``path`` itself if it exists)."""
-    path = os.path.abspath(path)
-    while not os.path.lexists(path):
-        parent = os.path.dirname(path)
-        if parent == path:
-            break
-        path = parent
-    return path
-
-
-def _check_creatable_in(path, option, target):
-    """The folder that will hold ``target`` exists, or can be created below a writable folder."""
-    anchor = _nearest_existing(path)
-    if not os.path.isdir(anchor):
-        raise OutputPathError(f"{option} {target}: {anchor} is not a folder")
-    try:  # a real probe: permissions, read-only mounts, /proc and /sys
-        os.rmdir(tempfile.mkdtemp(prefix=".partial-servo-probe-", dir=anchor))
-    except OSError as error:
-        raise OutputPathError(f"{option} {target}: cannot write in the folder {anchor} "
-                              f"({error.strerror or error})") from None
-
-
-def check_output_folder(path, option="--out"):
-    """Refuse, before any work, an output folder that cannot be written or replaced whole.
-
-    ``path`` must not be an existing file, nor the working folder or one above it; an existing
-    folder may hold only earlier outputs (plain files ending in OUTPUT_SUFFIXES); its parent
-    must exist or be creatable, and be writable (the new folder is written beside it).
-
-    Raises:
-        OutputPathError: with a one-line message naming the option and the path.
-    """
-    target = os.path.realpath(path)  # a symlinked folder: its target is replaced
-    if os.path.lexists(target) and not os.path.isdir(target):
-        raise OutputPathError(f"{option} {path}: exists and is not a folder")
-    cwd = os.path.realpath(os.getcwd())
-    if os.path.isdir(target) and (target == cwd or cwd.startswith(target.rstrip(os.sep) + os.sep)):
-        raise OutputPathError(f"{option} {path}: is the working folder or holds it; name a new folder")
-    if os.path.isdir(target):
-        for name in sorted(os.listdir(target)):
-            entry = os.path.join(target, name)
-            if not (os.path.isfile(entry) and not os.path.islink(entry) and name.endswith(OUTPUT_SUFFIXES)):
-                raise OutputPathError(
-                    f"{option} {path}: the folder holds {name!r}, which is not an earlier output "
-                    f"(an output folder is replaced whole); name a new or empty folder")
-    _check_creatable_in(os.path.dirname(target), option, path)
-
-
-def check_output_file(path, option="--out"):
-    """Refuse, before any work, an output file that cannot be written: an existing folder, a
-    folder that is a file or cannot be created, an unwritable place.
-
-    Raises:
-        OutputPathError: with a one-line message naming the option and the path.
-    """
-    target = os.path.realpath(path)
-    if os.path.isdir(target) or path.endswith(os.sep):
-        raise OutputPathError(f"{option} {path}: is a folder; name a file")
-    if os.path.lexists(target) and not os.path.isfile(target):
-        raise OutputPathError(f"{option} {path}: exists and is not a plain file")
-    _check_creatable_in(os.path.dirname(target), option, path)
-
-
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _replace_folder(new, target):
-    """Rename folder ``new`` to ``target``, replacing an existing ``target`` folder whole."""
-    if not os.path.lexists(target):
-        os.rename(new, target)
-        return
-    parent, name = os.path.split(target)
-    aside = tempfile.mkdtemp(prefix=f".{name}.old-", dir=parent)
-    old = os.path.join(aside, name)
-    os.rename(target, old)
-    try:
-        os.rename(new, target)
-    except BaseException:
-        os.rename(old, target)
-        os.rmdir(aside)
-        raise
-    shutil.rmtree(aside, ignore_errors=True)
-
-
-@contextlib.contextmanager
-def staged_folder(out_dir):
-    """Write an output folder whole: yields a temporary sibling folder of ``out_dir`` (same
-    parent, ``.NAME.tmp-XXXX``) to write into; on leaving the block without an error the
-    temporary folder replaces ``out_dir`` (an earlier folder is moved aside, the new one renamed
-    in, the old one deleted); on an error or interrupt it is deleted and ``out_dir`` is as it
-    was. A symlink to a folder stays; the folder it points to is replaced."""
-    target = os.path.realpath(out_dir)
-    parent, name = os.path.split(target)
-    existing = _nearest_existing(parent)
-    os.makedirs(parent, exist_ok=True)
-    try:
-        temp = tempfile.mkdtemp(prefix=f".{name}.tmp-", dir=parent)
-    except BaseException:
-        _remove_made_folders(parent, existing)
-        raise
-    try:
-        yield temp
-        os.chmod(temp, 0o777 & ~_umask())  # as os.mkdir would make it (mkdtemp's is 0o700)
-        _replace_folder(temp, target)
-    except BaseException:
-        shutil.rmtree(temp, ignore_errors=True)
-        _remove_made_folders(parent, existing)
-        raise
-
-
-def _remove_made_folders(folder, existing):
-    """Remove the empty folders from ``folder`` up to, not including, ``existing``."""
-    while folder != existing and folder.startswith(existing.rstrip(os.sep) + os.sep):
-        try:
-            os.rmdir(folder)
-        except OSError:
-            return
-        folder = os.path.dirname(folder)
-
-
-@contextlib.contextmanager
-def staged_file(path):
-    """Write one file whole: yields a temporary file's path in ``path``'s folder (created if
-    needed, and removed again if the write fails and it was created for it); on success it
-    replaces ``path`` by ``os.replace`` (a symlink: the file it points to)."""
-    target = os.path.realpath(path)
-    folder, name = os.path.split(target)
-    created = _nearest_existing(folder)
-    os.makedirs(folder, exist_ok=True)
-    try:
-        handle, temp = tempfile.mkstemp(prefix=f".{name}.tmp-", dir=folder)
-    except BaseException:
-        _remove_made_folders(folder, created)
-        raise
-    os.close(handle)
-    try:
-        yield temp
-        os.chmod(temp, 0o666 & ~_umask())
-        os.replace(temp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(temp)
-        _remove_made_folders(folder, created)
-        raise
 
 
 def _is_cell(scenario):
@@ -366,15 +201,16 @@ def figures(record):
     return run_figures(record)
 
 
-def write_run(record, out_dir, stage=True, draw_figures=True):
+def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
     """Write summary.json, trajectory.csv and the run's figures into out_dir; return the summary.
 
-    The folder is written whole (:func:`staged_folder`); ``stage=False``: write straight into
-    ``out_dir`` (the caller stages it, e.g. to add the Meshcat replay); ``draw_figures=False``:
-    no figure (the command line's ``--no-figures``; the cell's summary then says 0
-    ``figure_renders``)."""
+    The folder is written whole, with its manifest, and replaces only an earlier ``simulate``
+    folder (another command's with ``force``; :func:`partial_servo.output_folders.staged_folder`);
+    ``stage=False``: write straight into ``out_dir`` (the caller stages it, e.g. to add the
+    Meshcat replay); ``draw_figures=False``: no figure (the command line's ``--no-figures``; the
+    cell's summary then says 0 ``figure_renders``)."""
     if stage:
-        with staged_folder(out_dir) as folder:
+        with staged_folder(out_dir, "simulate", force=force) as folder:
             summary = write_run(record, folder, stage=False, draw_figures=draw_figures)
         _logger.info("wrote %s", out_dir)
         return summary
@@ -403,11 +239,11 @@ def scenario_value(scenario, path):
     return node
 
 
-def write_sweep(param, values, records, out_dir, row_records=None):
+def write_sweep(param, values, records, out_dir, row_records=None, force=False):
     """Write sweep.csv, fig4.png (travel and steps against the parameter, a dotted path) and,
-    given ``row_records``, fig5.png (one row per run); the folder is written whole
-    (:func:`staged_folder`)."""
-    with staged_folder(out_dir) as folder, drawing():
+    given ``row_records``, fig5.png (one row per run); the folder is written whole and replaces
+    only an earlier ``sweep`` folder (another command's with ``force``: :func:`staged_folder`)."""
+    with staged_folder(out_dir, "sweep", force=force) as folder, drawing():
         _write_sweep(param, values, records, folder, row_records)
     _logger.info("wrote %s", out_dir)
 
@@ -431,11 +267,12 @@ def _write_sweep(param, values, records, out_dir, row_records):
                     os.path.join(out_dir, "fig5.png"))
 
 
-def write_analysis(result, region, out_dir):
+def write_analysis(result, region, out_dir, force=False):
     """Write analysis.json and the analysis figures (cycle_lambda.png, cycle_camera_step.png,
     calibration.png, and region.png given the ``region`` study with its arrays); the folder is
-    written whole (:func:`staged_folder`)."""
-    with staged_folder(out_dir) as folder, drawing():
+    written whole and replaces only an earlier ``analyse`` folder (another command's with
+    ``force``: :func:`staged_folder`)."""
+    with staged_folder(out_dir, "analyse", force=force) as folder, drawing():
         _write_analysis(result, region, folder)
     _logger.info("wrote %s", out_dir)
 

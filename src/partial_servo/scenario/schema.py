@@ -304,7 +304,8 @@ def validate_simulator_config(config):
             "simulator.max_step_size and simulator.accuracy must be positive")
     require(config.target_realtime_rate >= 0.0, "simulator.target_realtime_rate must be >= 0 (0: as fast as possible)")
     require(config.start_time == 0.0, "simulator.start_time must be 0 (step j is at time j camera.period)")
-    require(not config.publish_every_time_step,
+    # Drake 1.51 has this field, newer releases do not (detected by capability, not by version).
+    require(not getattr(config, "publish_every_time_step", False),
             "simulator.publish_every_time_step must be false: the pipeline samples its loggers once per look")
 
 

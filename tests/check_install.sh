@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# A user's install, as `make check-install` runs it: the wheel built from a copy of this
+# checkout (so no stale build/ folder can leak into it), installed with pip (not editable) into
+# a fresh venv, then every subcommand run from another working folder, so the models come from
+# the installed package data and nothing from the checkout is importable:
+#   --version; simulate on every diagrams/*.yaml (3 steps); sweep; analyse --quick;
+#   campaign --trials 2 on every diagrams/campaigns/*.yaml; draw to a .dot.
+# PYTHON names the interpreter (default python3). Exits non-zero at the first failure.
+set -euo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+python=${PYTHON:-python3}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+mkdir "$tmp/src"
+if git -C "$repo" rev-parse --git-dir >/dev/null 2>&1; then
+  # The tracked files and the untracked ones git does not ignore, as they are in the work tree.
+  (cd "$repo" && git ls-files -z --cached --others --exclude-standard | xargs -0 -r sh -c \
+    'for f; do [ -e "$f" ] && printf "%s\0" "$f"; done' sh | tar --null -T - -cf -) | tar -xf - -C "$tmp/src"
+else
+  cp -R "$repo/." "$tmp/src"
+fi
+"$python" -m venv "$tmp/venv"
+"$tmp/venv/bin/pip" install --quiet --upgrade pip
+"$tmp/venv/bin/pip" wheel --quiet --no-deps -w "$tmp/wheel" "$tmp/src"
+"$tmp/venv/bin/pip" install --quiet "$tmp"/wheel/*.whl
+ps="$tmp/venv/bin/partial-servo"
+diagrams="$tmp/src/diagrams"
+mkdir "$tmp/work" && cd "$tmp/work"
+
+run() { echo "check-install: partial-servo $*"; "$ps" --quiet "$@"; }
+need() { for f; do test -s "$f" || { echo "check-install: $f was not written"; exit 1; }; done; }
+
+"$ps" --version
+for path in "$diagrams"/*.yaml; do
+  name=$(basename "$path" .yaml)
+  run simulate "$path" --set stop.max_steps=3 --out "out/$name"
+  need "out/$name/summary.json" "out/$name/trajectory.csv" "out/$name/manifest.json"
+done
+run sweep "$diagrams/point_2d.yaml" --param controller.lam --values 0.3,0.6 --out out/sweep
+need out/sweep/sweep.csv out/sweep/fig4.png out/sweep/manifest.json
+run analyse "$diagrams/rod_3d.yaml" --quick --out out/analysis
+need out/analysis/analysis.json out/analysis/manifest.json
+for path in "$diagrams"/campaigns/*.yaml; do
+  name=$(basename "$path" .yaml)
+  run campaign "$path" --trials 2 --workers 2 --out "out/campaign_$name"
+  need "out/campaign_$name/results.csv" "out/campaign_$name/report.json"
+done
+run draw "$diagrams/rod_3d.yaml" --out out/rod_3d.dot
+need out/rod_3d.dot
+echo "check-install: the installed wheel ran every subcommand from $tmp/work ($("$tmp/venv/bin/python" -c \
+  'import sys, importlib.metadata as m; print("Python %d.%d.%d," % sys.version_info[:3], "drake", m.version("drake"))'))"
