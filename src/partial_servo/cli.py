@@ -30,7 +30,7 @@ _logger = logging.getLogger("partial_servo")
 # Matches DEFAULT_HOST of partial_servo.report.meshcat (not imported here: it loads Drake).
 _MESHCAT_HOST = "localhost"
 
-EXIT_OK, EXIT_WRITE_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 EXAMPLES = {
     "simulate": ["partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
@@ -48,7 +48,9 @@ POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for t
 (the stereo pair and the robot cell use the rod's)."""
 
 EXIT_STATUS = """exit status: 0 done; 2 a bad scenario, option or output path; 1 an output could not be
-written; 130 interrupted (Ctrl-C). An output folder is replaced whole when the run completes."""
+written, or a campaign's cluster stalled; 130 interrupted (Ctrl-C). An output folder is replaced
+whole when the run completes, and only if it holds nothing but an earlier run of the same command
+(its manifest.json lists every file); --force lets another command's folder be replaced."""
 
 
 def _epilog(*commands):
@@ -358,11 +360,15 @@ _BAD_INPUT_ERRORS = (("partial_servo.scenario.schema", "ScenarioError"),
                      ("partial_servo.analysis.appendix_a", "AppendixAError"))
 
 
-def _bad_input_errors():
-    """The bad-input exception classes of the modules loaded so far: one that was not
-    imported cannot have raised, so the analysis is not imported for a ``simulate``."""
+# The exceptions that are a run that could not finish (exit status 1): a stalled cluster.
+_FAILED_RUN_ERRORS = (("partial_servo.campaign.runner", "CampaignStalled"),)
+
+
+def _loaded_errors(names=_BAD_INPUT_ERRORS):
+    """The exception classes ``names`` of the modules loaded so far: one that was not imported
+    cannot have raised, so the analysis is not imported for a ``simulate``."""
     errors = []
-    for module, name in _BAD_INPUT_ERRORS:
+    for module, name in names:
         error = getattr(sys.modules.get(module), name, None)
         if isinstance(error, type):
             errors.append(error)
@@ -407,13 +413,16 @@ def _main(argv):
         try:
             return COMMANDS[args.command](args)
         except Exception as error:
-            if isinstance(error, _bad_input_errors()):
+            if isinstance(error, _loaded_errors()):
                 _error(error)
                 return EXIT_BAD_INPUT
+            if isinstance(error, _loaded_errors(_FAILED_RUN_ERRORS)):
+                _error(error)
+                return EXIT_FAILED
             if isinstance(error, OSError):  # the output paths were checked; the disk filled, a folder went away
                 where = f"{error.filename}: " if error.filename else ""
                 _error(f"cannot write the outputs: {where}{error.strerror or error}")
-                return EXIT_WRITE_FAILED
+                return EXIT_FAILED
             raise
     finally:
         _logger.setLevel(previous)

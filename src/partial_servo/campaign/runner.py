@@ -33,6 +33,7 @@ import os
 import tempfile
 import time
 
+from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
 from partial_servo.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
 
@@ -59,11 +60,11 @@ def _base_scenario(scenario_text):
     from partial_servo.scenario import load_scenario
 
     logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
-    folder = tempfile.mkdtemp(prefix="partial-servo-campaign-")
-    path = os.path.join(folder, "scenario.yaml")
-    with open(path, "w", encoding="utf-8") as stream:
-        stream.write(scenario_text)
-    return load_scenario(path)
+    with tempfile.TemporaryDirectory(prefix="partial-servo-campaign-") as folder:
+        path = os.path.join(folder, "scenario.yaml")
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(scenario_text)
+        return load_scenario(path)
 
 
 def _finite_or_blank(value):
@@ -205,11 +206,39 @@ def _sort_table(campaign, out):
     os.replace(path + ".tmp", path)
 
 
+class CampaignStalled(RuntimeError):
+    """The cluster stopped making progress while runs were pending: no worker, every worker
+    paused (at its memory limit) or closing, or workers idle. The finished rows are kept."""
+
+
+def cluster_state(dask_scheduler):
+    """{worker address: (status name, tasks processing)} (run on the scheduler)."""
+    return {address: (state.status.name, len(state.processing)) for address, state in dask_scheduler.workers.items()}
+
+
+def stall_reason(state):
+    """Why a cluster with pending work makes no progress, from :func:`cluster_state`; None if it
+    may (some running worker is processing a task)."""
+    if not state:
+        return "the cluster has no workers (lost, or none joined)"
+    running = [processing for status, processing in state.values() if status == "running"]
+    if any(running):
+        return None
+    if running:
+        return f"{len(running)} running worker{'s' * (len(running) > 1)} but none is processing a task"
+    statuses = sorted({status for status, _ in state.values()})
+    if statuses == ["paused"]:
+        return f"every worker ({len(state)}) is paused (Dask pauses a worker at its memory limit)"
+    return f"no worker is running (statuses: {', '.join(statuses)})"
+
+
 def make_client(scheduler=None, workers=None, dashboard=False):
     """(client, cluster or None): a Client of the cluster at ``scheduler``, or of a new
     LocalCluster with ``workers`` processes (default: one per core), one thread each, bound
     to 127.0.0.1, its dashboard on 127.0.0.1:8787 only if ``dashboard`` (else the scheduler's
-    HTTP endpoint on a free port of 127.0.0.1)."""
+    HTTP endpoint on a free port of 127.0.0.1). The local workers are not daemon processes, so
+    that they can start their trial processes (:mod:`partial_servo.campaign.worker`)."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     for name in ("distributed", "bokeh", "tornado"):  # the engine's start and stop lines are noise here
@@ -220,21 +249,30 @@ def make_client(scheduler=None, workers=None, dashboard=False):
         except (OSError, TimeoutError, ValueError, TypeError) as error:
             raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
     count = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           # No dashboard (bokeh is not installed) but the scheduler's HTTP endpoint
-                           # (health, metrics), on a free loopback port: 8787 would clash with another
-                           # campaign's and warn.
-                           dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
-                           worker_dashboard_address=None, silence_logs=logging.ERROR,
-                           preload=["partial_servo.campaign.worker"])
+    with dask.config.set(LOCAL_WORKER_CONFIG):
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               # No dashboard (bokeh is not installed) but the scheduler's HTTP endpoint
+                               # (health, metrics), on a free loopback port: 8787 would clash with another
+                               # campaign's and warn.
+                               dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+                               worker_dashboard_address=None, silence_logs=logging.ERROR,
+                               preload=["partial_servo.campaign.worker"])
     client = Client(cluster)
     if dashboard:
         _logger.info("Dask dashboard: %s", client.dashboard_link)
     return client, cluster
 
 
+# Read by each Nanny when it (re)starts its worker process: workers that may have children.
+LOCAL_WORKER_CONFIG = {"distributed.worker.daemon": False}
+# How long a stalled cluster is waited on before it is reported; how often it is looked at.
+STALL_SECONDS = 30.0
+_CHECK_SECONDS = 2.0
+
+
 def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, progress=True,
-                 trial_function=run_trial, client=None):
+                 trial_function=run_trial, client=None, trials_per_process=TRIALS_PER_PROCESS,
+                 stall_seconds=STALL_SECONDS):
     """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
 
     Args:
@@ -243,15 +281,33 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
         scheduler, workers, dashboard: see :func:`make_client`.
         progress: a progress bar (trials done, failures so far, the time left).
         trial_function: the task (tests substitute one that fails on purpose); same signature
-            and row as :func:`run_trial`.
+            and row as :func:`run_trial`; importable by name (it runs in a trial process).
         client: a ``dask.distributed.Client`` to use (and leave open) instead of making one.
+        trials_per_process: trials each trial process runs before it is replaced (worker
+            memory stays bounded whatever Drake leaks: :mod:`partial_servo.campaign.worker`).
+        stall_seconds: how long the cluster may make no progress with no running worker
+            processing a task (all paused, lost, idle) before :class:`CampaignStalled`.
 
     Returns:
         {"ran": runs made now, "skipped": runs found finished, "total": all runs}.
+
+    Raises:
+        CampaignStalled: one line naming the cluster's state; every finished row is kept
+            (rerun to resume).
+
     Ctrl-C (KeyboardInterrupt) cancels the tasks and stops the workers; every finished row
     is kept, and it propagates.
     """
-    from dask.distributed import KilledWorker, as_completed
+    import dask
+
+    with dask.config.set(LOCAL_WORKER_CONFIG):
+        return _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_function, client,
+                             TrialProcesses(trials_per_process), stall_seconds)
+
+
+def _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_function, client, plugin,
+                  stall_seconds):
+    import dask
     from tqdm import tqdm
 
     own = client is None
@@ -266,7 +322,6 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     todo = [(trial, name) for trial in range(campaign.trials) for name in campaign.variants
             if (trial, name) not in finished]
     total = campaign.trials * len(campaign.variants)
-    names = columns(campaign)
     ran = 0
     if not todo and own and scheduler:
         client.close()
@@ -278,39 +333,16 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
         futures = {}
         bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
+            client.register_plugin(plugin)
             tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
-            for trial, name in todo:
-                future = client.submit(trial_function, campaign.scenario_text, trial, name,
-                                       campaign.overrides(trial, name), key=f"trial-{trial}-{name}-{tag}",
-                                       pure=False)
-                futures[future] = (trial, name)
-            failures, synced = 0, time.monotonic()
+            with dask.annotate(executor=TRIAL_EXECUTOR):
+                for trial, name in todo:
+                    future = client.submit(trial_function, campaign.scenario_text, trial, name,
+                                           campaign.overrides(trial, name), key=f"trial-{trial}-{name}-{tag}",
+                                           pure=False)
+                    futures[future] = (trial, name)
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
-                for future in as_completed(futures):
-                    trial, name = futures[future]
-                    try:
-                        row = future.result()
-                    except Exception as error:
-                        # The task erred (the trial function raised, or its worker was lost too
-                        # often: KilledWorker): a crash row. Anything else (a lost scheduler, a
-                        # cancelled task) is the engine's: it propagates, and the trial stays
-                        # unfinished, to run again on resume.
-                        if future.status != "error" and not isinstance(error, KilledWorker):
-                            raise
-                        row = {"trial": trial, "variant": name, "status": "crash",
-                               "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
-                    row.update(campaign.draws(trial))
-                    table.write(_line(row, names))
-                    table.flush()  # in the kernel: a killed process loses no row
-                    if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
-                        os.fsync(table.fileno())
-                        synced = time.monotonic()
-                    ran += 1
-                    failures += row.get("status") != "ok" or not row.get("converged")
-                    bar.update(1)
-                    bar.set_postfix(failures=failures)
-                    future.release()
-                os.fsync(table.fileno())
+                ran = _collect(campaign, client, futures, table, bar, stall_seconds, out)
         except BaseException:
             logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet teardown after Ctrl-C
             client.cancel(list(futures))
@@ -324,3 +356,57 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     if len(finished) + ran >= total:
         _sort_table(campaign, out)
     return {"ran": ran, "skipped": len(finished), "total": total}
+
+
+def _collect(campaign, client, futures, table, bar, stall_seconds, out):
+    """Append each finished run's row to ``table`` as it comes; return the runs written.
+    Watches the cluster while nothing finishes (:func:`stall_reason`)."""
+    from dask.distributed import KilledWorker, as_completed
+
+    names = columns(campaign)
+    ran = failures = 0
+    synced = checked = time.monotonic()
+    stalled_since = None
+    pending = as_completed(futures)
+    while not pending.is_empty():
+        batch = pending.next_batch(block=False)
+        if not batch:
+            now = time.monotonic()
+            if now - checked >= _CHECK_SECONDS:
+                checked = now
+                reason = stall_reason(client.run_on_scheduler(cluster_state))
+                stalled_since = None if reason is None else (stalled_since or now)
+                if reason is not None and now - stalled_since >= stall_seconds:
+                    raise CampaignStalled(
+                        f"campaign stalled: {reason}, for {now - stalled_since:.0f} s with {len(futures) - ran} "
+                        f"runs pending; the {ran} runs finished now are in {os.path.join(out, TABLE)} "
+                        "(run the same command again to resume)")
+            time.sleep(0.02)
+            continue
+        stalled_since, checked = None, time.monotonic()
+        for future in batch:
+            trial, name = futures[future]
+            try:
+                row = future.result()
+            except Exception as error:
+                # The task erred (the trial function raised, or its worker was lost too often:
+                # KilledWorker): a crash row. Anything else (a lost scheduler, a cancelled task)
+                # is the engine's: it propagates, and the trial stays unfinished, to run again on
+                # resume.
+                if future.status != "error" and not isinstance(error, KilledWorker):
+                    raise
+                row = {"trial": trial, "variant": name, "status": "crash",
+                       "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
+            row.update(campaign.draws(trial))
+            table.write(_line(row, names))
+            table.flush()  # in the kernel: a killed process loses no row
+            if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
+                os.fsync(table.fileno())
+                synced = time.monotonic()
+            ran += 1
+            failures += row.get("status") != "ok" or not row.get("converged")
+            bar.update(1)
+            bar.set_postfix(failures=failures)
+            future.release()
+    os.fsync(table.fileno())
+    return ran
