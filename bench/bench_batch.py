@@ -64,8 +64,11 @@ def time_run(scenario, p0, steps, kernel, count=1):
     for _ in range(count):
         result = run_batch(scenario, p0=p0, steps=steps, kernel=kernel)
     scale = 1e6 / (count * len(p0) * steps)
-    return ((time.perf_counter() - wall) * scale, (time.process_time() - cpu) * scale,
-            float(np.mean(result.steps >= 0)))
+    return (
+        (time.perf_counter() - wall) * scale,
+        (time.process_time() - cpu) * scale,
+        float(np.mean(result.steps >= 0)),
+    )
 
 
 def timings(scenario, runs, repeats):
@@ -83,10 +86,16 @@ def timings(scenario, runs, repeats):
                 continue
             wall, cpu, converged = time_run(scenario, p0, steps, kernel, count)
             _logger.info("%-12s repeat %d: %.4f us per trial-step (wall), %.4f (cpu)", name, repeat + 1, wall, cpu)
-            entry = best.setdefault(name, {"wall_us": np.inf, "cpu_us": np.inf, "steps": steps,
-                                           "batch": len(p0), "calls": count, "repeats": 0})
-            entry.update(wall_us=min(entry["wall_us"], wall), cpu_us=min(entry["cpu_us"], cpu),
-                         converged=converged, repeats=entry["repeats"] + 1)
+            entry = best.setdefault(
+                name,
+                {"wall_us": np.inf, "cpu_us": np.inf, "steps": steps, "batch": len(p0), "calls": count, "repeats": 0},
+            )
+            entry.update(
+                wall_us=min(entry["wall_us"], wall),
+                cpu_us=min(entry["cpu_us"], cpu),
+                converged=converged,
+                repeats=entry["repeats"] + 1,
+            )
     return best
 
 
@@ -94,8 +103,10 @@ def ratios(general, fast):
     """{"general_over_fast", "general_over_fast_cpu"}: the speed-up in wall and CPU time."""
     if general is None:
         return {"general_over_fast": None, "general_over_fast_cpu": None}
-    return {"general_over_fast": general["wall_us"] / fast["wall_us"],
-            "general_over_fast_cpu": general["cpu_us"] / fast["cpu_us"]}
+    return {
+        "general_over_fast": general["wall_us"] / fast["wall_us"],
+        "general_over_fast_cpu": general["cpu_us"] / fast["cpu_us"],
+    }
 
 
 def maxrss_mib():
@@ -122,14 +133,33 @@ def memory_worker(args):
     run_batch(scenario, p0=p0, steps=args.memory_steps, kernel=args.kernel)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    print(json.dumps({"kernel": args.kernel, "batch": LARGE, "steps": args.memory_steps,
-                      "maxrss_before_mib": before, "maxrss_mib": after, "maxrss_increase_mib": after - before,
-                      "tracemalloc_peak_mib": peak / MIB}))
+    print(
+        json.dumps(
+            {
+                "kernel": args.kernel,
+                "batch": LARGE,
+                "steps": args.memory_steps,
+                "maxrss_before_mib": before,
+                "maxrss_mib": after,
+                "maxrss_increase_mib": after - before,
+                "tracemalloc_peak_mib": peak / MIB,
+            }
+        )
+    )
 
 
 def memory_of(kernel, args):
-    command = [sys.executable, os.path.abspath(__file__), "--memory-worker", "--kernel", kernel,
-               "--memory-steps", str(args.memory_steps), "--pixel-noise", str(args.pixel_noise)]
+    command = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--memory-worker",
+        "--kernel",
+        kernel,
+        "--memory-steps",
+        str(args.memory_steps),
+        "--pixel-noise",
+        str(args.pixel_noise),
+    ]
     _logger.info("memory of the %s path at N=%d (%d steps) in a subprocess", kernel, LARGE, args.memory_steps)
     output = subprocess.run(command, check=True, capture_output=True, text=True)
     return json.loads(output.stdout.strip().splitlines()[-1])
@@ -138,14 +168,20 @@ def memory_of(kernel, args):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench", help="folder for bench_batch.json (default out/bench)")
-    parser.add_argument("--steps", type=int, default=100,
-                        help="look-and-move steps per run (default 100, as bench_kinematic.py)")
-    parser.add_argument("--general-steps-1m", type=int, default=10,
-                        help="steps of the general path's 1M run (default 10)")
+    parser.add_argument(
+        "--steps", type=int, default=100, help="look-and-move steps per run (default 100, as bench_kinematic.py)"
+    )
+    parser.add_argument(
+        "--general-steps-1m", type=int, default=10, help="steps of the general path's 1M run (default 10)"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats; the best is kept (default 3)")
     parser.add_argument("--memory-steps", type=int, default=3, help="steps of the 1M memory runs (default 3)")
-    parser.add_argument("--pixel-noise", type=float, default=0.0,
-                        help="camera.pixel_noise [px] of every run (default 0, the scenario's)")
+    parser.add_argument(
+        "--pixel-noise",
+        type=float,
+        default=0.0,
+        help="camera.pixel_noise [px] of every run (default 0, the scenario's)",
+    )
     parser.add_argument("--skip-general-1m", action="store_true", help="leave out the general path's 1M runs")
     parser.add_argument("--memory-worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--kernel", default="fast", help=argparse.SUPPRESS)
@@ -162,9 +198,11 @@ def main():
     small, large = initial_errors(scenario, SMALL), initial_errors(scenario, LARGE)
     # The fast path's 10k runs go LARGE // SMALL at a time: as much work as one 1M run, so that
     # the 1M / 10k ratio compares runs of the same length under the same load.
-    runs = {"general 10k": (small, args.steps, "general", args.repeats, 1),
-            "fast 10k": (small, args.steps, "fast", args.repeats, LARGE // SMALL),
-            "fast 1M": (large, args.steps, "fast", args.repeats, 1)}
+    runs = {
+        "general 10k": (small, args.steps, "general", args.repeats, 1),
+        "fast 10k": (small, args.steps, "fast", args.repeats, LARGE // SMALL),
+        "fast 1M": (large, args.steps, "fast", args.repeats, 1),
+    }
     if not args.skip_general_1m:
         runs["general 1M"] = (large, args.general_steps_1m, "general", 1, 1)
     best = timings(scenario, runs, args.repeats)
@@ -173,7 +211,7 @@ def main():
     general_large = best.get("general 1M")
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
-                   f"numpy {np.__version__}",
+        f"numpy {np.__version__}",
         "scenario": "diagrams/rod_3d.yaml" + (f", pixel_noise {args.pixel_noise}" if args.pixel_noise else ""),
         "time_per_trial_step": "time of one run_batch / (N * steps) [us], best of the repeats; one process",
         "batch_10k": dict(general=general_small, fast=fast_small, **ratios(general_small, fast_small)),
@@ -184,20 +222,33 @@ def main():
     }
     print(f"numpy batch twin, diagrams/rod_3d.yaml, {result['machine']}")
     print("us per trial-step, best of the repeats, wall (cpu):")
-    print(f"  N = {SMALL:>9,d}: general {general_small['wall_us']:.4f} ({general_small['cpu_us']:.4f}), "
-          f"fast {fast_small['wall_us']:.4f} ({fast_small['cpu_us']:.4f}), {args.steps} steps; general / fast "
-          f"{result['batch_10k']['general_over_fast']:.1f} ({result['batch_10k']['general_over_fast_cpu']:.1f})")
-    general_text = (f"general {general_large['wall_us']:.4f} ({general_large['cpu_us']:.4f}) in "
-                    f"{args.general_steps_1m} steps, " if general_large else "")
-    ratio_text = (f"; general / fast {result['batch_1m']['general_over_fast']:.1f} "
-                  f"({result['batch_1m']['general_over_fast_cpu']:.1f})" if general_large else "")
-    print(f"  N = {LARGE:>9,d}: {general_text}fast {fast_large['wall_us']:.4f} ({fast_large['cpu_us']:.4f}) in "
-          f"{args.steps} steps{ratio_text}")
+    print(
+        f"  N = {SMALL:>9,d}: general {general_small['wall_us']:.4f} ({general_small['cpu_us']:.4f}), "
+        f"fast {fast_small['wall_us']:.4f} ({fast_small['cpu_us']:.4f}), {args.steps} steps; general / fast "
+        f"{result['batch_10k']['general_over_fast']:.1f} ({result['batch_10k']['general_over_fast_cpu']:.1f})"
+    )
+    general_text = (
+        f"general {general_large['wall_us']:.4f} ({general_large['cpu_us']:.4f}) in {args.general_steps_1m} steps, "
+        if general_large
+        else ""
+    )
+    ratio_text = (
+        f"; general / fast {result['batch_1m']['general_over_fast']:.1f} "
+        f"({result['batch_1m']['general_over_fast_cpu']:.1f})"
+        if general_large
+        else ""
+    )
+    print(
+        f"  N = {LARGE:>9,d}: {general_text}fast {fast_large['wall_us']:.4f} ({fast_large['cpu_us']:.4f}) in "
+        f"{args.steps} steps{ratio_text}"
+    )
     print(f"  fast path, 1M / 10k: {result['fast_1m_over_10k']:.3f} ({result['fast_1m_over_10k_cpu']:.3f})")
     for kernel, entry in memory.items():
-        print(f"  memory of the {kernel} path at 1M: peak RSS {entry['maxrss_mib']:.0f} MiB "
-              f"({entry['maxrss_before_mib']:.0f} before the run: imports and p0), "
-              f"tracemalloc peak {entry['tracemalloc_peak_mib']:.0f} MiB")
+        print(
+            f"  memory of the {kernel} path at 1M: peak RSS {entry['maxrss_mib']:.0f} MiB "
+            f"({entry['maxrss_before_mib']:.0f} before the run: imports and p0), "
+            f"tracemalloc peak {entry['tracemalloc_peak_mib']:.0f} MiB"
+        )
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_batch.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)

@@ -31,7 +31,9 @@ CAMPAIGN = os.path.join(HERE, "..", "diagrams", "campaigns", "rod_3d_policies.ya
 
 def in_process(campaign):
     total = 0.0
-    run_trial(campaign.scenario_text, 0, next(iter(campaign.variants)), campaign.overrides(0, next(iter(campaign.variants))))
+    run_trial(
+        campaign.scenario_text, 0, next(iter(campaign.variants)), campaign.overrides(0, next(iter(campaign.variants)))
+    )
     for trial in range(campaign.trials):
         for name in campaign.variants:
             total += run_trial(campaign.scenario_text, trial, name, campaign.overrides(trial, name))["wall_s"]
@@ -43,8 +45,11 @@ def on_cluster(campaign, workers):
     client, cluster = make_client(workers=workers)
     folder = tempfile.mkdtemp(prefix="bench-campaign-")
     try:
-        warm = [client.submit(run_trial, campaign.scenario_text, 0, name, campaign.overrides(0, name), pure=False)
-                for name in campaign.variants for _ in range(workers)]
+        warm = [
+            client.submit(run_trial, campaign.scenario_text, 0, name, campaign.overrides(0, name), pure=False)
+            for name in campaign.variants
+            for _ in range(workers)
+        ]
         client.gather(warm)
         start = time.perf_counter()
         run_campaign(campaign, os.path.join(folder, "out"), progress=False, client=client)
@@ -71,17 +76,26 @@ def main():
     overhead = (2.0 * wall_2 - own_2) / runs
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "campaign": "diagrams/campaigns/rod_3d_policies.yaml", "runs": runs,
-        "in_process_s": serial, "mean_trial_s_in_process": serial / runs,
-        "one_worker_wall_s": wall_1, "two_workers_wall_s": wall_2, "mean_trial_s_on_two_workers": mean_trial,
-        "overhead_per_trial_s": overhead, "overhead_fraction": overhead / mean_trial,
+        "campaign": "diagrams/campaigns/rod_3d_policies.yaml",
+        "runs": runs,
+        "in_process_s": serial,
+        "mean_trial_s_in_process": serial / runs,
+        "one_worker_wall_s": wall_1,
+        "two_workers_wall_s": wall_2,
+        "mean_trial_s_on_two_workers": mean_trial,
+        "overhead_per_trial_s": overhead,
+        "overhead_fraction": overhead / mean_trial,
         "throughput_two_over_one": wall_1 / wall_2,
         "targets": "overhead_fraction <= 0.10, throughput_two_over_one >= 1.7",
     }
-    print(f"{runs} runs: in process {serial:.2f} s ({1000 * serial / runs:.1f} ms a run); 1 worker {wall_1:.2f} s, "
-          f"2 workers {wall_2:.2f} s")
-    print(f"  engine overhead per run with 2 workers: {1000 * overhead:.2f} ms = {100 * overhead / mean_trial:.1f} % "
-          f"of a run's {1000 * mean_trial:.1f} ms (target <= 10 %)")
+    print(
+        f"{runs} runs: in process {serial:.2f} s ({1000 * serial / runs:.1f} ms a run); 1 worker {wall_1:.2f} s, "
+        f"2 workers {wall_2:.2f} s"
+    )
+    print(
+        f"  engine overhead per run with 2 workers: {1000 * overhead:.2f} ms = {100 * overhead / mean_trial:.1f} % "
+        f"of a run's {1000 * mean_trial:.1f} ms (target <= 10 %)"
+    )
     print(f"  throughput 2 workers / 1 worker: {wall_1 / wall_2:.2f} (target >= 1.7)")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_campaign.json"), "w", encoding="utf-8") as stream:

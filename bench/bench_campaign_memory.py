@@ -78,8 +78,18 @@ def main():
     args = parser.parse_args()
     executable = os.path.join(os.path.dirname(sys.executable), "partial-servo")
     folder = tempfile.mkdtemp(prefix="bench-campaign-memory-")
-    command = [executable, "campaign", args.campaign, "--trials", str(args.trials), "--workers", str(args.workers),
-               "--out", os.path.join(folder, "out"), "--quiet"]
+    command = [
+        executable,
+        "campaign",
+        args.campaign,
+        "--trials",
+        str(args.trials),
+        "--workers",
+        str(args.workers),
+        "--out",
+        os.path.join(folder, "out"),
+        "--quiet",
+    ]
     print("running:", " ".join(command), flush=True)
     peaks = {"client": 0, "worker": {}, "trial": {}, "worker_with_trial": {}}
     trial_processes = set()
@@ -106,8 +116,11 @@ def main():
                 last_report = time.perf_counter()
                 table = os.path.join(folder, "out", "results.csv")
                 rows = sum(1 for _ in open(table)) - 1 if os.path.exists(table) else 0
-                print(f"{last_report - start:7.0f} s: {rows} rows; now " + ", ".join(
-                    f"worker {pid} {rss / MIB:.0f} MiB" for pid, rss in sorted(by_worker.items())), flush=True)
+                print(
+                    f"{last_report - start:7.0f} s: {rows} rows; now "
+                    + ", ".join(f"worker {pid} {rss / MIB:.0f} MiB" for pid, rss in sorted(by_worker.items())),
+                    flush=True,
+                )
             time.sleep(1.0)
         _, err = process.communicate()
         wall = time.perf_counter() - start
@@ -118,15 +131,23 @@ def main():
             process.kill()
         shutil.rmtree(folder, ignore_errors=True)
     result = {
-        "campaign": os.path.relpath(args.campaign), "trials": args.trials, "workers": args.workers,
-        "exit_status": process.returncode, "stderr_tail": err.strip().splitlines()[-3:],
-        "rows": rows, "runs_expected": 4 * args.trials, "wall_s": wall, "runs_per_s": rows / wall,
+        "campaign": os.path.relpath(args.campaign),
+        "trials": args.trials,
+        "workers": args.workers,
+        "exit_status": process.returncode,
+        "stderr_tail": err.strip().splitlines()[-3:],
+        "rows": rows,
+        "runs_expected": 4 * args.trials,
+        "wall_s": wall,
+        "runs_per_s": rows / wall,
         "peak_client_mib": peaks["client"] / MIB,
         "peak_worker_mib": max(peaks["worker"].values(), default=0) / MIB,
         "peak_trial_process_mib": max(peaks["trial"].values(), default=0) / MIB,
         "peak_worker_with_trial_process_mib": max(peaks["worker_with_trial"].values(), default=0) / MIB,
-        "worker_processes": len(peaks["worker"]), "trial_processes": len(trial_processes),
-        "python": platform.python_version(), "drake": importlib.metadata.version("drake"),
+        "worker_processes": len(peaks["worker"]),
+        "trial_processes": len(trial_processes),
+        "python": platform.python_version(),
+        "drake": importlib.metadata.version("drake"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
     }
     for key, value in result.items():

@@ -38,10 +38,13 @@ def draws(scenario, rng):
     p0 = np.asarray(scenario.task.p0, float)
     while True:
         start = p0 + np.concatenate([rng.uniform(-0.04, 0.04, 3), rng.uniform(-0.3, 0.3, 2)])
-        yield {"task.p0": [float(v) for v in start], "camera.theta0": float(rng.uniform(-3.0, 3.0)),
-               "calibration.r_error": float(rng.uniform(-0.1, 0.1)),
-               "calibration.f_error": float(rng.uniform(-0.1, 0.1)),
-               "calibration.base_to_table_error": float(rng.uniform(-0.02, 0.02))}
+        yield {
+            "task.p0": [float(v) for v in start],
+            "camera.theta0": float(rng.uniform(-3.0, 3.0)),
+            "calibration.r_error": float(rng.uniform(-0.1, 0.1)),
+            "calibration.f_error": float(rng.uniform(-0.1, 0.1)),
+            "calibration.base_to_table_error": float(rng.uniform(-0.02, 0.02)),
+        }
 
 
 def reproducer(path, overrides, base_sets=()):
@@ -52,11 +55,18 @@ def reproducer(path, overrides, base_sets=()):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default=DEFAULT, help="the cell's scenario file (default diagrams/rod_insertion.yaml)")
+    parser.add_argument(
+        "--scenario", default=DEFAULT, help="the cell's scenario file (default diagrams/rod_insertion.yaml)"
+    )
     parser.add_argument("--starts", type=int, default=60, help="how many accepted starts to run (default 60)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the draws (default 2026)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override the scenario file's values (repeatable), e.g. task.plant.time_step=0.002")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override the scenario file's values (repeatable), e.g. task.plant.time_step=0.002",
+    )
     parser.add_argument("--out", default="out/bench", help="folder for cell_starts_<name>.json (default out/bench)")
     args = parser.parse_args()
     base = load_scenario(args.scenario, args.set)
@@ -74,56 +84,82 @@ def main():
                 refused += 1
                 continue
             s = record.summary
-            runs.append({"overrides": overrides, "inserted": s["inserted"], "jammed": s["jammed"],
-                         "converged": record.converged, "looks": int(s["renders"]),
-                         "first_contact_step": s["first_contact_step"],
-                         "max_contact_force_n": s["max_contact_force_n"],
-                         "max_axis_offset_mm": s["max_axis_offset_mm"], "clearance_mm": s["clearance_mm"],
-                         "insertion_step": s["insertion_step"],
-                         "max_settling_error_rad": s["max_settling_error_rad"],
-                         "max_settling_error_mm": s["max_settling_error_mm"],
-                         "max_table_settling_error_rad": s["max_table_settling_error_rad"],
-                         "unsettled_images": s["unsettled_images"],
-                         "wall_s": record.timing["simulation_s"],
-                         "ms_per_look": 1000.0 * record.timing["simulation_s"] / max(int(record.step.size), 1)})
+            runs.append(
+                {
+                    "overrides": overrides,
+                    "inserted": s["inserted"],
+                    "jammed": s["jammed"],
+                    "converged": record.converged,
+                    "looks": int(s["renders"]),
+                    "first_contact_step": s["first_contact_step"],
+                    "max_contact_force_n": s["max_contact_force_n"],
+                    "max_axis_offset_mm": s["max_axis_offset_mm"],
+                    "clearance_mm": s["clearance_mm"],
+                    "insertion_step": s["insertion_step"],
+                    "max_settling_error_rad": s["max_settling_error_rad"],
+                    "max_settling_error_mm": s["max_settling_error_mm"],
+                    "max_table_settling_error_rad": s["max_table_settling_error_rad"],
+                    "unsettled_images": s["unsettled_images"],
+                    "wall_s": record.timing["simulation_s"],
+                    "ms_per_look": 1000.0 * record.timing["simulation_s"] / max(int(record.step.size), 1),
+                }
+            )
             bar.update(1)
             bar.set_postfix(failed=sum(not r["inserted"] for r in runs))
     looks = np.array([r["looks"] for r in runs if r["inserted"]])
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "scenario": os.path.relpath(args.scenario), "overrides": args.set,
-        "time_step_s": base.task.plant.time_step, "camera_period_s": base.camera.period,
-        "starts": len(runs), "seed": args.seed,
+        "scenario": os.path.relpath(args.scenario),
+        "overrides": args.set,
+        "time_step_s": base.task.plant.time_step,
+        "camera_period_s": base.camera.period,
+        "starts": len(runs),
+        "seed": args.seed,
         "refused_starts": refused,
-        "inserted": sum(r["inserted"] for r in runs), "jammed": sum(r["jammed"] for r in runs),
+        "inserted": sum(r["inserted"] for r in runs),
+        "jammed": sum(r["jammed"] for r in runs),
         "touched": sum(r["first_contact_step"] is not None for r in runs),
         "beyond_clearance": sum(r["max_axis_offset_mm"] > r["clearance_mm"] for r in runs),
         "max_axis_offset_mm": max(r["max_axis_offset_mm"] for r in runs),
-        "looks": ({"median": float(np.median(looks)), "p95": float(np.percentile(looks, 95)), "max": int(looks.max())}
-                  if looks.size else None),
+        "looks": (
+            {"median": float(np.median(looks)), "p95": float(np.percentile(looks, 95)), "max": int(looks.max())}
+            if looks.size
+            else None
+        ),
         "max_settling_error_rad": max(r["max_settling_error_rad"] for r in runs),
         "max_settling_error_mm": max(r["max_settling_error_mm"] for r in runs),
         "max_table_settling_error_rad": max(r["max_table_settling_error_rad"] for r in runs),
         "unsettled_images": sum(r["unsettled_images"] for r in runs),
         "ms_per_look_median": float(np.median([r["ms_per_look"] for r in runs])),
         "wall_s": time.perf_counter() - start_time,
-        "failures": [dict(r, reproducer=reproducer(args.scenario, r["overrides"], args.set)) for r in runs
-                     if not r["inserted"] or r["max_axis_offset_mm"] > r["clearance_mm"]],
+        "failures": [
+            dict(r, reproducer=reproducer(args.scenario, r["overrides"], args.set))
+            for r in runs
+            if not r["inserted"] or r["max_axis_offset_mm"] > r["clearance_mm"]
+        ],
         "runs": runs,
     }
-    print(f"{result['scenario']}: {result['inserted']}/{result['starts']} inserted, {result['jammed']} jammed, "
-          f"{result['touched']} touched, {result['beyond_clearance']} beyond the clearance "
-          f"(largest axis offset {result['max_axis_offset_mm']:.2f} mm); {refused} starts refused")
+    print(
+        f"{result['scenario']}: {result['inserted']}/{result['starts']} inserted, {result['jammed']} jammed, "
+        f"{result['touched']} touched, {result['beyond_clearance']} beyond the clearance "
+        f"(largest axis offset {result['max_axis_offset_mm']:.2f} mm); {refused} starts refused"
+    )
     if result["looks"]:
-        print(f"  looks to full depth: median {result['looks']['median']:.0f}, p95 {result['looks']['p95']:.1f}, "
-              f"max {result['looks']['max']}")
-    print(f"  settling at the images (time step {base.task.plant.time_step:g} s, period {base.camera.period:g} s): "
-          f"arm {result['max_settling_error_rad']:.2e} rad (the rod's end {result['max_settling_error_mm']:.3f} mm), "
-          f"table {result['max_table_settling_error_rad']:.2e} rad, "
-          f"{result['unsettled_images']} unsettled images; {result['ms_per_look_median']:.1f} ms per look (median)")
+        print(
+            f"  looks to full depth: median {result['looks']['median']:.0f}, p95 {result['looks']['p95']:.1f}, "
+            f"max {result['looks']['max']}"
+        )
+    print(
+        f"  settling at the images (time step {base.task.plant.time_step:g} s, period {base.camera.period:g} s): "
+        f"arm {result['max_settling_error_rad']:.2e} rad (the rod's end {result['max_settling_error_mm']:.3f} mm), "
+        f"table {result['max_table_settling_error_rad']:.2e} rad, "
+        f"{result['unsettled_images']} unsettled images; {result['ms_per_look_median']:.1f} ms per look (median)"
+    )
     for failure in result["failures"]:
-        print(f"  {'inserted' if failure['inserted'] else 'FAILED'} offset {failure['max_axis_offset_mm']:.2f} mm: "
-              f"{failure['reproducer']}")
+        print(
+            f"  {'inserted' if failure['inserted'] else 'FAILED'} offset {failure['max_axis_offset_mm']:.2f} mm: "
+            f"{failure['reproducer']}"
+        )
     os.makedirs(args.out, exist_ok=True)
     name = os.path.splitext(os.path.basename(args.scenario))[0]
     if args.set:

@@ -56,9 +56,17 @@ def numpy_seconds_per_step(scenario, repeats):
     best, steps = float("inf"), 0
     for _ in range(repeats):
         start = time.perf_counter()
-        result = ibvs.servo_loop(task.object_points(), task.initial_pose(), task.goal_pose(), scenario.controller.lam,
-                                 scenario.camera.period, task.interaction, scenario.stop.eps, scenario.stop.max_steps,
-                                 scenario.controller.rank_tolerance)
+        result = ibvs.servo_loop(
+            task.object_points(),
+            task.initial_pose(),
+            task.goal_pose(),
+            scenario.controller.lam,
+            scenario.camera.period,
+            task.interaction,
+            scenario.stop.eps,
+            scenario.stop.max_steps,
+            scenario.controller.rank_tolerance,
+        )
         steps = result["steps"] + 1
         best = min(best, (time.perf_counter() - start) / steps)
     return best, steps
@@ -88,8 +96,7 @@ def cpu_model():
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench", help="folder for bench_ibvs.json (default out/bench)")
-    parser.add_argument("--steps", type=int, default=2000,
-                        help="periods of the bare Drake diagram run (default 2000)")
+    parser.add_argument("--steps", type=int, default=2000, help="periods of the bare Drake diagram run (default 2000)")
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each; the best is kept (default 3)")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
@@ -101,17 +108,26 @@ def main():
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "processor": cpu_model(),
         "scenario": "diagrams/ibvs_4points.yaml",
-        "diagram_seconds_per_step": diagram, "diagram_steps": args.steps,
-        "pipeline_seconds_per_step": pipeline, "pipeline_steps": pipeline_steps,
-        "numpy_seconds_per_step": numpy, "numpy_steps": numpy_steps,
+        "diagram_seconds_per_step": diagram,
+        "diagram_steps": args.steps,
+        "pipeline_seconds_per_step": pipeline,
+        "pipeline_steps": pipeline_steps,
+        "numpy_seconds_per_step": numpy,
+        "numpy_steps": numpy_steps,
         "diagram_over_numpy": diagram / numpy,
     }
     print(f"Drake diagram (Simulator)  : {1e6 * diagram:9.1f} us/step ({args.steps} steps)")
     print(f"pipeline.run (monitor+logs): {1e6 * pipeline:9.1f} us/step ({pipeline_steps} steps)")
     print(f"numpy twin                 : {1e6 * numpy:9.1f} us/step ({numpy_steps} steps)")
     if visp is not None:
-        result.update({"visp_seconds_per_step": visp[0], "visp_steps": visp[1], "visp_version": visp[2],
-                       "diagram_over_visp": diagram / visp[0]})
+        result.update(
+            {
+                "visp_seconds_per_step": visp[0],
+                "visp_steps": visp[1],
+                "visp_version": visp[2],
+                "diagram_over_visp": diagram / visp[0],
+            }
+        )
         print(f"{'ViSP ' + visp[2] + ' (C++ peer)':27s}: {1e6 * visp[0]:9.1f} us/step ({visp[1]} steps)")
     else:
         print("ViSP peer not built (sh bench/peers/build.sh): left out")

@@ -136,10 +136,16 @@ def measure(scenario):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench", help="folder for bench_insertion.json (default out/bench)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="measure this many times and keep the fastest look (default 3)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override diagrams/rod_insertion.yaml (repeatable), e.g. task.plant.time_step=0.002")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="measure this many times and keep the fastest look (default 3)"
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override diagrams/rod_insertion.yaml (repeatable), e.g. task.plant.time_step=0.002",
+    )
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO, args.set)
     repeats = [measure(scenario) for _ in range(max(args.repeats, 1))]
@@ -151,39 +157,68 @@ def main():
     task = scenario.task
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "scenario": "diagrams/rod_insertion.yaml", "overrides": args.set, "image": [task.width, task.height],
-        "inserted": summary["inserted"], "steps": int(record.step.size),
-        "wall_time_s": timing["build_s"] + simulation, "build_time_s": timing["build_s"],
-        "simulation_time_s": simulation, "renders": summary["renders"],
-        "simulated_time_s": timing["simulated_time_s"], "real_time_factor": timing["real_time_factor"],
+        "scenario": "diagrams/rod_insertion.yaml",
+        "overrides": args.set,
+        "image": [task.width, task.height],
+        "inserted": summary["inserted"],
+        "steps": int(record.step.size),
+        "wall_time_s": timing["build_s"] + simulation,
+        "build_time_s": timing["build_s"],
+        "simulation_time_s": simulation,
+        "renders": summary["renders"],
+        "simulated_time_s": timing["simulated_time_s"],
+        "real_time_factor": timing["real_time_factor"],
         "per_step_s": per_step,
         "per_step_method": "total from pipeline.run; render, measurement, IK and the contact monitor "
-                           "re-timed outside the systems on the logged states; plant and framework the remainder",
+        "re-timed outside the systems on the logged states; plant and framework the remainder",
         "contact": {key: summary.get(key) for key in ("first_contact_step", "max_contact_force_n", "jammed")},
-        "time_step_s": task.plant.time_step, "camera_period_s": scenario.camera.period,
+        "time_step_s": task.plant.time_step,
+        "camera_period_s": scenario.camera.period,
         "plant_steps_per_look": round(scenario.camera.period / task.plant.time_step),
-        "per_look_s": look, "render_s": render, "crossing_points_s": crossing,
+        "per_look_s": look,
+        "render_s": render,
+        "crossing_points_s": crossing,
         "look_over_render_and_crossing": ratio,
-        "look_over_render_and_crossing_median": float(np.median([p["total"] / (p["render"] + p["image_measurement"])
-                                                                 for _, p in repeats])),
-        "settling": {key: summary.get(key) for key in ("max_settling_error_rad", "max_settling_error_mm",
-                                                        "max_table_settling_error_rad", "unsettled_images")},
-        "insertion": {key: summary.get(key) for key in ("insertion_step", "max_axis_offset_mm", "insertion_depth_mm",
-                                                         "final_angle_error_deg")},
-        "repeats": [{"per_look_s": p["total"], "render_s": p["render"], "crossing_points_s": p["image_measurement"],
-                     "look_over_render_and_crossing": p["total"] / (p["render"] + p["image_measurement"])}
-                    for _, p in repeats],
+        "look_over_render_and_crossing_median": float(
+            np.median([p["total"] / (p["render"] + p["image_measurement"]) for _, p in repeats])
+        ),
+        "settling": {
+            key: summary.get(key)
+            for key in (
+                "max_settling_error_rad",
+                "max_settling_error_mm",
+                "max_table_settling_error_rad",
+                "unsettled_images",
+            )
+        },
+        "insertion": {
+            key: summary.get(key)
+            for key in ("insertion_step", "max_axis_offset_mm", "insertion_depth_mm", "final_angle_error_deg")
+        },
+        "repeats": [
+            {
+                "per_look_s": p["total"],
+                "render_s": p["render"],
+                "crossing_points_s": p["image_measurement"],
+                "look_over_render_and_crossing": p["total"] / (p["render"] + p["image_measurement"]),
+            }
+            for _, p in repeats
+        ],
     }
-    print(f"insertion: inserted={summary['inserted']} at step {record.steps} ({record.step.size} images), "
-          f"{summary['renders']} renders, wall {result['wall_time_s']:.2f} s (build included), "
-          f"{timing['simulated_time_s']:.1f} s simulated, real-time factor {timing['real_time_factor']:.1f}; "
-          f"plant step {1000 * task.plant.time_step:g} ms, {result['plant_steps_per_look']} per look "
-          f"(the fastest of {len(repeats)} repeats)")
+    print(
+        f"insertion: inserted={summary['inserted']} at step {record.steps} ({record.step.size} images), "
+        f"{summary['renders']} renders, wall {result['wall_time_s']:.2f} s (build included), "
+        f"{timing['simulated_time_s']:.1f} s simulated, real-time factor {timing['real_time_factor']:.1f}; "
+        f"plant step {1000 * task.plant.time_step:g} ms, {result['plant_steps_per_look']} per look "
+        f"(the fastest of {len(repeats)} repeats)"
+    )
     for key, value in per_step.items():
         print(f"  per step {key:32s} {1000 * value:8.2f} ms")
-    print(f"  one look {1000 * look:.2f} ms = {ratio:.2f} x (one render {1000 * render:.2f} ms + one crossing-point "
-          f"measurement {1000 * crossing:.2f} ms); median ratio over the repeats "
-          f"{result['look_over_render_and_crossing_median']:.2f}")
+    print(
+        f"  one look {1000 * look:.2f} ms = {ratio:.2f} x (one render {1000 * render:.2f} ms + one crossing-point "
+        f"measurement {1000 * crossing:.2f} ms); median ratio over the repeats "
+        f"{result['look_over_render_and_crossing_median']:.2f}"
+    )
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_insertion.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)

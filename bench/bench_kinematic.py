@@ -61,8 +61,7 @@ class _Replica(LeafSystem):
     optional state with its periodic update, outputs of zeros (through a cache entry when
     ``cached``; of the state only when ``from_state``)."""
 
-    def __init__(self, inputs, outputs, state_size=0, state_output=None, cached=False, from_state=False,
-                 period=1.0):
+    def __init__(self, inputs, outputs, state_size=0, state_output=None, cached=False, from_state=False, period=1.0):
         super().__init__()
         self._inputs = [self.DeclareVectorInputPort(name, size) for name, size in inputs]
         if state_size:
@@ -73,12 +72,15 @@ class _Replica(LeafSystem):
         self._cache = None
         if cached:
             self._cache = self.DeclareCacheEntry(
-                "cache", ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=self._fill),
-                {self.all_input_ports_ticket()})
+                "cache",
+                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=self._fill),
+                {self.all_input_ports_ticket()},
+            )
         for name, size in outputs:
             if from_state:
-                self.DeclareVectorOutputPort(name, size, self._calc_from_state,
-                                             prerequisites_of_calc={self.xd_ticket()})
+                self.DeclareVectorOutputPort(
+                    name, size, self._calc_from_state, prerequisites_of_calc={self.xd_ticket()}
+                )
             else:
                 self.DeclareVectorOutputPort(name, size, self._calc)
 
@@ -110,11 +112,13 @@ def replica_steps_per_second(steps, repeats):
     builder = DiagramBuilder()
     robot = builder.AddSystem(_Replica([("move", 5)], [], 5, "pose"))
     camera = builder.AddSystem(_Replica([("camera_step", 1)], [("X_WC", 12)], 1, "theta", from_state=True))
-    measurement = builder.AddSystem(_Replica([("pose", 5), ("X_WC", 12), ("noise", 4)],
-                                             [("image_error", 3), ("valid", 1)], cached=True))
+    measurement = builder.AddSystem(
+        _Replica([("pose", 5), ("X_WC", 12), ("noise", 4)], [("image_error", 3), ("valid", 1)], cached=True)
+    )
     controller = builder.AddSystem(_Replica([("image_error", 3), ("theta", 1), ("valid", 1)], [("move", 5)]))
-    policy = builder.AddSystem(_Replica([("image_error", 3), ("theta", 1), ("move", 5), ("valid", 1)],
-                                        [("camera_step", 1)], 12))
+    policy = builder.AddSystem(
+        _Replica([("image_error", 3), ("theta", 1), ("move", 5), ("valid", 1)], [("camera_step", 1)], 12)
+    )
     noise = builder.AddSystem(ConstantVectorSource(np.zeros(4)))
     connect = builder.Connect
     connect(robot.GetOutputPort("pose"), measurement.GetInputPort("pose"))
@@ -162,12 +166,17 @@ def kernel_loop(scenario, steps):
     direction, has_previous, noise = float(policy.first_direction), False, [0.0] * maths.noise_size
     for j in range(steps):
         X_WC = float_kernels.camera_pose_vector(theta, camera.r, camera.axis_offset)
-        E, valid = float_kernels.rod_image_error(q, X_WC, camera.f, camera.measurement, *geometry,
-                                                 (0.0, 0.0, 0.0), noise)
-        move = (float_kernels.weak_move(maths.name, E, theta, controller.k, controller.lam,
-                                        controller.rank_tolerance) if valid else (0.0,) * p)
-        step, _ = float_kernels.camera_step(policy, maths, j, has_previous and valid, direction, E_prev, E,
-                                            theta_prev, theta, move_since)
+        E, valid = float_kernels.rod_image_error(
+            q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise
+        )
+        move = (
+            float_kernels.weak_move(maths.name, E, theta, controller.k, controller.lam, controller.rank_tolerance)
+            if valid
+            else (0.0,) * p
+        )
+        step, _ = float_kernels.camera_step(
+            policy, maths, j, has_previous and valid, direction, E_prev, E, theta_prev, theta, move_since
+        )
         if valid:
             E_prev, theta_prev, move_since, has_previous = E, theta, move, True
         else:
@@ -204,14 +213,14 @@ def batch_steps_per_second(scenario, batch, steps, repeats, seed=0):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench", help="folder for bench_kinematic.json (default out/bench)")
-    parser.add_argument("--steps", type=int, default=2000,
-                        help="look-and-move steps of the Drake diagram run (default 2000)")
-    parser.add_argument("--batch", type=int, default=10000,
-                        help="initial poses in the numpy batch (default 10000)")
-    parser.add_argument("--batch-steps", type=int, default=100,
-                        help="look-and-move steps of the numpy batch (default 100)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="timed repeats of each; the best is kept (default 3)")
+    parser.add_argument(
+        "--steps", type=int, default=2000, help="look-and-move steps of the Drake diagram run (default 2000)"
+    )
+    parser.add_argument("--batch", type=int, default=10000, help="initial poses in the numpy batch (default 10000)")
+    parser.add_argument(
+        "--batch-steps", type=int, default=100, help="look-and-move steps of the numpy batch (default 100)"
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="timed repeats of each; the best is kept (default 3)")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO, [f"stop.max_steps={args.steps}"])
     diagram_rate, diagram_pose = diagram_steps_per_second(scenario, args.steps, args.repeats)
@@ -241,15 +250,23 @@ def main():
         "batch_over_diagram": batch_rate / diagram_rate,
     }
     print(f"kinematic 3-D diagram : {diagram_rate:10.0f} look-and-move steps/s ({1e6 / diagram_rate:6.1f} us/step)")
-    print(f"plain numpy loop (1)  : {plain_rate:10.0f} steps/s ({1e6 / plain_rate:6.1f} us/step); "
-          f"diagram time / plain loop time {plain_rate / diagram_rate:.2f}")
-    print(f"float kernel loop     : {kernel_rate:10.0f} steps/s ({1e6 / kernel_rate:6.1f} us/step); "
-          f"framework share {1e6 / diagram_rate - 1e6 / kernel_rate:.1f} us/step; "
-          f"final poses differ by {pose_difference:.1e}")
-    print(f"arithmetic-free replica: {replica_rate:8.0f} steps/s ({1e6 / replica_rate:6.1f} us/step): "
-          f"the framework's floor for this topology")
-    print(f"numpy batch of {args.batch:5d}: {batch_rate:10.0f} steps/s (summed over the batch; "
-          f"{100 * converged:.1f}% converged in {args.batch_steps} steps)")
+    print(
+        f"plain numpy loop (1)  : {plain_rate:10.0f} steps/s ({1e6 / plain_rate:6.1f} us/step); "
+        f"diagram time / plain loop time {plain_rate / diagram_rate:.2f}"
+    )
+    print(
+        f"float kernel loop     : {kernel_rate:10.0f} steps/s ({1e6 / kernel_rate:6.1f} us/step); "
+        f"framework share {1e6 / diagram_rate - 1e6 / kernel_rate:.1f} us/step; "
+        f"final poses differ by {pose_difference:.1e}"
+    )
+    print(
+        f"arithmetic-free replica: {replica_rate:8.0f} steps/s ({1e6 / replica_rate:6.1f} us/step): "
+        f"the framework's floor for this topology"
+    )
+    print(
+        f"numpy batch of {args.batch:5d}: {batch_rate:10.0f} steps/s (summed over the batch; "
+        f"{100 * converged:.1f}% converged in {args.batch_steps} steps)"
+    )
     print(f"ratio batch / diagram : {batch_rate / diagram_rate:10.1f}")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_kinematic.json"), "w", encoding="utf-8") as stream:

@@ -41,23 +41,32 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROD = os.path.join(HERE, "..", "diagrams", "rod_3d_fewest_looks.yaml")
 POINT = os.path.join(HERE, "..", "diagrams", "point_2d_fewest_looks.yaml")
 
-PAIRS = [("jacobian", "paper"), ("jacobian", "time_sharing"), ("jacobian", "fixed_rotation"),
-         ("estimating", "fixed_rotation"), ("estimating", "active"), ("jacobian", "active")]
+PAIRS = [
+    ("jacobian", "paper"),
+    ("jacobian", "time_sharing"),
+    ("jacobian", "fixed_rotation"),
+    ("estimating", "fixed_rotation"),
+    ("estimating", "active"),
+    ("jacobian", "active"),
+]
 POINT_PAIRS = [("estimating", "active"), ("jacobian", "paper"), ("estimating", "fixed_rotation")]
 
 # set name -> (calibration error half-range, camera pixel noise [px], estimator pixel noise or None)
 SETS = {"default": (0.15, 0.5, None), "hard": (0.30, 2.0, 2.0)}
 
-TARGETS = "default 100 % converged, (estimating, active) median <= 6 and p95 <= 10; " \
-          "hard 100 % converged, median <= 15; point task <= 5 looks"
+TARGETS = (
+    "default 100 % converged, (estimating, active) median <= 6 and p95 <= 10; "
+    "hard 100 % converged, median <= 15; point task <= 5 looks"
+)
 
 
 def source_fingerprint():
     """git HEAD and a hash of src/ as it is on disk (src/ is edited while benchmarks run)."""
     root = os.path.join(HERE, "..")
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                              text=True, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         head = None
     digest = hashlib.sha256()
@@ -88,8 +97,7 @@ def draw_starts(scenario, rng, trials, calibration_range, pixel_noise, estimator
     starts, redrawn = [], 0
     while len(starts) < trials:
         start = {
-            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3),
-                                                          rng.uniform(-0.4, 0.4, 2)])],
+            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3), rng.uniform(-0.4, 0.4, 2)])],
             "camera.theta0": float(rng.uniform(-1.0, 1.0)),
             "calibration.r_error": float(rng.uniform(-calibration_range, calibration_range)),
             "calibration.f_error": float(rng.uniform(-calibration_range, calibration_range)),
@@ -157,20 +165,25 @@ def fmt(value, digits=1):
 
 def print_table(title, results, camera_step):
     print(f"\n{title}")
-    print(f"  {'controller/policy':28s} {'success':>8s} {'median':>7s} {'p95':>7s} {'max':>5s} "
-          f"{'max|dtheta|':>11s} {'seed-law steps':>14s} {'reversals med/max':>18s}")
+    print(
+        f"  {'controller/policy':28s} {'success':>8s} {'median':>7s} {'p95':>7s} {'max':>5s} "
+        f"{'max|dtheta|':>11s} {'seed-law steps':>14s} {'reversals med/max':>18s}"
+    )
     for name, result in results.items():
         flag = "" if result["max_abs_camera_step"] <= camera_step + 1e-12 else "  (> camera.step!)"
-        print(f"  {name:28s} {100 * result['success_rate']:7.1f}% {fmt(result['looks_median']):>7s} "
-              f"{fmt(result['looks_p95']):>7s} {fmt(result['looks_max'], 0):>5s} "
-              f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s} "
-              f"{fmt(result['camera_reversals_median']):>10s} / {result['camera_reversals_max']:<5d}{flag}")
+        print(
+            f"  {name:28s} {100 * result['success_rate']:7.1f}% {fmt(result['looks_median']):>7s} "
+            f"{fmt(result['looks_p95']):>7s} {fmt(result['looks_max'], 0):>5s} "
+            f"{result['max_abs_camera_step']:11.4f} {fmt(result['seed_law_steps_median']):>14s} "
+            f"{fmt(result['camera_reversals_median']):>10s} / {result['camera_reversals_max']:<5d}{flag}"
+        )
         for error in result["errors"]:
             print(f"    run {error['run']} raised {error['error']} (counted as not converged)")
 
 
 def plot_cdf(sets, path, max_steps):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -180,21 +193,34 @@ def plot_cdf(sets, path, max_steps):
     styles = ["-", "--", "-.", ":", "-", "--"]
     for axis, (set_name, results) in zip(axes, sets.items()):
         for i, (name, result) in enumerate(results.items()):
-            looks = np.sort([l for l, c in zip(result["looks"], result["converged_runs"]) if c])
+            looks = np.sort([k for k, c in zip(result["looks"], result["converged_runs"]) if c])
             n = result["runs"]
             # a step function from 0 to the fraction converged (the unconverged never arrive)
             x = np.concatenate([[0.8], looks, [max_steps]]) if looks.size else np.array([0.8, max_steps])
             y = np.concatenate([[0.0], np.arange(1, looks.size + 1) / n, [looks.size / n]])
-            axis.step(np.maximum(x, 0.8), y, where="post", color=colours(i), linestyle=styles[i],
-                      linewidth=2.0, label=f"{name} ({100 * result['success_rate']:.0f}%)")
+            axis.step(
+                np.maximum(x, 0.8),
+                y,
+                where="post",
+                color=colours(i),
+                linestyle=styles[i],
+                linewidth=2.0,
+                label=f"{name} ({100 * result['success_rate']:.0f}%)",
+            )
         axis.set_xscale("log")
         axis.set_xlim(0.8, max_steps)
         axis.set_ylim(0.0, 1.02)
         axis.set_xlabel("looks until converged (log scale)")
         axis.set_title(f"{set_name} set ({results[next(iter(results))]['runs']} starts)")
         axis.grid(True, which="both", alpha=0.3)
-        axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=9,
-                    title="controller/policy (converged within max steps)", title_fontsize=9)
+        axis.legend(
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.13),
+            ncol=2,
+            fontsize=9,
+            title="controller/policy (converged within max steps)",
+            title_fontsize=9,
+        )
     axes[0].set_ylabel("fraction converged")
     figure.suptitle("Empirical CDF of looks, rod 3-D task (rod_3d_fewest_looks.yaml)")
     figure.tight_layout()
@@ -204,11 +230,14 @@ def plot_cdf(sets, path, max_steps):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out/bench", help="folder for looks.json and looks_cdf.png (default out/bench)")
+    parser.add_argument(
+        "--out", default="out/bench", help="folder for looks.json and looks_cdf.png (default out/bench)"
+    )
     parser.add_argument("--trials", type=int, default=100, help="random starts per set (default 100)")
     parser.add_argument("--seed", type=int, default=2026, help="master seed of the draws (default 2026)")
-    parser.add_argument("--max-steps", type=int, default=300,
-                        help="steps a run may take to converge (stop.max_steps, default 300)")
+    parser.add_argument(
+        "--max-steps", type=int, default=300, help="steps a run may take to converge (stop.max_steps, default 300)"
+    )
     args = parser.parse_args()
     began = time.perf_counter()
     source = source_fingerprint()
@@ -219,15 +248,21 @@ def main():
     sets, draws = {}, {}
     for (set_name, (calibration, noise, estimator_noise)), stream in zip(SETS.items(), streams):
         rng = np.random.default_rng(stream)
-        starts, redrawn = draw_starts(rod, rng, args.trials, calibration, noise, estimator_noise,
-                                      args.max_steps)
-        draws[set_name] = {"starts": starts, "redrawn": redrawn, "calibration_range": calibration,
-                           "pixel_noise": noise, "estimator_pixel_noise": estimator_noise}
+        starts, redrawn = draw_starts(rod, rng, args.trials, calibration, noise, estimator_noise, args.max_steps)
+        draws[set_name] = {
+            "starts": starts,
+            "redrawn": redrawn,
+            "calibration_range": calibration,
+            "pixel_noise": noise,
+            "estimator_pixel_noise": estimator_noise,
+        }
         results = {}
         for pair in PAIRS:
             changes = pair_changes(pair, estimator_noise, args.max_steps)
-            runs = [one_run(variant(rod, {**start, **changes}))
-                    for start in tqdm(starts, desc=f"{set_name} {pair_name(pair)}", unit="run")]
+            runs = [
+                one_run(variant(rod, {**start, **changes}))
+                for start in tqdm(starts, desc=f"{set_name} {pair_name(pair)}", unit="run")
+            ]
             results[pair_name(pair)] = summarise(runs, args.max_steps)
         sets[set_name] = results
 
@@ -239,11 +274,13 @@ def main():
     camera_step = rod.camera.step
     for set_name, results in sets.items():
         calibration, noise, _ = SETS[set_name]
-        print_table(f"{set_name} set: {args.trials} starts ({draws[set_name]['redrawn']} redrawn), "
-                    f"r/f error in +-{calibration}, {noise} px noise, max {args.max_steps} steps",
-                    results, camera_step)
-    print_table(f"point task from (7, 7), noise-free, max {args.max_steps} steps", point_results,
-                point.camera.step)
+        print_table(
+            f"{set_name} set: {args.trials} starts ({draws[set_name]['redrawn']} redrawn), "
+            f"r/f error in +-{calibration}, {noise} px noise, max {args.max_steps} steps",
+            results,
+            camera_step,
+        )
+    print_table(f"point task from (7, 7), noise-free, max {args.max_steps} steps", point_results, point.camera.step)
 
     default, hard = sets["default"], sets["hard"]
     ea = default["estimating/active"]
@@ -256,9 +293,11 @@ def main():
         and hard["estimating/active"]["looks_median"] <= 15,
         "point_estimating_active_le_5": point_results["estimating/active"]["converged"] == 1
         and point_results["estimating/active"]["looks_max"] <= 5,
-        "camera_step_within_limit": all(r["max_abs_camera_step"] <= camera_step + 1e-12
-                                        for results in (default, hard, point_results)
-                                        for r in results.values()),
+        "camera_step_within_limit": all(
+            r["max_abs_camera_step"] <= camera_step + 1e-12
+            for results in (default, hard, point_results)
+            for r in results.values()
+        ),
     }
     wall = time.perf_counter() - began
     print(f"\ntargets ({TARGETS}):")
@@ -269,14 +308,20 @@ def main():
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "source": source,
-        "scenario": "diagrams/rod_3d_fewest_looks.yaml", "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
-        "master_seed": args.seed, "trials": args.trials, "max_steps": args.max_steps,
+        "scenario": "diagrams/rod_3d_fewest_looks.yaml",
+        "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
+        "master_seed": args.seed,
+        "trials": args.trials,
+        "max_steps": args.max_steps,
         "camera_step_limit": camera_step,
         "looks_definition": "record.steps of pipeline.run (moves before the first converged row), "
-                            "over converged runs; success = converged within max_steps",
+        "over converged runs; success = converged within max_steps",
         "seed_law_definition": "median over all runs of the rows before record.steps with law == 0",
-        "sets": sets, "point": point_results, "draws": draws,
-        "targets": {"text": TARGETS, **targets}, "wall_time_s": wall,
+        "sets": sets,
+        "point": point_results,
+        "draws": draws,
+        "targets": {"text": TARGETS, **targets},
+        "wall_time_s": wall,
     }
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "looks.json"), "w", encoding="utf-8") as stream:

@@ -90,8 +90,9 @@ def console_script():
 
 def wall(command, env=None):
     start = time.perf_counter()
-    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True,
-                          env=None if env is None else {**os.environ, **env})
+    done = subprocess.run(
+        command, cwd=ROOT, capture_output=True, text=True, env=None if env is None else {**os.environ, **env}
+    )
     elapsed = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"failed ({done.returncode}): {' '.join(command)}\n{done.stderr}")
@@ -104,8 +105,7 @@ def stats(values):
 
 def import_tops(scenario, out, count=12):
     """The largest cumulative times of ``-X importtime`` for the simulate: [(module, ms, depth)]."""
-    command = [sys.executable, "-X", "importtime", "-m", "partial_servo.cli", "simulate", scenario,
-               "--out", out]
+    command = [sys.executable, "-X", "importtime", "-m", "partial_servo.cli", "simulate", scenario, "--out", out]
     _, done = wall(command)
     rows = []
     for line in done.stderr.splitlines():
@@ -118,12 +118,16 @@ def import_tops(scenario, out, count=12):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default=os.path.join(ROOT, "out", "bench"),
-                        help="folder of bench_startup.json (default out/bench)")
+    parser.add_argument(
+        "--out", default=os.path.join(ROOT, "out", "bench"), help="folder of bench_startup.json (default out/bench)"
+    )
     parser.add_argument("--repeats", type=int, default=5, help="timed runs of each command (default 5)")
     parser.add_argument("--scenario", default=SCENARIO, help=f"the scenario simulated (default {SCENARIO})")
-    parser.add_argument("--before-src", metavar="DIR", help="also time the simulate of the package in DIR "
-                        "(PYTHONPATH=DIR python -m partial_servo.cli)")
+    parser.add_argument(
+        "--before-src",
+        metavar="DIR",
+        help="also time the simulate of the package in DIR (PYTHONPATH=DIR python -m partial_servo.cli)",
+    )
     args = parser.parse_args()
     scratch = tempfile.mkdtemp(prefix="bench-startup-")
     try:
@@ -133,17 +137,22 @@ def main():
             "baseline": [sys.executable, "-c", BASELINE],
             "baseline_all": [sys.executable, "-c", BASELINE_ALL],
             "simulate": console_script() + ["simulate", args.scenario, "--out", run_out],
-            "simulate_no_figures": console_script() + ["simulate", args.scenario, "--out", run_out,
-                                                       "--no-figures"],
-            "simulate_long": console_script() + ["simulate", args.scenario, "--out", run_out,
-                                                 "--set", "policy.name=static", "--quiet"],
+            "simulate_no_figures": console_script() + ["simulate", args.scenario, "--out", run_out, "--no-figures"],
+            "simulate_long": console_script()
+            + ["simulate", args.scenario, "--out", run_out, "--set", "policy.name=static", "--quiet"],
         }
         envs = {}
         if args.before_src:
-            commands["simulate_before"] = [sys.executable, "-m", "partial_servo.cli", "simulate", args.scenario,
-                                           "--out", run_out]
-            commands["simulate_long_before"] = commands["simulate_before"] + ["--set", "policy.name=static",
-                                                                              "--quiet"]
+            commands["simulate_before"] = [
+                sys.executable,
+                "-m",
+                "partial_servo.cli",
+                "simulate",
+                args.scenario,
+                "--out",
+                run_out,
+            ]
+            commands["simulate_long_before"] = commands["simulate_before"] + ["--set", "policy.name=static", "--quiet"]
             for name in ("simulate_before", "simulate_long_before"):
                 envs[name] = {"PYTHONPATH": os.path.abspath(args.before_src)}
         for name, command in commands.items():  # warm the file cache and the bytecode once
@@ -167,25 +176,37 @@ def main():
     ratios = {}
     for name in [name for name in commands if name.startswith("simulate")]:
         for base in ("baseline", "baseline_all"):
-            ratios[f"{name} / {base}"] = {
-                key: results[name][key] / results[base][key] for key in ("min_s", "median_s")}
+            ratios[f"{name} / {base}"] = {key: results[name][key] / results[base][key] for key in ("min_s", "median_s")}
     target = ratios["simulate / baseline"]["median_s"]
     for long, default in (("simulate_long", "simulate"), ("simulate_long_before", "simulate_before")):
         if long in results:
             ratios[f"{long} / {default}"] = {
-                key: results[long][key] / results[default][key] for key in ("min_s", "median_s")}
+                key: results[long][key] / results[default][key] for key in ("min_s", "median_s")
+            }
     long_ratio = ratios["simulate_long / simulate"]["median_s"]
     report = {
-        "scenario": args.scenario, "repeats": args.repeats, "python": platform.python_version(),
-        "machine": platform.machine(), "cpus": os.cpu_count(),
+        "scenario": args.scenario,
+        "repeats": args.repeats,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "commands": {name: " ".join(command) for name, command in commands.items()},
-        "wall": results, "ratios": ratios,
+        "wall": results,
+        "ratios": ratios,
         "before_src": os.path.abspath(args.before_src) if args.before_src else None,
-        "target": {"ratio": TARGET_RATIO, "against": "baseline", "measured_median_ratio": target,
-                   "met": target <= TARGET_RATIO},
-        "long_run_target": {"ratio": TARGET_RATIO, "against": "simulate", "measured_median_ratio": long_ratio,
-                            "met": long_ratio <= TARGET_RATIO},
+        "target": {
+            "ratio": TARGET_RATIO,
+            "against": "baseline",
+            "measured_median_ratio": target,
+            "met": target <= TARGET_RATIO,
+        },
+        "long_run_target": {
+            "ratio": TARGET_RATIO,
+            "against": "simulate",
+            "measured_median_ratio": long_ratio,
+            "met": long_ratio <= TARGET_RATIO,
+        },
         "phases_median_s": breakdown,
         "simulation_s_median": statistics.median(p["simulation_s"] for p in phases),
         "importtime_top_level": tops,
@@ -197,10 +218,14 @@ def main():
     print("ratios (min / median):")
     for name, ratio in ratios.items():
         print(f"  {name:40s} {ratio['min_s']:5.2f} / {ratio['median_s']:5.2f}")
-    print(f"target: simulate <= {TARGET_RATIO:g} x baseline ({BASELINE!r}): "
-          f"{'met' if report['target']['met'] else 'NOT met'} ({target:.2f} x, medians)")
-    print(f"target: a 2,000-step static run <= {TARGET_RATIO:g} x the default simulate: "
-          f"{'met' if report['long_run_target']['met'] else 'NOT met'} ({long_ratio:.2f} x, medians)")
+    print(
+        f"target: simulate <= {TARGET_RATIO:g} x baseline ({BASELINE!r}): "
+        f"{'met' if report['target']['met'] else 'NOT met'} ({target:.2f} x, medians)"
+    )
+    print(
+        f"target: a 2,000-step static run <= {TARGET_RATIO:g} x the default simulate: "
+        f"{'met' if report['long_run_target']['met'] else 'NOT met'} ({long_ratio:.2f} x, medians)"
+    )
     print("phases of one run (medians, in-process; the interpreter's own start is apart):")
     for name, seconds in breakdown.items():
         print(f"  {name:58s} {seconds:6.3f} s")

@@ -25,8 +25,10 @@ POINT = load_scenario(scenario_path("point_2d.yaml"))
 
 @pytest.mark.parametrize("theta", [0.0, 0.4, -1.7, 3.0])
 def test_fixed_camera_linearisation_is_I_minus_lam_pinvJ_J(theta):
-    for scenario, J in ((ROD, weak_jacobian_3d(theta, ROD.camera.f / ROD.camera.r)),
-                        (POINT, weak_jacobian_2d(theta, POINT.camera.f / POINT.camera.r))):
+    for scenario, J in (
+        (ROD, weak_jacobian_3d(theta, ROD.camera.f / ROD.camera.r)),
+        (POINT, weak_jacobian_2d(theta, POINT.camera.f / POINT.camera.r)),
+    ):
         lam = scenario.controller.lam
         A = FixedCameraLinearizer(scenario).A(theta)
         np.testing.assert_allclose(A, np.eye(J.shape[1]) - lam * pinv(J) @ J, atol=1e-9)
@@ -50,8 +52,10 @@ def test_linearize_and_autodiff_routes_agree_and_match_finite_differences(measur
     np.testing.assert_allclose(A, linearizer.A_autodiff(0.3, P), atol=1e-12)
     # Oracle: finite differences of one step of the plain numpy loop (static camera, one step).
     fixed = variant(scenario, {"policy.name": "static", "camera.theta0": 0.3})
+
     def step(x):
         return run_batch(fixed, p0=x[None], steps=1).final_pose[0]
+
     h = 1e-7
     fd = np.stack([(step(P + h * e) - step(P - h * e)) / (2 * h) for e in np.eye(5)], axis=1)
     np.testing.assert_allclose(A, fd, atol=1e-6)
@@ -83,8 +87,9 @@ def test_appendix_a_closed_form_against_automatic_differentiation():
         P = rng.uniform(-1, 1, 5) * [0.15, 0.15, 0.15, 0.8, 0.8]
         theta = rng.uniform(-np.pi, np.pi)
         J_ad = appendix_a.measurement_jacobian(ROD, P, theta, "perspective")
-        np.testing.assert_allclose(appendix_a.perspective_jacobian_closed_form(ROD, P, theta), J_ad,
-                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            appendix_a.perspective_jacobian_closed_form(ROD, P, theta), J_ad, rtol=1e-9, atol=1e-9
+        )
         M, mu = appendix_a.pers_times_pinv_weak(ROD, P, theta)
         w_H, w_J = appendix_a.depths(ROD, P, theta)
         # Lower-triangular with a11 = a22 = r / w_H, a33 = w_H / w_J: a12 = 0, not the seed's.
@@ -92,7 +97,9 @@ def test_appendix_a_closed_form_against_automatic_differentiation():
         np.testing.assert_allclose(M[1, 2], 0.0, atol=1e-9)
         r = ROD.camera.r
         np.testing.assert_allclose(np.diag(M), [r / w_H, r / w_H, w_H / w_J], rtol=1e-9)
-        np.testing.assert_allclose(np.sort(np.real(mu)), np.sort(appendix_a.predicted_eigenvalues(ROD, P, theta)), rtol=1e-9)
+        np.testing.assert_allclose(
+            np.sort(np.real(mu)), np.sort(appendix_a.predicted_eigenvalues(ROD, P, theta)), rtol=1e-9
+        )
 
 
 def test_seed_printed_a22_disagrees_when_the_rod_is_raised():
@@ -154,10 +161,11 @@ def test_theorem1_margin_of_two_views():
 def test_theorem1_block_margins_agree_with_the_stacked_bases_definition(rng):
     # The linear-time margins (the projectors' summed least eigenvalue) against the direct
     # definition (the stacked row-space bases' p-th singular value), on random views and gaps.
-    jacobians = [weak_jacobian_3d(theta, 1000.0) if theta > -2.5 else np.zeros((0, 5))
-                 for theta in rng.uniform(-3.0, 3.0, 40)]
+    jacobians = [
+        weak_jacobian_3d(theta, 1000.0) if theta > -2.5 else np.zeros((0, 5)) for theta in rng.uniform(-3.0, 3.0, 40)
+    ]
     for N in (2, 3, 5, 8):
-        direct = [block_margin(jacobians[i * N:(i + 1) * N], 5) for i in range(len(jacobians) // N)]
+        direct = [block_margin(jacobians[i * N : (i + 1) * N], 5) for i in range(len(jacobians) // N)]
         np.testing.assert_allclose(block_margins(jacobians, N, 5), direct, atol=1e-9)
 
 
@@ -191,8 +199,24 @@ def test_axis_offset_gain_range():
 
 def test_analyse_writes_the_output_contract(tmp_path):
     out = tmp_path / "a"
-    assert main(["analyse", scenario_path("rod_3d.yaml"), "--pose", "0.02,0.01,-0.03,0.1,0.05",
-                 "--theta", "0.3", "--quick", "--compare", scenario_path("point_2d.yaml"), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "analyse",
+                scenario_path("rod_3d.yaml"),
+                "--pose",
+                "0.02,0.01,-0.03,0.1,0.05",
+                "--theta",
+                "0.3",
+                "--quick",
+                "--compare",
+                scenario_path("point_2d.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     result = json.loads((out / "analysis.json").read_text())
     assert result["theta"] == 0.3 and result["pose"] == [0.02, 0.01, -0.03, 0.1, 0.05]
     for key in ("r", "f", "lam", "alpha_d", "beta_d"):
@@ -207,12 +231,15 @@ def test_analyse_writes_the_output_contract(tmp_path):
         assert (out / f"{name}.png").exists()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--pose", "0,0,-0.5,0,0"], "behind the camera"),
-    (["--pose", "1,2"], "needs 5"),
-    (["--set", "controller.lam=2.5"], "lam must lie in (0, 2)"),
-    (["--set", "camera.measurement=fisheye"], "measurement must be one of"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--pose", "0,0,-0.5,0,0"], "behind the camera"),
+        (["--pose", "1,2"], "needs 5"),
+        (["--set", "controller.lam=2.5"], "lam must lie in (0, 2)"),
+        (["--set", "camera.measurement=fisheye"], "measurement must be one of"),
+    ],
+)
 def test_analyse_bad_input(args, message, capsys, tmp_path):
     assert main(["analyse", scenario_path("rod_3d.yaml"), "--quick", "--out", str(tmp_path)] + args) == 2
     err = capsys.readouterr().err
@@ -220,8 +247,9 @@ def test_analyse_bad_input(args, message, capsys, tmp_path):
 
 
 def test_analyse_returns_the_result_and_the_region_arrays():
-    result, region = analyse(ROD, np.array([0.02, 0.01, -0.03, 0.1, 0.05]), 0.3, quick=True, progress=False,
-                             compare=POINT)
+    result, region = analyse(
+        ROD, np.array([0.02, 0.01, -0.03, 0.1, 0.05]), 0.3, quick=True, progress=False, compare=POINT
+    )
     json.dumps(result)  # plain JSON: the arrays are in ``region`` only
     assert result["task"] == "rod_3d" and result["compare_cycle"]["task"] == "point_2d"
     np.testing.assert_allclose(result["eig_Jpers_pinvJweak"], [0.995694, 1.109598, 1.109598], atol=1e-6)

@@ -25,7 +25,6 @@ from partial_servo.batch_kernels import LoopConstants, controller_move_columns, 
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import ControllerParameters
 from partial_servo.numpy_loop import run_batch
-from partial_servo.projection import point_image_error, rod_image_error
 from partial_servo.scenario import load_scenario
 from partial_servo.tasks import POINT_2D, ROD_3D
 
@@ -65,50 +64,88 @@ def assert_same_run(general, fast, image_atol=IMAGE_ATOL, pose_atol=POSE_ATOL):
     np.testing.assert_allclose(fast.trajectory["theta"], general.trajectory["theta"], rtol=0, atol=1e-15)
     for key, atol in (("pose", pose_atol), ("move", pose_atol), ("image_error", image_atol)):
         assert fast.trajectory[key].shape == general.trajectory[key].shape, key
-        np.testing.assert_allclose(fast.trajectory[key], general.trajectory[key], rtol=RTOL, atol=atol,
-                                   err_msg=key)
+        np.testing.assert_allclose(fast.trajectory[key], general.trajectory[key], rtol=RTOL, atol=atol, err_msg=key)
 
 
 def both_paths(scenario, p0, theta0, steps, chunk_size=7):
     general = run_batch(scenario, p0=p0, theta0=theta0, steps=steps, record=True, kernel="general")
-    fast = run_batch(scenario, p0=p0, theta0=theta0, steps=steps, record=True, kernel="fast",
-                     chunk_size=chunk_size)
+    fast = run_batch(scenario, p0=p0, theta0=theta0, steps=steps, record=True, kernel="fast", chunk_size=chunk_size)
     return general, fast
 
 
-CASES = [(name, policy, measurement, noise)
-         for name in ("point_2d.yaml", "rod_3d.yaml") for policy in POLICIES
-         for measurement in ("weak", "perspective") for noise in (0.0, 0.5)]
+CASES = [
+    (name, policy, measurement, noise)
+    for name in ("point_2d.yaml", "rod_3d.yaml")
+    for policy in POLICIES
+    for measurement in ("weak", "perspective")
+    for noise in (0.0, 0.5)
+]
 
 
 @pytest.mark.filterwarnings("ignore:policy 'static'")
 @pytest.mark.parametrize("name, policy, measurement, noise", CASES)
 def test_fast_path_matches_the_general_path(name, policy, measurement, noise):
-    scenario = load(name, [f"policy.name={policy}", f"camera.measurement={measurement}",
-                           f"camera.pixel_noise={noise}", "camera.seed=3"])
+    scenario = load(
+        name,
+        [f"policy.name={policy}", f"camera.measurement={measurement}", f"camera.pixel_noise={noise}", "camera.seed=3"],
+    )
     p0, theta0 = random_starts(scenario, SAMPLES)
     general, fast = both_paths(scenario, p0, theta0, NOISY_HORIZON if noise else HORIZON)
     assert_same_run(general, fast)
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("rod_3d.yaml", ["camera.axis_offset=[0.01,-0.02]", "calibration.f_error=-0.1", "controller.lam=1.2",
-                     "policy.switch_period=3", "policy.first_subtask=slope"]),
-    ("rod_3d.yaml", ["camera.measurement=perspective", "calibration.r_error=0.2", "policy.first_direction=-1",
-                     "task.alpha_d=-0.3", "task.beta_d=0.25", "task.rod_length=0.15", "task.pipe_length=0.05"]),
-    ("point_2d.yaml", ["camera.axis_offset=[0.5,-0.3]", "camera.measurement=perspective", "controller.lam=0.9",
-                       "camera.r=15", "camera.pixel_noise=2.0"]),
-])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        (
+            "rod_3d.yaml",
+            [
+                "camera.axis_offset=[0.01,-0.02]",
+                "calibration.f_error=-0.1",
+                "controller.lam=1.2",
+                "policy.switch_period=3",
+                "policy.first_subtask=slope",
+            ],
+        ),
+        (
+            "rod_3d.yaml",
+            [
+                "camera.measurement=perspective",
+                "calibration.r_error=0.2",
+                "policy.first_direction=-1",
+                "task.alpha_d=-0.3",
+                "task.beta_d=0.25",
+                "task.rod_length=0.15",
+                "task.pipe_length=0.05",
+            ],
+        ),
+        (
+            "point_2d.yaml",
+            [
+                "camera.axis_offset=[0.5,-0.3]",
+                "camera.measurement=perspective",
+                "controller.lam=0.9",
+                "camera.r=15",
+                "camera.pixel_noise=2.0",
+            ],
+        ),
+    ],
+)
 def test_fast_path_matches_with_offsets_calibration_errors_and_gains(name, overrides):
     scenario = load(name, overrides)
     p0, theta0 = random_starts(scenario, SAMPLES)
     assert_same_run(*both_paths(scenario, p0, theta0, HORIZON))
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("rod_3d.yaml", []), ("rod_3d.yaml", ["policy.name=fixed_rotation", "camera.measurement=perspective"]),
-    ("point_2d.yaml", []), ("point_2d.yaml", ["policy.name=time_sharing", "camera.measurement=perspective"]),
-])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("rod_3d.yaml", []),
+        ("rod_3d.yaml", ["policy.name=fixed_rotation", "camera.measurement=perspective"]),
+        ("point_2d.yaml", []),
+        ("point_2d.yaml", ["policy.name=time_sharing", "camera.measurement=perspective"]),
+    ],
+)
 def test_long_runs_agree_on_convergence_steps_travel_and_final_pose(name, overrides):
     """The run's outcomes over the scenario's stop.max_steps (2000): every sample converges in
     both paths at the same step, with the same travel; the final poses are at round-off."""
@@ -128,8 +165,11 @@ def invalid_scenarios():
     for measurement in ("weak", "perspective"):
         for policy in ("paper", "fixed_rotation"):
             for noise in (0.0, 0.5):
-                overrides = [f"camera.measurement={measurement}", f"policy.name={policy}",
-                             f"camera.pixel_noise={noise}"]
+                overrides = [
+                    f"camera.measurement={measurement}",
+                    f"policy.name={policy}",
+                    f"camera.pixel_noise={noise}",
+                ]
                 point = load("point_2d.yaml", overrides)
                 p0, theta0 = random_starts(point, SAMPLES, scale=4.0)  # |X|, |Z| up to 28 m > r = 20 m
                 cases.append((point, p0, theta0))
@@ -177,21 +217,27 @@ def test_image_error_columns_match_the_projection(measurement, offset):
                 if name == "rod_3d.yaml":
                     direction = batch_kernels.rod_direction_columns(columns)
                     *E_columns, valid_columns = batch_kernels.rod_image_error_columns(
-                        c, s, columns, direction, constants, pixel_noise)
+                        c, s, columns, direction, constants, pixel_noise
+                    )
                 else:
                     *E_columns, valid_columns = batch_kernels.point_image_error_columns(
-                        c, s, columns, constants, pixel_noise)
+                        c, s, columns, constants, pixel_noise
+                    )
             assert valid.any() and not valid.all()
             np.testing.assert_array_equal(valid_columns, valid)
             np.testing.assert_allclose(np.column_stack(E_columns), E, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("task, k, rank_tolerance, dropped", [
-    (ROD_3D, 1714.0, 1e-9, ()), (POINT_2D, 40.0, 1e-9, ()),
-    (ROD_3D, 1714.0, 0.5, (2,)),        # sigma 1 of the slope row is below 0.5 x 1714: dropped, as one SVD drops it
-    (ROD_3D, 1e7, 1e-3, (2,)),          # the slope row below the tolerance
-    (ROD_3D, 1e-7, 1e-3, (0, 1)),       # the position rows below it
-])
+@pytest.mark.parametrize(
+    "task, k, rank_tolerance, dropped",
+    [
+        (ROD_3D, 1714.0, 1e-9, ()),
+        (POINT_2D, 40.0, 1e-9, ()),
+        (ROD_3D, 1714.0, 0.5, (2,)),  # sigma 1 of the slope row is below 0.5 x 1714: dropped, as one SVD drops it
+        (ROD_3D, 1e7, 1e-3, (2,)),  # the slope row below the tolerance
+        (ROD_3D, 1e-7, 1e-3, (0, 1)),  # the position rows below it
+    ],
+)
 def test_closed_form_controller_step_matches_the_pseudo_inverse(task, k, rank_tolerance, dropped):
     """dP = -lam pinv(J) E of the general controller (its rank decision included) against the
     closed form sum_i g_i E_i J_i^T / |J_i|^2."""
@@ -212,12 +258,10 @@ def test_chunks_and_noise_blocks_do_not_change_the_numbers(noise, monkeypatch):
     to the last bit (the noise stream is drawn as the general path draws it)."""
     scenario = load("rod_3d.yaml", [f"camera.pixel_noise={noise}", "camera.measurement=perspective"])
     p0, theta0 = random_starts(scenario, 101)
-    reference = run_batch(scenario, p0=p0, theta0=theta0, steps=30, record=True, kernel="fast",
-                          chunk_size=10**6)
+    reference = run_batch(scenario, p0=p0, theta0=theta0, steps=30, record=True, kernel="fast", chunk_size=10**6)
     monkeypatch.setattr(batch_kernels, "NOISE_BLOCK_BYTES", 1)
     for chunk_size in (1, 10, 64):
-        result = run_batch(scenario, p0=p0, theta0=theta0, steps=30, record=True, kernel="fast",
-                           chunk_size=chunk_size)
+        result = run_batch(scenario, p0=p0, theta0=theta0, steps=30, record=True, kernel="fast", chunk_size=chunk_size)
         np.testing.assert_array_equal(result.steps, reference.steps)
         np.testing.assert_array_equal(result.travel, reference.travel)
         np.testing.assert_array_equal(result.final_pose, reference.final_pose)

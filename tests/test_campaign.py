@@ -85,12 +85,27 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(uninterrupted, tmp_p
     campaign, out, _ = uninterrupted
     folder = tmp_path / "interrupted"
     # 200 trials (400 runs) on the command line, so that Ctrl-C surely comes mid-campaign.
-    command = [os.path.join(os.path.dirname(sys.executable), "partial-servo"), "campaign", campaign.path,
-               "--out", str(folder), "--workers", "2", "--trials", "200", "--quiet"]
+    command = [
+        os.path.join(os.path.dirname(sys.executable), "partial-servo"),
+        "campaign",
+        campaign.path,
+        "--out",
+        str(folder),
+        "--workers",
+        "2",
+        "--trials",
+        "200",
+        "--quiet",
+    ]
     # SIGINT at its default in the child, as in a terminal (a background job, as CI may be, starts
     # with SIGINT ignored, and Python then never raises KeyboardInterrupt).
-    process = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    process = subprocess.Popen(
+        command,
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 120
     while time.time() < deadline:
         rows, _ = read_table(os.path.join(folder, TABLE))
@@ -153,7 +168,10 @@ def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path
     report = write_campaign_report(campaign, out)
     assert report["variants"]["lam05"]["crashes"] == 1
     failure = next(f for f in report["failures"] if f["trial"] == 5)
-    assert failure["reproducer"].startswith("partial-servo simulate ") and "--set 'controller.lam=0.5'" in failure["reproducer"]
+    assert (
+        failure["reproducer"].startswith("partial-servo simulate ")
+        and "--set 'controller.lam=0.5'" in failure["reproducer"]
+    )
 
 
 def test_a_changed_campaign_file_is_refused(tmp_path):
@@ -173,9 +191,22 @@ def test_the_reports_statistics_on_a_hand_made_table(tmp_path):
     campaign = load_campaign(write_campaign(tmp_path, trials=10))
     out = tmp_path / "out"
     out.mkdir()
-    header = ["trial", "variant", *campaign.distributions, "status", "converged", "looks", "final_position_error",
-              "final_angle_error_deg", "inserted", "jammed", "max_contact_force_n", "max_axis_offset_mm", "wall_s",
-              "error"]
+    header = [
+        "trial",
+        "variant",
+        *campaign.distributions,
+        "status",
+        "converged",
+        "looks",
+        "final_position_error",
+        "final_angle_error_deg",
+        "inserted",
+        "jammed",
+        "max_contact_force_n",
+        "max_axis_offset_mm",
+        "wall_s",
+        "error",
+    ]
     rows = []
     for trial in range(10):
         draws = campaign.draws(trial)
@@ -209,15 +240,18 @@ def test_the_reports_statistics_on_a_hand_made_table(tmp_path):
     assert wilson_interval(0, 0) == [0.0, 1.0] and mcnemar_exact(0, 6) == pytest.approx(2 / 64)
 
 
-@pytest.mark.parametrize("change, message", [
-    (("task.p0: !Uniform", "task.p00: !Uniform"), "task.p00"),
-    (("low: -1.0, high: 1.0", "low: 1.0, high: 1.0"), "the range is empty"),
-    (("trials: {trials}", "trials: -3"), "trials must be a whole number"),
-    (("!Normal {{mean: 0.0, std: 0.05}}", "!Normal {{mean: 0.0, std: -1}}"), "std must be positive"),
-    (("!Choice {{values: [1.0, -1.0]}}", "!Gamma {{k: 1}}"), "expected one of !Uniform"),
-    (("lam05: {{controller.lam: 0.5}}", "lam05: {{controller.lamm: 0.5}}"), "did you mean 'controller.lam'"),
-    (("seed: 7", "seed: 7\nworkers: 2"), "unknown key 'workers'"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("task.p0: !Uniform", "task.p00: !Uniform"), "task.p00"),
+        (("low: -1.0, high: 1.0", "low: 1.0, high: 1.0"), "the range is empty"),
+        (("trials: {trials}", "trials: -3"), "trials must be a whole number"),
+        (("!Normal {{mean: 0.0, std: 0.05}}", "!Normal {{mean: 0.0, std: -1}}"), "std must be positive"),
+        (("!Choice {{values: [1.0, -1.0]}}", "!Gamma {{k: 1}}"), "expected one of !Uniform"),
+        (("lam05: {{controller.lam: 0.5}}", "lam05: {{controller.lamm: 0.5}}"), "did you mean 'controller.lam'"),
+        (("seed: 7", "seed: 7\nworkers: 2"), "unknown key 'workers'"),
+    ],
+)
 def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
     path = write_campaign(tmp_path, text=CAMPAIGN.replace(*change))
     code = main(["campaign", path, "--out", str(tmp_path / "out")])
@@ -227,8 +261,10 @@ def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
 
 
 def test_a_choice_of_names_is_reported(tmp_path):
-    text = CAMPAIGN.replace("policy.first_direction: !Choice {{values: [1.0, -1.0]}}",
-                            "policy.name: !Choice {{values: [paper, fixed_rotation]}}")
+    text = CAMPAIGN.replace(
+        "policy.first_direction: !Choice {{values: [1.0, -1.0]}}",
+        "policy.name: !Choice {{values: [paper, fixed_rotation]}}",
+    )
     campaign = load_campaign(write_campaign(tmp_path, trials=4, text=text))
     out = str(tmp_path / "out")
     run_campaign(campaign, out, workers=1, progress=False)

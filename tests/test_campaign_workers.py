@@ -14,8 +14,14 @@ from dask.distributed import Client, LocalCluster
 
 from conftest import scenario_path
 from partial_servo.campaign import load_campaign
-from partial_servo.campaign.runner import (LOCAL_WORKER_CONFIG, TABLE, CampaignStalled, read_table, run_campaign,
-                                           stall_reason)
+from partial_servo.campaign.runner import (
+    LOCAL_WORKER_CONFIG,
+    TABLE,
+    CampaignStalled,
+    read_table,
+    run_campaign,
+    stall_reason,
+)
 from partial_servo.campaign.worker import TrialProcesses
 from partial_servo.cli import main
 
@@ -43,8 +49,16 @@ def process_recording_trial(scenario_text, trial, variant_name, overrides):
     marks = os.environ["CAMPAIGN_TEST_MARKS"]
     with open(os.path.join(marks, f"{trial}-{variant_name}"), "w") as stream:
         stream.write(f"{os.getpid()} {os.getppid()}")
-    return {"trial": trial, "variant": variant_name, "status": "ok", "converged": True, "looks": 1,
-            "final_position_error": 0.0, "error": "", "wall_s": 0.0}
+    return {
+        "trial": trial,
+        "variant": variant_name,
+        "status": "ok",
+        "converged": True,
+        "looks": 1,
+        "final_position_error": 0.0,
+        "error": "",
+        "wall_s": 0.0,
+    }
 
 
 def test_trial_processes_are_replaced_after_their_trials(tmp_path, monkeypatch):
@@ -53,8 +67,9 @@ def test_trial_processes_are_replaced_after_their_trials(tmp_path, monkeypatch):
     monkeypatch.setenv("CAMPAIGN_TEST_MARKS", str(marks))
     campaign = write_campaign(tmp_path, trials=9)
     out = tmp_path / "out"
-    counts = run_campaign(campaign, str(out), workers=1, progress=False, trial_function=process_recording_trial,
-                          trials_per_process=3)
+    counts = run_campaign(
+        campaign, str(out), workers=1, progress=False, trial_function=process_recording_trial, trials_per_process=3
+    )
     assert counts == {"ran": 18, "skipped": 0, "total": 18}
     rows, _ = read_table(os.path.join(out, TABLE))
     assert len(rows) == 18 and all(row["status"] == "ok" for row in rows)
@@ -77,21 +92,29 @@ def test_a_daemon_worker_runs_the_trials_itself(tmp_path, monkeypatch):
     marks.mkdir()
     monkeypatch.setenv("CAMPAIGN_TEST_MARKS", str(marks))
     campaign = write_campaign(tmp_path, trials=3)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
-        run_campaign(campaign, str(tmp_path / "out"), progress=False, trial_function=process_recording_trial,
-                     client=client)
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        run_campaign(
+            campaign, str(tmp_path / "out"), progress=False, trial_function=process_recording_trial, client=client
+        )
         worker_pid = next(iter(client.run(os.getpid).values()))
     processes = [tuple(map(int, (marks / name).read_text().split())) for name in os.listdir(marks)]
     assert len(processes) == 6 and {child for child, _ in processes} == {worker_pid}
 
 
-@pytest.mark.parametrize("state, fragment", [
-    ({}, "no workers"),
-    ({"tcp://a": ("paused", 1), "tcp://b": ("paused", 0)}, "every worker (2) is paused"),
-    ({"tcp://a": ("running", 0)}, "none is processing"),
-    ({"tcp://a": ("closing_gracefully", 0)}, "no worker is running"),
-])
+@pytest.mark.parametrize(
+    "state, fragment",
+    [
+        ({}, "no workers"),
+        ({"tcp://a": ("paused", 1), "tcp://b": ("paused", 0)}, "every worker (2) is paused"),
+        ({"tcp://a": ("running", 0)}, "none is processing"),
+        ({"tcp://a": ("closing_gracefully", 0)}, "no worker is running"),
+    ],
+)
 def test_a_stalled_cluster_is_named(state, fragment):
     assert fragment in stall_reason(state)
 
@@ -104,8 +127,10 @@ def test_a_cluster_without_workers_is_reported_not_waited_on(tmp_path):
     campaign = write_campaign(tmp_path, trials=2)
     out = tmp_path / "out"
     start = time.monotonic()
-    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         with pytest.raises(CampaignStalled, match="no workers") as info:
             run_campaign(campaign, str(out), progress=False, client=client, stall_seconds=1.0)
     assert time.monotonic() - start < 30
@@ -118,13 +143,26 @@ def test_paused_workers_are_reported_within_a_minute(tmp_path):
     # Dask pauses a worker whose memory passes distributed.worker.memory.pause of its limit: here
     # at once (a worker needs far more than 1 % of 2 GB), as a leaking worker did at 80 % of 12 GB.
     campaign = write_campaign(tmp_path, trials=2)
-    config = {**LOCAL_WORKER_CONFIG, "distributed.worker.memory.pause": 0.01,
-              "distributed.worker.memory.terminate": False, "distributed.worker.memory.target": False,
-              "distributed.worker.memory.spill": False}
+    config = {
+        **LOCAL_WORKER_CONFIG,
+        "distributed.worker.memory.pause": 0.01,
+        "distributed.worker.memory.terminate": False,
+        "distributed.worker.memory.target": False,
+        "distributed.worker.memory.spill": False,
+    }
     start = time.monotonic()
-    with dask.config.set(config), LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                               host="127.0.0.1", dashboard_address=None,
-                                               memory_limit="2 GB") as cluster, Client(cluster) as client:
+    with (
+        dask.config.set(config),
+        LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            memory_limit="2 GB",
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         with pytest.raises(CampaignStalled, match="paused"):
             run_campaign(campaign, str(tmp_path / "out"), progress=False, client=client, stall_seconds=3.0)
     assert time.monotonic() - start < 60
@@ -141,5 +179,6 @@ def test_the_command_line_reports_a_stall_with_one_line_and_exit_1(tmp_path, mon
     path.write_text(CAMPAIGN.format(scenario=scenario_path("point_2d.yaml"), trials=2))
     assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["partial-servo: error: campaign stalled: the cluster has no workers (lost, or none joined), "
-                   "for 30 s"]
+    assert err == [
+        "partial-servo: error: campaign stalled: the cluster has no workers (lost, or none joined), for 30 s"
+    ]

@@ -10,8 +10,16 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
-from partial_servo.cell.diagram import (CONTACT_SAMPLE_STEPS, JAM_LOOKS, NOMINAL_ARM, SETTLED, insertion_geometry,
-                                        inserted_rows, jammed_rows, pipe_axis_W)
+from partial_servo.cell.diagram import (
+    CONTACT_SAMPLE_STEPS,
+    JAM_LOOKS,
+    NOMINAL_ARM,
+    SETTLED,
+    inserted_rows,
+    insertion_geometry,
+    jammed_rows,
+    pipe_axis_W,
+)
 from partial_servo.cell.model import build_cell, gravity_feedforward
 from partial_servo.cell.systems import ArmMotion, ContactMonitor
 from partial_servo.cli import main
@@ -34,9 +42,15 @@ class Plant:
         self.cell = build_cell(builder, scenario)
         plant = self.plant = self.cell.plant
         bodies = [plant.get_body(i) for i in plant.GetBodyIndices(self.cell.arm)]
-        self.monitor = builder.AddSystem(ContactMonitor(
-            [b.index() for b in bodies], [g for b in bodies for g in plant.GetCollisionGeometriesForBody(b)],
-            CONTACT_SAMPLE_STEPS * scenario.task.plant.time_step, scenario.camera.period, 0.0))
+        self.monitor = builder.AddSystem(
+            ContactMonitor(
+                [b.index() for b in bodies],
+                [g for b in bodies for g in plant.GetCollisionGeometriesForBody(b)],
+                CONTACT_SAMPLE_STEPS * scenario.task.plant.time_step,
+                scenario.camera.period,
+                0.0,
+            )
+        )
         builder.Connect(plant.get_contact_results_output_port(), self.monitor.get_input_port(0))
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
@@ -88,9 +102,13 @@ class Plant:
         q = self.above_the_pipe(off_axis, 0.01)
         self.start(q)
         depths = []
-        for k, height in enumerate(np.arange(0.01 - step, -depth - 1e-9, -step), start=1):
-            q = self.kinematics.solve(q, np.concatenate([self.kinematics.task(q)[:3] - step * self.axis_T,
-                                                         [self.task.alpha_d, self.task.beta_d]])).q
+        for k, _height in enumerate(np.arange(0.01 - step, -depth - 1e-9, -step), start=1):
+            q = self.kinematics.solve(
+                q,
+                np.concatenate(
+                    [self.kinematics.task(q)[:3] - step * self.axis_T, [self.task.alpha_d, self.task.beta_d]]
+                ),
+            ).q
             self.command(q)
             self.simulator.AdvanceTo(k * period)
             depths.append(self.depth())
@@ -151,7 +169,7 @@ def test_the_jam_rule_on_constructed_logs():
     rows = jammed_rows(depth, force, stage, jam_force=2.0)
     # Pressed above 2 N on JAM_LOOKS moves in a row with less than 0.5 mm progress over them:
     # the rod stalls at row 6, so row 6 + JAM_LOOKS is the first jammed one.
-    assert not np.any(rows[:6 + JAM_LOOKS]) and np.all(rows[6 + JAM_LOOKS:])
+    assert not np.any(rows[: 6 + JAM_LOOKS]) and np.all(rows[6 + JAM_LOOKS :])
     # Progressing (sliding along the wall) is not jammed, nor is pressing below the threshold.
     sliding = np.concatenate([depth[:6], 0.002 * np.arange(1, 7)])
     assert not np.any(jammed_rows(sliding, force, stage, 2.0))
@@ -166,7 +184,7 @@ def test_the_default_insertion_is_judged_from_the_plant():
     assert s["inserted"] and not s["jammed"] and s["first_contact_step"] is None
     assert s["max_contact_force_n"] == 0.0 and s["max_axis_offset_mm"] < s["clearance_mm"]
     assert record.extra["depth"][record.steps] >= TASK.insertion_depth
-    assert np.all(record.extra["depth"][:record.steps] < TASK.insertion_depth)
+    assert np.all(record.extra["depth"][: record.steps] < TASK.insertion_depth)
 
 
 def test_a_rod_pushed_onto_the_rim_jams_and_is_not_inserted():
@@ -177,9 +195,18 @@ def test_a_rod_pushed_onto_the_rim_jams_and_is_not_inserted():
     towards_camera = p_TC / np.linalg.norm(p_TC)
     height = 0.05
     start = height * np.array([TASK.alpha_d, 1.0, TASK.beta_d]) + 0.004 * towards_camera
-    blind = variant(SCENARIO, {"policy.name": "static", "task.alignment.px": 40.0, "task.alignment.slope": 0.2,
-                               "task.alignment.steps": 1, "task.alignment.span": 0.0,
-                               "task.p0": [*start, 0.0, 0.0]}, warn=False)
+    blind = variant(
+        SCENARIO,
+        {
+            "policy.name": "static",
+            "task.alignment.px": 40.0,
+            "task.alignment.slope": 0.2,
+            "task.alignment.steps": 1,
+            "task.alignment.span": 0.0,
+            "task.p0": [*start, 0.0, 0.0],
+        },
+        warn=False,
+    )
     record = run(blind, progress=False)
     s = record.summary
     assert s["jammed"] and not s["inserted"] and not record.converged
@@ -201,22 +228,34 @@ def test_a_rod_passing_beside_the_pipe_is_not_inserted():
     # down beside the pipe to the depth. Not inserted; the run stops there.
     _, p_TC = camera_pose_in_task_frame(0.0, SCENARIO.camera.r)
     start = 0.05 * np.array([TASK.alpha_d, 1.0, TASK.beta_d]) + 0.022 * p_TC / np.linalg.norm(p_TC)
-    blind = variant(SCENARIO, {"policy.name": "static", "task.alignment.px": 40.0, "task.alignment.slope": 0.2,
-                               "task.alignment.steps": 1, "task.alignment.span": 0.0,
-                               "task.p0": [*start, 0.0, 0.0]}, warn=False)
+    blind = variant(
+        SCENARIO,
+        {
+            "policy.name": "static",
+            "task.alignment.px": 40.0,
+            "task.alignment.slope": 0.2,
+            "task.alignment.steps": 1,
+            "task.alignment.span": 0.0,
+            "task.p0": [*start, 0.0, 0.0],
+        },
+        warn=False,
+    )
     record = run(blind, progress=False)
     s = record.summary
     assert not s["inserted"] and not record.converged and s["max_axis_offset_mm"] > 20.0
     assert record.extra["depth"][-1] >= TASK.insertion_depth
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["task.p0=[0.0085, -0.005, 0.0, 0.0, 0.0]"], "puts the arm inside another body"),
-    (["task.plant.contact_model=hydroelastic"], "point-contact shapes only"),
-    (["task.pipe_top_height=0.125"], "must clear the turntable's platter"),
-    (["camera.period=0.3"], "camera.period must hold at least 20 plant steps"),  # 15 steps of 20 ms
-    (["camera.period=0.25", "task.plant.time_step=0.002"], "camera.period must be at least 0.3 s"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["task.p0=[0.0085, -0.005, 0.0, 0.0, 0.0]"], "puts the arm inside another body"),
+        (["task.plant.contact_model=hydroelastic"], "point-contact shapes only"),
+        (["task.pipe_top_height=0.125"], "must clear the turntable's platter"),
+        (["camera.period=0.3"], "camera.period must hold at least 20 plant steps"),  # 15 steps of 20 ms
+        (["camera.period=0.25", "task.plant.time_step=0.002"], "camera.period must be at least 0.3 s"),
+    ],
+)
 def test_cell_inputs_that_cannot_work_are_refused(overrides, message, capsys):
     code = main(["simulate", scenario_path("rod_insertion.yaml")] + sum((["--set", o] for o in overrides), []))
     err = capsys.readouterr().err.strip().splitlines()
@@ -274,7 +313,9 @@ def test_the_plant_step_follows_a_move_as_a_fine_step_does():
 def test_the_images_are_taken_with_the_arm_and_the_table_settled():
     record = run(SCENARIO, progress=False)
     s = record.summary
-    assert s["unsettled_images"] == 0 and s["max_settling_error_rad"] < 1e-3 and s["max_table_settling_error_rad"] < 1e-3
+    assert (
+        s["unsettled_images"] == 0 and s["max_settling_error_rad"] < 1e-3 and s["max_table_settling_error_rad"] < 1e-3
+    )
 
 
 def test_the_cell_in_few_looks():
@@ -284,8 +325,8 @@ def test_the_cell_in_few_looks():
     assert s["inserted"] and not s["jammed"] and s["first_contact_step"] is None
     assert s["renders"] <= 15 and s["max_axis_offset_mm"] < s["clearance_mm"]
     law = record.extra["law"]
-    assert law[0] == 0 and np.all(law[s["insertion_step"]:] == 2)  # the seed's law, the estimate, the pushes
-    assert np.all(record.extra["confident"][1:s["insertion_step"] + 1])
+    assert law[0] == 0 and np.all(law[s["insertion_step"] :] == 2)  # the seed's law, the estimate, the pushes
+    assert np.all(record.extra["confident"][1 : s["insertion_step"] + 1])
 
 
 def test_meshcat_gets_drakes_contact_visualizer():

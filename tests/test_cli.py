@@ -35,8 +35,21 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
 
 def test_simulate_with_overrides(tmp_path):
     out = tmp_path / "p"
-    assert main(["simulate", scenario_path("point_2d.yaml"), "--set", "controller.lam=0.2",
-                 "--set", "task.p0=[3, -2]", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                scenario_path("point_2d.yaml"),
+                "--set",
+                "controller.lam=0.2",
+                "--set",
+                "task.p0=[3, -2]",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"]["controller"]["lam"] == 0.2 and summary["scenario"]["task"]["p0"] == [3.0, -2.0]
     assert summary["converged"] and summary["final_distance"] < 0.01
@@ -44,8 +57,21 @@ def test_simulate_with_overrides(tmp_path):
 
 def test_sweep_writes_csv_and_figures(tmp_path):
     out = tmp_path / "sweep"
-    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.1:0.5:0.2",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                scenario_path("point_2d.yaml"),
+                "--param",
+                "controller.lam",
+                "--values",
+                "0.1:0.5:0.2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     with open(out / "sweep.csv") as stream:
         rows = list(csv.DictReader(stream))
     assert [float(r["value"]) for r in rows] == [0.1, 0.3, 0.5]
@@ -55,24 +81,46 @@ def test_sweep_writes_csv_and_figures(tmp_path):
 
 def test_sweep_comma_values_of_a_nested_key(tmp_path):
     out = tmp_path / "cal"
-    assert main(["sweep", scenario_path("point_2d.yaml"), "--param", "calibration.r_error",
-                 "--values", "0,0.5", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                scenario_path("point_2d.yaml"),
+                "--param",
+                "calibration.r_error",
+                "--values",
+                "0,0.5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert (out / "sweep.csv").read_text().count("\n") == 3
 
 
-@pytest.mark.parametrize("args, message", [
-    (["simulate", "no/such/file.yaml"], "cannot read scenario file"),
-    (["simulate", scenario_path("point_2d.yaml"), "--set", "controller.lam=3"],
-     "controller.lam must lie in (0, 2)"),
-    (["simulate", scenario_path("point_2d.yaml"), "--set", "policy.name=nope"], "policy.name must be one of"),
-    (["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
-     "unknown key 'lam'; it is now 'controller.lam'"),
-    (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need the robot cell"),
-    (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "a:b"], "--values"),
-    (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.5,2.5"],
-     "controller.lam must lie"),
-    (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.5"], "it is now 'controller.lam'"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "no/such/file.yaml"], "cannot read scenario file"),
+        (
+            ["simulate", scenario_path("point_2d.yaml"), "--set", "controller.lam=3"],
+            "controller.lam must lie in (0, 2)",
+        ),
+        (["simulate", scenario_path("point_2d.yaml"), "--set", "policy.name=nope"], "policy.name must be one of"),
+        (
+            ["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
+            "unknown key 'lam'; it is now 'controller.lam'",
+        ),
+        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need the robot cell"),
+        (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "a:b"], "--values"),
+        (
+            ["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.5,2.5"],
+            "controller.lam must lie",
+        ),
+        (["sweep", scenario_path("point_2d.yaml"), "--param", "lam", "--values", "0.5"], "it is now 'controller.lam'"),
+    ],
+)
 def test_bad_input_gives_one_line_and_exit_2(args, message, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
@@ -81,9 +129,13 @@ def test_bad_input_gives_one_line_and_exit_2(args, message, capsys):
 
 
 def test_console_script_reports_errors_without_a_traceback():
-    result = subprocess.run([sys.executable, "-m", "partial_servo.cli", "simulate",
-                             scenario_path("point_2d.yaml"), "--set", "camera.r=-2"],
-                            capture_output=True, text=True, cwd=ROOT, env={**os.environ})
+    result = subprocess.run(
+        [sys.executable, "-m", "partial_servo.cli", "simulate", scenario_path("point_2d.yaml"), "--set", "camera.r=-2"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ},
+    )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert "camera.r (camera radius) must be positive" in result.stderr
@@ -135,9 +187,15 @@ def test_no_module_chooses_a_matplotlib_backend_or_uses_pyplot():
             return any(alias.name == "matplotlib.pyplot" for alias in node.names)
         if isinstance(node, ast.ImportFrom):
             return node.module == "matplotlib.pyplot" or (
-                node.module == "matplotlib" and any(alias.name == "pyplot" for alias in node.names))
-        return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use"
-                and isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib")
+                node.module == "matplotlib" and any(alias.name == "pyplot" for alias in node.names)
+            )
+        return (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "use"
+            and isinstance(node.func.value, ast.Name)
+            and node.func.value.id == "matplotlib"
+        )
 
     package = os.path.join(ROOT, "src", "partial_servo")
     users = []

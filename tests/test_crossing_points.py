@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from partial_servo.cell.crossing_points import (ALIGNMENT, INSERTION, CrossingMeasurement, crossing_points,
-                                                fit_segment, longest_run_centres, measure, to_paper)
+from partial_servo.cell.crossing_points import (
+    ALIGNMENT,
+    INSERTION,
+    CrossingMeasurement,
+    crossing_points,
+    fit_segment,
+    longest_run_centres,
+    measure,
+    to_paper,
+)
 
 H, W = 480, 640
 ROD, PIPE = 7, 9

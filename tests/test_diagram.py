@@ -11,13 +11,17 @@ from partial_servo.sweep import run_fig5_rows, run_sweep
 
 CASES = [
     ("point_2d.yaml", []),
-    ("point_2d.yaml", ["controller.lam=0.9", "policy.first_direction=-1", "camera.measurement=perspective",
-                       "camera.r=15"]),
+    (
+        "point_2d.yaml",
+        ["controller.lam=0.9", "policy.first_direction=-1", "camera.measurement=perspective", "camera.r=15"],
+    ),
     ("point_2d.yaml", ["policy.name=fixed_rotation", "calibration.r_error=0.2", "camera.axis_offset=[0.5,-0.3]"]),
     ("rod_3d.yaml", []),
     ("rod_3d.yaml", ["camera.measurement=perspective", "calibration.f_error=-0.1", "policy.first_subtask=slope"]),
-    ("rod_3d.yaml", ["policy.name=paper", "policy.switch_period=3", "camera.axis_offset=[0.01,0.02]",
-                     "controller.lam=1.2"]),
+    (
+        "rod_3d.yaml",
+        ["policy.name=paper", "policy.switch_period=3", "camera.axis_offset=[0.01,0.02]", "controller.lam=1.2"],
+    ),
 ]
 
 
@@ -30,8 +34,9 @@ def test_diagram_reproduces_the_numpy_loop_step_by_step(name, overrides):
     assert record.theta.shape == record.valid.shape == (81, 1)  # one column per camera
     # The batch's sample axis 0 against the record's camera column 0 (theta, valid).
     for key in ("pose", "image_error", "move", "camera_step"):
-        np.testing.assert_allclose(getattr(record, key)[:80], batch.trajectory[key][:, 0],
-                                   rtol=1e-12, atol=1e-12, err_msg=key)
+        np.testing.assert_allclose(
+            getattr(record, key)[:80], batch.trajectory[key][:, 0], rtol=1e-12, atol=1e-12, err_msg=key
+        )
     np.testing.assert_allclose(record.theta[:80, 0], batch.trajectory["theta"][:, 0], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(record.valid[:80, 0], batch.trajectory["valid"][:, 0])
     np.testing.assert_allclose(record.pose[80], batch.final_pose[0], atol=1e-12)

@@ -16,9 +16,13 @@ def components(P, theta):
 
 
 @settings(max_examples=200, deadline=None)
-@given(P=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
-       move=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
-       theta_prev=st.floats(-3, 3), turn=st.floats(0.05, 2.5), sign=st.sampled_from([-1.0, 1.0]))
+@given(
+    P=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
+    move=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
+    theta_prev=st.floats(-3, 3),
+    turn=st.floats(0.05, 2.5),
+    sign=st.sampled_from([-1.0, 1.0]),
+)
 def test_two_images_and_a_known_move_recover_the_unobserved_component(P, move, theta_prev, turn, sign):
     P_prev, move = np.array(P), np.array(move)
     theta_now = theta_prev + sign * turn
@@ -52,12 +56,17 @@ def test_no_estimate_without_a_camera_turn():
 
 
 @settings(max_examples=200, deadline=None)
-@given(P=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
-       move=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
-       theta_prev=st.floats(-3, 3), turn=st.floats(0.05, 1.0), sign=st.sampled_from([-1.0, 1.0]),
-       previous_direction=st.sampled_from([-1.0, 1.0]))
-def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(P, move, theta_prev, turn, sign,
-                                                                           previous_direction):
+@given(
+    P=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
+    move=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
+    theta_prev=st.floats(-3, 3),
+    turn=st.floats(0.05, 1.0),
+    sign=st.sampled_from([-1.0, 1.0]),
+    previous_direction=st.sampled_from([-1.0, 1.0]),
+)
+def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(
+    P, move, theta_prev, turn, sign, previous_direction
+):
     """The paper policy (camera_policies.camera_step), fed only the two images' ix and the known
     move, turns the camera by camera_step * sign(cX cZ) of the true error (the sign rule of seed
     sec. 4.1.3, theta of eq. 11); a small enough step then reduces the angle between the error
@@ -72,15 +81,15 @@ def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(P, mo
     E_now = np.array([k * cx])
     small = 0.01 * min(1.0, abs(np.arctan(cz / cx)))
     params = PolicyParameters("paper", small, k=k)
-    step, direction = camera_step(params, POINT_2D, 1, True, previous_direction, E_prev, E_now,
-                                  theta_prev, theta_now, move)
+    step, direction = camera_step(
+        params, POINT_2D, 1, True, previous_direction, E_prev, E_now, theta_prev, theta_now, move
+    )
     assert direction == np.sign(cx * cz)
     assert step == pytest.approx(small * np.sign(cx * cz))
     cx2, cz2 = components(P_now, theta_now + step)
     assert abs(cz2) / np.hypot(cx2, cz2) < abs(cz) / np.hypot(cx, cz)
     # Without a previous image the policy keeps the previous direction.
-    kept, _ = camera_step(params, POINT_2D, 1, False, previous_direction, E_prev, E_now,
-                          theta_prev, theta_now, move)
+    kept, _ = camera_step(params, POINT_2D, 1, False, previous_direction, E_prev, E_now, theta_prev, theta_now, move)
     assert kept == pytest.approx(small * previous_direction)
 
 
@@ -95,7 +104,9 @@ def test_policies_first_step_static_and_fixed():
     static = PolicyParameters("static", 0.2)
     assert camera_step(static, POINT_2D, 5, True, 1.0, np.ones(1), np.ones(1), 0.0, 0.2, np.zeros(2))[0] == 0.0
     fixed = PolicyParameters("fixed_rotation", 0.3, first_direction=1.0)
-    assert camera_step(fixed, POINT_2D, 5, True, -1.0, np.ones(1), np.ones(1), 0.0, 0.2, np.zeros(2))[0] == pytest.approx(0.3)
+    assert camera_step(fixed, POINT_2D, 5, True, -1.0, np.ones(1), np.ones(1), 0.0, 0.2, np.zeros(2))[
+        0
+    ] == pytest.approx(0.3)
 
 
 def test_paper_policy_follows_sign_of_cx_cz():
@@ -106,7 +117,9 @@ def test_paper_policy_follows_sign_of_cx_cz():
     cx, cz = components(P, theta_now)
     E_now = [k * cx]
     params = PolicyParameters("paper", 0.2, k=k)
-    step, _ = camera_step(params, POINT_2D, 1, True, -1.0, np.array(E_prev), np.array(E_now), theta_prev, theta_now, move)
+    step, _ = camera_step(
+        params, POINT_2D, 1, True, -1.0, np.array(E_prev), np.array(E_now), theta_prev, theta_now, move
+    )
     assert step == pytest.approx(0.2 * np.sign(cx * cz))
 
 
@@ -121,15 +134,18 @@ def test_time_sharing_alternates_its_target_every_switch_period():
 def test_time_sharing_uses_the_slope_subtask_when_it_is_the_target():
     # Endpoint and slope errors that ask for opposite directions.
     k, theta_prev, theta_now = 1000.0, 0.0, 0.2
-    P = np.array([0.02, 0.0, 0.03, 0.3, -0.2])   # endpoint: cX cZ > 0 at theta 0.2 ; slope: < 0
+    P = np.array([0.02, 0.0, 0.03, 0.3, -0.2])  # endpoint: cX cZ > 0 at theta 0.2 ; slope: < 0
+
     def E(theta):
         c, s = np.cos(theta), np.sin(theta)
         return np.array([k * (P[0] * c + P[2] * s), k * P[1], P[3] * c + P[4] * s])
+
     directions = []
     for first in (0, 1):
         params = PolicyParameters("time_sharing", 0.2, switch_period=10, first_subtask=first, k=k)
-        step, _ = camera_step(params, ROD_3D, 1, True, 1.0, E(theta_prev), E(theta_now), theta_prev,
-                              theta_now, np.zeros(5))
+        step, _ = camera_step(
+            params, ROD_3D, 1, True, 1.0, E(theta_prev), E(theta_now), theta_prev, theta_now, np.zeros(5)
+        )
         directions.append(np.sign(step))
     endpoint = np.sign(np.prod(components(P[[0, 2]], theta_now)))
     slope = np.sign(np.prod(components(P[[3, 4]], theta_now)))

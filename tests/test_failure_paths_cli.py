@@ -47,8 +47,9 @@ def snapshot(folder):
     return files
 
 
-def earlier_run(folder, names=("summary.json", "trajectory.csv", "image_error.png", "subtask_errors.png"),
-                command="simulate"):
+def earlier_run(
+    folder, names=("summary.json", "trajectory.csv", "image_error.png", "subtask_errors.png"), command="simulate"
+):
     """A folder as an earlier run of ``command`` left it (contents marked 'old', its manifest)."""
     from partial_servo.output_folders import write_manifest
 
@@ -68,6 +69,7 @@ def leftovers(parent):
 @pytest.fixture
 def no_work(monkeypatch):
     """Any simulation, sweep run, analysis or diagram build fails the test: the error must come first."""
+
     def forbidden(*args, **kwargs):
         raise AssertionError("the long work started before the bad input was refused")
 
@@ -76,6 +78,7 @@ def no_work(monkeypatch):
     import partial_servo.report.draw as draw
     import partial_servo.report.meshcat as meshcat
     import partial_servo.sweep as sweep
+
     monkeypatch.setattr(pipeline, "run", forbidden)
     monkeypatch.setattr(sweep, "run", forbidden)
     monkeypatch.setattr(study, "analyse", forbidden)
@@ -85,28 +88,36 @@ def no_work(monkeypatch):
 
 # 1. Bad output paths are refused up front, with exit 2.
 
-@pytest.mark.parametrize("command, make", [
-    ("simulate --out {file}", None),
-    ("simulate --out {file}/sub", None),
-    ("simulate --out /proc/partial-servo-out", None),
-    ("simulate-cell --record {folder}", None),
-    ("simulate-cell --record /proc/partial-servo/replay.html", None),
-    ("draw --out {folder}", "folder.svg"),
-    ("draw --out /proc/partial-servo.svg", None),
-    ("draw --out {file}/rod.svg", None),
-    ("sweep --out {file}", None),
-    ("sweep --out /proc/partial-servo-sweep", None),
-    ("analyse --out {file}", None),
-])
+
+@pytest.mark.parametrize(
+    "command, make",
+    [
+        ("simulate --out {file}", None),
+        ("simulate --out {file}/sub", None),
+        ("simulate --out /proc/partial-servo-out", None),
+        ("simulate-cell --record {folder}", None),
+        ("simulate-cell --record /proc/partial-servo/replay.html", None),
+        ("draw --out {folder}", "folder.svg"),
+        ("draw --out /proc/partial-servo.svg", None),
+        ("draw --out {file}/rod.svg", None),
+        ("sweep --out {file}", None),
+        ("sweep --out /proc/partial-servo-sweep", None),
+        ("analyse --out {file}", None),
+    ],
+)
 def test_bad_output_paths_fail_before_the_work_with_exit_2(command, make, tmp_path, no_work, capsys):
     file = tmp_path / "a_file"
     file.write_text("not a folder")
     folder = tmp_path / (make or "a_folder")
     folder.mkdir()
     task, *rest = command.format(file=file, folder=folder).split()
-    args = {"simulate": ["simulate", POINT], "simulate-cell": ["simulate", CELL],
-            "draw": ["draw", ROD], "sweep": ["sweep", POINT, "--param", "controller.lam", "--values", "0.2,0.3"],
-            "analyse": ["analyse", ROD, "--quick"]}[task] + rest
+    args = {
+        "simulate": ["simulate", POINT],
+        "simulate-cell": ["simulate", CELL],
+        "draw": ["draw", ROD],
+        "sweep": ["sweep", POINT, "--param", "controller.lam", "--values", "0.2,0.3"],
+        "analyse": ["analyse", ROD, "--quick"],
+    }[task] + rest
     assert main(args) == 2
     one_error_line(capsys)
     assert file.read_text() == "not a folder" and os.listdir(folder) == []
@@ -133,6 +144,7 @@ def test_an_output_folder_holding_other_files_is_not_replaced(tmp_path, no_work,
 
 
 # 2. Output folders and files are replaced whole, never mixed with an earlier run's.
+
 
 def test_a_point_run_replaces_a_rod_folder_whole(tmp_path):
     out = tmp_path / "run"
@@ -162,8 +174,23 @@ def test_a_failure_while_writing_keeps_the_earlier_folder(tmp_path, monkeypatch,
 def test_a_sweep_over_another_key_leaves_no_old_fig5(tmp_path):
     out = tmp_path / "sweep"
     earlier_run(out, ("sweep.csv", "fig4.png", "fig5.png"), command="sweep")
-    assert main(["sweep", POINT, "--param", "calibration.r_error", "--values", "0,0.5",
-                 "--set", "stop.max_steps=50", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                POINT,
+                "--param",
+                "calibration.r_error",
+                "--values",
+                "0,0.5",
+                "--set",
+                "stop.max_steps=50",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert sorted(os.listdir(out)) == ["fig4.png", "manifest.json", "sweep.csv"]
     assert leftovers(tmp_path) == []
 
@@ -253,15 +280,31 @@ def test_draw_replaces_its_files_whole(tmp_path):
 
 # 3. Ctrl-C: one line, exit 130, the earlier folder untouched.
 
+
 def test_ctrl_c_during_a_long_simulate_keeps_the_earlier_folder(tmp_path):
     out = tmp_path / "run"
     before = earlier_run(out)
     process = subprocess.Popen(
-        [sys.executable, "-m", "partial_servo.cli", "simulate", ROD, "--set", "policy.name=static",
-         "--set", "stop.max_steps=200000", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        [
+            sys.executable,
+            "-m",
+            "partial_servo.cli",
+            "simulate",
+            ROD,
+            "--set",
+            "policy.name=static",
+            "--set",
+            "stop.max_steps=200000",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
         # a shell's background job ignores SIGINT, and Python then keeps ignoring it
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         time.sleep(3.0)
         assert process.poll() is None, process.communicate()
@@ -280,6 +323,7 @@ def test_ctrl_c_during_a_long_simulate_keeps_the_earlier_folder(tmp_path):
 
 # 4. Negative numbers after --pose and --values.
 
+
 def test_a_negative_pose_is_read(monkeypatch):
     import partial_servo.analysis.study as study
 
@@ -297,25 +341,44 @@ def test_a_negative_pose_is_read(monkeypatch):
 @pytest.mark.parametrize("values", ["-0.2,0,0.2", "-0.2:0.2:0.2"])
 def test_negative_sweep_values_are_read(values, tmp_path):
     out = tmp_path / "sweep"
-    assert main(["sweep", POINT, "--param", "calibration.r_error", "--values", values,
-                 "--set", "stop.max_steps=30", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                POINT,
+                "--param",
+                "calibration.r_error",
+                "--values",
+                values,
+                "--set",
+                "stop.max_steps=30",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     with open(out / "sweep.csv") as stream:
         assert [float(row["value"]) for row in csv.DictReader(stream)] == [-0.2, 0.0, 0.2]
 
 
 # 5. and 7. Bad values and files: one line naming the problem, exit 2.
 
-@pytest.mark.parametrize("args, fragment", [
-    (["sweep", POINT, "--param", "controller.lam", "--values", "0.1:inf:0.1"], "finite"),
-    (["sweep", POINT, "--param", "controller.lam", "--values", "0.1,nan"], "finite"),
-    (["sweep", POINT, "--param", "controller.lam", "--values", "0.9:0.1:0.1"], "need start <= stop and step > 0"),
-    (["simulate", POINT, "--set", "camera.seed=-1"], "camera.seed must lie in [0, 2^32)"),
-    (["simulate", CELL, "--set", "task.width=100000"], "task.width and task.height must lie in [64, 8192]"),
-    (["simulate", POINT, "--set", "calibration=null"], "'calibration' must be a mapping"),
-    (["simulate", POINT, "--set", "task.p0=null"], "task.p0 must be set"),
-    (["analyse", ROD, "--theta", "nan"], "--theta must be a finite number"),
-    (["analyse", ROD, "--theta", "inf"], "--theta must be a finite number"),
-])
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["sweep", POINT, "--param", "controller.lam", "--values", "0.1:inf:0.1"], "finite"),
+        (["sweep", POINT, "--param", "controller.lam", "--values", "0.1,nan"], "finite"),
+        (["sweep", POINT, "--param", "controller.lam", "--values", "0.9:0.1:0.1"], "need start <= stop and step > 0"),
+        (["simulate", POINT, "--set", "camera.seed=-1"], "camera.seed must lie in [0, 2^32)"),
+        (["simulate", CELL, "--set", "task.width=100000"], "task.width and task.height must lie in [64, 8192]"),
+        (["simulate", POINT, "--set", "calibration=null"], "'calibration' must be a mapping"),
+        (["simulate", POINT, "--set", "task.p0=null"], "task.p0 must be set"),
+        (["analyse", ROD, "--theta", "nan"], "--theta must be a finite number"),
+        (["analyse", ROD, "--theta", "inf"], "--theta must be a finite number"),
+    ],
+)
 def test_bad_values_give_one_line_and_exit_2(args, fragment, no_work, capsys):
     assert main(args) == 2
     one_error_line(capsys, fragment)
@@ -352,6 +415,7 @@ def test_a_duplicate_key_in_an_override_is_refused(no_work, capsys):
 
 
 # 6. Sweeps are bounded and load their scenarios lazily.
+
 
 @pytest.mark.parametrize("values", ["0.01:1.99:0.0001", "0:1:1e-12", ",".join(["0.5"] * 10_001)])
 def test_too_many_sweep_values_are_refused_at_once(values, no_work, capsys, monkeypatch):
@@ -399,6 +463,7 @@ def test_a_bad_value_late_in_a_sweep_is_refused_before_the_first_run(no_work, ca
 
 # 9. draw without Graphviz.
 
+
 def test_draw_without_graphviz_exits_2_and_keeps_the_dot(tmp_path, monkeypatch, capsys):
     import shutil
 
@@ -412,6 +477,7 @@ def test_draw_without_graphviz_exits_2_and_keeps_the_dot(tmp_path, monkeypatch, 
 
 
 # 10. Habits: --version, --quiet, -v after the subcommand, the hint without --out, the help.
+
 
 def test_version(capsys):
     assert main(["--version"]) == 0

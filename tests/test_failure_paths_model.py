@@ -17,8 +17,7 @@ import pytest  # noqa: E402
 from conftest import scenario_path  # noqa: E402
 from partial_servo.pipeline import run  # noqa: E402
 from partial_servo.report.cell_figures import plot_views  # noqa: E402
-from partial_servo.report.plotting import (plot_image_error, plot_rows, plot_subtask_errors,  # noqa: E402
-                                           plot_sweep)
+from partial_servo.report.plotting import plot_image_error, plot_rows, plot_subtask_errors, plot_sweep  # noqa: E402
 from partial_servo.scenario import load_scenario  # noqa: E402
 
 
@@ -48,16 +47,18 @@ def test_stereo_cameras_that_see_the_same_rows_are_warned_about(caplog, angles):
     assert "rank 3 < 5" in caplog.text
 
 
-@pytest.mark.parametrize("overrides", [[], ["task.occlusion.pattern=[[1,0],[0,1]]"],
-                                       ["task.occlusion.pattern=[[1,1]]"]])
+@pytest.mark.parametrize(
+    "overrides", [[], ["task.occlusion.pattern=[[1,0],[0,1]]"], ["task.occlusion.pattern=[[1,1]]"]]
+)
 def test_a_stereo_pair_that_spans_the_pose_space_is_not_warned_about(caplog, overrides):
     _load_stereo(caplog, overrides)
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
 
 
 def _stereo_record():
-    scenario = load_scenario(scenario_path("stereo_occluded.yaml"),
-                             ["task.occlusion.pattern=[[1,0],[1,1],[0,1]]", "stop.max_steps=9"])
+    scenario = load_scenario(
+        scenario_path("stereo_occluded.yaml"), ["task.occlusion.pattern=[[1,0],[1,1],[0,1]]", "stop.max_steps=9"]
+    )
     return run(scenario)
 
 
@@ -79,8 +80,10 @@ def test_image_error_leaves_the_occluded_cameras_points_out():
 
 
 def _point_records(lams=(0.5, 0.2)):
-    return [run(load_scenario(scenario_path("point_2d.yaml"), [f"controller.lam={lam}", "stop.max_steps=15"]))
-            for lam in lams]
+    return [
+        run(load_scenario(scenario_path("point_2d.yaml"), [f"controller.lam={lam}", "stop.max_steps=15"]))
+        for lam in lams
+    ]
 
 
 def test_fig5_has_a_legend():
@@ -129,14 +132,27 @@ def test_fig9_with_an_unmeasurable_view_has_pixel_axes_and_no_empty_legend():
 
 def test_region_explains_where_the_analysis_is_undefined():
     from partial_servo.report.analysis_figures import plot_region
+
     grid = np.linspace(-1.0, 1.0, 5)
     values = np.ones((5, 5))
-    values[0] = np.nan            # behind the camera
-    values[3, 2] = np.nan         # on w_J = 0
-    region = {"theta": 0.0, "xz_height_Y": 0.1, "xz_tilt": [0.0, 2.0],
-              "arrays": {"X": grid, "Z": grid, "xz": values, "w_H": np.add.outer(grid, 0.5 * np.ones(5)),
-                         "w_J": np.add.outer(grid, 0.3 * np.ones(5)), "heights": grid, "tilts": grid,
-                         "yt": values, "yt_w_J": np.add.outer(grid, 0.3 * np.ones(5))}}
+    values[0] = np.nan  # behind the camera
+    values[3, 2] = np.nan  # on w_J = 0
+    region = {
+        "theta": 0.0,
+        "xz_height_Y": 0.1,
+        "xz_tilt": [0.0, 2.0],
+        "arrays": {
+            "X": grid,
+            "Z": grid,
+            "xz": values,
+            "w_H": np.add.outer(grid, 0.5 * np.ones(5)),
+            "w_J": np.add.outer(grid, 0.3 * np.ones(5)),
+            "heights": grid,
+            "tilts": grid,
+            "yt": values,
+            "yt_w_J": np.add.outer(grid, 0.3 * np.ones(5)),
+        },
+    }
     fig = plot_region(region, 0.35)
     for ax in fig.axes:
         assert ax.get_facecolor()[:3] != (1.0, 1.0, 1.0)
@@ -146,6 +162,7 @@ def test_region_explains_where_the_analysis_is_undefined():
 
 def test_the_point_tasks_messages_do_not_mention_the_rod():
     from partial_servo.scenario import ScenarioError, load_scenario
+
     with pytest.raises(ScenarioError) as info:
         load_scenario(scenario_path("point_2d.yaml"), ["task.p0=[0, -25]"])
     assert "rod" not in str(info.value) and "the point is behind the camera" in str(info.value)
@@ -156,6 +173,7 @@ def test_the_point_tasks_messages_do_not_mention_the_rod():
 def test_the_cycle_studys_static_camera_is_not_warned_about(caplog):
     from partial_servo.analysis.cycle import policy_angles
     from partial_servo.scenario import load_scenario
+
     rod = load_scenario(scenario_path("rod_3d.yaml"))
     with caplog.at_level(logging.WARNING):
         angles = policy_angles(rod, 0.3, 5, "static")

@@ -26,8 +26,9 @@ def close(a, b):
 def test_camera_pose_vector(offset):
     p_WT = (0.1, -0.2, 0.3)
     for theta in np.random.default_rng(RNG_SEED).uniform(-7.0, 7.0, 50):
-        close(float_kernels.camera_pose_vector(theta, 0.8, offset, p_WT),
-              camera_pose_in_world(theta, 0.8, offset, p_WT))
+        close(
+            float_kernels.camera_pose_vector(theta, 0.8, offset, p_WT), camera_pose_in_world(theta, 0.8, offset, p_WT)
+        )
 
 
 @pytest.mark.parametrize("model", ["weak", "perspective"])
@@ -101,9 +102,16 @@ def test_camera_step(name, task):
     rng = np.random.default_rng(RNG_SEED)
     params = PolicyParameters(name, 0.1, first_direction=-1.0, switch_period=3, first_subtask=1, k=500.0)
     for j in range(120):
-        args = (j, bool(j % 4), float(rng.choice([-1.0, 1.0])), rng.normal(0.0, 20.0, task.error_size),
-                rng.normal(0.0, 20.0, task.error_size), rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0),
-                rng.normal(0.0, 0.01, task.pose_size))
+        args = (
+            j,
+            bool(j % 4),
+            float(rng.choice([-1.0, 1.0])),
+            rng.normal(0.0, 20.0, task.error_size),
+            rng.normal(0.0, 20.0, task.error_size),
+            rng.uniform(-3.0, 3.0),
+            rng.uniform(-3.0, 3.0),
+            rng.normal(0.0, 0.01, task.pose_size),
+        )
         if j % 9 == 0:  # the camera did not turn: no estimate
             args = args[:6] + (args[5],) + args[7:]
         step, direction = float_kernels.camera_step(params, task, *args)
@@ -112,11 +120,15 @@ def test_camera_step(name, task):
         close(direction, direction_general)
 
 
-@pytest.mark.parametrize("overrides", [
-    [],
-    ["policy.name=paper", "camera.measurement=perspective"],
-    ["policy.name=fixed_rotation", "calibration.f_error=0.3", "calibration.r_error=-0.2"],
-], ids=["default", "paper-perspective", "fixed-belief"])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["policy.name=paper", "camera.measurement=perspective"],
+        ["policy.name=fixed_rotation", "calibration.f_error=0.3", "calibration.r_error=-0.2"],
+    ],
+    ids=["default", "paper-perspective", "fixed-belief"],
+)
 def test_float_diagram_equals_its_autodiff_conversion(overrides):
     """The float diagram (the kernels) and its AutoDiffXd conversion (the general functions)
     simulate the same trajectory: the two paths of every system agree in the loop. (Pixel

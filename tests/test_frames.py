@@ -4,9 +4,17 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from partial_servo.frames import (R_WT, camera_pose_in_task_frame, camera_pose_in_world,
-                                  drake_camera_to_paper, paper_camera_axes_T, points_in_camera_frame,
-                                  pose_to_vector, task_to_world, vector_to_pose)
+from partial_servo.frames import (
+    R_WT,
+    camera_pose_in_task_frame,
+    camera_pose_in_world,
+    drake_camera_to_paper,
+    paper_camera_axes_T,
+    points_in_camera_frame,
+    pose_to_vector,
+    task_to_world,
+    vector_to_pose,
+)
 
 
 def test_world_rotation_is_proper_and_up_is_task_y():
@@ -22,8 +30,7 @@ def test_paper_coordinates_follow_seed_eq_11(theta, rng):
     p_T = rng.normal(size=(6, 3)) * 0.1
     c_P = drake_camera_to_paper(points_in_camera_frame(task_to_world(p_T), X_WC))
     X, Y, Z = p_T.T
-    expected = np.stack([X * np.cos(theta) + Z * np.sin(theta), Y,
-                         -X * np.sin(theta) + Z * np.cos(theta) + r], axis=-1)
+    expected = np.stack([X * np.cos(theta) + Z * np.sin(theta), Y, -X * np.sin(theta) + Z * np.cos(theta) + r], axis=-1)
     np.testing.assert_allclose(c_P, expected, atol=1e-14)
 
 

@@ -34,14 +34,50 @@ cdMo = np.array([0.0, 0.0, 0.75, 0.0, 0.0, 0.0])
 # commands before |e| < 1e-4 and the first velocity (%.17g), per interaction choice; the two-point
 # variant with CURRENT. The commands that printed them are in docs/IBVS.md.
 VISP = {
-    ("current", 4): (419, [0.010033090113674148, -0.044756702042687557, -0.063916707570586442,
-                           0.075123690197403503, 0.0011638611444083624, 0.51585368689532141]),
-    ("desired", 4): (439, [0.099784420917172545, -0.065508052958014928, 0.20116637202056326,
-                           -0.035600562448125671, -0.057374870041341008, 0.29080412080573087]),
-    ("mean", 4): (431, [0.18908099481896357, 0.0023514233256118899, 0.13424639566286797,
-                        0.094017085253920829, -0.15595807281235974, 0.45171921991358455]),
-    ("current", 2): (406, [0.076764492418125579, -0.035436250691362498, -0.10071723836363689,
-                           0.075338993847197139, -0.067093693851162178, 0.49202717554593328]),
+    ("current", 4): (
+        419,
+        [
+            0.010033090113674148,
+            -0.044756702042687557,
+            -0.063916707570586442,
+            0.075123690197403503,
+            0.0011638611444083624,
+            0.51585368689532141,
+        ],
+    ),
+    ("desired", 4): (
+        439,
+        [
+            0.099784420917172545,
+            -0.065508052958014928,
+            0.20116637202056326,
+            -0.035600562448125671,
+            -0.057374870041341008,
+            0.29080412080573087,
+        ],
+    ),
+    ("mean", 4): (
+        431,
+        [
+            0.18908099481896357,
+            0.0023514233256118899,
+            0.13424639566286797,
+            0.094017085253920829,
+            -0.15595807281235974,
+            0.45171921991358455,
+        ],
+    ),
+    ("current", 2): (
+        406,
+        [
+            0.076764492418125579,
+            -0.035436250691362498,
+            -0.10071723836363689,
+            0.075338993847197139,
+            -0.067093693851162178,
+            0.49202717554593328,
+        ],
+    ),
 }
 
 
@@ -52,13 +88,14 @@ VISP = {
 def hat(twist):
     """4x4 matrix of the twist (v, w): [[ [w]x, v ], [0, 0]]."""
     v, w = twist[:3], twist[3:]
-    return np.array([[0.0, -w[2], w[1], v[0]], [w[2], 0.0, -w[0], v[1]], [-w[1], w[0], 0.0, v[2]],
-                     [0.0, 0.0, 0.0, 0.0]])
+    return np.array(
+        [[0.0, -w[2], w[1], v[0]], [w[2], 0.0, -w[0], v[1]], [-w[1], w[0], 0.0, v[2]], [0.0, 0.0, 0.0, 0.0]]
+    )
 
 
 def expm(M, terms=30, squarings=8):
     """Matrix exponential by scaling and squaring of the Taylor series."""
-    A = M / 2.0 ** squarings
+    A = M / 2.0**squarings
     result, term = np.eye(M.shape[0]), np.eye(M.shape[0])
     for k in range(1, terms):
         term = term @ A / k
@@ -140,8 +177,13 @@ def test_the_exponential_map_is_the_matrix_exponential(rng, scale):
 
 def test_theta_u_against_drakes_rotations_and_round_trips(rng):
     cases = [rng.normal(size=3) * rng.uniform(0.0, 3.0) for _ in range(20)]
-    cases += [np.zeros(3), np.array([1e-12, 0.0, 0.0]), np.array([0.0, math.pi - 1e-7, 0.0]),
-              np.array([math.pi, 0.0, 0.0]), np.array([1.0, -2.0, 2.0]) / 3.0 * (math.pi - 1e-3)]
+    cases += [
+        np.zeros(3),
+        np.array([1e-12, 0.0, 0.0]),
+        np.array([0.0, math.pi - 1e-7, 0.0]),
+        np.array([math.pi, 0.0, 0.0]),
+        np.array([1.0, -2.0, 2.0]) / 3.0 * (math.pi - 1e-3),
+    ]
     for theta_u in cases:
         R = ibvs.rotation_from_theta_u(theta_u)
         np.testing.assert_allclose(R, drake_rotation(theta_u), atol=1e-14)
@@ -255,15 +297,17 @@ def test_the_jacobian_controller_fed_its_jacobian():
     params = ControllerParameters(task=ibvs.point_feature_task(4), lam=0.5, k=1.0)
     controller = JacobianController(params, jacobian_input=True)
     assert [controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())] == [
-        "image_error", "jacobian", "valid"]
+        "image_error",
+        "jacobian",
+        "valid",
+    ]
     context = controller.CreateDefaultContext()
     s, Z = features_of(homogeneous(cMo0), SQUARE)
     L, E = ibvs.point_interaction_matrix(s, Z), np.linspace(-0.2, 0.3, 8)
     controller.GetInputPort("image_error").FixValue(context, E)
     controller.GetInputPort("jacobian").FixValue(context, L.reshape(-1))
     controller.GetInputPort("valid").FixValue(context, [1.0])
-    np.testing.assert_allclose(controller.GetOutputPort("move").Eval(context), -0.5 * np.linalg.pinv(L) @ E,
-                               atol=1e-14)
+    np.testing.assert_allclose(controller.GetOutputPort("move").Eval(context), -0.5 * np.linalg.pinv(L) @ E, atol=1e-14)
     controller.GetInputPort("valid").FixValue(context, [0.0])
     np.testing.assert_array_equal(controller.GetOutputPort("move").Eval(context), np.zeros(6))
     # AutoDiffXd: the move's derivative with respect to E is -lam pinv(L).
@@ -277,7 +321,10 @@ def test_the_jacobian_controller_fed_its_jacobian():
     # The default controller keeps its ports.
     default = JacobianController(ControllerParameters(task=ibvs.point_feature_task(1), lam=0.5, k=1.0))
     assert [default.get_input_port(i).get_name() for i in range(default.num_input_ports())] == [
-        "image_error", "theta", "valid"]
+        "image_error",
+        "theta",
+        "valid",
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -353,8 +400,10 @@ def test_the_diagram_linearises_by_autodiff():
 
 def test_simulate_writes_the_ibvs_outputs(tmp_path):
     out = tmp_path / "ibvs"
-    assert main(["simulate", scenario_path("ibvs_4points.yaml"), "--set", "task.interaction=desired",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["simulate", scenario_path("ibvs_4points.yaml"), "--set", "task.interaction=desired", "--out", str(out)])
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["task"] == "IbvsPoints" and summary["converged"] and summary["steps"] == 439
     assert summary["interaction"] == "desired" and summary["scenario"]["task"]["interaction"] == "desired"
@@ -370,20 +419,23 @@ def test_simulate_writes_the_ibvs_outputs(tmp_path):
         assert (out / f"{name}.png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("override, message", [
-    ("task.interaction=median", "task.interaction must be one of current, desired, mean"),
-    ("task.points=[[0, 0]]", "task.points\\[0\\] must have 3 entries"),
-    ("task.points=[]", "task.points must list between 1 and 1000 points"),
-    ("task.p0=[0, 0, -0.75, 0, 0, 0]", "task.p0 .*a point is behind the camera"),
-    ("task.desired_pose=[0, 0, 0.75, 0, 0, .inf]", "task.desired_pose must hold finite numbers"),
-    ("task.image_size=[0, 480]", "task.image_size must be two whole numbers"),
-    ("controller.lam=50", "controller.lam \\* camera.period .* must lie in \\(0, 2\\)"),
-    ("controller.lam=-1", "controller.lam must be positive"),
-    ("camera.theta0=0.3", "camera.theta0 does not apply to an IbvsPoints scenario"),
-    ("camera.pixel_noise=0.5", "camera.pixel_noise does not apply"),
-    ("policy.name=paper", "policy does not apply"),
-    ("controller.name=estimating", "controller.name does not apply"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("task.interaction=median", "task.interaction must be one of current, desired, mean"),
+        ("task.points=[[0, 0]]", "task.points\\[0\\] must have 3 entries"),
+        ("task.points=[]", "task.points must list between 1 and 1000 points"),
+        ("task.p0=[0, 0, -0.75, 0, 0, 0]", "task.p0 .*a point is behind the camera"),
+        ("task.desired_pose=[0, 0, 0.75, 0, 0, .inf]", "task.desired_pose must hold finite numbers"),
+        ("task.image_size=[0, 480]", "task.image_size must be two whole numbers"),
+        ("controller.lam=50", "controller.lam \\* camera.period .* must lie in \\(0, 2\\)"),
+        ("controller.lam=-1", "controller.lam must be positive"),
+        ("camera.theta0=0.3", "camera.theta0 does not apply to an IbvsPoints scenario"),
+        ("camera.pixel_noise=0.5", "camera.pixel_noise does not apply"),
+        ("policy.name=paper", "policy does not apply"),
+        ("controller.name=estimating", "controller.name does not apply"),
+    ],
+)
 def test_bad_input_is_one_clear_line(override, message):
     with pytest.raises(ScenarioError, match=message) as info:
         load_scenario(scenario_path("ibvs_4points.yaml"), [override])

@@ -7,9 +7,16 @@ from hypothesis import strategies as st
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
 from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import (controller_step, numerical_rank, observed_projector, pinv,
-                                     weak_jacobian_2d, weak_jacobian_3d, weak_null_space_2d,
-                                     weak_null_space_3d)
+from partial_servo.jacobians import (
+    controller_step,
+    numerical_rank,
+    observed_projector,
+    pinv,
+    weak_jacobian_2d,
+    weak_jacobian_3d,
+    weak_null_space_2d,
+    weak_null_space_3d,
+)
 from partial_servo.projection import point_image_error, rod_image_error
 
 F, R, ALPHA_D, BETA_D = 600.0, 0.35, 0.2, -0.1
@@ -55,8 +62,10 @@ def test_perspective_position_rows_equal_weak_at_the_goal():
 
 @pytest.mark.parametrize("theta", [0.0, 0.9, -2.2])
 def test_null_spaces_are_orthonormal_and_annihilated(theta):
-    for J, N in ((weak_jacobian_3d(theta, F / R), weak_null_space_3d(theta)),
-                 (weak_jacobian_2d(theta, 40.0), weak_null_space_2d(theta))):
+    for J, N in (
+        (weak_jacobian_3d(theta, F / R), weak_null_space_3d(theta)),
+        (weak_jacobian_2d(theta, 40.0), weak_null_space_2d(theta)),
+    ):
         np.testing.assert_allclose(J @ N, 0.0, atol=1e-12)
         np.testing.assert_allclose(N.T @ N, np.eye(N.shape[1]), atol=1e-15)
         assert numerical_rank(J) + N.shape[1] == J.shape[1]

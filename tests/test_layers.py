@@ -10,8 +10,21 @@ SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
 
 # Lowest first. A module may import its own layer and the layers below.
 LAYERS = [
-    ("maths", {"frames", "projection", "jacobians", "estimation", "camera_policies", "tasks", "scalar",
-               "multiview", "ibvs", "float_kernels"}),
+    (
+        "maths",
+        {
+            "frames",
+            "projection",
+            "jacobians",
+            "estimation",
+            "camera_policies",
+            "tasks",
+            "scalar",
+            "multiview",
+            "ibvs",
+            "float_kernels",
+        },
+    ),
     ("scenario", {"scenario"}),
     ("files", {"output_folders"}),
     ("systems", {"systems"}),
@@ -38,18 +51,18 @@ def project_imports(path):
     package = path.relative_to(SOURCE).parent.parts
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level:  # relative: from .x import y
-            base = package[:len(package) - node.level + 1]
+            base = package[: len(package) - node.level + 1]
             module = ".".join(base + tuple((node.module or "").split("."))).strip(".")
             yield module or node.names[0].name
         elif isinstance(node, ast.ImportFrom) and node.module == "partial_servo":
             for alias in node.names:
                 yield alias.name
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("partial_servo."):
-            yield node.module[len("partial_servo."):]
+            yield node.module[len("partial_servo.") :]
         elif isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.startswith("partial_servo."):
-                    yield alias.name[len("partial_servo."):]
+                    yield alias.name[len("partial_servo.") :]
 
 
 MODULES = sorted(p for p in SOURCE.rglob("*.py") if p.name != "__init__.py" or p.parent != SOURCE)
@@ -60,7 +73,8 @@ def test_no_module_imports_from_a_layer_above(path):
     own = layer_of(".".join(path.relative_to(SOURCE).with_suffix("").parts))
     for imported in project_imports(path):
         assert layer_of(imported) <= own, (
-            f"{path.relative_to(SOURCE)} ({LAYERS[own][0]}) imports {imported} ({LAYERS[layer_of(imported)][0]})")
+            f"{path.relative_to(SOURCE)} ({LAYERS[own][0]}) imports {imported} ({LAYERS[layer_of(imported)][0]})"
+        )
 
 
 def test_every_module_has_a_layer():

@@ -18,7 +18,7 @@ LOOPBACK = ("localhost", "127.0.0.1", "::1")
 def _listening_addresses(port):
     """The local addresses of the TCP sockets listening on ``port`` (Linux /proc/net/tcp*)."""
     addresses = []
-    for table, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+    for table, _width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
         if not os.path.exists(table):
             continue
         with open(table, encoding="ascii") as stream:
@@ -33,8 +33,10 @@ def _listening_addresses(port):
 def _is_loopback(hex_address):
     if len(hex_address) == 8:  # IPv4, little-endian bytes
         return bytes.fromhex(hex_address)[::-1][0] == 127
-    return hex_address in ("00000000000000000000000001000000",  # ::1
-                           "0000000000000000FFFF00000100007F")  # ::ffff:127.0.0.1
+    return hex_address in (
+        "00000000000000000000000001000000",  # ::1
+        "0000000000000000FFFF00000100007F",
+    )  # ::ffff:127.0.0.1
 
 
 def test_meshcat_binds_to_localhost_by_default():
@@ -54,8 +56,9 @@ def test_meshcat_binds_to_localhost_by_default():
 def replay(tmp_path_factory):
     out = tmp_path_factory.mktemp("replay")
     html = out / "replay.html"
-    assert main(["simulate", scenario_path("rod_insertion.yaml"), "--set", "stop.max_steps=6",
-                 "--record", str(html)]) == 0
+    assert (
+        main(["simulate", scenario_path("rod_insertion.yaml"), "--set", "stop.max_steps=6", "--record", str(html)]) == 0
+    )
     return html
 
 
@@ -65,21 +68,37 @@ def test_record_writes_a_self_contained_replay(replay):
     assert "<html" in text.lower() and "animation" in text.lower()
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH to open the replay headless (Debian: "
-                    "chromium; CI installs it, `make chromium` as root)")
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no chromium on PATH to open the replay headless (Debian: "
+    "chromium; CI installs it, `make chromium` as root)",
+)
 def test_the_replay_renders_in_headless_chromium(replay, tmp_path):
     shot = tmp_path / "shot.png"
-    command = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-               f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
-               "--virtual-time-budget=8000", f"--screenshot={shot}", replay.as_uri()]
+    command = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--window-size=800,600",
+        "--virtual-time-budget=8000",
+        f"--screenshot={shot}",
+        replay.as_uri(),
+    ]
     subprocess.run(command, capture_output=True, timeout=180, check=False)
     assert shot.exists(), "chromium wrote no screenshot"
     import matplotlib.image
+
     image = matplotlib.image.imread(shot)[:, :, :3]
     # Not a blank page: the scene's objects differ from the background.
     background = np.median(image.reshape(-1, 3), axis=0)
     different = np.mean(np.abs(image - background).sum(axis=2) > 0.15)
     assert different > 0.005, f"only {different:.4f} of the screenshot differs from the background"
     # And there are many colours (the arm's greys, the blue platter and pipe, the red rod).
-    assert np.any((image[:, :, 2] > image[:, :, 0] + 0.2))
+    assert np.any(image[:, :, 2] > image[:, :, 0] + 0.2)

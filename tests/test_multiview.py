@@ -38,8 +38,15 @@ def views(scenario, P, thetas, moves=None):
 
 def test_two_noise_free_weak_views_recover_the_pose_error_exactly():
     # A weak-perspective camera and estimator, the calibration believed exactly.
-    rod = variant(load_scenario(ROD), {"camera.measurement": "weak", "estimator.model": "weak",
-                                       "estimator.pixel_noise": 1e-4, "estimator.calibration_std": 1e-6})
+    rod = variant(
+        load_scenario(ROD),
+        {
+            "camera.measurement": "weak",
+            "estimator.model": "weak",
+            "estimator.pixel_noise": 1e-4,
+            "estimator.calibration_std": 1e-6,
+        },
+    )
     P = np.array([0.03, -0.02, 0.05, 0.2, -0.15])
     _, out = views(rod, P, [0.3, 0.5])
     (first, _), (second, truth) = out
@@ -61,8 +68,15 @@ def test_the_covariance_shrinks_with_every_view():
 def test_the_image_scale_is_learnt_from_a_known_move():
     # The controller believes r 15 % too long: k_hat = f / r_hat is 13 % too small. A known
     # vertical move seen from one angle gives k (the iy row sees Y fully).
-    rod = variant(load_scenario(ROD), {"calibration.r_error": 0.15, "camera.measurement": "weak",
-                                       "estimator.model": "weak", "estimator.pixel_noise": 1e-3})
+    rod = variant(
+        load_scenario(ROD),
+        {
+            "calibration.r_error": 0.15,
+            "camera.measurement": "weak",
+            "estimator.model": "weak",
+            "estimator.pixel_noise": 1e-3,
+        },
+    )
     model, out = views(rod, [0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0], moves=[[0.0, 0.05, 0.0, 0.0, 0.0]])
     post, _ = out[-1]
     k_true = rod.camera.f / rod.camera.r
@@ -138,8 +152,12 @@ def test_the_linearised_loop_matches_finite_differences_of_the_diagram():
     for i in indices:
         step = np.zeros_like(x)
         step[i] = h
-        columns.append((one_period_map(built.diagram, context, x + step)
-                        - one_period_map(built.diagram, context, x - step))[indices] / (2 * h))
+        columns.append(
+            (one_period_map(built.diagram, context, x + step) - one_period_map(built.diagram, context, x - step))[
+                indices
+            ]
+            / (2 * h)
+        )
     np.testing.assert_allclose(A, np.array(columns).T, atol=1e-5)
     study = fewest_looks_study(scenario)
     # The estimating law removes the known error in one look: the pose modes are zero.
@@ -165,11 +183,14 @@ def test_simulate_writes_the_estimators_columns_and_figure(tmp_path):
     assert (out / "estimate.png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("path, theta, P", [
-    (ROD, 0.3, [0.03, -0.02, 0.05, 0.2, -0.15]),
-    (ROD, -1.1, [-0.06, 0.07, 0.02, -0.3, 0.25]),
-    (POINT, 0.4, [3.0, -2.0]),
-])
+@pytest.mark.parametrize(
+    "path, theta, P",
+    [
+        (ROD, 0.3, [0.03, -0.02, 0.05, 0.2, -0.15]),
+        (ROD, -1.1, [-0.06, 0.07, 0.02, -0.3, 0.25]),
+        (POINT, 0.4, [3.0, -2.0]),
+    ],
+)
 def test_the_measurement_noise_model_matches_monte_carlo(path, theta, P):
     # R = sigma^2 G G^T against the sample covariance of E under iid pixel noise of sigma.
     scenario = load_scenario(path)
@@ -182,7 +203,9 @@ def test_the_measurement_noise_model_matches_monte_carlo(path, theta, P):
     E, ok = mv.predict_measurement(model, np.repeat(x, samples, axis=0), np.full(samples, theta), noise)
     assert valid[0] and ok.all()
     sample = np.cov(E.T).reshape(R.shape[1:])
-    np.testing.assert_allclose(sample, R[0], rtol=0.05, atol=1e-9 + 0.05 * np.sqrt(np.outer(np.diag(R[0]), np.diag(R[0]))).max())
+    np.testing.assert_allclose(
+        sample, R[0], rtol=0.05, atol=1e-9 + 0.05 * np.sqrt(np.outer(np.diag(R[0]), np.diag(R[0]))).max()
+    )
 
 
 def test_a_large_start_still_converges():

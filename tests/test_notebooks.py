@@ -29,16 +29,25 @@ def test_notebook_executes_in_short_mode(path, monkeypatch):
     monkeypatch.setenv("PARTIAL_SERVO_SHORT", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     notebook = nbformat.read(path, as_version=4)
-    NotebookClient(notebook, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": os.path.dirname(path)}}).execute()
-    text = "\n".join(output.get("text", "") for cell in notebook.cells if cell.cell_type == "code"
-                     for output in cell.outputs)
+    NotebookClient(
+        notebook, timeout=600, kernel_name="python3", resources={"metadata": {"path": os.path.dirname(path)}}
+    ).execute()
+    text = "\n".join(
+        output.get("text", "") for cell in notebook.cells if cell.cell_type == "code" for output in cell.outputs
+    )
     assert "Traceback" not in text
     # The figures are Figure objects (no pyplot state): each figure cell shows its figure.
-    images = [output for cell in notebook.cells if cell.cell_type == "code" for output in cell.outputs
-              if "image/png" in output.get("data", {})]
-    assert len(images) >= {"01_point_2d.ipynb": 5, "02_stability.ipynb": 3, "03_rod_insertion.ipynb": 3}[
-        os.path.basename(path)]
+    images = [
+        output
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.outputs
+        if "image/png" in output.get("data", {})
+    ]
+    assert (
+        len(images)
+        >= {"01_point_2d.ipynb": 5, "02_stability.ipynb": 3, "03_rod_insertion.ipynb": 3}[os.path.basename(path)]
+    )
     if os.path.basename(path) == "01_point_2d.ipynb":
         assert "converged: True" in text
         assert "converged: False" in text  # the static camera

@@ -19,8 +19,9 @@ TOL = 1e-9
 
 
 def scenario(name, controller, policy):
-    return load_scenario(scenario_path(name), [f"controller.name={controller}", f"policy.name={policy}",
-                                               f"stop.max_steps={STEPS}"])
+    return load_scenario(
+        scenario_path(name), [f"controller.name={controller}", f"policy.name={policy}", f"stop.max_steps={STEPS}"]
+    )
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -33,8 +34,7 @@ def test_twin_reproduces_the_fewest_looks_diagram_step_by_step(name, controller,
     trajectory = batch.trajectory
     assert record.step.size == STEPS + 1
     for key in ("pose", "move", "image_error"):
-        np.testing.assert_allclose(getattr(record, key)[:STEPS], trajectory[key][:, 0],
-                                   rtol=TOL, atol=TOL, err_msg=key)
+        np.testing.assert_allclose(getattr(record, key)[:STEPS], trajectory[key][:, 0], rtol=TOL, atol=TOL, err_msg=key)
     np.testing.assert_allclose(record.theta[:STEPS, 0], trajectory["theta"][:, 0], rtol=TOL, atol=TOL)
     np.testing.assert_allclose(record.camera_step[:STEPS], trajectory["camera_step"][:, 0], rtol=TOL, atol=TOL)
     np.testing.assert_array_equal(record.valid[:STEPS, 0], trajectory["valid"][:, 0])
@@ -46,10 +46,10 @@ def test_twin_reproduces_the_fewest_looks_diagram_step_by_step(name, controller,
     for key in ("consistent", "confident"):
         np.testing.assert_array_equal(record.extra[key][:STEPS], trajectory[key][:, 0], err_msg=key)
     # The weighted covariance trace reaches 1e6 (prior 10 m over a 1 cm tolerance): relative.
-    np.testing.assert_allclose(record.extra["covariance_trace"][:STEPS], trajectory["covariance_trace"][:, 0],
-                               rtol=1e-6)
-    np.testing.assert_allclose(record.extra["innovation"][:STEPS], trajectory["innovation"][:, 0],
-                               rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        record.extra["covariance_trace"][:STEPS], trajectory["covariance_trace"][:, 0], rtol=1e-6
+    )
+    np.testing.assert_allclose(record.extra["innovation"][:STEPS], trajectory["innovation"][:, 0], rtol=1e-6, atol=1e-9)
     if controller == "estimating":
         np.testing.assert_array_equal(record.extra["law"][:STEPS], trajectory["law"][:, 0].astype(int))
         assert trajectory["law"][:, 0].any()  # the estimate did move the robot
@@ -73,7 +73,8 @@ def test_twin_batch_converges_within_12_steps_from_random_rod_starts():
     assert np.all(batch.trajectory["law"].sum(axis=0) > 0)
     # One calibration for the whole batch: each sample runs as it would alone.
     for i in (0, count - 1):
-        alone = run_batch(chosen, p0=p0[i:i + 1], steps=STEPS, record=True)
+        alone = run_batch(chosen, p0=p0[i : i + 1], steps=STEPS, record=True)
         for key in ("pose", "camera_step", "estimate"):
-            np.testing.assert_allclose(alone.trajectory[key][:, 0], batch.trajectory[key][:, i],
-                                       rtol=1e-12, atol=1e-12, err_msg=key)
+            np.testing.assert_allclose(
+                alone.trajectory[key][:, 0], batch.trajectory[key][:, i], rtol=1e-12, atol=1e-12, err_msg=key
+            )

@@ -10,8 +10,14 @@ import pytest
 from conftest import scenario_path
 from partial_servo import __version__
 from partial_servo.cli import main
-from partial_servo.output_folders import (MANIFEST, OutputPathError, check_output_folder, folder_files,
-                                          read_manifest, write_manifest)
+from partial_servo.output_folders import (
+    MANIFEST,
+    OutputPathError,
+    check_output_folder,
+    folder_files,
+    read_manifest,
+    write_manifest,
+)
 
 POINT = scenario_path("point_2d.yaml")
 QUICK = ["--set", "stop.max_steps=3", "--no-figures"]
@@ -43,10 +49,13 @@ def test_a_folder_of_the_users_files_is_refused_and_kept(tmp_path, capsys):
     assert contents(out) == before
 
 
-@pytest.mark.parametrize("command", [
-    ["sweep", "-q", POINT, "--param", "controller.lam", "--values", "0.3,0.6"],
-    ["analyse", scenario_path("rod_3d.yaml"), "--quick"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["sweep", "-q", POINT, "--param", "controller.lam", "--values", "0.3,0.6"],
+        ["analyse", scenario_path("rod_3d.yaml"), "--quick"],
+    ],
+)
 def test_every_folder_command_refuses_the_users_files(command, tmp_path, capsys):
     out = tmp_path / "mine"
     before = users_folder(out)
@@ -89,8 +98,25 @@ def test_a_file_the_user_added_to_an_output_folder_is_refused_and_kept(tmp_path,
 
 def test_another_commands_folder_needs_force(tmp_path, capsys):
     out = tmp_path / "fig4"
-    assert main(["sweep", "-q", POINT, "--param", "controller.lam", "--values", "0.3,0.6", "--set",
-                 "stop.max_steps=3", "--no-fig5", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "-q",
+                POINT,
+                "--param",
+                "controller.lam",
+                "--values",
+                "0.3,0.6",
+                "--set",
+                "stop.max_steps=3",
+                "--no-fig5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     before = contents(out)
     assert main(["simulate", POINT, *QUICK, "--out", str(out)]) == 2
     line = error_line(capsys)
@@ -126,8 +152,7 @@ def test_a_campaigns_folder_is_named_as_such(tmp_path, capsys):
 def test_a_campaign_refuses_another_commands_folder(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", POINT, *QUICK, "--out", str(out)]) == 0
-    assert main(["campaign", scenario_path("campaigns/rod_3d_policies.yaml"), "--trials", "1",
-                 "--out", str(out)]) == 2
+    assert main(["campaign", scenario_path("campaigns/rod_3d_policies.yaml"), "--trials", "1", "--out", str(out)]) == 2
     assert "'partial-servo simulate', not a campaign's" in error_line(capsys)
     assert sorted(os.listdir(out)) == [MANIFEST, "summary.json", "trajectory.csv"]
 

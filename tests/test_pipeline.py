@@ -29,7 +29,8 @@ def test_every_scenario_runs_a_few_steps_through_the_one_pipeline(path):
     step = np.linalg.norm(record.pose[1:] - record.pose[:-1] - record.move[:-1], axis=1)
     assert np.max(step) < (1e-12 if record.built.cell is None else 0.1 * np.max(np.abs(record.move)))
     assert set(record.built.loggers) >= {"image_error", "valid", "move", "camera_step"} - (
-        set() if scenario.moving_camera else {"camera_step"})
+        set() if scenario.moving_camera else {"camera_step"}
+    )
 
 
 def test_the_monitor_stops_at_the_first_converged_row_and_the_logs_agree():

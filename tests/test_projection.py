@@ -5,16 +5,20 @@ import pytest
 
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import weak_jacobian_2d, weak_jacobian_3d
-from partial_servo.projection import (check_measurement_model, image_slope, point_image_error,
-                                      rod_endpoints, rod_image_error)
+from partial_servo.projection import (
+    check_measurement_model,
+    image_slope,
+    point_image_error,
+    rod_endpoints,
+    rod_image_error,
+)
 
 F, R = 600.0, 0.35
 ALPHA_D, BETA_D = 0.2, -0.1
 
 
 def rod_error(q, theta, model="weak", r=R, noise=None):
-    return rod_image_error(q, camera_pose_in_world(theta, r), F, model, ALPHA_D, BETA_D, 0.1, 0.1,
-                           noise=noise)
+    return rod_image_error(q, camera_pose_in_world(theta, r), F, model, ALPHA_D, BETA_D, 0.1, 0.1, noise=noise)
 
 
 def random_rod_pose(rng):
@@ -47,7 +51,7 @@ def test_weak_slope_is_alpha_cos_plus_beta_sin(rng):
         theta = rng.uniform(-np.pi, np.pi)
         X_WC = camera_pose_in_world(theta, R)
         E, _ = rod_error(q, theta)
-        E_pipe = (ALPHA_D * np.cos(theta) + BETA_D * np.sin(theta))
+        E_pipe = ALPHA_D * np.cos(theta) + BETA_D * np.sin(theta)
         assert np.isclose(E[2] + E_pipe, q[3] * np.cos(theta) + q[4] * np.sin(theta))
         del X_WC
 
@@ -58,7 +62,9 @@ def test_perspective_tends_to_weak_for_a_distant_camera(rng):
     for r in (1.0, 10.0, 100.0):
         # Keep f / r fixed so the weak image does not change with r.
         E_weak, _ = rod_image_error(q, camera_pose_in_world(0.4, r), F * r / R, "weak", ALPHA_D, BETA_D, 0.1, 0.1)
-        E_pers, _ = rod_image_error(q, camera_pose_in_world(0.4, r), F * r / R, "perspective", ALPHA_D, BETA_D, 0.1, 0.1)
+        E_pers, _ = rod_image_error(
+            q, camera_pose_in_world(0.4, r), F * r / R, "perspective", ALPHA_D, BETA_D, 0.1, 0.1
+        )
         gaps.append(np.max(np.abs(E_pers - E_weak) / (np.abs(E_weak) + 1e-3)))
     assert gaps[0] > gaps[1] > gaps[2]
     assert gaps[2] < 0.01
@@ -104,6 +110,7 @@ def test_unknown_model_is_rejected():
 
 def test_projection_runs_on_autodiff_and_its_gradient_is_J_weak():
     from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+
     P = np.array([0.01, -0.02, 0.03, 0.1, -0.05])
     q = InitializeAutoDiff(P + [0.0, 0.0, 0.0, ALPHA_D, BETA_D])[:, 0]
     E, valid = rod_image_error(q, camera_pose_in_world(0.6, R), F, "weak", ALPHA_D, BETA_D, 0.1, 0.1)

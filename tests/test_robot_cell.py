@@ -14,8 +14,15 @@ from conftest import ROOT, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
 from partial_servo.cell.diagram import NOMINAL_ARM, SETTLED
-from partial_servo.cell.model import (ARM_URL, MODELS_PACKAGE, CellGeometry, build_cell,
-                                      configure_package_map, pipe_rotation_W, principal_point)
+from partial_servo.cell.model import (
+    ARM_URL,
+    MODELS_PACKAGE,
+    CellGeometry,
+    build_cell,
+    configure_package_map,
+    pipe_rotation_W,
+    principal_point,
+)
 from partial_servo.cli import main
 from partial_servo.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.pipeline import run
@@ -57,9 +64,11 @@ def test_the_models_load_without_the_drake_models_package(tmp_path):
     assert parser.AddModelsFromUrl(ARM_URL)
     # A stray reference to drake_models fails at once (no download).
     stray = tmp_path / "stray.sdf"
-    stray.write_text('<?xml version="1.0"?><sdf version="1.7"><model name="stray"><include>'
-                     '<uri>package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf</uri>'
-                     '</include></model></sdf>')
+    stray.write_text(
+        '<?xml version="1.0"?><sdf version="1.7"><model name="stray"><include>'
+        "<uri>package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf</uri>"
+        "</include></model></sdf>"
+    )
     with pytest.raises(Exception, match="drake_models"):
         parser.AddModels(str(stray))
     with pytest.raises(Exception, match="drake_models"):
@@ -87,8 +96,11 @@ def test_the_camera_on_the_turntable_has_the_pose_of_eq_11(cell, theta):
     built, _, _, _, params = cell
     plant_context = set_state(cell, NOMINAL_ARM, theta)
     X_WC = built.plant.EvalBodyPoseInWorld(plant_context, built.camera_body)
-    np.testing.assert_allclose(X_WC.GetAsMatrix34().reshape(-1),
-                               camera_pose_in_world(theta, params.r, params.axis_offset, params.p_WT), atol=1e-12)
+    np.testing.assert_allclose(
+        X_WC.GetAsMatrix34().reshape(-1),
+        camera_pose_in_world(theta, params.r, params.axis_offset, params.p_WT),
+        atol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("theta", [0.0, -2.3])
@@ -157,8 +169,10 @@ def test_rendered_measurements_agree_with_the_analytic_projection(cell, theta, P
     np.testing.assert_allclose(m.rod.lower_end(params.f, cy), analytic_uv(X_WC, tip_W, params), atol=1.0)
     np.testing.assert_allclose(m.pipe.upper_end(params.f, cy), analytic_uv(X_WC, top_W, params), atol=1.0)
     # Slopes du/dv of both rods' images against their projected axes.
-    for segment, a, b in ((m.rod, tip_W, tip_W - 0.05 * axis_W),
-                          (m.pipe, top_W, top_W - 0.05 * pipe_rotation_W(params.alpha_d, params.beta_d).matrix()[:, 2])):
+    for segment, a, b in (
+        (m.rod, tip_W, tip_W - 0.05 * axis_W),
+        (m.pipe, top_W, top_W - 0.05 * pipe_rotation_W(params.alpha_d, params.beta_d).matrix()[:, 2]),
+    ):
         ua, ub = analytic_uv(X_WC, a, params), analytic_uv(X_WC, b, params)
         assert segment.slope == pytest.approx((ub[0] - ua[0]) / (ub[1] - ua[1]), abs=0.01)
 
@@ -207,8 +221,17 @@ def test_the_one_writer_writes_the_cells_summary_trajectory_and_figures(insertio
 
     summary = write_run(insertion, tmp_path)
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
-    for key in list(insertion.summary) + ["converged", "steps", "travel", "theorem1", "scenario", "wall_time_s",
-                                          "simulated_time_s", "real_time_factor", "figure_renders"]:
+    for key in list(insertion.summary) + [
+        "converged",
+        "steps",
+        "travel",
+        "theorem1",
+        "scenario",
+        "wall_time_s",
+        "simulated_time_s",
+        "real_time_factor",
+        "figure_renders",
+    ]:
         assert key in summary
     assert summary["figure_renders"] == 2 and summary["scenario"]["task"]["kind"] == "InsertionCell"
     with open(tmp_path / "trajectory.csv") as stream:
@@ -238,6 +261,7 @@ def test_unmeasurable_images_hold_the_arm_and_keep_the_camera_turning():
     assert record.step.size == 6  # max_steps moves, max_steps + 1 images
     assert not np.any(record.valid) and not record.summary["inserted"]
     from partial_servo.report.outputs import summarise
+
     assert summarise(record)["unmeasurable_steps"] == 6
     q_arm = record.extra["q_arm"]
     np.testing.assert_allclose(q_arm[-1], q_arm[0], atol=1e-4)
@@ -245,12 +269,15 @@ def test_unmeasurable_images_hold_the_arm_and_keep_the_camera_turning():
     assert np.all(np.isfinite(record.image_error)) and np.all(record.move == 0.0)
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["camera.r=0.03"], "inside or against the pipe"),
-    (["task.p0=[0.0, 1.5, 0.0, 0.0, 0.0]"], "unreachable"),
-    (["task.bore_radius=0.004"], "bore_radius"),
-    (["task.insertion_depth=0.5"], "insertion_depth"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["camera.r=0.03"], "inside or against the pipe"),
+        (["task.p0=[0.0, 1.5, 0.0, 0.0, 0.0]"], "unreachable"),
+        (["task.bore_radius=0.004"], "bore_radius"),
+        (["task.insertion_depth=0.5"], "insertion_depth"),
+    ],
+)
 def test_bad_cell_scenarios_give_clear_messages(overrides, message, capsys):
     assert main(["simulate", scenario_path("rod_insertion.yaml")] + sum((["--set", o] for o in overrides), [])) == 2
     err = capsys.readouterr().err

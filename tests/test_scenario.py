@@ -9,22 +9,47 @@ import pytest
 from pydrake.systems.analysis import SimulatorConfig
 
 from conftest import DIAGRAMS, scenario_path
-from partial_servo.scenario import (IbvsPoints, InsertionCell, PointTask, RodTask, Scenario, ScenarioError,
-                                    StereoRods, load_scenario, scenario_as_dict, variant)
+from partial_servo.scenario import (
+    IbvsPoints,
+    InsertionCell,
+    PointTask,
+    RodTask,
+    Scenario,
+    ScenarioError,
+    StereoRods,
+    load_scenario,
+    scenario_as_dict,
+    variant,
+)
 
 FILES = sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml")))
-KINDS = {"point_2d.yaml": PointTask, "rod_3d.yaml": RodTask, "stereo_occluded.yaml": StereoRods,
-         "rod_insertion.yaml": InsertionCell, "point_2d_fewest_looks.yaml": PointTask,
-         "rod_3d_fewest_looks.yaml": RodTask, "rod_insertion_fewest_looks.yaml": InsertionCell,
-         "ibvs_4points.yaml": IbvsPoints, "ibvs_2points.yaml": IbvsPoints}
+KINDS = {
+    "point_2d.yaml": PointTask,
+    "rod_3d.yaml": RodTask,
+    "stereo_occluded.yaml": StereoRods,
+    "rod_insertion.yaml": InsertionCell,
+    "point_2d_fewest_looks.yaml": PointTask,
+    "rod_3d_fewest_looks.yaml": RodTask,
+    "rod_insertion_fewest_looks.yaml": InsertionCell,
+    "ibvs_4points.yaml": IbvsPoints,
+    "ibvs_2points.yaml": IbvsPoints,
+}
 
 # The public --set paths (README: the scenario contract) and a value to set.
 CONTRACT = {
     "task.p0": None,  # the task's own size, below
-    "camera.theta0": 0.1, "camera.step": 0.15, "camera.measurement": "perspective",
-    "camera.pixel_noise": 0.3, "camera.seed": 7, "controller.lam": 0.25, "calibration.r_error": 0.07,
-    "calibration.f_error": -0.03, "policy.name": "fixed_rotation", "policy.first_direction": -1.0,
-    "stop.eps": 0.002, "stop.max_steps": 12,
+    "camera.theta0": 0.1,
+    "camera.step": 0.15,
+    "camera.measurement": "perspective",
+    "camera.pixel_noise": 0.3,
+    "camera.seed": 7,
+    "controller.lam": 0.25,
+    "calibration.r_error": 0.07,
+    "calibration.f_error": -0.03,
+    "policy.name": "fixed_rotation",
+    "policy.first_direction": -1.0,
+    "stop.eps": 0.002,
+    "stop.max_steps": 12,
 }
 
 
@@ -56,8 +81,17 @@ def test_the_files_hold_the_seed_values():
 REFUSED = {
     StereoRods: {"camera.theta0", "camera.step", "policy.name", "policy.first_direction"},
     InsertionCell: {"camera.measurement", "camera.pixel_noise", "camera.seed", "stop.eps"},
-    IbvsPoints: {"camera.theta0", "camera.step", "camera.measurement", "camera.pixel_noise", "camera.seed",
-                 "calibration.r_error", "calibration.f_error", "policy.name", "policy.first_direction"},
+    IbvsPoints: {
+        "camera.theta0",
+        "camera.step",
+        "camera.measurement",
+        "camera.pixel_noise",
+        "camera.seed",
+        "calibration.r_error",
+        "calibration.f_error",
+        "policy.name",
+        "policy.first_direction",
+    },
 }
 
 
@@ -176,29 +210,35 @@ def test_bad_values_are_rejected_with_a_clear_message(overrides, message):
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("name, override, message", [
-    ("stereo_occluded.yaml", "policy.name=paper", "policy does not apply to a StereoRods scenario"),
-    ("stereo_occluded.yaml", "camera.step=0.1", "camera.step does not apply"),
-    ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to an InsertionCell"),
-    ("rod_insertion.yaml", "policy.name=active", "only with controller.name: estimating"),
-    ("stereo_occluded.yaml", "controller.name=estimating", "need a turntable camera task"),
-    ("rod_insertion.yaml", "stop.eps=0.01", "stop.eps does not apply"),
-    ("point_2d.yaml", "stop.angle_tolerance_deg=2", "stop.angle_tolerance_deg does not apply"),
-])
+@pytest.mark.parametrize(
+    "name, override, message",
+    [
+        ("stereo_occluded.yaml", "policy.name=paper", "policy does not apply to a StereoRods scenario"),
+        ("stereo_occluded.yaml", "camera.step=0.1", "camera.step does not apply"),
+        ("rod_insertion.yaml", "camera.measurement=weak", "camera.measurement does not apply to an InsertionCell"),
+        ("rod_insertion.yaml", "policy.name=active", "only with controller.name: estimating"),
+        ("stereo_occluded.yaml", "controller.name=estimating", "need a turntable camera task"),
+        ("rod_insertion.yaml", "stop.eps=0.01", "stop.eps does not apply"),
+        ("point_2d.yaml", "stop.angle_tolerance_deg=2", "stop.angle_tolerance_deg does not apply"),
+    ],
+)
 def test_keys_a_task_does_not_use_are_refused(name, override, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(scenario_path(name), [override])
 
 
-@pytest.mark.parametrize("override, message", [
-    ("task.plant.contact_model=foo", "task.plant.contact_model must be one of"),
-    ("task.plant.discrete_contact_approximation=foo", "discrete_contact_approximation must be one of"),
-    ("task.plant.penetration_allowance=-1", "must be positive"),
-    ("task.plant.stiction_tolerance=.nan", "finite"),
-    ("task.plant.sap_near_rigid_threshold=-1", "must be >= 0"),
-    ("task.visualization.publish_period=0", "publish_period must be positive"),
-    ("task.visualization.lcm_bus=foo", "lcm_bus must stay 'default'"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("task.plant.contact_model=foo", "task.plant.contact_model must be one of"),
+        ("task.plant.discrete_contact_approximation=foo", "discrete_contact_approximation must be one of"),
+        ("task.plant.penetration_allowance=-1", "must be positive"),
+        ("task.plant.stiction_tolerance=.nan", "finite"),
+        ("task.plant.sap_near_rigid_threshold=-1", "must be >= 0"),
+        ("task.visualization.publish_period=0", "publish_period must be positive"),
+        ("task.visualization.lcm_bus=foo", "lcm_bus must stay 'default'"),
+    ],
+)
 def test_the_cells_drake_configs_are_checked_before_drake_sees_them(override, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(scenario_path("rod_insertion.yaml"), [override])

@@ -13,11 +13,23 @@ from conftest import ROOT, scenario_path
 
 # Modules a kinematic run has no use for: the plotting stack, the robot cell's Drake modules
 # (pydrake.visualization loads matplotlib), Dask, the analysis, the cell's own modules.
-NOT_FOR_A_KINEMATIC_RUN = ("matplotlib", "PIL", "pydrake.visualization", "pydrake.multibody", "pydrake.geometry",
-                           "dask", "distributed", "partial_servo.analysis.study",
-                           "partial_servo.analysis.linearization", "partial_servo.analysis.appendix_a",
-                           "partial_servo.cell", "partial_servo.campaign", "partial_servo.report.plotting",
-                           "partial_servo.report.meshcat", "tqdm")
+NOT_FOR_A_KINEMATIC_RUN = (
+    "matplotlib",
+    "PIL",
+    "pydrake.visualization",
+    "pydrake.multibody",
+    "pydrake.geometry",
+    "dask",
+    "distributed",
+    "partial_servo.analysis.study",
+    "partial_servo.analysis.linearization",
+    "partial_servo.analysis.appendix_a",
+    "partial_servo.cell",
+    "partial_servo.campaign",
+    "partial_servo.report.plotting",
+    "partial_servo.report.meshcat",
+    "tqdm",
+)
 
 
 def loaded_after(code):
@@ -37,8 +49,9 @@ def test_importing_the_command_line_loads_neither_drake_nor_matplotlib():
     assert offending(names, NOT_FOR_A_KINEMATIC_RUN + ("pydrake", "numpy")) == []
 
 
-@pytest.mark.parametrize("name", ["point_2d.yaml", "rod_3d.yaml", "stereo_occluded.yaml", "ibvs_4points.yaml",
-                                  "rod_3d_fewest_looks.yaml"])
+@pytest.mark.parametrize(
+    "name", ["point_2d.yaml", "rod_3d.yaml", "stereo_occluded.yaml", "ibvs_4points.yaml", "rod_3d_fewest_looks.yaml"]
+)
 def test_loading_a_kinematic_scenario_loads_no_cell_plotting_or_dask_module(name):
     names = loaded_after(f"""
         from partial_servo.scenario import load_scenario, scenario_as_dict
@@ -79,8 +92,9 @@ def test_the_cells_drake_configs_are_typed_and_checked_when_first_loaded(tmp_pat
         text = stream.read()
     assert "    publish_inertia: false\n" in text
     bad = tmp_path / "bad.yaml"
-    bad.write_text(text.replace("    publish_inertia: false\n",
-                                "    publish_inertia: false\n    publish_inertias: true\n"))
+    bad.write_text(
+        text.replace("    publish_inertia: false\n", "    publish_inertia: false\n    publish_inertias: true\n")
+    )
     names = loaded_after(f"""
         import dataclasses
         from pydrake.multibody.plant import MultibodyPlantConfig

@@ -29,14 +29,18 @@ def test_controller_uses_the_rows_of_the_available_views(valid, views):
         np.testing.assert_array_equal(move, np.zeros(5))
         return
     J = np.concatenate([weak_jacobian_3d(thetas[i], K) for i in views])
-    E_views = np.concatenate([E[3 * i:3 * i + 3] for i in views])
+    E_views = np.concatenate([E[3 * i : 3 * i + 3] for i in views])
     np.testing.assert_allclose(move, controller_step(J, E_views, 0.5), atol=1e-15)
 
 
 def test_occlusion_schedule_pattern_and_seeded_draws():
     pattern = Occlusion(pattern=[[1, 0], [0, 1], [1, 1]])
-    assert [pattern.available(j, 2).tolist() for j in range(4)] == [[True, False], [False, True], [True, True],
-                                                                   [True, False]]
+    assert [pattern.available(j, 2).tolist() for j in range(4)] == [
+        [True, False],
+        [False, True],
+        [True, True],
+        [True, False],
+    ]
     random = Occlusion(probability=0.3, seed=4)
     draws = np.array([random.available(j, 2) for j in range(2000)])
     assert abs(draws.mean() - 0.7) < 0.03
@@ -63,8 +67,15 @@ def test_the_default_run_and_its_summary():
         assert name in columns
 
 
-@pytest.mark.parametrize("overrides", [[], ["task.occlusion.pattern=[[1, 0], [0, 1]]"],
-                                       ["task.occlusion.probability=0.8"], ["camera.measurement=perspective"]])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["task.occlusion.pattern=[[1, 0], [0, 1]]"],
+        ["task.occlusion.probability=0.8"],
+        ["camera.measurement=perspective"],
+    ],
+)
 def test_converges_where_theorem1_holds(overrides):
     record = run(load_scenario(STEREO, overrides))
     summary = summarise(record)
@@ -81,13 +92,18 @@ def test_a_pattern_that_never_shows_one_camera_does_not_converge(pattern):
     assert summary["final_position_error_m"] > 0.01
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["task.occlusion.probability=1.0"], "task.occlusion.probability"),
-    (["task.occlusion.pattern=[[1, 0, 1]]"], "one 0 or 1 per camera"),
-    (["task.occlusion.pattern=[[2, 0]]"], "one 0 or 1 per camera"),
-    (["task.camera_angles=[0.0, 3.2]", "task.p0=[0, 0, -0.4, 0, 0]", "camera.measurement=perspective"],
-     "not measurable"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["task.occlusion.probability=1.0"], "task.occlusion.probability"),
+        (["task.occlusion.pattern=[[1, 0, 1]]"], "one 0 or 1 per camera"),
+        (["task.occlusion.pattern=[[2, 0]]"], "one 0 or 1 per camera"),
+        (
+            ["task.camera_angles=[0.0, 3.2]", "task.p0=[0, 0, -0.4, 0, 0]", "camera.measurement=perspective"],
+            "not measurable",
+        ),
+    ],
+)
 def test_bad_stereo_scenarios(overrides, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(STEREO, overrides)

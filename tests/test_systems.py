@@ -10,8 +10,14 @@ from partial_servo.frames import camera_pose_in_world
 from partial_servo.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
 from partial_servo.projection import point_image_error, rod_image_error
 from partial_servo.scenario import Camera, Occlusion, PointTask, RodTask, ScenarioError
-from partial_servo.systems import (CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot,
-                                   OcclusionSchedule, TurntableCamera)
+from partial_servo.systems import (
+    CameraPolicy,
+    ImageMeasurement,
+    JacobianController,
+    LookAndMoveRobot,
+    OcclusionSchedule,
+    TurntableCamera,
+)
 from partial_servo.tasks import POINT_2D, ROD_3D
 
 ROD = RodTask(alpha_d=0.2, beta_d=-0.1)
@@ -29,8 +35,7 @@ def test_turntable_camera_outputs_and_update():
     context = system.CreateDefaultContext()
     system.GetInputPort("camera_step").FixValue(context, [0.2])
     assert system.GetOutputPort("theta").Eval(context)[0] == pytest.approx(0.4)
-    np.testing.assert_allclose(system.GetOutputPort("X_WC").Eval(context),
-                               camera_pose_in_world(0.4, 0.35, (0.01, 0.0)))
+    np.testing.assert_allclose(system.GetOutputPort("X_WC").Eval(context), camera_pose_in_world(0.4, 0.35, (0.01, 0.0)))
     assert one_update(system, context)[0] == pytest.approx(0.6)
 
 
@@ -136,36 +141,69 @@ def test_camera_policy_keeps_memory_on_an_unmeasurable_image():
 # controller with one view occluded, the occlusion schedule mid-pattern.
 POLICY_STATE = np.concatenate([[30.0, -20.0, 0.05], [0.7], [0.01, 0.0, 0.02, 0.1, -0.1], [1.0, 1.0, 1.0]])
 CASES = {
-    "turntable_camera": (lambda: TurntableCamera(Camera(r=0.35, theta0=0.1, period=1.0, axis_offset=[0.02, -0.01])),
-                         {"camera_step": [0.2]}, [0.3]),
-    "robot": (lambda: LookAndMoveRobot(np.zeros(5), 1.0),
-              {"move": [0.1, -0.2, 0.3, 0.0, 0.05]}, [0.01, 0.02, 0.03, 0.2, -0.1]),
-    "measurement_weak": (lambda: ImageMeasurement(ROD, CAMERA),
-                         {"object_pose": [0.02, 0.05, -0.01, 0.4, 0.0], "X_WC": camera_pose_in_world(0.3, 0.35),
-                          "pixel_noise": [0.1, -0.2, 0.3, 0.0]}, None),
-    "measurement_perspective": (lambda: ImageMeasurement(ROD, PERSPECTIVE),
-                                {"object_pose": [0.02, 0.05, -0.01, 0.4, 0.0],
-                                 "X_WC": camera_pose_in_world(-0.8, 0.35), "pixel_noise": [0.0, 0.5, -0.5, 0.2]},
-                                None),
-    "measurement_point": (lambda: ImageMeasurement(PointTask(), Camera(r=20.0, f=800.0, measurement="perspective")),
-                          {"object_pose": [3.0, -2.0], "X_WC": camera_pose_in_world(0.5, 20.0),
-                           "pixel_noise": [0.7]}, None),
-    "controller": (lambda: JacobianController(CONTROLLER),
-                   {"image_error": [30.0, -20.0, 0.05], "theta": [0.7], "valid": [1.0]}, None),
-    "controller_stereo": (lambda: JacobianController(ControllerParameters(task=ROD_3D, lam=0.5, k=600.0 / 0.35,
-                                                                          camera_count=2)),
-                          {"image_error": [30.0, -20.0, 0.05, -12.0, -20.0, 0.02], "theta": [0.0, 1.2],
-                           "valid": [0.0, 1.0]}, None),
-    "policy_time_sharing": (lambda: CameraPolicy(PolicyParameters("time_sharing", 0.2, k=600.0 / 0.35), ROD_3D, 1.0),
-                            {"image_error": [20.0, -14.0, -0.03], "theta": [0.9],
-                             "move": [0.01, 0.0, -0.02, 0.05, 0.1], "valid": [1.0]}, POLICY_STATE),
-    "policy_paper": (lambda: CameraPolicy(PolicyParameters("paper", 0.2, first_direction=-1.0, k=40.0), POINT_2D, 1.0),
-                     {"image_error": [120.0], "theta": [0.5], "move": [-0.5, 0.2], "valid": [1.0]},
-                     [150.0, 0.3, -1.0, 0.5, 1.0, -1.0, 1.0]),
-    "occlusion": (lambda: OcclusionSchedule(Occlusion(pattern=[[1, 0], [0, 1], [1, 1]]), 2, 1.0),
-                  {"measured_valid": [1.0, 1.0]}, [1.0]),
-    "occlusion_random": (lambda: OcclusionSchedule(Occlusion(probability=0.5, seed=3), 2, 1.0),
-                         {"measured_valid": [1.0, 1.0]}, [7.0]),
+    "turntable_camera": (
+        lambda: TurntableCamera(Camera(r=0.35, theta0=0.1, period=1.0, axis_offset=[0.02, -0.01])),
+        {"camera_step": [0.2]},
+        [0.3],
+    ),
+    "robot": (
+        lambda: LookAndMoveRobot(np.zeros(5), 1.0),
+        {"move": [0.1, -0.2, 0.3, 0.0, 0.05]},
+        [0.01, 0.02, 0.03, 0.2, -0.1],
+    ),
+    "measurement_weak": (
+        lambda: ImageMeasurement(ROD, CAMERA),
+        {
+            "object_pose": [0.02, 0.05, -0.01, 0.4, 0.0],
+            "X_WC": camera_pose_in_world(0.3, 0.35),
+            "pixel_noise": [0.1, -0.2, 0.3, 0.0],
+        },
+        None,
+    ),
+    "measurement_perspective": (
+        lambda: ImageMeasurement(ROD, PERSPECTIVE),
+        {
+            "object_pose": [0.02, 0.05, -0.01, 0.4, 0.0],
+            "X_WC": camera_pose_in_world(-0.8, 0.35),
+            "pixel_noise": [0.0, 0.5, -0.5, 0.2],
+        },
+        None,
+    ),
+    "measurement_point": (
+        lambda: ImageMeasurement(PointTask(), Camera(r=20.0, f=800.0, measurement="perspective")),
+        {"object_pose": [3.0, -2.0], "X_WC": camera_pose_in_world(0.5, 20.0), "pixel_noise": [0.7]},
+        None,
+    ),
+    "controller": (
+        lambda: JacobianController(CONTROLLER),
+        {"image_error": [30.0, -20.0, 0.05], "theta": [0.7], "valid": [1.0]},
+        None,
+    ),
+    "controller_stereo": (
+        lambda: JacobianController(ControllerParameters(task=ROD_3D, lam=0.5, k=600.0 / 0.35, camera_count=2)),
+        {"image_error": [30.0, -20.0, 0.05, -12.0, -20.0, 0.02], "theta": [0.0, 1.2], "valid": [0.0, 1.0]},
+        None,
+    ),
+    "policy_time_sharing": (
+        lambda: CameraPolicy(PolicyParameters("time_sharing", 0.2, k=600.0 / 0.35), ROD_3D, 1.0),
+        {"image_error": [20.0, -14.0, -0.03], "theta": [0.9], "move": [0.01, 0.0, -0.02, 0.05, 0.1], "valid": [1.0]},
+        POLICY_STATE,
+    ),
+    "policy_paper": (
+        lambda: CameraPolicy(PolicyParameters("paper", 0.2, first_direction=-1.0, k=40.0), POINT_2D, 1.0),
+        {"image_error": [120.0], "theta": [0.5], "move": [-0.5, 0.2], "valid": [1.0]},
+        [150.0, 0.3, -1.0, 0.5, 1.0, -1.0, 1.0],
+    ),
+    "occlusion": (
+        lambda: OcclusionSchedule(Occlusion(pattern=[[1, 0], [0, 1], [1, 1]]), 2, 1.0),
+        {"measured_valid": [1.0, 1.0]},
+        [1.0],
+    ),
+    "occlusion_random": (
+        lambda: OcclusionSchedule(Occlusion(probability=0.5, seed=3), 2, 1.0),
+        {"measured_valid": [1.0, 1.0]},
+        [7.0],
+    ),
 }
 
 
@@ -194,8 +232,9 @@ def test_the_autodiff_system_computes_what_the_float_one_does(name):
     for index in range(system.num_output_ports()):
         expected = np.asarray(system.get_output_port(index).Eval(context), dtype=float)
         actual = _values(converted.get_output_port(index).Eval(ad_context))
-        np.testing.assert_allclose(actual, expected, rtol=1e-12, atol=1e-12,
-                                   err_msg=f"output {system.get_output_port(index).get_name()}")
+        np.testing.assert_allclose(
+            actual, expected, rtol=1e-12, atol=1e-12, err_msg=f"output {system.get_output_port(index).get_name()}"
+        )
         checked += expected.size
     assert checked > 0
     if system.num_discrete_state_groups():
@@ -214,5 +253,6 @@ def test_autodiff_controller_gradient_is_minus_lam_pinv():
     system.GetInputPort("theta").FixValue(context, np.array([AutoDiffXd(0.7)]))
     system.GetInputPort("valid").FixValue(context, np.array([AutoDiffXd(1.0)]))
     move = system.GetOutputPort("move").Eval(context)
-    np.testing.assert_allclose(ExtractGradient(move), -0.3 * np.linalg.pinv(weak_jacobian_3d(0.7, 600 / 0.35)),
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        ExtractGradient(move), -0.3 * np.linalg.pinv(weak_jacobian_3d(0.7, 600 / 0.35)), atol=1e-15
+    )

@@ -29,8 +29,12 @@ CASES = [("current", 4), ("desired", 4), ("mean", 4), ("current", 2), ("desired"
 
 def peer(choice, points, trajectory):
     """ViSP's run: (its JSON summary, its per-step [err_norm, vx..wz] (n, 7))."""
-    output = subprocess.run([PEER, "--interaction", choice, "--points", str(points), "--trajectory", trajectory],
-                            capture_output=True, text=True, check=True)
+    output = subprocess.run(
+        [PEER, "--interaction", choice, "--points", str(points), "--trajectory", trajectory],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     with open(trajectory, encoding="utf-8") as stream:
         rows = [[float(row[key]) for key in ("err_norm",) + VELOCITY_LABELS] for row in csv.DictReader(stream)]
     return json.loads(output.stdout), np.array(rows)
@@ -46,8 +50,9 @@ def ours(choice, points):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out/visp", help="folder for compare_visp.json and ViSP's trajectories "
-                        "(default out/visp)")
+    parser.add_argument(
+        "--out", default="out/visp", help="folder for compare_visp.json and ViSP's trajectories (default out/visp)"
+    )
     args = parser.parse_args()
     if not os.path.exists(PEER):
         sys.exit(f"compare_visp.py: {PEER} is not built (sh bench/peers/build.sh; needs libvisp-dev)")
@@ -59,20 +64,25 @@ def main():
         same_length = rows.shape == visp_rows.shape
         difference = np.abs(rows - visp_rows) if same_length else None
         result = {
-            "interaction": choice, "points": points, "visp_version": visp["visp_version"],
-            "steps_visp": visp["steps"], "steps_partial_servo": record.steps,
-            "first_velocity_visp": visp["first_velocity"], "first_velocity_partial_servo": rows[0, 1:].tolist(),
+            "interaction": choice,
+            "points": points,
+            "visp_version": visp["visp_version"],
+            "steps_visp": visp["steps"],
+            "steps_partial_servo": record.steps,
+            "first_velocity_visp": visp["first_velocity"],
+            "first_velocity_partial_servo": rows[0, 1:].tolist(),
             "first_velocity_max_abs_difference": float(np.max(np.abs(rows[0, 1:] - visp_rows[0, 1:]))),
             "velocity_max_abs_difference": float(np.max(difference[:, 1:])) if same_length else None,
             "error_norm_max_abs_difference": float(np.max(difference[:, 0])) if same_length else None,
-            "final_translation_error_m": [visp["final_translation_error_m"],
-                                          float(record.errors()["translation"][-1])],
+            "final_translation_error_m": [visp["final_translation_error_m"], float(record.errors()["translation"][-1])],
             "final_rotation_error_rad": [visp["final_rotation_error_rad"], float(record.errors()["rotation"][-1])],
         }
         results.append(result)
-        print(f"{choice:8s} {points} points: steps ViSP {visp['steps']}, partial-servo {record.steps}; "
-              f"first velocity max |diff| {result['first_velocity_max_abs_difference']:.1e}; whole run max |dV| "
-              f"{result['velocity_max_abs_difference'] if same_length else float('nan'):.1e}")
+        print(
+            f"{choice:8s} {points} points: steps ViSP {visp['steps']}, partial-servo {record.steps}; "
+            f"first velocity max |diff| {result['first_velocity_max_abs_difference']:.1e}; whole run max |dV| "
+            f"{result['velocity_max_abs_difference'] if same_length else float('nan'):.1e}"
+        )
     with open(os.path.join(args.out, "compare_visp.json"), "w", encoding="utf-8") as stream:
         json.dump(results, stream, indent=2)
 

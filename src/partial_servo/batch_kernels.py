@@ -134,6 +134,7 @@ class LoopConstants:
     (:func:`partial_servo.projection.pipe_points`), ``goal_direction`` (3,) and
     ``rod_length`` [m].
     """
+
     task: object
     f: float
     r: float
@@ -153,16 +154,22 @@ class LoopConstants:
         camera, task_block, task = scenario.camera, scenario.task, scenario.task.maths
         rod = task.name == "rod_3d"
         return LoopConstants(
-            task=task, f=float(camera.f), r=float(camera.r),
+            task=task,
+            f=float(camera.f),
+            r=float(camera.r),
             axis_offset=(float(camera.axis_offset[0]), float(camera.axis_offset[1])),
-            measurement=camera.measurement, pixel_noise=float(camera.pixel_noise),
-            gains=row_gains(scenario.controller_parameters()), policy=scenario.policy_parameters(),
+            measurement=camera.measurement,
+            pixel_noise=float(camera.pixel_noise),
+            gains=row_gains(scenario.controller_parameters()),
+            policy=scenario.policy_parameters(),
             eps=float(scenario.stop.eps),
             cos_angle_tolerance=float(np.cos(np.radians(scenario.stop.angle_tolerance_deg))),
             pipe=pipe_points(task_block.alpha_d, task_block.beta_d, task_block.pipe_length) if rod else None,
-            goal_direction=(rod_direction(np.asarray(task_block.alpha_d), np.asarray(task_block.beta_d))
-                            if rod else None),
-            rod_length=float(task_block.rod_length) if rod else 0.0)
+            goal_direction=(
+                rod_direction(np.asarray(task_block.alpha_d), np.asarray(task_block.beta_d)) if rod else None
+            ),
+            rod_length=float(task_block.rod_length) if rod else 0.0,
+        )
 
 
 def policy_subtasks(policy, task):
@@ -182,7 +189,8 @@ class ChunkState:
     ``q``: p columns of the absolute pose; ``theta`` (n,) [rad]; the policy's memory of the last
     valid image, kept for the subtasks it reads (:func:`policy_subtasks`): ``E_prev`` {row: (n,)}
     their error rows, ``cos_prev`` and ``sin_prev`` (n,) of its camera angle, ``move_since``
-    {pose column: (n,)} the move since it, summed; ``direction`` (n,) the last camera direction; ``has_previous`` (n,) bool;
+    {pose column: (n,)} the move since it, summed; ``direction`` (n,) the last camera direction;
+    ``has_previous`` (n,) bool;
     ``first_converged`` (n,) int (-1: not yet); ``travel`` (n,) [m]; ``active`` (n,) bool
     (first_converged < 0) with ``all_active`` and ``any_active``, updated when one converges.
 
@@ -199,8 +207,9 @@ class ChunkState:
         self.theta = np.array(theta0, dtype=float)
         self.E_prev = {row: np.zeros(count) for row in sorted({subtask.error_row for subtask in subtasks})}
         self.cos_prev, self.sin_prev = np.ones(count), np.zeros(count)
-        self.move_since = {column: np.zeros(count)
-                           for column in sorted({i for subtask in subtasks for i in subtask.pose_indices})}
+        self.move_since = {
+            column: np.zeros(count) for column in sorted({i for subtask in subtasks for i in subtask.pose_indices})
+        }
         self.direction = np.full(count, float(constants.policy.first_direction))
         self.has_previous = np.zeros(count, dtype=bool)
         self.first_converged = np.full(count, -1)
@@ -211,12 +220,49 @@ class ChunkState:
 
 
 # The scratch columns of one chunk's step (Workspace): floats, then booleans.
-FLOAT_BUFFERS = ("c", "s", "root", "dx", "dy", "dz", "a", "b", "x", "z",
-                 "cX0", "cZ0", "cX1", "cZ1", "cX2", "cZ2", "cX3", "cZ3", "upper_x", "upper_y", "upper_z",
-                 "iy1", "pipe_denominator", "rod_denominator", "E0", "E1", "E2",
-                 "move0", "move1", "move2", "move3", "move4",
-                 "observed_prev", "observed_now", "sin_turn", "cos_turn", "u_move", "n_move", "cz",
-                 "candidate", "step")
+FLOAT_BUFFERS = (
+    "c",
+    "s",
+    "root",
+    "dx",
+    "dy",
+    "dz",
+    "a",
+    "b",
+    "x",
+    "z",
+    "cX0",
+    "cZ0",
+    "cX1",
+    "cZ1",
+    "cX2",
+    "cZ2",
+    "cX3",
+    "cZ3",
+    "upper_x",
+    "upper_y",
+    "upper_z",
+    "iy1",
+    "pipe_denominator",
+    "rod_denominator",
+    "E0",
+    "E1",
+    "E2",
+    "move0",
+    "move1",
+    "move2",
+    "move3",
+    "move4",
+    "observed_prev",
+    "observed_now",
+    "sin_turn",
+    "cos_turn",
+    "u_move",
+    "n_move",
+    "cz",
+    "candidate",
+    "step",
+)
 BOOL_BUFFERS = ("valid", "flag", "flag2", "use")
 # Padding of each scratch row [elements], so that the rows do not all start at the same offset
 # within a 4 KiB page (loads and stores 4 KiB apart look dependent to the CPU: 4K aliasing).
@@ -452,8 +498,13 @@ def controller_move_columns(gains, E, c, s, work=None):
     g0, g1, g2 = gains
     t0 = np.multiply(E[0], g0, out=w.a)
     t2 = np.multiply(E[2], g2, out=w.b)
-    return (np.multiply(t0, c, out=w.move0), np.multiply(E[1], g1, out=w.move1), np.multiply(t0, s, out=w.move2),
-            np.multiply(t2, c, out=w.move3), np.multiply(t2, s, out=w.move4))
+    return (
+        np.multiply(t0, c, out=w.move0),
+        np.multiply(E[1], g1, out=w.move1),
+        np.multiply(t0, s, out=w.move2),
+        np.multiply(t2, c, out=w.move3),
+        np.multiply(t2, s, out=w.move4),
+    )
 
 
 def camera_step_columns(constants, j, view, E, valid, c, s, work=None):
@@ -582,7 +633,7 @@ def look_and_move(constants, view, j, noise=None, record=None, work=None):
     if view.any_active:
         # |dP| of the controlled point (the pose's position columns), summed until converged.
         squares = np.multiply(move[0], move[0], out=w.a)
-        for column in move[1:constants.task.position_size]:
+        for column in move[1 : constants.task.position_size]:
             squares += np.multiply(column, column, out=w.b)
         length = np.sqrt(squares, out=squares)
         if view.all_active:
@@ -620,8 +671,7 @@ def steps_per_block(steps, count, noise_size, noisy, budget=NOISE_BLOCK_BYTES):
     return max(1, min(steps, budget // max(1, 8 * count * noise_size)))
 
 
-def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False,
-                chunk_size=DEFAULT_CHUNK_SIZE):
+def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False, chunk_size=DEFAULT_CHUNK_SIZE):
     """Run ``steps`` look-and-move steps of N samples.
 
     The steps go in blocks; within a block, each chunk of samples runs every step of the block
@@ -651,10 +701,14 @@ def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False,
     final_pose = np.empty((count, task.pose_size))
     trajectory = None
     if record:
-        trajectory = {"pose": np.empty((steps, count, task.pose_size)), "theta": np.empty((steps, count)),
-                      "image_error": np.empty((steps, count, task.error_size)),
-                      "valid": np.empty((steps, count), dtype=bool),
-                      "move": np.empty((steps, count, task.pose_size)), "camera_step": np.empty((steps, count))}
+        trajectory = {
+            "pose": np.empty((steps, count, task.pose_size)),
+            "theta": np.empty((steps, count)),
+            "image_error": np.empty((steps, count, task.error_size)),
+            "valid": np.empty((steps, count), dtype=bool),
+            "move": np.empty((steps, count, task.pose_size)),
+            "camera_step": np.empty((steps, count)),
+        }
     noisy = constants.pixel_noise > 0.0
     block = steps_per_block(steps, count, task.noise_size, noisy, NOISE_BLOCK_BYTES)
     blocks = [range(first, min(first + block, steps)) for first in range(0, steps, block)] or [range(0)]
@@ -663,8 +717,11 @@ def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False,
     workspace = Workspace(max((stop - start for start, stop in bounds), default=0))
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for block_steps in blocks:
-            noise = ([constants.pixel_noise * rng.standard_normal((count, task.noise_size)) for _ in block_steps]
-                     if noisy else None)
+            noise = (
+                [constants.pixel_noise * rng.standard_normal((count, task.noise_size)) for _ in block_steps]
+                if noisy
+                else None
+            )
             last_block = block_steps.stop == steps
             for index, (start, stop) in enumerate(bounds):
                 state = states[index]
@@ -672,8 +729,14 @@ def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False,
                     state = ChunkState(constants, start, stop, goal_pose + p0[start:stop], theta0[start:stop])
                 work = workspace.columns(stop - start)
                 for j in block_steps:
-                    look_and_move(constants, state, j, noise[j - block_steps.start][start:stop] if noisy else None,
-                                  trajectory, work)
+                    look_and_move(
+                        constants,
+                        state,
+                        j,
+                        noise[j - block_steps.start][start:stop] if noisy else None,
+                        trajectory,
+                        work,
+                    )
                 if last_block:
                     mark_converged(constants, state, steps, work)
                     first_converged[start:stop] = state.first_converged

@@ -40,13 +40,14 @@ def check_policy(name):
 @dataclass(frozen=True)
 class PolicyParameters:
     """Args:
-        name: one of POLICIES.
-        camera_step: constant camera step [rad], > 0.
-        first_direction: +1 or -1, the direction of the first step (seed: arbitrary).
-        switch_period: steps between target switches of ``time_sharing`` (seed: 10).
-        first_subtask: index of the first target subtask of ``time_sharing``.
-        k: the controller's belief of f / r [px/m], converts ix to cX.
+    name: one of POLICIES.
+    camera_step: constant camera step [rad], > 0.
+    first_direction: +1 or -1, the direction of the first step (seed: arbitrary).
+    switch_period: steps between target switches of ``time_sharing`` (seed: 10).
+    first_subtask: index of the first target subtask of ``time_sharing``.
+    k: the controller's belief of f / r [px/m], converts ix to cX.
     """
+
     name: str
     camera_step: float
     first_direction: float = 1.0
@@ -84,8 +85,9 @@ def active_subtask(params, step_index, subtask_count):
     return np.zeros_like(np.asarray(step_index)) + params.first_subtask % subtask_count
 
 
-def camera_step(params, task, step_index, has_previous, previous_direction, E_prev, E_now,
-                theta_prev, theta_now, move_since_prev):
+def camera_step(
+    params, task, step_index, has_previous, previous_direction, E_prev, E_now, theta_prev, theta_now, move_since_prev
+):
     """The camera step of one look-and-move step.
 
     Args:
@@ -107,8 +109,7 @@ def camera_step(params, task, step_index, has_previous, previous_direction, E_pr
     active = active_subtask(params, step_index, len(task.subtasks))
     direction = previous_direction
     for index, subtask in enumerate(task.subtasks):
-        candidate, defined = subtask_direction(subtask, params.k, E_prev, E_now, theta_prev,
-                                               theta_now, move_since_prev)
+        candidate, defined = subtask_direction(subtask, params.k, E_prev, E_now, theta_prev, theta_now, move_since_prev)
         use = (active == index) & defined & np.asarray(has_previous, dtype=bool)
         direction = np.where(use, candidate, direction)
     return params.camera_step * direction, direction

@@ -33,15 +33,19 @@ _MESHCAT_HOST = "localhost"
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 EXAMPLES = {
-    "simulate": ["partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
-                 "partial-servo simulate diagrams/point_2d.yaml --set controller.lam=0.2 --set 'task.p0=[3, -2]'"],
-    "sweep": ["partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 "
-              "--out out/fig4"],
-    "analyse": ["partial-servo analyse diagrams/rod_3d.yaml --pose -0.04,0.03,0.05,-0.2,0.15 --theta 0.3 "
-                "--out out/a1"],
+    "simulate": [
+        "partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
+        "partial-servo simulate diagrams/point_2d.yaml --set controller.lam=0.2 --set 'task.p0=[3, -2]'",
+    ],
+    "sweep": [
+        "partial-servo sweep diagrams/point_2d.yaml --param controller.lam --values 0.05:0.95:0.05 --out out/fig4"
+    ],
+    "analyse": ["partial-servo analyse diagrams/rod_3d.yaml --pose -0.04,0.03,0.05,-0.2,0.15 --theta 0.3 --out out/a1"],
     "draw": ["partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg"],
-    "campaign": ["partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 50 --out out/quick",
-                 "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tcp://HOST:8786"],
+    "campaign": [
+        "partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 50 --out out/quick",
+        "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tcp://HOST:8786",
+    ],
 }
 
 POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for the rod, X,Z for the point
@@ -77,30 +81,53 @@ def _verbosity(parser, top_level):
     """-v/--verbose and -q/--quiet, before or after the subcommand."""
     default = {} if top_level else {"default": argparse.SUPPRESS}
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("-v", "--verbose", action="store_true", help="also log debug messages",
-                       **({"default": False} if top_level else default))
-    group.add_argument("-q", "--quiet", action="store_true", help="log warnings and errors only",
-                       **({"default": False} if top_level else default))
+    group.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="also log debug messages",
+        **({"default": False} if top_level else default),
+    )
+    group.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="log warnings and errors only",
+        **({"default": False} if top_level else default),
+    )
 
 
 def _parser():
     import partial_servo
 
     parser = _Parser(
-        prog="partial-servo", epilog=_epilog(*EXAMPLES), formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).")
+        prog="partial-servo",
+        epilog=_epilog(*EXAMPLES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).",
+    )
     parser.add_argument("--version", action="version", version=f"partial-servo {partial_servo.__version__}")
     _verbosity(parser, top_level=True)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def overrides(sub):
-        sub.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                         help="override a scenario key by its dotted path (controller.lam=0.2; VALUE "
-                              "is YAML); repeatable")
+        sub.add_argument(
+            "--set",
+            dest="overrides",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a scenario key by its dotted path (controller.lam=0.2; VALUE is YAML); repeatable",
+        )
 
     def command(name, help_text):
-        sub = commands.add_parser(name, help=help_text, description=help_text, epilog=_epilog(name),
-                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+        sub = commands.add_parser(
+            name,
+            help=help_text,
+            description=help_text,
+            epilog=_epilog(name),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         _verbosity(sub, top_level=False)
         return sub
 
@@ -108,58 +135,100 @@ def _parser():
         sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
         overrides(sub)
         sub.add_argument("--out", metavar="DIR", help=out_help)
-        sub.add_argument("--force", action="store_true", help="let --out replace a folder of another "
-                         "partial-servo command (a sweep's given to simulate); a folder holding files "
-                         "partial-servo did not write is never replaced")
+        sub.add_argument(
+            "--force",
+            action="store_true",
+            help="let --out replace a folder of another "
+            "partial-servo command (a sweep's given to simulate); a folder holding files "
+            "partial-servo did not write is never replaced",
+        )
 
     simulate = command("simulate", "simulate one scenario, write summary, trajectory and figures")
-    common(simulate, "output folder: summary.json, trajectory.csv, the figures and manifest.json "
-                     "(without it nothing is written); an earlier simulate's folder is replaced whole")
-    simulate.add_argument("--meshcat", action="store_true",
-                          help="robot cell: watch live in Meshcat (real time; prints the URL)")
-    simulate.add_argument("--meshcat-host", default=_MESHCAT_HOST,
-                          help=f"interface Meshcat binds to (default {_MESHCAT_HOST} only)")
-    simulate.add_argument("--record", metavar="HTML", help="robot cell: write a self-contained "
-                          "Meshcat replay to this file")
-    simulate.add_argument("--no-figures", action="store_true", help="with --out: write summary.json and "
-                          "trajectory.csv only (no figure: the figures take most of a kinematic run's time)")
+    common(
+        simulate,
+        "output folder: summary.json, trajectory.csv, the figures and manifest.json "
+        "(without it nothing is written); an earlier simulate's folder is replaced whole",
+    )
+    simulate.add_argument(
+        "--meshcat", action="store_true", help="robot cell: watch live in Meshcat (real time; prints the URL)"
+    )
+    simulate.add_argument(
+        "--meshcat-host", default=_MESHCAT_HOST, help=f"interface Meshcat binds to (default {_MESHCAT_HOST} only)"
+    )
+    simulate.add_argument(
+        "--record", metavar="HTML", help="robot cell: write a self-contained Meshcat replay to this file"
+    )
+    simulate.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="with --out: write summary.json and "
+        "trajectory.csv only (no figure: the figures take most of a kinematic run's time)",
+    )
     sweep = command("sweep", "run a scenario over values of one key (seed Fig. 4)")
     common(sweep, "output folder: sweep.csv, fig4.png and (lam sweeps) fig5.png")
-    sweep.add_argument("--param", required=True, help="the dotted path of the key to sweep, "
-                       "e.g. controller.lam")
-    sweep.add_argument("--values", required=True, help="comma list or start:stop:step "
-                       "(negative numbers allowed; at most 10000 values)")
+    sweep.add_argument("--param", required=True, help="the dotted path of the key to sweep, e.g. controller.lam")
+    sweep.add_argument(
+        "--values", required=True, help="comma list or start:stop:step (negative numbers allowed; at most 10000 values)"
+    )
     sweep.add_argument("--no-fig5", action="store_true", help="skip the Fig. 5 rows (lam sweeps)")
     analyse = command("analyse", "stability analysis by linearisation (analysis.json and figures)")
     common(analyse, "output folder: analysis.json and the analysis figures")
-    analyse.add_argument("--pose", help="pose error P, comma-separated: X,Y,Z,dalpha,dbeta for the rod, "
-                         "X,Z for the point (default: the goal)")
+    analyse.add_argument(
+        "--pose",
+        help="pose error P, comma-separated: X,Y,Z,dalpha,dbeta for the rod, X,Z for the point (default: the goal)",
+    )
     analyse.add_argument("--theta", type=float, help="camera angle [rad] (default: camera.theta0)")
     analyse.add_argument("--quick", action="store_true", help="coarser grids, fewer steps")
-    analyse.add_argument("--compare", metavar="SCENARIO", help="also draw this scenario's camera-cycle "
-                         "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)")
-    campaign = command("campaign", "Monte Carlo campaign over scenario distributions on Dask (resumable; "
-                                   "results.csv, report.md, report.json, figures)")
+    analyse.add_argument(
+        "--compare",
+        metavar="SCENARIO",
+        help="also draw this scenario's camera-cycle "
+        "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)",
+    )
+    campaign = command(
+        "campaign",
+        "Monte Carlo campaign over scenario distributions on Dask (resumable; "
+        "results.csv, report.md, report.json, figures)",
+    )
     campaign.add_argument("campaign", help="campaign YAML file (diagrams/campaigns/*.yaml)")
-    campaign.add_argument("--out", required=True, metavar="DIR",
-                          help="campaign folder: results.csv (appended as trials finish), campaign.json, "
-                               "report.md, report.json and the figures; rerun on it to resume")
-    campaign.add_argument("--trials", type=int, help="the number of trials (overrides the file's; a larger "
-                          "one on a finished folder adds trials with the same draws)")
+    campaign.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="campaign folder: results.csv (appended as trials finish), campaign.json, "
+        "report.md, report.json and the figures; rerun on it to resume",
+    )
+    campaign.add_argument(
+        "--trials",
+        type=int,
+        help="the number of trials (overrides the file's; a larger "
+        "one on a finished folder adds trials with the same draws)",
+    )
     campaign.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
-    campaign.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler "
-                          "(tcp://HOST:8786) instead of a local cluster")
-    campaign.add_argument("--dashboard", action="store_true",
-                          help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off; needs "
-                               "bokeh: pip install 'bokeh>=3.1')")
+    campaign.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:8786) instead of a local cluster"
+    )
+    campaign.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off; needs "
+        "bokeh: pip install 'bokeh>=3.1')",
+    )
     drawing = command("draw", "draw the scenario's Drake diagram (Graphviz)")
     drawing.add_argument("scenario", help="scenario YAML file")
     overrides(drawing)
-    drawing.add_argument("--out", required=True, metavar="PICTURE",
-                         help="picture: .svg or .png (rendered by Graphviz's dot, Debian: graphviz; "
-                              "the .dot is written beside it) or .dot only")
-    drawing.add_argument("--force", action="store_true", help="let the .dot written beside a picture replace "
-                         "a .dot file that partial-servo draw did not write")
+    drawing.add_argument(
+        "--out",
+        required=True,
+        metavar="PICTURE",
+        help="picture: .svg or .png (rendered by Graphviz's dot, Debian: graphviz; "
+        "the .dot is written beside it) or .dot only",
+    )
+    drawing.add_argument(
+        "--force",
+        action="store_true",
+        help="let the .dot written beside a picture replace a .dot file that partial-servo draw did not write",
+    )
     return parser
 
 
@@ -212,9 +281,12 @@ def _analyse(args):
         write_analysis(result, region, args.out, force=args.force)
     if "fewest_looks" in result:
         fewest = result["fewest_looks"]
-        _logger.info("fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with "
-                     "the fallback", fewest["looks"], np.round(fewest["estimating"]["eig"], 4).tolist(),
-                     np.round(fewest["fallback"]["eig"], 4).tolist())
+        _logger.info(
+            "fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with the fallback",
+            fewest["looks"],
+            np.round(fewest["estimating"]["eig"], 4).tolist(),
+            np.round(fewest["fallback"]["eig"], 4).tolist(),
+        )
     _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
     _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
     for policy, value in result["cycle"]["at_scenario"].items():
@@ -260,8 +332,13 @@ def _simulate(args):
         meshcat = viewer.make_meshcat(args.meshcat_host)
         if args.meshcat:
             _logger.info("Meshcat: %s", meshcat.web_url())
-    record = pipeline.run(scenario, meshcat=meshcat, record_html=args.record,
-                          progress=sys.stderr.isatty() and not args.quiet, realtime=bool(args.meshcat))
+    record = pipeline.run(
+        scenario,
+        meshcat=meshcat,
+        record_html=args.record,
+        progress=sys.stderr.isatty() and not args.quiet,
+        realtime=bool(args.meshcat),
+    )
     replay = meshcat.StaticHtml() if args.record else None
     replay_in_out = _inside(args.record, args.out) if args.record and args.out else None
     if args.record and replay_in_out is None:
@@ -278,19 +355,37 @@ def _simulate(args):
             _logger.info("wrote the Meshcat replay %s", args.record)
     else:
         summary = summarise(record)
-    _logger.info("converged: %s, steps: %d, travel: %.6g, %.2f s simulation", summary["converged"],
-                 summary["steps"], summary["travel"], summary["wall_time_s"])
+    _logger.info(
+        "converged: %s, steps: %d, travel: %.6g, %.2f s simulation",
+        summary["converged"],
+        summary["steps"],
+        summary["travel"],
+        summary["wall_time_s"],
+    )
     if "inserted" in summary:
-        _logger.info("inserted: %s (insertion started at step %s), depth %.1f mm, max axis offset %.2f mm "
-                     "(clearance %.1f mm), %d renders, real-time factor %.1f", summary["inserted"],
-                     summary["insertion_step"], summary["insertion_depth_mm"], summary["max_axis_offset_mm"],
-                     summary["clearance_mm"], summary["renders"], summary["real_time_factor"])
+        _logger.info(
+            "inserted: %s (insertion started at step %s), depth %.1f mm, max axis offset %.2f mm "
+            "(clearance %.1f mm), %d renders, real-time factor %.1f",
+            summary["inserted"],
+            summary["insertion_step"],
+            summary["insertion_depth_mm"],
+            summary["max_axis_offset_mm"],
+            summary["clearance_mm"],
+            summary["renders"],
+            summary["real_time_factor"],
+        )
     elif "final_translation_error_m" in summary:
-        _logger.info("final camera pose error %.3g mm, %.3g mrad", 1000 * summary["final_translation_error_m"],
-                     1000 * summary["final_rotation_error_rad"])
+        _logger.info(
+            "final camera pose error %.3g mm, %.3g mrad",
+            1000 * summary["final_translation_error_m"],
+            1000 * summary["final_rotation_error_rad"],
+        )
     elif "final_position_error_m" in summary:
-        _logger.info("final position error %.3g mm, angle error %.3g deg",
-                     1000 * summary["final_position_error_m"], summary["final_angle_error_deg"])
+        _logger.info(
+            "final position error %.3g mm, angle error %.3g deg",
+            1000 * summary["final_position_error_m"],
+            summary["final_angle_error_deg"],
+        )
     if not args.out:
         _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
     if args.meshcat and sys.stdin.isatty():
@@ -312,8 +407,14 @@ def _sweep(args):
     if args.param == sweep.FIG5_PARAM and not args.no_fig5:
         rows = sweep.run_fig5_rows(args.scenario, args.overrides)
     for value, record in zip(values, records):
-        _logger.info("%s = %g: steps %d, travel %.4g, converged %s", args.param, value, record.steps,
-                     record.travel, record.converged)
+        _logger.info(
+            "%s = %g: steps %d, travel %.4g, converged %s",
+            args.param,
+            value,
+            record.steps,
+            record.travel,
+            record.converged,
+        )
     if args.out:
         write_sweep(args.param, values, records, args.out, rows, force=args.force)
     else:
@@ -325,8 +426,8 @@ def _campaign(args):
     # defer heavy imports
     from partial_servo.campaign import load_campaign
     from partial_servo.campaign.runner import run_campaign
-    from partial_servo.report.campaign_report import write_campaign_report
     from partial_servo.output_folders import check_output_folder
+    from partial_servo.report.campaign_report import write_campaign_report
     from partial_servo.scenario import ScenarioError
 
     if args.workers is not None and not 1 <= args.workers <= 1024:
@@ -338,15 +439,29 @@ def _campaign(args):
     if not (os.path.isdir(args.out) and os.listdir(args.out)):  # else the runner checks it is this campaign's
         check_output_folder(args.out, "campaign")
     campaign = load_campaign(args.campaign, trials=args.trials)
-    counts = run_campaign(campaign, args.out, scheduler=args.scheduler, workers=args.workers,
-                          dashboard=args.dashboard, progress=not args.quiet)
+    counts = run_campaign(
+        campaign,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        dashboard=args.dashboard,
+        progress=not args.quiet,
+    )
     report = write_campaign_report(campaign, args.out)
     _logger.info("%d runs made, %d found finished, of %d", counts["ran"], counts["skipped"], counts["total"])
     for name, stats in report["variants"].items():
         rate = "-" if stats["success_rate"] is None else f"{100 * stats['success_rate']:.1f} %"
         looks = stats["looks"]["median"] if stats["looks"] else float("nan")
-        _logger.info("%s: %d / %d converged (%s), median looks %g, %d crashes, %d refused", name,
-                     stats["successes"], stats["trials"], rate, looks, stats["crashes"], stats["refusals"])
+        _logger.info(
+            "%s: %d / %d converged (%s), median looks %g, %d crashes, %d refused",
+            name,
+            stats["successes"],
+            stats["trials"],
+            rate,
+            looks,
+            stats["crashes"],
+            stats["refusals"],
+        )
     _logger.info("wrote %s (report.md, report.json, results.csv)", args.out)
     return EXIT_OK
 
@@ -355,9 +470,11 @@ COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw":
 
 
 # The exceptions that are a bad input (exit status 2), by module: (module, class name).
-_BAD_INPUT_ERRORS = (("partial_servo.scenario.schema", "ScenarioError"),
-                     ("partial_servo.analysis.linearization", "LinearizationError"),
-                     ("partial_servo.analysis.appendix_a", "AppendixAError"))
+_BAD_INPUT_ERRORS = (
+    ("partial_servo.scenario.schema", "ScenarioError"),
+    ("partial_servo.analysis.linearization", "LinearizationError"),
+    ("partial_servo.analysis.appendix_a", "AppendixAError"),
+)
 
 
 # The exceptions that are a run that could not finish (exit status 1): a stalled cluster.

@@ -25,8 +25,7 @@ import numpy as np
 MIN_SIN_CAMERA_TURN = 1e-6
 
 
-def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move,
-                        min_sin=MIN_SIN_CAMERA_TURN):
+def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move, min_sin=MIN_SIN_CAMERA_TURN):
     """Estimate cZ at the current image from two images and the known move between them.
 
     Args:

@@ -57,9 +57,7 @@ def camera_pose_vector(theta, r, axis_offset=(0.0, 0.0), p_WT=(0.0, 0.0, 0.0)):
     """
     c, s = math.cos(theta), math.sin(theta)
     ox, oz = axis_offset
-    return (-c, 0.0, -s, ox + r * s + p_WT[0],
-            s, 0.0, -c, -(oz - r * c) + p_WT[1],
-            0.0, -1.0, 0.0, p_WT[2])
+    return (-c, 0.0, -s, ox + r * s + p_WT[0], s, 0.0, -c, -(oz - r * c) + p_WT[1], 0.0, -1.0, 0.0, p_WT[2])
 
 
 def _paper_point(x, y, z, X_WC, p_WT):
@@ -68,9 +66,11 @@ def _paper_point(x, y, z, X_WC, p_WT):
     dx = x + p_WT[0] - X_WC[3]
     dy = -z + p_WT[1] - X_WC[7]
     dz = y + p_WT[2] - X_WC[11]
-    return (-(dx * X_WC[0] + dy * X_WC[4] + dz * X_WC[8]),
-            -(dx * X_WC[1] + dy * X_WC[5] + dz * X_WC[9]),
-            dx * X_WC[2] + dy * X_WC[6] + dz * X_WC[10])
+    return (
+        -(dx * X_WC[0] + dy * X_WC[4] + dz * X_WC[8]),
+        -(dx * X_WC[1] + dy * X_WC[5] + dz * X_WC[9]),
+        dx * X_WC[2] + dy * X_WC[6] + dz * X_WC[10],
+    )
 
 
 def _unit_direction(alpha, beta):
@@ -96,8 +96,9 @@ def point_image_error(q, X_WC, f, model, p_WT=(0.0, 0.0, 0.0), noise=None):
     return (E,), True
 
 
-def rod_image_error(q, X_WC, f, model, alpha_d, beta_d, rod_length, pipe_length,
-                    p_WT=(0.0, 0.0, 0.0), noise=None, goal_offset=0.0):
+def rod_image_error(
+    q, X_WC, f, model, alpha_d, beta_d, rod_length, pipe_length, p_WT=(0.0, 0.0, 0.0), noise=None, goal_offset=0.0
+):
     """:func:`partial_servo.projection.rod_image_error` of one sample: ((ix, iy, di_alpha), valid).
 
     The four points (pipe top = goal, pipe bottom, rod lower P, rod upper P_0) projected with
@@ -109,10 +110,12 @@ def rod_image_error(q, X_WC, f, model, alpha_d, beta_d, rod_length, pipe_length,
     ua, ub, uc = _unit_direction(alpha_d, beta_d)
     da, db, dc = _unit_direction(q[3], q[4])
     x, y, z = q[0], q[1], q[2]
-    points = (_paper_point(0.0, 0.0, 0.0, X_WC, p_WT),
-              _paper_point(-pipe_length * ua, -pipe_length * ub, -pipe_length * uc, X_WC, p_WT),
-              _paper_point(x, y, z, X_WC, p_WT),
-              _paper_point(x + rod_length * da, y + rod_length * db, z + rod_length * dc, X_WC, p_WT))
+    points = (
+        _paper_point(0.0, 0.0, 0.0, X_WC, p_WT),
+        _paper_point(-pipe_length * ua, -pipe_length * ub, -pipe_length * uc, X_WC, p_WT),
+        _paper_point(x, y, z, X_WC, p_WT),
+        _paper_point(x + rod_length * da, y + rod_length * db, z + rod_length * dc, X_WC, p_WT),
+    )
     if not all(point[2] > MIN_DEPTH for point in points):
         return (0.0, 0.0, 0.0), False
     reference = points[0][2]
@@ -131,9 +134,14 @@ def rod_image_error(q, X_WC, f, model, alpha_d, beta_d, rod_length, pipe_length,
         return (0.0, 0.0, 0.0), False
     slope_pipe = (image[0][0] - image[1][0]) / pipe_denominator
     slope_rod = (image[2][0] - image[3][0]) / rod_denominator
-    return ((image[2][0] - image[0][0] - goal_offset * slope_pipe,
-             image[2][1] - image[0][1] - goal_offset,
-             slope_rod - slope_pipe), True)
+    return (
+        (
+            image[2][0] - image[0][0] - goal_offset * slope_pipe,
+            image[2][1] - image[0][1] - goal_offset,
+            slope_rod - slope_pipe,
+        ),
+        True,
+    )
 
 
 def weak_move(task_name, E, theta, k, lam, rank_tolerance):
@@ -171,8 +179,9 @@ def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move
     return -sin_turn * observed_prev + cos_turn * cz_prev + n_move, True
 
 
-def camera_step(params, task, step_index, has_previous, previous_direction, E_prev, E_now,
-                theta_prev, theta_now, move_since_prev):
+def camera_step(
+    params, task, step_index, has_previous, previous_direction, E_prev, E_now, theta_prev, theta_now, move_since_prev
+):
     """:func:`partial_servo.camera_policies.camera_step` of one sample: (step [rad], direction).
 
     Only the active subtask's estimate is formed (the general function forms every subtask's
@@ -193,8 +202,13 @@ def camera_step(params, task, step_index, has_previous, previous_direction, E_pr
         scale = 1.0 / params.k if subtask.divide_by_k else 1.0
         observed_now = scale * E_now[subtask.error_row]
         unobserved, defined = estimate_unobserved(
-            scale * E_prev[subtask.error_row], observed_now, theta_prev, theta_now,
-            move_since_prev[subtask.pose_indices[0]], move_since_prev[subtask.pose_indices[1]])
+            scale * E_prev[subtask.error_row],
+            observed_now,
+            theta_prev,
+            theta_now,
+            move_since_prev[subtask.pose_indices[0]],
+            move_since_prev[subtask.pose_indices[1]],
+        )
         candidate = sign(observed_now * unobserved)
         if defined and candidate != 0.0:
             direction = candidate

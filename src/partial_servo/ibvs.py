@@ -88,8 +88,12 @@ def _rotation_ratios(theta_squared):
     of theta = sqrt(theta_squared), with ViSP's small-angle values (no sqrt of 0 on AutoDiff)."""
     theta_value = float(np.sqrt(values_of(theta_squared)))
     if theta_value < ANGLE_MIN_SINC:
-        return 1.0 - theta_squared / 2.0, 1.0 + 0.0 * theta_squared, 0.5 + 0.0 * theta_squared, \
-            1.0 / 6.0 + 0.0 * theta_squared
+        return (
+            1.0 - theta_squared / 2.0,
+            1.0 + 0.0 * theta_squared,
+            0.5 + 0.0 * theta_squared,
+            1.0 / 6.0 + 0.0 * theta_squared,
+        )
     theta = np.sqrt(theta_squared)
     sine, cosine = np.sin(theta), np.cos(theta)
     sinc = sine / theta
@@ -299,9 +303,9 @@ def line_of_sight_twists(p_CP):
     # Unknowns (v, w, a_1..a_n): -v - w x p_i - a_i p_i = 0, i.e. -v + [p_i]x w - a_i p_i = 0.
     A = np.zeros((3 * n, 6 + n))
     for i, p in enumerate(p_CP):
-        A[3 * i:3 * i + 3, 0:3] = -np.eye(3)
-        A[3 * i:3 * i + 3, 3:6] = skew(p)
-        A[3 * i:3 * i + 3, 6 + i] = -p
+        A[3 * i : 3 * i + 3, 0:3] = -np.eye(3)
+        A[3 * i : 3 * i + 3, 3:6] = skew(p)
+        A[3 * i : 3 * i + 3, 6 + i] = -p
     _, sigma, Vt = np.linalg.svd(A)
     rank = int(np.sum(sigma > DEFAULT_RANK_TOLERANCE * sigma[0]))
     twists = Vt[rank:, 0:6].T
@@ -332,8 +336,10 @@ def camera_centre(X_CO_vector):
 
 
 def _interaction_is_an_input(theta, k):
-    raise TypeError("the point-feature task's interaction matrix depends on the features and depths, "
-                    "not on a camera angle: it is the measurement's output (PointFeatureMeasurement.jacobian)")
+    raise TypeError(
+        "the point-feature task's interaction matrix depends on the features and depths, "
+        "not on a camera angle: it is the measurement's output (PointFeatureMeasurement.jacobian)"
+    )
 
 
 @dataclass(frozen=True)
@@ -354,9 +360,17 @@ class PointFeatureTask(Task):
 def point_feature_task(point_count):
     """The :class:`PointFeatureTask` of ``point_count`` points."""
     labels = tuple(f"{axis}{i + 1}" for i in range(point_count) for axis in ("x", "y"))
-    return PointFeatureTask(name=f"ibvs_{point_count}_points", pose_size=TWIST_SIZE, error_size=2 * point_count,
-                            noise_size=2 * point_count, subtasks=(), pose_labels=POSE_LABELS, error_labels=labels,
-                            position_size=3, jacobian=_interaction_is_an_input)
+    return PointFeatureTask(
+        name=f"ibvs_{point_count}_points",
+        pose_size=TWIST_SIZE,
+        error_size=2 * point_count,
+        noise_size=2 * point_count,
+        subtasks=(),
+        pose_labels=POSE_LABELS,
+        error_labels=labels,
+        position_size=3,
+        jacobian=_interaction_is_an_input,
+    )
 
 
 def servo_loop(p_WP, X_CO0, X_DO, lam, dt, interaction, eps, max_steps, rank_tolerance=DEFAULT_RANK_TOLERANCE):
@@ -389,8 +403,14 @@ def servo_loop(p_WP, X_CO0, X_DO, lam, dt, interaction, eps, max_steps, rank_tol
         E = s - s_star
         L = interaction_matrix(interaction, s, Z, s_star, Z_star)
         V = camera_velocity(L, E, lam, rank_tolerance)
-        for key, value in (("X_WC", X_WC), ("features", s), ("depth", Z), ("image_error", E), ("velocity", V),
-                           ("jacobian", L)):
+        for key, value in (
+            ("X_WC", X_WC),
+            ("features", s),
+            ("depth", Z),
+            ("image_error", E),
+            ("velocity", V),
+            ("jacobian", L),
+        ):
             rows[key].append(value)
         if np.linalg.norm(E) < eps:
             converged = True
@@ -403,9 +423,34 @@ def servo_loop(p_WP, X_CO0, X_DO, lam, dt, interaction, eps, max_steps, rank_tol
     return result
 
 
-__all__ = ["INTERACTIONS", "POSE_LABELS", "TWIST_SIZE", "VELOCITY_LABELS", "PointFeatureTask",
-           "camera_centre", "camera_pose_error", "camera_pose_vector", "camera_velocity", "compose_poses",
-           "drake_spatial_velocity", "integrate_camera", "interaction_matrix", "inverse_pose",
-           "line_of_sight_twists", "null_space", "object_pose_vector", "pixel_coordinates", "point_feature_task",
-           "point_interaction_matrix", "pose_angle", "pose_from_vector", "project_points", "rotation_from_theta_u",
-           "servo_loop", "skew", "theta_u_from_rotation", "twist_exponential", "vector_from_pose"]
+__all__ = [
+    "INTERACTIONS",
+    "POSE_LABELS",
+    "TWIST_SIZE",
+    "VELOCITY_LABELS",
+    "PointFeatureTask",
+    "camera_centre",
+    "camera_pose_error",
+    "camera_pose_vector",
+    "camera_velocity",
+    "compose_poses",
+    "drake_spatial_velocity",
+    "integrate_camera",
+    "interaction_matrix",
+    "inverse_pose",
+    "line_of_sight_twists",
+    "null_space",
+    "object_pose_vector",
+    "pixel_coordinates",
+    "point_feature_task",
+    "point_interaction_matrix",
+    "pose_angle",
+    "pose_from_vector",
+    "project_points",
+    "rotation_from_theta_u",
+    "servo_loop",
+    "skew",
+    "theta_u_from_rotation",
+    "twist_exponential",
+    "vector_from_pose",
+]

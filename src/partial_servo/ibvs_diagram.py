@@ -69,8 +69,9 @@ def build_ibvs_diagram(scenario, log=True):
     builder.Connect(controller.GetOutputPort("move"), flying.GetInputPort("velocity"))
     loggers = {}
     if log:
-        loggers = add_loggers(builder, {name: systems[system].GetOutputPort(port)
-                                        for name, (system, port) in LOGGED_PORTS.items()})
+        loggers = add_loggers(
+            builder, {name: systems[system].GetOutputPort(port) for name, (system, port) in LOGGED_PORTS.items()}
+        )
     diagram = builder.Build()
     diagram.set_name(f"ibvs_{len(task.points)}_points")
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
@@ -79,8 +80,12 @@ def build_ibvs_diagram(scenario, log=True):
 def pose_changes(X_WC, velocity, dt):
     """dP_j = q_{j+1} - q_j: the change of the pose vector of cMo that V_j makes over dt, for
     logged X_WC (n, 12) and V (n, 6) (the last row's is the command that was not applied)."""
-    return np.array([ibvs.object_pose_vector(ibvs.integrate_camera(X, V, dt)) - ibvs.object_pose_vector(X)
-                     for X, V in zip(X_WC, velocity)])
+    return np.array(
+        [
+            ibvs.object_pose_vector(ibvs.integrate_camera(X, V, dt)) - ibvs.object_pose_vector(X)
+            for X, V in zip(X_WC, velocity)
+        ]
+    )
 
 
 def ibvs_rows(built, scenario, logs, root_context):
@@ -102,9 +107,14 @@ def ibvs_rows(built, scenario, logs, root_context):
     count = logs["pose"].shape[0]
     velocity = logs["move"]
     valid = logs["valid"] > 0.5
-    rows = {"pose": logs["pose"], "theta": np.zeros((count, 1)), "image_error": logs["image_error"],
-            "valid": valid, "move": pose_changes(logs["X_WC"], velocity, camera.period),
-            "camera_step": np.zeros(count)}
+    rows = {
+        "pose": logs["pose"],
+        "theta": np.zeros((count, 1)),
+        "image_error": logs["image_error"],
+        "valid": valid,
+        "move": pose_changes(logs["X_WC"], velocity, camera.period),
+        "camera_step": np.zeros(count),
+    }
     # Where the features were lost (a point behind the camera) there is no error to report: NaN.
     error_norm = np.where(valid[:, 0], np.linalg.norm(logs["image_error"], axis=1), np.nan)
     extra = {"err_norm": error_norm}
@@ -139,13 +149,16 @@ def ibvs_rows(built, scenario, logs, root_context):
         summary["partial_information"] = {
             "null_space_dimension": int(basis.shape[1]),
             "null_space_of_final_L": basis.T.tolist(),
-            "note": (f"every interaction matrix has rank {summary['interaction_rank']} < 6: the twists of "
-                     "its null space (each point sliding along its line of sight) are never observed. "
-                     "Consecutive matrices differ only because the camera moved, so a block of them spans "
-                     "the pose space only at the level of that motion (Theorem 1's margin stays near its "
-                     "tolerance): the features converge, the pose need not reach task.desired_pose"),
+            "note": (
+                f"every interaction matrix has rank {summary['interaction_rank']} < 6: the twists of "
+                "its null space (each point sliding along its line of sight) are never observed. "
+                "Consecutive matrices differ only because the camera moved, so a block of them spans "
+                "the pose space only at the level of that motion (Theorem 1's margin stays near its "
+                "tolerance): the features converge, the pose need not reach task.desired_pose"
+            ),
         }
     if lost.size:
-        _logger.warning("the features were lost at step %d (a point behind the camera): the run stops there",
-                        int(lost[0]))
+        _logger.warning(
+            "the features were lost at step %d (a point behind the camera): the run stops there", int(lost[0])
+        )
     return rows, extra, summary, stop_rows

@@ -85,9 +85,7 @@ def pinv(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
             return J.T @ inv(J @ J.T)
         if rank == n:
             return inv(J.T @ J) @ J.T
-        raise ValueError(
-            f"pinv on AutoDiffXd needs full row or column rank; J is {m}x{n} of rank {rank}"
-        )
+        raise ValueError(f"pinv on AutoDiffXd needs full row or column rank; J is {m}x{n} of rank {rank}")
     J = np.asarray(J, dtype=float)
     if J.ndim > 2 and J.shape[-2] <= J.shape[-1]:
         return _batched_pinv_wide(J, rank_tolerance)
@@ -154,6 +152,7 @@ class ControllerParameters:
         camera_count: number of views stacked in E and theta (1 for the moving camera, n for
             fixed cameras); E holds each view's error in turn.
     """
+
     task: object
     lam: float
     k: float
@@ -183,5 +182,5 @@ class ControllerParameters:
         if not views:
             return np.zeros(self.task.pose_size)
         m = self.task.error_size
-        E_views = np.concatenate([np.asarray(E)[i * m:(i + 1) * m] for i in views])
+        E_views = np.concatenate([np.asarray(E)[i * m : (i + 1) * m] for i in views])
         return controller_step(self.jacobian(theta, available), E_views, self.lam, self.rank_tolerance)

@@ -28,8 +28,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutp
 
 from partial_servo.frames import camera_pose_in_world
 from partial_servo.multiview import tolerance_weights
-from partial_servo.systems import (CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot,
-                                   TurntableCamera)
+from partial_servo.systems import CameraPolicy, ImageMeasurement, JacobianController, LookAndMoveRobot, TurntableCamera
 
 LOGGED_PORTS = {
     "pose": ("robot", "pose"),
@@ -48,6 +47,7 @@ class BuiltDiagram:
     handles (:class:`partial_servo.cell.model.Cell`) and ``extras``. The loggers are sampled at
     t_j + ``sample_offset`` of every period; ``done`` and ``rows`` are the task's hooks, set by
     :func:`partial_servo.pipeline.build`."""
+
     diagram: object
     systems: dict
     loggers: dict
@@ -58,8 +58,7 @@ class BuiltDiagram:
     rows: object = None
 
 
-def connect_controller_and_policy(builder, measurement, theta_port, controller, policy, move_sink,
-                                  camera_step_sink):
+def connect_controller_and_policy(builder, measurement, theta_port, controller, policy, move_sink, camera_step_sink):
     """The loop shared by every moving-camera diagram: the measurement's image_error and valid,
     and the camera angle, into the JacobianController and the CameraPolicy; the move to the
     robot (``move_sink``) and to the policy; the camera step to the camera (``camera_step_sink``)."""
@@ -78,7 +77,8 @@ def add_pixel_noise(builder, name, scenario):
     size = scenario.task.maths.noise_size
     if scenario.camera.pixel_noise > 0.0:
         source = builder.AddNamedSystem(
-            f"{name}_source", RandomSource(RandomDistribution.kGaussian, size, scenario.camera.period))
+            f"{name}_source", RandomSource(RandomDistribution.kGaussian, size, scenario.camera.period)
+        )
         noise = builder.AddNamedSystem(name, Gain(scenario.camera.pixel_noise, size))
         builder.Connect(source.get_output_port(0), noise.get_input_port(0))
         return noise
@@ -132,8 +132,15 @@ def build_kinematic_diagram(scenario, log=True):
     if scenario.uses_estimator:
         ports.update(_connect_fewest_looks(builder, systems))
     else:
-        connect_controller_and_policy(builder, measurement, turntable.GetOutputPort("theta"), controller, policy,
-                                      robot.GetInputPort("move"), turntable.GetInputPort("camera_step"))
+        connect_controller_and_policy(
+            builder,
+            measurement,
+            turntable.GetOutputPort("theta"),
+            controller,
+            policy,
+            robot.GetInputPort("move"),
+            turntable.GetInputPort("camera_step"),
+        )
     loggers = add_loggers(builder, ports) if log else {}
     diagram = builder.Build()
     diagram.set_name(f"kinematic_{task.maths.name}")
@@ -143,18 +150,19 @@ def build_kinematic_diagram(scenario, log=True):
 def _fewest_looks_systems(scenario):
     """The estimator, and the estimating or seed controller and the active or seed policy."""
     from partial_servo.systems.multiview import ActiveCameraPolicy, EstimatingController, MultiViewEstimator
+
     task, camera = scenario.task, scenario.camera
     model = scenario.estimator_model()
     weights = tolerance_weights(model, scenario.stop)
     systems = {"estimator": MultiViewEstimator(model, scenario.estimator.confident_std, weights, camera.period)}
     if scenario.controller.name == "estimating":
-        systems["controller"] = EstimatingController(scenario.controller_parameters(),
-                                                     scenario.controller.lam_estimate)
+        systems["controller"] = EstimatingController(scenario.controller_parameters(), scenario.controller.lam_estimate)
     else:
         systems["controller"] = JacobianController(scenario.controller_parameters())
     if scenario.policy.name == "active":
-        systems["policy"] = ActiveCameraPolicy(model, camera.step, weights, scenario.policy.first_direction,
-                                               camera.period)
+        systems["policy"] = ActiveCameraPolicy(
+            model, camera.step, weights, scenario.policy.first_direction, camera.period
+        )
     else:
         systems["policy"] = CameraPolicy(scenario.policy_parameters(), task.maths, camera.period)
     return systems
@@ -164,6 +172,7 @@ def connect_policy_inputs(builder, policy, estimator, measurement):
     """The camera policy's view of the loop: the estimate and its covariance for the active
     policy, the image error and its validity for the seed's policies."""
     from partial_servo.systems.multiview import ActiveCameraPolicy
+
     if isinstance(policy, ActiveCameraPolicy):
         builder.Connect(estimator.GetOutputPort("state_estimate"), policy.GetInputPort("state_estimate"))
         builder.Connect(estimator.GetOutputPort("covariance"), policy.GetInputPort("covariance"))
@@ -176,6 +185,7 @@ def _connect_fewest_looks(builder, systems):
     """Wire the estimator between the measurement and the controller and policy; return the
     extra ports to log (the estimate, its spread, the innovation test, the law)."""
     from partial_servo.systems.multiview import EstimatingController
+
     measurement, estimator = systems["measurement"], systems["estimator"]
     controller, policy, robot, turntable = (systems[k] for k in ("controller", "policy", "robot", "camera"))
     theta = turntable.GetOutputPort("theta")
@@ -193,8 +203,10 @@ def _connect_fewest_looks(builder, systems):
     builder.Connect(theta, policy.GetInputPort("theta"))
     connect_policy_inputs(builder, policy, estimator, measurement)
     builder.Connect(policy.GetOutputPort("camera_step"), turntable.GetInputPort("camera_step"))
-    ports = {name: estimator.GetOutputPort(name)
-             for name in ("estimate", "covariance_trace", "innovation", "consistent", "confident")}
+    ports = {
+        name: estimator.GetOutputPort(name)
+        for name in ("estimate", "covariance_trace", "innovation", "consistent", "confident")
+    }
     if isinstance(controller, EstimatingController):
         ports["law"] = controller.GetOutputPort("law")
     return ports
@@ -241,7 +253,9 @@ def build_fixed_camera_diagram(scenario, theta):
 def set_fixed_camera_angle(built, context, scenario, theta):
     """Set the camera angle (and pose) of a :func:`build_fixed_camera_diagram` context."""
     camera = scenario.camera
-    for name, value in (("theta_source", np.array([float(theta)])),
-                        ("X_WC_source", camera_pose_in_world(float(theta), camera.r, camera.axis_offset))):
+    for name, value in (
+        ("theta_source", np.array([float(theta)])),
+        ("X_WC_source", camera_pose_in_world(float(theta), camera.r, camera.axis_offset)),
+    ):
         source = built.systems[name]
         source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).set_value(value)

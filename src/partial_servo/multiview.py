@@ -108,6 +108,7 @@ class EstimatorModel:
         gate: the chi^2 probability of the consistency test (0.99, 0.999 or 0.9999).
         iterations: Gauss-Newton iterations of each update.
     """
+
     task: object
     model: str
     r_hat: float
@@ -135,7 +136,7 @@ class EstimatorModel:
 def initial_belief(model, count):
     """(x (N, n), Sigma (N, n, n)): P = 0 (the goal), the believed calibration, the prior."""
     x = np.zeros((count, model.size))
-    variances = np.concatenate([np.square(model.prior_std), [model.calibration_std ** 2] * 2])
+    variances = np.concatenate([np.square(model.prior_std), [model.calibration_std**2] * 2])
     return x, np.broadcast_to(np.diag(variances), (count, model.size, model.size)).copy()
 
 
@@ -173,12 +174,12 @@ def linearize_measurement(model, x, theta):
     H, G = np.zeros((count, m, n)), np.zeros((count, m, k))
     for i in range(count):
         seeded = InitializeAutoDiff(np.concatenate([values[i], np.zeros(k)]))[:, 0]
-        E, valid = predict_measurement(model, seeded[None, :n], angles[i:i + 1], seeded[None, n:])
+        E, valid = predict_measurement(model, seeded[None, :n], angles[i : i + 1], seeded[None, n:])
         if valid[0]:
             gradient = ExtractGradient(E[0])
             H[i], G[i] = gradient[:, :n], gradient[:, n:]
     h, valid = predict_measurement(model, x, theta)
-    R = model.pixel_noise ** 2 * (G @ np.swapaxes(G, 1, 2)) + MIN_VARIANCE * np.eye(m)
+    R = model.pixel_noise**2 * (G @ np.swapaxes(G, 1, 2)) + MIN_VARIANCE * np.eye(m)
     return h, H, R, np.asarray(valid)
 
 
@@ -229,9 +230,13 @@ def update(model, x_prior, sigma_prior, E, theta, valid):
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok & _finite(x) & _finite(posterior)
     # Where the image cannot be used the prior stands, inflated if the image disagreed with it.
-    return {"x": np.where(use[:, None], x, x_prior),
-            "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma),
-            "d2": np.where(fused, d2, 0.0), "consistent": ~inconsistent, "fused": use}
+    return {
+        "x": np.where(use[:, None], x, x_prior),
+        "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma),
+        "d2": np.where(fused, d2, 0.0),
+        "consistent": ~inconsistent,
+        "fused": use,
+    }
 
 
 def bound_covariance(model, sigma):
@@ -261,8 +266,9 @@ def tolerance_weights(model, stop):
     """(p,) weights that put P in units of the stop tolerances (eps [m]; the angle tolerance as a
     slope for the direction entries)."""
     slope = np.tan(np.radians(stop.angle_tolerance_deg))
-    return np.array([1.0 / stop.eps if i < model.task.maths.position_size else 1.0 / slope
-                     for i in range(model.pose_size)])
+    return np.array(
+        [1.0 / stop.eps if i < model.task.maths.position_size else 1.0 / slope for i in range(model.pose_size)]
+    )
 
 
 def pose_spread(model, sigma, weights):
@@ -280,8 +286,11 @@ def pose_spread(model, sigma, weights):
 def is_confident(model, sigma, views, consistent, confident_std, weights):
     """Whether the estimate can move the robot: at least two views, the last image consistent,
     and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
-    return (values_of(np.asarray(views)) >= 2) & np.asarray(consistent, dtype=bool) & (
-        pose_spread(model, sigma, weights) < confident_std ** 2)
+    return (
+        (values_of(np.asarray(views)) >= 2)
+        & np.asarray(consistent, dtype=bool)
+        & (pose_spread(model, sigma, weights) < confident_std**2)
+    )
 
 
 def candidate_steps(camera_step, direction):

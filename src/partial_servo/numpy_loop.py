@@ -54,6 +54,7 @@ class BatchResult:
     ``steps``: index of the first converged step (-1 if never), ``travel``: path length of the
     controlled point until then [m], ``final_pose``: (N, p).
     """
+
     steps: np.ndarray
     travel: np.ndarray
     final_pose: np.ndarray
@@ -61,8 +62,9 @@ class BatchResult:
     trajectory: dict = None
 
 
-def run_batch(scenario, p0=None, theta0=None, steps=None, record=False, kernel="auto",
-              chunk_size=batch_kernels.DEFAULT_CHUNK_SIZE):
+def run_batch(
+    scenario, p0=None, theta0=None, steps=None, record=False, kernel="auto", chunk_size=batch_kernels.DEFAULT_CHUNK_SIZE
+):
     """Run the loop for N initial pose errors at once.
 
     Args:
@@ -89,9 +91,11 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False, kernel="
             ``kernel``, or ``kernel="fast"`` where the fast path does not apply.
     """
     if not isinstance(scenario.task, BATCH_TASKS):
-        raise ValueError(f"the numpy loop covers the one-camera kinematic tasks "
-                         f"({', '.join(t.__name__ for t in BATCH_TASKS)}), not the {scenario.task.label} "
-                         f"({type(scenario.task).__name__}); use partial_servo.pipeline.run")
+        raise ValueError(
+            f"the numpy loop covers the one-camera kinematic tasks "
+            f"({', '.join(t.__name__ for t in BATCH_TASKS)}), not the {scenario.task.label} "
+            f"({type(scenario.task).__name__}); use partial_servo.pipeline.run"
+        )
     if kernel not in KERNELS:
         raise ValueError(f"unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
     if kernel != "general":
@@ -106,8 +110,9 @@ def run_batch(scenario, p0=None, theta0=None, steps=None, record=False, kernel="
 def _initial_values(scenario, p0, theta0, steps):
     """(p0 (N, p), theta0 (N,), steps) with the scenario's defaults, as both paths read them."""
     p0 = np.atleast_2d(np.asarray(scenario.task.p0 if p0 is None else p0, dtype=float))
-    theta = np.broadcast_to(np.asarray(scenario.camera.theta0 if theta0 is None else theta0, dtype=float),
-                            (p0.shape[0],)).copy()
+    theta = np.broadcast_to(
+        np.asarray(scenario.camera.theta0 if theta0 is None else theta0, dtype=float), (p0.shape[0],)
+    ).copy()
     return p0, theta, scenario.stop.max_steps if steps is None else int(steps)
 
 
@@ -117,9 +122,11 @@ def _run_fast(scenario, p0, theta0, steps, record, chunk_size):
     constants = batch_kernels.LoopConstants.from_scenario(scenario)
     rng = np.random.default_rng(scenario.camera.seed)
     first_converged, travel, final_pose, trajectory = batch_kernels.run_columns(
-        constants, p0, scenario.task.goal_pose(), theta, steps, rng, record, chunk_size)
-    return BatchResult(steps=first_converged, travel=travel, final_pose=final_pose, steps_simulated=steps,
-                       trajectory=trajectory)
+        constants, p0, scenario.task.goal_pose(), theta, steps, rng, record, chunk_size
+    )
+    return BatchResult(
+        steps=first_converged, travel=travel, final_pose=final_pose, steps_simulated=steps, trajectory=trajectory
+    )
 
 
 def _run_general(scenario, p0, theta0, steps, record):
@@ -171,27 +178,39 @@ def _run_general(scenario, p0, theta0, steps, record):
         if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
             post = multiview.update(model, x_prior, sigma_prior, E, theta, valid)
             views = views + post["fused"]
-            confident = multiview.is_confident(model, post["sigma"], views, post["consistent"],
-                                               confident_std, weights)
+            confident = multiview.is_confident(model, post["sigma"], views, post["consistent"], confident_std, weights)
             law = np.zeros(count)
             if estimating:  # EstimatingController: the estimate once confident, the seed's law before
                 move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
                 law = np.where(confident, 1.0, 0.0)
         if active_policy:  # ActiveCameraPolicy: the most informative next view
-            step, _ = multiview.choose_camera_step(model, post["x"], post["sigma"], move, theta, camera.step,
-                                                   active_direction, weights)
+            step, _ = multiview.choose_camera_step(
+                model, post["x"], post["sigma"], move, theta, camera.step, active_direction, weights
+            )
             active_direction = np.where(step != 0.0, np.sign(step), active_direction)
         else:
-            step, direction = camera_step(policy, task, j, has_previous & valid, direction,
-                                          E_prev, E, theta_prev, theta, move_since)
+            step, direction = camera_step(
+                policy, task, j, has_previous & valid, direction, E_prev, E, theta_prev, theta, move_since
+            )
         if record:
-            values = [("pose", q), ("theta", theta), ("image_error", E), ("valid", valid),
-                      ("move", move), ("camera_step", step)]
+            values = [
+                ("pose", q),
+                ("theta", theta),
+                ("image_error", E),
+                ("valid", valid),
+                ("move", move),
+                ("camera_step", step),
+            ]
             if scenario.uses_estimator:
                 block = post["sigma"][:, :pose_size, :pose_size] * np.outer(weights, weights)
-                values += [("estimate", post["x"][:, :pose_size]), ("law", law),
-                           ("consistent", post["consistent"]), ("confident", confident),
-                           ("covariance_trace", np.trace(block, axis1=1, axis2=2)), ("innovation", post["d2"])]
+                values += [
+                    ("estimate", post["x"][:, :pose_size]),
+                    ("law", law),
+                    ("consistent", post["consistent"]),
+                    ("confident", confident),
+                    ("covariance_trace", np.trace(block, axis1=1, axis2=2)),
+                    ("innovation", post["d2"]),
+                ]
             for key, value in values:
                 trajectory[key].append(np.array(value, copy=True))
         if scenario.uses_estimator:  # the estimator's update: the prior of image j + 1
@@ -206,5 +225,9 @@ def _run_general(scenario, p0, theta0, steps, record):
         theta = theta + step
 
     return BatchResult(
-        steps=first_converged, travel=travel, final_pose=q, steps_simulated=steps,
-        trajectory={key: np.array(value) for key, value in trajectory.items()} if record else None)
+        steps=first_converged,
+        travel=travel,
+        final_pose=q,
+        steps_simulated=steps,
+        trajectory={key: np.array(value) for key, value in trajectory.items()} if record else None,
+    )

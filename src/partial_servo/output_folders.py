@@ -61,8 +61,9 @@ def _check_creatable_in(path, option, target):
     try:  # a real probe: permissions, read-only mounts, /proc and /sys
         os.rmdir(tempfile.mkdtemp(prefix=".partial-servo-probe-", dir=anchor))
     except OSError as error:
-        raise OutputPathError(f"{option} {target}: cannot write in the folder {anchor} "
-                              f"({error.strerror or error})") from None
+        raise OutputPathError(
+            f"{option} {target}: cannot write in the folder {anchor} ({error.strerror or error})"
+        ) from None
 
 
 def folder_files(folder):
@@ -89,8 +90,12 @@ def read_manifest(folder):
             manifest = json.load(stream)
     except (OSError, ValueError):
         return None
-    if not (isinstance(manifest, dict) and manifest.get("program") == PROGRAM
-            and isinstance(manifest.get("files"), list) and isinstance(manifest.get("command"), str)):
+    if not (
+        isinstance(manifest, dict)
+        and manifest.get("program") == PROGRAM
+        and isinstance(manifest.get("files"), list)
+        and isinstance(manifest.get("command"), str)
+    ):
         return None
     return manifest
 
@@ -100,9 +105,14 @@ def write_manifest(folder, command, files):
     ``command`` and the ``files`` it wrote there (relative paths)."""
     import partial_servo
 
-    manifest = {"program": PROGRAM, "command": command, "version": partial_servo.__version__, "argv": sys.argv,
-                "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                "files": sorted(set(files) - {MANIFEST})}
+    manifest = {
+        "program": PROGRAM,
+        "command": command,
+        "version": partial_servo.__version__,
+        "argv": sys.argv,
+        "written": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "files": sorted(set(files) - {MANIFEST}),
+    }
     with staged_file(os.path.join(folder, MANIFEST)) as temp:
         with open(temp, "w", encoding="utf-8") as stream:
             json.dump(manifest, stream, indent=2)
@@ -134,18 +144,21 @@ def check_replaceable(folder, command, force=False, option="--out", shown=None):
         raise OutputPathError(
             f"{option} {shown}: the folder holds files that {PROGRAM} did not write (it has no {MANIFEST}"
             f"{', or an unreadable one' if os.path.lexists(os.path.join(folder, MANIFEST)) else ''}; "
-            f"first: {present[0]!r}); name a new or empty folder (nothing was deleted)")
+            f"first: {present[0]!r}); name a new or empty folder (nothing was deleted)"
+        )
     listed = set(manifest["files"])
     unlisted = [name for name in present if name not in listed]
     if unlisted:
         more = f" and {len(unlisted) - 1} more" if len(unlisted) > 1 else ""
         raise OutputPathError(
             f"{option} {shown}: the folder holds {unlisted[0]!r}{more}, which {PROGRAM} did not write "
-            f"(not in its {MANIFEST}); move it, or name a new or empty folder (nothing was deleted)")
+            f"(not in its {MANIFEST}); move it, or name a new or empty folder (nothing was deleted)"
+        )
     if manifest["command"] != command and not force:
         raise OutputPathError(
             f"{option} {shown}: the folder holds the outputs of '{PROGRAM} {manifest['command']}', not of "
-            f"'{command}'; name another folder, or add --force to replace it")
+            f"'{command}'; name another folder, or add --force to replace it"
+        )
 
 
 def check_output_folder(path, command, option="--out", force=False):

@@ -48,6 +48,7 @@ class RunRecord:
     ...); ``summary``: the task's own summary entries (the cell's ``inserted`` and others);
     ``built``: the diagram that ran (the cell's figures render views with it).
     """
+
     scenario: object
     step: np.ndarray
     pose: np.ndarray
@@ -90,8 +91,14 @@ def _kinematic_rows(built, scenario, logs, root_context):
     else:  # fixed cameras: one angle per camera
         theta = np.tile(np.asarray(scenario.camera_angles, dtype=float), (count, 1))
         camera_step = np.zeros(count)
-    rows = {"pose": logs["pose"], "theta": theta, "image_error": logs["image_error"],
-            "valid": logs["valid"] > 0.5, "move": logs["move"], "camera_step": camera_step}
+    rows = {
+        "pose": logs["pose"],
+        "theta": theta,
+        "image_error": logs["image_error"],
+        "valid": logs["valid"] > 0.5,
+        "move": logs["move"],
+        "camera_step": camera_step,
+    }
     extra, summary = {}, {}
     if "estimate" in logs:  # the multi-view estimator's columns
         labels = scenario.task.maths.pose_labels
@@ -126,8 +133,9 @@ def build(scenario, meshcat=None):
 
         built = build_ibvs_diagram(scenario)
         # Done when converged, or when the features are lost (the run cannot go on).
-        built.done = lambda sample: bool(sample["valid"][0] <= 0.5
-                                         or scenario.task.done(sample["image_error"], scenario.stop))
+        built.done = lambda sample: bool(
+            sample["valid"][0] <= 0.5 or scenario.task.done(sample["image_error"], scenario.stop)
+        )
         built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
     elif task_type is InsertionCell:
         from partial_servo.cell.diagram import CellStop, build_cell_diagram, cell_rows
@@ -140,8 +148,7 @@ def build(scenario, meshcat=None):
     return built
 
 
-def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, progress=False,
-        realtime=False):
+def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, progress=False, realtime=False):
     """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
 
     Args:
@@ -187,8 +194,10 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
             logger.ForcedPublish(logger_context)
         if bar is not None:
             bar.update(j - bar.n)
-        sample = {name: logger.GetLog(logger_context).data()[:, -1]
-                  for (name, logger), (_, logger_context) in zip(built.loggers.items(), logger_contexts)}
+        sample = {
+            name: logger.GetLog(logger_context).data()[:, -1]
+            for (name, logger), (_, logger_context) in zip(built.loggers.items(), logger_contexts)
+        }
         if stop_at_convergence and built.done(sample):
             return EventStatus.ReachedTermination(diagram, "done")
         return EventStatus.DidNothing()
@@ -219,17 +228,36 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     steps = int(done_at[0]) if finished else scenario.stop.max_steps
     count = steps + 1 if finished and stop_at_convergence else rows["pose"].shape[0]
     converged = bool(summary.pop("converged", finished))
-    timing = {"build_s": built_at - start, "simulation_s": simulated_at - built_at,
-              "simulated_time_s": float(context.get_time())}
+    timing = {
+        "build_s": built_at - start,
+        "simulation_s": simulated_at - built_at,
+        "simulated_time_s": float(context.get_time()),
+    }
     timing["real_time_factor"] = timing["simulated_time_s"] / max(timing["simulation_s"], 1e-12)
     record = RunRecord(
-        scenario=scenario, step=np.arange(count), pose=rows["pose"][:count],
-        pose_error=rows["pose"][:count] - scenario.task.goal_pose(), theta=rows["theta"][:count],
-        image_error=rows["image_error"][:count], valid=rows["valid"][:count], move=rows["move"][:count],
-        camera_step=rows["camera_step"][:count], converged=converged, steps=steps, timing=timing,
-        extra={key: value[:count] for key, value in extra.items()}, summary=summary, built=built)
-    _logger.debug("%s: %s after %d steps (%.3f s simulation)", type(scenario.task).__name__,
-                  "done" if finished else "not done", steps, timing["simulation_s"])
+        scenario=scenario,
+        step=np.arange(count),
+        pose=rows["pose"][:count],
+        pose_error=rows["pose"][:count] - scenario.task.goal_pose(),
+        theta=rows["theta"][:count],
+        image_error=rows["image_error"][:count],
+        valid=rows["valid"][:count],
+        move=rows["move"][:count],
+        camera_step=rows["camera_step"][:count],
+        converged=converged,
+        steps=steps,
+        timing=timing,
+        extra={key: value[:count] for key, value in extra.items()},
+        summary=summary,
+        built=built,
+    )
+    _logger.debug(
+        "%s: %s after %d steps (%.3f s simulation)",
+        type(scenario.task).__name__,
+        "done" if finished else "not done",
+        steps,
+        timing["simulation_s"],
+    )
     return record
 
 
@@ -243,8 +271,9 @@ def controller_jacobians(record):
     if "jacobian" in record.extra:
         size = (law.task.error_size, law.task.pose_size)
         valid = record.valid.reshape(record.step.size, -1)[:, 0]
-        return [np.reshape(record.extra["jacobian"][j], size) if valid[j] else np.zeros((0, size[1]))
-                for j in range(count)]
+        return [
+            np.reshape(record.extra["jacobian"][j], size) if valid[j] else np.zeros((0, size[1])) for j in range(count)
+        ]
     theta = record.theta.reshape(record.step.size, -1)
     valid = record.valid.reshape(record.step.size, -1)
     jacobians = []

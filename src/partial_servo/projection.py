@@ -31,9 +31,7 @@ MIN_SLOPE_DENOMINATOR = 1e-9
 def check_measurement_model(model):
     """Raise ValueError unless ``model`` is one of MEASUREMENT_MODELS."""
     if model not in MEASUREMENT_MODELS:
-        raise ValueError(
-            f"unknown measurement model {model!r}; expected one of {', '.join(MEASUREMENT_MODELS)}"
-        )
+        raise ValueError(f"unknown measurement model {model!r}; expected one of {', '.join(MEASUREMENT_MODELS)}")
 
 
 def project_paper_points(c_P, f, model, reference_depth):
@@ -122,8 +120,19 @@ def point_image_error(q, X_WC_vector, f, model, p_WT=(0.0, 0.0, 0.0), noise=None
     return np.where(valid[..., None], E, 0.0 * E), valid
 
 
-def rod_image_error(q, X_WC_vector, f, model, alpha_d, beta_d, rod_length, pipe_length,
-                    p_WT=(0.0, 0.0, 0.0), noise=None, goal_offset=0.0):
+def rod_image_error(
+    q,
+    X_WC_vector,
+    f,
+    model,
+    alpha_d,
+    beta_d,
+    rod_length,
+    pipe_length,
+    p_WT=(0.0, 0.0, 0.0),
+    noise=None,
+    goal_offset=0.0,
+):
     """Image error of the 3-D rod task (seed eq. 8): E = (ix, iy, i_alpha - i_alpha_d).
 
     ix, iy are the lower endpoint's image minus the goal's (the pipe's upper endpoint) image.
@@ -150,7 +159,8 @@ def rod_image_error(q, X_WC_vector, f, model, alpha_d, beta_d, rod_length, pipe_
     if noise is not None:
         noise = np.asarray(noise)
         image = image + np.concatenate(
-            [np.zeros(noise.shape[:-1] + (2, 2)), noise.reshape(noise.shape[:-1] + (2, 2))], axis=-2)
+            [np.zeros(noise.shape[:-1] + (2, 2)), noise.reshape(noise.shape[:-1] + (2, 2))], axis=-2
+        )
     values = values_of(image)
     valid = (
         _depths_valid(c_P)
@@ -161,6 +171,12 @@ def rod_image_error(q, X_WC_vector, f, model, alpha_d, beta_d, rod_length, pipe_
     safe = np.where(valid[..., None, None], image, 0.0 * image + np.array([[0.0, 1.0], [0.0, 0.0]] * 2))
     slope_pipe = image_slope(safe[..., 0, :], safe[..., 1, :])
     slope_rod = image_slope(safe[..., 2, :], safe[..., 3, :])
-    E = np.stack([image[..., 2, 0] - image[..., 0, 0] - goal_offset * slope_pipe,
-                  image[..., 2, 1] - image[..., 0, 1] - goal_offset, slope_rod - slope_pipe], axis=-1)
+    E = np.stack(
+        [
+            image[..., 2, 0] - image[..., 0, 0] - goal_offset * slope_pipe,
+            image[..., 2, 1] - image[..., 0, 1] - goal_offset,
+            slope_rod - slope_pipe,
+        ],
+        axis=-1,
+    )
     return np.where(valid[..., None], E, 0.0 * E), valid

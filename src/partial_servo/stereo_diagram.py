@@ -59,9 +59,15 @@ def build_stereo_diagram(scenario, log=True):
     builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
     loggers = {}
     if log:
-        loggers = add_loggers(builder, {"pose": robot.GetOutputPort("pose"), "image_error": errors.get_output_port(0),
-                                        "valid": occlusion.GetOutputPort("valid"),
-                                        "move": controller.GetOutputPort("move")})
+        loggers = add_loggers(
+            builder,
+            {
+                "pose": robot.GetOutputPort("pose"),
+                "image_error": errors.get_output_port(0),
+                "valid": occlusion.GetOutputPort("valid"),
+                "move": controller.GetOutputPort("move"),
+            },
+        )
     diagram = builder.Build()
     diagram.set_name("stereo_rods")
     return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)

@@ -25,7 +25,7 @@ CHECK_ALL_UP_TO = 100
 
 
 def parse_values(text):
-    """"a,b,c" or "start:stop:step" (stop included when on the grid) -> list of floats.
+    """ "a,b,c" or "start:stop:step" (stop included when on the grid) -> list of floats.
 
     Raises:
         ScenarioError: not numbers, not finite, an empty or backward range, or more than
@@ -44,8 +44,10 @@ def parse_values(text):
                 raise ScenarioError(f"--values {text!r}: need start <= stop and step > 0")
             count = np.floor((stop - start) / step + 1e-9) + 1
             if not np.isfinite(count) or count > MAX_SWEEP_VALUES:
-                raise ScenarioError(f"--values {text!r}: {count:.3g} values; a sweep runs at most "
-                                    f"{MAX_SWEEP_VALUES} (a larger step or a shorter range)")
+                raise ScenarioError(
+                    f"--values {text!r}: {count:.3g} values; a sweep runs at most "
+                    f"{MAX_SWEEP_VALUES} (a larger step or a shorter range)"
+                )
             return [round(start + i * step, 12) for i in range(int(count))]
         parts = [part for part in text.split(",") if part.strip()]
         if len(parts) > MAX_SWEEP_VALUES:
@@ -57,13 +59,15 @@ def parse_values(text):
     except ScenarioError:
         raise
     except ValueError:
-        raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers")
+        raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers") from None
 
 
 def _refuse_cell(scenario):
     if isinstance(scenario.task, InsertionCell):
-        raise ScenarioError("sweep runs the kinematic scenarios (PointTask, RodTask, StereoRods); "
-                            "simulate the robot cell (InsertionCell) one scenario at a time")
+        raise ScenarioError(
+            "sweep runs the kinematic scenarios (PointTask, RodTask, StereoRods); "
+            "simulate the robot cell (InsertionCell) one scenario at a time"
+        )
 
 
 def run_sweep(path, param, values, overrides=None, progress=True):

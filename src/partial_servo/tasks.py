@@ -28,6 +28,7 @@ class Subtask:
 class Task:
     """One task's sizes and Jacobian. ``position_size``: the leading pose entries that are a
     position (the controlled point's travel is measured on them)."""
+
     name: str
     pose_size: int
     error_size: int
@@ -51,19 +52,31 @@ class Task:
         for subtask in self.subtasks:
             if subtask.name == name:
                 return subtask
-        raise ValueError(f"task {self.name} has no subtask {name!r}; "
-                         f"expected one of {', '.join(s.name for s in self.subtasks)}")
+        raise ValueError(
+            f"task {self.name} has no subtask {name!r}; expected one of {', '.join(s.name for s in self.subtasks)}"
+        )
 
 
 POINT_2D = Task(
-    name="point_2d", pose_size=2, error_size=1, noise_size=1,
+    name="point_2d",
+    pose_size=2,
+    error_size=1,
+    noise_size=1,
     subtasks=(Subtask("endpoint", 0, (0, 1), True),),
-    pose_labels=("X", "Z"), error_labels=("ix",), position_size=2, jacobian=weak_jacobian_2d,
+    pose_labels=("X", "Z"),
+    error_labels=("ix",),
+    position_size=2,
+    jacobian=weak_jacobian_2d,
 )
 
 ROD_3D = Task(
-    name="rod_3d", pose_size=5, error_size=3, noise_size=4,
+    name="rod_3d",
+    pose_size=5,
+    error_size=3,
+    noise_size=4,
     subtasks=(Subtask("endpoint", 0, (0, 2), True), Subtask("slope", 2, (3, 4), False)),
-    pose_labels=("X", "Y", "Z", "dalpha", "dbeta"), error_labels=("ix", "iy", "i_alpha"),
-    position_size=3, jacobian=weak_jacobian_3d,
+    pose_labels=("X", "Y", "Z", "dalpha", "dbeta"),
+    error_labels=("ix", "iy", "i_alpha"),
+    position_size=3,
+    jacobian=weak_jacobian_3d,
 )

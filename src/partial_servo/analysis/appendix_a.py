@@ -68,7 +68,8 @@ def measurement_jacobian(scenario, pose_error, theta, model):
     if not valid:
         raise AppendixAError(
             "the pose is not measurable by a perspective camera at this angle: it is behind the "
-            "camera (w_H <= 0) or the rod is horizontal in the image (w_J = 0)")
+            "camera (w_H <= 0) or the rod is horizontal in the image (w_J = 0)"
+        )
     return ExtractGradient(E)
 
 
@@ -85,9 +86,18 @@ def perspective_jacobian_closed_form(scenario, pose_error, theta):
     N = A * w_H - cX * B
     row_x = f * np.array([c * w_H + s * cX, 0.0, s * w_H - c * cX, 0.0, 0.0]) / w_H**2
     row_y = f * np.array([s * Y, w_H, -c * Y, 0.0, 0.0]) / w_H**2
-    row_a = np.array([(-A * s - B * c) * w_J + N * s, -N * (alpha * s - beta * c),
-                      (A * c - B * s) * w_J - N * c, (c * w_H + s * cX) * w_J - N * s * Y,
-                      (s * w_H - c * cX) * w_J + N * c * Y]) / w_J**2
+    row_a = (
+        np.array(
+            [
+                (-A * s - B * c) * w_J + N * s,
+                -N * (alpha * s - beta * c),
+                (A * c - B * s) * w_J - N * c,
+                (c * w_H + s * cX) * w_J - N * s * Y,
+                (s * w_H - c * cX) * w_J + N * c * Y,
+            ]
+        )
+        / w_J**2
+    )
     return np.stack([row_x, row_y, row_a])
 
 

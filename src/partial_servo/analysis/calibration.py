@@ -57,21 +57,27 @@ def calibration_study(scenario, ratios, steps=600):
     lam, theta0 = scenario.controller.lam, scenario.camera.theta0
     rows = []
     for ratio in ratios:
-        trial = variant(scenario, {"calibration.r_error": float(ratio) - 1.0, "calibration.f_error": 0.0,
-                                   "stop.max_steps": int(steps)})
+        trial = variant(
+            scenario,
+            {"calibration.r_error": float(ratio) - 1.0, "calibration.f_error": 0.0, "stop.max_steps": int(steps)},
+        )
         gains = effective_gains(trial, theta0)
         record = run(trial)
-        rows.append({
-            "ratio": float(ratio),
-            "predicted_position_gain": predicted_position_gain(lam, ratio - 1.0, 0.0),
-            "linearised_gains": gains.tolist(),
-            "linearised_position_gain": position_gain(trial, theta0),
-            "predicted_stable": bool(0.0 < lam * ratio < 2.0),
-            "converged": bool(record.converged),
-            "decays": bool(_position_error(scenario, record.pose_error[-1])
-                           < 0.1 * _position_error(scenario, record.pose_error[0])),
-            "final_position_error": _position_error(scenario, record.pose_error[-1]),
-        })
+        rows.append(
+            {
+                "ratio": float(ratio),
+                "predicted_position_gain": predicted_position_gain(lam, ratio - 1.0, 0.0),
+                "linearised_gains": gains.tolist(),
+                "linearised_position_gain": position_gain(trial, theta0),
+                "predicted_stable": bool(0.0 < lam * ratio < 2.0),
+                "converged": bool(record.converged),
+                "decays": bool(
+                    _position_error(scenario, record.pose_error[-1])
+                    < 0.1 * _position_error(scenario, record.pose_error[0])
+                ),
+                "final_position_error": _position_error(scenario, record.pose_error[-1]),
+            }
+        )
     return {"lam": lam, "stable_ratio_limit": stable_ratio_limit(lam), "rows": rows}
 
 
@@ -83,11 +89,14 @@ def axis_offset_study(scenario, offset, thetas):
     columns = scenario.task.maths.position_size
     gains = []
     for theta in thetas:
-        block = (np.eye(columns) - linearizer.A(theta)[:columns, :columns])
+        block = np.eye(columns) - linearizer.A(theta)[:columns, :columns]
         eig = np.real(np.linalg.eigvals(block))
         gains.append(float(np.max(eig)))
     radius = float(np.hypot(*offset))
     lam, r = scenario.controller.lam, scenario.camera.r
-    return {"offset": [float(v) for v in offset], "theta": [float(t) for t in thetas],
-            "position_gain": gains,
-            "predicted_range": [lam * r / (r + radius), lam * r / (r - radius)]}
+    return {
+        "offset": [float(v) for v in offset],
+        "theta": [float(t) for t in thetas],
+        "position_gain": gains,
+        "predicted_range": [lam * r / (r + radius), lam * r / (r - radius)],
+    }

@@ -73,8 +73,11 @@ def policy_angles(scenario, lam, steps, policy=None, camera_step=None, scale=1e-
     Returns:
         (steps,) the turntable camera's angle at steps 0..steps-1.
     """
-    changes = {"controller.lam": float(lam), "stop.max_steps": int(steps),
-               "task.p0": [scale * v for v in scenario.task.p0]}
+    changes = {
+        "controller.lam": float(lam),
+        "stop.max_steps": int(steps),
+        "task.p0": [scale * v for v in scenario.task.p0],
+    }
     if policy is not None:
         changes["policy.name"] = policy
     if camera_step is not None:

@@ -59,7 +59,7 @@ def mean_block(jacobian, blocks, pose_size):
     """Rows and columns of the robot's pose and the estimate's mean (P_hat, rho, phi)."""
     named = dict(blocks)
     robot, estimator = named["robot"], named["estimator"]
-    indices = np.r_[robot.start:robot.stop, estimator.start:estimator.start + pose_size + 2]
+    indices = np.r_[robot.start : robot.stop, estimator.start : estimator.start + pose_size + 2]
     return jacobian[np.ix_(indices, indices)], indices
 
 
@@ -78,10 +78,14 @@ def linearize_at(scenario, steps):
     estimator = named["estimator"]
     covariance = slice(estimator.start + p + 2, estimator.stop - 1)
     cov_eig, _ = _eig(jacobian[covariance, covariance])
-    return {"A": A.tolist(), "eig": eig, "eig_imag": eig_imag,
-            "covariance_block_spectral_radius": float(np.max(np.abs(cov_eig))),
-            "law": {None: "seed (no estimating controller)", 0: "seed (fallback)", 1: "estimate"}[law],
-            "state_blocks": {name: [s.start, s.stop] for name, s in blocks}}
+    return {
+        "A": A.tolist(),
+        "eig": eig,
+        "eig_imag": eig_imag,
+        "covariance_block_spectral_radius": float(np.max(np.abs(cov_eig))),
+        "law": {None: "seed (no estimating controller)", 0: "seed (fallback)", 1: "estimate"}[law],
+        "state_blocks": {name: [s.start, s.stop] for name, s in blocks},
+    }
 
 
 def fewest_looks_study(scenario):
@@ -90,10 +94,15 @@ def fewest_looks_study(scenario):
     record = run(scenario)
     steps = max(record.steps, 2)
     p = scenario.task.maths.pose_size
-    result = {"looks": int(record.steps), "converged": bool(record.converged),
-              "state": [f"P_{label}" for label in scenario.task.maths.pose_labels]
-              + [f"Phat_{label}" for label in scenario.task.maths.pose_labels] + ["rho", "phi"],
-              "lam_estimate": scenario.controller.lam_estimate, "lam": scenario.controller.lam}
+    result = {
+        "looks": int(record.steps),
+        "converged": bool(record.converged),
+        "state": [f"P_{label}" for label in scenario.task.maths.pose_labels]
+        + [f"Phat_{label}" for label in scenario.task.maths.pose_labels]
+        + ["rho", "phi"],
+        "lam_estimate": scenario.controller.lam_estimate,
+        "lam": scenario.controller.lam,
+    }
     result["estimating"] = linearize_at(scenario, steps)
     never = variant(scenario, {"estimator.confident_std": 1e-9})
     result["fallback"] = linearize_at(never, steps)

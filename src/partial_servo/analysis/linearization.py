@@ -50,19 +50,20 @@ def one_period_jacobian(diagram, context):
     context_ad = diagram_ad.CreateDefaultContext()
     context_ad.SetTimeStateAndParametersFrom(context)
     blocks = _discrete_blocks(diagram, context)
-    x = np.concatenate([system.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
-                        for system, _ in blocks])
+    x = np.concatenate(
+        [system.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector() for system, _ in blocks]
+    )
     seeded = InitializeAutoDiff(x)[:, 0]
     names, offset = [], 0
     systems_ad = {system.get_name(): system for system in diagram_ad.GetSystems()}
     for system, size in blocks:
         sub = systems_ad[system.get_name()].GetMyMutableContextFromRoot(context_ad)
-        sub.SetDiscreteState(seeded[offset:offset + size])
+        sub.SetDiscreteState(seeded[offset : offset + size])
         names.append((system.get_name(), slice(offset, offset + size)))
         offset += size
     updated = diagram_ad.EvalUniquePeriodicDiscreteUpdate(context_ad)
     next_values = []
-    for system, size in blocks:
+    for system, _size in blocks:
         index = _group_index(diagram, system)
         next_values.append(updated.get_vector(index).CopyToVector())
     next_values = np.concatenate(next_values)
@@ -75,7 +76,7 @@ def one_period_map(diagram, context, x):
     scratch = context.Clone()
     offset, blocks = 0, _discrete_blocks(diagram, context)
     for system, size in blocks:
-        system.GetMyMutableContextFromRoot(scratch).SetDiscreteState(np.asarray(x[offset:offset + size]))
+        system.GetMyMutableContextFromRoot(scratch).SetDiscreteState(np.asarray(x[offset : offset + size]))
         offset += size
     updated = diagram.EvalUniquePeriodicDiscreteUpdate(scratch)
     return np.concatenate([updated.get_vector(_group_index(diagram, system)).CopyToVector() for system, _ in blocks])
@@ -84,8 +85,12 @@ def one_period_map(diagram, context, x):
 def stacked_state(diagram, context):
     """The stacked discrete state of ``diagram`` at ``context`` (the order of
     :func:`one_period_jacobian`)."""
-    return np.concatenate([system.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
-                           for system, _ in _discrete_blocks(diagram, context)])
+    return np.concatenate(
+        [
+            system.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+            for system, _ in _discrete_blocks(diagram, context)
+        ]
+    )
 
 
 def _group_index(diagram, system):
@@ -122,14 +127,15 @@ class FixedCameraLinearizer:
         self.robot.GetMyMutableContextFromRoot(self.context).SetDiscreteState(q)
         _, valid = self.measure(theta, q)
         if not valid:
-            raise LinearizationError(
-                f"the pose is not measurable from this camera ({self.scenario.task.unmeasurable})")
+            raise LinearizationError(f"the pose is not measurable from this camera ({self.scenario.task.unmeasurable})")
 
     def measure(self, theta, q):
         measurement = self.built.systems["measurement"]
         sub = measurement.GetMyContextFromRoot(self.context)
-        return (measurement.GetOutputPort("image_error").Eval(sub),
-                measurement.GetOutputPort("valid").Eval(sub)[0] > 0.5)
+        return (
+            measurement.GetOutputPort("image_error").Eval(sub),
+            measurement.GetOutputPort("valid").Eval(sub)[0] > 0.5,
+        )
 
     def A(self, theta, pose_error=None):
         """The one-step map's Jacobian A (p, p) at camera angle theta.
@@ -140,13 +146,19 @@ class FixedCameraLinearizer:
         self._set(theta, pose_error)
         at_goal = pose_error is None or not np.any(pose_error)
         if at_goal:
-            linear = Linearize(self.diagram, self.context,
-                               input_port_index=InputPortSelection.kNoInput,
-                               output_port_index=self.diagram.GetOutputPort("pose").get_index())
+            linear = Linearize(
+                self.diagram,
+                self.context,
+                input_port_index=InputPortSelection.kNoInput,
+                output_port_index=self.diagram.GetOutputPort("pose").get_index(),
+            )
         else:
             linear = FirstOrderTaylorApproximation(
-                self.diagram, self.context, input_port_index=InputPortSelection.kNoInput,
-                output_port_index=self.diagram.GetOutputPort("pose").get_index())
+                self.diagram,
+                self.context,
+                input_port_index=InputPortSelection.kNoInput,
+                output_port_index=self.diagram.GetOutputPort("pose").get_index(),
+            )
         return np.array(linear.A())
 
     def A_autodiff(self, theta, pose_error=None):
@@ -154,4 +166,3 @@ class FixedCameraLinearizer:
         self._set(theta, pose_error)
         jacobian, _, _ = one_period_jacobian(self.diagram, self.context)
         return jacobian
-

@@ -9,8 +9,8 @@ from tqdm import tqdm
 
 from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study
-from partial_servo.analysis.fewest_looks import fewest_looks_study
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
+from partial_servo.analysis.fewest_looks import fewest_looks_study
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.theorem1 import theorem1_report
 from partial_servo.camera_policies import POLICIES
@@ -37,16 +37,17 @@ def seed_policy(task):
 
 
 def parse_pose(text, task):
-    """"a,b,c,..." -> pose error of the task's size (``task``: the scenario's task block);
+    """ "a,b,c,..." -> pose error of the task's size (``task``: the scenario's task block);
     ScenarioError otherwise."""
     size = task.maths.pose_size
     try:
         pose = np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise ScenarioError(f"--pose {text!r}: expected comma-separated numbers")
+        raise ScenarioError(f"--pose {text!r}: expected comma-separated numbers") from None
     if pose.size != size or not np.all(np.isfinite(pose)):
-        raise ScenarioError(f"--pose needs {size} finite numbers for the {task.label} "
-                            f"({', '.join(task.maths.pose_labels)})")
+        raise ScenarioError(
+            f"--pose needs {size} finite numbers for the {task.label} ({', '.join(task.maths.pose_labels)})"
+        )
     return pose
 
 
@@ -72,13 +73,21 @@ def operating_point_analysis(scenario, pose, theta):
     eig_A, eig_A_imag = _eig_lists(A)
     expected_A = np.eye(A.shape[0]) - controller.lam * pinv_weak @ J_meas
     result = {
-        "task": task.maths.name, "theta": float(theta), "pose": [float(v) for v in pose],
-        "r": float(camera.r), "f": float(camera.f), "lam": float(controller.lam),
+        "task": task.maths.name,
+        "theta": float(theta),
+        "pose": [float(v) for v in pose],
+        "r": float(camera.r),
+        "f": float(camera.f),
+        "lam": float(controller.lam),
         "measurement": camera.measurement,
-        "J_weak": J_weak.tolist(), "J_pers": J_pers.tolist(),
+        "J_weak": J_weak.tolist(),
+        "J_pers": J_pers.tolist(),
         "Jpers_pinvJweak": M.tolist(),
-        "eig_Jpers_pinvJweak": eig_M, "eig_Jpers_pinvJweak_imag": eig_M_imag,
-        "A": A.tolist(), "eig_A": eig_A, "eig_A_imag": eig_A_imag,
+        "eig_Jpers_pinvJweak": eig_M,
+        "eig_Jpers_pinvJweak_imag": eig_M_imag,
+        "A": A.tolist(),
+        "eig_A": eig_A,
+        "eig_A_imag": eig_A_imag,
         "checks": {
             "A_linearize_vs_autodiff_max_abs": float(np.max(np.abs(A - A_ad))),
             "A_vs_I_minus_lam_pinvJweak_Jmeas_max_abs": float(np.max(np.abs(A - expected_A))),
@@ -89,10 +98,12 @@ def operating_point_analysis(scenario, pose, theta):
         closed = appendix_a.perspective_jacobian_closed_form(scenario, pose, theta)
         result.update({"alpha_d": float(task.alpha_d), "beta_d": float(task.beta_d)})
         result["appendix_a"] = {
-            "w_H": w_H, "w_J": w_J,
+            "w_H": w_H,
+            "w_J": w_J,
             "predicted_eigenvalues": sorted(appendix_a.predicted_eigenvalues(scenario, pose, theta).tolist()),
             "J_pers_closed_form_vs_autodiff_max_abs": float(np.max(np.abs(closed - J_pers))),
-            "a12": float(M[0, 1]), "a22": float(M[1, 1]),
+            "a12": float(M[0, 1]),
+            "a22": float(M[1, 1]),
             "seed_printed_a22": float(camera.r / w_H * (1.0 - (task.goal_pose() + pose)[1] / w_H)),
         }
     return result
@@ -101,14 +112,15 @@ def operating_point_analysis(scenario, pose, theta):
 def full_diagram_check(scenario, theta):
     """The one-period map of the whole kinematic diagram (robot, turntable, policy memory) at
     the goal by the AD route; its robot block against the fixed-camera Linearize."""
-    at_goal = variant(scenario, {"camera.theta0": float(theta),
-                                 "task.p0": [0.0] * scenario.task.maths.pose_size})
+    at_goal = variant(scenario, {"camera.theta0": float(theta), "task.p0": [0.0] * scenario.task.maths.pose_size})
     built = build_kinematic_diagram(at_goal, log=False)
     jacobian, _, blocks = one_period_jacobian(built.diagram, built.diagram.CreateDefaultContext())
     robot = dict(blocks)["robot"]
     A_fixed = FixedCameraLinearizer(scenario).A(theta)
-    return {"state_blocks": {name: [s.start, s.stop] for name, s in blocks},
-            "robot_block_vs_fixed_camera_max_abs": float(np.max(np.abs(jacobian[robot, robot] - A_fixed)))}
+    return {
+        "state_blocks": {name: [s.start, s.stop] for name, s in blocks},
+        "robot_block_vs_fixed_camera_max_abs": float(np.max(np.abs(jacobian[robot, robot] - A_fixed))),
+    }
 
 
 def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True):
@@ -119,17 +131,25 @@ def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True
     lam, p0 = scenario.controller.lam, scenario.task.p0
     lams = np.round(np.arange(0.05, 2.2001, 0.05), 4) if lams is None else np.asarray(lams)
     camera_steps = np.round(np.arange(0.05, 1.0001, 0.05), 4) if camera_steps is None else np.asarray(camera_steps)
-    result = {"steps": steps, "lam": lams.tolist(), "camera_step": camera_steps.tolist(),
-              "against_lam": {}, "against_camera_step": {}, "at_scenario": {},
-              "decay_along_run_against_lam": {}, "decay_along_run_at_scenario": {}}
+    result = {
+        "steps": steps,
+        "lam": lams.tolist(),
+        "camera_step": camera_steps.tolist(),
+        "against_lam": {},
+        "against_camera_step": {},
+        "at_scenario": {},
+        "decay_along_run_against_lam": {},
+        "decay_along_run_at_scenario": {},
+    }
     for policy in tqdm(cycle_policies(scenario.task), desc="camera cycles", disable=not progress):
         angles = [policy_angles(weak, value, steps, policy) for value in lams]
         result["against_lam"][policy] = [analyser.contraction_per_step(a, value) for a, value in zip(angles, lams)]
         result["decay_along_run_against_lam"][policy] = [
-            analyser.decay_along(a, value, p0) for a, value in zip(angles, lams)]
+            analyser.decay_along(a, value, p0) for a, value in zip(angles, lams)
+        ]
         result["against_camera_step"][policy] = [
-            analyser.contraction_per_step(policy_angles(weak, lam, steps, policy, step), lam)
-            for step in camera_steps]
+            analyser.contraction_per_step(policy_angles(weak, lam, steps, policy, step), lam) for step in camera_steps
+        ]
         angles = policy_angles(weak, lam, steps, policy)
         result["at_scenario"][policy] = analyser.contraction_per_step(angles, lam)
         result["decay_along_run_at_scenario"][policy] = analyser.decay_along(angles, lam, p0)
@@ -170,10 +190,23 @@ def region_study(scenario, theta, points=41):
             except appendix_a.AppendixAError:
                 pass
     finite = xz[np.isfinite(xz)]
-    return {"theta": theta, "xz_height_Y": Y, "xz_tilt": list(tilt),
-            "fraction_positive_xz": float(np.mean(finite > 0)) if finite.size else 0.0,
-            "arrays": {"X": X, "Z": Z, "xz": xz, "w_H": w_H, "w_J": w_J, "heights": heights,
-                       "tilts": tilts, "yt": yt, "yt_w_J": yt_w_J}}
+    return {
+        "theta": theta,
+        "xz_height_Y": Y,
+        "xz_tilt": list(tilt),
+        "fraction_positive_xz": float(np.mean(finite > 0)) if finite.size else 0.0,
+        "arrays": {
+            "X": X,
+            "Z": Z,
+            "xz": xz,
+            "w_H": w_H,
+            "w_J": w_J,
+            "heights": heights,
+            "tilts": tilts,
+            "yt": yt,
+            "yt_w_J": yt_w_J,
+        },
+    }
 
 
 def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare=None):
@@ -209,7 +242,8 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"analyse covers the moving-camera kinematic tasks "
                 f"({', '.join(t.__name__ for t in ANALYSED_TASKS)}); for the {item.task.label} use "
                 f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
-                f"'theorem1' entry) and trajectory.csv each step's block margin")
+                f"'theorem1' entry) and trajectory.csv each step's block margin"
+            )
     fewest_looks = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
@@ -223,13 +257,24 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         result["fewest_looks"] = fewest_looks
     result["full_diagram"] = full_diagram_check(scenario, theta)
     result["theorem1_default_run"] = run_theorem1(scenario)
-    result["cycle"] = cycle_study(scenario, steps=40 if quick else 100,
-                                  lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
-                                  camera_steps=[0.1, 0.2, 0.5] if quick else None, progress=progress)
+    result["cycle"] = cycle_study(
+        scenario,
+        steps=40 if quick else 100,
+        lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
+        camera_steps=[0.1, 0.2, 0.5] if quick else None,
+        progress=progress,
+    )
     if compare is not None:
-        result["compare_cycle"] = {"task": compare.task.maths.name, **cycle_study(
-            compare, steps=40 if quick else 100, lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
-            camera_steps=[0.2], progress=progress)}
+        result["compare_cycle"] = {
+            "task": compare.task.maths.name,
+            **cycle_study(
+                compare,
+                steps=40 if quick else 100,
+                lams=[0.1, 0.3, 1.0, 1.9, 2.1] if quick else None,
+                camera_steps=[0.2],
+                progress=progress,
+            ),
+        }
     ratios = [0.5, 1.0, 3.0, 6.0, 6.5, 6.9, 7.5] if not quick else [1.0, 6.0, 7.5]
     result["calibration"] = calibration_study(scenario, ratios, steps=200 if quick else 600)
     offset = 0.03 * scenario.camera.r / 0.35

@@ -38,8 +38,9 @@ def row_space_basis(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 
 def block_margin(jacobians, pose_size):
     """Margin of one block: the pose_size-th singular value of its stacked row-space bases."""
-    stacked = np.concatenate([row_space_basis(J) if np.size(J) else np.zeros((0, pose_size))
-                              for J in jacobians], axis=0)
+    stacked = np.concatenate(
+        [row_space_basis(J) if np.size(J) else np.zeros((0, pose_size)) for J in jacobians], axis=0
+    )
     if stacked.shape[0] < pose_size:
         return 0.0
     return float(np.linalg.svd(stacked, compute_uv=False)[pose_size - 1])
@@ -61,7 +62,7 @@ def _margins(projectors, block_length):
     if count == 0:
         return np.array([])
     p = projectors.shape[-1]
-    sums = projectors[:count * block_length].reshape(count, block_length, p, p).sum(axis=1)
+    sums = projectors[: count * block_length].reshape(count, block_length, p, p).sum(axis=1)
     return np.sqrt(np.clip(np.linalg.eigvalsh(sums)[:, 0], 0.0, None))
 
 
@@ -88,7 +89,7 @@ def spanning_block_length(jacobians, pose_size, max_block_length=None, tolerance
     # No block can span before the projectors' running sum does: skip the N below that.
     total = np.cumsum(projectors, axis=0)
     ranks = np.linalg.eigvalsh(total)[:, 0] if count else np.array([])
-    first = int(np.argmax(np.sqrt(np.clip(ranks, 0.0, None)) > tolerance)) + 1 if np.any(ranks > tolerance ** 2) else None
+    first = int(np.argmax(np.sqrt(np.clip(ranks, 0.0, None)) > tolerance)) + 1 if np.any(ranks > tolerance**2) else None
     if first is None:
         return None, np.array([])
     for N in range(first, min(max_block_length, count) + 1):

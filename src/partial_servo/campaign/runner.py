@@ -10,16 +10,26 @@ Dask's scheduler (``distributed.scheduler.allowed-failures``, 3 by default; afte
 trial is recorded as a crash, ``KilledWorker``). A trial that raises is never retried: the
 trial function catches the error and returns a row that records it.
 
+Each trial runs in a trial process of its worker, replaced after ``trials_per_process`` trials
+(:mod:`partial_servo.campaign.worker`), so a worker's memory stays bounded whatever Drake leaks.
+A cluster that makes no progress while runs are pending (no worker; every worker paused, as Dask
+pauses one at its memory limit, or closing; running workers with nothing to process) for
+``stall_seconds`` (30 s) is reported as :class:`CampaignStalled`: one line, the finished rows
+kept, the campaign resumable.
+
 The table is ``results.csv`` in the output folder, one row per (trial, variant), appended and
 flushed as each finishes (a killed process loses no finished row; ``os.fsync`` at most once a
-second and at the end, so a power cut loses at most the last second's). CSV rather than Parquet: a CSV file can be appended a
-row at a time and stays readable after a kill (a torn last line is dropped on resume), with no
-extra dependency; Parquet files are written whole (appending means part files). Rerunning on
-the same folder resumes: the finished (trial, variant) pairs are skipped, none is run twice.
-When every run is done the table is rewritten sorted by trial and variant (a temporary file
-renamed over it), so it equals that of an uninterrupted run with the same seed, column
-``wall_s`` (the trial's own time) aside. ``campaign.json`` in the folder holds the campaign's
-fingerprint: a folder started by another campaign file (or base scenario) is refused.
+second and at the end, so a power cut loses at most the last second's). CSV rather than Parquet:
+a CSV file can be appended a row at a time and stays readable after a kill (a torn last line is
+dropped on resume), with no extra dependency; Parquet files are written whole (appending means
+part files). Rerunning on the same folder resumes: the finished (trial, variant) pairs are
+skipped, none is run twice. When every run is done the table is rewritten sorted by trial and
+variant (a temporary file renamed over it), so it equals that of an uninterrupted run with the
+same seed, column ``wall_s`` (the trial's own time) aside. ``campaign.json`` in the folder holds
+the campaign's fingerprint: a folder started by another campaign file (or base scenario) is
+refused. ``manifest.json`` lists the files the campaign wrote there
+(:mod:`partial_servo.output_folders`): another command's folder is refused, and another command
+replaces a campaign's folder only with ``--force``.
 """
 
 import csv
@@ -42,8 +52,19 @@ _logger = logging.getLogger(__name__)
 TABLE = "results.csv"
 FINGERPRINT = "campaign.json"  # the campaign's fingerprint (the folder's manifest.json is output_folders')
 # Columns after the drawn paths, in this order.
-OUTCOME_COLUMNS = ["status", "converged", "looks", "final_position_error", "final_angle_error_deg", "inserted",
-                   "jammed", "max_contact_force_n", "max_axis_offset_mm", "wall_s", "error"]
+OUTCOME_COLUMNS = [
+    "status",
+    "converged",
+    "looks",
+    "final_position_error",
+    "final_angle_error_deg",
+    "inserted",
+    "jammed",
+    "max_contact_force_n",
+    "max_axis_offset_mm",
+    "wall_s",
+    "error",
+]
 # status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
 # crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
 STATUSES = ("ok", "refused", "crash", "nan")
@@ -97,16 +118,21 @@ def run_trial(scenario_text, trial, variant_name, overrides):
     except Exception as error:  # a trial that raises is recorded, not retried
         row.update(status="crash", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
     else:
-        errors = {name: float(np.asarray(values)[min(record.steps, len(values) - 1)])
-                  for name, values in record.errors().items()}
+        errors = {
+            name: float(np.asarray(values)[min(record.steps, len(values) - 1)])
+            for name, values in record.errors().items()
+        }
         summary = record.summary
         row.update(
-            converged=bool(record.converged), looks=int(record.steps) if record.converged else "",
+            converged=bool(record.converged),
+            looks=int(record.steps) if record.converged else "",
             final_position_error=errors.get("position", errors.get("distance")),
             final_angle_error_deg=_finite_or_blank(errors.get("angle_deg")),
-            inserted=_finite_or_blank(summary.get("inserted")), jammed=_finite_or_blank(summary.get("jammed")),
+            inserted=_finite_or_blank(summary.get("inserted")),
+            jammed=_finite_or_blank(summary.get("jammed")),
             max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
-            max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")))
+            max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
+        )
         numbers = [v for k, v in row.items() if isinstance(v, float)]
         if not all(math.isfinite(v) for v in numbers):
             row.update(status="nan", error="a result is not finite")
@@ -154,21 +180,27 @@ def _prepare_folder(campaign, out):
     if os.path.isdir(out) and os.listdir(out):
         other = read_manifest(out)
         if other is not None and other["command"] != "campaign":
-            raise ScenarioError(f"--out {out}: the folder holds the outputs of 'partial-servo {other['command']}', "
-                                "not a campaign's; name a new or empty folder")
+            raise ScenarioError(
+                f"--out {out}: the folder holds the outputs of 'partial-servo {other['command']}', "
+                "not a campaign's; name a new or empty folder"
+            )
         if not os.path.exists(fingerprint_path):
-            raise ScenarioError(f"--out {out}: the folder is not empty and holds no {FINGERPRINT}: "
-                                "it is not a campaign's; name a new or empty folder")
+            raise ScenarioError(
+                f"--out {out}: the folder is not empty and holds no {FINGERPRINT}: "
+                "it is not a campaign's; name a new or empty folder"
+            )
         try:
             with open(fingerprint_path, encoding="utf-8") as stream:
                 manifest = json.load(stream)
         except (OSError, ValueError) as error:
-            raise ScenarioError(f"--out {out}: cannot read its {FINGERPRINT} ({' '.join(str(error).split())}); "
-                                "name a new folder") from None
+            raise ScenarioError(
+                f"--out {out}: cannot read its {FINGERPRINT} ({' '.join(str(error).split())}); name a new folder"
+            ) from None
         if manifest.get("fingerprint") != campaign.fingerprint:
             raise ScenarioError(
                 f"--out {out}: the folder was started by another campaign: {campaign.path} or its base "
-                f"scenario changed since (only trials may change to resume); name a new folder to run it")
+                f"scenario changed since (only trials may change to resume); name a new folder to run it"
+            )
         rows, header = read_table(table_path)
         if header is not None and header != names:
             raise ScenarioError(f"--out {out}: {TABLE} has other columns than this campaign's")
@@ -180,9 +212,14 @@ def _prepare_folder(campaign, out):
         add_to_manifest(out, "campaign", [FINGERPRINT, TABLE])
         return {(int(row["trial"]), row["variant"]) for row in rows}
     os.makedirs(out, exist_ok=True)
-    manifest = {"fingerprint": campaign.fingerprint, "campaign": os.path.abspath(campaign.path),
-                "scenario": campaign.scenario_path, "seed": campaign.seed, "variants": list(campaign.variants),
-                "distributions": list(campaign.distributions)}
+    manifest = {
+        "fingerprint": campaign.fingerprint,
+        "campaign": os.path.abspath(campaign.path),
+        "scenario": campaign.scenario_path,
+        "seed": campaign.seed,
+        "variants": list(campaign.variants),
+        "distributions": list(campaign.distributions),
+    }
     with open(fingerprint_path + ".tmp", "w", encoding="utf-8") as stream:
         json.dump(manifest, stream, indent=2)
     os.replace(fingerprint_path + ".tmp", fingerprint_path)
@@ -250,13 +287,19 @@ def make_client(scheduler=None, workers=None, dashboard=False):
             raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
     count = workers or os.cpu_count() or 1
     with dask.config.set(LOCAL_WORKER_CONFIG):
-        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               # No dashboard (bokeh is not installed) but the scheduler's HTTP endpoint
-                               # (health, metrics), on a free loopback port: 8787 would clash with another
-                               # campaign's and warn.
-                               dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
-                               worker_dashboard_address=None, silence_logs=logging.ERROR,
-                               preload=["partial_servo.campaign.worker"])
+        cluster = LocalCluster(
+            n_workers=count,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            # No dashboard (bokeh is not installed) but the scheduler's HTTP endpoint
+            # (health, metrics), on a free loopback port: 8787 would clash with another
+            # campaign's and warn.
+            dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+            worker_dashboard_address=None,
+            silence_logs=logging.ERROR,
+            preload=["partial_servo.campaign.worker"],
+        )
     client = Client(cluster)
     if dashboard:
         _logger.info("Dask dashboard: %s", client.dashboard_link)
@@ -270,9 +313,18 @@ STALL_SECONDS = 30.0
 _CHECK_SECONDS = 2.0
 
 
-def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, progress=True,
-                 trial_function=run_trial, client=None, trials_per_process=TRIALS_PER_PROCESS,
-                 stall_seconds=STALL_SECONDS):
+def run_campaign(
+    campaign,
+    out,
+    scheduler=None,
+    workers=None,
+    dashboard=False,
+    progress=True,
+    trial_function=run_trial,
+    client=None,
+    trials_per_process=TRIALS_PER_PROCESS,
+    stall_seconds=STALL_SECONDS,
+):
     """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
 
     Args:
@@ -301,12 +353,23 @@ def run_campaign(campaign, out, scheduler=None, workers=None, dashboard=False, p
     import dask
 
     with dask.config.set(LOCAL_WORKER_CONFIG):
-        return _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_function, client,
-                             TrialProcesses(trials_per_process), stall_seconds)
+        return _run_campaign(
+            campaign,
+            out,
+            scheduler,
+            workers,
+            dashboard,
+            progress,
+            trial_function,
+            client,
+            TrialProcesses(trials_per_process),
+            stall_seconds,
+        )
 
 
-def _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_function, client, plugin,
-                  stall_seconds):
+def _run_campaign(
+    campaign, out, scheduler, workers, dashboard, progress, trial_function, client, plugin, stall_seconds
+):
     import dask
     from tqdm import tqdm
 
@@ -319,8 +382,9 @@ def _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_
         if own and scheduler:
             client.close()
         raise
-    todo = [(trial, name) for trial in range(campaign.trials) for name in campaign.variants
-            if (trial, name) not in finished]
+    todo = [
+        (trial, name) for trial in range(campaign.trials) for name in campaign.variants if (trial, name) not in finished
+    ]
     total = campaign.trials * len(campaign.variants)
     ran = 0
     if not todo and own and scheduler:
@@ -335,12 +399,17 @@ def _run_campaign(campaign, out, scheduler, workers, dashboard, progress, trial_
         try:
             client.register_plugin(plugin)
             tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
-            with dask.annotate(executor=TRIAL_EXECUTOR):
-                for trial, name in todo:
-                    future = client.submit(trial_function, campaign.scenario_text, trial, name,
-                                           campaign.overrides(trial, name), key=f"trial-{trial}-{name}-{tag}",
-                                           pure=False)
-                    futures[future] = (trial, name)
+            with dask.annotate(executor=TRIAL_EXECUTOR):  # one graph: 40,000 single submits take minutes
+                submitted = client.map(
+                    trial_function,
+                    [campaign.scenario_text] * len(todo),
+                    [trial for trial, _ in todo],
+                    [name for _, name in todo],
+                    [campaign.overrides(trial, name) for trial, name in todo],
+                    key=[f"trial-{trial}-{name}-{tag}" for trial, name in todo],
+                    pure=False,
+                )
+            futures = dict(zip(submitted, todo))
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
                 ran = _collect(campaign, client, futures, table, bar, stall_seconds, out)
         except BaseException:
@@ -380,7 +449,8 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                     raise CampaignStalled(
                         f"campaign stalled: {reason}, for {now - stalled_since:.0f} s with {len(futures) - ran} "
                         f"runs pending; the {ran} runs finished now are in {os.path.join(out, TABLE)} "
-                        "(run the same command again to resume)")
+                        "(run the same command again to resume)"
+                    )
             time.sleep(0.02)
             continue
         stalled_since, checked = None, time.monotonic()
@@ -395,8 +465,12 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                 # resume.
                 if future.status != "error" and not isinstance(error, KilledWorker):
                     raise
-                row = {"trial": trial, "variant": name, "status": "crash",
-                       "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
+                row = {
+                    "trial": trial,
+                    "variant": name,
+                    "status": "crash",
+                    "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
+                }
             row.update(campaign.draws(trial))
             table.write(_line(row, names))
             table.flush()  # in the kernel: a killed process loses no row

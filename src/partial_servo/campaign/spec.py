@@ -38,8 +38,13 @@ from partial_servo.scenario import ScenarioError, load_scenario, variant
 from partial_servo.scenario.loading import _check_duplicate_keys, _is_empty, one_line, read_text
 
 KEYS = ("scenario", "trials", "seed", "distributions", "variants")
-DISTRIBUTIONS = {"!Uniform": ("low", "high"), "!Normal": ("mean", "std"), "!Choice": ("values",),
-                 "!Fixed": ("value",), "!Seed": ()}
+DISTRIBUTIONS = {
+    "!Uniform": ("low", "high"),
+    "!Normal": ("mean", "std"),
+    "!Choice": ("values",),
+    "!Fixed": ("value",),
+    "!Seed": (),
+}
 MAX_TRIALS = 10_000_000
 
 
@@ -51,6 +56,7 @@ class Distribution:
     std (std > 0). Choice: values (a non-empty list, drawn with equal probability). Fixed:
     value. Seed: an integer in [0, 2^31) of its own per trial (for camera.seed and other seeds).
     """
+
     kind: str
     params: dict
 
@@ -86,6 +92,7 @@ class Campaign:
     the base scenario, resolved; ``base``: the base scenario loaded; ``fingerprint``: the
     sha256 of everything that defines the draws and the runs except ``trials`` (so that
     ``--trials`` and a changed trial count can resume a folder)."""
+
     path: str
     scenario_path: str
     trials: int
@@ -98,8 +105,10 @@ class Campaign:
 
     def draws(self, trial):
         """{path: value} of trial ``trial`` (plain Python values, in the file's order)."""
-        return {path: dist.draw(np.random.default_rng([self.seed, trial, zlib.crc32(path.encode())]))
-                for path, dist in self.distributions.items()}
+        return {
+            path: dist.draw(np.random.default_rng([self.seed, trial, zlib.crc32(path.encode())]))
+            for path, dist in self.distributions.items()
+        }
 
     def overrides(self, trial, variant_name):
         """The overrides of one run: trial ``trial``'s draws, then the variant's own."""
@@ -128,8 +137,10 @@ def _numbers(value):
 
 def _distribution(path, raw, where):
     at = f"{where}: distributions: {path}"
-    _require(isinstance(raw, dict) and raw.get("_tag") in DISTRIBUTIONS,
-             f"{at}: expected one of {', '.join(DISTRIBUTIONS)} (e.g. !Uniform {{low: 0, high: 1}}); got {raw!r}")
+    _require(
+        isinstance(raw, dict) and raw.get("_tag") in DISTRIBUTIONS,
+        f"{at}: expected one of {', '.join(DISTRIBUTIONS)} (e.g. !Uniform {{low: 0, high: 1}}); got {raw!r}",
+    )
     tag = raw["_tag"]
     params = {k: v for k, v in raw.items() if k != "_tag"}
     expected = DISTRIBUTIONS[tag]
@@ -144,8 +155,10 @@ def _distribution(path, raw, where):
         _require(_numbers(a) and _numbers(b), f"{at}: {', '.join(expected)} must be finite numbers or lists of them")
         _require(np.shape(a) == np.shape(b), f"{at}: {expected[0]} and {expected[1]} must have the same length")
         if kind == "Uniform":
-            _require(np.all(np.asarray(a, float) < np.asarray(b, float)),
-                     f"{at}: the range is empty: low must be below high (got low {a}, high {b})")
+            _require(
+                np.all(np.asarray(a, float) < np.asarray(b, float)),
+                f"{at}: the range is empty: low must be below high (got low {a}, high {b})",
+            )
         else:
             _require(np.all(np.asarray(b, float) > 0.0), f"{at}: std must be positive (got {b})")
     if kind == "Choice":
@@ -170,8 +183,11 @@ def load_campaign(path, trials=None):
         ScenarioError: one line naming the file and the key.
     """
     text = read_text(path, "campaign")
-    _require(not _is_empty(text), f"{path}: the file is empty; a campaign needs scenario, trials, seed, "
-                                  "distributions (see diagrams/campaigns/*.yaml)")
+    _require(
+        not _is_empty(text),
+        f"{path}: the file is empty; a campaign needs scenario, trials, seed, "
+        "distributions (see diagrams/campaigns/*.yaml)",
+    )
     _check_duplicate_keys(text, path)
     try:
         raw = yaml_load(data=text)
@@ -186,25 +202,39 @@ def load_campaign(path, trials=None):
     _require(isinstance(raw["scenario"], str), f"{path}: scenario must be a file name")
     count = raw["trials"] if trials is None else trials
     where = "--trials" if trials is not None else f"{path}: trials"
-    _require(isinstance(count, int) and not isinstance(count, bool) and 1 <= count <= MAX_TRIALS,
-             f"{where} must be a whole number in [1, {MAX_TRIALS}]; got {count!r}")
-    _require(isinstance(raw["seed"], int) and not isinstance(raw["seed"], bool) and 0 <= raw["seed"] < 2**63,
-             f"{path}: seed must be a whole number >= 0; got {raw['seed']!r}")
+    _require(
+        isinstance(count, int) and not isinstance(count, bool) and 1 <= count <= MAX_TRIALS,
+        f"{where} must be a whole number in [1, {MAX_TRIALS}]; got {count!r}",
+    )
+    _require(
+        isinstance(raw["seed"], int) and not isinstance(raw["seed"], bool) and 0 <= raw["seed"] < 2**63,
+        f"{path}: seed must be a whole number >= 0; got {raw['seed']!r}",
+    )
     distributions = raw.get("distributions") or {}
     variants = raw.get("variants") or {"default": {}}
     _require(isinstance(distributions, dict), f"{path}: distributions must map --set paths to distributions")
-    _require(isinstance(variants, dict) and all(isinstance(v, dict) or v is None for v in variants.values()),
-             f"{path}: variants must map names to {{path: value}} overrides")
+    _require(
+        isinstance(variants, dict) and all(isinstance(v, dict) or v is None for v in variants.values()),
+        f"{path}: variants must map names to {{path: value}} overrides",
+    )
     for name in variants:
-        _require(isinstance(name, str) and name.replace("_", "").replace("-", "").isalnum(),
-                 f"{path}: variant name {name!r} must be letters, digits, '_' or '-'")
+        _require(
+            isinstance(name, str) and name.replace("_", "").replace("-", "").isalnum(),
+            f"{path}: variant name {name!r} must be letters, digits, '_' or '-'",
+        )
     scenario_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), raw["scenario"]))
     base = load_scenario(scenario_path)
     scenario_text = read_text(scenario_path, "scenario")
-    campaign = Campaign(path=path, scenario_path=scenario_path, trials=count, seed=raw["seed"],
-                        distributions={p: _distribution(p, d, path) for p, d in distributions.items()},
-                        variants={name: dict(v or {}) for name, v in variants.items()},
-                        base=base, scenario_text=scenario_text)
+    campaign = Campaign(
+        path=path,
+        scenario_path=scenario_path,
+        trials=count,
+        seed=raw["seed"],
+        distributions={p: _distribution(p, d, path) for p, d in distributions.items()},
+        variants={name: dict(v or {}) for name, v in variants.items()},
+        base=base,
+        scenario_text=scenario_text,
+    )
     identity = {k: v for k, v in raw.items() if k != "trials"}
     campaign.fingerprint = _sha256(json.dumps(identity, sort_keys=True, default=str), scenario_text)
     central = {p: d.central() for p, d in campaign.distributions.items()}
@@ -212,6 +242,7 @@ def load_campaign(path, trials=None):
         try:
             variant(base, {**central, **overrides}, warn=False)
         except ScenarioError as error:
-            raise ScenarioError(f"{path}: variant {name!r} on the distributions' typical values: "
-                                f"{one_line(error)}") from None
+            raise ScenarioError(
+                f"{path}: variant {name!r} on the distributions' typical values: {one_line(error)}"
+            ) from None
     return campaign

@@ -19,7 +19,8 @@ annotated with it.
 - A worker started as a daemon process cannot have children (a remote ``dask worker`` without
   ``DASK_DISTRIBUTED__WORKER__DAEMON=False``): there the trials run in the worker's own thread
   pool, with a warning, and its memory is bounded only on a Drake that frees its diagrams.
-- The children ignore SIGINT (Ctrl-C reaches the whole process group; the client handles it).
+- The children ignore SIGINT (Ctrl-C reaches the whole process group; the client handles it),
+  and end themselves when their worker ends.
 """
 
 import concurrent.futures
@@ -27,6 +28,8 @@ import logging
 import multiprocessing
 import os
 import signal
+import threading
+import time
 
 from distributed import WorkerPlugin
 
@@ -38,6 +41,7 @@ TRIAL_EXECUTOR = "partial-servo-trials"
 TRIALS_PER_PROCESS = 500
 # The exit status of a worker whose trial process died.
 TRIAL_PROCESS_DIED = 70
+_ORPHAN_POLL_SECONDS = 0.5
 
 
 def dask_setup(worker):
@@ -46,10 +50,20 @@ def dask_setup(worker):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _child_setup():
-    """Each trial process: no SIGINT, and no per-look INFO lines."""
+def _child_setup(worker_pid):
+    """Each trial process: no SIGINT, no per-look INFO lines, and an end with its worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.getLogger("partial_servo").setLevel(logging.WARNING)
+    threading.Thread(target=_exit_with_the_worker, args=(worker_pid,), name="exit-with-the-worker", daemon=True).start()
+
+
+def _exit_with_the_worker(worker_pid):
+    """A child of a ProcessPoolExecutor waits for its next task on a pipe it holds both ends of,
+    so it outlives a worker that was killed or closed (Ctrl-C, the cluster's close): it ends
+    itself within a second of becoming an orphan."""
+    while os.getppid() == worker_pid:
+        time.sleep(_ORPHAN_POLL_SECONDS)
+    os._exit(0)
 
 
 def _end_the_worker_if_the_child_died(future):
@@ -63,8 +77,13 @@ class TrialProcessPool(concurrent.futures.ProcessPoolExecutor):
     """
 
     def __init__(self, workers, trials_per_process):
-        super().__init__(max_workers=workers, max_tasks_per_child=trials_per_process,
-                         mp_context=multiprocessing.get_context("spawn"), initializer=_child_setup)
+        super().__init__(
+            max_workers=workers,
+            max_tasks_per_child=trials_per_process,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_child_setup,
+            initargs=(os.getpid(),),
+        )
 
     def submit(self, *args, **kwargs):
         future = super().submit(*args, **kwargs)
@@ -88,9 +107,12 @@ class TrialProcesses(WorkerPlugin):
 
     def setup(self, worker):
         if multiprocessing.current_process().daemon:
-            _logger.warning("worker %s is a daemon process and cannot start trial processes: its trials run in "
-                            "the worker, whose memory then grows with Drake's leak (start it with "
-                            "DASK_DISTRIBUTED__WORKER__DAEMON=False)", worker.address)
+            _logger.warning(
+                "worker %s is a daemon process and cannot start trial processes: its trials run in "
+                "the worker, whose memory then grows with Drake's leak (start it with "
+                "DASK_DISTRIBUTED__WORKER__DAEMON=False)",
+                worker.address,
+            )
             worker.executors[TRIAL_EXECUTOR] = worker.executors["default"]
             return
         self._pool = TrialProcessPool(worker.state.nthreads, self.trials_per_process)

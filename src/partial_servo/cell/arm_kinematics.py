@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from partial_servo.frames import R_WT
 from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
+from partial_servo.frames import R_WT
 
 
 @dataclass
@@ -102,11 +102,13 @@ class ArmKinematics:
         """d s / d q_arm at the scratch context's positions (rod axis ``axis_W`` there)."""
         world = self.plant.world_frame()
         J_v = self.plant.CalcJacobianTranslationalVelocity(
-            self.context, JacobianWrtVariable.kV, self.flange, ROD_TIP_E, world, world)[:, self.velocity_indices]
+            self.context, JacobianWrtVariable.kV, self.flange, ROD_TIP_E, world, world
+        )[:, self.velocity_indices]
         J_w = self.plant.CalcJacobianSpatialVelocity(
-            self.context, JacobianWrtVariable.kV, self.flange, np.zeros(3), world, world)[:3, self.velocity_indices]
+            self.context, JacobianWrtVariable.kV, self.flange, np.zeros(3), world, world
+        )[:3, self.velocity_indices]
         up_W = -axis_W
-        (w0, w1, w2), (u0, u1, u2) = J_w, up_W     # w x d for each joint (3, 6); np.cross costs more
+        (w0, w1, w2), (u0, u1, u2) = J_w, up_W  # w x d for each joint (3, 6); np.cross costs more
         d_up_W = np.array([w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0])
         up_T = self.R_WT.T @ up_W
         d_up_T = self.R_WT.T @ d_up_W
@@ -139,7 +141,7 @@ class ArmKinematics:
             if residual < tolerance:
                 return IkResult(q, True, "", iteration, residual)
             Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
-            dq = Js.T @ np.linalg.solve(Js @ Js.T + damping ** 2 * np.eye(5), error / scale)
+            dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
             dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
             q_next = np.clip(q + dq, self.lower, self.upper)
             if np.any(q_next != q + dq) and np.linalg.norm(q_next - q) < 1e-9:

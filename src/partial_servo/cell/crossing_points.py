@@ -4,7 +4,8 @@ Only horizontal image lines every ``spacing`` pixels are read. A rod's *crossing
 is the centre of its longest run of pixels there; a straight segment u = a v + b is fitted
 through a rod's crossing points (least squares). Pixel coordinates are Drake's: u to the right,
 v down, pixel i covering [i, i + 1) (its centre at i + 0.5; checked against the analytic
-projection of the rendered pipe's axis, which this convention matches to 0.05 px). The paper's image coordinates are (ix, iy) = (-(u - cx), -(v - cy))
+projection of the rendered pipe's axis, which this convention matches to 0.05 px). The paper's
+image coordinates are (ix, iy) = (-(u - cx), -(v - cy))
 (:func:`to_paper`), and the paper's slope (ix - ix0) / (iy - iy0) equals du / dv = a.
 
 Endpoints: a rod's end cap (radius R in the image, measured from the runs) projects to an ellipse
@@ -40,6 +41,7 @@ ALIGNMENT, INSERTION = 0, 1
 @dataclass
 class Segment:
     """A rod's image: crossing points (v, u) and the fitted line u = slope v + offset."""
+
     points: np.ndarray
     slope: float
     offset: float
@@ -71,6 +73,7 @@ class Segment:
 @dataclass
 class CrossingMeasurement:
     """E, whether it is valid (and why not), and what was seen, for figures."""
+
     E: np.ndarray
     valid: bool
     reason: str = ""
@@ -133,8 +136,14 @@ def fit_segment(mask, spacing=20, first_line=10, min_points=2):
     ys, xs = np.nonzero(mask)
     near = np.abs(xs + 0.5 - (slope * (ys + 0.5) + offset)) <= radius / np.cos(np.arctan(slope)) + 2.0
     rows = ys[near]
-    return Segment(points=points, slope=float(slope), offset=float(offset), radius=radius,
-                   first_row=int(rows.min()), last_row=int(rows.max()))
+    return Segment(
+        points=points,
+        slope=float(slope),
+        offset=float(offset),
+        radius=radius,
+        first_row=int(rows.min()),
+        last_row=int(rows.max()),
+    )
 
 
 def to_paper(point_uv, center):
@@ -142,8 +151,7 @@ def to_paper(point_uv, center):
     return np.array([-(point_uv[0] - center[0]), -(point_uv[1] - center[1])])
 
 
-def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10,
-            goal_offset=80.0, border=2):
+def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0, border=2):
     """The image error of one label image (H, W) for the given stage.
 
     Returns:
@@ -168,8 +176,8 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
         goal_v = top[1] - goal_offset
         goal = np.array([pipe.u_at(goal_v), goal_v])
     else:
-        moving = rod.points[np.argmax(rod.points[:, 0]), ::-1]   # lowest crossing (u, v)
-        uppermost = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]   # uppermost crossing (u, v)
+        moving = rod.points[np.argmax(rod.points[:, 0]), ::-1]  # lowest crossing (u, v)
+        uppermost = pipe.points[np.argmin(pipe.points[:, 0]), ::-1]  # uppermost crossing (u, v)
         goal = np.array([pipe.u_at(moving[1]), uppermost[1]])
     if not (0 <= moving[0] < width):
         return CrossingMeasurement(zero, False, "rod's end out of view", rod, pipe)
@@ -187,6 +195,7 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
 class AlignmentRun:
     """The stage and the current run of aligned images: their count and the lowest and highest
     camera angle among them [rad]."""
+
     stage: int = ALIGNMENT
     count: int = 0
     theta_low: float = 0.0

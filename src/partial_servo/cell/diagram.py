@@ -34,13 +34,23 @@ from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
 from partial_servo.cell.fewest_looks import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
-from partial_servo.cell.systems import (ArmCounters, ArmMotion, ContactMonitor, CrossingPointMeasurement,
-                                        CrossingPointParameters, TableCommand)
+from partial_servo.cell.systems import (
+    ArmCounters,
+    ArmMotion,
+    ContactMonitor,
+    CrossingPointMeasurement,
+    CrossingPointParameters,
+    TableCommand,
+)
 from partial_servo.frames import R_WT, camera_pose_in_world, points_in_camera_frame
-from partial_servo.kinematic_diagram import (BuiltDiagram, add_loggers, connect_controller_and_policy,
-                                             connect_policy_inputs)
-from partial_servo.scenario import ScenarioError
+from partial_servo.kinematic_diagram import (
+    BuiltDiagram,
+    add_loggers,
+    connect_controller_and_policy,
+    connect_policy_inputs,
+)
 from partial_servo.multiview import tolerance_weights
+from partial_servo.scenario import ScenarioError
 from partial_servo.systems import CameraPolicy, JacobianController
 from partial_servo.systems.multiview import ActiveCameraPolicy, MultiViewEstimator
 
@@ -68,8 +78,10 @@ def start_configuration(kinematics, task):
     """Arm joints that put the rod at the start pose task.p0 (relative to the pipe top)."""
     result = kinematics.solve(NOMINAL_ARM, task.initial_pose(), max_iterations=200)
     if not result.success:
-        raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
-                            f"({result.reason}, residual {result.residual:.3g})")
+        raise ScenarioError(
+            f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
+            f"({result.reason}, residual {result.residual:.3g})"
+        )
     return result.q
 
 
@@ -85,12 +97,16 @@ def check_start_in_view(scenario, kinematics, q0):
     margin = VIEW_MARGIN
     for name, p_W in points.items():
         x, y, z = points_in_camera_frame(p_W[None, :], X_WC)[0]
-        u, v = (camera.f * x / z + 0.5 * task.width, camera.f * y / z + 0.5 * task.height) if z > 0 else (np.nan, np.nan)
+        u, v = (
+            (camera.f * x / z + 0.5 * task.width, camera.f * y / z + 0.5 * task.height) if z > 0 else (np.nan, np.nan)
+        )
         if not (z > 0 and margin <= u <= task.width - margin and margin <= v <= task.height - margin):
             where = f"projects to ({u:.0f}, {v:.0f}) px" if z > 0 else "is behind the camera"
-            raise ScenarioError(f"the start pose task.p0 = {list(task.p0)} is not in the camera's view from "
-                                f"camera.theta0 = {camera.theta0}: {name} {where}, outside the "
-                                f"{task.width}x{task.height} image less a {margin} px margin")
+            raise ScenarioError(
+                f"the start pose task.p0 = {list(task.p0)} is not in the camera's view from "
+                f"camera.theta0 = {camera.theta0}: {name} {where}, outside the "
+                f"{task.width}x{task.height} image less a {margin} px margin"
+            )
 
 
 def check_start_free(scenario, cell, diagram):
@@ -106,8 +122,10 @@ def check_start_free(scenario, cell, diagram):
         frames = {inspector.GetFrameId(pair.id_A), inspector.GetFrameId(pair.id_B)}
         if frames & robot:
             names = " and ".join(inspector.GetName(g) for g in (pair.id_A, pair.id_B))
-            raise ScenarioError(f"the start pose task.p0 = {list(scenario.task.p0)} puts the arm inside another "
-                                f"body ({names} overlap by {1000 * pair.depth:.1f} mm)")
+            raise ScenarioError(
+                f"the start pose task.p0 = {list(scenario.task.p0)} puts the arm inside another "
+                f"body ({names} overlap by {1000 * pair.depth:.1f} mm)"
+            )
 
 
 def build_cell_diagram(scenario, meshcat=None):
@@ -138,14 +156,27 @@ def build_cell_diagram(scenario, meshcat=None):
 
     fewest = scenario.uses_estimator
     systems = {
-        "measurement": CrossingPointMeasurement(CrossingPointParameters(
-            rod_label=cell.rod_label(), pipe_label=cell.pipe_label(), center=principal_point(params),
-            focal=camera.f, spacing=task.line_spacing, goal_offset=task.goal_offset_px,
-            alignment=task.alignment, period=period, switch=not fewest)),
+        "measurement": CrossingPointMeasurement(
+            CrossingPointParameters(
+                rod_label=cell.rod_label(),
+                pipe_label=cell.pipe_label(),
+                center=principal_point(params),
+                focal=camera.f,
+                spacing=task.line_spacing,
+                goal_offset=task.goal_offset_px,
+                alignment=task.alignment,
+                period=period,
+                switch=not fewest,
+            )
+        ),
         "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod),
-        "table_command": TableCommand(camera.theta0, period, offset,
-                                      sweep_step=0.0 if scenario.policy.name == "static" else camera.step,
-                                      first_direction=scenario.policy.first_direction),
+        "table_command": TableCommand(
+            camera.theta0,
+            period,
+            offset,
+            sweep_step=0.0 if scenario.policy.name == "static" else camera.step,
+            first_direction=scenario.policy.first_direction,
+        ),
     }
     if fewest:
         systems.update(_fewest_looks_systems(scenario, offset))
@@ -160,9 +191,15 @@ def build_cell_diagram(scenario, meshcat=None):
     if fewest:
         stage, extra_ports = _connect_fewest_looks(builder, systems)
     else:
-        connect_controller_and_policy(builder, measurement, table.GetOutputPort("theta"), systems["controller"],
-                                      systems["policy"], arm_motion.GetInputPort("move"),
-                                      table.GetInputPort("camera_step"))
+        connect_controller_and_policy(
+            builder,
+            measurement,
+            table.GetOutputPort("theta"),
+            systems["controller"],
+            systems["policy"],
+            arm_motion.GetInputPort("move"),
+            table.GetInputPort("camera_step"),
+        )
         stage, extra_ports = measurement.GetOutputPort("stage"), {}
         builder.Connect(measurement.GetOutputPort("sweep"), table.GetInputPort("sweep"))
     builder.Connect(stage, arm_motion.GetInputPort("stage"))
@@ -170,24 +207,33 @@ def build_cell_diagram(scenario, meshcat=None):
     builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
     builder.Connect(arm_motion.GetOutputPort("feedforward"), plant.get_actuation_input_port())
     robot_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(cell.arm)]
-    contact = builder.AddNamedSystem("contact_monitor", ContactMonitor(
-        [body.index() for body in robot_bodies],
-        [g for body in robot_bodies for g in plant.GetCollisionGeometriesForBody(body)],
-        CONTACT_SAMPLE_STEPS * task.plant.time_step, period, offset))
+    contact = builder.AddNamedSystem(
+        "contact_monitor",
+        ContactMonitor(
+            [body.index() for body in robot_bodies],
+            [g for body in robot_bodies for g in plant.GetCollisionGeometriesForBody(body)],
+            CONTACT_SAMPLE_STEPS * task.plant.time_step,
+            period,
+            offset,
+        ),
+    )
     builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port(0))
     systems["contact_monitor"] = contact
-    loggers = add_loggers(builder, {
-        "plant_state": plant.get_state_output_port(),
-        "theta": table.GetOutputPort("theta"),
-        "image_error": measurement.GetOutputPort("image_error"),
-        "valid": measurement.GetOutputPort("valid"),
-        "stage": stage,
-        "move": systems["controller"].GetOutputPort("move"),
-        "camera_step": systems["policy"].GetOutputPort("camera_step"),
-        "desired_state": arm_motion.GetOutputPort("target"),
-        "contact_force": contact.GetOutputPort("contact_force"),
-        **extra_ports,
-    })
+    loggers = add_loggers(
+        builder,
+        {
+            "plant_state": plant.get_state_output_port(),
+            "theta": table.GetOutputPort("theta"),
+            "image_error": measurement.GetOutputPort("image_error"),
+            "valid": measurement.GetOutputPort("valid"),
+            "stage": stage,
+            "move": systems["controller"].GetOutputPort("move"),
+            "camera_step": systems["policy"].GetOutputPort("camera_step"),
+            "desired_state": arm_motion.GetOutputPort("target"),
+            "contact_force": contact.GetOutputPort("contact_force"),
+            **extra_ports,
+        },
+    )
     if meshcat is not None:
         # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
         # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
@@ -197,9 +243,19 @@ def build_cell_diagram(scenario, meshcat=None):
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)
     X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
-    return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers, cell=cell, sample_offset=offset,
-                        extras={"kinematics": kinematics, "q0": q0, "X_WB": X_WB,
-                                "visualization_lcm": lcm if meshcat is not None else None})
+    return BuiltDiagram(
+        diagram=diagram,
+        systems=systems,
+        loggers=loggers,
+        cell=cell,
+        sample_offset=offset,
+        extras={
+            "kinematics": kinematics,
+            "q0": q0,
+            "X_WB": X_WB,
+            "visualization_lcm": lcm if meshcat is not None else None,
+        },
+    )
 
 
 def _fewest_looks_systems(scenario, offset):
@@ -210,12 +266,14 @@ def _fewest_looks_systems(scenario, offset):
     weights = tolerance_weights(model, scenario.stop)
     systems = {
         "estimator": MultiViewEstimator(model, scenario.estimator.confident_std, weights, period, offset),
-        "controller": CellEstimatingController(scenario.controller_parameters(), scenario.controller.lam_estimate,
-                                               model, scenario.task, period, offset),
+        "controller": CellEstimatingController(
+            scenario.controller_parameters(), scenario.controller.lam_estimate, model, scenario.task, period, offset
+        ),
     }
     if scenario.policy.name == "active":
-        systems["policy"] = ActiveCameraPolicy(model, camera.step, weights, scenario.policy.first_direction,
-                                               period, offset)
+        systems["policy"] = ActiveCameraPolicy(
+            model, camera.step, weights, scenario.policy.first_direction, period, offset
+        )
     else:
         systems["policy"] = CameraPolicy(scenario.policy_parameters(), scenario.task.maths, period, offset)
     return systems
@@ -224,8 +282,9 @@ def _fewest_looks_systems(scenario, offset):
 def _connect_fewest_looks(builder, systems):
     """Wire measurement -> estimator -> controller -> arm, and the policy; return the stage
     port (the controller's) and the extra ports to log (the estimate, the law)."""
-    measurement, estimator, controller, policy = (systems[k] for k in ("measurement", "estimator", "controller",
-                                                                        "policy"))
+    measurement, estimator, controller, policy = (
+        systems[k] for k in ("measurement", "estimator", "controller", "policy")
+    )
     arm_motion, table = systems["arm_motion"], systems["table_command"]
     theta = table.GetOutputPort("theta")
     for name in ("image_error", "valid"):
@@ -239,8 +298,11 @@ def _connect_fewest_looks(builder, systems):
         builder.Connect(controller.GetOutputPort("move"), system.GetInputPort("move"))
     connect_policy_inputs(builder, policy, estimator, measurement)
     builder.Connect(policy.GetOutputPort("camera_step"), table.GetInputPort("camera_step"))
-    ports = {"estimate": estimator.GetOutputPort("estimate"), "confident": estimator.GetOutputPort("confident"),
-             "law": controller.GetOutputPort("law")}
+    ports = {
+        "estimate": estimator.GetOutputPort("estimate"),
+        "confident": estimator.GetOutputPort("confident"),
+        "law": controller.GetOutputPort("law"),
+    }
     return controller.GetOutputPort("stage"), ports
 
 
@@ -286,8 +348,11 @@ def jammed_rows(depth, force, stage, jam_force):
     rows = np.zeros(depth.size, dtype=bool)
     for j in range(JAM_LOOKS, depth.size):
         window = slice(j - JAM_LOOKS + 1, j + 1)
-        rows[j] = bool(np.all(stage[window] == INSERTION) and np.all(force[window] > jam_force)
-                       and depth[j] - depth[j - JAM_LOOKS] < JAM_PROGRESS)
+        rows[j] = bool(
+            np.all(stage[window] == INSERTION)
+            and np.all(force[window] > jam_force)
+            and depth[j] - depth[j - JAM_LOOKS] < JAM_PROGRESS
+        )
     return rows
 
 
@@ -348,12 +413,23 @@ def cell_rows(built, scenario, logs, root_context):
     X_BW = built.extras["X_WB"].inverse()
     rows = {
         "pose": np.array([kinematics.task(q) for q in q_arm]),
-        "theta": logs["theta"][:, :1], "image_error": logs["image_error"], "valid": logs["valid"] > 0.5,
-        "move": logs["move"], "camera_step": logs["camera_step"][:, 0],
+        "theta": logs["theta"][:, :1],
+        "image_error": logs["image_error"],
+        "valid": logs["valid"] > 0.5,
+        "move": logs["move"],
+        "camera_step": logs["camera_step"][:, 0],
     }
-    extra = {"stage": stage, "q_arm": q_arm, "table_angle": positions[:, table], "tip_W": tip_W,
-             "tip_B": np.array([X_BW @ p for p in tip_W]), "depth": depth, "axis_offset": axis_offset,
-             "angle_deg": angle_deg, "contact_force_n": force}
+    extra = {
+        "stage": stage,
+        "q_arm": q_arm,
+        "table_angle": positions[:, table],
+        "tip_W": tip_W,
+        "tip_B": np.array([X_BW @ p for p in tip_W]),
+        "depth": depth,
+        "axis_offset": axis_offset,
+        "angle_deg": angle_deg,
+        "contact_force_n": force,
+    }
     if "estimate" in logs:  # the fewest-looks loop's estimate (P from the pipe's top) and law
         labels = task.maths.pose_labels
         extra.update({f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)})
@@ -388,14 +464,22 @@ def cell_rows(built, scenario, logs, root_context):
         "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
         "max_settling_error_mm": 1000.0 * float(np.max(np.linalg.norm(tip_W - target_tip_W, axis=1))),
         "max_table_settling_error_rad": float(np.max(np.abs(positions[:, table] - logs["theta"][:, 0]))),
-        "unsettled_images": int(np.sum((np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) > SETTLED)
-                                       | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED))),
+        "unsettled_images": int(
+            np.sum(
+                (np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) > SETTLED)
+                | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED)
+            )
+        ),
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),
     }
     if summary["unsettled_images"]:
-        _logger.warning("%d images were taken before the arm and the table had settled (a joint more than %g rad "
-                        "from its command): lengthen camera.period", summary["unsettled_images"], SETTLED)
+        _logger.warning(
+            "%d images were taken before the arm and the table had settled (a joint more than %g rad "
+            "from its command): lengthen camera.period",
+            summary["unsettled_images"],
+            SETTLED,
+        )
     return rows, extra, summary, at_depth | jammed
 
 
@@ -407,8 +491,9 @@ def add_meshcat_markers(meshcat, built, scenario):
     meshcat.SetTransform("goal", RigidTransform([0.0, 0.0, task.pipe_top_height]))
     depth = 0.45
     half_w, half_h = 0.5 * task.width / camera.f * depth, 0.5 * task.height / camera.f * depth
-    corners = np.array([[-half_w, -half_h, depth], [half_w, -half_h, depth], [half_w, half_h, depth],
-                        [-half_w, half_h, depth]]).T
+    corners = np.array(
+        [[-half_w, -half_h, depth], [half_w, -half_h, depth], [half_w, half_h, depth], [-half_w, half_h, depth]]
+    ).T
     starts = np.concatenate([np.zeros((3, 4)), corners], axis=1)
     ends = np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=1)
     meshcat.SetLineSegments(f"{camera_body_path(built)}/frustum", starts, ends, 2.0, Rgba(0.1, 0.1, 0.1, 1.0))

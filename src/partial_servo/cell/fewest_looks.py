@@ -53,6 +53,7 @@ class CellAlignmentModel:
     :class:`partial_servo.multiview.EstimatorModel`. Pose: absolute (X, Y, Z, alpha, beta) of
     the rod's lower end in the task frame (origin at the pipe's top).
     """
+
     alpha_d: float
     beta_d: float
     rod_length: float
@@ -69,9 +70,19 @@ class CellAlignmentModel:
         return np.array([0.0, 0.0, 0.0, self.alpha_d, self.beta_d])
 
     def image_error(self, q, X_WC, camera, noise=None):
-        return rod_image_error(q, X_WC, camera.f, camera.measurement, self.alpha_d, self.beta_d,
-                               self.rod_length, self.pipe_length, (0.0, 0.0, 0.0), noise,
-                               goal_offset=self.goal_offset_px)
+        return rod_image_error(
+            q,
+            X_WC,
+            camera.f,
+            camera.measurement,
+            self.alpha_d,
+            self.beta_d,
+            self.rod_length,
+            self.pipe_length,
+            (0.0, 0.0, 0.0),
+            noise,
+            goal_offset=self.goal_offset_px,
+        )
 
 
 def cell_estimator_model(scenario):
@@ -129,12 +140,18 @@ class CellEstimatingController(LeafSystem):
         self._state_estimate = self.DeclareVectorInputPort("state_estimate", model.size)
         self._confident = self.DeclareVectorInputPort("confident", 1)
         self.DeclareDiscreteState(np.array([ALIGNMENT, 0.0, 0.0, 0.0, 0.0, 0.0]))
-        self.DeclareVectorOutputPort("move", 5, lambda c, o: o.set_value(self.decide(c)[0]),
-                                     {self.all_input_ports_ticket(), self.xd_ticket()})
-        self.DeclareVectorOutputPort("stage", 1, lambda c, o: o.set_value([self.decide(c)[1].stage]),
-                                     {self.all_input_ports_ticket(), self.xd_ticket()})
-        self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value([self.decide(c)[2]]),
-                                     {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "move", 5, lambda c, o: o.set_value(self.decide(c)[0]), {self.all_input_ports_ticket(), self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "stage",
+            1,
+            lambda c, o: o.set_value([self.decide(c)[1].stage]),
+            {self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "law", 1, lambda c, o: o.set_value([self.decide(c)[2]]), {self.all_input_ports_ticket(), self.xd_ticket()}
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
     def decide(self, context):
@@ -149,10 +166,19 @@ class CellEstimatingController(LeafSystem):
         if x.stage == ALIGNMENT:
             error = estimate[:5] - hover_offset(self.model, estimate)
             k_hat = self.params.k
-            close = bool(confident and np.all(np.abs(error[:3]) < alignment.px / k_hat)
-                         and np.all(np.abs(error[3:]) < alignment.slope))
-            run = next_stage(AlignmentRun(ALIGNMENT, int(x.count), x.theta_low, x.theta_high), E, valid,
-                             theta, alignment, confirmed=close)
+            close = bool(
+                confident
+                and np.all(np.abs(error[:3]) < alignment.px / k_hat)
+                and np.all(np.abs(error[3:]) < alignment.slope)
+            )
+            run = next_stage(
+                AlignmentRun(ALIGNMENT, int(x.count), x.theta_low, x.theta_high),
+                E,
+                valid,
+                theta,
+                alignment,
+                confirmed=close,
+            )
             x.count, x.theta_low, x.theta_high = run.count, run.theta_low, run.theta_high
             if run.stage == ALIGNMENT:
                 if confident:

@@ -34,9 +34,21 @@ import importlib.resources
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import (AddContactMaterial, AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration,
-                             GeometryInstance, IllustrationProperties, MakeRenderEngineVtk, PerceptionProperties,
-                             ProximityProperties, RenderEngineVtkParams, RenderLabel, Rgba, SceneGraph)
+from pydrake.geometry import (
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    CollisionFilterDeclaration,
+    GeometryInstance,
+    IllustrationProperties,
+    MakeRenderEngineVtk,
+    PerceptionProperties,
+    ProximityProperties,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
@@ -78,6 +90,7 @@ class CellGeometry:
     the arm's base; the camera's circle radius ``r``, ``axis_offset`` (x, z) in T, the image
     ``width``, ``height`` and focal length ``f`` are the scenario's camera block and task.
     """
+
     r: float
     p_WT: tuple
     axis_offset: tuple
@@ -94,10 +107,20 @@ class CellGeometry:
     @classmethod
     def of(cls, scenario):
         task, camera = scenario.task, scenario.camera
-        return cls(r=camera.r, p_WT=(0.0, 0.0, task.pipe_top_height), axis_offset=tuple(camera.axis_offset),
-                   base_position=(-task.base_distance, 0.0, 0.0), alpha_d=task.alpha_d, beta_d=task.beta_d,
-                   pipe_length=task.pipe_length, bore_radius=task.bore_radius,
-                   outer_radius=task.outer_radius, width=task.width, height=task.height, f=camera.f)
+        return cls(
+            r=camera.r,
+            p_WT=(0.0, 0.0, task.pipe_top_height),
+            axis_offset=tuple(camera.axis_offset),
+            base_position=(-task.base_distance, 0.0, 0.0),
+            alpha_d=task.alpha_d,
+            beta_d=task.beta_d,
+            pipe_length=task.pipe_length,
+            bore_radius=task.bore_radius,
+            outer_radius=task.outer_radius,
+            width=task.width,
+            height=task.height,
+            f=camera.f,
+        )
 
 
 def configure_package_map(package_map):
@@ -115,6 +138,7 @@ class Cell:
     """Handles of the built cell: the plant and its scene graph (contact, Meshcat), the sensor,
     and the camera's kinematic copy of the plant with its own scene graph (``render_plant``,
     ``render_scene_graph``: the renderer; see :func:`build_cell`)."""
+
     plant: MultibodyPlant
     scene_graph: SceneGraph
     sensor: RgbdSensor
@@ -143,11 +167,19 @@ def pipe_rotation_W(alpha_d, beta_d):
 
 def camera_config(params):
     """Drake's CameraConfig of the cell's camera (no LCM, no compression: built by hand)."""
-    return CameraConfig(width=params.width, height=params.height,
-                        focal=CameraConfig.FocalLength(x=params.f, y=params.f),
-                        center_x=params.width / 2.0, center_y=params.height / 2.0,
-                        clipping_near=0.01, clipping_far=5.0, z_near=0.01, z_far=5.0,
-                        renderer_name=RENDERER, name="camera_sensor")
+    return CameraConfig(
+        width=params.width,
+        height=params.height,
+        focal=CameraConfig.FocalLength(x=params.f, y=params.f),
+        center_x=params.width / 2.0,
+        center_y=params.height / 2.0,
+        clipping_near=0.01,
+        clipping_far=5.0,
+        z_near=0.01,
+        z_far=5.0,
+        renderer_name=RENDERER,
+        name="camera_sensor",
+    )
 
 
 def principal_point(params):
@@ -190,14 +222,16 @@ def _add_pipe(plant, params, collision=True):
     width = 2.0 * np.pi * params.outer_radius / segments * 1.05
     color = np.array([0.15, 0.45, 0.85, 1.0])
     proximity = ProximityProperties()
-    AddContactMaterial(dissipation=CONTACT_DISSIPATION, point_stiffness=CONTACT_STIFFNESS, friction=FRICTION,
-                       properties=proximity)
+    AddContactMaterial(
+        dissipation=CONTACT_DISSIPATION, point_stiffness=CONTACT_STIFFNESS, friction=FRICTION, properties=proximity
+    )
     AddRigidHydroelasticProperties(properties=proximity)
     world = plant.world_body()
     for k in range(segments):
         angle = 2.0 * np.pi * k / segments
-        X = X_WPipe @ RigidTransform(RotationMatrix.MakeZRotation(angle),
-                                     [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length])
+        X = X_WPipe @ RigidTransform(
+            RotationMatrix.MakeZRotation(angle), [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length]
+        )
         wall = Box(thickness, width, params.pipe_length)
         _register_visual(plant, world, X, wall, f"pipe_wall_{k}", color, label=int(pipe.index()))
         if collision:
@@ -233,28 +267,43 @@ def _add_bodies(plant, params, camera_copy=False):
     table = parser.AddModelsFromUrl(TURNTABLE_URL)[0]
     X_WB = RigidTransform(np.asarray(params.base_position, float))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_base", table),
-                     RigidTransform(table_position(params)))
+    plant.WeldFrames(
+        plant.world_frame(), plant.GetFrameByName("table_base", table), RigidTransform(table_position(params))
+    )
     pipe = _add_pipe(plant, params, collision=not camera_copy)
 
     platter = plant.GetBodyByName("platter", table)
-    camera = plant.AddRigidBody("camera", table, SpatialInertia(0.2, np.zeros(3), UnitInertia.SolidBox(0.05, 0.05, 0.05)))
+    camera = plant.AddRigidBody(
+        "camera", table, SpatialInertia(0.2, np.zeros(3), UnitInertia.SolidBox(0.05, 0.05, 0.05))
+    )
     X_PC = camera_mount(params)
     plant.WeldFrames(platter.body_frame(), camera.body_frame(), X_PC)
     if not camera_copy:  # Meshcat's (illustration only)
         black = np.array([0.05, 0.05, 0.05, 1.0])
-        _register_visual(plant, camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing",
-                         black)
+        _register_visual(
+            plant, camera, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black
+        )
         # Post and bar from the platter up to the camera, behind it (outside its view: Meshcat only).
         p_PC = X_PC.translation()
         radial = np.array([p_PC[0], p_PC[1], 0.0]) / max(np.hypot(p_PC[0], p_PC[1]), 1e-9)
         post_xy = p_PC[:2] + 0.06 * radial[:2]
         post_height = p_PC[2] - 0.03
-        _register_visual(plant, platter, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
-                         Box(0.03, 0.03, post_height), "post", np.array([0.3, 0.3, 0.32, 1.0]))
-        _register_visual(plant, platter, RigidTransform([post_xy[0] - 0.03 * radial[0],
-                                                         post_xy[1] - 0.03 * radial[1], post_height + 0.01]),
-                         Box(0.06, 0.06, 0.02), "bar", np.array([0.3, 0.3, 0.32, 1.0]))
+        _register_visual(
+            plant,
+            platter,
+            RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
+            Box(0.03, 0.03, post_height),
+            "post",
+            np.array([0.3, 0.3, 0.32, 1.0]),
+        )
+        _register_visual(
+            plant,
+            platter,
+            RigidTransform([post_xy[0] - 0.03 * radial[0], post_xy[1] - 0.03 * radial[1], post_height + 0.01]),
+            Box(0.06, 0.06, 0.02),
+            "bar",
+            np.array([0.3, 0.3, 0.32, 1.0]),
+        )
     return arm, table, pipe, camera
 
 
@@ -284,26 +333,43 @@ def build_cell(builder, scenario):
     render_plant.RegisterAsSourceForSceneGraph(render_scene_graph)
     render_camera = _add_bodies(render_plant, params, camera_copy=True)[3]
     render_plant.Finalize()
-    same = (render_plant.num_positions() == plant.num_positions() and render_plant.num_bodies() == plant.num_bodies()
-            and all(render_plant.get_body(BodyIndex(i)).scoped_name().get_full()
-                    == plant.get_body(BodyIndex(i)).scoped_name().get_full()
-                    for i in range(plant.num_bodies())))
+    same = (
+        render_plant.num_positions() == plant.num_positions()
+        and render_plant.num_bodies() == plant.num_bodies()
+        and all(
+            render_plant.get_body(BodyIndex(i)).scoped_name().get_full()
+            == plant.get_body(BodyIndex(i)).scoped_name().get_full()
+            for i in range(plant.num_bodies())
+        )
+    )
     if not same:
         raise RuntimeError("the camera's copy of the cell does not match the plant")  # a programming error
     render_scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    poses = builder.AddNamedSystem("render_poses", MultibodyPositionToGeometryPose(render_plant,
-                                                                                   input_multibody_state=True))
+    poses = builder.AddNamedSystem(
+        "render_poses", MultibodyPositionToGeometryPose(render_plant, input_multibody_state=True)
+    )
     builder.Connect(plant.get_state_output_port(), poses.get_input_port())
     builder.Connect(poses.get_output_port(), render_scene_graph.get_source_pose_port(render_plant.get_source_id()))
     color_camera, depth_camera = camera_config(params).MakeCameras()
-    sensor = RgbdSensor(render_plant.GetBodyFrameIdOrThrow(render_camera.index()), RigidTransform(), color_camera,
-                        depth_camera)
+    sensor = RgbdSensor(
+        render_plant.GetBodyFrameIdOrThrow(render_camera.index()), RigidTransform(), color_camera, depth_camera
+    )
     sensor.set_name("camera_sensor")
     builder.AddSystem(sensor)
     builder.Connect(render_scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    return Cell(plant=plant, scene_graph=scene_graph, sensor=sensor, arm=arm, table=table,
-                rod_body=plant.GetBodyByName("rod", arm), pipe_body=pipe, camera_body=camera, params=params,
-                render_plant=render_plant, render_scene_graph=render_scene_graph)
+    return Cell(
+        plant=plant,
+        scene_graph=scene_graph,
+        sensor=sensor,
+        arm=arm,
+        table=table,
+        rod_body=plant.GetBodyByName("rod", arm),
+        pipe_body=pipe,
+        camera_body=camera,
+        params=params,
+        render_plant=render_plant,
+        render_scene_graph=render_scene_graph,
+    )
 
 
 def gravity_feedforward(plant, context, q):

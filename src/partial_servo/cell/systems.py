@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, measure, next_stage, push_along_rod
@@ -28,11 +28,19 @@ from partial_servo.cell.model import gravity_feedforward
 
 _logger = logging.getLogger(__name__)
 
-REASONS = ["", "rod: fewer than two crossing points", "pipe: fewer than two crossing points",
-           "rod's lower end out of view", "pipe's upper end out of view", "rod's end out of view"]
+REASONS = [
+    "",
+    "rod: fewer than two crossing points",
+    "pipe: fewer than two crossing points",
+    "rod's lower end out of view",
+    "pipe's upper end out of view",
+    "rod's end out of view",
+]
 
-MeasurementState = namedview("MeasurementState", ["ix", "iy", "i_alpha", "valid", "stage", "aligned_count",
-                                                  "reason", "renders", "theta_low", "theta_high"])
+MeasurementState = namedview(
+    "MeasurementState",
+    ["ix", "iy", "i_alpha", "valid", "stage", "aligned_count", "reason", "renders", "theta_low", "theta_high"],
+)
 ArmCounters = namedview("ArmCounters", ["ik_failures", "joint_limit_failures", "moves"])
 # ArmMotion's Cartesian waypoints: one per this much of the move's position [m], at most so many.
 WAYPOINT_SPACING = 0.005
@@ -43,14 +51,15 @@ ContactState = namedview("ContactState", ["period_max", "latest", "window", "run
 @dataclass(frozen=True)
 class CrossingPointParameters:
     """Args:
-        rod_label, pipe_label: render labels of the two rods.
-        center: principal point (cx, cy) [px]; focal: f [px].
-        spacing: line spacing [px] (seed: 20); goal_offset: alignment goal above the pipe [px].
-        alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
-        period: camera period h [s].
-        switch: make the stage switch here (the seed's loop); False keeps the alignment
-            stage's measurement (the fewest-looks controller runs the stages itself).
+    rod_label, pipe_label: render labels of the two rods.
+    center: principal point (cx, cy) [px]; focal: f [px].
+    spacing: line spacing [px] (seed: 20); goal_offset: alignment goal above the pipe [px].
+    alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
+    period: camera period h [s].
+    switch: make the stage switch here (the seed's loop); False keeps the alignment
+        stage's measurement (the fewest-looks controller runs the stages itself).
     """
+
     rod_label: int
     pipe_label: int
     center: tuple
@@ -93,25 +102,41 @@ class CrossingPointMeasurement(LeafSystem):
         self._label_image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self.DeclareDiscreteState(len(MeasurementState._fields))
-        for name, entries in (("image_error", slice(0, 3)), ("valid", slice(3, 4)), ("stage", slice(4, 5)),
-                              ("renders", slice(7, 8))):
+        for name, entries in (
+            ("image_error", slice(0, 3)),
+            ("valid", slice(3, 4)),
+            ("stage", slice(4, 5)),
+            ("renders", slice(7, 8)),
+        ):
             self.DeclareVectorOutputPort(
-                name, entries.stop - entries.start,
+                name,
+                entries.stop - entries.start,
                 lambda context, output, entries=entries: output.set_value(
-                    context.get_discrete_state_vector().value()[entries]),
-                {self.xd_ticket()})
+                    context.get_discrete_state_vector().value()[entries]
+                ),
+                {self.xd_ticket()},
+            )
         self.DeclareVectorOutputPort(
-            "sweep", 1, lambda context, output: output.set_value(
-                [float(context.get_discrete_state_vector().value()[4] == ALIGNMENT
-                       and context.get_discrete_state_vector().value()[5] >= 1)]),
-            {self.xd_ticket()})
+            "sweep",
+            1,
+            lambda context, output: output.set_value(
+                [
+                    float(
+                        context.get_discrete_state_vector().value()[4] == ALIGNMENT
+                        and context.get_discrete_state_vector().value()[5] >= 1
+                    )
+                ]
+            ),
+            {self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
 
     def measure_image(self, labels, stage):
         """The crossing-point measurement of a label image (H, W) in the given stage."""
         p = self.params
-        return measure(labels, p.rod_label, p.pipe_label, stage, p.center, p.focal, p.spacing,
-                       p.spacing // 2, p.goal_offset)
+        return measure(
+            labels, p.rod_label, p.pipe_label, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
+        )
 
     def _update(self, context, discrete_state):
         x = MeasurementState(context.get_discrete_state_vector().CopyToVector())
@@ -197,17 +222,17 @@ class ArmMotion(LeafSystem):
 
     def _desired(self, context, output):
         # Evaluated at every plant step (the plant's PD reads it): kept lean.
-        path = context.get_discrete_state(self._path).get_value()   # [start, K, q_start, waypoints]
+        path = context.get_discrete_state(self._path).get_value()  # [start, K, q_start, waypoints]
         start, count = path[0], int(path[1])
         progress = (context.get_time() - start) / self.duration if start >= 0.0 else 1.0
         value = output.get_mutable_value()
         if progress >= 1.0:
-            value[:6] = path[2 + 6 * count: 8 + 6 * count]
+            value[:6] = path[2 + 6 * count : 8 + 6 * count]
             value[6:] = 0.0
             return
         progress = max(progress, 0.0) * count
         k = min(int(progress), count - 1)
-        a, b = path[2 + 6 * k: 8 + 6 * k], path[8 + 6 * k: 14 + 6 * k]
+        a, b = path[2 + 6 * k : 8 + 6 * k], path[8 + 6 * k : 14 + 6 * k]
         value[:6] = a + (progress - k) * (b - a)
         value[6:] = (b - a) * (count / self.duration)
 
@@ -236,7 +261,7 @@ class ArmMotion(LeafSystem):
             if points is not None:
                 counters.moves += 1
                 path[0], path[1] = context.get_time(), len(points)
-                path[8:8 + 6 * len(points)] = points.reshape(-1)
+                path[8 : 8 + 6 * len(points)] = points.reshape(-1)
                 q_target = points[-1]
             else:
                 counters.joint_limit_failures += reason == "joint limit"
@@ -277,8 +302,9 @@ class TableCommand(LeafSystem):
         state = self.DeclareDiscreteState(np.array([theta0, 0.0]))
         self.DeclareDiscreteState(np.array([1.0 if first_direction >= 0 else -1.0]))
         self.DeclareStateOutputPort("desired_state", state)
-        self.DeclareVectorOutputPort("theta", 1, lambda c, o: o.set_value(c.get_discrete_state(0).value()[:1]),
-                                     {self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "theta", 1, lambda c, o: o.set_value(c.get_discrete_state(0).value()[:1]), {self.xd_ticket()}
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
     def _update(self, context, discrete_state):
@@ -336,19 +362,24 @@ class ContactMonitor(LeafSystem):
         self.robot_geometries = frozenset(robot_geometries)
         self.period, self.offset = period, offset
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        state = self.DeclareDiscreteState(len(ContactState._fields))
+        self.DeclareDiscreteState(len(ContactState._fields))
         self.DeclareVectorOutputPort(
-            "contact_force", 3,
+            "contact_force",
+            3,
             lambda context, output: output.set_value(context.get_discrete_state_vector().value()[[0, 1, 3]]),
-            {self.xd_ticket()})
+            {self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
 
     def _update(self, context, discrete_state):
         # Runs at every plant step: kept lean (no namedview, no copies; the update's
         # discrete_state arrives holding the current state, written in place).
         results = self._results.Eval(context)
-        force = (robot_contact_force(results, self.robot_bodies, self.robot_geometries)
-                 if results.num_point_pair_contacts() or results.num_hydroelastic_contacts() else 0.0)
+        force = (
+            robot_contact_force(results, self.robot_bodies, self.robot_geometries)
+            if results.num_point_pair_contacts() or results.num_hydroelastic_contacts()
+            else 0.0
+        )
         x = discrete_state.get_mutable_vector().get_mutable_value()  # ContactState, in place
         window = math.ceil((context.get_time() - self.offset) / self.period)
         if window != x[2]:

@@ -22,15 +22,19 @@ def plot_cycle_lambda(cycles):
             ax.plot(cycle["lam"], values, ".-", color=color, label=f"{policy}: worst case rho^(1/N)")
             along = cycle.get("decay_along_run_against_lam", {}).get(policy)
             if along is not None:
-                ax.plot(cycle["lam"], along, "--", color=color, linewidth=1.0,
-                        label=f"{policy}: along its own run")
+                ax.plot(cycle["lam"], along, "--", color=color, linewidth=1.0, label=f"{policy}: along its own run")
         ax.axhline(1.0, color="k", linewidth=0.8)
         ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8, label="lam = 2")
         ax.set_xlabel("lam")
         ax.set_ylabel("contraction per step  rho(prod A)^(1/N)")
         ax.set_title(f"{TASK_TITLES.get(task, task)}: camera cycle over {cycle['steps']} steps")
-        values = np.concatenate([np.asarray(v) for key in ("against_lam", "decay_along_run_against_lam")
-                                 for v in cycle.get(key, {}).values()])
+        values = np.concatenate(
+            [
+                np.asarray(v)
+                for key in ("against_lam", "decay_along_run_against_lam")
+                for v in cycle.get(key, {}).values()
+            ]
+        )
         ax.set_ylim(max(0.0, np.nanmin(values) - 0.05), max(1.25, np.nanmax(values) * 1.02))
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
@@ -63,8 +67,13 @@ def plot_calibration(study):
     ax.plot(ratios[decays], gains[decays], "go", label="simulation: error decays")
     ax.plot(ratios[~decays], gains[~decays], "rx", markersize=9, label="simulation: does not decay")
     ax.axhline(2.0, color="r", linestyle=":", label="lam_eff = 2")
-    ax.axvline(study["stable_ratio_limit"], color="b", linestyle="--", linewidth=0.8,
-               label=f"predicted limit k/k_hat = 2/lam = {study['stable_ratio_limit']:.3g}")
+    ax.axvline(
+        study["stable_ratio_limit"],
+        color="b",
+        linestyle="--",
+        linewidth=0.8,
+        label=f"predicted limit k/k_hat = 2/lam = {study['stable_ratio_limit']:.3g}",
+    )
     ax.set_xlabel("error ratio k / k_hat  (= (1 + r_error) / (1 + f_error))")
     ax.set_ylabel("effective position gain")
     ax.set_title(f"rough calibration, lam = {study['lam']:g}")
@@ -79,9 +88,11 @@ DECAYS, GROWS, UNDEFINED = "#b9e4b9", "#f4b6b6", "0.8"
 
 
 def _region_patches(undefined_label):
-    return [Patch(facecolor=DECAYS, label="decays: eigenvalues > 0"),
-            Patch(facecolor=GROWS, label="does not decay: an eigenvalue <= 0"),
-            Patch(facecolor=UNDEFINED, label=undefined_label)]
+    return [
+        Patch(facecolor=DECAYS, label="decays: eigenvalues > 0"),
+        Patch(facecolor=GROWS, label="does not decay: an eigenvalue <= 0"),
+        Patch(facecolor=UNDEFINED, label=undefined_label),
+    ]
 
 
 def plot_region(region, r):
@@ -102,29 +113,37 @@ def plot_region(region, r):
     ax1.contour(X, Z, arrays["w_H"], levels=[0.0], colors="k", linewidths=1.5)
     ax1.contour(X, Z, arrays["w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
     theta = region["theta"]
-    camera, = ax1.plot([r * np.sin(theta)], [-r * np.cos(theta)], "ks", label="camera")
-    goal, = ax1.plot([0.0], [0.0], "k*", label="goal")
-    w_H_line, = ax1.plot([], [], "k-", label="w_H = 0: the lower end in the camera's plane")
-    w_J_line, = ax1.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
+    (camera,) = ax1.plot([r * np.sin(theta)], [-r * np.cos(theta)], "ks", label="camera")
+    (goal,) = ax1.plot([0.0], [0.0], "k*", label="goal")
+    (w_H_line,) = ax1.plot([], [], "k-", label="w_H = 0: the lower end in the camera's plane")
+    (w_J_line,) = ax1.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
     ax1.set_aspect("equal")
     ax1.set_xlabel("X [m]")
     ax1.set_ylabel("Z [m]")
-    ax1.set_title(f"eigenvalues of J_pers pinv(J_weak) > 0 (green)\n"
-                  f"Y = {region['xz_height_Y']} m, tilt (dalpha, dbeta) = {tuple(region['xz_tilt'])}")
-    ax1.legend(handles=[camera, goal, w_H_line, w_J_line]
-               + _region_patches("undefined: w_H <= 0 (behind the camera) or w_J = 0"),
-               fontsize=6.5, loc="upper left", framealpha=0.9)
+    ax1.set_title(
+        f"eigenvalues of J_pers pinv(J_weak) > 0 (green)\n"
+        f"Y = {region['xz_height_Y']} m, tilt (dalpha, dbeta) = {tuple(region['xz_tilt'])}"
+    )
+    ax1.legend(
+        handles=[camera, goal, w_H_line, w_J_line]
+        + _region_patches("undefined: w_H <= 0 (behind the camera) or w_J = 0"),
+        fontsize=6.5,
+        loc="upper left",
+        framealpha=0.9,
+    )
     T, H = np.meshgrid(arrays["tilts"], arrays["heights"])
     positive = np.where(np.isfinite(arrays["yt"]), (arrays["yt"] > 0).astype(float), np.nan)
     ax2.contourf(T, H, positive, levels=[-0.5, 0.5, 1.5], colors=[GROWS, DECAYS])
     ax2.contour(T, H, arrays["yt_w_J"], levels=[0.0], colors="b", linewidths=1.5, linestyles="--")
-    w_J_line, = ax2.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
-    ax2.legend(handles=[w_J_line] + _region_patches(
-                   "undefined (grey dots on w_J = 0): i_alpha = (...) / w_J has no value"),
-               fontsize=6.5, loc="upper right", framealpha=0.9)
+    (w_J_line,) = ax2.plot([], [], "b--", label="w_J = 0: the rod's image horizontal")
+    ax2.legend(
+        handles=[w_J_line] + _region_patches("undefined (grey dots on w_J = 0): i_alpha = (...) / w_J has no value"),
+        fontsize=6.5,
+        loc="upper right",
+        framealpha=0.9,
+    )
     ax2.set_xlabel("rod tilt towards the camera  t = dalpha sin th - dbeta cos th")
     ax2.set_ylabel("height Y of the lower endpoint [m]")
-    ax2.set_title("at X = Z = 0: decay region over height and tilt\n"
-                  "(red: w_J < 0, the slope's gain w_H / w_J < 0)")
+    ax2.set_title("at X = Z = 0: decay region over height and tilt\n(red: w_J < 0, the slope's gain w_H / w_J < 0)")
     fig.tight_layout()
     return fig

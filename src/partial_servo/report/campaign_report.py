@@ -24,8 +24,8 @@ import os
 import numpy as np
 
 from partial_servo.campaign.runner import TABLE, read_table
-from partial_servo.report.canvas import save_png, subplots
 from partial_servo.output_folders import add_to_manifest, staged_file
+from partial_servo.report.canvas import save_png, subplots
 
 Z95 = 1.959963984540054
 BINS = 5
@@ -48,7 +48,7 @@ def mcnemar_exact(only_first, only_second):
     if n == 0:
         return 1.0
     k = min(only_first, only_second)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
     return min(1.0, 2.0 * tail)
 
 
@@ -69,11 +69,20 @@ def variant_statistics(rows):
     successes = [r for r in ran if r["status"] == "ok" and _flag(r["converged"])]
     looks = np.array([_float(r["looks"]) for r in successes])
     stats = {
-        "trials": len(ran), "successes": len(successes),
+        "trials": len(ran),
+        "successes": len(successes),
         "success_rate": len(successes) / len(ran) if ran else None,
         "success_ci95": wilson_interval(len(successes), len(ran)),
-        "looks": ({"median": float(np.median(looks)), "p90": float(np.percentile(looks, 90)),
-                   "p95": float(np.percentile(looks, 95)), "max": float(np.max(looks))} if looks.size else None),
+        "looks": (
+            {
+                "median": float(np.median(looks)),
+                "p90": float(np.percentile(looks, 90)),
+                "p95": float(np.percentile(looks, 95)),
+                "max": float(np.max(looks)),
+            }
+            if looks.size
+            else None
+        ),
         "crashes": sum(r["status"] == "crash" for r in rows),
         "nan_results": sum(r["status"] == "nan" for r in rows),
         "refusals": sum(r["status"] == "refused" for r in rows),
@@ -96,8 +105,12 @@ def paired_statistics(by_variant, first, second):
     difference = np.array([_float(a[t]["looks"]) - _float(b[t]["looks"]) for t in both])
     n = len(common)
     return {
-        "first": first, "second": second, "trials": n, "both_succeeded": len(both),
-        "only_first": only_a, "only_second": only_b,
+        "first": first,
+        "second": second,
+        "trials": n,
+        "both_succeeded": len(both),
+        "only_first": only_a,
+        "only_second": only_b,
         "success_rate_difference": (only_a - only_b) / n if n else None,
         "mcnemar_p": mcnemar_exact(only_a, only_b),
         "looks_difference_median": float(np.median(difference)) if difference.size else None,
@@ -123,47 +136,72 @@ def campaign_report(campaign, out):
     failures = []
     for r in rows:
         if r["status"] in ("crash", "nan") or (r["status"] == "ok" and not _flag(r["converged"])):
-            failures.append({"trial": int(r["trial"]), "variant": r["variant"], "status": r["status"],
-                             "error": r["error"],
-                             "reproducer": reproducer(campaign.scenario_path, r, list(campaign.distributions),
-                                                      campaign.variants[r["variant"]])})
+            failures.append(
+                {
+                    "trial": int(r["trial"]),
+                    "variant": r["variant"],
+                    "status": r["status"],
+                    "error": r["error"],
+                    "reproducer": reproducer(
+                        campaign.scenario_path, r, list(campaign.distributions), campaign.variants[r["variant"]]
+                    ),
+                }
+            )
     return {
-        "campaign": os.path.relpath(campaign.path), "scenario": os.path.relpath(campaign.scenario_path),
-        "seed": campaign.seed, "trials": campaign.trials, "runs": len(rows),
+        "campaign": os.path.relpath(campaign.path),
+        "scenario": os.path.relpath(campaign.scenario_path),
+        "seed": campaign.seed,
+        "trials": campaign.trials,
+        "runs": len(rows),
         "complete": len(rows) == campaign.trials * len(names),
         "variants": {name: variant_statistics(by_variant[name]) for name in names},
-        "paired": [paired_statistics(by_variant, a, b) for i, a in enumerate(names) for b in names[i + 1:]],
+        "paired": [paired_statistics(by_variant, a, b) for i, a in enumerate(names) for b in names[i + 1 :]],
         "failures": failures,
     }
 
 
 def _markdown(report):
-    lines = [f"# Campaign {report['campaign']}", "",
-             f"Base scenario `{report['scenario']}`, seed {report['seed']}, {report['trials']} trials, "
-             f"{report['runs']} runs{'' if report['complete'] else ' (incomplete: rerun the command to resume)'}.",
-             "", "| variant | trials | successes | success rate | 95 % CI | looks median | p90 | p95 | max | crashes | NaN | refused |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# Campaign {report['campaign']}",
+        "",
+        f"Base scenario `{report['scenario']}`, seed {report['seed']}, {report['trials']} trials, "
+        f"{report['runs']} runs{'' if report['complete'] else ' (incomplete: rerun the command to resume)'}.",
+        "",
+        "| variant | trials | successes | success rate | 95 % CI | looks median | p90 | p95 | max | crashes | NaN "
+        "| refused |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, s in report["variants"].items():
         looks = s["looks"] or {}
         rate = "-" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f} %"
         low, high = s["success_ci95"]
-        lines.append(f"| {name} | {s['trials']} | {s['successes']} | {rate} | [{100 * low:.1f}, {100 * high:.1f}] % | "
-                     + " | ".join(f"{looks[k]:g}" if k in looks else "-" for k in ("median", "p90", "p95", "max"))
-                     + f" | {s['crashes']} | {s['nan_results']} | {s['refusals']} |")
+        lines.append(
+            f"| {name} | {s['trials']} | {s['successes']} | {rate} | [{100 * low:.1f}, {100 * high:.1f}] % | "
+            + " | ".join(f"{looks[k]:g}" if k in looks else "-" for k in ("median", "p90", "p95", "max"))
+            + f" | {s['crashes']} | {s['nan_results']} | {s['refusals']} |"
+        )
     if report["paired"]:
-        lines += ["", "Paired (same draws): solved by both / only the first / only the second, McNemar's exact p, "
-                      "and the median paired difference of looks (first - second) where both converged.", "",
-                  "| first | second | both | only first | only second | p | looks difference (median) |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "Paired (same draws): solved by both / only the first / only the second, McNemar's exact p, "
+            "and the median paired difference of looks (first - second) where both converged.",
+            "",
+            "| first | second | both | only first | only second | p | looks difference (median) |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for p in report["paired"]:
             median = "-" if p["looks_difference_median"] is None else f"{p['looks_difference_median']:g}"
-            lines.append(f"| {p['first']} | {p['second']} | {p['both_succeeded']} | {p['only_first']} | "
-                         f"{p['only_second']} | {p['mcnemar_p']:.3g} | {median} |")
+            lines.append(
+                f"| {p['first']} | {p['second']} | {p['both_succeeded']} | {p['only_first']} | "
+                f"{p['only_second']} | {p['mcnemar_p']:.3g} | {median} |"
+            )
     lines += ["", f"## Failures ({len(report['failures'])})", ""]
     for f in report["failures"][:50]:
         why = f" ({f['error']})" if f["error"] else ""
-        lines.append(f"- trial {f['trial']}, {f['variant']}: {f['status'] if f['status'] != 'ok' else 'not converged'}"
-                     f"{why}: `{f['reproducer']}`")
+        lines.append(
+            f"- trial {f['trial']}, {f['variant']}: {f['status'] if f['status'] != 'ok' else 'not converged'}"
+            f"{why}: `{f['reproducer']}`"
+        )
     if len(report["failures"]) > 50:
         lines.append(f"- ... and {len(report['failures']) - 50} more in report.json")
     return "\n".join(lines) + "\n"
@@ -171,6 +209,7 @@ def _markdown(report):
 
 def _scalar_columns(campaign, rows):
     """(label, values) of every drawn scalar and vector component, as floats."""
+
     def decode(text):
         try:
             return json.loads(text) if text else math.nan
@@ -280,11 +319,12 @@ def write_campaign_report(campaign, out):
     rows, _ = read_table(os.path.join(out, TABLE))
     rows = [r for r in rows if int(r["trial"]) < campaign.trials]
     by_variant = {name: [r for r in rows if r["variant"] == name] for name in campaign.variants}
-    for stem, fig in (("looks_cdf", plot_looks_cdf(report, by_variant)),
-                      ("by_parameter", plot_by_parameter(campaign, by_variant)),
-                      ("failures", plot_failures(report))):
+    for stem, fig in (
+        ("looks_cdf", plot_looks_cdf(report, by_variant)),
+        ("by_parameter", plot_by_parameter(campaign, by_variant)),
+        ("failures", plot_failures(report)),
+    ):
         with staged_file(os.path.join(out, f"{stem}.png")) as path:
             save_png(fig, path)
-    add_to_manifest(out, "campaign", ["report.json", "report.md", "looks_cdf.png", "by_parameter.png",
-                                      "failures.png"])
+    add_to_manifest(out, "campaign", ["report.json", "report.md", "looks_cdf.png", "by_parameter.png", "failures.png"])
     return report

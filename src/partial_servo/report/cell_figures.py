@@ -57,8 +57,15 @@ def plot_views(views, scenario):
         for segment, colour in ((m.rod, "yellow"), (m.pipe, "cyan")):
             if segment is None:
                 continue
-            ax.plot(segment.points[:, 1], segment.points[:, 0], "o", color=colour, markersize=4,
-                    markeredgecolor="k", label="crossing points" if colour == "yellow" else None)
+            ax.plot(
+                segment.points[:, 1],
+                segment.points[:, 0],
+                "o",
+                color=colour,
+                markersize=4,
+                markeredgecolor="k",
+                label="crossing points" if colour == "yellow" else None,
+            )
             v = np.array([segment.first_row, segment.last_row + 1.0])
             ax.plot(segment.u_at(v), v, "-", color=colour, linewidth=1.2)
         for row in range(task.line_spacing // 2, task.height, task.line_spacing):
@@ -70,9 +77,17 @@ def plot_views(views, scenario):
         ax.set_title(f"step {j} ({name}): E = {np.round(m.E, 3).tolist()}", fontsize=9)
         if not m.valid:
             reason = getattr(m, "reason", "")
-            ax.text(0.5, 0.5, "no measurement in this image" + (f":\n{reason}" if reason else ""),
-                    transform=ax.transAxes, ha="center", va="center", color="w", fontsize=9,
-                    bbox={"facecolor": "k", "alpha": 0.5})
+            ax.text(
+                0.5,
+                0.5,
+                "no measurement in this image" + (f":\n{reason}" if reason else ""),
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="w",
+                fontsize=9,
+                bbox={"facecolor": "k", "alpha": 0.5},
+            )
         ax.set_xlim(0, task.width)
         ax.set_ylim(task.height, 0)
         ax.set_xlabel("u [px]")
@@ -110,15 +125,22 @@ def plot_image_errors(record):
     title = "image errors from the rendered images"
     touched = np.flatnonzero(record.extra.get("contact_force_n", np.zeros(record.step.size)) > 0.0)
     if touched.size:
-        title += (f"\ncontact at {touched.size} steps (max {summary.get('max_contact_force_n', 0.0):.1f} N)"
-                  + (", jammed" if summary.get("jammed") else ""))
+        title += f"\ncontact at {touched.size} steps (max {summary.get('max_contact_force_n', 0.0):.1f} N)" + (
+            ", jammed" if summary.get("jammed") else ""
+        )
     else:
         title += "\nno contact"
     fig = plot_image_error(record, title=title)
     for axis in fig.axes:
         for index, j in enumerate(touched):
-            axis.axvspan(record.step[j] - 0.5, record.step[j] + 0.5, color="orange", alpha=0.35, linewidth=0,
-                         label="contact" if index == 0 else None)
+            axis.axvspan(
+                record.step[j] - 0.5,
+                record.step[j] + 0.5,
+                color="orange",
+                alpha=0.35,
+                linewidth=0,
+                label="contact" if index == 0 else None,
+            )
     if touched.size:
         fig.axes[0].legend(fontsize=8)
     return fig
@@ -128,6 +150,8 @@ def cell_figures(record):
     """The cell's figures {file stem: Figure}; the stems are public file names. Renders
     :data:`FIGURE_RENDERS` extra images (the first and last step)."""
     views = render_views(record, [0, record.step.size - 1])
-    return {"fig9_images": plot_views(views, record.scenario),
-            "fig10_trajectory": plot_trajectory(record),
-            "fig11_image_errors": plot_image_errors(record)}
+    return {
+        "fig9_images": plot_views(views, record.scenario),
+        "fig10_trajectory": plot_trajectory(record),
+        "fig11_image_errors": plot_image_errors(record),
+    }

@@ -13,8 +13,8 @@ import os
 import shutil
 import subprocess
 
-from partial_servo.pipeline import build
 from partial_servo.output_folders import OutputPathError, check_output_file, staged_file
+from partial_servo.pipeline import build
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)
@@ -55,8 +55,10 @@ def check_draw_paths(out_path, force=False):
     if dot_path != out_path:
         check_output_file(dot_path, "--out (its .dot file)")
         if os.path.lexists(dot_path) and not force and not _written_by_draw(dot_path):
-            raise OutputPathError(f"--out {out_path}: its .dot file {dot_path} exists and was not written by "
-                                  "partial-servo draw; move it, or add --force to replace it")
+            raise OutputPathError(
+                f"--out {out_path}: its .dot file {dot_path} exists and was not written by "
+                "partial-servo draw; move it, or add --force to replace it"
+            )
 
 
 def draw(scenario, out_path, max_depth=1, force=False):
@@ -78,13 +80,16 @@ def draw(scenario, out_path, max_depth=1, force=False):
             stream.write(dot_text)
         if extension != "dot" and dot is not None:
             with staged_file(out_path) as picture_temp:
-                result = subprocess.run([dot, f"-T{extension}", dot_temp, "-o", picture_temp],
-                                        capture_output=True, text=True)
+                result = subprocess.run(
+                    [dot, f"-T{extension}", dot_temp, "-o", picture_temp], capture_output=True, text=True
+                )
                 if result.returncode != 0:
                     detail = " ".join((result.stderr or "").split()) or f"exit status {result.returncode}"
                     raise ScenarioError(f"Graphviz's dot could not render {out_path}: {detail}")
             written.append(out_path)
     if extension != "dot" and dot is None:
-        raise ScenarioError(f"Graphviz's dot is not installed (Debian: apt install graphviz); wrote only "
-                            f"{dot_path} (--out a .dot file draws only the description)")
+        raise ScenarioError(
+            f"Graphviz's dot is not installed (Debian: apt install graphviz); wrote only "
+            f"{dot_path} (--out a .dot file draws only the description)"
+        )
     return written

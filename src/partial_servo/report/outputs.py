@@ -28,14 +28,23 @@ from partial_servo.scenario import InsertionCell, scenario_as_dict
 _logger = logging.getLogger(__name__)
 
 # The names of the task's errors (RunRecord.errors()) in summary.json.
-FINAL_ERROR_KEYS = {"distance": "final_distance", "position": "final_position_error_m",
-                    "angle_deg": "final_angle_error_deg", "translation": "final_translation_error_m",
-                    "rotation": "final_rotation_error_rad"}
+FINAL_ERROR_KEYS = {
+    "distance": "final_distance",
+    "position": "final_position_error_m",
+    "angle_deg": "final_angle_error_deg",
+    "translation": "final_translation_error_m",
+    "rotation": "final_rotation_error_rad",
+}
 
 # trajectory.csv's columns of the per-row extras (RunRecord.extra) that have one value per row,
 # named with their units; other one-value extras keep their own name.
-EXTRA_COLUMNS = {"table_angle": "table_angle", "stage": "stage", "depth": "depth_m",
-                 "axis_offset": "axis_offset_m", "angle_deg": "angle_deg"}
+EXTRA_COLUMNS = {
+    "table_angle": "table_angle",
+    "stage": "stage",
+    "depth": "depth_m",
+    "axis_offset": "axis_offset_m",
+    "angle_deg": "angle_deg",
+}
 
 
 def _is_cell(scenario):
@@ -50,8 +59,7 @@ def _theorem1(record):
         jacobians = controller_jacobians(record)
         pose_size = record.scenario.task.maths.pose_size
         report = theorem1_report(jacobians, pose_size)
-        values = (block_margins(jacobians, report["block_length"], pose_size) if report["block_length"]
-                  else np.array([]))
+        values = block_margins(jacobians, report["block_length"], pose_size) if report["block_length"] else np.array([])
         cached = (report, values)
         record._theorem1_cache = cached
     return cached
@@ -60,10 +68,10 @@ def _theorem1(record):
 def summarise(record, figure_renders=0):
     """The summary of one run as a plain-JSON dictionary (summary.json).
 
-    Every task: the task's kind (its YAML tag's name), converged, steps, travel, the final image and pose errors, the unmeasurable
-    steps, the timing, Theorem 1's report and the resolved scenario; the task's final true
-    errors (``final_distance``, or ``final_position_error_m`` and ``final_angle_error_deg``);
-    fixed cameras: ``camera_available_fraction``; and the task's own entries
+    Every task: the task's kind (its YAML tag's name), converged, steps, travel, the final image
+    and pose errors, the unmeasurable steps, the timing, Theorem 1's report and the resolved
+    scenario; the task's final true errors (``final_distance``, or ``final_position_error_m``
+    and ``final_angle_error_deg``); fixed cameras: ``camera_available_fraction``; and the task's own entries
     (``record.summary``: the cell's ``inserted``, ``insertion_step``, ...).
     """
     scenario = record.scenario
@@ -104,8 +112,7 @@ def camera_suffixes(scenario):
 
 def error_labels(scenario):
     """Names of the image-error components (per camera for fixed cameras)."""
-    return [f"{label}{suffix}" for suffix in camera_suffixes(scenario)
-            for label in scenario.task.maths.error_labels]
+    return [f"{label}{suffix}" for suffix in camera_suffixes(scenario) for label in scenario.task.maths.error_labels]
 
 
 def _extra_columns(extra):
@@ -120,11 +127,17 @@ def trajectory_columns(scenario, extra=None):
     suffixes = camera_suffixes(scenario)
     pose_labels = scenario.task.maths.pose_labels
     angles = scenario.camera_on_circle
-    return (["step"] + ([f"theta{s}" for s in suffixes] if angles else [])
-            + [f"E_{label}" for label in error_labels(scenario)]
-            + [f"P_{label}" for label in pose_labels] + [f"dP_{label}" for label in pose_labels]
-            + (["camera_step"] if angles else []) + [f"valid{s}" for s in suffixes] + ["block_margin"]
-            + [name for name, _ in _extra_columns(extra or {})])
+    return (
+        ["step"]
+        + ([f"theta{s}" for s in suffixes] if angles else [])
+        + [f"E_{label}" for label in error_labels(scenario)]
+        + [f"P_{label}" for label in pose_labels]
+        + [f"dP_{label}" for label in pose_labels]
+        + (["camera_step"] if angles else [])
+        + [f"valid{s}" for s in suffixes]
+        + ["block_margin"]
+        + [name for name, _ in _extra_columns(extra or {})]
+    )
 
 
 def _cell(value):
@@ -155,12 +168,17 @@ def write_trajectory(record, path):
         valid = record.valid.reshape(record.step.size, -1)
         angles = record.scenario.camera_on_circle
         for j in range(record.step.size):
-            writer.writerow([int(record.step[j])] + ([repr(float(v)) for v in theta[j]] if angles else [])
-                            + [repr(float(v)) for v in record.image_error[j]]
-                            + [repr(float(v)) for v in record.pose_error[j]]
-                            + [repr(float(v)) for v in record.move[j]]
-                            + ([repr(float(record.camera_step[j]))] if angles else []) + [int(v) for v in valid[j]]
-                            + [margins.get(j, "")] + [_cell(record.extra[key][j]) for _, key in extras])
+            writer.writerow(
+                [int(record.step[j])]
+                + ([repr(float(v)) for v in theta[j]] if angles else [])
+                + [repr(float(v)) for v in record.image_error[j]]
+                + [repr(float(v)) for v in record.pose_error[j]]
+                + [repr(float(v)) for v in record.move[j]]
+                + ([repr(float(record.camera_step[j]))] if angles else [])
+                + [int(v) for v in valid[j]]
+                + [margins.get(j, "")]
+                + [_cell(record.extra[key][j]) for _, key in extras]
+            )
 
 
 @contextlib.contextmanager
@@ -257,14 +275,24 @@ def _write_sweep(param, values, records, out_dir, row_records):
         for value, record in zip(values, records):
             writer.writerow([repr(value), record.steps, repr(record.travel), int(record.converged)])
     max_steps = records[0].scenario.stop.max_steps if records else 0
-    save_figure(plot_sweep(param, values, [r.steps for r in records], [r.travel for r in records],
-                           [r.converged for r in records], max_steps),
-                os.path.join(out_dir, "fig4.png"))
+    save_figure(
+        plot_sweep(
+            param,
+            values,
+            [r.steps for r in records],
+            [r.travel for r in records],
+            [r.converged for r in records],
+            max_steps,
+        ),
+        os.path.join(out_dir, "fig4.png"),
+    )
     if row_records:
         label = param.split(".")[-1]
         rows = plot_rows if row_records[0].scenario.camera_on_circle else plot_point_feature_rows
-        save_figure(rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
-                    os.path.join(out_dir, "fig5.png"))
+        save_figure(
+            rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
+            os.path.join(out_dir, "fig5.png"),
+        )
 
 
 def write_analysis(result, region, out_dir, force=False):
@@ -278,8 +306,12 @@ def write_analysis(result, region, out_dir, force=False):
 
 
 def _write_analysis(result, region, out_dir):
-    from partial_servo.report.analysis_figures import (plot_calibration, plot_cycle_camera_step, plot_cycle_lambda,
-                                                       plot_region)
+    from partial_servo.report.analysis_figures import (
+        plot_calibration,
+        plot_cycle_camera_step,
+        plot_cycle_lambda,
+        plot_region,
+    )
 
     with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)
@@ -287,8 +319,7 @@ def _write_analysis(result, region, out_dir):
     if "compare_cycle" in result:
         cycles = {result["compare_cycle"]["task"]: result["compare_cycle"], **cycles}
     save_figure(plot_cycle_lambda(cycles), os.path.join(out_dir, "cycle_lambda.png"))
-    save_figure(plot_cycle_camera_step(result["cycle"], result["task"]),
-                os.path.join(out_dir, "cycle_camera_step.png"))
+    save_figure(plot_cycle_camera_step(result["cycle"], result["task"]), os.path.join(out_dir, "cycle_camera_step.png"))
     save_figure(plot_calibration(result["calibration"]), os.path.join(out_dir, "calibration.png"))
     if region is not None:
         save_figure(plot_region(region, result["r"]), os.path.join(out_dir, "region.png"))

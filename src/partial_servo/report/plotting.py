@@ -25,8 +25,9 @@ def _error_labels(scenario):
     labels = scenario.task.maths.error_labels
     if scenario.moving_camera:
         return [UNITS.get(label, label) for label in labels]
-    return [f"{UNITS.get(label, label)}\ncamera {i + 1}" for i in range(len(scenario.camera_angles))
-            for label in labels]
+    return [
+        f"{UNITS.get(label, label)}\ncamera {i + 1}" for i in range(len(scenario.camera_angles)) for label in labels
+    ]
 
 
 def _policy_name(scenario):
@@ -52,8 +53,7 @@ def plot_image_error(record, ax=None, title=None):
     unmeasurable step leaves a gap, marked by a grey x on the zero line."""
     labels = _error_labels(record.scenario)
     if ax is None:
-        fig, axes = subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True,
-                                 squeeze=False)
+        fig, axes = subplots(len(labels), 1, figsize=(6.6, 1.9 + 1.7 * len(labels)), sharex=True, squeeze=False)
         axes = axes[:, 0]
     else:
         fig, axes = ax.figure, [ax]
@@ -67,8 +67,14 @@ def plot_image_error(record, ax=None, title=None):
         axis.axhline(0.0, color="0.6", linewidth=0.8)
         if np.any(missing):
             gaps = True
-            axis.plot(record.step[missing], np.zeros(int(np.sum(missing))), "x", color="0.45", markersize=4,
-                      label="occluded / not measured")
+            axis.plot(
+                record.step[missing],
+                np.zeros(int(np.sum(missing))),
+                "x",
+                color="0.45",
+                markersize=4,
+                label="occluded / not measured",
+            )
         if start is not None:
             axis.axvline(start, color="r", linestyle="--", linewidth=0.8, label="insertion starts")
         axis.set_ylabel(labels[index])
@@ -87,19 +93,19 @@ def plot_camera_angle(record, ax=None):
     """Camera angle theta [rad] against step; time sharing's target switches as vertical lines;
     the turntable joint's angle too where the run logged it (``record.extra["table_angle"]``)."""
     own = ax is None
-    fig, ax = (subplots(figsize=(6.4, 3.2)) if own else (ax.figure, ax))
+    fig, ax = subplots(figsize=(6.4, 3.2)) if own else (ax.figure, ax)
     scenario = record.scenario
     table_angle = record.extra.get("table_angle")
-    ax.plot(record.step, record.theta, ".-", markersize=3,
-            label="commanded" if table_angle is not None else None)
+    ax.plot(record.step, record.theta, ".-", markersize=3, label="commanded" if table_angle is not None else None)
     if table_angle is not None:
         ax.plot(record.step, table_angle, "-", linewidth=0.8, label="table joint")
         ax.legend(fontsize=8)
     ax.set_xlabel("step j")
     ax.set_ylabel("camera angle theta [rad]")
     ax.grid(True, alpha=0.3)
-    switches = (scenario.moving_camera and scenario.policy.name == "time_sharing"
-                and len(scenario.task.maths.subtasks) > 1)
+    switches = (
+        scenario.moving_camera and scenario.policy.name == "time_sharing" and len(scenario.task.maths.subtasks) > 1
+    )
     if switches:
         period = scenario.policy.switch_period
         for start in range(period, int(record.step[-1]) + 1, period):
@@ -114,18 +120,22 @@ def plot_camera_angle(record, ax=None):
 
 def plot_path_2d(record, ax=None):
     """Path of the point P in the (X, Z) plane, with the camera's optical axis at start and end."""
-    fig, ax = (subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax))
+    fig, ax = subplots(figsize=(5.0, 5.0)) if ax is None else (ax.figure, ax)
     P = record.pose_error
     theta = record.theta[:, 0]
     ax.plot(P[:, 0], P[:, 1], ".-", markersize=3, label="path P_j")
     ax.plot([0.0], [0.0], "k*", markersize=10, label="goal P_d")
     ax.plot(P[0, 0], P[0, 1], "go", label="start")
     extent = 1.1 * float(np.max(np.abs(P))) + 1e-9
-    for angle, style, name in ((theta[0], "g--", "optical axis, first"),
-                               (theta[-1], "r--", "optical axis, last")):
+    for angle, style, name in ((theta[0], "g--", "optical axis, first"), (theta[-1], "r--", "optical axis, last")):
         # The optical axis through the goal: direction (-sin th, cos th) in (X, Z).
-        ax.plot([extent * np.sin(angle), -extent * np.sin(angle)],
-                [-extent * np.cos(angle), extent * np.cos(angle)], style, linewidth=0.8, label=name)
+        ax.plot(
+            [extent * np.sin(angle), -extent * np.sin(angle)],
+            [-extent * np.cos(angle), extent * np.cos(angle)],
+            style,
+            linewidth=0.8,
+            label=name,
+        )
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-extent, extent)
     ax.set_aspect("equal")
@@ -175,12 +185,20 @@ def plot_subtask_errors(record):
     tiny = 1e-12
     ax_position.semilogy(record.step, np.linalg.norm(P[:, [0, 2]], axis=1) + tiny, label="|(X, Z)| (endpoint subtask)")
     ax_position.semilogy(record.step, np.abs(P[:, 1]) + tiny, label="|Y| (fully observed)")
-    ax_position.axhline(record.scenario.stop.eps, color="0.5", linestyle=":",
-                        label=f"position tolerance stop.eps = {record.scenario.stop.eps:g} m")
+    ax_position.axhline(
+        record.scenario.stop.eps,
+        color="0.5",
+        linestyle=":",
+        label=f"position tolerance stop.eps = {record.scenario.stop.eps:g} m",
+    )
     ax_position.set_ylabel("position error [m]")
     ax_position.set_title("subtask errors (true pose)")
-    ax_slope.semilogy(record.step, np.linalg.norm(P[:, 3:5], axis=1) + tiny, color="C2",
-                      label="|(alpha - alpha_d, beta - beta_d)| (slope subtask)")
+    ax_slope.semilogy(
+        record.step,
+        np.linalg.norm(P[:, 3:5], axis=1) + tiny,
+        color="C2",
+        label="|(alpha - alpha_d, beta - beta_d)| (slope subtask)",
+    )
     ax_slope.set_ylabel("slope error [1] (dimensionless)")
     ax_slope.set_xlabel("step j")
     for ax in (ax_position, ax_slope):
@@ -194,8 +212,15 @@ def plot_availability(record):
     """Which of the fixed cameras measured at each step."""
     valid = record.valid.reshape(record.step.size, -1)
     fig, ax = subplots(figsize=(6.4, 1.6 + 0.5 * valid.shape[1]))
-    ax.imshow(valid.T, aspect="auto", interpolation="nearest", cmap="Greens", vmin=0, vmax=1,
-              extent=(-0.5, record.step.size - 0.5, valid.shape[1] + 0.5, 0.5))
+    ax.imshow(
+        valid.T,
+        aspect="auto",
+        interpolation="nearest",
+        cmap="Greens",
+        vmin=0,
+        vmax=1,
+        extent=(-0.5, record.step.size - 0.5, valid.shape[1] + 0.5, 0.5),
+    )
     ax.set_yticks(range(1, valid.shape[1] + 1))
     ax.set_yticklabels([f"camera {i + 1} (th = {a:g})" for i, a in enumerate(record.scenario.camera_angles)])
     ax.set_xlabel("step j")
@@ -234,25 +259,45 @@ def plot_estimate(record):
     labels = scenario.task.maths.pose_labels
     fig, axes = subplots(2, 1, figsize=(7.0, 6.2), sharex=True)
     for index, label in enumerate(labels):
-        line, = axes[0].plot(record.step, record.pose_error[:, index], "-", linewidth=1.2, label=f"P_{label}")
-        axes[0].plot(record.step, record.extra[f"Phat_{label}"], "o", markersize=3.5, color=line.get_color(),
-                     markerfacecolor="none", label=f"P_hat_{label}")
+        (line,) = axes[0].plot(record.step, record.pose_error[:, index], "-", linewidth=1.2, label=f"P_{label}")
+        axes[0].plot(
+            record.step,
+            record.extra[f"Phat_{label}"],
+            "o",
+            markersize=3.5,
+            color=line.get_color(),
+            markerfacecolor="none",
+            label=f"P_hat_{label}",
+        )
     axes[0].axhline(0.0, color="0.6", linewidth=0.8)
     axes[0].set_ylabel("pose error P (lines), estimate (circles)")
     axes[0].legend(fontsize=7, ncol=2)
     axes[0].grid(True, alpha=0.3)
     axes[0].set_title("multi-view estimate (after each image)")
-    axes[1].semilogy(record.step, record.extra["covariance_trace"], ".-", markersize=4,
-                     label="trace of P's covariance [tolerance^2]")
+    axes[1].semilogy(
+        record.step, record.extra["covariance_trace"], ".-", markersize=4, label="trace of P's covariance [tolerance^2]"
+    )
     law = record.extra.get("law")
     if law is not None:
         moved = np.asarray(law) == 1
-        axes[1].semilogy(record.step[moved], record.extra["covariance_trace"][moved], "s", color="g",
-                         markersize=6, markerfacecolor="none", label="moved on the estimate")
+        axes[1].semilogy(
+            record.step[moved],
+            record.extra["covariance_trace"][moved],
+            "s",
+            color="g",
+            markersize=6,
+            markerfacecolor="none",
+            label="moved on the estimate",
+        )
     inconsistent = ~np.asarray(record.extra["consistent"], dtype=bool)
     if np.any(inconsistent):
-        axes[1].semilogy(record.step[inconsistent], record.extra["covariance_trace"][inconsistent], "rx",
-                         markersize=9, label="image failed the innovation test")
+        axes[1].semilogy(
+            record.step[inconsistent],
+            record.extra["covariance_trace"][inconsistent],
+            "rx",
+            markersize=9,
+            label="image failed the innovation test",
+        )
     axes[1].set_xlabel("step j")
     axes[1].set_ylabel("estimate spread")
     axes[1].legend(fontsize=7)
@@ -269,10 +314,20 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
     ax_travel.plot(values[converged], travel[converged], "o-", label="converged")
     ax_steps.plot(values[converged], steps[converged], "o-", label="converged")
     if np.any(~converged):
-        ax_travel.plot(values[~converged], travel[~converged], "rx", markersize=8,
-                       label=f"not converged in {max_steps} (travel so far)")
-        ax_steps.plot(values[~converged], np.full(np.sum(~converged), max_steps), "rx", markersize=8,
-                      label=f"not converged in {max_steps}")
+        ax_travel.plot(
+            values[~converged],
+            travel[~converged],
+            "rx",
+            markersize=8,
+            label=f"not converged in {max_steps} (travel so far)",
+        )
+        ax_steps.plot(
+            values[~converged],
+            np.full(np.sum(~converged), max_steps),
+            "rx",
+            markersize=8,
+            label=f"not converged in {max_steps}",
+        )
     ax_travel.set_xlabel(param)
     ax_travel.set_ylabel("travel distance [m]")
     ax_travel.set_title("(a) travel until convergence")
@@ -315,8 +370,9 @@ def plot_rows(records, row_label):
     rows_of_legend = -(-len(entries) // columns) if entries else 0
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.1 + 0.2 * rows_of_legend) / fig.get_figheight()))
     if entries:
-        fig.legend(list(entries.values()), list(entries.keys()), loc="upper center", ncol=columns,
-                   fontsize=8, frameon=False)
+        fig.legend(
+            list(entries.values()), list(entries.keys()), loc="upper center", ncol=columns, fontsize=8, frameon=False
+        )
     return fig
 
 
@@ -340,7 +396,7 @@ def plot_feature_trajectories(record):
     ax.add_patch(Rectangle((0.0, 0.0), width, height, fill=False, color="0.4", linewidth=1.0))
     for i in range(_point_count(record)):
         u, v = record.extra[f"u{i + 1}_px"], record.extra[f"v{i + 1}_px"]
-        line, = ax.plot(u, v, "-", linewidth=1.4, label=f"point {i + 1}")
+        (line,) = ax.plot(u, v, "-", linewidth=1.4, label=f"point {i + 1}")
         ax.plot(u[0], v[0], "o", color=line.get_color(), markerfacecolor="none", markersize=8)
         ax.plot(u[-1], v[-1], ".", color=line.get_color(), markersize=8)
         ax.plot(desired[i, 0], desired[i, 1], "x", color=line.get_color(), markersize=11, markeredgewidth=2)
@@ -371,8 +427,9 @@ def plot_feature_error(record):
     ax_norm.semilogy(record.step, np.maximum(record.extra["err_norm"], 1e-300), linewidth=1.4, label="|E|")
     ax_norm.axhline(stop.eps, color="0.4", linestyle=":", label=f"stop.eps = {stop.eps:g}")
     if record.converged:
-        ax_norm.axvline(record.steps, color="g", linestyle="--", linewidth=0.8,
-                        label=f"|E| < eps at step {record.steps}")
+        ax_norm.axvline(
+            record.steps, color="g", linestyle="--", linewidth=0.8, label=f"|E| < eps at step {record.steps}"
+        )
     ax_norm.set_ylabel("|E| (normalised)")
     ax_norm.set_xlabel(f"step j (t = j x {record.scenario.camera.period:g} s)")
     for ax in (ax_error, ax_norm):
@@ -456,8 +513,12 @@ def point_feature_figures(record):
     """The figures of one IBVS run: {file stem: Figure}: ``features`` (the image trajectories
     [px]), ``feature_error`` (E and |E|, log), ``velocity`` (the commanded V), ``camera_path``
     (3-D)."""
-    return {"features": plot_feature_trajectories(record), "feature_error": plot_feature_error(record),
-            "velocity": plot_camera_velocity(record), "camera_path": plot_camera_path(record)}
+    return {
+        "features": plot_feature_trajectories(record),
+        "feature_error": plot_feature_error(record),
+        "velocity": plot_camera_velocity(record),
+        "camera_path": plot_camera_path(record),
+    }
 
 
 def plot_point_feature_rows(records, row_label):

@@ -21,23 +21,44 @@ import textwrap
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
-from partial_servo.scenario.schema import (NOT_APPLICABLE, TASK_TYPES, InsertionCell, Scenario, ScenarioError,
-                                          cell_config_types)
+from partial_servo.scenario.schema import (
+    NOT_APPLICABLE,
+    TASK_TYPES,
+    InsertionCell,
+    Scenario,
+    ScenarioError,
+    cell_config_types,
+)
 
 TAGS = {f"!{cls.__name__}": cls for cls in TASK_TYPES}
 
 # The flat keys of the earlier schema, and where they live now.
 RENAMED = {
-    "lam": "controller.lam", "rank_tolerance": "controller.rank_tolerance", "p0": "task.p0",
-    "camera_step": "camera.step", "theta0": "camera.theta0", "r": "camera.r", "f": "camera.f",
-    "measurement": "camera.measurement", "pixel_noise": "camera.pixel_noise", "seed": "camera.seed",
-    "axis_offset": "camera.axis_offset", "period": "camera.period",
-    "policy": "policy.name", "first_direction": "policy.first_direction",
-    "switch_period": "policy.switch_period", "first_subtask": "policy.first_subtask",
-    "eps": "stop.eps", "position_tolerance": "stop.eps", "angle_tolerance_deg": "stop.angle_tolerance_deg",
-    "max_steps": "stop.max_steps", "plant_time_step": "task.plant.time_step",
-    "aligned_px": "task.alignment.px", "aligned_slope": "task.alignment.slope",
-    "aligned_steps": "task.alignment.steps", "aligned_span": "task.alignment.span",
+    "lam": "controller.lam",
+    "rank_tolerance": "controller.rank_tolerance",
+    "p0": "task.p0",
+    "camera_step": "camera.step",
+    "theta0": "camera.theta0",
+    "r": "camera.r",
+    "f": "camera.f",
+    "measurement": "camera.measurement",
+    "pixel_noise": "camera.pixel_noise",
+    "seed": "camera.seed",
+    "axis_offset": "camera.axis_offset",
+    "period": "camera.period",
+    "policy": "policy.name",
+    "first_direction": "policy.first_direction",
+    "switch_period": "policy.switch_period",
+    "first_subtask": "policy.first_subtask",
+    "eps": "stop.eps",
+    "position_tolerance": "stop.eps",
+    "angle_tolerance_deg": "stop.angle_tolerance_deg",
+    "max_steps": "stop.max_steps",
+    "plant_time_step": "task.plant.time_step",
+    "aligned_px": "task.alignment.px",
+    "aligned_slope": "task.alignment.slope",
+    "aligned_steps": "task.alignment.steps",
+    "aligned_span": "task.alignment.span",
 }
 
 
@@ -67,7 +88,8 @@ def _check_duplicate_keys(text, where):
                     if key.value in keys:
                         raise ScenarioError(
                             f"{where}: duplicate key {key.value!r} at line {key.start_mark.line + 1} "
-                            f"(first given at line {keys[key.value] + 1})")
+                            f"(first given at line {keys[key.value] + 1})"
+                        )
                     keys[key.value] = key.start_mark.line
                 stack.extend((key, value))
         elif isinstance(node, yaml.SequenceNode):
@@ -76,8 +98,10 @@ def _check_duplicate_keys(text, where):
 
 def _is_empty(text):
     """Nothing but blank lines, comments and document markers."""
-    return all(not line.strip() or line.lstrip().startswith("#") or line.strip() in ("---", "...")
-               for line in text.splitlines())
+    return all(
+        not line.strip() or line.lstrip().startswith("#") or line.strip() in ("---", "...")
+        for line in text.splitlines()
+    )
 
 
 def _plain(value):
@@ -129,7 +153,7 @@ def parse_overrides(overrides):
         try:
             value = yaml_load(data=f"value: {text}")["value"]
         except Exception as error:  # the yaml parser's errors are RuntimeError
-            raise ScenarioError(f"override {item!r}: cannot parse the value: {one_line(error)}")
+            raise ScenarioError(f"override {item!r}: cannot parse the value: {one_line(error)}") from None
         _merge(data, _nested(key, value))
     return data
 
@@ -179,8 +203,9 @@ def _check_keys(data, schema, where, task_type, prefix=""):
         kind = task_type if path == "task" else fields[key]
         if _fields_of(kind) is not None:
             if not isinstance(value, dict):
-                raise ScenarioError(f"{where}: {path!r} must be a mapping of its keys "
-                                    f"({', '.join(_fields_of(kind))}); got {value!r}")
+                raise ScenarioError(
+                    f"{where}: {path!r} must be a mapping of its keys ({', '.join(_fields_of(kind))}); got {value!r}"
+                )
             _check_keys(value, kind, where, task_type, path + ".")
 
 
@@ -227,22 +252,23 @@ def _typed_load(data, task_tag, defaults, where):
         message = one_line(error)
         for path, value in _leaves(data):
             try:
-                yaml_load_typed(schema=Scenario, data=_yaml_text(_nested(path, value), task_tag),
-                                defaults=defaults)
+                yaml_load_typed(schema=Scenario, data=_yaml_text(_nested(path, value), task_tag), defaults=defaults)
             except Exception as key_error:
                 message = f"key {path!r}: {one_line(key_error)}"
                 if value is None:  # yaml_load_typed's own error is a TypeError about NoneType
                     message = f"{path} must be set (got null)"
                 break
-        raise ScenarioError(f"{where}: {message}")
+        raise ScenarioError(f"{where}: {message}") from None
 
 
 def _task_tag(raw, path):
     task = raw.get("task")
     tags = ", ".join(TAGS)
     if not isinstance(task, dict) or task.get("_tag") not in TAGS:
-        raise ScenarioError(f"{path}: 'task' must be a tagged mapping, one of {tags} "
-                            f"(e.g. 'task: !RodTask {{p0: [0.05, 0.1, -0.06, 0.3, -0.2]}}')")
+        raise ScenarioError(
+            f"{path}: 'task' must be a tagged mapping, one of {tags} "
+            f"(e.g. 'task: !RodTask {{p0: [0.05, 0.1, -0.06, 0.3, -0.2]}}')"
+        )
     return task["_tag"]
 
 
@@ -261,13 +287,14 @@ def load_scenario(path, overrides=None):
     """
     text = read_text(path, "scenario")
     if _is_empty(text):
-        raise ScenarioError(f"{path}: the file is empty; a scenario needs at least "
-                            f"'task: !Tag {{...}}' (see diagrams/*.yaml)")
+        raise ScenarioError(
+            f"{path}: the file is empty; a scenario needs at least 'task: !Tag {{...}}' (see diagrams/*.yaml)"
+        )
     _check_duplicate_keys(text, path)
     try:
         raw = yaml_load(data=text)
     except Exception as error:
-        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}")
+        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)

@@ -35,7 +35,7 @@ _logger = logging.getLogger(__name__)
 # The rod held by the cell's arm (models/arm6.urdf): radius and length [m].
 CELL_ROD_RADIUS = 0.005
 CELL_PLATTER_TOP = 0.02  # [m], models/turntable.urdf
-CELL_MIN_PERIOD = 0.3    # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
+CELL_MIN_PERIOD = 0.3  # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
 CELL_ROD_LENGTH = 0.10
 
 
@@ -70,6 +70,7 @@ class PointTask:
 
     ``p0``: the initial position (X, Z) of the point [m] (the seed: (7, 7)).
     """
+
     p0: List[float] = field(default_factory=lambda: [7.0, 7.0])
 
     maths = POINT_2D
@@ -103,8 +104,9 @@ class PointTask:
 def rod_angle_error_deg(q, alpha_d, beta_d):
     """Angle [deg] between the rod's direction (alpha, 1, beta) and the pipe's, for q (..., 5)."""
     q = np.asarray(q)
-    cosine = np.sum(rod_direction(q[..., 3], q[..., 4])
-                    * rod_direction(np.asarray(alpha_d), np.asarray(beta_d)), axis=-1)
+    cosine = np.sum(
+        rod_direction(q[..., 3], q[..., 4]) * rod_direction(np.asarray(alpha_d), np.asarray(beta_d)), axis=-1
+    )
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
@@ -116,6 +118,7 @@ class RodGeometry:
 
     ``p0``: the initial P; ``rod_length``, ``pipe_length`` [m].
     """
+
     p0: List[float] = field(default_factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2])
     alpha_d: float = 0.2
     beta_d: float = -0.1
@@ -132,8 +135,9 @@ class RodGeometry:
         _finite("task.beta_d", self.beta_d)
         _finite("task.rod_length", self.rod_length)
         _finite("task.pipe_length", self.pipe_length)
-        require(self.rod_length > 0.0 and self.pipe_length > 0.0,
-                "task.rod_length and task.pipe_length must be positive")
+        require(
+            self.rod_length > 0.0 and self.pipe_length > 0.0, "task.rod_length and task.pipe_length must be positive"
+        )
 
     def goal_pose(self):
         """Absolute pose of the goal in T: the pipe's upper end and direction."""
@@ -146,8 +150,10 @@ class RodGeometry:
         """Named true errors of poses q (..., 5): ``position`` [m] of the rod's lower end from
         the pipe's upper end, ``angle_deg`` between the rod and the pipe."""
         P = np.asarray(q) - self.goal_pose()
-        return {"position": np.linalg.norm(P[..., :3], axis=-1),
-                "angle_deg": rod_angle_error_deg(q, self.alpha_d, self.beta_d)}
+        return {
+            "position": np.linalg.norm(P[..., :3], axis=-1),
+            "angle_deg": rod_angle_error_deg(q, self.alpha_d, self.beta_d),
+        }
 
     def converged(self, q, stop):
         """|(X, Y, Z)| < ``stop.eps`` and the rod-pipe angle < ``stop.angle_tolerance_deg``."""
@@ -156,8 +162,18 @@ class RodGeometry:
 
     def image_error(self, q, X_WC, camera, noise=None):
         """(E, valid) of the true pose q seen from X_WC by ``camera`` (seed eq. 8's measurements)."""
-        return rod_image_error(q, X_WC, camera.f, camera.measurement, self.alpha_d, self.beta_d,
-                               self.rod_length, self.pipe_length, (0.0, 0.0, 0.0), noise)
+        return rod_image_error(
+            q,
+            X_WC,
+            camera.f,
+            camera.measurement,
+            self.alpha_d,
+            self.beta_d,
+            self.rod_length,
+            self.pipe_length,
+            (0.0, 0.0, 0.0),
+            noise,
+        )
 
 
 @dataclass
@@ -174,16 +190,21 @@ class Occlusion:
     ``pattern``: rows of 0/1, one entry per camera, cycled step by step (overrides probability);
     ``seed``: seed of the random occlusions (step j's draw depends only on (seed, j)).
     """
+
     probability: float = 0.5
     pattern: list[list[float]] = field(default_factory=list)
     seed: int = 0
 
     def validate(self, camera_count):
-        require(self.probability is not None and 0.0 <= self.probability < 1.0,
-                f"task.occlusion.probability must lie in [0, 1); got {self.probability}")
+        require(
+            self.probability is not None and 0.0 <= self.probability < 1.0,
+            f"task.occlusion.probability must lie in [0, 1); got {self.probability}",
+        )
         for row in self.pattern:
-            require(len(row) == camera_count and all(v in (0.0, 1.0) for v in row),
-                    f"task.occlusion.pattern rows must hold one 0 or 1 per camera; got {row}")
+            require(
+                len(row) == camera_count and all(v in (0.0, 1.0) for v in row),
+                f"task.occlusion.pattern rows must hold one 0 or 1 per camera; got {row}",
+            )
         require(self.seed is not None and self.seed >= 0, f"task.occlusion.seed must be >= 0; got {self.seed}")
 
     def available(self, step_index, camera_count):
@@ -201,6 +222,7 @@ class StereoRods(RodGeometry):
 
     ``camera_angles``: theta of each fixed camera on the circle of radius camera.r [rad].
     """
+
     camera_angles: List[float] = field(default_factory=lambda: [0.0, 1.2])
     occlusion: Occlusion = field(default_factory=Occlusion)
 
@@ -224,9 +246,9 @@ class StereoRods(RodGeometry):
         size = self.maths.pose_size
         if self.occlusion.pattern:
             seen = sorted({i for row in self.occlusion.pattern for i, v in enumerate(row) if v > 0.5})
-            where = (f"task.occlusion.pattern {self.occlusion.pattern} makes "
-                     + (f"only camera(s) {', '.join(str(i + 1) for i in seen)} available" if seen
-                        else "no camera available"))
+            where = f"task.occlusion.pattern {self.occlusion.pattern} makes " + (
+                f"only camera(s) {', '.join(str(i + 1) for i in seen)} available" if seen else "no camera available"
+            )
         else:
             seen = list(range(len(self.camera_angles)))
             where = f"task.camera_angles {list(self.camera_angles)}"
@@ -244,12 +266,13 @@ class StereoRods(RodGeometry):
                 where += f" (and task.camera_angles {list(self.camera_angles)} could not either)"
         reason = ""
         if len(seen) > 1:
-            reason = ("; cameras at the same angle, or pi apart (theta and theta + pi see the same "
-                      "rows), add no rows")
-        return (f"{where}: the stacked weak-perspective Jacobian of every view the loop ever gets has "
-                f"rank {rank} < {size}, so no block of views spans the {size}-D pose space (Theorem 1)"
-                f"{reason}; the pose error along its null space is never measured and the loop cannot "
-                "converge")
+            reason = "; cameras at the same angle, or pi apart (theta and theta + pi see the same rows), add no rows"
+        return (
+            f"{where}: the stacked weak-perspective Jacobian of every view the loop ever gets has "
+            f"rank {rank} < {size}, so no block of views spans the {size}-D pose space (Theorem 1)"
+            f"{reason}; the pose error along its null space is never measured and the loop cannot "
+            "converge"
+        )
 
 
 @dataclass
@@ -258,6 +281,7 @@ class Alignment:
     ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (iy is
     not checked; the seed's loop sweeps the camera on while such a run lasts; with the
     estimating controller the estimate must agree, see :mod:`partial_servo.cell.fewest_looks`)."""
+
     px: float = 1.5
     slope: float = 0.01
     steps: int = 6
@@ -266,8 +290,10 @@ class Alignment:
     def validate(self):
         for name in ("px", "slope", "span"):
             _finite(f"task.alignment.{name}", getattr(self, name))
-        require(self.px > 0.0 and self.slope > 0.0 and self.steps >= 1 and self.span >= 0.0,
-                "task.alignment: px, slope and steps must be positive and span >= 0")
+        require(
+            self.px > 0.0 and self.slope > 0.0 and self.steps >= 1 and self.span >= 0.0,
+            "task.alignment: px, slope and steps must be positive and span >= 0",
+        )
 
 
 # The strings Drake's configs accept (checked here: Drake's own failure is a traceback).
@@ -281,32 +307,46 @@ def validate_plant_config(config, where):
     for name in ("time_step", "penetration_allowance", "stiction_tolerance", "sap_near_rigid_threshold"):
         _finite(f"{where}.{name}", getattr(config, name))
     require(config.time_step > 0.0, f"{where}.time_step must be positive (a discrete plant)")
-    require(config.penetration_allowance > 0.0 and config.stiction_tolerance > 0.0,
-            f"{where}.penetration_allowance and {where}.stiction_tolerance must be positive")
+    require(
+        config.penetration_allowance > 0.0 and config.stiction_tolerance > 0.0,
+        f"{where}.penetration_allowance and {where}.stiction_tolerance must be positive",
+    )
     require(config.sap_near_rigid_threshold >= 0.0, f"{where}.sap_near_rigid_threshold must be >= 0")
-    require(config.contact_model in CONTACT_MODELS,
-            f"{where}.contact_model must be one of {', '.join(CONTACT_MODELS)}; got {config.contact_model!r}")
-    require(config.discrete_contact_approximation in DISCRETE_CONTACT_APPROXIMATIONS,
-            f"{where}.discrete_contact_approximation must be one of "
-            f"{', '.join(repr(v) for v in DISCRETE_CONTACT_APPROXIMATIONS)}; got {config.discrete_contact_approximation!r}")
-    require(config.contact_surface_representation in CONTACT_SURFACES,
-            f"{where}.contact_surface_representation must be one of {', '.join(CONTACT_SURFACES)}")
+    require(
+        config.contact_model in CONTACT_MODELS,
+        f"{where}.contact_model must be one of {', '.join(CONTACT_MODELS)}; got {config.contact_model!r}",
+    )
+    require(
+        config.discrete_contact_approximation in DISCRETE_CONTACT_APPROXIMATIONS,
+        f"{where}.discrete_contact_approximation must be one of "
+        f"{', '.join(repr(v) for v in DISCRETE_CONTACT_APPROXIMATIONS)}; got {config.discrete_contact_approximation!r}",
+    )
+    require(
+        config.contact_surface_representation in CONTACT_SURFACES,
+        f"{where}.contact_surface_representation must be one of {', '.join(CONTACT_SURFACES)}",
+    )
 
 
 def validate_simulator_config(config):
     """Ranges of Drake's SimulatorConfig (``simulator``)."""
-    require(config.integration_scheme in GetIntegrationSchemes(),
-            f"simulator.integration_scheme must be one of {', '.join(GetIntegrationSchemes())}; "
-            f"got {config.integration_scheme!r}")
+    require(
+        config.integration_scheme in GetIntegrationSchemes(),
+        f"simulator.integration_scheme must be one of {', '.join(GetIntegrationSchemes())}; "
+        f"got {config.integration_scheme!r}",
+    )
     for name in ("max_step_size", "accuracy", "target_realtime_rate", "start_time"):
         _finite(f"simulator.{name}", getattr(config, name))
-    require(config.max_step_size > 0.0 and config.accuracy > 0.0,
-            "simulator.max_step_size and simulator.accuracy must be positive")
+    require(
+        config.max_step_size > 0.0 and config.accuracy > 0.0,
+        "simulator.max_step_size and simulator.accuracy must be positive",
+    )
     require(config.target_realtime_rate >= 0.0, "simulator.target_realtime_rate must be >= 0 (0: as fast as possible)")
     require(config.start_time == 0.0, "simulator.start_time must be 0 (step j is at time j camera.period)")
     # Drake 1.51 has this field, newer releases do not (detected by capability, not by version).
-    require(not getattr(config, "publish_every_time_step", False),
-            "simulator.publish_every_time_step must be false: the pipeline samples its loggers once per look")
+    require(
+        not getattr(config, "publish_every_time_step", False),
+        "simulator.publish_every_time_step must be false: the pipeline samples its loggers once per look",
+    )
 
 
 def cell_config_types():
@@ -359,6 +399,7 @@ class InsertionCell(RodGeometry):
     ``push_along_rod``: the insertion's vertical move follows the rod's own axis; ``plant``:
     Drake's MultibodyPlantConfig; ``visualization``: Drake's VisualizationConfig (Meshcat).
     """
+
     p0: List[float] = field(default_factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25])
     pipe_length: float = 0.12
     rod_length: float = CELL_ROD_LENGTH
@@ -375,45 +416,66 @@ class InsertionCell(RodGeometry):
     jam_force_n: float = 2.0
     insertion_push: float = 0.025
     push_along_rod: bool = True
-    plant: "MultibodyPlantConfig" = field(default_factory=_cell_plant_default)  # see cell_config_types
-    visualization: "VisualizationConfig" = field(default_factory=_cell_visualization_default)
+    plant: "MultibodyPlantConfig" = field(default_factory=_cell_plant_default)  # noqa: F821 (see cell_config_types)
+    visualization: "VisualizationConfig" = field(default_factory=_cell_visualization_default)  # noqa: F821
 
     label = "robot cell"
 
     def validate(self):
         RodGeometry.validate(self)
-        require(self.rod_length == CELL_ROD_LENGTH,
-                f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell")
-        for name in ("bore_radius", "outer_radius", "pipe_top_height", "base_distance",
-                     "goal_offset_px", "insertion_depth", "jam_force_n", "insertion_push"):
+        require(
+            self.rod_length == CELL_ROD_LENGTH,
+            f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell",
+        )
+        for name in (
+            "bore_radius",
+            "outer_radius",
+            "pipe_top_height",
+            "base_distance",
+            "goal_offset_px",
+            "insertion_depth",
+            "jam_force_n",
+            "insertion_push",
+        ):
             _finite(f"task.{name}", getattr(self, name))
-        require(64 <= self.width <= 8192 and 64 <= self.height <= 8192,
-                "task.width and task.height must lie in [64, 8192] px")
-        require(CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
-                f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below "
-                "task.outer_radius")
+        require(
+            64 <= self.width <= 8192 and 64 <= self.height <= 8192,
+            "task.width and task.height must lie in [64, 8192] px",
+        )
+        require(
+            CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
+            f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below task.outer_radius",
+        )
         tilt = math.atan(math.hypot(self.alpha_d, self.beta_d))
         lowest = self.pipe_top_height - self.pipe_length * math.cos(tilt) - self.outer_radius * math.sin(tilt)
-        require(lowest > CELL_PLATTER_TOP + 0.01,
-                f"the pipe's lowest point ({lowest:.3f} m) must clear the turntable's platter (top at "
-                f"{CELL_PLATTER_TOP} m) by 10 mm: raise task.pipe_top_height or shorten task.pipe_length")
+        require(
+            lowest > CELL_PLATTER_TOP + 0.01,
+            f"the pipe's lowest point ({lowest:.3f} m) must clear the turntable's platter (top at "
+            f"{CELL_PLATTER_TOP} m) by 10 mm: raise task.pipe_top_height or shorten task.pipe_length",
+        )
         require(self.line_spacing >= 2, "task.line_spacing must be at least 2 px")
         require(self.goal_offset_px > 0.0, "task.goal_offset_px must be positive")
         self.alignment.validate()
-        require(0.0 < self.insertion_depth < self.pipe_length,
-                "task.insertion_depth must lie between 0 and the pipe's length")
+        require(
+            0.0 < self.insertion_depth < self.pipe_length,
+            "task.insertion_depth must lie between 0 and the pipe's length",
+        )
         require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
         require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
         require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
         validate_plant_config(self.plant, "task.plant")
-        require(self.plant.contact_model != "hydroelastic",
-                "task.plant.contact_model: the cell's arm links and platter have point-contact shapes only; "
-                "use point (the default) or hydroelastic_with_fallback (the rod and the pipe hydroelastic)")
+        require(
+            self.plant.contact_model != "hydroelastic",
+            "task.plant.contact_model: the cell's arm links and platter have point-contact shapes only; "
+            "use point (the default) or hydroelastic_with_fallback (the rod and the pipe hydroelastic)",
+        )
         _finite("task.visualization.publish_period", self.visualization.publish_period)
         require(self.visualization.publish_period > 0.0, "task.visualization.publish_period must be positive")
-        require(self.visualization.lcm_bus == "default",
-                "task.visualization.lcm_bus must stay 'default': the cell's visualization publishes "
-                "to Meshcat only (its LCM half goes to an in-memory bus)")
+        require(
+            self.visualization.lcm_bus == "default",
+            "task.visualization.lcm_bus must stay 'default': the cell's visualization publishes "
+            "to Meshcat only (its LCM half goes to an in-memory bus)",
+        )
 
     @property
     def clearance(self):
@@ -444,11 +506,14 @@ class IbvsPoints:
     [1/s] of V = -lam pinv(L) E (the seed's gain per step is lam dt); stop.eps the tolerance on
     |E| (normalised image units); stop.max_steps the most velocity commands.
     """
-    points: list[list[float]] = field(default_factory=lambda: [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0],
-                                                               [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])
+
+    points: list[list[float]] = field(
+        default_factory=lambda: [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]]
+    )
     desired_pose: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.75, 0.0, 0.0, 0.0])
-    p0: List[float] = field(default_factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180,
-                                                     50 * math.pi / 180])
+    p0: List[float] = field(
+        default_factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180, 50 * math.pi / 180]
+    )
     interaction: str = "current"
     principal_point: List[float] = field(default_factory=lambda: [320.0, 240.0])
     image_size: List[int] = field(default_factory=lambda: [640, 480])
@@ -462,22 +527,32 @@ class IbvsPoints:
         return ibvs.point_feature_task(len(self.points))
 
     def validate(self):
-        require(self.points is not None and 1 <= len(self.points) <= 1000,
-                "task.points must list between 1 and 1000 points")
+        require(
+            self.points is not None and 1 <= len(self.points) <= 1000, "task.points must list between 1 and 1000 points"
+        )
         for index, point in enumerate(self.points):
             _finite_list(f"task.points[{index}]", point, 3)
-        require(len({tuple(point) for point in self.points}) == len(self.points),
-                "task.points must be distinct (a repeated point repeats its rows of L)")
+        require(
+            len({tuple(point) for point in self.points}) == len(self.points),
+            "task.points must be distinct (a repeated point repeats its rows of L)",
+        )
         _finite_list("task.desired_pose", self.desired_pose, 6)
         _finite_list("task.p0", self.p0, 6)
-        require(self.interaction in ibvs.INTERACTIONS,
-                f"task.interaction must be one of {', '.join(ibvs.INTERACTIONS)}; got {self.interaction!r}")
+        require(
+            self.interaction in ibvs.INTERACTIONS,
+            f"task.interaction must be one of {', '.join(ibvs.INTERACTIONS)}; got {self.interaction!r}",
+        )
         _finite_list("task.principal_point", self.principal_point, 2)
-        require(self.image_size is not None and len(self.image_size) == 2
-                and all(isinstance(v, int) and 16 <= v <= 16384 for v in self.image_size),
-                f"task.image_size must be two whole numbers of pixels in [16, 16384]; got {self.image_size}")
-        for name, pose in (("task.desired_pose", self.goal_pose()),
-                           ("task.p0 (the initial pose is task.desired_pose + task.p0)", self.initial_pose())):
+        require(
+            self.image_size is not None
+            and len(self.image_size) == 2
+            and all(isinstance(v, int) and 16 <= v <= 16384 for v in self.image_size),
+            f"task.image_size must be two whole numbers of pixels in [16, 16384]; got {self.image_size}",
+        )
+        for name, pose in (
+            ("task.desired_pose", self.goal_pose()),
+            ("task.p0 (the initial pose is task.desired_pose + task.p0)", self.initial_pose()),
+        ):
             _, _, valid = ibvs.project_points(ibvs.camera_pose_vector(pose), self.object_points())
             require(valid, f"{name}: {self.unmeasurable} (every point needs a positive depth)")
 
@@ -529,6 +604,7 @@ class Camera:
     [px], seeded by ``seed``; ``axis_offset``: the turntable axis (x, z) in the task frame [m];
     ``period``: one look-and-move step [s] (the camera rate).
     """
+
     theta0: float = 0.0
     step: float = 0.2
     r: float = 0.35
@@ -545,11 +621,12 @@ class Camera:
         require(self.r > 0.0, f"camera.r (camera radius) must be positive; got {self.r}")
         require(self.f > 0.0, f"camera.f (focal length) must be positive; got {self.f}")
         require(0.0 <= self.step < math.pi, f"camera.step must lie in [0, pi) rad; got {self.step}")
-        require(self.measurement in MEASUREMENT_MODELS,
-                f"camera.measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {self.measurement!r}")
+        require(
+            self.measurement in MEASUREMENT_MODELS,
+            f"camera.measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {self.measurement!r}",
+        )
         require(self.pixel_noise >= 0.0, f"camera.pixel_noise must be >= 0; got {self.pixel_noise}")
-        require(self.seed is not None and 0 <= self.seed < 2**32,
-                f"camera.seed must lie in [0, 2^32); got {self.seed}")
+        require(self.seed is not None and 0 <= self.seed < 2**32, f"camera.seed must lie in [0, 2^32); got {self.seed}")
         _finite_list("camera.axis_offset", self.axis_offset, 2)
         require(self.period > 0.0, f"camera.period must be positive; got {self.period}")
 
@@ -566,26 +643,27 @@ class Controller:
     ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
     relative singular-value cut-off of pinv(J); ``lam_estimate``: lam_e, in (0, 2).
     """
+
     name: str = "jacobian"
     lam: float = 0.3
     rank_tolerance: float = DEFAULT_RANK_TOLERANCE
     lam_estimate: float = 1.0
 
     def validate(self, check_gain=True):
-        require(self.name in CONTROLLERS,
-                f"controller.name must be one of {', '.join(CONTROLLERS)}; got {self.name!r}")
+        require(self.name in CONTROLLERS, f"controller.name must be one of {', '.join(CONTROLLERS)}; got {self.name!r}")
         _finite("controller.lam", self.lam)
         _finite("controller.lam_estimate", self.lam_estimate)
-        require(0.0 < self.lam_estimate < 2.0,
-                f"controller.lam_estimate must lie in (0, 2); got {self.lam_estimate}")
+        require(0.0 < self.lam_estimate < 2.0, f"controller.lam_estimate must lie in (0, 2); got {self.lam_estimate}")
         _finite("controller.rank_tolerance", self.rank_tolerance)
         if check_gain:
-            require(0.0 < self.lam < 2.0,
-                    f"controller.lam must lie in (0, 2) for convergence (Theorem 1); got {self.lam}")
+            require(
+                0.0 < self.lam < 2.0, f"controller.lam must lie in (0, 2) for convergence (Theorem 1); got {self.lam}"
+            )
         else:
             require(self.lam > 0.0, f"controller.lam must be positive; got {self.lam}")
-        require(0.0 < self.rank_tolerance < 1.0,
-                f"controller.rank_tolerance must lie in (0, 1); got {self.rank_tolerance}")
+        require(
+            0.0 < self.rank_tolerance < 1.0, f"controller.rank_tolerance must lie in (0, 1); got {self.rank_tolerance}"
+        )
 
 
 @dataclass
@@ -593,6 +671,7 @@ class Calibration:
     """The controller's beliefs: r_hat = r (1 + r_error), f_hat = f (1 + f_error). In the robot
     cell, ``base_to_table_error`` [m] (the lateral error of the measured base-to-table distance)
     turns the believed task frame by atan(error / base distance)."""
+
     r_error: float = 0.0
     f_error: float = 0.0
     base_to_table_error: float = 0.0
@@ -624,6 +703,7 @@ class Policy:
     camera step's direction, +1 or -1; ``switch_period``: time sharing: steps between target
     switches; ``first_subtask``: time sharing's first target, ``endpoint`` or ``slope``.
     """
+
     name: str = "time_sharing"
     first_direction: float = 1.0
     switch_period: int = 10
@@ -632,14 +712,18 @@ class Policy:
     def validate(self, task):
         names = POLICIES + ("active",)
         require(self.name in names, f"policy.name must be one of {', '.join(names)}; got {self.name!r}")
-        require(self.first_direction in (1.0, -1.0),
-                f"policy.first_direction must be +1 or -1; got {self.first_direction}")
-        require(self.switch_period is not None and self.switch_period >= 1,
-                f"policy.switch_period must be at least 1; got {self.switch_period}")
+        require(
+            self.first_direction in (1.0, -1.0), f"policy.first_direction must be +1 or -1; got {self.first_direction}"
+        )
+        require(
+            self.switch_period is not None and self.switch_period >= 1,
+            f"policy.switch_period must be at least 1; got {self.switch_period}",
+        )
         names = [subtask.name for subtask in task.maths.subtasks]
-        require(self.first_subtask in names,
-                f"policy.first_subtask must be one of {', '.join(names)} for the {task.label}; "
-                f"got {self.first_subtask!r}")
+        require(
+            self.first_subtask in names,
+            f"policy.first_subtask must be one of {', '.join(names)} for the {task.label}; got {self.first_subtask!r}",
+        )
 
     def first_subtask_index(self, task):
         return [subtask.name for subtask in task.maths.subtasks].index(self.first_subtask)
@@ -662,6 +746,7 @@ class Estimator:
     ``confident_std``: the estimate moves the robot once every direction of P is known to within
     this many stop tolerances (one sigma); ``iterations``: Gauss-Newton iterations per image.
     """
+
     model: str = "perspective"
     pixel_noise: float = 0.5
     prior_position_std: float = 0.1
@@ -674,18 +759,31 @@ class Estimator:
     iterations: int = 5
 
     def validate(self):
-        require(self.model in ESTIMATOR_MODELS,
-                f"estimator.model must be one of {', '.join(ESTIMATOR_MODELS)}; got {self.model!r}")
-        for name in ("pixel_noise", "prior_position_std", "prior_slope_std", "calibration_std", "move_noise",
-                     "move_noise_abs", "confident_std"):
+        require(
+            self.model in ESTIMATOR_MODELS,
+            f"estimator.model must be one of {', '.join(ESTIMATOR_MODELS)}; got {self.model!r}",
+        )
+        for name in (
+            "pixel_noise",
+            "prior_position_std",
+            "prior_slope_std",
+            "calibration_std",
+            "move_noise",
+            "move_noise_abs",
+            "confident_std",
+        ):
             _finite(f"estimator.{name}", getattr(self, name))
         for name in ("pixel_noise", "prior_position_std", "prior_slope_std", "calibration_std", "confident_std"):
             require(getattr(self, name) > 0.0, f"estimator.{name} must be positive; got {getattr(self, name)}")
         require(self.move_noise >= 0.0 and self.move_noise_abs >= 0.0, "estimator.move_noise must be >= 0")
-        require(self.gate_probability in GATE_PROBABILITIES,
-                f"estimator.gate_probability must be one of {', '.join(map(str, GATE_PROBABILITIES))}")
-        require(self.iterations is not None and 1 <= self.iterations <= 50,
-                f"estimator.iterations must lie in [1, 50]; got {self.iterations}")
+        require(
+            self.gate_probability in GATE_PROBABILITIES,
+            f"estimator.gate_probability must be one of {', '.join(map(str, GATE_PROBABILITIES))}",
+        )
+        require(
+            self.iterations is not None and 1 <= self.iterations <= 50,
+            f"estimator.iterations must lie in [1, 50]; got {self.iterations}",
+        )
 
 
 @dataclass
@@ -695,6 +793,7 @@ class Stop:
     ``eps``: the position tolerance [m] (point: |P|; rod: |(X, Y, Z)|); ``angle_tolerance_deg``:
     the rod-pipe angle tolerance [deg] (rod tasks; the cell's ``converged`` also needs it).
     """
+
     eps: float = 0.001
     angle_tolerance_deg: float = 1.0
     max_steps: int = 2000
@@ -703,10 +802,14 @@ class Stop:
         _finite("stop.eps", self.eps)
         _finite("stop.angle_tolerance_deg", self.angle_tolerance_deg)
         require(self.eps > 0.0, f"stop.eps must be positive; got {self.eps}")
-        require(0.0 < self.angle_tolerance_deg < 90.0,
-                f"stop.angle_tolerance_deg must lie in (0, 90); got {self.angle_tolerance_deg}")
-        require(self.max_steps is not None and 1 <= self.max_steps <= 1_000_000,
-                f"stop.max_steps must lie in [1, 1000000]; got {self.max_steps}")
+        require(
+            0.0 < self.angle_tolerance_deg < 90.0,
+            f"stop.angle_tolerance_deg must lie in (0, 90); got {self.angle_tolerance_deg}",
+        )
+        require(
+            self.max_steps is not None and 1 <= self.max_steps <= 1_000_000,
+            f"stop.max_steps must lie in [1, 1000000]; got {self.max_steps}",
+        )
 
 
 @dataclass
@@ -716,6 +819,7 @@ class Scenario:
     The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``controller``,
     ``calibration``, ``policy``, ``stop`` and ``simulator`` (Drake's SimulatorConfig).
     """
+
     task: PointTask | RodTask | StereoRods | InsertionCell | IbvsPoints = field(default_factory=RodTask)
     camera: Camera = field(default_factory=Camera)
     controller: Controller = field(default_factory=Controller)
@@ -754,28 +858,43 @@ class Scenario:
         """The estimator's beliefs: its model, the believed r and f, its priors and noises."""
         r_hat, f_hat = self.calibration.believed(self.camera)
         block, maths = self.estimator, self.task.maths
-        prior = [block.prior_position_std if i < maths.position_size else block.prior_slope_std
-                 for i in range(maths.pose_size)]
-        return EstimatorModel(task=self.task, model=block.model, r_hat=r_hat, f_hat=f_hat,
-                              pixel_noise=block.pixel_noise, prior_std=tuple(prior),
-                              calibration_std=block.calibration_std,
-                              move_noise=(block.move_noise, block.move_noise_abs),
-                              gate=block.gate_probability, iterations=block.iterations)
+        prior = [
+            block.prior_position_std if i < maths.position_size else block.prior_slope_std
+            for i in range(maths.pose_size)
+        ]
+        return EstimatorModel(
+            task=self.task,
+            model=block.model,
+            r_hat=r_hat,
+            f_hat=f_hat,
+            pixel_noise=block.pixel_noise,
+            prior_std=tuple(prior),
+            calibration_std=block.calibration_std,
+            move_noise=(block.move_noise, block.move_noise_abs),
+            gate=block.gate_probability,
+            iterations=block.iterations,
+        )
 
     def controller_parameters(self):
         """The controller's law with its beliefs of r and f (one view per camera)."""
-        return ControllerParameters(task=self.task.maths, lam=self.controller.lam,
-                                    k=self.calibration.believed_scale(self.camera),
-                                    rank_tolerance=self.controller.rank_tolerance,
-                                    camera_count=len(self.camera_angles))
+        return ControllerParameters(
+            task=self.task.maths,
+            lam=self.controller.lam,
+            k=self.calibration.believed_scale(self.camera),
+            rank_tolerance=self.controller.rank_tolerance,
+            camera_count=len(self.camera_angles),
+        )
 
     def policy_parameters(self):
         """The camera policy's rule; it converts ix to cX with the controller's belief of f / r."""
-        return PolicyParameters(name=self.policy.name, camera_step=self.camera.step,
-                                first_direction=self.policy.first_direction,
-                                switch_period=self.policy.switch_period,
-                                first_subtask=self.policy.first_subtask_index(self.task),
-                                k=self.calibration.believed_scale(self.camera))
+        return PolicyParameters(
+            name=self.policy.name,
+            camera_step=self.camera.step,
+            first_direction=self.policy.first_direction,
+            switch_period=self.policy.switch_period,
+            first_subtask=self.policy.first_subtask_index(self.task),
+            k=self.calibration.believed_scale(self.camera),
+        )
 
     def validate(self, check_gain=True, warn=True):
         """Check every block and the checks across blocks; return self. With ``warn``, warn
@@ -793,42 +912,58 @@ class Scenario:
         self.stop.validate()
         validate_simulator_config(self.simulator)
         if self.uses_estimator:
-            require(isinstance(task, (PointTask, RodTask, InsertionCell)),
-                    "controller.name: estimating and policy.name: active need a turntable camera "
-                    f"task (PointTask, RodTask or InsertionCell), not a {type(task).__name__}")
-            require(not isinstance(task, InsertionCell) or self.controller.name == "estimating",
-                    "the robot cell runs the multi-view estimator only with controller.name: estimating "
-                    "(policy.name: active alone is not supported in the cell)")
-            require(not isinstance(task, InsertionCell) or self.estimator.model == "perspective",
-                    "the robot cell's camera is a real (perspective) one: estimator.model must be perspective")
+            require(
+                isinstance(task, (PointTask, RodTask, InsertionCell)),
+                "controller.name: estimating and policy.name: active need a turntable camera "
+                f"task (PointTask, RodTask or InsertionCell), not a {type(task).__name__}",
+            )
+            require(
+                not isinstance(task, InsertionCell) or self.controller.name == "estimating",
+                "the robot cell runs the multi-view estimator only with controller.name: estimating "
+                "(policy.name: active alone is not supported in the cell)",
+            )
+            require(
+                not isinstance(task, InsertionCell) or self.estimator.model == "perspective",
+                "the robot cell's camera is a real (perspective) one: estimator.model must be perspective",
+            )
         if self.moving_camera:
             self.policy.validate(task)
             if self.policy.name != "static":
-                require(self.camera.step > 0.0,
-                        f"camera.step must be positive for policy {self.policy.name!r}")
+                require(self.camera.step > 0.0, f"camera.step must be positive for policy {self.policy.name!r}")
         if isinstance(task, InsertionCell):
-            require(self.camera.r > task.outer_radius + 0.05,
-                    f"camera.r = {self.camera.r} m puts the camera inside or against the pipe (outer "
-                    f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm")
-            require(self.camera.period >= 20 * task.plant.time_step * (1.0 - 1e-12),
-                    f"camera.period must hold at least 20 plant steps of task.plant.time_step (the plant settles "
-                    f"between images; fewer were measured unsettled, docs/ROBOT_CELL.md); got "
-                    f"{self.camera.period:g} s with {task.plant.time_step:g} s steps")
-            require(self.camera.period >= CELL_MIN_PERIOD,
-                    f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
-                    "table settle to their commands within it (docs/ROBOT_CELL.md)")
+            require(
+                self.camera.r > task.outer_radius + 0.05,
+                f"camera.r = {self.camera.r} m puts the camera inside or against the pipe (outer "
+                f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm",
+            )
+            require(
+                self.camera.period >= 20 * task.plant.time_step * (1.0 - 1e-12),
+                f"camera.period must hold at least 20 plant steps of task.plant.time_step (the plant settles "
+                f"between images; fewer were measured unsettled, docs/ROBOT_CELL.md); got "
+                f"{self.camera.period:g} s with {task.plant.time_step:g} s steps",
+            )
+            require(
+                self.camera.period >= CELL_MIN_PERIOD,
+                f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
+                "table settle to their commands within it (docs/ROBOT_CELL.md)",
+            )
             return self
-        require(self.calibration.base_to_table_error == 0.0,
-                "calibration.base_to_table_error applies only to the robot cell")
+        require(
+            self.calibration.base_to_table_error == 0.0,
+            "calibration.base_to_table_error applies only to the robot cell",
+        )
         self._check_initial_view()
         if warn and self.moving_camera and self.policy.name == "static":
             _logger.warning(
                 "policy 'static' with a rank-deficient image Jacobian (rank %d < %d): the pose error "
                 "along the null space is never corrected, the loop cannot converge",
-                task.maths.rank, task.maths.pose_size)
+                task.maths.rank,
+                task.maths.pose_size,
+            )
         if warn and isinstance(task, StereoRods):
-            problem = task.spanning_problem(self.calibration.believed_scale(self.camera),
-                                            self.controller.rank_tolerance)
+            problem = task.spanning_problem(
+                self.calibration.believed_scale(self.camera), self.controller.rank_tolerance
+            )
             if problem is not None:
                 _logger.warning("%s", problem)
         return self
@@ -845,16 +980,22 @@ class Scenario:
         validate_simulator_config(self.simulator)
         gain = self.controller.lam * self.camera.period
         if check_gain:
-            require(0.0 < gain < 2.0,
-                    f"controller.lam * camera.period (the gain per step, lam dt) must lie in (0, 2) for "
-                    f"convergence (Theorem 1); got {self.controller.lam:g} * {self.camera.period:g} = {gain:g}")
+            require(
+                0.0 < gain < 2.0,
+                f"controller.lam * camera.period (the gain per step, lam dt) must lie in (0, 2) for "
+                f"convergence (Theorem 1); got {self.controller.lam:g} * {self.camera.period:g} = {gain:g}",
+            )
         rank = task.maths.rank
         if warn and rank < task.maths.pose_size:
             _logger.warning(
                 "%d point(s): the interaction matrix has rank at most %d < %d; the features can converge but "
                 "the camera's pose along its %d-D null space is never observed (it ends where the loop "
-                "leaves it, not at task.desired_pose)", len(task.points), rank, task.maths.pose_size,
-                task.maths.pose_size - rank)
+                "leaves it, not at task.desired_pose)",
+                len(task.points),
+                rank,
+                task.maths.pose_size,
+                task.maths.pose_size - rank,
+            )
         return self
 
     def _check_initial_view(self):
@@ -862,39 +1003,50 @@ class Scenario:
         for theta in self.camera_angles:
             X_WC = camera_pose_in_world(theta, self.camera.r, self.camera.axis_offset)
             _, valid = self.task.image_error(self.task.initial_pose(), X_WC, self.camera)
-            require(bool(valid), f"the initial pose task.p0 is not measurable from the camera at theta = "
-                    f"{theta:g} ({self.task.unmeasurable})")
+            require(
+                bool(valid),
+                f"the initial pose task.p0 is not measurable from the camera at theta = "
+                f"{theta:g} ({self.task.unmeasurable})",
+            )
 
 
 TASK_TYPES = (PointTask, RodTask, StereoRods, InsertionCell, IbvsPoints)
 
 # Keys that a task does not use, with the reason; naming one in a file or an override is an error.
 NOT_APPLICABLE = {
-    PointTask: {"stop.angle_tolerance_deg": "the point task has no angle",
-                "policy.switch_period": "the point task has one subtask",
-                "calibration.base_to_table_error": "it applies only to the robot cell"},
+    PointTask: {
+        "stop.angle_tolerance_deg": "the point task has no angle",
+        "policy.switch_period": "the point task has one subtask",
+        "calibration.base_to_table_error": "it applies only to the robot cell",
+    },
     RodTask: {"calibration.base_to_table_error": "it applies only to the robot cell"},
-    StereoRods: {"camera.theta0": "the stereo pair's cameras are fixed (task.camera_angles)",
-                 "camera.step": "the stereo pair's cameras are fixed (task.camera_angles)",
-                 "camera.axis_offset": "the stereo pair's cameras are fixed (task.camera_angles)",
-                 "policy": "the stereo pair's cameras are fixed (task.camera_angles)",
-                 "estimator": "the multi-view estimator runs with a turntable camera",
-                 "calibration.base_to_table_error": "it applies only to the robot cell"},
-    IbvsPoints: {"camera.theta0": "the IBVS camera flies freely (its start is task.desired_pose + task.p0)",
-                 "camera.step": "the IBVS camera flies freely (the controller commands its velocity)",
-                 "camera.r": "the IBVS camera flies freely (no turntable)",
-                 "camera.axis_offset": "the IBVS camera flies freely (no turntable)",
-                 "camera.measurement": "the IBVS features are perspective projections (normalised image coordinates)",
-                 "camera.pixel_noise": "the IBVS task measures noise-free features, as ViSP's tutorial",
-                 "camera.seed": "the IBVS task measures noise-free features, as ViSP's tutorial",
-                 "calibration": "the IBVS controller uses the true depths and normalised coordinates",
-                 "policy": "the IBVS camera is moved by the controller itself",
-                 "estimator": "the multi-view estimator runs with a turntable camera",
-                 "controller.name": "the IBVS task runs the seed's Jacobian controller",
-                 "controller.lam_estimate": "the IBVS task runs the seed's Jacobian controller",
-                 "stop.angle_tolerance_deg": "the IBVS task stops on the image error, |E| < stop.eps"},
-    InsertionCell: {"camera.measurement": "the cell renders its images with a real (perspective) camera",
-                    "camera.pixel_noise": "the cell measures rendered images",
-                    "camera.seed": "the cell measures rendered images",
-                    "stop.eps": "the cell stops at task.insertion_depth"},
+    StereoRods: {
+        "camera.theta0": "the stereo pair's cameras are fixed (task.camera_angles)",
+        "camera.step": "the stereo pair's cameras are fixed (task.camera_angles)",
+        "camera.axis_offset": "the stereo pair's cameras are fixed (task.camera_angles)",
+        "policy": "the stereo pair's cameras are fixed (task.camera_angles)",
+        "estimator": "the multi-view estimator runs with a turntable camera",
+        "calibration.base_to_table_error": "it applies only to the robot cell",
+    },
+    IbvsPoints: {
+        "camera.theta0": "the IBVS camera flies freely (its start is task.desired_pose + task.p0)",
+        "camera.step": "the IBVS camera flies freely (the controller commands its velocity)",
+        "camera.r": "the IBVS camera flies freely (no turntable)",
+        "camera.axis_offset": "the IBVS camera flies freely (no turntable)",
+        "camera.measurement": "the IBVS features are perspective projections (normalised image coordinates)",
+        "camera.pixel_noise": "the IBVS task measures noise-free features, as ViSP's tutorial",
+        "camera.seed": "the IBVS task measures noise-free features, as ViSP's tutorial",
+        "calibration": "the IBVS controller uses the true depths and normalised coordinates",
+        "policy": "the IBVS camera is moved by the controller itself",
+        "estimator": "the multi-view estimator runs with a turntable camera",
+        "controller.name": "the IBVS task runs the seed's Jacobian controller",
+        "controller.lam_estimate": "the IBVS task runs the seed's Jacobian controller",
+        "stop.angle_tolerance_deg": "the IBVS task stops on the image error, |E| < stop.eps",
+    },
+    InsertionCell: {
+        "camera.measurement": "the cell renders its images with a real (perspective) camera",
+        "camera.pixel_noise": "the cell measures rendered images",
+        "camera.seed": "the cell measures rendered images",
+        "stop.eps": "the cell stops at task.insertion_depth",
+    },
 }

@@ -10,10 +10,14 @@ milliseconds to define (pydrake inspects the call stack), and a run needs only i
 import importlib
 
 _MODULE_OF = {
-    "CameraPolicy": "camera_policy", "FreeFlyingCamera": "free_flying_camera",
-    "ImageMeasurement": "image_measurement", "JacobianController": "jacobian_controller",
-    "LookAndMoveRobot": "look_and_move_robot", "OcclusionSchedule": "occlusion",
-    "PointFeatureMeasurement": "point_features", "TurntableCamera": "turntable_camera",
+    "CameraPolicy": "camera_policy",
+    "FreeFlyingCamera": "free_flying_camera",
+    "ImageMeasurement": "image_measurement",
+    "JacobianController": "jacobian_controller",
+    "LookAndMoveRobot": "look_and_move_robot",
+    "OcclusionSchedule": "occlusion",
+    "PointFeatureMeasurement": "point_features",
+    "TurntableCamera": "turntable_camera",
 }
 _MODULE_OF.update({f"{name}_": module for name, module in _MODULE_OF.items()})
 

@@ -55,8 +55,12 @@ def CameraPolicy_(T):
             self.offset = float(offset)
             m, p = task.error_size, task.pose_size
             self._slices = {
-                "E_prev": slice(0, m), "theta_prev": m, "move_since": slice(m + 1, m + 1 + p),
-                "step_index": m + 1 + p, "direction": m + 2 + p, "has_previous": m + 3 + p,
+                "E_prev": slice(0, m),
+                "theta_prev": m,
+                "move_since": slice(m + 1, m + 1 + p),
+                "step_index": m + 1 + p,
+                "direction": m + 2 + p,
+                "has_previous": m + 3 + p,
             }
             initial = np.zeros(m + p + 4)
             initial[self._slices["direction"]] = params.first_direction
@@ -65,15 +69,16 @@ def CameraPolicy_(T):
             self._move = self.DeclareVectorInputPort("move", p)
             self._valid = self.DeclareVectorInputPort("valid", 1)
             self.DeclareDiscreteState(initial)
-            lean = T == float
+            lean = T is float
             self._camera_step = self.DeclareVectorOutputPort(
-                "camera_step", 1, self._calc_step_float if lean else self._calc_step)
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset,
-                                                    self._update_float if lean else self._update)
+                "camera_step", 1, self._calc_step_float if lean else self._calc_step
+            )
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                self.period, self.offset, self._update_float if lean else self._update
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.task, other.period, other.offset,
-                            converter=converter)
+            Impl._construct(self, other.params, other.task, other.period, other.offset, converter=converter)
 
         def _calc_step(self, context, output):
             x = context.get_discrete_state_vector().CopyToVector()
@@ -83,19 +88,34 @@ def CameraPolicy_(T):
             theta_now = values_of(self._theta.Eval(context))[0]
             valid = values_of(self._valid.Eval(context))[0] > 0.5
             step, _ = camera_step(
-                self.params, self.task, int(round(xv[s["step_index"]])),
-                bool(xv[s["has_previous"]] > 0.5) and valid, xv[s["direction"]],
-                xv[s["E_prev"]], E_now, xv[s["theta_prev"]], theta_now, xv[s["move_since"]])
+                self.params,
+                self.task,
+                int(round(xv[s["step_index"]])),
+                bool(xv[s["has_previous"]] > 0.5) and valid,
+                xv[s["direction"]],
+                xv[s["E_prev"]],
+                E_now,
+                xv[s["theta_prev"]],
+                theta_now,
+                xv[s["move_since"]],
+            )
             output.set_value(np.array([float(step)]))
 
         def _calc_step_float(self, context, output):
             x = context.get_discrete_state_vector().get_value().tolist()
             m, p = self.task.error_size, self.task.pose_size
             step, _ = float_kernels.camera_step(
-                self.params, self.task, int(round(x[m + 1 + p])),
-                x[m + 3 + p] > 0.5 and self._valid.Eval(context)[0] > 0.5, x[m + 2 + p],
-                x[:m], self._image_error.Eval(context).tolist(), x[m], self._theta.Eval(context)[0],
-                x[m + 1:m + 1 + p])
+                self.params,
+                self.task,
+                int(round(x[m + 1 + p])),
+                x[m + 3 + p] > 0.5 and self._valid.Eval(context)[0] > 0.5,
+                x[m + 2 + p],
+                x[:m],
+                self._image_error.Eval(context).tolist(),
+                x[m],
+                self._theta.Eval(context)[0],
+                x[m + 1 : m + 1 + p],
+            )
             output.SetAtIndex(0, step)
 
         def _update_float(self, context, discrete_state):
@@ -107,10 +127,10 @@ def CameraPolicy_(T):
             if self._valid.Eval(context)[0] > 0.5:
                 x[:m] = self._image_error.Eval(context).tolist()
                 x[m] = self._theta.Eval(context)[0]
-                x[m + 1:m + 1 + p] = move
+                x[m + 1 : m + 1 + p] = move
                 x[m + 3 + p] = 1.0
             else:
-                x[m + 1:m + 1 + p] = [a + b for a, b in zip(x[m + 1:m + 1 + p], move)]
+                x[m + 1 : m + 1 + p] = [a + b for a, b in zip(x[m + 1 : m + 1 + p], move)]
             x[m + 1 + p] += 1.0
             if step != 0.0:
                 x[m + 2 + p] = float_kernels.sign(step)

@@ -46,8 +46,7 @@ def FreeFlyingCamera_(T):
             self._velocity = self.DeclareVectorInputPort("velocity", TWIST_SIZE)
             state_index = self.DeclareDiscreteState(self.X_WC0)
             self.DeclareStateOutputPort("X_WC", state_index)
-            self.DeclareVectorOutputPort("pose", TWIST_SIZE, self._calc_pose,
-                                         prerequisites_of_calc={self.xd_ticket()})
+            self.DeclareVectorOutputPort("pose", TWIST_SIZE, self._calc_pose, prerequisites_of_calc={self.xd_ticket()})
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
         def _construct_copy(self, other, converter=None):
@@ -56,7 +55,8 @@ def FreeFlyingCamera_(T):
         def _update(self, context, discrete_state):
             X_WC = context.get_discrete_state_vector().CopyToVector()
             discrete_state.get_mutable_vector().set_value(
-                integrate_camera(X_WC, self._velocity.Eval(context), self.period))
+                integrate_camera(X_WC, self._velocity.Eval(context), self.period)
+            )
 
         def _calc_pose(self, context, output):
             output.set_value(object_pose_vector(context.get_discrete_state_vector().CopyToVector()))

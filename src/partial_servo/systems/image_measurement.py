@@ -20,11 +20,13 @@ def float_image_error(task, camera):
     general function serves floats too)."""
     if type(task).image_error is PointTask.image_error:
         return lambda q, X_WC, noise: float_kernels.point_image_error(
-            q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise)
+            q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise
+        )
     if type(task).image_error is RodGeometry.image_error:
         geometry = (task.alpha_d, task.beta_d, task.rod_length, task.pipe_length)
         return lambda q, X_WC, noise: float_kernels.rod_image_error(
-            q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise)
+            q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise
+        )
     return None
 
 
@@ -66,30 +68,36 @@ def ImageMeasurement_(T):
             self._object_pose = self.DeclareVectorInputPort("object_pose", maths.pose_size)
             self._X_WC = self.DeclareVectorInputPort("X_WC", POSE_VECTOR_SIZE)
             self._pixel_noise = self.DeclareVectorInputPort("pixel_noise", maths.noise_size)
-            self._float_image_error = float_image_error(task, camera) if T == float else None
+            self._float_image_error = float_image_error(task, camera) if T is float else None
             calc = self._calc_measurement if self._float_image_error is None else self._calc_measurement_float
             # Both outputs come from one projection, computed once per context.
             self._measurement_cache = self.DeclareCacheEntry(
                 "image measurement (E, valid)",
                 ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=calc),
-                {self.all_input_ports_ticket()})
-            self.DeclareVectorOutputPort("image_error", maths.error_size, self._calc_error,
-                                         {self._measurement_cache.ticket()})
-            self.DeclareVectorOutputPort("valid", 1, self._calc_valid,
-                                         {self._measurement_cache.ticket()})
+                {self.all_input_ports_ticket()},
+            )
+            self.DeclareVectorOutputPort(
+                "image_error", maths.error_size, self._calc_error, {self._measurement_cache.ticket()}
+            )
+            self.DeclareVectorOutputPort("valid", 1, self._calc_valid, {self._measurement_cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.task, other.camera, converter=converter)
 
         def _calc_measurement(self, context, value):
-            E, valid = self.task.image_error(self._object_pose.Eval(context), self._X_WC.Eval(context),
-                                             self.camera, self._pixel_noise.Eval(context))
+            E, valid = self.task.image_error(
+                self._object_pose.Eval(context), self._X_WC.Eval(context), self.camera, self._pixel_noise.Eval(context)
+            )
             value.set_value((E, bool(valid)))
 
         def _calc_measurement_float(self, context, value):
-            value.set_value(self._float_image_error(self._object_pose.Eval(context).tolist(),
-                                                    self._X_WC.Eval(context).tolist(),
-                                                    self._pixel_noise.Eval(context).tolist()))
+            value.set_value(
+                self._float_image_error(
+                    self._object_pose.Eval(context).tolist(),
+                    self._X_WC.Eval(context).tolist(),
+                    self._pixel_noise.Eval(context).tolist(),
+                )
+            )
 
         def _calc_error(self, context, output):
             output.set_value(self._measurement_cache.Eval(context)[0])

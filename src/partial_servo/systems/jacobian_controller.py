@@ -62,14 +62,14 @@ def JacobianController_(T):
             if self.jacobian_input:
                 if n != 1:
                     raise ValueError("a JacobianController fed its Jacobian takes one view (camera_count 1)")
-                self._jacobian = self.DeclareVectorInputPort(
-                    "jacobian", params.task.error_size * params.task.pose_size)
+                self._jacobian = self.DeclareVectorInputPort("jacobian", params.task.error_size * params.task.pose_size)
             else:
                 self._theta = self.DeclareVectorInputPort("theta", n)
             self._valid = self.DeclareVectorInputPort("valid", n)
-            closed_form = T == float and n == 1 and not self.jacobian_input
-            self.DeclareVectorOutputPort("move", params.task.pose_size,
-                                         self._calc_move_float if closed_form else self._calc_move)
+            closed_form = T is float and n == 1 and not self.jacobian_input
+            self.DeclareVectorOutputPort(
+                "move", params.task.pose_size, self._calc_move_float if closed_form else self._calc_move
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.jacobian_input, converter=converter)
@@ -79,9 +79,16 @@ def JacobianController_(T):
                 output.SetZero()
                 return
             params = self.params
-            output.set_value(float_kernels.weak_move(params.task.name, self._image_error.Eval(context).tolist(),
-                                                     self._theta.Eval(context)[0], params.k, params.lam,
-                                                     params.rank_tolerance))
+            output.set_value(
+                float_kernels.weak_move(
+                    params.task.name,
+                    self._image_error.Eval(context).tolist(),
+                    self._theta.Eval(context)[0],
+                    params.k,
+                    params.lam,
+                    params.rank_tolerance,
+                )
+            )
 
         def _calc_move(self, context, output):
             E = self._image_error.Eval(context)

@@ -78,8 +78,10 @@ def MultiViewEstimator_(T):
             self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0]]))
             image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
             self._posterior = self.DeclareCacheEntry(
-                "posterior of this image", ValueProducer(allocate=lambda: AbstractValue.Make({}),
-                                                         calc=self._calc_posterior), image)
+                "posterior of this image",
+                ValueProducer(allocate=lambda: AbstractValue.Make({}), calc=self._calc_posterior),
+                image,
+            )
             after = {self._posterior.ticket()}
             outputs = {
                 "estimate": (p, lambda post: post["x"][0, :p]),
@@ -92,28 +94,43 @@ def MultiViewEstimator_(T):
             }
             for name, (size, value) in outputs.items():
                 self.DeclareVectorOutputPort(
-                    name, size, lambda context, output, value=value: output.set_value(
-                        np.asarray(value(self._posterior.Eval(context)))), after)
+                    name,
+                    size,
+                    lambda context, output, value=value: output.set_value(
+                        np.asarray(value(self._posterior.Eval(context)))
+                    ),
+                    after,
+                )
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.confident_std, other.weights, other.period, other.offset,
-                            converter=converter)
+            Impl._construct(
+                self, other.model, other.confident_std, other.weights, other.period, other.offset, converter=converter
+            )
 
         def _unpack(self, context):
             n = self.model.size
             state = context.get_discrete_state_vector().CopyToVector()
-            return state[None, :n], state[n:n + n * n].reshape(1, n, n), state[-1]
+            return state[None, :n], state[n : n + n * n].reshape(1, n, n), state[-1]
 
         def _calc_posterior(self, context, value):
             x, sigma, views = self._unpack(context)
             views = float(values_of(views))
             valid = values_of(self._valid.Eval(context))[0] > 0.5
-            post = multiview.update(self.model, x, sigma, self._image_error.Eval(context)[None],
-                                    self._theta.Eval(context), np.array([valid]))
+            post = multiview.update(
+                self.model,
+                x,
+                sigma,
+                self._image_error.Eval(context)[None],
+                self._theta.Eval(context),
+                np.array([valid]),
+            )
             post["views"] = views + float(post["fused"][0])
-            post["confident"] = bool(multiview.is_confident(self.model, post["sigma"], [post["views"]],
-                                                            post["consistent"], self.confident_std, self.weights)[0])
+            post["confident"] = bool(
+                multiview.is_confident(
+                    self.model, post["sigma"], [post["views"]], post["consistent"], self.confident_std, self.weights
+                )[0]
+            )
             p = self.model.pose_size
             post["weighted_trace"] = np.trace(post["sigma"][0, :p, :p] * np.outer(self.weights, self.weights))
             value.set_value(post)
@@ -122,7 +139,8 @@ def MultiViewEstimator_(T):
             post = self._posterior.Eval(context)
             x, sigma = multiview.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
             discrete_state.get_mutable_vector().set_value(
-                np.concatenate([x[0], sigma[0].reshape(-1), [0.0 * x[0, 0] + post["views"]]]))
+                np.concatenate([x[0], sigma[0].reshape(-1), [0.0 * x[0, 0] + post["views"]]])
+            )
 
     return Impl
 
@@ -172,12 +190,16 @@ def EstimatingController_(T):
             self._estimate = self.DeclareVectorInputPort("estimate", task.pose_size)
             self._confident = self.DeclareVectorInputPort("confident", 1)
             self._decision = self.DeclareCacheEntry(
-                "move and law", ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)), calc=self._calc),
-                {self.all_input_ports_ticket()})
-            self.DeclareVectorOutputPort("move", task.pose_size,
-                                         lambda c, o: o.set_value(self._decision.Eval(c)[0]), {self._decision.ticket()})
-            self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value(np.array([self._decision.Eval(c)[1]])),
-                                         {self._decision.ticket()})
+                "move and law",
+                ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)), calc=self._calc),
+                {self.all_input_ports_ticket()},
+            )
+            self.DeclareVectorOutputPort(
+                "move", task.pose_size, lambda c, o: o.set_value(self._decision.Eval(c)[0]), {self._decision.ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "law", 1, lambda c, o: o.set_value(np.array([self._decision.Eval(c)[1]])), {self._decision.ticket()}
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.lam_estimate, converter=converter)
@@ -238,21 +260,36 @@ def ActiveCameraPolicy_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.camera_step, other.weights, other.first_direction, other.period,
-                            other.offset, converter=converter)
+            Impl._construct(
+                self,
+                other.model,
+                other.camera_step,
+                other.weights,
+                other.first_direction,
+                other.period,
+                other.offset,
+                converter=converter,
+            )
 
         def _calc_step(self, context, output):
             n = self.model.size
             step, _ = multiview.choose_camera_step(
-                self.model, values_of(self._state_estimate.Eval(context))[None],
-                values_of(self._covariance.Eval(context)).reshape(1, n, n), values_of(self._move.Eval(context))[None],
-                values_of(self._theta.Eval(context)), self.camera_step,
-                values_of(context.get_discrete_state_vector().CopyToVector())[0], self.weights)
+                self.model,
+                values_of(self._state_estimate.Eval(context))[None],
+                values_of(self._covariance.Eval(context)).reshape(1, n, n),
+                values_of(self._move.Eval(context))[None],
+                values_of(self._theta.Eval(context)),
+                self.camera_step,
+                values_of(context.get_discrete_state_vector().CopyToVector())[0],
+                self.weights,
+            )
             output.set_value(np.asarray(step, dtype=float))
 
         def _update(self, context, discrete_state):
             step = values_of(self._camera_step.Eval(context))[0]
-            direction = np.sign(step) if step != 0.0 else values_of(context.get_discrete_state_vector().CopyToVector())[0]
+            direction = (
+                np.sign(step) if step != 0.0 else values_of(context.get_discrete_state_vector().CopyToVector())[0]
+            )
             discrete_state.get_mutable_vector().set_value(np.array([direction]))
 
     return Impl

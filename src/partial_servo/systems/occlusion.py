@@ -2,7 +2,6 @@
 
 import sys
 
-import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -54,8 +53,7 @@ def OcclusionSchedule_(T):
             output.set_value((measured & available).astype(float))
 
         def _update(self, context, discrete_state):
-            discrete_state.get_mutable_vector().set_value(
-                context.get_discrete_state_vector().CopyToVector() + 1.0)
+            discrete_state.get_mutable_vector().set_value(context.get_discrete_state_vector().CopyToVector() + 1.0)
 
     return Impl
 

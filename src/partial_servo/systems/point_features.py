@@ -58,10 +58,16 @@ def PointFeatureMeasurement_(T):
             self._cache = self.DeclareCacheEntry(
                 "point features (s, Z, E, L, valid)",
                 ValueProducer(allocate=lambda: AbstractValue.Make((None,) * 5), calc=self._calc_features),
-                {self.all_input_ports_ticket()})
+                {self.all_input_ports_ticket()},
+            )
             ticket = {self._cache.ticket()}
-            for name, size, index in (("image_error", 2 * n, 2), ("valid", 1, 4), ("jacobian", 2 * n * TWIST_SIZE, 3),
-                                      ("features", 2 * n, 0), ("depth", n, 1)):
+            for name, size, index in (
+                ("image_error", 2 * n, 2),
+                ("valid", 1, 4),
+                ("jacobian", 2 * n * TWIST_SIZE, 3),
+                ("features", 2 * n, 0),
+                ("depth", n, 1),
+            ):
                 self.DeclareVectorOutputPort(name, size, self._output(index), ticket)
 
         def _construct_copy(self, other, converter=None):
@@ -79,6 +85,7 @@ def PointFeatureMeasurement_(T):
         def _output(self, index):
             def calc(context, output):
                 output.set_value(self._cache.Eval(context)[index])
+
             return calc
 
     return Impl

@@ -46,9 +46,8 @@ def TurntableCamera_(T):
             self._camera_step = self.DeclareVectorInputPort("camera_step", 1)
             state_index = self.DeclareDiscreteState(np.array([float(camera.theta0)]))
             self.DeclareStateOutputPort("theta", state_index)
-            calc_pose = self._calc_pose_float if T == float else self._calc_pose
-            self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, calc_pose,
-                                         prerequisites_of_calc={self.xd_ticket()})
+            calc_pose = self._calc_pose_float if T is float else self._calc_pose
+            self.DeclareVectorOutputPort("X_WC", POSE_VECTOR_SIZE, calc_pose, prerequisites_of_calc={self.xd_ticket()})
             self.DeclarePeriodicDiscreteUpdateEvent(camera.period, 0.0, self._update)
 
         def _construct_copy(self, other, converter=None):
@@ -65,8 +64,7 @@ def TurntableCamera_(T):
 
         def _calc_pose_float(self, context, output):
             theta = context.get_discrete_state_vector().GetAtIndex(0)
-            output.set_value(float_kernels.camera_pose_vector(theta, self.camera.r, self.camera.axis_offset,
-                                                              self.p_WT))
+            output.set_value(float_kernels.camera_pose_vector(theta, self.camera.r, self.camera.axis_offset, self.p_WT))
 
     return Impl
 
