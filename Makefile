@@ -7,7 +7,9 @@
 PYENV_ROOT_DIR := $(shell pyenv root 2>/dev/null)
 PYTHON_CANDIDATES := python3.12 python3.13 $(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.12*/bin/python3)) \
 	$(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.13*/bin/python3)) python3.11 python3
-PYTHON ?= $(firstword $(foreach p,$(PYTHON_CANDIDATES),$(shell $(p) -c 'import sys; assert (3, 11) <= sys.version_info[:2] < (3, 14)' >/dev/null 2>&1 && echo $(p))))
+ifeq ($(origin PYTHON),undefined)
+PYTHON := $(firstword $(foreach p,$(PYTHON_CANDIDATES),$(shell $(p) -c 'import sys; assert (3, 11) <= sys.version_info[:2] < (3, 14)' >/dev/null 2>&1 && echo $(p))))
+endif
 VENV ?= .venv
 # An extra requirement for the venv's install, e.g. DRAKE=drake==1.51.1 (the oldest supported).
 DRAKE ?=
@@ -18,7 +20,10 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml setup.py
 	@test -n "$(PYTHON)" || { echo "make: no Python 3.11 to 3.13 found (set PYTHON=...)"; exit 2; }
-	$(PYTHON) -m venv $(VENV)
+	@want=$$($(PYTHON) -c 'import sys; print(sys.version_info[:2])'); \
+	have=$$($(BIN)/python -c 'import sys; print(sys.version_info[:2])' 2>/dev/null || true); \
+	if [ -n "$$have" ] && [ "$$have" != "$$want" ]; then echo "$(VENV) is Python $$have; remaking it with $(PYTHON)"; \
+	  $(PYTHON) -m venv --clear $(VENV); else $(PYTHON) -m venv $(VENV); fi
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]' $(DRAKE)
 	@$(BIN)/python -c "import sys, importlib.metadata as m; print('$(VENV): Python %d.%d.%d,' % sys.version_info[:3], 'drake', m.version('drake'))"
