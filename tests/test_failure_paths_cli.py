@@ -329,7 +329,7 @@ def test_a_negative_pose_is_read(monkeypatch):
 
     seen = {}
 
-    def analyse(scenario, pose, theta, quick=False, compare=None):
+    def analyse(scenario, pose, theta, quick=False, compare=None, progress=True):
         seen["pose"], seen["theta"] = pose.tolist(), theta
         return {"eig_A": [0.5], "eig_Jpers_pinvJweak": [1.0], "cycle": {"at_scenario": {}}}, None
 

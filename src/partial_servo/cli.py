@@ -276,7 +276,9 @@ def _analyse(args):
     scenario = load_scenario(args.scenario, args.overrides)
     pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
     compare = load_scenario(args.compare) if args.compare else None
-    result, region = study.analyse(scenario, pose, args.theta, quick=args.quick, compare=compare)
+    result, region = study.analyse(
+        scenario, pose, args.theta, quick=args.quick, compare=compare, progress=not args.quiet
+    )
     if args.out:
         write_analysis(result, region, args.out, force=args.force)
     if "fewest_looks" in result:
