@@ -1,9 +1,9 @@
 # The README names these targets. Each one creates the local .venv it needs; none needs root.
 #
 # The Python of .venv: the first of python3.12, python3.13 (on PATH, or a pyenv version) that
-# runs, else python3.11, else python3. On Python 3.12 and 3.13 pip installs the newest Drake,
-# which frees the diagrams a process builds; for Python 3.11 the registry's newest is 1.51.1,
-# which leaks every Python LeafSystem (Drake issue #22515). Override: make test PYTHON=python3.11
+# runs, else python3.11, else python3: on Python 3.12 and 3.13 pip installs the newest Drake (for
+# Python 3.11 the registry's newest is 1.51.1, which never frees a Python LeafSystem: Drake issue
+# #22515). Override: make test PYTHON=python3.11
 PYENV_ROOT_DIR := $(shell pyenv root 2>/dev/null)
 PYTHON_CANDIDATES := python3.12 python3.13 $(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.12*/bin/python3)) \
 	$(sort $(wildcard $(PYENV_ROOT_DIR)/versions/3.13*/bin/python3)) python3.11 python3
