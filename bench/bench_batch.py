@@ -7,7 +7,7 @@ The scenario is diagrams/rod_3d.yaml (the seed's rod task, weak perspective, tim
 camera); the initial pose errors are ``task.p0 * uniform(-1, 1)`` entry by entry, as in
 bench/bench_kinematic.py. It times ``run_batch(..., kernel="general")`` (the loop on the shared
 pure functions: stacked points, batched pseudo-inverse) and ``kernel="fast"``
-(:mod:`partial_servo.batch_kernels`) at both batch sizes and prints the time per trial-step
+(:mod:`partial_servo.analysis.batch_kernels`) at both batch sizes and prints the time per trial-step
 (wall time of ``run_batch`` / (N * steps), best of the repeats; CPU time beside it, the
 steadier of the two on a shared machine), the general / fast ratios and the fast path's
 1M / 10k ratio. All timings run in this one process, interleaved repeat by repeat, so that the
@@ -36,7 +36,7 @@ import tracemalloc
 
 import numpy as np
 
-from partial_servo.numpy_loop import run_batch
+from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.scenario import load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -17,8 +17,8 @@ import time
 
 from pydrake.systems.analysis import Simulator
 
-from partial_servo import ibvs
-from partial_servo.ibvs_diagram import build_ibvs_diagram
+from partial_servo.diagrams.ibvs import build_ibvs_diagram
+from partial_servo.maths import ibvs
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 
@@ -51,7 +51,7 @@ def pipeline_seconds_per_step(scenario, repeats):
 
 
 def numpy_seconds_per_step(scenario, repeats):
-    """Best s/step of the numpy twin (:func:`partial_servo.ibvs.servo_loop`) to convergence."""
+    """Best s/step of the numpy twin (:func:`partial_servo.maths.ibvs.servo_loop`) to convergence."""
     task = scenario.task
     best, steps = float("inf"), 0
     for _ in range(repeats):

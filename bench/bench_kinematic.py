@@ -5,8 +5,8 @@ batch (10,000 initial poses), on this machine.
     .venv/bin/python bench/bench_kinematic.py [--out out/bench] [--steps 2000] [--batch 10000]
 
 - ``diagram``: ``Simulator.AdvanceTo`` of :func:`build_kinematic_diagram` (its LeafSystems on
-  the float path, :mod:`partial_servo.float_kernels`).
-- ``plain loop``: :func:`partial_servo.numpy_loop.run_batch` on a batch of one start (the
+  the float path, :mod:`partial_servo.maths.float_kernels`).
+- ``plain loop``: :func:`partial_servo.analysis.numpy_loop.run_batch` on a batch of one start (the
   vectorised twin, no Drake).
 - ``kernel loop``: a Python loop calling the float kernels directly (no Drake, no numpy): the
   cost of the arithmetic alone, so diagram minus kernel loop is the framework's share.
@@ -31,9 +31,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantVectorSource
 
-from partial_servo import float_kernels
-from partial_servo.kinematic_diagram import build_kinematic_diagram
-from partial_servo.numpy_loop import run_batch
+from partial_servo.analysis.numpy_loop import run_batch
+from partial_servo.diagrams.kinematic import build_kinematic_diagram
+from partial_servo.maths import float_kernels
+from partial_servo.maths.camera_policies import initial_memory, remember
 from partial_servo.scenario import load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -160,10 +161,9 @@ def kernel_loop(scenario, steps):
     maths = task.maths
     controller, policy = scenario.controller_parameters(), scenario.policy_parameters()
     geometry = (task.alpha_d, task.beta_d, task.rod_length, task.pipe_length)
-    m, p = maths.error_size, maths.pose_size
+    p = maths.pose_size
     q, theta = list(task.initial_pose()), float(camera.theta0)
-    E_prev, theta_prev, move_since = [0.0] * m, 0.0, [0.0] * p
-    direction, has_previous, noise = float(policy.first_direction), False, [0.0] * maths.noise_size
+    memory, noise = initial_memory(policy, maths), [0.0] * maths.noise_size
     for j in range(steps):
         X_WC = float_kernels.camera_pose_vector(theta, camera.r, camera.axis_offset)
         E, valid = float_kernels.rod_image_error(
@@ -175,14 +175,18 @@ def kernel_loop(scenario, steps):
             else (0.0,) * p
         )
         step, _ = float_kernels.camera_step(
-            policy, maths, j, has_previous and valid, direction, E_prev, E, theta_prev, theta, move_since
+            policy,
+            maths,
+            j,
+            memory.has_previous and valid,
+            memory.direction,
+            memory.E_prev,
+            E,
+            memory.theta_prev,
+            theta,
+            memory.move_since,
         )
-        if valid:
-            E_prev, theta_prev, move_since, has_previous = E, theta, move, True
-        else:
-            move_since = [a + b for a, b in zip(move_since, move)]
-        if step != 0.0:
-            direction = float_kernels.sign(step)
+        memory = remember(memory, E, theta, move, valid, step)
         q = [a + b for a, b in zip(q, move)]
         theta += step
     return np.array(q)

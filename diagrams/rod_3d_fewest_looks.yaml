@@ -32,7 +32,7 @@ policy:
   first_direction: 1.0
   switch_period: 10            # the target alternates every 10 steps (seed sec. 4.2.3)
   first_subtask: endpoint      # endpoint | slope
-estimator:                     # the multi-view estimator (partial_servo.multiview)
+estimator:                     # the multi-view estimator (partial_servo.maths.estimating)
   model: perspective           # its measurement model
   pixel_noise: 0.5             # the image noise it assumes [px]
   prior_position_std: 0.1      # [m]

@@ -1,7 +1,7 @@
 # The robot cell in few looks: the cell of rod_insertion.yaml (same arm, pipe, camera, contact
 # physics and rough calibration) with the multi-view estimator on its alignment-stage
 # measurements, the active camera, and an insertion pushed along the rod in long moves once the
-# estimate is confident and two views far apart agree (partial_servo.cell.fewest_looks).
+# estimate is confident and two views far apart agree (partial_servo.cell.estimating).
 # The seed's method stays in rod_insertion.yaml.
 task: !InsertionCell
   p0: [0.03, 0.08, -0.03, 0.3, -0.25]  # start: rod end relative to the pipe top [m], slope errors

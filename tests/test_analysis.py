@@ -10,12 +10,12 @@ from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study, effective_gains
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
+from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.analysis.study import analyse, cycle_policies, parse_pose
 from partial_servo.analysis.theorem1 import block_margin, block_margins, spanning_block_length, theorem1_report
 from partial_servo.cli import main
-from partial_servo.jacobians import pinv, weak_jacobian_2d, weak_jacobian_3d
-from partial_servo.kinematic_diagram import build_fixed_camera_diagram, build_kinematic_diagram
-from partial_servo.numpy_loop import run_batch
+from partial_servo.diagrams.kinematic import build_fixed_camera_diagram, build_kinematic_diagram
+from partial_servo.maths.jacobians import pinv, weak_jacobian_2d, weak_jacobian_3d
 from partial_servo.pipeline import controller_jacobians, run
 from partial_servo.scenario import ScenarioError, load_scenario, variant
 

@@ -1,4 +1,4 @@
-"""The numpy twin's fast path (:mod:`partial_servo.batch_kernels`) against its general path.
+"""The numpy twin's fast path (:mod:`partial_servo.analysis.batch_kernels`) against its general path.
 
 ``run_batch(..., kernel="general")`` is the reference: the loop on the shared pure functions
 (projection, batched pseudo-inverse, camera policy), which the Drake diagram is tested against
@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo import batch_kernels
-from partial_servo.batch_kernels import LoopConstants, controller_move_columns, row_gains
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import ControllerParameters
-from partial_servo.numpy_loop import run_batch
+from partial_servo.analysis import batch_kernels
+from partial_servo.analysis.batch_kernels import LoopConstants, controller_move_columns, row_gains
+from partial_servo.analysis.numpy_loop import run_batch
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import ControllerParameters
+from partial_servo.maths.tasks import POINT_2D, ROD_3D
 from partial_servo.scenario import load_scenario
-from partial_servo.tasks import POINT_2D, ROD_3D
 
 HORIZON = 60
 NOISY_HORIZON = 150

@@ -23,7 +23,7 @@ from partial_servo.cell.diagram import (
 from partial_servo.cell.model import build_cell, gravity_feedforward
 from partial_servo.cell.systems import ArmMotion, ContactMonitor
 from partial_servo.cli import main
-from partial_servo.frames import R_WT, camera_pose_in_task_frame
+from partial_servo.maths.frames import R_WT, camera_pose_in_task_frame
 from partial_servo.pipeline import build, run
 from partial_servo.scenario import load_scenario, variant
 

@@ -112,7 +112,7 @@ def test_sweep_comma_values_of_a_nested_key(tmp_path):
             ["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
             "unknown key 'lam'; it is now 'controller.lam'",
         ),
-        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need the robot cell"),
+        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need a task that draws in Meshcat"),
         (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "a:b"], "--values"),
         (
             ["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.5,2.5"],

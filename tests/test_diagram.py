@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo.numpy_loop import run_batch
+from partial_servo.analysis.numpy_loop import run_batch
+from partial_servo.campaign.sweep import run_fig5_rows, run_sweep
 from partial_servo.pipeline import run
 from partial_servo.scenario import ScenarioError, load_scenario
-from partial_servo.sweep import run_fig5_rows, run_sweep
 
 CASES = [
     ("point_2d.yaml", []),

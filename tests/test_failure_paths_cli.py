@@ -51,7 +51,7 @@ def earlier_run(
     folder, names=("summary.json", "trajectory.csv", "image_error.png", "subtask_errors.png"), command="simulate"
 ):
     """A folder as an earlier run of ``command`` left it (contents marked 'old', its manifest)."""
-    from partial_servo.output_folders import write_manifest
+    from partial_servo.files.output_folders import write_manifest
 
     os.makedirs(folder)
     for name in names:
@@ -74,10 +74,10 @@ def no_work(monkeypatch):
         raise AssertionError("the long work started before the bad input was refused")
 
     import partial_servo.analysis.study as study
+    import partial_servo.campaign.sweep as sweep
     import partial_servo.pipeline as pipeline
     import partial_servo.report.draw as draw
     import partial_servo.report.meshcat as meshcat
-    import partial_servo.sweep as sweep
 
     monkeypatch.setattr(pipeline, "run", forbidden)
     monkeypatch.setattr(sweep, "run", forbidden)
@@ -419,7 +419,7 @@ def test_a_duplicate_key_in_an_override_is_refused(no_work, capsys):
 
 @pytest.mark.parametrize("values", ["0.01:1.99:0.0001", "0:1:1e-12", ",".join(["0.5"] * 10_001)])
 def test_too_many_sweep_values_are_refused_at_once(values, no_work, capsys, monkeypatch):
-    import partial_servo.sweep as sweep
+    import partial_servo.campaign.sweep as sweep
 
     loaded, real_load = [], sweep.load_scenario
 
@@ -434,7 +434,7 @@ def test_too_many_sweep_values_are_refused_at_once(values, no_work, capsys, monk
 
 
 def test_a_sweep_loads_its_scenarios_as_it_runs(monkeypatch):
-    import partial_servo.sweep as sweep
+    import partial_servo.campaign.sweep as sweep
 
     loads = []
     real_load = sweep.load_scenario

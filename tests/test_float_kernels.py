@@ -5,15 +5,15 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.systems.analysis import Simulator_
 
-from partial_servo import float_kernels
-from partial_servo.camera_policies import POLICIES, PolicyParameters, camera_step
-from partial_servo.estimation import estimate_unobserved
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import controller_step
-from partial_servo.kinematic_diagram import build_kinematic_diagram
-from partial_servo.projection import point_image_error, rod_image_error
+from partial_servo.diagrams.kinematic import build_kinematic_diagram
+from partial_servo.maths import float_kernels
+from partial_servo.maths.camera_policies import POLICIES, PolicyParameters, camera_step
+from partial_servo.maths.estimation import estimate_unobserved
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import controller_step
+from partial_servo.maths.projection import point_image_error, rod_image_error
+from partial_servo.maths.tasks import POINT_2D, ROD_3D
 from partial_servo.scenario import load_scenario
-from partial_servo.tasks import POINT_2D, ROD_3D
 
 RNG_SEED = 20261215
 

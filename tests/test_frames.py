@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from partial_servo.frames import (
+from partial_servo.maths.frames import (
     R_WT,
     camera_pose_in_task_frame,
     camera_pose_in_world,

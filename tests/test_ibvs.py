@@ -15,12 +15,12 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 
 from conftest import scenario_path
-from partial_servo import ibvs
 from partial_servo.analysis.linearization import one_period_jacobian
 from partial_servo.cli import main
-from partial_servo.frames import points_in_camera_frame
-from partial_servo.ibvs_diagram import build_ibvs_diagram
-from partial_servo.jacobians import ControllerParameters, controller_step
+from partial_servo.diagrams.ibvs import build_ibvs_diagram
+from partial_servo.maths import ibvs
+from partial_servo.maths.frames import points_in_camera_frame
+from partial_servo.maths.jacobians import ControllerParameters, controller_step
 from partial_servo.pipeline import run
 from partial_servo.report.outputs import summarise
 from partial_servo.scenario import ScenarioError, load_scenario
@@ -82,7 +82,7 @@ VISP = {
 
 
 # ---------------------------------------------------------------------------------------------
-# Independent computations (none of partial_servo.ibvs).
+# Independent computations (none of partial_servo.maths.ibvs).
 
 
 def hat(twist):

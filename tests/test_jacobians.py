@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import (
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import (
     controller_step,
     numerical_rank,
     observed_projector,
@@ -17,7 +17,7 @@ from partial_servo.jacobians import (
     weak_null_space_2d,
     weak_null_space_3d,
 )
-from partial_servo.projection import point_image_error, rod_image_error
+from partial_servo.maths.projection import point_image_error, rod_image_error
 
 F, R, ALPHA_D, BETA_D = 600.0, 0.35, 0.2, -0.1
 GOAL = np.array([0.0, 0.0, 0.0, ALPHA_D, BETA_D])

@@ -10,27 +10,13 @@ SOURCE = pathlib.Path(__file__).resolve().parents[1] / "src" / "partial_servo"
 
 # Lowest first. A module may import its own layer and the layers below.
 LAYERS = [
-    (
-        "maths",
-        {
-            "frames",
-            "projection",
-            "jacobians",
-            "estimation",
-            "camera_policies",
-            "tasks",
-            "scalar",
-            "multiview",
-            "ibvs",
-            "float_kernels",
-        },
-    ),
+    ("maths", {"maths"}),
     ("scenario", {"scenario"}),
-    ("files", {"output_folders"}),
+    ("files", {"files"}),
     ("systems", {"systems"}),
-    ("diagrams", {"kinematic_diagram", "stereo_diagram", "cell", "ibvs_diagram"}),
+    ("diagrams", {"diagrams", "cell"}),
     ("pipeline", {"pipeline"}),
-    ("studies", {"numpy_loop", "batch_kernels", "sweep", "analysis", "campaign"}),
+    ("studies", {"analysis", "campaign"}),
     ("report", {"report"}),
     ("cli", {"cli"}),
 ]

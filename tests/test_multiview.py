@@ -7,10 +7,10 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from conftest import scenario_path
-from partial_servo import multiview as mv
-from partial_servo.analysis.fewest_looks import fewest_looks_study, mean_block, operating_context
+from partial_servo.analysis.estimating import fewest_looks_study, mean_block, operating_context
 from partial_servo.analysis.linearization import one_period_jacobian, one_period_map, stacked_state
-from partial_servo.frames import camera_pose_in_world
+from partial_servo.maths import estimating as mv
+from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.pipeline import build, run
 from partial_servo.scenario import load_scenario, variant
 

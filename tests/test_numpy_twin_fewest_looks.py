@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo.numpy_loop import run_batch
+from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 

@@ -10,7 +10,7 @@ import pytest
 from conftest import scenario_path
 from partial_servo import __version__
 from partial_servo.cli import main
-from partial_servo.output_folders import (
+from partial_servo.files.output_folders import (
     MANIFEST,
     OutputPathError,
     check_output_folder,

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import weak_jacobian_2d, weak_jacobian_3d
-from partial_servo.projection import (
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import weak_jacobian_2d, weak_jacobian_3d
+from partial_servo.maths.projection import (
     check_measurement_model,
     image_slope,
     point_image_error,

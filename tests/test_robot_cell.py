@@ -24,7 +24,7 @@ from partial_servo.cell.model import (
     principal_point,
 )
 from partial_servo.cli import main
-from partial_servo.frames import camera_pose_in_world, points_in_camera_frame
+from partial_servo.maths.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.pipeline import run
 from partial_servo.report.outputs import trajectory_columns
 from partial_servo.scenario import load_scenario, variant

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
+from partial_servo.maths.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
+from partial_servo.maths.tasks import ROD_3D
 from partial_servo.pipeline import run
 from partial_servo.report.outputs import summarise, trajectory_columns
 from partial_servo.scenario import Occlusion, ScenarioError, load_scenario
 from partial_servo.systems import JacobianController, OcclusionSchedule
-from partial_servo.tasks import ROD_3D
 
 K = 600.0 / 0.35
 STEREO = scenario_path("stereo_occluded.yaml")

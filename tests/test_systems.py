@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 
-from partial_servo.camera_policies import PolicyParameters, camera_step
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
-from partial_servo.projection import point_image_error, rod_image_error
+from partial_servo.maths.camera_policies import PolicyParameters, camera_step
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import ControllerParameters, controller_step, weak_jacobian_3d
+from partial_servo.maths.projection import point_image_error, rod_image_error
+from partial_servo.maths.tasks import POINT_2D, ROD_3D
 from partial_servo.scenario import Camera, Occlusion, PointTask, RodTask, ScenarioError
 from partial_servo.systems import (
     CameraPolicy,
@@ -18,7 +19,6 @@ from partial_servo.systems import (
     OcclusionSchedule,
     TurntableCamera,
 )
-from partial_servo.tasks import POINT_2D, ROD_3D
 
 ROD = RodTask(alpha_d=0.2, beta_d=-0.1)
 CAMERA = Camera(r=0.35, f=600.0, measurement="weak")

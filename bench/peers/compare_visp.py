@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from partial_servo.ibvs import VELOCITY_LABELS
+from partial_servo.maths.ibvs import VELOCITY_LABELS
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 

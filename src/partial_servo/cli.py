@@ -265,7 +265,7 @@ def _analyse(args):
     import numpy as np
 
     from partial_servo.analysis import study
-    from partial_servo.output_folders import check_output_folder
+    from partial_servo.files.output_folders import check_output_folder
     from partial_servo.report.outputs import write_analysis
     from partial_servo.scenario import ScenarioError, load_scenario
 
@@ -315,18 +315,19 @@ def _write_text(path, text):
 def _simulate(args):
     # defer heavy imports
     from partial_servo import pipeline
-    from partial_servo.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
+    from partial_servo.files.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
     from partial_servo.report.outputs import summarise, write_run
-    from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
+    from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_kinds
 
     if args.out:
         check_output_folder(args.out, "simulate", force=args.force)
     if args.record:
         check_output_file(args.record, "--record")
     scenario = load_scenario(args.scenario, args.overrides)
-    cell = isinstance(scenario.task, InsertionCell)
-    if (args.meshcat or args.record) and not cell:
-        raise ScenarioError("--meshcat and --record need the robot cell (a task: !InsertionCell scenario)")
+    kind = kind_of(scenario.task)
+    if (args.meshcat or args.record) and not kind.meshcat:
+        able = ", ".join(other.tag for other in task_kinds().values() if other.meshcat)
+        raise ScenarioError(f"--meshcat and --record need a task that draws in Meshcat ({able}), not {kind.tag}")
     meshcat = None
     if args.meshcat or args.record:
         from partial_servo.report import meshcat as viewer  # Drake's geometry: the cell's alone
@@ -397,8 +398,8 @@ def _simulate(args):
 
 def _sweep(args):
     # defer heavy imports
-    from partial_servo import sweep
-    from partial_servo.output_folders import check_output_folder
+    from partial_servo.campaign import sweep
+    from partial_servo.files.output_folders import check_output_folder
     from partial_servo.report.outputs import write_sweep
 
     values = sweep.parse_values(args.values)
@@ -428,7 +429,7 @@ def _campaign(args):
     # defer heavy imports
     from partial_servo.campaign import load_campaign
     from partial_servo.campaign.runner import run_campaign
-    from partial_servo.output_folders import check_output_folder
+    from partial_servo.files.output_folders import check_output_folder
     from partial_servo.report.campaign_report import write_campaign_report
     from partial_servo.scenario import ScenarioError
 
@@ -473,7 +474,7 @@ COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw":
 
 # The exceptions that are a bad input (exit status 2), by module: (module, class name).
 _BAD_INPUT_ERRORS = (
-    ("partial_servo.scenario.schema", "ScenarioError"),
+    ("partial_servo.scenario.checks", "ScenarioError"),
     ("partial_servo.analysis.linearization", "LinearizationError"),
     ("partial_servo.analysis.appendix_a", "AppendixAError"),
 )

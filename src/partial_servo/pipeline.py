@@ -20,7 +20,7 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
-from partial_servo.scenario import IbvsPoints, InsertionCell, PointTask, RodTask, StereoRods
+from partial_servo.scenario import kind_of
 
 # The diagram factories are imported by build() for the task that runs (the robot cell's load
 # Drake's multibody, geometry and visualization modules: most of a kinematic run's start-up
@@ -84,68 +84,16 @@ class RunRecord:
         return self.scenario.task.errors(self.pose)
 
 
-def _kinematic_rows(built, scenario, logs, root_context):
-    count = logs["pose"].shape[0]
-    if "theta" in logs:
-        theta, camera_step = logs["theta"], logs["camera_step"][:, 0]
-    else:  # fixed cameras: one angle per camera
-        theta = np.tile(np.asarray(scenario.camera_angles, dtype=float), (count, 1))
-        camera_step = np.zeros(count)
-    rows = {
-        "pose": logs["pose"],
-        "theta": theta,
-        "image_error": logs["image_error"],
-        "valid": logs["valid"] > 0.5,
-        "move": logs["move"],
-        "camera_step": camera_step,
-    }
-    extra, summary = {}, {}
-    if "estimate" in logs:  # the multi-view estimator's columns
-        labels = scenario.task.maths.pose_labels
-        extra = {f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)}
-        for name in ("covariance_trace", "innovation"):
-            extra[name] = logs[name][:, 0]
-        extra["consistent"] = logs["consistent"][:, 0] > 0.5
-        extra["confident"] = logs["confident"][:, 0] > 0.5
-        if "law" in logs:
-            extra["law"] = logs["law"][:, 0].astype(int)
-    return rows, extra, summary, scenario.task.converged(logs["pose"], scenario.stop)
-
-
 def build(scenario, meshcat=None):
-    """The diagram of ``scenario``, chosen by its task type (the one dispatch on the kind of
-    task); returns a :class:`partial_servo.kinematic_diagram.BuiltDiagram` whose ``done``
-    (the latest logged sample {name: vector} -> bool, for the monitor) and ``rows`` (logs,
-    root context -> the record's rows) are the task's. ``meshcat``: robot cell only."""
-    task_type = type(scenario.task)
-    if meshcat is not None and task_type is not InsertionCell:
-        raise ValueError("Meshcat needs the robot cell (an InsertionCell scenario)")
-    if task_type in (PointTask, RodTask, StereoRods):
-        if task_type is StereoRods:
-            from partial_servo.stereo_diagram import build_stereo_diagram as factory
-        else:
-            from partial_servo.kinematic_diagram import build_kinematic_diagram as factory
-        built = factory(scenario)
-        built.done = lambda sample: bool(scenario.task.converged(sample["pose"], scenario.stop))
-        built.rows = lambda logs, context: _kinematic_rows(built, scenario, logs, context)
-    elif task_type is IbvsPoints:
-        from partial_servo.ibvs_diagram import build_ibvs_diagram, ibvs_rows
-
-        built = build_ibvs_diagram(scenario)
-        # Done when converged, or when the features are lost (the run cannot go on).
-        built.done = lambda sample: bool(
-            sample["valid"][0] <= 0.5 or scenario.task.done(sample["image_error"], scenario.stop)
-        )
-        built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
-    elif task_type is InsertionCell:
-        from partial_servo.cell.diagram import CellStop, build_cell_diagram, cell_rows
-
-        built = build_cell_diagram(scenario, meshcat)
-        built.done = CellStop(built, scenario)
-        built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
-    else:
-        raise TypeError(f"no diagram for a task of type {task_type.__name__}")
-    return built
+    """The diagram of ``scenario``, made by its task kind's factory
+    (:meth:`partial_servo.scenario.registry.TaskKind.build`); returns a
+    :class:`partial_servo.diagrams.loop.BuiltDiagram` whose ``done`` (the latest logged sample
+    {name: vector} -> bool, for the monitor) and ``rows`` (logs, root context -> the record's
+    rows) are the task's. ``meshcat``: a task that draws in Meshcat (the robot cell)."""
+    kind = kind_of(scenario.task)
+    if meshcat is not None and not kind.meshcat:
+        raise ValueError(f"Meshcat needs a task that draws in it (the robot cell), not a {kind.name}")
+    return kind.build(scenario, meshcat)
 
 
 def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, progress=False, realtime=False):
@@ -207,10 +155,8 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     # Log lines go through tqdm while the bar is shown, so that they do not split its line.
     with logging_redirect_tqdm() if bar is not None else contextlib.nullcontext():
         simulator.Initialize()
-        if meshcat is not None:  # after Initialize: the visualizer clears its tree there
-            from partial_servo.cell.diagram import add_meshcat_markers
-
-            add_meshcat_markers(meshcat, built, scenario)
+        if built.initialized is not None:  # e.g. Meshcat markers: the visualizer clears its tree in Initialize
+            built.initialized(context)
         simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
     simulated_at = time.perf_counter()
     if bar is not None:
@@ -253,7 +199,7 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     )
     _logger.debug(
         "%s: %s after %d steps (%.3f s simulation)",
-        type(scenario.task).__name__,
+        kind_of(scenario.task).name,
         "done" if finished else "not done",
         steps,
         timing["simulation_s"],

@@ -37,8 +37,8 @@ w_H > Y is not needed. For the discrete loop with gain lam each eigenvalue mu mu
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.jacobians import pinv
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.jacobians import pinv
 from partial_servo.scenario import variant
 
 

@@ -3,7 +3,7 @@
 Two routes, which agree where both apply (tested):
 
 - ``Linearize`` / ``FirstOrderTaylorApproximation`` of the fixed-camera closed loop
-  (:func:`partial_servo.kinematic_diagram.build_fixed_camera_diagram`), whose only state is the
+  (:func:`partial_servo.diagrams.kinematic.build_fixed_camera_diagram`), whose only state is the
   robot's pose: a difference-equation system with one discrete group. At the goal it is an
   equilibrium and
 
@@ -20,7 +20,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.systems.framework import InputPortSelection
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
-from partial_servo.kinematic_diagram import build_fixed_camera_diagram, set_fixed_camera_angle
+from partial_servo.diagrams.kinematic import build_fixed_camera_diagram, set_fixed_camera_angle
 
 
 class LinearizationError(ValueError):

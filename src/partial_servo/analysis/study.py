@@ -10,19 +10,19 @@ from tqdm import tqdm
 from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
-from partial_servo.analysis.fewest_looks import fewest_looks_study
+from partial_servo.analysis.estimating import fewest_looks_study
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
+from partial_servo.analysis.numpy_loop import twin_tasks
 from partial_servo.analysis.theorem1 import theorem1_report
-from partial_servo.camera_policies import POLICIES
-from partial_servo.jacobians import pinv
-from partial_servo.kinematic_diagram import build_kinematic_diagram
+from partial_servo.diagrams.kinematic import build_kinematic_diagram
+from partial_servo.maths.camera_policies import POLICIES
+from partial_servo.maths.jacobians import pinv
+from partial_servo.maths.tasks import ROD_3D
 from partial_servo.pipeline import controller_jacobians, run
-from partial_servo.scenario import PointTask, RodTask, ScenarioError, variant
-from partial_servo.tasks import ROD_3D
+from partial_servo.scenario import ScenarioError, variant
 
 # The tasks the study covers: one turntable camera and the kinematic robot (the fixed-camera
 # diagram that is linearised exists for these only).
-ANALYSED_TASKS = (PointTask, RodTask)
 
 
 def cycle_policies(task):
@@ -222,7 +222,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
             ``compare_cycle``, with its ``task`` name) to be drawn beside this one's.
 
     For a fewest-looks scenario (the estimating controller or the active policy) ``result``
-    also holds ``fewest_looks`` (:func:`partial_servo.analysis.fewest_looks.fewest_looks_study`:
+    also holds ``fewest_looks`` (:func:`partial_servo.analysis.estimating.fewest_looks_study`:
     the linearised loop of the robot's pose and the estimator's state, with the estimating law
     and with the fallback), and the rest of the study is that of its fallback, the seed's
     controller with the seed's policy.
@@ -237,10 +237,10 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         ScenarioError: for a task the study does not cover (the stereo pair, the robot cell).
     """
     for item in (scenario, compare):
-        if item is not None and not isinstance(item.task, ANALYSED_TASKS):
+        if item is not None and not item.kind.twin:
             raise ScenarioError(
                 f"analyse covers the moving-camera kinematic tasks "
-                f"({', '.join(t.__name__ for t in ANALYSED_TASKS)}); for the {item.task.label} use "
+                f"({', '.join(twin_tasks())}); for the {item.task.label} use "
                 f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
                 f"'theorem1' entry) and trajectory.csv each step's block margin"
             )

@@ -19,7 +19,7 @@ definition; a test checks that both agree.
 
 import numpy as np
 
-from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE
+from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
 
 # A block whose margin is below this spans the pose space only numerically.
 SPAN_TOLERANCE = 1e-6

@@ -28,7 +28,7 @@ variant (a temporary file renamed over it), so it equals that of an uninterrupte
 same seed, column ``wall_s`` (the trial's own time) aside. ``campaign.json`` in the folder holds
 the campaign's fingerprint: a folder started by another campaign file (or base scenario) is
 refused. ``manifest.json`` lists the files the campaign wrote there
-(:mod:`partial_servo.output_folders`): another command's folder is refused, and another command
+(:mod:`partial_servo.files.output_folders`): another command's folder is refused, and another command
 replaces a campaign's folder only with ``--force``.
 """
 
@@ -44,7 +44,7 @@ import tempfile
 import time
 
 from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
-from partial_servo.output_folders import add_to_manifest, read_manifest
+from partial_servo.files.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
 
 _logger = logging.getLogger(__name__)

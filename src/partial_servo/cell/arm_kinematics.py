@@ -26,7 +26,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
-from partial_servo.frames import R_WT
+from partial_servo.maths.frames import R_WT
 
 
 @dataclass

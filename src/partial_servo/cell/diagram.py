@@ -32,7 +32,7 @@ from pydrake.visualization import ApplyVisualizationConfig
 
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
-from partial_servo.cell.fewest_looks import CellEstimatingController, cell_estimator_model
+from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
 from partial_servo.cell.systems import (
     ArmCounters,
@@ -42,17 +42,9 @@ from partial_servo.cell.systems import (
     CrossingPointParameters,
     TableCommand,
 )
-from partial_servo.frames import R_WT, camera_pose_in_world, points_in_camera_frame
-from partial_servo.kinematic_diagram import (
-    BuiltDiagram,
-    add_loggers,
-    connect_controller_and_policy,
-    connect_policy_inputs,
-)
-from partial_servo.multiview import tolerance_weights
+from partial_servo.diagrams.loop import BuiltDiagram, add_loggers, connect_loop, loop_systems
+from partial_servo.maths.frames import R_WT, camera_pose_in_world, points_in_camera_frame
 from partial_servo.scenario import ScenarioError
-from partial_servo.systems import CameraPolicy, JacobianController
-from partial_servo.systems.multiview import ActiveCameraPolicy, MultiViewEstimator
 
 _logger = logging.getLogger(__name__)
 
@@ -137,7 +129,7 @@ def build_cell_diagram(scenario, meshcat=None):
             VisualizationConfig), or None.
 
     Returns:
-        :class:`partial_servo.kinematic_diagram.BuiltDiagram` with ``cell`` (the plant and
+        :class:`partial_servo.diagrams.kinematic.BuiltDiagram` with ``cell`` (the plant and
         sensor handles), the loggers of :func:`cell_rows`, and ``extras``: ``kinematics``
         (the true rod kinematics), ``q0`` (the start joints), ``X_WB`` (the arm's base).
     """
@@ -178,29 +170,26 @@ def build_cell_diagram(scenario, meshcat=None):
             first_direction=scenario.policy.first_direction,
         ),
     }
-    if fewest:
-        systems.update(_fewest_looks_systems(scenario, offset))
-    else:
-        systems["controller"] = JacobianController(scenario.controller_parameters())
-        systems["policy"] = CameraPolicy(scenario.policy_parameters(), task.maths, period, offset)
+    model = cell_estimator_model(scenario) if fewest else None
+    systems.update(loop_systems(scenario, period, offset, model, _cell_estimating_controller))
     for name, system in systems.items():
         builder.AddNamedSystem(name, system)
     measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
-    if fewest:
-        stage, extra_ports = _connect_fewest_looks(builder, systems)
-    else:
-        connect_controller_and_policy(
-            builder,
-            measurement,
-            table.GetOutputPort("theta"),
-            systems["controller"],
-            systems["policy"],
-            arm_motion.GetInputPort("move"),
-            table.GetInputPort("camera_step"),
-        )
-        stage, extra_ports = measurement.GetOutputPort("stage"), {}
+    extra_ports = connect_loop(
+        builder,
+        systems,
+        measurement,
+        table.GetOutputPort("theta"),
+        [arm_motion.GetInputPort("move")],
+        table.GetInputPort("camera_step"),
+        estimator_logs=("estimate", "confident"),
+    )
+    if fewest:  # the estimating controller runs the stages
+        stage = systems["controller"].GetOutputPort("stage")
+    else:  # the measurement's rule switches the stage and sweeps the table
+        stage = measurement.GetOutputPort("stage")
         builder.Connect(measurement.GetOutputPort("sweep"), table.GetInputPort("sweep"))
     builder.Connect(stage, arm_motion.GetInputPort("stage"))
     builder.Connect(arm_motion.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
@@ -243,7 +232,7 @@ def build_cell_diagram(scenario, meshcat=None):
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)
     X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
-    return BuiltDiagram(
+    built = BuiltDiagram(
         diagram=diagram,
         systems=systems,
         loggers=loggers,
@@ -256,54 +245,18 @@ def build_cell_diagram(scenario, meshcat=None):
             "visualization_lcm": lcm if meshcat is not None else None,
         },
     )
+    built.done = CellStop(built, scenario)
+    built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
+    if meshcat is not None:
+        built.initialized = lambda context: add_meshcat_markers(meshcat, built, scenario)
+    return built
 
 
-def _fewest_looks_systems(scenario, offset):
-    """The estimator on the cell's measurements, the cell's estimating controller (it runs the
-    stages) and the active or seed camera policy (:mod:`partial_servo.cell.fewest_looks`)."""
-    camera, period = scenario.camera, scenario.camera.period
-    model = cell_estimator_model(scenario)
-    weights = tolerance_weights(model, scenario.stop)
-    systems = {
-        "estimator": MultiViewEstimator(model, scenario.estimator.confident_std, weights, period, offset),
-        "controller": CellEstimatingController(
-            scenario.controller_parameters(), scenario.controller.lam_estimate, model, scenario.task, period, offset
-        ),
-    }
-    if scenario.policy.name == "active":
-        systems["policy"] = ActiveCameraPolicy(
-            model, camera.step, weights, scenario.policy.first_direction, period, offset
-        )
-    else:
-        systems["policy"] = CameraPolicy(scenario.policy_parameters(), scenario.task.maths, period, offset)
-    return systems
-
-
-def _connect_fewest_looks(builder, systems):
-    """Wire measurement -> estimator -> controller -> arm, and the policy; return the stage
-    port (the controller's) and the extra ports to log (the estimate, the law)."""
-    measurement, estimator, controller, policy = (
-        systems[k] for k in ("measurement", "estimator", "controller", "policy")
+def _cell_estimating_controller(scenario, model, period, offset):
+    """The cell's estimating controller: it runs the stages (:mod:`partial_servo.cell.estimating`)."""
+    return CellEstimatingController(
+        scenario.controller_parameters(), scenario.controller.lam_estimate, model, scenario.task, period, offset
     )
-    arm_motion, table = systems["arm_motion"], systems["table_command"]
-    theta = table.GetOutputPort("theta")
-    for name in ("image_error", "valid"):
-        builder.Connect(measurement.GetOutputPort(name), estimator.GetInputPort(name))
-        builder.Connect(measurement.GetOutputPort(name), controller.GetInputPort(name))
-    for system in (estimator, controller, policy):
-        builder.Connect(theta, system.GetInputPort("theta"))
-    builder.Connect(estimator.GetOutputPort("state_estimate"), controller.GetInputPort("state_estimate"))
-    builder.Connect(estimator.GetOutputPort("confident"), controller.GetInputPort("confident"))
-    for system in (estimator, arm_motion, policy):
-        builder.Connect(controller.GetOutputPort("move"), system.GetInputPort("move"))
-    connect_policy_inputs(builder, policy, estimator, measurement)
-    builder.Connect(policy.GetOutputPort("camera_step"), table.GetInputPort("camera_step"))
-    ports = {
-        "estimate": estimator.GetOutputPort("estimate"),
-        "confident": estimator.GetOutputPort("confident"),
-        "law": controller.GetOutputPort("law"),
-    }
-    return controller.GetOutputPort("stage"), ports
 
 
 def pipe_axis_W(task):

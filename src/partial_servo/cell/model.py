@@ -2,7 +2,7 @@
 turntable carrying the camera (an RgbdSensor rendered by RenderEngineVtk).
 
 Frame letters: W world (z up), T task frame (origin at the pipe's upper endpoint, y up; see
-:mod:`partial_servo.frames`), B the arm's base, E the arm's flange (link6), R the rod body,
+:mod:`partial_servo.maths.frames`), B the arm's base, E the arm's flange (link6), R the rod body,
 C the camera (Drake's camera frame), P the turntable's platter.
 
 Models: ``arm6.urdf`` and ``turntable.urdf`` of the package ``partial_servo_models`` (the
@@ -56,7 +56,7 @@ from pydrake.multibody.tree import BodyIndex, PdControllerGains, SpatialInertia,
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
-from partial_servo.frames import R_WT, camera_pose_in_world, vector_to_pose
+from partial_servo.maths.frames import R_WT, camera_pose_in_world, vector_to_pose
 
 MODELS_PACKAGE = "partial_servo_models"
 ARM_URL = f"package://{MODELS_PACKAGE}/arm6.urdf"
@@ -241,7 +241,7 @@ def _add_pipe(plant, params, collision=True):
 
 def camera_mount(params):
     """X_PC: the camera in the platter frame, so that at table angle theta the camera pose is
-    :func:`partial_servo.frames.camera_pose_in_world` (theta, r, axis_offset, p_WT)."""
+    :func:`partial_servo.maths.frames.camera_pose_in_world` (theta, r, axis_offset, p_WT)."""
     R_WC, p_WC = vector_to_pose(camera_pose_in_world(0.0, params.r, params.axis_offset, params.p_WT))
     X_WC = RigidTransform(RotationMatrix(R_WC), p_WC)
     X_WP = RigidTransform(table_position(params))

@@ -24,7 +24,7 @@ import os
 import numpy as np
 
 from partial_servo.campaign.runner import TABLE, read_table
-from partial_servo.output_folders import add_to_manifest, staged_file
+from partial_servo.files.output_folders import add_to_manifest, staged_file
 from partial_servo.report.canvas import save_png, subplots
 
 Z95 = 1.959963984540054

@@ -13,7 +13,7 @@ import os
 import shutil
 import subprocess
 
-from partial_servo.output_folders import OutputPathError, check_output_file, staged_file
+from partial_servo.files.output_folders import OutputPathError, check_output_file, staged_file
 from partial_servo.pipeline import build
 from partial_servo.scenario import ScenarioError
 

@@ -5,7 +5,7 @@ sizes and labels, whether its camera moves, its per-task ``extra`` columns and `
 entries), never from the task's name.
 
 Every output folder is written whole or not at all, with its manifest, and replaces only a
-folder that is provably the same command's (:mod:`partial_servo.output_folders`).
+folder that is provably the same command's (:mod:`partial_servo.files.output_folders`).
 """
 
 import contextlib
@@ -18,9 +18,10 @@ import os
 import numpy as np
 
 from partial_servo.analysis.theorem1 import block_margins, theorem1_report
-from partial_servo.output_folders import staged_folder
+from partial_servo.files.output_folders import staged_folder
 from partial_servo.pipeline import controller_jacobians
-from partial_servo.scenario import InsertionCell, scenario_as_dict
+from partial_servo.scenario import scenario_as_dict
+from partial_servo.scenario.registry import resolve
 
 # The figure modules (matplotlib, and the cell's Drake models for its figures) are imported by
 # the writers that draw, not with this module: a run that writes no figure does not load them.
@@ -45,10 +46,6 @@ EXTRA_COLUMNS = {
     "axis_offset": "axis_offset_m",
     "angle_deg": "angle_deg",
 }
-
-
-def _is_cell(scenario):
-    return isinstance(scenario.task, InsertionCell)
 
 
 def _theorem1(record):
@@ -77,7 +74,7 @@ def summarise(record, figure_renders=0):
     scenario = record.scenario
     valid = record.valid.reshape(record.step.size, -1)
     summary = {
-        "task": type(scenario.task).__name__,
+        "task": scenario.kind.name,
         "converged": bool(record.converged),
         "steps": int(record.steps),
         "travel": record.travel,
@@ -96,7 +93,7 @@ def summarise(record, figure_renders=0):
         summary["camera_available_fraction"] = valid.mean(axis=0).tolist()
     summary["theorem1"] = _theorem1(record)[0]
     summary.update(record.summary)
-    if _is_cell(scenario):
+    if scenario.kind.figure_renders:
         summary["figure_renders"] = int(figure_renders)
     summary["scenario"] = scenario_as_dict(scenario)
     return summary
@@ -205,25 +202,16 @@ def save_figure(fig, path):
 
 
 def figures(record):
-    """The run's figures {file stem: Figure}: the cell's Figs. 9-11 (which render two more
-    images), the IBVS run's (:func:`partial_servo.report.plotting.point_feature_figures`), or
-    the kinematic runs' (:func:`partial_servo.report.plotting.run_figures`)."""
-    if _is_cell(record.scenario):
-        from partial_servo.report.cell_figures import cell_figures
-
-        return cell_figures(record)
-    from partial_servo.report.plotting import point_feature_figures, run_figures
-
-    if not record.scenario.camera_on_circle:
-        return point_feature_figures(record)
-    return run_figures(record)
+    """The run's figures {file stem: Figure}, drawn by its task kind's ``figures`` (the cell's
+    Figs. 9-11, which render more images; the IBVS run's; the kinematic runs')."""
+    return resolve(record.scenario.kind.figures)(record)
 
 
 def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
     """Write summary.json, trajectory.csv and the run's figures into out_dir; return the summary.
 
     The folder is written whole, with its manifest, and replaces only an earlier ``simulate``
-    folder (another command's with ``force``; :func:`partial_servo.output_folders.staged_folder`);
+    folder (another command's with ``force``; :func:`partial_servo.files.output_folders.staged_folder`);
     ``stage=False``: write straight into ``out_dir`` (the caller stages it, e.g. to add the
     Meshcat replay); ``draw_figures=False``: no figure (the command line's ``--no-figures``; the
     cell's summary then says 0 ``figure_renders``)."""
@@ -238,10 +226,7 @@ def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
         with drawing():
             for stem, fig in figures(record).items():
                 save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
-        if _is_cell(record.scenario):
-            from partial_servo.report.cell_figures import FIGURE_RENDERS
-
-            renders = FIGURE_RENDERS
+        renders = record.scenario.kind.figure_renders
     summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=2)

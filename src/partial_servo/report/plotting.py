@@ -15,7 +15,7 @@ never from its name. The figures are ``Figure`` objects on their own Agg canvas
 import numpy as np
 from matplotlib.patches import Rectangle
 
-from partial_servo.ibvs import camera_pose_vector
+from partial_servo.maths.ibvs import camera_pose_vector
 from partial_servo.report.canvas import new_figure, subplots
 
 UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}

@@ -21,16 +21,22 @@ import textwrap
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
-from partial_servo.scenario.schema import (
-    NOT_APPLICABLE,
-    TASK_TYPES,
-    InsertionCell,
-    Scenario,
-    ScenarioError,
-    cell_config_types,
-)
+from partial_servo.scenario.checks import ScenarioError
+from partial_servo.scenario.registry import kind_of, task_kinds
+from partial_servo.scenario.schema import Scenario
 
-TAGS = {f"!{cls.__name__}": cls for cls in TASK_TYPES}
+
+def tags():
+    """{YAML tag: task block} of every registered kind of task."""
+    return {kind.tag: kind.block for kind in task_kinds().values()}
+
+
+def _resolve_field_types(schema):
+    """A block whose fields are Drake types imported on first use binds them now (the cell's)."""
+    resolve = getattr(schema, "resolve_field_types", None)
+    if dataclasses.is_dataclass(schema) and resolve is not None:
+        resolve()
+
 
 # The flat keys of the earlier schema, and where they live now.
 RENAMED = {
@@ -160,8 +166,7 @@ def parse_overrides(overrides):
 
 def _fields_of(schema):
     """{name: type} of a dataclass or of one of Drake's config structs; None for a leaf type."""
-    if schema is InsertionCell:
-        cell_config_types()  # its Drake config fields' types, imported on first use
+    _resolve_field_types(schema)
     if dataclasses.is_dataclass(schema):
         return {f.name: f.type for f in dataclasses.fields(schema)}
     if hasattr(schema, "__fields__"):
@@ -211,7 +216,7 @@ def _check_keys(data, schema, where, task_type, prefix=""):
 
 def _check_applicable(data, task_type, where):
     """A key that the task does not use is an error, not silently ignored."""
-    for path, reason in NOT_APPLICABLE.get(task_type, {}).items():
+    for path, reason in kind_of(task_type).not_applicable.items():
         node = data
         for part in path.split("."):
             if not isinstance(node, dict) or part not in node:
@@ -263,10 +268,11 @@ def _typed_load(data, task_tag, defaults, where):
 
 def _task_tag(raw, path):
     task = raw.get("task")
-    tags = ", ".join(TAGS)
-    if not isinstance(task, dict) or task.get("_tag") not in TAGS:
+    known = tags()
+    tags_text = ", ".join(known)
+    if not isinstance(task, dict) or task.get("_tag") not in known:
         raise ScenarioError(
-            f"{path}: 'task' must be a tagged mapping, one of {tags} "
+            f"{path}: 'task' must be a tagged mapping, one of {tags_text} "
             f"(e.g. 'task: !RodTask {{p0: [0.05, 0.1, -0.06, 0.3, -0.2]}}')"
         )
     return task["_tag"]
@@ -298,7 +304,7 @@ def load_scenario(path, overrides=None):
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)
-    task_type = TAGS[tag]
+    task_type = tags()[tag]
     _check_keys(raw, Scenario, path, task_type)
     _check_applicable(raw, task_type, path)
     scenario = _typed_load(raw, tag, Scenario(task=task_type()), path)
@@ -328,7 +334,7 @@ def variant(scenario, changes, check_gain=True, warn=True):
     data = {}
     for path, value in changes.items():
         _merge(data, _nested(path, _plain(value)))
-    tag = f"!{type(scenario.task).__name__}"
+    tag = kind_of(scenario.task).tag
     _check_keys(data, Scenario, "variant", type(scenario.task))
     _check_applicable(data, type(scenario.task), "variant")
     return _typed_load(data, tag, copy.deepcopy(scenario), "variant").validate(check_gain=check_gain, warn=warn)
@@ -336,9 +342,8 @@ def variant(scenario, changes, check_gain=True, warn=True):
 
 def scenario_as_dict(scenario):
     """Plain-JSON dictionary of the fully resolved scenario (the task's kind under ``task.kind``)."""
-    if isinstance(scenario.task, InsertionCell):
-        cell_config_types()
+    _resolve_field_types(type(scenario.task))
     data = yaml_load(data=yaml_dump_typed(scenario))
     data["task"].pop("_tag", None)
-    data["task"] = {"kind": type(scenario.task).__name__, **data["task"]}
+    data["task"] = {"kind": kind_of(scenario.task).name, **data["task"]}
     return data

@@ -7,7 +7,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.ibvs import TWIST_SIZE, integrate_camera, object_pose_vector
+from partial_servo.maths.ibvs import TWIST_SIZE, integrate_camera, object_pose_vector
 
 
 @TemplateSystem.define("FreeFlyingCamera_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
@@ -26,7 +26,7 @@ def FreeFlyingCamera_(T):
             - pose
 
         Update (one sampling period dt): X_WC[j+1] = X_WC[j] exp(V[j] dt), the SE(3)
-        exponential of the twist V dt (:func:`partial_servo.ibvs.integrate_camera`). ``velocity``
+        exponential of the twist V dt (:func:`partial_servo.maths.ibvs.integrate_camera`). ``velocity``
         is V = (v_x, v_y, v_z, w_x, w_y, w_z), the camera's spatial velocity in its own frame C
         in visual servoing's order [linear; angular] [m/s, rad/s] (Drake's SpatialVelocity is
         [angular; linear]). Outputs (state only): ``X_WC``, the 12-vector row-major

@@ -8,26 +8,15 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo import float_kernels
-from partial_servo.frames import POSE_VECTOR_SIZE
-from partial_servo.scenario import PointTask
-from partial_servo.scenario.schema import RodGeometry
+from partial_servo.maths.frames import POSE_VECTOR_SIZE
 
 
 def float_image_error(task, camera):
-    """The float kernel (:mod:`partial_servo.float_kernels`) of ``task.image_error`` as a
-    function (q, X_WC, noise) -> (E tuple, valid), or None when the task has none (then the
-    general function serves floats too)."""
-    if type(task).image_error is PointTask.image_error:
-        return lambda q, X_WC, noise: float_kernels.point_image_error(
-            q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise
-        )
-    if type(task).image_error is RodGeometry.image_error:
-        geometry = (task.alpha_d, task.beta_d, task.rod_length, task.pipe_length)
-        return lambda q, X_WC, noise: float_kernels.rod_image_error(
-            q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise
-        )
-    return None
+    """The task's float kernel of ``task.image_error`` (``task.float_image_error(camera)``, on
+    :mod:`partial_servo.maths.float_kernels`) as a function (q, X_WC, noise) -> (E tuple,
+    valid), or None when the task has none (then the general function serves floats too)."""
+    own = getattr(task, "float_image_error", None)
+    return own(camera) if own is not None else None
 
 
 @TemplateSystem.define("ImageMeasurement_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
@@ -52,12 +41,12 @@ def ImageMeasurement_(T):
         the moving object's image points; ``valid`` is 1 when E is defined (every point in front
         of the camera, slopes defined) and 0 otherwise (then E = 0). Direct feedthrough: the
         image of step j is taken of the pose of step j, before the j-th move. On float the
-        point and rod tasks use their kernels in :mod:`partial_servo.float_kernels` (the same
+        point and rod tasks use their kernels in :mod:`partial_servo.maths.float_kernels` (the same
         E and validity, tested against the general functions).
 
         Args:
             task: the scenario's task block (:mod:`partial_servo.scenario`): its geometry and
-                ``image_error`` (:mod:`partial_servo.projection`).
+                ``image_error`` (:mod:`partial_servo.maths.projection`).
             camera: the scenario's camera block (the true f and camera model).
         """
 

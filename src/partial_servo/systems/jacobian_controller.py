@@ -7,9 +7,9 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo import float_kernels
-from partial_servo.jacobians import ControllerParameters, controller_step
-from partial_servo.scalar import values_of
+from partial_servo.maths import float_kernels
+from partial_servo.maths.jacobians import ControllerParameters, controller_step
+from partial_servo.maths.scalar import values_of
 
 __all__ = ["ControllerParameters", "JacobianController", "JacobianController_"]
 
@@ -45,12 +45,12 @@ def JacobianController_(T):
         :class:`partial_servo.systems.point_features.PointFeatureMeasurement`). One view only.
 
         On float with one view and the computed J, the pseudo-inverse is the closed form of
-        J's orthogonal rows (:func:`partial_servo.float_kernels.weak_move`, with the same rank
+        J's orthogonal rows (:func:`partial_servo.maths.float_kernels.weak_move`, with the same rank
         tolerance); stacked views and a fed Jacobian keep the SVD pseudo-inverse of
-        :func:`partial_servo.jacobians.pinv`, as does AutoDiffXd (through J^T (J J^T)^-1).
+        :func:`partial_servo.maths.jacobians.pinv`, as does AutoDiffXd (through J^T (J J^T)^-1).
 
         Args:
-            params: :class:`partial_servo.jacobians.ControllerParameters`.
+            params: :class:`partial_servo.maths.jacobians.ControllerParameters`.
             jacobian_input: declare the ``jacobian`` input port (default False: the ports above).
         """
 

@@ -6,7 +6,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.scalar import values_of
+from partial_servo.maths.scalar import values_of
 
 
 @TemplateSystem.define("OcclusionSchedule_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])

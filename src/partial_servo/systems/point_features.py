@@ -9,8 +9,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.frames import POSE_VECTOR_SIZE
-from partial_servo.ibvs import INTERACTIONS, TWIST_SIZE, interaction_matrix, project_points
+from partial_servo.maths.frames import POSE_VECTOR_SIZE
+from partial_servo.maths.ibvs import INTERACTIONS, TWIST_SIZE, interaction_matrix, project_points
 
 
 @TemplateSystem.define("PointFeatureMeasurement_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
@@ -35,7 +35,7 @@ def PointFeatureMeasurement_(T):
         y_n), x = X/Z, y = Y/Z of the points p_CP; ``depth`` Z (n) [m], the true depths;
         ``image_error`` E = s - s*; ``jacobian`` the interaction matrix L_e (2n x 6, row-major)
         of the chosen kind (``current`` L(s, Z), ``desired`` L(s*, Z*), ``mean`` their mean;
-        :func:`partial_servo.ibvs.interaction_matrix`), which maps the camera's velocity
+        :func:`partial_servo.maths.ibvs.interaction_matrix`), which maps the camera's velocity
         (v, w) in C to ds/dt; ``valid`` 1 when every point is in front of the camera (else 0
         and every other output 0).
 

@@ -7,8 +7,8 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo import float_kernels
-from partial_servo.frames import POSE_VECTOR_SIZE, camera_pose_in_world
+from partial_servo.maths import float_kernels
+from partial_servo.maths.frames import POSE_VECTOR_SIZE, camera_pose_in_world
 
 
 @TemplateSystem.define("TurntableCamera_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
@@ -29,9 +29,9 @@ def TurntableCamera_(T):
         Update: theta[j+1] = theta[j] + camera_step[j] (one look-and-move period).
         Outputs (from state only): theta [rad], and the camera pose X_WC as a 12-vector
         (row-major [R_WC | p_WC], Drake camera frame: +x right, +y down, +z forward),
-        see :mod:`partial_servo.frames`.
+        see :mod:`partial_servo.maths.frames`.
 
-        On float the pose comes from :func:`partial_servo.float_kernels.camera_pose_vector`
+        On float the pose comes from :func:`partial_servo.maths.float_kernels.camera_pose_vector`
         (the same pose, without numpy's per-call overhead).
 
         Args:

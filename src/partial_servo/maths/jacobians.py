@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import inv
 
-from partial_servo.scalar import is_autodiff, values_of
+from partial_servo.maths.scalar import is_autodiff, values_of
 
 DEFAULT_RANK_TOLERANCE = 1e-9
 
@@ -145,7 +145,7 @@ class ControllerParameters:
     """The Jacobian controller's law with its beliefs (seed eqs. 2, 4, 9).
 
     Args:
-        task: the :class:`partial_servo.tasks.Task` (sizes and weak-perspective Jacobian).
+        task: the :class:`partial_servo.maths.tasks.Task` (sizes and weak-perspective Jacobian).
         lam: gain lambda (in (0, 2) for convergence).
         k: the controller's belief of the image scale f / r [px/m].
         rank_tolerance: relative singular-value cut-off of the pseudo-inverse.

@@ -5,7 +5,7 @@ conclusion names as the next steps. Pure, batched numpy (a leading batch axis N 
 The estimated state is x = (P (p), rho, phi): the pose error P (seed notation) and the
 calibration, r = r_hat exp(rho), f = f_hat exp(phi), where r_hat, f_hat are the controller's
 beliefs; log-parameters keep both positive. The measurement model is the task's own projection
-(:mod:`partial_servo.projection`) with the estimated r and f, perspective by default:
+(:mod:`partial_servo.maths.projection`) with the estimated r and f, perspective by default:
 
     E_j = h(x_j; theta_j) + v_j,    v_j ~ N(0, R_j)
     x_{j+1} = x_j + (dP_j, 0, 0) + w_j,   w_j ~ N(0, Q_j),   Q_j = diag((a |dP_j| + b)^2, 0, 0)
@@ -41,8 +41,8 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.math import inv
 
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.scalar import is_autodiff, values_of
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.scalar import is_autodiff, values_of
 
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
 CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}

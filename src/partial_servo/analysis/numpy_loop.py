@@ -10,7 +10,7 @@ camera policy) but none of the Drake framework, over a batch of N initial poses 
 
 With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: estimating`` or
 ``policy.name: active``) it is the twin of the fewest-looks diagram
-(:mod:`partial_servo.systems.multiview`), one calibration for the whole batch:
+(:mod:`partial_servo.systems.estimating`), one calibration for the whole batch:
 
     post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j)
     views_{j+1} = views_j + fused_j
@@ -20,7 +20,7 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
                   (policy active; direction_j the sign of the last non-zero step), else the seed's
     prior_{j+1} = multiview.predict(model, post_j, dP_j)
 
-The seed's loop (no estimator) has a fast path, :mod:`partial_servo.batch_kernels`: the same
+The seed's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
 step in closed form on per-sample columns (pinv(J) E = J^T diag(1/|J_i|^2) E, the rows of the
 weak-perspective J being orthogonal), the batch processed in cache-sized chunks, the pixel noise
 drawn as here. ``run_batch`` takes it whenever it applies (``kernel="auto"``); ``kernel="general"``
@@ -34,13 +34,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from partial_servo import batch_kernels, multiview
-from partial_servo.camera_policies import camera_step
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.scenario import PointTask, RodTask
+from partial_servo.analysis import batch_kernels
+from partial_servo.maths import estimating as multiview
+from partial_servo.maths.camera_policies import camera_step, initial_memory, remember
+from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.scenario import task_kinds
 
 # The tasks of one turntable camera and the kinematic robot (the loop below).
-BATCH_TASKS = (PointTask, RodTask)
+
+
+def twin_tasks():
+    """The names of the kinds of task the twin covers (``TaskKind.twin``)."""
+    return [name for name, kind in task_kinds().items() if kind.twin]
+
+
 # The trajectory keys recorded on top of the seed's when the multi-view estimator runs.
 ESTIMATOR_KEYS = ("estimate", "law", "consistent", "confident", "covariance_trace", "innovation")
 # run_batch's choice of path: the fast kernels where they apply, or the general loop.
@@ -78,7 +85,7 @@ def run_batch(
             image, ``law`` (steps, N) 1 where the move was -lam_e P_hat and 0 for the seed's
             law, ``consistent`` and ``confident`` (steps, N) bool, ``covariance_trace`` and
             ``innovation`` (steps, N), as the diagram logs them.
-        kernel: ``"auto"`` (the fast path of :mod:`partial_servo.batch_kernels` for the seed's
+        kernel: ``"auto"`` (the fast path of :mod:`partial_servo.analysis.batch_kernels` for the seed's
             loop, the general one with the multi-view estimator), ``"fast"`` (the fast path, or
             ValueError) or ``"general"`` (the general loop, the reference).
         chunk_size: samples per chunk of the fast path (the results do not depend on it).
@@ -90,11 +97,11 @@ def run_batch(
         ValueError: for the stereo pair or the robot cell (not this loop); for an unknown
             ``kernel``, or ``kernel="fast"`` where the fast path does not apply.
     """
-    if not isinstance(scenario.task, BATCH_TASKS):
+    if not scenario.kind.twin:
         raise ValueError(
             f"the numpy loop covers the one-camera kinematic tasks "
-            f"({', '.join(t.__name__ for t in BATCH_TASKS)}), not the {scenario.task.label} "
-            f"({type(scenario.task).__name__}); use partial_servo.pipeline.run"
+            f"({', '.join(twin_tasks())}), not the {scenario.task.label} "
+            f"({scenario.kind.name}); use partial_servo.pipeline.run"
         )
     if kernel not in KERNELS:
         raise ValueError(f"unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
@@ -117,7 +124,7 @@ def _initial_values(scenario, p0, theta0, steps):
 
 
 def _run_fast(scenario, p0, theta0, steps, record, chunk_size):
-    """The seed's loop through :func:`partial_servo.batch_kernels.run_columns`."""
+    """The seed's loop through :func:`partial_servo.analysis.batch_kernels.run_columns`."""
     p0, theta, steps = _initial_values(scenario, p0, theta0, steps)
     constants = batch_kernels.LoopConstants.from_scenario(scenario)
     rng = np.random.default_rng(scenario.camera.seed)
@@ -141,11 +148,7 @@ def _run_general(scenario, p0, theta0, steps, record):
     point_columns = task.position_size
 
     q = task_block.goal_pose() + p0
-    E_prev = np.zeros((count, task.error_size))
-    theta_prev = np.zeros(count)
-    move_since = np.zeros((count, task.pose_size))
-    direction = np.full(count, policy.first_direction)
-    has_previous = np.zeros(count, dtype=bool)
+    memory = initial_memory(policy, task, (count,))
     first_converged = np.full(count, -1)
     travel = np.zeros(count)
     keys = ("pose", "theta", "image_error", "valid", "move", "camera_step")
@@ -189,8 +192,17 @@ def _run_general(scenario, p0, theta0, steps, record):
             )
             active_direction = np.where(step != 0.0, np.sign(step), active_direction)
         else:
-            step, direction = camera_step(
-                policy, task, j, has_previous & valid, direction, E_prev, E, theta_prev, theta, move_since
+            step, _ = camera_step(
+                policy,
+                task,
+                j,
+                memory.has_previous & valid,
+                memory.direction,
+                memory.E_prev,
+                E,
+                memory.theta_prev,
+                theta,
+                memory.move_since,
             )
         if record:
             values = [
@@ -217,10 +229,7 @@ def _run_general(scenario, p0, theta0, steps, record):
             x_prior, sigma_prior = multiview.predict(model, post["x"], post["sigma"], move)
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
-        E_prev = np.where(valid[:, None], E, E_prev)
-        theta_prev = np.where(valid, theta, theta_prev)
-        move_since = np.where(valid[:, None], move, move_since + move)
-        has_previous = has_previous | valid
+        memory = remember(memory, E, theta, move, valid, step)
         q = q + move
         theta = theta + step
 

@@ -17,8 +17,8 @@ All functions take float or AutoDiffXd (object) arrays; validity flags are compu
 
 import numpy as np
 
-from partial_servo.frames import drake_camera_to_paper, points_in_camera_frame, task_to_world
-from partial_servo.scalar import values_of
+from partial_servo.maths.frames import drake_camera_to_paper, points_in_camera_frame, task_to_world
+from partial_servo.maths.scalar import values_of
 
 MEASUREMENT_MODELS = ("weak", "perspective")
 

@@ -1,6 +1,6 @@
 """The fewest-looks loop's systems: a multi-view estimator, the controller that moves on its
 estimate, and the camera policy that picks the most informative next view. The mathematics is
-:mod:`partial_servo.multiview` (batched numpy, batch of one here). Each system is a
+:mod:`partial_servo.maths.estimating` (batched numpy, batch of one here). Each system is a
 scalar-convertible TemplateSystem (float and AutoDiffXd), so the whole fewest-looks diagram can be
 linearised by Drake's AD route (:func:`partial_servo.analysis.linearization.one_period_jacobian`);
 the discrete decisions (the innovation gate, the confidence, the law, the next view) are made on
@@ -20,8 +20,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo import multiview
-from partial_servo.scalar import values_of
+from partial_servo.maths import estimating as multiview
+from partial_servo.maths.scalar import values_of
 
 # The estimating controller's two laws, as logged.
 SEED_LAW, ESTIMATE_LAW = 0.0, 1.0
@@ -52,15 +52,15 @@ def MultiViewEstimator_(T):
 
         Outputs (feedthrough of image j and the state, not of ``move``): the posterior P_hat (p),
         the whole state estimate (P, rho, phi) (n), its covariance (n x n, row-major), ``confident``
-        (:func:`partial_servo.multiview.is_confident`), the innovation's d^2 and ``consistent``, and
+        (:func:`partial_servo.maths.estimating.is_confident`), the innovation's d^2 and ``consistent``, and
         the trace of P's covariance weighted by the stop tolerances. Update: the prior of the next
-        image (:func:`partial_servo.multiview.predict` with the commanded move). Discrete state:
+        image (:func:`partial_servo.maths.estimating.predict` with the commanded move). Discrete state:
         [x (n), Sigma (n x n), views].
 
         Args:
-            model: :class:`partial_servo.multiview.EstimatorModel`.
+            model: :class:`partial_servo.maths.estimating.EstimatorModel`.
             confident_std: the confidence threshold, in stop tolerances.
-            weights: (p,) tolerance weights (:func:`partial_servo.multiview.tolerance_weights`).
+            weights: (p,) tolerance weights (:func:`partial_servo.maths.estimating.tolerance_weights`).
             period: the look-and-move period [s]; offset: of the update in the period [s] (the
                 robot cell's systems update half a plant step after the image).
         """
@@ -175,7 +175,7 @@ def EstimatingController_(T):
         the seed's law.
 
         Args:
-            params: :class:`partial_servo.jacobians.ControllerParameters` (the seed's law).
+            params: :class:`partial_servo.maths.jacobians.ControllerParameters` (the seed's law).
             lam_estimate: lam_e, the gain on the estimate (1 moves to where the estimate says the
                 goal is).
         """
@@ -236,12 +236,12 @@ def ActiveCameraPolicy_(T):
             output_ports:
             - camera_step
 
-        Output (feedthrough): :func:`partial_servo.multiview.choose_camera_step`, a step in
+        Output (feedthrough): :func:`partial_servo.maths.estimating.choose_camera_step`, a step in
         [-camera_step, +camera_step] (full and half steps either way, or none), ties going on in the
         last direction. State: the last direction (+1 or -1), first ``first_direction``.
 
         Args:
-            model: :class:`partial_servo.multiview.EstimatorModel`; camera_step: the largest step
+            model: :class:`partial_servo.maths.estimating.EstimatorModel`; camera_step: the largest step
             [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s]; offset:
             of the update in the period [s].
         """

@@ -6,7 +6,7 @@ import numpy as np
 from tqdm import tqdm
 
 from partial_servo.pipeline import run
-from partial_servo.scenario import InsertionCell, ScenarioError, load_scenario
+from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_kinds
 
 _logger = logging.getLogger(__name__)
 
@@ -62,11 +62,12 @@ def parse_values(text):
         raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers") from None
 
 
-def _refuse_cell(scenario):
-    if isinstance(scenario.task, InsertionCell):
+def _refuse_slow(scenario):
+    kind = kind_of(scenario.task)
+    if not kind.sweep:
+        able = ", ".join(name for name, other in task_kinds().items() if other.sweep)
         raise ScenarioError(
-            "sweep runs the kinematic scenarios (PointTask, RodTask, StereoRods); "
-            "simulate the robot cell (InsertionCell) one scenario at a time"
+            f"sweep runs the quick scenarios ({able}); simulate the {scenario.task.label} ({kind.name}) one scenario at a time"
         )
 
 
@@ -85,7 +86,7 @@ def run_sweep(path, param, values, overrides=None, progress=True):
         raise ScenarioError("--values: no values given")
     if len(values) > MAX_SWEEP_VALUES:
         raise ScenarioError(f"--values: {len(values)} values; a sweep runs at most {MAX_SWEEP_VALUES}")
-    _refuse_cell(load_scenario(path, overrides))
+    _refuse_slow(load_scenario(path, overrides))
 
     def scenario_at(value):
         return load_scenario(path, list(overrides or []) + [f"{param}={value!r}"])
@@ -105,5 +106,5 @@ def run_sweep(path, param, values, overrides=None, progress=True):
 
 def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS):
     """The runs of seed Fig. 5: one per lambda (``controller.lam``)."""
-    _refuse_cell(load_scenario(path, overrides))
+    _refuse_slow(load_scenario(path, overrides))
     return [run(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"])) for lam in lambdas]

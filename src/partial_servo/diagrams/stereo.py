@@ -19,8 +19,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
-from partial_servo.frames import camera_pose_in_world
-from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers, add_pixel_noise
+from partial_servo.diagrams.loop import BuiltDiagram, add_loggers, add_pixel_noise, with_kinematic_hooks
+from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.systems import ImageMeasurement, JacobianController, LookAndMoveRobot, OcclusionSchedule
 
 
@@ -28,7 +28,7 @@ def build_stereo_diagram(scenario, log=True):
     """Build the diagram of a StereoRods scenario.
 
     Returns:
-        :class:`partial_servo.kinematic_diagram.BuiltDiagram`; loggers pose, image_error
+        :class:`partial_servo.diagrams.kinematic.BuiltDiagram`; loggers pose, image_error
         (all views), valid (per camera, after occlusion), move.
     """
     task, camera = scenario.task, scenario.camera
@@ -70,4 +70,4 @@ def build_stereo_diagram(scenario, log=True):
         )
     diagram = builder.Build()
     diagram.set_name("stereo_rods")
-    return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
+    return with_kinematic_hooks(BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers), scenario)

@@ -1,7 +1,7 @@
 """The seed's look-and-move step in closed form on per-column arrays: the numpy twin's fast path.
 
-:func:`partial_servo.numpy_loop.run_batch` runs the loop of the seed (one turntable camera, the
-Jacobian controller, a camera policy of :mod:`partial_servo.camera_policies`) for N initial
+:func:`partial_servo.analysis.numpy_loop.run_batch` runs the loop of the seed (one turntable camera, the
+Jacobian controller, a camera policy of :mod:`partial_servo.maths.camera_policies`) for N initial
 poses. Its general path calls the shared pure functions on (N, n, 3) point stacks, (N, 12)
 camera poses and a batched pseudo-inverse of (N, m, p) Jacobians. This module computes the same
 step with every quantity a column of N numbers: one array per coordinate, no small matrices,
@@ -11,7 +11,7 @@ its steps at once while its state (:class:`ChunkState`) and the preallocated scr
 the memory is the outputs plus one chunk's (:func:`run_columns`).
 
 Frame letters: T the task frame (origin at the goal, +y up the turntable's axis), the paper's
-camera axes at angle theta (c = cos th, s = sin th; :mod:`partial_servo.frames`):
+camera axes at angle theta (c = cos th, s = sin th; :mod:`partial_servo.maths.frames`):
 
     cx = (c, 0, s),  cy = (0, 1, 0),  cz = (-s, 0, c),  camera centre p_TC = (ox + r s, 0, oz - r c)
 
@@ -20,7 +20,7 @@ so a point p_T = (x, y, z) has the paper's camera coordinates (seed eq. 11 with 
 
     cX = c (x - ox) + s (z - oz),   cY = y,   cZ = c (z - oz) - s (x - ox) + r.
 
-Image points (:mod:`partial_servo.projection`): ix = f cX / D, iy = f cY / D, with D = cZ
+Image points (:mod:`partial_servo.maths.projection`): ix = f cX / D, iy = f cY / D, with D = cZ
 (perspective) or D = cZ of the goal (weak perspective; the constant r for the seed's axis
 offset 0). Rod task: points 0, 1 the pipe's upper (the goal, T's
 origin) and lower ends, points 2, 3 the rod's lower end (X, Y, Z) and upper end
@@ -42,12 +42,12 @@ and
     point: dP = (g0 E0 c, g0 E0 s),                           g0 = -lam / k.
 
 A row that the general pseudo-inverse drops under its rank tolerance has g_i = 0: the rank is
-decided once, by :func:`partial_servo.jacobians.pinv` itself (:func:`row_gains`), because the
+decided once, by :func:`partial_servo.maths.jacobians.pinv` itself (:func:`row_gains`), because the
 row norms |J_i| (k, k, 1 or k) do not depend on theta.
 
-Camera policy (:func:`partial_servo.camera_policies.camera_step`): only the subtask that is the
+Camera policy (:func:`partial_servo.maths.camera_policies.camera_step`): only the subtask that is the
 target at step j is evaluated (the target is the same for every sample at a given step), with
-the estimate of seed eq. 5 (:func:`partial_servo.estimation.estimate_unobserved`) written out
+the estimate of seed eq. 5 (:func:`partial_servo.maths.estimation.estimate_unobserved`) written out
 on the columns; the turn D = theta - theta_prev since the last valid image enters through
 sin D = s c' - c s', cos D = c c' + s s' (c', s' of theta_prev, kept from that image), which
 saves two of the four sines and cosines per sample and step.
@@ -71,11 +71,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from partial_servo.camera_policies import POLICIES, active_subtask
-from partial_servo.estimation import MIN_SIN_CAMERA_TURN
-from partial_servo.jacobians import pinv
-from partial_servo.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR, pipe_points, rod_direction
-from partial_servo.scenario import PointTask, RodTask
+from partial_servo.maths.camera_policies import POLICIES, active_subtask
+from partial_servo.maths.estimation import MIN_SIN_CAMERA_TURN
+from partial_servo.maths.jacobians import pinv
+from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR, pipe_points, rod_direction
+from partial_servo.maths.tasks import POINT_2D, ROD_3D
 
 # The most samples per chunk: its state and scratch, ~60 columns of 8 bytes (2.4 MB), stay in the L2
 # cache; on a 2 MiB-L2 machine the time per trial-step is flat from 4,000 to 16,000 samples.
@@ -87,8 +87,8 @@ NOISE_BLOCK_BYTES = 64 * 2**20
 def unsupported_reason(scenario):
     """Why the fast path cannot run ``scenario`` (a validated Scenario), or None when it can."""
     task = scenario.task
-    if type(task) not in (PointTask, RodTask):
-        return f"the task is a {type(task).__name__}, not a PointTask or RodTask"
+    if not scenario.kind.twin or task.maths not in (POINT_2D, ROD_3D):
+        return f"the task is a {scenario.kind.name}, not one of the paper's point and rod tasks"
     if scenario.uses_estimator:
         return "the multi-view estimator (controller.name: estimating or policy.name: active) runs"
     if scenario.controller.name != "jacobian":
@@ -109,7 +109,7 @@ def row_gains(controller):
     g_i = 0 for a row that the general pseudo-inverse drops.
 
     Args:
-        controller: :class:`partial_servo.jacobians.ControllerParameters` (one camera).
+        controller: :class:`partial_servo.maths.jacobians.ControllerParameters` (one camera).
 
     Returns:
         (g0,) for the point task, (g0, g1, g2) = (-lam / k, -lam / k, -lam) for the rod.
@@ -127,11 +127,11 @@ def row_gains(controller):
 class LoopConstants:
     """Everything the kernels read, taken once from the scenario (:meth:`from_scenario`).
 
-    ``task``: the :class:`partial_servo.tasks.Task`; ``f`` [px], ``r`` [m], ``axis_offset``
+    ``task``: the :class:`partial_servo.maths.tasks.Task`; ``f`` [px], ``r`` [m], ``axis_offset``
     (ox, oz) [m], ``measurement`` and ``pixel_noise`` [px]: the true camera; ``gains``:
-    :func:`row_gains`; ``policy``: :class:`partial_servo.camera_policies.PolicyParameters`;
+    :func:`row_gains`; ``policy``: :class:`partial_servo.maths.camera_policies.PolicyParameters`;
     ``eps`` [m] and ``cos_angle_tolerance``: the convergence test; the rod's ``pipe`` (2, 3)
-    (:func:`partial_servo.projection.pipe_points`), ``goal_direction`` (3,) and
+    (:func:`partial_servo.maths.projection.pipe_points`), ``goal_direction`` (3,) and
     ``rod_length`` [m].
     """
 
@@ -337,7 +337,7 @@ def _mark_converged(view, converged, j):
 
 def rod_direction_columns(q, work=None):
     """(dx, dy, dz): the rod's unit direction (alpha, 1, beta) / |(alpha, 1, beta)|
-    (:func:`partial_servo.projection.rod_direction`) from the pose columns q, in scratch."""
+    (:func:`partial_servo.maths.projection.rod_direction`) from the pose columns q, in scratch."""
     w = _scratch(len(q[3]), work)
     alpha, beta = q[3], q[4]
     root = np.multiply(alpha, alpha, out=w.root)
@@ -508,7 +508,7 @@ def controller_move_columns(gains, E, c, s, work=None):
 
 
 def camera_step_columns(constants, j, view, E, valid, c, s, work=None):
-    """The policy's camera step (:func:`partial_servo.camera_policies.camera_step`) on columns;
+    """The policy's camera step (:func:`partial_servo.maths.camera_policies.camera_step`) on columns;
     updates ``view.direction`` in place.
 
     Args:

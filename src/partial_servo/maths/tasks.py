@@ -13,7 +13,7 @@ observed fully through iy and needs no subtask.
 from dataclasses import dataclass
 from typing import Callable
 
-from partial_servo.jacobians import weak_jacobian_2d, weak_jacobian_3d
+from partial_servo.maths.jacobians import weak_jacobian_2d, weak_jacobian_3d
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,8 @@
 
 The systems of the kinematic diagrams (:mod:`partial_servo.systems`) are templated on the
 scalar type. On AutoDiffXd (linearisation, the estimator's Jacobians) they call the general,
-vectorised functions of :mod:`partial_servo.frames`, :mod:`partial_servo.projection`,
-:mod:`partial_servo.jacobians` and :mod:`partial_servo.camera_policies`. Those cost 10 to 130 us
+vectorised functions of :mod:`partial_servo.maths.frames`, :mod:`partial_servo.maths.projection`,
+:mod:`partial_servo.maths.jacobians` and :mod:`partial_servo.maths.camera_policies`. Those cost 10 to 130 us
 on a single sample (numpy's per-call overhead: ``np.stack``, ``np.where``, an SVD of a 3 x 5
 matrix), most of a step's time. On float the systems call the kernels below instead: the same
 equations, written out for one sample with the ``math`` module, each a few microseconds.
@@ -22,7 +22,7 @@ What is specialised, and why it is exact:
 
   The singular values of J are the row norms |J_i| = (|k|, |k|, 1); a row whose norm is not
   above ``rank_tolerance * max |J_i|`` is dropped, exactly as the SVD pseudo-inverse of
-  :func:`partial_servo.jacobians.pinv` drops its singular value. Stacked views (the stereo pair)
+  :func:`partial_servo.maths.jacobians.pinv` drops its singular value. Stacked views (the stereo pair)
   and a Jacobian fed from outside (IBVS) have no orthogonal rows: they keep the SVD path.
 - the projections (seed eqs. 3, 7, 8, 11; Appendix A) and the camera policies (seed secs. 4.1.3,
   4.2.3; eq. 5): the same arithmetic in the same order of operations where it matters for the
@@ -35,8 +35,10 @@ are tuples of floats (the systems copy them into their ports).
 
 import math
 
-from partial_servo.estimation import MIN_SIN_CAMERA_TURN
-from partial_servo.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
+from partial_servo.maths.camera_policies import camera_step as general_camera_step
+from partial_servo.maths.camera_policies import user_rule
+from partial_servo.maths.estimation import MIN_SIN_CAMERA_TURN
+from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
 
 
 def sign(x):
@@ -49,7 +51,7 @@ def sign(x):
 
 
 def camera_pose_vector(theta, r, axis_offset=(0.0, 0.0), p_WT=(0.0, 0.0, 0.0)):
-    """:func:`partial_servo.frames.camera_pose_in_world` of one angle: the 12-tuple X_WC.
+    """:func:`partial_servo.maths.frames.camera_pose_in_world` of one angle: the 12-tuple X_WC.
 
     With c = cos theta, s = sin theta: R_WC has rows (-c, 0, -s), (s, 0, -c), (0, -1, 0)
     (Drake's camera axes x_C = -cx, y_C = -cy, z_C = cz of seed eq. 11, mapped by R_WT), and
@@ -74,13 +76,13 @@ def _paper_point(x, y, z, X_WC, p_WT):
 
 
 def _unit_direction(alpha, beta):
-    """:func:`partial_servo.projection.rod_direction`: (alpha, 1, beta) / |(alpha, 1, beta)|."""
+    """:func:`partial_servo.maths.projection.rod_direction`: (alpha, 1, beta) / |(alpha, 1, beta)|."""
     norm = math.sqrt(alpha * alpha + 1.0 + beta * beta)
     return alpha / norm, 1.0 / norm, beta / norm
 
 
 def point_image_error(q, X_WC, f, model, p_WT=(0.0, 0.0, 0.0), noise=None):
-    """:func:`partial_servo.projection.point_image_error` of one sample: ((E,), valid).
+    """:func:`partial_servo.maths.projection.point_image_error` of one sample: ((E,), valid).
 
     E = ix(P) - ix(P_d) (+ noise), P = (X, 0, Z); weak perspective divides both by cZ(P_d).
     Not valid (E = 0) when a point is not in front of the camera (cZ <= MIN_DEPTH).
@@ -99,7 +101,7 @@ def point_image_error(q, X_WC, f, model, p_WT=(0.0, 0.0, 0.0), noise=None):
 def rod_image_error(
     q, X_WC, f, model, alpha_d, beta_d, rod_length, pipe_length, p_WT=(0.0, 0.0, 0.0), noise=None, goal_offset=0.0
 ):
-    """:func:`partial_servo.projection.rod_image_error` of one sample: ((ix, iy, di_alpha), valid).
+    """:func:`partial_servo.maths.projection.rod_image_error` of one sample: ((ix, iy, di_alpha), valid).
 
     The four points (pipe top = goal, pipe bottom, rod lower P, rod upper P_0) projected with
     cZ of the goal (weak) or their own cZ (perspective); ``noise`` (4,) [px] on the rod's two
@@ -167,7 +169,7 @@ def weak_move(task_name, E, theta, k, lam, rank_tolerance):
 
 
 def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move_x, move_z):
-    """:func:`partial_servo.estimation.estimate_unobserved` of one sample: (cz_now, valid)."""
+    """:func:`partial_servo.maths.estimation.estimate_unobserved` of one sample: (cz_now, valid)."""
     turn = theta_now - theta_prev
     sin_turn, cos_turn = math.sin(turn), math.cos(turn)
     if not abs(sin_turn) > MIN_SIN_CAMERA_TURN:
@@ -182,11 +184,26 @@ def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move
 def camera_step(
     params, task, step_index, has_previous, previous_direction, E_prev, E_now, theta_prev, theta_now, move_since_prev
 ):
-    """:func:`partial_servo.camera_policies.camera_step` of one sample: (step [rad], direction).
+    """:func:`partial_servo.maths.camera_policies.camera_step` of one sample: (step [rad], direction).
 
     Only the active subtask's estimate is formed (the general function forms every subtask's
-    and selects the active one's).
+    and selects the active one's). A user's rule (:func:`partial_servo.maths.camera_policies.register_policy`)
+    runs as it is, on floats.
     """
+    if user_rule(params.name) is not None:
+        step, direction = general_camera_step(
+            params,
+            task,
+            step_index,
+            has_previous,
+            previous_direction,
+            E_prev,
+            E_now,
+            theta_prev,
+            theta_now,
+            move_since_prev,
+        )
+        return float(step), float(direction)
     if params.name == "static":
         return 0.0 * previous_direction, previous_direction
     if params.name == "fixed_rotation":

@@ -22,9 +22,9 @@ import logging
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from partial_servo import ibvs
-from partial_servo.jacobians import numerical_rank
-from partial_servo.kinematic_diagram import BuiltDiagram, add_loggers
+from partial_servo.diagrams.loop import BuiltDiagram, add_loggers
+from partial_servo.maths import ibvs
+from partial_servo.maths.jacobians import numerical_rank
 from partial_servo.systems import FreeFlyingCamera, JacobianController, PointFeatureMeasurement
 
 _logger = logging.getLogger(__name__)
@@ -49,7 +49,7 @@ def build_ibvs_diagram(scenario, log=True):
         log: add ``VectorLogSink``s (``LogVectorOutput``) sampled every period for LOGGED_PORTS.
 
     Returns:
-        :class:`partial_servo.kinematic_diagram.BuiltDiagram`; systems named camera,
+        :class:`partial_servo.diagrams.kinematic.BuiltDiagram`; systems named camera,
         measurement, controller.
     """
     task, camera = scenario.task, scenario.camera
@@ -74,7 +74,13 @@ def build_ibvs_diagram(scenario, log=True):
         )
     diagram = builder.Build()
     diagram.set_name(f"ibvs_{len(task.points)}_points")
-    return BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
+    built = BuiltDiagram(diagram=diagram, systems=systems, loggers=loggers)
+    # Done when converged, or when the features are lost (the run cannot go on).
+    built.done = lambda sample: bool(
+        sample["valid"][0] <= 0.5 or scenario.task.done(sample["image_error"], scenario.stop)
+    )
+    built.rows = lambda logs, context: ibvs_rows(built, scenario, logs, context)
+    return built
 
 
 def pose_changes(X_WC, velocity, dt):

@@ -1,11 +1,11 @@
-"""The robot cell in few looks: the multi-view estimator of :mod:`partial_servo.multiview` on
+"""The robot cell in few looks: the multi-view estimator of :mod:`partial_servo.maths.estimating` on
 the cell's alignment-stage measurements, a hover target computed from its estimate, and an
 insertion pushed along the rod in a few long moves.
 
 The estimator's measurement model (:class:`CellAlignmentModel`) is the analytic form of what
 :func:`partial_servo.cell.crossing_points.measure` returns in the alignment stage: the rod
 task's image error (seed eq. 8, full perspective) with the goal ``goal_offset_px`` above the
-pipe's upper end along the pipe's image line (:func:`partial_servo.projection.rod_image_error`
+pipe's upper end along the pipe's image line (:func:`partial_servo.maths.projection.rod_image_error`
 with ``goal_offset``). Its pose is P relative to the pipe's top (the goal pose of the rod
 tasks), so the estimate says where the rod is; the hover target is where that goal point is
 under the *estimated* calibration, s = goal_offset_px r_est / f_est along the pipe's axis.
@@ -33,8 +33,8 @@ from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
-from partial_servo.projection import rod_image_error
-from partial_servo.tasks import ROD_3D
+from partial_servo.maths.projection import rod_image_error
+from partial_servo.maths.tasks import ROD_3D
 
 # The law used at each step, as logged (as the kinematic EstimatingController's).
 SEED_LAW, ESTIMATE_LAW, PUSH_LAW = 0.0, 1.0, 2.0
@@ -50,7 +50,7 @@ class CellAlignmentModel:
     """The estimator's task: the cell's alignment-stage image error as a function of the pose.
 
     Duck-types the rod tasks' ``maths``, ``goal_pose`` and ``image_error`` for
-    :class:`partial_servo.multiview.EstimatorModel`. Pose: absolute (X, Y, Z, alpha, beta) of
+    :class:`partial_servo.maths.estimating.EstimatorModel`. Pose: absolute (X, Y, Z, alpha, beta) of
     the rod's lower end in the task frame (origin at the pipe's top).
     """
 
@@ -86,7 +86,7 @@ class CellAlignmentModel:
 
 
 def cell_estimator_model(scenario):
-    """The scenario's :class:`partial_servo.multiview.EstimatorModel` with the cell's model."""
+    """The scenario's :class:`partial_servo.maths.estimating.EstimatorModel` with the cell's model."""
     return replace(scenario.estimator_model(), task=CellAlignmentModel.of(scenario.task))
 
 
@@ -125,7 +125,7 @@ class CellEstimatingController(LeafSystem):
     (:data:`ControllerState`).
 
     Args:
-        params: the seed's law (:class:`partial_servo.jacobians.ControllerParameters`).
+        params: the seed's law (:class:`partial_servo.maths.jacobians.ControllerParameters`).
         lam_estimate: lam_e; model: the estimator's model (:func:`cell_estimator_model`).
         task: the InsertionCell (alignment tolerances, insertion depth and push).
         period, offset: the look-and-move period and the update's offset [s].

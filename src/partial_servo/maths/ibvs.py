@@ -50,10 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from partial_servo.frames import points_in_camera_frame, pose_to_vector, vector_to_pose
-from partial_servo.jacobians import DEFAULT_RANK_TOLERANCE, controller_step, numerical_rank
-from partial_servo.scalar import values_of
-from partial_servo.tasks import Task
+from partial_servo.maths.frames import points_in_camera_frame, pose_to_vector, vector_to_pose
+from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE, controller_step, numerical_rank
+from partial_servo.maths.scalar import values_of
+from partial_servo.maths.tasks import Task
 
 # ViSP's choices of the interaction matrix (vpServo::CURRENT, DESIRED, MEAN).
 INTERACTIONS = ("current", "desired", "mean")
@@ -191,7 +191,7 @@ def integrate_camera(X_WC, velocity, dt):
     """One sampling period of the free-flying camera: X_WC <- X_WC exp(V dt).
 
     Args:
-        X_WC: (12,) camera pose, row-major [R_WC | p_WC] (:mod:`partial_servo.frames`).
+        X_WC: (12,) camera pose, row-major [R_WC | p_WC] (:mod:`partial_servo.maths.frames`).
         velocity: (6,) V = (v, w) of the camera in C, [linear; angular] [m/s, rad/s].
         dt: sampling period [s].
 

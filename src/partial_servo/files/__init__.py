@@ -1,0 +1,1 @@
+"""Output folders and files written whole, with their manifest."""

@@ -1,0 +1,246 @@
+"""What a scenario can name: the kinds of task (YAML tags), the controllers, and where plugins
+come from. The one place that knows the kinds of task; everything downstream asks it.
+
+A *task kind* (:class:`TaskKind`) declares a task's scenario block (a dataclass; its class name
+is the YAML tag, ``task: !RodTask {...}``), its diagram factory, which shared blocks apply, its
+checks across blocks, and its figures. The factory (``diagram``) and the figures are named as
+``"module:function"`` and imported when a run needs them: this module sits in the scenario
+layer, below the diagrams and the report it names (docs/ARCHITECTURE.md, "A new task"). The
+factory returns a :class:`partial_servo.diagrams.loop.BuiltDiagram` with the task's ``done``
+(the latest logged sample -> bool) and ``rows`` (logs, root context -> the record's rows, extra
+columns, summary entries, done rows) set.
+
+A *controller* (:class:`ControllerKind`) is a value of ``controller.name``; a user's controller
+is a Drake system with the Jacobian controller's ports (inputs ``image_error``, ``valid``,
+``theta``; output ``move``) made by ``system(scenario, period, offset)``. Camera policies are
+pure rules, registered in the mathematics (:func:`partial_servo.maths.camera_policies.register_policy`).
+
+Plugins (a user's tasks, controllers, policies) are Python modules that register on import:
+named by the ``partial_servo.plugins`` entry-point group of an installed distribution, by the
+``PARTIAL_SERVO_PLUGINS`` environment variable (comma-separated module names), by the CLI's
+``--plugin MODULE``, or imported by the user's own script. :func:`loaded_plugins` lists them,
+so that a campaign's workers (local or ``--scheduler``) import the same ones.
+"""
+
+import importlib
+import logging
+import os
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import Callable
+
+from partial_servo.scenario.checks import ScenarioError
+
+_logger = logging.getLogger(__name__)
+
+ENTRY_POINT_GROUP = "partial_servo.plugins"
+PLUGINS_ENV = "PARTIAL_SERVO_PLUGINS"
+
+# The kinds of task that ship with the package: one module each, registering on import. A module
+# that cannot be imported is left out (logged): every other kind still loads and runs.
+BUILTIN_TASK_MODULES = (
+    "partial_servo.scenario.tasks.point",
+    "partial_servo.scenario.tasks.rod",
+    "partial_servo.scenario.tasks.stereo",
+    "partial_servo.scenario.tasks.cell",
+    "partial_servo.scenario.tasks.ibvs",
+)
+DEFAULT_TASK = "RodTask"  # the task of a Scenario() made without one
+
+
+def resolve(reference):
+    """The object a ``"module:attribute"`` reference names (a callable passes through)."""
+    if callable(reference):
+        return reference
+    module, _, attribute = reference.partition(":")
+    return getattr(importlib.import_module(module), attribute)
+
+
+@dataclass(frozen=True)
+class TaskKind:
+    """One kind of task.
+
+    Attributes:
+        block: the scenario block, a dataclass with ``validate()``, ``maths`` (a
+            :class:`partial_servo.maths.tasks.Task`: sizes, labels, weak-perspective Jacobian),
+            ``goal_pose()``, ``initial_pose()``, ``errors(q)``, ``label`` and, for tasks on the
+            camera's circle, ``image_error`` and ``unmeasurable``. Its class name is the tag.
+        diagram: ``"module:function"`` of the factory ``(scenario[, meshcat]) -> BuiltDiagram``.
+        turntable: one camera on the turntable, moved by the camera policy (``camera.step``,
+            ``policy`` apply).
+        on_circle: the camera(s) sit on the circle about the goal at an angle theta.
+        estimator: the multi-view estimator may run (``controller.name: estimating``,
+            ``policy.name: active``).
+        own_gain_check: the task checks ``controller.lam`` itself (``validate``), not in (0, 2).
+        not_applicable: {``--set`` path or block: why}; naming one in a file is an error, and
+            a named block is not validated.
+        validate: ``(scenario, check_gain, warn) -> None``: the task's checks across blocks.
+        figures: ``"module:function"`` of ``record -> {file stem: Figure}`` (default: the
+            kinematic run's figures); ``figure_renders``: how many views the figures render (the
+            summary's ``figure_renders``; 0: no such entry).
+        meshcat: the diagram can draw in Meshcat (``--meshcat``, ``--record``).
+        sweep: ``sweep`` may run it (one diagram per value, seconds each).
+        twin: the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) and the ``analyse`` study
+            cover it (one turntable camera, a weak-perspective Jacobian of :mod:`partial_servo.maths.tasks`).
+    """
+
+    block: type
+    diagram: str
+    turntable: bool = True
+    on_circle: bool = True
+    estimator: bool = False
+    own_gain_check: bool = False
+    not_applicable: dict = field(default_factory=dict)
+    validate: Callable = None
+    figures: str = "partial_servo.report.plotting:run_figures"
+    figure_renders: int = 0
+    meshcat: bool = False
+    sweep: bool = True
+    twin: bool = False
+
+    @property
+    def name(self):
+        return self.block.__name__
+
+    @property
+    def tag(self):
+        return f"!{self.name}"
+
+    def build(self, scenario, meshcat=None):
+        """The task's diagram of ``scenario`` (``meshcat`` only where :attr:`meshcat`)."""
+        factory = resolve(self.diagram)
+        return factory(scenario, meshcat) if self.meshcat else factory(scenario)
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """A value of ``controller.name``.
+
+    Attributes:
+        name: its name in scenario files.
+        system: ``"module:function"`` or callable ``(scenario, period, offset) -> LeafSystem``
+            with the inputs ``image_error``, ``valid``, ``theta`` and the output ``move`` (None
+            for the built-in ones, which the loop's wiring makes itself).
+        estimating: the controller reads the multi-view estimator (it needs it in the loop).
+        description: one line for the scenario reference.
+    """
+
+    name: str
+    system: object = None
+    estimating: bool = False
+    description: str = ""
+
+
+_TASKS = {}
+_CONTROLLERS = {
+    "jacobian": ControllerKind("jacobian", description="the paper's dP = -lam pinv(J) E (eq. 2)"),
+    "estimating": ControllerKind(
+        "estimating", estimating=True, description="dP = -lam_estimate P_hat on the multi-view estimate"
+    ),
+}
+_PLUGINS = []  # module names imported as plugins, in order
+_LISTENERS = []
+_state = {"loaded": False, "loading": False}
+
+
+def on_task_change(listener):
+    """Call ``listener()`` whenever the registered kinds of task change (the scenario's union)."""
+    _LISTENERS.append(listener)
+
+
+def register_task(kind):
+    """Register a :class:`TaskKind` (its tag must be new); returns it."""
+    if not isinstance(kind, TaskKind):
+        raise TypeError(f"register_task takes a TaskKind, not {type(kind).__name__}")
+    if kind.name in _TASKS and _TASKS[kind.name] is not kind:
+        raise ValueError(f"a task kind named {kind.name} is already registered")
+    _TASKS[kind.name] = kind
+    for listener in _LISTENERS:
+        listener()
+    return kind
+
+
+def register_controller(name, system, estimating=False, description=""):
+    """Register a controller under ``name`` (a value of ``controller.name``): ``system`` is a
+    ``"module:function"`` or a callable ``(scenario, period, offset) -> LeafSystem`` with the
+    Jacobian controller's ports. Returns its :class:`ControllerKind`."""
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise ValueError(f"a controller's name must be an identifier; got {name!r}")
+    if name in _CONTROLLERS and _CONTROLLERS[name].system is None:
+        raise ValueError(f"controller {name!r} is built in")
+    kind = ControllerKind(name, system, estimating, description)
+    _CONTROLLERS[name] = kind
+    return kind
+
+
+def _ensure_loaded():
+    if _state["loaded"] or _state["loading"]:
+        return
+    _state["loading"] = True
+    try:
+        for module in BUILTIN_TASK_MODULES:
+            try:
+                importlib.import_module(module)
+            except ImportError as error:
+                _logger.info("task module %s left out: %s", module, error)
+        load_plugins(_configured_plugins())
+    finally:
+        _state["loading"] = False
+        _state["loaded"] = True
+
+
+def _configured_plugins():
+    """Module names of the installed entry points and of PARTIAL_SERVO_PLUGINS."""
+    names = [point.value for point in metadata.entry_points(group=ENTRY_POINT_GROUP)]
+    names += [name.strip() for name in os.environ.get(PLUGINS_ENV, "").split(",") if name.strip()]
+    return names
+
+
+def load_plugins(modules):
+    """Import each plugin module (it registers its tasks, controllers and policies); a module
+    that cannot be imported is a :class:`ScenarioError` naming it."""
+    for module in modules:
+        module = module.partition(":")[0]
+        if module in _PLUGINS:
+            continue
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise ScenarioError(f"plugin {module!r} could not be imported: {error}") from None
+        _PLUGINS.append(module)
+    return list(_PLUGINS)
+
+
+def loaded_plugins():
+    """The plugin modules imported so far (a campaign's workers import the same)."""
+    _ensure_loaded()
+    return list(_PLUGINS)
+
+
+def task_kinds():
+    """{tag name: TaskKind} of every registered kind of task."""
+    _ensure_loaded()
+    return dict(_TASKS)
+
+
+def kind_of(task):
+    """The :class:`TaskKind` of a task block (or of its class)."""
+    _ensure_loaded()
+    block = task if isinstance(task, type) else type(task)
+    kind = _TASKS.get(block.__name__)
+    if kind is None or kind.block is not block:
+        raise ScenarioError(f"{block.__name__} is not a registered kind of task; known: {', '.join(_TASKS)}")
+    return kind
+
+
+def default_task():
+    """A task block of the default kind (:data:`DEFAULT_TASK`, else the first registered)."""
+    kinds = task_kinds()
+    kind = kinds.get(DEFAULT_TASK) or next(iter(kinds.values()))
+    return kind.block()
+
+
+def controllers():
+    """{name: ControllerKind} of every value ``controller.name`` may take."""
+    _ensure_loaded()
+    return dict(_CONTROLLERS)

@@ -1,0 +1,239 @@
+"""The robot cell (paper sec. 5) as a scenario block: ``task: !InsertionCell``.
+
+This module must not use ``from __future__ import annotations``: ``yaml_load_typed`` reads the
+annotations as types.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import List
+
+from partial_servo.scenario.checks import finite, require
+from partial_servo.scenario.drake_configs import validate_plant_config
+from partial_servo.scenario.registry import TaskKind, register_task
+from partial_servo.scenario.tasks.rod import RodGeometry
+
+# The rod held by the cell's arm (models/arm6.urdf): radius and length [m].
+CELL_ROD_RADIUS = 0.005
+CELL_PLATTER_TOP = 0.02  # [m], models/turntable.urdf
+CELL_MIN_PERIOD = 0.3  # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
+CELL_ROD_LENGTH = 0.10
+
+
+@dataclass
+class Alignment:
+    """The cell's switch from alignment to insertion: |ix| < ``px`` [px] and |i_alpha| <
+    ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (iy is
+    not checked; the seed's loop sweeps the camera on while such a run lasts; with the
+    estimating controller the estimate must agree, see :mod:`partial_servo.cell.estimating`)."""
+
+    px: float = 1.5
+    slope: float = 0.01
+    steps: int = 6
+    span: float = 1.6
+
+    def validate(self):
+        for name in ("px", "slope", "span"):
+            finite(f"task.alignment.{name}", getattr(self, name))
+        require(
+            self.px > 0.0 and self.slope > 0.0 and self.steps >= 1 and self.span >= 0.0,
+            "task.alignment: px, slope and steps must be positive and span >= 0",
+        )
+
+
+def cell_config_types():
+    """(MultibodyPlantConfig, VisualizationConfig): Drake's types of the cell's ``task.plant``
+    and ``task.visualization``, imported on first use and then set as those fields' types.
+
+    Not imported with this module: pydrake.visualization (which loads matplotlib) and
+    pydrake.multibody are most of a kinematic run's start-up. The two fields are annotated by
+    name; their default factories call this, so the types are in place before
+    ``yaml_load_typed`` reads them (it makes the task, then reads its fields), and the loader's
+    key checks call it before they walk the cell's fields."""
+    from pydrake.multibody.plant import MultibodyPlantConfig
+    from pydrake.visualization import VisualizationConfig
+
+    fields = InsertionCell.__dataclass_fields__
+    for name, kind in (("plant", MultibodyPlantConfig), ("visualization", VisualizationConfig)):
+        if fields[name].type is not kind:
+            fields[name].type = InsertionCell.__annotations__[name] = kind
+    return MultibodyPlantConfig, VisualizationConfig
+
+
+def _cell_plant_default():
+    MultibodyPlantConfig, _ = cell_config_types()
+    # A 20 ms step: 20 plant steps per 0.4 s look; settling, contact and insertion measured
+    # against the former 2 ms in docs/ROBOT_CELL.md ("The plant's step").
+    return MultibodyPlantConfig(time_step=0.02, contact_model="point", discrete_contact_approximation="lagged")
+
+
+def _cell_visualization_default():
+    _, VisualizationConfig = cell_config_types()
+    return VisualizationConfig(publish_proximity=False, publish_contacts=True, publish_inertia=False)
+
+
+@dataclass
+class InsertionCell(RodGeometry):
+    """The robot cell (seed sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
+    hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
+    crossing-point measurements, alignment then insertion.
+
+    ``p0``: the rod's lower end and direction relative to the pipe's top; ``bore_radius``,
+    ``outer_radius`` [m] of the pipe (the rod's radius is 0.005 m); ``pipe_top_height`` [m]
+    above the floor; ``base_distance``: the arm's base from the table's centre [m];
+    ``width``, ``height``: the image [px] (the focal length is camera.f); ``line_spacing``: of
+    the crossing-point lines [px]; ``goal_offset_px``: the alignment goal above the pipe's upper
+    end [px]; ``insertion_depth``: the run stops when the rod's end is this deep [m];
+    ``jam_force_n``: the contact force [N] above which a rod that stops advancing in the
+    insertion stage is jammed (the run stops; see :func:`partial_servo.cell.diagram.jammed_rows`);
+    ``insertion_push``: with controller.name estimating, the longest push per look of the
+    insertion, made open loop on the estimate [m] (:mod:`partial_servo.cell.estimating`);
+    ``push_along_rod``: the insertion's vertical move follows the rod's own axis; ``plant``:
+    Drake's MultibodyPlantConfig; ``visualization``: Drake's VisualizationConfig (Meshcat).
+    """
+
+    p0: List[float] = field(default_factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25])
+    pipe_length: float = 0.12
+    rod_length: float = CELL_ROD_LENGTH
+    bore_radius: float = 0.007
+    outer_radius: float = 0.010
+    pipe_top_height: float = 0.30
+    base_distance: float = 0.65
+    width: int = 640
+    height: int = 480
+    line_spacing: int = 20
+    goal_offset_px: float = 80.0
+    alignment: Alignment = field(default_factory=Alignment)
+    insertion_depth: float = 0.02
+    jam_force_n: float = 2.0
+    insertion_push: float = 0.025
+    push_along_rod: bool = True
+    plant: "MultibodyPlantConfig" = field(default_factory=_cell_plant_default)  # noqa: F821 (see cell_config_types)
+    visualization: "VisualizationConfig" = field(default_factory=_cell_visualization_default)  # noqa: F821
+
+    label = "robot cell"
+
+    def validate(self):
+        RodGeometry.validate(self)
+        require(
+            self.rod_length == CELL_ROD_LENGTH,
+            f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell",
+        )
+        for name in (
+            "bore_radius",
+            "outer_radius",
+            "pipe_top_height",
+            "base_distance",
+            "goal_offset_px",
+            "insertion_depth",
+            "jam_force_n",
+            "insertion_push",
+        ):
+            finite(f"task.{name}", getattr(self, name))
+        require(
+            64 <= self.width <= 8192 and 64 <= self.height <= 8192,
+            "task.width and task.height must lie in [64, 8192] px",
+        )
+        require(
+            CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
+            f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below task.outer_radius",
+        )
+        tilt = math.atan(math.hypot(self.alpha_d, self.beta_d))
+        lowest = self.pipe_top_height - self.pipe_length * math.cos(tilt) - self.outer_radius * math.sin(tilt)
+        require(
+            lowest > CELL_PLATTER_TOP + 0.01,
+            f"the pipe's lowest point ({lowest:.3f} m) must clear the turntable's platter (top at "
+            f"{CELL_PLATTER_TOP} m) by 10 mm: raise task.pipe_top_height or shorten task.pipe_length",
+        )
+        require(self.line_spacing >= 2, "task.line_spacing must be at least 2 px")
+        require(self.goal_offset_px > 0.0, "task.goal_offset_px must be positive")
+        self.alignment.validate()
+        require(
+            0.0 < self.insertion_depth < self.pipe_length,
+            "task.insertion_depth must lie between 0 and the pipe's length",
+        )
+        require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
+        require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
+        require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
+        validate_plant_config(self.plant, "task.plant")
+        require(
+            self.plant.contact_model != "hydroelastic",
+            "task.plant.contact_model: the cell's arm links and platter have point-contact shapes only; "
+            "use point (the default) or hydroelastic_with_fallback (the rod and the pipe hydroelastic)",
+        )
+        finite("task.visualization.publish_period", self.visualization.publish_period)
+        require(self.visualization.publish_period > 0.0, "task.visualization.publish_period must be positive")
+        require(
+            self.visualization.lcm_bus == "default",
+            "task.visualization.lcm_bus must stay 'default': the cell's visualization publishes "
+            "to Meshcat only (its LCM half goes to an in-memory bus)",
+        )
+
+    @property
+    def clearance(self):
+        """Radial clearance between the rod and the bore [m]."""
+        return self.bore_radius - CELL_ROD_RADIUS
+
+    def image_error(self, q, X_WC, camera, noise=None):
+        raise TypeError("the robot cell measures rendered images (partial_servo.cell), not a model")
+
+    @classmethod
+    def resolve_field_types(cls):
+        """Bind Drake's config types of ``plant`` and ``visualization`` (:func:`cell_config_types`)."""
+        cell_config_types()
+
+    def float_image_error(self, camera):
+        """None: the cell measures rendered images."""
+        return None
+
+
+def check_cell(scenario, check_gain, warn):
+    """The robot cell's checks across blocks: the estimator's restrictions, the camera's circle
+    clear of the pipe, and a camera period in which the plant settles."""
+    task, camera = scenario.task, scenario.camera
+    if scenario.uses_estimator:
+        require(
+            scenario.controller.name == "estimating",
+            "the robot cell runs the multi-view estimator only with controller.name: estimating "
+            "(policy.name: active alone is not supported in the cell)",
+        )
+        require(
+            scenario.estimator.model == "perspective",
+            "the robot cell's camera is a real (perspective) one: estimator.model must be perspective",
+        )
+    require(
+        camera.r > task.outer_radius + 0.05,
+        f"camera.r = {camera.r} m puts the camera inside or against the pipe (outer "
+        f"radius {task.outer_radius} m): the camera's circle must clear it by 5 cm",
+    )
+    require(
+        camera.period >= 20 * task.plant.time_step * (1.0 - 1e-12),
+        f"camera.period must hold at least 20 plant steps of task.plant.time_step (the plant settles "
+        f"between images; fewer were measured unsettled, docs/ROBOT_CELL.md); got "
+        f"{camera.period:g} s with {task.plant.time_step:g} s steps",
+    )
+    require(
+        camera.period >= CELL_MIN_PERIOD,
+        f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
+        "table settle to their commands within it (docs/ROBOT_CELL.md)",
+    )
+
+
+register_task(
+    TaskKind(
+        block=InsertionCell,
+        diagram="partial_servo.cell.diagram:build_cell_diagram",
+        estimator=True,
+        not_applicable={
+            "camera.measurement": "the cell renders its images with a real (perspective) camera",
+            "camera.pixel_noise": "the cell measures rendered images",
+            "camera.seed": "the cell measures rendered images",
+            "stop.eps": "the cell stops at task.insertion_depth",
+        },
+        validate=check_cell,
+        figures="partial_servo.report.cell_figures:cell_figures",
+        figure_renders=2,  # partial_servo.report.cell_figures.FIGURE_RENDERS
+        meshcat=True,
+        sweep=False,
+    )
+)
