@@ -170,7 +170,7 @@ def kernel_loop(scenario, steps):
             q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise
         )
         move = (
-            float_kernels.weak_move(maths.name, E, theta, controller.k, controller.lam, controller.rank_tolerance)
+            float_kernels.weak_move(maths, E, theta, controller.k, controller.lam, controller.rank_tolerance)
             if valid
             else (0.0,) * p
         )

@@ -10,6 +10,7 @@ from partial_servo.maths import float_kernels
 from partial_servo.maths.camera_policies import POLICIES, PolicyParameters, camera_step
 from partial_servo.maths.estimation import estimate_unobserved
 from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.ibvs import point_feature_task
 from partial_servo.maths.jacobians import controller_step
 from partial_servo.maths.projection import point_image_error, rod_image_error
 from partial_servo.maths.tasks import POINT_2D, ROD_3D
@@ -76,12 +77,12 @@ def test_weak_move_is_the_svd_pseudo_inverse(task, k):
     for _ in range(50):
         theta, E = rng.uniform(-7.0, 7.0), rng.normal(0.0, 50.0, task.error_size)
         expected = controller_step(task.weak_jacobian(theta, k), E, 0.4, 1e-9)
-        close(float_kernels.weak_move(task.name, E, theta, k, 0.4, 1e-9), expected)
+        close(float_kernels.weak_move(task, E, theta, k, 0.4, 1e-9), expected)
 
 
 def test_weak_move_refuses_an_unknown_task():
     with pytest.raises(ValueError, match="no closed-form controller"):
-        float_kernels.weak_move("ibvs", [0.0], 0.0, 1.0, 0.5, 1e-9)
+        float_kernels.weak_move(point_feature_task(4), [0.0], 0.0, 1.0, 0.5, 1e-9)
 
 
 def test_estimate_unobserved():

@@ -67,7 +67,8 @@ def _refuse_slow(scenario):
     if not kind.sweep:
         able = ", ".join(name for name, other in task_kinds().items() if other.sweep)
         raise ScenarioError(
-            f"sweep runs the quick scenarios ({able}); simulate the {scenario.task.label} ({kind.name}) one scenario at a time"
+            f"sweep runs the quick scenarios ({able}); "
+            f"simulate the {scenario.task.label} ({kind.name}) one scenario at a time"
         )
 
 

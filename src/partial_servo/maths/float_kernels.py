@@ -146,23 +146,34 @@ def rod_image_error(
     )
 
 
-def weak_move(task_name, E, theta, k, lam, rank_tolerance):
-    """dP = -lam pinv(J_weak(theta; k)) E in closed form (see the module docstring), a tuple.
+def weak_move(task, E, theta, k, lam, rank_tolerance):
+    """dP = -lam pinv(J_weak(theta; k)) E in closed form (see the module docstring), a tuple:
+    the task's own ``float_move`` (:func:`point_weak_move`, :func:`rod_weak_move`).
 
     Args:
-        task_name: ``"point_2d"`` (E (1,), dP (2,)) or ``"rod_3d"`` (E (3,), dP (5,)).
+        task: a :class:`partial_servo.maths.tasks.Task` with a ``float_move``.
         E: the image error; theta: camera angle [rad]; k: the controller's f / r [px/m];
         lam: gain; rank_tolerance: relative cut-off of J's singular values |J_i|.
     """
+    if task.float_move is None:
+        raise ValueError(f"no closed-form controller for task {task.name!r}")
+    return task.float_move(E, theta, k, lam, rank_tolerance)
+
+
+def point_weak_move(E, theta, k, lam, rank_tolerance):
+    """:func:`weak_move` of the point task: E (1,), dP (2,) = (X, Z)."""
+    c, s = math.cos(theta), math.sin(theta)
+    # A row is kept when its singular value |J_i| is above the cut-off (jacobians._svd_pinv).
+    position = -lam * E[0] / k if abs(k) > rank_tolerance * abs(k) else 0.0
+    return (position * c, position * s)
+
+
+def rod_weak_move(E, theta, k, lam, rank_tolerance):
+    """:func:`weak_move` of the rod task: E (3,), dP (5,) = (X, Y, Z, alpha, beta)."""
     c, s = math.cos(theta), math.sin(theta)
     norm = abs(k)
-    largest = max(norm, 1.0) if task_name == "rod_3d" else norm
-    # A row is kept when its singular value |J_i| is above the cut-off (jacobians._svd_pinv).
+    largest = max(norm, 1.0)
     position = -lam * E[0] / k if norm > rank_tolerance * largest else 0.0
-    if task_name == "point_2d":
-        return (position * c, position * s)
-    if task_name != "rod_3d":
-        raise ValueError(f"no closed-form controller for task {task_name!r}")
     height = -lam * E[1] / k if norm > rank_tolerance * largest else 0.0
     slope = -lam * E[2] if 1.0 > rank_tolerance * largest else 0.0
     return (position * c, height, position * s, slope * c, slope * s)

@@ -13,6 +13,7 @@ observed fully through iy and needs no subtask.
 from dataclasses import dataclass
 from typing import Callable
 
+from partial_servo.maths.float_kernels import point_weak_move, rod_weak_move
 from partial_servo.maths.jacobians import weak_jacobian_2d, weak_jacobian_3d
 
 
@@ -27,7 +28,9 @@ class Subtask:
 @dataclass(frozen=True)
 class Task:
     """One task's sizes and Jacobian. ``position_size``: the leading pose entries that are a
-    position (the controlled point's travel is measured on them)."""
+    position (the controlled point's travel is measured on them); ``float_move``: the
+    controller's step on one float sample in closed form (:func:`partial_servo.maths.float_kernels.weak_move`),
+    or None (the general pseudo-inverse serves)."""
 
     name: str
     pose_size: int
@@ -38,6 +41,7 @@ class Task:
     error_labels: tuple
     position_size: int
     jacobian: Callable
+    float_move: Callable = None
 
     def weak_jacobian(self, theta, k):
         """(..., error_size, pose_size) weak-perspective Jacobian (seed eq. 3 or 8)."""
@@ -67,6 +71,7 @@ POINT_2D = Task(
     error_labels=("ix",),
     position_size=2,
     jacobian=weak_jacobian_2d,
+    float_move=point_weak_move,
 )
 
 ROD_3D = Task(
@@ -79,4 +84,5 @@ ROD_3D = Task(
     error_labels=("ix", "iy", "i_alpha"),
     position_size=3,
     jacobian=weak_jacobian_3d,
+    float_move=rod_weak_move,
 )

@@ -66,7 +66,7 @@ def JacobianController_(T):
             else:
                 self._theta = self.DeclareVectorInputPort("theta", n)
             self._valid = self.DeclareVectorInputPort("valid", n)
-            closed_form = T is float and n == 1 and not self.jacobian_input
+            closed_form = T is float and n == 1 and not self.jacobian_input and params.task.float_move is not None
             self.DeclareVectorOutputPort(
                 "move", params.task.pose_size, self._calc_move_float if closed_form else self._calc_move
             )
@@ -81,7 +81,7 @@ def JacobianController_(T):
             params = self.params
             output.set_value(
                 float_kernels.weak_move(
-                    params.task.name,
+                    params.task,
                     self._image_error.Eval(context).tolist(),
                     self._theta.Eval(context)[0],
                     params.k,
