@@ -137,7 +137,7 @@ def test_a_larger_trial_count_adds_trials_with_the_same_draws(uninterrupted, tmp
     assert table_without_wall_time(folder) == table_without_wall_time(out)
 
 
-def killing_and_raising_trial(scenario_text, trial, variant_name, overrides):
+def killing_and_raising_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     """Trial 3's first attempt kills its worker process; trial 5 raises; the others run. Each
     attempt leaves a marker file (the folder is in the environment)."""
     marks = os.environ["CAMPAIGN_TEST_MARKS"]

@@ -44,7 +44,7 @@ def write_campaign(folder, trials):
     return load_campaign(str(path))
 
 
-def process_recording_trial(scenario_text, trial, variant_name, overrides):
+def process_recording_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     """A quick trial (no simulation) that records the process it ran in and that process's parent."""
     marks = os.environ["CAMPAIGN_TEST_MARKS"]
     with open(os.path.join(marks, f"{trial}-{variant_name}"), "w") as stream:

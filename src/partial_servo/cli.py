@@ -95,6 +95,14 @@ def _verbosity(parser, top_level):
         help="log warnings and errors only",
         **({"default": False} if top_level else default),
     )
+    parser.add_argument(
+        "--plugin",
+        action="append",
+        metavar="MODULE",
+        help="import this Python module first: it registers its tasks, controllers and camera policies "
+        "(docs/ARCHITECTURE.md); repeatable; campaign workers import it too",
+        **({"default": []} if top_level else default),
+    )
 
 
 def _parser():
@@ -517,6 +525,17 @@ def _configure_logging(args):
     return previous
 
 
+def _load_plugins(modules):
+    """Import the --plugin modules; local campaign workers inherit them through the environment."""
+    if not modules:
+        return
+    from partial_servo.scenario.registry import PLUGINS_ENV, load_plugins
+
+    load_plugins(modules)
+    named = [name for name in os.environ.get(PLUGINS_ENV, "").split(",") if name]
+    os.environ[PLUGINS_ENV] = ",".join(dict.fromkeys(named + list(modules)))
+
+
 def _main(argv):
     try:
         args = _parser().parse_args(_join_negative_numbers(argv))
@@ -531,6 +550,7 @@ def _main(argv):
     previous = _configure_logging(args)
     try:
         try:
+            _load_plugins(args.plugin)
             return COMMANDS[args.command](args)
         except Exception as error:
             if isinstance(error, _loaded_errors()):

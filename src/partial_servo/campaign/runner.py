@@ -94,10 +94,11 @@ def _finite_or_blank(value):
     return value
 
 
-def run_trial(scenario_text, trial, variant_name, overrides):
+def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
-    by :func:`partial_servo.pipeline.run`. Never raises: a refused draw or an error is returned
-    in the row (``status``, ``error``).
+    by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
+    (:func:`partial_servo.scenario.registry.loaded_plugins`). Never raises: a refused draw or
+    an error is returned in the row (``status``, ``error``).
 
     Returns:
         {column: value} for :data:`OUTCOME_COLUMNS` plus trial and variant. ``looks``: the
@@ -107,10 +108,12 @@ def run_trial(scenario_text, trial, variant_name, overrides):
 
     from partial_servo.pipeline import run
     from partial_servo.scenario import variant
+    from partial_servo.scenario.registry import load_plugins
 
     start = time.perf_counter()
     row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
     try:
+        load_plugins(plugins)
         scenario = variant(_base_scenario(scenario_text), overrides, warn=False)
         record = run(scenario, progress=False)
     except ScenarioError as error:
@@ -333,7 +336,8 @@ def run_campaign(
         scheduler, workers, dashboard: see :func:`make_client`.
         progress: a progress bar (trials done, failures so far, the time left).
         trial_function: the task (tests substitute one that fails on purpose); same signature
-            and row as :func:`run_trial`; importable by name (it runs in a trial process).
+            and row as :func:`run_trial` (its last argument the plugin modules); importable by
+            name (it runs in a trial process).
         client: a ``dask.distributed.Client`` to use (and leave open) instead of making one.
         trials_per_process: trials each trial process runs before it is replaced (worker
             memory stays bounded whatever Drake leaks: :mod:`partial_servo.campaign.worker`).
@@ -373,6 +377,9 @@ def _run_campaign(
     import dask
     from tqdm import tqdm
 
+    from partial_servo.scenario.registry import loaded_plugins
+
+    plugins = loaded_plugins()  # the workers import what this process registered
     own = client is None
     if own and scheduler:  # connect before the folder is made: a wrong address leaves nothing
         client, cluster = make_client(scheduler, workers, dashboard)
@@ -406,6 +413,7 @@ def _run_campaign(
                     [trial for trial, _ in todo],
                     [name for _, name in todo],
                     [campaign.overrides(trial, name) for trial, name in todo],
+                    [plugins] * len(todo),
                     key=[f"trial-{trial}-{name}-{tag}" for trial, name in todo],
                     pure=False,
                 )

@@ -61,6 +61,11 @@ def policy_names():
     return POLICIES + tuple(_USER_RULES)
 
 
+def user_rules():
+    """{name: rule} of the users' registered policies."""
+    return dict(_USER_RULES)
+
+
 def user_rule(name):
     """The registered user's rule of ``name``, or None (a built-in one)."""
     return _USER_RULES.get(name)

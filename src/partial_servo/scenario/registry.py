@@ -211,10 +211,34 @@ def load_plugins(modules):
     return list(_PLUGINS)
 
 
+def _defining_modules():
+    """The modules that define the users' registered tasks, controllers and policies."""
+    from partial_servo.maths.camera_policies import user_rules
+
+    objects = [kind.block for kind in _TASKS.values()]
+    objects += [kind.system for kind in _CONTROLLERS.values() if kind.system is not None]
+    objects += list(user_rules().values())
+    modules = []
+    for item in objects:
+        module = item.partition(":")[0] if isinstance(item, str) else getattr(item, "__module__", None)
+        if module and module.split(".")[0] != "partial_servo":
+            modules.append(module)
+    return modules
+
+
 def loaded_plugins():
-    """The plugin modules imported so far (a campaign's workers import the same)."""
+    """The modules a campaign's workers must import to know what this process registered: the
+    plugins imported so far and the modules that define the users' registrations. A
+    registration made in ``__main__`` (a script) is a ScenarioError: workers cannot import it."""
     _ensure_loaded()
-    return list(_PLUGINS)
+    modules = list(dict.fromkeys(_PLUGINS + _defining_modules()))
+    if "__main__" in modules:
+        raise ScenarioError(
+            "a task, controller or policy registered in the running script (__main__) cannot reach the "
+            "campaign's workers: register it in an importable module and load it as a plugin "
+            "(--plugin MODULE, PARTIAL_SERVO_PLUGINS, or an entry point)"
+        )
+    return modules
 
 
 def task_kinds():

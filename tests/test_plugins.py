@@ -1,0 +1,173 @@
+"""The registry is open to the user's code: a controller and a camera policy defined outside the
+package (tests/plugins/servo_plugin.py) run through the pipeline, the numpy twin, the command
+line and a campaign; a plugin found by its entry point; the package without one task's module."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from partial_servo.maths import camera_policies
+from partial_servo.scenario import ScenarioError, load_scenario, registry
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PLUGINS = ROOT / "tests" / "plugins"
+ROD = str(ROOT / "diagrams" / "rod_3d.yaml")
+USER_LOOP = ["controller.name=half_gain", "policy.name=alternating"]
+
+
+@pytest.fixture
+def plugin(monkeypatch):
+    """servo_plugin imported and registered for one test; the registry restored afterwards."""
+    saved = (dict(registry._TASKS), dict(registry._CONTROLLERS), list(registry._PLUGINS))
+    rules = dict(camera_policies._USER_RULES)
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    sys.modules.pop("servo_plugin", None)
+    registry.load_plugins(["servo_plugin"])
+    yield sys.modules["servo_plugin"]
+    sys.modules.pop("servo_plugin", None)
+    registry._TASKS.clear(), registry._TASKS.update(saved[0])
+    registry._CONTROLLERS.clear(), registry._CONTROLLERS.update(saved[1])
+    registry._PLUGINS[:] = saved[2]
+    camera_policies._USER_RULES.clear(), camera_policies._USER_RULES.update(rules)
+
+
+def _environment():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PLUGINS), env.get("PYTHONPATH", "")]).strip(os.pathsep)
+    return env
+
+
+def test_a_users_controller_and_policy_run_through_the_pipeline_and_the_twin(plugin):
+    from partial_servo.analysis.numpy_loop import run_batch
+    from partial_servo.pipeline import run
+
+    scenario = load_scenario(ROD, USER_LOOP)
+    record = run(scenario)
+    assert record.converged
+    assert type(record.built.systems["controller"]).__name__ == "HalfGainController"
+    # The policy: five looks one way, five the other.
+    step = scenario.camera.step
+    np.testing.assert_allclose(record.camera_step[:10], step * np.array([1.0] * 5 + [-1.0] * 5))
+    # The controller: the paper's first move at half the gain.
+    paper = run(load_scenario(ROD, ["policy.name=alternating"]), stop_at_convergence=False)
+    np.testing.assert_allclose(record.move[0], 0.5 * paper.move[0], rtol=1e-12, atol=1e-15)
+    # The numpy twin runs the user's policy too (its general path), step for step as the diagram.
+    twin = run_batch(load_scenario(ROD, ["policy.name=alternating"]), steps=40, record=True)
+    np.testing.assert_allclose(twin.trajectory["pose"][:40, 0], paper.pose[:40], atol=1e-12)
+
+
+def test_unknown_names_list_the_registered_ones(plugin):
+    with pytest.raises(ScenarioError, match="jacobian, estimating, half_gain"):
+        load_scenario(ROD, ["controller.name=quarter_gain"])
+    with pytest.raises(ScenarioError, match="alternating, active"):
+        load_scenario(ROD, ["policy.name=wander"])
+
+
+def test_a_registration_made_in_a_script_is_refused_for_campaigns(plugin):
+    def system(scenario, period, offset):
+        raise AssertionError("not built")
+
+    system.__module__ = "__main__"
+    registry.register_controller("scripted", system)
+    with pytest.raises(ScenarioError, match="importable module"):
+        registry.loaded_plugins()
+
+
+def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
+    env = _environment()
+    command = [sys.executable, "-m", "partial_servo.cli", "-q", "--plugin", "servo_plugin"]
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [
+            *command,
+            "simulate",
+            ROD,
+            *sum((["--set", item] for item in USER_LOOP), []),
+            "--out",
+            str(out),
+            "--no-figures",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] and summary["scenario"]["controller"]["name"] == "half_gain"
+    # A campaign whose variants name them: its local workers import the plugin too.
+    campaign = tmp_path / "users.yaml"
+    campaign.write_text(
+        textwrap.dedent(
+            f"""\
+            scenario: {ROD}
+            trials: 2
+            seed: 7
+            distributions:
+              camera.theta0: !Uniform {{low: -0.5, high: 0.5}}
+            variants:
+              users: {{controller.name: half_gain, policy.name: alternating}}
+              paper: {{controller.name: jacobian, policy.name: paper}}
+            """
+        )
+    )
+    done = subprocess.run(
+        [*command, "campaign", str(campaign), "--workers", "1", "--out", str(tmp_path / "campaign")],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = (tmp_path / "campaign" / "results.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    statuses = [dict(zip(header, row.split(",")))["status"] for row in rows[1:]]
+    assert len(statuses) == 4 and set(statuses) == {"ok"}
+    # Without the plugin the names are unknown: one line, exit 2.
+    done = subprocess.run(
+        [sys.executable, "-m", "partial_servo.cli", "simulate", ROD, "--set", "controller.name=half_gain"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2 and "controller.name must be one of jacobian, estimating;" in done.stderr
+
+
+def test_a_plugin_named_by_an_entry_point_is_loaded(tmp_path):
+    info = tmp_path / "servo_plugin_dist-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: servo-plugin-dist\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[partial_servo.plugins]\nservo = servo_plugin\n")
+    env = _environment()
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    code = (
+        "from partial_servo.scenario import registry; print(sorted(registry.controllers()), registry.loaded_plugins())"
+    )
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "half_gain" in done.stdout and "servo_plugin" in done.stdout
+
+
+def test_the_package_runs_every_other_task_with_one_tasks_module_left_out():
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["partial_servo.scenario.tasks.stereo"] = None  # the module is left out
+        from partial_servo.pipeline import run
+        from partial_servo.scenario import ScenarioError, load_scenario, task_kinds
+        assert "StereoRods" not in task_kinds(), task_kinds()
+        for name in ("point_2d", "rod_3d", "ibvs_4points"):
+            assert run(load_scenario(f"{ROOT}/diagrams/{{name}}.yaml")).converged, name
+        try:
+            load_scenario("{ROOT}/diagrams/stereo_occluded.yaml")
+        except ScenarioError as error:
+            print(error)
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "'task' must be a tagged mapping, one of !PointTask, !RodTask, !InsertionCell, !IbvsPoints" in done.stdout
