@@ -193,6 +193,19 @@ def _parser():
         help="also draw this scenario's camera-cycle "
         "contraction in cycle_lambda.png (e.g. the 2-D task beside the 3-D one)",
     )
+    analyse.add_argument(
+        "--basin",
+        metavar="A,B",
+        help="instead, the convergence-basin map over two pose coordinates (e.g. X,Z): looks to converge "
+        "from a grid of starts (basin.png, basin.csv, basin.json)",
+    )
+    analyse.add_argument("--grid", default="1000", metavar="N|NxM", help="basin: grid points per axis (default 1000)")
+    analyse.add_argument(
+        "--span", metavar="LOW:HIGH,LOW:HIGH", help="basin: the two coordinates' ranges (default +-2 |task.p0|)"
+    )
+    analyse.add_argument(
+        "--check", type=int, default=12, metavar="N", help="basin: grid points also run with the diagram (default 12)"
+    )
     campaign = command(
         "campaign",
         "Monte Carlo campaign over scenario distributions on Dask (resumable; "
@@ -281,6 +294,8 @@ def _analyse(args):
         raise ScenarioError(f"--theta must be a finite number (radians); got {args.theta}")
     if args.out:
         check_output_folder(args.out, "analyse", force=args.force)
+    if args.basin is not None:
+        return _basin(args)
     scenario = load_scenario(args.scenario, args.overrides)
     pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
     compare = load_scenario(args.compare) if args.compare else None
@@ -303,6 +318,42 @@ def _analyse(args):
         _logger.info("contraction per step, policy %s, lam %g: %.4f", policy, scenario.controller.lam, value)
     if not args.out:
         _logger.info("nothing written: give --out DIR to write analysis.json and the figures")
+    return EXIT_OK
+
+
+def _basin(args):
+    from partial_servo.analysis import basin
+    from partial_servo.scenario import ScenarioError, load_scenario
+
+    if args.pose or args.compare or args.quick:
+        raise ScenarioError("--basin maps the starts itself: give no --pose, --compare or --quick")
+    if not 0 <= args.check <= 1000:
+        raise ScenarioError(f"--check must lie in [0, 1000]; got {args.check}")
+    grid = basin.parse_grid(args.grid)
+    spans = basin.parse_span(args.span) if args.span else None
+    overrides = list(args.overrides) + ([f"camera.theta0={args.theta!r}"] if args.theta is not None else [])
+    scenario = load_scenario(args.scenario, overrides)
+    indices = basin.parse_coordinates(args.basin, scenario.task)
+    result = basin.basin_map(scenario, indices, grid, spans, checks=args.check)
+    summary = result.summary()
+    _logger.info(
+        "basin %s: %d starts, %.1f %% converged, looks median %s, max %s; round-off decides %.2f %%; "
+        "the diagram agrees on %d of %d",
+        ",".join(result.coordinates),
+        summary["starts"],
+        100 * summary["converged_fraction"],
+        summary["looks_median"],
+        summary["looks_max"],
+        100 * summary["roundoff_sensitive_fraction"],
+        summary["diagram_check"]["agree"],
+        summary["diagram_check"]["points"],
+    )
+    if args.out:
+        from partial_servo.report.basin import write_basin
+
+        write_basin(result, args.out, force=args.force)
+    else:
+        _logger.info("nothing written: give --out DIR to write basin.png, basin.csv and basin.json")
     return EXIT_OK
 
 

@@ -671,7 +671,9 @@ def steps_per_block(steps, count, noise_size, noisy, budget=NOISE_BLOCK_BYTES):
     return max(1, min(steps, budget // max(1, 8 * count * noise_size)))
 
 
-def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False, chunk_size=DEFAULT_CHUNK_SIZE):
+def run_columns(
+    constants, p0, goal_pose, theta0, steps, rng, record=False, chunk_size=DEFAULT_CHUNK_SIZE, until_converged=False
+):
     """Run ``steps`` look-and-move steps of N samples.
 
     The steps go in blocks; within a block, each chunk of samples runs every step of the block
@@ -691,6 +693,8 @@ def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False, chun
         steps: number of steps; rng: numpy Generator of the pixel noise.
         record: also return the trajectory (steps, N, ...) as the general path records it.
         chunk_size: the most samples per chunk (the results do not depend on it).
+        until_converged: a chunk stops once all its samples have converged (first_converged
+            and travel are the same; the final pose is the pose where its chunk stopped).
 
     Returns:
         (first_converged (N,) int, travel (N,) [m], final pose (N, p), trajectory dict or None).
@@ -729,6 +733,8 @@ def run_columns(constants, p0, goal_pose, theta0, steps, rng, record=False, chun
                     state = ChunkState(constants, start, stop, goal_pose + p0[start:stop], theta0[start:stop])
                 work = workspace.columns(stop - start)
                 for j in block_steps:
+                    if until_converged and not state.any_active:
+                        break
                     look_and_move(
                         constants,
                         state,

@@ -70,7 +70,14 @@ class BatchResult:
 
 
 def run_batch(
-    scenario, p0=None, theta0=None, steps=None, record=False, kernel="auto", chunk_size=batch_kernels.DEFAULT_CHUNK_SIZE
+    scenario,
+    p0=None,
+    theta0=None,
+    steps=None,
+    record=False,
+    kernel="auto",
+    chunk_size=batch_kernels.DEFAULT_CHUNK_SIZE,
+    until_converged=False,
 ):
     """Run the loop for N initial pose errors at once.
 
@@ -89,6 +96,8 @@ def run_batch(
             loop, the general one with the multi-view estimator), ``"fast"`` (the fast path, or
             ValueError) or ``"general"`` (the general loop, the reference).
         chunk_size: samples per chunk of the fast path (the results do not depend on it).
+        until_converged: stop once every sample has converged (the fast path: every chunk);
+            ``steps`` and ``travel`` are the same, ``final_pose`` is where the loop stopped.
 
     Returns:
         :class:`BatchResult`.
@@ -108,10 +117,10 @@ def run_batch(
     if kernel != "general":
         reason = batch_kernels.unsupported_reason(scenario)
         if reason is None:
-            return _run_fast(scenario, p0, theta0, steps, record, chunk_size)
+            return _run_fast(scenario, p0, theta0, steps, record, chunk_size, until_converged)
         if kernel == "fast":
             raise ValueError(f"the fast batch kernels do not apply: {reason}; use kernel='general'")
-    return _run_general(scenario, p0, theta0, steps, record)
+    return _run_general(scenario, p0, theta0, steps, record, until_converged)
 
 
 def _initial_values(scenario, p0, theta0, steps):
@@ -123,20 +132,20 @@ def _initial_values(scenario, p0, theta0, steps):
     return p0, theta, scenario.stop.max_steps if steps is None else int(steps)
 
 
-def _run_fast(scenario, p0, theta0, steps, record, chunk_size):
+def _run_fast(scenario, p0, theta0, steps, record, chunk_size, until_converged=False):
     """The seed's loop through :func:`partial_servo.analysis.batch_kernels.run_columns`."""
     p0, theta, steps = _initial_values(scenario, p0, theta0, steps)
     constants = batch_kernels.LoopConstants.from_scenario(scenario)
     rng = np.random.default_rng(scenario.camera.seed)
     first_converged, travel, final_pose, trajectory = batch_kernels.run_columns(
-        constants, p0, scenario.task.goal_pose(), theta, steps, rng, record, chunk_size
+        constants, p0, scenario.task.goal_pose(), theta, steps, rng, record, chunk_size, until_converged
     )
     return BatchResult(
         steps=first_converged, travel=travel, final_pose=final_pose, steps_simulated=steps, trajectory=trajectory
     )
 
 
-def _run_general(scenario, p0, theta0, steps, record):
+def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
     """The loop of the module docstring on the shared pure functions (the reference path)."""
     task_block, camera = scenario.task, scenario.camera
     task = task_block.maths
@@ -170,7 +179,7 @@ def _run_general(scenario, p0, theta0, steps, record):
     for j in range(steps + 1):
         newly = (first_converged < 0) & task_block.converged(q, scenario.stop)
         first_converged[newly] = j
-        if j == steps:
+        if j == steps or (until_converged and np.all(first_converged >= 0)):
             break
         X_WC = camera_pose_in_world(theta, camera.r, camera.axis_offset)
         noise = None
