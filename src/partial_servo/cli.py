@@ -64,7 +64,7 @@ def _epilog(*commands):
 
 # Options whose value may be a negative number or a list of them ("-0.2,0,0.2", "-1:1:0.5"),
 # which argparse would otherwise take for an option.
-_NUMERIC_OPTIONS = ("--pose", "--values", "--theta")
+_NUMERIC_OPTIONS = ("--pose", "--values", "--theta", "--span")
 _NUMBERS = re.compile(r"-(?:\.?\d|inf|nan)[0-9a-zA-Z.+\-,:]*", re.IGNORECASE)
 
 

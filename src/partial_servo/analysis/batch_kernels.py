@@ -80,6 +80,8 @@ from partial_servo.maths.tasks import POINT_2D, ROD_3D
 # The most samples per chunk: its state and scratch, ~60 columns of 8 bytes (2.4 MB), stay in the L2
 # cache; on a 2 MiB-L2 machine the time per trial-step is flat from 4,000 to 16,000 samples.
 DEFAULT_CHUNK_SIZE = 5000
+# until_converged: a chunk drops its converged samples every this many steps once they are half.
+COMPACT_EVERY = 16
 # The most bytes of pixel noise drawn ahead of a block of steps (run_columns).
 NOISE_BLOCK_BYTES = 64 * 2**20
 
@@ -217,6 +219,31 @@ class ChunkState:
         self.active = np.ones(count, dtype=bool)
         self.all_active = True
         self.any_active = count > 0
+        self.index = np.arange(count)  # each column's sample, counted from start
+
+    def write(self, first_converged, travel, final_pose, which=None):
+        """Write the results of the columns ``which`` (a bool mask; all when None) into the
+        batch's outputs."""
+        which = slice(None) if which is None else which
+        rows = self.start + self.index[which]
+        first_converged[rows] = self.first_converged[which]
+        travel[rows] = self.travel[which]
+        final_pose[rows] = np.column_stack([column[which] for column in self.q])
+
+    def retire(self, first_converged, travel, final_pose):
+        """Write the converged samples' results and drop their columns (``until_converged``):
+        the chunk's later steps compute only the samples still running."""
+        self.write(first_converged, travel, final_pose, ~self.active)
+        keep = self.active.copy()
+        self.index = self.index[keep]
+        self.q = [column[keep] for column in self.q]
+        self.E_prev = {row: column[keep] for row, column in self.E_prev.items()}
+        self.move_since = {row: column[keep] for row, column in self.move_since.items()}
+        for name in ("theta", "cos_prev", "sin_prev", "direction", "has_previous", "first_converged", "travel"):
+            setattr(self, name, getattr(self, name)[keep])
+        self.active = np.ones(keep.sum(), dtype=bool)
+        self.all_active = True
+        self.any_active = bool(self.active.size)
 
 
 # The scratch columns of one chunk's step (Workspace): floats, then booleans.
@@ -731,23 +758,23 @@ def run_columns(
                 state = states[index]
                 if state is None:
                     state = ChunkState(constants, start, stop, goal_pose + p0[start:stop], theta0[start:stop])
-                work = workspace.columns(stop - start)
+                compact = until_converged and not record
                 for j in block_steps:
                     if until_converged and not state.any_active:
                         break
+                    if compact and j % COMPACT_EVERY == 0 and state.active.size and state.active.mean() < 0.5:
+                        state.retire(first_converged, travel, final_pose)
                     look_and_move(
                         constants,
                         state,
                         j,
-                        noise[j - block_steps.start][start:stop] if noisy else None,
+                        noise[j - block_steps.start][start:stop][state.index] if noisy else None,
                         trajectory,
-                        work,
+                        workspace.columns(state.theta.size),
                     )
                 if last_block:
-                    mark_converged(constants, state, steps, work)
-                    first_converged[start:stop] = state.first_converged
-                    travel[start:stop] = state.travel
-                    final_pose[start:stop] = np.column_stack(state.q)
+                    mark_converged(constants, state, steps, workspace.columns(state.theta.size))
+                    state.write(first_converged, travel, final_pose)
                     state = None
                 states[index] = state
     return first_converged, travel, final_pose, trajectory
