@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from conftest import scenario_path
-from partial_servo.analysis import batch_kernels
+from partial_servo.analysis import batch_columns, batch_kernels
 from partial_servo.analysis.batch_kernels import LoopConstants, controller_move_columns, row_gains
 from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.maths.frames import camera_pose_in_world
@@ -215,12 +215,12 @@ def test_image_error_columns_match_the_projection(measurement, offset):
             E, valid = task.image_error(q, X_WC, camera, pixel_noise)
             with np.errstate(all="ignore"):
                 if name == "rod_3d.yaml":
-                    direction = batch_kernels.rod_direction_columns(columns)
-                    *E_columns, valid_columns = batch_kernels.rod_image_error_columns(
+                    direction = batch_columns.rod_direction_columns(columns)
+                    *E_columns, valid_columns = batch_columns.rod_image_error_columns(
                         c, s, columns, direction, constants, pixel_noise
                     )
                 else:
-                    *E_columns, valid_columns = batch_kernels.point_image_error_columns(
+                    *E_columns, valid_columns = batch_columns.point_image_error_columns(
                         c, s, columns, constants, pixel_noise
                     )
             assert valid.any() and not valid.all()

@@ -20,7 +20,6 @@ so no backend is chosen). ``simulate --no-figures`` writes the summary and the t
 
 import argparse
 import logging
-import math
 import os
 import re
 import sys
@@ -271,264 +270,16 @@ def _join_negative_numbers(argv):
     return joined
 
 
-def _draw(args):
-    from partial_servo.report import draw as drawing  # defer heavy imports
-    from partial_servo.scenario import load_scenario
+def _commands():
+    from partial_servo.report import commands
 
-    drawing.check_draw_paths(args.out, force=args.force)
-    for path in drawing.draw(load_scenario(args.scenario, args.overrides), args.out, force=args.force):
-        _logger.info("wrote %s", path)
-    return EXIT_OK
-
-
-def _analyse(args):
-    # defer heavy imports
-    import numpy as np
-
-    from partial_servo.analysis import study
-    from partial_servo.files.output_folders import check_output_folder
-    from partial_servo.report.outputs import write_analysis
-    from partial_servo.scenario import ScenarioError, load_scenario
-
-    if args.theta is not None and not math.isfinite(args.theta):
-        raise ScenarioError(f"--theta must be a finite number (radians); got {args.theta}")
-    if args.out:
-        check_output_folder(args.out, "analyse", force=args.force)
-    if args.basin is not None:
-        return _basin(args)
-    scenario = load_scenario(args.scenario, args.overrides)
-    pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
-    compare = load_scenario(args.compare) if args.compare else None
-    result, region = study.analyse(
-        scenario, pose, args.theta, quick=args.quick, compare=compare, progress=not args.quiet
-    )
-    if args.out:
-        write_analysis(result, region, args.out, force=args.force)
-    if "fewest_looks" in result:
-        fewest = result["fewest_looks"]
-        _logger.info(
-            "fewest looks: %d looks; linearised (pose, estimate): eig = %s with the estimate, %s with the fallback",
-            fewest["looks"],
-            np.round(fewest["estimating"]["eig"], 4).tolist(),
-            np.round(fewest["fallback"]["eig"], 4).tolist(),
-        )
-    _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
-    _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
-    for policy, value in result["cycle"]["at_scenario"].items():
-        _logger.info("contraction per step, policy %s, lam %g: %.4f", policy, scenario.controller.lam, value)
-    if not args.out:
-        _logger.info("nothing written: give --out DIR to write analysis.json and the figures")
-    return EXIT_OK
-
-
-def _basin(args):
-    from partial_servo.analysis import basin
-    from partial_servo.scenario import ScenarioError, load_scenario
-
-    if args.pose or args.compare or args.quick:
-        raise ScenarioError("--basin maps the starts itself: give no --pose, --compare or --quick")
-    if not 0 <= args.check <= 1000:
-        raise ScenarioError(f"--check must lie in [0, 1000]; got {args.check}")
-    grid = basin.parse_grid(args.grid)
-    spans = basin.parse_span(args.span) if args.span else None
-    overrides = list(args.overrides) + ([f"camera.theta0={args.theta!r}"] if args.theta is not None else [])
-    scenario = load_scenario(args.scenario, overrides)
-    indices = basin.parse_coordinates(args.basin, scenario.task)
-    result = basin.basin_map(scenario, indices, grid, spans, checks=args.check)
-    summary = result.summary()
-    _logger.info(
-        "basin %s: %d starts, %.1f %% converged, looks median %s, max %s; round-off decides %.2f %%; "
-        "the diagram agrees on %d of %d",
-        ",".join(result.coordinates),
-        summary["starts"],
-        100 * summary["converged_fraction"],
-        summary["looks_median"],
-        summary["looks_max"],
-        100 * summary["roundoff_sensitive_fraction"],
-        summary["diagram_check"]["agree"],
-        summary["diagram_check"]["points"],
-    )
-    if args.out:
-        from partial_servo.report.basin import write_basin
-
-        write_basin(result, args.out, force=args.force)
-    else:
-        _logger.info("nothing written: give --out DIR to write basin.png, basin.csv and basin.json")
-    return EXIT_OK
-
-
-def _inside(path, folder):
-    """``path`` relative to ``folder`` when it lies inside it, else None."""
-    path, folder = os.path.abspath(path), os.path.abspath(folder)
-    if path != folder and os.path.commonpath([path, folder]) == folder:
-        return os.path.relpath(path, folder)
-    return None
-
-
-def _write_text(path, text):
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w", encoding="utf-8") as stream:
-        stream.write(text)
-
-
-def _simulate(args):
-    # defer heavy imports
-    from partial_servo import pipeline
-    from partial_servo.files.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
-    from partial_servo.report.outputs import summarise, write_run
-    from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_kinds
-
-    if args.out:
-        check_output_folder(args.out, "simulate", force=args.force)
-    if args.record:
-        check_output_file(args.record, "--record")
-    scenario = load_scenario(args.scenario, args.overrides)
-    kind = kind_of(scenario.task)
-    if (args.meshcat or args.record) and not kind.meshcat:
-        able = ", ".join(other.tag for other in task_kinds().values() if other.meshcat)
-        raise ScenarioError(f"--meshcat and --record need a task that draws in Meshcat ({able}), not {kind.tag}")
-    meshcat = None
-    if args.meshcat or args.record:
-        from partial_servo.report import meshcat as viewer  # Drake's geometry: the cell's alone
-
-        meshcat = viewer.make_meshcat(args.meshcat_host)
-        if args.meshcat:
-            _logger.info("Meshcat: %s", meshcat.web_url())
-    record = pipeline.run(
-        scenario,
-        meshcat=meshcat,
-        record_html=args.record,
-        progress=sys.stderr.isatty() and not args.quiet,
-        realtime=bool(args.meshcat),
-    )
-    replay = meshcat.StaticHtml() if args.record else None
-    replay_in_out = _inside(args.record, args.out) if args.record and args.out else None
-    if args.record and replay_in_out is None:
-        with staged_file(args.record) as temp:
-            _write_text(temp, replay)
-        _logger.info("wrote the Meshcat replay %s", args.record)
-    if args.out:
-        with staged_folder(args.out, "simulate", force=args.force) as folder:
-            summary = write_run(record, folder, stage=False, draw_figures=not args.no_figures)
-            if replay_in_out is not None:
-                _write_text(os.path.join(folder, replay_in_out), replay)
-        _logger.info("wrote %s", args.out)
-        if replay_in_out is not None:
-            _logger.info("wrote the Meshcat replay %s", args.record)
-    else:
-        summary = summarise(record)
-    _logger.info(
-        "converged: %s, steps: %d, travel: %.6g, %.2f s simulation",
-        summary["converged"],
-        summary["steps"],
-        summary["travel"],
-        summary["wall_time_s"],
-    )
-    if "inserted" in summary:
-        _logger.info(
-            "inserted: %s (insertion started at step %s), depth %.1f mm, max axis offset %.2f mm "
-            "(clearance %.1f mm), %d renders, real-time factor %.1f",
-            summary["inserted"],
-            summary["insertion_step"],
-            summary["insertion_depth_mm"],
-            summary["max_axis_offset_mm"],
-            summary["clearance_mm"],
-            summary["renders"],
-            summary["real_time_factor"],
-        )
-    elif "final_translation_error_m" in summary:
-        _logger.info(
-            "final camera pose error %.3g mm, %.3g mrad",
-            1000 * summary["final_translation_error_m"],
-            1000 * summary["final_rotation_error_rad"],
-        )
-    elif "final_position_error_m" in summary:
-        _logger.info(
-            "final position error %.3g mm, angle error %.3g deg",
-            1000 * summary["final_position_error_m"],
-            summary["final_angle_error_deg"],
-        )
-    if not args.out:
-        _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
-    if args.meshcat and sys.stdin.isatty():
-        input("Meshcat is still serving the scene; press Enter to quit. ")
-    return EXIT_OK
-
-
-def _sweep(args):
-    # defer heavy imports
-    from partial_servo.campaign import sweep
-    from partial_servo.files.output_folders import check_output_folder
-    from partial_servo.report.outputs import write_sweep
-
-    values = sweep.parse_values(args.values)
-    if args.out:
-        check_output_folder(args.out, "sweep", force=args.force)
-    records = sweep.run_sweep(args.scenario, args.param, values, args.overrides, progress=not args.quiet)
-    rows = None
-    if args.param == sweep.FIG5_PARAM and not args.no_fig5:
-        rows = sweep.run_fig5_rows(args.scenario, args.overrides)
-    for value, record in zip(values, records):
-        _logger.info(
-            "%s = %g: steps %d, travel %.4g, converged %s",
-            args.param,
-            value,
-            record.steps,
-            record.travel,
-            record.converged,
-        )
-    if args.out:
-        write_sweep(args.param, values, records, args.out, rows, force=args.force)
-    else:
-        _logger.info("nothing written: give --out DIR to write sweep.csv and the figures")
-    return EXIT_OK
-
-
-def _campaign(args):
-    # defer heavy imports
-    from partial_servo.campaign import load_campaign
-    from partial_servo.campaign.runner import run_campaign
-    from partial_servo.files.output_folders import check_output_folder
-    from partial_servo.report.campaign_report import write_campaign_report
-    from partial_servo.scenario import ScenarioError
-
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise ScenarioError(f"--workers must lie in [1, 1024]; got {args.workers}")
-    if args.scheduler and args.workers is not None:
-        raise ScenarioError("--workers applies to the local cluster; with --scheduler the cluster has its own")
-    if args.scheduler and args.dashboard:
-        raise ScenarioError("--dashboard applies to the local cluster; a remote scheduler serves its own")
-    if not (os.path.isdir(args.out) and os.listdir(args.out)):  # else the runner checks it is this campaign's
-        check_output_folder(args.out, "campaign")
-    campaign = load_campaign(args.campaign, trials=args.trials)
-    counts = run_campaign(
-        campaign,
-        args.out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        dashboard=args.dashboard,
-        progress=not args.quiet,
-    )
-    report = write_campaign_report(campaign, args.out)
-    _logger.info("%d runs made, %d found finished, of %d", counts["ran"], counts["skipped"], counts["total"])
-    for name, stats in report["variants"].items():
-        rate = "-" if stats["success_rate"] is None else f"{100 * stats['success_rate']:.1f} %"
-        looks = stats["looks"]["median"] if stats["looks"] else float("nan")
-        _logger.info(
-            "%s: %d / %d converged (%s), median looks %g, %d crashes, %d refused",
-            name,
-            stats["successes"],
-            stats["trials"],
-            rate,
-            looks,
-            stats["crashes"],
-            stats["refusals"],
-        )
-    _logger.info("wrote %s (report.md, report.json, results.csv)", args.out)
-    return EXIT_OK
-
-
-COMMANDS = {"simulate": _simulate, "sweep": _sweep, "analyse": _analyse, "draw": _draw, "campaign": _campaign}
+    return {
+        "simulate": commands.simulate,
+        "sweep": commands.sweep,
+        "analyse": commands.analyse,
+        "draw": commands.draw,
+        "campaign": commands.campaign,
+    }
 
 
 # The exceptions that are a bad input (exit status 2), by module: (module, class name).
@@ -602,7 +353,8 @@ def _main(argv):
     try:
         try:
             _load_plugins(args.plugin)
-            return COMMANDS[args.command](args)
+            status = _commands()[args.command](args)
+            return EXIT_OK if status is None else status
         except Exception as error:
             if isinstance(error, _loaded_errors()):
                 _error(error)

@@ -252,7 +252,7 @@ def write_sweep(param, values, records, out_dir, row_records=None, force=False):
 
 
 def _write_sweep(param, values, records, out_dir, row_records):
-    from partial_servo.report.plotting import plot_point_feature_rows, plot_rows, plot_sweep
+    from partial_servo.report.plotting import plot_sweep
 
     with open(os.path.join(out_dir, "sweep.csv"), "w", newline="", encoding="utf-8") as stream:
         writer = csv.writer(stream)
@@ -273,7 +273,7 @@ def _write_sweep(param, values, records, out_dir, row_records):
     )
     if row_records:
         label = param.split(".")[-1]
-        rows = plot_rows if row_records[0].scenario.camera_on_circle else plot_point_feature_rows
+        rows = resolve(row_records[0].scenario.kind.sweep_rows)
         save_figure(
             rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
             os.path.join(out_dir, "fig5.png"),

@@ -78,6 +78,8 @@ class TaskKind:
         figures: ``"module:function"`` of ``record -> {file stem: Figure}`` (default: the
             kinematic run's figures); ``figure_renders``: how many views the figures render (the
             summary's ``figure_renders``; 0: no such entry).
+        sweep_rows: ``"module:function"`` of ``(records, row label) -> Figure``, a sweep's
+            rows of runs (fig5.png).
         meshcat: the diagram can draw in Meshcat (``--meshcat``, ``--record``).
         sweep: ``sweep`` may run it (one diagram per value, seconds each).
         twin: the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) and the ``analyse`` study
@@ -93,6 +95,7 @@ class TaskKind:
     not_applicable: dict = field(default_factory=dict)
     validate: Callable = None
     figures: str = "partial_servo.report.plotting:run_figures"
+    sweep_rows: str = "partial_servo.report.plotting:plot_rows"
     figure_renders: int = 0
     meshcat: bool = False
     sweep: bool = True

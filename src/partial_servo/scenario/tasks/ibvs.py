@@ -169,6 +169,7 @@ register_task(
             "stop.angle_tolerance_deg": "the IBVS task stops on the image error, |E| < stop.eps",
         },
         validate=check_ibvs,
-        figures="partial_servo.report.plotting:point_feature_figures",
+        figures="partial_servo.report.ibvs_figures:point_feature_figures",
+        sweep_rows="partial_servo.report.ibvs_figures:plot_point_feature_rows",
     )
 )
