@@ -74,6 +74,7 @@ def operating_point_analysis(scenario, pose, theta):
     expected_A = np.eye(A.shape[0]) - controller.lam * pinv_weak @ J_meas
     result = {
         "task": task.maths.name,
+        "task_title": task.maths.title or task.maths.name,
         "theta": float(theta),
         "pose": [float(v) for v in pose],
         "r": float(camera.r),
@@ -267,6 +268,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
     if compare is not None:
         result["compare_cycle"] = {
             "task": compare.task.maths.name,
+            "task_title": compare.task.maths.title or compare.task.maths.name,
             **cycle_study(
                 compare,
                 steps=40 if quick else 100,

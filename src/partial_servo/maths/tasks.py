@@ -30,7 +30,7 @@ class Task:
     """One task's sizes and Jacobian. ``position_size``: the leading pose entries that are a
     position (the controlled point's travel is measured on them); ``float_move``: the
     controller's step on one float sample in closed form (:func:`partial_servo.maths.float_kernels.weak_move`),
-    or None (the general pseudo-inverse serves)."""
+    or None (the general pseudo-inverse serves); ``title``: its name in figures."""
 
     name: str
     pose_size: int
@@ -42,6 +42,7 @@ class Task:
     position_size: int
     jacobian: Callable
     float_move: Callable = None
+    title: str = ""
 
     def weak_jacobian(self, theta, k):
         """(..., error_size, pose_size) weak-perspective Jacobian (seed eq. 3 or 8)."""
@@ -63,6 +64,7 @@ class Task:
 
 POINT_2D = Task(
     name="point_2d",
+    title="2-D point task",
     pose_size=2,
     error_size=1,
     noise_size=1,
@@ -76,6 +78,7 @@ POINT_2D = Task(
 
 ROD_3D = Task(
     name="rod_3d",
+    title="3-D rod task",
     pose_size=5,
     error_size=3,
     noise_size=4,

@@ -6,14 +6,12 @@ from matplotlib.patches import Patch
 
 from partial_servo.report.canvas import subplots
 
-TASK_TITLES = {"point_2d": "2-D point task", "rod_3d": "3-D rod task"}
-
 
 def plot_cycle_lambda(cycles):
     """Contraction per step of the camera cycle against lam, one panel per task.
 
     Args:
-        cycles: {task name: cycle study dict (:func:`partial_servo.analysis.study.cycle_study`)}.
+        cycles: {task title: cycle study dict (:func:`partial_servo.analysis.study.cycle_study`)}.
     """
     fig, axes = subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
     for ax, (task, cycle) in zip(axes[0], cycles.items()):
@@ -27,7 +25,7 @@ def plot_cycle_lambda(cycles):
         ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8, label="lam = 2")
         ax.set_xlabel("lam")
         ax.set_ylabel("contraction per step  rho(prod A)^(1/N)")
-        ax.set_title(f"{TASK_TITLES.get(task, task)}: camera cycle over {cycle['steps']} steps")
+        ax.set_title(f"{task}: camera cycle over {cycle['steps']} steps")
         values = np.concatenate(
             [
                 np.asarray(v)
@@ -49,7 +47,7 @@ def plot_cycle_camera_step(cycle, task):
     ax.axhline(1.0, color="k", linewidth=0.8)
     ax.set_xlabel("camera step [rad]")
     ax.set_ylabel("contraction per step")
-    ax.set_title(f"{TASK_TITLES.get(task, task)}: contraction against the camera step")
+    ax.set_title(f"{task}: contraction against the camera step")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

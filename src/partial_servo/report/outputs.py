@@ -300,11 +300,12 @@ def _write_analysis(result, region, out_dir):
 
     with open(os.path.join(out_dir, "analysis.json"), "w", encoding="utf-8") as stream:
         json.dump(result, stream, indent=2)
-    cycles = {result["task"]: result["cycle"]}
+    cycles = {result["task_title"]: result["cycle"]}
     if "compare_cycle" in result:
-        cycles = {result["compare_cycle"]["task"]: result["compare_cycle"], **cycles}
+        cycles = {result["compare_cycle"]["task_title"]: result["compare_cycle"], **cycles}
     save_figure(plot_cycle_lambda(cycles), os.path.join(out_dir, "cycle_lambda.png"))
-    save_figure(plot_cycle_camera_step(result["cycle"], result["task"]), os.path.join(out_dir, "cycle_camera_step.png"))
+    step_figure = plot_cycle_camera_step(result["cycle"], result["task_title"])
+    save_figure(step_figure, os.path.join(out_dir, "cycle_camera_step.png"))
     save_figure(plot_calibration(result["calibration"]), os.path.join(out_dir, "calibration.png"))
     if region is not None:
         save_figure(plot_region(region, result["r"]), os.path.join(out_dir, "region.png"))
