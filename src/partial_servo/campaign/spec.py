@@ -32,10 +32,9 @@ import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.yaml import yaml_load
 
 from partial_servo.scenario import ScenarioError, load_scenario, variant
-from partial_servo.scenario.loading import _check_duplicate_keys, _is_empty, one_line, read_text
+from partial_servo.scenario.loading import one_line, read_text, read_yaml
 
 KEYS = ("scenario", "trials", "seed", "distributions", "variants")
 DISTRIBUTIONS = {
@@ -182,17 +181,9 @@ def load_campaign(path, trials=None):
     Raises:
         ScenarioError: one line naming the file and the key.
     """
-    text = read_text(path, "campaign")
-    _require(
-        not _is_empty(text),
-        f"{path}: the file is empty; a campaign needs scenario, trials, seed, "
-        "distributions (see diagrams/campaigns/*.yaml)",
+    _, raw = read_yaml(
+        path, "campaign", "a campaign needs scenario, trials, seed, distributions (see diagrams/campaigns/*.yaml)"
     )
-    _check_duplicate_keys(text, path)
-    try:
-        raw = yaml_load(data=text)
-    except Exception as error:
-        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}") from None
     _require(isinstance(raw, dict), f"{path}: expected a mapping of campaign keys ({', '.join(KEYS)})")
     unknown = sorted(set(raw) - set(KEYS))
     if unknown:

@@ -33,6 +33,7 @@ from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
+from partial_servo.maths.estimating import PoseErrorMeasurement
 from partial_servo.maths.projection import rod_image_error
 from partial_servo.maths.tasks import ROD_3D
 
@@ -49,7 +50,7 @@ ControllerState = namedview("ControllerState", ["stage", "count", "theta_low", "
 class CellAlignmentModel:
     """The estimator's task: the cell's alignment-stage image error as a function of the pose.
 
-    Duck-types the rod tasks' ``maths``, ``goal_pose`` and ``image_error`` for
+    Has the rod tasks' ``goal_pose`` and ``image_error`` for the estimator's measurement
     :class:`partial_servo.maths.estimating.EstimatorModel`. Pose: absolute (X, Y, Z, alpha, beta) of
     the rod's lower end in the task frame (origin at the pipe's top).
     """
@@ -87,18 +88,18 @@ class CellAlignmentModel:
 
 def cell_estimator_model(scenario):
     """The scenario's :class:`partial_servo.maths.estimating.EstimatorModel` with the cell's model."""
-    return replace(scenario.estimator_model(), task=CellAlignmentModel.of(scenario.task))
+    return replace(scenario.estimator_model(), measure=PoseErrorMeasurement(CellAlignmentModel.of(scenario.task)))
 
 
-def hover_offset(model, state_estimate):
+def hover_offset(model, task, state_estimate):
     """P_hover - P_goal (5,): the point ``goal_offset_px`` above the pipe's top along its axis
     under the estimated calibration (r_hat e^rho, f_hat e^phi): s (alpha_d, 1, beta_d, 0, 0) with
     s = goal_offset_px r / f (the camera's distance to the pipe's top is r)."""
     p = model.pose_size
     r = model.r_hat * np.exp(state_estimate[p])
     f = model.f_hat * np.exp(state_estimate[p + 1])
-    s = model.task.goal_offset_px * r / f
-    return np.array([s * model.task.alpha_d, s, s * model.task.beta_d, 0.0, 0.0])
+    s = task.goal_offset_px * r / f
+    return np.array([s * task.alpha_d, s, s * task.beta_d, 0.0, 0.0])
 
 
 class CellEstimatingController(LeafSystem):
@@ -164,7 +165,7 @@ class CellEstimatingController(LeafSystem):
         confident = self._confident.Eval(context)[0] > 0.5
         task, alignment = self.task, self.task.alignment
         if x.stage == ALIGNMENT:
-            error = estimate[:5] - hover_offset(self.model, estimate)
+            error = estimate[:5] - hover_offset(self.model, self.task, estimate)
             k_hat = self.params.k
             close = bool(
                 confident

@@ -98,7 +98,11 @@ class EstimatorModel:
     """What the estimator believes.
 
     Args:
-        task: the scenario's task block (geometry, goal pose and ``image_error``).
+        measure: the measurement function ``(P (N, p), X_WC (N, 12), camera, noise) -> (E (N, m),
+            valid (N,))`` of the pose error P (``camera``: ``f`` [px], ``measurement``);
+            :class:`PoseErrorMeasurement` of a task's ``image_error``.
+        pose_size, error_size, noise_size: p, m and the pixel-noise entries of one image;
+        position_size: the leading entries of P that are a position [m] (the rest slopes).
         model: the projection of the estimator's measurement model, "perspective" or "weak".
         r_hat, f_hat: the believed camera radius [m] and focal length [px] (the prior means).
         pixel_noise: believed image noise sigma [px] (> 0).
@@ -109,7 +113,11 @@ class EstimatorModel:
         iterations: Gauss-Newton iterations of each update.
     """
 
-    task: object
+    measure: object
+    pose_size: int
+    error_size: int
+    noise_size: int
+    position_size: int
     model: str
     r_hat: float
     f_hat: float
@@ -121,16 +129,20 @@ class EstimatorModel:
     iterations: int = 5
 
     @property
-    def pose_size(self):
-        return self.task.maths.pose_size
-
-    @property
     def size(self):
         return self.pose_size + 2
 
-    @property
-    def error_size(self):
-        return self.task.maths.error_size
+
+@dataclass(frozen=True)
+class PoseErrorMeasurement:
+    """The measurement function of :class:`EstimatorModel` from a task's ``image_error`` of the
+    absolute pose: ``image_error(goal + P, X_WC, camera, noise)``. ``task``: anything with
+    ``goal_pose()`` and ``image_error(q, X_WC, camera, noise)``."""
+
+    task: object
+
+    def __call__(self, P, X_WC, camera, noise=None):
+        return self.task.image_error(self.task.goal_pose() + P, X_WC, camera, noise)
 
 
 def initial_belief(model, count):
@@ -149,7 +161,7 @@ def predict_measurement(model, x, theta, noise=None):
     f = model.f_hat * np.exp(x[:, p + 1])
     X_WC = camera_pose_in_world(np.asarray(theta), r)
     camera = SimpleNamespace(f=f[:, None], measurement=model.model)
-    return model.task.image_error(model.task.goal_pose() + x[:, :p], X_WC, camera, noise)
+    return model.measure(x[:, :p], X_WC, camera, noise)
 
 
 def linearize_measurement(model, x, theta):
@@ -168,7 +180,7 @@ def linearize_measurement(model, x, theta):
     """
     x = np.atleast_2d(x)
     count, n = x.shape
-    m, k = model.error_size, model.task.maths.noise_size
+    m, k = model.error_size, model.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
     H, G = np.zeros((count, m, n)), np.zeros((count, m, k))
@@ -266,9 +278,7 @@ def tolerance_weights(model, stop):
     """(p,) weights that put P in units of the stop tolerances (eps [m]; the angle tolerance as a
     slope for the direction entries)."""
     slope = np.tan(np.radians(stop.angle_tolerance_deg))
-    return np.array(
-        [1.0 / stop.eps if i < model.task.maths.position_size else 1.0 / slope for i in range(model.pose_size)]
-    )
+    return np.array([1.0 / stop.eps if i < model.position_size else 1.0 / slope for i in range(model.pose_size)])
 
 
 def pose_spread(model, sigma, weights):

@@ -132,6 +132,20 @@ def read_text(path, kind):
         raise ScenarioError(f"cannot read {kind} file {path}: {error.strerror}") from None
 
 
+def read_yaml(path, kind, needs):
+    """(text, data) of a YAML ``kind`` file ("scenario", "campaign"), its tags kept as ``_tag``;
+    ScenarioError, one line, for a file that cannot be read, is empty (``needs`` says what it
+    needs), gives a key twice, or is not YAML."""
+    text = read_text(path, kind)
+    if _is_empty(text):
+        raise ScenarioError(f"{path}: the file is empty; {needs}")
+    _check_duplicate_keys(text, path)
+    try:
+        return text, yaml_load(data=text)
+    except Exception as error:  # the yaml parser's errors are RuntimeError
+        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}") from None
+
+
 def _nested(dotted_key, value):
     data = value
     for part in reversed(dotted_key.split(".")):
@@ -291,16 +305,7 @@ def load_scenario(path, overrides=None):
     Raises:
         ScenarioError: with a one-line message naming the file or override and the problem.
     """
-    text = read_text(path, "scenario")
-    if _is_empty(text):
-        raise ScenarioError(
-            f"{path}: the file is empty; a scenario needs at least 'task: !Tag {{...}}' (see diagrams/*.yaml)"
-        )
-    _check_duplicate_keys(text, path)
-    try:
-        raw = yaml_load(data=text)
-    except Exception as error:
-        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}") from None
+    _, raw = read_yaml(path, "scenario", "a scenario needs at least 'task: !Tag {...}' (see diagrams/*.yaml)")
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)

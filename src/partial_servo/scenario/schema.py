@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pydrake.systems.analysis import SimulatorConfig
 
 from partial_servo.maths.camera_policies import PolicyParameters
-from partial_servo.maths.estimating import EstimatorModel
+from partial_servo.maths.estimating import EstimatorModel, PoseErrorMeasurement
 from partial_servo.maths.jacobians import ControllerParameters
 from partial_servo.scenario import registry
 from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Stop
@@ -80,7 +80,11 @@ class Scenario:
             for i in range(maths.pose_size)
         ]
         return EstimatorModel(
-            task=self.task,
+            measure=PoseErrorMeasurement(self.task),
+            pose_size=maths.pose_size,
+            error_size=maths.error_size,
+            noise_size=maths.noise_size,
+            position_size=maths.position_size,
             model=block.model,
             r_hat=r_hat,
             f_hat=f_hat,
