@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_batch.py [--out out/bench] [--steps 100] [--general-steps-1m 10]
                                           [--repeats 3] [--pixel-noise 0.0] [--skip-general-1m]
 
-The scenario is diagrams/rod_3d.yaml (the seed's rod task, weak perspective, time-sharing
+The scenario is diagrams/rod_3d.yaml (the paper's rod task, weak perspective, time-sharing
 camera); the initial pose errors are ``task.p0 * uniform(-1, 1)`` entry by entry, as in
 bench/bench_kinematic.py. It times ``run_batch(..., kernel="general")`` (the loop on the shared
 pure functions: stacked points, batched pseudo-inverse) and ``kernel="fast"``

@@ -18,7 +18,7 @@ A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. F
 pair prints the success rate (converged within --max-steps; a run that raises counts as failed,
 its error printed), looks median / p95 / max over the converged runs, the largest |camera_step|
 seen, and for the estimating controller the median (over all runs) of the steps moved by the
-seed's law (law == 0), and the camera's reversals (turns back) per run, median and max. Writes
+paper's law (law == 0), and the camera's reversals (turns back) per run, median and max. Writes
 OUT/looks.json and
 OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
 """
@@ -121,7 +121,7 @@ def camera_reversals(camera_step):
 
 
 def one_run(scenario):
-    """(converged, looks, max |camera_step|, steps by the seed's law or None, error or None,
+    """(converged, looks, max |camera_step|, steps by the paper's law or None, error or None,
     camera reversals before convergence) of one run; a run that raises counts as not converged
     (looks = max_steps), its error kept."""
     try:
@@ -167,7 +167,7 @@ def print_table(title, results, camera_step):
     print(f"\n{title}")
     print(
         f"  {'controller/policy':28s} {'success':>8s} {'median':>7s} {'p95':>7s} {'max':>5s} "
-        f"{'max|dtheta|':>11s} {'seed-law steps':>14s} {'reversals med/max':>18s}"
+        f"{'max|dtheta|':>11s} {'paper-law steps':>14s} {'reversals med/max':>18s}"
     )
     for name, result in results.items():
         flag = "" if result["max_abs_camera_step"] <= camera_step + 1e-12 else "  (> camera.step!)"

@@ -1,6 +1,6 @@
 # Fewest looks: the 3-D rod task of rod_3d.yaml (same task, tolerances and camera step limit)
 # with a real, full-perspective camera, moved by the multi-view estimate once it is confident
-# (the seed's law before that) and turned to the most informative next view. The seed's
+# (the paper's law before that) and turned to the most informative next view. The paper's
 # controller and policies stay selectable: --set controller.name=jacobian,
 # --set policy.name=time_sharing.
 task: !RodTask
@@ -11,8 +11,8 @@ task: !RodTask
   pipe_length: 0.1             # [m]
 camera:
   theta0: 0.0
-  step: 0.2                    # constant camera step [rad] (seed sec. 5: 0.2 rad)
-  r: 0.35                      # camera radius [m] (seed sec. 5: about 350 mm)
+  step: 0.2                    # constant camera step [rad] (paper sec. 5: 0.2 rad)
+  r: 0.35                      # camera radius [m] (paper sec. 5: about 350 mm)
   f: 600.0                     # focal length [px]
   measurement: perspective     # weak | perspective (the true camera)
   pixel_noise: 0.0
@@ -20,8 +20,8 @@ camera:
   axis_offset: [0.0, 0.0]
   period: 1.0
 controller:
-  name: estimating             # jacobian (the seed's) | estimating (the multi-view estimate)
-  lam: 0.3                     # the seed's law, used until the estimate is confident
+  name: estimating             # jacobian (the paper's) | estimating (the multi-view estimate)
+  lam: 0.3                     # the paper's law, used until the estimate is confident
   lam_estimate: 1.0            # dP = -lam_estimate P_hat once it is
   rank_tolerance: 1.0e-9
 calibration:
@@ -30,7 +30,7 @@ calibration:
 policy:
   name: active                 # the most informative next view | paper | time_sharing | ...
   first_direction: 1.0
-  switch_period: 10            # the target alternates every 10 steps (seed sec. 4.2.3)
+  switch_period: 10            # the target alternates every 10 steps (paper sec. 4.2.3)
   first_subtask: endpoint      # endpoint | slope
 estimator:                     # the multi-view estimator (partial_servo.maths.estimating)
   model: perspective           # its measurement model

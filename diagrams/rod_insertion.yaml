@@ -1,4 +1,4 @@
-# The robot cell of seed sec. 5: a 6-DOF arm (models/arm6.urdf) holds a rod; a hollow, tilted
+# The robot cell of paper sec. 5: a 6-DOF arm (models/arm6.urdf) holds a rod; a hollow, tilted
 # pipe stands at the centre of a turntable that carries the camera (an RgbdSensor rendered by
 # RenderEngineVtk). Crossing-point measurements, alignment then insertion.
 task: !InsertionCell
@@ -41,7 +41,7 @@ camera:
 controller:
   lam: 0.3
   rank_tolerance: 1.0e-9
-calibration:                         # only rough calibration, as in the seed
+calibration:                         # only rough calibration, as in the paper
   r_error: 0.05
   f_error: -0.05
   base_to_table_error: 0.02          # [m] lateral error of the measured base position

@@ -2,7 +2,7 @@
 # physics and rough calibration) with the multi-view estimator on its alignment-stage
 # measurements, the active camera, and an insertion pushed along the rod in long moves once the
 # estimate is confident and two views far apart agree (partial_servo.cell.estimating).
-# The seed's method stays in rod_insertion.yaml.
+# The paper's method stays in rod_insertion.yaml.
 task: !InsertionCell
   p0: [0.03, 0.08, -0.03, 0.3, -0.25]  # start: rod end relative to the pipe top [m], slope errors
   alpha_d: 0.2                       # the pipe's direction (alpha_d, 1, beta_d): about 13 deg tilt
@@ -42,11 +42,11 @@ camera:
   axis_offset: [0.0, 0.0]
   period: 0.4                        # camera rate: one image per look-and-move step [s]
 controller:
-  name: estimating                   # the seed's law until the estimate is confident
+  name: estimating                   # the paper's law until the estimate is confident
   lam: 0.3
   lam_estimate: 1.0
   rank_tolerance: 1.0e-9
-calibration:                         # only rough calibration, as in the seed
+calibration:                         # only rough calibration, as in the paper
   r_error: 0.05
   f_error: -0.05
   base_to_table_error: 0.02          # [m] lateral error of the measured base position

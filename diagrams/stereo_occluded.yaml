@@ -1,4 +1,4 @@
-# A stereo pair whose cameras are occluded in turn (seed secs. 1 and 3): two fixed cameras on
+# A stereo pair whose cameras are occluded in turn (paper secs. 1 and 3): two fixed cameras on
 # the 0.35 m circle; each step each camera sees the rods or not; the same generic Jacobian
 # controller moves on the rows of the cameras that see them.
 task: !StereoRods

@@ -92,7 +92,7 @@ def test_appendix_a_closed_form_against_automatic_differentiation():
         )
         M, mu = appendix_a.pers_times_pinv_weak(ROD, P, theta)
         w_H, w_J = appendix_a.depths(ROD, P, theta)
-        # Lower-triangular with a11 = a22 = r / w_H, a33 = w_H / w_J: a12 = 0, not the seed's.
+        # Lower-triangular with a11 = a22 = r / w_H, a33 = w_H / w_J: a12 = 0, not the paper's.
         np.testing.assert_allclose(M[0, 1:], 0.0, atol=1e-9)
         np.testing.assert_allclose(M[1, 2], 0.0, atol=1e-9)
         r = ROD.camera.r
@@ -112,7 +112,7 @@ def test_seed_printed_a22_disagrees_when_the_rod_is_raised():
 
 
 def test_w_H_greater_than_Y_is_not_needed():
-    """A raised rod with Y > w_H still has positive eigenvalues (the seed says it must not)."""
+    """A raised rod with Y > w_H still has positive eigenvalues (the paper says it must not)."""
     P = np.array([0.0, 0.5, 0.0, 0.0, 0.0])  # Y = 0.5 > w_H = 0.35
     _, mu = appendix_a.pers_times_pinv_weak(ROD, P, 0.0)
     assert np.all(np.real(mu) > 0)

@@ -188,7 +188,7 @@ def test_the_default_insertion_is_judged_from_the_plant():
 
 
 def test_a_rod_pushed_onto_the_rim_jams_and_is_not_inserted():
-    # The seed's loop with one view only (a static camera, the switch on the first image): the
+    # The paper's loop with one view only (a static camera, the switch on the first image): the
     # rod starts on the pipe's axis line but 4 mm off it along the camera's optical axis, which
     # that view cannot see. It is pushed onto the rim and the run stops jammed.
     _, p_TC = camera_pose_in_task_frame(0.0, SCENARIO.camera.r)
@@ -325,7 +325,7 @@ def test_the_cell_in_few_looks():
     assert s["inserted"] and not s["jammed"] and s["first_contact_step"] is None
     assert s["renders"] <= 15 and s["max_axis_offset_mm"] < s["clearance_mm"]
     law = record.extra["law"]
-    assert law[0] == 0 and np.all(law[s["insertion_step"] :] == 2)  # the seed's law, the estimate, the pushes
+    assert law[0] == 0 and np.all(law[s["insertion_step"] :] == 2)  # the paper's law, the estimate, the pushes
     assert np.all(record.extra["confident"][1 : s["insertion_step"] + 1])
 
 

@@ -1,4 +1,4 @@
-"""The kinematic diagram: against the numpy loop step by step, and the seed's claims."""
+"""The kinematic diagram: against the numpy loop step by step, and the paper's claims."""
 
 import numpy as np
 import pytest
@@ -93,7 +93,7 @@ def test_rod_task_converges_to_1mm_and_1deg(measurement):
     errors = record.errors()
     assert errors["position"][-1] < 1e-3 and errors["angle_deg"][-1] < 1.0
     P = record.pose_error
-    # Every subprocess (seed sec. 4.2.2) decays: (X, Z), Y and the angle pair.
+    # Every subprocess (paper sec. 4.2.2) decays: (X, Z), Y and the angle pair.
     for columns in ([0, 2], [1], [3, 4]):
         assert np.linalg.norm(P[-1, columns]) < 0.05 * np.linalg.norm(P[0, columns])
 

@@ -68,7 +68,7 @@ def test_paper_rule_turns_the_optical_axis_towards_the_error_perpendicular(
     P, move, theta_prev, turn, sign, previous_direction
 ):
     """The paper policy (camera_policies.camera_step), fed only the two images' ix and the known
-    move, turns the camera by camera_step * sign(cX cZ) of the true error (the sign rule of seed
+    move, turns the camera by camera_step * sign(cX cZ) of the true error (the sign rule of paper
     sec. 4.1.3, theta of eq. 11); a small enough step then reduces the angle between the error
     and the cX axis. The true components come from the pose directly, not from the project."""
     k = 40.0

@@ -1,4 +1,4 @@
-"""Frames: seed eq. 11, Drake's camera frame, the 12-vector pose encoding."""
+"""Frames: paper eq. 11, Drake's camera frame, the 12-vector pose encoding."""
 
 import numpy as np
 import pytest

@@ -243,7 +243,7 @@ def test_line_of_sight_twists_are_the_null_space_of_two_points(rng):
 
 @pytest.mark.parametrize("points, eigenvalues", [(SQUARE, [0.98] * 6), (SQUARE[:2], [0.98] * 4 + [1.0] * 2)])
 def test_at_the_goal_the_loop_contracts_by_one_minus_lam_dt_and_not_along_the_null_space(points, eigenvalues):
-    # The seed's fixed-camera statement for IBVS: the one-period map of the pose vector q at the
+    # The paper's fixed-camera statement for IBVS: the one-period map of the pose vector q at the
     # goal has eigenvalues 1 - lam dt on L's row space and exactly 1 on its null space.
     s_star, Z_star, _ = ibvs.project_points(ibvs.camera_pose_vector(cdMo), points)
     q = InitializeAutoDiff(cdMo)[:, 0]

@@ -87,7 +87,7 @@ def test_pinv_satisfies_the_penrose_conditions_and_the_closed_form(rng):
 
 
 def test_the_printed_eq9_is_not_the_pseudo_inverse():
-    """SPEC sec. 3: the seed's printed eq. 9 has null-space entries in its second column.
+    """SPEC sec. 3: the paper's printed eq. 9 has null-space entries in its second column.
 
     It is still a right inverse (J M = I, so the image error would still fall), but not the
     Moore-Penrose one: M J is not symmetric and every iy correction also moves (X, Z) along
@@ -156,7 +156,7 @@ poses = st.lists(st.floats(-0.2, 0.2), min_size=5, max_size=5)
 @settings(max_examples=200, deadline=None)
 @given(P=poses, theta=st.floats(-np.pi, np.pi), lam=st.floats(1e-3, 2.0 - 1e-3, exclude_max=True))
 def test_a_weak_perspective_step_never_increases_the_pose_error(P, theta, lam):
-    """For lam in (0, 2): |P + dP| <= |P| (relaxed projection, seed sec. 3.1)."""
+    """For lam in (0, 2): |P + dP| <= |P| (relaxed projection, paper sec. 3.1)."""
     P = np.array(P)
     E = rod_E(P, theta)
     P_next = P + controller_step(weak_jacobian_3d(theta, F / R), E, lam)

@@ -103,7 +103,7 @@ def test_an_image_that_disagrees_triggers_the_fallback_and_the_run_still_converg
     robot = built.systems["robot"].GetMyMutableContextFromRoot(context)
     robot.SetDiscreteState(robot.get_discrete_state_vector().CopyToVector() + [0.03, 0.0, 0.0, 0.0, 0.0])
     assert read("consistent") == 0.0 and read("confident") == 0.0
-    assert read("law", controller) == 0.0  # the seed's law moves this step
+    assert read("law", controller) == 0.0  # the paper's law moves this step
     converged = False
     for j in range(3, 40):
         simulator.AdvanceTo(j * period)
@@ -163,7 +163,7 @@ def test_the_linearised_loop_matches_finite_differences_of_the_diagram():
     # The estimating law removes the known error in one look: the pose modes are zero.
     assert sum(abs(v) < 1e-9 for v in study["estimating"]["eig"]) >= 5
     assert max(abs(v) for v in study["estimating"]["eig"]) <= 1.0 + 1e-9
-    # The fallback is the seed's loop: 1 - lam on the observed directions.
+    # The fallback is the paper's loop: 1 - lam on the observed directions.
     assert sum(abs(v - 0.7) < 1e-9 for v in study["fallback"]["eig"]) == 3
 
 

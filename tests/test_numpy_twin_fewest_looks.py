@@ -12,7 +12,7 @@ from partial_servo.scenario import load_scenario
 STEPS = 12
 FILES = ("rod_3d_fewest_looks.yaml", "point_2d_fewest_looks.yaml")
 COMBINATIONS = (("estimating", "active"), ("estimating", "fixed_rotation"), ("jacobian", "active"))
-# The seed's law differs between the diagram (one sample) and the twin (a batch of one) in the last
+# The paper's law differs between the diagram (one sample) and the twin (a batch of one) in the last
 # bit; the estimator's automatic differentiation (step 1e-6) amplify that to about 1e-12 relative in the
 # estimate and more in the covariance of its least-known directions: hence tolerances, not equality.
 TOL = 1e-9
@@ -55,7 +55,7 @@ def test_twin_reproduces_the_fewest_looks_diagram_step_by_step(name, controller,
         assert trajectory["law"][:, 0].any()  # the estimate did move the robot
     else:
         assert "law" not in record.extra
-        assert not trajectory["law"].any()  # the seed's law throughout
+        assert not trajectory["law"].any()  # the paper's law throughout
     # The twin's convergence index is the diagram's.
     converged = np.flatnonzero(chosen.task.converged(record.pose, chosen.stop))
     assert batch.steps[0] == (converged[0] if converged.size else -1)

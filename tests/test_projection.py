@@ -1,4 +1,4 @@
-"""Projection: weak perspective equals seed eq. 8 exactly; perspective tends to it; validity."""
+"""Projection: weak perspective equals paper eq. 8 exactly; perspective tends to it; validity."""
 
 import numpy as np
 import pytest

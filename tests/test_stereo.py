@@ -1,4 +1,4 @@
-"""The second instance of seed sec. 3: a stereo pair whose cameras are occluded in turn."""
+"""The second instance of paper sec. 3: a stereo pair whose cameras are occluded in turn."""
 
 import numpy as np
 import pytest

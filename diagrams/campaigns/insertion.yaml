@@ -1,5 +1,5 @@
 # The robot cell (contact physics, gravity) from 100 randomised starts with rough calibration:
-# the seed's loop against the fewest-looks loop (the estimator, the active camera, long pushes;
+# the paper's loop against the fewest-looks loop (the estimator, the active camera, long pushes;
 # the settings of diagrams/rod_insertion_fewest_looks.yaml), on the same draws and the same plant
 # (rod_insertion.yaml's 20 ms steps; the fewest-looks file itself keeps 2 ms). About 1 s a run
 # (the default start's simulation: 0.85 s).

@@ -1,4 +1,4 @@
-# Every camera policy of the seed against the estimating controller with the active camera, on
+# Every camera policy of the paper against the estimating controller with the active camera, on
 # the same 1,000 randomised starts (paired): the 3-D rod task with a real (full-perspective)
 # camera, the controller's r and f off by up to 15 %, 0.5 px image noise.
 #   partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --out out/campaign

@@ -1,4 +1,4 @@
-# The occluded stereo pair (seed sec. 5's other setting): how the time to converge grows with
+# The occluded stereo pair (paper sec. 5's other setting): how the time to converge grows with
 # the probability that a camera is occluded at a step, 0.1 to 0.9, over 500 randomised starts.
 #   partial-servo campaign diagrams/campaigns/stereo_occlusion.yaml --out out/stereo_campaign
 scenario: ../stereo_occluded.yaml

@@ -171,7 +171,7 @@ def _parser():
         help="with --out: write summary.json and "
         "trajectory.csv only (no figure: the figures take most of a kinematic run's time)",
     )
-    sweep = command("sweep", "run a scenario over values of one key (seed Fig. 4)")
+    sweep = command("sweep", "run a scenario over values of one key (paper Fig. 4)")
     common(sweep, "output folder: sweep.csv, fig4.png and (lam sweeps) fig5.png")
     sweep.add_argument("--param", required=True, help="the dotted path of the key to sweep, e.g. controller.lam")
     sweep.add_argument(

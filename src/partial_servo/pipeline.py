@@ -71,7 +71,7 @@ class RunRecord:
 
     @property
     def travel(self):
-        """Distance travelled by the controlled point until convergence [m] (seed Fig. 4a); a
+        """Distance travelled by the controlled point until convergence [m] (paper Fig. 4a); a
         task that defines ``travel(poses)`` measures it itself (the IBVS camera's centre)."""
         own = getattr(self.scenario.task, "travel", None)
         if own is not None:

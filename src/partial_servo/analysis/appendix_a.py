@@ -4,14 +4,14 @@ With the camera of eq. 11 (no axis offset), lower endpoint P = (X, Y, Z), rod di
 d = (alpha, 1, beta) (absolute), c = cos th, s = sin th, cX = X c + Z s, and
 
     w_H = -X s + Z c + r                      (the depth cZ of P)
-    w_J = (alpha s - beta c) Y + w_H          (seed's definition)
+    w_J = (alpha s - beta c) Y + w_H          (paper's definition)
 
 perspective projection gives (ix, iy) = f (cX, Y) / w_H and, because the image slope of a
 segment only depends on its direction, for any rod length,
 
     i_alpha = (A w_H - cX B) / w_J,   A = alpha c + beta s,  B = -alpha s + beta c.
 
-Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), seed eq. 12):
+Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), paper eq. 12):
 
     row ix:      f (c w_H + s cX, 0, s w_H - c cX, 0, 0) / w_H^2
     row iy:      f (s Y, w_H, -c Y, 0, 0) / w_H^2
@@ -20,16 +20,16 @@ Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), seed eq. 12)
                  N = A w_H - cX B.
 
 Multiplying by pinv(J_weak) (columns (c/k, 0, s/k, 0, 0), (0, 1/k, 0, 0, 0), (0, 0, 0, c, s),
-k = f / r) gives a lower-triangular matrix (seed eq. 15) with
+k = f / r) gives a lower-triangular matrix (paper eq. 15) with
 
     a11 = r / w_H,  a12 = 0,  a22 = r / w_H,  a33 = w_H / w_J,
     a31 = (r/f)(J31 c + J33 s),  a32 = (r/f) J32.
 
-The seed prints a12 = -Z sin th - X cos th and a22 = (r/w_H)(1 - Y/w_H); both disagree with the
+The paper prints a12 = -Z sin th - X cos th and a22 = (r/w_H)(1 - Y/w_H); both disagree with the
 derivation and with automatic differentiation of the projection (tests): iy = f Y / w_H and w_H
 does not depend on Y, so d iy / dY = f / w_H exactly, and ix does not depend on Y at all. Its
 a32 (-J31 sin th + J32 + J33 cos th) is not (r/f) J32 either. The eigenvalues are the diagonal,
-so the error decays (continuous time) iff w_H > 0 and w_J > 0: the seed's extra condition
+so the error decays (continuous time) iff w_H > 0 and w_J > 0: the paper's extra condition
 w_H > Y is not needed. For the discrete loop with gain lam each eigenvalue mu must also satisfy
 0 < lam mu < 2: w_H > lam r / 2 and w_H / w_J < 2 / lam.
 """
@@ -47,7 +47,7 @@ class AppendixAError(ValueError):
 
 
 def depths(scenario, pose_error, theta):
-    """(w_H, w_J) of seed Appendix A for the rod's pose error at camera angle theta."""
+    """(w_H, w_J) of paper Appendix A for the rod's pose error at camera angle theta."""
     q = scenario.task.goal_pose() + np.asarray(pose_error, dtype=float)
     X, Y, Z, alpha, beta = q
     c, s = np.cos(theta), np.sin(theta)

@@ -6,17 +6,17 @@ camera axes at angle theta (c = cos th, s = sin th; :mod:`partial_servo.maths.fr
 
     cx = (c, 0, s),  cy = (0, 1, 0),  cz = (-s, 0, c),  camera centre p_TC = (ox + r s, 0, oz - r c)
 
-so a point p_T = (x, y, z) has the paper's camera coordinates (seed eq. 11 with the axis offset
+so a point p_T = (x, y, z) has the paper's camera coordinates (paper eq. 11 with the axis offset
 (ox, oz)):
 
     cX = c (x - ox) + s (z - oz),   cY = y,   cZ = c (z - oz) - s (x - ox) + r.
 
 Image points (:mod:`partial_servo.maths.projection`): ix = f cX / D, iy = f cY / D, with D = cZ
-(perspective) or D = cZ of the goal (weak perspective; the constant r for the seed's axis
+(perspective) or D = cZ of the goal (weak perspective; the constant r for the paper's axis
 offset 0). Rod task: points 0, 1 the pipe's upper (the goal, T's
 origin) and lower ends, points 2, 3 the rod's lower end (X, Y, Z) and upper end
 (X, Y, Z) + L (alpha, 1, beta) / |(alpha, 1, beta)|; pixel noise (n0, n1, n2, n3) is added to
-(ix2, iy2, ix3, iy3); then (seed eqs. 7-8)
+(ix2, iy2, ix3, iy3); then (paper eqs. 7-8)
 
     E = (ix2 - ix0,  iy2 - iy0,  (ix2 - ix3) / (iy2 - iy3) - (ix0 - ix1) / (iy0 - iy1)),
 
@@ -24,7 +24,7 @@ zero (and the image not valid) where a depth is at most ``MIN_DEPTH`` or a slope
 at most ``MIN_SLOPE_DENOMINATOR``. Point task: point 0 the goal, point 1 (X, 0, Z);
 E = ix1 - ix0 + n0.
 
-Controller (seed eq. 2 with the weak-perspective Jacobian of eq. 3 or 8 at the believed scale
+Controller (paper eq. 2 with the weak-perspective Jacobian of eq. 3 or 8 at the believed scale
 k = f_hat / r_hat). The rows J_i of J are mutually orthogonal, so pinv(J) = J^T diag(1/|J_i|^2)
 and
 
@@ -38,7 +38,7 @@ row norms |J_i| (k, k, 1 or k) do not depend on theta.
 
 Camera policy (:func:`partial_servo.maths.camera_policies.camera_step`): only the subtask that is the
 target at step j is evaluated (the target is the same for every sample at a given step), with
-the estimate of seed eq. 5 (:func:`partial_servo.maths.estimation.estimate_unobserved`) written out
+the estimate of paper eq. 5 (:func:`partial_servo.maths.estimation.estimate_unobserved`) written out
 on the columns; the turn D = theta - theta_prev since the last valid image enters through
 sin D = s c' - c s', cos D = c c' + s s' (c', s' of theta_prev, kept from that image), which
 saves two of the four sines and cosines per sample and step.

@@ -1,6 +1,6 @@
-"""The seed's look-and-move step in closed form on per-column arrays: the numpy twin's fast path.
+"""The paper's look-and-move step in closed form on per-column arrays: the numpy twin's fast path.
 
-:func:`partial_servo.analysis.numpy_loop.run_batch` runs the loop of the seed (one turntable camera, the
+:func:`partial_servo.analysis.numpy_loop.run_batch` runs the loop of the paper (one turntable camera, the
 Jacobian controller, a camera policy of :mod:`partial_servo.maths.camera_policies`) for N initial
 poses. Its general path calls the shared pure functions on (N, n, 3) point stacks, (N, 12)
 camera poses and a batched pseudo-inverse of (N, m, p) Jacobians. This module computes the same
@@ -99,7 +99,7 @@ def unsupported_reason(scenario):
     if scenario.uses_estimator:
         return "the multi-view estimator (controller.name: estimating or policy.name: active) runs"
     if scenario.controller.name != "jacobian":
-        return f"controller {scenario.controller.name!r} is not the seed's Jacobian controller"
+        return f"controller {scenario.controller.name!r} is not the paper's Jacobian controller"
     if scenario.policy.name not in POLICIES:
         return f"policy {scenario.policy.name!r} is not one of {', '.join(POLICIES)}"
     if scenario.controller_parameters().camera_count != 1:

@@ -1,4 +1,4 @@
-"""Rough calibration (seed sec. 5): how wrong r, f and a turntable-axis offset change the gain.
+"""Rough calibration (paper sec. 5): how wrong r, f and a turntable-axis offset change the gain.
 
 Under weak perspective the controller with beliefs k_hat = f_hat / r_hat applies
 pinv(J(k_hat)) to E = J(k) P: on the position directions (ix, iy) the step removes the fraction

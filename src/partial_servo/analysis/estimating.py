@@ -6,7 +6,7 @@ is put at the goal (P = 0) and the estimate's mean at the goal (P_hat = 0), keep
 estimator's calibration estimate and covariance as the run left them. At the goal E = 0 for any
 r and f, so the innovation is zero and (P, x_hat) = (0, x_hat_cal) is a fixed point of the mean
 dynamics; the covariance keeps evolving (each view shrinks it, the process noise grows it), so it
-is a parameter of the linearisation here, as the camera angle is of the seed's.
+is a parameter of the linearisation here, as the camera angle is of the paper's.
 
 One period maps (P, x_hat^-) to (P', x_hat^-') with, to first order (K the Kalman gain of this
 view, H_P, H_c the measurement Jacobian's pose and calibration columns at the truth, H at the
@@ -18,9 +18,9 @@ estimate):
 
 so in the coordinates (P, e = x_hat^- - (P, c)) the pose mode is 1 - lam_e (zero for lam_e = 1:
 one look removes the error the estimate knows) and the error modes are those of I - K H, below 1
-while the views bring information. With the seed's law instead (the fallback, not confident),
-the pose block is the seed's I - lam pinv(J) J, marginally stable along J's null space, and the
-estimator's modes decouple from it: the fallback runs the seed's loop exactly, Theorem 1 and all.
+while the views bring information. With the paper's law instead (the fallback, not confident),
+the pose block is the paper's I - lam pinv(J) J, marginally stable along J's null space, and the
+estimator's modes decouple from it: the fallback runs the paper's loop exactly, Theorem 1 and all.
 """
 
 import numpy as np

@@ -15,12 +15,12 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
     post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j)
     views_{j+1} = views_j + fused_j
     confident_j = multiview.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
-    dP_j        = -lam_e P_hat_j if estimating and confident_j, else the seed's law above
+    dP_j        = -lam_e P_hat_j if estimating and confident_j, else the paper's law above
     dtheta_j    = multiview.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
-                  (policy active; direction_j the sign of the last non-zero step), else the seed's
+                  (policy active; direction_j the sign of the last non-zero step), else the paper's
     prior_{j+1} = multiview.predict(model, post_j, dP_j)
 
-The seed's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
+The paper's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
 step in closed form on per-sample columns (pinv(J) E = J^T diag(1/|J_i|^2) E, the rows of the
 weak-perspective J being orthogonal), the batch processed in cache-sized chunks, the pixel noise
 drawn as here. ``run_batch`` takes it whenever it applies (``kernel="auto"``); ``kernel="general"``
@@ -48,7 +48,7 @@ def twin_tasks():
     return [name for name, kind in task_kinds().items() if kind.twin]
 
 
-# The trajectory keys recorded on top of the seed's when the multi-view estimator runs.
+# The trajectory keys recorded on top of the paper's when the multi-view estimator runs.
 ESTIMATOR_KEYS = ("estimate", "law", "consistent", "confident", "covariance_trace", "innovation")
 # run_batch's choice of path: the fast kernels where they apply, or the general loop.
 KERNELS = ("auto", "fast", "general")
@@ -89,10 +89,10 @@ def run_batch(
         record: keep the whole trajectory (pose, theta, image_error, valid, move, camera_step),
             each with a leading step axis (theta (steps, N), valid (steps, N)); with the
             multi-view estimator also ``estimate`` (steps, N, p) the posterior P_hat of each
-            image, ``law`` (steps, N) 1 where the move was -lam_e P_hat and 0 for the seed's
+            image, ``law`` (steps, N) 1 where the move was -lam_e P_hat and 0 for the paper's
             law, ``consistent`` and ``confident`` (steps, N) bool, ``covariance_trace`` and
             ``innovation`` (steps, N), as the diagram logs them.
-        kernel: ``"auto"`` (the fast path of :mod:`partial_servo.analysis.batch_kernels` for the seed's
+        kernel: ``"auto"`` (the fast path of :mod:`partial_servo.analysis.batch_kernels` for the paper's
             loop, the general one with the multi-view estimator), ``"fast"`` (the fast path, or
             ValueError) or ``"general"`` (the general loop, the reference).
         chunk_size: samples per chunk of the fast path (the results do not depend on it).
@@ -133,7 +133,7 @@ def _initial_values(scenario, p0, theta0, steps):
 
 
 def _run_fast(scenario, p0, theta0, steps, record, chunk_size, until_converged=False):
-    """The seed's loop through :func:`partial_servo.analysis.batch_kernels.run_columns`."""
+    """The paper's loop through :func:`partial_servo.analysis.batch_kernels.run_columns`."""
     p0, theta, steps = _initial_values(scenario, p0, theta0, steps)
     constants = batch_kernels.LoopConstants.from_scenario(scenario)
     rng = np.random.default_rng(scenario.camera.seed)
@@ -192,7 +192,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
             views = views + post["fused"]
             confident = multiview.is_confident(model, post["sigma"], views, post["consistent"], confident_std, weights)
             law = np.zeros(count)
-            if estimating:  # EstimatingController: the estimate once confident, the seed's law before
+            if estimating:  # EstimatingController: the estimate once confident, the paper's law before
                 move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
                 law = np.where(confident, 1.0, 0.0)
         if active_policy:  # ActiveCameraPolicy: the most informative next view

@@ -32,7 +32,7 @@ def cycle_policies(task):
 
 
 def seed_policy(task):
-    """The seed's camera policy of the task: time sharing with subtasks, the paper's rule without."""
+    """The paper's camera policy of the task: time sharing with subtasks, the paper's rule without."""
     return "time_sharing" if len(task.maths.subtasks) > 1 else "paper"
 
 
@@ -225,8 +225,8 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
     For a fewest-looks scenario (the estimating controller or the active policy) ``result``
     also holds ``fewest_looks`` (:func:`partial_servo.analysis.estimating.fewest_looks_study`:
     the linearised loop of the robot's pose and the estimator's state, with the estimating law
-    and with the fallback), and the rest of the study is that of its fallback, the seed's
-    controller with the seed's policy.
+    and with the fallback), and the rest of the study is that of its fallback, the paper's
+    controller with the paper's policy.
 
     Returns:
         (result, region): ``result`` the plain-JSON dictionary of analysis.json (for the rod
@@ -248,7 +248,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
     fewest_looks = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
-        # the seed's study of its fallback, the seed's controller and policy.
+        # the paper's study of its fallback, the paper's controller and policy.
         fewest_looks = fewest_looks_study(scenario)
         scenario = variant(scenario, {"controller.name": "jacobian", "policy.name": seed_policy(scenario.task)})
     pose = np.zeros(scenario.task.maths.pose_size) if pose is None else np.asarray(pose, dtype=float)

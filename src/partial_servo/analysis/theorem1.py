@@ -1,4 +1,4 @@
-"""Theorem 1 of the seed (sec. 3.1) made checkable.
+"""Theorem 1 of the paper (sec. 3.1) made checkable.
 
 For a sequence of Jacobians J_1, J_2, ... and a block length N, partition the steps into
 consecutive blocks {1..N}, {N+1..2N}, ...; the condition is that in every block the row spaces

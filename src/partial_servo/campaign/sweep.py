@@ -1,4 +1,4 @@
-"""Run one scenario over several values of one key (seed Figs. 4 and 5)."""
+"""Run one scenario over several values of one key (paper Figs. 4 and 5)."""
 
 import logging
 
@@ -10,7 +10,7 @@ from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_k
 
 _logger = logging.getLogger(__name__)
 
-# The rows of seed Fig. 5: runs at these gains, drawn when the swept key is FIG5_PARAM.
+# The rows of paper Fig. 5: runs at these gains, drawn when the swept key is FIG5_PARAM.
 FIG5_PARAM = "controller.lam"
 FIG5_LAMBDAS = (0.95, 0.5, 0.2, 0.05)
 
@@ -106,6 +106,6 @@ def run_sweep(path, param, values, overrides=None, progress=True):
 
 
 def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS):
-    """The runs of seed Fig. 5: one per lambda (``controller.lam``)."""
+    """The runs of paper Fig. 5: one per lambda (``controller.lam``)."""
     _refuse_slow(load_scenario(path, overrides))
     return [run(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"])) for lam in lambdas]

@@ -1,7 +1,7 @@
 """The arm's rod pose as the paper's 5-D task, its Jacobian, and damped-least-squares IK.
 
 Task s(q) = (p (3), alpha, beta): p the rod's lower (far) end in the task frame T, and the rod's
-upward direction written (alpha, 1, beta) in T (seed Fig. 6). Its Jacobian comes from Drake's
+upward direction written (alpha, 1, beta) in T (paper Fig. 6). Its Jacobian comes from Drake's
 ``CalcJacobianTranslationalVelocity`` (the tip) and ``CalcJacobianSpatialVelocity`` (the flange's
 angular velocity w; the direction d changes as w x d). The rod's spin about its own axis is the
 sixth, free direction: damped least squares leaves it alone.
@@ -124,7 +124,7 @@ class ArmKinematics:
 
         Returns:
             :class:`IkResult` (success False with a reason: "joint limit", "not converged",
-            "singular" or a kinematic reason; q is then the seed).
+            "singular" or a kinematic reason; q is then the initial guess).
         """
         q = np.array(q_seed, dtype=float)
         target = np.asarray(target, dtype=float)

@@ -1,4 +1,4 @@
-"""Image measurements from pixels (seed sec. 5, Fig. 8): crossing points, segments, endpoints.
+"""Image measurements from pixels (paper sec. 5, Fig. 8): crossing points, segments, endpoints.
 
 Only horizontal image lines every ``spacing`` pixels are read. A rod's *crossing point* on a line
 is the centre of its longest run of pixels there; a straight segment u = a v + b is fitted
@@ -24,7 +24,7 @@ Measurements of the two stages:
 - insertion: moving point = the rod's lowest crossing point; goal = the pipe's uppermost
   crossing point for iy (their iy difference stays about one line spacing, so the same
   controller keeps pushing the rod down), and for ix the pipe's image axis *on the rod's line*.
-  The seed takes both coordinates from the pipe's crossing point; when the pipe's image is
+  The paper takes both coordinates from the pipe's crossing point; when the pipe's image is
   tilted (slope a), that puts the goal a * (v_rod - v_pipe), often 5-10 px, off the pipe's
   axis and drives the rod off it by as much (several millimetres here, more than the 2 mm
   clearance). Reading ix on the same line removes that bias.
@@ -203,7 +203,7 @@ class AlignmentRun:
 
 
 def next_stage(run, E, valid, theta, alignment, confirmed=True):
-    """The stage switch (seed sec. 5): from alignment to insertion once |ix| < ``alignment.px``
+    """The stage switch (paper sec. 5): from alignment to insertion once |ix| < ``alignment.px``
     and |i_alpha| < ``alignment.slope`` on ``alignment.steps`` consecutive images whose camera
     angles span at least ``alignment.span``. One view cannot tell an error along its optical
     axis, so the switch needs the views of several angles (Theorem 1's spanning condition, in

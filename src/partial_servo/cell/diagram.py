@@ -1,4 +1,4 @@
-"""The robot-cell diagram (seed sec. 5): alignment, then insertion.
+"""The robot-cell diagram (paper sec. 5): alignment, then insertion.
 
 Wiring::
 

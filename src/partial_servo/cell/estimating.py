@@ -4,7 +4,7 @@ insertion pushed along the rod in a few long moves.
 
 The estimator's measurement model (:class:`CellAlignmentModel`) is the analytic form of what
 :func:`partial_servo.cell.crossing_points.measure` returns in the alignment stage: the rod
-task's image error (seed eq. 8, full perspective) with the goal ``goal_offset_px`` above the
+task's image error (paper eq. 8, full perspective) with the goal ``goal_offset_px`` above the
 pipe's upper end along the pipe's image line (:func:`partial_servo.maths.projection.rod_image_error`
 with ``goal_offset``). Its pose is P relative to the pipe's top (the goal pose of the rod
 tasks), so the estimate says where the rod is; the hover target is where that goal point is
@@ -13,7 +13,7 @@ under the *estimated* calibration, s = goal_offset_px r_est / f_est along the pi
 :class:`CellEstimatingController` then runs the cell's two stages itself (the measurement's
 own switch is off):
 
-- alignment: dP = -lam_e (P_hat - P_hover) once the estimate is confident, the seed's
+- alignment: dP = -lam_e (P_hat - P_hover) once the estimate is confident, the paper's
   dP = -lam pinv(J) E before that. The stage switches when the estimate is confident, within
   the alignment tolerances of the hover (|position| < ``alignment.px`` / k_hat, |slopes| <
   ``alignment.slope``), and the images agree: |ix| < ``alignment.px`` [px], |i_alpha| <
@@ -126,7 +126,7 @@ class CellEstimatingController(LeafSystem):
     (:data:`ControllerState`).
 
     Args:
-        params: the seed's law (:class:`partial_servo.maths.jacobians.ControllerParameters`).
+        params: the paper's law (:class:`partial_servo.maths.jacobians.ControllerParameters`).
         lam_estimate: lam_e; model: the estimator's model (:func:`cell_estimator_model`).
         task: the InsertionCell (alignment tolerances, insertion depth and push).
         period, offset: the look-and-move period and the update's offset [s].

@@ -1,4 +1,4 @@
-"""The simulated robot cell of seed sec. 5: a 6-DOF arm holding a rod, a hollow tilted pipe, a
+"""The simulated robot cell of paper sec. 5: a 6-DOF arm holding a rod, a hollow tilted pipe, a
 turntable carrying the camera (an RgbdSensor rendered by RenderEngineVtk).
 
 Frame letters: W world (z up), T task frame (origin at the pipe's upper endpoint, y up; see

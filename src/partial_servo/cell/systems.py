@@ -53,10 +53,10 @@ class CrossingPointParameters:
     """Args:
     rod_label, pipe_label: render labels of the two rods.
     center: principal point (cx, cy) [px]; focal: f [px].
-    spacing: line spacing [px] (seed: 20); goal_offset: alignment goal above the pipe [px].
+    spacing: line spacing [px] (paper: 20); goal_offset: alignment goal above the pipe [px].
     alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
     period: camera period h [s].
-    switch: make the stage switch here (the seed's loop); False keeps the alignment
+    switch: make the stage switch here (the paper's loop); False keeps the alignment
         stage's measurement (the fewest-looks controller runs the stages itself).
     """
 
@@ -72,7 +72,7 @@ class CrossingPointParameters:
 
 
 class CrossingPointMeasurement(LeafSystem):
-    """Image error from the rendered label image, two stages (seed sec. 5).
+    """Image error from the rendered label image, two stages (paper sec. 5).
 
     .. pydrake_system::
 
@@ -287,9 +287,9 @@ class TableCommand(LeafSystem):
         - theta
 
     Update (every period at ``offset``, after the image): theta <- theta + camera_step; while
-    ``sweep`` is 1 (the seed's loop has a run of aligned images: the final check) the step is
+    ``sweep`` is 1 (the paper's loop has a run of aligned images: the final check) the step is
     instead ``sweep_step`` in the direction of the last step, so that the aligned run's views
-    spread over the switch's ``alignment.span`` (the seed's camera rule may turn back and forth
+    spread over the switch's ``alignment.span`` (the paper's camera rule may turn back and forth
     near the goal). ``sweep`` unconnected: never. ``desired_state`` = [theta, 0] for the table
     joint's implicit PD (state output); ``theta`` [rad]. State: [theta, 0], then the direction.
     """

@@ -10,7 +10,7 @@ The camera's pose is the only state. At tick j the features, the interaction mat
 velocity V_j are feedthrough functions of X_WC_j; the update applies V_j over dt,
 X_WC_{j+1} = X_WC_j exp(V_j dt). As in every diagram of the project, row j of the logs holds
 step j: the image of the pose before the j-th command, and that command. The controller is
-the seed's JacobianController; its ``move`` port carries the camera's velocity V (visual
+the paper's JacobianController; its ``move`` port carries the camera's velocity V (visual
 servoing's order [linear; angular], m/s and rad/s), which the camera integrates.
 
 Frames: W = O, the object's frame (the object is fixed at the origin); C the camera (+x right,

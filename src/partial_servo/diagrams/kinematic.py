@@ -89,7 +89,7 @@ def build_kinematic_diagram(scenario, log=True):
 
 
 def build_fixed_camera_diagram(scenario, theta):
-    """The closed loop at a fixed camera, for linearisation (seed sec. 3: marginal stability).
+    """The closed loop at a fixed camera, for linearisation (paper sec. 3: marginal stability).
 
     Robot, measurement and controller; the camera angle and pose and the pixel noise are
     ``ConstantVectorSource``s (named ``theta_source``, ``X_WC_source``). The robot's pose is

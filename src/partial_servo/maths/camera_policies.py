@@ -1,22 +1,22 @@
-"""Camera-moving policies (seed secs. 4.1.3 and 4.2.3) as pure, vectorised functions.
+"""Camera-moving policies (paper secs. 4.1.3 and 4.2.3) as pure, vectorised functions.
 
 Every policy turns the camera by a constant step ``camera_step`` [rad] (or not at all); only the
 direction is chosen:
 
-- ``paper`` (seed sec. 4.1.3): first step ``first_direction * camera_step``; then
+- ``paper`` (paper sec. 4.1.3): first step ``first_direction * camera_step``; then
   ``camera_step * sign(cX_j * cZ_j)`` for the endpoint subtask, cX_j = E/k, cZ_j from two
   consecutive images (:mod:`partial_servo.maths.estimation`).
-- ``time_sharing`` (seed sec. 4.2.3): the same rule, applied to the subtask that is the current
+- ``time_sharing`` (paper sec. 4.2.3): the same rule, applied to the subtask that is the current
   target; the target alternates between the endpoint subtask (its ideal angle puts the (X, Z)
   error perpendicular to the optical axis) and the slope subtask (same for the angle pair) every
   ``switch_period`` steps, starting with ``first_subtask``.
 - ``fixed_rotation``: always ``first_direction * camera_step``.
-- ``static``: never moves. With a rank-deficient J the loop then cannot converge (seed sec. 3).
+- ``static``: never moves. With a rank-deficient J the loop then cannot converge (paper sec. 3).
 
 Why sign(cX cZ) is "towards the ideal angle": turning by D changes the unobserved component to
 cZ' = -sin D cX + cos D cZ, which vanishes at tan D = cZ / cX; the nearest such D has the sign of
-cX cZ. This holds with theta as defined by seed eq. 11 (cX = X cos th + Z sin th). The caption of
-seed Fig. 3 ("cX > 0 and cZ > 0 ... counterclockwise (Delta theta < 0)") gives the opposite sign: it
+cX cZ. This holds with theta as defined by paper eq. 11 (cX = X cos th + Z sin th). The caption of
+paper Fig. 3 ("cX > 0 and cZ > 0 ... counterclockwise (Delta theta < 0)") gives the opposite sign: it
 matches the rule only if theta is measured the other way round; we follow the rule and eq. 5.
 
 When the estimate is not available (first image, the camera did not turn, an unmeasurable image)
@@ -81,8 +81,8 @@ class PolicyParameters:
     """Args:
     name: one of POLICIES.
     camera_step: constant camera step [rad], > 0.
-    first_direction: +1 or -1, the direction of the first step (seed: arbitrary).
-    switch_period: steps between target switches of ``time_sharing`` (seed: 10).
+    first_direction: +1 or -1, the direction of the first step (paper: arbitrary).
+    switch_period: steps between target switches of ``time_sharing`` (paper: 10).
     first_subtask: index of the first target subtask of ``time_sharing``.
     k: the controller's belief of f / r [px/m], converts ix to cX.
     """

@@ -1,8 +1,8 @@
 """Multi-view estimation of the full pose error, with online calibration, and the choice of the
-next view: the "reconstruction based method" and "optimal camera motion" that the seed's
+next view: the "reconstruction based method" and "optimal camera motion" that the paper's
 conclusion names as the next steps. Pure, batched numpy (a leading batch axis N everywhere).
 
-The estimated state is x = (P (p), rho, phi): the pose error P (seed notation) and the
+The estimated state is x = (P (p), rho, phi): the pose error P (paper notation) and the
 calibration, r = r_hat exp(rho), f = f_hat exp(phi), where r_hat, f_hat are the controller's
 beliefs; log-parameters keep both positive. The measurement model is the task's own projection
 (:mod:`partial_servo.maths.projection`) with the estimated r and f, perspective by default:
@@ -23,7 +23,7 @@ probability with S = H Sigma^- H^T + R, on every image. An image that disagrees 
 not happen as commanded, a bump) inflates the prior covariance by d^2 / gate (at most 100, and
 P's covariance never beyond 10 times the prior's) before the update, so the image is believed
 over the stale prior instead of corrupting it; the step is flagged ``consistent = False`` and the
-estimating controller falls back to the seed's law.
+estimating controller falls back to the paper's law.
 
 Next view (:func:`choose_camera_step`): a full camera step either way, the one whose predicted
 posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
@@ -306,7 +306,7 @@ def is_confident(model, sigma, views, consistent, confident_std, weights):
 def candidate_steps(camera_step, direction):
     """The camera steps considered: a full step either way, the last direction first (it wins
     ties). The camera always turns by the full step, so any two consecutive views differ by
-    camera.step and span the pose space: when the estimate is never trusted, the seed's law
+    camera.step and span the pose space: when the estimate is never trusted, the paper's law
     runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``."""
     d = 1.0 if direction >= 0 else -1.0
     return np.array([d, -d]) * camera_step

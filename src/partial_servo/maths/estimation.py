@@ -1,6 +1,6 @@
-"""Estimate of the unobserved error component from two consecutive images (seed eqs. 5-6).
+"""Estimate of the unobserved error component from two consecutive images (paper eqs. 5-6).
 
-Setting (one 2-D "point" subprocess, seed sec. 4.1.3): a 2-vector error P in some plane is seen
+Setting (one 2-D "point" subprocess, paper sec. 4.1.3): a 2-vector error P in some plane is seen
 through one observed component cX(theta) = u(theta) . P, u = (cos theta, sin theta); the
 unobserved one is cZ(theta) = n(theta) . P, n = (-sin theta, cos theta). Between image j-1 (angle
 theta_prev) and image j (angle theta_now) the robot moved by the known ``move`` (world
@@ -9,13 +9,13 @@ components of the same plane), so P_now = P_prev + move. With D = theta_now - th
     cX_now = cos D cX_prev + sin D cZ_prev + u_now . move      ->  solve for cZ_prev,
     cZ_now = -sin D cX_prev + cos D cZ_prev + n_now . move.
 
-This is seed eq. 5 for any two angles and any move. With the seed's move
-dP = -d u_prev (d = Delta c'X_{j-1}) it reduces to seed eq. 6,
+This is paper eq. 5 for any two angles and any move. With the paper's move
+dP = -d u_prev (d = Delta c'X_{j-1}) it reduces to paper eq. 6,
     cZ_j = (d - cX_{j-1}) / sin D + cos D / sin D * cX_j,
-which the seed prints as (1/sin D)(r/f)(Delta c'X_{j-1} - ix_{j-1}) + ...: there Delta c'X must be
+which the paper prints as (1/sin D)(r/f)(Delta c'X_{j-1} - ix_{j-1}) + ...: there Delta c'X must be
 read in image units (pixels), or the two terms of the bracket have different units.
 
-The estimate is used only to choose the camera direction (seed sec. 4.1.3), never to move the
+The estimate is used only to choose the camera direction (paper sec. 4.1.3), never to move the
 robot. It is undefined when the camera did not turn (sin D = 0).
 """
 

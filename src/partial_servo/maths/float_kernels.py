@@ -12,7 +12,7 @@ random inputs including the invalid ones (a point behind the camera, an undefine
 
 What is specialised, and why it is exact:
 
-- the weak-perspective controller (seed eqs. 2, 3, 8): the rows of J are mutually orthogonal
+- the weak-perspective controller (paper eqs. 2, 3, 8): the rows of J are mutually orthogonal
   (2-D: one row k (c, s); rod: rows k (c, 0, s, 0, 0), k (0, 1, 0, 0, 0), (0, 0, 0, c, s)), so
   pinv(J) = J^T diag(1 / |J_i|^2) and
 
@@ -24,7 +24,7 @@ What is specialised, and why it is exact:
   above ``rank_tolerance * max |J_i|`` is dropped, exactly as the SVD pseudo-inverse of
   :func:`partial_servo.maths.jacobians.pinv` drops its singular value. Stacked views (the stereo pair)
   and a Jacobian fed from outside (IBVS) have no orthogonal rows: they keep the SVD path.
-- the projections (seed eqs. 3, 7, 8, 11; Appendix A) and the camera policies (seed secs. 4.1.3,
+- the projections (paper eqs. 3, 7, 8, 11; Appendix A) and the camera policies (paper secs. 4.1.3,
   4.2.3; eq. 5): the same arithmetic in the same order of operations where it matters for the
   validity tests, so the valid / invalid decision is the general path's.
 
@@ -54,7 +54,7 @@ def camera_pose_vector(theta, r, axis_offset=(0.0, 0.0), p_WT=(0.0, 0.0, 0.0)):
     """:func:`partial_servo.maths.frames.camera_pose_in_world` of one angle: the 12-tuple X_WC.
 
     With c = cos theta, s = sin theta: R_WC has rows (-c, 0, -s), (s, 0, -c), (0, -1, 0)
-    (Drake's camera axes x_C = -cx, y_C = -cy, z_C = cz of seed eq. 11, mapped by R_WT), and
+    (Drake's camera axes x_C = -cx, y_C = -cy, z_C = cz of paper eq. 11, mapped by R_WT), and
     p_WC = (ox + r s, -(oz - r c), 0) + p_WT.
     """
     c, s = math.cos(theta), math.sin(theta)
@@ -105,7 +105,7 @@ def rod_image_error(
 
     The four points (pipe top = goal, pipe bottom, rod lower P, rod upper P_0) projected with
     cZ of the goal (weak) or their own cZ (perspective); ``noise`` (4,) [px] on the rod's two
-    image points; slopes by seed eq. 7; E = (ix_P - ix_goal - g s_pipe, iy_P - iy_goal - g,
+    image points; slopes by paper eq. 7; E = (ix_P - ix_goal - g s_pipe, iy_P - iy_goal - g,
     s_rod - s_pipe). Not valid (E = 0) when a point is not in front of the camera or a slope's
     denominator |iy - iy0| is not above MIN_SLOPE_DENOMINATOR.
     """

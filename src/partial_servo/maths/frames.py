@@ -1,4 +1,4 @@
-"""Frames of the task and the camera on a circle (seed eq. 11).
+"""Frames of the task and the camera on a circle (paper eq. 11).
 
 Frame letters (Drake's monogram notation):
     W  Drake's world frame, +z up (gravity along -z).
@@ -8,14 +8,14 @@ Frame letters (Drake's monogram notation):
     C  Drake's camera frame: +x right, +y down, +z out of the lens (RgbdSensor convention).
 
 The paper's camera coordinates (cX, cY, cZ) of a point are *not* Drake's camera frame C:
-with theta the camera angle of seed sec. 4.1.1, the paper's axes in T are
+with theta the camera angle of paper sec. 4.1.1, the paper's axes in T are
     cx = (cos th, 0, sin th),  cy = (0, 1, 0) (image y up),  cz = (-sin th, 0, cos th),
 so (cX, cY, cZ) = (-x_C, -y_C, z_C): the image is Drake's image turned by 180 degrees. The
 one conversion lives in :func:`drake_camera_to_paper`.
 
 The camera moves on a circle of radius r about the vertical axis through ``axis_offset`` (a
-point of the horizontal plane y_T = 0, (0, 0, 0) in the seed's ideal set-up) and looks at that
-axis point. For ``axis_offset = 0``, seed eq. 11 holds:
+point of the horizontal plane y_T = 0, (0, 0, 0) in the paper's ideal set-up) and looks at that
+axis point. For ``axis_offset = 0``, paper eq. 11 holds:
     cP = (X cos th + Z sin th,  Y,  -X sin th + Z cos th + r).
 
 Camera poses travel between systems as 12-vectors: the row-major flattening of Drake's 3x4
@@ -50,7 +50,7 @@ def camera_pose_in_task_frame(theta, r, axis_offset=(0.0, 0.0)):
     """Pose X_TC of Drake's camera frame C on the circle, as (R_TC, p_TC).
 
     Args:
-        theta: camera angle [rad] (seed sec. 4.1.1: angle of the camera position from -z_T,
+        theta: camera angle [rad] (paper sec. 4.1.1: angle of the camera position from -z_T,
             measured so that eq. 11 holds).
         r: radius of the camera's circle [m], r > 0.
         axis_offset: (x, z) of the turntable axis in T [m]; the camera looks at it.

@@ -1,5 +1,5 @@
 """Image-based visual servoing (IBVS) of point features: the classic full-information instance of
-the seed's general controller dP = -lam pinv(J) E (seed eq. 2), as in ViSP's
+the paper's general controller dP = -lam pinv(J) E (paper eq. 2), as in ViSP's
 ``tutorial-ibvs-4pts`` and Corke's toolboxes (Chaumette & Hutchinson, "Visual servo control,
 Part I", IEEE RAM 2006).
 
@@ -37,8 +37,8 @@ interaction matrix at the current features and depths (``current``), at the desi
 DESIRED, MEAN). The camera integrates V over one sampling period dt with the exponential map,
 X_WC <- X_WC exp(V dt) (ViSP's vpSimulatorCamera with vpExponentialMap::direct).
 
-The seed's form: one period moves the camera by the twist V dt = -(lam dt) pinv(L) E, the
-seed's eq. 2 with J = L, P the camera's pose and the gain lam dt (0.02 for ViSP's lam = 0.5,
+The paper's form: one period moves the camera by the twist V dt = -(lam dt) pinv(L) E, the
+paper's eq. 2 with J = L, P the camera's pose and the gain lam dt (0.02 for ViSP's lam = 0.5,
 dt = 0.04 s): at a fixed point the error contracts by 1 - lam dt per step along the observed
 directions and not at all along the null space of L (2 n < 6 or a degenerate set of points).
 
@@ -267,7 +267,7 @@ def interaction_matrix(choice, s, Z, s_star, Z_star):
 
 
 def camera_velocity(L, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
-    """V = -lam pinv(L) E [m/s, rad/s] (seed eq. 2 with J = L; ViSP's vpServo::computeControlLaw)."""
+    """V = -lam pinv(L) E [m/s, rad/s] (paper eq. 2 with J = L; ViSP's vpServo::computeControlLaw)."""
     return controller_step(L, E, lam, rank_tolerance)
 
 
@@ -345,7 +345,7 @@ def _interaction_is_an_input(theta, k):
 @dataclass(frozen=True)
 class PointFeatureTask(Task):
     """The sizes of n point features: pose q = ViSP's pose vector of cMo (6), E = s - s* (2n).
-    ``rank`` is the generic rank of L, min(2n, 6); the weak-perspective Jacobian of the seed's
+    ``rank`` is the generic rank of L, min(2n, 6); the weak-perspective Jacobian of the paper's
     tasks does not exist here (the interaction matrix is an input of the controller)."""
 
     @property

@@ -1,14 +1,14 @@
 """Weak-perspective image Jacobians, their null spaces, and the Jacobian controller step.
 
-Sign convention: E = M - M_d, dP = -lam pinv(J) E (seed eq. 2). k = f / r [px/m].
+Sign convention: E = M - M_d, dP = -lam pinv(J) E (paper eq. 2). k = f / r [px/m].
 
-- 2-D task (seed eq. 3): J = k (cos th, sin th), shape (1, 2). Null space: (-sin th, cos th).
-- 3-D rod task (seed eq. 8), P = (X, Y, Z, alpha - alpha_d, beta - beta_d):
+- 2-D task (paper eq. 3): J = k (cos th, sin th), shape (1, 2). Null space: (-sin th, cos th).
+- 3-D rod task (paper eq. 8), P = (X, Y, Z, alpha - alpha_d, beta - beta_d):
       J = [[k c, 0, k s, 0, 0],
            [0,   k, 0,   0, 0],
            [0,   0, 0,   c, s]]          (c = cos th, s = sin th)
   Null space (2-D): (-s, 0, c, 0, 0) and (0, 0, 0, -s, c).
-- The seed's printed eq. 9 (the pseudo-inverse) is garbled: its second column carries entries
+- The paper's printed eq. 9 (the pseudo-inverse) is garbled: its second column carries entries
   along the null space ((-r/f) sin th and (r/f) cos th). The rows of J are mutually orthogonal,
   so J J^T = diag(k^2, k^2, 1) and pinv(J) = J^T (J J^T)^-1 has columns
   (c/k, 0, s/k, 0, 0), (0, 1/k, 0, 0, 0), (0, 0, 0, c, s): all orthogonal to the null space.
@@ -46,12 +46,12 @@ def weak_jacobian_3d(theta, k):
 
 
 def weak_null_space_2d(theta):
-    """Unit null-space basis of seed eq. 3, shape (..., 2, 1)."""
+    """Unit null-space basis of paper eq. 3, shape (..., 2, 1)."""
     return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)[..., None]
 
 
 def weak_null_space_3d(theta):
-    """Orthonormal null-space basis of seed eq. 8, shape (..., 5, 2)."""
+    """Orthonormal null-space basis of paper eq. 8, shape (..., 5, 2)."""
     c, s = np.cos(theta), np.sin(theta)
     zero = 0.0 * c
     columns = [np.stack([-s, zero, c, zero, zero], axis=-1), np.stack([zero, zero, zero, -s, c], axis=-1)]
@@ -142,7 +142,7 @@ def observed_projector(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 
 @dataclass(frozen=True)
 class ControllerParameters:
-    """The Jacobian controller's law with its beliefs (seed eqs. 2, 4, 9).
+    """The Jacobian controller's law with its beliefs (paper eqs. 2, 4, 9).
 
     Args:
         task: the :class:`partial_servo.maths.tasks.Task` (sizes and weak-perspective Jacobian).
@@ -170,7 +170,7 @@ class ControllerParameters:
         return np.concatenate([self.task.weak_jacobian(theta[i], self.k) for i in views], axis=0)
 
     def move(self, E, theta, available=None):
-        """dP = -lam pinv(J) E on the rows of the available views (seed eq. 2), shape (p,).
+        """dP = -lam pinv(J) E on the rows of the available views (paper eq. 2), shape (p,).
 
         With no view available the move is zero. For one view and ``available`` None this is
         the plain controller (and works on a batch of E (N, m) and theta (N,)).

@@ -3,13 +3,13 @@
 Sign conventions: image coordinates are the paper's (ix to the paper's cx, iy up), in pixels,
 relative to the principal point; E = M - M_d (measurement minus the goal's measurement).
 
-- Weak perspective (seed sec. 4.1.2, eq. 8): every point is projected with the depth of the
-  reference point, the goal P_d (the origin of T), which is r for the seed's camera:
+- Weak perspective (paper sec. 4.1.2, eq. 8): every point is projected with the depth of the
+  reference point, the goal P_d (the origin of T), which is r for the paper's camera:
   ``(ix, iy) = f (cX, cY) / cZ(P_d)``.
-- Full perspective (seed Appendix A): ``(ix, iy) = f (cX, cY) / cZ``.
+- Full perspective (paper Appendix A): ``(ix, iy) = f (cX, cY) / cZ``.
 - Rod: lower endpoint P = (X, Y, Z) in T, direction (alpha, 1, beta) (components divided by the
-  y_T component, seed Fig. 6), upper endpoint P_0 = P + L (alpha, 1, beta) / |(alpha, 1, beta)|.
-- Image slope (seed eq. 7): ``i_alpha = (ix - ix0) / (iy - iy0)`` of the lower and upper
+  y_T component, paper Fig. 6), upper endpoint P_0 = P + L (alpha, 1, beta) / |(alpha, 1, beta)|.
+- Image slope (paper eq. 7): ``i_alpha = (ix - ix0) / (iy - iy0)`` of the lower and upper
   endpoints' images. Under weak perspective it is ``alpha cos th + beta sin th`` exactly.
 
 All functions take float or AutoDiffXd (object) arrays; validity flags are computed on values.
@@ -57,7 +57,7 @@ def paper_coordinates(p_T, X_WC_vector, p_WT=(0.0, 0.0, 0.0)):
 
 
 def rod_direction(alpha, beta):
-    """Unit direction of a rod whose direction is (alpha, 1, beta) in T (seed Fig. 6)."""
+    """Unit direction of a rod whose direction is (alpha, 1, beta) in T (paper Fig. 6)."""
     one = 0.0 * alpha + 1.0
     d = np.stack([alpha, one, beta], axis=-1)
     return d / np.asarray(np.sqrt(alpha * alpha + 1.0 + beta * beta))[..., None]
@@ -95,7 +95,7 @@ def _depths_valid(c_P):
 
 
 def point_image_error(q, X_WC_vector, f, model, p_WT=(0.0, 0.0, 0.0), noise=None):
-    """Image error of the reduced 2-D task (seed sec. 4.1): E = ix(P) - ix(P_d).
+    """Image error of the reduced 2-D task (paper sec. 4.1): E = ix(P) - ix(P_d).
 
     Args:
         q: (..., 2) position (X, Z) of the point in the plane y_T = 0 [m].
@@ -133,7 +133,7 @@ def rod_image_error(
     noise=None,
     goal_offset=0.0,
 ):
-    """Image error of the 3-D rod task (seed eq. 8): E = (ix, iy, i_alpha - i_alpha_d).
+    """Image error of the 3-D rod task (paper eq. 8): E = (ix, iy, i_alpha - i_alpha_d).
 
     ix, iy are the lower endpoint's image minus the goal's (the pipe's upper endpoint) image.
     With ``goal_offset`` g [px] the goal is g above the pipe's upper end along the pipe's image

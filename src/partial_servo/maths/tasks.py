@@ -1,12 +1,12 @@
-"""The two tasks of the seed as data: sizes, subprocesses and weak-perspective Jacobians.
+"""The two tasks of the paper as data: sizes, subprocesses and weak-perspective Jacobians.
 
-- ``point_2d`` (seed sec. 4.1): pose P = (X, Z) [m], error E = (ix,) [px].
-- ``rod_3d`` (seed sec. 4.2): pose P = (X, Y, Z, alpha - alpha_d, beta - beta_d), error
+- ``point_2d`` (paper sec. 4.1): pose P = (X, Z) [m], error E = (ix,) [px].
+- ``rod_3d`` (paper sec. 4.2): pose P = (X, Y, Z, alpha - alpha_d, beta - beta_d), error
   E = (ix, iy, i_alpha - i_alpha_d) [px, px, 1].
 
-A *subtask* is one of the 2-D "point on a plane" subprocesses of seed sec. 4.2.2, observed
+A *subtask* is one of the 2-D "point on a plane" subprocesses of paper sec. 4.2.2, observed
 through one error row: ``observed = E[row] / k`` (or ``E[row]`` for the slope), with pose
-components ``pose_indices`` playing the roles of (X, Z) in seed sec. 4.1. The 3-D task's Y is
+components ``pose_indices`` playing the roles of (X, Z) in paper sec. 4.1. The 3-D task's Y is
 observed fully through iy and needs no subtask.
 """
 
@@ -45,7 +45,7 @@ class Task:
     title: str = ""
 
     def weak_jacobian(self, theta, k):
-        """(..., error_size, pose_size) weak-perspective Jacobian (seed eq. 3 or 8)."""
+        """(..., error_size, pose_size) weak-perspective Jacobian (paper eq. 3 or 8)."""
         return self.jacobian(theta, k)
 
     @property

@@ -1,4 +1,4 @@
-"""The robot cell's figures (seed Figs. 9-11): the first and last camera images with the
+"""The robot cell's figures (paper Figs. 9-11): the first and last camera images with the
 measurements drawn; the rod tip's path in the arm's base frame beside the camera angle; ix,
 iy, i_alpha against step with the insertion's start marked. The camera-angle and image-error
 panels are :mod:`partial_servo.report.plotting`'s, shared with the kinematic runs.

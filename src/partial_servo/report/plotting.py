@@ -1,10 +1,10 @@
 """Figures of runs and sweeps. Each function takes records (:class:`partial_servo.pipeline.RunRecord`)
 and returns a matplotlib Figure.
 
-Run figures (seed Figs. 5, 10, 11 analogues): image error against step (the insertion's start
+Run figures (paper Figs. 5, 10, 11 analogues): image error against step (the insertion's start
 marked when the run has one), camera angle against step (time sharing's target switches
 marked), the path (2-D plane; 3-D endpoint path plus the slope errors), the subtasks' errors,
-the fixed cameras' availability. Sweep figures: seed Fig. 4 (travel and steps against a
+the fixed cameras' availability. Sweep figures: paper Fig. 4 (travel and steps against a
 parameter) and Fig. 5 (rows of runs).
 
 What to draw is read from the task's fields (its sizes, subtasks, whether its camera moves),
@@ -175,7 +175,7 @@ def plot_path_3d(record):
 
 
 def plot_subtask_errors(record):
-    """Each subprocess's true error against step on a log scale (seed sec. 4.2.2): the
+    """Each subprocess's true error against step on a log scale (paper sec. 4.2.2): the
     positions [m] above, the dimensionless slope error below (two axes: one log axis cannot
     carry both units)."""
     fig, (ax_position, ax_slope) = subplots(2, 1, figsize=(6.4, 5.4), sharex=True)

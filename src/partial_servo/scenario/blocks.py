@@ -25,7 +25,7 @@ from partial_servo.scenario.checks import finite, finite_list, require
 class Camera:
     """The true camera(s): on a turntable about the goal, or the stereo pair's fixed cameras.
 
-    ``theta0``: initial angle [rad] (seed eq. 11); ``step``: the camera step per look [rad];
+    ``theta0``: initial angle [rad] (paper eq. 11); ``step``: the camera step per look [rad];
     ``r``: radius of the camera's circle [m]; ``f``: focal length [px]; ``measurement``: the
     true camera model, ``weak`` or ``perspective``; ``pixel_noise``: std of Gaussian image noise
     [px], seeded by ``seed``; ``axis_offset``: the turntable axis (x, z) in the task frame [m];
@@ -60,9 +60,9 @@ class Camera:
 
 @dataclass
 class Controller:
-    """The controller: ``jacobian``, the seed's dP = -lam pinv(J) E (seed eq. 2), or
+    """The controller: ``jacobian``, the paper's dP = -lam pinv(J) E (paper eq. 2), or
     ``estimating``, dP = -lam_estimate P_hat on the multi-view estimate when it is confident and
-    the seed's law otherwise (:class:`partial_servo.systems.estimating.EstimatingController`).
+    the paper's law otherwise (:class:`partial_servo.systems.estimating.EstimatingController`).
 
     ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
     relative singular-value cut-off of pinv(J); ``lam_estimate``: lam_e, in (0, 2).
@@ -120,7 +120,7 @@ class Calibration:
 
 @dataclass
 class Policy:
-    """The camera-moving policy (seed secs. 4.1.3, 4.2.3).
+    """The camera-moving policy (paper secs. 4.1.3, 4.2.3).
 
     ``name``: paper | time_sharing | fixed_rotation | static | active (the most informative next
     view for the multi-view estimator, :func:`partial_servo.maths.estimating.choose_camera_step`);

@@ -16,7 +16,7 @@ from partial_servo.maths.scalar import values_of
 def CameraPolicy_(T):
 
     class Impl(LeafSystem_[T]):
-        """Chooses the camera step of each look-and-move step (seed secs. 4.1.3, 4.2.3).
+        """Chooses the camera step of each look-and-move step (paper secs. 4.1.3, 4.2.3).
 
         .. pydrake_system::
 

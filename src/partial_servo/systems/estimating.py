@@ -152,7 +152,7 @@ MultiViewEstimator = MultiViewEstimator_[None]
 def EstimatingController_(T):
 
     class Impl(LeafSystem_[T]):
-        """Moves on the multi-view estimate when it is confident, by the seed's law otherwise.
+        """Moves on the multi-view estimate when it is confident, by the paper's law otherwise.
 
         .. pydrake_system::
 
@@ -168,14 +168,14 @@ def EstimatingController_(T):
             - law
 
         Output (feedthrough): dP = -lam_e P_hat when ``confident`` (at least two views, the last
-        image consistent, every direction known to within the threshold), else the seed's
+        image consistent, every direction known to within the threshold), else the paper's
         dP = -lam pinv(J_weak(theta)) E (zero when the image is not valid). So every step that is not
-        backed by a full-rank, consistent estimate is a step of the seed's controller, and Theorem 1
+        backed by a full-rank, consistent estimate is a step of the paper's controller, and Theorem 1
         covers the run whenever the estimate is never trusted. ``law``: 1 for the estimate, 0 for
-        the seed's law.
+        the paper's law.
 
         Args:
-            params: :class:`partial_servo.maths.jacobians.ControllerParameters` (the seed's law).
+            params: :class:`partial_servo.maths.jacobians.ControllerParameters` (the paper's law).
             lam_estimate: lam_e, the gain on the estimate (1 moves to where the estimate says the
                 goal is).
         """

@@ -36,7 +36,7 @@ def ImageMeasurement_(T):
             - image_error
             - valid
 
-        Output: E (seed eq. 8 for the rod, eq. 3's ix for the point) under the camera's model
+        Output: E (paper eq. 8 for the rod, eq. 3's ix for the point) under the camera's model
         (``camera.measurement``: ``weak`` or ``perspective``), with ``pixel_noise`` [px] added to
         the moving object's image points; ``valid`` is 1 when E is defined (every point in front
         of the camera, slopes defined) and 0 otherwise (then E = 0). Direct feedthrough: the

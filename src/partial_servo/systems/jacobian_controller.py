@@ -1,4 +1,4 @@
-"""The Jacobian controller dP = -lam pinv(J_weak(theta)) E (seed eqs. 2, 4, 9)."""
+"""The Jacobian controller dP = -lam pinv(J_weak(theta)) E (paper eqs. 2, 4, 9)."""
 
 import sys
 
@@ -30,11 +30,11 @@ def JacobianController_(T):
             output_ports:
             - move
 
-        Output: dP = -lam pinv(J_weak(theta)) E (seed eq. 2 with J of eq. 3 or 8), a move in
+        Output: dP = -lam pinv(J_weak(theta)) E (paper eq. 2 with J of eq. 3 or 8), a move in
         the row space of J (orthogonal to its null space); dP = 0 (the robot holds) when
         ``valid`` is 0. With ``camera_count`` n > 1 the ports carry n views (E: n m, theta and
         valid: n) and J stacks the rows of the valid views only: the same generic controller on
-        the information available at this step (seed sec. 3, occluded stereo). Direct
+        the information available at this step (paper sec. 3, occluded stereo). Direct
         feedthrough.
 
         With ``jacobian_input`` the controller is fed J instead of computing it: the port

@@ -1,4 +1,4 @@
-"""Which cameras of a stereo pair see the rods at each step (seed sec. 3: occluded stereo)."""
+"""Which cameras of a stereo pair see the rods at each step (paper sec. 3: occluded stereo)."""
 
 import sys
 

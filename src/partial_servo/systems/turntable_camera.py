@@ -15,7 +15,7 @@ from partial_servo.maths.frames import POSE_VECTOR_SIZE, camera_pose_in_world
 def TurntableCamera_(T):
 
     class Impl(LeafSystem_[T]):
-        """The camera on a circle about the vertical axis (seed eq. 11).
+        """The camera on a circle about the vertical axis (paper eq. 11).
 
         .. pydrake_system::
 

@@ -24,7 +24,7 @@ CELL_ROD_LENGTH = 0.10
 class Alignment:
     """The cell's switch from alignment to insertion: |ix| < ``px`` [px] and |i_alpha| <
     ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (iy is
-    not checked; the seed's loop sweeps the camera on while such a run lasts; with the
+    not checked; the paper's loop sweeps the camera on while such a run lasts; with the
     estimating controller the estimate must agree, see :mod:`partial_servo.cell.estimating`)."""
 
     px: float = 1.5
@@ -74,7 +74,7 @@ def _cell_visualization_default():
 
 @dataclass
 class InsertionCell(RodGeometry):
-    """The robot cell (seed sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
+    """The robot cell (paper sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
     hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
     crossing-point measurements, alignment then insertion.
 

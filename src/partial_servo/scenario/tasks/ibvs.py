@@ -18,7 +18,7 @@ _logger = logging.getLogger("partial_servo.scenario")
 @dataclass
 class IbvsPoints:
     """Image-based visual servoing of point features with a free-flying eye-in-hand camera
-    (ViSP's ``tutorial-ibvs-4pts``; the mathematics in :mod:`partial_servo.maths.ibvs`): the seed's
+    (ViSP's ``tutorial-ibvs-4pts``; the mathematics in :mod:`partial_servo.maths.ibvs`): the paper's
     general controller dP = -lam pinv(J) E on its classic full-information instance, J the
     interaction matrix L of the points' normalised image coordinates.
 
@@ -32,7 +32,7 @@ class IbvsPoints:
     height) [px]: the intrinsics of the pixel figures, with the focal length camera.f [px].
 
     The shared blocks: camera.period is the sampling time dt [s]; controller.lam the gain
-    [1/s] of V = -lam pinv(L) E (the seed's gain per step is lam dt); stop.eps the tolerance on
+    [1/s] of V = -lam pinv(L) E (the paper's gain per step is lam dt); stop.eps the tolerance on
     |E| (normalised image units); stop.max_steps the most velocity commands.
     """
 

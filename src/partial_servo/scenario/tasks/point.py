@@ -13,9 +13,9 @@ from partial_servo.scenario.registry import TaskKind, register_task
 
 @dataclass
 class PointTask:
-    """The reduced 2-D task (seed sec. 4.1): a point on a plane, a camera on a circle about it.
+    """The reduced 2-D task (paper sec. 4.1): a point on a plane, a camera on a circle about it.
 
-    ``p0``: the initial position (X, Z) of the point [m] (the seed: (7, 7)).
+    ``p0``: the initial position (X, Z) of the point [m] (the paper: (7, 7)).
     """
 
     p0: List[float] = field(default_factory=lambda: [7.0, 7.0])
@@ -44,7 +44,7 @@ class PointTask:
         return self.errors(q)["distance"] < stop.eps
 
     def image_error(self, q, X_WC, camera, noise=None):
-        """(E, valid) of the true pose q seen from X_WC by ``camera`` (seed eq. 3's ix)."""
+        """(E, valid) of the true pose q seen from X_WC by ``camera`` (paper eq. 3's ix)."""
         return point_image_error(q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise)
 
     def float_image_error(self, camera):

@@ -72,7 +72,7 @@ class RodGeometry:
         return (errors["position"] < stop.eps) & (errors["angle_deg"] < stop.angle_tolerance_deg)
 
     def image_error(self, q, X_WC, camera, noise=None):
-        """(E, valid) of the true pose q seen from X_WC by ``camera`` (seed eq. 8's measurements)."""
+        """(E, valid) of the true pose q seen from X_WC by ``camera`` (paper eq. 8's measurements)."""
         return rod_image_error(
             q,
             X_WC,
@@ -99,7 +99,7 @@ class RodGeometry:
 
 @dataclass
 class RodTask(RodGeometry):
-    """The 3-D rod task (seed sec. 4.2) with the kinematic (ideal) robot and one camera on a
+    """The 3-D rod task (paper sec. 4.2) with the kinematic (ideal) robot and one camera on a
     turntable."""
 
 

@@ -49,7 +49,7 @@ class Occlusion:
 
 @dataclass
 class StereoRods(RodGeometry):
-    """The rod task with fixed cameras occluded in turn (seed secs. 1 and 3): each step the same
+    """The rod task with fixed cameras occluded in turn (paper secs. 1 and 3): each step the same
     generic controller uses the rows of the cameras that see the rods.
 
     ``camera_angles``: theta of each fixed camera on the circle of radius camera.r [rad].
