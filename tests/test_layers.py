@@ -66,3 +66,24 @@ def test_no_module_imports_from_a_layer_above(path):
 def test_every_module_has_a_layer():
     for path in MODULES:
         layer_of(".".join(path.relative_to(SOURCE).with_suffix("").parts))
+
+
+MAX_MODULE_LINES = 500
+
+
+def test_no_module_is_longer_than_500_lines():
+    long = {
+        str(p.relative_to(SOURCE)): n for p in MODULES if (n := len(p.read_text(encoding="utf-8").splitlines())) > 500
+    }
+    assert not long, f"split these modules (at most {MAX_MODULE_LINES} lines): {long}"
+
+
+def test_every_task_kind_names_importable_callables_below_or_at_its_layer():
+    """The registry names factories and figures by "module:function" (imported when a run needs
+    them, the inversion that keeps the scenario layer below them): each must resolve."""
+    from partial_servo.scenario.registry import resolve, task_kinds
+
+    for name, kind in task_kinds().items():
+        for reference in (kind.diagram, kind.figures, kind.sweep_rows):
+            assert callable(resolve(reference)), f"{name}: {reference}"
+            layer_of(reference.partition(":")[0][len("partial_servo.") :])  # a module of a known layer

@@ -88,7 +88,7 @@ def linearize_at(scenario, steps):
     }
 
 
-def fewest_looks_study(scenario):
+def estimating_study(scenario):
     """The linearised fewest-looks loop at the goal, with the estimating law and with the
     fallback (the estimate never trusted), and the default run's looks."""
     record = run(scenario)

@@ -12,13 +12,13 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
 ``policy.name: active``) it is the twin of the fewest-looks diagram
 (:mod:`partial_servo.systems.estimating`), one calibration for the whole batch:
 
-    post_j      = multiview.update(model, prior_j, E_j, theta_j, valid_j)
+    post_j      = estimating.update(model, prior_j, E_j, theta_j, valid_j)
     views_{j+1} = views_j + fused_j
-    confident_j = multiview.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
+    confident_j = estimating.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
     dP_j        = -lam_e P_hat_j if estimating and confident_j, else the paper's law above
-    dtheta_j    = multiview.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
+    dtheta_j    = estimating.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
                   (policy active; direction_j the sign of the last non-zero step), else the paper's
-    prior_{j+1} = multiview.predict(model, post_j, dP_j)
+    prior_{j+1} = estimating.predict(model, post_j, dP_j)
 
 The paper's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
 step in closed form on per-sample columns (pinv(J) E = J^T diag(1/|J_i|^2) E, the rows of the
@@ -35,10 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from partial_servo.analysis import batch_kernels
-from partial_servo.maths import estimating as multiview
+from partial_servo.maths import estimating
 from partial_servo.maths.camera_policies import camera_step, initial_memory, remember
 from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.scenario import task_kinds
+from partial_servo.scenario.registry import controllers as registry_controllers
 
 # The tasks of one turntable camera and the kinematic robot (the loop below).
 
@@ -112,6 +113,11 @@ def run_batch(
             f"({', '.join(twin_tasks())}), not the {scenario.task.label} "
             f"({scenario.kind.name}); use partial_servo.pipeline.run"
         )
+    if registry_controllers()[scenario.controller.name].system is not None:
+        raise ValueError(
+            f"controller {scenario.controller.name!r} is a user's Drake system: it runs in the diagram "
+            "(partial_servo.pipeline.run), not in the numpy twin"
+        )
     if kernel not in KERNELS:
         raise ValueError(f"unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
     if kernel != "general":
@@ -161,16 +167,16 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
     first_converged = np.full(count, -1)
     travel = np.zeros(count)
     keys = ("pose", "theta", "image_error", "valid", "move", "camera_step")
-    estimating = active_policy = False
+    estimating_law = active_policy = False
     if scenario.uses_estimator:
         model = scenario.estimator_model()
-        weights = multiview.tolerance_weights(model, scenario.stop)
+        weights = estimating.tolerance_weights(model, scenario.stop)
         confident_std = scenario.estimator.confident_std
-        estimating = scenario.controller.name == "estimating"
+        estimating_law = registry_controllers()[scenario.controller.name].estimating
         active_policy = scenario.policy.name == "active"
         lam_estimate = scenario.controller.lam_estimate
         pose_size = task.pose_size
-        x_prior, sigma_prior = multiview.initial_belief(model, count)
+        x_prior, sigma_prior = estimating.initial_belief(model, count)
         views = np.zeros(count)
         active_direction = np.full(count, float(scenario.policy.first_direction))
         keys = keys + ESTIMATOR_KEYS
@@ -188,15 +194,15 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         E, valid = task_block.image_error(q, X_WC, camera, noise)
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
         if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
-            post = multiview.update(model, x_prior, sigma_prior, E, theta, valid)
+            post = estimating.update(model, x_prior, sigma_prior, E, theta, valid)
             views = views + post["fused"]
-            confident = multiview.is_confident(model, post["sigma"], views, post["consistent"], confident_std, weights)
+            confident = estimating.is_confident(model, post["sigma"], views, post["consistent"], confident_std, weights)
             law = np.zeros(count)
-            if estimating:  # EstimatingController: the estimate once confident, the paper's law before
+            if estimating_law:  # EstimatingController: the estimate once confident, the paper's law before
                 move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
                 law = np.where(confident, 1.0, 0.0)
         if active_policy:  # ActiveCameraPolicy: the most informative next view
-            step, _ = multiview.choose_camera_step(
+            step, _ = estimating.choose_camera_step(
                 model, post["x"], post["sigma"], move, theta, camera.step, active_direction, weights
             )
             active_direction = np.where(step != 0.0, np.sign(step), active_direction)
@@ -235,7 +241,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
             for key, value in values:
                 trajectory[key].append(np.array(value, copy=True))
         if scenario.uses_estimator:  # the estimator's update: the prior of image j + 1
-            x_prior, sigma_prior = multiview.predict(model, post["x"], post["sigma"], move)
+            x_prior, sigma_prior = estimating.predict(model, post["x"], post["sigma"], move)
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
         memory = remember(memory, E, theta, move, valid, step)

@@ -10,7 +10,7 @@ from tqdm import tqdm
 from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
-from partial_servo.analysis.estimating import fewest_looks_study
+from partial_servo.analysis.estimating import estimating_study
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.numpy_loop import twin_tasks
 from partial_servo.analysis.theorem1 import theorem1_report
@@ -223,7 +223,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
             ``compare_cycle``, with its ``task`` name) to be drawn beside this one's.
 
     For a fewest-looks scenario (the estimating controller or the active policy) ``result``
-    also holds ``fewest_looks`` (:func:`partial_servo.analysis.estimating.fewest_looks_study`:
+    also holds ``fewest_looks`` (:func:`partial_servo.analysis.estimating.estimating_study`:
     the linearised loop of the robot's pose and the estimator's state, with the estimating law
     and with the fallback), and the rest of the study is that of its fallback, the paper's
     controller with the paper's policy.
@@ -245,17 +245,17 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
                 f"'theorem1' entry) and trajectory.csv each step's block margin"
             )
-    fewest_looks = None
+    estimating = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
         # the paper's study of its fallback, the paper's controller and policy.
-        fewest_looks = fewest_looks_study(scenario)
+        estimating = estimating_study(scenario)
         scenario = variant(scenario, {"controller.name": "jacobian", "policy.name": seed_policy(scenario.task)})
     pose = np.zeros(scenario.task.maths.pose_size) if pose is None else np.asarray(pose, dtype=float)
     theta = scenario.camera.theta0 if theta is None else float(theta)
     result = operating_point_analysis(scenario, pose, theta)
-    if fewest_looks is not None:
-        result["fewest_looks"] = fewest_looks
+    if estimating is not None:
+        result["fewest_looks"] = estimating  # the key of analysis.json, kept
     result["full_diagram"] = full_diagram_check(scenario, theta)
     result["theorem1_default_run"] = run_theorem1(scenario)
     result["cycle"] = cycle_study(

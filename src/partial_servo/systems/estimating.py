@@ -20,7 +20,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.maths import estimating as multiview
+from partial_servo.maths import estimating
 from partial_servo.maths.scalar import values_of
 
 # The estimating controller's two laws, as logged.
@@ -74,7 +74,7 @@ def MultiViewEstimator_(T):
             self._valid = self.DeclareVectorInputPort("valid", 1)
             self._theta = self.DeclareVectorInputPort("theta", 1)
             self._move = self.DeclareVectorInputPort("move", p)
-            x0, sigma0 = multiview.initial_belief(model, 1)
+            x0, sigma0 = estimating.initial_belief(model, 1)
             self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0]]))
             image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
             self._posterior = self.DeclareCacheEntry(
@@ -117,7 +117,7 @@ def MultiViewEstimator_(T):
             x, sigma, views = self._unpack(context)
             views = float(values_of(views))
             valid = values_of(self._valid.Eval(context))[0] > 0.5
-            post = multiview.update(
+            post = estimating.update(
                 self.model,
                 x,
                 sigma,
@@ -127,7 +127,7 @@ def MultiViewEstimator_(T):
             )
             post["views"] = views + float(post["fused"][0])
             post["confident"] = bool(
-                multiview.is_confident(
+                estimating.is_confident(
                     self.model, post["sigma"], [post["views"]], post["consistent"], self.confident_std, self.weights
                 )[0]
             )
@@ -137,7 +137,7 @@ def MultiViewEstimator_(T):
 
         def _update(self, context, discrete_state):
             post = self._posterior.Eval(context)
-            x, sigma = multiview.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
+            x, sigma = estimating.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
             discrete_state.get_mutable_vector().set_value(
                 np.concatenate([x[0], sigma[0].reshape(-1), [0.0 * x[0, 0] + post["views"]]])
             )
@@ -273,7 +273,7 @@ def ActiveCameraPolicy_(T):
 
         def _calc_step(self, context, output):
             n = self.model.size
-            step, _ = multiview.choose_camera_step(
+            step, _ = estimating.choose_camera_step(
                 self.model,
                 values_of(self._state_estimate.Eval(context))[None],
                 values_of(self._covariance.Eval(context)).reshape(1, n, n),

@@ -26,7 +26,7 @@ def scenario(name, controller, policy):
 
 @pytest.mark.parametrize("name", FILES)
 @pytest.mark.parametrize("controller, policy", COMBINATIONS)
-def test_twin_reproduces_the_fewest_looks_diagram_step_by_step(name, controller, policy):
+def test_twin_reproduces_the_estimating_diagram_step_by_step(name, controller, policy):
     chosen = scenario(name, controller, policy)
     assert chosen.uses_estimator and chosen.camera.pixel_noise == 0.0
     record = run(chosen, stop_at_convergence=False)

@@ -7,7 +7,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from conftest import scenario_path
-from partial_servo.analysis.estimating import fewest_looks_study, mean_block, operating_context
+from partial_servo.analysis.estimating import estimating_study, mean_block, operating_context
 from partial_servo.analysis.linearization import one_period_jacobian, one_period_map, stacked_state
 from partial_servo.maths import estimating as mv
 from partial_servo.maths.frames import camera_pose_in_world
@@ -134,7 +134,7 @@ def test_the_active_policy_looks_where_the_least_known_direction_is_seen():
 
 
 @pytest.mark.parametrize("path", [ROD, POINT])
-def test_the_fewest_looks_scenarios_converge_in_a_few_looks(path):
+def test_the_estimating_scenarios_converge_in_a_few_looks(path):
     record = run(load_scenario(path))
     assert record.converged and record.steps <= 5
     assert np.all(np.abs(record.camera_step) <= load_scenario(path).camera.step + 1e-12)
@@ -159,7 +159,7 @@ def test_the_linearised_loop_matches_finite_differences_of_the_diagram():
             / (2 * h)
         )
     np.testing.assert_allclose(A, np.array(columns).T, atol=1e-5)
-    study = fewest_looks_study(scenario)
+    study = estimating_study(scenario)
     # The estimating law removes the known error in one look: the pose modes are zero.
     assert sum(abs(v) < 1e-9 for v in study["estimating"]["eig"]) >= 5
     assert max(abs(v) for v in study["estimating"]["eig"]) <= 1.0 + 1e-9
