@@ -1,10 +1,10 @@
 """The campaign's side of each Dask worker: its set-up (a Dask preload module), and the trial
 processes that keep a worker's memory bounded however many trials it runs.
 
-**Trial processes.** A process that builds one diagram per trial grows by about 1 MB a trial:
-drake 1.51.1 never frees a Python ``LeafSystem`` (Drake issue #22515), and this project's
-``pipeline.build`` grows a process by about 0.87 MB a call on 1.58.0 too (measured; a diagram of
-two plain Python systems grows it by 3 kB there).
+**Trial processes.** A process that builds one diagram per trial grows with every trial: drake
+1.51.1 never frees a Python ``LeafSystem`` (Drake issue #22515), and this project's
+``pipeline.build`` grows a process on 1.58.0 too (measured in docs/PERFORMANCE.md, "Campaign
+memory").
 The trials therefore run not in the worker process but in a child process of it, from a
 :class:`concurrent.futures.ProcessPoolExecutor` that replaces each child after
 ``trials_per_process`` trials (``max_tasks_per_child``): what a child leaks is returned when it
@@ -39,7 +39,7 @@ _logger = logging.getLogger(__name__)
 
 # The name of the executor the trials run in, on every worker (the tasks' annotation).
 TRIAL_EXECUTOR = "partial-servo-trials"
-# Trials per child process: ~0.5 GB of growth on the rod task, ~2 s to start a child.
+# Trials per child process: a child's growth against its start-up (docs/PERFORMANCE.md, "Campaign memory").
 TRIALS_PER_PROCESS = 500
 # The exit status of a worker whose trial process died.
 TRIAL_PROCESS_DIED = 70

@@ -3,9 +3,9 @@
 The systems of the kinematic diagrams (:mod:`partial_servo.systems`) are templated on the
 scalar type. On AutoDiffXd (linearisation, the estimator's Jacobians) they call the general,
 vectorised functions of :mod:`partial_servo.maths.frames`, :mod:`partial_servo.maths.projection`,
-:mod:`partial_servo.maths.jacobians` and :mod:`partial_servo.maths.camera_policies`. Those cost 10 to 130 us
-on a single sample (numpy's per-call overhead: ``np.stack``, ``np.where``, an SVD of a 3 x 5
-matrix), most of a step's time. On float the systems call the kernels below instead: the same
+:mod:`partial_servo.maths.jacobians` and :mod:`partial_servo.maths.camera_policies`. On a single
+sample their cost is numpy's per-call overhead (``np.stack``, ``np.where``, an SVD of a 3 x 5
+matrix), most of a step's time (docs/PERFORMANCE.md). On float the systems call the kernels below instead: the same
 equations, written out for one sample with the ``math`` module, each a few microseconds.
 ``tests/test_float_kernels.py`` checks every kernel against its general twin to round-off, on
 random inputs including the invalid ones (a point behind the camera, an undefined slope).

@@ -18,7 +18,7 @@ from matplotlib.layout_engine import PlaceHolderLayoutEngine
 # The pixel density of every PNG the package writes.
 DPI = 110
 # zlib's fastest level for the PNGs: the same pixels (PNG is lossless), files about 6 % larger,
-# encoding 3-4 times faster (PIL's default level 6 took ~20 ms of a figure's ~100 ms).
+# encoding several times faster (docs/PERFORMANCE.md).
 PNG_COMPRESS_LEVEL = 1
 
 
