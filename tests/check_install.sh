@@ -3,7 +3,7 @@
 # checkout (so no stale build/ folder can leak into it), installed with pip (not editable) into
 # a fresh venv, then every subcommand run from another working folder, so the models come from
 # the installed package data and nothing from the checkout is importable:
-#   --version; simulate on every diagrams/*.yaml (3 steps); sweep; analyse --quick;
+#   --version; simulate on every diagrams/*.yaml (3 steps); sweep; analyse --quick and --basin;
 #   campaign --trials 2 on every diagrams/campaigns/*.yaml; draw to a .dot.
 # PYTHON names the interpreter (default python3). Exits non-zero at the first failure.
 set -euo pipefail
@@ -41,6 +41,8 @@ run sweep "$diagrams/point_2d.yaml" --param controller.lam --values 0.3,0.6 --ou
 need out/sweep/sweep.csv out/sweep/fig4.png out/sweep/manifest.json
 run analyse "$diagrams/rod_3d.yaml" --quick --out out/analysis
 need out/analysis/analysis.json out/analysis/manifest.json
+run analyse "$diagrams/point_2d.yaml" --basin X,Z --grid 60 --check 2 --out out/basin
+need out/basin/basin.png out/basin/basin.csv out/basin/basin.json out/basin/manifest.json
 for path in "$diagrams"/campaigns/*.yaml; do
   name=$(basename "$path" .yaml)
   run campaign "$path" --trials 2 --workers 2 --out "out/campaign_$name"
