@@ -32,6 +32,9 @@ DEFAULT_GRID = 1000  # points per axis: 1,000,000 starts
 MAX_GRID = 4000
 ROUNDOFF = 1e-12  # the perturbation of the round-off check, relative to each span
 DEFAULT_CHECKS = 12  # grid points simulated with the diagram
+# Larger chunks than the twin's default: a chunk drops its converged starts as it goes, and the
+# slow tail's few starts per chunk cost a step's fixed overhead each (docs/PERFORMANCE.md).
+CHUNK_SIZE = 20000
 
 
 @dataclass
@@ -146,11 +149,19 @@ def basin_map(scenario, indices, grid=(DEFAULT_GRID, DEFAULT_GRID), spans=None, 
     steps = scenario.stop.max_steps
     timing = {}
     start = time.perf_counter()
-    result = run_batch(scenario, p0=_starts(scenario, indices, a, b), steps=steps, until_converged=True)
+    result = run_batch(
+        scenario, p0=_starts(scenario, indices, a, b), steps=steps, until_converged=True, chunk_size=CHUNK_SIZE
+    )
     timing["map_s"] = time.perf_counter() - start
     _logger.info("basin: %d starts in %.1f s", a.size * b.size, timing["map_s"])
     start = time.perf_counter()
-    shifted = run_batch(scenario, p0=_starts(scenario, indices, a, b, ROUNDOFF), steps=steps, until_converged=True)
+    shifted = run_batch(
+        scenario,
+        p0=_starts(scenario, indices, a, b, ROUNDOFF),
+        steps=steps,
+        until_converged=True,
+        chunk_size=CHUNK_SIZE,
+    )
     timing["roundoff_check_s"] = time.perf_counter() - start
     looks = result.steps.reshape(b.size, a.size)
     sensitive = shifted.steps.reshape(b.size, a.size) != looks
