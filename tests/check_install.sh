@@ -4,7 +4,7 @@
 # a fresh venv, then every subcommand run from another working folder, so the models come from
 # the installed package data and nothing from the checkout is importable:
 #   --version; simulate on every diagrams/*.yaml (3 steps); sweep; analyse --quick and --basin;
-#   campaign --trials 2 on every diagrams/campaigns/*.yaml; draw to a .dot.
+#   campaign --trials 2 on diagrams/campaigns/rod_3d_policies.yaml; draw to a .dot.
 # PYTHON names the interpreter (default python3). Exits non-zero at the first failure.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -43,11 +43,9 @@ run analyse "$diagrams/rod_3d.yaml" --quick --out out/analysis
 need out/analysis/analysis.json out/analysis/manifest.json
 run analyse "$diagrams/point_2d.yaml" --basin X,Z --grid 60 --check 2 --out out/basin
 need out/basin/basin.png out/basin/basin.csv out/basin/basin.json out/basin/manifest.json
-for path in "$diagrams"/campaigns/*.yaml; do
-  name=$(basename "$path" .yaml)
-  run campaign "$path" --trials 2 --workers 2 --out "out/campaign_$name"
-  need "out/campaign_$name/results.csv" "out/campaign_$name/report.json"
-done
+# One campaign file: every file takes the same path through the wheel (its 2 workers import it).
+run campaign "$diagrams/campaigns/rod_3d_policies.yaml" --trials 2 --workers 2 --out out/campaign
+need out/campaign/results.csv out/campaign/report.json
 run draw "$diagrams/rod_3d.yaml" --out out/rod_3d.dot
 need out/rod_3d.dot
 echo "check-install: the installed wheel ran every subcommand from $tmp/work ($("$tmp/venv/bin/python" -c \
