@@ -156,7 +156,7 @@ def plain_loop_steps_per_second(scenario, steps, repeats):
 def kernel_loop(scenario, steps):
     """The diagram's loop as plain Python on the float kernels (rod task, no pixel noise):
     returns the final pose. The same order as the diagram: image j of pose j, then the move
-    and the camera step, then the memory (kinematic_diagram's docstring)."""
+    and the camera step, then the memory (diagrams/kinematic.py's docstring)."""
     task, camera = scenario.task, scenario.camera
     maths = task.maths
     controller, policy = scenario.controller_parameters(), scenario.policy_parameters()

@@ -1,4 +1,4 @@
-"""Seed eqs. 5-6 (the unobserved component) and the camera policies."""
+"""The paper's eqs. 5-6 (the unobserved component) and the camera policies."""
 
 import numpy as np
 import pytest
@@ -36,7 +36,7 @@ def test_two_images_and_a_known_move_recover_the_unobserved_component(P, move, t
 
 
 def test_general_estimator_reduces_to_seed_eq_6():
-    """Seed eq. 6 with the controller's move dP = -d u_prev (d = lam cX_prev), metres throughout."""
+    """The paper's eq. 6 with the controller's move dP = -d u_prev (d = lam cX_prev), metres throughout."""
     rng = np.random.default_rng(0)
     for _ in range(10):
         P = rng.uniform(-5, 5, 2)

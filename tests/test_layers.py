@@ -87,3 +87,10 @@ def test_every_task_kind_names_importable_callables_below_or_at_its_layer():
         for reference in (kind.diagram, kind.figures, kind.sweep_rows):
             assert callable(resolve(reference)), f"{name}: {reference}"
             layer_of(reference.partition(":")[0][len("partial_servo.") :])  # a module of a known layer
+
+
+def test_the_cells_figure_renders_are_the_figures_own_count():
+    from partial_servo.report.cell_figures import FIGURE_RENDERS
+    from partial_servo.scenario import task_kinds
+
+    assert task_kinds()["InsertionCell"].figure_renders == FIGURE_RENDERS

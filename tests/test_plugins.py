@@ -69,6 +69,33 @@ def test_unknown_names_list_the_registered_ones(plugin):
         load_scenario(ROD, ["policy.name=wander"])
 
 
+def test_a_users_controller_is_refused_where_it_cannot_run(plugin):
+    from partial_servo.analysis import study
+    from partial_servo.analysis.numpy_loop import run_batch
+
+    scenario = load_scenario(ROD, ["controller.name=half_gain"])
+    with pytest.raises(ValueError, match="not in the numpy twin"):
+        run_batch(scenario, steps=3)
+    with pytest.raises(ScenarioError, match="analyse linearises the built-in controllers"):
+        study.analyse(scenario, quick=True, progress=False)
+    stereo = str(ROOT / "diagrams" / "stereo_occluded.yaml")
+    with pytest.raises(ScenarioError, match="one-camera controller"):
+        load_scenario(stereo, ["controller.name=half_gain"])
+
+
+def test_a_users_policy_reads_numpy_arrays_on_the_float_path(plugin):
+    """The float path hands a user's rule arrays, as the twin does (E_now[..., 0] works)."""
+    from partial_servo.pipeline import run
+
+    def first_error_sign(params, task, step_index, has_previous, direction, E_prev, E_now, theta_prev, theta, move):
+        sign = np.where(E_now[..., 0] >= 0.0, 1.0, -1.0)
+        return params.camera_step * sign, sign
+
+    camera_policies.register_policy("first_error_sign", first_error_sign)
+    record = run(load_scenario(ROD, ["policy.name=first_error_sign", "stop.max_steps=5"]))
+    assert np.all(np.abs(record.camera_step[:5]) > 0.0)
+
+
 def test_a_registration_made_in_a_script_is_refused_for_campaigns(plugin):
     def system(scenario, period, offset):
         raise AssertionError("not built")
@@ -83,10 +110,12 @@ def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
     env = _environment()
     command = [sys.executable, "-m", "partial_servo.cli", "-q", "--plugin", "servo_plugin"]
     out = tmp_path / "run"
-    done = subprocess.run(
+    done = subprocess.run(  # --plugin after the subcommand too
         [
-            *command,
+            *command[:4],
             "simulate",
+            "--plugin",
+            "servo_plugin",
             ROD,
             *sum((["--set", item] for item in USER_LOOP), []),
             "--out",
@@ -135,6 +164,18 @@ def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
         text=True,
     )
     assert done.returncode == 2 and "controller.name must be one of jacobian, estimating;" in done.stderr
+    # A plugin that cannot be imported: one line, exit 2.
+    done = subprocess.run(
+        [sys.executable, "-m", "partial_servo.cli", "--plugin", "no_such_plugin", "simulate", ROD],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "partial-servo: error: plugin 'no_such_plugin' could not be imported: "
+        "ModuleNotFoundError: No module named 'no_such_plugin'"
+    )
 
 
 def test_a_plugin_named_by_an_entry_point_is_loaded(tmp_path):

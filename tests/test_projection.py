@@ -27,7 +27,7 @@ def random_rod_pose(rng):
 
 
 def test_weak_rod_error_is_exactly_J_times_P(rng):
-    """Seed eq. 8: under weak perspective E = J P holds exactly, not only to first order."""
+    """The paper's eq. 8: under weak perspective E = J P holds exactly, not only to first order."""
     for _ in range(20):
         q, P = random_rod_pose(rng)
         theta = rng.uniform(-np.pi, np.pi)

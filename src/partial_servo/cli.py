@@ -96,6 +96,7 @@ def _verbosity(parser, top_level):
     )
     parser.add_argument(
         "--plugin",
+        dest="plugin" if top_level else "plugin_after",
         action="append",
         metavar="MODULE",
         help="import this Python module first: it registers its tasks, controllers and camera policies "
@@ -198,12 +199,12 @@ def _parser():
         help="instead, the convergence-basin map over two pose coordinates (e.g. X,Z): looks to converge "
         "from a grid of starts (basin.png, basin.csv, basin.json)",
     )
-    analyse.add_argument("--grid", default="1000", metavar="N|NxM", help="basin: grid points per axis (default 1000)")
+    analyse.add_argument("--grid", metavar="N|NxM", help="basin: grid points per axis (default 1000)")
     analyse.add_argument(
         "--span", metavar="LOW:HIGH,LOW:HIGH", help="basin: the two coordinates' ranges (default +-2 |task.p0|)"
     )
     analyse.add_argument(
-        "--check", type=int, default=12, metavar="N", help="basin: grid points also run with the diagram (default 12)"
+        "--check", type=int, metavar="N", help="basin: grid points also run with the diagram (default 12)"
     )
     campaign = command(
         "campaign",
@@ -352,7 +353,7 @@ def _main(argv):
     previous = _configure_logging(args)
     try:
         try:
-            _load_plugins(args.plugin)
+            _load_plugins(args.plugin + getattr(args, "plugin_after", []))
             status = _commands()[args.command](args)
             return EXIT_OK if status is None else status
         except Exception as error:

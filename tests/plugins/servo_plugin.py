@@ -5,7 +5,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from partial_servo.maths.camera_policies import register_policy
-from partial_servo.scenario.registry import register_controller
+from partial_servo.scenario import register_controller
 
 
 class HalfGainController(LeafSystem):

@@ -1,4 +1,4 @@
-"""Seed Appendix A: the weak-perspective controller on a full-perspective camera.
+"""The paper's Appendix A: the weak-perspective controller on a full-perspective camera.
 
 With the camera of eq. 11 (no axis offset), lower endpoint P = (X, Y, Z), rod direction
 d = (alpha, 1, beta) (absolute), c = cos th, s = sin th, cX = X c + Z s, and

@@ -13,7 +13,9 @@ come with the map:
   error it reads is ~1e-14 m (docs/MATHEMATICS.md, "Round-off decides the paper rule's slow
   tail"): there the count of looks is not a property of the start, and the map says so;
 - **the diagram**: a seeded sample of grid points is simulated with the Drake diagram
-  (:func:`partial_servo.pipeline.run`); its looks are compared with the twin's.
+  (:func:`partial_servo.pipeline.run`); its looks are compared with the twin's (-1: not
+  converged; a start the diagram refuses, not measurable from the camera, counts as -1 with the
+  reason under ``refused``).
 """
 
 import logging
@@ -175,16 +177,15 @@ def basin_map(scenario, indices, grid=(DEFAULT_GRID, DEFAULT_GRID), spans=None, 
             row, column = divmod(int(flat), a.size)
             p0 = list(scenario.task.p0)
             p0[indices[0]], p0[indices[1]] = float(a[column]), float(b[row])
-            record = run(variant(scenario, {"task.p0": p0}, warn=False))
-            samples.append(
-                {
-                    "a": float(a[column]),
-                    "b": float(b[row]),
-                    "twin": int(looks[row, column]),
-                    "diagram": int(record.steps) if record.converged else -1,
-                    "roundoff_sensitive": bool(sensitive[row, column]),
-                }
-            )
+            sample = {"a": float(a[column]), "b": float(b[row]), "twin": int(looks[row, column])}
+            try:
+                record = run(variant(scenario, {"task.p0": p0}, warn=False))
+            except ScenarioError as error:  # a start the camera cannot see: the diagram refuses it
+                sample.update(diagram=-1, refused=" ".join(str(error).split()))
+            else:
+                sample["diagram"] = int(record.steps) if record.converged else -1
+            sample["roundoff_sensitive"] = bool(sensitive[row, column])
+            samples.append(sample)
         timing["diagram_check_s"] = time.perf_counter() - start
     labels = scenario.task.maths.pose_labels
     return Basin(

@@ -213,7 +213,7 @@ def _zero_where_not_valid(columns, valid, w):
 
 
 def rod_image_error_columns(c, s, q, direction, constants, noise=None, work=None):
-    """Seed eq. 8's E of the rod task on columns (module docstring).
+    """The paper's eq. 8's E of the rod task on columns (module docstring).
 
     Args:
         c, s: (n,) cos and sin of the camera angle.
@@ -285,7 +285,7 @@ def rod_image_error_columns(c, s, q, direction, constants, noise=None, work=None
 
 
 def point_image_error_columns(c, s, q, constants, noise=None, work=None):
-    """Seed eq. 3's E = ix(P) - ix(P_d) (+ noise) of the point task on columns.
+    """The paper's eq. 3's E = ix(P) - ix(P_d) (+ noise) of the point task on columns.
 
     Args:
         c, s: (n,) cos and sin of the camera angle; q: the two (n,) columns (X, Z).
@@ -316,7 +316,7 @@ def point_image_error_columns(c, s, q, constants, noise=None, work=None):
 
 
 def controller_move_columns(gains, E, c, s, work=None):
-    """Seed eq. 2, dP = -lam pinv(J_weak(theta; k)) E, in closed form (module docstring).
+    """The paper's eq. 2, dP = -lam pinv(J_weak(theta; k)) E, in closed form (module docstring).
 
     Args:
         gains: :func:`row_gains`; E: the error_size (n,) columns; c, s: (n,) cos, sin of theta.
@@ -369,7 +369,7 @@ def camera_step_columns(constants, j, view, E, valid, c, s, work=None):
     observed_now = np.multiply(E[subtask.error_row], scale, out=w.observed_now)
     first, second = subtask.pose_indices
     move_first, move_second = view.move_since[first], view.move_since[second]
-    # Seed eq. 5 (estimation.estimate_unobserved): cZ at this image from the last valid one. The
+    # The paper's eq. 5 (estimation.estimate_unobserved): cZ at this image from the last valid one. The
     # turn D = theta - theta_prev enters by sin D = s c' - c s' and cos D = c c' + s s' (c', s' of
     # theta_prev): a few ulps from sin and cos of the rounded difference, and half the cost.
     sin_turn = np.multiply(s, view.cos_prev, out=w.sin_turn)

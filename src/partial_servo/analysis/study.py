@@ -20,6 +20,7 @@ from partial_servo.maths.jacobians import pinv
 from partial_servo.maths.tasks import ROD_3D
 from partial_servo.pipeline import controller_jacobians, run
 from partial_servo.scenario import ScenarioError, variant
+from partial_servo.scenario.registry import controllers
 
 # The tasks the study covers: one turntable camera and the kinematic robot (the fixed-camera
 # diagram that is linearised exists for these only).
@@ -31,7 +32,7 @@ def cycle_policies(task):
     return tuple(name for name in POLICIES if name != "time_sharing" or len(task.maths.subtasks) > 1)
 
 
-def seed_policy(task):
+def paper_policy(task):
     """The paper's camera policy of the task: time sharing with subtasks, the paper's rule without."""
     return "time_sharing" if len(task.maths.subtasks) > 1 else "paper"
 
@@ -245,12 +246,17 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
                 f"'theorem1' entry) and trajectory.csv each step's block margin"
             )
+        if item is not None and controllers()[item.controller.name].system is not None:
+            raise ScenarioError(
+                f"analyse linearises the built-in controllers (jacobian, estimating), not controller.name: "
+                f"{item.controller.name!r} (a user's Drake system); simulate runs it"
+            )
     estimating = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
         # the paper's study of its fallback, the paper's controller and policy.
         estimating = estimating_study(scenario)
-        scenario = variant(scenario, {"controller.name": "jacobian", "policy.name": seed_policy(scenario.task)})
+        scenario = variant(scenario, {"controller.name": "jacobian", "policy.name": paper_policy(scenario.task)})
     pose = np.zeros(scenario.task.maths.pose_size) if pose is None else np.asarray(pose, dtype=float)
     theta = scenario.camera.theta0 if theta is None else float(theta)
     result = operating_point_analysis(scenario, pose, theta)

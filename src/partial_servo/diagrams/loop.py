@@ -26,7 +26,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import TriggerType
 from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutput, RandomSource
 
-from partial_servo.scenario import registry
+from partial_servo.scenario import ScenarioError, registry
 from partial_servo.systems import CameraPolicy, JacobianController
 
 # What the kinematic diagrams log of the estimator (the cell logs fewer: cell.diagram).
@@ -128,7 +128,7 @@ def _connect_inputs(builder, system, sources):
         port = system.get_input_port(index)
         name = port.get_name()
         if name not in sources:
-            raise ValueError(
+            raise ScenarioError(
                 f"{system.get_name()}'s input {name!r} has no source in the look-and-move loop "
                 f"(it offers {', '.join(sorted(sources))})"
             )

@@ -35,6 +35,8 @@ are tuples of floats (the systems copy them into their ports).
 
 import math
 
+import numpy as np
+
 from partial_servo.maths.camera_policies import camera_step as general_camera_step
 from partial_servo.maths.camera_policies import user_rule
 from partial_servo.maths.estimation import MIN_SIN_CAMERA_TURN
@@ -208,11 +210,11 @@ def camera_step(
             step_index,
             has_previous,
             previous_direction,
-            E_prev,
-            E_now,
+            np.asarray(E_prev, dtype=float),
+            np.asarray(E_now, dtype=float),
             theta_prev,
             theta_now,
-            move_since_prev,
+            np.asarray(move_since_prev, dtype=float),
         )
         return float(step), float(direction)
     if params.name == "static":

@@ -28,13 +28,13 @@ DEFAULT_RANK_TOLERANCE = 1e-9
 
 
 def weak_jacobian_2d(theta, k):
-    """Seed eq. 3. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 1, 2)."""
+    """The paper's eq. 3. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 1, 2)."""
     row = np.stack([k * np.cos(theta), k * np.sin(theta)], axis=-1)
     return row[..., None, :]
 
 
 def weak_jacobian_3d(theta, k):
-    """Seed eq. 8. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 3, 5)."""
+    """The paper's eq. 8. Args: theta (...) [rad], k = f/r [px/m]. Returns (..., 3, 5)."""
     c, s = np.cos(theta), np.sin(theta)
     zero = 0.0 * c
     rows = [
@@ -124,7 +124,7 @@ def _batched_pinv_wide(J, rank_tolerance):
 
 
 def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
-    """Seed eq. 2: the look-and-move step dP = -lam pinv(J) E.
+    """The paper's eq. 2: the look-and-move step dP = -lam pinv(J) E.
 
     Args:
         J: (..., m, n) Jacobian; E: (..., m) image error; lam: gain in (0, 2).

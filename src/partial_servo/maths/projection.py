@@ -86,7 +86,7 @@ def pipe_points(alpha_d, beta_d, pipe_length):
 
 
 def image_slope(lower_image, upper_image):
-    """Seed eq. 7: slope (ix - ix0) / (iy - iy0) of a segment from its endpoints' images (..., 2)."""
+    """The paper's eq. 7: slope (ix - ix0) / (iy - iy0) of a segment from its endpoints' images (..., 2)."""
     return (lower_image[..., 0] - upper_image[..., 0]) / (lower_image[..., 1] - upper_image[..., 1])
 
 

@@ -48,7 +48,7 @@ def render_views(record, steps):
 
 
 def plot_views(views, scenario):
-    """Seed Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal;
+    """The paper's Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal;
     image axes in pixels (u right, v down). A legend only where something was drawn."""
     task = scenario.task
     fig, axes = subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
@@ -99,7 +99,7 @@ def plot_views(views, scenario):
 
 
 def plot_trajectory(record):
-    """Seed Fig. 10: (a) the rod tip in the arm's base frame, (c) the camera angle."""
+    """The paper's Fig. 10: (a) the rod tip in the arm's base frame, (c) the camera angle."""
     fig = new_figure(figsize=(11.0, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     tip = record.extra["tip_B"] * 1000.0
@@ -117,7 +117,7 @@ def plot_trajectory(record):
 
 
 def plot_image_errors(record):
-    """Seed Fig. 11: ix, iy, i_alpha against step, the insertion's start marked, and every
+    """The paper's Fig. 11: ix, iy, i_alpha against step, the insertion's start marked, and every
     step j whose incoming move (the one that led to image j) touched (the rod or the arm in
     contact: ``contact_force_n`` > 0) shaded,
     with the largest contact force and whether the rod jammed in the title."""

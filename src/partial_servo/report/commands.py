@@ -37,6 +37,8 @@ def analyse(args):
     if args.basin is not None:
         _basin(args)
         return
+    if args.grid is not None or args.span is not None or args.check is not None:
+        raise ScenarioError("--grid, --span and --check go with --basin A,B")
     scenario = load_scenario(args.scenario, args.overrides)
     pose = study.parse_pose(args.pose, scenario.task) if args.pose else None
     compare = load_scenario(args.compare) if args.compare else None
@@ -68,14 +70,15 @@ def _basin(args):
 
     if args.pose or args.compare or args.quick:
         raise ScenarioError("--basin maps the starts itself: give no --pose, --compare or --quick")
-    if not 0 <= args.check <= 1000:
-        raise ScenarioError(f"--check must lie in [0, 1000]; got {args.check}")
-    grid = basin.parse_grid(args.grid)
+    checks = basin.DEFAULT_CHECKS if args.check is None else args.check
+    if not 0 <= checks <= 1000:
+        raise ScenarioError(f"--check must lie in [0, 1000]; got {checks}")
+    grid = basin.parse_grid(args.grid or str(basin.DEFAULT_GRID))
     spans = basin.parse_span(args.span) if args.span else None
     overrides = list(args.overrides) + ([f"camera.theta0={args.theta!r}"] if args.theta is not None else [])
     scenario = load_scenario(args.scenario, overrides)
     indices = basin.parse_coordinates(args.basin, scenario.task)
-    result = basin.basin_map(scenario, indices, grid, spans, checks=args.check)
+    result = basin.basin_map(scenario, indices, grid, spans, checks=checks)
     summary = result.summary()
     _logger.info(
         "basin %s: %d starts, %.1f %% converged, looks median %s, max %s; round-off decides %.2f %%; "

@@ -150,7 +150,7 @@ def point_feature_figures(record):
 
 
 def plot_point_feature_rows(records, row_label):
-    """Seed Fig. 5 for IBVS runs: one row per run: |E| (log), the camera velocity, the
+    """The paper's Fig. 5 for IBVS runs: one row per run: |E| (log), the camera velocity, the
     feature trajectories in the image [px]."""
     fig, axes = subplots(len(records), 3, figsize=(12.0, 2.9 * len(records)), squeeze=False)
     for row, record in zip(axes, records):

@@ -305,7 +305,7 @@ def plot_estimate(record):
 
 
 def plot_sweep(param, values, steps, travel, converged, max_steps):
-    """Seed Fig. 4: (a) travel and (b) number of steps against the swept parameter."""
+    """The paper's Fig. 4: (a) travel and (b) number of steps against the swept parameter."""
     values, steps, travel = np.asarray(values), np.asarray(steps, dtype=float), np.asarray(travel)
     converged = np.asarray(converged, dtype=bool)
     fig, (ax_travel, ax_steps) = subplots(1, 2, figsize=(10.0, 3.8))
@@ -340,7 +340,7 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
 
 
 def plot_rows(records, row_label):
-    """Seed Fig. 5: one row per run: image error, camera angle, path."""
+    """The paper's Fig. 5: one row per run: image error, camera angle, path."""
     fig, axes = subplots(len(records), 3, figsize=(11.0, 2.7 * len(records)), squeeze=False)
     for row, record in zip(axes, records):
         plot_image_error(record, ax=row[0])

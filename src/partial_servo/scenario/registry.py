@@ -143,7 +143,7 @@ _CONTROLLERS = {
 }
 _PLUGINS = []  # module names imported as plugins, in order
 _LISTENERS = []
-_state = {"loaded": False, "loading": False}
+_state = {"builtin": False, "loaded": False, "loading": False}
 
 
 def on_task_change(listener):
@@ -176,20 +176,31 @@ def register_controller(name, system, estimating=False, description=""):
     return kind
 
 
+def load_builtin_tasks():
+    """Import the package's task modules (each registers its kind); one that cannot be imported
+    is left out (logged). Called when the scenario package is imported."""
+    if _state["builtin"]:
+        return
+    _state["builtin"] = True
+    for module in BUILTIN_TASK_MODULES:
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            _logger.info("task module %s left out: %s", module, error)
+
+
 def _ensure_loaded():
+    """The built-in kinds, then (on first use, once the package is imported: a plugin may import
+    any of it) the configured plugins; a plugin that fails is reported each time until it loads."""
+    load_builtin_tasks()
     if _state["loaded"] or _state["loading"]:
         return
     _state["loading"] = True
     try:
-        for module in BUILTIN_TASK_MODULES:
-            try:
-                importlib.import_module(module)
-            except ImportError as error:
-                _logger.info("task module %s left out: %s", module, error)
         load_plugins(_configured_plugins())
+        _state["loaded"] = True
     finally:
         _state["loading"] = False
-        _state["loaded"] = True
 
 
 def _configured_plugins():
@@ -201,15 +212,18 @@ def _configured_plugins():
 
 def load_plugins(modules):
     """Import each plugin module (it registers its tasks, controllers and policies); a module
-    that cannot be imported is a :class:`ScenarioError` naming it."""
+    that cannot be imported, or raises while it registers, is a :class:`ScenarioError` naming it.
+    An entry point's ``module:attribute`` imports the module (the attribute is not used)."""
     for module in modules:
         module = module.partition(":")[0]
         if module in _PLUGINS:
             continue
         try:
             importlib.import_module(module)
-        except ImportError as error:
-            raise ScenarioError(f"plugin {module!r} could not be imported: {error}") from None
+        except Exception as error:  # a plugin's own error too (a bad registration, a syntax error)
+            raise ScenarioError(
+                f"plugin {module!r} could not be imported: {type(error).__name__}: {' '.join(str(error).split())}"
+            ) from None
         _PLUGINS.append(module)
     return list(_PLUGINS)
 
@@ -242,6 +256,11 @@ def loaded_plugins():
             "(--plugin MODULE, PARTIAL_SERVO_PLUGINS, or an entry point)"
         )
     return modules
+
+
+def registered_tasks():
+    """{tag name: TaskKind} registered so far (no plugin is loaded: the scenario's union)."""
+    return dict(_TASKS)
 
 
 def task_kinds():

@@ -160,7 +160,8 @@ class Scenario:
 def _set_task_union():
     """Type the ``task`` field as the union of the registered kinds (``yaml_load_typed`` reads
     it to match the task's tag)."""
-    blocks = tuple(kind.block for kind in registry.task_kinds().values())
+    registry.load_builtin_tasks()
+    blocks = tuple(kind.block for kind in registry.registered_tasks().values())
     union = functools.reduce(operator.or_, blocks) if blocks else object
     Scenario.__annotations__["task"] = union
     Scenario.__dataclass_fields__["task"].type = union

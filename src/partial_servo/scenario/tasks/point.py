@@ -52,6 +52,8 @@ class PointTask:
         (q, X_WC, noise) -> (E tuple, valid)."""
         from partial_servo.maths import float_kernels
 
+        if type(self).image_error is not PointTask.image_error:  # a subclass measures its own way
+            return None
         return lambda q, X_WC, noise: float_kernels.point_image_error(
             q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise
         )

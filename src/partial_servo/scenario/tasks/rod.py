@@ -91,6 +91,8 @@ class RodGeometry:
         (q, X_WC, noise) -> (E tuple, valid)."""
         from partial_servo.maths import float_kernels
 
+        if type(self).image_error is not RodGeometry.image_error:  # a subclass measures its own way
+            return None
         geometry = (self.alpha_d, self.beta_d, self.rod_length, self.pipe_length)
         return lambda q, X_WC, noise: float_kernels.rod_image_error(
             q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise

@@ -9,6 +9,7 @@ import numpy as np
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE, numerical_rank
 from partial_servo.scenario.checks import check_initial_view, finite_list, require
 from partial_servo.scenario.registry import TaskKind, register_task
+from partial_servo.scenario.registry import controllers as registry_controllers
 from partial_servo.scenario.tasks.rod import RodGeometry
 
 _logger = logging.getLogger("partial_servo.scenario")
@@ -111,6 +112,11 @@ def check_stereo(scenario, check_gain, warn):
     """The stereo pair's checks across blocks: the start in view of every camera; with ``warn``,
     fixed cameras whose views never span the pose space (Theorem 1: :meth:`StereoRods.spanning_problem`)."""
     check_initial_view(scenario)
+    require(
+        registry_controllers()[scenario.controller.name].system is None,
+        f"controller.name: {scenario.controller.name!r} is a user's one-camera controller; the stereo pair runs "
+        "the paper's controller on the rows of every available view (controller.name: jacobian)",
+    )
     if warn:
         problem = scenario.task.spanning_problem(
             scenario.calibration.believed_scale(scenario.camera), scenario.controller.rank_tolerance
