@@ -16,7 +16,7 @@ DRAKE ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-oldest lint format bench clean chromium pictures check-install notebooks
+.PHONY: demo test test-oldest venv venv-oldest lint format bench clean chromium pictures check-install notebooks
 
 $(STAMP): pyproject.toml setup.py
 	@test -n "$(PYTHON)" || { echo "make: no Python 3.11 to 3.13 found (set PYTHON=...)"; exit 2; }
@@ -48,8 +48,14 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 # The suite on the oldest supported pair: Python 3.11 and drake 1.51.1, in .venv-oldest.
+OLDEST := VENV=.venv-oldest PYTHON=python3.11 DRAKE=drake==1.51.1
 test-oldest:
-	$(MAKE) test VENV=.venv-oldest PYTHON=python3.11 DRAKE=drake==1.51.1
+	$(MAKE) test $(OLDEST)
+
+# The venvs alone (CI makes them one after the other, then runs the two suites side by side).
+venv: $(STAMP)
+venv-oldest:
+	$(MAKE) .venv-oldest/.installed $(OLDEST)
 
 # ruff: the lint rules and the format of [tool.ruff] in pyproject.toml.
 lint: $(STAMP)

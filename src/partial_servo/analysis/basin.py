@@ -14,8 +14,9 @@ come with the map:
   tail"): there the count of looks is not a property of the start, and the map says so;
 - **the diagram**: a seeded sample of grid points is simulated with the Drake diagram
   (:func:`partial_servo.pipeline.run`); its looks are compared with the twin's (-1: not
-  converged; a start the diagram refuses, not measurable from the camera, counts as -1 with the
-  reason under ``refused``).
+  converged). A start the diagram refuses (not measurable from ``camera.theta0``: the scenario's
+  check; the twin runs it, its camera turning until it sees the object) is recorded with the
+  reason under ``refused`` and not compared.
 """
 
 import logging
@@ -60,7 +61,8 @@ class Basin:
         """The map in numbers (basin.json)."""
         converged = self.looks >= 0
         looks = self.looks[converged]
-        agree = sum(check["twin"] == check["diagram"] for check in self.checks)
+        ran = [check for check in self.checks if "refused" not in check]
+        agree = sum(check["twin"] == check["diagram"] for check in ran)
         return {
             "coordinates": list(self.coordinates),
             "span": [[float(self.a[0]), float(self.a[-1])], [float(self.b[0]), float(self.b[-1])]],
@@ -75,7 +77,13 @@ class Basin:
             "looks_max": int(looks.max()) if looks.size else None,
             "roundoff_perturbation": ROUNDOFF,
             "roundoff_sensitive_fraction": float(self.sensitive.mean()),
-            "diagram_check": {"points": len(self.checks), "agree": int(agree), "samples": self.checks},
+            "diagram_check": {
+                "points": len(self.checks),
+                "ran": len(ran),
+                "agree": int(agree),
+                "refused": len(self.checks) - len(ran),
+                "samples": self.checks,
+            },
             "timing": self.timing,
         }
 

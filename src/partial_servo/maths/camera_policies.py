@@ -223,12 +223,12 @@ def remember(memory, E_now, theta_now, move, valid, step):
         step's image error, camera angle and commanded move; valid (...): whether the image was
         measurable; step (...): the camera step taken [rad].
     """
-    if np.ndim(valid) == 0:
+    if isinstance(valid, (bool, np.bool_)):
         if valid:
             stored = (E_now, theta_now, move, True)
         else:
             stored = (memory.E_prev, memory.theta_prev, np.add(memory.move_since, move), memory.has_previous)
-        direction = np.sign(step) if step != 0.0 else memory.direction
+        direction = (1.0 if step > 0.0 else -1.0) if step != 0.0 else memory.direction
     else:
         valid = np.asarray(valid, dtype=bool)
         stored = (

@@ -30,7 +30,8 @@ def basin_figure(basin):
     fig = new_figure(figsize=(7.4, 6.0))
     ax = fig.add_subplot(1, 1, 1)
     looks = np.where(basin.looks >= 0, basin.looks, np.nan).astype(float)
-    extent = (basin.a[0], basin.a[-1], basin.b[0], basin.b[-1])
+    half_a, half_b = 0.5 * (basin.a[1] - basin.a[0]), 0.5 * (basin.b[1] - basin.b[0])  # cells centred on the starts
+    extent = (basin.a[0] - half_a, basin.a[-1] + half_a, basin.b[0] - half_b, basin.b[-1] + half_b)
     cmap = colormaps["viridis"].with_extremes(bad="0.65")
     image = ax.imshow(looks, origin="lower", extent=extent, aspect="auto", cmap=cmap, interpolation="nearest")
     fig.colorbar(image, ax=ax, label="looks to converge")
@@ -40,15 +41,10 @@ def basin_figure(basin):
         ax.plot(basin.a[::stride][columns], basin.b[::stride][rows], ".", color="k", markersize=1.5)
     for check in basin.checks:
         agree = check["twin"] == check["diagram"]
-        ax.plot(
-            check["a"],
-            check["b"],
-            "o" if agree else "x",
-            color="w" if agree else "r",
-            markersize=7,
-            mew=1.5,
-            mfc="none",
-        )
+        style = {"marker": "o" if agree else "x", "color": "w" if agree else "r"}
+        if "refused" in check:
+            style = {"marker": "^", "color": "0.85"}
+        ax.plot(check["a"], check["b"], linestyle="none", markersize=7, mew=1.5, mfc="none", **style)
     ax.set_xlabel(_label(basin.coordinates[0]))
     ax.set_ylabel(_label(basin.coordinates[1]))
     summary = basin.summary()
@@ -58,10 +54,13 @@ def basin_figure(basin):
         f"within {basin.steps})",
         fontsize=9,
     )
-    agree = summary["diagram_check"]["agree"]
+    check = summary["diagram_check"]
+    refused = (
+        f"; triangles: {check['refused']} the diagram refuses (not measurable at theta0)" if check["refused"] else ""
+    )
     notes = [
         "grey: not converged within the looks allowed",
-        f"circles / crosses: the Drake diagram agrees / differs ({agree} of {len(basin.checks)} agree)",
+        f"circles / crosses: the Drake diagram agrees / differs ({check['agree']} of {check['ran']} agree){refused}",
     ]
     fraction = summary["roundoff_sensitive_fraction"]
     if fraction > 0.0:

@@ -90,7 +90,7 @@ def _basin(args):
         summary["looks_max"],
         100 * summary["roundoff_sensitive_fraction"],
         summary["diagram_check"]["agree"],
-        summary["diagram_check"]["points"],
+        summary["diagram_check"]["ran"],
     )
     if args.out:
         from partial_servo.report.basin import write_basin

@@ -61,6 +61,8 @@ def CameraPolicy_(T):
             m, p = task.error_size, task.pose_size
             start = fields.index("move_since_" + task.pose_labels[0])
             self._E_prev, self._move_since = slice(0, m), slice(start, start + p)
+            # The scalar fields' indices, for the float path (it reads the state as a list).
+            self._at = {name: fields.index(name) for name in ("theta_prev", "step_index", "direction", "has_previous")}
             initial = self.State.Zero()
             initial.direction = params.first_direction
             self._image_error = self.DeclareVectorInputPort("image_error", m)
@@ -72,7 +74,9 @@ def CameraPolicy_(T):
             self._camera_step = self.DeclareVectorOutputPort(
                 "camera_step", 1, self._calc_step_float if lean else self._calc_step
             )
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                self.period, self.offset, self._update_float if lean else self._update
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.task, other.period, other.offset, converter=converter)
@@ -111,10 +115,52 @@ def CameraPolicy_(T):
             theta_now = values_of(self._theta.Eval(context))[0]
             output.set_value(np.array([self._step(context, camera_step, E_now, theta_now)]))
 
+        def _float_memory(self, x):
+            """The :class:`PolicyMemory` of the state as a list x (the float path: no arrays)."""
+            at = self._at
+            return PolicyMemory(
+                E_prev=x[self._E_prev],
+                theta_prev=x[at["theta_prev"]],
+                move_since=x[self._move_since],
+                step_index=x[at["step_index"]],
+                direction=x[at["direction"]],
+                has_previous=x[at["has_previous"]] > 0.5,
+            )
+
         def _calc_step_float(self, context, output):
-            # The same rule on one float sample (float_kernels.camera_step).
-            E_now, theta_now = self._image_error.Eval(context).tolist(), self._theta.Eval(context)[0]
-            output.SetAtIndex(0, self._step(context, float_kernels.camera_step, E_now, theta_now))
+            # The same rule on one float sample (float_kernels.camera_step), kept lean: it runs
+            # every look of every kinematic run.
+            memory = self._float_memory(context.get_discrete_state_vector().get_value().tolist())
+            step, _ = float_kernels.camera_step(
+                self.params,
+                self.task,
+                int(round(memory.step_index)),
+                memory.has_previous and self._valid.Eval(context)[0] > 0.5,
+                memory.direction,
+                memory.E_prev,
+                self._image_error.Eval(context).tolist(),
+                memory.theta_prev,
+                self._theta.Eval(context)[0],
+                memory.move_since,
+            )
+            output.SetAtIndex(0, step)
+
+        def _update_float(self, context, discrete_state):
+            # remember() on one float sample, the state as a list.
+            x = context.get_discrete_state_vector().get_value().tolist()
+            memory = remember(
+                self._float_memory(x),
+                self._image_error.Eval(context).tolist(),
+                self._theta.Eval(context)[0],
+                self._move.Eval(context).tolist(),
+                self._valid.Eval(context)[0] > 0.5,
+                self._camera_step.Eval(context)[0],
+            )
+            at = self._at
+            x[self._E_prev], x[self._move_since] = list(memory.E_prev), list(memory.move_since)
+            x[at["theta_prev"]], x[at["step_index"]] = memory.theta_prev, memory.step_index
+            x[at["direction"]], x[at["has_previous"]] = float(memory.direction), 1.0 if memory.has_previous else 0.0
+            discrete_state.get_mutable_vector().set_value(x)
 
         def _update(self, context, discrete_state):
             # The step is the (cached) output; remember() is the one memory update (the twins'
