@@ -266,3 +266,21 @@ def test_a_static_camera_is_allowed_but_warned_about(caplog):
         scenario = load_scenario(scenario_path("point_2d.yaml"), ["policy.name=static"])
     assert scenario.policy.name == "static"
     assert "cannot converge" in caplog.text
+
+
+def test_a_list_given_as_comma_text_is_named_as_a_list():
+    with pytest.raises(ScenarioError, match=r"task.p0 is a list: write it in brackets, task.p0=\[0.1,0.2,0.1,0,0\]"):
+        load_scenario(scenario_path("rod_3d.yaml"), ["task.p0=0.1,0.2,0.1,0,0"])
+
+
+def test_a_misspelt_task_tag_is_named_with_the_closest_tag(tmp_path):
+    path = tmp_path / "misspelt.yaml"
+    path.write_text("task: !Rodtask {}\n")
+    with pytest.raises(ScenarioError, match=r"'!Rodtask' is not one \(did you mean '!RodTask'\?\)"):
+        load_scenario(str(path))
+
+
+def test_a_campaign_file_given_as_a_scenario_says_to_run_campaign():
+    path = os.path.join(DIAGRAMS, "campaigns", "rod_3d_policies.yaml")
+    with pytest.raises(ScenarioError, match="this is a campaign file .* run it with 'partial-servo campaign"):
+        load_scenario(path)

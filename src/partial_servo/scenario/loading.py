@@ -276,17 +276,33 @@ def _typed_load(data, task_tag, defaults, where):
                 message = f"key {path!r}: {one_line(key_error)}"
                 if value is None:  # yaml_load_typed's own error is a TypeError about NoneType
                     message = f"{path} must be set (got null)"
+                elif isinstance(value, str) and "," in value and "convert string to float" in message:
+                    message = f"{path} is a list: write it in brackets, {path}=[{value}] (got the text {value!r})"
                 break
         raise ScenarioError(f"{where}: {message}") from None
+
+
+CAMPAIGN_KEYS = ("scenario", "distributions")
 
 
 def _task_tag(raw, path):
     task = raw.get("task")
     known = tags()
     tags_text = ", ".join(known)
-    if not isinstance(task, dict) or task.get("_tag") not in known:
+    if task is None and all(key in raw for key in CAMPAIGN_KEYS):
         raise ScenarioError(
-            f"{path}: 'task' must be a tagged mapping, one of {tags_text} "
+            f"{path}: this is a campaign file (scenario, trials, distributions), not a scenario: "
+            f"run it with 'partial-servo campaign {path}'"
+        )
+    if not isinstance(task, dict) or task.get("_tag") not in known:
+        why = ""
+        tag = task.get("_tag") if isinstance(task, dict) else None
+        if tag:
+            close = difflib.get_close_matches(tag.lower(), [name.lower() for name in known], n=1, cutoff=0.6)
+            match = [name for name in known if close and name.lower() == close[0]]
+            why = f"; {tag!r} is not one" + (f" (did you mean {match[0]!r}?)" if match else "")
+        raise ScenarioError(
+            f"{path}: 'task' must be a tagged mapping, one of {tags_text}{why} "
             f"(e.g. 'task: !RodTask {{p0: [0.05, 0.1, -0.06, 0.3, -0.2]}}')"
         )
     return task["_tag"]
