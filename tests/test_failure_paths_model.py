@@ -130,6 +130,19 @@ def test_fig9_with_an_unmeasurable_view_has_pixel_axes_and_no_empty_legend():
     assert ax.get_xlabel() == "u [px]" and ax.get_ylabel() == "v [px]"
 
 
+def test_fig9_says_that_the_insertions_iy_of_20_px_is_its_goal():
+    scenario = load_scenario(scenario_path("rod_insertion.yaml"))
+    task = scenario.task
+    seen = types.SimpleNamespace(
+        rod=None, pipe=None, valid=True, E=np.array([0.09, 20.0, -0.001]), goal=(320.0, 250.0), moving=(320.0, 230.0)
+    )
+    image = np.zeros((task.height, task.width, 3), dtype=np.uint8)
+    fig = plot_views([(0, image, seen, 0), (58, image, seen, 1)], scenario)
+    alignment, insertion = (ax.get_title() for ax in fig.axes)
+    assert "E = [0.09, 20.0, -0.001]" in insertion
+    assert "iy stays one line spacing (20 px) by design" in insertion and "line spacing" not in alignment
+
+
 def test_region_explains_where_the_analysis_is_undefined():
     from partial_servo.report.analysis_figures import plot_region
 

@@ -216,6 +216,18 @@ def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):
     assert np.all(np.abs(record.image_error[-3:, 1] - TASK.line_spacing) < 1.0)
 
 
+def test_fig11_marks_the_insertions_iy_of_one_line_spacing_as_its_goal(insertion):
+    from partial_servo.report.cell_figures import plot_image_errors
+
+    fig = plot_image_errors(insertion)
+    iy = fig.axes[TASK.maths.error_labels.index("iy")]
+    (goal,) = [c for c in iy.collections if "line spacing" in c.get_label()]
+    (segment,) = goal.get_segments()
+    np.testing.assert_allclose(segment, [[insertion.summary["insertion_step"], 20.0], [insertion.step[-1], 20.0]])
+    assert "20 px" in goal.get_label() and "by design" in goal.get_label()
+    assert goal.get_label() in [text.get_text() for text in iy.get_legend().get_texts()]
+
+
 def test_the_one_writer_writes_the_cells_summary_trajectory_and_figures(insertion, tmp_path):
     from partial_servo.report.outputs import write_run
 

@@ -10,9 +10,11 @@ from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_k
 
 _logger = logging.getLogger(__name__)
 
-# The rows of paper Fig. 5: runs at these gains, drawn when the swept key is FIG5_PARAM.
+# The rows of paper Fig. 5 (fig5.png), drawn when the swept key is FIG5_PARAM: at most
+# FIG5_MOST_ROWS of the swept values (the paper's FIG5_LAMBDAS when they were all swept).
 FIG5_PARAM = "controller.lam"
 FIG5_LAMBDAS = (0.95, 0.5, 0.2, 0.05)
+FIG5_MOST_ROWS = 4
 
 
 # The most values one sweep runs (each a simulation); more is refused before any is made.
@@ -105,7 +107,31 @@ def run_sweep(path, param, values, overrides=None, progress=True):
     return records
 
 
+def fig5_rows(values, most=FIG5_MOST_ROWS, preferred=FIG5_LAMBDAS):
+    """The indices of the swept ``values`` that fig5.png draws, one row each, in the sweep's order.
+
+    All of them when there are at most ``most`` distinct values; else the ``preferred`` ones (the
+    paper's lambdas) when every one of them was swept, else ``most`` values spread evenly over the
+    sorted distinct values (the smallest and the largest among them). A value swept twice is drawn
+    once (its first run). Every index points into ``values``: a row is always a run of sweep.csv.
+    """
+    values = [float(value) for value in values]
+    first = {}
+    for index, value in enumerate(values):
+        first.setdefault(value, index)
+    distinct = sorted(first)
+    if len(distinct) <= most:
+        chosen = distinct
+    else:
+        chosen = [next((v for v in distinct if np.isclose(v, p, rtol=0.0, atol=1e-9)), None) for p in preferred]
+        if None in chosen or len(preferred) > most:
+            picks = np.unique(np.round(np.linspace(0, len(distinct) - 1, most)).astype(int))
+            chosen = [distinct[i] for i in picks]
+    return sorted(first[value] for value in chosen)
+
+
 def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS):
-    """The runs of paper Fig. 5: one per lambda (``controller.lam``)."""
+    """New runs at the paper's Fig. 5 gains: one per lambda (``controller.lam``). ``sweep``
+    draws fig5.png from its own runs instead (:func:`fig5_rows`)."""
     _refuse_slow(load_scenario(path, overrides))
     return [run(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"])) for lam in lambdas]

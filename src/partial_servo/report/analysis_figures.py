@@ -2,30 +2,62 @@
 (:mod:`partial_servo.report.canvas`): no pyplot state, no backend chosen."""
 
 import numpy as np
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from partial_servo.report.canvas import subplots
+from partial_servo.maths.camera_policies import POLICIES
+from partial_servo.report.canvas import new_figure, subplots
+
+# One colour per camera policy in every panel and every cycle figure (a policy not named here,
+# a plugin's, takes the next free colour).
+POLICY_COLOURS = {name: f"C{index}" for index, name in enumerate(POLICIES)}
+
+WORST_CASE = "worst case: rho(A_N-1 ... A_0)^(1/N), the slowest direction of the start error"
+ALONG_RUN = "along its own run: (|A_N-1 ... A_0 p0| / |p0|)^(1/N), the scenario's start p0 (task.p0)"
+
+
+def policy_colours(names):
+    """{policy: matplotlib colour}: :data:`POLICY_COLOURS`, then the next free colours in order."""
+    colours = {name: POLICY_COLOURS[name] for name in names if name in POLICY_COLOURS}
+    spare = (f"C{index}" for index in range(len(POLICY_COLOURS), 10 + len(POLICY_COLOURS)))
+    for name in names:
+        if name not in colours:
+            colours[name] = next(spare, "0.3")
+    return colours
 
 
 def plot_cycle_lambda(cycles):
     """Contraction per step of the camera cycle against lam, one panel per task.
 
+    A_j = I - lam M(theta_j) is the one-step map of the pose error, linearised at the goal
+    (weak perspective), at the camera angle theta_j that the policy visits at step j of N =
+    ``cycle["steps"]`` steps from a start near the goal along task.p0. Solid: the worst case
+    rho(A_N-1 ... A_0)^(1/N) (the spectral radius per step: the slowest direction of the start
+    error); dashed: along its own run, (|A_N-1 ... A_0 p0| / |p0|)^(1/N) (the start the
+    adaptive policies chose their angles for). Below 1 the error shrinks. One colour per policy
+    (:func:`policy_colours`) in every panel; one legend under the panels.
+
     Args:
         cycles: {task title: cycle study dict (:func:`partial_servo.analysis.study.cycle_study`)}.
     """
-    fig, axes = subplots(1, len(cycles), figsize=(5.6 * len(cycles), 4.0), squeeze=False)
+    names = list(dict.fromkeys(policy for cycle in cycles.values() for policy in cycle["against_lam"]))
+    names.sort(key=lambda name: POLICIES.index(name) if name in POLICIES else len(POLICIES))
+    colours = policy_colours(names)
+    fig = new_figure(figsize=(max(9.0, 5.6 * len(cycles)), 5.0), layout="constrained")
+    axes = fig.subplots(1, len(cycles), squeeze=False)
     for ax, (task, cycle) in zip(axes[0], cycles.items()):
-        for index, (policy, values) in enumerate(cycle["against_lam"].items()):
-            color = f"C{index}"
-            ax.plot(cycle["lam"], values, ".-", color=color, label=f"{policy}: worst case rho^(1/N)")
+        for policy, values in cycle["against_lam"].items():
+            ax.plot(cycle["lam"], values, ".-", color=colours[policy], label=policy)
             along = cycle.get("decay_along_run_against_lam", {}).get(policy)
             if along is not None:
-                ax.plot(cycle["lam"], along, "--", color=color, linewidth=1.0, label=f"{policy}: along its own run")
+                ax.plot(
+                    cycle["lam"], along, "--", color=colours[policy], linewidth=1.0, label=f"{policy}, along its run"
+                )
         ax.axhline(1.0, color="k", linewidth=0.8)
-        ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8, label="lam = 2")
-        ax.set_xlabel("lam")
-        ax.set_ylabel("contraction per step  rho(prod A)^(1/N)")
-        ax.set_title(f"{task}: camera cycle over {cycle['steps']} steps")
+        ax.axvline(2.0, color="r", linestyle=":", linewidth=0.8)
+        ax.set_xlabel("gain lam")
+        ax.set_ylabel("contraction per step (below 1: the error shrinks)")
+        ax.set_title(f"{task}: N = {cycle['steps']} steps of the camera cycle", fontsize=10)
         values = np.concatenate(
             [
                 np.asarray(v)
@@ -35,19 +67,33 @@ def plot_cycle_lambda(cycles):
         )
         ax.set_ylim(max(0.0, np.nanmin(values) - 0.05), max(1.25, np.nanmax(values) * 1.02))
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6)
-    fig.tight_layout()
+    fig.suptitle(
+        "contraction per step of the pose error near the goal (linearised, weak perspective)\nover the N camera "
+        "angles theta_0 ... theta_N-1 that each policy visits from a start along task.p0",
+        fontsize=10,
+    )
+    handles = [Line2D([], [], color=colours[name], marker=".", label=name) for name in names]
+    handles += [
+        Line2D([], [], color="0.3", marker=".", label=WORST_CASE),
+        Line2D([], [], color="0.3", linestyle="--", linewidth=1.0, label=ALONG_RUN),
+        Line2D([], [], color="r", linestyle=":", linewidth=0.8, label="lam = 2 (the end of the gain range (0, 2))"),
+    ]
+    fig.legend(handles=handles[: len(names)], loc="outside lower left", ncol=2, fontsize=8, title="policy")
+    fig.legend(handles=handles[len(names) :], loc="outside lower right", ncol=1, fontsize=8, title="line")
     return fig
 
 
 def plot_cycle_camera_step(cycle, task):
+    """Worst-case contraction per step (as :func:`plot_cycle_lambda`'s solid lines) against the
+    camera step [rad] at the scenario's lam, one line per policy in its :data:`POLICY_COLOURS`."""
+    colours = policy_colours(list(cycle["against_camera_step"]))
     fig, ax = subplots(figsize=(6.0, 4.0))
     for policy, values in cycle["against_camera_step"].items():
-        ax.plot(cycle["camera_step"], values, ".-", label=policy)
+        ax.plot(cycle["camera_step"], values, ".-", color=colours[policy], label=policy)
     ax.axhline(1.0, color="k", linewidth=0.8)
     ax.set_xlabel("camera step [rad]")
-    ax.set_ylabel("contraction per step")
-    ax.set_title(f"{task}: contraction against the camera step")
+    ax.set_ylabel("contraction per step, worst case")
+    ax.set_title(f"{task}: contraction against the camera step (N = {cycle['steps']})")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -11,10 +11,12 @@ and the median and mean of the paired difference of looks where both converged. 
 every failed run (not converged, crash, NaN) with a one-line reproducer.
 
 Figures: ``looks_cdf.png`` (the empirical distribution of looks per variant),
-``by_parameter.png`` (success rate and median looks per variant against each drawn scalar, in
-equal-count bins), ``failures.png`` (failed runs per variant and kind), drawn on ``Figure``
-objects with their own Agg canvas (:mod:`partial_servo.report.canvas`). Every file is written
-through a temporary sibling renamed into place.
+``by_parameter.png`` (success rate and median looks per variant against each drawn scalar and
+vector component, named by the task's pose labels, seeds left out, in equal-count bins; a grid
+of COLUMNS parameters a row, one colour per variant, one legend), ``failures.png`` (failed runs
+per variant and kind), drawn on ``Figure`` objects with their own Agg canvas
+(:mod:`partial_servo.report.canvas`). Every file is written through a temporary sibling renamed
+into place.
 """
 
 import json
@@ -22,13 +24,17 @@ import math
 import os
 
 import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from partial_servo.campaign.runner import TABLE, read_table
 from partial_servo.files.output_folders import add_to_manifest, staged_file
-from partial_servo.report.canvas import save_png, subplots
+from partial_servo.report.canvas import new_figure, save_png, subplots
 
 Z95 = 1.959963984540054
 BINS = 5
+# Parameters a row of by_parameter.png (each a pair of panels: success rate above, looks below).
+COLUMNS = 3
 
 
 def wilson_interval(successes, trials, z=Z95):
@@ -207,8 +213,31 @@ def _markdown(report):
     return "\n".join(lines) + "\n"
 
 
+# Vector parameters whose components are the task's pose entries (their names: maths.pose_labels).
+POSE_VECTORS = ("task.p0", "task.desired_pose")
+
+
+def _component_names(campaign, path, size):
+    """The names of a drawn vector's ``size`` components: the task's pose labels for
+    :data:`POSE_VECTORS` (``task.p0 X [m]`` ..., the leading ``position_size`` entries in
+    metres), else ``path[i]``."""
+    maths = getattr(getattr(campaign.base, "task", None), "maths", None)
+    if path in POSE_VECTORS and maths is not None and len(maths.pose_labels) == size:
+        return [
+            f"{path} {label}" + (" [m]" if i < maths.position_size else "") for i, label in enumerate(maths.pose_labels)
+        ]
+    return [f"{path}[{i}]" for i in range(size)]
+
+
+def _is_seed(campaign, path):
+    """A seed (``!Seed``, or a path ending in ``.seed``): an integer name of a noise stream,
+    not a parameter to plot results against."""
+    return campaign.distributions[path].kind == "Seed" or path.rsplit(".", 1)[-1] == "seed"
+
+
 def _scalar_columns(campaign, rows):
-    """(label, values) of every drawn scalar and vector component, as floats."""
+    """(label, values) of every drawn scalar and vector component that varies, as floats
+    (seeds left out: :func:`_is_seed`; components named by :func:`_component_names`)."""
 
     def decode(text):
         try:
@@ -218,23 +247,32 @@ def _scalar_columns(campaign, rows):
 
     out = []
     for path in campaign.distributions:
+        if _is_seed(campaign, path):
+            continue
         values = [decode(r[path]) for r in rows]
         if values and all(isinstance(v, list) for v in values) and len({len(v) for v in values}) == 1:
-            for i in range(len(values[0])):
+            names = _component_names(campaign, path, len(values[0]))
+            for i, name in enumerate(names):
                 if all(isinstance(v[i], (int, float)) for v in values):
-                    out.append((f"{path}[{i}]", np.array([v[i] for v in values], float)))
+                    out.append((name, np.array([v[i] for v in values], float)))
         elif values and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
             out.append((path, np.array(values, float)))
     return [(label, v) for label, v in out if np.ptp(v) > 0]
 
 
+def variant_colours(names):
+    """{variant: colour}: the same colour for a variant in every campaign figure."""
+    return {name: f"C{i % 10}" for i, name in enumerate(names)}
+
+
 def plot_looks_cdf(report, rows_by_variant):
+    colours = variant_colours(rows_by_variant)
     fig, ax = subplots(figsize=(6.4, 4.0))
     for name, rows in rows_by_variant.items():
         looks = np.sort([_float(r["looks"]) for r in rows if r["status"] == "ok" and _flag(r["converged"])])
         ran = sum(r["status"] != "refused" for r in rows)
         if looks.size:
-            ax.step(looks, np.arange(1, looks.size + 1) / max(ran, 1), where="post", label=name)
+            ax.step(looks, np.arange(1, looks.size + 1) / max(ran, 1), where="post", color=colours[name], label=name)
     ax.set_xlabel("looks to convergence")
     ax.set_ylabel("fraction of trials converged")
     ax.set_ylim(0.0, 1.02)
@@ -245,40 +283,66 @@ def plot_looks_cdf(report, rows_by_variant):
     return fig
 
 
-def plot_by_parameter(campaign, rows_by_variant):
+def _binned(values, ran):
+    """(bin centres, success rates, median looks) of the runs ``ran`` in BINS equal-count bins of ``values``."""
+    edges = np.quantile(values, np.linspace(0.0, 1.0, BINS + 1))
+    index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1)
+    centres, rates, medians = [], [], []
+    for b in range(BINS):
+        members = [r for r, i in zip(ran, index) if i == b]
+        if not members:
+            continue
+        centres.append(0.5 * (edges[b] + edges[b + 1]))
+        ok = [r for r in members if r["status"] == "ok" and _flag(r["converged"])]
+        rates.append(len(ok) / len(members))
+        medians.append(np.median([_float(r["looks"]) for r in ok]) if ok else np.nan)
+    return centres, rates, medians
+
+
+def plot_by_parameter(campaign, rows_by_variant, columns=COLUMNS):
+    """Success rate (upper panel) and median looks (lower panel) per variant against each
+    drawn parameter (:func:`_scalar_columns`: seeds left out), in BINS equal-count bins; one
+    pair of panels per parameter, ``columns`` pairs a row; one colour per variant in every
+    panel, one legend under the panels."""
     some = next(iter(rows_by_variant.values()))
     parameters = _scalar_columns(campaign, some)
-    count = max(len(parameters), 1)
-    fig, axes = subplots(2, count, figsize=(3.2 * count + 1.0, 5.4), squeeze=False)
-    for column, (label, _) in enumerate(parameters):
+    colours = variant_colours(rows_by_variant)
+    width = max(1, min(columns, len(parameters)))
+    height = max(1, -(-len(parameters) // width))
+    fig = new_figure(figsize=(3.9 * width + 0.6, 3.5 * height + 1.1), layout="constrained")
+    grid = fig.add_gridspec(height, width)
+    if not parameters:
+        ax = fig.add_subplot(grid[0, 0])
+        ax.axis("off")
+        ax.text(0.5, 0.5, "no drawn parameter varies", ha="center", va="center")
+    for slot, (label, _) in enumerate(parameters):
+        pair = grid[slot // width, slot % width].subgridspec(2, 1, hspace=0.0)
+        ax_rate = fig.add_subplot(pair[0])
+        ax_looks = fig.add_subplot(pair[1], sharex=ax_rate)
         for name, rows in rows_by_variant.items():
             ran = [r for r in rows if r["status"] != "refused"]
             values = dict(_scalar_columns(campaign, ran)).get(label)
             if values is None or not ran:
                 continue
-            edges = np.quantile(values, np.linspace(0.0, 1.0, BINS + 1))
-            index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1)
-            centres, rates, medians = [], [], []
-            for b in range(BINS):
-                members = [r for r, i in zip(ran, index) if i == b]
-                if not members:
-                    continue
-                centres.append(0.5 * (edges[b] + edges[b + 1]))
-                ok = [r for r in members if r["status"] == "ok" and _flag(r["converged"])]
-                rates.append(len(ok) / len(members))
-                medians.append(np.median([_float(r["looks"]) for r in ok]) if ok else np.nan)
-            axes[0, column].plot(centres, rates, "o-", markersize=3, label=name)
-            axes[1, column].plot(centres, medians, "o-", markersize=3, label=name)
-        axes[0, column].set_title(label, fontsize=9)
-        axes[0, column].set_ylim(-0.02, 1.02)
-        axes[1, column].set_xlabel(label, fontsize=8)
-        for row in (0, 1):
-            axes[row, column].grid(True, alpha=0.3)
-    axes[0, 0].set_ylabel("success rate")
-    axes[1, 0].set_ylabel("median looks")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"success and looks against each drawn parameter ({BINS} equal-count bins)")
-    fig.tight_layout()
+            centres, rates, medians = _binned(values, ran)
+            ax_rate.plot(centres, rates, "o-", markersize=3, color=colours[name], label=name)
+            ax_looks.plot(centres, medians, "o-", markersize=3, color=colours[name], label=name)
+        ax_rate.set_title(label, fontsize=9)
+        ax_rate.set_ylim(-0.05, 1.05)
+        ax_rate.set_ylabel("success rate", fontsize=8)
+        ax_rate.tick_params(labelbottom=False)
+        ax_looks.set_ylabel("median looks", fontsize=8)
+        ax_looks.set_xlabel(label, fontsize=8)
+        ax_looks.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True))
+        ax_looks.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        for ax in (ax_rate, ax_looks):
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(f"success and looks against each drawn parameter ({BINS} equal-count bins; seeds not shown)")
+    handles = [Line2D([], [], color=colours[name], marker="o", markersize=3) for name in rows_by_variant]
+    fig.legend(
+        handles, list(rows_by_variant), loc="outside lower center", ncol=min(len(handles), 4), fontsize=9, frameon=False
+    )
     return fig
 
 

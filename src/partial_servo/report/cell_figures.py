@@ -47,11 +47,23 @@ def render_views(record, steps):
     return views
 
 
+def insertion_goal(task):
+    """What iy is in the insertion stage (:func:`partial_servo.cell.crossing_points.measure`):
+    the rod's lowest crossing line against the pipe's uppermost, one line spacing apart while
+    the rod goes down inside the pipe: its intended value (the constant push), not an error."""
+    return (
+        f"insertion: iy stays one line spacing ({task.line_spacing:g} px) by design\n"
+        "(it pushes the rod down); ix, i_alpha go to 0"
+    )
+
+
 def plot_views(views, scenario):
     """The paper's Fig. 9 (c, d): camera images with crossing points, fitted segments and the goal;
     image axes in pixels (u right, v down). A legend only where something was drawn."""
     task = scenario.task
-    fig, axes = subplots(1, len(views), figsize=(6.2 * len(views), 4.9), squeeze=False)
+    # An insertion view's title has two more lines (:func:`insertion_goal`): room for them.
+    height = 4.9 + (0.45 if any(stage for _, _, _, stage in views) else 0.0)
+    fig, axes = subplots(1, len(views), figsize=(6.2 * len(views), height), squeeze=False)
     for ax, (j, color, m, stage) in zip(axes[0], views):
         ax.imshow(color)
         for segment, colour in ((m.rod, "yellow"), (m.pipe, "cyan")):
@@ -74,7 +86,10 @@ def plot_views(views, scenario):
             ax.plot(*m.goal, "r+", markersize=14, markeredgewidth=2, label="goal")
             ax.plot(*m.moving, "mx", markersize=10, markeredgewidth=2, label="moving point")
         name = "insertion" if stage else "alignment"
-        ax.set_title(f"step {j} ({name}): E = {np.round(m.E, 3).tolist()}", fontsize=9)
+        title = f"step {j} ({name}): E = {np.round(m.E, 3).tolist()}"
+        if stage:
+            title += f"\n{insertion_goal(task)}"
+        ax.set_title(title, fontsize=9)
         if not m.valid:
             reason = getattr(m, "reason", "")
             ax.text(
@@ -117,7 +132,8 @@ def plot_trajectory(record):
 
 
 def plot_image_errors(record):
-    """The paper's Fig. 11: ix, iy, i_alpha against step, the insertion's start marked, and every
+    """The paper's Fig. 11: ix, iy, i_alpha against step, the insertion's start marked with
+    the insertion's iy goal (one line spacing: :func:`insertion_goal`) dashed, and every
     step j whose incoming move (the one that led to image j) touched (the rod or the arm in
     contact: ``contact_force_n`` > 0) shaded,
     with the largest contact force and whether the rod jammed in the title."""
@@ -131,6 +147,20 @@ def plot_image_errors(record):
     else:
         title += "\nno contact"
     fig = plot_image_error(record, title=title)
+    start = summary.get("insertion_step")
+    labels = record.scenario.task.maths.error_labels
+    if start is not None and "iy" in labels:
+        ax = fig.axes[labels.index("iy")]
+        ax.hlines(
+            record.scenario.task.line_spacing,
+            start,
+            record.step[-1],
+            colors="g",
+            linestyles="--",
+            linewidth=1.2,
+            label=insertion_goal(record.scenario.task),
+        )
+        ax.legend(fontsize=7, loc="upper left")
     for axis in fig.axes:
         for index, j in enumerate(touched):
             axis.axvspan(

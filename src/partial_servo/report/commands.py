@@ -209,7 +209,7 @@ def sweep(args):
     records = sweep.run_sweep(args.scenario, args.param, values, args.overrides, progress=not args.quiet)
     rows = None
     if args.param == sweep.FIG5_PARAM and not args.no_fig5:
-        rows = sweep.run_fig5_rows(args.scenario, args.overrides)
+        rows = [records[index] for index in sweep.fig5_rows(values)]
     for value, record in zip(values, records):
         _logger.info(
             "%s = %g: steps %d, travel %.4g, converged %s",

@@ -7,6 +7,7 @@ from matplotlib.patches import Rectangle
 
 from partial_servo.maths.ibvs import camera_pose_vector
 from partial_servo.report.canvas import new_figure, subplots
+from partial_servo.report.plotting import hit_max_steps, max_steps_label
 
 
 def _point_count(record):
@@ -149,15 +150,25 @@ def point_feature_figures(record):
     }
 
 
-def plot_point_feature_rows(records, row_label):
+def plot_point_feature_rows(records, row_label, caption=None):
     """The paper's Fig. 5 for IBVS runs: one row per run: |E| (log), the camera velocity, the
-    feature trajectories in the image [px]."""
+    feature trajectories in the image [px]. A run that hit ``stop.max_steps`` says so in its
+    row's name and its |E| ends in a red X; ``caption``: the figure's title (which runs)."""
     fig, axes = subplots(len(records), 3, figsize=(12.0, 2.9 * len(records)), squeeze=False)
+    marked = False
     for row, record in zip(axes, records):
         task, stop = record.scenario.task, record.scenario.stop
-        row[0].semilogy(record.step, np.maximum(record.extra["err_norm"], 1e-300))
+        norm = np.maximum(record.extra["err_norm"], 1e-300)
+        row[0].semilogy(record.step, norm)
         row[0].axhline(stop.eps, color="0.4", linestyle=":")
-        row[0].set_ylabel(f"{row_label(record)}\n|E| (normalised)")
+        name = row_label(record)
+        if hit_max_steps(record):
+            name += "\n(hit max_steps)"
+            row[0].plot([record.step[-1]], [norm[-1]], "X", color="r", markersize=9, label=max_steps_label(record))
+            if not marked:  # the mark's legend once, in the first row that has it
+                row[0].legend(fontsize=7)
+                marked = True
+        row[0].set_ylabel(f"{name}\n|E| (normalised)")
         for label in ("vx", "vy", "vz", "wx", "wy", "wz"):
             row[1].plot(record.step, record.extra[label], linewidth=1.0, label=label)
         row[1].set_ylabel("V [m/s, rad/s]")
@@ -177,5 +188,7 @@ def plot_point_feature_rows(records, row_label):
     axes[0, 1].set_title("camera velocity")
     axes[0, 1].legend(fontsize=7, ncol=3)
     axes[0, 2].set_title("feature trajectories")
+    if caption:
+        fig.suptitle(caption, fontsize=10)
     fig.tight_layout()
     return fig

@@ -244,7 +244,8 @@ def scenario_value(scenario, path):
 
 def write_sweep(param, values, records, out_dir, row_records=None, force=False):
     """Write sweep.csv, fig4.png (travel and steps against the parameter, a dotted path) and,
-    given ``row_records``, fig5.png (one row per run); the folder is written whole and replaces
+    given ``row_records`` (runs of ``records``: :func:`partial_servo.campaign.sweep.fig5_rows`),
+    fig5.png (one row per run, the caption naming them); the folder is written whole and replaces
     only an earlier ``sweep`` folder (another command's with ``force``: :func:`staged_folder`)."""
     with staged_folder(out_dir, "sweep", force=force) as folder, drawing():
         _write_sweep(param, values, records, folder, row_records)
@@ -272,12 +273,29 @@ def _write_sweep(param, values, records, out_dir, row_records):
         os.path.join(out_dir, "fig4.png"),
     )
     if row_records:
-        label = param.split(".")[-1]
-        rows = resolve(row_records[0].scenario.kind.sweep_rows)
-        save_figure(
-            rows(row_records, lambda r: f"{label} = {scenario_value(r.scenario, param):g}"),
-            os.path.join(out_dir, "fig5.png"),
-        )
+        save_figure(plot_sweep_rows(param, values, row_records), os.path.join(out_dir, "fig5.png"))
+
+
+def plot_sweep_rows(param, values, row_records):
+    """fig5.png: the task's rows of runs (its kind's ``sweep_rows``), each row named
+    ``"lam = 0.3"`` and the caption naming which of the swept ``values`` they are."""
+    label = param.split(".")[-1]
+    rows = resolve(row_records[0].scenario.kind.sweep_rows)
+    return rows(
+        row_records,
+        lambda r: f"{label} = {scenario_value(r.scenario, param):g}",
+        caption=rows_caption(param, values, row_records),
+    )
+
+
+def rows_caption(param, values, row_records):
+    """What fig5.png's rows are: ``"rows: lam = 0.1, 0.3, 0.5 (every value of sweep.csv)"`` or
+    ``"rows: lam = 0.05, 0.2, 0.5, 0.95 (4 of the 19 values of sweep.csv)"``."""
+    label = param.split(".")[-1]
+    shown = ", ".join(f"{scenario_value(r.scenario, param):g}" for r in row_records)
+    swept = len({float(value) for value in values})
+    which = "every value" if len(row_records) >= swept else f"{len(row_records)} of the {swept} values"
+    return f"rows: {label} = {shown} ({which} of sweep.csv)"
 
 
 def write_analysis(result, region, out_dir, force=False):

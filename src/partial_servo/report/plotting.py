@@ -249,36 +249,60 @@ def run_figures(record):
 
 
 def plot_estimate(record):
-    """The multi-view estimator along a run: each component of the true pose error P and of
-    its estimate P_hat (after the step's image), the spread of the estimate (the trace of P's
-    covariance in squared stop tolerances, log scale), the innovation test and which law moved
-    the robot."""
+    """The multi-view estimator along a run: each component of the true pose error P (lines)
+    and of its estimate P_hat (circles, after the step's image), the positions [m] and the
+    slope errors [1] on axes of their own (the second only for a task with slope entries:
+    ``pose_labels`` past ``position_size``); below, the spread of the estimate (the trace of
+    P's covariance weighted into squared stop tolerances, dimensionless, log scale), the
+    innovation test and which law moved the robot. Steps are integer ticks."""
+    from matplotlib.ticker import MaxNLocator
+
     scenario = record.scenario
-    labels = scenario.task.maths.pose_labels
-    fig, axes = subplots(2, 1, figsize=(7.0, 6.2), sharex=True)
-    for index, label in enumerate(labels):
-        (line,) = axes[0].plot(record.step, record.pose_error[:, index], "-", linewidth=1.2, label=f"P_{label}")
-        axes[0].plot(
-            record.step,
-            record.extra[f"Phat_{label}"],
-            "o",
-            markersize=3.5,
-            color=line.get_color(),
-            markerfacecolor="none",
-            label=f"P_hat_{label}",
-        )
-    axes[0].axhline(0.0, color="0.6", linewidth=0.8)
-    axes[0].set_ylabel("pose error P (lines), estimate (circles)")
-    axes[0].legend(fontsize=7, ncol=2)
-    axes[0].grid(True, alpha=0.3)
+    maths = scenario.task.maths
+    labels = maths.pose_labels
+    groups = [
+        (range(maths.position_size), "position error [m]"),
+        (range(maths.position_size, maths.pose_size), "slope error [1] (dimensionless)"),
+    ]
+    groups = [(indices, unit) for indices, unit in groups if len(indices)]
+    heights = [2.6] * len(groups) + [2.4]
+    fig, axes = subplots(
+        len(heights), 1, figsize=(7.0, sum(heights) + 0.6), sharex=True, gridspec_kw={"height_ratios": heights}
+    )
+    colour = 0
+    for ax, (indices, unit) in zip(axes, groups):
+        for index in indices:
+            label = labels[index]
+            ax.plot(
+                record.step, record.pose_error[:, index], "-", linewidth=1.2, color=f"C{colour}", label=f"P_{label}"
+            )
+            ax.plot(
+                record.step,
+                record.extra[f"Phat_{label}"],
+                "o",
+                markersize=3.5,
+                color=f"C{colour}",
+                markerfacecolor="none",
+                label=f"P_hat_{label}",
+            )
+            colour += 1
+        ax.axhline(0.0, color="0.6", linewidth=0.8)
+        ax.set_ylabel(f"{unit}\nP (lines), P_hat (circles)", fontsize=9)
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(True, alpha=0.3)
     axes[0].set_title("multi-view estimate (after each image)")
-    axes[1].semilogy(
-        record.step, record.extra["covariance_trace"], ".-", markersize=4, label="trace of P's covariance [tolerance^2]"
+    spread = axes[-1]
+    spread.semilogy(
+        record.step,
+        record.extra["covariance_trace"],
+        ".-",
+        markersize=4,
+        label="trace of P's covariance, in squared stop tolerances",
     )
     law = record.extra.get("law")
     if law is not None:
         moved = np.asarray(law) == 1
-        axes[1].semilogy(
+        spread.semilogy(
             record.step[moved],
             record.extra["covariance_trace"][moved],
             "s",
@@ -289,17 +313,18 @@ def plot_estimate(record):
         )
     inconsistent = ~np.asarray(record.extra["consistent"], dtype=bool)
     if np.any(inconsistent):
-        axes[1].semilogy(
+        spread.semilogy(
             record.step[inconsistent],
             record.extra["covariance_trace"][inconsistent],
             "rx",
             markersize=9,
             label="image failed the innovation test",
         )
-    axes[1].set_xlabel("step j")
-    axes[1].set_ylabel("estimate spread")
-    axes[1].legend(fontsize=7)
-    axes[1].grid(True, which="both", alpha=0.3)
+    spread.set_xlabel("step j")
+    spread.set_ylabel("estimate spread [tolerance^2]\n(dimensionless)", fontsize=9)
+    spread.xaxis.set_major_locator(MaxNLocator(integer=True))
+    spread.legend(fontsize=7)
+    spread.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
 
@@ -339,23 +364,50 @@ def plot_sweep(param, values, steps, travel, converged, max_steps):
     return fig
 
 
-def plot_rows(records, row_label):
-    """The paper's Fig. 5: one row per run: image error, camera angle, path."""
+def hit_max_steps(record):
+    """Whether the run stopped at ``stop.max_steps`` without converging."""
+    return not record.converged and record.steps >= record.scenario.stop.max_steps
+
+
+def max_steps_label(record):
+    """The legend entry of the mark at the end of a run that hit ``stop.max_steps``."""
+    return f"run's end at max_steps = {record.scenario.stop.max_steps} (not converged)"
+
+
+def _mark_end(ax, x, y, record):
+    """A red X at (x, y), the last sample of a run that hit ``stop.max_steps``."""
+    ax.plot([x], [y], "X", color="r", markersize=9, zorder=5, label=max_steps_label(record))
+
+
+def plot_rows(records, row_label, caption=None):
+    """The paper's Fig. 5: one row per run: image error, camera angle, path.
+
+    ``row_label(record)`` names each row (``"lam = 0.3"``); a run that hit ``stop.max_steps``
+    says so in its row's name and ends in a red X in the image error and the path.
+    ``caption``: the legend's title (which runs the rows are)."""
     fig, axes = subplots(len(records), 3, figsize=(11.0, 2.7 * len(records)), squeeze=False)
     for row, record in zip(axes, records):
         plot_image_error(record, ax=row[0])
-        row[0].set_ylabel(f"{row_label(record)}\n{_error_labels(record.scenario)[0]}")
+        hit = hit_max_steps(record)
+        name = f"{row_label(record)}\n(hit max_steps)" if hit else row_label(record)
+        row[0].set_ylabel(f"{name}\n{_error_labels(record.scenario)[0]}")
         plot_camera_angle(record, ax=row[1])
         row[1].set_title("")
+        P = record.pose_error
         if record.scenario.task.maths.position_size == 2:
             plot_path_2d(record, ax=row[2])
+            end = P[-1, 0], P[-1, 1]
         else:
-            P = record.pose_error
             row[2].plot(P[:, 0], P[:, 2], ".-", markersize=3, label="path P_j (X, Z)")
             row[2].plot([0.0], [0.0], "k*", markersize=10, label="goal P_d")
             row[2].plot(P[0, 0], P[0, 2], "go", label="start")
             row[2].set_xlabel("X [m]")
             row[2].set_ylabel("Z [m]")
+            end = P[-1, 0], P[-1, 2]
+        if hit:
+            last = float(record.image_error[-1, 0])
+            _mark_end(row[0], record.step[-1], last if np.isfinite(last) else 0.0, record)
+            _mark_end(row[2], *end, record)
     axes[0, 0].set_title("image error")
     axes[0, 1].set_title("camera angle")
     axes[0, 2].set_title("path of P")
@@ -365,12 +417,21 @@ def plot_rows(records, row_label):
         for handle, label in zip(*ax.get_legend_handles_labels()):
             entries.setdefault(label, handle)
     columns = min(len(entries), 4) or 1
-    rows_of_legend = -(-len(entries) // columns) if entries else 0
+    rows_of_legend = (-(-len(entries) // columns) if entries else 0) + (caption is not None)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.1 + 0.2 * rows_of_legend) / fig.get_figheight()))
     if entries:
         fig.legend(
-            list(entries.values()), list(entries.keys()), loc="upper center", ncol=columns, fontsize=8, frameon=False
+            list(entries.values()),
+            list(entries.keys()),
+            loc="upper center",
+            ncol=columns,
+            fontsize=8,
+            frameon=False,
+            title=caption,
+            title_fontsize=9,
         )
+    elif caption:
+        fig.suptitle(caption, fontsize=9)
     return fig
 
 

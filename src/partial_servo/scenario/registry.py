@@ -78,7 +78,7 @@ class TaskKind:
         figures: ``"module:function"`` of ``record -> {file stem: Figure}`` (default: the
             kinematic run's figures); ``figure_renders``: how many views the figures render (the
             summary's ``figure_renders``; 0: no such entry).
-        sweep_rows: ``"module:function"`` of ``(records, row label) -> Figure``, a sweep's
+        sweep_rows: ``"module:function"`` of ``(records, row label, caption=None) -> Figure``, a sweep's
             rows of runs (fig5.png).
         meshcat: the diagram can draw in Meshcat (``--meshcat``, ``--record``).
         sweep: ``sweep`` may run it (one diagram per value, seconds each).

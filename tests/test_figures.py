@@ -1,0 +1,149 @@
+"""The figures say what they show (issue 23, item 2): fig5.png draws the swept values and marks
+runs that hit max_steps; by_parameter.png is a grid of named parameters without seeds and one
+legend; cycle_lambda.png keeps one colour per policy and says what N and its two curves are;
+estimate.png puts metres and slopes on axes of their own. (fig9/fig11's insertion goal:
+tests/test_failure_paths_model.py and tests/test_robot_cell.py.)"""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from conftest import DIAGRAMS, scenario_path
+from partial_servo.campaign import load_campaign
+from partial_servo.campaign.sweep import FIG5_LAMBDAS, fig5_rows, parse_values, run_sweep
+from partial_servo.pipeline import run
+from partial_servo.report.analysis_figures import plot_cycle_lambda
+from partial_servo.report.campaign_report import plot_by_parameter
+from partial_servo.report.outputs import plot_sweep_rows
+from partial_servo.report.plotting import plot_estimate
+from partial_servo.scenario import load_scenario
+
+
+def _row_names(fig):
+    """The first line of each row's name (the image-error panels' y labels)."""
+    return [ax.get_ylabel().split("\n")[0] for ax in fig.axes[0::3]]
+
+
+def _end_marks(ax):
+    return [line for line in ax.lines if line.get_marker() == "X"]
+
+
+def test_fig5_draws_the_swept_values_and_marks_the_runs_that_hit_max_steps():
+    values = parse_values("0.1,0.3,0.5")
+    # At 60 steps lam = 0.1 (68 steps to converge) and 0.5 (98) stop at max_steps; 0.3 converges (26).
+    records = run_sweep(scenario_path("point_2d.yaml"), "controller.lam", values, ["stop.max_steps=60"], progress=False)
+    assert [r.converged for r in records] == [False, True, False]
+    rows = [records[index] for index in fig5_rows(values)]
+    fig = plot_sweep_rows("controller.lam", values, rows)
+    assert _row_names(fig) == ["lam = 0.1", "lam = 0.3", "lam = 0.5"]
+    names = [ax.get_ylabel() for ax in fig.axes[0::3]]
+    assert ["hit max_steps" in name for name in names] == [True, False, True]
+    for row, hit in zip(np.reshape(fig.axes, (-1, 3)), [True, False, True]):
+        assert len(_end_marks(row[0])) == hit and len(_end_marks(row[2])) == hit  # image error and path
+    (legend,) = fig.legends
+    assert legend.get_title().get_text() == "rows: lam = 0.1, 0.3, 0.5 (every value of sweep.csv)"
+    labels = [text.get_text() for text in legend.get_texts()]
+    assert sum("max_steps = 60 (not converged)" in label for label in labels) == 1
+
+
+def test_fig5_rows_are_values_of_the_sweep():
+    assert fig5_rows([0.1, 0.3, 0.5]) == [0, 1, 2]
+    assert fig5_rows([0.5, 0.1, 0.5, 0.3]) == [0, 1, 3]  # a repeated value once, in the sweep's order
+    paper = parse_values("0.05:0.95:0.05")
+    assert [paper[i] for i in fig5_rows(paper)] == sorted(FIG5_LAMBDAS)
+    values = parse_values("0.11:1.01:0.1")  # ten values, none of the paper's four
+    chosen = [values[i] for i in fig5_rows(values)]
+    assert len(chosen) == 4 and chosen[0] == min(values) and chosen[-1] == max(values)
+    assert set(chosen) <= set(values)
+
+
+def _campaign_rows(campaign, variants, trials=30):
+    rows = {}
+    for v, name in enumerate(variants):
+        rows[name] = [
+            {
+                **{path: json.dumps(value) for path, value in campaign.draws(trial).items()},
+                "status": "ok",
+                "converged": "1" if (trial + v) % 4 else "0",
+                "looks": str(10 + trial % 7 + 5 * v),
+            }
+            for trial in range(trials)
+        ]
+    return rows
+
+
+def test_by_parameter_is_a_grid_of_named_parameters_without_seeds_and_one_legend():
+    campaign = load_campaign(os.path.join(DIAGRAMS, "campaigns", "rod_3d_policies.yaml"), trials=30)
+    fig = plot_by_parameter(campaign, _campaign_rows(campaign, campaign.variants))
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert titles == [
+        "task.p0 X [m]",
+        "task.p0 Y [m]",
+        "task.p0 Z [m]",
+        "task.p0 dalpha",
+        "task.p0 dbeta",
+        "camera.theta0",
+        "calibration.r_error",
+        "calibration.f_error",
+    ]
+    names = " ".join(ax.get_title() + ax.get_xlabel() for ax in fig.axes)
+    assert "seed" not in names and "[0]" not in names
+    assert len(fig.axes) == 2 * len(titles)  # a success-rate and a looks panel per parameter
+    width, height = fig.get_size_inches()
+    assert width <= 13.0 and height <= 12.0 and width / height < 2.0  # 3 columns, 3 rows: not a strip
+    (legend,) = fig.legends
+    assert [text.get_text() for text in legend.get_texts()] == list(campaign.variants)
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    colours = {}
+    for ax in fig.axes:
+        for line in ax.lines:
+            colours.setdefault(line.get_label(), set()).add(line.get_color())
+    assert set(colours) == set(campaign.variants) and all(len(c) == 1 for c in colours.values())
+    fig.canvas.draw()
+    for ax in fig.axes:  # readable ticks: a few per axis
+        assert len([t for t in ax.get_xticklabels() if t.get_text()]) <= 6
+
+
+def _cycle(policies, steps=40):
+    lam = [0.1, 0.5, 1.0, 1.9, 2.1]
+    curve = {name: list(0.9 + 0.01 * i + 0.02 * np.arange(5)) for i, name in enumerate(policies)}
+    return {"steps": steps, "lam": lam, "against_lam": curve, "decay_along_run_against_lam": curve}
+
+
+def test_cycle_lambda_keeps_one_colour_per_policy_and_says_what_it_shows():
+    cycles = {
+        "2-D point task": _cycle(("paper", "fixed_rotation", "static")),
+        "3-D rod task": _cycle(("paper", "time_sharing", "fixed_rotation", "static")),
+    }
+    fig = plot_cycle_lambda(cycles)
+    colours = {}
+    for ax in fig.axes:
+        for line in ax.lines:
+            if line.get_label().startswith("_"):
+                continue
+            policy = line.get_label().split(",")[0]
+            colours.setdefault(policy, set()).add(line.get_color())
+    assert set(colours) == {"paper", "time_sharing", "fixed_rotation", "static"}
+    assert all(len(c) == 1 for c in colours.values()), colours
+    assert len({next(iter(c)) for c in colours.values()}) == 4
+    assert [ax.get_title() for ax in fig.axes] == [f"{task}: N = 40 steps of the camera cycle" for task in cycles]
+    assert "N camera angles" in fig.get_suptitle()
+    texts = " ".join(text.get_text() for legend in fig.legends for text in legend.get_texts())
+    assert "worst case: rho(A_N-1 ... A_0)^(1/N)" in texts and "slowest direction" in texts
+    assert "along its own run: (|A_N-1 ... A_0 p0| / |p0|)^(1/N)" in texts and "task.p0" in texts
+
+
+@pytest.mark.parametrize("name, panels", [("rod_3d_fewest_looks.yaml", 3), ("point_2d_fewest_looks.yaml", 2)])
+def test_estimate_puts_metres_and_slopes_on_their_own_axes(name, panels):
+    fig = plot_estimate(run(load_scenario(scenario_path(name))))
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert len(labels) == panels
+    assert "[m]" in labels[0] and "slope" not in labels[0]
+    if panels == 3:
+        assert "slope" in labels[1] and "[1]" in labels[1] and "[m]" not in labels[1]
+    assert "[tolerance^2]" in labels[-1]
+    fig.canvas.draw()
+    steps = fig.axes[-1].get_xticks()
+    assert np.all(steps == np.round(steps))
