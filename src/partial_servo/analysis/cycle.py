@@ -13,9 +13,9 @@ from one linearisation per angle, cached.
 
 import numpy as np
 
-from partial_servo.analysis.linearization import FixedCameraLinearizer
+from partial_servo.analysis.linearization import FixedCameraLinearizer, LinearizationError
 from partial_servo.pipeline import run
-from partial_servo.scenario import variant
+from partial_servo.scenario import registry, variant
 
 # The camera angles visited are theta0 + n * camera_step: cache M by the angle rounded here.
 _ANGLE_DECIMALS = 12
@@ -25,6 +25,12 @@ class CycleAnalyser:
     """Products of linearised one-step maps along camera-angle sequences for one scenario."""
 
     def __init__(self, scenario):
+        if registry.controllers()[scenario.controller.name].system is not None:
+            raise LinearizationError(
+                f"the camera cycle scales the paper's law by lam (A = I - lam M(theta)); controller "
+                f"{scenario.controller.name!r} is a user's: multiply FixedCameraLinearizer(scenario).A(theta) "
+                f"along the angles instead"
+            )
         self.scenario = scenario
         self.linearizer = FixedCameraLinearizer(scenario)
         self._maps = {}

@@ -21,6 +21,7 @@ from pydrake.systems.framework import InputPortSelection
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from partial_servo.diagrams.kinematic import build_fixed_camera_diagram, set_fixed_camera_angle
+from partial_servo.scenario import registry
 
 
 class LinearizationError(ValueError):
@@ -109,7 +110,12 @@ class FixedCameraLinearizer:
     Args:
         scenario: a PointTask or RodTask scenario (its controller.lam and calibration are
             those of the loop; any lam > 0 is accepted here, see
-            ``variant(..., check_gain=False)``, so that the analysis can cross lam = 2).
+            ``variant(..., check_gain=False)``, so that the analysis can cross lam = 2). Its
+            controller is the paper's, or a user's registered one
+            (:func:`partial_servo.diagrams.kinematic.fixed_camera_controller`): Drake's
+            ``Linearize`` differentiates through it, so a user's controller must convert to
+            AutoDiffXd (a ``TemplateSystem`` on float and AutoDiffXd) and keep no state of its
+            own (the robot's pose is the loop's one state); else a LinearizationError says which.
     """
 
     def __init__(self, scenario):
@@ -118,8 +124,23 @@ class FixedCameraLinearizer:
         self.diagram = self.built.diagram
         self.context = self.diagram.CreateDefaultContext()
         self.robot = self.built.systems["robot"]
+        controller = self.built.systems["controller"]
+        name = f"controller {scenario.controller.name!r} ({type(controller).__name__})"
         if not self.diagram.IsDifferenceEquationSystem()[0]:
-            raise LinearizationError("the fixed-camera diagram is not a difference-equation system")
+            raise LinearizationError(
+                f"the fixed-camera diagram is not a difference-equation system (one discrete state, the robot's "
+                f"pose): {name} has {controller.num_discrete_state_groups()} discrete state groups and "
+                f"{controller.num_continuous_states()} continuous states of its own"
+            )
+        if (
+            registry.controllers()[scenario.controller.name].system is not None
+            and controller.ToAutoDiffXdMaybe() is None
+        ):
+            raise LinearizationError(
+                f"{name} does not convert to AutoDiffXd, which Drake's Linearize needs: define it as a "
+                f"TemplateSystem on (float, AutoDiffXd) with _construct and _construct_copy "
+                f"(docs/YOUR_OWN_CONTROLLER.md)"
+            )
 
     def _set(self, theta, pose_error):
         set_fixed_camera_angle(self.built, self.context, self.scenario, theta)

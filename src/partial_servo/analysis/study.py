@@ -249,7 +249,8 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         if item is not None and controllers()[item.controller.name].system is not None:
             raise ScenarioError(
                 f"analyse linearises the built-in controllers (jacobian, estimating), not controller.name: "
-                f"{item.controller.name!r} (a user's Drake system); simulate runs it"
+                f"{item.controller.name!r} (a user's Drake system); simulate runs it, and "
+                f"analysis.linearization.FixedCameraLinearizer linearises it (docs/YOUR_OWN_CONTROLLER.md)"
             )
     estimating = None
     if scenario.uses_estimator:

@@ -25,6 +25,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from partial_servo.diagrams.loop import (
     BuiltDiagram,
+    _connect_inputs,
     add_loggers,
     add_pixel_noise,
     connect_loop,
@@ -32,6 +33,7 @@ from partial_servo.diagrams.loop import (
     with_kinematic_hooks,
 )
 from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.scenario import registry
 from partial_servo.systems import ImageMeasurement, JacobianController, LookAndMoveRobot, TurntableCamera
 
 LOGGED_PORTS = {
@@ -97,6 +99,13 @@ def build_fixed_camera_diagram(scenario, theta):
     applies. The diagram exports the robot's ``pose`` as its output; it has no inputs.
     Change theta with :func:`set_fixed_camera_angle`.
 
+    The controller is the paper's :class:`JacobianController` (also for ``controller.name:
+    estimating``, whose fallback it is), or a user's registered one
+    (:func:`partial_servo.scenario.registry.register_controller`), built by its factory and
+    wired by port name (``image_error``, ``valid``, ``theta``; another input is a
+    ScenarioError). A user's controller with state of its own adds a discrete group: the
+    diagram is then no difference-equation system (the linearizer says so).
+
     Returns:
         :class:`BuiltDiagram` (no loggers).
     """
@@ -105,7 +114,7 @@ def build_fixed_camera_diagram(scenario, theta):
     systems = {
         "robot": LookAndMoveRobot(task.initial_pose(), camera.period),
         "measurement": ImageMeasurement(task, camera),
-        "controller": JacobianController(scenario.controller_parameters()),
+        "controller": fixed_camera_controller(scenario),
         "theta_source": ConstantVectorSource(np.array([float(theta)])),
         "X_WC_source": ConstantVectorSource(camera_pose_in_world(float(theta), camera.r, camera.axis_offset)),
         "noise": ConstantVectorSource(np.zeros(task.maths.noise_size)),
@@ -116,14 +125,22 @@ def build_fixed_camera_diagram(scenario, theta):
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
     builder.Connect(systems["X_WC_source"].get_output_port(0), measurement.GetInputPort("X_WC"))
     builder.Connect(systems["noise"].get_output_port(0), measurement.GetInputPort("pixel_noise"))
-    builder.Connect(measurement.GetOutputPort("image_error"), controller.GetInputPort("image_error"))
-    builder.Connect(measurement.GetOutputPort("valid"), controller.GetInputPort("valid"))
-    builder.Connect(systems["theta_source"].get_output_port(0), controller.GetInputPort("theta"))
+    sources = {name: measurement.GetOutputPort(name) for name in ("image_error", "valid")}
+    _connect_inputs(builder, controller, {**sources, "theta": systems["theta_source"].get_output_port(0)})
     builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
     builder.ExportOutput(robot.GetOutputPort("pose"), "pose")
     diagram = builder.Build()
     diagram.set_name(f"fixed_camera_{task.maths.name}")
     return BuiltDiagram(diagram=diagram, systems=systems, loggers={})
+
+
+def fixed_camera_controller(scenario):
+    """The controller of :func:`build_fixed_camera_diagram`: a user's registered one by its
+    factory ``(scenario, period, offset)``, else the paper's :class:`JacobianController`."""
+    system = registry.controllers()[scenario.controller.name].system
+    if system is not None:
+        return registry.resolve(system)(scenario, scenario.camera.period, 0.0)
+    return JacobianController(scenario.controller_parameters())
 
 
 def set_fixed_camera_angle(built, context, scenario, theta):
