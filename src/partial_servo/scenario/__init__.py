@@ -5,9 +5,9 @@
 - :mod:`.tasks`: one module per kind of task (its block, registered with its kind);
 - :mod:`.registry`: the kinds of task, the controllers, the plugins;
 - :mod:`.drake_configs`: the checks of Drake's configs; :mod:`.checks`: the error type;
-- :mod:`.loading`: files and ``--set`` overrides.
-
-See the README's scenario contract for the ``--set`` paths.
+- :mod:`.loading`: files and ``--set`` overrides;
+- :mod:`.keys`: each field's meaning, unit and range; :mod:`.reference`: every ``--set`` path
+  with them (the documentation's scenario reference, ``make docs``).
 """
 
 from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Stop

@@ -11,7 +11,7 @@ annotations as types.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 from partial_servo.maths.camera_policies import policy_names
@@ -19,28 +19,44 @@ from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
 from partial_servo.maths.projection import MEASUREMENT_MODELS
 from partial_servo.scenario import registry
 from partial_servo.scenario.checks import finite, finite_list, require
+from partial_servo.scenario.keys import key
 
 
 @dataclass
 class Camera:
-    """The true camera(s): on a turntable about the goal, or the stereo pair's fixed cameras.
+    """The true camera(s): on a turntable about the goal, or the stereo pair's fixed cameras
+    (the free-flying IBVS camera uses ``f`` and ``period`` only)."""
 
-    ``theta0``: initial angle [rad] (paper eq. 11); ``step``: the camera step per look [rad];
-    ``r``: radius of the camera's circle [m]; ``f``: focal length [px]; ``measurement``: the
-    true camera model, ``weak`` or ``perspective``; ``pixel_noise``: std of Gaussian image noise
-    [px], seeded by ``seed``; ``axis_offset``: the turntable axis (x, z) in the task frame [m];
-    ``period``: one look-and-move step [s] (the camera rate).
-    """
-
-    theta0: float = 0.0
-    step: float = 0.2
-    r: float = 0.35
-    f: float = 600.0
-    measurement: str = "weak"
-    pixel_noise: float = 0.0
-    seed: int = 0
-    axis_offset: List[float] = field(default_factory=lambda: [0.0, 0.0])
-    period: float = 1.0
+    theta0: float = key(0.0, "The turntable camera's initial angle theta on its circle (paper eq. 11).", unit="rad")
+    step: float = key(
+        0.2,
+        "The camera step per look: how far the camera policy turns the camera between images.",
+        unit="rad",
+        range="[0, pi)",
+    )
+    r: float = key(0.35, "The radius of the camera's circle about the goal.", unit="m", range="(0, inf)")
+    f: float = key(600.0, "The focal length.", unit="px", range="(0, inf)")
+    measurement: str = key(
+        "weak",
+        "The true camera model: `weak` perspective (the paper's model) or full `perspective`.",
+        choices=MEASUREMENT_MODELS,
+    )
+    pixel_noise: float = key(
+        0.0, "The standard deviation of the Gaussian image noise (seed: `camera.seed`).", unit="px", range="[0, inf)"
+    )
+    seed: int = key(0, "The seed of the image noise (step j's draw depends only on the seed and j).", range="[0, 2^32)")
+    axis_offset: List[float] = key(
+        factory=lambda: [0.0, 0.0],
+        doc="The turntable's axis (x, z) in the task frame: 0 puts it through the goal.",
+        unit="m",
+    )
+    period: float = key(
+        1.0,
+        "One look-and-move step, the camera's rate (the IBVS task's sampling time dt; the robot "
+        "cell needs at least 0.3 s and 20 plant steps).",
+        unit="s",
+        range="(0, inf)",
+    )
 
     def validate(self):
         for name in ("theta0", "step", "r", "f", "pixel_noise", "period"):
@@ -62,16 +78,25 @@ class Camera:
 class Controller:
     """The controller: ``jacobian``, the paper's dP = -lam pinv(J) E (paper eq. 2), or
     ``estimating``, dP = -lam_estimate P_hat on the multi-view estimate when it is confident and
-    the paper's law otherwise (:class:`partial_servo.systems.estimating.EstimatingController`).
+    the paper's law otherwise (:class:`partial_servo.systems.estimating.EstimatingController`),
+    or a user's registered controller."""
 
-    ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
-    relative singular-value cut-off of pinv(J); ``lam_estimate``: lam_e, in (0, 2).
-    """
-
-    name: str = "jacobian"
-    lam: float = 0.3
-    rank_tolerance: float = DEFAULT_RANK_TOLERANCE
-    lam_estimate: float = 1.0
+    name: str = key(
+        "jacobian",
+        "The controller: `jacobian` (the paper's law, eq. 2), `estimating` (moves on the multi-view "
+        "estimate once it is confident), or one a plugin registers.",
+        choices=lambda: tuple(registry.controllers()),
+    )
+    lam: float = key(
+        0.3,
+        "The gain lambda of dP = -lam pinv(J) E, in (0, 2) for convergence (Theorem 1); the IBVS "
+        "task needs lam * camera.period in (0, 2) instead.",
+        range="(0, 2)",
+    )
+    rank_tolerance: float = key(
+        DEFAULT_RANK_TOLERANCE, "The relative singular-value cut-off of pinv(J).", range="(0, 1)"
+    )
+    lam_estimate: float = key(1.0, "The estimating controller's gain lam_e of dP = -lam_e P_hat.", range="(0, 2)")
 
     def validate(self, check_gain=True):
         names = registry.controllers()
@@ -93,13 +118,21 @@ class Controller:
 
 @dataclass
 class Calibration:
-    """The controller's beliefs: r_hat = r (1 + r_error), f_hat = f (1 + f_error). In the robot
-    cell, ``base_to_table_error`` [m] (the lateral error of the measured base-to-table distance)
-    turns the believed task frame by atan(error / base distance)."""
+    """The controller's beliefs: r_hat = r (1 + r_error), f_hat = f (1 + f_error); in the robot
+    cell also the measured distance from the arm's base to the table."""
 
-    r_error: float = 0.0
-    f_error: float = 0.0
-    base_to_table_error: float = 0.0
+    r_error: float = key(
+        0.0, "The relative error of the believed camera radius: r_hat = r (1 + r_error).", range="(-1, inf)"
+    )
+    f_error: float = key(
+        0.0, "The relative error of the believed focal length: f_hat = f (1 + f_error).", range="(-1, inf)"
+    )
+    base_to_table_error: float = key(
+        0.0,
+        "The robot cell only: the lateral error of the measured base-to-table distance; it turns "
+        "the believed task frame by atan(error / task.base_distance).",
+        unit="m",
+    )
 
     def validate(self):
         for name in ("r_error", "f_error"):
@@ -120,19 +153,22 @@ class Calibration:
 
 @dataclass
 class Policy:
-    """The camera-moving policy (paper secs. 4.1.3, 4.2.3).
+    """The camera-moving policy of the turntable camera (paper secs. 4.1.3, 4.2.3)."""
 
-    ``name``: paper | time_sharing | fixed_rotation | static | active (the most informative next
-    view for the multi-view estimator, :func:`partial_servo.maths.estimating.choose_camera_step`);
-    ``first_direction``: the first
-    camera step's direction, +1 or -1; ``switch_period``: time sharing: steps between target
-    switches; ``first_subtask``: time sharing's first target, ``endpoint`` or ``slope``.
-    """
-
-    name: str = "time_sharing"
-    first_direction: float = 1.0
-    switch_period: int = 10
-    first_subtask: str = "endpoint"
+    name: str = key(
+        "time_sharing",
+        "The rule that turns the camera: the paper's four (`paper`, `time_sharing`, "
+        "`fixed_rotation`, `static`), `active` (the most informative next view for the multi-view "
+        "estimator, `maths.estimating.choose_camera_step`), or one a plugin registers.",
+        choices=lambda: policy_names() + ("active",),
+    )
+    first_direction: float = key(1.0, "The direction of the first camera step, +1 or -1.", choices=(1.0, -1.0))
+    switch_period: int = key(10, "Time sharing: the steps between switches of the target subtask.", range="[1, inf)")
+    first_subtask: str = key(
+        "endpoint",
+        "Time sharing's first target subtask (the rod: `endpoint` or `slope`).",
+        choices=lambda task: tuple(subtask.name for subtask in task.maths.subtasks),
+    )
 
     def validate(self, task):
         names = policy_names() + ("active",)
@@ -161,27 +197,31 @@ GATE_PROBABILITIES = (0.99, 0.999, 0.9999)
 @dataclass
 class Estimator:
     """The multi-view estimator (:mod:`partial_servo.maths.estimating`), used by ``controller.name:
-    estimating`` and ``policy.name: active``.
+    estimating`` and ``policy.name: active``."""
 
-    ``model``: its measurement model, ``perspective`` or ``weak``; ``pixel_noise``: the image
-    noise it assumes [px] (> 0); ``prior_position_std`` [m], ``prior_slope_std``: its prior on
-    P; ``calibration_std``: its prior on the relative errors of r and f; ``move_noise``,
-    ``move_noise_abs`` [m]: a move dP is executed to within move_noise |dP| + move_noise_abs;
-    ``gate_probability``: the chi^2 probability of the innovation test (0.99, 0.999, 0.9999);
-    ``confident_std``: the estimate moves the robot once every direction of P is known to within
-    this many stop tolerances (one sigma); ``iterations``: Gauss-Newton iterations per image.
-    """
-
-    model: str = "perspective"
-    pixel_noise: float = 0.5
-    prior_position_std: float = 0.1
-    prior_slope_std: float = 0.5
-    calibration_std: float = 0.2
-    move_noise: float = 0.02
-    move_noise_abs: float = 1e-4
-    gate_probability: float = 0.999
-    confident_std: float = 10.0
-    iterations: int = 5
+    model: str = key("perspective", "The estimator's measurement model.", choices=ESTIMATOR_MODELS)
+    pixel_noise: float = key(0.5, "The image noise the estimator assumes (one sigma).", unit="px", range="(0, inf)")
+    prior_position_std: float = key(
+        0.1, "The estimator's prior on the position entries of P (one sigma).", unit="m", range="(0, inf)"
+    )
+    prior_slope_std: float = key(0.5, "The estimator's prior on the slope entries of P (one sigma).", range="(0, inf)")
+    calibration_std: float = key(
+        0.2, "The estimator's prior on the relative errors of r and f (one sigma).", range="(0, inf)"
+    )
+    move_noise: float = key(
+        0.02,
+        "A move dP is executed to within move_noise |dP| + move_noise_abs (the relative part).",
+        range="[0, inf)",
+    )
+    move_noise_abs: float = key(1e-4, "The absolute part of the move's noise.", unit="m", range="[0, inf)")
+    gate_probability: float = key(0.999, "The chi^2 probability of the innovation test.", choices=GATE_PROBABILITIES)
+    confident_std: float = key(
+        10.0,
+        "The estimate moves the robot once every direction of P is known to within this many stop "
+        "tolerances (one sigma).",
+        range="(0, inf)",
+    )
+    iterations: int = key(5, "Gauss-Newton iterations per image.", range="[1, 50]")
 
     def validate(self):
         require(
@@ -200,7 +240,10 @@ class Estimator:
             finite(f"estimator.{name}", getattr(self, name))
         for name in ("pixel_noise", "prior_position_std", "prior_slope_std", "calibration_std", "confident_std"):
             require(getattr(self, name) > 0.0, f"estimator.{name} must be positive; got {getattr(self, name)}")
-        require(self.move_noise >= 0.0 and self.move_noise_abs >= 0.0, "estimator.move_noise must be >= 0")
+        require(
+            self.move_noise >= 0.0 and self.move_noise_abs >= 0.0,
+            "estimator.move_noise and estimator.move_noise_abs must be >= 0",
+        )
         require(
             self.gate_probability in GATE_PROBABILITIES,
             f"estimator.gate_probability must be one of {', '.join(map(str, GATE_PROBABILITIES))}",
@@ -213,15 +256,22 @@ class Estimator:
 
 @dataclass
 class Stop:
-    """When a run ends: converged (true error within tolerance) or after ``max_steps`` looks.
+    """When a run ends: converged (true error within tolerance) or after ``max_steps`` looks."""
 
-    ``eps``: the position tolerance [m] (point: |P|; rod: |(X, Y, Z)|); ``angle_tolerance_deg``:
-    the rod-pipe angle tolerance [deg] (rod tasks; the cell's ``converged`` also needs it).
-    """
-
-    eps: float = 0.001
-    angle_tolerance_deg: float = 1.0
-    max_steps: int = 2000
+    eps: float = key(
+        0.001,
+        "The position tolerance: the point's distance, the rod's end from the pipe's, in m; the IBVS "
+        "task's image error |E| in normalised image units.",
+        unit="m",
+        range="(0, inf)",
+    )
+    angle_tolerance_deg: float = key(
+        1.0,
+        "The rod-pipe angle tolerance (the rod tasks; the cell's `converged` also needs it).",
+        unit="deg",
+        range="(0, 90)",
+    )
+    max_steps: int = key(2000, "The most looks (images, moves) of a run.", range="[1, 1000000]")
 
     def validate(self):
         finite("stop.eps", self.eps)

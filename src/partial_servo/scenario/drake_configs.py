@@ -11,6 +11,64 @@ CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 DISCRETE_CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
 CONTACT_SURFACES = ("triangle", "polygon")
 
+# The documentation of the fields of Drake's configs that a scenario holds (the scenario
+# reference, :mod:`partial_servo.scenario.reference`): what the checks below allow, and a
+# description where Drake's own is missing or says nothing of this project's use. Every other
+# field is described by Drake's docstring.
+DRAKE_KEYS = {
+    "SimulatorConfig": {
+        "integration_scheme": {
+            "doc": "The integrator. The look-and-move diagrams are discrete (a step per look), so it "
+            "matters only to a task with continuous states.",
+            "choices": lambda: tuple(GetIntegrationSchemes()),
+        },
+        "max_step_size": {"doc": "The integrator's largest step.", "unit": "s", "range": "(0, inf)"},
+        "accuracy": {"doc": "The integrator's target accuracy (with error control).", "range": "(0, inf)"},
+        "use_error_control": {"doc": "Whether the integrator controls its error (a variable step)."},
+        "start_time": {"doc": "Must be 0: step j is at time j camera.period.", "unit": "s", "choices": (0.0,)},
+        "target_realtime_rate": {
+            "doc": "Pace the simulation at this multiple of real time; 0: as fast as possible.",
+            "range": "[0, inf)",
+        },
+        "publish_every_time_step": {
+            "doc": "Drake 1.51 only; must be false: the pipeline samples its loggers once per look.",
+            "choices": (False,),
+        },
+    },
+    "MultibodyPlantConfig": {
+        "time_step": {
+            "doc": "The plant's discrete step; a look (camera.period) must hold at least 20 of them.",
+            "unit": "s",
+            "range": "(0, inf)",
+        },
+        "penetration_allowance": {"unit": "m", "range": "(0, inf)"},
+        "stiction_tolerance": {"unit": "m/s", "range": "(0, inf)"},
+        "sap_near_rigid_threshold": {"range": "[0, inf)"},
+        "contact_model": {
+            "doc": "The contact model: the cell's arm links and platter have point-contact shapes only, "
+            "so `point` or `hydroelastic_with_fallback` (the rod and the pipe hydroelastic).",
+            "choices": tuple(model for model in CONTACT_MODELS if model != "hydroelastic"),
+        },
+        "discrete_contact_approximation": {
+            "doc": "The discrete solver's contact approximation (Drake's DiscreteContactApproximation; "
+            "empty: the contact model's default).",
+            "choices": DISCRETE_CONTACT_APPROXIMATIONS,
+        },
+        "contact_surface_representation": {
+            "doc": "The hydroelastic contact surface's mesh (Drake's HydroelasticContactRepresentation).",
+            "choices": CONTACT_SURFACES,
+        },
+    },
+    "Rgba": {"rgba": {"doc": "The colour as (r, g, b) or (r, g, b, a), each in [0, 1]."}},
+    "VisualizationConfig": {
+        "publish_period": {"unit": "s", "range": "(0, inf)"},
+        "lcm_bus": {
+            "doc": "Must stay `default`: the cell's visualization publishes to Meshcat only.",
+            "choices": ("default",),
+        },
+    },
+}
+
 
 def validate_plant_config(config, where):
     """Ranges of Drake's MultibodyPlantConfig (the cell's ``task.plant``)."""

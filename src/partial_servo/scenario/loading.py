@@ -199,6 +199,34 @@ def _valid_paths(schema, prefix=""):
     return paths
 
 
+def accepted_paths(task_type):
+    """Every key that a scenario of the task ``task_type`` (its block class) accepts, in a file
+    or as ``--set PATH=VALUE``: {dotted path: (schema, field name, type)} of each leaf (a key
+    whose value is not a block of keys), in the schema's order.
+
+    The loader's own walk (:func:`_fields_of`, as :func:`_check_keys` does) less the task
+    kind's ``not_applicable`` paths and blocks (refused by :func:`_check_applicable`); a block's
+    path (``controller``) also takes a mapping of its keys. The scenario reference
+    (:mod:`partial_servo.scenario.reference`) lists these paths.
+    """
+    refused = tuple(kind_of(task_type).not_applicable)
+    paths = {}
+
+    def walk(schema, prefix):
+        for name, kind in _fields_of(schema).items():
+            path = f"{prefix}{name}"
+            kind = task_type if path == "task" else kind
+            if any(path == other or path.startswith(other + ".") for other in refused):
+                continue
+            if _fields_of(kind) is None:
+                paths[path] = (schema, name, kind)
+            else:
+                walk(kind, path + ".")
+
+    walk(Scenario, "")
+    return paths
+
+
 def _suggest(path, valid):
     leaf = path.split(".")[-1]
     renamed = RENAMED.get(path) or RENAMED.get(leaf)

@@ -60,8 +60,8 @@ class Scenario:
 
     @property
     def camera_angles(self):
-        """The initial angle of every camera: the fixed cameras' (a task with ``camera_angles``,
-        the stereo pair), or the turntable camera's."""
+        """The initial angle of every camera, the fixed cameras' (a task with ``camera_angles``,
+        the stereo pair) or the turntable camera's."""
         return [float(theta) for theta in getattr(self.task, "camera_angles", [self.camera.theta0])]
 
     @property

@@ -5,11 +5,12 @@ annotations as types.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 from partial_servo.scenario.checks import finite, require
 from partial_servo.scenario.drake_configs import validate_plant_config
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 from partial_servo.scenario.tasks.rod import RodGeometry
 
@@ -22,15 +23,15 @@ CELL_ROD_LENGTH = 0.10
 
 @dataclass
 class Alignment:
-    """The cell's switch from alignment to insertion: |ix| < ``px`` [px] and |i_alpha| <
-    ``slope`` on ``steps`` consecutive images whose camera angles span ``span`` [rad] (iy is
-    not checked; the paper's loop sweeps the camera on while such a run lasts; with the
-    estimating controller the estimate must agree, see :mod:`partial_servo.cell.estimating`)."""
+    """The cell's switch from alignment to insertion: |ix| < ``px`` and |i_alpha| < ``slope`` on
+    ``steps`` consecutive images whose camera angles span ``span`` (iy is not checked; the
+    paper's loop sweeps the camera on while such a run lasts; with the estimating controller the
+    estimate must agree, see :mod:`partial_servo.cell.estimating`)."""
 
-    px: float = 1.5
-    slope: float = 0.01
-    steps: int = 6
-    span: float = 1.6
+    px: float = key(1.5, "The largest |ix| of an aligned image.", unit="px", range="(0, inf)")
+    slope: float = key(0.01, "The largest |i_alpha| (the image slope error) of an aligned image.", range="(0, inf)")
+    steps: int = key(6, "The consecutive aligned images that start the insertion.", range="[1, inf)")
+    span: float = key(1.6, "The camera angles of those images must span this much.", unit="rad", range="[0, inf)")
 
     def validate(self):
         for name in ("px", "slope", "span"):
@@ -76,40 +77,63 @@ def _cell_visualization_default():
 class InsertionCell(RodGeometry):
     """The robot cell (paper sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
     hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
-    crossing-point measurements, alignment then insertion.
-
-    ``p0``: the rod's lower end and direction relative to the pipe's top; ``bore_radius``,
-    ``outer_radius`` [m] of the pipe (the rod's radius is 0.005 m); ``pipe_top_height`` [m]
-    above the floor; ``base_distance``: the arm's base from the table's centre [m];
-    ``width``, ``height``: the image [px] (the focal length is camera.f); ``line_spacing``: of
-    the crossing-point lines [px]; ``goal_offset_px``: the alignment goal above the pipe's upper
-    end [px]; ``insertion_depth``: the run stops when the rod's end is this deep [m];
-    ``jam_force_n``: the contact force [N] above which a rod that stops advancing in the
-    insertion stage is jammed (the run stops; see :func:`partial_servo.cell.diagram.jammed_rows`);
-    ``insertion_push``: with controller.name estimating, the longest push per look of the
-    insertion, made open loop on the estimate [m] (:mod:`partial_servo.cell.estimating`);
-    ``push_along_rod``: the insertion's vertical move follows the rod's own axis; ``plant``:
-    Drake's MultibodyPlantConfig; ``visualization``: Drake's VisualizationConfig (Meshcat).
+    crossing-point measurements, alignment then insertion. The image's focal length is camera.f.
     """
 
-    p0: List[float] = field(default_factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25])
-    pipe_length: float = 0.12
-    rod_length: float = CELL_ROD_LENGTH
-    bore_radius: float = 0.007
-    outer_radius: float = 0.010
-    pipe_top_height: float = 0.30
-    base_distance: float = 0.65
-    width: int = 640
-    height: int = 480
-    line_spacing: int = 20
-    goal_offset_px: float = 80.0
-    alignment: Alignment = field(default_factory=Alignment)
-    insertion_depth: float = 0.02
-    jam_force_n: float = 2.0
-    insertion_push: float = 0.025
-    push_along_rod: bool = True
-    plant: "MultibodyPlantConfig" = field(default_factory=_cell_plant_default)  # noqa: F821 (see cell_config_types)
-    visualization: "VisualizationConfig" = field(default_factory=_cell_visualization_default)  # noqa: F821
+    p0: List[float] = key(
+        factory=lambda: [0.03, 0.08, -0.03, 0.3, -0.25],
+        doc="The initial pose error P = (X, Y, Z, alpha - alpha_d, beta - beta_d): the rod's lower end "
+        "from the pipe's top [m] and the slope errors of its direction.",
+        unit="m (slopes: 1)",
+    )
+    pipe_length: float = key(0.12, "The pipe's length.", unit="m", range="(0, inf)")
+    rod_length: float = key(
+        CELL_ROD_LENGTH, "The rod's length, fixed by models/arm6.urdf.", unit="m", choices=(CELL_ROD_LENGTH,)
+    )
+    bore_radius: float = key(
+        0.007,
+        f"The pipe's inner radius (the rod's radius is {CELL_ROD_RADIUS} m).",
+        unit="m",
+        range=f"({CELL_ROD_RADIUS}, task.outer_radius)",
+    )
+    outer_radius: float = key(0.010, "The pipe's outer radius.", unit="m", range="(task.bore_radius, inf)")
+    pipe_top_height: float = key(
+        0.30,
+        "The pipe's upper end above the floor (its lowest point must clear the turntable by 10 mm).",
+        unit="m",
+    )
+    base_distance: float = key(0.65, "The arm's base from the table's centre.", unit="m", range="(0.3, inf)")
+    width: int = key(640, "The rendered image's width.", unit="px", range="[64, 8192]")
+    height: int = key(480, "The rendered image's height.", unit="px", range="[64, 8192]")
+    line_spacing: int = key(20, "The spacing of the crossing-point lines.", unit="px", range="[2, inf)")
+    goal_offset_px: float = key(
+        80.0, "The alignment goal's height above the pipe's upper end in the image.", unit="px", range="(0, inf)"
+    )
+    alignment: Alignment = key(factory=Alignment, doc="When the alignment stage ends and the insertion begins.")
+    insertion_depth: float = key(
+        0.02, "The run stops when the rod's end is this deep in the pipe.", unit="m", range="(0, task.pipe_length)"
+    )
+    jam_force_n: float = key(
+        2.0,
+        "A rod that stops advancing in the insertion stage with a contact force above this is jammed "
+        "(the run stops; `cell.diagram.jammed_rows`).",
+        unit="N",
+        range="(0, inf)",
+    )
+    insertion_push: float = key(
+        0.025,
+        "With controller.name `estimating`: the longest push per look of the insertion, made open loop "
+        "on the estimate (`cell.estimating`).",
+        unit="m",
+        range="(0, 0.1]",
+    )
+    push_along_rod: bool = key(True, "The insertion's vertical move follows the rod's own axis.")
+    plant: "MultibodyPlantConfig" = key(  # noqa: F821 (see cell_config_types)
+        factory=_cell_plant_default, doc="Drake's MultibodyPlantConfig of the cell's plant."
+    )
+    visualization: "VisualizationConfig" = key(  # noqa: F821
+        factory=_cell_visualization_default, doc="Drake's VisualizationConfig (Meshcat)."
+    )
 
     label = "robot cell"
 

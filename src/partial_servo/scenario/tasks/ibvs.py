@@ -3,13 +3,14 @@
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 import numpy as np
 
 from partial_servo.maths import ibvs
 from partial_servo.scenario.checks import finite_list, require
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 
 _logger = logging.getLogger("partial_servo.scenario")
@@ -22,37 +23,48 @@ class IbvsPoints:
     general controller dP = -lam pinv(J) E on its classic full-information instance, J the
     interaction matrix L of the points' normalised image coordinates.
 
-    ``points``: the object's points in its frame O [m] (four for ViSP's square; two give the
-    partial-information variant, rank 4 of 6); ``desired_pose``: the desired camera pose cdMo as
-    ViSP's pose vector (tx, ty, tz [m], tux, tuy, tuz [rad], a theta-u rotation vector);
-    ``p0``: the initial pose error in the same coordinates (the initial cMo is desired_pose +
-    p0, entry by entry); ``interaction``: the interaction matrix fed to the controller,
-    ``current`` (at the current features and true depths), ``desired`` or ``mean`` (ViSP's
-    CURRENT, DESIRED, MEAN); ``principal_point`` (u0, v0) [px] and ``image_size`` (width,
-    height) [px]: the intrinsics of the pixel figures, with the focal length camera.f [px].
-
     The shared blocks: camera.period is the sampling time dt [s]; controller.lam the gain
     [1/s] of V = -lam pinv(L) E (the paper's gain per step is lam dt); stop.eps the tolerance on
     |E| (normalised image units); stop.max_steps the most velocity commands.
     """
 
-    points: list[list[float]] = field(
-        default_factory=lambda: [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]]
+    points: list[list[float]] = key(
+        factory=lambda: [[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]],
+        doc="The object's points (x, y, z) in its frame O, 1 to 1000 distinct points (four for ViSP's "
+        "square; two give the partial-information variant, rank 4 of 6).",
+        unit="m",
     )
-    desired_pose: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.75, 0.0, 0.0, 0.0])
-    p0: List[float] = field(
-        default_factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180, 50 * math.pi / 180]
+    desired_pose: List[float] = key(
+        factory=lambda: [0.0, 0.0, 0.75, 0.0, 0.0, 0.0],
+        doc="The desired camera pose cdMo as ViSP's pose vector (tx, ty, tz, tux, tuy, tuz): a "
+        "translation [m] and a theta-u rotation vector [rad].",
+        unit="m, rad",
     )
-    interaction: str = "current"
-    principal_point: List[float] = field(default_factory=lambda: [320.0, 240.0])
-    image_size: List[int] = field(default_factory=lambda: [640, 480])
+    p0: List[float] = key(
+        factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180, 50 * math.pi / 180],
+        doc="The initial pose error in the same order (tx, ty, tz, tux, tuy, tuz): the initial cMo is "
+        "desired_pose + p0, entry by entry.",
+        unit="m, rad",
+    )
+    interaction: str = key(
+        "current",
+        "The interaction matrix fed to the controller: `current` (at the current features and true "
+        "depths), `desired` or `mean` (ViSP's CURRENT, DESIRED, MEAN).",
+        choices=ibvs.INTERACTIONS,
+    )
+    principal_point: List[float] = key(
+        factory=lambda: [320.0, 240.0], doc="(u0, v0) of the pixel figures (the focal length is camera.f).", unit="px"
+    )
+    image_size: List[int] = key(
+        factory=lambda: [640, 480], doc="(width, height) of the pixel figures, each in [16, 16384].", unit="px"
+    )
 
     label = "IBVS task"
     unmeasurable = "a point is behind the camera"
 
     @property
     def maths(self):
-        """The task's sizes (:func:`partial_servo.maths.ibvs.point_feature_task`): pose 6, E 2n."""
+        """The task's sizes, pose 6 and E 2n (:func:`partial_servo.maths.ibvs.point_feature_task`)."""
         return ibvs.point_feature_task(len(self.points))
 
     def validate(self):

@@ -1,6 +1,6 @@
 """The reduced 2-D task (paper sec. 4.1) as a scenario block: ``task: !PointTask``."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 import numpy as np
@@ -8,17 +8,19 @@ import numpy as np
 from partial_servo.maths.projection import point_image_error
 from partial_servo.maths.tasks import POINT_2D
 from partial_servo.scenario.checks import check_kinematic, finite_list
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 
 
 @dataclass
 class PointTask:
-    """The reduced 2-D task (paper sec. 4.1): a point on a plane, a camera on a circle about it.
+    """The reduced 2-D task (paper sec. 4.1): a point on a plane, a camera on a circle about it."""
 
-    ``p0``: the initial position (X, Z) of the point [m] (the paper: (7, 7)).
-    """
-
-    p0: List[float] = field(default_factory=lambda: [7.0, 7.0])
+    p0: List[float] = key(
+        factory=lambda: [7.0, 7.0],
+        doc="The initial pose error P = (X, Z), the point's position from the goal (the paper: (7, 7)).",
+        unit="m",
+    )
 
     maths = POINT_2D
     label = "point task"

@@ -1,7 +1,7 @@
 """The 3-D rod task (paper sec. 4.2) as a scenario block: ``task: !RodTask``, and the rod
 geometry that the stereo pair and the robot cell share."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 import numpy as np
@@ -9,6 +9,7 @@ import numpy as np
 from partial_servo.maths.projection import rod_direction, rod_image_error
 from partial_servo.maths.tasks import ROD_3D
 from partial_servo.scenario.checks import check_kinematic, finite, finite_list, require
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 
 
@@ -21,20 +22,28 @@ def rod_angle_error_deg(q, alpha_d, beta_d):
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
+ROD_P0_DOC = (
+    "The initial pose error P = (X, Y, Z, alpha - alpha_d, beta - beta_d): the rod's lower end from "
+    "the pipe's upper end [m] and the slope errors of its direction (alpha, 1, beta)."
+)
+
+
 @dataclass
 class RodGeometry:
     """What the rod tasks share: a rod to align with a pipe whose direction is (alpha_d, 1,
     beta_d), its pose error P = (X, Y, Z [m], alpha - alpha_d, beta - beta_d), the errors and
     the convergence test. Not a task of its own (no YAML tag).
-
-    ``p0``: the initial P; ``rod_length``, ``pipe_length`` [m].
     """
 
-    p0: List[float] = field(default_factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2])
-    alpha_d: float = 0.2
-    beta_d: float = -0.1
-    rod_length: float = 0.1
-    pipe_length: float = 0.1
+    p0: List[float] = key(
+        factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2],
+        doc=ROD_P0_DOC,
+        unit="m (slopes: 1)",
+    )
+    alpha_d: float = key(0.2, "The pipe's direction (alpha_d, 1, beta_d): its x slope.")
+    beta_d: float = key(-0.1, "The pipe's direction (alpha_d, 1, beta_d): its z slope.")
+    rod_length: float = key(0.1, "The rod's length.", unit="m", range="(0, inf)")
+    pipe_length: float = key(0.1, "The pipe's length.", unit="m", range="(0, inf)")
 
     maths = ROD_3D
     label = "rod task"

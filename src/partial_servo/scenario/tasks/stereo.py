@@ -1,13 +1,14 @@
 """The occluded stereo pair (paper secs. 1 and 3) as a scenario block: ``task: !StereoRods``."""
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
 import numpy as np
 
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE, numerical_rank
 from partial_servo.scenario.checks import check_initial_view, finite_list, require
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 from partial_servo.scenario.registry import controllers as registry_controllers
 from partial_servo.scenario.tasks.rod import RodGeometry
@@ -17,16 +18,19 @@ _logger = logging.getLogger("partial_servo.scenario")
 
 @dataclass
 class Occlusion:
-    """Which cameras of the stereo pair are available at each step.
+    """Which cameras of the stereo pair are available at each step."""
 
-    ``probability``: each camera occluded independently with this probability per step;
-    ``pattern``: rows of 0/1, one entry per camera, cycled step by step (overrides probability);
-    ``seed``: seed of the random occlusions (step j's draw depends only on (seed, j)).
-    """
-
-    probability: float = 0.5
-    pattern: list[list[float]] = field(default_factory=list)
-    seed: int = 0
+    probability: float = key(
+        0.5, "Each camera is occluded independently with this probability per step.", range="[0, 1)"
+    )
+    pattern: list[list[float]] = key(
+        factory=list,
+        doc="Rows of 0/1, one entry per camera, cycled step by step (overrides the probability); "
+        "empty: random occlusions.",
+    )
+    seed: int = key(
+        0, "The seed of the random occlusions (step j's draw depends only on the seed and j).", range="[0, inf)"
+    )
 
     def validate(self, camera_count):
         require(
@@ -52,12 +56,14 @@ class Occlusion:
 class StereoRods(RodGeometry):
     """The rod task with fixed cameras occluded in turn (paper secs. 1 and 3): each step the same
     generic controller uses the rows of the cameras that see the rods.
-
-    ``camera_angles``: theta of each fixed camera on the circle of radius camera.r [rad].
     """
 
-    camera_angles: List[float] = field(default_factory=lambda: [0.0, 1.2])
-    occlusion: Occlusion = field(default_factory=Occlusion)
+    camera_angles: List[float] = key(
+        factory=lambda: [0.0, 1.2],
+        doc="The angle theta of each fixed camera (at least one) on the circle of radius camera.r.",
+        unit="rad",
+    )
+    occlusion: Occlusion = key(factory=Occlusion, doc="Which cameras are available at each step.")
 
     label = "stereo pair"
 

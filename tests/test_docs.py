@@ -1,0 +1,206 @@
+"""The documentation built from the code: the scenario reference lists exactly the ``--set``
+paths that the loader accepts, each described, with ranges and allowed values that the loader
+enforces; the README's key table names real keys; and the site builds without a warning (where
+Sphinx is installed: the [docs] extra, ``make docs``)."""
+
+import dataclasses
+import glob
+import importlib.util
+import inspect
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import DIAGRAMS, ROOT
+from partial_servo.scenario import ScenarioError, load_scenario, scenario_as_dict, task_kinds
+from partial_servo.scenario.keys import parse_range
+from partial_servo.scenario.loading import accepted_paths
+from partial_servo.scenario.reference import _choices, field_info, keys_of, markdown, reference
+from partial_servo.scenario.schema import Scenario
+
+KINDS = sorted(task_kinds())
+
+
+def scenario_file(kind, tmp_path):
+    """The first of diagrams/*.yaml of the task kind, else (a plugin's kind) one of its defaults."""
+    for path in sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml"))):
+        with open(path, encoding="utf-8") as stream:
+            if re.search(rf"^task:\s*{re.escape(kind.tag)}\b", stream.read(), re.MULTILINE):
+                return path
+    path = tmp_path / f"{kind.name}.yaml"
+    path.write_text(f"task: {kind.tag} {{}}\n", encoding="utf-8")
+    return str(path)
+
+
+def leaves(data, prefix=""):
+    for key, value in data.items():
+        if isinstance(value, dict) and value:
+            yield from leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def loader_accepts(path, key, value):
+    """Whether the real loader takes ``--set key=value`` on the file at ``path``."""
+    try:
+        load_scenario(path, [f"{key}={json.dumps(value)}"])
+    except ScenarioError as error:
+        return str(error)
+    return None
+
+
+@pytest.mark.parametrize("name", KINDS)
+def test_the_reference_lists_every_path_the_loader_accepts_and_no_other(name, tmp_path):
+    """Every leaf of the fully resolved scenario (Drake's yaml_dump_typed of it), set to its own
+    value through the real loader: the ones it takes are the reference's paths for this kind;
+    the others are refused as not applying to the task."""
+    kind = task_kinds()[name]
+    path = scenario_file(kind, tmp_path)
+    data = scenario_as_dict(load_scenario(path))
+    assert data["task"].pop("kind") == name
+    accepted = set()
+    for key, value in leaves(data):
+        error = loader_accepts(path, key, value)
+        if error is None:
+            accepted.add(key)
+        else:
+            assert "does not apply" in error, (key, error)
+    listed = {key.path for key in reference() if name in key.tasks}
+    assert listed == accepted
+    assert listed == set(accepted_paths(kind.block))
+    assert len(accepted) >= 15
+
+
+def test_every_key_is_described_and_typed():
+    keys = reference()
+    assert keys
+    for key in keys:
+        assert key.doc.strip() and key.type and key.default, key
+        assert key.tasks, key
+        if key.allowed and key.allowed[0] in "([":
+            assert parse_range(key.allowed) is not None or "task." in key.allowed, key
+
+
+def _blocks(schema, seen):
+    for f in dataclasses.fields(schema):
+        yield schema, f
+        kind = f.type
+        if dataclasses.is_dataclass(kind) and kind not in seen:
+            seen.add(kind)
+            yield from _blocks(kind, seen)
+
+
+def test_every_field_of_every_block_carries_its_documentation():
+    """Each field of the shared blocks and of every registered task block is made with
+    scenario.keys.key (the reference's meaning of it)."""
+    seen = set()
+    schemas = [f.type for f in dataclasses.fields(Scenario) if dataclasses.is_dataclass(f.type)]
+    schemas += [kind.block for kind in task_kinds().values()]
+    fields = [pair for schema in schemas for pair in _blocks(schema, seen)]
+    assert len(fields) > 50
+    missing = [f"{schema.__name__}.{f.name}" for schema, f in fields if not f.metadata.get("doc")]
+    assert not missing, f"fields without key(doc=...): {missing}"
+
+
+def test_the_page_shows_every_path():
+    page = markdown()
+    for key in reference():
+        assert f"`{key.path}`" in page
+    assert page.startswith("# Scenario reference")
+
+
+def _checked_keys(tmp_path):
+    """(kind's scenario file, path, schema, field name, type) of every key once (a shared key on
+    the first kind that takes it), and per kind where the allowed values depend on the task."""
+    kinds, done = task_kinds(), set()
+    for name in kinds:
+        kind = kinds[name]
+        path = scenario_file(kind, tmp_path)
+        for key, (schema, field_name, _) in accepted_paths(kind.block).items():
+            info = field_info(schema, field_name)
+            choices = info["choices"]
+            per_task = callable(choices) and bool(inspect.signature(choices).parameters)
+            if key in done and not per_task:
+                continue
+            done.add(key)
+            yield path, key, kind, info, next(k for k in keys_of(kind) if k.path == key)
+
+
+def _refused_naming(path, key, value):
+    error = loader_accepts(path, key, value)
+    assert error is not None, f"--set {key}={value!r} was accepted"
+    parent, _, leaf = key.rpartition(".")
+    assert key in error or (parent in error and leaf in error), (key, value, error)
+
+
+def test_a_value_just_outside_each_documented_range_is_refused(tmp_path):
+    checked = 0
+    for path, key, _, info, entry in _checked_keys(tmp_path):
+        bounds = parse_range(info["range"])
+        if bounds is None:
+            continue
+        low, high, low_closed, high_closed = bounds
+        integer = entry.type == "int"
+        for bound, closed, side in ((low, low_closed, -1), (high, high_closed, 1)):
+            if math.isinf(bound):
+                continue
+            step = 1 if integer else max(1e-9, 1e-9 * abs(bound))
+            value = bound + side * step if closed else bound
+            _refused_naming(path, key, int(value) if integer else value)
+            checked += 1
+    assert checked >= 40
+
+
+def test_each_allowed_value_is_accepted_and_another_is_refused(tmp_path):
+    checked = 0
+    for path, key, kind, info, _ in _checked_keys(tmp_path):
+        values = _choices(info["choices"], kind.block())
+        if not values:
+            continue
+        for value in values:
+            assert loader_accepts(path, key, value) is None, (key, value)
+        if isinstance(values[0], bool):
+            other = not values[0]
+        elif isinstance(values[0], str):
+            other = "no_such_value"
+        else:
+            other = max(values) + 1.2345
+        _refused_naming(path, key, other)
+        checked += 1
+    assert checked >= 15
+
+
+def test_the_readme_table_names_only_real_paths():
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as stream:
+        text = stream.read()
+    section = text[text.index("## The scenario contract") :]
+    section = section[: section.index("\n## ", 1)]
+    rows = [line for line in section.splitlines() if line.startswith("| `")]
+    named = {path for row in rows for path in re.findall(r"`([a-z_]+(?:\.[a-z_0-9*]+)+)`", row.split("|")[1])}
+    assert len(named) >= 20
+    paths = {key.path for key in reference()}
+    for path in named:
+        if path.endswith(".*"):
+            assert any(p.startswith(path[:-1]) for p in paths), path
+        else:
+            assert path in paths, path
+
+
+@pytest.mark.skipif(importlib.util.find_spec("sphinx") is None, reason="Sphinx is not installed (the [docs] extra)")
+def test_the_site_builds_without_a_warning(tmp_path):
+    out = tmp_path / "html"
+    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
+    command += ["-d", str(tmp_path / "doctrees"), os.path.join(ROOT, "docs"), str(out)]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-4000:]
+    page = (out / "_generated" / "scenario_reference.html").read_text(encoding="utf-8")
+    for key in reference():
+        assert key.path in page
+    notebooks = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
+    assert notebooks and all((out / "_generated" / "notebooks" / f"{n}.html").exists() for n in notebooks)
+    assert (out / "api" / "scenario.html").exists() and (out / "readme.html").exists()
