@@ -16,7 +16,7 @@ DRAKE ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-oldest venv venv-oldest lint format bench clean chromium pictures check-install notebooks
+.PHONY: demo test test-oldest venv venv-oldest lint format bench clean chromium pictures check-install notebooks docs
 
 $(STAMP): pyproject.toml setup.py
 	@test -n "$(PYTHON)" || { echo "make: no Python 3.11 to 3.13 found (set PYTHON=...)"; exit 2; }
@@ -95,6 +95,20 @@ $(NOTEBOOKS_STAMP): $(STAMP)
 
 notebooks: $(NOTEBOOKS_STAMP)
 	$(BIN)/jupyter lab --ip=127.0.0.1 --no-browser notebooks/
+
+# The documentation site (Sphinx; the optional [docs] extra) into out/docs/index.html: the README
+# and docs/*.md, the notebooks (not executed), the API reference and the scenario reference
+# generated from the code. Warnings are errors; out/docs is made afresh, so that every page is
+# read again and no warning of an earlier build is hidden.
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet -e '.[docs]' $(DRAKE)
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	rm -rf out/docs
+	$(BIN)/python -m sphinx -W --keep-going -b html -d out/docs/.doctrees docs out/docs
+	@echo "make docs: out/docs/index.html"
 
 # The diagrams' pictures in diagrams/*.svg (needs Graphviz's dot: Debian's graphviz).
 pictures: $(STAMP)

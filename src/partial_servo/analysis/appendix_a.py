@@ -1,17 +1,17 @@
 """The paper's Appendix A: the weak-perspective controller on a full-perspective camera.
 
 With the camera of eq. 11 (no axis offset), lower endpoint P = (X, Y, Z), rod direction
-d = (alpha, 1, beta) (absolute), c = cos th, s = sin th, cX = X c + Z s, and
+d = (alpha, 1, beta) (absolute), c = cos th, s = sin th, cX = X c + Z s, and::
 
     w_H = -X s + Z c + r                      (the depth cZ of P)
     w_J = (alpha s - beta c) Y + w_H          (paper's definition)
 
 perspective projection gives (ix, iy) = f (cX, Y) / w_H and, because the image slope of a
-segment only depends on its direction, for any rod length,
+segment only depends on its direction, for any rod length::
 
     i_alpha = (A w_H - cX B) / w_J,   A = alpha c + beta s,  B = -alpha s + beta c.
 
-Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), paper eq. 12):
+Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), paper eq. 12)::
 
     row ix:      f (c w_H + s cX, 0, s w_H - c cX, 0, 0) / w_H^2
     row iy:      f (s Y, w_H, -c Y, 0, 0) / w_H^2
@@ -20,7 +20,7 @@ Derivatives (J_pers = d(ix, iy, i_alpha) / d(X, Y, Z, alpha, beta), paper eq. 12
                  N = A w_H - cX B.
 
 Multiplying by pinv(J_weak) (columns (c/k, 0, s/k, 0, 0), (0, 1/k, 0, 0, 0), (0, 0, 0, c, s),
-k = f / r) gives a lower-triangular matrix (paper eq. 15) with
+k = f / r) gives a lower-triangular matrix (paper eq. 15) with::
 
     a11 = r / w_H,  a12 = 0,  a22 = r / w_H,  a33 = w_H / w_J,
     a31 = (r/f)(J31 c + J33 s),  a32 = (r/f) J32.

@@ -1,7 +1,7 @@
 """The same look-and-move loop as plain, vectorised numpy: a test oracle and a batch simulator.
 
 It calls the same pure functions as the Drake systems (projection, Jacobian, controller step,
-camera policy) but none of the Drake framework, over a batch of N initial poses at once:
+camera policy) but none of the Drake framework, over a batch of N initial poses at once::
 
     E_j, valid_j = image_error(q_j, X_WC(theta_j))
     dP_j        = -lam pinv(J_weak(theta_j)) E_j    (0 where not valid)
@@ -10,7 +10,7 @@ camera policy) but none of the Drake framework, over a batch of N initial poses 
 
 With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: estimating`` or
 ``policy.name: active``) it is the twin of the fewest-looks diagram
-(:mod:`partial_servo.systems.estimating`), one calibration for the whole batch:
+(:mod:`partial_servo.systems.estimating`), one calibration for the whole batch::
 
     post_j      = estimating.update(model, prior_j, E_j, theta_j, valid_j)
     views_{j+1} = views_j + fused_j

@@ -1,7 +1,8 @@
 """LeafSystems of the robot cell (double only: they sit next to the renderer, which has no
 AutoDiff version). Python runs only at the camera rate; the plant reads state outputs.
 
-Timing within one look-and-move period h (t_j = j h), with d half a plant step:
+Timing within one look-and-move period h (t_j = j h), with d half a plant step::
+
     t_j            CrossingPointMeasurement renders image j (the plant as it settled after
                    move j - 1) and publishes E_j, valid_j and the stage as state;
     t_j + d        the pipeline samples step j (the true state, E_j, the controller's move dP_j
@@ -9,6 +10,7 @@ Timing within one look-and-move period h (t_j = j h), with d half a plant step:
                    then CameraPolicy, ArmMotion and TableCommand update (their ``offset`` d):
                    the new desired joint positions and table angle, which the plant's implicit
                    PD reaches before t_{j+1}.
+
 So row j of every log holds step j's quantities, as in the kinematic diagrams.
 """
 
@@ -50,14 +52,16 @@ ContactState = namedview("ContactState", ["period_max", "latest", "window", "run
 
 @dataclass(frozen=True)
 class CrossingPointParameters:
-    """Args:
-    rod_label, pipe_label: render labels of the two rods.
-    center: principal point (cx, cy) [px]; focal: f [px].
-    spacing: line spacing [px] (paper: 20); goal_offset: alignment goal above the pipe [px].
-    alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
-    period: camera period h [s].
-    switch: make the stage switch here (the paper's loop); False keeps the alignment
-        stage's measurement (the fewest-looks controller runs the stages itself).
+    """The crossing-point measurement's parameters.
+
+    Attributes:
+        rod_label, pipe_label: render labels of the two rods.
+        center: principal point (cx, cy) [px]; focal: f [px].
+        spacing: line spacing [px] (paper: 20); goal_offset: alignment goal above the pipe [px].
+        alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
+        period: camera period h [s].
+        switch: make the stage switch here (the paper's loop); False keeps the alignment
+            stage's measurement (the fewest-looks controller runs the stages itself).
     """
 
     rod_label: int

@@ -13,8 +13,10 @@ Wiring (all discrete, one period = one look-and-move step j, every update at off
 Where the delays sit: only the robot's pose q and the camera angle theta are sample-and-hold
 states. At tick j the measurement, the controller and the policy are feedthrough functions of
 (q_j, theta_j, policy memory), so the image of step j is taken of the pose of step j before the
-j-th move, and both the move dP_j and the camera step dtheta_j act between images j and j+1:
+j-th move, and both the move dP_j and the camera step dtheta_j act between images j and j+1::
+
     q_{j+1} = q_j + dP_j(q_j, theta_j),  theta_{j+1} = theta_j + dtheta_j(E_j, memory_j).
+
 The policy's memory (previous image, angle, move) is a third state: one step of delay by design.
 Logs sampled every period read the pre-update context: row j holds step j's quantities.
 """

@@ -10,8 +10,10 @@ components of the same plane), so P_now = P_prev + move. With D = theta_now - th
     cZ_now = -sin D cX_prev + cos D cZ_prev + n_now . move.
 
 This is paper eq. 5 for any two angles and any move. With the paper's move
-dP = -d u_prev (d = Delta c'X_{j-1}) it reduces to paper eq. 6,
+dP = -d u_prev (d = Delta c'X_{j-1}) it reduces to paper eq. 6::
+
     cZ_j = (d - cX_{j-1}) / sin D + cos D / sin D * cX_j,
+
 which the paper prints as (1/sin D)(r/f)(Delta c'X_{j-1} - ix_{j-1}) + ...: there Delta c'X must be
 read in image units (pixels), or the two terms of the bracket have different units.
 

@@ -1,6 +1,7 @@
 """Frames of the task and the camera on a circle (paper eq. 11).
 
-Frame letters (Drake's monogram notation):
+Frame letters (Drake's monogram notation)::
+
     W  Drake's world frame, +z up (gravity along -z).
     T  the paper's task ("world") frame: origin at the goal P_d (the pipe's upper endpoint),
        +y up along the turntable's axis, x horizontal, z = x cross y horizontal. Right-handed.
@@ -8,14 +9,17 @@ Frame letters (Drake's monogram notation):
     C  Drake's camera frame: +x right, +y down, +z out of the lens (RgbdSensor convention).
 
 The paper's camera coordinates (cX, cY, cZ) of a point are *not* Drake's camera frame C:
-with theta the camera angle of paper sec. 4.1.1, the paper's axes in T are
+with theta the camera angle of paper sec. 4.1.1, the paper's axes in T are::
+
     cx = (cos th, 0, sin th),  cy = (0, 1, 0) (image y up),  cz = (-sin th, 0, cos th),
+
 so (cX, cY, cZ) = (-x_C, -y_C, z_C): the image is Drake's image turned by 180 degrees. The
 one conversion lives in :func:`drake_camera_to_paper`.
 
 The camera moves on a circle of radius r about the vertical axis through ``axis_offset`` (a
 point of the horizontal plane y_T = 0, (0, 0, 0) in the paper's ideal set-up) and looks at that
-axis point. For ``axis_offset = 0``, paper eq. 11 holds:
+axis point. For ``axis_offset = 0``, paper eq. 11 holds::
+
     cP = (X cos th + Z sin th,  Y,  -X sin th + Z cos th + r).
 
 Camera poses travel between systems as 12-vectors: the row-major flattening of Drake's 3x4

@@ -3,12 +3,14 @@ the paper's general controller dP = -lam pinv(J) E (paper eq. 2), as in ViSP's
 ``tutorial-ibvs-4pts`` and Corke's toolboxes (Chaumette & Hutchinson, "Visual servo control,
 Part I", IEEE RAM 2006).
 
-Frame letters (Drake's monogram notation):
+Frame letters (Drake's monogram notation)::
+
     W  the world frame; in the IBVS diagram the object's frame O is the world frame (the object
-       is fixed at the origin), so ``p_WP`` are the object points' coordinates.
+       is fixed at the origin), so p_WP are the object points' coordinates.
     C  the camera frame: +x right, +y down, +z out of the lens. ViSP, Corke and Drake's
        RgbdSensor use this same convention: no conversion anywhere.
-    D  the desired camera frame (ViSP's ``cd``).
+    D  the desired camera frame (ViSP's cd).
+
 ViSP's ``cMo`` is X_CO, the pose of O in C (``p_C = R_CO p_O + p_CO``); its
 ``vpHomogeneousMatrix(tx, ty, tz, tux, tuy, tuz)`` is the *pose vector*
 q = (p_CO [m], theta u of R_CO [rad]) (ViSP's vpPoseVector), the convention of
@@ -26,9 +28,11 @@ the points (X, Y, Z) = p_CP (dimensionless); the error is E = s - s* (ViSP's
 Interaction matrix of one point (Chaumette & Hutchinson 2006, eq. 11), ds/dt = L V. Derivation:
 a point fixed in W seen from a camera moving with V = (v, w) in C moves in C as
 dp/dt = -v - w x p. With x = X/Z, dx/dt = (dX/dt - x dZ/dt)/Z; expanding
-dX/dt = -v_x - w_y Z + w_z Y and dZ/dt = -v_z - w_x Y + w_y X gives
+dX/dt = -v_x - w_y Z + w_z Y and dZ/dt = -v_z - w_x Y + w_y X gives::
+
     L = [[-1/Z,  0,   x/Z,  x y,     -(1 + x^2),  y],
          [ 0,   -1/Z, y/Z,  1 + y^2, -x y,       -x]]        (2 x 6 per point)
+
 (tests check it against finite differences of the projection under a small camera twist).
 
 Control (ViSP's vpServo, EYEINHAND_CAMERA, constant gain): V = -lam pinv(L_e) E with L_e the

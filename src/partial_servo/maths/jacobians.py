@@ -3,10 +3,12 @@
 Sign convention: E = M - M_d, dP = -lam pinv(J) E (paper eq. 2). k = f / r [px/m].
 
 - 2-D task (paper eq. 3): J = k (cos th, sin th), shape (1, 2). Null space: (-sin th, cos th).
-- 3-D rod task (paper eq. 8), P = (X, Y, Z, alpha - alpha_d, beta - beta_d):
+- 3-D rod task (paper eq. 8), P = (X, Y, Z, alpha - alpha_d, beta - beta_d)::
+
       J = [[k c, 0, k s, 0, 0],
            [0,   k, 0,   0, 0],
            [0,   0, 0,   c, s]]          (c = cos th, s = sin th)
+
   Null space (2-D): (-s, 0, c, 0, 0) and (0, 0, 0, -s, c).
 - The paper's printed eq. 9 (the pseudo-inverse) is garbled: its second column carries entries
   along the null space ((-r/f) sin th and (r/f) cos th). The rows of J are mutually orthogonal,
