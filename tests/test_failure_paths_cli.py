@@ -484,6 +484,14 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"partial-servo {__version__}" == "partial-servo 0.1.0"
 
 
+@pytest.mark.parametrize("command", ["simulate", "sweep", "analyse", "draw", "campaign"])
+def test_version_after_the_subcommand(capsys, command):
+    # Before any required argument is checked: "partial-servo simulate --version" needs no scenario.
+    assert main([command, "--version"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == f"partial-servo {__version__}" and captured.err == ""
+
+
 def test_quiet_and_verbose_after_the_subcommand(tmp_path, caplog):
     caplog.set_level(logging.DEBUG)
     assert main(["draw", ROD, "--out", str(tmp_path / "a.dot"), "--quiet"]) == 0

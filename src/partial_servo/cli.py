@@ -114,7 +114,8 @@ def _parser():
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Visual servoing with partial visual information (Kinoshita & Lindenbaum).",
     )
-    parser.add_argument("--version", action="version", version=f"partial-servo {partial_servo.__version__}")
+    version = f"partial-servo {partial_servo.__version__}"
+    parser.add_argument("--version", action="version", version=version)
     _verbosity(parser, top_level=True)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -137,6 +138,7 @@ def _parser():
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         _verbosity(sub, top_level=False)
+        sub.add_argument("--version", action="version", version=version, help="show the version and exit")
         return sub
 
     def common(sub, out_help):
