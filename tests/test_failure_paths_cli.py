@@ -461,6 +461,22 @@ def test_a_bad_value_late_in_a_sweep_is_refused_before_the_first_run(no_work, ca
     one_error_line(capsys, "controller.lam must lie")
 
 
+def test_a_sweep_of_a_vector_key_says_it_is_a_vector(no_work, capsys):
+    assert main(["sweep", ROD, "--param", "task.p0", "--values", "1,2"]) == 2
+    message = one_error_line(capsys, "--param task.p0 is a vector (5 numbers")
+    assert "not iterable" not in message and "simulate --set 'task.p0=[...]'" in message and "!Choice" in message
+
+
+def test_a_static_sweep_warns_once_with_its_count(caplog):
+    # One warning for the sweep and its Fig. 5 rows (not one per value), under -q too.
+    static = ["--set", "policy.name=static", "--set", "stop.max_steps=5"]
+    with caplog.at_level(logging.WARNING):
+        assert main(["-q", "sweep", POINT, *static, "--param", "controller.lam", "--values", "0.1:0.5:0.1"]) == 0
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warned) == 1 and "policy 'static'" in warned[0], warned
+    assert warned[0].endswith("(at all 5 values of controller.lam)")
+
+
 # 9. draw without Graphviz.
 
 

@@ -273,10 +273,29 @@ def test_a_list_given_as_comma_text_is_named_as_a_list():
         load_scenario(scenario_path("rod_3d.yaml"), ["task.p0=0.1,0.2,0.1,0,0"])
 
 
+def test_a_single_number_given_to_a_list_is_named_as_a_list():
+    with pytest.raises(ScenarioError, match=r"task.p0 is a list: write it in brackets, task.p0=\[...\] \(got the"):
+        load_scenario(scenario_path("rod_3d.yaml"), ["task.p0=1.0"])
+
+
 def test_a_misspelt_task_tag_is_named_with_the_closest_tag(tmp_path):
     path = tmp_path / "misspelt.yaml"
     path.write_text("task: !Rodtask {}\n")
     with pytest.raises(ScenarioError, match=r"'!Rodtask' is not one \(did you mean '!RodTask'\?\)"):
+        load_scenario(str(path))
+
+
+def test_the_tag_of_another_kind_names_the_kind_the_keys_belong_to(tmp_path):
+    path = tmp_path / "rod_as_point.yaml"
+    path.write_text(open(scenario_path("rod_3d.yaml")).read().replace("!RodTask", "!PointTask"))
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(str(path))
+    message = str(raised.value)
+    assert "the task's keys 'alpha_d', 'beta_d', 'rod_length', 'pipe_length' belong to task kind RodTask" in message
+    assert "(tag !RodTask;" in message and "not to PointTask" in message and "did you mean" not in message
+    # A misspelt key of the right kind is still an unknown key with the closest one.
+    path.write_text(open(scenario_path("rod_3d.yaml")).read().replace("alpha_d:", "alpha_x:"))
+    with pytest.raises(ScenarioError, match=r"unknown key 'task.alpha_x'; did you mean 'task.alpha_d'\?"):
         load_scenario(str(path))
 
 

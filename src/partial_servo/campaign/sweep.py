@@ -1,5 +1,11 @@
-"""Run one scenario over several values of one key (paper Figs. 4 and 5)."""
+"""Run one scenario over several values of one key (paper Figs. 4 and 5).
 
+The scenario checks' warnings (a static camera, a rank-deficient task) would come once per value
+loaded: a sweep says each once, with the number of values it applies to
+(:class:`SweepWarnings`); ``-q`` keeps warnings, as everywhere.
+"""
+
+import contextlib
 import logging
 
 import numpy as np
@@ -62,6 +68,46 @@ def parse_values(text):
         raise ScenarioError(f"--values {text!r}: expected a comma list or start:stop:step of numbers") from None
 
 
+class SweepWarnings(logging.Filter):
+    """Holds back the scenario checks' warnings (logger ``partial_servo.scenario``) while a
+    sweep loads its scenarios, and says each distinct one once (:meth:`say`), with the number
+    of values it came with. One object may serve a sweep and its Fig. 5 rows: a warning said
+    once is not said again."""
+
+    def __init__(self):
+        super().__init__()
+        self.values = {}  # message -> the indices of the values whose scenario gave it
+        self.said = set()
+        self.index = None  # the value being loaded (None: the base scenario)
+
+    def filter(self, record):
+        if record.levelno < logging.WARNING:
+            return True
+        self.values.setdefault(record.getMessage(), set()).add(self.index)
+        return False
+
+    @contextlib.contextmanager
+    def holding(self):
+        """Hold back the scenario logger's warnings inside the block."""
+        logger = logging.getLogger("partial_servo.scenario")
+        logger.addFilter(self)
+        try:
+            yield self
+        finally:
+            logger.removeFilter(self)
+
+    def say(self, param, count):
+        """Log each warning held back and not said yet, once: ``(at k of the count values of param)``."""
+        for message, indices in self.values.items():
+            if message in self.said:
+                continue
+            self.said.add(message)
+            values = len(indices - {None})
+            where = f"at all {count} values" if values == count else f"at {values} of the {count} values"
+            where = f"{where} of {param}" if values else "the scenario"
+            logging.getLogger("partial_servo.scenario").warning("%s (%s)", message, where)
+
+
 def _refuse_slow(scenario):
     kind = kind_of(scenario.task)
     if not kind.sweep:
@@ -72,40 +118,75 @@ def _refuse_slow(scenario):
         )
 
 
-def run_sweep(path, param, values, overrides=None, progress=True):
+def _refuse_vector(scenario, param):
+    """A sweep sets one number per run: a list-valued key (task.p0) is refused with what to do."""
+    node = scenario
+    for part in param.split("."):
+        node = getattr(node, part, None)
+        if node is None:
+            return  # not a key of this scenario: the loader names it
+    if isinstance(node, (list, tuple)):
+        raise ScenarioError(
+            f"--param {param} is a vector ({len(node)} numbers, now {list(node)}); a sweep sets one number per "
+            f"run, so it sweeps neither the vector nor one of its entries: sweep a number (e.g. controller.lam), "
+            f"run each vector with simulate --set '{param}=[...]', or give the vectors to a campaign "
+            f"({param}: !Choice {{values: [[...], [...]]}}, diagrams/campaigns/*.yaml)"
+        )
+
+
+def run_sweep(path, param, values, overrides=None, progress=True, warnings=None):
     """Run the scenario at ``path`` for each value of ``param``; return the run records.
 
     Args:
         path: scenario file; overrides: its ``KEY=VALUE`` overrides (dotted paths).
         param: the dotted path of the swept key (e.g. ``controller.lam``,
-            ``calibration.r_error``); values: its values.
+            ``calibration.r_error``), a number; values: its values.
+        warnings: a :class:`SweepWarnings` to share with :func:`run_fig5_rows` (default a
+            new one): each scenario warning is said once, after the up-front checks.
 
     Raises:
-        ScenarioError: no values, a bad key or value, or the robot cell.
+        ScenarioError: no values, a bad key or value, a key that is a vector, or the robot cell.
     """
     if not values:
         raise ScenarioError("--values: no values given")
     if len(values) > MAX_SWEEP_VALUES:
         raise ScenarioError(f"--values: {len(values)} values; a sweep runs at most {MAX_SWEEP_VALUES}")
-    _refuse_slow(load_scenario(path, overrides))
+    warnings = SweepWarnings() if warnings is None else warnings
 
-    def scenario_at(value):
-        return load_scenario(path, list(overrides or []) + [f"{param}={value!r}"])
+    def scenario_at(index):
+        warnings.index = index
+        return load_scenario(path, list(overrides or []) + [f"{param}={values[index]!r}"])
 
-    # Check up front what can be checked cheaply; load the rest inside the progress bar.
-    if len(values) <= CHECK_ALL_UP_TO:
-        checked = {index: scenario_at(value) for index, value in enumerate(values)}
-    else:
-        ends = {0, len(values) - 1, int(np.argmin(values)), int(np.argmax(values))}
-        checked = {index: scenario_at(values[index]) for index in sorted(ends)}
+    with warnings.holding():
+        warnings.index = None
+        base = load_scenario(path, overrides)
+        _refuse_slow(base)
+        _refuse_vector(base, param)
+        # Check up front what can be checked cheaply; load the rest inside the progress bar.
+        if len(values) <= CHECK_ALL_UP_TO:
+            checked = {index: scenario_at(index) for index in range(len(values))}
+        else:
+            ends = {0, len(values) - 1, int(np.argmin(values)), int(np.argmax(values))}
+            checked = {index: scenario_at(index) for index in sorted(ends)}
+    warnings.say(param, len(values))
     records = []
-    for index, value in enumerate(tqdm(values, desc=f"sweep {param}", disable=not progress)):
-        scenario = checked.pop(index, None) or scenario_at(value)
-        records.append(run(scenario))
+    with warnings.holding():
+        for index in tqdm(range(len(values)), desc=f"sweep {param}", disable=not progress):
+            scenario = checked.pop(index, None) or scenario_at(index)
+            records.append(run(scenario))
+    warnings.say(param, len(values))
     return records
 
 
-def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS):
-    """The runs of paper Fig. 5: one per lambda (``controller.lam``)."""
-    _refuse_slow(load_scenario(path, overrides))
-    return [run(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"])) for lam in lambdas]
+def run_fig5_rows(path, overrides=None, lambdas=FIG5_LAMBDAS, warnings=None):
+    """The runs of paper Fig. 5: one per lambda (``controller.lam``); ``warnings``: see :func:`run_sweep`."""
+    warnings = SweepWarnings() if warnings is None else warnings
+    with warnings.holding():
+        warnings.index = None
+        _refuse_slow(load_scenario(path, overrides))
+        scenarios = []
+        for index, lam in enumerate(lambdas):
+            warnings.index = index
+            scenarios.append(load_scenario(path, list(overrides or []) + [f"{FIG5_PARAM}={lam!r}"]))
+    warnings.say(f"{FIG5_PARAM} (Fig. 5's rows)", len(lambdas))
+    return [run(scenario) for scenario in scenarios]

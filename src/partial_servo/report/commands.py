@@ -206,10 +206,13 @@ def sweep(args):
     values = sweep.parse_values(args.values)
     if args.out:
         check_output_folder(args.out, "sweep", force=args.force)
-    records = sweep.run_sweep(args.scenario, args.param, values, args.overrides, progress=not args.quiet)
+    warnings = sweep.SweepWarnings()  # each scenario warning once per sweep, its Fig. 5 rows included
+    records = sweep.run_sweep(
+        args.scenario, args.param, values, args.overrides, progress=not args.quiet, warnings=warnings
+    )
     rows = None
     if args.param == sweep.FIG5_PARAM and not args.no_fig5:
-        rows = sweep.run_fig5_rows(args.scenario, args.overrides)
+        rows = sweep.run_fig5_rows(args.scenario, args.overrides, warnings=warnings)
     for value, record in zip(values, records):
         _logger.info(
             "%s = %g: steps %d, travel %.4g, converged %s",

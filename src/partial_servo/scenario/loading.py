@@ -278,6 +278,8 @@ def _typed_load(data, task_tag, defaults, where):
                     message = f"{path} must be set (got null)"
                 elif isinstance(value, str) and "," in value and "convert string to float" in message:
                     message = f"{path} is a list: write it in brackets, {path}=[{value}] (got the text {value!r})"
+                elif not isinstance(value, (list, dict)) and "is not iterable" in message:
+                    message = f"{path} is a list: write it in brackets, {path}=[...] (got the single value {value!r})"
                 break
         raise ScenarioError(f"{where}: {message}") from None
 
@@ -308,6 +310,24 @@ def _task_tag(raw, path):
     return task["_tag"]
 
 
+def _check_task_kind(task, tag, path):
+    """Task keys that the tagged kind lacks but another kind has all of: the tag is the wrong
+    one (``!PointTask`` on a rod's file), said so rather than as an unknown key."""
+    names = {kind: {f.name for f in dataclasses.fields(block)} for kind, block in tags().items()}
+    keys = [key for key in task if key != "_tag"]
+    foreign = [key for key in keys if key not in names[tag]]
+    fits = sorted((len(names[other]), other) for other in names if other != tag and set(keys) <= names[other])
+    if not foreign or not fits:
+        return
+    best, *others = [other for _, other in fits]
+    also = f"; also {', '.join(others)}" if others else ""
+    shown = ", ".join(map(repr, foreign[:4])) + (f" and {len(foreign) - 4} more" if len(foreign) > 4 else "")
+    raise ScenarioError(
+        f"{path}: the task's keys {shown} belong to task kind {best[1:]} (tag {best}{also}), not to "
+        f"{tag[1:]} (the file's tag {tag}): give the task the tag of its kind"
+    )
+
+
 def load_scenario(path, overrides=None):
     """Load a scenario file, apply ``KEY=VALUE`` overrides, validate.
 
@@ -326,6 +346,7 @@ def load_scenario(path, overrides=None):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)
     task_type = tags()[tag]
+    _check_task_kind(raw["task"], tag, path)
     _check_keys(raw, Scenario, path, task_type)
     _check_applicable(raw, task_type, path)
     scenario = _typed_load(raw, tag, Scenario(task=task_type()), path)
