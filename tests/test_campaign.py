@@ -260,6 +260,30 @@ def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            ("camera.theta0: !Uniform", "camera.theta: !Uniform"),
+            "distributions: camera.theta: !Uniform (its midpoint 0.0): unknown key 'camera.theta'; "
+            "did you mean 'camera.theta0'?",
+        ),
+        (
+            ("!Choice {{values: [1.0, -1.0]}}", "!Choice {{values: [1.0, x]}}"),
+            "distributions: policy.first_direction: !Choice (the value 'x'): key 'policy.first_direction'",
+        ),
+        (
+            ("calibration.r_error: !Normal {{mean: 0.0, std: 0.05}}", "stop.max_steps: !Fixed {{value: -5}}"),
+            "distributions: stop.max_steps: !Fixed (its value -5): stop.max_steps must lie in",
+        ),
+    ],
+)
+def test_a_bad_distribution_is_named_by_its_entry_not_blamed_on_a_variant(tmp_path, change, message):
+    with pytest.raises(ScenarioError) as raised:
+        load_campaign(write_campaign(tmp_path, text=CAMPAIGN.replace(*change)))
+    assert message in str(raised.value) and "variant" not in str(raised.value)
+
+
 def test_a_choice_of_names_is_reported(tmp_path):
     text = CAMPAIGN.replace(
         "policy.first_direction: !Choice {{values: [1.0, -1.0]}}",

@@ -165,6 +165,34 @@ def _distribution(path, raw, where):
     return Distribution(kind, params)
 
 
+# What a distribution's check tries of it on the base scenario (Distribution.central), by kind.
+_TRIED = {"Uniform": "its midpoint", "Normal": "its mean", "Choice": "the value", "Fixed": "its value", "Seed": "seed"}
+
+
+def _refused(scenario, changes):
+    """The one-line reason ``scenario`` with ``changes`` is refused, or None."""
+    try:
+        variant(scenario, changes, warn=False)
+    except ScenarioError as error:
+        return one_line(error).removeprefix("variant: ")
+    return None
+
+
+def _check_distributions(campaign, path):
+    """Try each distribution alone on the base scenario: its typical value (every value of a
+    !Choice). A value refused there and with every variant is the distribution's fault (a
+    misspelt path, a value out of range), named by its entry rather than blamed on a variant."""
+    for key, dist in campaign.distributions.items():
+        tried = [dist.central()] + (list(dist.params["values"][1:]) if dist.kind == "Choice" else [])
+        for value in tried:
+            reason = _refused(campaign.base, {key: value})
+            if reason is None or any(
+                _refused(campaign.base, {key: value, **overrides}) is None for overrides in campaign.variants.values()
+            ):
+                continue
+            raise ScenarioError(f"{path}: distributions: {key}: !{dist.kind} ({_TRIED[dist.kind]} {value!r}): {reason}")
+
+
 def _sha256(*texts):
     digest = hashlib.sha256()
     for text in texts:
@@ -228,6 +256,7 @@ def load_campaign(path, trials=None):
     )
     identity = {k: v for k, v in raw.items() if k != "trials"}
     campaign.fingerprint = _sha256(json.dumps(identity, sort_keys=True, default=str), scenario_text)
+    _check_distributions(campaign, path)
     central = {p: d.central() for p, d in campaign.distributions.items()}
     for name, overrides in campaign.variants.items():
         try:
