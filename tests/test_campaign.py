@@ -3,6 +3,7 @@ interruption, a worker killed mid-trial, a trial that raises, a changed campaign
 report's statistics, bad campaign files."""
 
 import csv
+import logging
 import os
 import signal
 import subprocess
@@ -172,6 +173,50 @@ def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path
         failure["reproducer"].startswith("partial-servo simulate ")
         and "--set 'controller.lam=0.5'" in failure["reproducer"]
     )
+
+
+def settling_warning_trial(scenario_text, trial, variant_name, overrides, plugins=()):
+    """The real trial, whose odd trials' runs warn as the robot cell's settling check does."""
+    import logging
+
+    import partial_servo.pipeline as pipeline
+
+    real = pipeline.run
+
+    def warning_run(scenario, **kwargs):
+        record = real(scenario, **kwargs)
+        if trial % 2:
+            logging.getLogger("partial_servo.cell.diagram").warning(
+                "%d images were taken before the arm had settled", trial
+            )
+        return record
+
+    pipeline.run = warning_run
+    try:
+        return run_trial(scenario_text, trial, variant_name, overrides, plugins)
+    finally:
+        pipeline.run = real
+
+
+def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, capfd):
+    campaign = load_campaign(write_campaign(tmp_path, trials=4))
+    out = str(tmp_path / "out")
+    with caplog.at_level(logging.WARNING):
+        run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
+    rows, header = read_table(os.path.join(out, TABLE))
+    assert header[-2:] == ["error", "warnings"]
+    warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
+    assert warned == {
+        (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
+    }
+    said = sorted(r.getMessage() for r in caplog.records if r.name == "partial_servo.campaign.runner")
+    assert said == [
+        f"trial {t}, variant {v}: {t} images were taken before the arm had settled"
+        for t in (1, 3)
+        for v in ("lam03", "lam05")
+    ]
+    # Not printed by the trial process without its trial.
+    assert "images were taken" not in capfd.readouterr().err
 
 
 def test_a_changed_campaign_file_is_refused(tmp_path):

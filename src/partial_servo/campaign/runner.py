@@ -5,7 +5,9 @@ Engine: ``dask.distributed``. With no address, a ``LocalCluster`` of worker proc
 machine (default one per core, one thread each, the scheduler and the workers bound to
 127.0.0.1, the dashboard off unless asked for, then on 127.0.0.1); with ``scheduler`` an
 existing cluster's address (``tcp://HOST:8786``; its workers need partial-servo installed).
-Each trial is one task (:func:`run_trial`). A task lost with its worker is rescheduled by
+Each trial is one task (:func:`partial_servo.campaign.trial.run_trial`; its warnings are in its
+row, column ``warnings``, and logged here with the trial and variant, the first
+:data:`WARNINGS_SHOWN` runs' of them). A task lost with its worker is rescheduled by
 Dask's scheduler (``distributed.scheduler.allowed-failures``, 3 by default; after that the
 trial is recorded as a crash, ``KilledWorker``). A trial that raises is never retried: the
 trial function catches the error and returns a row that records it.
@@ -33,16 +35,14 @@ replaces a campaign's folder only with ``--force``.
 """
 
 import csv
-import functools
 import hashlib
 import io
 import json
 import logging
-import math
 import os
-import tempfile
 import time
 
+from partial_servo.campaign.trial import OUTCOME_COLUMNS, run_trial
 from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
 from partial_servo.files.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
@@ -51,96 +51,10 @@ _logger = logging.getLogger(__name__)
 
 TABLE = "results.csv"
 FINGERPRINT = "campaign.json"  # the campaign's fingerprint (the folder's manifest.json is output_folders')
-# Columns after the drawn paths, in this order.
-OUTCOME_COLUMNS = [
-    "status",
-    "converged",
-    "looks",
-    "final_position_error",
-    "final_angle_error_deg",
-    "inserted",
-    "jammed",
-    "max_contact_force_n",
-    "max_axis_offset_mm",
-    "wall_s",
-    "error",
-]
-# status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
-# crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
-STATUSES = ("ok", "refused", "crash", "nan")
 
 
 def columns(campaign):
     return ["trial", "variant", *campaign.distributions, *OUTCOME_COLUMNS]
-
-
-@functools.lru_cache(maxsize=8)
-def _base_scenario(scenario_text):
-    """The base scenario on this worker, loaded once from its text (the workers of a remote
-    cluster need not see the client's files)."""
-    from partial_servo.scenario import load_scenario
-
-    logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
-    with tempfile.TemporaryDirectory(prefix="partial-servo-campaign-") as folder:
-        path = os.path.join(folder, "scenario.yaml")
-        with open(path, "w", encoding="utf-8") as stream:
-            stream.write(scenario_text)
-        return load_scenario(path)
-
-
-def _finite_or_blank(value):
-    if value is None:
-        return ""
-    return value
-
-
-def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
-    """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
-    by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
-    (:func:`partial_servo.scenario.registry.loaded_plugins`). Never raises: a refused draw or
-    an error is returned in the row (``status``, ``error``).
-
-    Returns:
-        {column: value} for :data:`OUTCOME_COLUMNS` plus trial and variant. ``looks``: the
-        look-and-move steps until done (the record's ``steps``), blank when not converged.
-    """
-    import numpy as np
-
-    from partial_servo.pipeline import run
-    from partial_servo.scenario import variant
-    from partial_servo.scenario.registry import load_plugins
-
-    start = time.perf_counter()
-    row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
-    try:
-        load_plugins(plugins)
-        scenario = variant(_base_scenario(scenario_text), overrides, warn=False)
-        record = run(scenario, progress=False)
-    except ScenarioError as error:
-        row.update(status="refused", error=" ".join(str(error).split()))
-    except Exception as error:  # a trial that raises is recorded, not retried
-        row.update(status="crash", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
-    else:
-        errors = {
-            name: float(np.asarray(values)[min(record.steps, len(values) - 1)])
-            for name, values in record.errors().items()
-        }
-        summary = record.summary
-        row.update(
-            converged=bool(record.converged),
-            looks=int(record.steps) if record.converged else "",
-            final_position_error=errors.get("position", errors.get("distance")),
-            final_angle_error_deg=_finite_or_blank(errors.get("angle_deg")),
-            inserted=_finite_or_blank(summary.get("inserted")),
-            jammed=_finite_or_blank(summary.get("jammed")),
-            max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
-            max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
-        )
-        numbers = [v for k, v in row.items() if isinstance(v, float)]
-        if not all(math.isfinite(v) for v in numbers):
-            row.update(status="nan", error="a result is not finite")
-    row["wall_s"] = time.perf_counter() - start
-    return row
 
 
 def _cell(value):
@@ -205,7 +119,8 @@ def _prepare_folder(campaign, out):
                 f"scenario changed since (only trials may change to resume); name a new folder to run it"
             )
         rows, header = read_table(table_path)
-        if header is not None and header != names:
+        # A folder of an earlier version, without the last column (warnings), resumes with it blank.
+        if header is not None and header not in (names, names[:-1]):
             raise ScenarioError(f"--out {out}: {TABLE} has other columns than this campaign's")
         # Rewrite without a torn last line, so that appended rows start on a line of their own.
         with open(table_path, "w", encoding="utf-8", newline="") as stream:
@@ -311,6 +226,8 @@ def make_client(scheduler=None, workers=None, dashboard=False):
 
 # Read by each Nanny when it (re)starts its worker process: workers that may have children.
 LOCAL_WORKER_CONFIG = {"distributed.worker.daemon": False}
+# The runs whose warnings are logged (with their trial); the others are in results.csv only.
+WARNINGS_SHOWN = 10
 # How long a stalled cluster is waited on before it is reported; how often it is looked at.
 STALL_SECONDS = 30.0
 _CHECK_SECONDS = 2.0
@@ -441,7 +358,7 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
     from dask.distributed import KilledWorker, as_completed
 
     names = columns(campaign)
-    ran = failures = 0
+    ran = failures = warned = 0
     synced = checked = time.monotonic()
     stalled_since = None
     pending = as_completed(futures)
@@ -480,6 +397,10 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                     "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
                 }
             row.update(campaign.draws(trial))
+            if row.get("warnings"):
+                warned += 1
+                if warned <= WARNINGS_SHOWN:
+                    _logger.warning("trial %d, variant %s: %s", trial, name, row["warnings"])
             table.write(_line(row, names))
             table.flush()  # in the kernel: a killed process loses no row
             if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
@@ -491,4 +412,11 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
             bar.set_postfix(failures=failures)
             future.release()
     os.fsync(table.fileno())
+    if warned > WARNINGS_SHOWN:
+        _logger.warning(
+            "%d runs warned, %d more than shown: see the column warnings of %s",
+            warned,
+            warned - WARNINGS_SHOWN,
+            os.path.join(out, TABLE),
+        )
     return ran

@@ -1,0 +1,137 @@
+"""One run of a campaign, as a Dask task: :func:`run_trial` and the outcome columns of its row.
+
+The trial's warnings (the robot cell's unsettled images, IBVS features lost) go into its row,
+column ``warnings``, rather than to the trial process's stderr, where they would name no trial;
+the client logs them with the trial and variant (:mod:`partial_servo.campaign.runner`).
+"""
+
+import functools
+import logging
+import math
+import os
+import tempfile
+import threading
+import time
+
+from partial_servo.scenario import ScenarioError
+
+# Columns after the drawn paths, in this order. New columns go at the end (results.csv is read
+# by name and by position).
+OUTCOME_COLUMNS = [
+    "status",
+    "converged",
+    "looks",
+    "final_position_error",
+    "final_angle_error_deg",
+    "inserted",
+    "jammed",
+    "max_contact_force_n",
+    "max_axis_offset_mm",
+    "wall_s",
+    "error",
+    "warnings",
+]
+# status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
+# crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
+STATUSES = ("ok", "refused", "crash", "nan")
+# warnings: the run's own warnings (the package's loggers), one line each, joined by " | ".
+WARNINGS_SEPARATOR = " | "
+
+
+@functools.lru_cache(maxsize=8)
+def _base_scenario(scenario_text):
+    """The base scenario on this worker, loaded once from its text (the workers of a remote
+    cluster need not see the client's files)."""
+    from partial_servo.scenario import load_scenario
+
+    logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
+    with tempfile.TemporaryDirectory(prefix="partial-servo-campaign-") as folder:
+        path = os.path.join(folder, "scenario.yaml")
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(scenario_text)
+        return load_scenario(path)
+
+
+def _finite_or_blank(value):
+    if value is None:
+        return ""
+    return value
+
+
+class TrialWarnings(logging.Handler):
+    """The package's warnings logged by this thread while the trial runs (each distinct one
+    once, on one line). Attached to the ``partial_servo`` logger; in a trial process it is
+    that process's only handler, so a warning is not printed there without its trial."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.thread = threading.get_ident()
+        self.messages = []
+
+    def emit(self, record):
+        message = " ".join(record.getMessage().split())
+        if record.thread == self.thread and message not in self.messages:
+            self.messages.append(message)
+
+    def __enter__(self):
+        logging.getLogger("partial_servo").addHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        logging.getLogger("partial_servo").removeHandler(self)
+
+
+def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
+    """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
+    by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
+    (:func:`partial_servo.scenario.registry.loaded_plugins`). Never raises: a refused draw or
+    an error is returned in the row (``status``, ``error``); the run's warnings are in
+    ``warnings`` (blank when none).
+
+    Returns:
+        {column: value} for :data:`OUTCOME_COLUMNS` plus trial and variant. ``looks``: the
+        look-and-move steps until done (the record's ``steps``), blank when not converged.
+        ``final_position_error``: the summary's ``final_position_error_m`` where the task
+        reports one (the robot cell: from the insertion goal), else the task's position or
+        distance error [m].
+    """
+    import numpy as np
+
+    from partial_servo.pipeline import run
+    from partial_servo.scenario import variant
+    from partial_servo.scenario.registry import load_plugins
+
+    start = time.perf_counter()
+    row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
+    with TrialWarnings() as warned:
+        try:
+            load_plugins(plugins)
+            scenario = variant(_base_scenario(scenario_text), overrides, warn=False)
+            record = run(scenario, progress=False)
+        except ScenarioError as error:
+            row.update(status="refused", error=" ".join(str(error).split()))
+        except Exception as error:  # a trial that raises is recorded, not retried
+            row.update(status="crash", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
+        else:
+            errors = {
+                name: float(np.asarray(values)[min(record.steps, len(values) - 1)])
+                for name, values in record.errors().items()
+            }
+            summary = record.summary
+            position = summary.get("final_position_error_m", errors.get("position", errors.get("distance")))
+            row.update(
+                converged=bool(record.converged),
+                looks=int(record.steps) if record.converged else "",
+                final_position_error=position,
+                final_angle_error_deg=_finite_or_blank(errors.get("angle_deg")),
+                inserted=_finite_or_blank(summary.get("inserted")),
+                jammed=_finite_or_blank(summary.get("jammed")),
+                max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
+                max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
+            )
+            numbers = [v for k, v in row.items() if isinstance(v, float)]
+            if not all(math.isfinite(v) for v in numbers):
+                row.update(status="nan", error="a result is not finite")
+    row["warnings"] = WARNINGS_SEPARATOR.join(warned.messages)
+    row["wall_s"] = time.perf_counter() - start
+    return row
