@@ -177,6 +177,7 @@ def test_theorem1_of_the_runs_moves():
     static = run(variant(ROD, {"policy.name": "static", "stop.max_steps": 50}))
     report = theorem1_report(controller_jacobians(static), ROD.task.maths.pose_size)
     assert report["holds"] is False and report["block_length"] is None
+    assert report["view_rank"] == 3 and "no block length N up to 25" in report["reason"]
 
 
 def test_calibration_gain_and_predicted_stable_range():

@@ -33,6 +33,28 @@ def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
         assert (out / f"{name}.png").stat().st_size > 10_000
 
 
+def test_an_estimating_run_says_theorem1_does_not_apply_and_what_its_estimate_did(tmp_path):
+    out = tmp_path / "fewest"
+    assert main(["-q", "simulate", scenario_path("rod_3d_fewest_looks.yaml"), "--no-figures", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    theorem1, estimator = summary["theorem1"], summary["estimator"]
+    assert summary["converged"] and summary["steps"] == 2
+    assert theorem1["applies"] is False and "holds" not in theorem1 and "paper's law" in theorem1["reason"]
+    assert (theorem1["moves_by_paper_law"], theorem1["moves_on_estimate"]) == (1, 1)
+    with open(out / "trajectory.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert estimator["first_confident_step"] == 1 == min(j for j, r in enumerate(rows) if r["confident"] == "1")
+    assert (estimator["moves_by_paper_law"], estimator["moves_on_estimate"], estimator["inconsistent_images"]) == (
+        1,
+        1,
+        0,
+    )
+    assert estimator["final_covariance_trace"] == float(rows[-1]["covariance_trace"])
+    final = [float(rows[-1][f"Phat_{k}"]) - float(rows[-1][f"P_{k}"]) for k in ("X", "Y", "Z", "dalpha", "dbeta")]
+    assert estimator["final_estimate_error"] == pytest.approx(final, abs=1e-12)
+    assert all(r["block_margin"] == "" for r in rows)  # no block check where the theorem does not apply
+
+
 def test_simulate_with_overrides(tmp_path):
     out = tmp_path / "p"
     assert (

@@ -357,7 +357,8 @@ def test_four_points_converge_to_the_desired_pose_with_theorem_1_at_n_1():
     record = run(load_scenario(scenario_path("ibvs_4points.yaml")))
     summary = summarise(record)
     assert summary["theorem1"]["holds"] and summary["theorem1"]["block_length"] == 1
-    assert summary["theorem1"]["min_margin"] == pytest.approx(1.0)
+    assert summary["theorem1"]["min_margin"] == pytest.approx(1.0) and summary["theorem1"]["view_rank"] == 6
+    assert "observable" not in summary["theorem1"] and "reason" not in summary["theorem1"]
     assert summary["interaction_rank"] == 6 and "partial_information" not in summary
     assert summary["final_translation_error_m"] < 2e-4 and summary["final_rotation_error_rad"] < 2e-4
     assert summary["features_in_image"]
@@ -379,6 +380,12 @@ def test_two_points_the_features_converge_the_pose_does_not(caplog):
     s, _, _ = ibvs.project_points(final_X_WC, SQUARE[:2])
     s_star, _, _ = ibvs.project_points(ibvs.camera_pose_vector(cdMo), SQUARE[:2])
     assert np.linalg.norm(s - s_star) < 1e-4
+    # Theorem 1 is not claimed: no L_j has full rank, and the blocks of two span R^6 only through
+    # the camera's own motion, at the tolerance; the pose is not observed.
+    theorem1 = summary["theorem1"]
+    assert theorem1["holds"] is False and theorem1["observable"] is False and theorem1["view_rank"] == 4
+    assert theorem1["min_margin"] < 1e-5 and theorem1["margin_tolerance"] == 1e-6
+    assert "rank at most 4 < 6" in theorem1["reason"] and "own motion" in theorem1["reason"]
 
 
 def test_the_diagram_linearises_by_autodiff():

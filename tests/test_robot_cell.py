@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import ROOT, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM, SETTLED
+from partial_servo.cell.diagram import NOMINAL_ARM, SETTLED, insertion_goal_W
 from partial_servo.cell.model import (
     ARM_URL,
     MODELS_PACKAGE,
@@ -26,7 +26,7 @@ from partial_servo.cell.model import (
 from partial_servo.cli import main
 from partial_servo.maths.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.pipeline import run
-from partial_servo.report.outputs import trajectory_columns
+from partial_servo.report.outputs import summarise, trajectory_columns
 from partial_servo.scenario import load_scenario, variant
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
@@ -203,6 +203,17 @@ def test_the_default_insertion_succeeds(insertion):
     assert s["final_angle_error_deg"] == pytest.approx(0.0366, abs=1e-3)
     assert s["max_axis_offset_mm"] == pytest.approx(0.4429, abs=1e-3)
     assert s["insertion_depth_mm"] == pytest.approx(24.3391, abs=1e-3)
+
+
+def test_the_final_position_error_is_from_the_insertion_goal(insertion):
+    summary = summarise(insertion)
+    tip_W = insertion.extra["tip_W"][-1]
+    assert summary["final_position_error_m"] == pytest.approx(np.linalg.norm(tip_W - insertion_goal_W(TASK)), abs=1e-12)
+    # 24.3 mm deep for a goal 20 mm down the axis: the last push's overshoot, not the 24 mm from
+    # the pipe's upper end (the kinematic rod task's goal), which is reported apart.
+    assert summary["final_position_error_m"] < 0.006
+    assert summary["final_pipe_top_distance_m"] == pytest.approx(insertion.errors()["position"][-1], abs=1e-9)
+    assert summary["final_pipe_top_distance_m"] > TASK.insertion_depth
 
 
 def test_stage_switch_happens_once_with_a_jump_in_iy(insertion):

@@ -13,12 +13,12 @@ from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.estimating import estimating_study
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.numpy_loop import twin_tasks
-from partial_servo.analysis.theorem1 import theorem1_report
+from partial_servo.analysis.theorem1 import run_report
 from partial_servo.diagrams.kinematic import build_kinematic_diagram
 from partial_servo.maths.camera_policies import POLICIES
 from partial_servo.maths.jacobians import pinv
 from partial_servo.maths.tasks import ROD_3D
-from partial_servo.pipeline import controller_jacobians, run
+from partial_servo.pipeline import run
 from partial_servo.scenario import ScenarioError, variant
 from partial_servo.scenario.registry import controllers
 
@@ -159,9 +159,9 @@ def cycle_study(scenario, steps=100, lams=None, camera_steps=None, progress=True
 
 
 def run_theorem1(scenario):
-    """Theorem 1's spanning check on the controller's Jacobians of the scenario's run."""
-    record = run(scenario)
-    return theorem1_report(controller_jacobians(record), scenario.task.maths.pose_size)
+    """Theorem 1's spanning check on the controller's Jacobians of the scenario's run
+    (:func:`partial_servo.analysis.theorem1.run_report`)."""
+    return run_report(run(scenario))[0]
 
 
 def region_study(scenario, theta, points=41):

@@ -15,11 +15,21 @@ eigenvalue of their Gram matrix), so each block length N costs a batched sum and
 p x p eigenvalue problem per block, not an SVD of the stacked bases of every block for every N
 (1.8 million SVDs for a 2,000-step run, before). :func:`block_margin` keeps the direct
 definition; a test checks that both agree.
+
+What a run's summary reports (:func:`run_report`): the check where Theorem 1 is the run's
+theorem. A run that moved on the multi-view estimate (the estimating controller, once
+confident) is not the paper's law: ``applies: false`` with the reason, and
+:func:`estimator_facts` what the estimate did instead. A camera that is no view on the circle
+(the free-flying IBVS camera) gets its Jacobians only at the poses it servos through: when none
+of them has full rank, blocks of them span R^p only through the camera's own motion between
+them (margins at the tolerance), and the pose along the common null space is not observed:
+``holds: false, observable: false``.
 """
 
 import numpy as np
 
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
+from partial_servo.pipeline import controller_jacobians
 
 # A block whose margin is below this spans the pose space only numerically.
 SPAN_TOLERANCE = 1e-6
@@ -82,10 +92,14 @@ def spanning_block_length(jacobians, pose_size, max_block_length=None, tolerance
     Returns:
         (N or None, margins of that partition's blocks (array)).
     """
-    count = len(jacobians)
+    return _spanning(step_projectors(jacobians, pose_size), max_block_length, tolerance)
+
+
+def _spanning(projectors, max_block_length=None, tolerance=SPAN_TOLERANCE):
+    """:func:`spanning_block_length` from the step projectors (n, p, p)."""
+    count = len(projectors)
     if max_block_length is None:
         max_block_length = max(1, count // 2)
-    projectors = step_projectors(jacobians, pose_size)
     # No block can span before the projectors' running sum does: skip the N below that.
     total = np.cumsum(projectors, axis=0)
     ranks = np.linalg.eigvalsh(total)[:, 0] if count else np.array([])
@@ -100,12 +114,92 @@ def spanning_block_length(jacobians, pose_size, max_block_length=None, tolerance
 
 
 def theorem1_report(jacobians, pose_size):
-    """Plain-JSON summary: block length, its smallest margin, the number of blocks."""
-    N, margins = spanning_block_length(jacobians, pose_size)
-    return {
+    """Plain-JSON summary: ``holds``, the block length N, its smallest margin, the number of
+    blocks and of steps checked, the tolerance a margin must exceed, ``view_rank`` (the largest
+    rank of one step's Jacobian) and, where it does not hold, the ``reason``."""
+    projectors = step_projectors(jacobians, pose_size)
+    N, margins = _spanning(projectors)
+    count = len(jacobians)
+    report = {
+        "applies": True,
         "holds": N is not None,
         "block_length": N,
         "min_margin": float(np.min(margins)) if margins.size else 0.0,
+        "margin_tolerance": SPAN_TOLERANCE,
         "blocks": int(margins.size),
-        "steps_checked": len(jacobians),
+        "steps_checked": count,
+        "view_rank": int(np.rint(np.max(np.trace(projectors, axis1=1, axis2=2)))) if count else 0,
     }
+    if N is None:
+        report["reason"] = (
+            f"no block length N up to {max(1, count // 2)} (half the {count} steps checked) makes every block "
+            f"of N consecutive views span R^{pose_size} with a margin above {SPAN_TOLERANCE:g}"
+        )
+    return report
+
+
+def run_report(record):
+    """(Theorem 1's report of a run (summary.json's ``theorem1``), the margins of its blocks)
+    (module docstring: where it does not apply, where the pose is not observable)."""
+    scenario = record.scenario
+    pose_size = scenario.task.maths.pose_size
+    moves = min(record.steps, record.step.size)
+    law = np.asarray(record.extra.get("law", np.zeros(0)))[:moves]
+    on_estimate = int(np.sum(law == 1))
+    if on_estimate:
+        return {
+            "applies": False,
+            "reason": (
+                f"the estimating controller made {on_estimate} of the run's {moves} moves on its estimate "
+                "(dP = -lam_estimate P_hat), not by the paper's law dP = -lam pinv(J) E that Theorem 1 is about "
+                "(it covers a run whose estimate never became confident); the summary's estimator entry says "
+                "what the estimate did"
+            ),
+            "moves_by_paper_law": moves - on_estimate,
+            "moves_on_estimate": on_estimate,
+        }, np.array([])
+    jacobians = controller_jacobians(record)
+    report = theorem1_report(jacobians, pose_size)
+    N = report["block_length"]
+    margins = block_margins(jacobians, N, pose_size) if N else np.array([])
+    if not scenario.camera_on_circle and report["view_rank"] < pose_size and report["steps_checked"]:
+        spans = (
+            f"; blocks of N = {N} span R^{pose_size} only through the camera's own motion between them "
+            f"(margin {report['min_margin']:.3g}, against the tolerance {SPAN_TOLERANCE:g})"
+            if N
+            else ""
+        )
+        report.update(
+            holds=False,
+            observable=False,
+            reason=(
+                f"every Jacobian the controller was fed has rank at most {report['view_rank']} < {pose_size} (the "
+                f"free camera's, at the poses it passed){spans}: no view observes the pose along their null space"
+            ),
+        )
+    return report, margins
+
+
+def estimator_facts(record):
+    """What a run with the multi-view estimator logged of its estimate, as plain JSON (None for a
+    run without it): the first step whose estimate was confident, the moves made on it and by
+    the paper's law, the images the innovation test refused, the last covariance trace (in
+    squared stop tolerances) and the last estimate's error P_hat - P (pose units)."""
+    extra = record.extra
+    if "confident" not in extra:
+        return None
+    last = min(record.steps, record.step.size - 1)
+    confident = np.asarray(extra["confident"], dtype=bool)
+    facts = {"first_confident_step": int(np.argmax(confident)) if np.any(confident) else None}
+    if "law" in extra:
+        law = np.asarray(extra["law"])[: min(record.steps, record.step.size)]
+        facts.update(moves_on_estimate=int(np.sum(law == 1)), moves_by_paper_law=int(np.sum(law != 1)))
+    if "consistent" in extra:
+        facts["inconsistent_images"] = int(np.sum(~np.asarray(extra["consistent"], dtype=bool)[: last + 1]))
+    if "covariance_trace" in extra:
+        facts["final_covariance_trace"] = float(extra["covariance_trace"][last])
+    labels = record.scenario.task.maths.pose_labels
+    if all(f"Phat_{label}" in extra for label in labels):
+        estimate = np.array([extra[f"Phat_{label}"][last] for label in labels], dtype=float)
+        facts["final_estimate_error"] = (estimate - record.pose_error[last]).tolist()
+    return facts

@@ -265,6 +265,12 @@ def pipe_axis_W(task):
     return R_WT @ (d_T / np.linalg.norm(d_T))
 
 
+def insertion_goal_W(task):
+    """The insertion's goal in W [m]: the point on the pipe's axis ``task.insertion_depth`` below
+    its upper end (where the rod's end stops the run, :func:`inserted_rows`)."""
+    return np.array([0.0, 0.0, task.pipe_top_height]) - task.insertion_depth * pipe_axis_W(task)
+
+
 def insertion_geometry(task, tip_W, axis_W):
     """(depth of the rod's end below the pipe top along the pipe axis [m], largest distance of
     the rod's axis from the pipe's axis over the part inside [m], rod-pipe angle [deg])."""
@@ -410,6 +416,9 @@ def cell_rows(built, scenario, logs, root_context):
         "contact_steps": int(touched.size),
         "insertion_step": int(starts[0]) if starts.size else None,
         "final_angle_error_deg": float(angle_deg[-1]),
+        # The run's goal is the insertion: the rod's end task.insertion_depth down the pipe's axis.
+        "final_position_error_m": float(np.linalg.norm(tip_W[-1] - insertion_goal_W(task))),
+        "final_pipe_top_distance_m": float(np.linalg.norm(tip_W[-1] - np.array([0.0, 0.0, task.pipe_top_height]))),
         "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
         "clearance_mm": 1000.0 * task.clearance,
         "insertion_depth_mm": 1000.0 * float(depth[-1]),

@@ -17,9 +17,8 @@ import os
 
 import numpy as np
 
-from partial_servo.analysis.theorem1 import block_margins, theorem1_report
+from partial_servo.analysis.theorem1 import estimator_facts, run_report
 from partial_servo.files.output_folders import staged_folder
-from partial_servo.pipeline import controller_jacobians
 from partial_servo.scenario import scenario_as_dict
 from partial_servo.scenario.registry import resolve
 
@@ -53,12 +52,7 @@ def _theorem1(record):
     record (the summary and the trajectory both need them)."""
     cached = getattr(record, "_theorem1_cache", None)
     if cached is None:
-        jacobians = controller_jacobians(record)
-        pose_size = record.scenario.task.maths.pose_size
-        report = theorem1_report(jacobians, pose_size)
-        values = block_margins(jacobians, report["block_length"], pose_size) if report["block_length"] else np.array([])
-        cached = (report, values)
-        record._theorem1_cache = cached
+        cached = record._theorem1_cache = run_report(record)
     return cached
 
 
@@ -67,9 +61,13 @@ def summarise(record, figure_renders=0):
 
     Every task: the task's kind (its YAML tag's name), converged, steps, travel, the final image
     and pose errors, the unmeasurable steps, the timing, Theorem 1's report and the resolved
-    scenario; the task's final true errors (``final_distance``, or ``final_position_error_m``
-    and ``final_angle_error_deg``); fixed cameras: ``camera_available_fraction``; and the task's own entries
-    (``record.summary``: the cell's ``inserted``, ``insertion_step``, ...).
+    scenario (:func:`partial_servo.analysis.theorem1.run_report`: ``applies: false`` for a run that
+    moved on its estimate); the task's final true errors (``final_distance``, or
+    ``final_position_error_m`` and ``final_angle_error_deg``); fixed cameras:
+    ``camera_available_fraction``; with the multi-view estimator, ``estimator``
+    (:func:`partial_servo.analysis.theorem1.estimator_facts`); and the task's own entries
+    (``record.summary``: the cell's ``inserted``, ``insertion_step``, its own
+    ``final_position_error_m`` from the insertion goal, ...).
     """
     scenario = record.scenario
     valid = record.valid.reshape(record.step.size, -1)
@@ -92,6 +90,9 @@ def summarise(record, figure_renders=0):
     if not scenario.moving_camera and scenario.camera_on_circle:
         summary["camera_available_fraction"] = valid.mean(axis=0).tolist()
     summary["theorem1"] = _theorem1(record)[0]
+    facts = estimator_facts(record)
+    if facts is not None:
+        summary["estimator"] = facts
     summary.update(record.summary)
     if scenario.kind.figure_renders:
         summary["figure_renders"] = int(figure_renders)
@@ -152,7 +153,7 @@ def write_trajectory(record, path):
     the camera's centre and the points' pixels)."""
     report, block_values = _theorem1(record)
     margins = {}
-    if report["block_length"]:
+    if report.get("block_length"):
         N = report["block_length"]
         for block, margin in enumerate(block_values):
             for j in range(block * N, (block + 1) * N):
