@@ -7,6 +7,7 @@ command line's outputs and bad input."""
 import csv
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 
-from conftest import scenario_path
+from conftest import ROOT, scenario_path
 from partial_servo.analysis.linearization import one_period_jacobian
 from partial_servo.cli import main
 from partial_servo.diagrams.ibvs import build_ibvs_diagram
@@ -424,6 +425,23 @@ def test_simulate_writes_the_ibvs_outputs(tmp_path):
     assert float(rows[-1]["err_norm"]) < 1e-4 <= float(rows[-2]["err_norm"])
     for name in ("features", "feature_error", "velocity", "camera_path"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_the_documented_gain_range_is_the_checked_one():
+    # README's contract: lam in (0, 2), and for IBVS, a gain [1/s], lam x camera.period in (0, 2).
+    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    row = next(line for line in readme.splitlines() if line.startswith("| `controller.lam` |"))
+    assert "in (0, 2)" in row and "IBVS" in row and "`controller.lam` x `camera.period` in (0, 2)" in row
+    ibvs_file, point_file = scenario_path("ibvs_4points.yaml"), scenario_path("point_2d.yaml")
+    period = load_scenario(ibvs_file).camera.period
+    for lam in (3.0, 1.99 / period):
+        assert load_scenario(ibvs_file, [f"controller.lam={lam!r}"]).controller.lam == lam
+    with pytest.raises(ScenarioError, match=r"controller.lam \* camera.period .* must lie in \(0, 2\)"):
+        load_scenario(ibvs_file, [f"controller.lam={2.0 / period!r}"])
+    assert load_scenario(point_file, ["controller.lam=1.99"]).controller.lam == 1.99
+    for lam in (2.0, 3.0):
+        with pytest.raises(ScenarioError, match=r"controller.lam must lie in \(0, 2\)"):
+            load_scenario(point_file, [f"controller.lam={lam}"])
 
 
 @pytest.mark.parametrize(

@@ -64,7 +64,8 @@ class Controller:
     ``estimating``, dP = -lam_estimate P_hat on the multi-view estimate when it is confident and
     the paper's law otherwise (:class:`partial_servo.systems.estimating.EstimatingController`).
 
-    ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1); ``rank_tolerance``: the
+    ``lam``: the gain lambda, in (0, 2) for convergence (Theorem 1; the IBVS task's is a gain
+    [1/s], and lam x camera.period, its gain per step, must lie in (0, 2)); ``rank_tolerance``: the
     relative singular-value cut-off of pinv(J); ``lam_estimate``: lam_e, in (0, 2).
     """
 
