@@ -96,15 +96,18 @@ class SweepWarnings(logging.Filter):
         finally:
             logger.removeFilter(self)
 
-    def say(self, param, count):
-        """Log each warning held back and not said yet, once: ``(at k of the count values of param)``."""
+    def say(self, param, count, checked=None):
+        """Log each warning held back and not said yet, once: ``(at k of the count values of
+        param)``; ``checked``: fewer values were loaded so far (a long sweep's up-front checks)."""
+        loaded = count if checked is None else min(checked, count)
+        tail = f" of {param}" + ("" if loaded == count else f" checked before the runs, of {count}")
         for message, indices in self.values.items():
             if message in self.said:
                 continue
             self.said.add(message)
             values = len(indices - {None})
-            where = f"at all {count} values" if values == count else f"at {values} of the {count} values"
-            where = f"{where} of {param}" if values else "the scenario"
+            where = f"at all {loaded} values" if values == loaded else f"at {values} of the {loaded} values"
+            where = f"{where}{tail}" if values else "the scenario"
             logging.getLogger("partial_servo.scenario").warning("%s (%s)", message, where)
 
 
@@ -168,7 +171,7 @@ def run_sweep(path, param, values, overrides=None, progress=True, warnings=None)
         else:
             ends = {0, len(values) - 1, int(np.argmin(values)), int(np.argmax(values))}
             checked = {index: scenario_at(index) for index in sorted(ends)}
-    warnings.say(param, len(values))
+    warnings.say(param, len(values), len(checked))
     records = []
     with warnings.holding():
         for index in tqdm(range(len(values)), desc=f"sweep {param}", disable=not progress):
