@@ -219,6 +219,26 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     assert "images were taken" not in capfd.readouterr().err
 
 
+def test_a_folder_of_an_earlier_version_without_the_warnings_column_resumes(tmp_path):
+    import json
+
+    from partial_servo.campaign.runner import FINGERPRINT, _prepare_folder, columns
+
+    campaign = load_campaign(write_campaign(tmp_path, trials=2))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / FINGERPRINT).write_text(json.dumps({"fingerprint": campaign.fingerprint}))
+    old = columns(campaign)[:-1]
+    assert old[-1] == "error"
+    with open(out / TABLE, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, old, restval="")
+        writer.writeheader()
+        writer.writerow({"trial": "0", "variant": "lam03", "status": "ok", "converged": "1", "looks": "9"})
+    assert _prepare_folder(campaign, str(out)) == {(0, "lam03")}
+    rows, header = read_table(str(out / TABLE))
+    assert header == columns(campaign) and rows[0]["looks"] == "9" and rows[0]["warnings"] == ""
+
+
 def test_a_changed_campaign_file_is_refused(tmp_path):
     path = write_campaign(tmp_path, trials=2)
     out = str(tmp_path / "out")
