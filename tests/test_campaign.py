@@ -3,6 +3,7 @@ interruption, a worker killed mid-trial, a trial that raises, a changed campaign
 report's statistics, bad campaign files."""
 
 import csv
+import logging
 import os
 import signal
 import subprocess
@@ -174,6 +175,70 @@ def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path
     )
 
 
+def settling_warning_trial(scenario_text, trial, variant_name, overrides, plugins=()):
+    """The real trial, whose odd trials' runs warn as the robot cell's settling check does."""
+    import logging
+
+    import partial_servo.pipeline as pipeline
+
+    real = pipeline.run
+
+    def warning_run(scenario, **kwargs):
+        record = real(scenario, **kwargs)
+        if trial % 2:
+            logging.getLogger("partial_servo.cell.diagram").warning(
+                "%d images were taken before the arm had settled", trial
+            )
+        return record
+
+    pipeline.run = warning_run
+    try:
+        return run_trial(scenario_text, trial, variant_name, overrides, plugins)
+    finally:
+        pipeline.run = real
+
+
+def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, capfd):
+    campaign = load_campaign(write_campaign(tmp_path, trials=4))
+    out = str(tmp_path / "out")
+    with caplog.at_level(logging.WARNING):
+        run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
+    rows, header = read_table(os.path.join(out, TABLE))
+    assert header[-2:] == ["error", "warnings"]
+    warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
+    assert warned == {
+        (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
+    }
+    said = sorted(r.getMessage() for r in caplog.records if r.name == "partial_servo.campaign.runner")
+    assert said == [
+        f"trial {t}, variant {v}: {t} images were taken before the arm had settled"
+        for t in (1, 3)
+        for v in ("lam03", "lam05")
+    ]
+    # Not printed by the trial process without its trial.
+    assert "images were taken" not in capfd.readouterr().err
+
+
+def test_a_folder_of_an_earlier_version_without_the_warnings_column_resumes(tmp_path):
+    import json
+
+    from partial_servo.campaign.runner import FINGERPRINT, _prepare_folder, columns
+
+    campaign = load_campaign(write_campaign(tmp_path, trials=2))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / FINGERPRINT).write_text(json.dumps({"fingerprint": campaign.fingerprint}))
+    old = columns(campaign)[:-1]
+    assert old[-1] == "error"
+    with open(out / TABLE, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, old, restval="")
+        writer.writeheader()
+        writer.writerow({"trial": "0", "variant": "lam03", "status": "ok", "converged": "1", "looks": "9"})
+    assert _prepare_folder(campaign, str(out)) == {(0, "lam03")}
+    rows, header = read_table(str(out / TABLE))
+    assert header == columns(campaign) and rows[0]["looks"] == "9" and rows[0]["warnings"] == ""
+
+
 def test_a_changed_campaign_file_is_refused(tmp_path):
     path = write_campaign(tmp_path, trials=2)
     out = str(tmp_path / "out")
@@ -258,6 +323,30 @@ def test_bad_campaign_files_get_one_line(tmp_path, capsys, change, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("partial-servo: error:") and message in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            ("camera.theta0: !Uniform", "camera.theta: !Uniform"),
+            "distributions: camera.theta: !Uniform (its midpoint 0.0): unknown key 'camera.theta'; "
+            "did you mean 'camera.theta0'?",
+        ),
+        (
+            ("!Choice {{values: [1.0, -1.0]}}", "!Choice {{values: [1.0, x]}}"),
+            "distributions: policy.first_direction: !Choice (the value 'x'): key 'policy.first_direction'",
+        ),
+        (
+            ("calibration.r_error: !Normal {{mean: 0.0, std: 0.05}}", "stop.max_steps: !Fixed {{value: -5}}"),
+            "distributions: stop.max_steps: !Fixed (its value -5): stop.max_steps must lie in",
+        ),
+    ],
+)
+def test_a_bad_distribution_is_named_by_its_entry_not_blamed_on_a_variant(tmp_path, change, message):
+    with pytest.raises(ScenarioError) as raised:
+        load_campaign(write_campaign(tmp_path, text=CAMPAIGN.replace(*change)))
+    assert message in str(raised.value) and "variant" not in str(raised.value)
 
 
 def test_a_choice_of_names_is_reported(tmp_path):

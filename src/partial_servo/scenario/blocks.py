@@ -90,7 +90,7 @@ class Controller:
     lam: float = key(
         0.3,
         "The gain lambda of dP = -lam pinv(J) E, in (0, 2) for convergence (Theorem 1); the IBVS "
-        "task needs lam * camera.period in (0, 2) instead.",
+        "task's lam is a gain [1/s], and lam * camera.period, its gain per step, must lie in (0, 2).",
         range="(0, 2)",
     )
     rank_tolerance: float = key(
