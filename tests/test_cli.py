@@ -113,6 +113,15 @@ def test_sweep_comma_values_of_a_nested_key(tmp_path):
             "unknown key 'lam'; it is now 'controller.lam'",
         ),
         (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need a task that draws in Meshcat"),
+        (
+            ["simulate", scenario_path("rod_insertion.yaml"), "--meshcat-wait", "none"],
+            "--meshcat-wait goes with --meshcat",
+        ),
+        (
+            ["simulate", scenario_path("rod_insertion.yaml"), "--meshcat", "--meshcat-serve", "-1"],
+            "--meshcat-serve must be a finite number of seconds >= 0",
+        ),
+        (["simulate", scenario_path("rod_insertion.yaml"), "--meshcat", "--meshcat-wait", "enter"], "invalid choice"),
         (["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "a:b"], "--values"),
         (
             ["sweep", scenario_path("point_2d.yaml"), "--param", "controller.lam", "--values", "0.5,2.5"],
@@ -148,6 +157,50 @@ def test_draw_writes_the_diagram_description(tmp_path):
     dot = out.read_text()
     for name in ("robot", "camera", "measurement", "controller", "policy"):
         assert f"name={name}" in dot
+
+
+def test_draw_writes_the_same_description_every_time(tmp_path):
+    # Drake names the graph and its nodes by process-wide system ids and lists the edges in the
+    # order of the systems' addresses: draw renumbers and sorts them, so that a redrawn picture
+    # changes only with the diagram.
+    first, second, other = tmp_path / "a.dot", tmp_path / "b.dot", tmp_path / "c.dot"
+    for out in (first, second):
+        assert main(["draw", scenario_path("rod_insertion.yaml"), "--out", str(out)]) == 0
+    command = [sys.executable, "-m", "partial_servo.cli", "-q", "draw", scenario_path("rod_insertion.yaml")]
+    result = subprocess.run([*command, "--out", str(other)], capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    text = first.read_text()
+    assert second.read_text() == text and other.read_text() == text
+    assert "digraph _0 {" in text and "Source_0_" in text
+
+
+def test_stable_dot_renumbers_the_ids_and_sorts_the_edges():
+    from partial_servo.report.draw import stable_dot
+
+    text = "\n".join(
+        [
+            "digraph _14 {",
+            "subgraph cluster14diagram {",
+            "s20 [shape=none, label=<name=s20 keeps its name>];",
+            's16 [shape=none, label=<<TD PORT="u0">Source_33_pose</TD>>];',
+            "}",
+            "s20:y1:e -> s16:u0:w",
+            "s16:y0:e -> s20:u0:w",
+            "s20:y0:e -> s16:u1:w",
+            "}",
+        ]
+    )
+    assert stable_dot(text).splitlines() == [
+        "digraph _0 {",
+        "subgraph cluster0diagram {",
+        "s1 [shape=none, label=<name=s20 keeps its name>];",
+        's2 [shape=none, label=<<TD PORT="u0">Source_0_pose</TD>>];',
+        "}",
+        "s1:y0:e -> s2:u1:w",
+        "s1:y1:e -> s2:u0:w",
+        "s2:y0:e -> s1:u0:w",
+        "}",
+    ]
 
 
 def test_draw_hands_the_description_to_graphviz(tmp_path, monkeypatch):

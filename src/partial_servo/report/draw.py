@@ -3,13 +3,15 @@
     partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg
 
 Writes the DOT text next to the picture; ``dot`` (Debian's graphviz) renders SVG or PNG by the
-file's ending. Without ``dot`` only the .dot file is written, and the command fails with a
-one-line error saying so (exit status 2). Each file is written whole (a temporary file in its
-folder, then ``os.replace``).
+file's ending. The DOT text is the same in every run (:func:`stable_dot`), so that a redrawn
+picture changes only where the diagram did. Without ``dot`` only the .dot file is written, and
+the command fails with a one-line error saying so (exit status 2). Each file is written whole (a
+temporary file in its folder, then ``os.replace``).
 """
 
 import logging
 import os
+import re
 import shutil
 import subprocess
 
@@ -23,6 +25,41 @@ EXTENSIONS = ("svg", "png", "dot")
 # The first line of every .dot file this command writes: a .dot file written beside a picture
 # (which the user did not name) replaces only one that begins with it, or with ``force``.
 DOT_MARKER = "// written by partial-servo draw"
+
+
+# Drake's Graphviz names: the diagram ("digraph _14", "subgraph cluster14diagram") and its
+# systems ("s15 [...", "s15:y0:e -> s16:u0:w") by their process-wide system ids; SceneGraph's
+# input ports by its source ids ("Source_23_pose"); an edge "sA:yP:e -> sB:uQ:w" per connection.
+_SYSTEM_ID = re.compile(r"^(digraph _|subgraph cluster)(\d+)|^(s)(\d+)(?=[ :])|(-> s)(\d+)(?=:)", re.MULTILINE)
+_SOURCE_ID = re.compile(r"\bSource_(\d+)_")
+_EDGE = re.compile(r"^s(\d+):[uy](\d+):[a-z]+ -> s(\d+):[uy](\d+):[a-z]+$")
+
+
+def stable_dot(text):
+    """Drake's ``GetGraphvizString`` text made the same for the same diagram in any process: the
+    system ids renumbered 0, 1, ... in order of first appearance (the diagram, then its systems
+    in their order), SceneGraph's source ids likewise, and each run of edge lines sorted by
+    (source system, output port, destination system, input port) (Drake lists them in the order
+    of the systems' addresses in memory)."""
+    ids, sources = {}, {}
+
+    def system(match):
+        prefix = match.group(1) or match.group(3) or match.group(5)
+        number = match.group(2) or match.group(4) or match.group(6)
+        return prefix + str(ids.setdefault(number, len(ids)))
+
+    text = _SYSTEM_ID.sub(system, text)
+    text = _SOURCE_ID.sub(lambda match: f"Source_{sources.setdefault(match.group(1), len(sources))}_", text)
+    lines, edges = [], []
+    for line in text.split("\n") + [None]:
+        if line is not None and _EDGE.match(line):
+            edges.append(line)
+            continue
+        lines.extend(sorted(edges, key=lambda edge: tuple(int(n) for n in _EDGE.match(edge).groups())))
+        edges = []
+        if line is not None:
+            lines.append(line)
+    return "\n".join(lines)
 
 
 def build_for_drawing(scenario):
@@ -63,7 +100,7 @@ def check_draw_paths(out_path, force=False):
 
 def draw(scenario, out_path, max_depth=1, force=False):
     """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written. The
-    .dot file begins with :data:`DOT_MARKER`.
+    .dot file begins with :data:`DOT_MARKER`, then :func:`stable_dot` of Drake's description.
 
     Raises:
         ScenarioError: a bad path or ending, or a .dot file in the way (before the diagram is
@@ -73,7 +110,7 @@ def draw(scenario, out_path, max_depth=1, force=False):
     extension, dot_path = picture_paths(out_path)
     check_draw_paths(out_path, force=force)
     dot = shutil.which("dot") if extension != "dot" else None
-    dot_text = f"{DOT_MARKER}\n" + build_for_drawing(scenario).GetGraphvizString(max_depth=max_depth)
+    dot_text = f"{DOT_MARKER}\n" + stable_dot(build_for_drawing(scenario).GetGraphvizString(max_depth=max_depth))
     written = [dot_path]
     with staged_file(dot_path) as dot_temp:
         with open(dot_temp, "w", encoding="utf-8") as stream:
