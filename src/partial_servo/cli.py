@@ -31,6 +31,9 @@ _MESHCAT_HOST = "localhost"
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
+# simulate --meshcat-wait: what starts the live run (partial_servo.report.meshcat.wait_for_browser).
+MESHCAT_WAIT = ("browser", "none")
+
 EXAMPLES = {
     "simulate": [
         "partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
@@ -158,10 +161,27 @@ def _parser():
         "(without it nothing is written); an earlier simulate's folder is replaced whole",
     )
     simulate.add_argument(
-        "--meshcat", action="store_true", help="robot cell: watch live in Meshcat (real time; prints the URL)"
+        "--meshcat",
+        action="store_true",
+        help="robot cell: watch live in Meshcat: prints the URL, waits for a browser (--meshcat-wait), "
+        "runs at real time while recording, then serves the replay (with its controls) until Ctrl-C "
+        "(exit status 130) or --meshcat-serve SECONDS",
     )
     simulate.add_argument(
         "--meshcat-host", default=_MESHCAT_HOST, help=f"interface Meshcat binds to (default {_MESHCAT_HOST} only)"
+    )
+    simulate.add_argument(
+        "--meshcat-wait",
+        choices=MESHCAT_WAIT,
+        help="with --meshcat: 'browser' (default) starts the run once a browser has connected to the URL, "
+        "or Enter is pressed where stdin is a terminal (otherwise only a browser, or Ctrl-C, ends the "
+        "wait); 'none' starts at once (scripts)",
+    )
+    simulate.add_argument(
+        "--meshcat-serve",
+        type=float,
+        metavar="SECONDS",
+        help="with --meshcat: after the run, serve the replay this long, then exit 0 (default: until Ctrl-C)",
     )
     simulate.add_argument(
         "--record", metavar="HTML", help="robot cell: write a self-contained Meshcat replay to this file"
@@ -310,15 +330,24 @@ def _error(message):
     print(f"partial-servo: error: {' '.join(str(message).split())}", file=sys.stderr)
 
 
+# The lowest level of Drake's log lines shown: pydrake sets its logger to INFO when imported, so
+# that the root's WARNING under -q would not hold back "Meshcat listening for connections at ...".
+_drake_level = logging.NOTSET
+
+
 def _not_an_interrupted_import(record):
-    """Drop pydrake's own report of a Ctrl-C during its initialisation (main says 'interrupted')."""
-    return "KeyboardInterrupt" not in str(record.msg)
+    """Drop pydrake's own report of a Ctrl-C during its initialisation (main says 'interrupted'),
+    and Drake's lines below the level chosen (-q: warnings and errors only)."""
+    return "KeyboardInterrupt" not in str(record.msg) and record.levelno >= _drake_level
 
 
 def _configure_logging(args):
     """Root logging as before (INFO, or WARNING with --quiet); the package's own logger at the
-    chosen level; matplotlib's and PIL's kept at WARNING (their debug lines are noise)."""
+    chosen level; matplotlib's and PIL's kept at WARNING (their debug lines are noise); Drake's
+    held back to warnings under -q (:data:`_drake_level`)."""
+    global _drake_level
     level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    _drake_level = logging.WARNING if args.quiet else logging.NOTSET
     logging.basicConfig(level=max(level, logging.INFO), format="%(levelname)s %(name)s: %(message)s")
     for name in ("matplotlib", "PIL"):
         logging.getLogger(name).setLevel(logging.WARNING)
@@ -326,6 +355,13 @@ def _configure_logging(args):
     previous = _logger.level
     _logger.setLevel(level)
     return previous
+
+
+def _restore_logging(previous):
+    """Undo :func:`_configure_logging`'s levels (``previous``: the package logger's)."""
+    global _drake_level
+    _logger.setLevel(previous)
+    _drake_level = logging.NOTSET
 
 
 def _load_plugins(modules):
@@ -369,7 +405,7 @@ def _main(argv):
                 return EXIT_FAILED
             raise
     finally:
-        _logger.setLevel(previous)
+        _restore_logging(previous)
 
 
 def _interrupted(error):

@@ -96,16 +96,29 @@ def build(scenario, meshcat=None):
     return kind.build(scenario, meshcat)
 
 
-def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, progress=False, realtime=False):
+def run(
+    scenario,
+    stop_at_convergence=True,
+    meshcat=None,
+    record=False,
+    progress=False,
+    realtime=False,
+    before_run=None,
+):
     """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
 
     Args:
         scenario: a validated :class:`partial_servo.scenario.Scenario`.
         stop_at_convergence: stop at the first done step (else run ``stop.max_steps`` moves).
-        meshcat: robot cell: a Meshcat to draw in; ``record_html``: write a self-contained
-            replay there (returns its text in ``record.extra["replay_html"]``, the caller writes it).
+        meshcat: robot cell: a Meshcat to draw in; ``record``: record the run into Meshcat's
+            animation and publish it at the end (the browser's replay controls;
+            ``meshcat.StaticHtml()`` then holds it, for a self-contained file). Recorded
+            without drawing each frame live unless ``realtime``.
         progress: show a progress bar of the looks (tqdm).
         realtime: pace the simulation at real time (for live viewing).
+        before_run: called with no argument once the simulator is initialised (the viewer shows
+            the start), before the first step: e.g. wait for a browser. Its time is not part of
+            the timing, nor of the real-time pacing.
     """
     start = time.perf_counter()
     built = build(scenario, meshcat)
@@ -117,8 +130,8 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     context = simulator.get_mutable_context()
     if scenario.camera.pixel_noise > 0.0:
         diagram.SetRandomContext(context, RandomGenerator(scenario.camera.seed))
-    if meshcat is not None and record_html:
-        meshcat.StartRecording(set_visualizations_while_recording=False)
+    if meshcat is not None and record:
+        meshcat.StartRecording(set_visualizations_while_recording=bool(realtime))
     period, offset = scenario.camera.period, built.sample_offset
     logger_contexts = [(logger, logger.GetMyContextFromRoot(context)) for logger in built.loggers.values()]
     bar = None
@@ -151,19 +164,24 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
         return EventStatus.DidNothing()
 
     simulator.set_monitor(monitor)
-    built_at = time.perf_counter()
+    built_at, waited = time.perf_counter(), 0.0
     # Log lines go through tqdm while the bar is shown, so that they do not split its line.
     with logging_redirect_tqdm() if bar is not None else contextlib.nullcontext():
         simulator.Initialize()
         if built.initialized is not None:  # e.g. Meshcat markers: the visualizer clears its tree in Initialize
             built.initialized(context)
+        if before_run is not None:
+            waiting = time.perf_counter()
+            before_run()
+            waited = time.perf_counter() - waiting
+            simulator.ResetStatistics()  # the real-time pacing starts now
         simulator.AdvanceTo(scenario.stop.max_steps * period + offset)
     simulated_at = time.perf_counter()
     if bar is not None:
         bar.total = bar.n  # a run that stopped early ends its bar at 100 %
         bar.refresh()
         bar.close()
-    if meshcat is not None and record_html:
+    if meshcat is not None and record:
         meshcat.StopRecording()
         meshcat.PublishRecording()
 
@@ -176,7 +194,7 @@ def run(scenario, stop_at_convergence=True, meshcat=None, record_html=None, prog
     converged = bool(summary.pop("converged", finished))
     timing = {
         "build_s": built_at - start,
-        "simulation_s": simulated_at - built_at,
+        "simulation_s": simulated_at - built_at - waited,
         "simulated_time_s": float(context.get_time()),
     }
     timing["real_time_factor"] = timing["simulated_time_s"] / max(timing["simulation_s"], 1e-12)

@@ -33,7 +33,7 @@ from pydrake.visualization import ApplyVisualizationConfig
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import INSERTION
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
-from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point
+from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point, table_position
 from partial_servo.cell.systems import (
     ArmCounters,
     ArmMotion,
@@ -55,6 +55,14 @@ VIEW_MARGIN = 10
 # Inserted: the rod's end at the depth and the rod's axis within the clearance of the pipe's,
 # plus this [m] (the bore is a 16-gon: its corners are 0.14 mm further out; contact compliance).
 BORE_TOLERANCE = 0.0003
+# Meshcat's view of the cell (meshcat_view): the sizes of the models [m] (models/turntable.urdf,
+# models/arm6.urdf: the base's radius, the shoulder's height plus the upper arm's half width),
+# the direction from the target to the viewer's camera and its distance in box diagonals.
+PLATTER_RADIUS = 0.42
+ARM_BASE_RADIUS = 0.09
+ARM_HEIGHT = 0.5
+VIEW_DIRECTION = (0.3, -1.0, 0.5)
+VIEW_DISTANCE = 0.65
 # An image is taken settled when every arm and table joint is this close to its command [rad].
 SETTLED = 1e-3
 # Jammed: in the insertion stage, JAM_LOOKS consecutive looks whose moves each pressed the robot
@@ -436,10 +444,30 @@ def cell_rows(built, scenario, logs, root_context):
     return rows, extra, summary, at_depth | jammed
 
 
+def meshcat_view(params):
+    """Meshcat's camera for the cell: (p_W of the viewer's camera, p_W of its target), each (3,)
+    [m], so that the arm (its base at ``params.base_position``), the pipe (its top at
+    ``params.p_WT``) and the turntable's platter fill a browser window: the target is the middle
+    of the box around them, the camera :data:`VIEW_DISTANCE` box diagonals away from it along
+    :data:`VIEW_DIRECTION` (front right, above)."""
+    base = np.asarray(params.base_position, float)
+    table = table_position(params)
+    arm = np.array([ARM_BASE_RADIUS, ARM_BASE_RADIUS, 0.0])
+    platter = np.array([PLATTER_RADIUS, PLATTER_RADIUS, 0.0])
+    low = np.minimum(base - arm, table - platter)
+    high = np.maximum(base + arm + [0.0, 0.0, ARM_HEIGHT], table + platter)
+    high[2] = max(high[2], params.p_WT[2])
+    target = 0.5 * (low + high)
+    direction = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)
+    return target + VIEW_DISTANCE * np.linalg.norm(high - low) * direction, target
+
+
 def add_meshcat_markers(meshcat, built, scenario):
     """The goal point and the camera's viewing frustum; the frustum hangs under the camera
-    body's own Meshcat path, so the visualizer (and its recording) move it with the table."""
+    body's own Meshcat path, so the visualizer (and its recording) move it with the table. Sets
+    Meshcat's camera to :func:`meshcat_view`."""
     task, camera = scenario.task, scenario.camera
+    meshcat.SetCameraPose(*meshcat_view(built.cell.params))
     meshcat.SetObject("goal", Sphere(0.01), Rgba(1.0, 0.8, 0.0, 1.0))
     meshcat.SetTransform("goal", RigidTransform([0.0, 0.0, task.pipe_top_height]))
     depth = 0.45

@@ -4,12 +4,17 @@ parses the arguments and maps errors to exit statuses. Every import is made by t
 needs it (a kinematic ``simulate`` loads neither the analysis, nor the robot cell's modules, nor
 Dask, nor matplotlib before it draws)."""
 
+import functools
 import logging
 import math
 import os
 import sys
 
 _logger = logging.getLogger("partial_servo")
+# The live view's lines (its URL, the wait for a browser, the replay being served): shown under
+# -q too, since ``--meshcat`` cannot be used without them.
+_live = logging.getLogger("partial_servo.meshcat")
+_live.setLevel(logging.INFO)
 
 
 def draw(args):
@@ -121,6 +126,7 @@ def simulate(args):
     from partial_servo.report.outputs import summarise, write_run
     from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_kinds
 
+    _check_live_options(args)
     if args.out:
         check_output_folder(args.out, "simulate", force=args.force)
     if args.record:
@@ -130,19 +136,22 @@ def simulate(args):
     if (args.meshcat or args.record) and not kind.meshcat:
         able = ", ".join(other.tag for other in task_kinds().values() if other.meshcat)
         raise ScenarioError(f"--meshcat and --record need a task that draws in Meshcat ({able}), not {kind.tag}")
-    meshcat = None
+    meshcat = viewer = before_run = None
     if args.meshcat or args.record:
         from partial_servo.report import meshcat as viewer  # Drake's geometry: the cell's alone
 
         meshcat = viewer.make_meshcat(args.meshcat_host)
         if args.meshcat:
-            _logger.info("Meshcat: %s", meshcat.web_url())
+            _live.info("Meshcat: %s", meshcat.web_url())
+        if args.meshcat and args.meshcat_wait != "none":
+            before_run = functools.partial(viewer.wait_for_browser, meshcat, _live.info)
     record = pipeline.run(
         scenario,
         meshcat=meshcat,
-        record_html=args.record,
+        record=meshcat is not None,
         progress=sys.stderr.isatty() and not args.quiet,
         realtime=bool(args.meshcat),
+        before_run=before_run,
     )
     replay = meshcat.StaticHtml() if args.record else None
     replay_in_out = _inside(args.record, args.out) if args.record and args.out else None
@@ -193,8 +202,21 @@ def simulate(args):
         )
     if not args.out:
         _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
-    if args.meshcat and sys.stdin.isatty():
-        input("Meshcat is still serving the scene; press Enter to quit. ")
+    if args.meshcat:
+        viewer.serve(meshcat, _live.info, seconds=args.meshcat_serve)
+
+
+def _check_live_options(args):
+    """``--meshcat-wait`` and ``--meshcat-serve``: with ``--meshcat``; SECONDS finite and >= 0."""
+    from partial_servo.scenario import ScenarioError
+
+    given = [name for name in ("meshcat_wait", "meshcat_serve") if getattr(args, name) is not None]
+    if given and not args.meshcat:
+        options = " and ".join("--" + name.replace("_", "-") for name in given)
+        raise ScenarioError(f"{options} go{'es' if len(given) == 1 else ''} with --meshcat (the live view)")
+    seconds = args.meshcat_serve
+    if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+        raise ScenarioError(f"--meshcat-serve must be a finite number of seconds >= 0; got {seconds}")
 
 
 def sweep(args):
