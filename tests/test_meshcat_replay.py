@@ -82,13 +82,8 @@ def test_record_writes_a_self_contained_replay(replay):
     assert "<html" in text.lower() and "animation" in text.lower()
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="no chromium on PATH to open the replay headless (Debian: "
-    "chromium; CI installs it, `make chromium` as root)",
-)
-def test_the_replay_renders_in_headless_chromium(replay, tmp_path):
-    shot = tmp_path / "shot.png"
+def _screenshot(page, shot, profile):
+    """A headless Chromium screenshot (800x600) of ``page`` into ``shot``."""
     command = [
         CHROMIUM,
         "--headless",
@@ -99,14 +94,39 @@ def test_the_replay_renders_in_headless_chromium(replay, tmp_path):
         "--disable-background-networking",
         "--disable-component-update",
         "--disable-sync",
-        f"--user-data-dir={tmp_path / 'profile'}",
-        "--window-size=800,600",  # 1200x800 hangs here in 3 runs of 5 (Chromium 156 headless)
+        f"--user-data-dir={profile}",
+        "--window-size=800,600",  # 1200x800 hangs more often (Chromium 156 headless)
         "--virtual-time-budget=8000",
         f"--screenshot={shot}",
-        replay.as_uri(),
+        page.as_uri(),
     ]
-    subprocess.run(command, capture_output=True, timeout=180, check=False)
-    assert shot.exists(), "chromium wrote no screenshot"
+    # Its own process group, so that a hung Chromium's helper processes go with it.
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        process.wait(timeout=90)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+        raise
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no chromium on PATH to open the replay headless (Debian: "
+    "chromium; CI installs it, `make chromium` as root)",
+)
+def test_the_replay_renders_in_headless_chromium(replay, tmp_path):
+    shot = tmp_path / "shot.png"
+    # Headless Chromium 156 sometimes hangs on this page (software WebGL; about 1 run in 4 here,
+    # at any window size) and then draws fine when started again: up to three tries, each with a
+    # fresh profile and its own guard.
+    for attempt in range(3):
+        try:
+            _screenshot(replay, shot, tmp_path / f"profile{attempt}")
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    assert shot.exists(), "chromium wrote no screenshot (it hung three times)"
     import matplotlib.image
 
     image = matplotlib.image.imread(shot)[:, :, :3]
