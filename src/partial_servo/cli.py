@@ -103,7 +103,7 @@ def _verbosity(parser, top_level):
         action="append",
         metavar="MODULE",
         help="import this Python module first: it registers its tasks, controllers and camera policies "
-        "(docs/ARCHITECTURE.md); repeatable; campaign workers import it too",
+        "(docs/YOUR_OWN_CONTROLLER.md); repeatable; campaign workers import it too",
         **({"default": []} if top_level else default),
     )
 

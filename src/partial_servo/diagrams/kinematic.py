@@ -27,9 +27,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from partial_servo.diagrams.loop import (
     BuiltDiagram,
-    _connect_inputs,
     add_loggers,
     add_pixel_noise,
+    connect_inputs,
     connect_loop,
     loop_systems,
     with_kinematic_hooks,
@@ -128,7 +128,7 @@ def build_fixed_camera_diagram(scenario, theta):
     builder.Connect(systems["X_WC_source"].get_output_port(0), measurement.GetInputPort("X_WC"))
     builder.Connect(systems["noise"].get_output_port(0), measurement.GetInputPort("pixel_noise"))
     sources = {name: measurement.GetOutputPort(name) for name in ("image_error", "valid")}
-    _connect_inputs(builder, controller, {**sources, "theta": systems["theta_source"].get_output_port(0)})
+    connect_inputs(builder, controller, {**sources, "theta": systems["theta_source"].get_output_port(0)})
     builder.Connect(controller.GetOutputPort("move"), robot.GetInputPort("move"))
     builder.ExportOutput(robot.GetOutputPort("pose"), "pose")
     diagram = builder.Build()

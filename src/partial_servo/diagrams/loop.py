@@ -122,8 +122,10 @@ def loop_systems(scenario, period, offset=0.0, model=None, make_estimating=estim
     return systems
 
 
-def _connect_inputs(builder, system, sources):
-    """Connect every input port of ``system`` to the source of its name."""
+def connect_inputs(builder, system, sources):
+    """Connect every input port of ``system`` to the output port of its name in ``sources``
+    ({port name: OutputPort}, e.g. ``image_error``, ``jacobian``, ``theta``); a port without a source
+    is a ScenarioError that names it and the sources there are (how a user's controller is wired)."""
     for index in range(system.num_input_ports()):
         port = system.get_input_port(index)
         name = port.get_name()
@@ -153,12 +155,12 @@ def connect_loop(builder, systems, measurement, theta, move_sinks, camera_step_s
     sources = {name: measurement.GetOutputPort(name) for name in ("image_error", "valid")}
     sources["theta"] = theta
     if estimator is not None:
-        _connect_inputs(builder, estimator, {**sources, "move": move})
+        connect_inputs(builder, estimator, {**sources, "move": move})
         for index in range(estimator.num_output_ports()):
             port = estimator.get_output_port(index)
             sources[port.get_name()] = port
-    _connect_inputs(builder, controller, sources)
-    _connect_inputs(builder, policy, {**sources, "move": move})
+    connect_inputs(builder, controller, sources)
+    connect_inputs(builder, policy, {**sources, "move": move})
     for sink in move_sinks:
         builder.Connect(move, sink)
     builder.Connect(policy.GetOutputPort("camera_step"), camera_step_sink)
