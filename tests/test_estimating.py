@@ -214,3 +214,23 @@ def test_a_large_start_still_converges():
     record = run(scenario)
     assert record.converged, record.steps
     assert np.all(np.abs(record.camera_step) == scenario.camera.step)
+
+
+def test_move_counts_tell_the_three_laws_apart():
+    # The robot cell logs its insertion pushes as a third law: they are moves on the estimate, so
+    # a run of seed moves and pushes alone is not one that Theorem 1 covers.
+    from types import SimpleNamespace
+
+    from partial_servo.analysis.theorem1 import move_counts, run_report
+    from partial_servo.systems.estimating import ESTIMATE_LAW, PUSH_LAW, SEED_LAW
+
+    law = np.array([SEED_LAW, SEED_LAW, ESTIMATE_LAW, PUSH_LAW, PUSH_LAW, PUSH_LAW, SEED_LAW])
+    record = SimpleNamespace(extra={"law": law}, steps=6, step=np.arange(7), scenario=None)
+    assert move_counts(record) == {"moves_by_paper_law": 2, "moves_on_estimate": 1, "insertion_pushes": 3}
+    assert move_counts(SimpleNamespace(extra={}, steps=3, step=np.arange(3))) is None
+    pushes_only = SimpleNamespace(
+        extra={"law": np.array([SEED_LAW, PUSH_LAW, PUSH_LAW])}, steps=3, step=np.arange(3), scenario=None
+    )
+    report, margins = run_report(pushes_only)
+    assert report["applies"] is False and report["insertion_pushes"] == 2 and margins.size == 0
+    assert "2 of the run's 3 moves" in report["reason"]

@@ -104,6 +104,7 @@ def run(
     progress=False,
     realtime=False,
     before_run=None,
+    record_html=None,
 ):
     """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
 
@@ -119,7 +120,10 @@ def run(
         before_run: called with no argument once the simulator is initialised (the viewer shows
             the start), before the first step: e.g. wait for a browser. Its time is not part of
             the timing, nor of the real-time pacing.
+        record_html: the earlier name of ``record`` (kept for callers of version 0.1.0).
     """
+    if record_html is not None:
+        record = record or bool(record_html)
     start = time.perf_counter()
     built = build(scenario, meshcat)
     diagram = built.diagram

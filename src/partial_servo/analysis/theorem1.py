@@ -30,6 +30,7 @@ import numpy as np
 
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
 from partial_servo.pipeline import controller_jacobians
+from partial_servo.systems.estimating import ESTIMATE_LAW, PUSH_LAW
 
 # A block whose margin is below this spans the pose space only numerically.
 SPAN_TOLERANCE = 1e-6
@@ -138,26 +139,44 @@ def theorem1_report(jacobians, pose_size):
     return report
 
 
+def move_counts(record):
+    """{moves_by_paper_law, moves_on_estimate, insertion_pushes} of a run that logs its ``law``
+    (the estimating controllers; :data:`partial_servo.systems.estimating.SEED_LAW` etc.), over its
+    ``min(steps, logged)`` moves; None for a run without the log. The robot cell's insertion
+    pushes are moves on the estimate too, made open loop."""
+    if "law" not in record.extra:
+        return None
+    law = np.asarray(record.extra["law"])[: min(record.steps, record.step.size)]
+    pushes = int(np.sum(law == PUSH_LAW))
+    on_estimate = int(np.sum(law == ESTIMATE_LAW))
+    counts = {"moves_by_paper_law": int(law.size) - on_estimate - pushes, "moves_on_estimate": on_estimate}
+    if pushes:
+        counts["insertion_pushes"] = pushes
+    return counts
+
+
 def run_report(record):
     """(Theorem 1's report of a run (summary.json's ``theorem1``), the margins of its blocks)
     (module docstring: where it does not apply, where the pose is not observable)."""
-    scenario = record.scenario
-    pose_size = scenario.task.maths.pose_size
-    moves = min(record.steps, record.step.size)
-    law = np.asarray(record.extra.get("law", np.zeros(0)))[:moves]
-    on_estimate = int(np.sum(law == 1))
-    if on_estimate:
+    counts = move_counts(record)
+    if counts and counts["moves_by_paper_law"] < min(record.steps, record.step.size):
+        moves = min(record.steps, record.step.size)
+        on_estimate = moves - counts["moves_by_paper_law"]
+        pushes = counts.get("insertion_pushes", 0)
         return {
             "applies": False,
             "reason": (
                 f"the estimating controller made {on_estimate} of the run's {moves} moves on its estimate "
-                "(dP = -lam_estimate P_hat), not by the paper's law dP = -lam pinv(J) E that Theorem 1 is about "
+                "(dP = -lam_estimate P_hat"
+                + (f"; {pushes} of them the insertion's open-loop pushes" if pushes else "")
+                + "), not by the paper's law dP = -lam pinv(J) E that Theorem 1 is about "
                 "(it covers a run whose estimate never became confident); the summary's estimator entry says "
                 "what the estimate did"
             ),
-            "moves_by_paper_law": moves - on_estimate,
-            "moves_on_estimate": on_estimate,
+            **counts,
         }, np.array([])
+    scenario = record.scenario
+    pose_size = scenario.task.maths.pose_size
     jacobians = controller_jacobians(record)
     report = theorem1_report(jacobians, pose_size)
     N = report["block_length"]
@@ -191,9 +210,7 @@ def estimator_facts(record):
     last = min(record.steps, record.step.size - 1)
     confident = np.asarray(extra["confident"], dtype=bool)
     facts = {"first_confident_step": int(np.argmax(confident)) if np.any(confident) else None}
-    if "law" in extra:
-        law = np.asarray(extra["law"])[: min(record.steps, record.step.size)]
-        facts.update(moves_on_estimate=int(np.sum(law == 1)), moves_by_paper_law=int(np.sum(law != 1)))
+    facts.update(move_counts(record) or {})
     if "consistent" in extra:
         facts["inconsistent_images"] = int(np.sum(~np.asarray(extra["consistent"], dtype=bool)[: last + 1]))
     if "covariance_trace" in extra:

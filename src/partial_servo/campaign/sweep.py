@@ -73,8 +73,8 @@ def parse_values(text):
 class SweepWarnings(logging.Filter):
     """Holds back the scenario checks' warnings (logger ``partial_servo.scenario``) while a
     sweep loads its scenarios, and says each distinct one once (:meth:`say`), with the number
-    of values it came with. One object may serve a sweep and its Fig. 5 rows: a warning said
-    once is not said again."""
+    of values it came with. One object may serve several sweeps (a sweep and
+    :func:`run_fig5_rows`, in the library): a warning said once is not said again."""
 
     def __init__(self):
         super().__init__()
@@ -146,8 +146,8 @@ def run_sweep(path, param, values, overrides=None, progress=True, warnings=None)
         path: scenario file; overrides: its ``KEY=VALUE`` overrides (dotted paths).
         param: the dotted path of the swept key (e.g. ``controller.lam``,
             ``calibration.r_error``), a number; values: its values.
-        warnings: a :class:`SweepWarnings` to share with :func:`run_fig5_rows` (default a
-            new one): each scenario warning is said once, after the up-front checks.
+        warnings: a :class:`SweepWarnings`, to share with another sweep (default a new one):
+            each scenario warning is said once, after the up-front checks.
 
     Raises:
         ScenarioError: no values, a bad key or value, a key that is a vector, or the robot cell.

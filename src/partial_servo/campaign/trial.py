@@ -103,10 +103,21 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
 
     start = time.perf_counter()
     row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
-    with TrialWarnings() as warned:
+    # The plugins' and the base scenario's own warnings are not this trial's: the client logged
+    # them when it loaded the campaign, and a worker (which loads them once) would otherwise give
+    # them to its first trial only, so that the column would depend on the scheduling.
+    base, failure = None, None
+    with TrialWarnings():
         try:
             load_plugins(plugins)
-            scenario = variant(_base_scenario(scenario_text), overrides, warn=False)
+            base = _base_scenario(scenario_text)
+        except Exception as error:  # recorded in the row below, as the run's own errors are
+            failure = error
+    with TrialWarnings() as warned:
+        try:
+            if failure is not None:
+                raise failure
+            scenario = variant(base, overrides, warn=False)
             record = run(scenario, progress=False)
         except ScenarioError as error:
             row.update(status="refused", error=" ".join(str(error).split()))

@@ -36,9 +36,8 @@ from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRu
 from partial_servo.maths.estimating import PoseErrorMeasurement
 from partial_servo.maths.projection import rod_image_error
 from partial_servo.maths.tasks import ROD_3D
+from partial_servo.systems.estimating import ESTIMATE_LAW, PUSH_LAW, SEED_LAW
 
-# The law used at each step, as logged (as the kinematic EstimatingController's).
-SEED_LAW, ESTIMATE_LAW, PUSH_LAW = 0.0, 1.0, 2.0
 # Pushes beyond the planned distance [m of dY per look], and the planned overshoot [m].
 EXTRA_PUSH = 0.004
 PUSH_MARGIN = 0.004

@@ -228,7 +228,7 @@ def sweep(args):
     values = sweep.parse_values(args.values)
     if args.out:
         check_output_folder(args.out, "sweep", force=args.force)
-    warnings = sweep.SweepWarnings()  # each scenario warning once per sweep, its Fig. 5 rows included
+    warnings = sweep.SweepWarnings()  # each scenario warning once per sweep (fig5.png draws its runs)
     records = sweep.run_sweep(
         args.scenario, args.param, values, args.overrides, progress=not args.quiet, warnings=warnings
     )

@@ -15,6 +15,7 @@ never from its name. The figures are ``Figure`` objects on their own Agg canvas
 import numpy as np
 
 from partial_servo.report.canvas import new_figure, subplots
+from partial_servo.systems.estimating import SEED_LAW
 
 UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
 
@@ -301,7 +302,7 @@ def plot_estimate(record):
     )
     law = record.extra.get("law")
     if law is not None:
-        moved = np.asarray(law) == 1
+        moved = np.asarray(law) != SEED_LAW  # on the estimate (the cell's insertion pushes too)
         spread.semilogy(
             record.step[moved],
             record.extra["covariance_trace"][moved],

@@ -23,8 +23,10 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from partial_servo.maths import estimating
 from partial_servo.maths.scalar import values_of
 
-# The estimating controller's two laws, as logged.
-SEED_LAW, ESTIMATE_LAW = 0.0, 1.0
+# The law of each move, as the estimating controllers log it (their ``law`` output): the paper's
+# law, a move on the multi-view estimate, and (the robot cell's alone) an insertion push made
+# open loop on the estimate.
+SEED_LAW, ESTIMATE_LAW, PUSH_LAW = 0.0, 1.0, 2.0
 
 
 @TemplateSystem.define("MultiViewEstimator_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
