@@ -124,7 +124,7 @@ def _checked_keys(tmp_path):
         for key, (schema, field_name, _) in accepted_paths(kind.block).items():
             info = field_info(schema, field_name)
             choices = info["choices"]
-            per_task = callable(choices) and bool(inspect.signature(choices).parameters)
+            per_task = (callable(choices) and bool(inspect.signature(choices).parameters)) or callable(info["range"])
             if key in done and not per_task:
                 continue
             done.add(key)
@@ -141,7 +141,7 @@ def _refused_naming(path, key, value):
 def test_a_value_just_outside_each_documented_range_is_refused(tmp_path):
     checked = 0
     for path, key, _, info, entry in _checked_keys(tmp_path):
-        bounds = parse_range(info["range"])
+        bounds = parse_range(entry.allowed) if info["range"] else None  # entry: the kind's own range
         if bounds is None:
             continue
         low, high, low_closed, high_closed = bounds

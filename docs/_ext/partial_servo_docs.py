@@ -80,7 +80,8 @@ def block_keys(app, what, name, obj, options, lines):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         facts = [f"default ``{value_text(default)}``"]
         choices = info["choices"]
-        by_task = callable(choices) and inspect.signature(choices).parameters  # values per task: not here
+        by_task = (callable(choices) and inspect.signature(choices).parameters) or callable(info["range"])
+        # (values or a range per kind of task: the scenario reference has them, not here)
         allowed = "" if by_task else allowed_text(info, None)
         facts += [f"allowed {_rst(allowed)}"] if allowed else []
         facts += [f"unit {info['unit']}"] if info["unit"] else []

@@ -51,7 +51,8 @@ EXAMPLES = {
 }
 
 POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for the rod, X,Z for the point
-(the stereo pair and the robot cell use the rod's)."""
+(the stereo pair and the robot cell use the rod's); the IBVS task's task.p0: tx,ty,tz,tux,tuy,tuz
+(the camera's translation [m], then its rotation as theta-u [rad])."""
 
 EXIT_STATUS = """exit status: 0 done; 2 a bad scenario, option or output path; 1 an output could not be
 written, or a campaign's cluster stalled; 130 interrupted (Ctrl-C). An output folder is replaced

@@ -91,7 +91,7 @@ class Controller:
         0.3,
         "The gain lambda of dP = -lam pinv(J) E, in (0, 2) for convergence (Theorem 1); the IBVS "
         "task's lam is a gain [1/s], and lam * camera.period, its gain per step, must lie in (0, 2).",
-        range="(0, 2)",
+        range=lambda task: "lam * camera.period in (0, 2)" if registry.kind_of(task).own_gain_check else "(0, 2)",
     )
     rank_tolerance: float = key(
         DEFAULT_RANK_TOLERANCE, "The relative singular-value cut-off of pinv(J).", range="(0, 1)"

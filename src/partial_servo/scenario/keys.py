@@ -27,7 +27,8 @@ def key(default=MISSING, doc="", *, factory=MISSING, unit="", range="", choices=
         doc: what the key means, one or two sentences (Markdown: `code` in single backticks).
         factory: the default's factory (``dataclasses.field``'s ``default_factory``).
         unit: the SI unit or ``px`` (empty where the value is dimensionless or a name).
-        range: the allowed interval, e.g. ``(0, 2)``; see :func:`parse_range`.
+        range: the allowed interval, e.g. ``(0, 2)`` (see :func:`parse_range`), or a callable of
+            the task block that returns it (a range that depends on the kind of task).
         choices: the allowed values: a tuple, or a callable returning them (a registry's names),
             or a callable of the task block (values that depend on the task).
 

@@ -106,9 +106,10 @@ def _choices(choices, task):
 
 
 def allowed_text(info, task):
-    """The range, else the allowed values as Markdown text."""
+    """The range (a callable gets the task block: a range that depends on the task), else the
+    allowed values as Markdown text."""
     if info["range"]:
-        return info["range"]
+        return info["range"](task) if callable(info["range"]) else info["range"]
     return ", ".join(f"`{value_text(value)}`" for value in _choices(info["choices"], task))
 
 
