@@ -95,8 +95,11 @@ def _screenshot(page, shot, profile):
         "--disable-component-update",
         "--disable-sync",
         f"--user-data-dir={profile}",
-        "--window-size=800,600",  # 1200x800 hangs more often (Chromium 156 headless)
-        "--virtual-time-budget=8000",
+        "--window-size=800,600",
+        # A real-time limit, not --virtual-time-budget: with virtual time, Chromium 156 headless
+        # hung on this page about 1 run in 8 with both cores busy (software WebGL's animation
+        # loop); with --timeout it drew the scene 10 runs in 10 under the same load.
+        "--timeout=8000",
         f"--screenshot={shot}",
         page.as_uri(),
     ]
@@ -117,9 +120,8 @@ def _screenshot(page, shot, profile):
 )
 def test_the_replay_renders_in_headless_chromium(replay, tmp_path):
     shot = tmp_path / "shot.png"
-    # Headless Chromium 156 sometimes hangs on this page (software WebGL; about 1 run in 4 here,
-    # at any window size) and then draws fine when started again: up to three tries, each with a
-    # fresh profile and its own guard.
+    # Should headless Chromium still hang (it did with virtual time; see _screenshot), it draws
+    # fine when started again: up to three tries, each with a fresh profile and its own guard.
     for attempt in range(3):
         try:
             _screenshot(replay, shot, tmp_path / f"profile{attempt}")
