@@ -50,6 +50,11 @@ CONTRACT = {
     "policy.first_direction": -1.0,
     "stop.eps": 0.002,
     "stop.max_steps": 12,
+    "robot.move_error": 0.05,
+    "robot.move_noise": 0.001,
+    "camera.step_error": 0.02,
+    "camera.outlier_probability": 0.1,
+    "camera.dropout_probability": 0.1,
 }
 
 
@@ -79,11 +84,16 @@ def test_the_files_hold_the_seed_values():
 
 # The contract paths each kind of task refuses (it does not use them); every other one applies.
 REFUSED = {
-    StereoRods: {"camera.theta0", "camera.step", "policy.name", "policy.first_direction"},
-    InsertionCell: {"camera.measurement", "camera.pixel_noise", "camera.seed", "stop.eps"},
+    StereoRods: {"camera.theta0", "camera.step", "camera.step_error", "policy.name", "policy.first_direction"},
+    InsertionCell: {"camera.measurement", "camera.pixel_noise", "camera.step_error", "stop.eps"},
     IbvsPoints: {
         "camera.theta0",
         "camera.step",
+        "camera.step_error",
+        "camera.outlier_probability",
+        "camera.dropout_probability",
+        "robot.move_error",
+        "robot.move_noise",
         "camera.measurement",
         "camera.pixel_noise",
         "camera.seed",

@@ -242,7 +242,8 @@ def controller_jacobians(record):
         return [
             np.reshape(record.extra["jacobian"][j], size) if valid[j] else np.zeros((0, size[1])) for j in range(count)
         ]
-    theta = record.theta.reshape(record.step.size, -1)
+    # The angle the controller believed (camera.step_error: the commanded one, not the true one).
+    theta = record.extra.get("theta_commanded", record.theta).reshape(record.step.size, -1)
     valid = record.valid.reshape(record.step.size, -1)
     jacobians = []
     for j in range(count):

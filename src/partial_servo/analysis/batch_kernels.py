@@ -106,6 +106,8 @@ def unsupported_reason(scenario):
         return "more than one camera"
     if not 0.0 < scenario.stop.angle_tolerance_deg < 180.0:
         return "stop.angle_tolerance_deg outside (0, 180)"
+    if scenario.imperfect_truth:
+        return f"the imperfect truth ({', '.join(scenario.imperfect_truth)}) runs on the general path only"
     return None
 
 

@@ -8,6 +8,17 @@ camera policy) but none of the Drake framework, over a batch of N initial poses 
     dtheta_j    = policy(E_j, theta_j, memory_j)
     q_{j+1} = q_j + dP_j,  theta_{j+1} = theta_j + dtheta_j,  memory_{j+1} = (E_j, theta_j, dP_j)
 
+With the imperfect truth (:mod:`partial_servo.maths.imperfect_truth`, the diagram's very draws:
+the same functions of the seed and j, the same for every sample of the batch, which is so one
+robot and one camera run from N starts): the image j is taken at the true angle theta_j, with
+the outlier added to its pixel noise, and lost (not valid, E = 0) where dropped; the
+controller, the policy and the estimator get the commanded angle theta_c,j; then
+
+    q_{j+1} = q_j + dP_j (1 + g) + n_j,  theta_{j+1} = theta_j + dtheta_j (1 + g_c),
+    theta_c,{j+1} = theta_c,j + dtheta_j,
+
+n_j = 0 where dP_j = 0 (a move not made).
+
 With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: estimating`` or
 ``policy.name: active``) it is the twin of the fewest-looks diagram
 (:mod:`partial_servo.systems.estimating`), one calibration for the whole batch::
@@ -35,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from partial_servo.analysis import batch_kernels
-from partial_servo.maths import estimating
+from partial_servo.maths import estimating, imperfect_truth
 from partial_servo.maths.camera_policies import camera_step, initial_memory, remember
 from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.scenario import task_kinds
@@ -163,6 +174,8 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
     point_columns = task.position_size
 
     q = task_block.goal_pose() + p0
+    truth = _Truth(scenario)
+    believed = theta  # the commanded angle, which the controller, policy and estimator get
     memory = initial_memory(policy, task, (count,))
     first_converged = np.full(count, -1)
     travel = np.zeros(count)
@@ -191,7 +204,9 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         noise = None
         if camera.pixel_noise > 0.0:
             noise = camera.pixel_noise * rng.standard_normal((count, task.noise_size))
-        E, valid = task_block.image_error(q, X_WC, camera, noise)
+        noise = truth.noise(j, noise, count)
+        E, valid = truth.image(j, *task_block.image_error(q, X_WC, camera, noise))
+        true_theta, theta = theta, believed
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
         if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
             post = estimating.update(model, x_prior, sigma_prior, E, theta, valid)
@@ -222,7 +237,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         if record:
             values = [
                 ("pose", q),
-                ("theta", theta),
+                ("theta", true_theta),
                 ("image_error", E),
                 ("valid", valid),
                 ("move", move),
@@ -245,8 +260,8 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
         memory = remember(memory, E, theta, move, valid, step)
-        q = q + move
-        theta = theta + step
+        q = truth.moved(j, q, move)
+        theta, believed = truth.turned(true_theta, step), theta + step
 
     return BatchResult(
         steps=first_converged,
@@ -255,3 +270,51 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         steps_simulated=steps,
         trajectory={key: np.array(value) for key, value in trajectory.items()} if record else None,
     )
+
+
+class _Truth:
+    """The imperfect truth of one scenario for the general loop: the same draws as the diagram's
+    systems (:mod:`partial_servo.maths.imperfect_truth`), every knob at 0 leaving the ideal loop's
+    arithmetic as it is."""
+
+    def __init__(self, scenario):
+        camera, robot, maths = scenario.camera, scenario.robot, scenario.task.maths
+        self.camera, self.robot, self.maths = camera, robot, maths
+        size = maths.pose_size
+        self.move_gains = None
+        if robot.move_error > 0.0:
+            self.move_gains = imperfect_truth.systematic_gains(robot.move_error, camera.seed, "robot.move_error", size)
+        self.step_gain = None
+        if camera.step_error > 0.0:
+            self.step_gain = imperfect_truth.systematic_gains(camera.step_error, camera.seed, "camera.step_error", 1)[0]
+        self.outlier_probability = camera.outlier_probability if camera.outlier_px > 0.0 else 0.0
+
+    def noise(self, j, noise, count):
+        """The pixel noise of image j with its outlier added (ImageCorruption's)."""
+        if self.outlier_probability == 0.0:
+            return noise
+        maths = self.maths
+        outlier = imperfect_truth.image_outlier(
+            self.outlier_probability, self.camera.outlier_px, self.camera.seed, j, maths.noise_size, maths.point_size
+        )
+        return np.tile(outlier, (count, 1)) if noise is None else noise + outlier
+
+    def image(self, j, E, valid):
+        """(E, valid) of image j, lost where dropped (E = 0, not valid)."""
+        if not imperfect_truth.image_dropped(self.camera.dropout_probability, self.camera.seed, j):
+            return E, valid
+        return 0.0 * E, np.zeros_like(valid)
+
+    def moved(self, j, q, move):
+        """The pose after the executed move j (LookAndMoveRobot's update)."""
+        if self.move_gains is not None:
+            move = move * self.move_gains
+        if self.robot.move_noise == 0.0:
+            return q + move
+        noise = imperfect_truth.move_noise(self.robot.move_noise, self.camera.seed, j, self.maths.pose_size)
+        made = np.any(move != 0.0, axis=1)  # a zero move is not made: no noise
+        return q + move + np.where(made[:, None], noise, 0.0)
+
+    def turned(self, theta, step):
+        """The true angle after the executed camera step (TurntableCamera's update)."""
+        return theta + step if self.step_gain is None else theta + step * self.step_gain

@@ -236,7 +236,8 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         region figure (rod task), or None (point task).
 
     Raises:
-        ScenarioError: for a task the study does not cover (the stereo pair, the robot cell).
+        ScenarioError: for a task the study does not cover (the stereo pair, the robot cell), or
+            a scenario with the imperfect truth (``Scenario.imperfect_truth``).
     """
     for item in (scenario, compare):
         if item is not None and not item.kind.twin:
@@ -245,6 +246,12 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"({', '.join(twin_tasks())}); for the {item.task.label} use "
                 f"simulate: its summary.json reports Theorem 1's spanning check on the run (the "
                 f"'theorem1' entry) and trajectory.csv each step's block margin"
+            )
+        if item is not None and item.imperfect_truth:
+            raise ScenarioError(
+                f"analyse studies the paper's loop, whose truth is ideal; this scenario sets "
+                f"{', '.join(item.imperfect_truth)}: set them to 0 here, and simulate (or a campaign) "
+                "runs the imperfect truth"
             )
         if item is not None and controllers()[item.controller.name].system is not None:
             raise ScenarioError(

@@ -167,9 +167,10 @@ def build_cell_diagram(scenario, meshcat=None):
                 alignment=task.alignment,
                 period=period,
                 switch=not fewest,
+                camera=camera,
             )
         ),
-        "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod),
+        "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod, scenario.robot, camera.seed),
         "table_command": TableCommand(
             camera.theta0,
             period,

@@ -25,8 +25,17 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I
 
-from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, measure, next_stage, push_along_rod
+from partial_servo.cell.crossing_points import (
+    ALIGNMENT,
+    INSERTION,
+    AlignmentRun,
+    CrossingMeasurement,
+    measure,
+    next_stage,
+    push_along_rod,
+)
 from partial_servo.cell.model import gravity_feedforward
+from partial_servo.maths import imperfect_truth
 
 _logger = logging.getLogger(__name__)
 
@@ -37,6 +46,7 @@ REASONS = [
     "rod's lower end out of view",
     "pipe's upper end out of view",
     "rod's end out of view",
+    "image lost (camera.dropout_probability)",
 ]
 
 MeasurementState = namedview(
@@ -62,6 +72,9 @@ class CrossingPointParameters:
         period: camera period h [s].
         switch: make the stage switch here (the paper's loop); False keeps the alignment
             stage's measurement (the fewest-looks controller runs the stages itself).
+        camera: the scenario's camera block, for the imperfect truth's images (its ``seed``,
+            ``outlier_probability``, ``outlier_px``, ``dropout_probability``), or None (every
+            image measured as it is).
     """
 
     rod_label: int
@@ -73,6 +86,7 @@ class CrossingPointParameters:
     alignment: object
     period: float
     switch: bool = True
+    camera: object = None
 
 
 class CrossingPointMeasurement(LeafSystem):
@@ -98,6 +112,12 @@ class CrossingPointMeasurement(LeafSystem):
     crossing points, segments, endpoints (:func:`partial_servo.cell.crossing_points.measure`),
     and switch from alignment to insertion when aligned
     (:func:`partial_servo.cell.crossing_points.next_stage`). State: :data:`MeasurementState`.
+
+    The imperfect truth (``params.camera``; :func:`corrupted`), before the stage switch reads
+    the image: image j (j = the renders so far) may be lost (not measurable), or an outlier
+    whose measured rod point, the one E's (ix, iy) reads (the lower end in the alignment stage,
+    the lowest crossing point in the insertion), is off by ``camera.outlier_px`` in a uniform
+    direction (a crossing point gone wrong).
     """
 
     def __init__(self, params):
@@ -147,11 +167,12 @@ class CrossingPointMeasurement(LeafSystem):
         labels = self._label_image.Eval(context).data[:, :, 0]  # renders
         theta = self._theta.Eval(context)[0]
         run = AlignmentRun(int(x.stage), int(x.aligned_count), x.theta_low, x.theta_high)
-        result = self.measure_image(labels, run.stage)
+        image = int(x.renders)
+        result = corrupted(self.measure_image(labels, run.stage), self.params.camera, image)
         after = next_stage(run, result.E, result.valid, theta, self.params.alignment) if self.params.switch else run
         if after.stage != run.stage:
             _logger.info("t = %.2f s: aligned, insertion starts", context.get_time())
-            result = self.measure_image(labels, after.stage)
+            result = corrupted(self.measure_image(labels, after.stage), self.params.camera, image)
         if not result.valid:
             _logger.debug("t = %.2f s: image not measurable: %s", context.get_time(), result.reason)
         x.ix, x.iy, x.i_alpha = result.E
@@ -161,6 +182,24 @@ class CrossingPointMeasurement(LeafSystem):
         x.reason = REASONS.index(result.reason) if result.reason in REASONS else len(REASONS)
         x.renders += 1.0
         discrete_state.get_mutable_vector().set_value(x[:])
+
+
+def corrupted(result, camera, j):
+    """The crossing-point measurement ``result`` of image j as the imperfect truth's camera
+    (the scenario's camera block, or None) delivers it: lost (not valid, E = 0), or with the
+    measured rod point's outlier (:func:`partial_servo.maths.imperfect_truth.image_outlier` of
+    one 2-D point) added to E's (ix, iy); else as it is."""
+    if camera is None or not result.valid:
+        return result
+    if imperfect_truth.image_dropped(camera.dropout_probability, camera.seed, j):
+        return CrossingMeasurement(np.zeros(3), False, REASONS[-1], result.rod, result.pipe)
+    probability = camera.outlier_probability if camera.outlier_px > 0.0 else 0.0
+    outlier = imperfect_truth.image_outlier(probability, camera.outlier_px, camera.seed, j, 2, 2)
+    if not outlier.any():
+        return result
+    E = np.array(result.E, dtype=float)
+    E[:2] += outlier
+    return CrossingMeasurement(E, True, "", result.rod, result.pipe, result.moving, result.goal)
 
 
 class ArmMotion(LeafSystem):
@@ -197,13 +236,22 @@ class ArmMotion(LeafSystem):
     plant's whole actuation vector [N m], the gravity compensation at the target
     (:func:`partial_servo.cell.model.gravity_feedforward`): at rest (q = target) the PD needs no
     error to hold the arm. ``counters``: :data:`ArmCounters`.
+
+    The imperfect truth (``robot``, the scenario's robot block): the arm executes a non-zero move
+    (after the push along the rod) as dP (1 + g) + n_j, with
+    :class:`partial_servo.systems.LookAndMoveRobot`'s draws (g once per run, n_j per look j; seed
+    ``seed``); it holds on a zero move, as that robot does.
     """
 
-    def __init__(self, kinematics, q0, period, offset, push_along_rod=True, motion_fraction=0.5):
+    def __init__(self, kinematics, q0, period, offset, push_along_rod=True, robot=None, seed=0, motion_fraction=0.5):
         super().__init__()
         self.kinematics = kinematics
         self.push_along_rod = push_along_rod
         self.duration = motion_fraction * period
+        self.period, self.offset, self.robot, self.seed = period, offset, robot, int(seed)
+        self.move_gains = np.ones(5)
+        if robot is not None and robot.move_error > 0.0:
+            self.move_gains = imperfect_truth.systematic_gains(robot.move_error, seed, "robot.move_error", 5)
         self._move = self.DeclareVectorInputPort("move", 5)
         self._stage = self.DeclareVectorInputPort("stage", 1)
         target = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
@@ -240,6 +288,13 @@ class ArmMotion(LeafSystem):
         value[:6] = a + (progress - k) * (b - a)
         value[6:] = (b - a) * (count / self.duration)
 
+    def executed(self, move, j):
+        """The move the arm makes of move j: the imperfect truth's dP (1 + g) + n_j (the move
+        itself for the ideal robot)."""
+        if self.robot is None or not self.robot.imperfect:
+            return move
+        return move * self.move_gains + imperfect_truth.move_noise(self.robot.move_noise, self.seed, j, 5)
+
     def waypoints(self, q_target, move):
         """The joints of the waypoints of ``move`` from ``q_target`` ((K, 6), None, reason)."""
         current = self.kinematics.task(q_target)
@@ -261,6 +316,7 @@ class ArmMotion(LeafSystem):
         if np.any(move != 0.0):
             if self.push_along_rod and self._stage.Eval(context)[0] == INSERTION:
                 move = push_along_rod(move, self.kinematics.task(q_target)[3:5])
+            move = self.executed(move, round((context.get_time() - self.offset) / self.period))
             points, reason = self.waypoints(q_target, move)
             if points is not None:
                 counters.moves += 1

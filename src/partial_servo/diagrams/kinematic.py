@@ -6,9 +6,19 @@ Wiring (all discrete, one period = one look-and-move step j, every update at off
     TurntableCamera.X_WC -----> ImageMeasurement.X_WC
     noise source -------------> ImageMeasurement.pixel_noise
     image_error, valid -------> JacobianController, CameraPolicy
-    TurntableCamera.theta ----> JacobianController.theta, CameraPolicy.theta
+    TurntableCamera.theta_commanded -> JacobianController.theta, CameraPolicy.theta
     JacobianController.move --> LookAndMoveRobot.move, CameraPolicy.move
     CameraPolicy.camera_step -> TurntableCamera.camera_step
+
+The imperfect truth (off by default; :mod:`partial_servo.maths.imperfect_truth`): the robot
+executes the commanded move with its errors (``robot.*``), the turntable the commanded step
+with its gain error (``camera.step_error``: the image is taken at the true angle ``theta``,
+the controllers get ``theta_commanded``, the angle the turntable believes it is at), and an
+:class:`partial_servo.systems.ImageCorruption` (named ``corruption``) sits around the
+measurement where images may be outliers or lost: noise -> corruption -> measurement ->
+corruption -> the loop. The loop's ``move`` input of the robot, the estimator and the policy is
+the commanded move. With every knob 0 the diagram is the ideal truth's: no corruption, the
+robot's and the turntable's states as ever, ``theta_commanded`` = ``theta``.
 
 Where the delays sit: only the robot's pose q and the camera angle theta are sample-and-hold
 states. At tick j the measurement, the controller and the policy are feedthrough functions of
@@ -29,6 +39,7 @@ from partial_servo.diagrams.loop import (
     BuiltDiagram,
     add_loggers,
     add_pixel_noise,
+    connect_image_path,
     connect_inputs,
     connect_loop,
     loop_systems,
@@ -57,12 +68,13 @@ def build_kinematic_diagram(scenario, log=True):
 
     Returns:
         :class:`BuiltDiagram`; systems are named robot, camera, measurement, controller,
-        policy, noise.
+        policy, noise (and corruption, where images are corrupted); the logged ``image_error``
+        and ``valid`` are what the loop reads.
     """
     task, camera = scenario.task, scenario.camera
     builder = DiagramBuilder()
     systems = {
-        "robot": LookAndMoveRobot(task.initial_pose(), camera.period),
+        "robot": LookAndMoveRobot(task.initial_pose(), camera.period, scenario.robot, camera.seed),
         "camera": TurntableCamera(camera),
         "measurement": ImageMeasurement(task, camera),
         **loop_systems(scenario, camera.period),
@@ -74,14 +86,19 @@ def build_kinematic_diagram(scenario, log=True):
 
     builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
     builder.Connect(turntable.GetOutputPort("X_WC"), measurement.GetInputPort("X_WC"))
-    builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
+    measured = connect_image_path(builder, "corruption", scenario, noise, measurement)
+    if measured is not measurement:
+        systems["corruption"] = measured
     ports = {name: systems[system].GetOutputPort(port) for name, (system, port) in LOGGED_PORTS.items()}
+    ports.update({name: measured.GetOutputPort(name) for name in ("image_error", "valid")})
+    if camera.step_error > 0.0:  # the angle the controllers got, beside the true one
+        ports["theta_commanded"] = turntable.GetOutputPort("theta_commanded")
     ports.update(
         connect_loop(
             builder,
             systems,
-            measurement,
-            turntable.GetOutputPort("theta"),
+            measured,
+            turntable.GetOutputPort("theta_commanded"),
             [robot.GetInputPort("move")],
             turntable.GetInputPort("camera_step"),
         )

@@ -16,7 +16,8 @@ by port name (:func:`connect_loop`)::
     policy.camera_step --> the camera (the camera-step sink)
 
 A system whose input has no source of its name in the loop is refused with its name. Also here:
-the diagrams' shared parts, :class:`BuiltDiagram`, the pixel noise and the loggers.
+the diagrams' shared parts, :class:`BuiltDiagram`, the pixel noise, the imperfect truth's image
+corruption and the loggers.
 """
 
 from dataclasses import dataclass, field
@@ -66,6 +67,29 @@ def add_pixel_noise(builder, name, scenario):
         builder.Connect(source.get_output_port(0), noise.get_input_port(0))
         return noise
     return builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(size)))
+
+
+def connect_image_path(builder, name, scenario, noise, measurement, camera_index=0):
+    """Connect the pixel noise to an ``ImageMeasurement``, through an
+    :class:`partial_servo.systems.ImageCorruption` (named ``name``) where the scenario's images
+    have outliers or are lost (``camera.outlier_probability``, ``camera.dropout_probability``);
+    else directly, as the ideal truth.
+
+    Returns:
+        The system whose ``image_error`` and ``valid`` outputs the loop reads: the corruption,
+        or the measurement itself.
+    """
+    if not scenario.camera.corrupts_images:
+        builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
+        return measurement
+    from partial_servo.systems import ImageCorruption
+
+    corruption = builder.AddNamedSystem(name, ImageCorruption(scenario.task, scenario.camera, camera_index))
+    builder.Connect(noise.get_output_port(0), corruption.GetInputPort("pixel_noise"))
+    builder.Connect(corruption.GetOutputPort("pixel_noise"), measurement.GetInputPort("pixel_noise"))
+    for port in ("image_error", "valid"):
+        builder.Connect(measurement.GetOutputPort(port), corruption.GetInputPort(port))
+    return corruption
 
 
 def add_loggers(builder, ports):
@@ -172,8 +196,8 @@ def connect_loop(builder, systems, measurement, theta, move_sinks, camera_step_s
 
 def kinematic_rows(scenario, logs):
     """The record's rows of a kinematic diagram's logs (the pipeline's ``rows`` hook): the
-    shared rows, the estimator's extra columns where it ran, no summary entries, and the rows
-    where the task converged."""
+    shared rows, the extra columns of the commanded camera angle (``camera.step_error``) and of
+    the estimator where it ran, no summary entries, and the rows where the task converged."""
     count = logs["pose"].shape[0]
     if "theta" in logs:
         theta, camera_step = logs["theta"], logs["camera_step"][:, 0]
@@ -189,6 +213,8 @@ def kinematic_rows(scenario, logs):
         "camera_step": camera_step,
     }
     extra = {}
+    if "theta_commanded" in logs:  # camera.step_error: the angle the controllers got [rad]
+        extra["theta_commanded"] = logs["theta_commanded"][:, 0]
     if "estimate" in logs:  # the multi-view estimator's columns
         labels = scenario.task.maths.pose_labels
         extra = {f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)}

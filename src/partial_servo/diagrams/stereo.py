@@ -13,13 +13,25 @@ The controller is the same generic one, dP = -lam pinv(J_avail) E_avail, on the 
 cameras available at the step: rank 5 with both (a full-rank step), rank 3 with one, no move
 with none. Convergence follows Theorem 1 when the availability pattern lets both views in
 within every block of steps; a pattern that never shows one camera cannot converge.
+
+The imperfect truth acts as in the kinematic diagram (:mod:`partial_servo.diagrams.kinematic`):
+the robot executes the commanded move with ``robot.*``'s errors, and each camera's images may
+be outliers or lost (an :class:`partial_servo.systems.ImageCorruption` ``corruption_i`` per
+camera, drawing as camera i); a lost image is one more unavailable view. The cameras are fixed:
+``camera.step_error`` does not apply.
 """
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
-from partial_servo.diagrams.loop import BuiltDiagram, add_loggers, add_pixel_noise, with_kinematic_hooks
+from partial_servo.diagrams.loop import (
+    BuiltDiagram,
+    add_loggers,
+    add_pixel_noise,
+    connect_image_path,
+    with_kinematic_hooks,
+)
 from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.systems import ImageMeasurement, JacobianController, LookAndMoveRobot, OcclusionSchedule
 
@@ -35,7 +47,9 @@ def build_stereo_diagram(scenario, log=True):
     angles = scenario.camera_angles
     n = len(angles)
     builder = DiagramBuilder()
-    robot = builder.AddNamedSystem("robot", LookAndMoveRobot(task.initial_pose(), camera.period))
+    robot = builder.AddNamedSystem(
+        "robot", LookAndMoveRobot(task.initial_pose(), camera.period, scenario.robot, camera.seed)
+    )
     controller = builder.AddNamedSystem("controller", JacobianController(scenario.controller_parameters()))
     occlusion = builder.AddNamedSystem("occlusion", OcclusionSchedule(task.occlusion, n, camera.period))
     errors = builder.AddNamedSystem("image_errors", Multiplexer([task.maths.error_size] * n))
@@ -48,10 +62,12 @@ def build_stereo_diagram(scenario, log=True):
         noise = add_pixel_noise(builder, f"noise_{i}", scenario)
         builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
         builder.Connect(pose.get_output_port(0), measurement.GetInputPort("X_WC"))
-        builder.Connect(noise.get_output_port(0), measurement.GetInputPort("pixel_noise"))
-        builder.Connect(measurement.GetOutputPort("image_error"), errors.get_input_port(i))
-        builder.Connect(measurement.GetOutputPort("valid"), valids.get_input_port(i))
+        measured = connect_image_path(builder, f"corruption_{i}", scenario, noise, measurement, i)
+        builder.Connect(measured.GetOutputPort("image_error"), errors.get_input_port(i))
+        builder.Connect(measured.GetOutputPort("valid"), valids.get_input_port(i))
         systems[f"measurement_{i}"] = measurement
+        if measured is not measurement:
+            systems[f"corruption_{i}"] = measured
     builder.Connect(valids.get_output_port(0), occlusion.GetInputPort("measured_valid"))
     builder.Connect(errors.get_output_port(0), controller.GetInputPort("image_error"))
     builder.Connect(occlusion.GetOutputPort("valid"), controller.GetInputPort("valid"))

@@ -30,7 +30,10 @@ class Task:
     """One task's sizes and Jacobian. ``position_size``: the leading pose entries that are a
     position (the controlled point's travel is measured on them); ``float_move``: the
     controller's step on one float sample in closed form (:func:`partial_servo.maths.float_kernels.weak_move`),
-    or None (the general pseudo-inverse serves); ``title``: its name in figures."""
+    or None (the general pseudo-inverse serves); ``title``: its name in figures; ``point_size``:
+    the coordinates of one image point in the pixel noise (the rod's (ix, iy): 2; the point
+    task's image line, ix: 1), where an image outlier moves one point
+    (:func:`partial_servo.maths.imperfect_truth.image_outlier`)."""
 
     name: str
     pose_size: int
@@ -43,6 +46,7 @@ class Task:
     jacobian: Callable
     float_move: Callable = None
     title: str = ""
+    point_size: int = 2
 
     def weak_jacobian(self, theta, k):
         """(..., error_size, pose_size) weak-perspective Jacobian (paper eq. 3 or 8)."""
@@ -74,6 +78,7 @@ POINT_2D = Task(
     position_size=2,
     jacobian=weak_jacobian_2d,
     float_move=point_weak_move,
+    point_size=1,
 )
 
 ROD_3D = Task(

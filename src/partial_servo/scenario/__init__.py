@@ -1,7 +1,8 @@
 """Scenarios: the typed, composed configuration of a run and its loading.
 
 - :mod:`.schema`: the :class:`Scenario` (the task and the shared blocks);
-- :mod:`.blocks`: the shared blocks (camera, controller, calibration, policy, estimator, stop);
+- :mod:`.blocks`: the shared blocks (camera, robot, controller, calibration, policy, estimator,
+  stop);
 - :mod:`.tasks`: one module per kind of task (its block, registered with its kind);
 - :mod:`.registry`: the kinds of task, the controllers, the plugins;
 - :mod:`.drake_configs`: the checks of Drake's configs; :mod:`.checks`: the error type;
@@ -10,7 +11,7 @@
   with them (the documentation's scenario reference, ``make docs``).
 """
 
-from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Stop
+from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Robot, Stop
 from partial_servo.scenario.checks import ScenarioError, require
 from partial_servo.scenario.loading import load_scenario, parse_overrides, scenario_as_dict, variant
 from partial_servo.scenario.registry import kind_of, register_controller, register_task, task_kinds
@@ -22,6 +23,7 @@ __all__ = [
     "Controller",
     "Estimator",
     "Policy",
+    "Robot",
     "Scenario",
     "ScenarioError",
     "Stop",

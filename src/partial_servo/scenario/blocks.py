@@ -1,5 +1,10 @@
-"""The blocks every task shares: ``camera``, ``controller``, ``calibration``, ``policy``,
-``estimator`` and ``stop`` (the scenario's sections besides ``task`` and ``simulator``).
+"""The blocks every task shares: ``camera``, ``robot``, ``controller``, ``calibration``,
+``policy``, ``estimator`` and ``stop`` (the scenario's sections besides ``task`` and
+``simulator``).
+
+The imperfect truth (``robot.*``; ``camera.step_error``, ``camera.outlier_*``,
+``camera.dropout_probability``) is off by default; its draws are
+:mod:`partial_servo.maths.imperfect_truth`'s, from ``camera.seed``.
 
 Each block checks its own ranges (``validate``); the checks across blocks are
 :meth:`partial_servo.scenario.schema.Scenario.validate`'s and the task kind's
@@ -44,7 +49,12 @@ class Camera:
     pixel_noise: float = key(
         0.0, "The standard deviation of the Gaussian image noise (seed: `camera.seed`).", unit="px", range="[0, inf)"
     )
-    seed: int = key(0, "The seed of the image noise (step j's draw depends only on the seed and j).", range="[0, 2^32)")
+    seed: int = key(
+        0,
+        "The seed of the image noise and of the imperfect truth's draws (`robot.*`, `camera.step_error`, "
+        "outliers, dropouts): step j's draw depends only on the seed, the knob and j.",
+        range="[0, 2^32)",
+    )
     axis_offset: List[float] = key(
         factory=lambda: [0.0, 0.0],
         doc="The turntable's axis (x, z) in the task frame: 0 puts it through the goal.",
@@ -57,9 +67,46 @@ class Camera:
         unit="s",
         range="(0, inf)",
     )
+    step_error: float = key(
+        0.0,
+        "The turntable's systematic error: each executed camera step is the commanded one times "
+        "(1 + g), g drawn once per run, uniform in +-step_error. The image is taken at the true "
+        "angle; the controllers know the commanded one.",
+        range="[0, 1)",
+    )
+    outlier_probability: float = key(
+        0.0,
+        "The probability per image that one image point of the moving object (the rod: its lower or "
+        "upper end, at random; the point task: its point; the robot cell: the rod point that E's "
+        "(ix, iy) reads) is off by `camera.outlier_px`.",
+        range="[0, 1]",
+    )
+    outlier_px: float = key(
+        40.0,
+        "How far an outlier's image point is off, in a uniformly random direction (the point task's "
+        "image line: left or right).",
+        unit="px",
+        range="[0, inf)",
+    )
+    dropout_probability: float = key(
+        0.0,
+        "The probability per image that the image is lost: not measurable (valid 0, E = 0), as an occluded view.",
+        range="[0, 1)",
+    )
 
     def validate(self):
-        for name in ("theta0", "step", "r", "f", "pixel_noise", "period"):
+        for name in (
+            "theta0",
+            "step",
+            "r",
+            "f",
+            "pixel_noise",
+            "period",
+            "step_error",
+            "outlier_probability",
+            "outlier_px",
+            "dropout_probability",
+        ):
             finite(f"camera.{name}", getattr(self, name))
         require(self.r > 0.0, f"camera.r (camera radius) must be positive; got {self.r}")
         require(self.f > 0.0, f"camera.f (focal length) must be positive; got {self.f}")
@@ -72,6 +119,55 @@ class Camera:
         require(self.seed is not None and 0 <= self.seed < 2**32, f"camera.seed must lie in [0, 2^32); got {self.seed}")
         finite_list("camera.axis_offset", self.axis_offset, 2)
         require(self.period > 0.0, f"camera.period must be positive; got {self.period}")
+        require(0.0 <= self.step_error < 1.0, f"camera.step_error must lie in [0, 1); got {self.step_error}")
+        require(
+            0.0 <= self.outlier_probability <= 1.0,
+            f"camera.outlier_probability must lie in [0, 1]; got {self.outlier_probability}",
+        )
+        require(self.outlier_px >= 0.0, f"camera.outlier_px must be >= 0; got {self.outlier_px}")
+        require(
+            0.0 <= self.dropout_probability < 1.0,
+            f"camera.dropout_probability must lie in [0, 1); got {self.dropout_probability}",
+        )
+
+    @property
+    def corrupts_images(self):
+        """Whether images may be outliers or lost (``camera.outlier_probability`` with a
+        non-zero ``camera.outlier_px``, or ``camera.dropout_probability``)."""
+        return (self.outlier_probability > 0.0 and self.outlier_px > 0.0) or self.dropout_probability > 0.0
+
+
+@dataclass
+class Robot:
+    """How the true robot executes a commanded move dP: component i is dP_i (1 + g_i) + n_i,
+    g_i drawn once per run uniform in +-``move_error`` (a systematic gain error), n_i Gaussian
+    of std ``move_noise``, drawn per move (seed: ``camera.seed``); a zero move (after a lost
+    image) is not made. The controller and the estimator see the commanded move."""
+
+    move_error: float = key(
+        0.0,
+        "The relative systematic error of the executed move: each component is the commanded one "
+        "times (1 + g), g drawn once per run and component, uniform in +-move_error.",
+        range="[0, 1)",
+    )
+    move_noise: float = key(
+        0.0,
+        "The standard deviation of the Gaussian noise added to each executed move, per component "
+        "(the rod's slopes get the same number); a zero move is not made, so it gets none.",
+        unit="m",
+        range="[0, inf)",
+    )
+
+    def validate(self):
+        finite("robot.move_error", self.move_error)
+        finite("robot.move_noise", self.move_noise)
+        require(0.0 <= self.move_error < 1.0, f"robot.move_error must lie in [0, 1); got {self.move_error}")
+        require(self.move_noise >= 0.0, f"robot.move_noise must be >= 0; got {self.move_noise}")
+
+    @property
+    def imperfect(self):
+        """Whether the executed move differs from the commanded one."""
+        return self.move_error > 0.0 or self.move_noise > 0.0
 
 
 @dataclass

@@ -24,7 +24,7 @@ from partial_servo.maths.camera_policies import PolicyParameters
 from partial_servo.maths.estimating import EstimatorModel, PoseErrorMeasurement
 from partial_servo.maths.jacobians import ControllerParameters
 from partial_servo.scenario import registry
-from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Stop
+from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Robot, Stop
 from partial_servo.scenario.checks import require
 from partial_servo.scenario.drake_configs import validate_simulator_config
 
@@ -33,12 +33,13 @@ from partial_servo.scenario.drake_configs import validate_simulator_config
 class Scenario:
     """One run: the task (a tagged variant) and the shared blocks.
 
-    The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``controller``,
+    The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``robot``, ``controller``,
     ``calibration``, ``policy``, ``stop`` and ``simulator`` (Drake's SimulatorConfig).
     """
 
     task: object = field(default_factory=registry.default_task)
     camera: Camera = field(default_factory=Camera)
+    robot: Robot = field(default_factory=Robot)
     controller: Controller = field(default_factory=Controller)
     calibration: Calibration = field(default_factory=Calibration)
     policy: Policy = field(default_factory=Policy)
@@ -118,6 +119,20 @@ class Scenario:
         )
 
     @property
+    def imperfect_truth(self):
+        """The imperfect-truth knobs this scenario sets (their paths; none: the ideal truth of
+        the paper, every move and camera step executed exactly, every image measured)."""
+        camera, robot = self.camera, self.robot
+        values = {
+            "robot.move_error": robot.move_error,
+            "robot.move_noise": robot.move_noise,
+            "camera.step_error": camera.step_error,
+            "camera.outlier_probability": camera.outlier_probability if camera.outlier_px > 0.0 else 0.0,
+            "camera.dropout_probability": camera.dropout_probability,
+        }
+        return [path for path, value in values.items() if value != 0.0]
+
+    @property
     def kind(self):
         """The task's :class:`partial_servo.scenario.registry.TaskKind`."""
         return registry.kind_of(self.task)
@@ -131,7 +146,7 @@ class Scenario:
         self.task.validate()
         self.camera.validate()
         self.controller.validate(check_gain and not kind.own_gain_check)
-        for name in ("calibration", "estimator"):
+        for name in ("calibration", "estimator", "robot"):
             if name not in skipped:
                 getattr(self, name).validate()
         self.stop.validate()

@@ -12,6 +12,7 @@ import importlib
 _MODULE_OF = {
     "CameraPolicy": "camera_policy",
     "FreeFlyingCamera": "free_flying_camera",
+    "ImageCorruption": "image_corruption",
     "ImageMeasurement": "image_measurement",
     "JacobianController": "jacobian_controller",
     "LookAndMoveRobot": "look_and_move_robot",

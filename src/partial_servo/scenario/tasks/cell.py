@@ -251,7 +251,7 @@ register_task(
         not_applicable={
             "camera.measurement": "the cell renders its images with a real (perspective) camera",
             "camera.pixel_noise": "the cell measures rendered images",
-            "camera.seed": "the cell measures rendered images",
+            "camera.step_error": "the cell's turntable is driven to its commanded angle by its PD (logged as theta)",
             "stop.eps": "the cell stops at task.insertion_depth",
         },
         validate=check_cell,

@@ -158,6 +158,7 @@ def check_ibvs(scenario, check_gain, warn):
 
 _FREE = "the IBVS camera flies freely"
 _PAPER_LAW = "the IBVS task runs the paper's Jacobian controller"
+_EXACT = "the IBVS task measures every image, exactly, as ViSP's tutorial"
 register_task(
     TaskKind(
         block=IbvsPoints,
@@ -174,6 +175,11 @@ register_task(
             "camera.pixel_noise": "the IBVS task measures noise-free features, as ViSP's tutorial",
             "camera.seed": "the IBVS task measures noise-free features, as ViSP's tutorial",
             "calibration": "the IBVS controller uses the true depths and normalised coordinates",
+            "camera.step_error": f"{_FREE} (no turntable)",
+            "camera.outlier_probability": _EXACT,
+            "camera.outlier_px": _EXACT,
+            "camera.dropout_probability": _EXACT,
+            "robot": f"{_FREE}: the controller commands its velocity, which it executes exactly",
             "policy": "the IBVS camera is moved by the controller itself",
             "estimator": "the multi-view estimator runs with a turntable camera",
             "controller.name": _PAPER_LAW,

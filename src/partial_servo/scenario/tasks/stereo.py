@@ -141,6 +141,7 @@ register_task(
             "camera.theta0": _FIXED,
             "camera.step": _FIXED,
             "camera.axis_offset": _FIXED,
+            "camera.step_error": _FIXED,
             "policy": _FIXED,
             "estimator": "the multi-view estimator runs with a turntable camera",
             "calibration.base_to_table_error": "it applies only to the robot cell",

@@ -1,0 +1,106 @@
+"""The imperfect truth's draws: how the true robot, turntable and camera differ from what is
+commanded and from the ideal image, as pure functions of the run's seed.
+
+Five knobs (the scenario's ``robot.move_error``, ``robot.move_noise``, ``camera.step_error``,
+``camera.outlier_probability`` with ``camera.outlier_px``, and ``camera.dropout_probability``),
+each with its own stream of random numbers:
+
+- a systematic gain, drawn once per run: the executed move is dP_i (1 + g_i) with one g_i per
+  pose component, the executed camera step dtheta (1 + g), g uniform in [-error, error]
+  (:func:`systematic_gains`);
+- per look j: the move's absolute Gaussian noise n_j (:func:`move_noise`), the image outlier
+  (:func:`image_outlier`: with the probability, one image point of the moving object is off by
+  ``outlier_px`` in a uniformly random direction) and the dropout (:func:`image_dropped`: the
+  image is not measurable).
+
+Every draw comes from ``numpy.random.default_rng([seed, stream, ...])`` with the knob's own
+stream number (:data:`STREAMS`) and, for the per-look draws, the camera's index and j: the same
+seed gives the same run, step j's draw depends only on (seed, knob, camera, j) (not on the
+other knobs, nor on how many steps ran before), and a knob at 0 draws nothing. The Drake
+systems (:mod:`partial_servo.systems.look_and_move_robot`,
+:mod:`partial_servo.systems.turntable_camera`, :mod:`partial_servo.systems.image_corruption`)
+and the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) call these same functions, so the
+two agree draw for draw. The pixel noise (``camera.pixel_noise``) is drawn elsewhere, as before.
+
+Functions return float arrays (the draws are numbers, never AutoDiffXd).
+"""
+
+import math
+
+import numpy as np
+
+# The stream of each knob in default_rng([seed, stream, ...]); numbers fixed for good, so that
+# a run stays the same when another knob is added.
+STREAMS = {
+    "robot.move_error": 1,
+    "robot.move_noise": 2,
+    "camera.step_error": 3,
+    "camera.outlier_probability": 4,
+    "camera.dropout_probability": 5,
+}
+
+
+def _generator(seed, name, *indices):
+    return np.random.default_rng([int(seed), STREAMS[name], *(int(i) for i in indices)])
+
+
+def systematic_gains(error, seed, name, size):
+    """(size,) the per-run multipliers 1 + g_i, g_i uniform in [-error, error], drawn once from
+    the stream of the knob ``name`` (``robot.move_error`` or ``camera.step_error``); all ones
+    for ``error`` 0.
+
+    Args:
+        error: the knob's relative bound, in [0, 1).
+        seed: the run's seed (``camera.seed``).
+        name: the knob's path (a key of :data:`STREAMS`).
+        size: how many multipliers (the pose size for the move, 1 for the camera step).
+    """
+    if error == 0.0:
+        return np.ones(size)
+    return 1.0 + error * (2.0 * _generator(seed, name).random(size) - 1.0)
+
+
+def move_noise(std, seed, j, size):
+    """(size,) the absolute Gaussian noise of move j, std ``std`` on every pose component ([m]
+    on the positions, the same number on the rod's slopes); zeros for ``std`` 0."""
+    if std == 0.0:
+        return np.zeros(size)
+    return std * _generator(seed, "robot.move_noise", j).standard_normal(size)
+
+
+def image_outlier(probability, px, seed, j, noise_size, point_size, camera=0):
+    """(noise_size,) the outlier of image j of camera ``camera``, to be added to the pixel noise
+    of the moving object's image points (the rod: (ix, iy) of its lower, then its upper
+    endpoint; the point task: its ix): zeros unless the image is an outlier (with
+    ``probability``); then one point, chosen uniformly, is off by ``px`` pixels in a uniform
+    direction: angle phi, (px cos phi, px sin phi) for a 2-D image point; +-px for the point
+    task's 1-D image line (its two directions).
+
+    Args:
+        probability: per image, in [0, 1]; px: the outlier's distance [px].
+        seed: the run's seed; j: the image (step) index; camera: the camera's index (0 for the
+            turntable camera; the stereo pair's cameras draw apart).
+        noise_size: the pixel noise's size; point_size: the coordinates of one image point in it
+            (:attr:`partial_servo.maths.tasks.Task.point_size`).
+    """
+    offset = np.zeros(noise_size)
+    if probability == 0.0:
+        return offset
+    chance, which, direction = _generator(seed, "camera.outlier_probability", camera, j).random(3)
+    if chance >= probability:
+        return offset
+    point = min(int(which * (noise_size // point_size)), noise_size // point_size - 1)
+    if point_size == 1:
+        offset[point] = px if direction < 0.5 else -px
+    else:
+        angle = 2.0 * math.pi * direction
+        offset[point * point_size : point * point_size + 2] = (px * math.cos(angle), px * math.sin(angle))
+    return offset
+
+
+def image_dropped(probability, seed, j, camera=0):
+    """Whether image j of camera ``camera`` is lost (not measurable, as for an occluded view),
+    with ``probability``; never for ``probability`` 0."""
+    if probability == 0.0:
+        return False
+    return bool(_generator(seed, "camera.dropout_probability", camera, j).random() < probability)
