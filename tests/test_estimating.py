@@ -85,8 +85,10 @@ def test_the_image_scale_is_learnt_from_a_known_move():
     assert abs(model.f_hat / model.r_hat / k_true - 1.0) > 0.1
 
 
-def test_an_image_that_disagrees_triggers_the_fallback_and_the_run_still_converges():
+def test_an_image_that_disagrees_is_flagged_and_the_run_still_converges():
     # The robot is bumped 3 cm after the estimate became confident: the next image disagrees.
+    # It is flagged and fused as a possible outlier (a Student-t weight), so the estimate stays
+    # trusted and the run goes on; the images after it re-localise the rod.
     scenario = variant(load_scenario(ROD), {"stop.max_steps": 40})
     built = build(scenario)
     simulator = Simulator(built.diagram)
@@ -102,8 +104,8 @@ def test_an_image_that_disagrees_triggers_the_fallback_and_the_run_still_converg
     assert read("confident") == 1.0
     robot = built.systems["robot"].GetMyMutableContextFromRoot(context)
     robot.SetDiscreteState(robot.get_discrete_state_vector().CopyToVector() + [0.03, 0.0, 0.0, 0.0, 0.0])
-    assert read("consistent") == 0.0 and read("confident") == 0.0
-    assert read("law", controller) == 0.0  # the paper's law moves this step
+    assert read("consistent") == 0.0 and read("innovation") > 100.0
+    assert read("confident") == 1.0 and read("law", controller) == 1.0
     converged = False
     for j in range(3, 40):
         simulator.AdvanceTo(j * period)
@@ -111,7 +113,7 @@ def test_an_image_that_disagrees_triggers_the_fallback_and_the_run_still_converg
         if scenario.task.converged(q, scenario.stop):
             converged = True
             break
-    assert converged and j < 15
+    assert converged and j < 10
 
 
 def test_the_active_policy_looks_where_the_least_known_direction_is_seen():
@@ -234,3 +236,25 @@ def test_move_counts_tell_the_three_laws_apart():
     report, margins = run_report(pushes_only)
     assert report["applies"] is False and report["insertion_pushes"] == 2 and margins.size == 0
     assert "2 of the run's 3 moves" in report["reason"]
+
+
+def test_without_robust_weights_a_disagreeing_image_inflates_the_prior_and_the_paper_law_moves():
+    # robust_dof 0, the noise as told: the earlier gate (the image believed over the prior).
+    scenario = variant(
+        load_scenario(ROD), {"stop.max_steps": 40, "estimator.robust_dof": 0.0, "estimator.learn_noise": False}
+    )
+    built = build(scenario)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    simulator.AdvanceTo(2 * scenario.camera.period)
+    estimator, controller = built.systems["estimator"], built.systems["controller"]
+
+    def read(name, system=estimator):
+        return system.GetOutputPort(name).Eval(system.GetMyContextFromRoot(context))[0]
+
+    assert read("confident") == 1.0
+    robot = built.systems["robot"].GetMyMutableContextFromRoot(context)
+    robot.SetDiscreteState(robot.get_discrete_state_vector().CopyToVector() + [0.03, 0.0, 0.0, 0.0, 0.0])
+    assert read("consistent") == 0.0 and read("confident") == 0.0
+    assert read("law", controller) == 0.0  # the paper's law moves this step

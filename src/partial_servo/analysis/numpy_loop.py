@@ -12,13 +12,13 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
 ``policy.name: active``) it is the twin of the fewest-looks diagram
 (:mod:`partial_servo.systems.estimating`), one calibration for the whole batch::
 
-    post_j      = estimating.update(model, prior_j, E_j, theta_j, valid_j)
+    post_j      = estimating.update(model, prior_j, E_j, theta_j, valid_j, noise_j)
     views_{j+1} = views_j + fused_j
-    confident_j = estimating.is_confident(model, post_j.sigma, views_{j+1}, post_j.consistent, ...)
+    confident_j = estimating.is_confident(model, post_j.sigma, views_{j+1}, post_j.trusted, ...)
     dP_j        = -lam_e P_hat_j if estimating and confident_j, else the paper's law above
     dtheta_j    = estimating.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
                   (policy active; direction_j the sign of the last non-zero step), else the paper's
-    prior_{j+1} = estimating.predict(model, post_j, dP_j)
+    prior_{j+1}, noise_{j+1} = estimating.predict(model, post_j, dP_j, post_j.noise)
 
 The paper's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
 step in closed form on per-sample columns (pinv(J) E = J^T diag(1/|J_i|^2) E, the rows of the
@@ -177,6 +177,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         lam_estimate = scenario.controller.lam_estimate
         pose_size = task.pose_size
         x_prior, sigma_prior = estimating.initial_belief(model, count)
+        noise_belief = estimating.initial_noise(model, count)
         views = np.zeros(count)
         active_direction = np.full(count, float(scenario.policy.first_direction))
         keys = keys + ESTIMATOR_KEYS
@@ -194,9 +195,9 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         E, valid = task_block.image_error(q, X_WC, camera, noise)
         move = np.where(valid[:, None], controller.move(E, theta), 0.0)
         if scenario.uses_estimator:  # MultiViewEstimator: fuse image j into its prior
-            post = estimating.update(model, x_prior, sigma_prior, E, theta, valid)
+            post = estimating.update(model, x_prior, sigma_prior, E, theta, valid, noise_belief)
             views = views + post["fused"]
-            confident = estimating.is_confident(model, post["sigma"], views, post["consistent"], confident_std, weights)
+            confident = estimating.is_confident(model, post["sigma"], views, post["trusted"], confident_std, weights)
             law = np.zeros(count)
             if estimating_law:  # EstimatingController: the estimate once confident, the paper's law before
                 move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
@@ -241,7 +242,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
             for key, value in values:
                 trajectory[key].append(np.array(value, copy=True))
         if scenario.uses_estimator:  # the estimator's update: the prior of image j + 1
-            x_prior, sigma_prior = estimating.predict(model, post["x"], post["sigma"], move)
+            x_prior, sigma_prior, noise_belief = estimating.predict(model, post["x"], post["sigma"], move, post["noise"])
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
         memory = remember(memory, E, theta, move, valid, step)

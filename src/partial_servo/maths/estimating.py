@@ -57,6 +57,15 @@ MAX_PRIOR_MULTIPLE = 10.0
 MIN_VARIANCE = 1e-12
 # Gauss-Newton halves a step that leaves the measurable region at most this many times.
 BACKTRACKS = 8
+# The noise belief's leading fields (alpha, beta, the run of images that disagreed, the last
+# image's d^2); the rest are the moves' process noise since the last image that agreed
+# (:func:`initial_noise`).
+NOISE_FIELDS = 4
+# A learnt noise is never taken below this [px], or the guess if smaller (noise-free images
+# must not make R singular).
+MIN_LEARNT_NOISE = 0.05
+# After this many outliers in a row the estimate is not trusted to move the robot.
+OUTLIER_RUN = 2
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
@@ -111,6 +120,12 @@ class EstimatorModel:
         move_noise: (a, b): a move dP is executed to within a |dP| + b per component.
         gate: the chi^2 probability of the consistency test (0.99, 0.999 or 0.9999).
         iterations: Gauss-Newton iterations of each update.
+        learn_noise: learn the image noise's variance s online (variational Bayes, an
+            inverse-gamma IG(alpha, beta) on s); ``pixel_noise`` is then its initial guess.
+        noise_prior_weight: the guess's weight, in image coordinates (alpha_0 = weight / 2).
+        robust_dof: nu of the Student-t image noise (each image's covariance s R~ / lambda_j,
+            lambda_j ~ Gamma(nu / 2, nu / 2): a gross error is down-weighted, not fused); 0 for
+            Gaussian image noise.
     """
 
     measure: object
@@ -127,6 +142,9 @@ class EstimatorModel:
     move_noise: tuple
     gate: float = 0.999
     iterations: int = 5
+    learn_noise: bool = False
+    noise_prior_weight: float = 2.0
+    robust_dof: float = 0.0
 
     @property
     def size(self):
@@ -195,37 +213,143 @@ def linearize_measurement(model, x, theta):
     return h, H, R, np.asarray(valid)
 
 
-def update(model, x_prior, sigma_prior, E, theta, valid):
-    """Fuse one image: the iterated EKF update with the consistency test.
+def initial_noise(model, count):
+    """(N, 4 + p) the image noise's belief and the gate's memory, per batch element: alpha and
+    beta of the inverse-gamma IG(alpha, beta) on the noise variance s [px^2] (alpha_0 =
+    noise_prior_weight / 2, beta_0 = alpha_0 pixel_noise^2: the guess, worth that many image
+    coordinates), the run of images that disagreed with their prior, the last image's d^2, and
+    the process noise variances (p) of the moves since the last image that agreed (what a
+    stale prior may be off by)."""
+    alpha = 0.5 * model.noise_prior_weight
+    noise = np.zeros((count, NOISE_FIELDS + model.pose_size))
+    noise[:, 0], noise[:, 1] = alpha, alpha * model.pixel_noise**2
+    return noise
+
+
+def noise_variance(model, noise):
+    """(N,) the image noise variance s [px^2] the next update uses: beta / alpha (the
+    variational-Bayes estimate, 1 / E[1/s]) when the model learns it, never below
+    min(MIN_LEARNT_NOISE, pixel_noise)^2; else pixel_noise^2."""
+    noise = np.asarray(noise, dtype=float)
+    if not model.learn_noise:
+        return np.full(noise.shape[0], model.pixel_noise**2)
+    return np.maximum(noise[:, 1] / noise[:, 0], min(MIN_LEARNT_NOISE, model.pixel_noise) ** 2)
+
+
+def _mahalanobis(S, nu):
+    """(N,) nu^T S^-1 nu on values."""
+    S, nu = values_of(S), values_of(nu)
+    return np.sum(nu * _solve(S, nu[:, :, None])[:, :, 0], axis=1)
+
+
+def _residual_energy(unit, E, h, H, sigma):
+    """(N,) q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T), e = E - h (on values): the image's expected
+    squared residual in units of the noise variance s (E[q] = m s for the right s)."""
+    unit, e, H, sigma = values_of(unit), values_of(E - h), values_of(H), values_of(sigma)
+    W = _solve(unit, np.concatenate([e[:, :, None], H @ sigma @ np.swapaxes(H, 1, 2)], axis=2))
+    return np.sum(e * W[:, :, 0], axis=1) + np.trace(W[:, :, 1:], axis1=1, axis2=2)
+
+
+def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
+    """Fuse one image: the iterated EKF update with the consistency test and, where the model
+    says so, the image noise learnt and gross errors down-weighted.
+
+    The image's covariance is R = (s / lambda) R~: R~ = G G^T the unit-noise covariance of
+    :func:`linearize_measurement`, s the noise variance (:func:`noise_variance`), lambda the
+    image's robust weight (1 unless it is an outlier). The innovation nu = E - h(x^-) is tested
+    against chi^2_m with S = H Sigma^- H^T + s R~. With ``robust_dof`` (nu_t) an image that fails
+    the test is, in this order:
+
+    - explained by the moves since the last image that agreed (the test passes with their
+      process noise Q inflated MAX_INFLATION times): Q is inflated by d^2 / gate (at most
+      MAX_INFLATION), the prior was stale by a move error;
+    - else, the first of a run: an outlier, fused with the Student-t weight lambda = (nu_t + m)
+      / (nu_t + q / s), q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T) at the current iterate (a
+      variational-Bayes weight, Piche, Sarkka and Hartikainen 2012), so it barely moves the
+      estimate;
+    - the second in a row (``learn_noise``): the noise is larger than believed; s and the prior
+      are scaled by the mean of the two images' d^2 / m (at most MAX_INFLATION), s now worth
+      those two images, and the image is fused;
+    - else: the prior is stale for a reason no model has (a bump): the whole prior is inflated
+      by d^2 / gate and the image believed over it; the estimate is not ``trusted`` (the
+      controller's fallback moves). Without ``robust_dof`` every failing image takes this route
+      (the earlier gate).
+
+    With ``learn_noise`` the inverse gamma on s takes every image that agreed, by its innovation
+    (an innovation-based variance estimate, Mehra 1972, accumulated as a variational-Bayes
+    inverse gamma, Sarkka and Nummenmaa 2009): alpha += m w / 2, beta += s max(d^2 - m (1 -
+    w), 0) / 2, w = tr(S^-1 s R~) / m the noise's share of S. The first views, which the state
+    absorbs whole (w near 0), say nothing of the noise; a residual after the update would (the
+    posterior of a far prior is not linear enough for it). Where s grows the posterior
+    covariance grows with it (s_new / s_used: the images fused under the smaller s were
+    over-counted).
 
     Args:
         x_prior (N, n), sigma_prior (N, n, n): the prior of this image; E (N, m) the image
-        error; theta (N,) its camera angle; valid (N,) whether it was measured.
+        error; theta (N,) its camera angle; valid (N,) whether it was measured; noise (N, 4 + p)
+        the noise belief and the gate's memory (:func:`initial_noise`; that by default).
 
     Returns:
         dict: ``x`` (N, n) and ``sigma`` (N, n, n) the posterior (the prior where the image was
         not measured or its prediction undefined), ``d2`` (N,) the innovation's squared
-        Mahalanobis distance (0 where the image was not measured), ``consistent`` (N,) bool, ``fused`` (N,) bool.
+        Mahalanobis distance (0 where the image was not measured), ``consistent`` (N,) bool
+        (passed the test), ``outlier`` (N,) bool (down-weighted), ``trusted`` (N,) bool (not a
+        stale prior: the estimate may move the robot), ``fused`` (N,) bool, ``weight`` (N,)
+        lambda, ``noise`` (N, 4 + p) the belief after this image, ``noise_px`` (N,) its sqrt(s).
     """
     E = np.atleast_2d(np.asarray(E))
     count, m = E.shape
-    n = model.size
+    n, p = model.size, model.pose_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
+    noise = initial_noise(model, count) if noise is None else np.array(values_of(noise), dtype=float).reshape(count, -1)
+    s = noise_variance(model, noise)
     h0, H0, R0, predictable = linearize_measurement(model, x_prior, theta)
+    unit = _unit_covariance(model, R0)
     fused = np.asarray(valid, dtype=bool) & predictable
-    S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + R0
+    S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + s[:, None, None] * unit
     nu = E - h0
-    d2 = values_of(np.sum(nu * _solve(S0, nu[:, :, None])[:, :, 0], axis=1))
+    d2 = _mahalanobis(S0, nu)
     gate = CHI2[model.gate][m - 1]
     inconsistent = fused & (d2 > gate)
-    inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
-    sigma = bound_covariance(model, sigma_prior * inflation[:, None, None])
+    robust = model.robust_dof > 0.0
+    weight = np.ones(count)
+    strikes = noise[:, 2]
+    if robust:
+        Q = np.zeros((count, n, n))
+        Q[:, np.arange(p), np.arange(p)] = noise[:, NOISE_FIELDS:]
+        HQH = values_of(H0) @ Q @ np.swapaxes(values_of(H0), 1, 2)
+        moved = inconsistent & (_mahalanobis(values_of(S0) + (MAX_INFLATION - 1.0) * HQH, values_of(nu)) <= gate)
+        unexplained = inconsistent & ~moved
+        outlier = unexplained & (strikes == 0)
+        rescaled = unexplained & (strikes == 1) & model.learn_noise
+        stale = unexplained & ~outlier & ~rescaled
+        inflation = np.where(moved, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
+        sigma = sigma_prior + (inflation - 1.0)[:, None, None] * Q
+        # Two images in a row that disagree: the noise is larger than believed (the variance that
+        # makes both consistent on average); a third: the prior is stale, the image believed.
+        ratio = np.where(rescaled, np.clip(0.5 * (noise[:, 3] + d2) / gate, 1.0, MAX_INFLATION), 1.0)
+        ratio = ratio * np.where(stale, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
+        sigma = bound_covariance(model, sigma * ratio[:, None, None])
+        s = np.where(rescaled, s * ratio, s)
+        weight = np.where(outlier, _student_weight(model, m, d2, 1.0), 1.0)
+    else:
+        moved = outlier = rescaled = np.zeros(count, dtype=bool)
+        stale = inconsistent
+        inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
+        sigma = bound_covariance(model, sigma_prior * inflation[:, None, None])
+
+    def image_covariance():
+        return (s / weight)[:, None, None] * unit
+
     x = x_prior.copy()
-    h, H, R, ok = h0, H0, R0, predictable  # the first iterate is the prior: linearised above
+    h, H, ok = h0, H0, predictable  # the first iterate is the prior: linearised above
     for iteration in range(model.iterations):
         if iteration:
             h, H, R, ok = linearize_measurement(model, x, theta)
-        K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)  # Sigma H^T S^-1
+            unit = _unit_covariance(model, R)
+            if robust:  # the weight of this image at the current iterate (q at the prior's sigma)
+                weight = np.where(outlier, _student_weight(model, m, _residual_energy(unit, E, h, H, sigma), s), weight)
+        K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + image_covariance(), H @ sigma), 1, 2)
         step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
         # A step into the region where the image is undefined (a point behind the camera, a rod
         # horizontal in the image) is halved back towards the last iterate.
@@ -237,18 +361,61 @@ def update(model, x_prior, sigma_prior, E, theta, valid):
         good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
         x = np.where((fused & ok & good)[:, None], step, x)
     h, H, R, ok = linearize_measurement(model, x, theta)
+    unit = _unit_covariance(model, R)
+    R = image_covariance()
     K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok & _finite(x) & _finite(posterior)
+    if robust:
+        weight = np.where(outlier, _student_weight(model, m, _residual_energy(unit, E, h, H, posterior), s), weight)
+    noise_after = noise.copy()
+    # The noise belief takes every image that agreed, by its innovation: with S = A + s R~,
+    # E[d^2] = m + (s* / s - 1) m w for the true variance s*, w = tr(S^-1 s R~) / m the share of
+    # the noise in S, so the image says s* = s (1 + (d^2 - m) / (m w)) with weight m w / 2 (none
+    # for the first views, which the state absorbs whole). A rescaled noise is worth the two
+    # images that set it (and the guess's weight).
+    share = values_of(np.trace(_solve(S0, s[:, None, None] * unit), axis1=1, axis2=2)) / m
+    learns = use & ~inconsistent
+    noise_after[:, 0] = np.where(rescaled, 0.5 * model.noise_prior_weight + m, noise[:, 0])
+    noise_after[:, 1] = np.where(rescaled, noise_after[:, 0] * s, noise[:, 1])
+    noise_after[:, 0] += np.where(learns, 0.5 * m * share, 0.0)
+    noise_after[:, 1] += np.where(learns, 0.5 * s * np.maximum(d2 - m * (1.0 - share), 0.0), 0.0)
+    noise_after[:, 2] = np.where(use, np.where(inconsistent & ~moved, strikes + 1.0, 0.0), strikes)
+    noise_after[:, 3] = np.where(use, d2, noise[:, 3])
+    # Once an image agrees with its prior (or absorbed the moves), the moves before it are known.
+    noise_after[:, NOISE_FIELDS:] = np.where((use & ~outlier)[:, None], 0.0, noise[:, NOISE_FIELDS:])
+    if model.learn_noise:
+        growth = np.maximum(noise_variance(model, noise_after) / s, 1.0)
+        posterior = bound_covariance(model, posterior * growth[:, None, None])
+    sigma_post = np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma)
+    trusted = ~stale
     # Where the image cannot be used the prior stands, inflated if the image disagreed with it.
     return {
         "x": np.where(use[:, None], x, x_prior),
-        "sigma": np.where(use[:, None, None], 0.5 * (posterior + np.swapaxes(posterior, 1, 2)), sigma),
+        "sigma": sigma_post,
         "d2": np.where(fused, d2, 0.0),
         "consistent": ~inconsistent,
+        "outlier": outlier,
+        "trusted": trusted,
         "fused": use,
+        "weight": weight,
+        "noise": noise_after,
+        "noise_px": np.sqrt(noise_variance(model, noise_after)),
     }
+
+
+def _unit_covariance(model, R):
+    """R~ = G G^T (+ the variance floor): the image error's covariance for unit pixel noise, from
+    :func:`linearize_measurement`'s R (on values)."""
+    m = R.shape[-1]
+    return (values_of(R) - MIN_VARIANCE * np.eye(m)) / model.pixel_noise**2 + MIN_VARIANCE * np.eye(m)
+
+
+def _student_weight(model, m, q, s):
+    """(N,) the Student-t weight lambda = (nu + m) / (nu + q / s) of an image (q / s: its
+    squared residual in units of the noise)."""
+    return (model.robust_dof + m) / (model.robust_dof + q / s)
 
 
 def bound_covariance(model, sigma):
@@ -261,8 +428,10 @@ def bound_covariance(model, sigma):
     return sigma * scale[:, None, None]
 
 
-def predict(model, x, sigma, move):
-    """The prior of the next image after the commanded move dP (N, p) (process noise Q)."""
+def predict(model, x, sigma, move, noise=None):
+    """The prior of the next image after the commanded move dP (N, p) (process noise Q); with
+    ``noise`` (:func:`initial_noise`) also that belief, Q's diagonal added to its moves since
+    the last image that agreed: (x, sigma, noise)."""
     move = np.atleast_2d(np.asarray(move))
     p = model.pose_size
     x_next = x.copy()
@@ -271,7 +440,12 @@ def predict(model, x, sigma, move):
     # |dP| on values: the process noise is a model of the execution, not differentiated.
     q = np.zeros(x.shape)
     q[:, :p] = np.square(a * np.abs(values_of(move)) + b)
-    return x_next, bound_covariance(model, sigma + q[:, :, None] * np.eye(model.size))
+    sigma_next = bound_covariance(model, sigma + q[:, :, None] * np.eye(model.size))
+    if noise is None:
+        return x_next, sigma_next
+    noise = np.array(noise, dtype=float)
+    noise[:, NOISE_FIELDS:] += q[:, :p]
+    return x_next, sigma_next, noise
 
 
 def tolerance_weights(model, stop):
@@ -293,12 +467,13 @@ def pose_spread(model, sigma, weights):
     return spread
 
 
-def is_confident(model, sigma, views, consistent, confident_std, weights):
-    """Whether the estimate can move the robot: at least two views, the last image consistent,
-    and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
+def is_confident(model, sigma, views, trusted, confident_std, weights):
+    """Whether the estimate can move the robot: at least two views, the last image trusted
+    (``update``'s ``trusted``: consistent, or, with ``robust_dof``, not the end of a run of
+    outliers), and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
     return (
         (values_of(np.asarray(views)) >= 2)
-        & np.asarray(consistent, dtype=bool)
+        & np.asarray(trusted, dtype=bool)
         & (pose_spread(model, sigma, weights) < confident_std**2)
     )
 

@@ -222,6 +222,24 @@ class Estimator:
         range="(0, inf)",
     )
     iterations: int = key(5, "Gauss-Newton iterations per image.", range="[1, 50]")
+    learn_noise: bool = key(
+        True,
+        "Learn the image noise online (variational Bayes on its variance); `pixel_noise` is then "
+        "the initial guess. False: the noise is `pixel_noise`, as told.",
+    )
+    noise_prior_weight: float = key(
+        2.0,
+        "How much the guess `pixel_noise` weighs against the images, in image coordinates (each "
+        "rod image has 3).",
+        range="(0, inf)",
+    )
+    robust_dof: float = key(
+        5.0,
+        "The degrees of freedom nu of the Student-t image noise: an image the innovation test "
+        "rejects, and no move explains, is fused with a small weight instead of believed; 0: "
+        "Gaussian noise, a rejected image inflates the prior (the earlier gate).",
+        range="0 or [1, inf)",
+    )
 
     def validate(self):
         require(
@@ -251,6 +269,19 @@ class Estimator:
         require(
             self.iterations is not None and 1 <= self.iterations <= 50,
             f"estimator.iterations must lie in [1, 50]; got {self.iterations}",
+        )
+        require(
+            isinstance(self.learn_noise, bool), f"estimator.learn_noise must be true or false; got {self.learn_noise!r}"
+        )
+        for name in ("noise_prior_weight", "robust_dof"):
+            finite(f"estimator.{name}", getattr(self, name))
+        require(
+            self.noise_prior_weight > 0.0,
+            f"estimator.noise_prior_weight must be positive; got {self.noise_prior_weight}",
+        )
+        require(
+            self.robust_dof == 0.0 or self.robust_dof >= 1.0,
+            f"estimator.robust_dof must be 0 (Gaussian) or at least 1; got {self.robust_dof}",
         )
 
 

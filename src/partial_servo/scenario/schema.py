@@ -94,6 +94,9 @@ class Scenario:
             move_noise=(block.move_noise, block.move_noise_abs),
             gate=block.gate_probability,
             iterations=block.iterations,
+            learn_noise=block.learn_noise,
+            noise_prior_weight=block.noise_prior_weight,
+            robust_dof=block.robust_dof,
         )
 
     def controller_parameters(self):

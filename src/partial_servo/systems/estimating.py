@@ -77,7 +77,8 @@ def MultiViewEstimator_(T):
             self._theta = self.DeclareVectorInputPort("theta", 1)
             self._move = self.DeclareVectorInputPort("move", p)
             x0, sigma0 = estimating.initial_belief(model, 1)
-            self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0]]))
+            noise0 = estimating.initial_noise(model, 1)
+            self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0], noise0[0]]))
             image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
             self._posterior = self.DeclareCacheEntry(
                 "posterior of this image",
@@ -111,12 +112,14 @@ def MultiViewEstimator_(T):
             )
 
         def _unpack(self, context):
+            """(x (1, n), Sigma (1, n, n), views, noise belief (1, 3 + p))."""
             n = self.model.size
             state = context.get_discrete_state_vector().CopyToVector()
-            return state[None, :n], state[n : n + n * n].reshape(1, n, n), state[-1]
+            views = n + n * n
+            return state[None, :n], state[n:views].reshape(1, n, n), state[views], state[None, views + 1 :]
 
         def _calc_posterior(self, context, value):
-            x, sigma, views = self._unpack(context)
+            x, sigma, views, noise = self._unpack(context)
             views = float(values_of(views))
             valid = values_of(self._valid.Eval(context))[0] > 0.5
             post = estimating.update(
@@ -126,11 +129,12 @@ def MultiViewEstimator_(T):
                 self._image_error.Eval(context)[None],
                 self._theta.Eval(context),
                 np.array([valid]),
+                values_of(noise),
             )
             post["views"] = views + float(post["fused"][0])
             post["confident"] = bool(
                 estimating.is_confident(
-                    self.model, post["sigma"], [post["views"]], post["consistent"], self.confident_std, self.weights
+                    self.model, post["sigma"], [post["views"]], post["trusted"], self.confident_std, self.weights
                 )[0]
             )
             p = self.model.pose_size
@@ -139,9 +143,12 @@ def MultiViewEstimator_(T):
 
         def _update(self, context, discrete_state):
             post = self._posterior.Eval(context)
-            x, sigma = estimating.predict(self.model, post["x"], post["sigma"], self._move.Eval(context)[None])
+            x, sigma, noise = estimating.predict(
+                self.model, post["x"], post["sigma"], self._move.Eval(context)[None], post["noise"]
+            )
+            zero = 0.0 * x[0, 0]  # the scalar type of x (float or AutoDiffXd)
             discrete_state.get_mutable_vector().set_value(
-                np.concatenate([x[0], sigma[0].reshape(-1), [0.0 * x[0, 0] + post["views"]]])
+                np.concatenate([x[0], sigma[0].reshape(-1), [zero + post["views"]], zero + noise[0]])
             )
 
     return Impl
