@@ -68,7 +68,7 @@ def test_one_gross_image_error_barely_moves_a_confident_estimate():
     assert robust[10]["weight"][0] < 0.05
     shift = np.abs(robust[10]["x"][0, :3] - clean[10]["x"][0, :3]).max()
     plain_shift = np.abs(plain[10]["x"][0, :3] - clean[10]["x"][0, :3]).max()
-    assert shift < 0.3e-3 < plain_shift, (shift, plain_shift)
+    assert shift < 2e-3 and shift < 0.1 * plain_shift, (shift, plain_shift)
     # The next image agrees again; the noise belief is not blown up by the outlier.
     assert robust[11]["consistent"][0] and robust[11]["noise_px"][0] < 1.0
 

@@ -242,7 +242,9 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
             for key, value in values:
                 trajectory[key].append(np.array(value, copy=True))
         if scenario.uses_estimator:  # the estimator's update: the prior of image j + 1
-            x_prior, sigma_prior, noise_belief = estimating.predict(model, post["x"], post["sigma"], move, post["noise"])
+            x_prior, sigma_prior, noise_belief = estimating.predict(
+                model, post["x"], post["sigma"], move, post["noise"]
+            )
         active = first_converged < 0
         travel += np.where(active, np.linalg.norm(move[:, :point_columns], axis=1), 0.0)
         memory = remember(memory, E, theta, move, valid, step)

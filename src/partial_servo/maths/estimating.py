@@ -347,8 +347,6 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         if iteration:
             h, H, R, ok = linearize_measurement(model, x, theta)
             unit = _unit_covariance(model, R)
-            if robust:  # the weight of this image at the current iterate (q at the prior's sigma)
-                weight = np.where(outlier, _student_weight(model, m, _residual_energy(unit, E, h, H, sigma), s), weight)
         K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + image_covariance(), H @ sigma), 1, 2)
         step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
         # A step into the region where the image is undefined (a point behind the camera, a rod
@@ -367,8 +365,6 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok & _finite(x) & _finite(posterior)
-    if robust:
-        weight = np.where(outlier, _student_weight(model, m, _residual_energy(unit, E, h, H, posterior), s), weight)
     noise_after = noise.copy()
     # The noise belief takes every image that agreed, by its innovation: with S = A + s R~,
     # E[d^2] = m + (s* / s - 1) m w for the true variance s*, w = tr(S^-1 s R~) / m the share of

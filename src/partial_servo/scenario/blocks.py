@@ -229,8 +229,7 @@ class Estimator:
     )
     noise_prior_weight: float = key(
         2.0,
-        "How much the guess `pixel_noise` weighs against the images, in image coordinates (each "
-        "rod image has 3).",
+        "How much the guess `pixel_noise` weighs against the images, in image coordinates (each rod image has 3).",
         range="(0, inf)",
     )
     robust_dof: float = key(
