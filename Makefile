@@ -85,6 +85,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_ibvs.py --out out/bench
 	$(BIN)/python bench/bench_campaign.py --out out/bench
 	$(BIN)/python bench/bench_cell_starts.py --out out/bench
+	$(BIN)/python bench/bench_floor.py --out out/bench
 
 # Open the notebooks in JupyterLab (the optional [notebooks] extra), bound to this machine only;
 # it prints the URL with its token.

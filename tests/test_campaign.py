@@ -64,11 +64,13 @@ def test_a_20_trial_campaign_on_a_local_cluster_of_2_workers(uninterrupted):
     assert header[:2] == ["trial", "variant"] and len(rows) == 40
     assert [(int(r["trial"]), r["variant"]) for r in rows] == [(t, v) for t in range(20) for v in ("lam03", "lam05")]
     assert all(r["status"] == "ok" and r["converged"] == "1" for r in rows)
+    assert all(int(r["floor"]) >= 2 for r in rows)  # the information floor: two views at least
     report = write_campaign_report(campaign, str(out))
     for name in ("report.md", "report.json", "looks_cdf.png", "by_parameter.png", "failures.png"):
         assert (out / name).stat().st_size > 200
     stats = report["variants"]["lam03"]
     assert stats["trials"] == 20 and stats["successes"] == 20 and stats["crashes"] == 0
+    assert stats["looks_over_floor"] >= 1.0  # the paper's law needs more looks than the floor
     # Paired: both variants ran on the same draws.
     draws = {(r["trial"], r["task.p0"], r["camera.theta0"]) for r in rows}
     assert len(draws) == 20
@@ -204,7 +206,7 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     with caplog.at_level(logging.WARNING):
         run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-2:] == ["error", "warnings"]
+    assert header[-3:] == ["error", "floor", "warnings"]
     warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
     assert warned == {
         (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
@@ -219,7 +221,8 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     assert "images were taken" not in capfd.readouterr().err
 
 
-def test_a_folder_of_an_earlier_version_without_the_warnings_column_resumes(tmp_path):
+@pytest.mark.parametrize("later", [("warnings", "floor"), ("floor",)], ids=["no-warnings-no-floor", "no-floor"])
+def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_path, later):
     import json
 
     from partial_servo.campaign.runner import FINGERPRINT, _prepare_folder, columns
@@ -228,15 +231,21 @@ def test_a_folder_of_an_earlier_version_without_the_warnings_column_resumes(tmp_
     out = tmp_path / "out"
     out.mkdir()
     (out / FINGERPRINT).write_text(json.dumps({"fingerprint": campaign.fingerprint}))
-    old = columns(campaign)[:-1]
-    assert old[-1] == "error"
+    old = [name for name in columns(campaign) if name not in later]
+    assert old[-1] == ("error" if "warnings" in later else "warnings")
     with open(out / TABLE, "w", newline="") as stream:
         writer = csv.DictWriter(stream, old, restval="")
         writer.writeheader()
         writer.writerow({"trial": "0", "variant": "lam03", "status": "ok", "converged": "1", "looks": "9"})
     assert _prepare_folder(campaign, str(out)) == {(0, "lam03")}
     rows, header = read_table(str(out / TABLE))
-    assert header == columns(campaign) and rows[0]["looks"] == "9" and rows[0]["warnings"] == ""
+    assert header == columns(campaign) and rows[0]["looks"] == "9"
+    assert rows[0]["warnings"] == "" and rows[0]["floor"] == ""
+    # Columns in another order are another campaign's table.
+    with open(out / TABLE, "w", newline="") as stream:
+        csv.writer(stream).writerow([*old[:-1][::-1], old[-1]])
+    with pytest.raises(ScenarioError, match="other columns"):
+        _prepare_folder(campaign, str(out))
 
 
 def test_a_changed_campaign_file_is_refused(tmp_path):

@@ -11,6 +11,7 @@ from partial_servo.analysis import appendix_a
 from partial_servo.analysis.calibration import axis_offset_study, calibration_study
 from partial_servo.analysis.cycle import CycleAnalyser, policy_angles
 from partial_servo.analysis.estimating import estimating_study
+from partial_servo.analysis.floor import floor_summary
 from partial_servo.analysis.linearization import FixedCameraLinearizer, one_period_jacobian
 from partial_servo.analysis.numpy_loop import twin_tasks
 from partial_servo.analysis.theorem1 import run_report
@@ -227,7 +228,10 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
     also holds ``fewest_looks`` (:func:`partial_servo.analysis.estimating.estimating_study`:
     the linearised loop of the robot's pose and the estimator's state, with the estimating law
     and with the fallback), and the rest of the study is that of its fallback, the paper's
-    controller with the paper's policy.
+    controller with the paper's policy. ``result["information_floor"]``
+    (:func:`partial_servo.analysis.floor.floor_summary`) is the fewest looks any estimator could
+    need from the scenario's views, whatever its controller, for every task with the estimator's
+    model, and ``{"applicable": false, "reason": ...}`` for the others.
 
     Returns:
         (result, region): ``result`` the plain-JSON dictionary of analysis.json (for the rod
@@ -252,6 +256,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"{item.controller.name!r} (a user's Drake system); simulate runs it, and "
                 f"analysis.linearization.FixedCameraLinearizer linearises it (docs/YOUR_OWN_CONTROLLER.md)"
             )
+    floor = floor_summary(scenario)  # a property of the views, computed before the fallback's variant
     estimating = None
     if scenario.uses_estimator:
         # The fewest-looks loop: its own linearisation (robot pose and estimator state), then
@@ -263,6 +268,7 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
     result = operating_point_analysis(scenario, pose, theta)
     if estimating is not None:
         result["fewest_looks"] = estimating  # the key of analysis.json, kept
+    result["information_floor"] = floor
     result["full_diagram"] = full_diagram_check(scenario, theta)
     result["theorem1_default_run"] = run_theorem1(scenario)
     result["cycle"] = cycle_study(

@@ -42,7 +42,7 @@ import logging
 import os
 import time
 
-from partial_servo.campaign.trial import OUTCOME_COLUMNS, run_trial
+from partial_servo.campaign.trial import LATER_COLUMNS, OUTCOME_COLUMNS, run_trial
 from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
 from partial_servo.files.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
@@ -55,6 +55,14 @@ FINGERPRINT = "campaign.json"  # the campaign's fingerprint (the folder's manife
 
 def columns(campaign):
     return ["trial", "variant", *campaign.distributions, *OUTCOME_COLUMNS]
+
+
+def earlier_headers(names):
+    """The headers a results table may have: this version's ``names`` and those of the earlier
+    versions, without the newest of LATER_COLUMNS (none, ``floor``, then ``warnings`` too)."""
+    return [
+        [name for name in names if name not in LATER_COLUMNS[count:]] for count in range(len(LATER_COLUMNS), -1, -1)
+    ]
 
 
 def _cell(value):
@@ -119,8 +127,8 @@ def _prepare_folder(campaign, out):
                 f"scenario changed since (only trials may change to resume); name a new folder to run it"
             )
         rows, header = read_table(table_path)
-        # A folder of an earlier version, without the last column (warnings), resumes with it blank.
-        if header is not None and header not in (names, names[:-1]):
+        # A folder of an earlier version, without the later columns (warnings, floor), resumes with them blank.
+        if header is not None and header not in earlier_headers(names):
             raise ScenarioError(f"--out {out}: {TABLE} has other columns than this campaign's")
         # Rewrite without a torn last line, so that appended rows start on a line of their own.
         with open(table_path, "w", encoding="utf-8", newline="") as stream:

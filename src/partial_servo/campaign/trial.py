@@ -1,5 +1,11 @@
 """One run of a campaign, as a Dask task: :func:`run_trial` and the outcome columns of its row.
 
+Column ``floor``: the trial's information floor, the fewest looks any estimator could need with
+the trial's own scenario (its start, camera angle, noise, calibration prior and step;
+:func:`partial_servo.analysis.floor.information_floor`), blank for the tasks the floor does not
+cover (all but the kinematic point and rod tasks) and where no number of looks up to
+``stop.max_steps`` reaches it.
+
 The trial's warnings (the robot cell's unsettled images, IBVS features lost) go into its row,
 column ``warnings``, rather than to the trial process's stderr, where they would name no trial;
 the client logs them with the trial and variant (:mod:`partial_servo.campaign.runner`).
@@ -15,8 +21,9 @@ import time
 
 from partial_servo.scenario import ScenarioError
 
-# Columns after the drawn paths, in this order. New columns go at the end (results.csv is read
-# by name and by position).
+# Columns after the drawn paths, in this order. New columns go at the end, before ``warnings``,
+# the free text, which stays last (results.csv is read by name and by position); a folder of an
+# earlier version, without the columns of LATER_COLUMNS, resumes with them blank.
 OUTCOME_COLUMNS = [
     "status",
     "converged",
@@ -29,8 +36,11 @@ OUTCOME_COLUMNS = [
     "max_axis_offset_mm",
     "wall_s",
     "error",
+    "floor",
     "warnings",
 ]
+# The columns added since the first version, in the order they came: ``warnings``, then ``floor``.
+LATER_COLUMNS = ("warnings", "floor")
 # status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
 # crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
 STATUSES = ("ok", "refused", "crash", "nan")
@@ -81,6 +91,22 @@ class TrialWarnings(logging.Handler):
         logging.getLogger("partial_servo").removeHandler(self)
 
 
+def trial_floor(scenario):
+    """The ``floor`` cell: the information floor's looks, blank where it does not apply or is not
+    reached within stop.max_steps; a failure to compute it is logged (the row's ``warnings``), and
+    the cell left blank, since the run's own outcome stands."""
+    from partial_servo.analysis import floor
+
+    if not floor.applies(scenario):
+        return ""
+    try:
+        looks = floor.information_floor(scenario).looks
+    except Exception as error:  # the floor annotates the run: it must not lose the run's outcome
+        logging.getLogger(__name__).warning("information floor not computed: %s: %s", type(error).__name__, error)
+        return ""
+    return "" if looks is None else int(looks)
+
+
 def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
     by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
@@ -93,7 +119,7 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
         look-and-move steps until done (the record's ``steps``), blank when not converged.
         ``final_position_error``: the summary's ``final_position_error_m`` where the task
         reports one (the robot cell: from the insertion goal), else the task's position or
-        distance error [m].
+        distance error [m]. ``floor``: :func:`trial_floor` (blank where the run did not run).
     """
     import numpy as np
 
@@ -140,6 +166,7 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
                 max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
                 max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
             )
+            row["floor"] = trial_floor(scenario)
             numbers = [v for k, v in row.items() if isinstance(v, float)]
             if not all(math.isfinite(v) for v in numbers):
                 row.update(status="nan", error="a result is not finite")

@@ -4,7 +4,10 @@ Per variant (``report.json["variants"][name]``): ``trials`` (runs that ran: refu
 ``successes`` (converged), ``success_rate`` = successes / trials, ``success_ci95`` (Wilson's
 score interval, z = 1.959964), ``looks`` (``median``, ``p90``, ``p95``, ``max`` of the
 look-and-move steps to convergence over the successful trials; percentiles by numpy's default
-linear interpolation), ``crashes``, ``nan_results``, ``refusals``. ``paired``: for every two
+linear interpolation), ``floor_median`` (the median of results.csv's ``floor``, the information
+floor, over the trials that ran and have one), ``looks_over_floor`` (the median of looks / floor
+over the successful trials with a floor: 1 is as few looks as any estimator could need; None
+without such a trial), ``crashes``, ``nan_results``, ``refusals``. ``paired``: for every two
 variants, on the trials both ran: how many both / only the first / only the second solved,
 the difference of success rates, McNemar's exact two-sided p-value on the discordant pairs,
 and the median and mean of the paired difference of looks where both converged. ``failures``:
@@ -74,6 +77,9 @@ def variant_statistics(rows):
     ran = [r for r in rows if r["status"] != "refused"]
     successes = [r for r in ran if r["status"] == "ok" and _flag(r["converged"])]
     looks = np.array([_float(r["looks"]) for r in successes])
+    floors = np.array([_float(r.get("floor", "")) for r in ran])
+    ratios = np.array([_float(r["looks"]) / _float(r.get("floor", "")) for r in successes])
+    floors, ratios = floors[np.isfinite(floors)], ratios[np.isfinite(ratios)]
     stats = {
         "trials": len(ran),
         "successes": len(successes),
@@ -89,6 +95,8 @@ def variant_statistics(rows):
             if looks.size
             else None
         ),
+        "floor_median": float(np.median(floors)) if floors.size else None,
+        "looks_over_floor": float(np.median(ratios)) if ratios.size else None,
         "crashes": sum(r["status"] == "crash" for r in rows),
         "nan_results": sum(r["status"] == "nan" for r in rows),
         "refusals": sum(r["status"] == "refused" for r in rows),
@@ -173,9 +181,12 @@ def _markdown(report):
         f"Base scenario `{report['scenario']}`, seed {report['seed']}, {report['trials']} trials, "
         f"{report['runs']} runs{'' if report['complete'] else ' (incomplete: rerun the command to resume)'}.",
         "",
-        "| variant | trials | successes | success rate | 95 % CI | looks median | p90 | p95 | max | crashes | NaN "
-        "| refused |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "Floor: the information floor, the fewest looks any estimator could need from each trial's views "
+        "(results.csv's `floor`); looks / floor: the median ratio over the successful trials with a floor.",
+        "",
+        "| variant | trials | successes | success rate | 95 % CI | looks median | p90 | p95 | max | floor median "
+        "| looks / floor | crashes | NaN | refused |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in report["variants"].items():
         looks = s["looks"] or {}
@@ -184,6 +195,8 @@ def _markdown(report):
         lines.append(
             f"| {name} | {s['trials']} | {s['successes']} | {rate} | [{100 * low:.1f}, {100 * high:.1f}] % | "
             + " | ".join(f"{looks[k]:g}" if k in looks else "-" for k in ("median", "p90", "p95", "max"))
+            + " | "
+            + " | ".join("-" if s[k] is None else f"{s[k]:.3g}" for k in ("floor_median", "looks_over_floor"))
             + f" | {s['crashes']} | {s['nan_results']} | {s['refusals']} |"
         )
     if report["paired"]:

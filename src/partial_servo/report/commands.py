@@ -60,6 +60,10 @@ def analyse(args):
             np.round(fewest["estimating"]["eig"], 4).tolist(),
             np.round(fewest["fallback"]["eig"], 4).tolist(),
         )
+    if "information_floor" in result:
+        from partial_servo.analysis.floor import describe
+
+        _logger.info("information floor: %s", describe(result["information_floor"]))
     _logger.info("eig(A) = %s", np.round(result["eig_A"], 6).tolist())
     _logger.info("eig(J_pers pinv(J_weak)) = %s", np.round(result["eig_Jpers_pinvJweak"], 6).tolist())
     for policy, value in result["cycle"]["at_scenario"].items():
