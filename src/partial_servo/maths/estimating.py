@@ -42,6 +42,14 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.math import inv
 
 from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.noise_belief import (  # noqa: F401  (initial_noise, noise_variance: used through this module)
+    MIN_VARIANCE,
+    NOISE_FIELDS,
+    initial_noise,
+    noise_variance,
+    student_weight,
+    unit_covariance,
+)
 from partial_servo.maths.scalar import is_autodiff, values_of
 
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
@@ -54,18 +62,8 @@ CALIBRATION_LIMIT = float(np.log(2.0))
 MAX_INFLATION = 100.0
 MAX_PRIOR_MULTIPLE = 10.0
 # A floor on each image error's variance (a derivative of exactly zero must not make S singular).
-MIN_VARIANCE = 1e-12
 # Gauss-Newton halves a step that leaves the measurable region at most this many times.
 BACKTRACKS = 8
-# The noise belief's leading fields (alpha, beta, the run of images that disagreed, the last
-# image's d^2); the rest are the moves' process noise since the last image that agreed
-# (:func:`initial_noise`).
-NOISE_FIELDS = 4
-# A learnt noise is never taken below this [px], or the guess if smaller (noise-free images
-# must not make R singular).
-MIN_LEARNT_NOISE = 0.05
-# After this many outliers in a row the estimate is not trusted to move the robot.
-OUTLIER_RUN = 2
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
@@ -213,41 +211,10 @@ def linearize_measurement(model, x, theta):
     return h, H, R, np.asarray(valid)
 
 
-def initial_noise(model, count):
-    """(N, 4 + p) the image noise's belief and the gate's memory, per batch element: alpha and
-    beta of the inverse-gamma IG(alpha, beta) on the noise variance s [px^2] (alpha_0 =
-    noise_prior_weight / 2, beta_0 = alpha_0 pixel_noise^2: the guess, worth that many image
-    coordinates), the run of images that disagreed with their prior, the last image's d^2, and
-    the process noise variances (p) of the moves since the last image that agreed (what a
-    stale prior may be off by)."""
-    alpha = 0.5 * model.noise_prior_weight
-    noise = np.zeros((count, NOISE_FIELDS + model.pose_size))
-    noise[:, 0], noise[:, 1] = alpha, alpha * model.pixel_noise**2
-    return noise
-
-
-def noise_variance(model, noise):
-    """(N,) the image noise variance s [px^2] the next update uses: beta / alpha (the
-    variational-Bayes estimate, 1 / E[1/s]) when the model learns it, never below
-    min(MIN_LEARNT_NOISE, pixel_noise)^2; else pixel_noise^2."""
-    noise = np.asarray(noise, dtype=float)
-    if not model.learn_noise:
-        return np.full(noise.shape[0], model.pixel_noise**2)
-    return np.maximum(noise[:, 1] / noise[:, 0], min(MIN_LEARNT_NOISE, model.pixel_noise) ** 2)
-
-
 def _mahalanobis(S, nu):
     """(N,) nu^T S^-1 nu on values."""
     S, nu = values_of(S), values_of(nu)
     return np.sum(nu * _solve(S, nu[:, :, None])[:, :, 0], axis=1)
-
-
-def _residual_energy(unit, E, h, H, sigma):
-    """(N,) q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T), e = E - h (on values): the image's expected
-    squared residual in units of the noise variance s (E[q] = m s for the right s)."""
-    unit, e, H, sigma = values_of(unit), values_of(E - h), values_of(H), values_of(sigma)
-    W = _solve(unit, np.concatenate([e[:, :, None], H @ sigma @ np.swapaxes(H, 1, 2)], axis=2))
-    return np.sum(e * W[:, :, 0], axis=1) + np.trace(W[:, :, 1:], axis1=1, axis2=2)
 
 
 def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
@@ -304,7 +271,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     noise = initial_noise(model, count) if noise is None else np.array(values_of(noise), dtype=float).reshape(count, -1)
     s = noise_variance(model, noise)
     h0, H0, R0, predictable = linearize_measurement(model, x_prior, theta)
-    unit = _unit_covariance(model, R0)
+    unit = unit_covariance(model, R0)
     fused = np.asarray(valid, dtype=bool) & predictable
     S0 = H0 @ sigma_prior @ np.swapaxes(H0, 1, 2) + s[:, None, None] * unit
     nu = E - h0
@@ -331,7 +298,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         ratio = ratio * np.where(stale, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
         sigma = bound_covariance(model, sigma * ratio[:, None, None])
         s = np.where(rescaled, s * ratio, s)
-        weight = np.where(outlier, _student_weight(model, m, d2, 1.0), 1.0)
+        weight = np.where(outlier, student_weight(model, m, d2, 1.0), 1.0)
     else:
         moved = outlier = rescaled = np.zeros(count, dtype=bool)
         stale = inconsistent
@@ -346,7 +313,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     for iteration in range(model.iterations):
         if iteration:
             h, H, R, ok = linearize_measurement(model, x, theta)
-            unit = _unit_covariance(model, R)
+            unit = unit_covariance(model, R)
         K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + image_covariance(), H @ sigma), 1, 2)
         step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
         # A step into the region where the image is undefined (a point behind the camera, a rod
@@ -359,7 +326,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
         x = np.where((fused & ok & good)[:, None], step, x)
     h, H, R, ok = linearize_measurement(model, x, theta)
-    unit = _unit_covariance(model, R)
+    unit = unit_covariance(model, R)
     R = image_covariance()
     K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
@@ -399,19 +366,6 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         "noise": noise_after,
         "noise_px": np.sqrt(noise_variance(model, noise_after)),
     }
-
-
-def _unit_covariance(model, R):
-    """R~ = G G^T (+ the variance floor): the image error's covariance for unit pixel noise, from
-    :func:`linearize_measurement`'s R (on values)."""
-    m = R.shape[-1]
-    return (values_of(R) - MIN_VARIANCE * np.eye(m)) / model.pixel_noise**2 + MIN_VARIANCE * np.eye(m)
-
-
-def _student_weight(model, m, q, s):
-    """(N,) the Student-t weight lambda = (nu + m) / (nu + q / s) of an image (q / s: its
-    squared residual in units of the noise)."""
-    return (model.robust_dof + m) / (model.robust_dof + q / s)
 
 
 def bound_covariance(model, sigma):
