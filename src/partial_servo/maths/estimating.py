@@ -61,7 +61,6 @@ CALIBRATION_LIMIT = float(np.log(2.0))
 # covariance of P never grows beyond this many times the prior's (inflations do not compound).
 MAX_INFLATION = 100.0
 MAX_PRIOR_MULTIPLE = 10.0
-# A floor on each image error's variance (a derivative of exactly zero must not make S singular).
 # Gauss-Newton halves a step that leaves the measurable region at most this many times.
 BACKTRACKS = 8
 
