@@ -4,23 +4,31 @@
 
 Runs the 3-D rod task of diagrams/rod_3d_fewest_looks.yaml (perspective camera) with
 :func:`partial_servo.pipeline.run` from seeded random starts, the same draws for every pair (the
-comparison is paired), in two sets:
+comparison is paired). The estimator keeps the file's settings (it guesses 0.5 px and learns the
+noise: nothing is told) except in ``hard``. The sets (``--sets``, default all):
 
-- default: r_error, f_error uniform in [-0.15, 0.15], 0.5 px image noise (each draw its own
-  camera.seed), start (X, Y, Z) uniform in [-0.08, 0.08] m, slope errors in [-0.4, 0.4],
-  camera.theta0 in [-1, 1] rad; lam and camera.step as in the file (0.3, 0.2 rad);
-- hard: as default but r_error, f_error in [-0.30, 0.30] and 2 px noise (estimator.pixel_noise
-  2 px too for every pair that runs the estimator: the estimating controller or the active
-  policy);
+- px05, px1, px2, px5: image noise 0.5, 1, 2, 5 px (each draw its own camera.seed); r_error,
+  f_error uniform in [-0.15, 0.15], start (X, Y, Z) uniform in [-0.08, 0.08] m, slope errors in
+  [-0.4, 0.4], camera.theta0 in [-1, 1] rad; lam and camera.step as in the file (0.3, 0.2 rad);
+- calib40: as px05 with r and f off by up to 40 %; far: as px05 from (X, Y, Z) in +-0.25 m,
+  slopes in +-1.2 and theta0 anywhere (+-pi);
+- move_error: as px05, each executed move off by a gain within +-5 % (robot.move_error, per
+  component and run) plus 0.5 mm (0.5 mrad) of noise (robot.move_noise); outliers: 5 % of the
+  images with one endpoint 40 px off; dropouts: 30 % of the images lost (they count as looks);
+- hard: r/f off by up to 30 % and 2 px noise, the estimator told 2 px (the earlier set).
 
-and the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free.
-A start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. For each set and
-pair prints the success rate (converged within --max-steps; a run that raises counts as failed,
-its error printed), looks median / p95 / max over the converged runs, the largest |camera_step|
-seen, and for the estimating controller the median (over all runs) of the steps moved by the
-paper's law (law == 0), and the camera's reversals (turns back) per run, median and max. Writes
-OUT/looks.json and
-OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per set).
+The pairs (``--pairs``, default estimating/active and jacobian/time_sharing; ``all``: six) and
+the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free. A
+start the scenario refuses (ScenarioError, e.g. not visible) is drawn again. For each set: the
+information floor of every start (:func:`partial_servo.analysis.floor.information_floor`,
+median / p95), and per pair the success rate (converged within --max-steps; a run that raises
+counts as failed, its error printed), looks median / p95 / max over the converged runs, the
+median of looks / floor, the largest |camera_step| seen, and for the estimating controller the
+median (over all runs) of the steps moved by the paper's law (law == 0), and the camera's
+reversals (turns back) per run, median and max; with the paper's pair too, the paired
+comparison (runs where the estimating controller needs no more looks, the median saving).
+Writes OUT/looks.json and OUT/looks_cdf.png (empirical CDF of the looks per pair, one panel per
+set).
 """
 
 import argparse
@@ -34,6 +42,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from partial_servo.analysis.floor import information_floor
 from partial_servo.pipeline import run
 from partial_servo.scenario import ScenarioError, load_scenario, variant
 
@@ -41,7 +50,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROD = os.path.join(HERE, "..", "diagrams", "rod_3d_fewest_looks.yaml")
 POINT = os.path.join(HERE, "..", "diagrams", "point_2d_fewest_looks.yaml")
 
-PAIRS = [
+ALL_PAIRS = [
     ("jacobian", "paper"),
     ("jacobian", "time_sharing"),
     ("jacobian", "fixed_rotation"),
@@ -49,15 +58,28 @@ PAIRS = [
     ("estimating", "active"),
     ("jacobian", "active"),
 ]
+DEFAULT_PAIRS = [("estimating", "active"), ("jacobian", "time_sharing")]
 POINT_PAIRS = [("estimating", "active"), ("jacobian", "paper"), ("estimating", "fixed_rotation")]
 
-# set name -> (calibration error half-range, camera pixel noise [px], estimator pixel noise or None)
-SETS = {"default": (0.15, 0.5, None), "hard": (0.30, 2.0, 2.0)}
+BASE = {"calibration": 0.15, "noise": 0.5, "estimator_noise": None, "position": 0.08, "slope": 0.4, "theta": 1.0}
+# set name -> its draws (calibration half-range, camera pixel noise [px], the estimator's told
+# noise or None, the start's half-ranges) and the truth's knobs.
+SETS = {
+    "px05": {**BASE},
+    "px1": {**BASE, "noise": 1.0},
+    "px2": {**BASE, "noise": 2.0},
+    "px5": {**BASE, "noise": 5.0},
+    "calib40": {**BASE, "calibration": 0.40},
+    "far": {**BASE, "position": 0.25, "slope": 1.2, "theta": float(np.pi)},
+    "move_error": {**BASE, "knobs": {"robot.move_error": 0.05, "robot.move_noise": 0.0005}},
+    "outliers": {**BASE, "knobs": {"camera.outlier_probability": 0.05, "camera.outlier_px": 40.0}},
+    "dropouts": {**BASE, "knobs": {"camera.dropout_probability": 0.3}},
+    "hard": {**BASE, "calibration": 0.30, "noise": 2.0, "estimator_noise": 2.0},
+}
 
-TARGETS = (
-    "default 100 % converged, (estimating, active) median <= 6 and p95 <= 10; "
-    "hard 100 % converged, median <= 15; point task <= 5 looks"
-)
+# The issue's targets (docs/PERFORMANCE.md): (set, median, p95) of estimating/active.
+TARGETS = {"px05": (4, 6), "px1": (6, 9), "px2": (10, 20), "px5": (40, 100)}
+ROBUST_TARGET = 7  # move_error, outliers, dropouts: 100 % converged, median <= 7
 
 
 def source_fingerprint():
@@ -92,26 +114,55 @@ def pair_changes(pair, estimator_noise, max_steps):
     return changes
 
 
-def draw_starts(scenario, rng, trials, calibration_range, pixel_noise, estimator_noise, max_steps):
-    """``trials`` random starts {dotted path: value}, each accepted by every pair's variant."""
+def draw_starts(scenario, rng, trials, spec, pairs, max_steps):
+    """``trials`` random starts {dotted path: value} of the set ``spec``, each accepted by every
+    pair's variant."""
     starts, redrawn = [], 0
     while len(starts) < trials:
         start = {
-            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3), rng.uniform(-0.4, 0.4, 2)])],
-            "camera.theta0": float(rng.uniform(-1.0, 1.0)),
-            "calibration.r_error": float(rng.uniform(-calibration_range, calibration_range)),
-            "calibration.f_error": float(rng.uniform(-calibration_range, calibration_range)),
-            "camera.pixel_noise": pixel_noise,
+            "task.p0": [
+                float(v)
+                for v in np.concatenate(
+                    [rng.uniform(-spec["position"], spec["position"], 3), rng.uniform(-spec["slope"], spec["slope"], 2)]
+                )
+            ],
+            "camera.theta0": float(rng.uniform(-spec["theta"], spec["theta"])),
+            "calibration.r_error": float(rng.uniform(-spec["calibration"], spec["calibration"])),
+            "calibration.f_error": float(rng.uniform(-spec["calibration"], spec["calibration"])),
+            "camera.pixel_noise": spec["noise"],
             "camera.seed": int(rng.integers(0, 2**31 - 1)),
+            **spec.get("knobs", {}),
         }
         try:
-            for pair in PAIRS:
-                variant(scenario, {**start, **pair_changes(pair, estimator_noise, max_steps)})
+            for pair in pairs:
+                variant(scenario, {**start, **pair_changes(pair, spec["estimator_noise"], max_steps)})
         except ScenarioError:
             redrawn += 1
             continue
         starts.append(start)
     return starts, redrawn
+
+
+def floors(scenario, starts, max_steps):
+    """The information floor of each start (None where not reached within max_steps)."""
+    return [information_floor(variant(scenario, {**start, "stop.max_steps": max_steps})).looks for start in starts]
+
+
+def paired(estimating, paper):
+    """The paired comparison of two pairs' runs on the same starts."""
+    both = [
+        (e, p)
+        for e, p, ce, cp in zip(
+            estimating["looks"], paper["looks"], estimating["converged_runs"], paper["converged_runs"]
+        )
+        if ce and cp
+    ]
+    never_worse = [ce or not cp for ce, cp in zip(estimating["converged_runs"], paper["converged_runs"])]
+    return {
+        "converges_whenever_paper_does": bool(all(never_worse)),
+        "no_more_looks_fraction": float(np.mean([e <= p for e, p in both])) if both else None,
+        "median_saving": float(np.median([p - e for e, p in both])) if both else None,
+    }
 
 
 def camera_reversals(camera_step):
@@ -236,34 +287,55 @@ def main():
     parser.add_argument("--trials", type=int, default=100, help="random starts per set (default 100)")
     parser.add_argument("--seed", type=int, default=2026, help="master seed of the draws (default 2026)")
     parser.add_argument(
-        "--max-steps", type=int, default=300, help="steps a run may take to converge (stop.max_steps, default 300)"
+        "--max-steps", type=int, default=500, help="steps a run may take to converge (stop.max_steps, default 500)"
+    )
+    parser.add_argument("--sets", default=",".join(SETS), help=f"comma-separated sets (default all: {','.join(SETS)})")
+    parser.add_argument(
+        "--pairs",
+        default=",".join(pair_name(p) for p in DEFAULT_PAIRS),
+        help="comma-separated controller/policy pairs, or 'all' (default estimating/active,jacobian/time_sharing)",
     )
     args = parser.parse_args()
+    pairs = ALL_PAIRS if args.pairs == "all" else [tuple(name.split("/")) for name in args.pairs.split(",")]
+    chosen = args.sets.split(",")
+    unknown = [name for name in chosen if name not in SETS]
+    if unknown:
+        parser.error(f"unknown sets {unknown}; the sets are {', '.join(SETS)}")
     began = time.perf_counter()
     source = source_fingerprint()
     rod = load_scenario(ROD)
     point = load_scenario(POINT)
-    streams = np.random.SeedSequence(args.seed).spawn(len(SETS))
+    # One stream per set in SETS' order, whichever sets run: a set's draws never depend on --sets.
+    streams = dict(zip(SETS, np.random.SeedSequence(args.seed).spawn(len(SETS))))
 
     sets, draws = {}, {}
-    for (set_name, (calibration, noise, estimator_noise)), stream in zip(SETS.items(), streams):
-        rng = np.random.default_rng(stream)
-        starts, redrawn = draw_starts(rod, rng, args.trials, calibration, noise, estimator_noise, args.max_steps)
+    for set_name in chosen:
+        spec = SETS[set_name]
+        rng = np.random.default_rng(streams[set_name])
+        starts, redrawn = draw_starts(rod, rng, args.trials, spec, pairs, args.max_steps)
+        floor = floors(rod, starts, args.max_steps)
+        reached = [value for value in floor if value is not None]
         draws[set_name] = {
             "starts": starts,
             "redrawn": redrawn,
-            "calibration_range": calibration,
-            "pixel_noise": noise,
-            "estimator_pixel_noise": estimator_noise,
+            "spec": spec,
+            "floor": floor,
+            "floor_median": float(np.median(reached)) if reached else None,
+            "floor_p95": float(np.percentile(reached, 95)) if reached else None,
         }
         results = {}
-        for pair in PAIRS:
-            changes = pair_changes(pair, estimator_noise, args.max_steps)
+        for pair in pairs:
+            changes = pair_changes(pair, spec["estimator_noise"], args.max_steps)
             runs = [
                 one_run(variant(rod, {**start, **changes}))
                 for start in tqdm(starts, desc=f"{set_name} {pair_name(pair)}", unit="run")
             ]
-            results[pair_name(pair)] = summarise(runs, args.max_steps)
+            result = summarise(runs, args.max_steps)
+            ratios = [k / f for k, c, f in zip(result["looks"], result["converged_runs"], floor) if c and f]
+            result["looks_over_floor_median"] = float(np.median(ratios)) if ratios else None
+            results[pair_name(pair)] = result
+        if "estimating/active" in results and "jacobian/time_sharing" in results:
+            draws[set_name]["paired"] = paired(results["estimating/active"], results["jacobian/time_sharing"])
         sets[set_name] = results
 
     point_results = {}
@@ -273,36 +345,48 @@ def main():
 
     camera_step = rod.camera.step
     for set_name, results in sets.items():
-        calibration, noise, _ = SETS[set_name]
+        spec, drawn = SETS[set_name], draws[set_name]
         print_table(
-            f"{set_name} set: {args.trials} starts ({draws[set_name]['redrawn']} redrawn), "
-            f"r/f error in +-{calibration}, {noise} px noise, max {args.max_steps} steps",
+            f"{set_name} set: {args.trials} starts ({drawn['redrawn']} redrawn), r/f error in "
+            f"+-{spec['calibration']}, {spec['noise']} px noise, {spec.get('knobs', {}) or 'no truth knobs'}, "
+            f"max {args.max_steps} steps; information floor median {fmt(drawn['floor_median'])}, "
+            f"p95 {fmt(drawn['floor_p95'])}",
             results,
             camera_step,
         )
+        for name, result in results.items():
+            print(f"  {name:28s} looks / floor, median {fmt(result['looks_over_floor_median'], 2)}")
+        if "paired" in drawn:
+            comparison = drawn["paired"]
+            fraction = comparison["no_more_looks_fraction"]
+            print(
+                f"  paired with jacobian/time_sharing: converges whenever it does: "
+                f"{comparison['converges_whenever_paper_does']}; no more looks on "
+                f"{fmt(None if fraction is None else 100 * fraction)} % "
+                f"of the draws; median saving {fmt(comparison['median_saving'])} looks"
+            )
     print_table(f"point task from (7, 7), noise-free, max {args.max_steps} steps", point_results, point.camera.step)
 
-    default, hard = sets["default"], sets["hard"]
-    ea = default["estimating/active"]
-    targets = {
-        "default_all_converged": all(r["success_rate"] == 1.0 for r in default.values()),
-        "default_estimating_active_median_le_6": ea["looks_median"] is not None and ea["looks_median"] <= 6,
-        "default_estimating_active_p95_le_10": ea["looks_p95"] is not None and ea["looks_p95"] <= 10,
-        "hard_all_converged": all(r["success_rate"] == 1.0 for r in hard.values()),
-        "hard_estimating_active_median_le_15": hard["estimating/active"]["looks_median"] is not None
-        and hard["estimating/active"]["looks_median"] <= 15,
-        "point_estimating_active_le_5": point_results["estimating/active"]["converged"] == 1
-        and point_results["estimating/active"]["looks_max"] <= 5,
-        "camera_step_within_limit": all(
-            r["max_abs_camera_step"] <= camera_step + 1e-12
-            for results in (default, hard, point_results)
-            for r in results.values()
-        ),
-    }
+    targets = {}
+    for set_name, (median, p95) in TARGETS.items():
+        result = sets.get(set_name, {}).get("estimating/active")
+        if result is not None:
+            targets[f"{set_name}_median_le_{median}_p95_le_{p95}_all_converged"] = (
+                result["success_rate"] == 1.0
+                and result["looks_median"] is not None
+                and result["looks_median"] <= median
+                and result["looks_p95"] <= p95
+            )
+    for set_name in ("move_error", "outliers", "dropouts"):
+        result = sets.get(set_name, {}).get("estimating/active")
+        if result is not None:
+            targets[f"{set_name}_all_converged_median_le_{ROBUST_TARGET}"] = (
+                result["success_rate"] == 1.0 and result["looks_median"] <= ROBUST_TARGET
+            )
     wall = time.perf_counter() - began
-    print(f"\ntargets ({TARGETS}):")
+    print("\ntargets (estimating/active):")
     for key, met in targets.items():
-        print(f"  {key:40s} {'met' if met else 'NOT met'}")
+        print(f"  {key:50s} {'met' if met else 'NOT met'}")
     print(f"wall time {wall:.1f} s")
 
     result = {
@@ -320,7 +404,7 @@ def main():
         "sets": sets,
         "point": point_results,
         "draws": draws,
-        "targets": {"text": TARGETS, **targets},
+        "targets": targets,
         "wall_time_s": wall,
     }
     os.makedirs(args.out, exist_ok=True)
