@@ -22,6 +22,7 @@ import argparse
 import logging
 import os
 import re
+import signal
 import sys
 
 _logger = logging.getLogger("partial_servo")
@@ -423,17 +424,50 @@ def _interrupted(error):
     return False
 
 
+class _CtrlC:
+    """Python's SIGINT handler (KeyboardInterrupt), remembering that Ctrl-C came: raised inside a
+    callback from compiled code (a Drake system's calc), the KeyboardInterrupt can come back as
+    another error (pybind11 reports a TypeError), which main then still calls an interrupt."""
+
+    seen = False
+
+    @classmethod
+    def handler(cls, signum, frame):
+        cls.seen = True
+        raise KeyboardInterrupt
+
+    @classmethod
+    def install(cls):
+        """Install the handler where SIGINT has Python's default one (in the main thread)."""
+        cls.seen = False
+        try:
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                signal.signal(signal.SIGINT, cls.handler)
+                return True
+        except ValueError:  # not the main thread
+            pass
+        return False
+
+    @classmethod
+    def uninstall(cls, installed):
+        if installed:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv=None):
     """Run the command line on ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    installed = _CtrlC.install()
     try:
         return _main(sys.argv[1:] if argv is None else list(argv))
     except BaseException as error:
-        if not _interrupted(error):
+        if not (_interrupted(error) or _CtrlC.seen):
             raise
         if sys.stderr.isatty():
             print(file=sys.stderr)  # after a progress bar's line
         print("partial-servo: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        _CtrlC.uninstall(installed)
 
 
 if __name__ == "__main__":
