@@ -45,6 +45,7 @@ from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.maths.noise_belief import (  # noqa: F401  (initial_noise, noise_variance: used through this module)
     MIN_VARIANCE,
     NOISE_FIELDS,
+    SETTLED_VIEWS,
     initial_noise,
     noise_variance,
     student_weight,
@@ -229,6 +230,8 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     - explained by the moves since the last image that agreed (the test passes with their
       process noise Q inflated MAX_INFLATION times): Q is inflated by d^2 / gate (at most
       MAX_INFLATION), the prior was stale by a move error;
+    - else, before SETTLED_VIEWS images have agreed with their prior: a prior that is only the
+      guess, or was just re-learnt; the image is believed, as for a stale prior (below);
     - else, the first of a run: an outlier, fused with the Student-t weight lambda = (nu_t + m)
       / (nu_t + q / s), q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T) at the current iterate (a
       variational-Bayes weight, Piche, Sarkka and Hartikainen 2012), so it barely moves the
@@ -252,8 +255,8 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
 
     Args:
         x_prior (N, n), sigma_prior (N, n, n): the prior of this image; E (N, m) the image
-        error; theta (N,) its camera angle; valid (N,) whether it was measured; noise (N, 4 + p)
-        the noise belief and the gate's memory (:func:`initial_noise`; that by default).
+        error; theta (N,) its camera angle; valid (N,) whether it was measured; noise (N, 5 + p)
+        the noise belief and the gate's memory (:func:`initial_noise`; that by default; N, 5 + p).
 
     Returns:
         dict: ``x`` (N, n) and ``sigma`` (N, n, n) the posterior (the prior where the image was
@@ -261,7 +264,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         Mahalanobis distance (0 where the image was not measured), ``consistent`` (N,) bool
         (passed the test), ``outlier`` (N,) bool (down-weighted), ``trusted`` (N,) bool (not a
         stale prior: the estimate may move the robot), ``fused`` (N,) bool, ``weight`` (N,)
-        lambda, ``noise`` (N, 4 + p) the belief after this image, ``noise_px`` (N,) its sqrt(s).
+        lambda, ``noise`` (N, 5 + p) the belief after this image, ``noise_px`` (N,) its sqrt(s).
     """
     E = np.atleast_2d(np.asarray(E))
     count, m = E.shape
@@ -285,10 +288,11 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         Q[:, np.arange(p), np.arange(p)] = noise[:, NOISE_FIELDS:]
         HQH = values_of(H0) @ Q @ np.swapaxes(values_of(H0), 1, 2)
         moved = inconsistent & (_mahalanobis(values_of(S0) + (MAX_INFLATION - 1.0) * HQH, values_of(nu)) <= gate)
-        unexplained = inconsistent & ~moved
+        # An image that disagrees with the first views' prior (the guess alone) is believed.
+        unexplained = inconsistent & ~moved & (noise[:, 4] >= SETTLED_VIEWS)
         outlier = unexplained & (strikes == 0)
         rescaled = unexplained & (strikes == 1) & model.learn_noise
-        stale = unexplained & ~outlier & ~rescaled
+        stale = (unexplained & ~outlier & ~rescaled) | (inconsistent & ~moved & ~unexplained)
         inflation = np.where(moved, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
         sigma = sigma_prior + (inflation - 1.0)[:, None, None] * Q
         # Two images in a row that disagree: the noise is larger than believed (the variance that
@@ -343,8 +347,10 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     noise_after[:, 1] = np.where(rescaled, noise_after[:, 0] * s, noise[:, 1])
     noise_after[:, 0] += np.where(learns, 0.5 * m * share, 0.0)
     noise_after[:, 1] += np.where(learns, 0.5 * s * np.maximum(d2 - m * (1.0 - share), 0.0), 0.0)
-    noise_after[:, 2] = np.where(use, np.where(inconsistent & ~moved, strikes + 1.0, 0.0), strikes)
+    # The run of disagreeing images: an outlier, then a rescaled noise; a believed image ends it.
+    noise_after[:, 2] = np.where(use, np.where(outlier | rescaled, strikes + 1.0, 0.0), strikes)
     noise_after[:, 3] = np.where(use, d2, noise[:, 3])
+    noise_after[:, 4] = noise[:, 4] + (use & (~inconsistent | moved))
     # Once an image agrees with its prior (or absorbed the moves), the moves before it are known.
     noise_after[:, NOISE_FIELDS:] = np.where((use & ~outlier)[:, None], 0.0, noise[:, NOISE_FIELDS:])
     if model.learn_noise:

@@ -11,21 +11,24 @@ from partial_servo.maths.scalar import values_of
 # A floor on each image error's variance (a derivative of exactly zero must not make S singular).
 MIN_VARIANCE = 1e-12
 # The noise belief's leading fields (alpha, beta, the run of images that disagreed, the last
-# image's d^2); the rest are the moves' process noise since the last image that agreed
-# (:func:`initial_noise`).
-NOISE_FIELDS = 4
+# image's d^2, the images that agreed); the rest are the moves' process noise since the last image
+# that agreed (:func:`initial_noise`).
+NOISE_FIELDS = 5
+# Before this many images have agreed with their prior it is only the estimator's guess: an
+# image that disagrees with it is believed (the prior inflated), never called an outlier.
+SETTLED_VIEWS = 2
 # A learnt noise is never taken below this [px], or the guess if smaller (noise-free images
 # must not make R singular).
 MIN_LEARNT_NOISE = 0.05
 
 
 def initial_noise(model, count):
-    """(N, 4 + p) the image noise's belief and the gate's memory, per batch element: alpha and
+    """(N, 5 + p) the image noise's belief and the gate's memory, per batch element: alpha and
     beta of the inverse-gamma IG(alpha, beta) on the noise variance s [px^2] (alpha_0 =
     noise_prior_weight / 2, beta_0 = alpha_0 pixel_noise^2: the guess, worth that many image
-    coordinates), the run of images that disagreed with their prior, the last image's d^2, and
-    the process noise variances (p) of the moves since the last image that agreed (what a
-    stale prior may be off by)."""
+    coordinates), the run of images that disagreed with their prior, the last image's d^2, the
+    images so far that agreed with their prior, and the process noise variances (p) of the moves since the last image
+    that agreed (what a stale prior may be off by)."""
     alpha = 0.5 * model.noise_prior_weight
     noise = np.zeros((count, NOISE_FIELDS + model.pose_size))
     noise[:, 0], noise[:, 1] = alpha, alpha * model.pixel_noise**2
