@@ -27,6 +27,7 @@ own switch is off):
 """
 
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 from pydrake.common.containers import namedview
@@ -34,6 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
 from partial_servo.maths.estimating import PoseErrorMeasurement
+from partial_servo.maths.measurement_derivatives import rod_linearization
 from partial_servo.maths.projection import rod_image_error
 from partial_servo.maths.tasks import ROD_3D
 from partial_servo.systems.estimating import ESTIMATE_LAW, PUSH_LAW, SEED_LAW
@@ -81,6 +83,21 @@ class CellAlignmentModel:
             self.pipe_length,
             (0.0, 0.0, 0.0),
             noise,
+            goal_offset=self.goal_offset_px,
+        )
+
+    def linearized_image_error(self):
+        """:meth:`image_error` of the pose error with its derivatives in closed form, for the
+        estimator (:func:`partial_servo.maths.measurement_derivatives.rod_linearization`)."""
+        kind = type(self)
+        if kind.image_error is not CellAlignmentModel.image_error or kind.goal_pose is not CellAlignmentModel.goal_pose:
+            return None  # a subclass measures its own way
+        return partial(
+            rod_linearization,
+            alpha_d=self.alpha_d,
+            beta_d=self.beta_d,
+            rod_length=self.rod_length,
+            pipe_length=self.pipe_length,
             goal_offset=self.goal_offset_px,
         )
 

@@ -15,8 +15,12 @@ v of the believed sigma on the moving object's image points (so the correlation 
 the slope of eq. 7, which share the rod's lower endpoint, is in it). Each image is fused by an
 iterated extended Kalman filter (Gauss-Newton on the prior and the image: the first images are
 far from the prior's mean, where one linearisation is poor), whose steps are halved back when
-they leave the region where the image is defined. H = dh/dx and G are automatic derivatives
-(AutoDiffXd) of the same projection code (:func:`linearize_measurement`).
+they leave the region where the image is defined. H = dh/dx and G are, on floats, the closed
+forms of :mod:`partial_servo.maths.measurement_derivatives` where the task has them (the rod and
+point tasks, the robot cell's alignment model), else automatic derivatives (AutoDiffXd) of the
+same projection code; on AutoDiffXd (Drake's linearisation of the diagram) always the latter
+(:func:`linearize_measurement`). On floats Gauss-Newton stops early once no iterate moves by
+more than GAUSS_NEWTON_TOLERANCE (the remaining iterations would move it by round-off).
 
 Consistency: the innovation nu = E - h(x^-) is tested against chi^2_m at the configured
 probability with S = H Sigma^- H^T + R, on every image. An image that disagrees (a move that did
@@ -57,6 +61,12 @@ MAX_PRIOR_MULTIPLE = 10.0
 MIN_VARIANCE = 1e-12
 # Gauss-Newton halves a step that leaves the measurable region at most this many times.
 BACKTRACKS = 8
+# On floats, a sample's Gauss-Newton iterations stop once its iterate moved by at most this much
+# in every entry (m, slopes, log r, log f): the iterations left would move it by round-off.
+GAUSS_NEWTON_TOLERANCE = 1e-12
+# The closed-form measurement derivatives on floats (:func:`linearize_measurement`); False runs
+# the AutoDiffXd route on floats as well (tests and bench/bench_estimator.py compare the two).
+CLOSED_FORM = True
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
@@ -67,6 +77,8 @@ def _solve(A, B):
     """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats, pydrake.math.inv on AutoDiffXd."""
     if is_autodiff(A) or is_autodiff(B):
         return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
+    if A.shape[-1] == 1:  # one image row (the point task): a division; 0 where A is singular (pinv)
+        return np.divide(B, A, out=np.zeros(np.broadcast_shapes(A.shape, B.shape)), where=A != 0.0)
     try:
         return np.linalg.solve(A, B)
     except np.linalg.LinAlgError:  # a singular entry: its least-squares solution
@@ -76,13 +88,16 @@ def _solve(A, B):
 def _finite(a):
     """(N,) whether every entry of each batch element is finite."""
     values = values_of(a)
-    return np.all(np.isfinite(values.reshape(values.shape[0], -1)), axis=1)
+    return np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
 
 
 def _bound_calibration(model, x):
     """x with rho and phi kept within +-CALIBRATION_LIMIT (on values; works on AutoDiffXd)."""
     p = model.pose_size
     x = x.copy()
+    if x.dtype != object:  # the same bound, without the AutoDiffXd-safe where
+        x[:, p:] = np.minimum(np.maximum(x[:, p:], -CALIBRATION_LIMIT), CALIBRATION_LIMIT)
+        return x
     values = values_of(x[:, p:])
     x[:, p:] = np.where(np.abs(values) > CALIBRATION_LIMIT, np.sign(values) * CALIBRATION_LIMIT, x[:, p:])
     return x
@@ -164,14 +179,40 @@ def predict_measurement(model, x, theta, noise=None):
     return model.measure(x[:, :p], X_WC, camera, noise)
 
 
+def closed_form_measurement(model):
+    """The closed form of the model's measurement and its derivatives, ``(x, theta, r_hat,
+    f_hat, model) -> (h, H, G, valid)`` (:mod:`partial_servo.maths.measurement_derivatives`), from
+    its task's ``linearized_image_error()``; None for a measurement without one (a user's)."""
+    measure = model.measure
+    if not CLOSED_FORM or type(measure) is not PoseErrorMeasurement:
+        return None
+    form = getattr(measure.task, "linearized_image_error", None)
+    return None if form is None else form()
+
+
+_VARIANCE_FLOORS = {}
+
+
+def _image_covariance(model, G):
+    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k)."""
+    m = G.shape[1]
+    floor = _VARIANCE_FLOORS.get(m)
+    if floor is None:
+        floor = _VARIANCE_FLOORS[m] = MIN_VARIANCE * np.eye(m)
+    return (G @ G.transpose(0, 2, 1)) * model.pixel_noise**2 + floor
+
+
 def linearize_measurement(model, x, theta):
     """(h (N, m), H (N, m, n), R (N, m, m), valid (N,)) of the image at theta for the state x.
 
     H = dh/dx and G = dh/dv, v the pixel noise on the moving object's image points (the rod's two
-    endpoints, the point), are the automatic derivatives (pydrake's AutoDiffXd) of the same
-    projection code, taken together; R = sigma^2 G G^T is then the image error's covariance for
-    iid noise of the believed sigma on every image coordinate, correlations included (the lower
-    endpoint's noise moves both ix and the slope of eq. 7).
+    endpoints, the point); R = sigma^2 G G^T is then the image error's covariance for iid noise
+    of the believed sigma on every image coordinate, correlations included (the lower endpoint's
+    noise moves both ix and the slope of eq. 7). On floats, with a task that has them
+    (:func:`closed_form_measurement`), h, H and G are the closed forms of
+    :mod:`partial_servo.maths.measurement_derivatives`; otherwise H and G are the automatic
+    derivatives (pydrake's AutoDiffXd) of the same projection code, taken together, equal to the
+    closed forms to round-off (``tests/test_estimating_fast.py``).
 
     When x itself is AutoDiffXd (Drake's linearisation of a diagram that holds the estimator), h
     carries x's derivatives and H, R are evaluated at the values and held constant: at the
@@ -180,6 +221,14 @@ def linearize_measurement(model, x, theta):
     """
     x = np.atleast_2d(x)
     count, n = x.shape
+    if x.dtype != object:
+        closed_form = closed_form_measurement(model)
+        if closed_form is not None:
+            theta = np.asarray(theta, dtype=float)
+            if theta.shape != (count,):
+                theta = np.broadcast_to(theta, (count,))
+            h, H, G, valid = closed_form(x, theta, model.r_hat, model.f_hat, model.model)
+            return h, H, _image_covariance(model, G), valid
     m, k = model.error_size, model.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
@@ -191,8 +240,59 @@ def linearize_measurement(model, x, theta):
             gradient = ExtractGradient(E[0])
             H[i], G[i] = gradient[:, :n], gradient[:, n:]
     h, valid = predict_measurement(model, x, theta)
-    R = model.pixel_noise**2 * (G @ np.swapaxes(G, 1, 2)) + MIN_VARIANCE * np.eye(m)
-    return h, H, R, np.asarray(valid)
+    return h, H, _image_covariance(model, G), np.asarray(valid)
+
+
+def _gauss_newton(model, x_prior, sigma, E, theta, fused, linearization):
+    """The iterations of :func:`update`: (x (N, n), (h, H, R, ok) the linearisation at x).
+
+    Gauss-Newton on the prior (x_prior, sigma) and the image E, from x = x_prior whose
+    ``linearization`` is given; for ``model.iterations`` iterations::
+
+        x <- x_prior + Sigma H^T S^-1 (E - h(x) - H (x_prior - x)),   S = H Sigma H^T + R
+
+    at (h, H, R) linearised at the last x. A step into the region where the image is undefined
+    (a point behind the camera, a rod horizontal in the image) is halved back towards the last
+    iterate, at most BACKTRACKS times; a sample that is not fused, not measurable at x, or
+    whose step stays undefined keeps its x. The linearisation that checks a step is the next
+    iteration's, and after the last one it is the posterior's (so each iterate is linearised
+    once). On floats a sample stops once its iterate moved by at most GAUSS_NEWTON_TOLERANCE in
+    every entry, or did not move (it would not move again); on AutoDiffXd every iteration runs.
+    """
+    h, H, R, ok = linearization
+    x = x_prior
+    settled = ~(fused & ok)
+    floats = x_prior.dtype != object and sigma.dtype != object and E.dtype != object
+    for _ in range(model.iterations):
+        HS = H @ sigma
+        Ht = H.transpose(0, 2, 1)
+        # K residual with K = Sigma H^T S^-1, as (H Sigma)^T (S^-1 residual): one right-hand side.
+        residual = (E - h - _matvec(H, x_prior - x))[:, :, None]
+        weights = _solve(HS @ Ht + R, residual)
+        step = _bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])
+        at_step = linearize_measurement(model, step, theta)
+        good = at_step[3] & _finite(step)
+        for _ in range(BACKTRACKS):
+            if (good | settled).all():
+                break
+            step = np.where(good[:, None], step, 0.5 * (step + x))
+            at_step = linearize_measurement(model, step, theta)
+            good = at_step[3] & _finite(step)
+        moved = good & ~settled
+        if moved.all():
+            x_next, (h, H, R, ok) = step, at_step
+        else:
+            x_next = np.where(moved[:, None], step, x)
+            h = np.where(moved[:, None], at_step[0], h)
+            H = np.where(moved[:, None, None], at_step[1], H)
+            R = np.where(moved[:, None, None], at_step[2], R)
+            ok = np.where(moved, at_step[3], ok)
+        if floats:
+            settled = ~moved | (np.abs(x_next - x).max(axis=1) <= GAUSS_NEWTON_TOLERANCE)
+        x = x_next
+        if floats and settled.all():
+            break
+    return x, (h, H, R, ok)
 
 
 def update(model, x_prior, sigma_prior, E, theta, valid):
@@ -220,23 +320,8 @@ def update(model, x_prior, sigma_prior, E, theta, valid):
     inconsistent = fused & (d2 > gate)
     inflation = np.where(inconsistent, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
     sigma = bound_covariance(model, sigma_prior * inflation[:, None, None])
-    x = x_prior.copy()
-    h, H, R, ok = h0, H0, R0, predictable  # the first iterate is the prior: linearised above
-    for iteration in range(model.iterations):
-        if iteration:
-            h, H, R, ok = linearize_measurement(model, x, theta)
-        K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)  # Sigma H^T S^-1
-        step = _bound_calibration(model, x_prior + _matvec(K, E - h - _matvec(H, x_prior - x)))
-        # A step into the region where the image is undefined (a point behind the camera, a rod
-        # horizontal in the image) is halved back towards the last iterate.
-        for _ in range(BACKTRACKS):
-            good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
-            if np.all(good | ~(fused & ok)):
-                break
-            step = np.where(good[:, None], step, 0.5 * (step + x))
-        good = np.asarray(predict_measurement(model, step, theta)[1]) & _finite(step)
-        x = np.where((fused & ok & good)[:, None], step, x)
-    h, H, R, ok = linearize_measurement(model, x, theta)
+    # The first iterate is the prior, linearised above; the last one comes with its linearisation.
+    x, (h, H, R, ok) = _gauss_newton(model, x_prior, sigma, E, theta, fused, (h0, H0, R0, predictable))
     K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
@@ -285,11 +370,17 @@ def pose_spread(model, sigma, weights):
     """(N,) the largest eigenvalue of the weighted covariance of P: the least-known direction's
     variance, in squared tolerances."""
     p = model.pose_size
-    block = values_of(sigma)[:, :p, :p] * weights[:, None] * weights[None, :]
-    finite = _finite(block)
-    spread = np.full(block.shape[0], np.inf)
+    return _largest_eigenvalue(values_of(sigma)[..., :p, :p] * np.multiply.outer(weights, weights))
+
+
+def _largest_eigenvalue(blocks):
+    """(...) the largest eigenvalue of each symmetric block (..., p, p); inf where not finite."""
+    finite = np.isfinite(blocks).all(axis=(-2, -1))
+    if np.all(finite):
+        return np.linalg.eigvalsh(blocks)[..., -1]
+    spread = np.full(blocks.shape[:-2], np.inf)
     if np.any(finite):
-        spread[finite] = np.linalg.eigvalsh(block[finite])[:, -1]
+        spread[finite] = np.linalg.eigvalsh(blocks[finite])[:, -1]
     return spread
 
 
@@ -307,9 +398,10 @@ def candidate_steps(camera_step, direction):
     """The camera steps considered: a full step either way, the last direction first (it wins
     ties). The camera always turns by the full step, so any two consecutive views differ by
     camera.step and span the pose space: when the estimate is never trusted, the paper's law
-    runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``."""
-    d = 1.0 if direction >= 0 else -1.0
-    return np.array([d, -d]) * camera_step
+    runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``.
+    ``direction``: a sign, or (N,) of them; returns (2,), or (N, 2)."""
+    d = np.where(np.asarray(direction) >= 0, 1.0, -1.0)
+    return np.stack([d, -d], axis=-1) * camera_step
 
 
 def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
@@ -326,18 +418,23 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     """
     x, sigma, move = values_of(x), values_of(sigma), values_of(move)
     x_next, sigma_next = predict(model, x, sigma, move)
-    count = x.shape[0]
-    direction = np.broadcast_to(np.asarray(direction, dtype=float), (count,))
-    candidates = np.stack([candidate_steps(camera_step, d) for d in direction])  # (N, c)
-    c = candidates.shape[1]
-    theta_next = (np.asarray(theta, dtype=float)[:, None] + candidates).reshape(-1)
-    h, H, R, ok = linearize_measurement(model, np.repeat(x_next, c, axis=0), theta_next)
-    S_prior = np.repeat(sigma_next, c, axis=0)
-    S = H @ S_prior @ np.swapaxes(H, 1, 2) + R
-    gain = np.swapaxes(_solve(S, H @ S_prior), 1, 2)
-    posterior = S_prior - gain @ H @ S_prior
-    score = pose_spread(model, posterior, weights).reshape(count, c)
-    score = np.where(ok.reshape(count, c), score, np.inf)
+    count, p = x.shape[0], model.pose_size
+    candidates = candidate_steps(camera_step, np.broadcast_to(np.asarray(direction, dtype=float), (count,)))  # (N, 2)
+    theta = np.asarray(theta, dtype=float)
+    # One linearisation per candidate, each batched over N (a batch of one runs on floats).
+    linearizations = [linearize_measurement(model, x_next, theta + step) for step in candidates.T]
+    H = np.stack([lin[1] for lin in linearizations], axis=1)  # (N, c, m, n)
+    R = np.stack([lin[2] for lin in linearizations], axis=1)
+    ok = np.stack([lin[3] for lin in linearizations], axis=1)  # (N, c)
+    # The P block of the posterior Sigma^- - Sigma^- H^T S^-1 H Sigma^-, S = H Sigma^- H^T + R.
+    HS = H @ sigma_next[:, None]
+    S = HS @ np.swapaxes(H, -1, -2) + R
+    B = HS[..., :p]
+    m = S.shape[-1]
+    reduction = np.swapaxes(B, -1, -2) @ _solve(S.reshape(-1, m, m), B.reshape(-1, m, p)).reshape(B.shape)
+    posterior = sigma_next[:, None, :p, :p] - reduction
+    score = _largest_eigenvalue(posterior * np.multiply.outer(weights, weights))  # pose_spread, (N, c)
+    score = np.where(ok, score, np.inf)
     # The first candidate within a part in a million of the best wins (the tie order).
     best = np.min(score, axis=1, keepdims=True)
     choice = np.argmax(score <= best * (1.0 + 1e-6) + 1e-300, axis=1)

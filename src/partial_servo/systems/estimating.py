@@ -20,7 +20,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.maths import estimating
+from partial_servo.maths import estimating, float_kernels
 from partial_servo.maths.scalar import values_of
 
 # The law of each move, as the estimating controllers log it (their ``law`` output): the paper's
@@ -71,6 +71,7 @@ def MultiViewEstimator_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             self.model, self.confident_std, self.weights = model, float(confident_std), np.asarray(weights)
             self.period, self.offset = float(period), float(offset)
+            self._trace_weights = np.outer(self.weights, self.weights)
             n, p, m = model.size, model.pose_size, model.error_size
             self._image_error = self.DeclareVectorInputPort("image_error", m)
             self._valid = self.DeclareVectorInputPort("valid", 1)
@@ -134,7 +135,7 @@ def MultiViewEstimator_(T):
                 )[0]
             )
             p = self.model.pose_size
-            post["weighted_trace"] = np.trace(post["sigma"][0, :p, :p] * np.outer(self.weights, self.weights))
+            post["weighted_trace"] = np.trace(post["sigma"][0, :p, :p] * self._trace_weights)
             value.set_value(post)
 
         def _update(self, context, discrete_state):
@@ -176,6 +177,9 @@ def EstimatingController_(T):
         covers the run whenever the estimate is never trusted. ``law``: 1 for the estimate, 0 for
         the paper's law.
 
+        On float the paper's law is the closed form of :func:`partial_servo.maths.float_kernels.weak_move`
+        where the task has one (as in :class:`partial_servo.systems.JacobianController`).
+
         Args:
             params: :class:`partial_servo.maths.jacobians.ControllerParameters` (the paper's law).
             lam_estimate: lam_e, the gain on the estimate (1 moves to where the estimate says the
@@ -186,6 +190,7 @@ def EstimatingController_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             self.params, self.lam_estimate = params, float(lam_estimate)
             task = params.task
+            self._closed_form = T is float and params.camera_count == 1 and task.float_move is not None
             self._image_error = self.DeclareVectorInputPort("image_error", task.error_size)
             self._theta = self.DeclareVectorInputPort("theta", 1)
             self._valid = self.DeclareVectorInputPort("valid", 1)
@@ -210,7 +215,20 @@ def EstimatingController_(T):
             if values_of(self._confident.Eval(context))[0] > 0.5:
                 value.set_value((-self.lam_estimate * np.asarray(self._estimate.Eval(context)), ESTIMATE_LAW))
                 return
-            move = self.params.move(self._image_error.Eval(context), self._theta.Eval(context)[0])
+            params = self.params
+            if self._closed_form:
+                move = np.array(
+                    float_kernels.weak_move(
+                        params.task,
+                        self._image_error.Eval(context).tolist(),
+                        self._theta.Eval(context)[0],
+                        params.k,
+                        params.lam,
+                        params.rank_tolerance,
+                    )
+                )
+            else:
+                move = params.move(self._image_error.Eval(context), self._theta.Eval(context)[0])
             if not values_of(self._valid.Eval(context))[0] > 0.5:
                 move = 0.0 * move
             value.set_value((move, SEED_LAW))

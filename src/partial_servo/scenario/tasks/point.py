@@ -5,6 +5,7 @@ from typing import List
 
 import numpy as np
 
+from partial_servo.maths.measurement_derivatives import point_linearization
 from partial_servo.maths.projection import point_image_error
 from partial_servo.maths.tasks import POINT_2D
 from partial_servo.scenario.checks import check_kinematic, finite_list
@@ -59,6 +60,14 @@ class PointTask:
         return lambda q, X_WC, noise: float_kernels.point_image_error(
             q, X_WC, camera.f, camera.measurement, (0.0, 0.0, 0.0), noise
         )
+
+    def linearized_image_error(self):
+        """The estimator's :meth:`image_error` of the pose error with its derivatives in closed
+        form (:func:`partial_servo.maths.measurement_derivatives.point_linearization`), as (x,
+        theta, r_hat, f_hat, model) -> (h, H, G, valid); None for a subclass that measures its own way."""
+        if type(self).image_error is not PointTask.image_error or type(self).goal_pose is not PointTask.goal_pose:
+            return None
+        return point_linearization
 
 
 register_task(

@@ -2,10 +2,12 @@
 geometry that the stereo pair and the robot cell share."""
 
 from dataclasses import dataclass
+from functools import partial
 from typing import List
 
 import numpy as np
 
+from partial_servo.maths.measurement_derivatives import rod_linearization
 from partial_servo.maths.projection import rod_direction, rod_image_error
 from partial_servo.maths.tasks import ROD_3D
 from partial_servo.scenario.checks import check_kinematic, finite, finite_list, require
@@ -105,6 +107,20 @@ class RodGeometry:
         geometry = (self.alpha_d, self.beta_d, self.rod_length, self.pipe_length)
         return lambda q, X_WC, noise: float_kernels.rod_image_error(
             q, X_WC, camera.f, camera.measurement, *geometry, (0.0, 0.0, 0.0), noise
+        )
+
+    def linearized_image_error(self):
+        """The estimator's :meth:`image_error` of the pose error with its derivatives in closed
+        form (:func:`partial_servo.maths.measurement_derivatives.rod_linearization`), as (x, theta,
+        r_hat, f_hat, model) -> (h, H, G, valid); None for a subclass that measures its own way."""
+        if type(self).image_error is not RodGeometry.image_error or type(self).goal_pose is not RodGeometry.goal_pose:
+            return None
+        return partial(
+            rod_linearization,
+            alpha_d=self.alpha_d,
+            beta_d=self.beta_d,
+            rod_length=self.rod_length,
+            pipe_length=self.pipe_length,
         )
 
 
