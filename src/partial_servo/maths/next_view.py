@@ -1,0 +1,100 @@
+"""The estimate's confidence and the next view of the active camera policy (with
+:mod:`partial_servo.maths.estimating`; batched numpy, a leading axis N).
+
+Next view (:func:`choose_camera_step`): a full camera step either way, the one whose predicted
+posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
+(the least-known direction after the next view is known best); ties go on in the last direction.
+The camera always turns by camera.step, so two consecutive views always span the pose space
+(Theorem 1 with blocks of two) whatever the estimator does. The choice depends on the estimate
+and its covariance, so noise can still reverse it; it does not depend on the sign of a noisy
+image difference, which is what makes ``paper`` and ``time_sharing`` chatter.
+"""
+
+import numpy as np
+
+from partial_servo.maths import estimating
+from partial_servo.maths.scalar import values_of
+
+
+def tolerance_weights(model, stop):
+    """(p,) weights that put P in units of the stop tolerances (eps [m]; the angle tolerance as a
+    slope for the direction entries)."""
+    slope = np.tan(np.radians(stop.angle_tolerance_deg))
+    return np.array([1.0 / stop.eps if i < model.position_size else 1.0 / slope for i in range(model.pose_size)])
+
+
+def pose_spread(model, sigma, weights):
+    """(N,) the largest eigenvalue of the weighted covariance of P: the least-known direction's
+    variance, in squared tolerances."""
+    p = model.pose_size
+    return _largest_eigenvalue(values_of(sigma)[..., :p, :p] * np.multiply.outer(weights, weights))
+
+
+def _largest_eigenvalue(blocks):
+    """(...) the largest eigenvalue of each symmetric block (..., p, p); inf where not finite."""
+    finite = np.isfinite(blocks).all(axis=(-2, -1))
+    if np.all(finite):
+        return np.linalg.eigvalsh(blocks)[..., -1]
+    spread = np.full(blocks.shape[:-2], np.inf)
+    if np.any(finite):
+        spread[finite] = np.linalg.eigvalsh(blocks[finite])[:, -1]
+    return spread
+
+
+def is_confident(model, sigma, views, trusted, confident_std, weights):
+    """Whether the estimate can move the robot: at least two views, the last image trusted
+    (``update``'s ``trusted``: consistent, or, with ``robust_dof``, not the end of a run of
+    outliers), and every direction of P known to within ``confident_std`` tolerances (one sigma)."""
+    return (
+        (values_of(np.asarray(views)) >= 2)
+        & np.asarray(trusted, dtype=bool)
+        & (pose_spread(model, sigma, weights) < confident_std**2)
+    )
+
+
+def candidate_steps(camera_step, direction):
+    """The camera steps considered: a full step either way, the last direction first (it wins
+    ties). The camera always turns by the full step, so any two consecutive views differ by
+    camera.step and span the pose space: when the estimate is never trusted, the paper's law
+    runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``.
+    ``direction``: a sign, or (N,) of them; returns (2,), or (N, 2)."""
+    d = np.where(np.asarray(direction) >= 0, 1.0, -1.0)
+    return np.stack([d, -d], axis=-1) * camera_step
+
+
+def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
+    """The camera step (N,) of the active policy: the candidate whose predicted posterior after
+    the next image has the smallest largest eigenvalue of the weighted P covariance.
+
+    Args:
+        x (N, n), sigma (N, n, n): the posterior of this image; move (N, p): this step's
+        command; theta (N,): this image's angle; camera_step: the largest step [rad];
+        direction (N,): the sign of the last step (ties go on along it); weights: (p,).
+
+    Returns:
+        (step (N,), score (N,) the chosen candidate's spread). A choice, made on values.
+    """
+    x, sigma, move = values_of(x), values_of(sigma), values_of(move)
+    x_next, sigma_next = estimating.predict(model, x, sigma, move)
+    count, p = x.shape[0], model.pose_size
+    candidates = candidate_steps(camera_step, np.broadcast_to(np.asarray(direction, dtype=float), (count,)))  # (N, 2)
+    theta = np.asarray(theta, dtype=float)
+    # One linearisation per candidate, each batched over N (a batch of one runs on floats).
+    linearizations = [estimating.linearize_measurement(model, x_next, theta + step) for step in candidates.T]
+    H = np.stack([lin[1] for lin in linearizations], axis=1)  # (N, c, m, n)
+    R = np.stack([lin[2] for lin in linearizations], axis=1)
+    ok = np.stack([lin[3] for lin in linearizations], axis=1)  # (N, c)
+    # The P block of the posterior Sigma^- - Sigma^- H^T S^-1 H Sigma^-, S = H Sigma^- H^T + R.
+    HS = H @ sigma_next[:, None]
+    S = HS @ np.swapaxes(H, -1, -2) + R
+    B = HS[..., :p]
+    m = S.shape[-1]
+    reduction = np.swapaxes(B, -1, -2) @ estimating._solve(S.reshape(-1, m, m), B.reshape(-1, m, p)).reshape(B.shape)
+    posterior = sigma_next[:, None, :p, :p] - reduction
+    score = _largest_eigenvalue(posterior * np.multiply.outer(weights, weights))  # pose_spread, (N, c)
+    score = np.where(ok, score, np.inf)
+    # The first candidate within a part in a million of the best wins (the tie order).
+    best = np.min(score, axis=1, keepdims=True)
+    choice = np.argmax(score <= best * (1.0 + 1e-6) + 1e-300, axis=1)
+    rows = np.arange(count)
+    return candidates[rows, choice], score[rows, choice]
