@@ -171,6 +171,14 @@ class ControllerParameters:
             return np.zeros((0, self.task.pose_size))
         return np.concatenate([self.task.weak_jacobian(theta[i], self.k) for i in views], axis=0)
 
+    def float_move(self, E, theta):
+        """The one-view move on Python floats: :func:`partial_servo.maths.float_kernels.weak_move`
+        with this law's k, lam and rank tolerance (the controllers' fast path; E a list, theta a
+        float). Returns the move as a tuple."""
+        from partial_servo.maths.float_kernels import weak_move
+
+        return weak_move(self.task, E, theta, self.k, self.lam, self.rank_tolerance)
+
     def move(self, E, theta, available=None):
         """dP = -lam pinv(J) E on the rows of the available views (paper eq. 2), shape (p,).
 

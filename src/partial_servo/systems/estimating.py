@@ -20,7 +20,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.maths import estimating, float_kernels
+from partial_servo.maths import estimating
 from partial_servo.maths.scalar import values_of
 
 # The law of each move, as the estimating controllers log it (their ``law`` output): the paper's
@@ -225,14 +225,7 @@ def EstimatingController_(T):
             params = self.params
             if self._closed_form:
                 move = np.array(
-                    float_kernels.weak_move(
-                        params.task,
-                        self._image_error.Eval(context).tolist(),
-                        self._theta.Eval(context)[0],
-                        params.k,
-                        params.lam,
-                        params.rank_tolerance,
-                    )
+                    params.float_move(self._image_error.Eval(context).tolist(), self._theta.Eval(context)[0])
                 )
             else:
                 move = params.move(self._image_error.Eval(context), self._theta.Eval(context)[0])

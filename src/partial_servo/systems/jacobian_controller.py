@@ -7,7 +7,6 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from partial_servo.maths import float_kernels
 from partial_servo.maths.jacobians import ControllerParameters, controller_step
 from partial_servo.maths.scalar import values_of
 
@@ -78,16 +77,8 @@ def JacobianController_(T):
             if not self._valid.Eval(context)[0] > 0.5:
                 output.SetZero()
                 return
-            params = self.params
             output.set_value(
-                float_kernels.weak_move(
-                    params.task,
-                    self._image_error.Eval(context).tolist(),
-                    self._theta.Eval(context)[0],
-                    params.k,
-                    params.lam,
-                    params.rank_tolerance,
-                )
+                self.params.float_move(self._image_error.Eval(context).tolist(), self._theta.Eval(context)[0])
             )
 
         def _calc_move(self, context, output):
