@@ -127,13 +127,14 @@ def test_camera_step(name, task):
         [],
         ["policy.name=paper", "camera.measurement=perspective"],
         ["policy.name=fixed_rotation", "calibration.f_error=0.3", "calibration.r_error=-0.2"],
+        ["camera.pixel_noise=2", "camera.seed=3"],
     ],
-    ids=["default", "paper-perspective", "fixed-belief"],
+    ids=["default", "paper-perspective", "fixed-belief", "noisy"],
 )
 def test_float_diagram_equals_its_autodiff_conversion(overrides):
     """The float diagram (the kernels) and its AutoDiffXd conversion (the general functions)
-    simulate the same trajectory: the two paths of every system agree in the loop. (Pixel
-    noise is left out: a converted RandomSource draws from another seed.)"""
+    simulate the same trajectory: the two paths of every system agree in the loop, the pixel
+    noise's draws included."""
     scenario = load_scenario("diagrams/rod_3d.yaml", overrides + ["stop.max_steps=60"])
     built = build_kinematic_diagram(scenario, log=False)
     results = []

@@ -343,3 +343,22 @@ def test_a_campaign_draws_the_knobs(tmp_path):
     assert len({d["robot.move_error"] for d in draws}) == 4
     scenario = load_scenario(ROD, [f"{key}={value}" for key, value in draws[0].items()])
     assert scenario.imperfect_truth == ["robot.move_error", "camera.dropout_probability"]
+
+
+@pytest.mark.parametrize("name", ["rod_3d.yaml", "rod_3d_fewest_looks.yaml", "stereo_occluded.yaml"])
+def test_the_logged_look_is_the_one_the_move_was_made_from(name):
+    """With pixel noise, the move the robot executed (q_{j+1} - q_j) is the logged move dP_j, and
+    the pixel noise of look j is imperfect_truth.pixel_noise(seed, j): one draw per image, read
+    alike by the pipeline's log and by every update at t_j. (A RandomSource redrew between the
+    two, and the executed moves were up to 12 mm off the logged ones.)"""
+    record = simulate(scenario_path(name), ["camera.pixel_noise=2", "camera.seed=5"], 25)
+    count = record.pose.shape[0] - 1
+    np.testing.assert_allclose(np.diff(record.pose, axis=0), record.move[:count], rtol=0, atol=1e-12)
+    scenario = record.scenario
+    system = record.built.diagram.GetSubsystemByName("noise" if "noise" in record.built.systems else "noise_0")
+    for j in (0, 7):
+        draw = imperfect_truth.pixel_noise(2.0, 5, j, scenario.task.maths.noise_size)
+        np.testing.assert_array_equal(system.noise(j), draw)
+    if name.startswith("stereo"):
+        other = record.built.diagram.GetSubsystemByName("noise_1")
+        assert not np.array_equal(other.noise(3), system.noise(3))  # the cameras draw apart

@@ -16,7 +16,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
@@ -132,8 +131,6 @@ def run(
     if realtime:
         simulator.set_target_realtime_rate(1.0)
     context = simulator.get_mutable_context()
-    if scenario.camera.pixel_noise > 0.0:
-        diagram.SetRandomContext(context, RandomGenerator(scenario.camera.seed))
     if meshcat is not None and record:
         meshcat.StartRecording(set_visualizations_while_recording=bool(realtime))
     period, offset = scenario.camera.period, built.sample_offset

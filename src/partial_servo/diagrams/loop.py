@@ -23,9 +23,8 @@ corruption and the loggers.
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common import RandomDistribution
 from pydrake.systems.framework import TriggerType
-from pydrake.systems.primitives import ConstantVectorSource, Gain, LogVectorOutput, RandomSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from partial_servo.scenario import ScenarioError, registry
 from partial_servo.systems import CameraPolicy, JacobianController
@@ -55,17 +54,14 @@ class BuiltDiagram:
     initialized: object = None
 
 
-def add_pixel_noise(builder, name, scenario):
-    """Gaussian pixel noise of std camera.pixel_noise [px], one draw per period (a
-    ``RandomSource`` seeded by the context's RandomGenerator), or zeros."""
+def add_pixel_noise(builder, name, scenario, camera_index=0):
+    """Gaussian pixel noise of std camera.pixel_noise [px], one draw per image from the run's
+    seed (:class:`partial_servo.systems.PixelNoise`), or zeros."""
     size = scenario.task.maths.noise_size
     if scenario.camera.pixel_noise > 0.0:
-        source = builder.AddNamedSystem(
-            f"{name}_source", RandomSource(RandomDistribution.kGaussian, size, scenario.camera.period)
-        )
-        noise = builder.AddNamedSystem(name, Gain(scenario.camera.pixel_noise, size))
-        builder.Connect(source.get_output_port(0), noise.get_input_port(0))
-        return noise
+        from partial_servo.systems import PixelNoise
+
+        return builder.AddNamedSystem(name, PixelNoise(scenario.task, scenario.camera, camera_index))
     return builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(size)))
 
 

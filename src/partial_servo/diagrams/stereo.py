@@ -59,7 +59,7 @@ def build_stereo_diagram(scenario, log=True):
     for i, theta in enumerate(angles):
         measurement = builder.AddNamedSystem(f"measurement_{i}", ImageMeasurement(task, camera))
         pose = builder.AddNamedSystem(f"X_WC_{i}", ConstantVectorSource(camera_pose_in_world(theta, camera.r)))
-        noise = add_pixel_noise(builder, f"noise_{i}", scenario)
+        noise = add_pixel_noise(builder, f"noise_{i}", scenario, i)
         builder.Connect(robot.GetOutputPort("pose"), measurement.GetInputPort("object_pose"))
         builder.Connect(pose.get_output_port(0), measurement.GetInputPort("X_WC"))
         measured = connect_image_path(builder, f"corruption_{i}", scenario, noise, measurement, i)

@@ -16,11 +16,13 @@ each with its own stream of random numbers:
 Every draw comes from ``numpy.random.default_rng([seed, stream, ...])`` with the knob's own
 stream number (:data:`STREAMS`) and, for the per-look draws, the camera's index and j: the same
 seed gives the same run, step j's draw depends only on (seed, knob, camera, j) (not on the
-other knobs, nor on how many steps ran before), and a knob at 0 draws nothing. The Drake
+other knobs, nor on how many steps ran before), and a knob at 0 draws nothing. The pixel
+noise (``camera.pixel_noise``, :func:`pixel_noise`) is drawn the same way. The Drake
 systems (:mod:`partial_servo.systems.look_and_move_robot`,
 :mod:`partial_servo.systems.turntable_camera`, :mod:`partial_servo.systems.image_corruption`)
 and the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) call these same functions, so the
-two agree draw for draw. The pixel noise (``camera.pixel_noise``) is drawn elsewhere, as before.
+two agree draw for draw (the twin's batches draw their pixel noise from one generator for all
+trials instead: the same distribution, other numbers).
 
 Functions return float arrays (the draws are numbers, never AutoDiffXd).
 """
@@ -37,6 +39,7 @@ STREAMS = {
     "camera.step_error": 3,
     "camera.outlier_probability": 4,
     "camera.dropout_probability": 5,
+    "camera.pixel_noise": 6,
 }
 
 
@@ -66,6 +69,15 @@ def move_noise(std, seed, j, size):
     if std == 0.0:
         return np.zeros(size)
     return std * _generator(seed, "robot.move_noise", j).standard_normal(size)
+
+
+def pixel_noise(std, seed, j, size, camera=0):
+    """(size,) the Gaussian pixel noise of image j of camera ``camera`` [px], std ``std``
+    (``camera.pixel_noise``); zeros for ``std`` 0. One draw per image: the image logged at
+    look j and the image the controller's update used are the same."""
+    if std == 0.0:
+        return np.zeros(size)
+    return std * _generator(seed, "camera.pixel_noise", camera, j).standard_normal(size)
 
 
 def image_outlier(probability, px, seed, j, noise_size, point_size, camera=0):

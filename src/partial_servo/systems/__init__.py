@@ -17,6 +17,7 @@ _MODULE_OF = {
     "JacobianController": "jacobian_controller",
     "LookAndMoveRobot": "look_and_move_robot",
     "OcclusionSchedule": "occlusion",
+    "PixelNoise": "image_corruption",
     "PointFeatureMeasurement": "point_features",
     "TurntableCamera": "turntable_camera",
 }

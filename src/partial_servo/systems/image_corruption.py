@@ -1,7 +1,11 @@
-"""What the imperfect truth does to one camera's images: outliers and lost images
-(``camera.outlier_probability``, ``camera.outlier_px``, ``camera.dropout_probability``)."""
+"""What the imperfect truth does to one camera's images: Gaussian pixel noise
+(``camera.pixel_noise``: :class:`PixelNoise`), outliers and lost images
+(``camera.outlier_probability``, ``camera.outlier_px``, ``camera.dropout_probability``:
+:class:`ImageCorruption`)."""
 
 import sys
+
+import numpy as np
 
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -9,6 +13,68 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths import imperfect_truth
 from partial_servo.maths.scalar import values_of
+
+
+@TemplateSystem.define("PixelNoise_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
+def PixelNoise_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The Gaussian pixel noise of one camera's images, one draw per image.
+
+        .. pydrake_system::
+
+            name: PixelNoise
+            output_ports:
+            - pixel_noise
+
+        Output at image j (the state, j <- j + 1 each period, a discrete update like the
+        loop's): (noise_size,) :func:`partial_servo.maths.imperfect_truth.pixel_noise`, std
+        ``camera.pixel_noise`` [px], from ``default_rng([camera.seed, stream, camera_index,
+        j])``. A function of (seed, camera, j) only: the image the pipeline logs at look j and
+        the one every update at t_j reads are the same draw. (Drake's ``RandomSource`` redraws
+        in an unrestricted update that runs before the loop's discrete updates at t_j, so the
+        logged look and the executed move would see different noise.) The same draws in the
+        AutoDiffXd conversion.
+
+        Args:
+            task: the scenario's task block (its ``maths.noise_size``).
+            camera: the scenario's camera block (``pixel_noise``, ``seed``, ``period``).
+            camera_index: which camera's draws (the stereo pair's cameras draw apart).
+        """
+
+        def _construct(self, task, camera, camera_index=0, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.task, self.camera, self.camera_index = task, camera, int(camera_index)
+            self._drawn = (None, None)  # (j, the draw): one draw per image, however often evaluated
+            self.DeclareDiscreteState(1)  # j, the image's index
+            self.DeclareVectorOutputPort("pixel_noise", task.maths.noise_size, self._calc, {self.xd_ticket()})
+            self.DeclarePeriodicDiscreteUpdateEvent(camera.period, 0.0, self._update)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.task, other.camera, other.camera_index, converter=converter)
+
+        def noise(self, j):
+            """(noise_size,) the pixel noise of image j [px]."""
+            if self._drawn[0] != j:
+                camera = self.camera
+                draw = imperfect_truth.pixel_noise(
+                    camera.pixel_noise, camera.seed, j, self.task.maths.noise_size, self.camera_index
+                )
+                self._drawn = (j, draw)
+            return self._drawn[1]
+
+        def _calc(self, context, output):
+            j = int(round(float(values_of(context.get_discrete_state_vector().GetAtIndex(0)))))
+            noise = self.noise(j)
+            output.set_value(noise if T is float else np.array([T(v) for v in noise]))
+
+        def _update(self, context, discrete_state):
+            discrete_state.get_mutable_vector().set_value(context.get_discrete_state_vector().CopyToVector() + 1.0)
+
+    return Impl
+
+
+PixelNoise = PixelNoise_[None]
 
 
 @TemplateSystem.define("ImageCorruption_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
