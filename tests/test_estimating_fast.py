@@ -85,10 +85,12 @@ def test_the_closed_forms_equal_autodiff_to_round_off(name, model, rng):
     for actual, expected, what in ((h, h_ad, "h"), (H, H_ad, "H"), (G, G_ad, "G")):
         assert_close(actual[valid], expected[valid], what)
         assert np.all(actual[~valid] == 0.0), what
+    gram = form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)[4]
+    np.testing.assert_allclose(gram, G @ np.swapaxes(G, 1, 2), rtol=1e-14, atol=1e-300)
     # A batch of one runs on Python floats: the same numbers.
     for i in range(0, 200, 7):
-        one = form(x[i : i + 1], theta[i : i + 1], model.r_hat, model.f_hat, model.model)
-        for actual, batch in zip(one, (h, H, G, valid)):
+        one = form(x[i : i + 1], theta[i : i + 1], model.r_hat, model.f_hat, model.model, gram=True)
+        for actual, batch in zip(one, (h, H, G, valid, gram)):
             np.testing.assert_allclose(actual[0], batch[i], rtol=1e-13, atol=1e-13)
 
 

@@ -74,10 +74,11 @@ CLOSED_FORM = True
 
 
 def _solve(A, B):
-    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats, pydrake.math.inv on AutoDiffXd."""
+    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats (one image row, k = 1: a
+    division), pydrake.math.inv on AutoDiffXd."""
     if is_autodiff(A) or is_autodiff(B):
         return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
-    if A.shape[-1] == 1:  # one image row (the point task): a division; 0 where A is singular (pinv)
+    if A.shape[-1] == 1:  # a division; 0 where A is singular (the pseudo-inverse's answer)
         return np.divide(B, A, out=np.zeros(np.broadcast_shapes(A.shape, B.shape)), where=A != 0.0)
     try:
         return np.linalg.solve(A, B)
@@ -181,8 +182,9 @@ def predict_measurement(model, x, theta, noise=None):
 
 def closed_form_measurement(model):
     """The closed form of the model's measurement and its derivatives, ``(x, theta, r_hat,
-    f_hat, model) -> (h, H, G, valid)`` (:mod:`partial_servo.maths.measurement_derivatives`), from
-    its task's ``linearized_image_error()``; None for a measurement without one (a user's)."""
+    f_hat, model, gram=False) -> (h, H, G, valid[, G G^T])``
+    (:mod:`partial_servo.maths.measurement_derivatives`), from its task's
+    ``linearized_image_error()``; None for a measurement without one (a user's)."""
     measure = model.measure
     if not CLOSED_FORM or type(measure) is not PoseErrorMeasurement:
         return None
@@ -193,13 +195,13 @@ def closed_form_measurement(model):
 _VARIANCE_FLOORS = {}
 
 
-def _image_covariance(model, G):
-    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k)."""
+def _image_covariance(model, G, gram=None):
+    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k), or of ``gram`` = G G^T."""
     m = G.shape[1]
     floor = _VARIANCE_FLOORS.get(m)
     if floor is None:
         floor = _VARIANCE_FLOORS[m] = MIN_VARIANCE * np.eye(m)
-    return (G @ G.transpose(0, 2, 1)) * model.pixel_noise**2 + floor
+    return (G @ G.transpose(0, 2, 1) if gram is None else gram) * model.pixel_noise**2 + floor
 
 
 def linearize_measurement(model, x, theta):
@@ -219,7 +221,8 @@ def linearize_measurement(model, x, theta):
     linearisation's operating point the innovation is zero, so their derivatives do not enter
     the mean's linearisation (only the covariance's, which the mean does not depend on there).
     """
-    x = np.atleast_2d(x)
+    if not (isinstance(x, np.ndarray) and x.ndim == 2):
+        x = np.atleast_2d(x)
     count, n = x.shape
     if x.dtype != object:
         closed_form = closed_form_measurement(model)
@@ -227,8 +230,8 @@ def linearize_measurement(model, x, theta):
             theta = np.asarray(theta, dtype=float)
             if theta.shape != (count,):
                 theta = np.broadcast_to(theta, (count,))
-            h, H, G, valid = closed_form(x, theta, model.r_hat, model.f_hat, model.model)
-            return h, H, _image_covariance(model, G), valid
+            h, H, G, valid, gram = closed_form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)
+            return h, H, _image_covariance(model, G, gram), valid
     m, k = model.error_size, model.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
@@ -247,7 +250,7 @@ def _gauss_newton(model, x_prior, sigma, E, theta, fused, linearization):
     """The iterations of :func:`update`: (x (N, n), (h, H, R, ok) the linearisation at x).
 
     Gauss-Newton on the prior (x_prior, sigma) and the image E, from x = x_prior whose
-    ``linearization`` is given; for ``model.iterations`` iterations::
+    ``linearization`` is given; for ``model.iterations`` iterations (:func:`_gauss_newton_step`)::
 
         x <- x_prior + Sigma H^T S^-1 (E - h(x) - H (x_prior - x)),   S = H Sigma H^T + R
 
@@ -258,18 +261,18 @@ def _gauss_newton(model, x_prior, sigma, E, theta, fused, linearization):
     iteration's, and after the last one it is the posterior's (so each iterate is linearised
     once). On floats a sample stops once its iterate moved by at most GAUSS_NEWTON_TOLERANCE in
     every entry, or did not move (it would not move again); on AutoDiffXd every iteration runs.
+    A batch of one on floats keeps this bookkeeping in Python bools (:func:`_gauss_newton_one`).
     """
+    floats = x_prior.dtype != object and sigma.dtype != object and E.dtype != object
+    if floats and x_prior.shape[0] == 1:
+        return _gauss_newton_one(model, x_prior, sigma, E, theta, bool(fused[0]), linearization)
     h, H, R, ok = linearization
     x = x_prior
     settled = ~(fused & ok)
-    floats = x_prior.dtype != object and sigma.dtype != object and E.dtype != object
     for _ in range(model.iterations):
-        HS = H @ sigma
-        Ht = H.transpose(0, 2, 1)
-        # K residual with K = Sigma H^T S^-1, as (H Sigma)^T (S^-1 residual): one right-hand side.
-        residual = (E - h - _matvec(H, x_prior - x))[:, :, None]
-        weights = _solve(HS @ Ht + R, residual)
-        step = _bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])
+        if floats and settled.all():
+            break
+        step = _gauss_newton_step(model, x_prior, sigma, E, x, h, H, R)
         at_step = linearize_measurement(model, step, theta)
         good = at_step[3] & _finite(step)
         for _ in range(BACKTRACKS):
@@ -290,9 +293,41 @@ def _gauss_newton(model, x_prior, sigma, E, theta, fused, linearization):
         if floats:
             settled = ~moved | (np.abs(x_next - x).max(axis=1) <= GAUSS_NEWTON_TOLERANCE)
         x = x_next
-        if floats and settled.all():
+    return x, (h, H, R, ok)
+
+
+def _gauss_newton_one(model, x_prior, sigma, E, theta, fused, linearization):
+    """:func:`_gauss_newton` of a batch of one on floats, its bookkeeping in Python bools."""
+    h, H, R, ok = linearization
+    x = x_prior
+    if not (fused and ok[0]):
+        return x, linearization
+    for _ in range(model.iterations):
+        step = _gauss_newton_step(model, x_prior, sigma, E, x, h, H, R)
+        at_step = linearize_measurement(model, step, theta)
+        good = at_step[3][0] and np.isfinite(step).all()
+        for _ in range(BACKTRACKS):
+            if good:
+                break
+            step = 0.5 * (step + x)
+            at_step = linearize_measurement(model, step, theta)
+            good = at_step[3][0] and np.isfinite(step).all()
+        if not good:
+            break  # the step stays undefined: x stands, and would again
+        moved = float(np.abs(step - x).max())
+        x, (h, H, R, ok) = step, at_step
+        if moved <= GAUSS_NEWTON_TOLERANCE:
             break
     return x, (h, H, R, ok)
+
+
+def _gauss_newton_step(model, x_prior, sigma, E, x, h, H, R):
+    """(N, n) x_prior + K (E - h - H (x_prior - x)), K = Sigma H^T S^-1, S = H Sigma H^T + R,
+    as (H Sigma)^T (S^-1 residual) (one right-hand side), rho and phi bounded."""
+    HS = H @ sigma
+    residual = (E - h - _matvec(H, x_prior - x))[:, :, None]
+    weights = _solve(HS @ H.transpose(0, 2, 1) + R, residual)
+    return _bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])
 
 
 def update(model, x_prior, sigma_prior, E, theta, valid):
@@ -340,10 +375,19 @@ def bound_covariance(model, sigma):
     """sigma, scaled down where the trace of its P block exceeds MAX_PRIOR_MULTIPLE times the
     prior's (a uniform scale keeps it positive definite)."""
     p = model.pose_size
-    limit = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(model.prior_std)))
+    prior = tuple(model.prior_std)
+    limit = _PRIOR_TRACES.get(prior)
+    if limit is None:
+        limit = _PRIOR_TRACES[prior] = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(prior)))
     trace = np.trace(values_of(sigma)[:, :p, :p], axis1=1, axis2=2)
+    if not (trace > limit).any():  # the common case, without the scale's arithmetic
+        return sigma * 1.0
     scale = np.where(trace > limit, limit / np.maximum(trace, 1e-300), 1.0)
     return sigma * scale[:, None, None]
+
+
+# MAX_PRIOR_MULTIPLE times the prior's trace of P, by prior_std.
+_PRIOR_TRACES = {}
 
 
 def predict(model, x, sigma, move):
@@ -375,9 +419,9 @@ def pose_spread(model, sigma, weights):
 
 def _largest_eigenvalue(blocks):
     """(...) the largest eigenvalue of each symmetric block (..., p, p); inf where not finite."""
-    finite = np.isfinite(blocks).all(axis=(-2, -1))
-    if np.all(finite):
+    if np.isfinite(blocks.sum()):  # every entry finite (a sum that overflowed takes the way below)
         return np.linalg.eigvalsh(blocks)[..., -1]
+    finite = np.isfinite(blocks).all(axis=(-2, -1))
     spread = np.full(blocks.shape[:-2], np.inf)
     if np.any(finite):
         spread[finite] = np.linalg.eigvalsh(blocks[finite])[:, -1]
@@ -400,8 +444,7 @@ def candidate_steps(camera_step, direction):
     camera.step and span the pose space: when the estimate is never trusted, the paper's law
     runs with views that satisfy Theorem 1 (blocks of two), as under ``fixed_rotation``.
     ``direction``: a sign, or (N,) of them; returns (2,), or (N, 2)."""
-    d = np.where(np.asarray(direction) >= 0, 1.0, -1.0)
-    return np.stack([d, -d], axis=-1) * camera_step
+    return np.multiply.outer(np.where(np.asarray(direction) >= 0, camera_step, -camera_step), (1.0, -1.0))
 
 
 def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
@@ -419,13 +462,13 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     x, sigma, move = values_of(x), values_of(sigma), values_of(move)
     x_next, sigma_next = predict(model, x, sigma, move)
     count, p = x.shape[0], model.pose_size
-    candidates = candidate_steps(camera_step, np.broadcast_to(np.asarray(direction, dtype=float), (count,)))  # (N, 2)
+    direction = np.asarray(direction, dtype=float)
+    candidates = candidate_steps(camera_step, direction if direction.ndim else np.full(count, direction))  # (N, 2)
     theta = np.asarray(theta, dtype=float)
     # One linearisation per candidate, each batched over N (a batch of one runs on floats).
     linearizations = [linearize_measurement(model, x_next, theta + step) for step in candidates.T]
-    H = np.stack([lin[1] for lin in linearizations], axis=1)  # (N, c, m, n)
+    H = np.stack([lin[1] for lin in linearizations], axis=1)  # (N, 2, m, n)
     R = np.stack([lin[2] for lin in linearizations], axis=1)
-    ok = np.stack([lin[3] for lin in linearizations], axis=1)  # (N, c)
     # The P block of the posterior Sigma^- - Sigma^- H^T S^-1 H Sigma^-, S = H Sigma^- H^T + R.
     HS = H @ sigma_next[:, None]
     S = HS @ np.swapaxes(H, -1, -2) + R
@@ -433,10 +476,10 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     m = S.shape[-1]
     reduction = np.swapaxes(B, -1, -2) @ _solve(S.reshape(-1, m, m), B.reshape(-1, m, p)).reshape(B.shape)
     posterior = sigma_next[:, None, :p, :p] - reduction
-    score = _largest_eigenvalue(posterior * np.multiply.outer(weights, weights))  # pose_spread, (N, c)
-    score = np.where(ok, score, np.inf)
+    score = _largest_eigenvalue(posterior * np.multiply.outer(weights, weights))  # pose_spread, (N, 2)
+    first = np.where(linearizations[0][3], score[:, 0], np.inf)
+    second = np.where(linearizations[1][3], score[:, 1], np.inf)
     # The first candidate within a part in a million of the best wins (the tie order).
-    best = np.min(score, axis=1, keepdims=True)
-    choice = np.argmax(score <= best * (1.0 + 1e-6) + 1e-300, axis=1)
-    rows = np.arange(count)
-    return candidates[rows, choice], score[rows, choice]
+    threshold = np.minimum(first, second) * (1.0 + 1e-6) + 1e-300
+    take_first = (first <= threshold) | ~(second <= threshold)
+    return np.where(take_first, candidates[:, 0], candidates[:, 1]), np.where(take_first, first, second)

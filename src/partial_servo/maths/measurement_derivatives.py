@@ -56,78 +56,66 @@ import numpy as np
 
 from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
 
-
-def _columns(a):
-    """The columns of an (N, k) array: floats for a batch of one, else (N,) views."""
-    return a[0].tolist() if a.shape[0] == 1 else list(a.T)
+_FLOATS = contextlib.nullcontext()
 
 
-def _column(a):
-    """An (N,) array as one column: a float for a batch of one."""
-    return float(a[0]) if a.shape[0] == 1 else a
-
-
-def _functions(scalar):
-    """(cos, sin, sqrt, exp) of floats (math) or of arrays (numpy)."""
-    return (math.cos, math.sin, math.sqrt, math.exp) if scalar else (np.cos, np.sin, np.sqrt, np.exp)
-
-
-_FLOAT_ARITHMETIC = contextlib.nullcontext()
+def _inputs(x, theta, r_hat, f_hat, p):
+    """(scalar, columns of x's pose entries, c, s, r, f, math functions): for a batch of one
+    Python floats and ``math``, else (N,) arrays and numpy; c, s = cos, sin theta; r = r_hat
+    e^rho, f = f_hat e^phi."""
+    if x.shape[0] == 1:
+        columns, angle = x[0].tolist(), float(theta[0])
+        r, f = r_hat * math.exp(columns[p]), f_hat * math.exp(columns[p + 1])
+        return True, columns[:p], math.cos(angle), math.sin(angle), r, f, math.sqrt
+    r, f = r_hat * np.exp(x[:, p]), f_hat * np.exp(x[:, p + 1])
+    return False, list(x[:, :p].T), np.cos(theta), np.sin(theta), r, f, np.sqrt
 
 
 def _quiet(scalar):
-    """No floating-point warnings from the invalid entries of a batch (their results are then
-    replaced by zeros); a batch of one stops before any division by zero."""
-    return _FLOAT_ARITHMETIC if scalar else np.errstate(divide="ignore", invalid="ignore", over="ignore")
+    """No floating-point warnings from a batch's invalid entries (their results are replaced by
+    zeros afterwards); a batch of one stops before any division by zero."""
+    return _FLOATS if scalar else np.errstate(divide="ignore", invalid="ignore", over="ignore")
 
 
-def _calibration(x, p, r_hat, f_hat, exp):
-    """(r, f) = (r_hat exp(rho), f_hat exp(phi)) of the state's columns p, p + 1."""
-    return r_hat * exp(x[p]), f_hat * exp(x[p + 1])
+def _pack(scalar, valid, rows, n, gram):
+    """(h (N, m), H (N, m, n), G (N, m, k), valid (N,)), and G G^T (N, m, m) after G with
+    ``gram``: views of one array (N, m, 1 + n + k [+ m]) made of ``rows`` [h_i, H_i, G_i,
+    (G G^T)_i] of columns, zero where not valid (one numpy call for a batch of one)."""
+    if scalar:
+        packed = np.array([value for row in rows for value in row]).reshape(1, len(rows), -1)
+        valid = np.array([valid])
+    else:
+        packed = np.where(valid[:, None, None], np.moveaxis(np.array(rows), -1, 0), 0.0)
+    k = packed.shape[2] - 1 - n - (len(rows) if gram else 0)
+    out = (packed[:, :, 0], packed[:, :, 1 : 1 + n], packed[:, :, 1 + n : 1 + n + k], valid)
+    return (*out, packed[:, :, 1 + n + k :]) if gram else out
 
 
-def _arrays(count, valid, *blocks):
-    """Each block (nested lists of columns, the innermost axes of the result) as an array
-    (N, ...), zero where not valid; and valid (N,) as an array."""
-    if count == 1:
-        return (*(np.array([block]) for block in blocks), np.array([valid]))
-    out = []
-    for block in blocks:
-        array = np.array(block)
-        array = np.moveaxis(array, -1, 0)
-        out.append(np.where(valid.reshape((count,) + (1,) * (array.ndim - 1)), array, 0.0))
-    return (*out, valid)
+def _invalid(m, n, k, gram):
+    """:func:`_pack`'s zeros for a batch of one that is not valid."""
+    packed = np.zeros((1, m, 1 + n + k + (m if gram else 0)))
+    out = (packed[:, :, 0], packed[:, :, 1 : 1 + n], packed[:, :, 1 + n : 1 + n + k], np.zeros(1, dtype=bool))
+    return (*out, packed[:, :, 1 + n + k :]) if gram else out
 
 
-def _invalid(count, *shapes):
-    """Zero blocks of the given shapes and valid = False, for a batch of one."""
-    return (*(np.zeros((count,) + shape) for shape in shapes), np.zeros(count, dtype=bool))
-
-
-def point_linearization(x, theta, r_hat, f_hat, model):
+def point_linearization(x, theta, r_hat, f_hat, model, gram=False):
     """h, H, G and validity of the point task's image error (paper sec. 4.1) for the estimator.
 
     Args:
         x: (N, 4) states (X, Z [m], rho, phi); theta: (N,) camera angles [rad]; r_hat, f_hat:
             the believed camera radius [m] and focal length [px] (r = r_hat e^rho, f = f_hat
             e^phi); model: "perspective" or "weak".
+        gram: also return G G^T.
 
     Returns:
-        (h (N, 1), H (N, 1, 4) = dh/dx, G (N, 1, 1) = dh/dv, valid (N,) bool).
+        (h (N, 1), H (N, 1, 4) = dh/dx, G (N, 1, 1) = dh/dv, valid (N,) bool[, G G^T (N, 1, 1)]).
     """
-    count = x.shape[0]
-    scalar = count == 1
-    cos, sin, _, exp = _functions(scalar)
-    columns = _columns(x)
-    X, Z = columns[:2]
-    r, f = _calibration(columns, 2, r_hat, f_hat, exp)
-    theta = _column(theta)
-    c, s = cos(theta), sin(theta)
+    scalar, (X, Z), c, s, r, f, _ = _inputs(x, theta, r_hat, f_hat, 2)
     a = X * c + Z * s
     d = -X * s + Z * c + r
     valid = (r > MIN_DEPTH) & (d > MIN_DEPTH)
     if scalar and not valid:
-        return _invalid(count, (1,), (1, 4), (1, 1))
+        return _invalid(1, 4, 1, gram)
     with _quiet(scalar):
         D = d if model == "perspective" else r
         q = f / D
@@ -138,10 +126,13 @@ def point_linearization(x, theta, r_hat, f_hat, model):
         else:
             du_dX, du_dZ = q * c, q * s
         one = 0.0 * c + 1.0
-        return _arrays(count, valid, [u], [[du_dX, du_dZ, -u_bar * r, u]], [[one]])
+        row = [u, du_dX, du_dZ, -u_bar * r, u, one]
+        return _pack(scalar, valid, [row + [one] if gram else row], 4, gram)
 
 
-def rod_linearization(x, theta, r_hat, f_hat, model, alpha_d, beta_d, rod_length, pipe_length, goal_offset=0.0):
+def rod_linearization(
+    x, theta, r_hat, f_hat, model, alpha_d, beta_d, rod_length, pipe_length, goal_offset=0.0, gram=False
+):
     """h, H, G and validity of the rod task's image error (paper eq. 8) for the estimator.
 
     Args:
@@ -151,19 +142,14 @@ def rod_linearization(x, theta, r_hat, f_hat, model, alpha_d, beta_d, rod_length
         alpha_d, beta_d: the pipe's direction (alpha_d, 1, beta_d); rod_length, pipe_length [m];
         goal_offset: g [px], the goal g above the pipe's top along its image line (the robot
             cell's alignment stage).
+        gram: also return G G^T = [[1, 0, k], [0, 1, -s_rod k], [k, -s_rod k, 2 k^2 (1 + s_rod^2)]],
+            k = 1 / (w_L - w_U).
 
     Returns:
-        (h (N, 3), H (N, 3, 7) = dh/dx, G (N, 3, 4) = dh/dv, valid (N,) bool), v
-        the pixel noise on (ix, iy) of the rod's lower and upper ends.
+        (h (N, 3), H (N, 3, 7) = dh/dx, G (N, 3, 4) = dh/dv, valid (N,) bool[, G G^T (N, 3, 3)]),
+        v the pixel noise on (ix, iy) of the rod's lower and upper ends.
     """
-    count = x.shape[0]
-    scalar = count == 1
-    cos, sin, sqrt, exp = _functions(scalar)
-    columns = _columns(x)
-    X, Y, Z, d_alpha, d_beta = columns[:5]
-    r, f = _calibration(columns, 5, r_hat, f_hat, exp)
-    theta = _column(theta)
-    c, s = cos(theta), sin(theta)
+    scalar, (X, Y, Z, d_alpha, d_beta), c, s, r, f, sqrt = _inputs(x, theta, r_hat, f_hat, 5)
     # The pipe's bottom B = -L_pipe n_d (a constant point of T) and the rod's ends L and U.
     nu_d = math.sqrt(alpha_d * alpha_d + 1.0 + beta_d * beta_d)
     Bx, By, Bz = -pipe_length * alpha_d / nu_d, -pipe_length / nu_d, -pipe_length * beta_d / nu_d
@@ -171,62 +157,68 @@ def rod_linearization(x, theta, r_hat, f_hat, model, alpha_d, beta_d, rod_length
     alpha, beta = alpha_d + d_alpha, beta_d + d_beta
     nu = sqrt(alpha * alpha + 1.0 + beta * beta)
     nx, ny, nz = alpha / nu, 1.0 / nu, beta / nu
-    tx, ty, tz = rod_length * nx, rod_length * ny, rod_length * nz
+    tx, tz = rod_length * nx, rod_length * nz
     a_L, d_L = X * c + Z * s, -X * s + Z * c + r
-    a_U, b_U, d_U = a_L + tx * c + tz * s, Y + ty, d_L - tx * s + tz * c
+    a_U, b_U, d_U = a_L + tx * c + tz * s, Y + rod_length * ny, d_L - tx * s + tz * c
     valid = (r > MIN_DEPTH) & (d_B > MIN_DEPTH) & (d_L > MIN_DEPTH) & (d_U > MIN_DEPTH)
     if scalar and not valid:
-        return _invalid(count, (3,), (3, 7), (3, 4))
+        return _invalid(3, 7, 4, gram)
     perspective = model == "perspective"
     with _quiet(scalar):
         D_B, D_L, D_U = (d_B, d_L, d_U) if perspective else (r, r, r)
-        w_B = f * By / D_B
         q_L, q_U = f / D_L, f / D_U
         u_L, w_L, u_U, w_U = q_L * a_L, q_L * Y, q_U * a_U, q_U * b_U
-        du, dw = u_L - u_U, w_L - w_U
-        valid = valid & (abs(w_B) > MIN_SLOPE_DENOMINATOR) & (abs(dw) > MIN_SLOPE_DENOMINATOR)
+        dw = w_L - w_U
+        valid = valid & (abs(f * By / D_B) > MIN_SLOPE_DENOMINATOR) & (abs(dw) > MIN_SLOPE_DENOMINATOR)
         if scalar and not valid:
-            return _invalid(count, (3,), (3, 7), (3, 4))
+            return _invalid(3, 7, 4, gram)
         slope_pipe = a_B / By
-        slope_rod = du / dw
-        ub_L, wb_L, ub_U, wb_U = u_L / D_L, w_L / D_L, u_U / D_U, w_U / D_U
-        # dU/d(alpha, beta) in T, then in (a, b, d).
-        scale = rod_length / nu
-        ta = (scale * (1.0 - nx * nx), -scale * nx * ny, -scale * nx * nz)
-        tb = (-scale * nz * nx, -scale * nz * ny, scale * (1.0 - nz * nz))
-        da_dalpha, da_dbeta = ta[0] * c + ta[2] * s, tb[0] * c + tb[2] * s
-        if perspective:
-            Dx, Dz = -s, c
-            dD_dalpha, dD_dbeta = -ta[0] * s + ta[2] * c, -tb[0] * s + tb[2] * c
-            du_L = (q_L * c - ub_L * Dx, q_L * s - ub_L * Dz)  # d/dX, d/dZ
-            du_U = (q_U * c - ub_U * Dx, q_U * s - ub_U * Dz)
-            dw_L, dw_U = (-wb_L * Dx, -wb_L * Dz), (-wb_U * Dx, -wb_U * Dz)
-            du_U_slopes = (q_U * da_dalpha - ub_U * dD_dalpha, q_U * da_dbeta - ub_U * dD_dbeta)
-            dw_U_slopes = (q_U * ta[1] - wb_U * dD_dalpha, q_U * tb[1] - wb_U * dD_dbeta)
-        else:
-            zero = 0.0 * c
-            du_L, du_U = (q_L * c, q_L * s), (q_U * c, q_U * s)
-            dw_L = dw_U = (zero, zero)
-            du_U_slopes = (q_U * da_dalpha, q_U * da_dbeta)
-            dw_U_slopes = (q_U * ta[1], q_U * tb[1])
-        zero = 0.0 * c
-        # The rod's slope: d s_rod = (d du - s_rod d dw) / dw, du = u_L - u_U, dw = w_L - w_U.
+        slope_rod = (u_L - u_U) / dw
         k = 1.0 / dw
-        slope_row = [
-            ((du_L[0] - du_U[0]) - slope_rod * (dw_L[0] - dw_U[0])) * k,
-            -slope_rod * (q_L - q_U) * k,
-            ((du_L[1] - du_U[1]) - slope_rod * (dw_L[1] - dw_U[1])) * k,
-            (slope_rod * dw_U_slopes[0] - du_U_slopes[0]) * k,
-            (slope_rod * dw_U_slopes[1] - du_U_slopes[1]) * k,
-            (-(ub_L - ub_U) + slope_rod * (wb_L - wb_U)) * r * k,
-            zero,
-        ]
-        H = [
-            [du_L[0], zero, du_L[1], zero, zero, -ub_L * r, u_L],
-            [dw_L[0], q_L, dw_L[1], zero, zero, -wb_L * r, w_L],
-            slope_row,
-        ]
+        ub_L, wb_L, ub_U, wb_U = u_L / D_L, w_L / D_L, u_U / D_U, w_U / D_U
+        # dU/d(alpha, beta) = L_rod (e_x - n_x n, e_z - n_z n) / nu in T, then in (a, b, d).
+        scale = rod_length / nu
+        ta_x, ta_y, ta_z = scale * (1.0 - nx * nx), -scale * nx * ny, -scale * nx * nz
+        tb_x, tb_y, tb_z = -scale * nz * nx, -scale * nz * ny, scale * (1.0 - nz * nz)
+        da_dalpha, da_dbeta = ta_x * c + ta_z * s, tb_x * c + tb_z * s
+        zero = 0.0 * c
+        if perspective:  # (D_x, D_z) = (-s, c): du/dx = q c + u_bar s, dw/dx = w_bar s, ...
+            du_L_dX, du_L_dZ, du_U_dX, du_U_dZ = (
+                q_L * c + ub_L * s,
+                q_L * s - ub_L * c,
+                q_U * c + ub_U * s,
+                q_U * s - ub_U * c,
+            )
+            dw_L_dX, dw_L_dZ, dw_U_dX, dw_U_dZ = wb_L * s, -wb_L * c, wb_U * s, -wb_U * c
+            dD_dalpha, dD_dbeta = -ta_x * s + ta_z * c, -tb_x * s + tb_z * c
+            du_U_dalpha, du_U_dbeta = q_U * da_dalpha - ub_U * dD_dalpha, q_U * da_dbeta - ub_U * dD_dbeta
+            dw_U_dalpha, dw_U_dbeta = q_U * ta_y - wb_U * dD_dalpha, q_U * tb_y - wb_U * dD_dbeta
+        else:  # D = r: no depth derivatives
+            du_L_dX, du_L_dZ, du_U_dX, du_U_dZ = q_L * c, q_L * s, q_U * c, q_U * s
+            dw_L_dX = dw_L_dZ = dw_U_dX = dw_U_dZ = zero
+            du_U_dalpha, du_U_dbeta = q_U * da_dalpha, q_U * da_dbeta
+            dw_U_dalpha, dw_U_dbeta = q_U * ta_y, q_U * tb_y
         one = zero + 1.0
-        G = [[one, zero, zero, zero], [zero, one, zero, zero], [k, -slope_rod * k, -k, slope_rod * k]]
-        h = [u_L - goal_offset * slope_pipe, w_L - goal_offset, slope_rod - slope_pipe]
-        return _arrays(count, valid, h, H, G)
+        rows = [  # h_i, H_i = dh_i/d(X, Y, Z, d_alpha, d_beta, rho, phi), G_i = dh_i/dv
+            [u_L - goal_offset * slope_pipe, du_L_dX, zero, du_L_dZ, zero, zero, -ub_L * r, u_L, one, zero, zero, zero],
+            [w_L - goal_offset, dw_L_dX, q_L, dw_L_dZ, zero, zero, -wb_L * r, w_L, zero, one, zero, zero],
+            [
+                slope_rod - slope_pipe,
+                ((du_L_dX - du_U_dX) - slope_rod * (dw_L_dX - dw_U_dX)) * k,  # (d du - s_rod d dw) / dw
+                -slope_rod * (q_L - q_U) * k,
+                ((du_L_dZ - du_U_dZ) - slope_rod * (dw_L_dZ - dw_U_dZ)) * k,
+                (slope_rod * dw_U_dalpha - du_U_dalpha) * k,
+                (slope_rod * dw_U_dbeta - du_U_dbeta) * k,
+                (slope_rod * (wb_L - wb_U) - (ub_L - ub_U)) * r * k,
+                zero,
+                k,
+                -slope_rod * k,
+                -k,
+                slope_rod * k,
+            ],
+        ]
+        if gram:
+            rows[0] += [one, zero, k]
+            rows[1] += [zero, one, -slope_rod * k]
+            rows[2] += [k, -slope_rod * k, 2.0 * k * k * (1.0 + slope_rod * slope_rod)]
+        return _pack(scalar, valid, rows, 7, gram)

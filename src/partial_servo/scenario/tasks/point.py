@@ -64,7 +64,8 @@ class PointTask:
     def linearized_image_error(self):
         """The estimator's :meth:`image_error` of the pose error with its derivatives in closed
         form (:func:`partial_servo.maths.measurement_derivatives.point_linearization`), as (x,
-        theta, r_hat, f_hat, model) -> (h, H, G, valid); None for a subclass that measures its own way."""
+        theta, r_hat, f_hat, model, gram=False) -> (h, H, G, valid[, G G^T]); None for a subclass
+        that measures its own way."""
         if type(self).image_error is not PointTask.image_error or type(self).goal_pose is not PointTask.goal_pose:
             return None
         return point_linearization

@@ -112,7 +112,8 @@ class RodGeometry:
     def linearized_image_error(self):
         """The estimator's :meth:`image_error` of the pose error with its derivatives in closed
         form (:func:`partial_servo.maths.measurement_derivatives.rod_linearization`), as (x, theta,
-        r_hat, f_hat, model) -> (h, H, G, valid); None for a subclass that measures its own way."""
+        r_hat, f_hat, model, gram=False) -> (h, H, G, valid[, G G^T]); None for a subclass that
+        measures its own way."""
         if type(self).image_error is not RodGeometry.image_error or type(self).goal_pose is not RodGeometry.goal_pose:
             return None
         return partial(
