@@ -5,6 +5,7 @@ full perspective, eqs. 3, 7-8), :mod:`.jacobians` (the weak-perspective Jacobian
 controller dP = -lam pinv(J) E, eq. 2), :mod:`.estimation` (eq. 5), :mod:`.camera_policies`
 (secs. 4.1.3, 4.2.3, and the policy's memory), :mod:`.tasks` (the two tasks as data). Beyond it:
 :mod:`.estimating` (the multi-view estimator), :mod:`.ibvs` (point features). :mod:`.float_kernels`
-is the same on one float sample (the systems' float path); :mod:`.scalar` the float/AutoDiffXd
-helpers. Every function runs on float and AutoDiffXd arrays unless it says otherwise.
+is the same on one float sample (the systems' float path), :mod:`.measurement_derivatives` the
+estimator's measurement derivatives in closed form (floats only); :mod:`.scalar` the
+float/AutoDiffXd helpers. Every function runs on float and AutoDiffXd arrays unless it says otherwise.
 """

@@ -51,12 +51,15 @@ batch of one), and only the results become arrays.
 
 import contextlib
 import math
+import struct
 
 import numpy as np
 
 from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
 
 _FLOATS = contextlib.nullcontext()
+# struct layouts of the packed results of a batch of one, by their number of floats.
+_LAYOUTS = {}
 
 
 def _inputs(x, theta, r_hat, f_hat, p):
@@ -82,7 +85,12 @@ def _pack(scalar, valid, rows, n, gram):
     ``gram``: views of one array (N, m, 1 + n + k [+ m]) made of ``rows`` [h_i, H_i, G_i,
     (G G^T)_i] of columns, zero where not valid (one numpy call for a batch of one)."""
     if scalar:
-        packed = np.array([value for row in rows for value in row]).reshape(1, len(rows), -1)
+        values = [value for row in rows for value in row]
+        layout = _LAYOUTS.get(len(values))
+        if layout is None:
+            layout = _LAYOUTS[len(values)] = struct.Struct(f"{len(values)}d")
+        # Packed as bytes: faster than numpy's conversion of a list of floats, element by element.
+        packed = np.frombuffer(bytearray(layout.pack(*values))).reshape(1, len(rows), -1)
         valid = np.array([valid])
     else:
         packed = np.where(valid[:, None, None], np.moveaxis(np.array(rows), -1, 0), 0.0)
