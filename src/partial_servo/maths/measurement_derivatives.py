@@ -45,8 +45,9 @@ MIN_SLOPE_DENOMINATOR; where it fails h, H and G are zero.
 
 Batches: every function takes a leading batch axis N and has no Python loop over it. Each
 quantity is a column, an (N,) array, or for a batch of one a Python float: the same expressions
-then run without numpy's per-call overhead (about a microsecond a call, most of the cost of a
-batch of one), and only the results become arrays.
+then run without numpy's per-call overhead (most of the cost of a batch of one:
+docs/PERFORMANCE.md), and only the results become arrays. ``gram=True`` adds G G^T (the
+estimator's R = sigma^2 G G^T + floor), written out as well.
 """
 
 import contextlib
