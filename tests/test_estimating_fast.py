@@ -13,6 +13,7 @@ from conftest import scenario_path
 from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.cell.estimating import CellAlignmentModel
 from partial_servo.maths import estimating as mv
+from partial_servo.maths import gauss_newton
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 from partial_servo.scenario.tasks.rod import RodTask
@@ -85,10 +86,12 @@ def test_the_closed_forms_equal_autodiff_to_round_off(name, model, rng):
     for actual, expected, what in ((h, h_ad, "h"), (H, H_ad, "H"), (G, G_ad, "G")):
         assert_close(actual[valid], expected[valid], what)
         assert np.all(actual[~valid] == 0.0), what
+    gram = form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)[4]
+    np.testing.assert_allclose(gram, G @ np.swapaxes(G, 1, 2), rtol=1e-14, atol=1e-300)
     # A batch of one runs on Python floats: the same numbers.
     for i in range(0, 200, 7):
-        one = form(x[i : i + 1], theta[i : i + 1], model.r_hat, model.f_hat, model.model)
-        for actual, batch in zip(one, (h, H, G, valid)):
+        one = form(x[i : i + 1], theta[i : i + 1], model.r_hat, model.f_hat, model.model, gram=True)
+        for actual, batch in zip(one, (h, H, G, valid, gram)):
             np.testing.assert_allclose(actual[0], batch[i], rtol=1e-13, atol=1e-13)
 
 
@@ -179,7 +182,7 @@ def test_gauss_newton_stops_early_at_the_five_iteration_result(path, sets, monke
     monkeypatch.setattr(mv, "linearize_measurement", counted)
     early = [mv.update(*args) for args in inputs]
     stopped = count["linearizations"]
-    monkeypatch.setattr(mv, "GAUSS_NEWTON_TOLERANCE", -1.0)
+    monkeypatch.setattr(gauss_newton, "GAUSS_NEWTON_TOLERANCE", -1.0)
     count["linearizations"] = 0
     full = [mv.update(*args) for args in inputs]
     assert stopped <= count["linearizations"]
@@ -226,14 +229,14 @@ def reference_route(monkeypatch):
     """The AutoDiffXd route on floats with every Gauss-Newton iteration (the code before the
     closed forms, but for the order of a few operations)."""
     monkeypatch.setattr(mv, "CLOSED_FORM", False)
-    monkeypatch.setattr(mv, "GAUSS_NEWTON_TOLERANCE", -1.0)
+    monkeypatch.setattr(gauss_newton, "GAUSS_NEWTON_TOLERANCE", -1.0)
 
 
 RUNS = [
     (ROD, ["camera.pixel_noise=0.5", "camera.seed=3", "task.p0=[0.06, -0.04, 0.05, -0.3, 0.25]", *MISCALIBRATED]),
     (ROD, ["camera.pixel_noise=0.5", "camera.seed=8", "camera.theta0=0.7", "calibration.f_error=0.1"]),
     (ROD, ["camera.measurement=weak", "estimator.model=weak"]),
-    (POINT, ["camera.pixel_noise=0.3", "camera.seed=2", *MISCALIBRATED]),
+    (POINT, ["camera.pixel_noise=0.3", "camera.seed=1", *MISCALIBRATED]),
 ]
 
 

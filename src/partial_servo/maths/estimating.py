@@ -20,7 +20,8 @@ forms of :mod:`partial_servo.maths.measurement_derivatives` where the task has t
 point tasks, the robot cell's alignment model), else automatic derivatives (AutoDiffXd) of the
 same projection code; on AutoDiffXd (Drake's linearisation of the diagram) always the latter
 (:func:`linearize_measurement`). On floats Gauss-Newton stops early once no iterate moves by
-more than GAUSS_NEWTON_TOLERANCE (the remaining iterations would move it by round-off).
+more than a tolerance (:mod:`partial_servo.maths.gauss_newton`: the remaining iterations would
+move it by round-off).
 
 Consistency (:func:`update`): the innovation nu = E - h(x^-) is tested against chi^2_m with S =
 H Sigma^- H^T + R, on every image; an image that disagrees is a move error, an outlier, a larger
@@ -37,6 +38,7 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.math import inv
 
+from partial_servo.maths import gauss_newton
 from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.maths.noise_belief import (  # noqa: F401  (initial_noise, noise_variance: used through this module)
     MIN_VARIANCE,
@@ -58,11 +60,6 @@ CALIBRATION_LIMIT = float(np.log(2.0))
 # covariance of P never grows beyond this many times the prior's (inflations do not compound).
 MAX_INFLATION = 100.0
 MAX_PRIOR_MULTIPLE = 10.0
-# Gauss-Newton halves a step that leaves the measurable region at most this many times.
-BACKTRACKS = 8
-# On floats, a sample's Gauss-Newton iterations stop once its iterate moved by at most this much
-# in every entry (m, slopes, log r, log f): the iterations left would move it by round-off.
-GAUSS_NEWTON_TOLERANCE = 1e-12
 # The closed-form measurement derivatives on floats (:func:`linearize_measurement`); False runs
 # the AutoDiffXd route on floats as well (tests and bench/bench_estimator.py compare the two).
 CLOSED_FORM = True
@@ -73,10 +70,11 @@ CLOSED_FORM = True
 
 
 def _solve(A, B):
-    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats, pydrake.math.inv on AutoDiffXd."""
+    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats (one image row, k = 1: a
+    division), pydrake.math.inv on AutoDiffXd."""
     if is_autodiff(A) or is_autodiff(B):
         return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
-    if A.shape[-1] == 1:  # one image row (the point task): a division; 0 where A is singular (pinv)
+    if A.shape[-1] == 1:  # a division; 0 where A is singular (the pseudo-inverse's answer)
         return np.divide(B, A, out=np.zeros(np.broadcast_shapes(A.shape, B.shape)), where=A != 0.0)
     try:
         return np.linalg.solve(A, B)
@@ -189,8 +187,9 @@ def predict_measurement(model, x, theta, noise=None):
 
 def closed_form_measurement(model):
     """The closed form of the model's measurement and its derivatives, ``(x, theta, r_hat,
-    f_hat, model) -> (h, H, G, valid)`` (:mod:`partial_servo.maths.measurement_derivatives`), from
-    its task's ``linearized_image_error()``; None for a measurement without one (a user's)."""
+    f_hat, model, gram=False) -> (h, H, G, valid[, G G^T])``
+    (:mod:`partial_servo.maths.measurement_derivatives`), from its task's
+    ``linearized_image_error()``; None for a measurement without one (a user's)."""
     measure = model.measure
     if not CLOSED_FORM or type(measure) is not PoseErrorMeasurement:
         return None
@@ -201,13 +200,13 @@ def closed_form_measurement(model):
 _VARIANCE_FLOORS = {}
 
 
-def _image_covariance(model, G):
-    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k)."""
+def _image_covariance(model, G, gram=None):
+    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k), or of ``gram`` = G G^T."""
     m = G.shape[1]
     floor = _VARIANCE_FLOORS.get(m)
     if floor is None:
         floor = _VARIANCE_FLOORS[m] = MIN_VARIANCE * np.eye(m)
-    return (G @ G.transpose(0, 2, 1)) * model.pixel_noise**2 + floor
+    return (G @ G.transpose(0, 2, 1) if gram is None else gram) * model.pixel_noise**2 + floor
 
 
 def linearize_measurement(model, x, theta):
@@ -227,7 +226,8 @@ def linearize_measurement(model, x, theta):
     linearisation's operating point the innovation is zero, so their derivatives do not enter
     the mean's linearisation (only the covariance's, which the mean does not depend on there).
     """
-    x = np.atleast_2d(x)
+    if not (isinstance(x, np.ndarray) and x.ndim == 2):
+        x = np.atleast_2d(x)
     count, n = x.shape
     if x.dtype != object:
         closed_form = closed_form_measurement(model)
@@ -235,8 +235,8 @@ def linearize_measurement(model, x, theta):
             theta = np.asarray(theta, dtype=float)
             if theta.shape != (count,):
                 theta = np.broadcast_to(theta, (count,))
-            h, H, G, valid = closed_form(x, theta, model.r_hat, model.f_hat, model.model)
-            return h, H, _image_covariance(model, G), valid
+            h, H, G, valid, gram = closed_form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)
+            return h, H, _image_covariance(model, G, gram), valid
     m, k = model.error_size, model.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
@@ -249,60 +249,6 @@ def linearize_measurement(model, x, theta):
             H[i], G[i] = gradient[:, :n], gradient[:, n:]
     h, valid = predict_measurement(model, x, theta)
     return h, H, _image_covariance(model, G), np.asarray(valid)
-
-
-def _gauss_newton(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
-    """The iterations of :func:`update`: (x (N, n), (h, H, R, ok) the linearisation at x).
-    ``scale`` (N,): the image covariance used is scale R (the learnt noise and the robust
-    weight over the model's pixel_noise^2); R itself is returned as linearised.
-
-    Gauss-Newton on the prior (x_prior, sigma) and the image E, from x = x_prior whose
-    ``linearization`` is given; for ``model.iterations`` iterations::
-
-        x <- x_prior + Sigma H^T S^-1 (E - h(x) - H (x_prior - x)),   S = H Sigma H^T + R
-
-    at (h, H, R) linearised at the last x. A step into the region where the image is undefined
-    (a point behind the camera, a rod horizontal in the image) is halved back towards the last
-    iterate, at most BACKTRACKS times; a sample that is not fused, not measurable at x, or
-    whose step stays undefined keeps its x. The linearisation that checks a step is the next
-    iteration's, and after the last one it is the posterior's (so each iterate is linearised
-    once). On floats a sample stops once its iterate moved by at most GAUSS_NEWTON_TOLERANCE in
-    every entry, or did not move (it would not move again); on AutoDiffXd every iteration runs.
-    """
-    h, H, R, ok = linearization
-    x = x_prior
-    settled = ~(fused & ok)
-    floats = x_prior.dtype != object and sigma.dtype != object and E.dtype != object
-    for _ in range(model.iterations):
-        HS = H @ sigma
-        Ht = H.transpose(0, 2, 1)
-        # K residual with K = Sigma H^T S^-1, as (H Sigma)^T (S^-1 residual): one right-hand side.
-        residual = (E - h - _matvec(H, x_prior - x))[:, :, None]
-        weights = _solve(HS @ Ht + (R if scale is None else scale[:, None, None] * R), residual)
-        step = _bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])
-        at_step = linearize_measurement(model, step, theta)
-        good = at_step[3] & _finite(step)
-        for _ in range(BACKTRACKS):
-            if (good | settled).all():
-                break
-            step = np.where(good[:, None], step, 0.5 * (step + x))
-            at_step = linearize_measurement(model, step, theta)
-            good = at_step[3] & _finite(step)
-        moved = good & ~settled
-        if moved.all():
-            x_next, (h, H, R, ok) = step, at_step
-        else:
-            x_next = np.where(moved[:, None], step, x)
-            h = np.where(moved[:, None], at_step[0], h)
-            H = np.where(moved[:, None, None], at_step[1], H)
-            R = np.where(moved[:, None, None], at_step[2], R)
-            ok = np.where(moved, at_step[3], ok)
-        if floats:
-            settled = ~moved | (np.abs(x_next - x).max(axis=1) <= GAUSS_NEWTON_TOLERANCE)
-        x = x_next
-        if floats and settled.all():
-            break
-    return x, (h, H, R, ok)
 
 
 def _mahalanobis(S, nu):
@@ -406,7 +352,7 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         return (s / weight)[:, None, None] * unit
 
     # The first iterate is the prior, linearised above; the last one comes with its linearisation.
-    x, (h, H, R, ok) = _gauss_newton(
+    x, (h, H, R, ok) = gauss_newton.iterate(
         model, x_prior, sigma, E, theta, fused, (h0, H0, R0, predictable), s / weight / model.pixel_noise**2
     )
     unit = unit_covariance(model, R)
@@ -457,10 +403,19 @@ def bound_covariance(model, sigma):
     """sigma, scaled down where the trace of its P block exceeds MAX_PRIOR_MULTIPLE times the
     prior's (a uniform scale keeps it positive definite)."""
     p = model.pose_size
-    limit = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(model.prior_std)))
+    prior = tuple(model.prior_std)
+    limit = _PRIOR_TRACES.get(prior)
+    if limit is None:
+        limit = _PRIOR_TRACES[prior] = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(prior)))
     trace = np.trace(values_of(sigma)[:, :p, :p], axis1=1, axis2=2)
+    if not (trace > limit).any():  # the common case, without the scale's arithmetic
+        return sigma * 1.0
     scale = np.where(trace > limit, limit / np.maximum(trace, 1e-300), 1.0)
     return sigma * scale[:, None, None]
+
+
+# MAX_PRIOR_MULTIPLE times the prior's trace of P, by prior_std.
+_PRIOR_TRACES = {}
 
 
 def predict(model, x, sigma, move, noise=None):

@@ -32,9 +32,9 @@ def pose_spread(model, sigma, weights):
 
 def _largest_eigenvalue(blocks):
     """(...) the largest eigenvalue of each symmetric block (..., p, p); inf where not finite."""
-    finite = np.isfinite(blocks).all(axis=(-2, -1))
-    if np.all(finite):
+    if np.isfinite(blocks.sum()):  # every entry finite (a sum that overflowed takes the way below)
         return np.linalg.eigvalsh(blocks)[..., -1]
+    finite = np.isfinite(blocks).all(axis=(-2, -1))
     spread = np.full(blocks.shape[:-2], np.inf)
     if np.any(finite):
         spread[finite] = np.linalg.eigvalsh(blocks[finite])[:, -1]

@@ -6,7 +6,6 @@
 import sys
 
 import numpy as np
-
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
