@@ -135,6 +135,58 @@ def test_the_active_policy_looks_where_the_least_known_direction_is_seen():
         assert step[0] == 0.2 * direction
 
 
+def test_a_lost_estimate_lets_the_camera_go_round():
+    """Once the estimate's spread has been beyond the confidence threshold for lost_looks looks
+    in a row (the point: ceil(4 / 1) + 1 = 5; the rod: ceil(7 / 3) + 1 = 4), the active camera
+    goes on in its direction, whatever the choice says; a confident look ends the run."""
+    point = load_scenario(POINT)
+    model = point.estimator_model()
+    weights = mv.tolerance_weights(model, point.stop)
+    confident_std = point.estimator.confident_std
+    wide = np.diag([1.0, 1.0, 1e-10, 1e-10])[None]
+    narrow = np.diag([1e-12, 1e-12, 1e-10, 1e-10])[None]
+    run_length, lost_at = np.zeros(1), []
+    for sigma in [wide] * 7 + [narrow] + [wide]:
+        lost, run_length = mv.is_lost(model, sigma, weights, confident_std, run_length)
+        lost_at.append(bool(lost[0]))
+    assert lost_at == [False] * 4 + [True] * 3 + [False, False]
+    assert mv.lost_looks(load_scenario(ROD).estimator_model()) == 4
+    # The choice would turn back (the least known direction is seen from theta - 0.2) ...
+    theta, target = 0.4, 0.2
+    u = np.array([np.cos(target), np.sin(target)])
+    sigma = np.diag([1e-6, 1e-6, 1e-10, 1e-10])[None].copy()
+    sigma[0, :2, :2] += 4.0 * np.outer(u, u)
+    args = (model, np.zeros((1, 4)), sigma, np.zeros((1, 2)), [theta], 0.2, 1.0, weights)
+    assert mv.choose_camera_step(*args)[0][0] == pytest.approx(-0.2)
+    assert mv.choose_camera_step(*args, go_on=np.array([False]))[0][0] == pytest.approx(-0.2)
+    # ... a lost estimate goes on.
+    assert mv.choose_camera_step(*args, go_on=np.array([True]))[0][0] == pytest.approx(0.2)
+
+
+def test_a_far_start_whose_camera_alternated_converges():
+    """A far start (+-25 cm, slopes near 1) where the greedy next view alternated between two
+    angles while the estimate was lost: the paper's law, which moved, crept along at 0.6 mm a
+    look and had not converged in 500. Going round once lost, it converges."""
+    far = {
+        # (a chaotic start: rounded to 4 digits it converges either way)
+        "task.p0": [
+            0.09089511682721729,
+            -0.2250373373358362,
+            -0.22579047098851773,
+            0.21826330145098605,
+            0.9538366583226507,
+        ],
+        "camera.theta0": 0.6790808808685314,
+        "calibration.r_error": 0.027943148208538354,
+        "calibration.f_error": -0.009695870594684353,
+        "camera.pixel_noise": 0.5,
+        "camera.seed": 198943337,
+        "stop.max_steps": 200,
+    }
+    record = run(variant(load_scenario(ROD), far))
+    assert record.converged and record.steps < 100
+
+
 @pytest.mark.parametrize("path", [ROD, POINT])
 def test_the_estimating_scenarios_converge_in_a_few_looks(path):
     record = run(load_scenario(path))

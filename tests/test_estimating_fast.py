@@ -187,7 +187,7 @@ def test_gauss_newton_stops_early_at_the_five_iteration_result(path, sets, monke
     full = [mv.update(*args) for args in inputs]
     assert stopped <= count["linearizations"]
     if not sets:  # once the estimate has converged an exact image starts next to its solution
-        assert stopped < count["linearizations"] - len(inputs)
+        assert stopped < count["linearizations"] - len(inputs) / 2
     for a, b in zip(early, full):
         np.testing.assert_allclose(a["x"], b["x"], rtol=0.0, atol=1e-12)
         np.testing.assert_allclose(a["sigma"], b["sigma"], rtol=1e-9, atol=1e-15)

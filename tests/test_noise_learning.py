@@ -2,6 +2,7 @@
 its estimate (maths.estimating.update with learn_noise and robust_dof)."""
 
 import numpy as np
+import pytest
 
 from conftest import scenario_path
 from partial_servo.analysis.numpy_loop import run_batch
@@ -44,10 +45,13 @@ def test_a_noise_ten_times_the_guess_is_learnt():
     rod = load_scenario(ROD)  # guesses 0.5 px
     assert rod.estimator.pixel_noise == 0.5 and rod.estimator.learn_noise
     # 40 views, the robot moving by known 5 mm steps (the moves fix the image scale). The
-    # learnt noise errs high (up to about 3 times: the first disagreeing images, far from the
-    # linear regime, set it), never near the guess.
+    # learnt noise is within 50 % (5.2 to 7.3 px over these seeds; each image's weight is its
+    # Fisher information on the variance, so the first views, which the state absorbs, barely
+    # count: weighted by the noise's share of S instead, it erred up to 3 times high).
     learnt = [_images(rod, P0, THETAS, 5.0, seed, move=0.005)[-1]["noise_px"][0] for seed in range(5)]
-    assert all(3.5 < value < 20.0 for value in learnt), learnt
+    assert all(4.0 < value < 7.5 for value in learnt), learnt
+    learnt = [_images(rod, P0, THETAS, 2.0, seed, move=0.005)[-1]["noise_px"][0] for seed in range(5)]
+    assert all(1.6 < value < 2.5 for value in learnt), learnt
     # Told it (learning off), the estimator keeps the guess.
     told = variant(rod, {"estimator.learn_noise": False})
     assert _images(told, P0, THETAS[:10], 5.0, 0)[-1]["noise_px"][0] == 0.5
@@ -79,3 +83,28 @@ def test_an_unknown_large_noise_still_converges_in_few_looks():
     looks = [int(run_batch(variant(rod, {"camera.seed": seed}), until_converged=True).steps[0]) for seed in range(4)]
     assert all(0 < value < 150 for value in looks), looks
     assert np.median(looks) < 60, looks
+
+
+def test_an_image_the_state_absorbs_says_almost_nothing_of_the_noise():
+    """The first image of a far prior (the noise's share w of S near 0) moves the belief by its
+    Fisher information m w_2 / 2, not by m w / 2: one poorly linearised first view no longer
+    triples the learnt noise."""
+    rod = load_scenario(ROD)
+    model = rod.estimator_model()
+    first = _images(rod, [0.2, -0.15, 0.1, 0.6, -0.5], [0.0], 0.5, 0)[0]
+    assert first["consistent"][0] and first["d2"][0] > 8.0  # it agrees, with an innovation 3 times the expected
+    alpha0, beta0 = mv.initial_noise(model, 1)[0, :2]
+    assert first["noise"][0, 0] - alpha0 < 1e-3
+    # Weighted by w, beta grew by s (d^2 - m (1 - w)) / 2, about 0.69, and the noise to 0.97 px.
+    assert first["noise"][0, 1] - beta0 < 1e-3
+
+
+def test_the_noise_belief_is_conservative_while_it_is_worth_few_images():
+    """The variance used is beta (alpha + 1) / alpha^2, the Student-t predictive's variance to
+    first order in 1 / alpha: the guess counts double at the start (alpha = 1) and tends to
+    beta / alpha."""
+    model = load_scenario(ROD).estimator_model()
+    noise = mv.initial_noise(model, 2)
+    noise[1, :2] = (100.0, 100.0 * 0.5**2)
+    s = mv.noise_variance(model, noise)
+    assert s[0] == pytest.approx(2.0 * 0.5**2) and s[1] == pytest.approx(0.5**2 * 1.01)

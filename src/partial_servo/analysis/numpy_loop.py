@@ -27,8 +27,9 @@ With the multi-view estimator (``scenario.uses_estimator``: ``controller.name: e
     views_{j+1} = views_j + fused_j
     confident_j = estimating.is_confident(model, post_j.sigma, views_{j+1}, post_j.trusted, ...)
     dP_j        = -lam_e P_hat_j if estimating and confident_j, else the paper's law above
-    dtheta_j    = estimating.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w)
-                  (policy active; direction_j the sign of the last non-zero step), else the paper's
+    dtheta_j    = estimating.choose_camera_step(model, post_j, dP_j, theta_j, step, direction_j, w, lost_j)
+                  (policy active; direction_j the sign of the last non-zero step; lost_j from
+                  estimating.is_lost), else the paper's
     prior_{j+1}, noise_{j+1} = estimating.predict(model, post_j, dP_j, post_j.noise)
 
 The paper's loop (no estimator) has a fast path, :mod:`partial_servo.analysis.batch_kernels`: the same
@@ -193,6 +194,7 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
         noise_belief = estimating.initial_noise(model, count)
         views = np.zeros(count)
         active_direction = np.full(count, float(scenario.policy.first_direction))
+        active_run = np.zeros(count)  # the looks in a row the estimate was not confident
         keys = keys + ESTIMATOR_KEYS
     trajectory = {key: [] for key in keys}
 
@@ -218,8 +220,9 @@ def _run_general(scenario, p0, theta0, steps, record, until_converged=False):
                 move = np.where(confident[:, None], -lam_estimate * post["x"][:, :pose_size], move)
                 law = np.where(confident, 1.0, 0.0)
         if active_policy:  # ActiveCameraPolicy: the most informative next view
+            lost, active_run = estimating.is_lost(model, post["sigma"], weights, confident_std, active_run)
             step, _ = estimating.choose_camera_step(
-                model, post["x"], post["sigma"], move, theta, camera.step, active_direction, weights
+                model, post["x"], post["sigma"], move, theta, camera.step, active_direction, weights, lost
             )
             active_direction = np.where(step != 0.0, np.sign(step), active_direction)
         else:

@@ -135,7 +135,13 @@ def loop_systems(scenario, period, offset=0.0, model=None, make_estimating=estim
         from partial_servo.systems.estimating import ActiveCameraPolicy
 
         systems["policy"] = ActiveCameraPolicy(
-            model, scenario.camera.step, weights, scenario.policy.first_direction, period, offset
+            model,
+            scenario.camera.step,
+            weights,
+            scenario.policy.first_direction,
+            period,
+            offset,
+            scenario.estimator.confident_std,
         )
     else:
         systems["policy"] = CameraPolicy(scenario.policy_parameters(), scenario.task.maths, period, offset)

@@ -59,6 +59,10 @@ CALIBRATION_LIMIT = float(np.log(2.0))
 # An inconsistent image inflates the prior by d^2 / gate, at most by this factor; and the
 # covariance of P never grows beyond this many times the prior's (inflations do not compound).
 MAX_INFLATION = 100.0
+# Two images in a row that disagree rescale the noise by the mean of their d^2 / gate only up to
+# this (the noise's standard deviation at most 3 times the belief per rescale); further off, the
+# prior is stale (:func:`update`).
+MAX_RESCALE = 9.0
 MAX_PRIOR_MULTIPLE = 10.0
 # The closed-form measurement derivatives on floats (:func:`linearize_measurement`); False runs
 # the AutoDiffXd route on floats as well (tests and bench/bench_estimator.py compare the two).
@@ -198,6 +202,12 @@ def closed_form_measurement(model):
 
 
 _VARIANCE_FLOORS = {}
+# The last linearisations of a batch of one on floats ({(id(model), x, theta): (model,
+# result)}, oldest first). The active policy linearises the next image's prior at both
+# candidate angles; the next update starts from the chosen one, the same floats: it is reused
+# (one linearisation of the seven of a look). Callers do not write into the arrays returned.
+RECENT_LINEARIZATIONS = 4
+_RECENT_LINEARIZATIONS = {}
 
 
 def _image_covariance(model, G, gram=None):
@@ -235,8 +245,18 @@ def linearize_measurement(model, x, theta):
             theta = np.asarray(theta, dtype=float)
             if theta.shape != (count,):
                 theta = np.broadcast_to(theta, (count,))
+            if count == 1:  # the diagram's batch of one: the last few linearisations are kept
+                key = (id(model), x.tobytes(), theta.tobytes())
+                hit = _RECENT_LINEARIZATIONS.get(key)
+                if hit is not None and hit[0] is model:
+                    return hit[1]
             h, H, G, valid, gram = closed_form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)
-            return h, H, _image_covariance(model, G, gram), valid
+            result = h, H, _image_covariance(model, G, gram), valid
+            if count == 1:
+                if len(_RECENT_LINEARIZATIONS) >= RECENT_LINEARIZATIONS:
+                    del _RECENT_LINEARIZATIONS[next(iter(_RECENT_LINEARIZATIONS))]
+                _RECENT_LINEARIZATIONS[key] = (model, result)
+            return result
     m, k = model.error_size, model.noise_size
     theta = np.broadcast_to(np.asarray(theta), (count,))
     values, angles = values_of(x), values_of(theta)
@@ -276,9 +296,12 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
       / (nu_t + q / s), q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T) at the current iterate (a
       variational-Bayes weight, Piche, Sarkka and Hartikainen 2012), so it barely moves the
       estimate;
-    - the second in a row (``learn_noise``): the noise is larger than believed; s and the prior
-      are scaled by the mean of the two images' d^2 / m (at most MAX_INFLATION), s now worth
-      those two images, and the image is fused;
+    - the second in a row (``learn_noise``), the two off by at most MAX_RESCALE times the gate
+      on average: the noise is larger than believed; s and the prior are scaled by the mean of
+      the two images' d^2 / gate, s now worth those two images, and the image is fused (two
+      images further off are a stale prior, below: at a far start an estimate that the first
+      views made confident can be off by ten standard deviations, and calling that noise made
+      the learnt noise run to 30 px and more);
     - else: the prior is stale for a reason no model has (a bump): the whole prior is inflated
       by d^2 / gate and the image believed over it; the estimate is not ``trusted`` (the
       controller's fallback moves). Without ``robust_dof`` every failing image takes this route
@@ -286,12 +309,14 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
 
     With ``learn_noise`` the inverse gamma on s takes every image that agreed, by its innovation
     (an innovation-based variance estimate, Mehra 1972, accumulated as a variational-Bayes
-    inverse gamma, Sarkka and Nummenmaa 2009): alpha += m w / 2, beta += s max(d^2 - m (1 -
-    w), 0) / 2, w = tr(S^-1 s R~) / m the noise's share of S. The first views, which the state
-    absorbs whole (w near 0), say nothing of the noise; a residual after the update would (the
-    posterior of a far prior is not linear enough for it). Where s grows the posterior
-    covariance grows with it (s_new / s_used: the images fused under the smaller s were
-    over-counted).
+    inverse gamma, Sarkka and Nummenmaa 2009): the image says s* = s (1 + (d^2 - m) / (m w)),
+    w = tr(S^-1 s R~) / m the noise's share of S, and is worth its Fisher information on s,
+    m w_2 / 2 with w_2 = tr((S^-1 s R~)^2) / m: alpha += m w_2 / 2, beta += s w_2 max(d^2 -
+    m (1 - w), 0) / (2 w). The first views, which the state absorbs whole (w near 0), say
+    almost nothing of the noise (weighted by w instead, one such image far from its
+    linearisation tripled the learnt noise); a residual after the update would (the posterior
+    of a far prior is not linear enough for it). Where s grows the posterior covariance grows
+    with it (s_new / s_used: the images fused under the smaller s were over-counted).
 
     Args:
         x_prior (N, n), sigma_prior (N, n, n): the prior of this image; E (N, m) the image
@@ -331,13 +356,14 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         # An image that disagrees with the first views' prior (the guess alone) is believed.
         unexplained = inconsistent & ~moved & (noise[:, 4] >= SETTLED_VIEWS)
         outlier = unexplained & (strikes == 0)
-        rescaled = unexplained & (strikes == 1) & model.learn_noise
+        rescale = 0.5 * (noise[:, 3] + d2) / gate  # the variance that makes both consistent on average
+        rescaled = unexplained & (strikes == 1) & model.learn_noise & (rescale <= MAX_RESCALE)
         stale = (unexplained & ~outlier & ~rescaled) | (inconsistent & ~moved & ~unexplained)
         inflation = np.where(moved, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
         sigma = sigma_prior + (inflation - 1.0)[:, None, None] * Q
         # Two images in a row that disagree: the noise is larger than believed (the variance that
         # makes both consistent on average); a third: the prior is stale, the image believed.
-        ratio = np.where(rescaled, np.clip(0.5 * (noise[:, 3] + d2) / gate, 1.0, MAX_INFLATION), 1.0)
+        ratio = np.where(rescaled, np.maximum(rescale, 1.0), 1.0)
         ratio = ratio * np.where(stale, np.minimum(d2 / gate, MAX_INFLATION), 1.0)
         sigma = bound_covariance(model, sigma * ratio[:, None, None])
         s = np.where(rescaled, s * ratio, s)
@@ -364,15 +390,19 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     noise_after = noise.copy()
     # The noise belief takes every image that agreed, by its innovation: with S = A + s R~,
     # E[d^2] = m + (s* / s - 1) m w for the true variance s*, w = tr(S^-1 s R~) / m the share of
-    # the noise in S, so the image says s* = s (1 + (d^2 - m) / (m w)) with weight m w / 2 (none
-    # for the first views, which the state absorbs whole). A rescaled noise is worth the two
-    # images that set it (and the guess's weight).
-    share = values_of(np.trace(_solve(S0, s[:, None, None] * unit), axis1=1, axis2=2)) / m
+    # the noise in S, so the image says s* = s (1 + (d^2 - m) / (m w)), worth its Fisher
+    # information on s, m w_2 / 2, w_2 = tr((S^-1 s R~)^2) / m (almost none for the first views,
+    # which the state absorbs whole). A rescaled noise is worth the two images that set it (and
+    # the guess's weight).
+    shares = values_of(_solve(S0, s[:, None, None] * unit))  # S^-1 s R~, (N, m, m)
+    share = np.trace(shares, axis1=1, axis2=2) / m
+    share2 = np.einsum("nij,nji->n", shares, shares) / m
     learns = use & ~inconsistent
     noise_after[:, 0] = np.where(rescaled, 0.5 * model.noise_prior_weight + m, noise[:, 0])
     noise_after[:, 1] = np.where(rescaled, noise_after[:, 0] * s, noise[:, 1])
-    noise_after[:, 0] += np.where(learns, 0.5 * m * share, 0.0)
-    noise_after[:, 1] += np.where(learns, 0.5 * s * np.maximum(d2 - m * (1.0 - share), 0.0), 0.0)
+    excess = np.maximum(d2 - m * (1.0 - share), 0.0) * share2 / np.maximum(share, 1e-300)
+    noise_after[:, 0] += np.where(learns, 0.5 * m * share2, 0.0)
+    noise_after[:, 1] += np.where(learns, 0.5 * s * excess, 0.0)
     # The run of disagreeing images: an outlier, then a rescaled noise; a believed image ends it.
     noise_after[:, 2] = np.where(use, np.where(outlier | rescaled, strikes + 1.0, 0.0), strikes)
     noise_after[:, 3] = np.where(use, d2, noise[:, 3])
@@ -444,6 +474,8 @@ from partial_servo.maths.next_view import (  # noqa: E402, F401
     candidate_steps,
     choose_camera_step,
     is_confident,
+    is_lost,
+    lost_looks,
     pose_spread,
     tolerance_weights,
 )

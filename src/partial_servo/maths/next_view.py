@@ -5,14 +5,17 @@ Next view (:func:`choose_camera_step`): a full camera step either way, the one w
 posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
 (the least-known direction after the next view is known best); ties go on in the last direction.
 The camera always turns by camera.step, so two consecutive views always span the pose space
-(Theorem 1 with blocks of two) whatever the estimator does. The choice depends on the estimate
+(Theorem 1 with blocks of two) whatever the estimator does. Once the estimate has not been
+confident for a few looks in a row (:func:`is_lost`) the camera goes on in its direction:
+the paper's law moves then, and it converges fast on views that go round (``fixed_rotation``),
+slowly on views that alternate between two angles, which is where a greedy choice on a poor
+estimate can leave it (at far starts, 2 runs in 100 had not converged in 500 looks). The choice depends on the estimate
 and its covariance, so noise can still reverse it; it does not depend on the sign of a noisy
 image difference, which is what makes ``paper`` and ``time_sharing`` chatter.
 """
 
 import numpy as np
 
-from partial_servo.maths import estimating
 from partial_servo.maths.scalar import values_of
 
 
@@ -52,6 +55,23 @@ def is_confident(model, sigma, views, trusted, confident_std, weights):
     )
 
 
+def lost_looks(model):
+    """The looks in a row without confidence after which the estimate is lost (:func:`is_lost`):
+    ceil(n / m) + 1, one more than the fewest images whose m rows can determine the n states
+    (the rod: 7 states, 3 rows, 4 looks; the point: 4 states, 1 row, 5 looks). Earlier, the
+    next view is still the estimate's to choose (the point's second view is best taken back
+    where the first was; going round from the start it needs 10 looks, not 5)."""
+    return -(-model.size // model.error_size) + 1
+
+
+def is_lost(model, sigma, weights, confident_std, run):
+    """((N,) bool lost, (N,) the run after this look): the looks in a row, this one included,
+    whose posterior P spread (:func:`pose_spread`) is at least ``confident_std`` tolerances
+    squared, and whether they are :func:`lost_looks` or more. ``run`` (N,): the run before."""
+    run = np.where(pose_spread(model, sigma, weights) >= confident_std**2, np.asarray(run, dtype=float) + 1.0, 0.0)
+    return run >= lost_looks(model), run
+
+
 def candidate_steps(camera_step, direction):
     """The camera steps considered: a full step either way, the last direction first (it wins
     ties). The camera always turns by the full step, so any two consecutive views differ by
@@ -62,7 +82,7 @@ def candidate_steps(camera_step, direction):
     return np.stack([d, -d], axis=-1) * camera_step
 
 
-def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights):
+def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, weights, go_on=None):
     """The camera step (N,) of the active policy: the candidate whose predicted posterior after
     the next image has the smallest largest eigenvalue of the weighted P covariance.
 
@@ -70,11 +90,15 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
         x (N, n), sigma (N, n, n): the posterior of this image; move (N, p): this step's
         command; theta (N,): this image's angle; camera_step: the largest step [rad];
         direction (N,): the sign of the last step (ties go on along it); weights: (p,).
+        go_on (N,) bool: where the step goes on in ``direction`` whatever the choice (the
+            estimate lost: :func:`is_lost`); None: the choice everywhere.
 
     Returns:
         (step (N,), score (N,) the chosen candidate's spread). A choice, made on values.
     """
     x, sigma, move = values_of(x), values_of(sigma), values_of(move)
+    from partial_servo.maths import estimating  # which re-exports this module's names
+
     x_next, sigma_next = estimating.predict(model, x, sigma, move)
     count, p = x.shape[0], model.pose_size
     candidates = candidate_steps(camera_step, np.broadcast_to(np.asarray(direction, dtype=float), (count,)))  # (N, 2)
@@ -96,5 +120,7 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     # The first candidate within a part in a million of the best wins (the tie order).
     best = np.min(score, axis=1, keepdims=True)
     choice = np.argmax(score <= best * (1.0 + 1e-6) + 1e-300, axis=1)
+    if go_on is not None:
+        choice = np.where(go_on, 0, choice)
     rows = np.arange(count)
     return candidates[rows, choice], score[rows, choice]

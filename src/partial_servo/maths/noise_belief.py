@@ -15,8 +15,9 @@ MIN_VARIANCE = 1e-12
 # that agreed (:func:`initial_noise`).
 NOISE_FIELDS = 5
 # Before this many images have agreed with their prior it is only the estimator's guess: an
-# image that disagrees with it is believed (the prior inflated), never called an outlier.
-SETTLED_VIEWS = 2
+# image that disagrees with it is believed (the prior inflated), never called an outlier. (Two
+# views can make an estimate confident that the third shows wrong: at 1 px, 42 mm off.)
+SETTLED_VIEWS = 3
 # A learnt noise is never taken below this [px], or the guess if smaller (noise-free images
 # must not make R singular).
 MIN_LEARNT_NOISE = 0.05
@@ -36,13 +37,21 @@ def initial_noise(model, count):
 
 
 def noise_variance(model, noise):
-    """(N,) the image noise variance s [px^2] the next update uses: beta / alpha (the
-    variational-Bayes estimate, 1 / E[1/s]) when the model learns it, never below
-    min(MIN_LEARNT_NOISE, pixel_noise)^2; else pixel_noise^2."""
+    """(N,) the image noise variance s [px^2] the next update uses when the model learns it:
+    beta (alpha + 1) / alpha^2, never below min(MIN_LEARNT_NOISE, pixel_noise)^2; else
+    pixel_noise^2.
+
+    beta / alpha (1 / E[1/s], the variational-Bayes point estimate) is the belief's centre; an
+    image's error under IG(alpha, beta) is Student-t, of variance beta / (alpha - 1) (alpha > 1).
+    beta (alpha + 1) / alpha^2 is that variance to first order in 1 / alpha, finite for every
+    alpha > 0: early, when the belief is worth a few image coordinates, the update does not
+    trust the guess as if it were known (a 0.5 px guess at 1 px made the first estimates
+    overconfident), and it tends to beta / alpha as images accumulate."""
     noise = np.asarray(noise, dtype=float)
     if not model.learn_noise:
         return np.full(noise.shape[0], model.pixel_noise**2)
-    return np.maximum(noise[:, 1] / noise[:, 0], min(MIN_LEARNT_NOISE, model.pixel_noise) ** 2)
+    alpha = noise[:, 0]
+    return np.maximum(noise[:, 1] * (alpha + 1.0) / alpha**2, min(MIN_LEARNT_NOISE, model.pixel_noise) ** 2)
 
 
 def unit_covariance(model, R):

@@ -256,18 +256,25 @@ def ActiveCameraPolicy_(T):
             output_ports:
             - camera_step
 
-        Output (feedthrough): :func:`partial_servo.maths.estimating.choose_camera_step`, a step in
-        [-camera_step, +camera_step] (full and half steps either way, or none), ties going on in the
-        last direction. State: the last direction (+1 or -1), first ``first_direction``.
+        Output (feedthrough): :func:`partial_servo.maths.estimating.choose_camera_step`, a full
+        step either way, ties going on in the last direction, and on in it once the estimate is
+        lost (:func:`partial_servo.maths.next_view.is_lost`: its spread beyond ``confident_std``
+        tolerances for :func:`partial_servo.maths.next_view.lost_looks` looks in a row). State:
+        the last direction (+1 or -1), first ``first_direction``, and the looks in a row that
+        the estimate was not confident.
 
         Args:
             model: :class:`partial_servo.maths.estimating.EstimatorModel`; camera_step: the largest step
             [rad]; weights: (p,) tolerance weights; first_direction: +1 or -1; period [s]; offset:
-            of the update in the period [s].
+            of the update in the period [s]; confident_std: the estimator's confidence threshold
+            in tolerances (None: the choice at every look).
         """
 
-        def _construct(self, model, camera_step, weights, first_direction, period, offset=0.0, converter=None):
+        def _construct(
+            self, model, camera_step, weights, first_direction, period, offset=0.0, confident_std=None, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter=converter)
+            self.confident_std = None if confident_std is None else float(confident_std)
             self.model, self.camera_step, self.weights = model, float(camera_step), np.asarray(weights)
             self.first_direction, self.period, self.offset = float(first_direction), float(period), float(offset)
             n = model.size
@@ -275,7 +282,7 @@ def ActiveCameraPolicy_(T):
             self._covariance = self.DeclareVectorInputPort("covariance", n * n)
             self._move = self.DeclareVectorInputPort("move", model.pose_size)
             self._theta = self.DeclareVectorInputPort("theta", 1)
-            self.DeclareDiscreteState(np.array([float(first_direction)]))
+            self.DeclareDiscreteState(np.array([float(first_direction), 0.0]))
             self._camera_step = self.DeclareVectorOutputPort("camera_step", 1, self._calc_step)
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
@@ -288,8 +295,18 @@ def ActiveCameraPolicy_(T):
                 other.first_direction,
                 other.period,
                 other.offset,
+                other.confident_std,
                 converter=converter,
             )
+
+        def _lost(self, context):
+            """(lost (1,), the run of looks not confident, this one included (1,))."""
+            if self.confident_std is None:
+                return None, np.zeros(1)
+            n = self.model.size
+            sigma = values_of(self._covariance.Eval(context)).reshape(1, n, n)
+            run = values_of(context.get_discrete_state_vector().CopyToVector())[1:2]
+            return estimating.is_lost(self.model, sigma, self.weights, self.confident_std, run)
 
         def _calc_step(self, context, output):
             n = self.model.size
@@ -302,6 +319,7 @@ def ActiveCameraPolicy_(T):
                 self.camera_step,
                 values_of(context.get_discrete_state_vector().CopyToVector())[0],
                 self.weights,
+                self._lost(context)[0],
             )
             output.set_value(np.asarray(step, dtype=float))
 
@@ -310,7 +328,7 @@ def ActiveCameraPolicy_(T):
             direction = (
                 np.sign(step) if step != 0.0 else values_of(context.get_discrete_state_vector().CopyToVector())[0]
             )
-            discrete_state.get_mutable_vector().set_value(np.array([direction]))
+            discrete_state.get_mutable_vector().set_value(np.array([direction, self._lost(context)[1][0]]))
 
     return Impl
 
