@@ -403,3 +403,20 @@ def test_the_shipped_campaigns_load():
         campaign = load_campaign(os.path.join(ROOT, "diagrams", "campaigns", f"{name}.yaml"))
         assert campaign.trials >= 100 and len(campaign.variants) >= 2
     assert len(load_campaign(os.path.join(ROOT, "diagrams", "campaigns", "rod_3d_policies.yaml")).variants) == 4
+
+
+def test_a_variant_that_sets_a_drawn_path_shows_its_own_value_in_the_column(tmp_path):
+    """robustness.yaml draws camera.pixel_noise (Fixed 0.5) and its variants set it: each row's
+    column holds the value that run used, not the draw."""
+    text = CAMPAIGN.replace(
+        "  lam03: {{controller.lam: 0.3}}\n  lam05: {{controller.lam: 0.5}}\n",
+        "  drawn: {{controller.lam: 0.3}}\n  own: {{controller.lam: 0.3, calibration.r_error: 0.1}}\n",
+    )
+    campaign = load_campaign(write_campaign(tmp_path, trials=3, text=text))
+    run_campaign(campaign, str(tmp_path / "out"), workers=1, progress=False)
+    rows, _ = read_table(os.path.join(tmp_path / "out", TABLE))
+    for row in rows:
+        drawn = campaign.draws(int(row["trial"]))["calibration.r_error"]
+        expected = 0.1 if row["variant"] == "own" else drawn
+        assert float(row["calibration.r_error"]) == pytest.approx(expected)
+    assert {row["variant"] for row in rows} == {"drawn", "own"}

@@ -404,7 +404,10 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                     "status": "crash",
                     "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
                 }
-            row.update(campaign.draws(trial))
+            # The drawn paths' columns hold what the run used: a variant's own value where it
+            # sets a drawn path (robustness.yaml's camera.pixel_noise), else the draw.
+            used = campaign.overrides(trial, name)
+            row.update({path: used[path] for path in campaign.distributions})
             if row.get("warnings"):
                 warned += 1
                 if warned <= WARNINGS_SHOWN:
