@@ -30,6 +30,8 @@ errors in +-15 %, 0.5 px noise, the start and theta0 drawn) until convergence. F
 The diagram evaluates the estimator once a look (the pixel noise is one draw per image:
 :class:`partial_servo.systems.PixelNoise`), so ``diagram`` is one estimating step a look with
 the framework's share; ``maths`` is the estimating step alone.
+Last, ``batched``: the numpy twin's (:func:`partial_servo.analysis.numpy_loop.run_batch`) time per
+run and look, the same estimator batched over N = 1, 16, 256 and 1,024 runs.
 Prints median and p95 [ms] per step and writes OUT/estimator.json.
 """
 
@@ -189,6 +191,25 @@ def worker(route, steps, starts, seed):
     return out
 
 
+def batched_steps(sizes, seed, looks=30):
+    """{N: ms per run and look} of the numpy twin (:func:`partial_servo.analysis.numpy_loop.run_batch`,
+    the same estimator batched over N runs) on ``looks`` looks from N random starts of the
+    default set (0.5 px; starts within +-8 cm and +-0.4 in slope, theta0 within +-1 rad)."""
+    from partial_servo.analysis.numpy_loop import run_batch
+    from partial_servo.scenario import load_scenario, variant
+
+    scenario = variant(load_scenario(ROD), {"camera.pixel_noise": 0.5})
+    rng = np.random.default_rng(seed)
+    out = {}
+    for count in sizes:
+        p0 = np.concatenate([rng.uniform(-0.08, 0.08, (count, 3)), rng.uniform(-0.4, 0.4, (count, 2))], axis=1)
+        theta0 = rng.uniform(-1.0, 1.0, count)
+        began = time.perf_counter()
+        run_batch(scenario, p0=p0, theta0=theta0, steps=looks)
+        out[count] = 1e3 * (time.perf_counter() - began) / (looks * count)
+    return out
+
+
 def summary(values):
     values = 1e3 * np.asarray(values)
     return {
@@ -262,6 +283,8 @@ def main():
                 for key in ("diagram_step", "maths_step_cpu")
             ]
             print(f"  {regime}: {other} / closed = {ratios[0]:.1f}x (diagram), {ratios[1]:.1f}x (maths, cpu)")
+    batched = batched_steps((1, 16, 256, 1024), args.seed)
+    print("numpy twin, batched: ms per run and look " + ", ".join(f"N={n}: {ms:.3f}" for n, ms in batched.items()))
     wall = time.perf_counter() - began
     print(f"wall time {wall:.1f} s; load average {os.getloadavg()}")
     output = {
@@ -276,6 +299,7 @@ def main():
         "seed": args.seed,
         "target_ms": TARGET_MS,
         "results": results,
+        "twin_batched_ms_per_run_look": batched,
         "wall_time_s": wall,
     }
     os.makedirs(args.out, exist_ok=True)
