@@ -39,7 +39,7 @@ estimator:                     # the multi-view estimator (partial_servo.maths.e
   prior_slope_std: 0.5
   calibration_std: 0.2         # prior on the relative errors of r and f
   move_noise: 0.02             # a move dP is made to within 2 % ...
-  move_noise_abs: 1.0e-4       # ... plus 0.1 mm
+  move_noise_abs: 3.0e-4       # ... plus 0.3 mm (a hedge: 0.1 mm made moves off by 0.5 mm look like image noise)
   gate_probability: 0.999      # chi^2 innovation test
   confident_std: 10.0          # move on the estimate once every direction is known to 10 tolerances
   iterations: 5

@@ -75,6 +75,7 @@ def test_the_image_scale_is_learnt_from_a_known_move():
             "camera.measurement": "weak",
             "estimator.model": "weak",
             "estimator.pixel_noise": 1e-3,
+            "estimator.move_noise_abs": 1e-4,  # the move known to 2 % + 0.1 mm (the file's 0.3 mm: k to 0.12 %)
         },
     )
     model, out = views(rod, [0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0], moves=[[0.0, 0.05, 0.0, 0.0, 0.0]])

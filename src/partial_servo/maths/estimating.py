@@ -449,17 +449,19 @@ _PRIOR_TRACES = {}
 
 
 def predict(model, x, sigma, move, noise=None):
-    """The prior of the next image after the commanded move dP (N, p) (process noise Q); with
-    ``noise`` (:func:`initial_noise`) also that belief, Q's diagonal added to its moves since
-    the last image that agreed: (x, sigma, noise)."""
+    """The prior of the next image after the commanded move dP (N, p) (process noise Q =
+    diag((a |dP| + b)^2) where a move is made; none for a zero command: the robot holds still,
+    and what the last image fixed stays fixed); with ``noise`` (:func:`initial_noise`) also that
+    belief, Q's diagonal added to its moves since the last image that agreed: (x, sigma, noise)."""
     move = np.atleast_2d(np.asarray(move))
     p = model.pose_size
     x_next = x.copy()
     x_next[:, :p] = x[:, :p] + move
     a, b = model.move_noise
     # |dP| on values: the process noise is a model of the execution, not differentiated.
+    magnitude = np.abs(values_of(move))
     q = np.zeros(x.shape)
-    q[:, :p] = np.square(a * np.abs(values_of(move)) + b)
+    q[:, :p] = np.where(np.any(magnitude > 0.0, axis=1)[:, None], np.square(a * magnitude + b), 0.0)
     sigma_next = bound_covariance(model, sigma + q[:, :, None] * np.eye(model.size))
     if noise is None:
         return x_next, sigma_next
