@@ -36,7 +36,6 @@ Prints median and p95 [ms] per step and writes OUT/estimator.json.
 """
 
 import argparse
-import hashlib
 import json
 import os
 import platform
@@ -46,30 +45,12 @@ import tempfile
 import time
 
 import numpy as np
+from fingerprint import source_fingerprint
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROD = os.path.join(HERE, "..", "diagrams", "rod_3d_fewest_looks.yaml")
 ROUTES = ("closed", "autodiff")
 TARGET_MS = 0.5
-
-
-def source_fingerprint(root):
-    """git HEAD and a hash of ``root``/src as it is on disk."""
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        head = None
-    digest = hashlib.sha256()
-    for folder, _, files in sorted(os.walk(os.path.join(root, "src"))):
-        for name in sorted(files):
-            if name.endswith((".py", ".yaml")):
-                path = os.path.join(folder, name)
-                digest.update(os.path.relpath(path, root).encode())
-                with open(path, "rb") as stream:
-                    digest.update(stream.read())
-    return {"git_head": head, "src_sha256": digest.hexdigest()}
 
 
 def looks_starts(count, seed):

@@ -32,14 +32,13 @@ set).
 """
 
 import argparse
-import hashlib
 import json
 import os
 import platform
-import subprocess
 import time
 
 import numpy as np
+from fingerprint import source_fingerprint
 from tqdm import tqdm
 
 from partial_servo.analysis.floor import information_floor
@@ -80,26 +79,6 @@ SETS = {
 # The issue's targets (docs/PERFORMANCE.md): (set, median, p95) of estimating/active.
 TARGETS = {"px05": (4, 6), "px1": (6, 9), "px2": (10, 20), "px5": (40, 100)}
 ROBUST_TARGET = 7  # move_error, outliers, dropouts: 100 % converged, median <= 7
-
-
-def source_fingerprint():
-    """git HEAD and a hash of src/ as it is on disk (src/ is edited while benchmarks run)."""
-    root = os.path.join(HERE, "..")
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        head = None
-    digest = hashlib.sha256()
-    for folder, _, files in sorted(os.walk(os.path.join(root, "src"))):
-        for name in sorted(files):
-            if name.endswith((".py", ".yaml")):
-                path = os.path.join(folder, name)
-                digest.update(os.path.relpath(path, root).encode())
-                with open(path, "rb") as stream:
-                    digest.update(stream.read())
-    return {"git_head": head, "src_sha256": digest.hexdigest()}
 
 
 def pair_name(pair):
@@ -302,7 +281,7 @@ def main():
     if unknown:
         parser.error(f"unknown sets {unknown}; the sets are {', '.join(SETS)}")
     began = time.perf_counter()
-    source = source_fingerprint()
+    source = source_fingerprint(os.path.join(HERE, ".."))
     rod = load_scenario(ROD)
     point = load_scenario(POINT)
     # One stream per set in SETS' order, whichever sets run: a set's draws never depend on --sets.
