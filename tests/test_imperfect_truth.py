@@ -359,6 +359,15 @@ def test_the_logged_look_is_the_one_the_move_was_made_from(name):
     for j in (0, 7):
         draw = imperfect_truth.pixel_noise(2.0, 5, j, scenario.task.maths.noise_size)
         np.testing.assert_array_equal(system.noise(j), draw)
+    if not name.startswith("stereo"):
+        # The logged image j is the true pose and angle of row j seen with draw j (not j +- 1).
+        camera = scenario.camera
+        X_WC = camera_pose_in_world(record.theta[:, 0], camera.r, camera.axis_offset)
+        for j in (0, 5, 12):
+            for k, close in ((j, True), (j + 1, False)):
+                noise = imperfect_truth.pixel_noise(2.0, 5, k, scenario.task.maths.noise_size)
+                E, _ = scenario.task.image_error(record.pose[j : j + 1], X_WC[j : j + 1], camera, noise[None])
+                assert np.allclose(E[0], record.image_error[j], atol=1e-9) == close, (j, k)
     if name.startswith("stereo"):
         other = record.built.diagram.GetSubsystemByName("noise_1")
         assert not np.array_equal(other.noise(3), system.noise(3))  # the cameras draw apart

@@ -253,6 +253,8 @@ def linearize_measurement(model, x, theta):
             h, H, G, valid, gram = closed_form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)
             result = h, H, _image_covariance(model, G, gram), valid
             if count == 1:
+                for array in result:
+                    array.flags.writeable = False  # shared with the next caller of these floats
                 if len(_RECENT_LINEARIZATIONS) >= RECENT_LINEARIZATIONS:
                     del _RECENT_LINEARIZATIONS[next(iter(_RECENT_LINEARIZATIONS))]
                 _RECENT_LINEARIZATIONS[key] = (model, result)
@@ -291,11 +293,10 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
       process noise Q inflated MAX_INFLATION times): Q is inflated by d^2 / gate (at most
       MAX_INFLATION), the prior was stale by a move error;
     - else, before SETTLED_VIEWS images have agreed with their prior: a prior that is only the
-      guess, or was just re-learnt; the image is believed, as for a stale prior (below);
+      guess and a view or two; the image is believed, as for a stale prior (below);
     - else, the first of a run: an outlier, fused with the Student-t weight lambda = (nu_t + m)
-      / (nu_t + q / s), q = e^T R~^-1 e + tr(R~^-1 H Sigma H^T) at the current iterate (a
-      variational-Bayes weight, Piche, Sarkka and Hartikainen 2012), so it barely moves the
-      estimate;
+      / (nu_t + d^2), taken at the prior (the variational-Bayes weight of Student-t image noise,
+      Piche, Sarkka and Hartikainen 2012), so it barely moves the estimate;
     - the second in a row (``learn_noise``), the two off by at most MAX_RESCALE times the gate
       on average: the noise is larger than believed; s and the prior are scaled by the mean of
       the two images' d^2 / gate, s now worth those two images, and the image is fused (two
@@ -309,13 +310,13 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
 
     With ``learn_noise`` the inverse gamma on s takes every image that agreed, by its innovation
     (an innovation-based variance estimate, Mehra 1972, accumulated as a variational-Bayes
-    inverse gamma, Sarkka and Nummenmaa 2009): the image says s* = s (1 + (d^2 - m) / (m w)),
-    w = tr(S^-1 s R~) / m the noise's share of S, and is worth its Fisher information on s,
-    m w_2 / 2 with w_2 = tr((S^-1 s R~)^2) / m: alpha += m w_2 / 2, beta += s w_2 max(d^2 -
-    m (1 - w), 0) / (2 w). The first views, which the state absorbs whole (w near 0), say
-    almost nothing of the noise (weighted by w instead, one such image far from its
-    linearisation tripled the learnt noise); a residual after the update would (the posterior
-    of a far prior is not linear enough for it). Where s grows the posterior covariance grows
+    inverse gamma, Sarkka and Nummenmaa 2009), by its score in s: with B = S^-1 s R~, w =
+    tr(B) / m the noise's share of S and w_2 = tr(B^2) / m, q_2 = nu^T B S^-1 nu says s* = s (1 +
+    (q_2 - m w) / (m w_2)), worth the Fisher information m w_2 / 2: alpha += m w_2 / 2, beta +=
+    s max(q_2 - m (w - w_2), 0) / 2. The first views, which the state absorbs whole (w near 0),
+    say almost nothing of the noise (weighted by w, one such image far from its linearisation
+    doubled the learnt noise); a residual after the update would (the posterior of a far prior
+    is not linear enough for it). Where s grows the posterior covariance grows
     with it (s_new / s_used: the images fused under the smaller s were over-counted).
 
     Args:
@@ -388,21 +389,24 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
     use = fused & ok & _finite(x) & _finite(posterior)
     noise_after = noise.copy()
-    # The noise belief takes every image that agreed, by its innovation: with S = A + s R~,
-    # E[d^2] = m + (s* / s - 1) m w for the true variance s*, w = tr(S^-1 s R~) / m the share of
-    # the noise in S, so the image says s* = s (1 + (d^2 - m) / (m w)), worth its Fisher
-    # information on s, m w_2 / 2, w_2 = tr((S^-1 s R~)^2) / m (almost none for the first views,
-    # which the state absorbs whole). A rescaled noise is worth the two images that set it (and
-    # the guess's weight).
+    # The noise belief takes every image that agreed, by its innovation's score in s: with S = A
+    # + s R~ and B = S^-1 s R~, q_2 = nu^T B S^-1 nu has E[q_2] = m w + (s* / s - 1) m w_2 for the
+    # true variance s* (w = tr(B) / m, w_2 = tr(B^2) / m), so the image says s* = s (1 + (q_2 -
+    # m w) / (m w_2)), worth its Fisher information on s, m w_2 / 2 (almost none for the first
+    # views, which the state absorbs whole): the efficient estimate of one image.
     shares = values_of(_solve(S0, s[:, None, None] * unit))  # S^-1 s R~, (N, m, m)
     share = np.trace(shares, axis1=1, axis2=2) / m
     share2 = np.einsum("nij,nji->n", shares, shares) / m
+    nu_values = values_of(nu)
+    weighted = values_of(_solve(S0, nu[:, :, None]))[:, :, 0]  # S^-1 nu
+    q2 = np.einsum("ni,nij,nj->n", nu_values, shares, weighted)  # nu^T S^-1 s R~ S^-1 nu
     learns = use & ~inconsistent
-    noise_after[:, 0] = np.where(rescaled, 0.5 * model.noise_prior_weight + m, noise[:, 0])
-    noise_after[:, 1] = np.where(rescaled, noise_after[:, 0] * s, noise[:, 1])
-    excess = np.maximum(d2 - m * (1.0 - share), 0.0) * share2 / np.maximum(share, 1e-300)
+    alpha = 0.5 * model.noise_prior_weight + m  # a rescaled noise: worth the two images that set it
+    noise_after[:, 0] = np.where(rescaled, alpha, noise[:, 0])
+    # ... with beta such that noise_variance gives s itself (beta (alpha + 1) / alpha^2 = s).
+    noise_after[:, 1] = np.where(rescaled, alpha**2 * s / (alpha + 1.0), noise[:, 1])
     noise_after[:, 0] += np.where(learns, 0.5 * m * share2, 0.0)
-    noise_after[:, 1] += np.where(learns, 0.5 * s * excess, 0.0)
+    noise_after[:, 1] += np.where(learns, 0.5 * s * np.maximum(q2 - m * (share - share2), 0.0), 0.0)
     # The run of disagreeing images: an outlier, then a rescaled noise; a believed image ends it.
     noise_after[:, 2] = np.where(use, np.where(outlier | rescaled, strikes + 1.0, 0.0), strikes)
     noise_after[:, 3] = np.where(use, d2, noise[:, 3])

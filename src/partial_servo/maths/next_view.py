@@ -5,8 +5,9 @@ Next view (:func:`choose_camera_step`): a full camera step either way, the one w
 posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
 (the least-known direction after the next view is known best); ties go on in the last direction.
 The camera always turns by camera.step, so two consecutive views always span the pose space
-(Theorem 1 with blocks of two) whatever the estimator does. Once the estimate has not been
-confident for a few looks in a row (:func:`is_lost`) the camera goes on in its direction:
+(Theorem 1 with blocks of two) whatever the estimator does. Once the estimate's spread has been
+beyond the confidence threshold for a few looks in a row (:func:`is_lost`; an untrusted image or
+a single view does not count) the camera goes on in its direction:
 the paper's law moves then, and it converges fast on views that go round (``fixed_rotation``),
 slowly on views that alternate between two angles, which is where a greedy choice on a poor
 estimate can leave it (at far starts, 2 runs in 100 had not converged in 500 looks). The choice depends on the estimate
@@ -56,7 +57,8 @@ def is_confident(model, sigma, views, trusted, confident_std, weights):
 
 
 def lost_looks(model):
-    """The looks in a row without confidence after which the estimate is lost (:func:`is_lost`):
+    """The looks in a row with the estimate's spread beyond the confidence threshold after which
+    it is lost (:func:`is_lost`):
     ceil(n / m) + 1, one more than the fewest images whose m rows can determine the n states
     (the rod: 7 states, 3 rows, 4 looks; the point: 4 states, 1 row, 5 looks). Earlier, the
     next view is still the estimate's to choose (the point's second view is best taken back

@@ -261,7 +261,7 @@ def ActiveCameraPolicy_(T):
         lost (:func:`partial_servo.maths.next_view.is_lost`: its spread beyond ``confident_std``
         tolerances for :func:`partial_servo.maths.next_view.lost_looks` looks in a row). State:
         the last direction (+1 or -1), first ``first_direction``, and the looks in a row that
-        the estimate was not confident.
+        the estimate's spread was beyond the threshold.
 
         Args:
             model: :class:`partial_servo.maths.estimating.EstimatorModel`; camera_step: the largest step
