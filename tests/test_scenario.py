@@ -31,6 +31,7 @@ KINDS = {
     "point_2d_fewest_looks.yaml": PointTask,
     "rod_3d_fewest_looks.yaml": RodTask,
     "rod_insertion_fewest_looks.yaml": InsertionCell,
+    "rod_insertion_tight.yaml": InsertionCell,
     "ibvs_4points.yaml": IbvsPoints,
     "ibvs_2points.yaml": IbvsPoints,
 }

@@ -103,6 +103,8 @@ class CellGeometry:
     width: int
     height: int
     f: float
+    bore_segments: int = 16
+    chamfer: float = 0.0
 
     @classmethod
     def of(cls, scenario):
@@ -120,6 +122,8 @@ class CellGeometry:
             width=task.width,
             height=task.height,
             f=camera.f,
+            bore_segments=task.bore_segments,
+            chamfer=task.chamfer,
         )
 
 
@@ -204,9 +208,51 @@ def _register_visual(plant, body, X_BG, shape, name, color, label=None):
     return plant.RegisterVisualGeometry(body, instance)
 
 
+def pipe_wall_pieces(params):
+    """The pipe's wall as boxes, in the pipe frame P (origin at the bore's upper end on the axis,
+    z along the axis, up): [(name, X_PBox, (size x, y, z))].
+
+    Without a chamfer: ``bore_segments`` boxes around the bore, their inner faces the flats of a
+    regular polygon of inradius ``bore_radius``, the full length. With a chamfer c (45 degrees):
+    an outer ring from radius b + c to the outer radius, the full length; an inner ring from b to
+    the outer radius below depth c; and a slanted box per segment whose inner face runs from (b + c, 0) to
+    (b, -c) (radius, z): the bore widens by c at the mouth, and the boxes' union is the wall with
+    no gap (each box overlaps its neighbours, never the bore)."""
+    n, b, c = int(params.bore_segments), params.bore_radius, params.chamfer
+    outer, length = params.outer_radius, params.pipe_length
+    width = 2.0 * np.pi * outer / n * 1.05  # tangential: the pieces overlap at every radius inside outer
+
+    def ring(inner, depth_top, name):
+        thickness, height = outer - inner, length - depth_top
+        mid = 0.5 * (inner + outer)
+        for k in range(n):
+            angle = 2.0 * np.pi * k / n
+            X = RigidTransform(
+                RotationMatrix.MakeZRotation(angle),
+                [mid * np.cos(angle), mid * np.sin(angle), -depth_top - 0.5 * height],
+            )
+            yield f"{name}_{k}", X, (thickness, width, height)
+
+    if c == 0.0:
+        return list(ring(b, 0.0, "pipe_wall"))
+    pieces = list(ring(b + c, 0.0, "pipe_wall")) + list(ring(b, c, "pipe_wall_inner"))
+    # The slanted box: local x radial (its -x face the chamfer), y tangential, z along the slant;
+    # Ry(45 deg) takes x to (1, 0, -1) / sqrt 2, so the -x face's normal points in and up.
+    thickness = c / np.sqrt(2.0)  # its +x face passes through (b + c, -c): inside the rings
+    slant = c * np.sqrt(2.0)
+    centre = np.array([b + 0.5 * c, -0.5 * c]) + 0.5 * thickness * np.array([1.0, -1.0]) / np.sqrt(2.0)
+    for k in range(n):
+        angle = 2.0 * np.pi * k / n
+        R = RotationMatrix.MakeZRotation(angle) @ RotationMatrix.MakeYRotation(np.pi / 4.0)
+        X = RigidTransform(R, [centre[0] * np.cos(angle), centre[0] * np.sin(angle), centre[1]])
+        pieces.append((f"pipe_chamfer_{k}", X, (thickness, width * (b + c) / outer, slant)))
+    return pieces
+
+
 def _add_pipe(plant, params, collision=True):
-    """A hollow pipe: a ring of boxes between the bore and the outer radius, top at p_WT
-    (visual and, with ``collision``, collision shapes).
+    """A hollow pipe: the wall boxes of :func:`pipe_wall_pieces` (a ring around the bore, a
+    chamfer where ``params.chamfer`` > 0), top at p_WT (visual and, with ``collision``,
+    collision shapes).
 
     The pipe is its own body (welded to the world; its index is its render label), but its
     shapes are registered on the world body: anchored geometry is never re-posed, neither by
@@ -216,10 +262,6 @@ def _add_pipe(plant, params, collision=True):
     pipe = plant.AddRigidBody("pipe", instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.02, 0.02, 0.1)))
     X_WPipe = RigidTransform(pipe_rotation_W(params.alpha_d, params.beta_d), np.asarray(params.p_WT, float))
     plant.WeldFrames(plant.world_frame(), pipe.body_frame(), X_WPipe)
-    segments = 16
-    mid = 0.5 * (params.bore_radius + params.outer_radius)
-    thickness = params.outer_radius - params.bore_radius
-    width = 2.0 * np.pi * params.outer_radius / segments * 1.05
     color = np.array([0.15, 0.45, 0.85, 1.0])
     proximity = ProximityProperties()
     AddContactMaterial(
@@ -227,15 +269,12 @@ def _add_pipe(plant, params, collision=True):
     )
     AddRigidHydroelasticProperties(properties=proximity)
     world = plant.world_body()
-    for k in range(segments):
-        angle = 2.0 * np.pi * k / segments
-        X = X_WPipe @ RigidTransform(
-            RotationMatrix.MakeZRotation(angle), [mid * np.cos(angle), mid * np.sin(angle), -0.5 * params.pipe_length]
-        )
-        wall = Box(thickness, width, params.pipe_length)
-        _register_visual(plant, world, X, wall, f"pipe_wall_{k}", color, label=int(pipe.index()))
+    for name, X_PBox, size in pipe_wall_pieces(params):
+        X = X_WPipe @ X_PBox
+        wall = Box(*size)
+        _register_visual(plant, world, X, wall, name, color, label=int(pipe.index()))
         if collision:
-            plant.RegisterCollisionGeometry(world, X, wall, f"pipe_wall_{k}", proximity)
+            plant.RegisterCollisionGeometry(world, X, wall, name, proximity)
     return pipe
 
 

@@ -97,6 +97,18 @@ class InsertionCell(RodGeometry):
         range=f"({CELL_ROD_RADIUS}, task.outer_radius)",
     )
     outer_radius: float = key(0.010, "The pipe's outer radius.", unit="m", range="(task.bore_radius, inf)")
+    bore_segments: int = key(
+        16,
+        "The wall pieces around the bore: a regular polygon of inradius bore_radius, whose corners stand "
+        "1 / cos(pi / n) - 1 beyond its flats (16: 1.9 %; 96: 0.05 %, 4 um at 7 mm).",
+        range="[8, 256]",
+    )
+    chamfer: float = key(
+        0.0,
+        "A 45-degree chamfer at the pipe's mouth: the bore widens by this much at the top (0: none).",
+        unit="m",
+        range="[0, task.outer_radius - task.bore_radius)",
+    )
     pipe_top_height: float = key(
         0.30,
         "The pipe's upper end above the floor (its lowest point must clear the turntable by 10 mm).",
@@ -152,8 +164,18 @@ class InsertionCell(RodGeometry):
             "insertion_depth",
             "jam_force_n",
             "insertion_push",
+            "chamfer",
         ):
             finite(f"task.{name}", getattr(self, name))
+        require(
+            isinstance(self.bore_segments, int) and 8 <= self.bore_segments <= 256,
+            f"task.bore_segments must be an integer in [8, 256]; got {self.bore_segments!r}",
+        )
+        require(
+            0.0 <= self.chamfer < self.outer_radius - self.bore_radius and self.chamfer < self.pipe_length,
+            f"task.chamfer must lie in [0, task.outer_radius - task.bore_radius) = [0, "
+            f"{self.outer_radius - self.bore_radius:.4g}) m; got {self.chamfer}",
+        )
         require(
             64 <= self.width <= 8192 and 64 <= self.height <= 8192,
             "task.width and task.height must lie in [64, 8192] px",
