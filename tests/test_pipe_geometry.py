@@ -38,8 +38,15 @@ def distance_to_wall(**options):
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    return lambda p: min(result.distance for result in query.ComputeSignedDistanceToPoint(np.asarray(p, float)))
+
+    def distance(p):
+        # The query object refers into the diagram's context: evaluate it while both are alive
+        # (a QueryObject kept past its context is a dangling reference, and crashes).
+        query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+        return min(result.distance for result in query.ComputeSignedDistanceToPoint(np.asarray(p, float)))
+
+    distance.keep_alive = (diagram, context, scene_graph)
+    return distance
 
 
 def at(radius, angle, depth):
