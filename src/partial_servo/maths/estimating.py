@@ -205,7 +205,7 @@ _VARIANCE_FLOORS = {}
 # The last linearisations of a batch of one on floats ({(id(model), x, theta): (model,
 # result)}, oldest first). The active policy linearises the next image's prior at both
 # candidate angles; the next update starts from the chosen one, the same floats: it is reused
-# (one linearisation of the seven of a look). Callers do not write into the arrays returned.
+# (one linearisation of about eight a look). The arrays returned are read-only: callers share them.
 RECENT_LINEARIZATIONS = 4
 _RECENT_LINEARIZATIONS = {}
 
