@@ -32,7 +32,7 @@ import numpy as np
 from partial_servo.cell.crossing_points import INSERTION, push_along_rod
 from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS
 from partial_servo.cell.model import ARM_JOINTS
-from partial_servo.cell.systems import robot_contact_force
+from partial_servo.cell.force_sensing import robot_contact_force
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 

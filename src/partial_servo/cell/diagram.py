@@ -20,7 +20,6 @@ is ``task.insertion_depth`` deep or has jammed (:class:`CellStop`), and the dept
 offset and the angle are computed afterwards from the logged plant state (:func:`cell_rows`).
 """
 
-import logging
 import math
 
 import numpy as np
@@ -28,33 +27,29 @@ from pydrake.geometry import Rgba, Sphere
 from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 from pydrake.visualization import ApplyVisualizationConfig
 
 from partial_servo.cell.arm_kinematics import ArmKinematics
-from partial_servo.cell.crossing_points import INSERTION
+from partial_servo.cell.compliance import ForceGuidedInsertion
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
-from partial_servo.cell.model import ARM_JOINTS, build_cell, principal_point, table_position
+from partial_servo.cell.force_sensing import ContactMonitor, WristForceSensor
+from partial_servo.cell.model import build_cell, principal_point, table_position
+from partial_servo.cell.outcome import CellStop, arm_and_table_indices, cell_rows
 from partial_servo.cell.systems import (
-    ArmCounters,
     ArmMotion,
-    ContactMonitor,
     CrossingPointMeasurement,
     CrossingPointParameters,
     TableCommand,
 )
 from partial_servo.diagrams.loop import BuiltDiagram, add_loggers, connect_loop, loop_systems
-from partial_servo.maths.frames import R_WT, camera_pose_in_world, points_in_camera_frame
+from partial_servo.maths.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.scenario import ScenarioError
-
-_logger = logging.getLogger(__name__)
 
 # The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
 NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
 # A start is refused unless the rod's end and the pipe's top project this far inside the image [px].
 VIEW_MARGIN = 10
-# Inserted: the rod's end at the depth and the rod's axis within the clearance of the pipe's,
-# plus this [m] (the bore is a 16-gon: its corners are 0.14 mm further out; contact compliance).
-BORE_TOLERANCE = 0.0003
 # Meshcat's view of the cell (meshcat_view): the sizes of the models [m] (models/turntable.urdf,
 # models/arm6.urdf: the base's radius, the shoulder's height plus the upper arm's half width),
 # the direction from the target to the viewer's camera and its distance in box diagonals.
@@ -63,12 +58,6 @@ ARM_BASE_RADIUS = 0.09
 ARM_HEIGHT = 0.5
 VIEW_DIRECTION = (0.3, -1.0, 0.5)
 VIEW_DISTANCE = 0.65
-# An image is taken settled when every arm and table joint is this close to its command [rad].
-SETTLED = 1e-3
-# Jammed: in the insertion stage, JAM_LOOKS consecutive looks whose moves each pressed the robot
-# with more than task.jam_force_n and together took the rod's end less than JAM_PROGRESS deeper.
-JAM_LOOKS = 4
-JAM_PROGRESS = 0.0005  # [m]
 # The contact monitor reads the plant's contact results every this many plant steps (every one:
 # a graze or an impact peak between readings would be missed; see bench/bench_insertion.py).
 CONTACT_SAMPLE_STEPS = 1
@@ -170,7 +159,16 @@ def build_cell_diagram(scenario, meshcat=None):
                 camera=camera,
             )
         ),
-        "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod, scenario.robot, camera.seed),
+        "arm_motion": ArmMotion(
+            believed,
+            q0,
+            period,
+            offset,
+            task.push_along_rod,
+            scenario.robot,
+            camera.seed,
+            force_guided=task.insertion_control == "force",
+        ),
         "table_command": TableCommand(
             camera.theta0,
             period,
@@ -201,7 +199,33 @@ def build_cell_diagram(scenario, meshcat=None):
         stage = measurement.GetOutputPort("stage")
         builder.Connect(measurement.GetOutputPort("sweep"), table.GetInputPort("sweep"))
     builder.Connect(stage, arm_motion.GetInputPort("stage"))
-    builder.Connect(arm_motion.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
+    wrist = builder.AddNamedSystem(
+        "wrist_sensor", WristForceSensor(plant, cell.rod_body, plant.GetJointByName("rod_weld"))
+    )
+    builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
+    systems["wrist_sensor"] = wrist
+    arm_command = arm_motion.GetOutputPort("desired_state")
+    if task.insertion_control == "force":
+        force_rule = builder.AddNamedSystem(
+            "force_guided_insertion",
+            ForceGuidedInsertion(
+                believed,
+                arm_and_table_indices(cell)[0],
+                task.compliance,
+                task.max_force_n,
+                task.insertion_depth,
+                task.goal_offset_px / scenario.controller_parameters().k,
+                plant.num_multibody_states(),
+            ),
+        )
+        builder.Connect(wrist.GetOutputPort("contact_wrench"), force_rule.GetInputPort("contact_wrench"))
+        builder.Connect(arm_motion.GetOutputPort("counters"), force_rule.GetInputPort("arm_counters"))
+        builder.Connect(arm_command, force_rule.GetInputPort("vision_state"))
+        builder.Connect(plant.get_state_output_port(), force_rule.GetInputPort("plant_state"))
+        systems["force_guided_insertion"] = force_rule
+        arm_command = force_rule.GetOutputPort("desired_state")
+    builder.Connect(arm_command, plant.get_desired_state_input_port(cell.arm))
     builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
     builder.Connect(arm_motion.GetOutputPort("feedforward"), plant.get_actuation_input_port())
     robot_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(cell.arm)]
@@ -215,7 +239,8 @@ def build_cell_diagram(scenario, meshcat=None):
             offset,
         ),
     )
-    builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port(0))
+    builder.Connect(plant.get_contact_results_output_port(), contact.GetInputPort("contact_results"))
+    builder.Connect(wrist.GetOutputPort("contact_wrench"), contact.GetInputPort("contact_wrench"))
     systems["contact_monitor"] = contact
     loggers = add_loggers(
         builder,
@@ -229,9 +254,27 @@ def build_cell_diagram(scenario, meshcat=None):
             "camera_step": systems["policy"].GetOutputPort("camera_step"),
             "desired_state": arm_motion.GetOutputPort("target"),
             "contact_force": contact.GetOutputPort("contact_force"),
+            "wrist_force": contact.GetOutputPort("wrist_force"),
+            "contact_wrench": wrist.GetOutputPort("contact_wrench"),
+            **(
+                {"compliance_phase": systems["force_guided_insertion"].GetOutputPort("phase")}
+                if "force_guided_insertion" in systems
+                else {}
+            ),
             **extra_ports,
         },
     )
+    # The wrist's reading at every plant step (the force figure; cell_rows keeps it in extras).
+    wrist_trace = LogVectorOutput(wrist.GetOutputPort("contact_wrench"), builder, task.plant.time_step)
+    wrist_trace.set_name("log_wrist_trace")
+    contact_trace = LogVectorOutput(contact.GetOutputPort("contact_force"), builder, task.plant.time_step)
+    contact_trace.set_name("log_contact_trace")
+    phase_trace = None
+    if "force_guided_insertion" in systems:
+        phase_trace = LogVectorOutput(
+            systems["force_guided_insertion"].GetOutputPort("phase"), builder, task.plant.time_step
+        )
+        phase_trace.set_name("log_phase_trace")
     if meshcat is not None:
         # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
         # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
@@ -252,6 +295,9 @@ def build_cell_diagram(scenario, meshcat=None):
             "q0": q0,
             "X_WB": X_WB,
             "visualization_lcm": lcm if meshcat is not None else None,
+            "wrist_trace_logger": wrist_trace,
+            "phase_trace_logger": phase_trace,
+            "contact_trace_logger": contact_trace,
         },
     )
     built.done = CellStop(built, scenario)
@@ -266,192 +312,6 @@ def _cell_estimating_controller(scenario, model, period, offset):
     return CellEstimatingController(
         scenario.controller_parameters(), scenario.controller.lam_estimate, model, scenario.task, period, offset
     )
-
-
-def pipe_axis_W(task):
-    """The pipe's upward unit axis in W."""
-    d_T = np.array([task.alpha_d, 1.0, task.beta_d])
-    return R_WT @ (d_T / np.linalg.norm(d_T))
-
-
-def insertion_goal_W(task):
-    """The insertion's goal in W [m]: the point on the pipe's axis ``task.insertion_depth`` below
-    its upper end (where the rod's end stops the run, :func:`inserted_rows`)."""
-    return np.array([0.0, 0.0, task.pipe_top_height]) - task.insertion_depth * pipe_axis_W(task)
-
-
-def insertion_geometry(task, tip_W, axis_W):
-    """(depth of the rod's end below the pipe top along the pipe axis [m], largest distance of
-    the rod's axis from the pipe's axis over the part inside [m], rod-pipe angle [deg])."""
-    top = np.array([0.0, 0.0, task.pipe_top_height])
-    a = pipe_axis_W(task)
-    depth = float(-(tip_W - top) @ a)
-    rod_up = -axis_W
-    angle = math.degrees(math.acos(np.clip(rod_up @ a, -1.0, 1.0)))
-
-    def off_axis(point):
-        v = point - top
-        return float(np.linalg.norm(v - (v @ a) * a))
-
-    offset = 0.0
-    if depth > 0.0:
-        # The rod's axis where it crosses the pipe top's plane, and at its end.
-        s = depth / max(rod_up @ a, 1e-9)
-        offset = max(off_axis(tip_W), off_axis(tip_W + s * rod_up))
-    return depth, offset, angle
-
-
-def _arm_and_table_indices(cell):
-    plant = cell.plant
-    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
-    return arm, plant.GetJointByName("table_joint", cell.table).position_start()
-
-
-def jammed_rows(depth, force, stage, jam_force):
-    """Rows j at which the rod has jammed: the last :data:`JAM_LOOKS` moves (rows j - JAM_LOOKS
-    + 1 .. j) were all in the insertion stage and each pressed the robot with more than
-    ``jam_force`` [N] (the window's largest contact force), and together took the rod's end
-    less than :data:`JAM_PROGRESS` deeper (depth[j] - depth[j - JAM_LOOKS]). Arrays (n,)."""
-    depth, force, stage = np.asarray(depth, float), np.asarray(force, float), np.asarray(stage)
-    rows = np.zeros(depth.size, dtype=bool)
-    for j in range(JAM_LOOKS, depth.size):
-        window = slice(j - JAM_LOOKS + 1, j + 1)
-        rows[j] = bool(
-            np.all(stage[window] == INSERTION)
-            and np.all(force[window] > jam_force)
-            and depth[j] - depth[j - JAM_LOOKS] < JAM_PROGRESS
-        )
-    return rows
-
-
-def inserted_rows(task, depth, axis_offset):
-    """Rows at which the rod is inserted: its end ``task.insertion_depth`` deep along the pipe's
-    axis and its axis within the clearance (+ :data:`BORE_TOLERANCE`) of the pipe's over the
-    part below the top, i.e. in the bore, not beside the pipe. Arrays (n,) [m]."""
-    return (np.asarray(depth) >= task.insertion_depth) & (np.asarray(axis_offset) <= task.clearance + BORE_TOLERANCE)
-
-
-class CellStop:
-    """The monitor's rule for the cell (``built.done``): the sample's rod end is
-    ``task.insertion_depth`` deep, or the rod has jammed (:func:`jammed_rows` on the samples so
-    far). Called once per sample, in order."""
-
-    def __init__(self, built, scenario):
-        self.built, self.task = built, scenario.task
-        self.arm = _arm_and_table_indices(built.cell)[0]
-        self.depth, self.force, self.stage = [], [], []
-
-    def __call__(self, sample):
-        tip_W, axis_W = self.built.extras["kinematics"].tip_and_axis_W(sample["plant_state"][self.arm])
-        depth = insertion_geometry(self.task, tip_W, axis_W)[0]
-        self.depth.append(depth)
-        self.force.append(sample["contact_force"][0])
-        self.stage.append(sample["stage"][0])
-        if depth >= self.task.insertion_depth:
-            return True
-        if len(self.depth) <= JAM_LOOKS:
-            return False
-        recent = slice(-JAM_LOOKS - 1, None)
-        return bool(jammed_rows(self.depth[recent], self.force[recent], self.stage[recent], self.task.jam_force_n)[-1])
-
-
-def cell_rows(built, scenario, logs, root_context):
-    """The record's rows from the logs: the true rod pose and its errors from the logged plant
-    state (with the true kinematics), and the cell's own columns and summary entries.
-
-    Returns:
-        (rows: pose (n, 5), theta (n, 1), image_error, valid (n, 1), move, camera_step; extra:
-        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg; summary dict).
-    """
-    task, cell = scenario.task, built.cell
-    kinematics = built.extras["kinematics"]
-    arm, table = _arm_and_table_indices(cell)
-    positions = logs["plant_state"][:, : cell.plant.num_positions()]
-    q_arm = positions[:, arm]
-    geometry = []
-    for q in q_arm:
-        tip_W, axis_W = kinematics.tip_and_axis_W(q)
-        geometry.append((tip_W, *insertion_geometry(task, tip_W, axis_W)))
-    tip_W = np.array([g[0] for g in geometry])
-    depth, axis_offset, angle_deg = (np.array([g[i] for g in geometry]) for i in (1, 2, 3))
-    stage = logs["stage"][:, 0].astype(int)
-    force = logs["contact_force"][:, 0]
-    # Settling at the images: the rod's end against where the commanded joints put it.
-    target_tip_W = np.array([kinematics.tip_and_axis_W(q)[0] for q in logs["desired_state"][:, :6]])
-    X_BW = built.extras["X_WB"].inverse()
-    rows = {
-        "pose": np.array([kinematics.task(q) for q in q_arm]),
-        "theta": logs["theta"][:, :1],
-        "image_error": logs["image_error"],
-        "valid": logs["valid"] > 0.5,
-        "move": logs["move"],
-        "camera_step": logs["camera_step"][:, 0],
-    }
-    extra = {
-        "stage": stage,
-        "q_arm": q_arm,
-        "table_angle": positions[:, table],
-        "tip_W": tip_W,
-        "tip_B": np.array([X_BW @ p for p in tip_W]),
-        "depth": depth,
-        "axis_offset": axis_offset,
-        "angle_deg": angle_deg,
-        "contact_force_n": force,
-    }
-    if "estimate" in logs:  # the fewest-looks loop's estimate (P from the pipe's top) and law
-        labels = task.maths.pose_labels
-        extra.update({f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)})
-        extra["confident"] = logs["confident"][:, 0] > 0.5
-        extra["law"] = logs["law"][:, 0].astype(int)
-    arm_motion, measurement = built.systems["arm_motion"], built.systems["measurement"]
-    counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(arm_motion.GetMyContextFromRoot(root_context)))
-    renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
-    at_depth = depth >= task.insertion_depth
-    reached = inserted_rows(task, depth, axis_offset)
-    jammed = jammed_rows(depth, force, stage, task.jam_force_n) & ~np.logical_or.accumulate(at_depth)
-    # Inserted only if it got there inside the bore and before any jam.
-    before_jam = ~np.logical_or.accumulate(jammed)
-    inserted = bool(np.any(reached & before_jam))
-    converged = inserted and float(angle_deg[-1]) < scenario.stop.angle_tolerance_deg
-    starts = np.flatnonzero(stage == INSERTION)
-    inside = depth > 0.0
-    touched = np.flatnonzero(force > 0.0)
-    summary = {
-        "converged": converged,
-        "inserted": inserted,
-        "jammed": bool(np.any(jammed)),
-        "first_contact_step": int(touched[0]) if touched.size else None,
-        "max_contact_force_n": float(logs["contact_force"][-1, 2]),
-        "contact_steps": int(touched.size),
-        "insertion_step": int(starts[0]) if starts.size else None,
-        "final_angle_error_deg": float(angle_deg[-1]),
-        # The run's goal is the insertion: the rod's end task.insertion_depth down the pipe's axis.
-        "final_position_error_m": float(np.linalg.norm(tip_W[-1] - insertion_goal_W(task))),
-        "final_pipe_top_distance_m": float(np.linalg.norm(tip_W[-1] - np.array([0.0, 0.0, task.pipe_top_height]))),
-        "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
-        "clearance_mm": 1000.0 * task.clearance,
-        "insertion_depth_mm": 1000.0 * float(depth[-1]),
-        "renders": int(renders),
-        "max_settling_error_rad": float(np.max(np.abs(q_arm - logs["desired_state"][:, :6]))),
-        "max_settling_error_mm": 1000.0 * float(np.max(np.linalg.norm(tip_W - target_tip_W, axis=1))),
-        "max_table_settling_error_rad": float(np.max(np.abs(positions[:, table] - logs["theta"][:, 0]))),
-        "unsettled_images": int(
-            np.sum(
-                (np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) > SETTLED)
-                | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED)
-            )
-        ),
-        "ik_failures": int(counters.ik_failures),
-        "joint_limit_failures": int(counters.joint_limit_failures),
-    }
-    if summary["unsettled_images"]:
-        _logger.warning(
-            "%d images were taken before the arm and the table had settled (a joint more than %g rad "
-            "from its command): lengthen camera.period",
-            summary["unsettled_images"],
-            SETTLED,
-        )
-    return rows, extra, summary, at_depth | jammed
 
 
 def meshcat_view(params):

@@ -15,13 +15,11 @@ So row j of every log holds step j's quantities, as in the kinematic diagrams.
 """
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I
 
@@ -53,11 +51,10 @@ MeasurementState = namedview(
     "MeasurementState",
     ["ix", "iy", "i_alpha", "valid", "stage", "aligned_count", "reason", "renders", "theta_low", "theta_high"],
 )
-ArmCounters = namedview("ArmCounters", ["ik_failures", "joint_limit_failures", "moves"])
+ArmCounters = namedview("ArmCounters", ["ik_failures", "joint_limit_failures", "moves", "insertion_moves"])
 # ArmMotion's Cartesian waypoints: one per this much of the move's position [m], at most so many.
 WAYPOINT_SPACING = 0.005
 MAX_WAYPOINTS = 12
-ContactState = namedview("ContactState", ["period_max", "latest", "window", "run_max"])
 
 
 @dataclass(frozen=True)
@@ -237,16 +234,32 @@ class ArmMotion(LeafSystem):
     (:func:`partial_servo.cell.model.gravity_feedforward`): at rest (q = target) the PD needs no
     error to hold the arm. ``counters``: :data:`ArmCounters`.
 
+    ``force_guided`` (``task.insertion_control: force``): in the insertion stage the arm makes
+    only the first move, its dY dropped; the force rule moves the rod from there
+    (:class:`partial_servo.cell.compliance.ForceGuidedInsertion`, which passes ``desired_state``
+    through until then).
+
     The imperfect truth (``robot``, the scenario's robot block): the arm executes a non-zero move
     (after the push along the rod) as dP (1 + g) + n_j, with
     :class:`partial_servo.systems.LookAndMoveRobot`'s draws (g once per run, n_j per look j; seed
     ``seed``); it holds on a zero move, as that robot does.
     """
 
-    def __init__(self, kinematics, q0, period, offset, push_along_rod=True, robot=None, seed=0, motion_fraction=0.5):
+    def __init__(
+        self,
+        kinematics,
+        q0,
+        period,
+        offset,
+        push_along_rod=True,
+        robot=None,
+        seed=0,
+        motion_fraction=0.5,
+        force_guided=False,
+    ):
         super().__init__()
         self.kinematics = kinematics
-        self.push_along_rod = push_along_rod
+        self.push_along_rod, self.force_guided = push_along_rod, force_guided
         self.duration = motion_fraction * period
         self.period, self.offset, self.robot, self.seed = period, offset, robot, int(seed)
         self.move_gains = np.ones(5)
@@ -313,6 +326,11 @@ class ArmMotion(LeafSystem):
         counters = ArmCounters(context.get_discrete_state(1).CopyToVector())
         move = np.array(self._move.Eval(context))
         path = np.concatenate([[-1.0, 1.0], q_target, np.tile(q_target, MAX_WAYPOINTS)])
+        if self.force_guided and self._stage.Eval(context)[0] == INSERTION:
+            # The force rule runs the insertion (cell.compliance): of vision's insertion moves
+            # only the first is made, without its push (the estimate's last lateral correction).
+            move = np.zeros(5) if counters.insertion_moves else np.array([move[0], 0.0, move[2], move[3], move[4]])
+            counters.insertion_moves += 1
         if np.any(move != 0.0):
             if self.push_along_rod and self._stage.Eval(context)[0] == INSERTION:
                 move = push_along_rod(move, self.kinematics.task(q_target)[3:5])
@@ -376,76 +394,3 @@ class TableCommand(LeafSystem):
         discrete_state.get_mutable_vector(0).set_value(x)
         if step != 0.0:
             discrete_state.get_mutable_vector(1).set_value([np.sign(step)])
-
-
-def robot_contact_force(contact_results, robot_bodies, robot_geometries):
-    """The sum of the magnitudes of the contact forces [N] on the robot (the arm's bodies and
-    the rod), from a plant's ``ContactResults``: point pairs whose body A or B is in
-    ``robot_bodies`` (body indices), and hydroelastic surfaces one of whose geometries is in
-    ``robot_geometries`` (GeometryIds). A sum of magnitudes, not the net force: a rod pinched
-    on two sides of the bore counts both."""
-    total = 0.0
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        if info.bodyA_index() in robot_bodies or info.bodyB_index() in robot_bodies:
-            total += float(np.linalg.norm(info.contact_force()))
-    for i in range(contact_results.num_hydroelastic_contacts()):
-        info = contact_results.hydroelastic_contact_info(i)
-        surface = info.contact_surface()
-        if surface.id_M() in robot_geometries or surface.id_N() in robot_geometries:
-            total += float(np.linalg.norm(info.F_Ac_W().translational()))
-    return total
-
-
-class ContactMonitor(LeafSystem):
-    """The contact force on the robot, read every ``time_step`` (a multiple of the plant's),
-    kept per look-and-move period.
-
-    .. pydrake_system::
-
-        name: ContactMonitor
-        input_ports:
-        - contact_results
-        output_ports:
-        - contact_force
-
-    Update (every ``time_step``): f = :func:`robot_contact_force` of the plant's
-    contact results. ``contact_force`` = [the largest f of the current window, the latest f,
-    the largest f of the run] [N]. Window j holds the plant steps in (t_{j-1} + d, t_j + d]
-    (d = ``offset``, the pipeline's sampling instant): the motion that led to image j, so
-    row j of the logs holds it.
-    """
-
-    def __init__(self, robot_bodies, robot_geometries, time_step, period, offset):
-        super().__init__()
-        self.robot_bodies = frozenset(robot_bodies)
-        self.robot_geometries = frozenset(robot_geometries)
-        self.period, self.offset = period, offset
-        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        self.DeclareDiscreteState(len(ContactState._fields))
-        self.DeclareVectorOutputPort(
-            "contact_force",
-            3,
-            lambda context, output: output.set_value(context.get_discrete_state_vector().value()[[0, 1, 3]]),
-            {self.xd_ticket()},
-        )
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-
-    def _update(self, context, discrete_state):
-        # Runs at every plant step: kept lean (no namedview, no copies; the update's
-        # discrete_state arrives holding the current state, written in place).
-        results = self._results.Eval(context)
-        force = (
-            robot_contact_force(results, self.robot_bodies, self.robot_geometries)
-            if results.num_point_pair_contacts() or results.num_hydroelastic_contacts()
-            else 0.0
-        )
-        x = discrete_state.get_mutable_vector().get_mutable_value()  # ContactState, in place
-        window = math.ceil((context.get_time() - self.offset) / self.period)
-        if window != x[2]:
-            x[2], x[0] = window, 0.0
-        x[1] = force
-        if force > x[0]:
-            x[0] = force
-        if force > x[3]:
-            x[3] = force

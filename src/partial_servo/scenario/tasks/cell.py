@@ -42,6 +42,108 @@ class Alignment:
         )
 
 
+@dataclass
+class Compliance:
+    """The force-guided insertion (``task.insertion_control: force``, :mod:`partial_servo.cell.compliance`):
+    an approach along the rod's axis, then admittance on the commanded pose (axial force
+    regulation, lateral and tilt compliance about the rod's end), a spiral search while the rod
+    rests on the pipe's face, and a back-off above ``backoff_fraction`` of ``task.max_force_n``."""
+
+    period: float = key(
+        0.02, "The force loop's period (a multiple of task.plant.time_step).", unit="s", range="(0, 0.1]"
+    )
+    contact_force_n: float = key(
+        1.5, "A sensed force above this ends the approach: contact.", unit="N", range="(0, inf)"
+    )
+    target_force_n: float = key(
+        5.0, "The axial force the insertion presses with in the bore.", unit="N", range="(0, inf)"
+    )
+    search_force_n: float = key(
+        2.0, "The axial force it presses with on the pipe's face (the search).", unit="N", range="(0, inf)"
+    )
+    backoff_fraction: float = key(0.75, "Above this fraction of task.max_force_n the arm backs off.", range="(0, 1]")
+    approach_speed: float = key(
+        0.05, "The approach's speed along the rod, far from the pipe.", unit="m/s", range="(0, 0.2]"
+    )
+    slow_speed: float = key(0.015, "The approach's speed near the pipe.", unit="m/s", range="(0, 0.2]")
+    slow_margin: float = key(
+        0.005,
+        "The approach slows this far before the expected contact (the hover's height above the pipe).",
+        unit="m",
+        range="[0, inf)",
+    )
+    insert_speed: float = key(0.03, "The fastest descent in contact.", unit="m/s", range="(0, 0.2]")
+    axial_admittance: float = key(
+        0.005, "Descent speed per newton below the target force.", unit="m/(N s)", range="(0, inf)"
+    )
+    lateral_admittance: float = key(
+        0.002, "Lateral speed of the command per newton of sensed lateral force.", unit="m/(N s)", range="[0, inf)"
+    )
+    tilt_admittance: float = key(
+        0.5,
+        "Rotation speed of the command about the rod's end per newton metre of sensed moment there (in the bore).",
+        unit="rad/(N m s)",
+        range="[0, inf)",
+    )
+    max_tilt: float = key(0.02, "The tilt compliance's largest change of each slope (alpha, beta).", range="[0, 0.2]")
+    spiral_pitch: float = key(0.0004, "The search spiral's growth per turn.", unit="m", range="(0, 0.01]")
+    spiral_speed: float = key(0.008, "The search's speed along the spiral.", unit="m/s", range="(0, 0.1]")
+    search_radius: float = key(
+        0.003, "The spiral's largest radius: beyond it the search gives up.", unit="m", range="(0, 0.02]"
+    )
+    dwell: float = key(0.1, "Time in contact before the search starts.", unit="s", range="[0, inf)")
+    entry_drop: float = key(
+        0.001,
+        "The rod is in the bore once it has gone this much deeper than where it first touched.",
+        unit="m",
+        range="(0, inf)",
+    )
+    catch_drop: float = key(
+        0.00005,
+        "The spiral pauses while the rod is this much deeper than where it first touched (it caught the edge).",
+        unit="m",
+        range="(0, inf)",
+    )
+    backoff_distance: float = key(0.001, "How far each back-off retracts.", unit="m", range="(0, 0.02]")
+    max_backoffs: int = key(5, "Back-offs before the insertion gives up.", range="[0, 100]")
+
+    def validate(self):
+        for name in self.__dataclass_fields__:
+            finite(f"task.compliance.{name}", getattr(self, name))
+        positive = (
+            "period",
+            "contact_force_n",
+            "target_force_n",
+            "search_force_n",
+            "backoff_fraction",
+            "approach_speed",
+            "slow_speed",
+            "insert_speed",
+            "axial_admittance",
+            "spiral_pitch",
+            "spiral_speed",
+            "search_radius",
+            "entry_drop",
+            "catch_drop",
+            "backoff_distance",
+        )
+        for name in positive:
+            require(getattr(self, name) > 0.0, f"task.compliance.{name} must be positive; got {getattr(self, name)}")
+        for name in ("slow_margin", "lateral_admittance", "tilt_admittance", "dwell", "max_tilt"):
+            require(getattr(self, name) >= 0.0, f"task.compliance.{name} must be >= 0; got {getattr(self, name)}")
+        require(self.backoff_fraction <= 1.0, "task.compliance.backoff_fraction must lie in (0, 1]")
+        require(self.max_tilt <= 0.2, "task.compliance.max_tilt must lie in [0, 0.2]")
+        require(
+            isinstance(self.max_backoffs, int) and 0 <= self.max_backoffs <= 100,
+            f"task.compliance.max_backoffs must be an integer in [0, 100]; got {self.max_backoffs!r}",
+        )
+        require(self.period <= 0.1, "task.compliance.period must be at most 0.1 s")
+        require(
+            self.contact_force_n < min(self.target_force_n, self.search_force_n),
+            "task.compliance.contact_force_n must be below task.compliance.target_force_n and search_force_n",
+        )
+
+
 def cell_config_types():
     """(MultibodyPlantConfig, VisualizationConfig): Drake's types of the cell's ``task.plant``
     and ``task.visualization``, imported on first use and then set as those fields' types.
@@ -140,6 +242,20 @@ class InsertionCell(RodGeometry):
         range="(0, 0.1]",
     )
     push_along_rod: bool = key(True, "The insertion's vertical move follows the rod's own axis.")
+    insertion_control: str = key(
+        "vision",
+        "The insertion stage: `vision` (pushes along the rod, today's open-loop insertion) or `force` "
+        "(force-guided and compliant under task.max_force_n, task.compliance).",
+        choices=("vision", "force"),
+    )
+    max_force_n: float = key(
+        20.0,
+        "The force limit: the force-guided insertion backs off before the sensed wrist force reaches it; "
+        "the summary's `force_limit_exceeded` reports a run whose wrist force went above it.",
+        unit="N",
+        range="(0, inf)",
+    )
+    compliance: Compliance = key(factory=Compliance, doc="The force-guided insertion's parameters.")
     plant: "MultibodyPlantConfig" = key(  # noqa: F821 (see cell_config_types)
         factory=_cell_plant_default, doc="Drake's MultibodyPlantConfig of the cell's plant."
     )
@@ -165,6 +281,7 @@ class InsertionCell(RodGeometry):
             "jam_force_n",
             "insertion_push",
             "chamfer",
+            "max_force_n",
         ):
             finite(f"task.{name}", getattr(self, name))
         require(
@@ -201,7 +318,25 @@ class InsertionCell(RodGeometry):
         require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
         require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
         require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
+        require(
+            self.insertion_control in ("vision", "force"),
+            f"task.insertion_control must be vision or force; got {self.insertion_control!r}",
+        )
+        require(self.max_force_n > 0.0, "task.max_force_n must be positive [N]")
+        self.compliance.validate()
+        require(
+            max(self.compliance.target_force_n, self.compliance.search_force_n)
+            < self.compliance.backoff_fraction * self.max_force_n,
+            "task.compliance.target_force_n and search_force_n must be below "
+            "task.compliance.backoff_fraction * task.max_force_n",
+        )
         validate_plant_config(self.plant, "task.plant")
+        steps = self.compliance.period / self.plant.time_step
+        require(
+            abs(steps - round(steps)) < 1e-9 and round(steps) >= 1,
+            f"task.compliance.period ({self.compliance.period:g} s) must be a whole multiple of "
+            f"task.plant.time_step ({self.plant.time_step:g} s)",
+        )
         require(
             self.plant.contact_model != "hydroelastic",
             "task.plant.contact_model: the cell's arm links and platter have point-contact shapes only; "
