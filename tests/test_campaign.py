@@ -206,7 +206,7 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     with caplog.at_level(logging.WARNING):
         run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-3:] == ["error", "floor", "warnings"]
+    assert header[-5:] == ["error", "floor", "max_wrist_force_n", "force_limit_exceeded", "warnings"]
     warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
     assert warned == {
         (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
@@ -221,7 +221,14 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     assert "images were taken" not in capfd.readouterr().err
 
 
-@pytest.mark.parametrize("later", [("warnings", "floor"), ("floor",)], ids=["no-warnings-no-floor", "no-floor"])
+WRIST = ("max_wrist_force_n", "force_limit_exceeded")
+
+
+@pytest.mark.parametrize(
+    "later",
+    [("warnings", "floor", *WRIST), ("floor", *WRIST), WRIST, WRIST[1:]],
+    ids=["no-warnings-no-floor", "no-floor", "no-wrist-force", "no-force-limit"],
+)
 def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_path, later):
     import json
 
@@ -233,6 +240,8 @@ def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_pa
     (out / FINGERPRINT).write_text(json.dumps({"fingerprint": campaign.fingerprint}))
     old = [name for name in columns(campaign) if name not in later]
     assert old[-1] == ("error" if "warnings" in later else "warnings")
+    if len(later) == 1:  # only the newest missing: the one before it is there
+        assert old[-2] == "max_wrist_force_n"
     with open(out / TABLE, "w", newline="") as stream:
         writer = csv.DictWriter(stream, old, restval="")
         writer.writeheader()
@@ -240,7 +249,7 @@ def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_pa
     assert _prepare_folder(campaign, str(out)) == {(0, "lam03")}
     rows, header = read_table(str(out / TABLE))
     assert header == columns(campaign) and rows[0]["looks"] == "9"
-    assert rows[0]["warnings"] == "" and rows[0]["floor"] == ""
+    assert all(rows[0][name] == "" for name in later)
     # Columns in another order are another campaign's table.
     with open(out / TABLE, "w", newline="") as stream:
         csv.writer(stream).writerow([*old[:-1][::-1], old[-1]])

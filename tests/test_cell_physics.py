@@ -10,18 +10,11 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
-from partial_servo.cell.diagram import (
-    CONTACT_SAMPLE_STEPS,
-    JAM_LOOKS,
-    NOMINAL_ARM,
-    SETTLED,
-    inserted_rows,
-    insertion_geometry,
-    jammed_rows,
-    pipe_axis_W,
-)
+from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS, NOMINAL_ARM
+from partial_servo.cell.force_sensing import ContactMonitor
 from partial_servo.cell.model import build_cell, gravity_feedforward
-from partial_servo.cell.systems import ArmMotion, ContactMonitor
+from partial_servo.cell.outcome import JAM_LOOKS, SETTLED, inserted_rows, insertion_geometry, jammed_rows, pipe_axis_W
+from partial_servo.cell.systems import ArmMotion
 from partial_servo.cli import main
 from partial_servo.maths.frames import R_WT, camera_pose_in_task_frame
 from partial_servo.pipeline import build, run

@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from conftest import ROOT, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM, SETTLED, insertion_goal_W
+from partial_servo.cell.diagram import NOMINAL_ARM
 from partial_servo.cell.model import (
     ARM_URL,
     MODELS_PACKAGE,
@@ -23,6 +23,7 @@ from partial_servo.cell.model import (
     pipe_rotation_W,
     principal_point,
 )
+from partial_servo.cell.outcome import SETTLED, insertion_goal_W
 from partial_servo.cli import main
 from partial_servo.maths.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.pipeline import run

@@ -59,7 +59,8 @@ def columns(campaign):
 
 def earlier_headers(names):
     """The headers a results table may have: this version's ``names`` and those of the earlier
-    versions, without the newest of LATER_COLUMNS (none, ``floor``, then ``warnings`` too)."""
+    versions, without the newest of LATER_COLUMNS (none, the force limit, the wrist force,
+    ``floor``, then ``warnings`` too)."""
     return [
         [name for name in names if name not in LATER_COLUMNS[count:]] for count in range(len(LATER_COLUMNS), -1, -1)
     ]

@@ -37,10 +37,13 @@ OUTCOME_COLUMNS = [
     "wall_s",
     "error",
     "floor",
+    "max_wrist_force_n",
+    "force_limit_exceeded",
     "warnings",
 ]
-# The columns added since the first version, in the order they came: ``warnings``, then ``floor``.
-LATER_COLUMNS = ("warnings", "floor")
+# The columns added since the first version, in the order they came: ``warnings``, ``floor``,
+# then the robot cell's wrist force and force limit (issue 21).
+LATER_COLUMNS = ("warnings", "floor", "max_wrist_force_n", "force_limit_exceeded")
 # status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
 # crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
 STATUSES = ("ok", "refused", "crash", "nan")
@@ -165,6 +168,8 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
                 jammed=_finite_or_blank(summary.get("jammed")),
                 max_contact_force_n=_finite_or_blank(summary.get("max_contact_force_n")),
                 max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
+                max_wrist_force_n=_finite_or_blank(summary.get("max_wrist_force_n")),
+                force_limit_exceeded=_finite_or_blank(summary.get("force_limit_exceeded")),
             )
             row["floor"] = trial_floor(scenario)
             numbers = [v for k, v in row.items() if isinstance(v, float)]

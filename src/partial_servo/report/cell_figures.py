@@ -176,6 +176,61 @@ def plot_image_errors(record):
     return fig
 
 
+def plot_wrist_force(record):
+    """The wrist's force-torque sensor over the run (every plant step; ``built.extras
+    ["wrist_trace"]``, :func:`partial_servo.cell.outcome.force_trace`): the sensed contact
+    force |F| and the simulation's contact force on the robot (a sum of magnitudes) [N], the
+    force limit and the back-off level; the force rule's phases shaded; below, the moment about
+    the rod's end |M| [N m]. The camera's images are the grey ticks."""
+    from partial_servo.cell.compliance import PHASES
+
+    task = record.scenario.task
+    trace = record.built.extras["wrist_trace"]
+    t, sensed = trace["t"], np.linalg.norm(trace["force"], axis=1)
+    fig, (top, bottom) = subplots(2, 1, figsize=(7.5, 5.2), sharex=True, gridspec_kw={"height_ratios": (2.2, 1.0)})
+    top.plot(t, trace["contact"], color="0.6", linewidth=1.0, label="contact force on the robot (simulation)")
+    top.plot(t, sensed, color="C3", linewidth=1.4, label="|F| sensed at the wrist")
+    top.axhline(task.max_force_n, color="k", linestyle="--", linewidth=1.0, label=f"limit {task.max_force_n:g} N")
+    if task.insertion_control == "force":
+        backoff = task.compliance.backoff_fraction * task.max_force_n
+        top.axhline(backoff, color="k", linestyle=":", linewidth=1.0, label=f"back-off {backoff:g} N")
+        colours = {1: "tab:blue", 2: "tab:orange", 3: "tab:red", 4: "tab:gray"}
+        phase = trace["phase"].astype(int)
+        for value, colour in colours.items():
+            inside = phase == value
+            if inside.any():
+                top.fill_between(
+                    t,
+                    0,
+                    1,
+                    where=inside,
+                    color=colour,
+                    alpha=0.12,
+                    transform=top.get_xaxis_transform(),
+                    label=f"phase: {PHASES[value]}",
+                )
+    top.set_ylim(0.0, max(1.15 * task.max_force_n, 1.1 * float(np.max(sensed, initial=0.0))))
+    top.set_ylabel("force [N]")
+    top.legend(fontsize=7, loc="upper left")
+    summary = record.summary
+    top.set_title(
+        f"wrist force-torque sensor ({task.insertion_control} insertion): max |F| "
+        f"{summary.get('max_wrist_force_n', 0.0):.1f} N, "
+        f"{'inserted' if summary.get('inserted') else 'not inserted'}"
+        + (", over the limit" if summary.get("force_limit_exceeded") else ""),
+        fontsize=9,
+    )
+    bottom.plot(t, np.linalg.norm(trace["moment"], axis=1), color="C0", linewidth=1.2)
+    bottom.set_ylabel("|M| at the rod's end [N m]")
+    bottom.set_xlabel("time [s]")
+    period = record.scenario.camera.period
+    for axis in (top, bottom):
+        for j in record.step:
+            axis.axvline(j * period, color="0.85", linewidth=0.5, zorder=0)
+    fig.tight_layout()
+    return fig
+
+
 def cell_figures(record):
     """The cell's figures {file stem: Figure}; the stems are public file names. Renders
     :data:`FIGURE_RENDERS` extra images (the first and last step)."""
@@ -184,4 +239,5 @@ def cell_figures(record):
         "fig9_images": plot_views(views, record.scenario),
         "fig10_trajectory": plot_trajectory(record),
         "fig11_image_errors": plot_image_errors(record),
+        "wrist_force": plot_wrist_force(record),
     }

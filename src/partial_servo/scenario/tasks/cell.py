@@ -137,7 +137,21 @@ class Compliance:
             isinstance(self.max_backoffs, int) and 0 <= self.max_backoffs <= 100,
             f"task.compliance.max_backoffs must be an integer in [0, 100]; got {self.max_backoffs!r}",
         )
-        require(self.period <= 0.1, "task.compliance.period must be at most 0.1 s")
+        highest = {
+            "period": 0.1,
+            "approach_speed": 0.2,
+            "slow_speed": 0.2,
+            "insert_speed": 0.2,
+            "spiral_pitch": 0.01,
+            "spiral_speed": 0.1,
+            "search_radius": 0.02,
+            "backoff_distance": 0.02,
+        }
+        for name, bound in highest.items():
+            require(
+                getattr(self, name) <= bound,
+                f"task.compliance.{name} must be at most {bound:g}; got {getattr(self, name)}",
+            )
         require(
             self.contact_force_n < min(self.target_force_n, self.search_force_n),
             "task.compliance.contact_force_n must be below task.compliance.target_force_n and search_force_n",
@@ -230,7 +244,7 @@ class InsertionCell(RodGeometry):
     jam_force_n: float = key(
         2.0,
         "A rod that stops advancing in the insertion stage with a contact force above this is jammed "
-        "(the run stops; `cell.diagram.jammed_rows`).",
+        "(the run stops; `cell.outcome.jammed_rows`).",
         unit="N",
         range="(0, inf)",
     )
@@ -333,7 +347,7 @@ class InsertionCell(RodGeometry):
         validate_plant_config(self.plant, "task.plant")
         steps = self.compliance.period / self.plant.time_step
         require(
-            abs(steps - round(steps)) < 1e-9 and round(steps) >= 1,
+            self.insertion_control != "force" or (abs(steps - round(steps)) < 1e-9 and round(steps) >= 1),
             f"task.compliance.period ({self.compliance.period:g} s) must be a whole multiple of "
             f"task.plant.time_step ({self.plant.time_step:g} s)",
         )

@@ -1,0 +1,213 @@
+"""Issue 21: the wrist's force-torque sensor and the force-guided insertion at 0.25 mm clearance.
+
+The rule (cell.compliance.compliance_step) on constructed inputs; the sensor's algebra on a
+known wrench; the sensor in the plant against the simulation's own contact force; the tight
+cell inserting from a start whose rod lands on the pipe's face (no chamfer) under the force
+limit; the vision push at the same start; the scenario's refusals."""
+
+import numpy as np
+import pytest
+
+from conftest import scenario_path
+from partial_servo.cell.compliance import (
+    APPROACH,
+    BACKOFF,
+    CONTACT,
+    GAVE_UP,
+    IDLE,
+    across_axis,
+    commanded_offset,
+    compliance_step,
+    initial_state,
+    slope_rates,
+    spiral_radius,
+    started_state,
+)
+from partial_servo.cell.force_sensing import GRAVITY_W, contact_wrench
+from partial_servo.pipeline import run
+from partial_servo.scenario import ScenarioError, load_scenario
+
+TIGHT = scenario_path("rod_insertion_tight.yaml")
+PARAMS = load_scenario(TIGHT).task.compliance
+AXIS = np.array([0.0, 1.0, 0.0])
+E1, E2 = across_axis(AXIS)
+GEOMETRY = (AXIS, E1, E2, 0.03, 0.02)  # expected contact 30 mm, depth 20 mm
+DT = 0.02
+NO_FORCE = np.zeros(3)
+
+
+def step(x, force=NO_FORCE, moment=NO_FORCE, progress=0.0, max_force=20.0):
+    return compliance_step(x, force, moment, progress, GEOMETRY, PARAMS, max_force, DT)
+
+
+def touching():
+    """A state just after the first contact, 30 mm down."""
+    x = started_state()
+    x.travel = 0.03
+    x = step(x, force=3.0 * AXIS, progress=0.03)
+    assert x.phase == CONTACT
+    return x
+
+
+def test_the_sensor_algebra_removes_the_weight_and_moves_the_moment_to_the_rods_end():
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    R_WR = q * np.sign(np.linalg.det(q))
+    mass, com_R, tip_R = 0.02, np.array([0.08, 0.0, 0.0]), np.array([0.13, 0.0, 0.0])
+    # A contact force F_W at the point p_R on the rod, in equilibrium with the weld's reaction.
+    F_W, p_R = np.array([1.0, -2.0, 4.0]), np.array([0.12, 0.004, -0.002])
+    weight_R = R_WR.T @ (mass * GRAVITY_W)
+    F_R = R_WR.T @ F_W
+    force = -(F_R + weight_R)  # the flange's force on the rod, about R's origin, in R
+    moment = -(np.cross(p_R, F_R) + np.cross(com_R, weight_R))
+    wrench = contact_wrench(np.concatenate([moment, force]), R_WR, mass, com_R, tip_R)
+    np.testing.assert_allclose(wrench[3:], F_W, atol=1e-12)
+    np.testing.assert_allclose(wrench[:3], R_WR @ np.cross(p_R - tip_R, F_R), atol=1e-12)
+    # At rest and untouched the reading is the weight only: no contact.
+    rest = np.concatenate([-np.cross(com_R, weight_R), -weight_R])
+    np.testing.assert_allclose(contact_wrench(rest, R_WR, mass, com_R, tip_R), np.zeros(6), atol=1e-12)
+
+
+def test_the_approach_slows_near_the_pipe_and_stops_at_contact():
+    x = started_state()
+    x = step(x)
+    assert x.phase == APPROACH and x.travel == pytest.approx(PARAMS.approach_speed * DT)
+    x.travel = 0.03 - PARAMS.slow_margin
+    before = x.travel
+    x = step(x)
+    assert x.travel - before == pytest.approx(PARAMS.slow_speed * DT)
+    x = step(x, force=np.array([0.0, 0.5 * PARAMS.contact_force_n, 0.0]))
+    assert x.phase == APPROACH  # below the contact force: no contact
+    x = step(x, force=np.array([0.0, 1.2 * PARAMS.contact_force_n, 0.0]), progress=0.029)
+    assert x.phase == CONTACT and x.contact_progress == 0.029 and x.contact_travel == x.travel
+
+
+def test_an_approach_that_never_touches_gives_up_well_past_the_expected_face():
+    x = started_state()
+    x.travel = 1.5 * 0.03 + 0.02 + 0.01 - 0.001
+    x = step(x)
+    assert x.phase == APPROACH
+    x.travel += 0.002
+    assert step(x).phase == GAVE_UP
+
+
+def test_in_contact_the_axial_force_is_regulated_and_the_command_yields_laterally():
+    x = touching()
+    light = step(x, force=0.5 * PARAMS.search_force_n * AXIS, progress=0.03)
+    hard = step(x, force=2.0 * PARAMS.search_force_n * AXIS, progress=0.03)
+    assert light.travel > x.travel > hard.travel  # presses on when light, eases off when hard
+    pushed = step(x, force=PARAMS.search_force_n * AXIS + 2.0 * E1, progress=0.03)
+    assert pushed.l1 == pytest.approx(x.l1 + PARAMS.lateral_admittance * 2.0 * DT)  # towards the push
+
+
+def test_the_spiral_searches_after_the_dwell_and_waits_when_the_rod_catches_the_edge():
+    x = touching()
+    for _ in range(int(np.ceil(PARAMS.dwell / DT)) - 1):
+        x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
+    assert x.phi == 0.0
+    x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
+    x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
+    assert x.phi > 0.0
+    caught = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03 + 2.0 * PARAMS.catch_drop)
+    assert caught.phi == x.phi and not caught.in_bore
+    offset = commanded_offset(x, AXIS, E1, E2, PARAMS.spiral_pitch)
+    rho = spiral_radius(x.phi, PARAMS.spiral_pitch)
+    assert np.hypot(offset[0], offset[2]) == pytest.approx(rho, abs=1e-12)  # l1 = l2 = 0 here
+    x.phi = 2.0 * np.pi * PARAMS.search_radius / PARAMS.spiral_pitch
+    assert step(x, force=PARAMS.search_force_n * AXIS, progress=0.03).phase == GAVE_UP
+
+
+def test_in_the_bore_the_command_turns_towards_the_mouths_push_about_the_rods_end_within_max_tilt():
+    x = touching()
+    x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03 + PARAMS.entry_drop)
+    assert x.in_bore
+    # The mouth pushes the rod's side 10 mm above its end in +x: M = (0.01 a) x F.
+    moment = np.cross(0.01 * AXIS, np.array([3.0, 0.0, 0.0]))
+    turned = step(x, force=np.array([3.0, PARAMS.target_force_n, 0.0]), moment=moment, progress=0.04)
+    assert turned.d_alpha > 0.0 and turned.d_beta == pytest.approx(0.0)
+    np.testing.assert_allclose(slope_rates(np.array([0.0, 0.0, -1.0]), AXIS), (1.0, 0.0))
+    for _ in range(10000):
+        turned = step(turned, moment=100.0 * moment, progress=0.04)
+    assert turned.d_alpha == pytest.approx(PARAMS.max_tilt)
+    # The command's offset keeps the rod's end where it was (the turn is about it).
+    offset = commanded_offset(turned, AXIS, E1, E2, PARAMS.spiral_pitch)
+    assert offset[3] == pytest.approx(PARAMS.max_tilt) and offset[1] == pytest.approx(-turned.travel)
+
+
+def test_above_the_back_off_level_the_arm_retracts_and_gives_up_after_max_backoffs():
+    x = touching()
+    level = PARAMS.backoff_fraction * 20.0
+    backing = step(x, force=1.01 * level * AXIS, progress=0.03)
+    assert backing.phase == BACKOFF and backing.backoffs == 1
+    assert backing.backoff_to == pytest.approx(x.travel - PARAMS.backoff_distance)
+    while backing.phase == BACKOFF:
+        before = backing.travel
+        backing = step(backing, progress=0.03)
+        assert backing.travel < before
+    assert backing.phase == CONTACT and backing.travel == pytest.approx(x.travel - PARAMS.backoff_distance)
+    backing.backoffs = PARAMS.max_backoffs
+    assert step(backing, force=1.01 * level * AXIS, progress=0.03).phase == GAVE_UP
+
+
+def test_an_idle_rule_does_nothing():
+    x = step(initial_state(), force=100.0 * AXIS)
+    assert x.phase == IDLE and x.travel == 0.0 and not commanded_offset(x, AXIS, E1, E2, 1e-3).any()
+
+
+@pytest.fixture(scope="module")
+def rim_start():
+    """A draw of diagrams/campaigns/insertion_tight.yaml (trial 7) whose rod lands 0.8 mm off the
+    axis, on the face of the chamfer-free pipe, with both insertions."""
+    sets = [
+        "task.chamfer=0",
+        "task.p0=[0.0569,0.1048,-0.0346,0.0432,0.0464]",
+        "camera.theta0=2.3533",
+        "calibration.r_error=-0.0481",
+        "calibration.f_error=-0.0712",
+        "calibration.base_to_table_error=-0.0114",
+    ]
+    return sets
+
+
+def test_the_force_guided_insertion_searches_the_face_and_inserts_under_the_limit(rim_start):
+    record = run(load_scenario(TIGHT, rim_start))
+    summary = record.summary
+    assert summary["inserted"] and not summary["jammed"] and not summary["force_limit_exceeded"]
+    assert summary["max_wrist_force_n"] < PARAMS.backoff_fraction * 20.0
+    assert record.step.size <= 20  # looks to the full depth
+    trace = record.built.extras["wrist_trace"]
+    assert CONTACT in trace["phase"]  # it touched, and searched
+    # The sensor reads the simulation's contact force while the rod rests on the face (one
+    # contact region, no squeeze): the two agree.
+    sensed = np.linalg.norm(trace["force"], axis=1)
+    resting = (trace["phase"] == CONTACT) & (trace["contact"] > 1.0)
+    assert resting.sum() > 10
+    np.testing.assert_allclose(np.median(sensed[resting] / trace["contact"][resting]), 1.0, atol=0.05)
+    for column in ("wrist_force_n", "wrist_torque_nm", "compliance_phase"):
+        assert record.extra[column].shape == (record.step.size,)
+    assert np.max(record.extra["wrist_force_n"]) == pytest.approx(summary["max_wrist_force_n"])
+
+
+def test_the_vision_push_at_the_same_start_stays_selectable_and_jams_on_the_face(rim_start):
+    record = run(load_scenario(TIGHT, [*rim_start, "task.insertion_control=vision"]))
+    summary = record.summary
+    assert not summary["inserted"] and summary["jammed"]
+    assert summary["insertion_control"] == "vision" and "compliance_phase" not in record.extra
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("task.insertion_control=push", "insertion_control"),
+        ("task.max_force_n=0", "max_force_n"),
+        ("task.compliance.period=0.03", "whole multiple"),
+        ("task.compliance.target_force_n=16", "backoff_fraction"),
+        ("task.compliance.contact_force_n=3", "contact_force_n"),
+        ("task.compliance.max_tilt=0.5", "max_tilt"),
+        ("task.compliance.max_backoffs=-1", "max_backoffs"),
+        ("task.compliance.spiral_pitch=nan", "spiral_pitch"),
+    ],
+)
+def test_bad_force_settings_are_refused(override, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(TIGHT, [override])
