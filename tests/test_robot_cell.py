@@ -197,9 +197,21 @@ def test_the_default_insertion_succeeds(insertion):
     # The plant settles between images: every joint within SETTLED of its command at every image.
     assert s["max_settling_error_rad"] < SETTLED and s["unsettled_images"] == 0
     # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep;
-    # the plant's 20 ms step; with 2 ms: the same 58 steps and switch at 49, angle 0.1227 deg,
-    # offset 0.3227 mm, depth 24.3675 mm, docs/ROBOT_CELL.md).
-    assert record.steps == 58 and record.step.size == 59 and s["insertion_step"] == 49
+    # the plant's 20 ms step; the colour image measured, without noise). The label image's is
+    # test_the_label_image_baseline_is_unchanged's.
+    assert record.steps == 46 and record.step.size == 47 and s["insertion_step"] == 37
+    assert s["final_angle_error_deg"] == pytest.approx(0.0141, abs=1e-3)
+    assert s["max_axis_offset_mm"] == pytest.approx(0.2005, abs=1e-3)
+    assert s["insertion_depth_mm"] == pytest.approx(24.5830, abs=1e-3)
+
+
+def test_the_label_image_baseline_is_unchanged():
+    # camera.cell_image: label, the measurement before the colour image's (the plant's 20 ms
+    # step; with 2 ms: the same 58 steps and switch at 49, angle 0.1227 deg, offset 0.3227 mm,
+    # depth 24.3675 mm, docs/ROBOT_CELL.md).
+    record = run(variant(SCENARIO, {"camera.cell_image": "label"}), progress=False)
+    s = record.summary
+    assert s["inserted"] and record.steps == 58 and s["insertion_step"] == 49
     assert s["final_angle_error_deg"] == pytest.approx(0.0366, abs=1e-3)
     assert s["max_axis_offset_mm"] == pytest.approx(0.4429, abs=1e-3)
     assert s["insertion_depth_mm"] == pytest.approx(24.3391, abs=1e-3)

@@ -113,14 +113,16 @@ def crossing_points(mask, spacing=20, first_line=10, min_run=MIN_RUN):
     return np.array(points).reshape(-1, 2), np.array(lengths)
 
 
-def fit_segment(mask, spacing=20, first_line=10, min_points=2):
+def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
     """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings.
 
     Crossing points whose run is shorter than 0.85 of the median (lines through an end cap) are
     dropped; then two least-squares passes (outliers beyond OUTLIER px dropped); the segment's extent is that
     of the mask's pixels within R + 2 px of the fitted line, so stray pixels elsewhere do not
-    move the endpoints."""
-    points, lengths = crossing_points(mask, spacing, first_line)
+    move the endpoints. ``crossings``: (points (n, 2) as (v, u), run lengths (n,)) [px] found
+    otherwise (the colour image's sub-pixel ones, :mod:`partial_servo.cell.colour_image`), or
+    None: :func:`crossing_points` of the mask."""
+    points, lengths = crossing_points(mask, spacing, first_line) if crossings is None else crossings
     if points.shape[0] < min_points:
         return None
     # A line through an end cap cuts a short run whose centre is off the axis: drop it.
@@ -158,10 +160,21 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
         :class:`CrossingMeasurement`; not valid (E = 0) when a rod has fewer than two crossing
         points, touches the image border at the end that is used, or is hidden.
     """
-    height, width = labels.shape
-    zero = np.zeros(3)
     rod = fit_segment(labels == rod_label, spacing, first_line)
     pipe = fit_segment(labels == pipe_label, spacing, first_line)
+    return measure_segments(rod, pipe, labels.shape, stage, center, focal, goal_offset, border)
+
+
+def measure_segments(rod, pipe, shape, stage, center, focal, goal_offset=80.0, border=2):
+    """The image error of the stage from the two rods' :class:`Segment` (or None where a rod has
+    fewer than two crossing points) in an image of ``shape`` (H, W) [px]: :func:`measure`'s
+    rule, whatever image the segments were found in.
+
+    Returns:
+        :class:`CrossingMeasurement`, as :func:`measure`.
+    """
+    height, width = shape[:2]
+    zero = np.zeros(3)
     if rod is None:
         return CrossingMeasurement(zero, False, "rod: fewer than two crossing points", rod, pipe)
     if pipe is None:

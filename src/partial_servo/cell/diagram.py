@@ -4,7 +4,7 @@ Wiring::
 
     MultibodyPlant + SceneGraph (arm6, turntable, pipe; contact, Meshcat)
     plant.state --> the camera's copy of the cell + its SceneGraph --> RgbdSensor (on the turntable)
-    RgbdSensor.label_image --> CrossingPointMeasurement (camera rate)
+    RgbdSensor.color_image (or label_image: camera.cell_image) --> CrossingPointMeasurement (camera rate)
     measurement E, valid --> JacobianController (believed r, f), CameraPolicy (time sharing)
     TableCommand.theta -----> JacobianController, CameraPolicy, CrossingPointMeasurement
     JacobianController.move -> ArmMotion (task-space IK), CameraPolicy
@@ -168,6 +168,7 @@ def build_cell_diagram(scenario, meshcat=None):
                 period=period,
                 switch=not fewest,
                 camera=camera,
+                cell_image=camera.cell_image,
             )
         ),
         "arm_motion": ArmMotion(believed, q0, period, offset, task.push_along_rod, scenario.robot, camera.seed),
@@ -185,6 +186,7 @@ def build_cell_diagram(scenario, meshcat=None):
         builder.AddNamedSystem(name, system)
     measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
+    builder.Connect(cell.sensor.color_image_output_port(), measurement.GetInputPort("colour_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
     extra_ports = connect_loop(
         builder,

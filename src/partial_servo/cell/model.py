@@ -80,6 +80,10 @@ TABLE_GAINS = PdControllerGains(p=400.0, d=15.0)
 CONTACT_STIFFNESS = 1.0e5
 CONTACT_DISSIPATION = 10.0
 FRICTION = CoulombFriction(0.3, 0.3)
+# The two rods' diffuse colours (RGB in [0, 1]): the rod's is models/arm6.urdf's ``rod_red``;
+# the colour-image measurement finds them by these (partial_servo.cell.colour_image).
+ROD_COLOUR = (0.85, 0.10, 0.10)
+PIPE_COLOUR = (0.15, 0.45, 0.85)
 
 
 @dataclass(frozen=True)
@@ -262,7 +266,7 @@ def _add_pipe(plant, params, collision=True):
     pipe = plant.AddRigidBody("pipe", instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.02, 0.02, 0.1)))
     X_WPipe = RigidTransform(pipe_rotation_W(params.alpha_d, params.beta_d), np.asarray(params.p_WT, float))
     plant.WeldFrames(plant.world_frame(), pipe.body_frame(), X_WPipe)
-    color = np.array([0.15, 0.45, 0.85, 1.0])
+    color = np.array([*PIPE_COLOUR, 1.0])
     proximity = ProximityProperties()
     AddContactMaterial(
         dissipation=CONTACT_DISSIPATION, point_stiffness=CONTACT_STIFFNESS, friction=FRICTION, properties=proximity

@@ -23,8 +23,9 @@ from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.sensors import ImageLabel16I
+from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
 
+from partial_servo.cell.colour_image import measure_colour, noisy_image
 from partial_servo.cell.crossing_points import (
     ALIGNMENT,
     INSERTION,
@@ -34,7 +35,7 @@ from partial_servo.cell.crossing_points import (
     next_stage,
     push_along_rod,
 )
-from partial_servo.cell.model import gravity_feedforward
+from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, gravity_feedforward
 from partial_servo.maths import imperfect_truth
 
 _logger = logging.getLogger(__name__)
@@ -73,8 +74,13 @@ class CrossingPointParameters:
         switch: make the stage switch here (the paper's loop); False keeps the alignment
             stage's measurement (the fewest-looks controller runs the stages itself).
         camera: the scenario's camera block, for the imperfect truth's images (its ``seed``,
-            ``outlier_probability``, ``outlier_px``, ``dropout_probability``), or None (every
-            image measured as it is).
+            ``outlier_probability``, ``outlier_px``, ``dropout_probability``) and the colour
+            image's noise (``image_noise``), or None (every image measured as it is).
+        cell_image: the image measured: ``label`` (the render's label image, a perfect
+            segmentation) or ``colour`` (the colour image, with ``camera.image_noise``;
+            :mod:`partial_servo.cell.colour_image`).
+        rod_colour, pipe_colour: the two rods' diffuse colours (RGB in [0, 1]; the models'), for
+            ``colour``.
     """
 
     rod_label: int
@@ -87,16 +93,20 @@ class CrossingPointParameters:
     period: float
     switch: bool = True
     camera: object = None
+    cell_image: str = "label"
+    rod_colour: tuple = ROD_COLOUR
+    pipe_colour: tuple = PIPE_COLOUR
 
 
 class CrossingPointMeasurement(LeafSystem):
-    """Image error from the rendered label image, two stages (paper sec. 5).
+    """Image error from the rendered label or colour image, two stages (paper sec. 5).
 
     .. pydrake_system::
 
         name: CrossingPointMeasurement
         input_ports:
         - label_image
+        - colour_image
         - theta
         output_ports:
         - image_error
@@ -108,8 +118,11 @@ class CrossingPointMeasurement(LeafSystem):
     ``sweep``: 1 while the alignment stage has a run of aligned images (the final check is in
     progress), for :class:`TableCommand`.
 
-    Update (every period at offset 0): render, extract
-    crossing points, segments, endpoints (:func:`partial_servo.cell.crossing_points.measure`),
+    Update (every period at offset 0): render the image ``params.cell_image`` names (only that
+    port is evaluated; the other may stay unconnected), extract crossing points, segments,
+    endpoints (:func:`partial_servo.cell.crossing_points.measure` of the label image, or
+    :func:`partial_servo.cell.colour_image.measure_colour` of the colour image with
+    :func:`measured_image`'s noise),
     and switch from alignment to insertion when aligned
     (:func:`partial_servo.cell.crossing_points.next_stage`). State: :data:`MeasurementState`.
 
@@ -124,6 +137,7 @@ class CrossingPointMeasurement(LeafSystem):
         super().__init__()
         self.params = params
         self._label_image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+        self._colour_image = self.DeclareAbstractInputPort("colour_image", AbstractValue.Make(ImageRgba8U()))
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self.DeclareDiscreteState(len(MeasurementState._fields))
         for name, entries in (
@@ -155,24 +169,42 @@ class CrossingPointMeasurement(LeafSystem):
         )
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
 
-    def measure_image(self, labels, stage):
-        """The crossing-point measurement of a label image (H, W) in the given stage."""
+    def measured_image(self, colour, labels, j):
+        """What image j's measurement reads: the label image (H, W) as it is, or the colour image
+        (H, W, 3) uint8 with ``camera.image_noise`` (:func:`partial_servo.cell.colour_image.noisy_image`)."""
+        if self.params.cell_image == "label":
+            return labels
+        camera = self.params.camera
+        return noisy_image(
+            colour, 0.0 if camera is None else camera.image_noise, 0 if camera is None else camera.seed, j
+        )
+
+    def measure_image(self, image, stage):
+        """The crossing-point measurement in the given stage of :meth:`measured_image`'s image."""
         p = self.params
+        if p.cell_image == "colour":
+            return measure_colour(
+                image, p.rod_colour, p.pipe_colour, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
+            )
         return measure(
-            labels, p.rod_label, p.pipe_label, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
+            image, p.rod_label, p.pipe_label, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
         )
 
     def _update(self, context, discrete_state):
         x = MeasurementState(context.get_discrete_state_vector().CopyToVector())
-        labels = self._label_image.Eval(context).data[:, :, 0]  # renders
+        image = int(x.renders)
+        if self.params.cell_image == "colour":  # renders the one image measured
+            labels, colour = None, self._colour_image.Eval(context).data
+        else:
+            labels, colour = self._label_image.Eval(context).data[:, :, 0], None
+        measured = self.measured_image(colour, labels, image)
         theta = self._theta.Eval(context)[0]
         run = AlignmentRun(int(x.stage), int(x.aligned_count), x.theta_low, x.theta_high)
-        image = int(x.renders)
-        result = corrupted(self.measure_image(labels, run.stage), self.params.camera, image)
+        result = corrupted(self.measure_image(measured, run.stage), self.params.camera, image)
         after = next_stage(run, result.E, result.valid, theta, self.params.alignment) if self.params.switch else run
         if after.stage != run.stage:
             _logger.info("t = %.2f s: aligned, insertion starts", context.get_time())
-            result = corrupted(self.measure_image(labels, after.stage), self.params.camera, image)
+            result = corrupted(self.measure_image(measured, after.stage), self.params.camera, image)
         if not result.valid:
             _logger.debug("t = %.2f s: image not measurable: %s", context.get_time(), result.reason)
         x.ix, x.iy, x.i_alpha = result.E

@@ -17,7 +17,8 @@ Every draw comes from ``numpy.random.default_rng([seed, stream, ...])`` with the
 stream number (:data:`STREAMS`) and, for the per-look draws, the camera's index and j: the same
 seed gives the same run, step j's draw depends only on (seed, knob, camera, j) (not on the
 other knobs, nor on how many steps ran before), and a knob at 0 draws nothing. The pixel
-noise (``camera.pixel_noise``, :func:`pixel_noise`) is drawn the same way. The Drake
+noise (``camera.pixel_noise``, :func:`pixel_noise`) and the robot cell's grey-level noise on its
+rendered colour images (``camera.image_noise``, :func:`image_noise`) are drawn the same way. The Drake
 systems (:mod:`partial_servo.systems.look_and_move_robot`,
 :mod:`partial_servo.systems.turntable_camera`, :mod:`partial_servo.systems.image_corruption`)
 and the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) call these same functions, so the
@@ -40,6 +41,7 @@ STREAMS = {
     "camera.outlier_probability": 4,
     "camera.dropout_probability": 5,
     "camera.pixel_noise": 6,
+    "camera.image_noise": 7,
 }
 
 
@@ -78,6 +80,16 @@ def pixel_noise(std, seed, j, size, camera=0):
     if std == 0.0:
         return np.zeros(size)
     return std * _generator(seed, "camera.pixel_noise", camera, j).standard_normal(size)
+
+
+def image_noise(std, seed, j, shape, camera=0):
+    """``shape`` float32 array: the Gaussian noise of rendered image j of camera ``camera``
+    [grey levels], std ``std`` (``camera.image_noise``), to be added to each colour channel;
+    zeros for ``std`` 0. Image j's noise depends only on (seed, j, camera)."""
+    if std == 0.0:
+        return np.zeros(shape, dtype=np.float32)
+    draw = _generator(seed, "camera.image_noise", camera, j).standard_normal(shape, dtype=np.float32)
+    return np.float32(std) * draw
 
 
 def image_outlier(probability, px, seed, j, noise_size, point_size, camera=0):

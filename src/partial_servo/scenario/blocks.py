@@ -26,6 +26,9 @@ from partial_servo.scenario import registry
 from partial_servo.scenario.checks import finite, finite_list, require
 from partial_servo.scenario.keys import key
 
+# The images the robot cell can measure (``camera.cell_image``).
+CELL_IMAGES = ("colour", "label")
+
 
 @dataclass
 class Camera:
@@ -48,6 +51,21 @@ class Camera:
     )
     pixel_noise: float = key(
         0.0, "The standard deviation of the Gaussian image noise (seed: `camera.seed`).", unit="px", range="[0, inf)"
+    )
+    image_noise: float = key(
+        0.0,
+        "The robot cell only: the standard deviation of the Gaussian noise added to each colour channel "
+        "of every rendered colour image before it is measured (rounded, clipped to [0, 255]; image j's "
+        "noise depends only on `camera.seed` and j). It needs `camera.cell_image: colour`.",
+        unit="grey levels",
+        range="[0, 255]",
+    )
+    cell_image: str = key(
+        "colour",
+        "The robot cell only: the rendered image it measures, `colour` (the rods found by their colour, "
+        "edges to sub-pixel, with `camera.image_noise`) or `label` (the renderer's label image, a perfect "
+        "segmentation).",
+        choices=CELL_IMAGES,
     )
     seed: int = key(
         0,
@@ -101,6 +119,7 @@ class Camera:
             "r",
             "f",
             "pixel_noise",
+            "image_noise",
             "period",
             "step_error",
             "outlier_probability",
@@ -116,6 +135,19 @@ class Camera:
             f"camera.measurement must be one of {', '.join(MEASUREMENT_MODELS)}; got {self.measurement!r}",
         )
         require(self.pixel_noise >= 0.0, f"camera.pixel_noise must be >= 0; got {self.pixel_noise}")
+        require(
+            0.0 <= self.image_noise <= 255.0,
+            f"camera.image_noise must lie in [0, 255] grey levels; got {self.image_noise}",
+        )
+        require(
+            self.cell_image in CELL_IMAGES,
+            f"camera.cell_image must be one of {', '.join(CELL_IMAGES)}; got {self.cell_image!r}",
+        )
+        require(
+            self.image_noise == 0.0 or self.cell_image == "colour",
+            "camera.image_noise is added to the colour image: it needs camera.cell_image: colour "
+            f"(got {self.cell_image!r})",
+        )
         require(self.seed is not None and 0 <= self.seed < 2**32, f"camera.seed must lie in [0, 2^32); got {self.seed}")
         finite_list("camera.axis_offset", self.axis_offset, 2)
         require(self.period > 0.0, f"camera.period must be positive; got {self.period}")

@@ -179,6 +179,8 @@ register_task(
             "camera.outlier_probability": _EXACT,
             "camera.outlier_px": _EXACT,
             "camera.dropout_probability": _EXACT,
+            "camera.image_noise": "it applies only to the robot cell",
+            "camera.cell_image": "it applies only to the robot cell",
             "robot": f"{_FREE}: the controller commands its velocity, which it executes exactly",
             "policy": "the IBVS camera is moved by the controller itself",
             "estimator": "the multi-view estimator runs with a turntable camera",

@@ -81,6 +81,8 @@ register_task(
             "stop.angle_tolerance_deg": "the point task has no angle",
             "policy.switch_period": "the point task has one subtask",
             "calibration.base_to_table_error": "it applies only to the robot cell",
+            "camera.image_noise": "it applies only to the robot cell",
+            "camera.cell_image": "it applies only to the robot cell",
         },
         validate=check_kinematic,
     )

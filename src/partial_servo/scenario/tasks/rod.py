@@ -137,7 +137,11 @@ register_task(
         diagram="partial_servo.diagrams.kinematic:build_kinematic_diagram",
         estimator=True,
         twin=True,
-        not_applicable={"calibration.base_to_table_error": "it applies only to the robot cell"},
+        not_applicable={
+            "calibration.base_to_table_error": "it applies only to the robot cell",
+            "camera.image_noise": "it applies only to the robot cell",
+            "camera.cell_image": "it applies only to the robot cell",
+        },
         validate=check_kinematic,
     )
 )

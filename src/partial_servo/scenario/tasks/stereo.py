@@ -145,6 +145,8 @@ register_task(
             "policy": _FIXED,
             "estimator": "the multi-view estimator runs with a turntable camera",
             "calibration.base_to_table_error": "it applies only to the robot cell",
+            "camera.image_noise": "it applies only to the robot cell",
+            "camera.cell_image": "it applies only to the robot cell",
         },
         validate=check_stereo,
     )
