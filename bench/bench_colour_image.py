@@ -9,7 +9,8 @@ sideways, slopes within +-0.2, the camera anywhere on its circle) and as many in
 and the label image, each timed), and measures each: the label image
 (:func:`partial_servo.cell.crossing_points.measure`) and the colour image
 (:func:`partial_servo.cell.colour_image.measure_colour`) without noise and with ``--noise``
-grey levels (the noise's draw included in the time). Views that either image cannot measure
+grey levels (the noise's draw included in the time). Each render follows a change of the
+plant's state, as in the loop (the camera's scene graph re-posed first). Views that either image cannot measure
 are counted and skipped. Prints, and writes to OUT/bench_colour_image.json: per stage and
 noise, the colour-minus-label difference of E (|d ix|, |d iy| [px], |d i_alpha|) and of the
 fitted lines over the label's crossing rows [px], mean and max; the time per image of each
@@ -95,6 +96,7 @@ def main():
         cell.plant.SetPositions(plant_context, q)
         image, seconds = timed(rendered, cell.sensor.color_image_output_port(), sensor_context)
         times["render_colour"].append(seconds)
+        cell.plant.SetPositions(plant_context, q)  # each render after a state change, as in the loop
         labels, seconds = timed(rendered, cell.sensor.label_image_output_port(), sensor_context)
         labels = labels[:, :, 0]
         times["render_label"].append(seconds)
