@@ -22,7 +22,8 @@ def render_views(record, steps):
     renders for figures, outside the loop), with the diagram that ran (``record.built``).
 
     Returns:
-        [(step j, colour image (H, W, 3), :class:`partial_servo.cell.crossing_points.CrossingMeasurement`,
+        [(step j, colour image (H, W, 3): the one the loop measured, noise included, where it
+        measured the colour image, :class:`partial_servo.cell.crossing_points.CrossingMeasurement`,
         stage)].
     """
     built = record.built
