@@ -156,9 +156,10 @@ def test_an_idle_rule_does_nothing():
 
 @pytest.fixture(scope="module")
 def rim_start():
-    """A draw of diagrams/campaigns/insertion_tight.yaml (trial 7) whose rod lands 0.8 mm off the
-    axis, on the face of the chamfer-free pipe, with both insertions."""
+    """A draw of diagrams/campaigns/insertion_tight.yaml (trial 7) whose rod, measured in the label
+    image, lands 0.8 mm off the axis, on the face of the chamfer-free pipe, with both insertions."""
     sets = [
+        "camera.cell_image=label",
         "task.chamfer=0",
         "task.p0=[0.0569,0.1048,-0.0346,0.0432,0.0464]",
         "camera.theta0=2.3533",

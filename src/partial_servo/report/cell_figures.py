@@ -22,7 +22,8 @@ def render_views(record, steps):
     renders for figures, outside the loop), with the diagram that ran (``record.built``).
 
     Returns:
-        [(step j, colour image (H, W, 3), :class:`partial_servo.cell.crossing_points.CrossingMeasurement`,
+        [(step j, colour image (H, W, 3): the one the loop measured, noise included, where it
+        measured the colour image, :class:`partial_servo.cell.crossing_points.CrossingMeasurement`,
         stage)].
     """
     built = record.built
@@ -43,7 +44,10 @@ def render_views(record, steps):
         plant.SetPositions(plant_context, q)
         color = np.array(cell.sensor.color_image_output_port().Eval(sensor_context).data[:, :, :3])
         labels = np.array(cell.sensor.label_image_output_port().Eval(sensor_context).data[:, :, 0])
-        views.append((j, color, measurement.measure_image(labels, int(stage[j])), int(stage[j])))
+        image = measurement.measured_image(color, labels, j)  # what the loop measured at row j
+        views.append(
+            (j, image if image.ndim == 3 else color, measurement.measure_image(image, int(stage[j])), int(stage[j]))
+        )
     return views
 
 
