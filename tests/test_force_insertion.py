@@ -212,3 +212,20 @@ def test_the_vision_push_at_the_same_start_stays_selectable_and_jams_on_the_face
 def test_bad_force_settings_are_refused(override, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(TIGHT, [override])
+
+
+def test_meshcat_shows_the_wrists_force_as_an_arrow(rim_start):
+    from partial_servo.cell.force_sensing import ARROW_PATH, ARROW_SCALE, WristForceArrow
+    from partial_servo.report.meshcat import make_meshcat
+
+    meshcat = make_meshcat("localhost")
+    record = run(load_scenario(TIGHT, rim_start), meshcat=meshcat)
+    assert any(isinstance(system, WristForceArrow) for system in record.built.diagram.GetSystems())
+    path = f"/drake/{ARROW_PATH}"
+    assert meshcat.HasPath(path) and meshcat._GetPackedProperty(path, "scale")  # it was drawn, scaled
+    # The arrow's pose for a known force: from the rod's end along the force, ARROW_SCALE m per N.
+    arrow = next(s for s in record.built.diagram.GetSystems() if isinstance(s, WristForceArrow))
+    X, length = arrow.arrow_pose(np.array([0.0, 0.0, 10.0]), np.array([0.1, 0.2, 0.3]))
+    assert length == pytest.approx(10.0 * ARROW_SCALE)
+    np.testing.assert_allclose(X.translation(), [0.1, 0.2, 0.3 + 0.5 * length])
+    np.testing.assert_allclose(X.rotation().matrix()[:, 2], [0.0, 0.0, 1.0], atol=1e-12)

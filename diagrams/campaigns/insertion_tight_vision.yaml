@@ -13,5 +13,5 @@ distributions:
   calibration.base_to_table_error: !Uniform {low: -0.02, high: 0.02}
 
 variants:
-  vision_chamfer: {task.chamfer: 0.0005, task.insertion_control: vision}
-  vision_no_chamfer: {task.chamfer: 0.0, task.insertion_control: vision}
+  vision_chamfer: {task.chamfer: 0.0005, task.insertion_control: vision, camera.image_noise: 2.0}
+  vision_no_chamfer: {task.chamfer: 0.0, task.insertion_control: vision, camera.image_noise: 2.0}

@@ -33,7 +33,7 @@ from pydrake.visualization import ApplyVisualizationConfig
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.compliance import ForceGuidedInsertion
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
-from partial_servo.cell.force_sensing import ContactMonitor, WristForceSensor
+from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow, WristForceSensor
 from partial_servo.cell.model import build_cell, principal_point, table_position
 from partial_servo.cell.outcome import CellStop, arm_and_table_indices, cell_rows
 from partial_servo.cell.systems import (
@@ -282,6 +282,11 @@ def build_cell_diagram(scenario, meshcat=None):
         # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
         lcm = DrakeLcm("memq://")
         ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=lcm)
+        arrow = builder.AddNamedSystem(
+            "wrist_force_arrow", WristForceArrow(meshcat, cell.rod_body, task.visualization.publish_period)
+        )
+        builder.Connect(wrist.GetOutputPort("contact_wrench"), arrow.GetInputPort("contact_wrench"))
+        builder.Connect(plant.get_body_poses_output_port(), arrow.GetInputPort("body_poses"))
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)

@@ -25,7 +25,8 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.geometry import Cylinder, Rgba
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
@@ -200,3 +201,59 @@ class ContactMonitor(LeafSystem):
         x[0], x[3] = max(x[0], force), max(x[3], force)
         x[4], x[6] = max(x[4], wrist), max(x[6], wrist)
         x[7], x[8] = max(x[7], torque), max(x[8], torque)
+
+
+# Meshcat's wrist arrow: its length per newton [m/N], its radius [m], and the smallest force drawn [N].
+ARROW_SCALE = 0.005
+ARROW_RADIUS = 0.0012
+ARROW_MIN_FORCE = 0.05
+ARROW_PATH = "wrist_force"
+
+
+class WristForceArrow(LeafSystem):
+    """Meshcat: the wrist's sensed contact force (:class:`WristForceSensor`'s ``contact_wrench``)
+    as a yellow arrow from the rod's end along the force on the rod, :data:`ARROW_SCALE` m per
+    newton (20 N: 10 cm), hidden below :data:`ARROW_MIN_FORCE`. Published every ``period``
+    (the visualizer's); while Meshcat records, each pose, scale and visibility is also saved in
+    the recording at the context's time, so the replay shows it.
+
+    .. pydrake_system::
+
+        name: WristForceArrow
+        input_ports:
+        - contact_wrench
+        - body_poses
+    """
+
+    def __init__(self, meshcat, rod_body, period, path=ARROW_PATH):
+        super().__init__()
+        self.meshcat, self.path, self.body = meshcat, path, int(rod_body.index())
+        self._wrench = self.DeclareVectorInputPort("contact_wrench", 6)
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareInitializationPublishEvent(self._create)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+
+    def _create(self, context):
+        # At the simulator's initialisation, after the visualizers have cleared their trees.
+        self.meshcat.SetObject(self.path, Cylinder(ARROW_RADIUS, 1.0), Rgba(1.0, 0.85, 0.0, 1.0))
+        self.meshcat.SetProperty(self.path, "visible", False)
+
+    def arrow_pose(self, force_W, tip_W):
+        """(X_W of the unit cylinder, its length [m]) for the force (3,) at the rod's end (3,)."""
+        magnitude = float(np.linalg.norm(force_W))
+        length = ARROW_SCALE * magnitude
+        direction = force_W / magnitude
+        X = RigidTransform(RotationMatrix.MakeFromOneVector(direction, 2), tip_W + 0.5 * length * direction)
+        return X, length
+
+    def _publish(self, context):
+        force = np.asarray(self._wrench.Eval(context))[3:]
+        recording = context.get_time()  # saved in the recording only while Meshcat records
+        if np.linalg.norm(force) < ARROW_MIN_FORCE:
+            self.meshcat.SetProperty(self.path, "visible", False, recording)
+            return
+        X_WR = self._poses.Eval(context)[self.body]
+        X, length = self.arrow_pose(force, X_WR @ ROD_TIP_E)
+        self.meshcat.SetTransform(self.path, X, recording)
+        self.meshcat.SetProperty(self.path, "scale", [1.0, 1.0, length], recording)
+        self.meshcat.SetProperty(self.path, "visible", True, recording)

@@ -124,7 +124,10 @@ def cell_rows(built, scenario, logs, root_context):
 
     Returns:
         (rows: pose (n, 5), theta (n, 1), image_error, valid (n, 1), move, camera_step; extra:
-        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg; summary dict).
+        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg, contact_force_n,
+        wrist_force_n, wrist_torque_nm (each look's largest), compliance_phase (force-guided),
+        the estimate's columns; summary dict; done rows). Also keeps the wrist's reading at every
+        plant step in ``built.extras["wrist_trace"]`` (:func:`force_trace`).
     """
     task, cell = scenario.task, built.cell
     kinematics = built.extras["kinematics"]
