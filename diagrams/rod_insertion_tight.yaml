@@ -3,7 +3,8 @@
 # beyond its flats, against 0.10 mm for the default 16) and a 0.5 mm chamfer at the mouth
 # (--set task.chamfer=0 for none). Vision aligns the rod in few looks (the estimator and the
 # active camera of rod_insertion_fewest_looks.yaml); the insertion is force-guided: the wrist's
-# force-torque sensor, admittance on the commanded pose, a spiral search on the pipe's face and
+# force-torque sensor, admittance on the commanded pose, a search on the pipe's face guided by
+# the sensed moment, and
 # a back-off under the 20 N limit (docs/ROBOT_CELL.md, "An industrial clearance").
 #   partial-servo simulate diagrams/rod_insertion_tight.yaml --out out/tight
 #   partial-servo simulate diagrams/rod_insertion_tight.yaml --set task.insertion_control=vision --out out/push
@@ -35,7 +36,7 @@ task: !InsertionCell
   compliance:                        # the force-guided insertion (cell.compliance)
     period: 0.02                     # [s] the force loop: every plant step
     target_force_n: 5.0              # the axial force it presses with [N]
-    spiral_pitch: 0.0004             # the search spiral's growth per turn [m]
+    search_speed: 0.005              # [m/s] the search's slide towards where the moment puts the bore
     search_radius: 0.003             # [m] beyond it the search gives up
   jam_force_n: 2.0                   # stuck short of the depth while pressed harder than this: jammed
   plant:                             # Drake's MultibodyPlantConfig: SAP (lagged) with point contact

@@ -12,15 +12,16 @@ from conftest import scenario_path
 from partial_servo.cell.compliance import (
     APPROACH,
     BACKOFF,
+    CAUGHT_SLIDE,
     CONTACT,
     GAVE_UP,
     IDLE,
     across_axis,
+    centre_of_pressure,
     commanded_offset,
     compliance_step,
     initial_state,
     slope_rates,
-    spiral_radius,
     started_state,
 )
 from partial_servo.cell.force_sensing import GRAVITY_W, contact_wrench
@@ -36,8 +37,8 @@ DT = 0.02
 NO_FORCE = np.zeros(3)
 
 
-def step(x, force=NO_FORCE, moment=NO_FORCE, progress=0.0, max_force=20.0):
-    return compliance_step(x, force, moment, progress, GEOMETRY, PARAMS, max_force, DT)
+def step(x, force=NO_FORCE, moment=NO_FORCE, progress=0.0, max_force=20.0, lateral=(0.0, 0.0)):
+    return compliance_step(x, force, moment, progress, GEOMETRY, PARAMS, max_force, DT, lateral)
 
 
 def touching():
@@ -100,20 +101,48 @@ def test_in_contact_the_axial_force_is_regulated_and_the_command_yields_laterall
     assert pushed.l1 == pytest.approx(x.l1 + PARAMS.lateral_admittance * 2.0 * DT)  # towards the push
 
 
-def test_the_spiral_searches_after_the_dwell_and_waits_when_the_rod_catches_the_edge():
+def rim_wrench(offset_e1, force=None):
+    """The wrench of a rod resting on the rim: an axial force f a at the far side of its 5 mm
+    disc from the bore, which lies ``offset_e1`` (sign) along e1 from the rod's end."""
+    f = PARAMS.search_force_n if force is None else force
+    r = -np.sign(offset_e1) * 0.005 * E1  # the support crescent, away from the bore
+    return f * AXIS, np.cross(r, f * AXIS)
+
+
+def test_the_centre_of_pressure_is_where_the_force_acts_across_the_axis():
+    r = 0.004 * E1 - 0.002 * E2
+    force = 3.0 * AXIS
+    np.testing.assert_allclose(centre_of_pressure(force, np.cross(r, force), AXIS), r, atol=1e-15)
+    assert centre_of_pressure(-force, np.cross(r, -force), AXIS) is None  # pulled, not pressed
+
+
+def test_the_search_slides_towards_the_bore_after_the_dwell_and_slows_once_caught():
     x = touching()
+    force, moment = rim_wrench(-1.0)  # the bore is along -e1
     for _ in range(int(np.ceil(PARAMS.dwell / DT)) - 1):
-        x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
-    assert x.phi == 0.0
-    x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
-    x = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03)
-    assert x.phi > 0.0
-    caught = step(x, force=PARAMS.search_force_n * AXIS, progress=0.03 + 2.0 * PARAMS.catch_drop)
-    assert caught.phi == x.phi and not caught.in_bore
-    offset = commanded_offset(x, AXIS, E1, E2, PARAMS.spiral_pitch)
-    rho = spiral_radius(x.phi, PARAMS.spiral_pitch)
-    assert np.hypot(offset[0], offset[2]) == pytest.approx(rho, abs=1e-12)  # l1 = l2 = 0 here
-    x.phi = 2.0 * np.pi * PARAMS.search_radius / PARAMS.spiral_pitch
+        x = step(x, force=force, moment=moment, progress=0.03)
+    assert x.s1 == 0.0 and x.s2 == 0.0
+    x = step(x, force=force, moment=moment, progress=0.03)
+    x = step(x, force=force, moment=moment, progress=0.03)
+    assert x.s1 < 0.0 and x.s2 == pytest.approx(0.0)
+    before = x.s1
+    moved = step(x, force=force, moment=moment, progress=0.03)
+    assert before - moved.s1 == pytest.approx(PARAMS.search_speed * DT)
+    # Caught on the bore's edge: the command's lateral part goes to where the rod's end is, once.
+    caught = step(x, force=force, moment=moment, progress=0.03 + 2.0 * PARAMS.catch_drop, lateral=(-0.001, 0.0))
+    assert caught.caught and not caught.in_bore
+    assert caught.l1 + caught.s1 == pytest.approx(-0.001 - CAUGHT_SLIDE * PARAMS.search_speed * DT)
+    slower = step(caught, force=force, moment=moment, progress=0.03 + 2.0 * PARAMS.catch_drop, lateral=(0.0, 0.0))
+    assert caught.s1 - slower.s1 == pytest.approx(CAUGHT_SLIDE * PARAMS.search_speed * DT)
+    offset = commanded_offset(slower, AXIS, E1, E2)
+    assert offset[0] == pytest.approx(slower.l1 + slower.s1) and offset[2] == pytest.approx(slower.l2 + slower.s2)
+    x.s1 = -1.01 * PARAMS.search_radius - x.l1
+    assert step(x, force=force, moment=moment, progress=0.03).phase == GAVE_UP
+
+
+def test_the_insertion_gives_up_some_time_after_the_first_touch():
+    x = touching()
+    x.contact_time = PARAMS.give_up_time
     assert step(x, force=PARAMS.search_force_n * AXIS, progress=0.03).phase == GAVE_UP
 
 
@@ -130,7 +159,7 @@ def test_in_the_bore_the_command_turns_towards_the_mouths_push_about_the_rods_en
         turned = step(turned, moment=100.0 * moment, progress=0.04)
     assert turned.d_alpha == pytest.approx(PARAMS.max_tilt)
     # The command's offset keeps the rod's end where it was (the turn is about it).
-    offset = commanded_offset(turned, AXIS, E1, E2, PARAMS.spiral_pitch)
+    offset = commanded_offset(turned, AXIS, E1, E2)
     assert offset[3] == pytest.approx(PARAMS.max_tilt) and offset[1] == pytest.approx(-turned.travel)
 
 
@@ -151,23 +180,27 @@ def test_above_the_back_off_level_the_arm_retracts_and_gives_up_after_max_backof
 
 def test_an_idle_rule_does_nothing():
     x = step(initial_state(), force=100.0 * AXIS)
-    assert x.phase == IDLE and x.travel == 0.0 and not commanded_offset(x, AXIS, E1, E2, 1e-3).any()
+    assert x.phase == IDLE and x.travel == 0.0 and not commanded_offset(x, AXIS, E1, E2).any()
 
 
 @pytest.fixture(scope="module")
 def rim_start():
-    """A draw of diagrams/campaigns/insertion_tight.yaml (trial 7) whose rod, measured in the label
-    image, lands 0.8 mm off the axis, on the face of the chamfer-free pipe, with both insertions."""
-    sets = [
+    """The rod lands on the face of the chamfer-free pipe about 1.3 mm off its axis, by
+    construction: it starts 4 mm above the pipe's top, 0.8 mm off along the camera's optical
+    axis (theta0 = 0: Z, which one view cannot see) and the insertion starts at the first
+    image (the paper's loop with a one-image alignment), so vision removes nothing of it."""
+    return [
         "camera.cell_image=label",
         "task.chamfer=0",
-        "task.p0=[0.0569,0.1048,-0.0346,0.0432,0.0464]",
-        "camera.theta0=2.3533",
-        "calibration.r_error=-0.0481",
-        "calibration.f_error=-0.0712",
-        "calibration.base_to_table_error=-0.0114",
+        "controller.name=jacobian",
+        "policy.name=time_sharing",
+        "task.p0=[0.0,0.004,0.0008,0.0,0.0]",
+        "task.goal_offset_px=6",  # the hover's expected height: 4 mm
+        "task.alignment.steps=1",
+        "task.alignment.span=0",
+        "task.alignment.px=100",
+        "task.alignment.slope=1",
     ]
-    return sets
 
 
 def test_the_force_guided_insertion_searches_the_face_and_inserts_under_the_limit(rim_start):
@@ -206,7 +239,8 @@ def test_the_vision_push_at_the_same_start_stays_selectable_and_jams_on_the_face
         ("task.compliance.contact_force_n=3", "contact_force_n"),
         ("task.compliance.max_tilt=0.5", "max_tilt"),
         ("task.compliance.max_backoffs=-1", "max_backoffs"),
-        ("task.compliance.spiral_pitch=nan", "spiral_pitch"),
+        ("task.compliance.search_speed=nan", "search_speed"),
+        ("task.compliance.give_up_time=0", "give_up_time"),
     ],
 )
 def test_bad_force_settings_are_refused(override, message):

@@ -5,31 +5,38 @@ The rule (:func:`compliance_step`, a pure function of numbers) moves a *commande
 the pose vision left the rod at, in the believed task frame T, along the rod's upward axis a
 (fixed at the start of the insertion) and in the plane across it (unit e1, e2)::
 
-    dP = (-travel a + (l1 + rho cos phi) e1 + (l2 + rho sin phi) e2,  d_alpha, d_beta),
-    rho = spiral_pitch phi / (2 pi)                                  (the search spiral)
+    dP = (-travel a + (l1 + s1) e1 + (l2 + s2) e2,  d_alpha, d_beta)
 
-Phases (:data:`PHASES`):
+(l: the lateral compliance; s: the search.) Phases (:data:`PHASES`):
 
 - ``approach``: travel grows at ``approach_speed``, at ``slow_speed`` from ``slow_margin``
-  before the expected contact (the hover's height above the pipe), until the sensed force
-  exceeds ``contact_force_n``;
+  before the expected contact (the hover's height above the pipe), at ``insert_speed`` once
+  ``entry_drop`` past it untouched, until the sensed force exceeds ``contact_force_n``;
 - ``contact``: admittance. Axial: d travel / dt = clip(k_a (F_target - f_a), -approach_speed,
   insert_speed), f_a = F . a the force pushing the rod back up its axis, regulated at
   F_target = ``search_force_n`` on the pipe's face (light: the friction it makes must not hold
   the rod against the search's small moves, which the arm's own stiffness would absorb) and
-  ``target_force_n`` once in the bore. Lateral: d l_i / dt = k_l F . e_i (the command yields to the wall's
-  push). Tilt, once in the bore: the command turns about the rod's end with angular speed
-  w = k_t M (M the sensed moment about the end), the slopes (alpha, beta) of u = a following
-  du = w x u: d alpha = (du_x u_y - u_x du_y) / u_y^2, d beta = (du_z u_y - u_z du_y) / u_y^2,
-  each offset within +-``max_tilt``. (In the bore: the rod has gone ``entry_drop`` deeper than
-  where it first touched, measured from the arm's joints.)
-  Search: while the rod has not gone ``catch_drop`` deeper than where it first touched (it rests
-  on the pipe's face; a deeper rod has caught the bore's edge, and the spiral waits while the
-  lateral compliance centres it) and has been in contact for ``dwell``, phi grows at ``spiral_speed`` along
-  the spiral (d phi = v dt / max(rho, pitch)); beyond ``search_radius`` the rule gives up;
+  ``target_force_n`` once in the bore. Lateral: d l_i / dt = k_l F . e_i (the command yields to
+  the wall's push). Tilt, once in the bore: the command turns about the rod's end with angular
+  speed w = k_t M (M the sensed moment about the end), the slopes (alpha, beta) of u = a
+  following du = w x u: d alpha = (du_x u_y - u_x du_y) / u_y^2, d beta = (du_z u_y - u_z du_y)
+  / u_y^2, each offset within +-``max_tilt``. (In the bore: the rod has gone ``entry_drop``
+  deeper than where it first touched, measured from the arm's joints.)
+
+  Search, on the pipe's face (after ``dwell`` in contact): the wrench says where the bore is.
+  The rod's flat end, off the bore's axis by e > the clearance, rests on the rim only along the
+  crescent of its disc farthest from the bore; for a force f a at a point r across the axis
+  from the rod's end, M = r x f a, so the centre of pressure is r_perp = (a x M) / f_a and the
+  bore lies the other way. The command slides at ``search_speed`` along -r_perp / |r_perp|
+  (s += v dt (-r_perp / |r_perp|) in the e1, e2 plane), whatever e is; with the command's
+  lateral offset |l + s| beyond ``search_radius`` the rule gives up. A rod ``catch_drop``
+  deeper than its first touch has caught the bore's edge (or the chamfer): the command's lateral
+  part is set once to where the rod's end is (measured; the arm lags the command, and a command
+  still ahead would drag the rod off the hole), the slide goes on at :data:`CAUGHT_SLIDE` of its speed, and the tilt
+  compliance turns the rod as in the bore;
 - ``backoff``: the sensed force reached ``backoff_fraction`` of ``task.max_force_n``: travel
   retracts by ``backoff_distance`` at ``approach_speed``, then contact again; after
-  ``max_backoffs`` back-offs the rule gives up;
+  ``max_backoffs`` back-offs, or ``give_up_time`` after the first touch, the rule gives up;
 - ``gave_up``: retract 5 mm above the first contact and hold (the run stops: not inserted).
 
 Sign convention: F (3,) and M (3,) are the pipe's force on the rod and its moment about the
@@ -49,6 +56,11 @@ PHASES = ("idle", "approach", "contact", "backoff", "gave_up")
 OVERTRAVEL = 0.01
 OVERTRAVEL_FACTOR = 1.5  # the expected contact is the calibration's: k_hat may be 20 % off
 RETREAT = 0.005  # [m] above the first contact, where a rule that gave up holds the rod
+# The search slides only where the centre of pressure is at least this far from the rod's end
+# [m] (the flat end resting on the rim puts it near the disc's edge, about its 5 mm radius).
+SEARCH_MIN_LEVER = 0.0005
+# Caught on the bore's edge, the slide goes on at this fraction of the search's speed.
+CAUGHT_SLIDE = 0.25
 
 ComplianceState = namedview(
     "ComplianceState",
@@ -60,10 +72,13 @@ ComplianceState = namedview(
         "l2",  # lateral compliance [m]
         "d_alpha",
         "d_beta",  # tilt compliance (slopes)
-        "phi",  # spiral angle [rad]
+        "s1",
+        "s2",  # the search's slide across the axis [m]
         "contact_travel",  # travel at the first contact [m]
         "contact_progress",  # measured progress at the first contact [m]
         "in_bore",  # 1 once the rod went entry_drop deeper than the first contact
+        "contact_time",  # in contact (and back-offs) since the first touch [s]
+        "caught",  # 1 while the rod is catch_drop deeper than the first contact (on the bore's edge)
         "backoffs",
         "backoff_to",  # travel at which a back-off ends [m]
     ],
@@ -82,17 +97,21 @@ def started_state():
     return x
 
 
-def spiral_radius(phi, pitch):
-    """rho(phi) = pitch phi / (2 pi) [m]."""
-    return pitch * phi / (2.0 * np.pi)
-
-
-def commanded_offset(x, axis, e1, e2, pitch):
+def commanded_offset(x, axis, e1, e2):
     """The command's offset dP (5,) [m, slopes] from the vision pose for rule state ``x``
     (see the module's docstring); axis, e1, e2: (3,) unit vectors in T."""
-    rho = spiral_radius(x.phi, pitch)
-    position = -x.travel * axis + (x.l1 + rho * np.cos(x.phi)) * e1 + (x.l2 + rho * np.sin(x.phi)) * e2
+    position = -x.travel * axis + (x.l1 + x.s1) * e1 + (x.l2 + x.s2) * e2
     return np.array([position[0], position[1], position[2], x.d_alpha, x.d_beta])
+
+
+def centre_of_pressure(force, moment, axis):
+    """r_perp (3,): where across ``axis`` (unit, 3,) from the rod's end the sensed wrench (force
+    (3,) [N], moment (3,) about the rod's end [N m]) acts, (a x M) / (F . a) [m]: exact for a
+    force along the axis; None where F . a is not positive."""
+    axial = float(np.asarray(force) @ axis)
+    if axial <= 0.0:
+        return None
+    return np.cross(axis, moment) / axial
 
 
 def slope_rates(omega, up):
@@ -112,7 +131,7 @@ def across_axis(axis):
     return e1, np.cross(axis, e1)
 
 
-def compliance_step(x, force, moment, progress, geometry, params, max_force, dt):
+def compliance_step(x, force, moment, progress, geometry, params, max_force, dt, lateral=(0.0, 0.0)):
     """One step of the force-guided insertion's rule.
 
     Args:
@@ -121,6 +140,8 @@ def compliance_step(x, force, moment, progress, geometry, params, max_force, dt)
             [N m], in T.
         progress: how far the rod's end has gone down the axis since the insertion started,
             measured from the arm's joints [m].
+        lateral: (2,) where the rod's end is across the axis (along e1, e2) from where vision
+            commands it (the offset's origin), measured from the arm's joints [m].
         geometry: (axis, e1, e2, expected_contact, depth): the rod's upward axis and the
             plane across it (3,) in T, the expected travel to the pipe's face and the insertion
             depth [m].
@@ -162,6 +183,10 @@ def compliance_step(x, force, moment, progress, geometry, params, max_force, dt)
             x.travel, x.phase, x.time = x.backoff_to, CONTACT, 0.0
         return x
     # CONTACT
+    x.contact_time += dt
+    if x.contact_time > params.give_up_time:
+        x.phase, x.time = GAVE_UP, 0.0
+        return x
     if sensed >= params.backoff_fraction * max_force:
         x.backoffs += 1
         x.phase, x.time = (GAVE_UP if x.backoffs > params.max_backoffs else BACKOFF), 0.0
@@ -173,15 +198,30 @@ def compliance_step(x, force, moment, progress, geometry, params, max_force, dt)
     x.travel += float(np.clip(rate, -params.approach_speed, params.insert_speed)) * dt
     if progress - x.contact_progress >= params.entry_drop:
         x.in_bore = 1.0
-    if x.in_bore:
+    if x.in_bore or x.caught:  # partly or wholly in the bore: turn with the moment
         d_alpha, d_beta = slope_rates(params.tilt_admittance * np.asarray(moment, float), axis)
         x.d_alpha = float(np.clip(x.d_alpha + d_alpha * dt, -params.max_tilt, params.max_tilt))
         x.d_beta = float(np.clip(x.d_beta + d_beta * dt, -params.max_tilt, params.max_tilt))
-    elif x.time >= params.dwell and progress - x.contact_progress < params.catch_drop:
-        rho = spiral_radius(x.phi, params.spiral_pitch)
-        x.phi += params.spiral_speed * dt / max(rho, params.spiral_pitch)
-        if spiral_radius(x.phi, params.spiral_pitch) > params.search_radius:
-            x.phase, x.time = GAVE_UP, 0.0
+    if not x.in_bore:
+        deeper = progress - x.contact_progress
+        if deeper >= params.catch_drop and not x.caught:
+            # Caught on the bore's edge: the command's lateral part is set once to where the rod's
+            # end is (the arm lags the command; one still ahead would drag the rod off the hole);
+            # from there the compliance and a slower slide work it in.
+            x.caught = 1.0
+            x.l1, x.l2 = lateral[0] - x.s1, lateral[1] - x.s2
+        elif deeper < 0.5 * params.catch_drop:
+            x.caught = 0.0
+        if x.time >= params.dwell and axial > params.contact_force_n:
+            r_perp = centre_of_pressure(force, moment, axis)
+            towards = -np.array([float(r_perp @ e1), float(r_perp @ e2)])
+            norm = float(np.hypot(*towards))
+            speed = params.search_speed * (CAUGHT_SLIDE if x.caught else 1.0)
+            if norm > SEARCH_MIN_LEVER:
+                x.s1 += speed * dt * towards[0] / norm
+                x.s2 += speed * dt * towards[1] / norm
+            if np.hypot(x.s1 + x.l1, x.s2 + x.l2) > params.search_radius:
+                x.phase, x.time = GAVE_UP, 0.0
     return x
 
 
@@ -249,7 +289,7 @@ class ForceGuidedInsertion(LeafSystem):
     def _offset(self, context, output):
         x = ComplianceState(context.get_discrete_state(self._rule).CopyToVector())
         frame = context.get_discrete_state(self._frame).value()
-        output.set_value(commanded_offset(x, frame[3:6], frame[6:9], frame[9:12], self.params.spiral_pitch))
+        output.set_value(commanded_offset(x, frame[3:6], frame[6:9], frame[9:12]))
 
     def _update(self, context, discrete_state):
         x = ComplianceState(context.get_discrete_state(self._rule).CopyToVector())
@@ -272,12 +312,17 @@ class ForceGuidedInsertion(LeafSystem):
         axis, e1, e2 = frame[3:6], frame[6:9], frame[9:12]
         wrench = np.asarray(self._wrench.Eval(context))
         R_TW = kinematics.R_WT.T
-        progress = float(-(tip_T - frame[:3]) @ axis)
+        # Progress along the axis from where the rod's end was at the start; across it, from
+        # where vision commands it now (the command's lateral offset is from there).
+        vision_pose = kinematics.task(q_vision)
+        across = tip_T - vision_pose[:3]
+        progress, lateral = float(-(tip_T - frame[:3]) @ axis), (float(across @ e1), float(across @ e2))
         geometry = (axis, e1, e2, self.expected_contact, self.depth)
+        force, moment = R_TW @ wrench[3:], R_TW @ wrench[:3]
         x = compliance_step(
-            x, R_TW @ wrench[3:], R_TW @ wrench[:3], progress, geometry, self.params, self.max_force, self.params.period
+            x, force, moment, progress, geometry, self.params, self.max_force, self.params.period, lateral
         )
-        target = kinematics.task(q_vision) + commanded_offset(x, axis, e1, e2, self.params.spiral_pitch)
+        target = vision_pose + commanded_offset(x, axis, e1, e2)
         q_next = differential_ik_step(kinematics, q_command, target)
         discrete_state.get_mutable_vector(self._rule).set_value(x[:])
         discrete_state.get_mutable_vector(self._command).set_value(

@@ -31,7 +31,7 @@ plant to the URDF's effort limits.
 """
 
 import importlib.resources
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.geometry import (
@@ -80,6 +80,8 @@ TABLE_GAINS = PdControllerGains(p=400.0, d=15.0)
 CONTACT_STIFFNESS = 1.0e5
 CONTACT_DISSIPATION = 10.0
 FRICTION = CoulombFriction(0.3, 0.3)
+# The wall pieces of the pipe the camera renders (camera_pipe_params): the default pipe's.
+CAMERA_BORE_SEGMENTS = 16
 # The two rods' diffuse colours (RGB in [0, 1]): the rod's is models/arm6.urdf's ``rod_red``;
 # the colour-image measurement finds them by these (partial_servo.cell.colour_image).
 ROD_COLOUR = (0.85, 0.10, 0.10)
@@ -253,10 +255,20 @@ def pipe_wall_pieces(params):
     return pieces
 
 
+def camera_pipe_params(params):
+    """The pipe the camera renders: the cell's with :data:`CAMERA_BORE_SEGMENTS` wall pieces and
+    no chamfer. The camera looks at the pipe from the height of its top (the turntable's circle
+    lies in the pipe top's plane), so it sees the wall's outside and never the bore or the
+    chamfer; the renderer's cost grows with the pieces it draws (96 pieces with a chamfer, 288
+    boxes, rendered in 73 ms against 36 ms for the 16 of the default pipe: bench/bench_tight_trials.py)."""
+    return replace(params, bore_segments=CAMERA_BORE_SEGMENTS, chamfer=0.0)
+
+
 def _add_pipe(plant, params, collision=True):
     """A hollow pipe: the wall boxes of :func:`pipe_wall_pieces` (a ring around the bore, a
     chamfer where ``params.chamfer`` > 0), top at p_WT (visual and, with ``collision``,
-    collision shapes).
+    collision shapes). Without ``collision`` (the camera's copy of the cell) the wall is
+    :func:`camera_pipe_params`' (the pipe the camera renders).
 
     The pipe is its own body (welded to the world; its index is its render label), but its
     shapes are registered on the world body: anchored geometry is never re-posed, neither by
@@ -273,7 +285,7 @@ def _add_pipe(plant, params, collision=True):
     )
     AddRigidHydroelasticProperties(properties=proximity)
     world = plant.world_body()
-    for name, X_PBox, size in pipe_wall_pieces(params):
+    for name, X_PBox, size in pipe_wall_pieces(params if collision else camera_pipe_params(params)):
         X = X_WPipe @ X_PBox
         wall = Box(*size)
         _register_visual(plant, world, X, wall, name, color, label=int(pipe.index()))

@@ -46,7 +46,7 @@ class Alignment:
 class Compliance:
     """The force-guided insertion (``task.insertion_control: force``, :mod:`partial_servo.cell.compliance`):
     an approach along the rod's axis, then admittance on the commanded pose (axial force
-    regulation, lateral and tilt compliance about the rod's end), a spiral search while the rod
+    regulation, lateral and tilt compliance about the rod's end), a search guided by the sensed moment while the rod
     rests on the pipe's face, and a back-off above ``backoff_fraction`` of ``task.max_force_n``."""
 
     period: float = key(
@@ -86,10 +86,14 @@ class Compliance:
         range="[0, inf)",
     )
     max_tilt: float = key(0.02, "The tilt compliance's largest change of each slope (alpha, beta).", range="[0, 0.2]")
-    spiral_pitch: float = key(0.0004, "The search spiral's growth per turn.", unit="m", range="(0, 0.01]")
-    spiral_speed: float = key(0.008, "The search's speed along the spiral.", unit="m/s", range="(0, 0.1]")
+    search_speed: float = key(
+        0.005,
+        "The search's speed across the rod's axis, towards where the sensed moment puts the bore.",
+        unit="m/s",
+        range="(0, 0.1]",
+    )
     search_radius: float = key(
-        0.003, "The spiral's largest radius: beyond it the search gives up.", unit="m", range="(0, 0.02]"
+        0.003, "The search's farthest slide: beyond it the search gives up.", unit="m", range="(0, 0.02]"
     )
     dwell: float = key(0.1, "Time in contact before the search starts.", unit="s", range="[0, inf)")
     entry_drop: float = key(
@@ -100,9 +104,12 @@ class Compliance:
     )
     catch_drop: float = key(
         0.00005,
-        "The spiral pauses while the rod is this much deeper than where it first touched (it caught the edge).",
+        "The search waits while the rod is this much deeper than where it first touched (it caught the edge).",
         unit="m",
         range="(0, inf)",
+    )
+    give_up_time: float = key(
+        6.0, "The insertion gives up this long after the rod first touched the pipe.", unit="s", range="(0, inf)"
     )
     backoff_distance: float = key(0.001, "How far each back-off retracts.", unit="m", range="(0, 0.02]")
     max_backoffs: int = key(5, "Back-offs before the insertion gives up.", range="[0, 100]")
@@ -120,11 +127,11 @@ class Compliance:
             "slow_speed",
             "insert_speed",
             "axial_admittance",
-            "spiral_pitch",
-            "spiral_speed",
+            "search_speed",
             "search_radius",
             "entry_drop",
             "catch_drop",
+            "give_up_time",
             "backoff_distance",
         )
         for name in positive:
@@ -142,8 +149,7 @@ class Compliance:
             "approach_speed": 0.2,
             "slow_speed": 0.2,
             "insert_speed": 0.2,
-            "spiral_pitch": 0.01,
-            "spiral_speed": 0.1,
+            "search_speed": 0.1,
             "search_radius": 0.02,
             "backoff_distance": 0.02,
         }
