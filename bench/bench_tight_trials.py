@@ -109,10 +109,10 @@ def split(record, seconds):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=20)
-    parser.add_argument("--variant", default="chamfer")
-    parser.add_argument("--campaign", default=CAMPAIGN)
-    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--trials", type=int, default=20, help="the campaign's first TRIALS draws (default 20)")
+    parser.add_argument("--variant", default="chamfer", help="the campaign's variant to run (default chamfer)")
+    parser.add_argument("--campaign", default=CAMPAIGN, help="the campaign file (default insertion_tight.yaml)")
+    parser.add_argument("--out", default=os.path.join("out", "bench"), help="folder of bench_tight_trials.json")
     args = parser.parse_args()
     install_timers()
     campaign = load_campaign(args.campaign, trials=args.trials)

@@ -249,8 +249,9 @@ class InsertionCell(RodGeometry):
     )
     jam_force_n: float = key(
         2.0,
-        "A rod that stops advancing in the insertion stage with a contact force above this is jammed "
-        "(the run stops; `cell.outcome.jammed_rows`).",
+        "With the vision push, a rod that stops advancing in the insertion stage with a sensed wrist force "
+        "above this is jammed (the run stops; `cell.outcome.jammed_rows`); the force-guided insertion is "
+        "jammed when its rule gives up.",
         unit="N",
         range="(0, inf)",
     )
