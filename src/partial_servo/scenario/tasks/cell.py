@@ -10,7 +10,7 @@ from typing import List
 
 from partial_servo.scenario.checks import finite, require
 from partial_servo.scenario.drake_configs import validate_plant_config
-from partial_servo.scenario.keys import key
+from partial_servo.scenario.keys import key, parse_range
 from partial_servo.scenario.registry import TaskKind, register_task
 from partial_servo.scenario.tasks.rod import RodGeometry
 
@@ -117,47 +117,16 @@ class Compliance:
     def validate(self):
         for name in self.__dataclass_fields__:
             finite(f"task.compliance.{name}", getattr(self, name))
-        positive = (
-            "period",
-            "contact_force_n",
-            "target_force_n",
-            "search_force_n",
-            "backoff_fraction",
-            "approach_speed",
-            "slow_speed",
-            "insert_speed",
-            "axial_admittance",
-            "search_speed",
-            "search_radius",
-            "entry_drop",
-            "catch_drop",
-            "give_up_time",
-            "backoff_distance",
-        )
-        for name in positive:
-            require(getattr(self, name) > 0.0, f"task.compliance.{name} must be positive; got {getattr(self, name)}")
-        for name in ("slow_margin", "lateral_admittance", "tilt_admittance", "dwell", "max_tilt"):
-            require(getattr(self, name) >= 0.0, f"task.compliance.{name} must be >= 0; got {getattr(self, name)}")
-        require(self.backoff_fraction <= 1.0, "task.compliance.backoff_fraction must lie in (0, 1]")
-        require(self.max_tilt <= 0.2, "task.compliance.max_tilt must lie in [0, 0.2]")
+        # Each key's declared range (the reference's), checked from its declaration.
+        for name, declared in self.__dataclass_fields__.items():
+            low, high, low_closed, high_closed = parse_range(declared.metadata["range"])
+            value = getattr(self, name)
+            inside = (value >= low if low_closed else value > low) and (value <= high if high_closed else value < high)
+            require(inside, f"task.compliance.{name} must lie in {declared.metadata['range']}; got {value!r}")
         require(
-            isinstance(self.max_backoffs, int) and 0 <= self.max_backoffs <= 100,
-            f"task.compliance.max_backoffs must be an integer in [0, 100]; got {self.max_backoffs!r}",
+            isinstance(self.max_backoffs, int),
+            f"task.compliance.max_backoffs must be an integer; got {self.max_backoffs!r}",
         )
-        highest = {
-            "period": 0.1,
-            "approach_speed": 0.2,
-            "slow_speed": 0.2,
-            "insert_speed": 0.2,
-            "search_speed": 0.1,
-            "search_radius": 0.02,
-            "backoff_distance": 0.02,
-        }
-        for name, bound in highest.items():
-            require(
-                getattr(self, name) <= bound,
-                f"task.compliance.{name} must be at most {bound:g}; got {getattr(self, name)}",
-            )
         require(
             self.contact_force_n < min(self.target_force_n, self.search_force_n),
             "task.compliance.contact_force_n must be below task.compliance.target_force_n and search_force_n",
