@@ -23,6 +23,12 @@ def close(a, b):
     np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=1e-12, atol=1e-12)
 
 
+def test_cross():
+    for a, b in np.random.default_rng(RNG_SEED).normal(size=(50, 2, 3)):
+        close(float_kernels.cross(a, b), np.cross(a, b))
+    close(float_kernels.cross([1, 0, 0], (0.0, 1.0, 0.0)), [0.0, 0.0, 1.0])
+
+
 @pytest.mark.parametrize("offset", [(0.0, 0.0), (0.03, -0.02)])
 def test_camera_pose_vector(offset):
     p_WT = (0.1, -0.2, 0.3)

@@ -233,13 +233,31 @@ def make_client(scheduler=None, workers=None, dashboard=False):
     return client, cluster
 
 
-# Read by each Nanny when it (re)starts its worker process: workers that may have children.
-LOCAL_WORKER_CONFIG = {"distributed.worker.daemon": False}
+# The local cluster's Dask configuration (the scheduler, the Nannies and, passed on by each
+# Nanny when it (re)starts its worker process, the workers): workers that may have children
+# (not daemons), and the engine's own periodic work made rare. The trials run in the workers'
+# child processes, on the same cores as the engine: with the defaults (the workers' statistical
+# profiler sampling every 10 ms, every process's event-loop tick every 20 ms, each Nanny's
+# memory poll every 100 ms, the system monitor every 500 ms, work stealing every 100 ms) an idle
+# 2-worker cluster used 22 % of a core here (the client and scheduler 9 %, each worker 6.5 %),
+# against 2 % with these (measured over 30 s, docs/PERFORMANCE.md, "Campaign overhead"). None
+# of them changes what runs: every trial is one task of about the same cost, queued on the
+# scheduler, so nothing needs stealing; the memory limit is still enforced, within a second.
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.daemon": False,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing": False,
+}
 # The runs whose warnings are logged (with their trial); the others are in results.csv only.
 WARNINGS_SHOWN = 10
 # How long a stalled cluster is waited on before it is reported; how often it is looked at.
 STALL_SECONDS = 30.0
 _CHECK_SECONDS = 2.0
+# How often the client looks for finished runs (a trial takes seconds).
+_POLL_SECONDS = 0.2
 
 
 def run_campaign(
@@ -385,7 +403,7 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                         f"runs pending; the {ran} runs finished now are in {os.path.join(out, TABLE)} "
                         "(run the same command again to resume)"
                     )
-            time.sleep(0.02)
+            time.sleep(_POLL_SECONDS)
             continue
         stalled_since, checked = None, time.monotonic()
         for future in batch:

@@ -220,14 +220,14 @@ def measure_colour(rgb, rod_colour, pipe_colour, stage, center, focal, spacing=2
 
 def noisy_image(rgba, std, seed, j, camera=0):
     """The colour image (H, W, 3) uint8 that the measurement reads of the rendered ``rgba``
-    (H, W, 3+) uint8: Gaussian noise of std ``std`` [grey levels] added to each colour channel
-    (:func:`partial_servo.maths.imperfect_truth.image_noise` of image j, seed ``seed``),
-    rounded and clipped to [0, 255]; the image's RGB as it is for ``std`` 0."""
+    (H, W, 3+) uint8: Gaussian noise of std ``std`` [grey levels] added to each colour channel,
+    rounded and clipped to [0, 255] (the rounded noise
+    :func:`partial_servo.maths.imperfect_truth.image_noise` of image j, seed ``seed``, added to
+    the whole grey levels); the image's RGB as it is for ``std`` 0."""
     rgb = np.asarray(rgba)[..., :3]
     if std == 0.0:
         return rgb
     noisy = imperfect_truth.image_noise(std, seed, j, rgb.shape, camera)
     noisy += rgb
-    np.rint(noisy, out=noisy)
-    np.clip(noisy, 0.0, 255.0, out=noisy)
+    np.clip(noisy, 0, 255, out=noisy)
     return noisy.astype(np.uint8)

@@ -48,6 +48,7 @@ from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.systems import ArmCounters
+from partial_servo.maths.float_kernels import cross
 
 IDLE, APPROACH, CONTACT, BACKOFF, GAVE_UP = range(5)
 PHASES = ("idle", "approach", "contact", "backoff", "gave_up")
@@ -111,12 +112,12 @@ def centre_of_pressure(force, moment, axis):
     axial = float(np.asarray(force) @ axis)
     if axial <= 0.0:
         return None
-    return np.cross(axis, moment) / axial
+    return cross(axis, moment) / axial
 
 
 def slope_rates(omega, up):
     """(d alpha, d beta) / dt of the direction ``up`` (3,) in T turning at angular speed omega (3,)."""
-    du = np.cross(omega, up)
+    du = cross(omega, up)
     return (
         (du[0] * up[1] - up[0] * du[1]) / up[1] ** 2,
         (du[2] * up[1] - up[2] * du[1]) / up[1] ** 2,
@@ -128,7 +129,7 @@ def across_axis(axis):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     e1 = np.array([1.0, 0.0, 0.0]) - axis[0] * axis
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
+    return e1, cross(axis, e1)
 
 
 def compliance_step(x, force, moment, progress, geometry, params, max_force, dt, lateral=(0.0, 0.0)):

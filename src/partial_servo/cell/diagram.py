@@ -36,6 +36,7 @@ from partial_servo.cell.estimating import CellEstimatingController, cell_estimat
 from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow, WristForceSensor
 from partial_servo.cell.model import build_cell, principal_point, table_position
 from partial_servo.cell.outcome import CellStop, arm_and_table_indices, cell_rows
+from partial_servo.cell.render_window import add_windowed_camera
 from partial_servo.cell.systems import (
     ArmMotion,
     CrossingPointMeasurement,
@@ -117,13 +118,16 @@ def check_start_free(scenario, cell, diagram):
             )
 
 
-def build_cell_diagram(scenario, meshcat=None):
+def build_cell_diagram(scenario, meshcat=None, render_window=True):
     """Build the cell's closed loop for an InsertionCell scenario.
 
     Args:
         scenario: a validated :class:`partial_servo.scenario.Scenario` with an InsertionCell.
         meshcat: a ``Meshcat`` to visualise in (``task.visualization``, Drake's
             VisualizationConfig), or None.
+        render_window: the colour image is rendered only in the window of the rod and the pipe
+            (:mod:`partial_servo.cell.render_window`); False renders it whole (the
+            RgbdSensor's ``color_image``).
 
     Returns:
         :class:`partial_servo.diagrams.kinematic.BuiltDiagram` with ``cell`` (the plant and
@@ -133,7 +137,7 @@ def build_cell_diagram(scenario, meshcat=None):
     task, camera = scenario.task, scenario.camera
     period, offset = camera.period, 0.5 * task.plant.time_step
     builder = DiagramBuilder()
-    cell = build_cell(builder, scenario)
+    cell = build_cell(builder, scenario, illustrated=meshcat is not None)
     plant, params = cell.plant, cell.params
     yaw_error = math.atan2(scenario.calibration.base_to_table_error, task.base_distance)
     kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
@@ -184,7 +188,10 @@ def build_cell_diagram(scenario, meshcat=None):
         builder.AddNamedSystem(name, system)
     measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
-    builder.Connect(cell.sensor.color_image_output_port(), measurement.GetInputPort("colour_image"))
+    if camera.cell_image == "colour":  # the colour image, rendered in the rod's and the pipe's window
+        colour = add_windowed_camera(builder, cell) if render_window else None
+        source = colour.GetOutputPort("color_image") if colour is not None else cell.sensor.color_image_output_port()
+        builder.Connect(source, measurement.GetInputPort("colour_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
     extra_ports = connect_loop(
         builder,

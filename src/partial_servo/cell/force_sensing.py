@@ -32,6 +32,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.model import ROD_TIP_E
+from partial_servo.maths.float_kernels import cross
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
 # ContactMonitor's state: the contact force on the robot (the largest of the current window,
@@ -67,8 +68,8 @@ def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R=ROD_TIP_E):
     F_flange_R = np.asarray(F_flange_R, float)
     weight_R = R_WR.T @ (mass * GRAVITY_W)
     force_R = -F_flange_R[3:] - weight_R
-    moment_R = -F_flange_R[:3] - np.cross(com_R, weight_R)
-    moment_tip_R = moment_R - np.cross(tip_R, force_R)
+    moment_R = -F_flange_R[:3] - cross(com_R, weight_R)
+    moment_tip_R = moment_R - cross(tip_R, force_R)
     return np.concatenate([R_WR @ moment_tip_R, R_WR @ force_R])
 
 

@@ -264,11 +264,14 @@ def camera_pipe_params(params):
     return replace(params, bore_segments=CAMERA_BORE_SEGMENTS, chamfer=0.0)
 
 
-def _add_pipe(plant, params, collision=True):
+def _add_pipe(plant, params, camera_copy=False, illustrated=True):
     """A hollow pipe: the wall boxes of :func:`pipe_wall_pieces` (a ring around the bore, a
-    chamfer where ``params.chamfer`` > 0), top at p_WT (visual and, with ``collision``,
-    collision shapes). Without ``collision`` (the camera's copy of the cell) the wall is
-    :func:`camera_pipe_params`' (the pipe the camera renders).
+    chamfer where ``params.chamfer`` > 0), top at p_WT. In the plant: collision shapes, and,
+    where ``illustrated`` (a Meshcat draws the cell), illustration shapes. In the camera's copy
+    of the cell (``camera_copy``): perception shapes only, of the wall of
+    :func:`camera_pipe_params` (the pipe the camera renders). Each role only where something
+    reads it: the 288 boxes of a chamfered tight pipe cost 0.1 s a build as visuals, a
+    campaign's trial builds its own cell and draws nothing.
 
     The pipe is its own body (welded to the world; its index is its render label), but its
     shapes are registered on the world body: anchored geometry is never re-posed, neither by
@@ -285,12 +288,15 @@ def _add_pipe(plant, params, collision=True):
     )
     AddRigidHydroelasticProperties(properties=proximity)
     world = plant.world_body()
-    for name, X_PBox, size in pipe_wall_pieces(params if collision else camera_pipe_params(params)):
+    for name, X_PBox, size in pipe_wall_pieces(camera_pipe_params(params) if camera_copy else params):
         X = X_WPipe @ X_PBox
         wall = Box(*size)
-        _register_visual(plant, world, X, wall, name, color, label=int(pipe.index()))
-        if collision:
-            plant.RegisterCollisionGeometry(world, X, wall, name, proximity)
+        if camera_copy:
+            _register_visual(plant, world, X, wall, name, color, label=int(pipe.index()))
+            continue
+        if illustrated:
+            _register_visual(plant, world, X, wall, name, color)
+        plant.RegisterCollisionGeometry(world, X, wall, name, proximity)
     return pipe
 
 
@@ -310,12 +316,13 @@ def table_position(params):
     return np.array([params.p_WT[0] + offset_W[0], params.p_WT[1] + offset_W[1], 0.0])
 
 
-def _add_bodies(plant, params, camera_copy=False):
+def _add_bodies(plant, params, camera_copy=False, illustrated=True):
     """The cell's models in ``plant``: the arm, the turntable, the pipe, the camera body welded
     to the platter; returns (arm, table, pipe body, camera body). Called for the plant and for
     the camera's kinematic copy of it (``camera_copy``: without the pipe's collision shapes and
     the illustration-only camera housing, post and bar), so both have the same bodies, in the
-    same order: the same indices, hence the same render labels (:func:`build_cell`)."""
+    same order: the same indices, hence the same render labels (:func:`build_cell`).
+    ``illustrated``: the plant's pipe has illustration shapes (:func:`_add_pipe`)."""
     parser = Parser(plant)
     configure_package_map(parser.package_map())
     arm = parser.AddModelsFromUrl(ARM_URL)[0]
@@ -325,7 +332,7 @@ def _add_bodies(plant, params, camera_copy=False):
     plant.WeldFrames(
         plant.world_frame(), plant.GetFrameByName("table_base", table), RigidTransform(table_position(params))
     )
-    pipe = _add_pipe(plant, params, collision=not camera_copy)
+    pipe = _add_pipe(plant, params, camera_copy, illustrated)
 
     platter = plant.GetBodyByName("platter", table)
     camera = plant.AddRigidBody(
@@ -362,16 +369,17 @@ def _add_bodies(plant, params, camera_copy=False):
     return arm, table, pipe, camera
 
 
-def build_cell(builder, scenario):
+def build_cell(builder, scenario, illustrated=True):
     """Add the plant (``task.plant``: Drake's MultibodyPlantConfig), scene graph, renderer and
-    camera of the cell of ``scenario`` (an InsertionCell) to ``builder``.
+    camera of the cell of ``scenario`` (an InsertionCell) to ``builder``. ``illustrated``: the
+    pipe has illustration shapes in the plant's scene graph (for a Meshcat; :func:`_add_pipe`).
 
     Returns:
         :class:`Cell`. The plant is finalised; arm and table joints have implicit PD gains.
     """
     params = CellGeometry.of(scenario)
     plant, scene_graph = AddMultibodyPlant(scenario.task.plant, builder)
-    arm, table, pipe, camera = _add_bodies(plant, params)
+    arm, table, pipe, camera = _add_bodies(plant, params, illustrated=illustrated)
     for joint_name, gains in zip(ARM_JOINTS, ARM_GAINS):
         actuator = plant.get_mutable_joint_actuator(plant.GetJointActuatorByName(f"a{joint_name[-1]}", arm).index())
         actuator.set_controller_gains(gains)

@@ -52,6 +52,15 @@ def sign(x):
     return x * 0.0 if x != x else 0.0
 
 
+def cross(a, b):
+    """a x b (3,) of two 3-vectors (any float sequences): np.cross without its axis handling,
+    which costs some 90 us a call here against 3 us (the robot cell's wrist sensor and
+    force-guided insertion call it at every plant step)."""
+    a0, a1, a2 = np.asarray(a, dtype=float).tolist()
+    b0, b1, b2 = np.asarray(b, dtype=float).tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def camera_pose_vector(theta, r, axis_offset=(0.0, 0.0), p_WT=(0.0, 0.0, 0.0)):
     """:func:`partial_servo.maths.frames.camera_pose_in_world` of one angle: the 12-tuple X_WC.
 

@@ -28,6 +28,7 @@ trials instead: the same distribution, other numbers).
 Functions return float arrays (the draws are numbers, never AutoDiffXd).
 """
 
+import functools
 import math
 
 import numpy as np
@@ -82,14 +83,39 @@ def pixel_noise(std, seed, j, size, camera=0):
     return std * _generator(seed, "camera.pixel_noise", camera, j).standard_normal(size)
 
 
+# The uniform draws behind image_noise's inverse CDF: 16-bit integers, so each grey-level
+# offset's probability is exact to 2**-16 (the tails beyond |offset| where the normal's
+# probability is below 2**-17 are not drawn: 4.3 std).
+_NOISE_BITS = 16
+
+
+@functools.lru_cache(maxsize=16)
+def _rounded_normal_table(std):
+    """(2**16,) int16: offset k of the rounded Gaussian rint(std Z) at each 16-bit uniform u, by
+    inverse CDF: k such that Phi((k - 1/2) / std) <= (u + 1/2) / 2**16 < Phi((k + 1/2) / std)."""
+    reach = int(math.ceil(8.0 * std)) + 1
+    offsets = np.arange(-reach, reach + 1)
+    upper = np.array([0.5 * (1.0 + math.erf((k + 0.5) / (std * math.sqrt(2.0)))) for k in offsets])
+    levels = (np.arange(2**_NOISE_BITS) + 0.5) / 2**_NOISE_BITS
+    table = (offsets[0] + np.searchsorted(upper, levels, side="right")).astype(np.int16)
+    table.flags.writeable = False
+    return table
+
+
 def image_noise(std, seed, j, shape, camera=0):
-    """``shape`` float32 array: the Gaussian noise of rendered image j of camera ``camera``
-    [grey levels], std ``std`` (``camera.image_noise``), to be added to each colour channel;
-    zeros for ``std`` 0. Image j's noise depends only on (seed, j, camera)."""
+    """``shape`` int16 array: the Gaussian noise of rendered image j of camera ``camera``, std
+    ``std`` [grey levels] (``camera.image_noise``), rounded to whole grey levels, to be added to
+    each colour channel; zeros for ``std`` 0. Image j's noise depends only on (seed, j, camera).
+
+    A rendered image is whole grey levels x, and rint(x + std Z) = x + rint(std Z): so the noisy
+    image is x plus the rounded noise K = rint(std Z), drawn here directly, by its inverse CDF
+    from 16-bit uniform integers (:func:`_rounded_normal_table`; each P(K = k) exact to 2**-16),
+    four times cheaper than drawing std Z in floating point and rounding (a 640 x 480 image:
+    about 11 ms against 43 ms here)."""
     if std == 0.0:
-        return np.zeros(shape, dtype=np.float32)
-    draw = _generator(seed, "camera.image_noise", camera, j).standard_normal(shape, dtype=np.float32)
-    return np.float32(std) * draw
+        return np.zeros(shape, dtype=np.int16)
+    uniform = _generator(seed, "camera.image_noise", camera, j).integers(0, 2**_NOISE_BITS, shape, dtype=np.uint16)
+    return np.take(_rounded_normal_table(float(std)), uniform)
 
 
 def image_outlier(probability, px, seed, j, noise_size, point_size, camera=0):
