@@ -4,8 +4,9 @@
 
 Runs the cell once with the pipeline (:func:`partial_servo.pipeline.run`) for the total time,
 then splits the wall time per look-and-move step *outside* the systems (they carry no timers):
-the renders (the sensor's label image evaluated again at every logged state), the
-crossing-point measurement (on those images, in each row's stage), the arm's IK
+the renders (the image the loop measures, evaluated again at every logged state: the colour
+image in its window, or the label image), the crossing-point measurement (on those images, in
+each row's stage, with the colour image's noise), the arm's IK
 (``ArmKinematics.solve`` on the logged moves, seeded at the logged joints, with the gravity
 feed-forward), the contact monitor (the plant's contact results and their sum, as often per
 step as the monitor reads them, at the logged states), and the plant simulation (SAP contact,
@@ -40,36 +41,44 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIO = os.path.join(HERE, "..", "diagrams", "rod_insertion.yaml")
 
 
-def label_images(record):
-    """(seconds, images): the label image rendered again at every logged state, as the loop did
-    (same diagram, a fresh context)."""
+def measured_images(record):
+    """(seconds, images): the image the loop measures rendered again at every logged state, as
+    the loop did (same diagram, a fresh context): the colour image in the rod's and the pipe's
+    window (``camera.cell_image: colour``, cell/render_window.py; the noise is added by the
+    measurement, timed with it) or the label image (``label``)."""
     built = record.built
     cell = built.cell
     plant = cell.plant
     context = built.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    sensor_context = cell.sensor.GetMyContextFromRoot(context)
+    if built.systems["measurement"].params.cell_image == "colour":
+        source = built.diagram.GetSubsystemByName("windowed_colour_camera")
+        port = source.GetOutputPort("color_image")
+    else:
+        source, port = cell.sensor, cell.sensor.label_image_output_port()
+    source_context = source.GetMyContextFromRoot(context)
     arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
     table = plant.GetJointByName("table_joint", cell.table).position_start()
-    port = cell.sensor.label_image_output_port()
     images, seconds = [], 0.0
     for q_arm, angle in zip(record.extra["q_arm"], record.extra["table_angle"]):
         q = plant.GetPositions(plant_context)
         q[arm], q[table] = q_arm, angle
         plant.SetPositions(plant_context, q)
         start = time.perf_counter()
-        labels = port.Eval(sensor_context).data[:, :, 0]
+        image = np.array(port.Eval(source_context).data)
         seconds += time.perf_counter() - start
-        images.append(np.array(labels))
+        images.append(image)
     return seconds, images
 
 
 def measurement_seconds(record, images):
-    """Seconds of the crossing-point measurements of ``images`` in each row's stage."""
+    """Seconds of the crossing-point measurements of ``images`` in each row's stage (with the
+    colour image's noise, as the loop adds it)."""
     measurement = record.built.systems["measurement"]
     start = time.perf_counter()
-    for labels, stage in zip(images, record.extra["stage"]):
-        measurement.measure_image(labels, int(stage))
+    for j, (image, stage) in enumerate(zip(images, record.extra["stage"])):
+        colour, labels = (image, None) if measurement.params.cell_image == "colour" else (None, image[:, :, 0])
+        measurement.measure_image(measurement.measured_image(colour, labels, j), int(stage))
     return time.perf_counter() - start
 
 
@@ -117,7 +126,7 @@ def measure(scenario):
     record = run(scenario, progress=False)
     timing = record.timing
     n = max(int(record.step.size), 1)
-    render, images = label_images(record)
+    render, images = measured_images(record)
     measured = measurement_seconds(record, images)
     ik = ik_seconds(record)
     contact = contact_monitor_seconds(record) if "contact_monitor" in record.built.systems else 0.0

@@ -34,7 +34,7 @@ from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.compliance import ForceGuidedInsertion
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow, WristForceSensor
-from partial_servo.cell.model import build_cell, principal_point, table_position
+from partial_servo.cell.model import arm_plant, build_cell, principal_point, table_position
 from partial_servo.cell.outcome import CellStop, arm_and_table_indices, cell_rows
 from partial_servo.cell.render_window import add_windowed_camera
 from partial_servo.cell.systems import (
@@ -136,6 +136,9 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     """
     task, camera = scenario.task, scenario.camera
     period, offset = camera.period, 0.5 * task.plant.time_step
+    # The start's view is checked first, on the arm alone: a refused draw builds no cell.
+    arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height))
+    check_start_in_view(scenario, arm_alone, start_configuration(arm_alone, task))
     builder = DiagramBuilder()
     cell = build_cell(builder, scenario, illustrated=meshcat is not None)
     plant, params = cell.plant, cell.params

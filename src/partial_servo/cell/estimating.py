@@ -31,7 +31,8 @@ from functools import partial
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
 from partial_servo.maths.estimating import PoseErrorMeasurement
@@ -157,18 +158,19 @@ class CellEstimatingController(LeafSystem):
         self._state_estimate = self.DeclareVectorInputPort("state_estimate", model.size)
         self._confident = self.DeclareVectorInputPort("confident", 1)
         self.DeclareDiscreteState(np.array([ALIGNMENT, 0.0, 0.0, 0.0, 0.0, 0.0]))
-        self.DeclareVectorOutputPort(
-            "move", 5, lambda c, o: o.set_value(self.decide(c)[0]), {self.all_input_ports_ticket(), self.xd_ticket()}
-        )
-        self.DeclareVectorOutputPort(
-            "stage",
-            1,
-            lambda c, o: o.set_value([self.decide(c)[1].stage]),
+        # decide() once per image: its three outputs and the update read the one decision.
+        self._decision = self.DeclareCacheEntry(
+            "move, state and law",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None, 0.0)),
+                calc=lambda c, value: value.set_value(self.decide(c)),
+            ),
             {self.all_input_ports_ticket(), self.xd_ticket()},
         )
-        self.DeclareVectorOutputPort(
-            "law", 1, lambda c, o: o.set_value([self.decide(c)[2]]), {self.all_input_ports_ticket(), self.xd_ticket()}
-        )
+        ticket = {self._decision.ticket()}
+        self.DeclareVectorOutputPort("move", 5, lambda c, o: o.set_value(self._decision.Eval(c)[0]), ticket)
+        self.DeclareVectorOutputPort("stage", 1, lambda c, o: o.set_value([self._decision.Eval(c)[1].stage]), ticket)
+        self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value([self._decision.Eval(c)[2]]), ticket)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
     def decide(self, context):
@@ -218,4 +220,4 @@ class CellEstimatingController(LeafSystem):
         return correction, x, PUSH_LAW
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector().set_value(self.decide(context)[1][:])
+        discrete_state.get_mutable_vector().set_value(self._decision.Eval(context)[1][:])

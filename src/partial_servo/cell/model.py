@@ -316,6 +316,26 @@ def table_position(params):
     return np.array([params.p_WT[0] + offset_W[0], params.p_WT[1] + offset_W[1], 0.0])
 
 
+def _add_arm(plant, parser, params):
+    """The arm (models/arm6.urdf) with the rod, its base welded at ``params.base_position``; its
+    model instance."""
+    arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    X_WB = RigidTransform(np.asarray(params.base_position, float))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    return arm
+
+
+def arm_plant(scenario):
+    """(plant, arm): a finalised MultibodyPlant of the cell's arm alone, for its kinematics before
+    the cell is built (the start's checks; the kinematics are the cell plant's: the same chain)."""
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    configure_package_map(parser.package_map())
+    arm = _add_arm(plant, parser, CellGeometry.of(scenario))
+    plant.Finalize()
+    return plant, arm
+
+
 def _add_bodies(plant, params, camera_copy=False, illustrated=True):
     """The cell's models in ``plant``: the arm, the turntable, the pipe, the camera body welded
     to the platter; returns (arm, table, pipe body, camera body). Called for the plant and for
@@ -325,10 +345,8 @@ def _add_bodies(plant, params, camera_copy=False, illustrated=True):
     ``illustrated``: the plant's pipe has illustration shapes (:func:`_add_pipe`)."""
     parser = Parser(plant)
     configure_package_map(parser.package_map())
-    arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    arm = _add_arm(plant, parser, params)
     table = parser.AddModelsFromUrl(TURNTABLE_URL)[0]
-    X_WB = RigidTransform(np.asarray(params.base_position, float))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
     plant.WeldFrames(
         plant.world_frame(), plant.GetFrameByName("table_base", table), RigidTransform(table_position(params))
     )
