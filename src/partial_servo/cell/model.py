@@ -270,8 +270,8 @@ def _add_pipe(plant, params, camera_copy=False, illustrated=True):
     where ``illustrated`` (a Meshcat draws the cell), illustration shapes. In the camera's copy
     of the cell (``camera_copy``): perception shapes only, of the wall of
     :func:`camera_pipe_params` (the pipe the camera renders). Each role only where something
-    reads it: the 288 boxes of a chamfered tight pipe cost 0.1 s a build as visuals, a
-    campaign's trial builds its own cell and draws nothing.
+    reads it: a campaign's trial builds its own cell and draws nothing, and the visuals of a
+    chamfered tight pipe's 288 boxes cost each build time (docs/PERFORMANCE.md).
 
     The pipe is its own body (welded to the world; its index is its render label), but its
     shapes are registered on the world body: anchored geometry is never re-posed, neither by

@@ -2,8 +2,8 @@
 
 The colour measurement (:mod:`partial_servo.cell.colour_image`) reads the rod's and the pipe's
 pixels and a few pixels around them; nothing else in the cell has their colours. The renderer's
-cost grows with the pixels it draws (RenderEngineVtk here, 640 x 480: 61 ms; 160 x 480: 30 ms;
-128 x 320: 19 ms; docs/PERFORMANCE.md), so :class:`WindowedColourCamera` renders only the
+cost grows with the pixels it draws (RenderEngineVtk on the CPU; docs/PERFORMANCE.md, "The
+tight cell's campaign"), so :class:`WindowedColourCamera` renders only the
 window of the image that holds them, a margin of :data:`WINDOW_MARGIN` pixels around it, with
 the camera's own intrinsics shifted to the window (an ROI readout, as machine-vision cameras
 do), and gives the full-size image with the renderer's clear colour elsewhere.
@@ -17,8 +17,8 @@ not known (a mesh), gets the full image.
 
 What changes. Inside the window the pixels are the full render's, save where a silhouette edge
 passes within rounding of a pixel centre: the renderer may then put that pixel on the other side
-(seen on a vertical edge of the pipe, one column of edge pixels). On the test views the image
-error moved by at most 0.05 px (tests/test_render_window.py). Outside the window the arm and
+(seen on a vertical edge of the pipe, one column of edge pixels). tests/test_render_window.py
+bounds what that does to the image error. Outside the window the arm and
 the platter are not drawn: the measurement does not read them, as neither has the rod's or the
 pipe's colour (see :mod:`partial_servo.cell.colour_image`); with image noise, a dark platter pixel
 there can no longer pass for the pipe's.

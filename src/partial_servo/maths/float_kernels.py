@@ -54,8 +54,8 @@ def sign(x):
 
 def cross(a, b):
     """a x b (3,) of two 3-vectors (any float sequences): np.cross without its axis handling,
-    which costs some 90 us a call here against 3 us (the robot cell's wrist sensor and
-    force-guided insertion call it at every plant step)."""
+    which costs some thirty times as much a call (the robot cell's wrist sensor and force-guided
+    insertion call it at every plant step; docs/PERFORMANCE.md)."""
     a0, a1, a2 = np.asarray(a, dtype=float).tolist()
     b0, b1, b2 = np.asarray(b, dtype=float).tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

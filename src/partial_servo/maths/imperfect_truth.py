@@ -110,8 +110,8 @@ def image_noise(std, seed, j, shape, camera=0):
     A rendered image is whole grey levels x, and rint(x + std Z) = x + rint(std Z): so the noisy
     image is x plus the rounded noise K = rint(std Z), drawn here directly, by its inverse CDF
     from 16-bit uniform integers (:func:`_rounded_normal_table`; each P(K = k) exact to 2**-16),
-    four times cheaper than drawing std Z in floating point and rounding (a 640 x 480 image:
-    about 11 ms against 43 ms here)."""
+    several times cheaper than drawing std Z in floating point and rounding
+    (docs/PERFORMANCE.md, "The tight cell's campaign")."""
     if std == 0.0:
         return np.zeros(shape, dtype=np.int16)
     uniform = _generator(seed, "camera.image_noise", camera, j).integers(0, 2**_NOISE_BITS, shape, dtype=np.uint16)
