@@ -314,3 +314,25 @@ def test_a_campaign_file_given_as_a_scenario_says_to_run_campaign():
     path = os.path.join(DIAGRAMS, "campaigns", "rod_3d_policies.yaml")
     with pytest.raises(ScenarioError, match="this is a campaign file .* run it with 'partial-servo campaign"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("path", sorted(glob.glob(os.path.join(DIAGRAMS, "*.yaml"))), ids=os.path.basename)
+def test_a_scenario_loads_the_same_from_its_text(path):
+    # A campaign's workers load the base scenario from its text (no file written).
+    from partial_servo.scenario.loading import load_scenario_text
+
+    with open(path, encoding="utf-8") as stream:
+        text = stream.read()
+    assert scenario_as_dict(load_scenario_text(text, "the base")) == scenario_as_dict(load_scenario(path))
+    assert load_scenario_text(text, "the base", ["stop.max_steps=7"]).stop.max_steps == 7
+
+
+def test_a_bad_scenario_text_is_refused_naming_where_it_came_from():
+    from partial_servo.scenario.loading import load_scenario_text
+
+    with pytest.raises(ScenarioError, match="^the base: the file is empty"):
+        load_scenario_text("  \n", "the base")
+    with pytest.raises(ScenarioError, match="^the base: not valid YAML"):
+        load_scenario_text("task: [", "the base")
+    with pytest.raises(ScenarioError, match="^the base: expected a mapping"):
+        load_scenario_text("- 1\n", "the base")

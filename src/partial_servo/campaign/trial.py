@@ -14,8 +14,6 @@ the client logs them with the trial and variant (:mod:`partial_servo.campaign.ru
 import functools
 import logging
 import math
-import os
-import tempfile
 import threading
 import time
 
@@ -54,15 +52,12 @@ WARNINGS_SEPARATOR = " | "
 @functools.lru_cache(maxsize=8)
 def _base_scenario(scenario_text):
     """The base scenario on this worker, loaded once from its text (the workers of a remote
-    cluster need not see the client's files)."""
-    from partial_servo.scenario import load_scenario
+    cluster need not see the client's files; no file is written: a trial process killed while
+    it loads leaves nothing behind)."""
+    from partial_servo.scenario.loading import load_scenario_text
 
     logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
-    with tempfile.TemporaryDirectory(prefix="partial-servo-campaign-") as folder:
-        path = os.path.join(folder, "scenario.yaml")
-        with open(path, "w", encoding="utf-8") as stream:
-            stream.write(scenario_text)
-        return load_scenario(path)
+    return load_scenario_text(scenario_text, "the campaign's base scenario")
 
 
 def _finite_or_blank(value):

@@ -137,13 +137,20 @@ def read_yaml(path, kind, needs):
     ScenarioError, one line, for a file that cannot be read, is empty (``needs`` says what it
     needs), gives a key twice, or is not YAML."""
     text = read_text(path, kind)
+    return text, parse_yaml(text, path, needs)
+
+
+def parse_yaml(text, where, needs):
+    """The data of a YAML text (its tags kept as ``_tag``); ScenarioError, one line naming
+    ``where`` (a file's path), for an empty text (``needs`` says what it needs), a key given
+    twice, or text that is not YAML."""
     if _is_empty(text):
-        raise ScenarioError(f"{path}: the file is empty; {needs}")
-    _check_duplicate_keys(text, path)
+        raise ScenarioError(f"{where}: the file is empty; {needs}")
+    _check_duplicate_keys(text, where)
     try:
-        return text, yaml_load(data=text)
+        return yaml_load(data=text)
     except Exception as error:  # the yaml parser's errors are RuntimeError
-        raise ScenarioError(f"{path}: not valid YAML: {one_line(error)}") from None
+        raise ScenarioError(f"{where}: not valid YAML: {one_line(error)}") from None
 
 
 def _nested(dotted_key, value):
@@ -369,7 +376,21 @@ def load_scenario(path, overrides=None):
     Raises:
         ScenarioError: with a one-line message naming the file or override and the problem.
     """
-    _, raw = read_yaml(path, "scenario", "a scenario needs at least 'task: !Tag {...}' (see diagrams/*.yaml)")
+    _, raw = read_yaml(path, "scenario", SCENARIO_NEEDS)
+    return _scenario_of(raw, path, overrides)
+
+
+def load_scenario_text(text, where, overrides=None):
+    """:func:`load_scenario` of a scenario's YAML text (a campaign's worker gets the base
+    scenario's text, not its file); ``where`` names it in the messages."""
+    return _scenario_of(parse_yaml(text, where, SCENARIO_NEEDS), where, overrides)
+
+
+SCENARIO_NEEDS = "a scenario needs at least 'task: !Tag {...}' (see diagrams/*.yaml)"
+
+
+def _scenario_of(raw, path, overrides):
+    """The validated Scenario of a scenario file's data ``raw`` (named ``path``) with ``overrides``."""
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)
