@@ -14,3 +14,25 @@ def rng():
 
 def scenario_path(name):
     return os.path.join(DIAGRAMS, name)
+
+
+def pose_cell(built, context, q_arm, theta):
+    """Put the robot cell of ``built`` (a cell BuiltDiagram) at arm joints ``q_arm`` (6,) and
+    table angle ``theta`` in ``context`` (its root context); returns the plant's context."""
+    plant = built.cell.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    q = plant.GetPositions(plant_context)
+    q[:6], q[6] = q_arm, theta
+    plant.SetPositions(plant_context, q)
+    return plant_context
+
+
+def analytic_uv(X_WC, p_W, params):
+    """(u, v) [px]: the cell camera's pinhole projection of p_W (3,) from pose X_WC
+    (RigidTransform), with the cell's focal length and principal point (``params``: CellGeometry)."""
+    from partial_servo.cell.model import principal_point
+    from partial_servo.maths.frames import points_in_camera_frame
+
+    x, y, z = points_in_camera_frame(np.array([p_W]), X_WC.GetAsMatrix34().reshape(-1))[0]
+    cx, cy = principal_point(params)
+    return np.array([params.f * x / z + cx, params.f * y / z + cy])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from pydrake.geometry import Role
 
-from conftest import scenario_path
+from conftest import analytic_uv, pose_cell, scenario_path
 from partial_servo.cell.colour_image import (
     colour_crossing_points,
     covered_mask,
@@ -18,7 +18,6 @@ from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, crossing_po
 from partial_servo.cell.diagram import NOMINAL_ARM, build_cell_diagram
 from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, pipe_rotation_W, principal_point
 from partial_servo.maths import imperfect_truth
-from partial_servo.maths.frames import points_in_camera_frame
 from partial_servo.scenario import ScenarioError, load_scenario
 
 H, W = 120, 160
@@ -164,20 +163,11 @@ def rendered():
 def render(rendered, q_arm, theta):
     built, context = rendered
     cell = built.cell
-    plant_context = cell.plant.GetMyMutableContextFromRoot(context)
-    q = cell.plant.GetPositions(plant_context)
-    q[:6], q[6] = q_arm, theta
-    cell.plant.SetPositions(plant_context, q)
+    plant_context = pose_cell(built, context, q_arm, theta)
     sensor_context = cell.sensor.GetMyContextFromRoot(context)
     rgba = np.array(cell.sensor.color_image_output_port().Eval(sensor_context).data)
     labels = np.array(cell.sensor.label_image_output_port().Eval(sensor_context).data[:, :, 0])
     return rgba, labels, cell.plant.EvalBodyPoseInWorld(plant_context, cell.camera_body)
-
-
-def analytic_uv(X_WC, p_W, params):
-    x, y, z = points_in_camera_frame(np.array([p_W]), X_WC.GetAsMatrix34().reshape(-1))[0]
-    cx, cy = principal_point(params)
-    return np.array([params.f * x / z + cx, params.f * y / z + cy])
 
 
 def test_the_rods_rendered_colour_is_the_measurements():

@@ -6,13 +6,12 @@ import pytest
 from pydrake.geometry import Box, Cylinder, GeometryInstance, PerceptionProperties, RenderLabel, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
-from conftest import scenario_path
+from conftest import analytic_uv, pose_cell, scenario_path
 from partial_servo.cell.colour_image import measure_colour, noisy_image
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
 from partial_servo.cell.diagram import NOMINAL_ARM, build_cell_diagram
 from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, principal_point
 from partial_servo.cell.render_window import WINDOW_MARGIN, WindowedColourCamera, hull_points, pixel_window
-from partial_servo.maths.frames import points_in_camera_frame
 from partial_servo.scenario import load_scenario
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
@@ -56,10 +55,7 @@ def images(rendered, q_arm, theta):
     """(windowed colour image, the sensor's whole colour image, its label image, the window)."""
     built, context = rendered
     cell = built.cell
-    plant_context = cell.plant.GetMyMutableContextFromRoot(context)
-    q = cell.plant.GetPositions(plant_context)
-    q[:6], q[6] = q_arm, theta
-    cell.plant.SetPositions(plant_context, q)
+    pose_cell(built, context, q_arm, theta)
     camera = built.diagram.GetSubsystemByName("windowed_colour_camera")
     camera_context = camera.GetMyContextFromRoot(context)
     windowed = np.array(camera.GetOutputPort("color_image").Eval(camera_context).data)
@@ -135,12 +131,6 @@ def test_nothing_watched_gets_the_whole_image(rendered):
     )
     query = cell.render_scene_graph.get_query_output_port().Eval(cell.render_scene_graph.GetMyContextFromRoot(context))
     assert camera.window(query) is None  # nothing watched: nothing to window
-
-
-def analytic_uv(X_WC, p_W, params):
-    x, y, z = points_in_camera_frame(np.array([p_W]), X_WC.GetAsMatrix34().reshape(-1))[0]
-    cx, cy = principal_point(params)
-    return np.array([params.f * x / z + cx, params.f * y / z + cy])
 
 
 def test_the_arm_partly_hiding_the_rod():
