@@ -155,7 +155,9 @@ SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
 
 @pytest.fixture(scope="module")
 def rendered():
-    built = build_cell_diagram(SCENARIO)
+    # The whole colour image measured (the sensor's, as rendered here); the loop's default, the
+    # window of the rod and the pipe, is tests/test_render_window.py's.
+    built = build_cell_diagram(SCENARIO, render_window=False)
     context = built.diagram.CreateDefaultContext()
     return built, context
 

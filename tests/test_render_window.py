@@ -183,3 +183,17 @@ def test_the_arm_partly_hiding_the_rod():
         ua, ub = (analytic_uv(X_WC, p, cell.params) for p in (tip_W, tip_W - 0.05 * axis_W))
         assert colour.rod.slope == pytest.approx((ub[0] - ua[0]) / (ub[1] - ua[1]), abs=0.01)
         np.testing.assert_allclose(colour.rod.lower_end(f, center[1]), ua, atol=1.0)
+
+
+def test_the_loop_measures_the_windowed_image_and_the_whole_one_stays_selectable(rendered):
+    built, context = rendered
+    measurement = built.systems["measurement"]
+    windowed, _, labels, _ = images(rendered, built.extras["q0"], SCENARIO.camera.theta0)
+    state = measurement.EvalUniquePeriodicDiscreteUpdate(measurement.GetMyContextFromRoot(context))
+    expected = measurement.measure_image(measurement.measured_image(windowed, labels, 0), ALIGNMENT)
+    np.testing.assert_allclose(state.get_vector().CopyToVector()[:3], expected.E, atol=1e-12)
+    whole = build_cell_diagram(SCENARIO, render_window=False)
+    names = {system.get_name() for system in whole.diagram.GetSystems()}
+    assert "windowed_colour_camera" not in names and "windowed_colour_camera" in {
+        system.get_name() for system in built.diagram.GetSystems()
+    }

@@ -240,9 +240,9 @@ def make_client(scheduler=None, workers=None, dashboard=False):
 # profiler sampling every 10 ms, every process's event-loop tick every 20 ms, each Nanny's
 # memory poll every 100 ms, the system monitor every 500 ms, work stealing every 100 ms) an idle
 # 2-worker cluster used a tenth of this machine's cores, with these next to nothing
-# (docs/PERFORMANCE.md, "The tight cell's campaign"). None
-# of them changes what runs: every trial is one task of about the same cost, queued on the
-# scheduler, so nothing needs stealing; the memory limit is still enforced, within a second.
+# (docs/PERFORMANCE.md, "The tight cell's campaign"). None of them changes what runs: every
+# trial is one task of about the same cost, queued on the scheduler, so nothing needs stealing;
+# the memory limit is still enforced, within a second.
 LOCAL_WORKER_CONFIG = {
     "distributed.worker.daemon": False,
     "distributed.worker.profile.enabled": False,

@@ -4,7 +4,9 @@ Wiring::
 
     MultibodyPlant + SceneGraph (arm6, turntable, pipe; contact, Meshcat)
     plant.state --> the camera's copy of the cell + its SceneGraph --> RgbdSensor (on the turntable)
-    RgbdSensor.color_image (or label_image: camera.cell_image) --> CrossingPointMeasurement (camera rate)
+    the camera's SceneGraph query --> WindowedColourCamera (the rod's and the pipe's window)
+    WindowedColourCamera.color_image (or RgbdSensor.label_image: camera.cell_image)
+        --> CrossingPointMeasurement (camera rate)
     measurement E, valid --> JacobianController (believed r, f), CameraPolicy (time sharing)
     TableCommand.theta -----> JacobianController, CameraPolicy, CrossingPointMeasurement
     JacobianController.move -> ArmMotion (task-space IK), CameraPolicy
@@ -192,9 +194,11 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
     builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
     if camera.cell_image == "colour":  # the colour image, rendered in the rod's and the pipe's window
-        colour = add_windowed_camera(builder, cell) if render_window else None
-        source = colour.GetOutputPort("color_image") if colour is not None else cell.sensor.color_image_output_port()
-        builder.Connect(source, measurement.GetInputPort("colour_image"))
+        if render_window:
+            colour = add_windowed_camera(builder, cell).GetOutputPort("color_image")
+        else:
+            colour = cell.sensor.color_image_output_port()
+        builder.Connect(colour, measurement.GetInputPort("colour_image"))
     builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
     extra_ports = connect_loop(
         builder,
