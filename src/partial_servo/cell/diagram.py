@@ -138,17 +138,17 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     """
     task, camera = scenario.task, scenario.camera
     period, offset = camera.period, 0.5 * task.plant.time_step
-    # The start's view is checked first, on the arm alone: a refused draw builds no cell.
+    # The start's joints and view first, on the arm alone (the cell plant's kinematic chain: the
+    # same joints, to the bit): a refused draw builds no cell.
     arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height))
-    check_start_in_view(scenario, arm_alone, start_configuration(arm_alone, task))
+    q0 = start_configuration(arm_alone, task)
+    check_start_in_view(scenario, arm_alone, q0)
     builder = DiagramBuilder()
     cell = build_cell(builder, scenario, illustrated=meshcat is not None)
     plant, params = cell.plant, cell.params
     yaw_error = math.atan2(scenario.calibration.base_to_table_error, task.base_distance)
     kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
     believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error)
-    q0 = start_configuration(kinematics, task)
-    check_start_in_view(scenario, kinematics, q0)
     plant.SetDefaultPositions(cell.arm, q0)
     plant.GetJointByName("table_joint", cell.table).set_default_angle(camera.theta0)
 
