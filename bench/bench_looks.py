@@ -1,6 +1,7 @@
 """Benchmark: looks (look-and-move steps until the true pose converges) per controller/policy pair.
 
     .venv/bin/python bench/bench_looks.py [--out out/bench] [--trials 100] [--seed 2026] [--max-steps 300]
+                                          [--set controller.gain=adaptive ...]
 
 Runs the 3-D rod task of diagrams/rod_3d_fewest_looks.yaml (perspective camera) with
 :func:`partial_servo.pipeline.run` from seeded random starts, the same draws for every pair (the
@@ -16,6 +17,9 @@ noise: nothing is told) except in ``hard``. The sets (``--sets``, default all):
   component and run) plus 0.5 mm (0.5 mrad) of noise (robot.move_noise); outliers: 5 % of the
   images with one endpoint 40 px off; dropouts: 30 % of the images lost (they count as looks);
 - hard: r/f off by up to 30 % and 2 px noise, the estimator told 2 px (the earlier set).
+
+``--set KEY=VALUE`` sets a scenario key in every run of both files (the adaptive gain's study in
+docs/MATHEMATICS.md, "An adaptive gain", runs the paper's pair with ``controller.gain=adaptive``).
 
 The pairs (``--pairs``, default estimating/active and jacobian/time_sharing; ``all``: six) and
 the point task of diagrams/point_2d_fewest_looks.yaml from its own start (7, 7), noise-free. A
@@ -274,6 +278,13 @@ def main():
         default=",".join(pair_name(p) for p in DEFAULT_PAIRS),
         help="comma-separated controller/policy pairs, or 'all' (default estimating/active,jacobian/time_sharing)",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario key set in every run (VALUE is YAML), e.g. controller.gain=adaptive; repeatable",
+    )
     args = parser.parse_args()
     pairs = ALL_PAIRS if args.pairs == "all" else [tuple(name.split("/")) for name in args.pairs.split(",")]
     chosen = args.sets.split(",")
@@ -282,8 +293,11 @@ def main():
         parser.error(f"unknown sets {unknown}; the sets are {', '.join(SETS)}")
     began = time.perf_counter()
     source = source_fingerprint(os.path.join(HERE, ".."))
-    rod = load_scenario(ROD)
-    point = load_scenario(POINT)
+    try:
+        rod = load_scenario(ROD, args.set)
+        point = load_scenario(POINT, args.set)
+    except ScenarioError as error:
+        parser.error(str(error))
     # One stream per set in SETS' order, whichever sets run: a set's draws never depend on --sets.
     streams = dict(zip(SETS, np.random.SeedSequence(args.seed).spawn(len(SETS))))
 
@@ -374,6 +388,7 @@ def main():
         "scenario": "diagrams/rod_3d_fewest_looks.yaml",
         "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
         "master_seed": args.seed,
+        "overrides": args.set,
         "trials": args.trials,
         "max_steps": args.max_steps,
         "camera_step_limit": camera_step,

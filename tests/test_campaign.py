@@ -206,7 +206,15 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     with caplog.at_level(logging.WARNING):
         run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-5:] == ["error", "floor", "max_wrist_force_n", "force_limit_exceeded", "warnings"]
+    assert header[-7:] == [
+        "error",
+        "floor",
+        "max_wrist_force_n",
+        "force_limit_exceeded",
+        "joint_limit_failures",
+        "min_joint_limit_margin_rad",
+        "warnings",
+    ]
     warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
     assert warned == {
         (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
@@ -222,12 +230,20 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
 
 
 WRIST = ("max_wrist_force_n", "force_limit_exceeded")
+JOINTS = ("joint_limit_failures", "min_joint_limit_margin_rad")
 
 
 @pytest.mark.parametrize(
     "later",
-    [("warnings", "floor", *WRIST), ("floor", *WRIST), WRIST, WRIST[1:]],
-    ids=["no-warnings-no-floor", "no-floor", "no-wrist-force", "no-force-limit"],
+    [
+        ("warnings", "floor", *WRIST, *JOINTS),
+        ("floor", *WRIST, *JOINTS),
+        (*WRIST, *JOINTS),
+        (*WRIST[1:], *JOINTS),
+        JOINTS,
+        JOINTS[1:],
+    ],
+    ids=["no-warnings-no-floor", "no-floor", "no-wrist-force", "no-force-limit", "no-joint-limits", "no-margin"],
 )
 def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_path, later):
     import json
@@ -241,7 +257,7 @@ def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_pa
     old = [name for name in columns(campaign) if name not in later]
     assert old[-1] == ("error" if "warnings" in later else "warnings")
     if len(later) == 1:  # only the newest missing: the one before it is there
-        assert old[-2] == "max_wrist_force_n"
+        assert old[-2] == "joint_limit_failures"
     with open(out / TABLE, "w", newline="") as stream:
         writer = csv.DictWriter(stream, old, restval="")
         writer.writeheader()

@@ -206,7 +206,15 @@ def test_a_campaigns_table_has_each_trials_floor_and_its_report_the_looks_over_f
     out = str(tmp_path / "out")
     run_campaign(campaign, out, workers=1, progress=False)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-5:] == ["error", "floor", "max_wrist_force_n", "force_limit_exceeded", "warnings"]
+    assert header[-7:] == [
+        "error",
+        "floor",
+        "max_wrist_force_n",
+        "force_limit_exceeded",
+        "joint_limit_failures",
+        "min_joint_limit_margin_rad",
+        "warnings",
+    ]
     for row in rows:
         trial = variant(campaign.base, campaign.overrides(int(row["trial"]), row["variant"]), warn=False)
         assert row["status"] == "ok" and int(row["floor"]) == floor.information_floor(trial).looks

@@ -7,7 +7,14 @@
 // request (bench/peers/build.sh), never by the test suite.
 //
 //   ibvs_4pts_visp [--interaction current|desired|mean] [--points 4|2] [--saturate]
+//                  [--adaptive L0,LINF,SLOPE] [--max-velocity V,W] [--continuous MU]
 //                  [--eps 1e-4] [--max-steps 2000] [--repeats 1] [--trajectory FILE]
+//
+// --adaptive sets vpAdaptiveGain(L0, LINF, SLOPE) in place of lam = 0.5 (ViSP's
+// tutorial-ibvs-4pts's adaptive variant: 4, 0.4, 30). --max-velocity sets the simulator's
+// limits [m/s, rad/s] (vpRobot::saturateVelocities scales the whole command down) and records
+// the saturated command. --continuous MU runs vpServo::computeControlLaw(t) with t = iter dt
+// and vpServo::setMu(MU) (ViSP's continuous sequencing: e = -lambda (e1 - e1(0) exp(-mu t))).
 //
 // --points 2 keeps the first two points (the partial-information variant); --saturate keeps
 // vpSimulatorCamera's default velocity limits (vpRobot::saturateVelocities scales the whole
@@ -28,6 +35,8 @@
 #include <visp3/robot/vpSimulatorCamera.h>
 #include <visp3/visual_features/vpFeatureBuilder.h>
 #include <visp3/visual_features/vpFeaturePoint.h>
+#include <visp3/robot/vpRobot.h>
+#include <visp3/vs/vpAdaptiveGain.h>
 #include <visp3/vs/vpServo.h>
 
 namespace {
@@ -40,6 +49,10 @@ struct Options {
   unsigned int max_steps = 2000;
   unsigned int repeats = 1;
   std::string trajectory;
+  bool adaptive = false;
+  double gain_at_zero = 0.0, gain_at_infinity = 0.0, slope_at_zero = 0.0;
+  double max_linear = 0.0, max_angular = 0.0;  // 0: not set
+  double mu = -1.0;                             // < 0: not continuous
 };
 
 struct Result {
@@ -72,6 +85,17 @@ Options parse(int argc, char **argv) {
     else if (arg == "--max-steps") options.max_steps = static_cast<unsigned int>(std::atoi(value().c_str()));
     else if (arg == "--repeats") options.repeats = static_cast<unsigned int>(std::atoi(value().c_str()));
     else if (arg == "--trajectory") options.trajectory = value();
+    else if (arg == "--adaptive") {
+      options.adaptive = true;
+      if (std::sscanf(value().c_str(), "%lf,%lf,%lf", &options.gain_at_zero, &options.gain_at_infinity,
+                      &options.slope_at_zero) != 3)
+        usage_error("--adaptive takes L0,LINF,SLOPE");
+    }
+    else if (arg == "--max-velocity") {
+      if (std::sscanf(value().c_str(), "%lf,%lf", &options.max_linear, &options.max_angular) != 2)
+        usage_error("--max-velocity takes V,W");
+    }
+    else if (arg == "--continuous") options.mu = std::atof(value().c_str());
     else usage_error(("unknown option " + arg).c_str());
   }
   if (options.interaction != "current" && options.interaction != "desired" && options.interaction != "mean")
@@ -97,7 +121,13 @@ Result servo(const Options &options, FILE *trajectory) {
   if (options.interaction == "current") task.setInteractionMatrixType(vpServo::CURRENT);
   else if (options.interaction == "desired") task.setInteractionMatrixType(vpServo::DESIRED);
   else task.setInteractionMatrixType(vpServo::MEAN);
-  task.setLambda(0.5);
+  if (options.adaptive) {
+    vpAdaptiveGain lambda(options.gain_at_zero, options.gain_at_infinity, options.slope_at_zero);
+    task.setLambda(lambda);
+  }
+  else
+    task.setLambda(0.5);
+  if (options.mu >= 0.0) task.setMu(options.mu);
 
   std::vector<vpFeaturePoint> p(options.points), pd(options.points);
   for (unsigned int i = 0; i < options.points; i++) {
@@ -111,9 +141,18 @@ Result servo(const Options &options, FILE *trajectory) {
   vpHomogeneousMatrix wMc, wMo;
   vpSimulatorCamera robot;
   robot.setSamplingTime(0.040);
-  if (!options.saturate) {
+  if (options.max_linear > 0.0) {
+    robot.setMaxTranslationVelocity(options.max_linear);
+    robot.setMaxRotationVelocity(options.max_angular);
+  }
+  else if (!options.saturate) {
     robot.setMaxTranslationVelocity(1e6);
     robot.setMaxRotationVelocity(1e6);
+  }
+  vpColVector v_max(6);
+  for (unsigned int k = 0; k < 3; k++) {
+    v_max[k] = robot.getMaxTranslationVelocity();
+    v_max[k + 3] = robot.getMaxRotationVelocity();
   }
   robot.getPosition(wMc);
   wMo = wMc * cMo;
@@ -128,7 +167,9 @@ Result servo(const Options &options, FILE *trajectory) {
       point[i].track(cMo);
       vpFeatureBuilder::create(p[i], point[i]);
     }
-    vpColVector v = task.computeControlLaw();
+    vpColVector v = options.mu >= 0.0 ? task.computeControlLaw(iter * robot.getSamplingTime()) : task.computeControlLaw();
+    // The command the simulator executes (vpSimulatorCamera::setVelocity saturates it so).
+    if (options.max_linear > 0.0) v = vpRobot::saturateVelocities(v, v_max);
     double error_norm = std::sqrt(task.getError().sumSquare());
     if (iter == 0) result.first_velocity = v;
     if (trajectory) {

@@ -98,6 +98,8 @@ def unsupported_reason(scenario):
         return f"the task is a {scenario.kind.name}, not one of the paper's point and rod tasks"
     if scenario.uses_estimator:
         return "the multi-view estimator (controller.name: estimating or policy.name: active) runs"
+    if scenario.controller.gain != "constant":
+        return "the adaptive gain (controller.gain: adaptive) runs on the general path only"
     if scenario.controller.name != "jacobian":
         return f"controller {scenario.controller.name!r} is not the paper's Jacobian controller"
     if scenario.policy.name not in POLICIES:

@@ -240,8 +240,9 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
         region figure (rod task), or None (point task).
 
     Raises:
-        ScenarioError: for a task the study does not cover (the stereo pair, the robot cell), or
-            a scenario with the imperfect truth (``Scenario.imperfect_truth``).
+        ScenarioError: for a task the study does not cover (the stereo pair, the robot cell), a
+            scenario with the imperfect truth (``Scenario.imperfect_truth``), or one with the
+            adaptive gain (``controller.gain: adaptive``).
     """
     for item in (scenario, compare):
         if item is not None and not item.kind.twin:
@@ -256,6 +257,13 @@ def analyse(scenario, pose=None, theta=None, quick=False, progress=True, compare
                 f"analyse studies the paper's loop, whose truth is ideal; this scenario sets "
                 f"{', '.join(item.imperfect_truth)}: set them to 0 here, and simulate (or a campaign) "
                 "runs the imperfect truth"
+            )
+        if item is not None and item.controller.gain != "constant":
+            raise ScenarioError(
+                "analyse studies the paper's law with a constant gain; at the goal the adaptive gain is "
+                f"its gain_at_zero ({item.controller.gain_at_zero:g}), so the linearisation there is "
+                f"--set controller.gain=constant --set controller.lam={item.controller.gain_at_zero:g}; "
+                "simulate (or a campaign) runs the adaptive gain itself"
             )
         if item is not None and controllers()[item.controller.name].system is not None:
             raise ScenarioError(

@@ -37,11 +37,21 @@ OUTCOME_COLUMNS = [
     "floor",
     "max_wrist_force_n",
     "force_limit_exceeded",
+    "joint_limit_failures",
+    "min_joint_limit_margin_rad",
     "warnings",
 ]
 # The columns added since the first version, in the order they came: ``warnings``, ``floor``,
-# then the robot cell's wrist force and force limit (issue 21).
-LATER_COLUMNS = ("warnings", "floor", "max_wrist_force_n", "force_limit_exceeded")
+# then the robot cell's wrist force and force limit (issue 21), its joint-limit failures and
+# nearest approach to a joint limit (issue 22).
+LATER_COLUMNS = (
+    "warnings",
+    "floor",
+    "max_wrist_force_n",
+    "force_limit_exceeded",
+    "joint_limit_failures",
+    "min_joint_limit_margin_rad",
+)
 # status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
 # crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
 STATUSES = ("ok", "refused", "crash", "nan")
@@ -165,6 +175,8 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
                 max_axis_offset_mm=_finite_or_blank(summary.get("max_axis_offset_mm")),
                 max_wrist_force_n=_finite_or_blank(summary.get("max_wrist_force_n")),
                 force_limit_exceeded=_finite_or_blank(summary.get("force_limit_exceeded")),
+                joint_limit_failures=_finite_or_blank(summary.get("joint_limit_failures")),
+                min_joint_limit_margin_rad=_finite_or_blank(summary.get("min_joint_limit_margin_rad")),
             )
             row["floor"] = trial_floor(scenario)
             numbers = [v for k, v in row.items() if isinstance(v, float)]

@@ -2,9 +2,12 @@
 
 Task s(q) = (p (3), alpha, beta): p the rod's lower (far) end in the task frame T, and the rod's
 upward direction written (alpha, 1, beta) in T (paper Fig. 6). Its Jacobian comes from Drake's
-``CalcJacobianTranslationalVelocity`` (the tip) and ``CalcJacobianSpatialVelocity`` (the flange's
+``CalcJacobianTranslationalVelocity`` (the tip) and ``CalcJacobianSpatialVelocity`` (the rod's
 angular velocity w; the direction d changes as w x d). The rod's spin about its own axis is the
-sixth, free direction: damped least squares leaves it alone.
+sixth, free direction: damped least squares leaves it alone, unless the joint-limit avoidance
+(:class:`JointLimitAvoidance`) uses it. For the straight tool (task.tool_tilt 0: the rod along
+joint 6's axis, its end on it) that spin is joint 6 alone, whose column of J is zero; for a
+tilted tool it moves joints 4, 5 and 6 together.
 
 Why a hand-written damped-least-squares solver rather than Drake's
 ``DoDifferentialInverseKinematics``: the task Jacobian here is 5x6 and of full row rank (only the
@@ -25,8 +28,22 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_E, ROD_TIP_E
+from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_R, ROD_TIP_R
 from partial_servo.maths.frames import R_WT
+from partial_servo.maths.redundancy import classical_projector, joint_limit_gradient
+
+
+@dataclass(frozen=True)
+class JointLimitAvoidance:
+    """The IK's secondary task (task.joint_limits): in the null space of the whole 5-D rod-pose
+    task, g = gain * (-d), d each joint's depth inside the outer ``activation`` fraction of its
+    range (:func:`partial_servo.maths.redundancy.joint_limit_gradient`), projected by
+    I - J+ J. The null space is the rod's spin about its own axis; for the straight tool
+    (task.tool_tilt 0) that spin is joint 6 alone, which no other limit can use."""
+
+    activation: float = 0.1
+    gain: float = 0.5
+    settled: float = 1e-6  # [rad]: the projected secondary step counted as done
 
 
 @dataclass
@@ -46,13 +63,17 @@ class ArmKinematics:
         arm: the arm's model instance.
         p_WT: origin of the task frame in W (the pipe top) [m].
         yaw_error: rotation [rad] of the believed task frame about the vertical axis.
+        avoidance: None, or the :class:`JointLimitAvoidance` every :meth:`solve` adds in the
+            task's null space.
     """
 
-    def __init__(self, plant, arm, p_WT, yaw_error=0.0):
+    def __init__(self, plant, arm, p_WT, yaw_error=0.0, avoidance=None):
         self.plant = plant
+        self.avoidance = avoidance
         self.arm = arm
         self.context = plant.CreateDefaultContext()  # scratch: kinematics only, holds no state
-        self.flange = plant.GetBodyByName("link6", arm).body_frame()
+        # The rod's own frame R (the flange's, turned by task.tool_tilt): tip and axis are fixed in it.
+        self.rod_frame = plant.GetBodyByName("rod", arm).body_frame()
         c, s = np.cos(yaw_error), np.sin(yaw_error)
         R_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.R_WT = R_yaw @ R_WT
@@ -69,13 +90,13 @@ class ArmKinematics:
         self.plant.SetPositions(self.context, q)
 
     def tip_and_axis_W(self, q_arm):
-        """(p_W of the rod's far end, unit rod axis flange->tip in W)."""
+        """(p_W of the rod's far end, unit rod axis near end->tip in W)."""
         self._set(q_arm)
         return self._tip_and_axis_W()
 
     def _tip_and_axis_W(self):
-        X_WE = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.flange)
-        return X_WE @ ROD_TIP_E, X_WE.rotation().matrix() @ ROD_AXIS_E
+        X_WR = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.rod_frame)
+        return X_WR @ ROD_TIP_R, X_WR.rotation().matrix() @ ROD_AXIS_R
 
     def _task(self, tip_W, axis_W):
         p_T = self.R_WT.T @ (tip_W - self.p_WT)
@@ -102,10 +123,10 @@ class ArmKinematics:
         """d s / d q_arm at the scratch context's positions (rod axis ``axis_W`` there)."""
         world = self.plant.world_frame()
         J_v = self.plant.CalcJacobianTranslationalVelocity(
-            self.context, JacobianWrtVariable.kV, self.flange, ROD_TIP_E, world, world
+            self.context, JacobianWrtVariable.kV, self.rod_frame, ROD_TIP_R, world, world
         )[:, self.velocity_indices]
         J_w = self.plant.CalcJacobianSpatialVelocity(
-            self.context, JacobianWrtVariable.kV, self.flange, np.zeros(3), world, world
+            self.context, JacobianWrtVariable.kV, self.rod_frame, np.zeros(3), world, world
         )[:3, self.velocity_indices]
         up_W = -axis_W
         (w0, w1, w2), (u0, u1, u2) = J_w, up_W  # w x d for each joint (3, 6); np.cross costs more
@@ -116,11 +137,26 @@ class ArmKinematics:
         d_beta = (d_up_T[2] * up_T[1] - up_T[2] * d_up_T[1]) / up_T[1] ** 2
         return np.vstack([self.R_WT.T @ J_v, d_alpha, d_beta])
 
+    def avoidance_step(self, q, Js):
+        """The joint-limit avoidance's secondary step (I - Js+ Js) g(q) (6,) in the null space of
+        the (row-scaled) task Jacobian Js (5, 6) at q, or None where there is none (no avoidance,
+        or every joint outside its activation zones: g = 0)."""
+        if self.avoidance is None:
+            return None
+        g = self.avoidance.gain * joint_limit_gradient(q, self.lower, self.upper, self.avoidance.activation)
+        if not np.any(g != 0.0):
+            return None
+        return classical_projector(Js) @ g
+
     def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2):
         """Damped least squares IK to the task target (5,) from q_seed (6,).
 
-        Each iteration: dq = J^T (J J^T + damping^2 I)^-1 (target - s(q)), at most ``max_step``
-        rad per joint; joints are clamped to their limits.
+        Each iteration: dq = J^T (J J^T + damping^2 I)^-1 (target - s(q)), plus, with the
+        joint-limit avoidance, its secondary step (I - J+ J) g(q) in the task's null space (the
+        rod's spin: the target is unchanged by it to first order); at most ``max_step`` rad per
+        joint; joints are clamped to their limits. Done when the task's residual is under
+        ``tolerance`` and the secondary step under the avoidance's ``settled`` (or, with the
+        residual under tolerance, after ``max_iterations``).
 
         Returns:
             :class:`IkResult` (success False with a reason: "joint limit", "not converged",
@@ -129,7 +165,7 @@ class ArmKinematics:
         q = np.array(q_seed, dtype=float)
         target = np.asarray(target, dtype=float)
         scale = np.array([1.0, 1.0, 1.0, 0.1, 0.1])  # metres against slope units (0.1 m ~ 1)
-        residual = np.inf
+        residual, reached = np.inf, None
         for iteration in range(1, max_iterations + 1):
             self._set(q)
             tip_W, axis_W = self._tip_and_axis_W()
@@ -138,13 +174,22 @@ class ArmKinematics:
             except ValueError as problem:
                 return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
             residual = float(np.linalg.norm(error / scale))
+            Js = None if self.avoidance is None else self._jacobian(axis_W) / scale[:, None]
+            secondary = self.avoidance_step(q, Js)
             if residual < tolerance:
-                return IkResult(q, True, "", iteration, residual)
-            Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
+                if secondary is None or np.max(np.abs(secondary)) < self.avoidance.settled:
+                    return IkResult(q, True, "", iteration, residual)
+                reached = (q, residual)
+            if Js is None:
+                Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
             dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
+            if secondary is not None:
+                dq = dq + secondary
             dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
             q_next = np.clip(q + dq, self.lower, self.upper)
             if np.any(q_next != q + dq) and np.linalg.norm(q_next - q) < 1e-9:
                 return IkResult(np.array(q_seed, float), False, "joint limit", iteration, residual)
             q = q_next
+        if reached is not None:  # the task reached; the secondary step still moving
+            return IkResult(reached[0], True, "", max_iterations, reached[1])
         return IkResult(np.array(q_seed, float), False, "not converged", max_iterations, residual)

@@ -338,10 +338,14 @@ IK_DAMPING = 1e-3
 
 def differential_ik_step(kinematics, q, target):
     """One damped-least-squares step from joints q (6,) towards the task pose ``target`` (5,):
-    q + J^T (J J^T + mu^2 I)^-1 (target - s(q)) in scaled task units, clamped to the joint
-    limits (:class:`partial_servo.cell.arm_kinematics.ArmKinematics`)."""
+    q + J^T (J J^T + mu^2 I)^-1 (target - s(q)) in scaled task units, plus the kinematics'
+    joint-limit avoidance step where it has one, clamped to the joint limits
+    (:class:`partial_servo.cell.arm_kinematics.ArmKinematics`)."""
     pose, J = kinematics.task_and_jacobian(q)
     Js = J / IK_SCALE[:, None]
     error = (np.asarray(target) - pose) / IK_SCALE
     dq = Js.T @ np.linalg.solve(Js @ Js.T + IK_DAMPING**2 * np.eye(5), error)
+    secondary = kinematics.avoidance_step(q, Js)  # the joint-limit avoidance, in the task's null space
+    if secondary is not None:
+        dq = dq + secondary
     return np.clip(q + dq, kinematics.lower, kinematics.upper)

@@ -140,7 +140,8 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     period, offset = camera.period, 0.5 * task.plant.time_step
     # The start's joints and view first, on the arm alone (the cell plant's kinematic chain: the
     # same joints, to the bit): a refused draw builds no cell.
-    arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height))
+    avoidance = task.joint_limits.avoidance()
+    arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height), avoidance=avoidance)
     q0 = start_configuration(arm_alone, task)
     check_start_in_view(scenario, arm_alone, q0)
     builder = DiagramBuilder()
@@ -148,7 +149,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     plant, params = cell.plant, cell.params
     yaw_error = math.atan2(scenario.calibration.base_to_table_error, task.base_distance)
     kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
-    believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error)
+    believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error, avoidance=avoidance)
     plant.SetDefaultPositions(cell.arm, q0)
     plant.GetJointByName("table_joint", cell.table).set_default_angle(camera.theta0)
 

@@ -2,7 +2,8 @@
 and the wrist's force-torque sensor (what the robot knows).
 
 The wrist sensor is MultibodyPlant's reaction force in the weld ``rod_weld`` between the
-flange (link6, frame E) and the rod (frame R; the weld's frames coincide, so R = E): Drake's
+flange (link6, frame E) and the rod (frame R, the weld's child frame: R = E for the straight tool, E
+turned by task.tool_tilt otherwise): Drake's
 ``reaction_forces`` output holds, per joint, the spatial force F_CJc_Jc that the parent body
 exerts on the child through the joint, at the child's joint frame, expressed in it. For the rod
 at rest, Newton-Euler gives::
@@ -31,7 +32,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from partial_servo.cell.model import ROD_TIP_E
+from partial_servo.cell.model import ROD_TIP_R
 from partial_servo.maths.float_kernels import cross
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
@@ -52,7 +53,7 @@ MONITOR_FIELDS = (
 )
 
 
-def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R=ROD_TIP_E):
+def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R=ROD_TIP_R):
     """The environment's wrench on the rod from the wrist's reading (see the module's docstring).
 
     Args:
@@ -254,7 +255,7 @@ class WristForceArrow(LeafSystem):
             self.meshcat.SetProperty(self.path, "visible", False, recording)
             return
         X_WR = self._poses.Eval(context)[self.body]
-        X, length = self.arrow_pose(force, X_WR @ ROD_TIP_E)
+        X, length = self.arrow_pose(force, X_WR @ ROD_TIP_R)
         self.meshcat.SetTransform(self.path, X, recording)
         self.meshcat.SetProperty(self.path, "scale", [1.0, 1.0, length], recording)
         self.meshcat.SetProperty(self.path, "visible", True, recording)

@@ -63,10 +63,14 @@ ARM_URL = f"package://{MODELS_PACKAGE}/arm6.urdf"
 TURNTABLE_URL = f"package://{MODELS_PACKAGE}/turntable.urdf"
 RENDERER = "vtk"
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
-# The rod in the flange frame E: from 0.03 m to 0.13 m along +x (task.rod_length, fixed by the
-# model); its far end is controlled.
-ROD_TIP_E = np.array([0.13, 0.0, 0.0])
-ROD_AXIS_E = np.array([1.0, 0.0, 0.0])
+# The rod in its own frame R: from 0.03 m to 0.13 m along +x (task.rod_length, fixed by the
+# model); its far end is controlled. R is the flange frame E turned by task.tool_tilt about E's
+# z axis (the weld ``rod_weld``; R = E for the default straight tool).
+ROD_TIP_R = np.array([0.13, 0.0, 0.0])
+ROD_AXIS_R = np.array([1.0, 0.0, 0.0])
+# models/arm6.urdf's flange-to-rod weld, as written there (the tilted tool rewrites its origin).
+ROD_WELD = '<joint name="rod_weld" type="fixed"><parent link="link6"/><child link="rod"/><origin xyz="0 0 0"/>'
+
 # The joints' position servos (the plant's implicit PD) [N m / rad, N m s / rad].
 # Shoulder and elbow joints (1-3) and wrist joints (4-6): each near or above critical damping
 # for its inertia without being overdamped, so that every joint settles within a look (the
@@ -111,6 +115,7 @@ class CellGeometry:
     f: float
     bore_segments: int = 16
     chamfer: float = 0.0
+    tool_tilt: float = 0.0
 
     @classmethod
     def of(cls, scenario):
@@ -130,6 +135,7 @@ class CellGeometry:
             f=camera.f,
             bore_segments=task.bore_segments,
             chamfer=task.chamfer,
+            tool_tilt=task.tool_tilt,
         )
 
 
@@ -317,9 +323,17 @@ def table_position(params):
 
 
 def _add_arm(plant, parser, params):
-    """The arm (models/arm6.urdf) with the rod, its base welded at ``params.base_position``; its
-    model instance."""
-    arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    """The arm (models/arm6.urdf) with the rod, its base welded at ``params.base_position``, the
+    rod welded along the flange's axis or, with ``params.tool_tilt``, turned by that angle about
+    the flange's z axis; its model instance."""
+    if params.tool_tilt == 0.0:
+        arm = parser.AddModelsFromUrl(ARM_URL)[0]
+    else:  # the rod welded at an angle to the flange's axis (task.tool_tilt)
+        urdf = importlib.resources.files(MODELS_PACKAGE).joinpath("arm6.urdf").read_text(encoding="utf-8")
+        if ROD_WELD not in urdf:
+            raise RuntimeError("models/arm6.urdf's rod_weld is not the one the tilted tool rewrites")
+        tilted = ROD_WELD.replace('xyz="0 0 0"', f'xyz="0 0 0" rpy="0 0 {params.tool_tilt!r}"')
+        arm = parser.AddModelsFromString(urdf.replace(ROD_WELD, tilted), "urdf")[0]
     X_WB = RigidTransform(np.asarray(params.base_position, float))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
     return arm

@@ -12,6 +12,7 @@ from partial_servo.cell.crossing_points import INSERTION
 from partial_servo.cell.model import ARM_JOINTS
 from partial_servo.cell.systems import ArmCounters
 from partial_servo.maths.frames import R_WT
+from partial_servo.maths.redundancy import joint_limit_margins
 
 _logger = logging.getLogger(__name__)
 
@@ -229,6 +230,7 @@ def cell_rows(built, scenario, logs, root_context):
         ),
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),
+        **joint_limit_summary(kinematics, np.concatenate([q_arm, logs["desired_state"][:, :6]])),
     }
     if summary["unsettled_images"]:
         _logger.warning(
@@ -238,6 +240,15 @@ def cell_rows(built, scenario, logs, root_context):
             SETTLED,
         )
     return rows, extra, summary, at_depth | jammed
+
+
+def joint_limit_summary(kinematics, joints):
+    """The run's nearest approach to a joint limit, over the arm's joints ``joints`` (k, 6) (at
+    every image, measured and commanded): ``min_joint_limit_margin_rad``, the smallest distance
+    of any joint to its nearer limit, and ``nearest_limit_joint``, that joint's name."""
+    margins = joint_limit_margins(joints, kinematics.lower, kinematics.upper)
+    row, joint = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    return {"min_joint_limit_margin_rad": float(margins[row, joint]), "nearest_limit_joint": ARM_JOINTS[joint]}
 
 
 def force_trace(built, root_context):

@@ -58,7 +58,9 @@ def build_ibvs_diagram(scenario, log=True):
     systems = {
         "camera": FreeFlyingCamera(ibvs.camera_pose_vector(task.initial_pose()), camera.period),
         "measurement": PointFeatureMeasurement(task.object_points(), s_star, Z_star, task.interaction),
-        "controller": JacobianController(scenario.controller_parameters(), jacobian_input=True),
+        "controller": JacobianController(
+            scenario.controller_parameters(), jacobian_input=True, shaping=task.velocity_shaping()
+        ),
     }
     for name, system in systems.items():
         builder.AddNamedSystem(name, system)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import inv
 
+from partial_servo.maths.gains import scaled_step
 from partial_servo.maths.scalar import is_autodiff, values_of
 
 DEFAULT_RANK_TOLERANCE = 1e-9
@@ -129,12 +130,14 @@ def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
     """The paper's eq. 2: the look-and-move step dP = -lam pinv(J) E.
 
     Args:
-        J: (..., m, n) Jacobian; E: (..., m) image error; lam: gain in (0, 2).
+        J: (..., m, n) Jacobian; E: (..., m) image error; lam: gain in (0, 2), or an
+            :class:`partial_servo.maths.gains.AdaptiveGain` (lam of |pinv(J) E|_inf, ViSP's
+            adaptive gain).
 
     Returns:
         (..., n) pose change.
     """
-    return -lam * (pinv(J, rank_tolerance) @ np.asarray(E)[..., None])[..., 0]
+    return scaled_step(lam, (pinv(J, rank_tolerance) @ np.asarray(E)[..., None])[..., 0])
 
 
 def observed_projector(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
@@ -149,6 +152,8 @@ class ControllerParameters:
     Args:
         task: the :class:`partial_servo.maths.tasks.Task` (sizes and weak-perspective Jacobian).
         lam: gain lambda (in (0, 2) for convergence).
+        gain: None for the constant ``lam``, or an :class:`partial_servo.maths.gains.AdaptiveGain`
+            (lam of |pinv(J) E|_inf; ``lam`` is then unused).
         k: the controller's belief of the image scale f / r [px/m].
         rank_tolerance: relative singular-value cut-off of the pseudo-inverse.
         camera_count: number of views stacked in E and theta (1 for the moving camera, n for
@@ -160,6 +165,12 @@ class ControllerParameters:
     k: float
     rank_tolerance: float = DEFAULT_RANK_TOLERANCE
     camera_count: int = 1
+    gain: object = None
+
+    @property
+    def law_gain(self):
+        """The gain :func:`controller_step` takes: ``lam``, or the adaptive ``gain``."""
+        return self.lam if self.gain is None else self.gain
 
     def jacobian(self, theta, available=None):
         """J stacking J_weak(theta_i; k) of every available view i, shape (rows, p)."""
@@ -177,7 +188,12 @@ class ControllerParameters:
         float). Returns the move as a tuple."""
         from partial_servo.maths.float_kernels import weak_move
 
-        return weak_move(self.task, E, theta, self.k, self.lam, self.rank_tolerance)
+        if self.gain is None:
+            return weak_move(self.task, E, theta, self.k, self.lam, self.rank_tolerance)
+        # The adaptive gain of the unscaled step e1 = -(the step at lam = 1).
+        unit = weak_move(self.task, E, theta, self.k, 1.0, self.rank_tolerance)
+        lam = float(self.gain.value(max(abs(value) for value in unit)))
+        return tuple(lam * value for value in unit)
 
     def move(self, E, theta, available=None):
         """dP = -lam pinv(J) E on the rows of the available views (paper eq. 2), shape (p,).
@@ -186,11 +202,11 @@ class ControllerParameters:
         the plain controller (and works on a batch of E (N, m) and theta (N,)).
         """
         if self.camera_count == 1 and available is None:
-            return controller_step(self.jacobian(theta), E, self.lam, self.rank_tolerance)
+            return controller_step(self.jacobian(theta), E, self.law_gain, self.rank_tolerance)
         available = np.ones(self.camera_count, dtype=bool) if available is None else np.asarray(available)
         views = [i for i in range(self.camera_count) if available[i]]
         if not views:
             return np.zeros(self.task.pose_size)
         m = self.task.error_size
         E_views = np.concatenate([np.asarray(E)[i * m : (i + 1) * m] for i in views])
-        return controller_step(self.jacobian(theta, available), E_views, self.lam, self.rank_tolerance)
+        return controller_step(self.jacobian(theta, available), E_views, self.law_gain, self.rank_tolerance)

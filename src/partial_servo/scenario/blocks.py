@@ -20,6 +20,13 @@ from dataclasses import dataclass
 from typing import List
 
 from partial_servo.maths.camera_policies import policy_names
+from partial_servo.maths.gains import (
+    DEFAULT_GAIN_AT_INFINITY,
+    DEFAULT_GAIN_AT_ZERO,
+    DEFAULT_SLOPE_AT_ZERO,
+    GAINS,
+    adaptive_gain,
+)
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
 from partial_servo.maths.projection import MEASUREMENT_MODELS
 from partial_servo.scenario import registry
@@ -225,6 +232,42 @@ class Controller:
         DEFAULT_RANK_TOLERANCE, "The relative singular-value cut-off of pinv(J).", range="(0, 1)"
     )
     lam_estimate: float = key(1.0, "The estimating controller's gain lam_e of dP = -lam_e P_hat.", range="(0, 2)")
+    gain: str = key(
+        "constant",
+        "The gain of every law with `controller.lam` (the paper's law, the estimating controller's "
+        "fallback, IBVS): `constant` (`controller.lam`) or `adaptive`, ViSP's vpAdaptiveGain "
+        "lam(x) = (l0 - linf) exp(-l0' x / (l0 - linf)) + linf of x = |pinv(J) E|_inf, the largest "
+        "entry of the step at gain 1 (`controller.lam` is then unused).",
+        choices=GAINS,
+    )
+    gain_at_zero: float = key(
+        DEFAULT_GAIN_AT_ZERO,
+        "The adaptive gain's l0 = lam(0), the gain near the goal (ViSP's gain_at_zero); in the units of "
+        "`controller.lam`.",
+        range=lambda task: "(0, 2 / camera.period)" if registry.kind_of(task).own_gain_check else "(0, 2)",
+    )
+    gain_at_infinity: float = key(
+        DEFAULT_GAIN_AT_INFINITY,
+        "The adaptive gain's linf = lam(inf), the gain far from the goal (ViSP's gain_at_infinity).",
+        range=lambda task: "(0, 2 / camera.period)" if registry.kind_of(task).own_gain_check else "(0, 2)",
+    )
+    slope_at_zero: float = key(
+        DEFAULT_SLOPE_AT_ZERO,
+        "The adaptive gain's l0' = |d lam / dx| at x = 0 (ViSP's slope_at_zero): how fast it falls "
+        "from l0 towards linf.",
+        range="[0, inf)",
+    )
+
+    def adaptive_gain(self):
+        """The :class:`partial_servo.maths.gains.AdaptiveGain` of ``gain: adaptive``, else None."""
+        if self.gain != "adaptive":
+            return None
+        return adaptive_gain(self.gain_at_zero, self.gain_at_infinity, self.slope_at_zero)
+
+    def gain_bounds(self):
+        """(smallest, largest) gain the law applies: (lam, lam), or the adaptive gain's range."""
+        adaptive = self.adaptive_gain()
+        return (self.lam, self.lam) if adaptive is None else adaptive.bounds
 
     def validate(self, check_gain=True):
         names = registry.controllers()
@@ -233,6 +276,11 @@ class Controller:
         finite("controller.lam_estimate", self.lam_estimate)
         require(0.0 < self.lam_estimate < 2.0, f"controller.lam_estimate must lie in (0, 2); got {self.lam_estimate}")
         finite("controller.rank_tolerance", self.rank_tolerance)
+        require(self.gain in GAINS, f"controller.gain must be one of {', '.join(GAINS)}; got {self.gain!r}")
+        for name in ("gain_at_zero", "gain_at_infinity", "slope_at_zero"):
+            finite(f"controller.{name}", getattr(self, name))
+        require(self.slope_at_zero >= 0.0, f"controller.slope_at_zero must be >= 0; got {self.slope_at_zero}")
+        self._validate_adaptive(check_gain)
         if check_gain:
             require(
                 0.0 < self.lam < 2.0, f"controller.lam must lie in (0, 2) for convergence (Theorem 1); got {self.lam}"
@@ -242,6 +290,17 @@ class Controller:
         require(
             0.0 < self.rank_tolerance < 1.0, f"controller.rank_tolerance must lie in (0, 1); got {self.rank_tolerance}"
         )
+
+    def _validate_adaptive(self, check_gain):
+        # Checked whatever controller.gain is, as every key's documented range is.
+        for name in ("gain_at_zero", "gain_at_infinity"):
+            value = getattr(self, name)
+            require(value > 0.0, f"controller.{name} must be positive; got {value}")
+            # Theorem 1 holds for relaxations in (0, 2); lam(x) lies between the two ends.
+            require(
+                not check_gain or value < 2.0,
+                f"controller.{name} must lie in (0, 2) for convergence (Theorem 1); got {value}",
+            )
 
 
 @dataclass

@@ -108,6 +108,7 @@ class Scenario:
             k=self.calibration.believed_scale(self.camera),
             rank_tolerance=self.controller.rank_tolerance,
             camera_count=len(self.camera_angles),
+            gain=self.controller.adaptive_gain(),
         )
 
     def policy_parameters(self):

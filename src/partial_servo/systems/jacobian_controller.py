@@ -9,6 +9,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths.jacobians import ControllerParameters, controller_step
 from partial_servo.maths.scalar import values_of
+from partial_servo.maths.sequencing import unscaled_step
 
 __all__ = ["ControllerParameters", "JacobianController", "JacobianController_"]
 
@@ -48,14 +49,23 @@ def JacobianController_(T):
         tolerance); stacked views and a fed Jacobian keep the SVD pseudo-inverse of
         :func:`partial_servo.maths.jacobians.pinv`, as does AutoDiffXd (through J^T (J J^T)^-1).
 
+        With a fed Jacobian, ``shaping`` (:class:`partial_servo.maths.sequencing.VelocityShaping`)
+        limits the command and starts it smoothly (the IBVS task's velocity limit and ViSP's
+        continuous sequencing). Its smooth start holds the first image's step e1(0) = pinv(J) E
+        in a discrete state, set by an initialization event; t is the context's time.
+
         Args:
             params: :class:`partial_servo.maths.jacobians.ControllerParameters`.
             jacobian_input: declare the ``jacobian`` input port (default False: the ports above).
+            shaping: None, or the fed-Jacobian command's VelocityShaping.
         """
 
-        def _construct(self, params, jacobian_input=False, converter=None):
+        def _construct(self, params, jacobian_input=False, shaping=None, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.params, self.jacobian_input = params, bool(jacobian_input)
+            self.shaping = shaping if shaping is not None and shaping.active else None
+            if self.shaping is not None and not self.jacobian_input:
+                raise ValueError("the velocity shaping applies to a JacobianController fed its Jacobian")
             n = params.camera_count
             self._image_error = self.DeclareVectorInputPort("image_error", params.task.error_size * n)
             if self.jacobian_input:
@@ -65,13 +75,26 @@ def JacobianController_(T):
             else:
                 self._theta = self.DeclareVectorInputPort("theta", n)
             self._valid = self.DeclareVectorInputPort("valid", n)
+            if self.shaping is not None and self.shaping.smooth_start:
+                self._initial_step = self.DeclareDiscreteState(params.task.pose_size)
+                self.DeclareInitializationDiscreteUpdateEvent(self._hold_initial_step)
             closed_form = T is float and n == 1 and not self.jacobian_input and params.task.float_move is not None
             self.DeclareVectorOutputPort(
                 "move", params.task.pose_size, self._calc_move_float if closed_form else self._calc_move
             )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.jacobian_input, converter=converter)
+            Impl._construct(self, other.params, other.jacobian_input, other.shaping, converter=converter)
+
+        def _fed_jacobian(self, context):
+            task = self.params.task
+            return np.reshape(self._jacobian.Eval(context), (task.error_size, task.pose_size))
+
+        def _hold_initial_step(self, context, discrete_state):
+            step = unscaled_step(
+                self._fed_jacobian(context), self._image_error.Eval(context), self.params.rank_tolerance
+            )
+            discrete_state.get_mutable_vector(self._initial_step).set_value(step)
 
         def _calc_move_float(self, context, output):
             if not self._valid.Eval(context)[0] > 0.5:
@@ -89,8 +112,14 @@ def JacobianController_(T):
                     # No image: hold (J is zero then, and its pseudo-inverse says nothing).
                     output.set_value(np.array([0.0 * E[0]] * task.pose_size))
                     return
-                J = np.reshape(self._jacobian.Eval(context), (task.error_size, task.pose_size))
-                output.set_value(controller_step(J, E, self.params.lam, self.params.rank_tolerance))
+                J, params = self._fed_jacobian(context), self.params
+                if self.shaping is None:
+                    output.set_value(controller_step(J, E, params.law_gain, params.rank_tolerance))
+                    return
+                initial = context.get_discrete_state(self._initial_step).value() if self.shaping.smooth_start else None
+                output.set_value(
+                    self.shaping.velocity(J, E, params.law_gain, initial, context.get_time(), params.rank_tolerance)
+                )
                 return
             theta = self._theta.Eval(context)
             valid = values_of(self._valid.Eval(context)) > 0.5

@@ -165,6 +165,36 @@ def _cell_visualization_default():
 
 
 @dataclass
+class JointLimits:
+    """The arm's joint-limit avoidance: a secondary task of every IK solve in the null space of
+    the 5-D rod-pose task (the rod's spin about its own axis; :mod:`partial_servo.maths.redundancy`,
+    :class:`partial_servo.cell.arm_kinematics.JointLimitAvoidance`). With the straight tool that
+    spin is joint 6 alone (docs/ROBOT_CELL.md, "Joint limits and the arm's spare freedom")."""
+
+    avoid: bool = key(False, "Use the arm's spare freedom to keep its joints away from their limits.")
+    activation: float = key(
+        0.1,
+        "The outer fraction of each joint's range, at either end, where the avoidance acts (ViSP's rho).",
+        range="(0, 0.5)",
+    )
+    gain: float = key(0.5, "The fraction of a joint's depth into that zone undone per IK iteration.", range="(0, 1]")
+
+    def validate(self):
+        require(isinstance(self.avoid, bool), f"task.joint_limits.avoid must be true or false; got {self.avoid!r}")
+        for name, low, high, closed in (("activation", 0.0, 0.5, False), ("gain", 0.0, 1.0, True)):
+            value = getattr(self, name)
+            finite(f"task.joint_limits.{name}", value)
+            inside = low < value and (value <= high if closed else value < high)
+            require(inside, f"task.joint_limits.{name} must lie in ({low:g}, {high:g}{']' if closed else ')'}; got {value}")
+
+    def avoidance(self):
+        """The :class:`partial_servo.cell.arm_kinematics.JointLimitAvoidance`, or None when off."""
+        from partial_servo.cell.arm_kinematics import JointLimitAvoidance
+
+        return JointLimitAvoidance(activation=self.activation, gain=self.gain) if self.avoid else None
+
+
+@dataclass
 class InsertionCell(RodGeometry):
     """The robot cell (paper sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
     hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
@@ -246,6 +276,14 @@ class InsertionCell(RodGeometry):
         range="(0, inf)",
     )
     compliance: Compliance = key(factory=Compliance, doc="The force-guided insertion's parameters.")
+    tool_tilt: float = key(
+        0.0,
+        "The rod's angle to the flange's axis (joint 6), welded turned about the flange's z axis: 0 is "
+        "the straight tool, whose spin is joint 6 alone; a tilted tool spins with joints 4 to 6 together.",
+        unit="rad",
+        range="[0, 1]",
+    )
+    joint_limits: JointLimits = key(factory=JointLimits, doc="The arm's joint-limit avoidance.")
     plant: "MultibodyPlantConfig" = key(  # noqa: F821 (see cell_config_types)
         factory=_cell_plant_default, doc="Drake's MultibodyPlantConfig of the cell's plant."
     )
@@ -313,6 +351,9 @@ class InsertionCell(RodGeometry):
             f"task.insertion_control must be vision or force; got {self.insertion_control!r}",
         )
         require(self.max_force_n > 0.0, "task.max_force_n must be positive [N]")
+        finite("task.tool_tilt", self.tool_tilt)
+        require(0.0 <= self.tool_tilt <= 1.0, f"task.tool_tilt must lie in [0, 1] rad; got {self.tool_tilt}")
+        self.joint_limits.validate()
         self.compliance.validate()
         require(
             max(self.compliance.target_force_n, self.compliance.search_force_n)

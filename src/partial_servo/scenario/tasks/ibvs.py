@@ -9,6 +9,7 @@ from typing import List
 import numpy as np
 
 from partial_servo.maths import ibvs
+from partial_servo.maths.sequencing import DEFAULT_SMOOTH_START_RATE, VelocityShaping
 from partial_servo.scenario.checks import finite_list, require
 from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
@@ -58,6 +59,30 @@ class IbvsPoints:
     image_size: List[int] = key(
         factory=lambda: [640, 480], doc="(width, height) of the pixel figures, each in [16, 16384].", unit="px"
     )
+    max_linear_velocity: float = key(
+        0.0,
+        "The camera's velocity limit on each linear component (0: none). A command over a limit is "
+        "scaled down whole, keeping its direction (ViSP's vpRobot::saturateVelocities; Corke's vmax).",
+        unit="m/s",
+        range="[0, inf)",
+    )
+    max_angular_velocity: float = key(
+        0.0,
+        "The limit on each angular component, as task.max_linear_velocity (0: none).",
+        unit="rad/s",
+        range="[0, inf)",
+    )
+    smooth_start: bool = key(
+        False,
+        "Start the command from rest: V = -lam (e1 - e1(0) exp(-mu t)), e1 = pinv(L) E (ViSP's continuous "
+        "sequencing, vpServo::computeControlLaw(t)).",
+    )
+    smooth_start_rate: float = key(
+        DEFAULT_SMOOTH_START_RATE,
+        "The smooth start's mu (ViSP's vpServo::setMu): the command's rise has time constant 1 / mu.",
+        unit="1/s",
+        range="(0, inf)",
+    )
 
     label = "IBVS task"
     unmeasurable = "a point is behind the camera"
@@ -83,6 +108,16 @@ class IbvsPoints:
             self.interaction in ibvs.INTERACTIONS,
             f"task.interaction must be one of {', '.join(ibvs.INTERACTIONS)}; got {self.interaction!r}",
         )
+        for name in ("max_linear_velocity", "max_angular_velocity", "smooth_start_rate"):
+            value = getattr(self, name)
+            require(
+                isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0,
+                f"task.{name} must be a finite number >= 0; got {value}",
+            )
+        require(self.smooth_start_rate > 0.0, f"task.smooth_start_rate must be positive; got {self.smooth_start_rate}")
+        require(
+            isinstance(self.smooth_start, bool), f"task.smooth_start must be true or false; got {self.smooth_start!r}"
+        )
         finite_list("task.principal_point", self.principal_point, 2)
         require(
             self.image_size is not None
@@ -96,6 +131,14 @@ class IbvsPoints:
         ):
             _, _, valid = ibvs.project_points(ibvs.camera_pose_vector(pose), self.object_points())
             require(valid, f"{name}: {self.unmeasurable} (every point needs a positive depth)")
+
+    def velocity_shaping(self):
+        """The command's :class:`partial_servo.maths.sequencing.VelocityShaping` (limits, smooth start)."""
+        return VelocityShaping(
+            max_linear=float(self.max_linear_velocity),
+            max_angular=float(self.max_angular_velocity),
+            smooth_start_rate=float(self.smooth_start_rate) if self.smooth_start else 0.0,
+        )
 
     def object_points(self):
         """(n, 3) the points in O [m] (O is the IBVS diagram's world frame)."""
@@ -133,15 +176,17 @@ class IbvsPoints:
 
 def check_ibvs(scenario, check_gain, warn):
     """The IBVS task's checks across blocks: the gain per sampling period lam dt in (0, 2) (the
-    paper's gain of the twist V dt), and a warning when fewer than three points leave the pose
+    paper's gain of the twist V dt; for the adaptive gain, both of its ends), and a warning when
+    fewer than three points leave the pose
     partly unobserved."""
     task, controller = scenario.task, scenario.controller
-    gain = controller.lam * scenario.camera.period
-    if check_gain:
+    for name in ("lam", "gain_at_zero", "gain_at_infinity") if check_gain else ():
+        value = getattr(controller, name)
+        gain = value * scenario.camera.period
         require(
             0.0 < gain < 2.0,
-            f"controller.lam * camera.period (the gain per step, lam dt) must lie in (0, 2) for "
-            f"convergence (Theorem 1); got {controller.lam:g} * {scenario.camera.period:g} = {gain:g}",
+            f"controller.{name} * camera.period (the gain per step, lam dt) must lie in (0, 2) for "
+            f"convergence (Theorem 1); got {value:g} * {scenario.camera.period:g} = {gain:g}",
         )
     rank = task.maths.rank
     if warn and rank < task.maths.pose_size:
