@@ -8,6 +8,7 @@ from partial_servo.maths.redundancy import (
     classical_projector,
     joint_limit_gradient,
     joint_limit_margins,
+    joint_limit_motion,
     large_projector,
     projector,
     projector_switch,
@@ -104,26 +105,47 @@ def test_joint_limit_gradient_is_zero_away_from_the_limits_and_points_away():
     np.testing.assert_allclose(joint_limit_margins([1.9, -1.95, 0.0], lower, upper), [0.1, 0.05, 1.0])
 
 
+def test_joint_limit_motion_is_in_the_null_space_and_undoes_the_depth():
+    lower, upper = np.array([-3.0, -3.0, -0.9]), np.array([3.0, 3.0, 0.9])
+    q = np.array([0.0, 0.3, 0.85])  # joint 3 0.11 rad inside its upper zone (edge 0.72)
+    _, J = planar_arm(q)
+    P = classical_projector(J)
+    g = joint_limit_motion(q, lower, upper, P, activation=0.1, gain=0.5, damping=0.0)
+    np.testing.assert_allclose(J @ g, 0.0, atol=1e-14)  # the task does not see it
+    np.testing.assert_allclose(g[2], -0.5 * (0.85 - 0.72), rtol=1e-12)  # half the depth undone
+    np.testing.assert_array_equal(joint_limit_motion(np.zeros(3), lower, upper, P), 0.0)
+    # Where the null space cannot move the joint at all, nothing moves (the damping).
+    stuck = np.diag([1.0, 1.0, 0.0])
+    np.testing.assert_allclose(joint_limit_motion(q, lower, upper, stuck), 0.0, atol=1e-15)
+    # A primary step that drives the joint deeper is cancelled as well; one that moves it out is not.
+    deeper = joint_limit_motion(q, lower, upper, P, 0.1, 0.5, 0.0, primary=np.array([0.0, 0.0, 0.02]))
+    np.testing.assert_allclose(deeper[2], -0.5 * (0.85 - 0.72) - 0.02, rtol=1e-12)
+    outwards = joint_limit_motion(q, lower, upper, P, 0.1, 0.5, 0.0, primary=np.array([0.0, 0.0, -0.02]))
+    np.testing.assert_allclose(outwards, g, rtol=1e-12)
+
+
 def test_joint_limit_avoidance_on_a_redundant_arm_keeps_the_task_and_the_limit():
     # A planar arm reaching a target whose minimum-norm path drives joint 3 past 0.9 rad; with the
     # avoidance in the null space it reaches the same target with joint 3 inside its limits.
     lower, upper = np.array([-3.0, -3.0, -0.9]), np.array([3.0, 3.0, 0.9])
     target = np.array([0.35, 0.75])
 
-    def reach(avoid):
+    def reach(secondary):
         q, smallest = np.array([0.0, 0.3, 0.85]), np.inf
         for _ in range(300):
             p, J = planar_arm(q)
-            g = 5.0 * joint_limit_gradient(q, lower, upper, 0.1) if avoid else np.zeros(3)
-            q = q + secondary_task_step(J, p - target, 0.2, g)
+            q = q + secondary_task_step(J, p - target, 0.2, secondary(q, J, -0.2 * np.linalg.pinv(J) @ (p - target)))
             smallest = min(smallest, float(np.min(joint_limit_margins(q, lower, upper))))
         return q, smallest
 
-    q_plain, margin_plain = reach(False)
-    q_avoid, margin_avoid = reach(True)
-    assert margin_plain < 0.0  # joint 3 passes its limit
-    assert margin_avoid > 0.0
-    for q in (q_plain, q_avoid):
+    q_plain, margin_plain = reach(lambda q, J, primary: np.zeros(3))
+    q_gradient, margin_gradient = reach(lambda q, J, primary: 5.0 * joint_limit_gradient(q, lower, upper, 0.1))
+    q_newton, margin_newton = reach(
+        lambda q, J, primary: joint_limit_motion(q, lower, upper, classical_projector(J), primary=primary)
+    )
+    assert margin_plain < -0.4  # the minimum-norm path takes joint 3 past its limit
+    assert margin_gradient > 0.0 and margin_newton > 0.0
+    for q in (q_plain, q_gradient, q_newton):
         np.testing.assert_allclose(planar_arm(q)[0], target, atol=1e-9)
 
 
@@ -132,3 +154,26 @@ def test_a_wrong_sized_secondary_motion_is_refused():
         secondary_task_step(np.eye(2, 3), np.zeros(2), 0.5, np.zeros(2))
     with pytest.raises(ValueError, match="unknown projector"):
         projector(np.eye(2, 3), np.zeros(2), "wide")
+
+
+def test_the_one_view_null_space_is_not_free_the_whole_tasks_is():
+    # The paper's 2-D task: a secondary motion in one view's null space is motion along exactly
+    # what that view cannot see; the later views see it as error and the pose never converges.
+    # The same secondary motion projected on the whole task's null space (here empty: two views
+    # 0.2 rad apart observe the whole pose) changes nothing, and the pose converges.
+    from partial_servo.maths.jacobians import weak_jacobian_2d
+
+    k, lam, step = 600 / 0.35, 0.5, 0.2
+    g = np.array([0.002, 0.0])  # 2 mm per look, e.g. a secondary objective's pull
+
+    def final_error(projector_of):
+        P, theta = np.array([0.05, -0.03]), 0.0
+        for _ in range(400):
+            J = weak_jacobian_2d(theta, k)
+            whole = np.vstack([J, weak_jacobian_2d(theta + step, k)])
+            P = P - lam * (np.linalg.pinv(J) @ (J @ P)) + classical_projector(projector_of(J, whole)) @ g
+            theta += step
+        return np.linalg.norm(P)
+
+    assert final_error(lambda view, whole: whole) < 1e-9
+    assert final_error(lambda view, whole: view) > 1e-3

@@ -30,16 +30,17 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_R, ROD_TIP_R
 from partial_servo.maths.frames import R_WT
-from partial_servo.maths.redundancy import classical_projector, joint_limit_gradient
+from partial_servo.maths.redundancy import classical_projector, joint_limit_depths, joint_limit_motion
 
 
 @dataclass(frozen=True)
 class JointLimitAvoidance:
     """The IK's secondary task (task.joint_limits): in the null space of the whole 5-D rod-pose
-    task, g = gain * (-d), d each joint's depth inside the outer ``activation`` fraction of its
-    range (:func:`partial_servo.maths.redundancy.joint_limit_gradient`), projected by
-    I - J+ J. The null space is the rod's spin about its own axis; for the straight tool
-    (task.tool_tilt 0) that spin is joint 6 alone, which no other limit can use."""
+    task (P = I - J+ J), the step that undoes ``gain`` of each joint's depth d inside the outer
+    ``activation`` fraction of its range, and the primary step's push deeper, as far as that
+    null space can (:func:`partial_servo.maths.redundancy.joint_limit_motion`). The null space
+    is the rod's spin about its own axis; for the straight tool (task.tool_tilt 0) that spin is
+    joint 6 alone, which no other joint's limit can use."""
 
     activation: float = 0.1
     gain: float = 0.5
@@ -137,16 +138,18 @@ class ArmKinematics:
         d_beta = (d_up_T[2] * up_T[1] - up_T[2] * d_up_T[1]) / up_T[1] ** 2
         return np.vstack([self.R_WT.T @ J_v, d_alpha, d_beta])
 
-    def avoidance_step(self, q, Js):
-        """The joint-limit avoidance's secondary step (I - Js+ Js) g(q) (6,) in the null space of
-        the (row-scaled) task Jacobian Js (5, 6) at q, or None where there is none (no avoidance,
-        or every joint outside its activation zones: g = 0)."""
+    def avoidance_step(self, q, Js, primary):
+        """The joint-limit avoidance's secondary step g(q) (6,) in the null space of the
+        (row-scaled) task Jacobian Js (5, 6) at q, cancelling the part of the ``primary`` step
+        (6,) that drives a joint deeper towards its limit; None where there is none (no
+        avoidance, or every joint outside its activation zones: g = 0)."""
         if self.avoidance is None:
             return None
-        g = self.avoidance.gain * joint_limit_gradient(q, self.lower, self.upper, self.avoidance.activation)
-        if not np.any(g != 0.0):
+        avoidance = self.avoidance
+        if not np.any(joint_limit_depths(q, self.lower, self.upper, avoidance.activation)):
             return None
-        return classical_projector(Js) @ g
+        P = classical_projector(Js)
+        return joint_limit_motion(q, self.lower, self.upper, P, avoidance.activation, avoidance.gain, primary=primary)
 
     def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2):
         """Damped least squares IK to the task target (5,) from q_seed (6,).
@@ -174,17 +177,21 @@ class ArmKinematics:
             except ValueError as problem:
                 return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
             residual = float(np.linalg.norm(error / scale))
-            Js = None if self.avoidance is None else self._jacobian(axis_W) / scale[:, None]
-            secondary = self.avoidance_step(q, Js)
-            if residual < tolerance:
-                if secondary is None or np.max(np.abs(secondary)) < self.avoidance.settled:
+            if self.avoidance is None:
+                if residual < tolerance:
                     return IkResult(q, True, "", iteration, residual)
-                reached = (q, residual)
-            if Js is None:
                 Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
-            dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
-            if secondary is not None:
-                dq = dq + secondary
+                dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
+            else:
+                Js = self._jacobian(axis_W) / scale[:, None]
+                dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
+                secondary = self.avoidance_step(q, Js, dq)
+                if residual < tolerance:
+                    if secondary is None or np.max(np.abs(secondary)) < self.avoidance.settled:
+                        return IkResult(q, True, "", iteration, residual)
+                    reached = (q, residual)
+                if secondary is not None:
+                    dq = dq + secondary
             dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
             q_next = np.clip(q + dq, self.lower, self.upper)
             if np.any(q_next != q + dq) and np.linalg.norm(q_next - q) < 1e-9:

@@ -345,7 +345,7 @@ def differential_ik_step(kinematics, q, target):
     Js = J / IK_SCALE[:, None]
     error = (np.asarray(target) - pose) / IK_SCALE
     dq = Js.T @ np.linalg.solve(Js @ Js.T + IK_DAMPING**2 * np.eye(5), error)
-    secondary = kinematics.avoidance_step(q, Js)  # the joint-limit avoidance, in the task's null space
+    secondary = kinematics.avoidance_step(q, Js, dq)  # the joint-limit avoidance, in the task's null space
     if secondary is not None:
         dq = dq + secondary
     return np.clip(q + dq, kinematics.lower, kinematics.upper)

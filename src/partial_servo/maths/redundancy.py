@@ -39,9 +39,12 @@ axis changes no image of any view), or the IBVS task's own null space when every
 are in e. :func:`secondary_task_step` therefore takes the whole task's J; the paper's controllers
 never call it with a one-view image Jacobian.
 
-Joint-limit avoidance (:func:`joint_limit_gradient`) is the secondary task g = -k grad h(q) of
-a cost that is zero away from the limits and grows as a joint nears one (Liegeois's
-gradient projection, with activation zones as in Chaumette & Marchand 2001 and ViSP's rho).
+Joint-limit avoidance: :func:`joint_limit_gradient` is the secondary motion g = -grad h(q) of a
+cost that is zero away from the limits and grows as a joint nears one (Liegeois's gradient
+projection, with activation zones as in Chaumette & Marchand 2001 and ViSP's rho);
+:func:`joint_limit_motion` is the Gauss-Newton step of the same cost inside the null space, which
+the cell's IK uses (the gradient's projection can be small where the null space moves a joint
+only weakly, and then converges slowly).
 """
 
 import numpy as np
@@ -126,19 +129,53 @@ def joint_limit_gradient(q, lower, upper, activation=0.1):
     primary task's motion is untouched away from the limits; inside, g_i pushes joint i back
     towards its zone's edge (away from the nearer limit) by the depth it is in.
     """
+    return -joint_limit_depths(q, lower, upper, activation)
+
+
+def joint_limit_depths(q, lower, upper, activation=0.1):
+    """(n,) how deep each joint is inside its activation zone [rad]: q_i - the zone's edge
+    (positive in the upper zone, negative in the lower one), 0 outside both."""
     q = np.asarray(q, dtype=float)
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     span = upper - lower
     low_edge, high_edge = lower + activation * span, upper - activation * span
-    return -np.where(q > high_edge, q - high_edge, np.where(q < low_edge, q - low_edge, 0.0))
+    return np.where(q > high_edge, q - high_edge, np.where(q < low_edge, q - low_edge, 0.0))
+
+
+def joint_limit_motion(q, lower, upper, P, activation=0.1, gain=0.5, damping=0.05, primary=None):
+    """The joint-limit avoidance's secondary motion in the null space of projector P (n, n):
+
+        g = A^T (A A^T + damping^2 I)^-1 r,    A = S P,    r = -gain d_a - p_a
+
+    d_a the depths of the joints inside their zones (:func:`joint_limit_depths`), S (a, n) the rows
+    of I that select them, p_a the part of the primary step ``primary`` (n,) that drives them
+    deeper (0 where it moves them out, or with no primary step). This is the two-task priority
+    (Nakamura; Siciliano & Slotine) for the task "each active joint's depth falls by ``gain`` of
+    itself", damped, in the manner of ViSP's ``secondaryTaskJointLimitAvoidance``, which also
+    cancels the primary's motion towards a limit: it undoes that where the null space can move the
+    joint and moves it little where it can barely do so (the damping). g lies in P's range
+    (A^T = P S^T), so P g = g and the law (R1) holds with this g. Zero where no joint is in a zone.
+    """
+    depth = joint_limit_depths(q, lower, upper, activation)
+    active = depth != 0.0
+    if not np.any(active):
+        return np.zeros_like(depth)
+    rate = -gain * depth[active]
+    if primary is not None:
+        drive = np.asarray(primary, dtype=float)[active]
+        rate = rate - np.where(drive * depth[active] > 0.0, drive, 0.0)
+    A = np.asarray(P, dtype=float)[active]
+    return A.T @ np.linalg.solve(A @ A.T + damping**2 * np.eye(A.shape[0]), rate)
 
 
 __all__ = [
     "LARGE_PROJECTOR_SWITCH",
     "PROJECTORS",
     "classical_projector",
+    "joint_limit_depths",
     "joint_limit_gradient",
     "joint_limit_margins",
+    "joint_limit_motion",
     "large_projector",
     "projector",
     "projector_switch",

@@ -185,7 +185,9 @@ class JointLimits:
             value = getattr(self, name)
             finite(f"task.joint_limits.{name}", value)
             inside = low < value and (value <= high if closed else value < high)
-            require(inside, f"task.joint_limits.{name} must lie in ({low:g}, {high:g}{']' if closed else ')'}; got {value}")
+            require(
+                inside, f"task.joint_limits.{name} must lie in ({low:g}, {high:g}{']' if closed else ')'}; got {value}"
+            )
 
     def avoidance(self):
         """The :class:`partial_servo.cell.arm_kinematics.JointLimitAvoidance`, or None when off."""
