@@ -2,7 +2,7 @@
 # (diagrams/campaigns/insertion.yaml's draws, a wider slope range), each run with and without the
 # joint-limit avoidance (task.joint_limits.avoid), for the straight tool (the rod along joint 6's
 # axis: its spare freedom is joint 6 alone) and a tool tilted 0.5 rad to the flange's axis (its
-# spin moves joints 4 to 6). results.csv has joint_limit_failures and min_joint_limit_margin_rad
+# spin moves joint 5 too). results.csv has joint_limit_failures and min_joint_limit_margin_rad
 # per run; docs/ROBOT_CELL.md ("Joint limits and the arm's spare freedom") reads them.
 #   partial-servo campaign diagrams/campaigns/joint_limits.yaml --workers 2 --out out/joint_limits
 scenario: ../rod_insertion.yaml

@@ -7,7 +7,7 @@ angular velocity w; the direction d changes as w x d). The rod's spin about its 
 sixth, free direction: damped least squares leaves it alone, unless the joint-limit avoidance
 (:class:`JointLimitAvoidance`) uses it. For the straight tool (task.tool_tilt 0: the rod along
 joint 6's axis, its end on it) that spin is joint 6 alone, whose column of J is zero; for a
-tilted tool it moves joints 4, 5 and 6 together.
+tilted tool it moves joint 5 with joint 6 (and a little of the others).
 
 Why a hand-written damped-least-squares solver rather than Drake's
 ``DoDifferentialInverseKinematics``: the task Jacobian here is 5x6 and of full row rank (only the

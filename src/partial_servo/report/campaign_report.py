@@ -7,14 +7,18 @@ look-and-move steps to convergence over the successful trials; percentiles by nu
 linear interpolation), ``floor_median`` (the median of results.csv's ``floor``, the information
 floor, over the trials that ran and have one), ``looks_over_floor`` (the median of looks / floor
 over the successful trials with a floor: 1 is as few looks as any estimator could need; None
-without such a trial), ``crashes``, ``nan_results``, ``refusals``. ``paired``: for every two
+without such a trial), ``crashes``, ``nan_results``, ``refusals``; for the robot cell also
+``joint_limits`` (runs with joint-limit failures, their count, the smallest joint-limit margin's
+min, p5 and median over the runs, the runs that came within NEAR_LIMIT_RAD of a limit). ``paired``: for every two
 variants, on the trials both ran: how many both / only the first / only the second solved,
 the difference of success rates, McNemar's exact two-sided p-value on the discordant pairs,
 and the median and mean of the paired difference of looks where both converged. ``failures``:
 every failed run (not converged, crash, NaN) with a one-line reproducer.
 
 Figures: ``looks_cdf.png`` (the empirical distribution of looks per variant),
-``by_parameter.png`` (success rate and median looks per variant against each drawn scalar and
+``joint_limits.png`` (the robot cell only: each run's smallest distance of a joint to its limit,
+its empirical distribution per variant), ``by_parameter.png`` (success rate and median looks per
+variant against each drawn scalar and
 vector component, named by the task's pose labels, seeds left out, in equal-count bins; a grid
 of COLUMNS parameters a row, one colour per variant, one legend), ``failures.png`` (failed runs
 per variant and kind), drawn on ``Figure`` objects with their own Agg canvas
@@ -72,6 +76,10 @@ def _flag(text):
     return text in ("1", "True", "true")
 
 
+# A run "passes near a joint limit" when some joint comes within this much of one [rad].
+NEAR_LIMIT_RAD = 0.05
+
+
 def variant_statistics(rows):
     """The statistics of one variant's rows (see the module's docstring)."""
     ran = [r for r in rows if r["status"] != "refused"]
@@ -101,6 +109,18 @@ def variant_statistics(rows):
         "nan_results": sum(r["status"] == "nan" for r in rows),
         "refusals": sum(r["status"] == "refused" for r in rows),
     }
+    margins = np.array([_float(r.get("min_joint_limit_margin_rad", "")) for r in ran])
+    margins = margins[np.isfinite(margins)]
+    if margins.size:  # the robot cell: its arm's joint limits
+        failures = [_float(r.get("joint_limit_failures", "")) for r in ran]
+        stats["joint_limits"] = {
+            "runs_with_failures": int(sum(f > 0 for f in failures if np.isfinite(f))),
+            "failures": int(sum(f for f in failures if np.isfinite(f))),
+            "margin_min_rad": float(np.min(margins)),
+            "margin_p5_rad": float(np.percentile(margins, 5)),
+            "margin_median_rad": float(np.median(margins)),
+            "runs_within_near_limit": int(np.sum(margins < NEAR_LIMIT_RAD)),
+        }
     return stats
 
 
@@ -199,6 +219,22 @@ def _markdown(report):
             + " | ".join("-" if s[k] is None else f"{s[k]:.3g}" for k in ("floor_median", "looks_over_floor"))
             + f" | {s['crashes']} | {s['nan_results']} | {s['refusals']} |"
         )
+    joint_limits = {name: s["joint_limits"] for name, s in report["variants"].items() if "joint_limits" in s}
+    if joint_limits:
+        lines += [
+            "",
+            f"The arm's joint limits (results.csv's `joint_limit_failures`, `min_joint_limit_margin_rad`: "
+            f"the smallest distance of a joint to its limit over the run; near: within {NEAR_LIMIT_RAD} rad).",
+            "",
+            "| variant | runs with joint-limit failures | failures | margin min [rad] | p5 | median "
+            "| runs near a limit |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for name, j in joint_limits.items():
+            lines.append(
+                f"| {name} | {j['runs_with_failures']} | {j['failures']} | {j['margin_min_rad']:.3f} | "
+                f"{j['margin_p5_rad']:.3f} | {j['margin_median_rad']:.3f} | {j['runs_within_near_limit']} |"
+            )
     if report["paired"]:
         lines += [
             "",
@@ -384,6 +420,31 @@ def plot_failures(report):
     return fig
 
 
+def plot_joint_limits(rows_by_variant):
+    """The empirical CDF of each run's smallest joint-limit margin, per variant (the robot cell)."""
+    colours = variant_colours(rows_by_variant)
+    fig, ax = subplots(figsize=(6.4, 4.0))
+    for name, rows in rows_by_variant.items():
+        ran = [r for r in rows if r["status"] == "ok"]
+        margins = np.sort([_float(r.get("min_joint_limit_margin_rad", "")) for r in ran])
+        margins = margins[np.isfinite(margins)]
+        failed = sum(_float(r.get("joint_limit_failures", "")) > 0 for r in ran)
+        if margins.size:
+            fraction = np.arange(1, margins.size + 1) / margins.size
+            label = f"{name} (joint-limit failures in {failed} of {len(ran)} runs)"
+            ax.step(margins, fraction, where="post", color=colours[name], label=label)
+    ax.axvline(NEAR_LIMIT_RAD, color="0.5", linestyle=":", linewidth=1.0)
+    ax.set_xlabel("smallest distance of any joint to its limit over the run [rad]")
+    ax.set_ylabel("fraction of runs")
+    ax.set_ylim(0.0, 1.02)
+    ax.set_xlim(left=0.0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"the arm's nearest approach to a joint limit (dotted: {NEAR_LIMIT_RAD} rad)")
+    fig.tight_layout()
+    return fig
+
+
 def write_campaign_report(campaign, out):
     """Write report.json, report.md and the figures into ``out``; return the report."""
     report = campaign_report(campaign, out)
@@ -396,12 +457,15 @@ def write_campaign_report(campaign, out):
     rows, _ = read_table(os.path.join(out, TABLE))
     rows = [r for r in rows if int(r["trial"]) < campaign.trials]
     by_variant = {name: [r for r in rows if r["variant"] == name] for name in campaign.variants}
-    for stem, fig in (
+    figures = [
         ("looks_cdf", plot_looks_cdf(report, by_variant)),
         ("by_parameter", plot_by_parameter(campaign, by_variant)),
         ("failures", plot_failures(report)),
-    ):
+    ]
+    if any("joint_limits" in s for s in report["variants"].values()):
+        figures.append(("joint_limits", plot_joint_limits(by_variant)))
+    for stem, fig in figures:
         with staged_file(os.path.join(out, f"{stem}.png")) as path:
             save_png(fig, path)
-    add_to_manifest(out, "campaign", ["report.json", "report.md", "looks_cdf.png", "by_parameter.png", "failures.png"])
+    add_to_manifest(out, "campaign", ["report.json", "report.md"] + [f"{stem}.png" for stem, _ in figures])
     return report

@@ -281,7 +281,7 @@ class InsertionCell(RodGeometry):
     tool_tilt: float = key(
         0.0,
         "The rod's angle to the flange's axis (joint 6), welded turned about the flange's z axis: 0 is "
-        "the straight tool, whose spin is joint 6 alone; a tilted tool spins with joints 4 to 6 together.",
+        "the straight tool, whose spin is joint 6 alone; a tilted tool's spin moves joint 5 too.",
         unit="rad",
         range="[0, 1]",
     )

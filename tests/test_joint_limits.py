@@ -1,0 +1,128 @@
+"""The cell's arm and its joint limits: the task's null space (the rod's spin), the tilted tool,
+and the joint-limit avoidance in the IK (task.joint_limits)."""
+
+import numpy as np
+import pytest
+
+from conftest import scenario_path
+from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
+from partial_servo.cell.diagram import NOMINAL_ARM
+from partial_servo.cell.model import arm_plant
+from partial_servo.cli import main
+from partial_servo.maths.redundancy import classical_projector, joint_limit_margins
+from partial_servo.pipeline import run
+from partial_servo.scenario import load_scenario, variant
+
+# A start of diagrams/campaigns/joint_limits.yaml whose minimum-norm joints put joint 5 0.06 rad
+# from its limit with the tilted tool.
+NEAR_LIMIT = [0.0405438383, 0.1056105042, -0.0133648396, 0.7052220157, -0.2888344165]
+
+
+@pytest.fixture(scope="module")
+def base():
+    return load_scenario(scenario_path("rod_insertion.yaml"))
+
+
+def kinematics(scenario, avoidance=None):
+    return ArmKinematics(*arm_plant(scenario), (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
+
+
+def test_the_straight_tools_spare_freedom_is_joint_6_alone(base):
+    # The rod lies on joint 6's axis, its end on it: J's sixth column is zero and the null space
+    # of the 5-D task is joint 6 (so no other joint's limit can be helped by it).
+    arm = kinematics(base)
+    for q in (NOMINAL_ARM, NOMINAL_ARM + np.array([0.3, -0.2, 0.1, 0.5, -0.3, 1.0])):
+        J = arm.task_jacobian(q)
+        assert np.max(np.abs(J[:, 5])) < 1e-15
+        np.testing.assert_allclose(classical_projector(J), np.diag([0, 0, 0, 0, 0, 1.0]), atol=1e-12)
+
+
+def test_the_tilted_tools_spin_moves_the_wrist(base):
+    tilted = variant(base, {"task.tool_tilt": 0.5})
+    arm = kinematics(tilted)
+    q = arm.solve(NOMINAL_ARM, tilted.task.initial_pose(), max_iterations=200).q
+    P = classical_projector(arm.task_jacobian(q))
+    spin = np.linalg.eigh(P)[1][:, -1]
+    assert np.linalg.matrix_rank(P, tol=1e-9) == 1
+    assert abs(spin[4]) > 0.3 and abs(spin[5]) > 0.3  # joint 5 with joint 6 (and a little of 2, 3)
+    # The rod's axis is 0.5 rad from the flange's x axis, the tip 0.13 m along it.
+    tip, axis = arm.tip_and_axis_W(q)
+    flange = arm.plant.GetBodyByName("link6").body_frame()
+    X_WE = arm.plant.CalcRelativeTransform(arm.context, arm.plant.world_frame(), flange)
+    x_E = X_WE.rotation().matrix()[:, 0]
+    assert np.degrees(np.arccos(x_E @ axis)) == pytest.approx(np.degrees(0.5), abs=1e-9)
+    assert np.linalg.norm(tip - X_WE.translation()) == pytest.approx(0.13, abs=1e-12)
+
+
+def test_the_ik_keeps_a_joint_out_of_its_zone_with_the_same_rod_pose(base):
+    tilted = variant(base, {"task.tool_tilt": 0.5, "task.p0": NEAR_LIMIT})
+    target = tilted.task.initial_pose()
+    plain = kinematics(tilted).solve(NOMINAL_ARM, target, max_iterations=200)
+    arm = kinematics(tilted, JointLimitAvoidance(activation=0.1, gain=0.5))
+    avoided = arm.solve(NOMINAL_ARM, target, max_iterations=200)
+    assert plain.success and avoided.success
+    margins = joint_limit_margins(plain.q, arm.lower, arm.upper)
+    assert margins.min() < 0.07 and np.argmin(margins) == 4  # joint 5, 2.14 of 2.2 rad
+    edge = 0.1 * (arm.upper - arm.lower)  # the activation zone's depth, 0.44 rad for joint 5
+    assert np.all(joint_limit_margins(avoided.q, arm.lower, arm.upper) > edge - 1e-5)
+    np.testing.assert_allclose(arm.task(avoided.q), target, atol=1e-7)  # the same rod pose
+
+
+def test_a_tilted_tool_run_with_the_avoidance_inserts_away_from_the_limits(base):
+    scenario = variant(base, {"task.tool_tilt": 0.5, "task.joint_limits.avoid": True})
+    record = run(scenario, progress=False)
+    summary = record.summary
+    assert summary["inserted"] and summary["joint_limit_failures"] == 0
+    assert summary["min_joint_limit_margin_rad"] > 0.43  # joint 5's zone edge is 0.44 rad in
+    assert summary["nearest_limit_joint"] == "joint5"
+
+
+def test_the_straight_tool_with_the_avoidance_is_the_same_run(base):
+    # Its null space (joint 6) cannot move joint 5: the run is the one without, to round-off.
+    plain = run(base, progress=False)
+    avoided = run(variant(base, {"task.joint_limits.avoid": True}), progress=False)
+    assert plain.steps == avoided.steps
+    np.testing.assert_allclose(avoided.extra["q_arm"], plain.extra["q_arm"], atol=1e-9)
+    assert plain.summary["min_joint_limit_margin_rad"] == pytest.approx(
+        avoided.summary["min_joint_limit_margin_rad"], abs=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("task.tool_tilt=1.5", "task.tool_tilt must lie in \\[0, 1\\] rad"),
+        ("task.joint_limits.activation=0.5", "task.joint_limits.activation must lie in \\(0, 0.5\\)"),
+        ("task.joint_limits.gain=0", "task.joint_limits.gain must lie in \\(0, 1\\]"),
+        ("task.joint_limits.avoid=3", "task.joint_limits.avoid"),
+    ],
+)
+def test_bad_joint_limit_keys_are_one_clear_line(override, message, capsys):
+    assert main(["simulate", scenario_path("rod_insertion.yaml"), "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert __import__("re").search(message, err), err
+
+
+def test_the_campaign_report_counts_joint_limit_failures_and_margins(tmp_path):
+    from partial_servo.report.campaign_report import NEAR_LIMIT_RAD, plot_joint_limits, variant_statistics
+
+    def row(margin, failures, status="ok"):
+        return {
+            "status": status,
+            "converged": "1",
+            "looks": "40",
+            "floor": "",
+            "min_joint_limit_margin_rad": "" if status == "refused" else repr(margin),
+            "joint_limit_failures": "" if status == "refused" else str(failures),
+        }
+
+    rows = [row(0.01, 2), row(0.3, 0), row(0.2, 0), row(0.0, 0, "refused")]
+    stats = variant_statistics(rows)["joint_limits"]
+    assert stats["runs_with_failures"] == 1 and stats["failures"] == 2
+    assert stats["margin_min_rad"] == 0.01 and stats["margin_median_rad"] == 0.2
+    assert stats["runs_within_near_limit"] == 1 and NEAR_LIMIT_RAD == 0.05
+    # The kinematic tasks have no joints: no entry.
+    assert "joint_limits" not in variant_statistics([{**rows[1], "min_joint_limit_margin_rad": ""}])
+    figure = plot_joint_limits({"before": rows, "after": rows[1:]})
+    assert "joint-limit failures in 1 of 3 runs" in figure.axes[0].get_legend().get_texts()[0].get_text()
