@@ -79,6 +79,12 @@ def test_the_adaptive_gain_has_its_three_defining_values():
     assert np.all(np.diff(gain.value(x)) < 0.0) and gain.bounds == (0.4, 4.0)
     # Equal ends: a constant gain (ViSP sets the rate to 0), whatever the slope.
     assert AdaptiveGain(0.5, 0.5, 10.0).value(3.0) == 0.5
+    # A gain rising away from the goal takes a negative slope, and stays between its ends.
+    rising = adaptive_gain(0.2, 0.4, -3.0)
+    values = rising.value(np.linspace(0.0, 10.0, 200))
+    assert np.all(np.diff(values) >= 0.0) and values[0] == pytest.approx(0.2) and values[-1] == pytest.approx(0.4)
+    # With a positive slope the same ends give ViSP's formula a gain that turns negative.
+    assert AdaptiveGain(0.2, 0.4, 3.0).value(0.3) < 0.0
 
 
 def test_the_gain_is_taken_at_the_infinity_norm_of_the_unscaled_step():
@@ -107,7 +113,8 @@ def test_the_adaptive_gain_on_autodiff_has_the_chain_rule_derivative():
     [
         ((0.0, 0.4, 30.0), "must be positive"),
         ((4.0, -0.4, 30.0), "must be positive"),
-        ((4.0, 0.4, -1.0), "slope_at_zero is a magnitude"),
+        ((4.0, 0.4, -1.0), "slope_at_zero must have the sign of gain_at_zero - gain_at_infinity"),
+        ((0.2, 0.4, 3.0), "\\(0.2 - 0.4\\): < 0, or 0; with 3 lam\\(x\\) does not tend"),
         ((math.nan, 0.4, 30.0), "at_zero must be finite"),
     ],
 )
@@ -195,7 +202,7 @@ def test_the_smooth_start_function():
         ("point_2d.yaml", "controller.gain=fast", "controller.gain must be one of constant, adaptive"),
         ("point_2d.yaml", "controller.gain_at_zero=2.5", r"controller.gain_at_zero must lie in \(0, 2\)"),
         ("point_2d.yaml", "controller.gain_at_infinity=0", "controller.gain_at_infinity must be positive"),
-        ("point_2d.yaml", "controller.slope_at_zero=-1", "controller.slope_at_zero must be >= 0"),
+        ("point_2d.yaml", "controller.slope_at_zero=-1", "controller.slope_at_zero must have the sign of"),
         ("ibvs_4points.yaml", "controller.gain_at_zero=60", r"controller.gain_at_zero \* camera.period"),
         ("ibvs_4points.yaml", "task.max_linear_velocity=-1", "task.max_linear_velocity must be a finite number"),
         ("ibvs_4points.yaml", "task.smooth_start_rate=0", "task.smooth_start_rate must be positive"),

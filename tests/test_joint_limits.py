@@ -126,3 +126,12 @@ def test_the_campaign_report_counts_joint_limit_failures_and_margins(tmp_path):
     assert "joint_limits" not in variant_statistics([{**rows[1], "min_joint_limit_margin_rad": ""}])
     figure = plot_joint_limits({"before": rows, "after": rows[1:]})
     assert "joint-limit failures in 1 of 3 runs" in figure.axes[0].get_legend().get_texts()[0].get_text()
+
+
+def test_an_ik_solve_stopped_by_a_joint_limit_says_so(base):
+    # A rod pose whose joints lie 0.1 rad beyond joint 5's limit: the solve ends clamped there.
+    arm = kinematics(base)
+    beyond = NOMINAL_ARM + np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0])  # joint 5 at 2.3 > 2.2
+    result = arm.solve(NOMINAL_ARM, arm.task(beyond), max_iterations=50)
+    assert not result.success and result.reason == "joint limit"
+    np.testing.assert_array_equal(result.q, NOMINAL_ARM)  # the seed back, as for any failure

@@ -44,6 +44,13 @@ CASES += [
     ("smooth_start", "current", 4, *SMOOTH),
     ("velocity_limit", "current", 4, *LIMIT),
     ("adaptive+smooth_start", "current", 4, ADAPTIVE[0] + SMOOTH[0], ADAPTIVE[1] + SMOOTH[1]),
+    (
+        "adaptive+smooth_start+limit",
+        "current",
+        4,
+        ADAPTIVE[0] + SMOOTH[0] + ["--max-velocity", "0.05,0.3"],
+        ADAPTIVE[1] + SMOOTH[1] + ["task.max_linear_velocity=0.05", "task.max_angular_velocity=0.3"],
+    ),
 ]
 
 

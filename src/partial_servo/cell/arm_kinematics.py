@@ -162,8 +162,9 @@ class ArmKinematics:
         residual under tolerance, after ``max_iterations``).
 
         Returns:
-            :class:`IkResult` (success False with a reason: "joint limit", "not converged",
-            "singular" or a kinematic reason; q is then the initial guess).
+            :class:`IkResult` (success False with a reason: "joint limit" (a joint held at its
+            limit stopped the solve: no progress, or still clamped at the last iteration), "not
+            converged", "singular" or a kinematic reason; q is then the initial guess).
         """
         q = np.array(q_seed, dtype=float)
         target = np.asarray(target, dtype=float)
@@ -194,9 +195,12 @@ class ArmKinematics:
                     dq = dq + secondary
             dq = dq * min(1.0, max_step / max(np.max(np.abs(dq)), 1e-12))
             q_next = np.clip(q + dq, self.lower, self.upper)
-            if np.any(q_next != q + dq) and np.linalg.norm(q_next - q) < 1e-9:
+            clamped = bool(np.any(q_next != q + dq))
+            if clamped and np.linalg.norm(q_next - q) < 1e-9:
                 return IkResult(np.array(q_seed, float), False, "joint limit", iteration, residual)
             q = q_next
         if reached is not None:  # the task reached; the secondary step still moving
             return IkResult(reached[0], True, "", max_iterations, reached[1])
-        return IkResult(np.array(q_seed, float), False, "not converged", max_iterations, residual)
+        # Not converged with a joint held at its limit by the last step: the limit stopped it.
+        reason = "joint limit" if clamped else "not converged"
+        return IkResult(np.array(q_seed, float), False, reason, max_iterations, residual)

@@ -4,15 +4,23 @@ The controller's step (paper eq. 2) is dP = -lam e1 with e1 = pinv(J) E, the pos
 would cancel the observed error in one step. With an *adaptive* gain lam depends on the size
 of that step (ViSP's ``vpAdaptiveGain``, Kermorgant & Chaumette)::
 
-    lam(x) = (lam_0 - lam_inf) exp(-lam'_0 x / (lam_0 - lam_inf)) + lam_inf,   x = |e1|_inf
+    lam(x) = (lam_0 - lam_inf) exp(-lam'_0 x / (lam_0 - lam_inf)) + lam_inf,   x = max_i abs(e1_i)
 
-lam(0) = lam_0 (``gain_at_zero``), lam(inf) = lam_inf (``gain_at_infinity``) and
-d lam / dx (0) = -lam'_0 (``slope_at_zero``, the magnitude of the slope). When
-|lam_0 - lam_inf| <= machine epsilon the gain is the constant lam_0 (ViSP's
+lam(0) = lam_0 (``gain_at_zero``), d lam / dx (0) = -lam'_0 (``slope_at_zero``) and, *when
+lam'_0 has the sign of lam_0 - lam_inf*, lam(inf) = lam_inf (``gain_at_infinity``). When
+abs(lam_0 - lam_inf) <= machine epsilon the gain is the constant lam_0 (ViSP's
 ``initStandard``: the exponent's rate is set to 0).
 
+**The sign condition** (found here; ViSP does not check it): the exponent's rate is
+b = lam'_0 / (lam_0 - lam_inf). For ViSP's usual shape, lam_0 > lam_inf (a larger gain near the
+goal) with lam'_0 > 0, b > 0 and lam(x) falls from lam_0 to lam_inf. For a gain that *rises*
+away from the goal (lam_0 < lam_inf), a positive lam'_0 makes b < 0: lam(x) = lam_inf - (lam_inf
+- lam_0) exp(|b| x) falls without bound and turns negative (ViSP's own class computes exactly
+this), so such a schedule must take lam'_0 < 0. :func:`adaptive_gain` refuses a slope of the
+wrong sign; then lam(x) is monotone between its two ends for every x >= 0.
+
 What ViSP evaluates it at (checked in ViSP 3.5.0's source, not only its documentation, which
-writes x = |e|): ``vpServo::computeControlLaw`` calls ``lambda(e1)`` with e1 = W+W J+ e, and
+writes x = norm(e)): ``vpServo::computeControlLaw`` calls ``lambda(e1)`` with e1 = W+W J+ e, and
 ``vpAdaptiveGain::operator()(const vpColVector &)`` takes its *infinity* norm. So x is the
 largest entry of the unscaled step pinv(J) E (for the point features: a camera velocity
 component [m/s or rad/s] at lam = 1), not the Euclidean norm of the image error. The project
@@ -47,8 +55,9 @@ class AdaptiveGain:
     docstring; ViSP's ``vpAdaptiveGain::initStandard`` and ``value_const``).
 
     Args:
-        at_zero: lam_0 = lam(0); at_infinity: lam_inf = lam(inf); slope_at_zero: lam'_0 >= 0, the
-            magnitude of the slope at 0. Units: those of the controller's gain (per step for the
+        at_zero: lam_0 = lam(0); at_infinity: lam_inf = lam(inf); slope_at_zero: lam'_0 = -d lam / dx
+            at 0, of the sign of lam_0 - lam_inf (module docstring; unchecked here: use
+            :func:`adaptive_gain`). Units: those of the controller's gain (per step for the
             paper's tasks, 1/s for the IBVS task).
     """
 
@@ -74,7 +83,7 @@ class AdaptiveGain:
         return a * np.exp(-b * x) + c
 
     def __call__(self, step):
-        """lam(|step|_inf) of unscaled steps e1 = pinv(J) E, shape (..., n) -> (...,) (ViSP's
+        """lam(max abs(step)) of unscaled steps e1 = pinv(J) E, shape (..., n) -> (...,) (ViSP's
         ``vpAdaptiveGain::operator()(const vpColVector &)``)."""
         step = np.asarray(step)
         if step.dtype == object:  # AutoDiffXd: the entry of largest value, its own derivatives
@@ -85,8 +94,19 @@ class AdaptiveGain:
         return self.value(np.max(np.abs(step), axis=-1))
 
 
+def slope_sign_message(at_zero, at_infinity, slope_at_zero, name="the adaptive gain's slope_at_zero"):
+    """Why a slope of the wrong sign is refused (one line, naming the key ``name``)."""
+    want = "> 0" if at_zero > at_infinity else "< 0"
+    return (
+        f"{name} must have the sign of gain_at_zero - gain_at_infinity "
+        f"({at_zero:g} - {at_infinity:g}): {want}, or 0; with {slope_at_zero:g} lam(x) does not tend to "
+        f"gain_at_infinity but falls without bound and turns negative"
+    )
+
+
 def adaptive_gain(at_zero, at_infinity, slope_at_zero):
-    """An :class:`AdaptiveGain`, its arguments checked: finite, the gains positive, the slope >= 0.
+    """An :class:`AdaptiveGain`, its arguments checked: finite, the gains positive, the slope of
+    the sign of at_zero - at_infinity (or 0), so that lam(x) stays between the two gains.
 
     Raises:
         ValueError: naming the argument that is out of range.
@@ -96,14 +116,14 @@ def adaptive_gain(at_zero, at_infinity, slope_at_zero):
             raise ValueError(f"the adaptive gain's {name} must be finite; got {value}")
     if not (at_zero > 0.0 and at_infinity > 0.0):
         raise ValueError(f"the adaptive gain's values must be positive; got {at_zero} at 0, {at_infinity} at infinity")
-    if slope_at_zero < 0.0:
-        raise ValueError(f"the adaptive gain's slope_at_zero is a magnitude, >= 0; got {slope_at_zero}")
+    if slope_at_zero * (at_zero - at_infinity) < 0.0:
+        raise ValueError(slope_sign_message(at_zero, at_infinity, slope_at_zero))
     return AdaptiveGain(float(at_zero), float(at_infinity), float(slope_at_zero))
 
 
 def gain_of(lam, step):
     """The gain to apply to unscaled steps e1 (..., n): ``lam`` itself when it is a number, or
-    lam(|e1|_inf) (..., 1) of an :class:`AdaptiveGain` (broadcasts against e1)."""
+    lam(max abs(e1)) (..., 1) of an :class:`AdaptiveGain` (broadcasts against e1)."""
     if isinstance(lam, AdaptiveGain):
         value = lam(step)
         return value if np.ndim(value) == 0 else np.asarray(value)[..., None]
@@ -124,5 +144,6 @@ __all__ = [
     "AdaptiveGain",
     "adaptive_gain",
     "gain_of",
+    "slope_sign_message",
     "scaled_step",
 ]

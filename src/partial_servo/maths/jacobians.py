@@ -131,7 +131,7 @@ def controller_step(J, E, lam, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 
     Args:
         J: (..., m, n) Jacobian; E: (..., m) image error; lam: gain in (0, 2), or an
-            :class:`partial_servo.maths.gains.AdaptiveGain` (lam of |pinv(J) E|_inf, ViSP's
+            :class:`partial_servo.maths.gains.AdaptiveGain` (lam of max abs(pinv(J) E), ViSP's
             adaptive gain).
 
     Returns:
@@ -153,7 +153,7 @@ class ControllerParameters:
         task: the :class:`partial_servo.maths.tasks.Task` (sizes and weak-perspective Jacobian).
         lam: gain lambda (in (0, 2) for convergence).
         gain: None for the constant ``lam``, or an :class:`partial_servo.maths.gains.AdaptiveGain`
-            (lam of |pinv(J) E|_inf; ``lam`` is then unused).
+            (lam of max abs(pinv(J) E); ``lam`` is then unused).
         k: the controller's belief of the image scale f / r [px/m].
         rank_tolerance: relative singular-value cut-off of the pseudo-inverse.
         camera_count: number of views stacked in E and theta (1 for the moving camera, n for

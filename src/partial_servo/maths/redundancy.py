@@ -12,20 +12,21 @@ a projector that keeps g from disturbing e:
 - **classical**, P_e = I - J+ J: the orthogonal projector onto J's null space. J P_e = 0, so
   de = J dq = -lam J J+ e exactly, whatever g: the primary error is unchanged to first order by
   the secondary motion. It is empty when J has full column rank (no freedom is left).
-- **large** (Marey & Chaumette, ICRA 2010), for the *norm* of the error only::
+- **large** (Marey & Chaumette, ICRA 2010), for the *norm* of the error only (P_n, the
+  norm's projector)::
 
-      P_|e| = I - (J^T e e^T J) / (e^T J J^T e)                                 (R2)
+      P_n = I - (J^T e e^T J) / (e^T J J^T e)                                 (R2)
 
-  the projector onto the complement of the one direction J^T e: d|e|^2/dt = 2 e^T J dq, so a
-  secondary motion with e^T J P g = 0 leaves |e| unchanged to first order while e itself may
+  the projector onto the complement of the one direction J^T e: d norm(e)^2 / dt = 2 e^T J dq, so a
+  secondary motion with e^T J P g = 0 leaves norm(e) unchanged to first order while e itself may
   turn. It has rank n - 1 whatever J's rank (so it frees directions the classical projector
   cannot), but it is undefined at e = 0 and ill-conditioned near it; hence the switch
   (ViSP's ``computeProjectionOperators``)::
 
-      P = s(|e|) P_|e| + (1 - s(|e|)) P_e,
-      s = 0 below e0, 1 above e1, 1 / (1 + exp(-12 (|e| - e0) / (e1 - e0) + 6)) between  (R3)
+      P = s(norm(e)) P_n + (1 - s(norm(e))) P_e,
+      s = 0 below e0, 1 above e1, 1 / (1 + exp(-12 (norm(e) - e0) / (e1 - e0) + 6)) between  (R3)
 
-  with ViSP's e0 = 0.1 and e1 = 0.7 (|e| the Euclidean norm).
+  with ViSP's e0 = 0.1 and e1 = 0.7 (norm(e) the Euclidean norm).
 
 **Which null space.** With partial information the null space of one view's image Jacobian is
 *not* free: it holds exactly the part of the pose error that this view cannot see and later views
@@ -64,7 +65,7 @@ def classical_projector(J, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 
 
 def large_projector(J, e):
-    """P_|e| = I - J^T e e^T J / (e^T J J^T e) (n, n) (R2); raises ValueError where J^T e = 0
+    """P_n = I - J^T e e^T J / (e^T J J^T e) (n, n) (R2); raises ValueError where J^T e = 0
     (the operator is undefined there: use :func:`switched_projector`)."""
     J, e = np.asarray(J, dtype=float), np.asarray(e, dtype=float)
     direction = J.T @ e
@@ -75,7 +76,7 @@ def large_projector(J, e):
 
 
 def projector_switch(error_norm, switch=LARGE_PROJECTOR_SWITCH):
-    """s(|e|) of (R3): 0 below e0, 1 above e1, a sigmoid between (ViSP's values by default)."""
+    """s(norm(e)) of (R3): 0 below e0, 1 above e1, a sigmoid between (ViSP's values by default)."""
     e0, e1 = switch
     if error_norm > e1:
         return 1.0
@@ -85,7 +86,7 @@ def projector_switch(error_norm, switch=LARGE_PROJECTOR_SWITCH):
 
 
 def switched_projector(J, e, switch=LARGE_PROJECTOR_SWITCH, rank_tolerance=DEFAULT_RANK_TOLERANCE):
-    """P = s P_|e| + (1 - s) P_e (R3): the large projector far from the goal, the classical one
+    """P = s P_n + (1 - s) P_e (R3): the large projector far from the goal, the classical one
     near it."""
     J, e = np.asarray(J, dtype=float), np.asarray(e, dtype=float)
     s = projector_switch(float(np.linalg.norm(e)), switch)

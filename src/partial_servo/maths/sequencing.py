@@ -40,7 +40,7 @@ def unscaled_step(J, E, rank_tolerance=DEFAULT_RANK_TOLERANCE):
 
 def saturate_velocity(velocity, max_linear, max_angular):
     """ViSP's ``vpRobot::saturateVelocities`` for a twist (v, w) (6,): the whole command times
-    min(1, min_i limit_i / |V_i|), limit max_linear [m/s] on v and max_angular [rad/s] on w; a
+    min(1, min_i limit_i / abs(V_i)), limit max_linear [m/s] on v and max_angular [rad/s] on w; a
     limit of 0 means none (its components are not checked)."""
     velocity = np.asarray(velocity)
     values = np.abs(values_of(velocity)).astype(float)

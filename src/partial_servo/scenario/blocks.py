@@ -26,6 +26,7 @@ from partial_servo.maths.gains import (
     DEFAULT_SLOPE_AT_ZERO,
     GAINS,
     adaptive_gain,
+    slope_sign_message,
 )
 from partial_servo.maths.jacobians import DEFAULT_RANK_TOLERANCE
 from partial_servo.maths.projection import MEASUREMENT_MODELS
@@ -236,7 +237,7 @@ class Controller:
         "constant",
         "The gain of every law with `controller.lam` (the paper's law, the estimating controller's "
         "fallback, IBVS): `constant` (`controller.lam`) or `adaptive`, ViSP's vpAdaptiveGain "
-        "lam(x) = (l0 - linf) exp(-l0' x / (l0 - linf)) + linf of x = |pinv(J) E|_inf, the largest "
+        "lam(x) = (l0 - linf) exp(-l0' x / (l0 - linf)) + linf of x = max abs(pinv(J) E), the largest "
         "entry of the step at gain 1 (`controller.lam` is then unused).",
         choices=GAINS,
     )
@@ -253,9 +254,10 @@ class Controller:
     )
     slope_at_zero: float = key(
         DEFAULT_SLOPE_AT_ZERO,
-        "The adaptive gain's l0' = |d lam / dx| at x = 0 (ViSP's slope_at_zero): how fast it falls "
-        "from l0 towards linf.",
-        range="[0, inf)",
+        "The adaptive gain's l0' = -d lam / dx at x = 0 (ViSP's slope_at_zero): how fast it moves from "
+        "l0 towards linf; of the sign of l0 - linf (negative for a gain that rises away from the goal), "
+        "else lam(x) turns negative.",
+        range="(-inf, inf), of the sign of gain_at_zero - gain_at_infinity",
     )
 
     def adaptive_gain(self):
@@ -279,7 +281,12 @@ class Controller:
         require(self.gain in GAINS, f"controller.gain must be one of {', '.join(GAINS)}; got {self.gain!r}")
         for name in ("gain_at_zero", "gain_at_infinity", "slope_at_zero"):
             finite(f"controller.{name}", getattr(self, name))
-        require(self.slope_at_zero >= 0.0, f"controller.slope_at_zero must be >= 0; got {self.slope_at_zero}")
+        require(
+            self.slope_at_zero * (self.gain_at_zero - self.gain_at_infinity) >= 0.0,
+            slope_sign_message(
+                self.gain_at_zero, self.gain_at_infinity, self.slope_at_zero, "controller.slope_at_zero"
+            ),
+        )
         self._validate_adaptive(check_gain)
         if check_gain:
             require(
