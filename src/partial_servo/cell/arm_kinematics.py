@@ -151,7 +151,7 @@ class ArmKinematics:
         P = classical_projector(Js)
         return joint_limit_motion(q, self.lower, self.upper, P, avoidance.activation, avoidance.gain, primary=primary)
 
-    def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2):
+    def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2, avoid=True):
         """Damped least squares IK to the task target (5,) from q_seed (6,).
 
         Each iteration: dq = J^T (J J^T + damping^2 I)^-1 (target - s(q)), plus, with the
@@ -159,7 +159,8 @@ class ArmKinematics:
         rod's spin: the target is unchanged by it to first order); at most ``max_step`` rad per
         joint; joints are clamped to their limits. Done when the task's residual is under
         ``tolerance`` and the secondary step under the avoidance's ``settled`` (or, with the
-        residual under tolerance, after ``max_iterations``).
+        residual under tolerance, after ``max_iterations``). ``avoid=False`` solves without the
+        avoidance (the minimum-norm steps alone).
 
         Returns:
             :class:`IkResult` (success False with a reason: "joint limit" (a joint held at its
@@ -178,7 +179,7 @@ class ArmKinematics:
             except ValueError as problem:
                 return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
             residual = float(np.linalg.norm(error / scale))
-            if self.avoidance is None:
+            if self.avoidance is None or not avoid:
                 if residual < tolerance:
                     return IkResult(q, True, "", iteration, residual)
                 Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there

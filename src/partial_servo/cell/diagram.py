@@ -67,13 +67,21 @@ CONTACT_SAMPLE_STEPS = 1
 
 
 def start_configuration(kinematics, task):
-    """Arm joints that put the rod at the start pose task.p0 (relative to the pipe top)."""
-    result = kinematics.solve(NOMINAL_ARM, task.initial_pose(), max_iterations=200)
+    """Arm joints that put the rod at the start pose task.p0 (relative to the pipe top): the
+    minimum-norm solve from NOMINAL_ARM; with the joint-limit avoidance, then the avoidance's
+    solve from there (the same pose, the spare freedom moved away from the limits), so that the
+    avoidance never makes a reachable start unreachable."""
+    target = task.initial_pose()
+    result = kinematics.solve(NOMINAL_ARM, target, max_iterations=200, avoid=False)
     if not result.success:
         raise ScenarioError(
             f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
             f"({result.reason}, residual {result.residual:.3g})"
         )
+    if kinematics.avoidance is not None:
+        avoided = kinematics.solve(result.q, target, max_iterations=200)
+        if avoided.success:
+            return avoided.q
     return result.q
 
 
