@@ -32,7 +32,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from pydrake.visualization import ApplyVisualizationConfig
 
-from partial_servo.cell.arm_kinematics import ArmKinematics
+from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
 from partial_servo.cell.compliance import ForceGuidedInsertion
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow, WristForceSensor
@@ -148,7 +148,8 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     period, offset = camera.period, 0.5 * task.plant.time_step
     # The start's joints and view first, on the arm alone (the cell plant's kinematic chain: the
     # same joints, to the bit): a refused draw builds no cell.
-    avoidance = task.joint_limits.avoidance()
+    limits = task.joint_limits
+    avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
     arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height), avoidance=avoidance)
     q0 = start_configuration(arm_alone, task)
     check_start_in_view(scenario, arm_alone, q0)

@@ -14,10 +14,11 @@ abs(lam_0 - lam_inf) <= machine epsilon the gain is the constant lam_0 (ViSP's
 **The sign condition** (found here; ViSP does not check it): the exponent's rate is
 b = lam'_0 / (lam_0 - lam_inf). For ViSP's usual shape, lam_0 > lam_inf (a larger gain near the
 goal) with lam'_0 > 0, b > 0 and lam(x) falls from lam_0 to lam_inf. For a gain that *rises*
-away from the goal (lam_0 < lam_inf), a positive lam'_0 makes b < 0: lam(x) = lam_inf - (lam_inf
-- lam_0) exp(|b| x) falls without bound and turns negative (ViSP's own class computes exactly
-this), so such a schedule must take lam'_0 < 0. :func:`adaptive_gain` refuses a slope of the
-wrong sign; then lam(x) is monotone between its two ends for every x >= 0.
+away from the goal (lam_0 < lam_inf), a positive lam'_0 makes b < 0: then
+lam(x) = lam_inf - (lam_inf - lam_0) exp(abs(b) x) falls without bound and turns negative
+(ViSP's own class computes exactly this), so such a schedule must take lam'_0 < 0.
+:func:`adaptive_gain` refuses a slope of the wrong sign; then lam(x) is monotone between its two
+ends for every x >= 0.
 
 What ViSP evaluates it at (checked in ViSP 3.5.0's source, not only its documentation, which
 writes x = norm(e)): ``vpServo::computeControlLaw`` calls ``lambda(e1)`` with e1 = W+W J+ e, and

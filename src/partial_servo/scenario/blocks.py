@@ -210,6 +210,10 @@ class Robot:
         return self.move_error > 0.0 or self.move_noise > 0.0
 
 
+def _adaptive_range(task):
+    return "(0, 2 / camera.period)" if registry.kind_of(task).own_gain_check else "(0, 2)"
+
+
 @dataclass
 class Controller:
     """The controller: ``jacobian``, the paper's dP = -lam pinv(J) E (paper eq. 2), or
@@ -245,19 +249,19 @@ class Controller:
         DEFAULT_GAIN_AT_ZERO,
         "The adaptive gain's l0 = lam(0), the gain near the goal (ViSP's gain_at_zero); in the units of "
         "`controller.lam`.",
-        range=lambda task: "(0, 2 / camera.period)" if registry.kind_of(task).own_gain_check else "(0, 2)",
+        range=lambda task: _adaptive_range(task),
     )
     gain_at_infinity: float = key(
         DEFAULT_GAIN_AT_INFINITY,
         "The adaptive gain's linf = lam(inf), the gain far from the goal (ViSP's gain_at_infinity).",
-        range=lambda task: "(0, 2 / camera.period)" if registry.kind_of(task).own_gain_check else "(0, 2)",
+        range=lambda task: _adaptive_range(task),
     )
     slope_at_zero: float = key(
         DEFAULT_SLOPE_AT_ZERO,
         "The adaptive gain's l0' = -d lam / dx at x = 0 (ViSP's slope_at_zero): how fast it moves from "
         "l0 towards linf; of the sign of l0 - linf (negative for a gain that rises away from the goal), "
         "else lam(x) turns negative.",
-        range="(-inf, inf), of the sign of gain_at_zero - gain_at_infinity",
+        range="(-inf, inf)",
     )
 
     def adaptive_gain(self):
@@ -265,11 +269,6 @@ class Controller:
         if self.gain != "adaptive":
             return None
         return adaptive_gain(self.gain_at_zero, self.gain_at_infinity, self.slope_at_zero)
-
-    def gain_bounds(self):
-        """(smallest, largest) gain the law applies: (lam, lam), or the adaptive gain's range."""
-        adaptive = self.adaptive_gain()
-        return (self.lam, self.lam) if adaptive is None else adaptive.bounds
 
     def validate(self, check_gain=True):
         names = registry.controllers()
@@ -279,15 +278,15 @@ class Controller:
         require(0.0 < self.lam_estimate < 2.0, f"controller.lam_estimate must lie in (0, 2); got {self.lam_estimate}")
         finite("controller.rank_tolerance", self.rank_tolerance)
         require(self.gain in GAINS, f"controller.gain must be one of {', '.join(GAINS)}; got {self.gain!r}")
+        # The adaptive gain's keys are checked whatever controller.gain is, as every key's range is.
         for name in ("gain_at_zero", "gain_at_infinity", "slope_at_zero"):
             finite(f"controller.{name}", getattr(self, name))
-        require(
-            self.slope_at_zero * (self.gain_at_zero - self.gain_at_infinity) >= 0.0,
-            slope_sign_message(
-                self.gain_at_zero, self.gain_at_infinity, self.slope_at_zero, "controller.slope_at_zero"
-            ),
-        )
-        self._validate_adaptive(check_gain)
+        for name in ("gain_at_zero", "gain_at_infinity"):  # Theorem 1: lam(x) lies between the ends
+            value = getattr(self, name)
+            require(value > 0.0, f"controller.{name} must be positive; got {value}")
+            require(not check_gain or value < 2.0, f"controller.{name} must lie in (0, 2) (Theorem 1); got {value}")
+        zero, infinity, slope = self.gain_at_zero, self.gain_at_infinity, self.slope_at_zero
+        require(slope * (zero - infinity) >= 0.0, slope_sign_message(zero, infinity, slope, "controller.slope_at_zero"))
         if check_gain:
             require(
                 0.0 < self.lam < 2.0, f"controller.lam must lie in (0, 2) for convergence (Theorem 1); got {self.lam}"
@@ -297,17 +296,6 @@ class Controller:
         require(
             0.0 < self.rank_tolerance < 1.0, f"controller.rank_tolerance must lie in (0, 1); got {self.rank_tolerance}"
         )
-
-    def _validate_adaptive(self, check_gain):
-        # Checked whatever controller.gain is, as every key's documented range is.
-        for name in ("gain_at_zero", "gain_at_infinity"):
-            value = getattr(self, name)
-            require(value > 0.0, f"controller.{name} must be positive; got {value}")
-            # Theorem 1 holds for relaxations in (0, 2); lam(x) lies between the two ends.
-            require(
-                not check_gain or value < 2.0,
-                f"controller.{name} must lie in (0, 2) for convergence (Theorem 1); got {value}",
-            )
 
 
 @dataclass

@@ -189,12 +189,6 @@ class JointLimits:
                 inside, f"task.joint_limits.{name} must lie in ({low:g}, {high:g}{']' if closed else ')'}; got {value}"
             )
 
-    def avoidance(self):
-        """The :class:`partial_servo.cell.arm_kinematics.JointLimitAvoidance`, or None when off."""
-        from partial_servo.cell.arm_kinematics import JointLimitAvoidance
-
-        return JointLimitAvoidance(activation=self.activation, gain=self.gain) if self.avoid else None
-
 
 @dataclass
 class InsertionCell(RodGeometry):
