@@ -5,6 +5,16 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DIAGRAMS = os.path.join(ROOT, "diagrams")
+# The last columns of a campaign's results.csv, in their public order (docs: README, "Campaigns").
+RESULTS_TABLE_TAIL = [
+    "error",
+    "floor",
+    "max_wrist_force_n",
+    "force_limit_exceeded",
+    "joint_limit_failures",
+    "min_joint_limit_margin_rad",
+    "warnings",
+]
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ import time
 import cloudpickle
 import pytest
 
-from conftest import ROOT, scenario_path
+from conftest import RESULTS_TABLE_TAIL, ROOT, scenario_path
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import TABLE, read_table, run_campaign, run_trial
 from partial_servo.cli import main
@@ -206,15 +206,7 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     with caplog.at_level(logging.WARNING):
         run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-7:] == [
-        "error",
-        "floor",
-        "max_wrist_force_n",
-        "force_limit_exceeded",
-        "joint_limit_failures",
-        "min_joint_limit_margin_rad",
-        "warnings",
-    ]
+    assert header[-7:] == RESULTS_TABLE_TAIL
     warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
     assert warned == {
         (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")

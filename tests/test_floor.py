@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import scenario_path
+from conftest import RESULTS_TABLE_TAIL, scenario_path
 from partial_servo.analysis import floor
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import TABLE, read_table, run_campaign
@@ -206,15 +206,7 @@ def test_a_campaigns_table_has_each_trials_floor_and_its_report_the_looks_over_f
     out = str(tmp_path / "out")
     run_campaign(campaign, out, workers=1, progress=False)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-7:] == [
-        "error",
-        "floor",
-        "max_wrist_force_n",
-        "force_limit_exceeded",
-        "joint_limit_failures",
-        "min_joint_limit_margin_rad",
-        "warnings",
-    ]
+    assert header[-7:] == RESULTS_TABLE_TAIL
     for row in rows:
         trial = variant(campaign.base, campaign.overrides(int(row["trial"]), row["variant"]), warn=False)
         assert row["status"] == "ok" and int(row["floor"]) == floor.information_floor(trial).looks

@@ -179,16 +179,14 @@ class ArmKinematics:
             except ValueError as problem:
                 return IkResult(np.array(q_seed, float), False, str(problem), iteration, residual)
             residual = float(np.linalg.norm(error / scale))
-            if self.avoidance is None or not avoid:
-                if residual < tolerance:
-                    return IkResult(q, True, "", iteration, residual)
-                Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
-                dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
-            else:
-                Js = self._jacobian(axis_W) / scale[:, None]
-                dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
+            avoiding = avoid and self.avoidance is not None
+            if residual < tolerance and not avoiding:
+                return IkResult(q, True, "", iteration, residual)
+            Js = self._jacobian(axis_W) / scale[:, None]  # at q: the context is still set there
+            dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(5), error / scale)
+            if avoiding:
                 secondary = self.avoidance_step(q, Js, dq)
-                if residual < tolerance:
+                if residual < tolerance:  # done once the secondary step has settled too
                     if secondary is None or np.max(np.abs(secondary)) < self.avoidance.settled:
                         return IkResult(q, True, "", iteration, residual)
                     reached = (q, residual)
