@@ -1,15 +1,13 @@
 <?xml version="1.0"?>
 <!-- A 6-DOF arm of industrial proportions (PUMA-like: yaw, shoulder, elbow, spherical wrist),
-     primitive shapes only, holding a short rod welded to its flange. Frames: base frame at the
-     floor, z up; the flange's +x axis is the tool axis; the rod runs along it. Link masses are
-     nominal. Collision geometry (the forearm, the wrist, the flange and the rod) repeats the
-     visual shapes; the rod's is also a compliant hydroelastic cylinder (used only when
-     task.plant.contact_model asks for hydroelastic contact; point contact is the default).
-     Joint effort limits are the actuators' torque limits (enforced by the plant's PD). -->
+     primitive shapes only. Frames: base frame at the floor, z up; the flange (link6) frame's +x
+     axis is the tool axis, its origin the flange face. The tool (models/rod.urdf) is welded to
+     the flange by a model directive (models/arm6_station.yaml). Link masses are nominal.
+     Collision geometry (the forearm, the wrist and the flange) repeats the visual shapes. Joint
+     effort limits are the actuators' torque limits (enforced by the plant's PD). -->
 <robot name="arm6" xmlns:drake="http://drake.mit.edu">
   <material name="arm_grey"><color rgba="0.55 0.57 0.60 1"/></material>
   <material name="arm_dark"><color rgba="0.25 0.26 0.28 1"/></material>
-  <material name="rod_red"><color rgba="0.85 0.10 0.10 1"/></material>
 
   <link name="base">
     <inertial><mass value="10"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>
@@ -43,13 +41,6 @@
     <visual><origin xyz="0.015 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.02" length="0.03"/></geometry><material name="arm_grey"/></visual>
     <collision><origin xyz="0.015 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.02" length="0.03"/></geometry><drake:proximity_properties><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
   </link>
-  <!-- The rod: radius 5 mm, length 0.10 m, from 0.03 m to 0.13 m along the flange axis. Its
-       far end (x = 0.13) is the controlled point; the rod's own body gives it its own label. -->
-  <link name="rod">
-    <inertial><origin xyz="0.08 0 0"/><mass value="0.02"/><inertia ixx="1e-6" iyy="2e-5" izz="2e-5" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0.08 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.005" length="0.10"/></geometry><material name="rod_red"/></visual>
-    <collision><origin xyz="0.08 0 0" rpy="0 1.5708 0"/><geometry><cylinder radius="0.005" length="0.10"/></geometry><drake:proximity_properties><drake:compliant_hydroelastic/><drake:hydroelastic_modulus value="5e7"/><drake:mesh_resolution_hint value="0.002"/><drake:point_contact_stiffness value="1e5"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="0.3"/><drake:mu_static value="0.3"/></drake:proximity_properties></collision>
-  </link>
 
   <joint name="joint1" type="revolute"><parent link="base"/><child link="link1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
     <limit lower="-2.9" upper="2.9" effort="200" velocity="2.0"/></joint>
@@ -63,7 +54,6 @@
     <limit lower="-2.2" upper="2.2" effort="50" velocity="3.0"/></joint>
   <joint name="joint6" type="revolute"><parent link="link5"/><child link="link6"/><origin xyz="0.04 0 0"/><axis xyz="1 0 0"/>
     <limit lower="-3.1" upper="3.1" effort="30" velocity="3.0"/></joint>
-  <joint name="rod_weld" type="fixed"><parent link="link6"/><child link="rod"/><origin xyz="0 0 0"/></joint>
 
   <transmission type="SimpleTransmission" name="t1"><actuator name="a1"/><joint name="joint1"/><mechanicalReduction>1</mechanicalReduction></transmission>
   <transmission type="SimpleTransmission" name="t2"><actuator name="a2"/><joint name="joint2"/><mechanicalReduction>1</mechanicalReduction></transmission>

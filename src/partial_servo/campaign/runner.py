@@ -353,7 +353,7 @@ def _run_campaign(
             with dask.annotate(executor=TRIAL_EXECUTOR):  # one graph: 40,000 single submits take minutes
                 submitted = client.map(
                     trial_function,
-                    [campaign.scenario_text] * len(todo),
+                    [campaign.scenario_source] * len(todo),
                     [trial for trial, _ in todo],
                     [name for _, name in todo],
                     [campaign.overrides(trial, name) for trial, name in todo],

@@ -102,6 +102,14 @@ class Campaign:
     scenario_text: str = ""
     fingerprint: str = ""
 
+    @property
+    def scenario_source(self):
+        """What each trial loads: the base scenario's text and the folder its relative paths start
+        from (:class:`partial_servo.campaign.trial.ScenarioSource`)."""
+        from partial_servo.campaign.trial import ScenarioSource
+
+        return ScenarioSource(self.scenario_text, os.path.dirname(self.scenario_path))
+
     def draws(self, trial):
         """{path: value} of trial ``trial`` (plain Python values, in the file's order)."""
         return {

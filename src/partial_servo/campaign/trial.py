@@ -16,6 +16,7 @@ import logging
 import math
 import threading
 import time
+from dataclasses import dataclass
 
 from partial_servo.scenario import ScenarioError
 
@@ -59,15 +60,27 @@ STATUSES = ("ok", "refused", "crash", "nan")
 WARNINGS_SEPARATOR = " | "
 
 
+@dataclass(frozen=True)
+class ScenarioSource:
+    """A campaign's base scenario as its trials load it: the file's ``text`` and the ``folder``
+    its relative paths start from (the robot cell's model folders, ``task.station.package_map``)."""
+
+    text: str
+    folder: str = ""
+
+
 @functools.lru_cache(maxsize=8)
-def _base_scenario(scenario_text):
-    """The base scenario on this worker, loaded once from its text (the workers of a remote
-    cluster need not see the client's files; no file is written: a trial process killed while
-    it loads leaves nothing behind)."""
+def _base_scenario(source):
+    """The base scenario on this worker, loaded once from its text (a :class:`ScenarioSource`, or
+    the text alone: its paths from the working folder). The workers of a remote cluster need not
+    see the client's scenario file (its models they do); no file is written: a trial process
+    killed while it loads leaves nothing behind."""
     from partial_servo.scenario.loading import load_scenario_text
 
     logging.getLogger("partial_servo").setLevel(logging.WARNING)  # no per-look INFO lines from workers
-    return load_scenario_text(scenario_text, "the campaign's base scenario")
+    if isinstance(source, str):
+        source = ScenarioSource(source)
+    return load_scenario_text(source.text, "the campaign's base scenario", folder=source.folder or None)
 
 
 def _finite_or_blank(value):
@@ -116,7 +129,8 @@ def trial_floor(scenario):
 
 
 def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
-    """One run of the campaign (a Dask task): the base scenario with ``overrides``, simulated
+    """One run of the campaign (a Dask task): the base scenario (its text, or a
+    :class:`ScenarioSource`) with ``overrides``, simulated
     by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
     (:func:`partial_servo.scenario.registry.loaded_plugins`). Never raises: a refused draw or
     an error is returned in the row (``status``, ``error``); the run's warnings are in

@@ -1,21 +1,23 @@
 """The arm's rod pose as the paper's 5-D task, its Jacobian, and damped-least-squares IK.
 
-Task s(q) = (p (3), alpha, beta): p the rod's lower (far) end in the task frame T, and the rod's
-upward direction written (alpha, 1, beta) in T (paper Fig. 6). Its Jacobian comes from Drake's
-``CalcJacobianTranslationalVelocity`` (the tip) and ``CalcJacobianSpatialVelocity`` (the rod's
-angular velocity w; the direction d changes as w x d). The rod's spin about its own axis is the
-sixth, free direction: damped least squares leaves it alone, unless the joint-limit avoidance
-(:class:`JointLimitAvoidance`) uses it. For the straight tool (task.tool_tilt 0: the rod along
-joint 6's axis, its end on it) that spin is joint 6 alone, whose column of J is zero; for a
-tilted tool it moves joint 5 with joint 6 (and a little of the others).
+Task s(q) = (p (3), alpha, beta): p the rod's lower (far) end (the tool's tip frame K) in the
+task frame T, and the rod's upward direction written (alpha, 1, beta) in T (paper Fig. 6). Its
+Jacobian comes from Drake's ``CalcJacobianTranslationalVelocity`` (the tip) and
+``CalcJacobianSpatialVelocity`` (the rod's angular velocity w; the direction d changes as w x d).
+The arm has n joints (any n >= 5; ``task.station.arm``); the 5-D task leaves n - 5 free
+directions: the rod's spin about its own axis and, on a 7-joint arm, the elbow's self-motion.
+Damped least squares leaves them alone (the minimum-norm step), unless the joint-limit avoidance
+(:class:`JointLimitAvoidance`) uses them. For the 6-joint arm's straight tool (task.tool_tilt 0:
+the rod along the last joint's axis, its end on it) the spin is that joint alone, whose column
+of J is zero; for a tilted tool it moves the wrist's other joints too.
 
 Why a hand-written damped-least-squares solver rather than Drake's
-``DoDifferentialInverseKinematics``: the task Jacobian here is 5x6 and of full row rank (only the
+``DoDifferentialInverseKinematics``: the task Jacobian here is 5 x n and of full row rank (only the
 *image* Jacobian is rank-deficient, and it never reaches the IK), so Drake's task-Jacobian
 overload would solve these moves too. What it would not give is a *position* solve: it returns
 one joint-velocity step for one time step, whereas each look-and-move step asks for the joint
 positions that put the rod exactly at s(q_d) + dP (a few Newton iterations on the task error,
-with joint limits and a residual test). DLS does that in a dozen lines, leaves the free sixth
+with joint limits and a residual test). DLS does that in a dozen lines, leaves the free
 direction (the rod's spin) alone through the minimum-norm step, and reports why it failed.
 
 The IK runs in the controller's *believed* task frame (a yaw calibration error of the
@@ -28,7 +30,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from partial_servo.cell.model import ARM_JOINTS, ROD_AXIS_R, ROD_TIP_R
 from partial_servo.maths.frames import R_WT
 from partial_servo.maths.redundancy import classical_projector, joint_limit_depths, joint_limit_motion
 
@@ -39,8 +40,9 @@ class JointLimitAvoidance:
     task (P = I - J+ J), the step that undoes ``gain`` of each joint's depth d inside the outer
     ``activation`` fraction of its range, and the primary step's push deeper, as far as that
     null space can (:func:`partial_servo.maths.redundancy.joint_limit_motion`). The null space
-    is the rod's spin about its own axis; for the straight tool (task.tool_tilt 0) that spin is
-    joint 6 alone, which no other joint's limit can use."""
+    is the rod's spin about its own axis (and a 7-joint arm's elbow); for the 6-joint arm's
+    straight tool (task.tool_tilt 0) that spin is its last joint alone, which no other joint's
+    limit can use."""
 
     activation: float = 0.1
     gain: float = 0.5
@@ -60,26 +62,33 @@ class ArmKinematics:
     """Rod-pose kinematics of the cell's arm, on a scratch context of the plant.
 
     Args:
-        plant: the cell's finalised MultibodyPlant.
-        arm: the arm's model instance.
+        plant: a finalised MultibodyPlant of the cell (the controller's own, or the station's).
+        models: its :class:`partial_servo.cell.model.CellModels` (the arm's joints, in the
+            command's order; the tool's tip frame K and axis).
         p_WT: origin of the task frame in W (the pipe top) [m].
         yaw_error: rotation [rad] of the believed task frame about the vertical axis.
         avoidance: None, or the :class:`JointLimitAvoidance` every :meth:`solve` adds in the
             task's null space.
     """
 
-    def __init__(self, plant, arm, p_WT, yaw_error=0.0, avoidance=None):
+    def __init__(self, plant, models, p_WT, yaw_error=0.0, avoidance=None):
         self.plant = plant
         self.avoidance = avoidance
-        self.arm = arm
+        self.models = models
         self.context = plant.CreateDefaultContext()  # scratch: kinematics only, holds no state
-        # The rod's own frame R (the flange's, turned by task.tool_tilt): tip and axis are fixed in it.
-        self.rod_frame = plant.GetBodyByName("rod", arm).body_frame()
+        # The tool's body frame R (the flange's, turned by task.tool_tilt): the tip K and the
+        # axis are fixed in it (p_RK, the axis in R), so the kinematics run on R's frame.
+        X_RK = models.tip_frame.GetFixedPoseInBodyFrame()
+        self.rod_frame = models.tip_frame.body().body_frame()
+        self.tip_R = np.array(X_RK.translation())
+        self.axis_R = X_RK.rotation().matrix() @ models.tool_axis
         c, s = np.cos(yaw_error), np.sin(yaw_error)
         R_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.R_WT = R_yaw @ R_WT
         self.p_WT = np.asarray(p_WT, dtype=float)
-        joints = [plant.GetJointByName(name, arm) for name in ARM_JOINTS]
+        joints = models.joints
+        self.joint_names = tuple(j.name() for j in joints)
+        self.size = len(joints)
         self.position_indices = np.array([j.position_start() for j in joints])
         self.velocity_indices = np.array([j.velocity_start() for j in joints])
         self.lower = np.array([j.position_lower_limits()[0] for j in joints])
@@ -97,7 +106,7 @@ class ArmKinematics:
 
     def _tip_and_axis_W(self):
         X_WR = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.rod_frame)
-        return X_WR @ ROD_TIP_R, X_WR.rotation().matrix() @ ROD_AXIS_R
+        return X_WR @ self.tip_R, X_WR.rotation().matrix() @ self.axis_R
 
     def _task(self, tip_W, axis_W):
         p_T = self.R_WT.T @ (tip_W - self.p_WT)
@@ -111,11 +120,11 @@ class ArmKinematics:
         return self._task(*self.tip_and_axis_W(q_arm))
 
     def task_jacobian(self, q_arm):
-        """d s / d q_arm (5, 6)."""
+        """d s / d q_arm (5, n)."""
         return self.task_and_jacobian(q_arm)[1]
 
     def task_and_jacobian(self, q_arm):
-        """(s(q) (5,), d s / d q_arm (5, 6)) from one kinematics evaluation at q_arm."""
+        """(s(q) (5,), d s / d q_arm (5, n)) from one kinematics evaluation at q_arm."""
         self._set(q_arm)
         tip_W, axis_W = self._tip_and_axis_W()
         return self._task(tip_W, axis_W), self._jacobian(axis_W)
@@ -124,13 +133,13 @@ class ArmKinematics:
         """d s / d q_arm at the scratch context's positions (rod axis ``axis_W`` there)."""
         world = self.plant.world_frame()
         J_v = self.plant.CalcJacobianTranslationalVelocity(
-            self.context, JacobianWrtVariable.kV, self.rod_frame, ROD_TIP_R, world, world
+            self.context, JacobianWrtVariable.kV, self.rod_frame, self.tip_R, world, world
         )[:, self.velocity_indices]
         J_w = self.plant.CalcJacobianSpatialVelocity(
             self.context, JacobianWrtVariable.kV, self.rod_frame, np.zeros(3), world, world
         )[:3, self.velocity_indices]
         up_W = -axis_W
-        (w0, w1, w2), (u0, u1, u2) = J_w, up_W  # w x d for each joint (3, 6); np.cross costs more
+        (w0, w1, w2), (u0, u1, u2) = J_w, up_W  # w x d for each joint (3, n); np.cross costs more
         d_up_W = np.array([w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0])
         up_T = self.R_WT.T @ up_W
         d_up_T = self.R_WT.T @ d_up_W
@@ -139,9 +148,9 @@ class ArmKinematics:
         return np.vstack([self.R_WT.T @ J_v, d_alpha, d_beta])
 
     def avoidance_step(self, q, Js, primary):
-        """The joint-limit avoidance's secondary step g(q) (6,) in the null space of the
-        (row-scaled) task Jacobian Js (5, 6) at q, cancelling the part of the ``primary`` step
-        (6,) that drives a joint deeper towards its limit; None where there is none (no
+        """The joint-limit avoidance's secondary step g(q) (n,) in the null space of the
+        (row-scaled) task Jacobian Js (5, n) at q, cancelling the part of the ``primary`` step
+        (n,) that drives a joint deeper towards its limit; None where there is none (no
         avoidance, or every joint outside its activation zones: g = 0)."""
         if self.avoidance is None:
             return None
@@ -152,7 +161,7 @@ class ArmKinematics:
         return joint_limit_motion(q, self.lower, self.upper, P, avoidance.activation, avoidance.gain, primary=primary)
 
     def solve(self, q_seed, target, damping=1e-3, tolerance=1e-7, max_iterations=50, max_step=0.2, avoid=True):
-        """Damped least squares IK to the task target (5,) from q_seed (6,).
+        """Damped least squares IK to the task target (5,) from q_seed (n,).
 
         Each iteration: dq = J^T (J J^T + damping^2 I)^-1 (target - s(q)), plus, with the
         joint-limit avoidance, its secondary step (I - J+ J) g(q) in the task's null space (the

@@ -204,10 +204,12 @@ def fit_colour_segment(rgb, colour, spacing=20, first_line=10, min_points=2):
     return fit_segment(mask, spacing, first_line, min_points, crossings=(points, lengths))
 
 
-def measure_colour(rgb, rod_colour, pipe_colour, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0):
+def measure_colour(
+    rgb, rod_colour, pipe_colour, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0, aspect=1.0
+):
     """The image error of one colour image (H, W, 3+) [grey levels] for the given stage: the two
     rods found by their colours (:func:`fit_colour_segment`; RGB in [0, 1]), then the label
-    image's rule (:func:`partial_servo.cell.crossing_points.measure_segments`).
+    image's rule (:func:`partial_servo.cell.crossing_points.measure_segments`; ``aspect`` fx / fy).
 
     Returns:
         :class:`partial_servo.cell.crossing_points.CrossingMeasurement`, as
@@ -215,7 +217,7 @@ def measure_colour(rgb, rod_colour, pipe_colour, stage, center, focal, spacing=2
     """
     rod = fit_colour_segment(rgb, rod_colour, spacing, first_line)
     pipe = fit_colour_segment(rgb, pipe_colour, spacing, first_line)
-    return measure_segments(rod, pipe, np.shape(rgb), stage, center, focal, goal_offset)
+    return measure_segments(rod, pipe, np.shape(rgb), stage, center, focal, goal_offset, aspect=aspect)
 
 
 def noisy_image(rgba, std, seed, j, camera=0):

@@ -238,14 +238,16 @@ class ForceGuidedInsertion(LeafSystem):
         - contact_wrench
         - arm_counters
         - vision_state
-        - plant_state
+        - arm_position
         output_ports:
         - desired_state
         - phase
         - offset
 
-    ``vision_state`` (12,): :class:`partial_servo.cell.systems.ArmMotion`'s desired state (the
-    look-and-move path). Until the arm has made its insertion-stage move (``arm_counters``:
+    ``vision_state`` (2n,): :class:`partial_servo.cell.systems.ArmMotion`'s desired state (the
+    look-and-move path); ``arm_position`` (n,): the measured joints (the station's
+    ``arm.position_measured``); ``contact_wrench`` (6,): the wrench on the rod computed from the
+    wrist's reading (:class:`partial_servo.cell.force_sensing.ToolContactWrench`). Until the arm has made its insertion-stage move (``arm_counters``:
     ArmMotion's :data:`partial_servo.cell.systems.ArmCounters`, a state, so the start does not
     depend on when within a look the stage is read) ``desired_state`` passes it through; from
     then on, it is [q_cmd, dq_cmd / period], q_cmd tracking
@@ -255,26 +257,27 @@ class ForceGuidedInsertion(LeafSystem):
 
     Args:
         kinematics: the believed :class:`partial_servo.cell.arm_kinematics.ArmKinematics`.
-        arm_positions: (6,) indices of the arm's joints in the plant's state.
         params: ``task.compliance``; max_force: ``task.max_force_n`` [N]; depth:
             ``task.insertion_depth`` [m]; expected_contact: the travel to the pipe's face the
             rule expects (the hover's height) [m].
     """
 
-    def __init__(self, kinematics, arm_positions, params, max_force, depth, expected_contact, plant_state_size):
+    def __init__(self, kinematics, params, max_force, depth, expected_contact):
         super().__init__()
-        self.kinematics, self.arm_positions = kinematics, np.asarray(arm_positions)
+        self.kinematics, self.n = kinematics, kinematics.size
         self.params, self.max_force = params, float(max_force)
         self.depth, self.expected_contact = float(depth), float(expected_contact)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", 6)
         self._counters = self.DeclareVectorInputPort("arm_counters", len(ArmCounters._fields))
-        self._vision = self.DeclareVectorInputPort("vision_state", 12)
-        self._plant_state = self.DeclareVectorInputPort("plant_state", plant_state_size)
+        self._vision = self.DeclareVectorInputPort("vision_state", 2 * self.n)
+        self._position = self.DeclareVectorInputPort("arm_position", self.n)
         self._rule = self.DeclareDiscreteState(initial_state()[:])
-        self._command = self.DeclareDiscreteState(12)
+        self._command = self.DeclareDiscreteState(2 * self.n)
         # The insertion's frame: the measured tip at its start (3), the axis, e1, e2 (3 each), in T.
         self._frame = self.DeclareDiscreteState(12)
-        self.DeclareVectorOutputPort("desired_state", 12, self._desired, {self.xd_ticket(), self._vision.ticket()})
+        self.DeclareVectorOutputPort(
+            "desired_state", 2 * self.n, self._desired, {self.xd_ticket(), self._vision.ticket()}
+        )
         self.DeclareVectorOutputPort(
             "phase", 1, lambda c, o: o.set_value(c.get_discrete_state(self._rule).value()[:1]), {self.xd_ticket()}
         )
@@ -294,11 +297,12 @@ class ForceGuidedInsertion(LeafSystem):
 
     def _update(self, context, discrete_state):
         x = ComplianceState(context.get_discrete_state(self._rule).CopyToVector())
-        q_vision = np.array(self._vision.Eval(context)[:6])
+        n = self.n
+        q_vision = np.array(self._vision.Eval(context)[:n])
         if x.phase == IDLE and ArmCounters(self._counters.Eval(context)).insertion_moves < 1:
             return
         kinematics = self.kinematics
-        q_measured = np.asarray(self._plant_state.Eval(context))[self.arm_positions]
+        q_measured = np.asarray(self._position.Eval(context))
         tip_T = kinematics.task(q_measured)[:3]
         if x.phase == IDLE:  # the insertion starts: the frame from vision's pose
             pose = kinematics.task(q_vision)
@@ -309,7 +313,7 @@ class ForceGuidedInsertion(LeafSystem):
             x, q_command = started_state(), q_vision
         else:
             frame = context.get_discrete_state(self._frame).value()
-            q_command = np.array(context.get_discrete_state(self._command).value()[:6])
+            q_command = np.array(context.get_discrete_state(self._command).value()[:n])
         axis, e1, e2 = frame[3:6], frame[6:9], frame[9:12]
         wrench = np.asarray(self._wrench.Eval(context))
         R_TW = kinematics.R_WT.T
@@ -337,7 +341,7 @@ IK_DAMPING = 1e-3
 
 
 def differential_ik_step(kinematics, q, target):
-    """One damped-least-squares step from joints q (6,) towards the task pose ``target`` (5,):
+    """One damped-least-squares step from joints q (n,) towards the task pose ``target`` (5,):
     q + J^T (J J^T + mu^2 I)^-1 (target - s(q)) in scaled task units, plus the kinematics'
     joint-limit avoidance step where it has one, clamped to the joint limits
     (:class:`partial_servo.cell.arm_kinematics.ArmKinematics`)."""

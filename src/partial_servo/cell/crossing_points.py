@@ -148,12 +148,16 @@ def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
     )
 
 
-def to_paper(point_uv, center):
-    """Drake pixel (u, v) -> paper image (ix, iy) relative to the principal point (cx, cy)."""
-    return np.array([-(point_uv[0] - center[0]), -(point_uv[1] - center[1])])
+def to_paper(point_uv, center, aspect=1.0):
+    """Drake pixel (u, v) -> paper image (ix, iy) relative to the principal point (cx, cy), in
+    units of the columns' pixels: iy = -(v - cy) ``aspect``, with aspect = fx / fy (1 for square
+    pixels), so that the paper's single focal length is fx."""
+    return np.array([-(point_uv[0] - center[0]), -(point_uv[1] - center[1]) * aspect])
 
 
-def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0, border=2):
+def measure(
+    labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0, border=2, aspect=1.0
+):
     """The image error of one label image (H, W) for the given stage.
 
     Returns:
@@ -162,13 +166,15 @@ def measure(labels, rod_label, pipe_label, stage, center, focal, spacing=20, fir
     """
     rod = fit_segment(labels == rod_label, spacing, first_line)
     pipe = fit_segment(labels == pipe_label, spacing, first_line)
-    return measure_segments(rod, pipe, labels.shape, stage, center, focal, goal_offset, border)
+    return measure_segments(rod, pipe, labels.shape, stage, center, focal, goal_offset, border, aspect)
 
 
-def measure_segments(rod, pipe, shape, stage, center, focal, goal_offset=80.0, border=2):
+def measure_segments(rod, pipe, shape, stage, center, focal, goal_offset=80.0, border=2, aspect=1.0):
     """The image error of the stage from the two rods' :class:`Segment` (or None where a rod has
     fewer than two crossing points) in an image of ``shape`` (H, W) [px]: :func:`measure`'s
-    rule, whatever image the segments were found in.
+    rule, whatever image the segments were found in. ``focal`` is fx and ``aspect`` fx / fy
+    (:func:`to_paper`): E is in fx-pixels, its slope the paper's d ix / d iy, and
+    ``goal_offset`` (px) is measured in fx-pixels too.
 
     Returns:
         :class:`CrossingMeasurement`, as :func:`measure`.
@@ -184,9 +190,9 @@ def measure_segments(rod, pipe, shape, stage, center, focal, goal_offset=80.0, b
             return CrossingMeasurement(zero, False, "rod's lower end out of view", rod, pipe)
         if pipe.first_row <= border:
             return CrossingMeasurement(zero, False, "pipe's upper end out of view", rod, pipe)
-        moving = rod.lower_end(focal, center[1])
-        top = pipe.upper_end(focal, center[1])
-        goal_v = top[1] - goal_offset
+        moving = rod.lower_end(focal / aspect, center[1])
+        top = pipe.upper_end(focal / aspect, center[1])
+        goal_v = top[1] - goal_offset / aspect
         goal = np.array([pipe.u_at(goal_v), goal_v])
     else:
         moving = rod.points[np.argmax(rod.points[:, 0]), ::-1]  # lowest crossing (u, v)
@@ -194,8 +200,8 @@ def measure_segments(rod, pipe, shape, stage, center, focal, goal_offset=80.0, b
         goal = np.array([pipe.u_at(moving[1]), uppermost[1]])
     if not (0 <= moving[0] < width):
         return CrossingMeasurement(zero, False, "rod's end out of view", rod, pipe)
-    m, g = to_paper(moving, center), to_paper(goal, center)
-    E = np.array([m[0] - g[0], m[1] - g[1], rod.slope - pipe.slope])
+    m, g = to_paper(moving, center, aspect), to_paper(goal, center, aspect)
+    E = np.array([m[0] - g[0], m[1] - g[1], (rod.slope - pipe.slope) / aspect])
     return CrossingMeasurement(E, True, "", rod, pipe, moving, goal)
 
 

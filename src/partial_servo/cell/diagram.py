@@ -1,56 +1,42 @@
-"""The robot-cell diagram (paper sec. 5): alignment, then insertion.
+"""The robot-cell diagram (paper sec. 5): the station and its controller, alignment then
+insertion.
 
 Wiring::
 
-    MultibodyPlant + SceneGraph (arm6, turntable, pipe; contact, Meshcat)
-    plant.state --> the camera's copy of the cell + its SceneGraph --> RgbdSensor (on the turntable)
-    the camera's SceneGraph query --> WindowedColourCamera (the rod's and the pipe's window)
-    WindowedColourCamera.color_image (or RgbdSensor.label_image: camera.cell_image)
-        --> CrossingPointMeasurement (camera rate)
-    measurement E, valid --> JacobianController (believed r, f), CameraPolicy (time sharing)
-    TableCommand.theta -----> JacobianController, CameraPolicy, CrossingPointMeasurement
-    JacobianController.move -> ArmMotion (task-space IK), CameraPolicy
-    CameraPolicy.camera_step -> TableCommand
-    ArmMotion.desired_state, TableCommand.desired_state -> the plant's implicit PD
-    ArmMotion.feedforward (gravity compensation) -> the plant's actuation
-    plant.contact_results -> ContactMonitor (every plant step) -> logged contact force
+    station (cell.station: plant, scene, camera on the turntable, wrist sensor, joint drivers)
+        camera.rgb_image, arm.position_measured, table.position_measured, wrist.wrench
+            --> controller (cell.controller: measurement, estimator, controller, policy, motion,
+                force rule)
+        arm.position, arm.velocity, table.position <-- controller
+    station truth.contact_results, controller contact_wrench --> ContactMonitor (every plant step)
+    loggers: station truth.plant_state; the controller's signals (image_error, move, ...)
 
-The controller and the camera policy are the very systems of the kinematic diagrams. The run is
-the one pipeline's (:func:`partial_servo.pipeline.run`): loggers sample every camera period
-(timing in :mod:`partial_servo.cell.systems`), a monitor stops the simulator once the rod's end
-is ``task.insertion_depth`` deep or has jammed (:class:`CellStop`), and the depth, the axis
-offset and the angle are computed afterwards from the logged plant state (:func:`cell_rows`).
+The controller reads the station's sensor ports only (:func:`sensor_wiring` lists what feeds
+it; the simulation-only label measurement, ``camera.cell_image: label``, is the one input fed
+by ground truth, ``truth.label_image``). The ground truth feeds the outcome and the loggers.
+
+The run is the one pipeline's (:func:`partial_servo.pipeline.run`): loggers sample every camera
+period (timing in :mod:`partial_servo.cell.systems`), a monitor stops the simulator once the
+rod's end is ``task.insertion_depth`` deep or has jammed (:class:`CellStop`), and the depth, the
+axis offset and the angle are computed afterwards from the logged plant state (:func:`cell_rows`).
 """
-
-import math
 
 import numpy as np
 from pydrake.geometry import Rgba, Sphere
-from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
-from pydrake.visualization import ApplyVisualizationConfig
 
 from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
-from partial_servo.cell.compliance import ForceGuidedInsertion
-from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
-from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow, WristForceSensor
-from partial_servo.cell.model import arm_plant, build_cell, principal_point, table_position
-from partial_servo.cell.outcome import CellStop, arm_and_table_indices, cell_rows
-from partial_servo.cell.render_window import add_windowed_camera
-from partial_servo.cell.systems import (
-    ArmMotion,
-    CrossingPointMeasurement,
-    CrossingPointParameters,
-    TableCommand,
-)
-from partial_servo.diagrams.loop import BuiltDiagram, add_loggers, connect_loop, loop_systems
+from partial_servo.cell.controller import LABEL_INPUT, SIGNAL_OUTPUTS, build_controller
+from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow
+from partial_servo.cell.model import CellGeometry, control_plant, principal_point, table_position
+from partial_servo.cell.outcome import CellStop, cell_rows
+from partial_servo.cell.station import TRUTH_PREFIX, build_station
+from partial_servo.diagrams.loop import BuiltDiagram, add_loggers
 from partial_servo.maths.frames import camera_pose_in_world, points_in_camera_frame
 from partial_servo.scenario import ScenarioError
 
-# The arm's configuration from which the start pose is solved (rod pointing down over the pipe).
-NOMINAL_ARM = np.array([0.0, -0.4, 0.5, 0.0, 1.9, 0.0])
 # A start is refused unless the rod's end and the pipe's top project this far inside the image [px].
 VIEW_MARGIN = 10
 # Meshcat's view of the cell (meshcat_view): the sizes of the models [m] (models/turntable.urdf,
@@ -68,11 +54,12 @@ CONTACT_SAMPLE_STEPS = 1
 
 def start_configuration(kinematics, task):
     """Arm joints that put the rod at the start pose task.p0 (relative to the pipe top): the
-    minimum-norm solve from NOMINAL_ARM; with the joint-limit avoidance, then the avoidance's
-    solve from there (the same pose, the spare freedom moved away from the limits), so that the
-    avoidance never makes a reachable start unreachable."""
+    minimum-norm solve from the arm's home (``task.station.arm.home``); with the joint-limit
+    avoidance, then the avoidance's solve from there (the same pose, the spare freedom moved
+    away from the limits), so that the avoidance never makes a reachable start unreachable."""
     target = task.initial_pose()
-    result = kinematics.solve(NOMINAL_ARM, target, max_iterations=200, avoid=False)
+    home = np.asarray(task.station.arm.home or np.zeros(kinematics.size), dtype=float)
+    result = kinematics.solve(home, target, max_iterations=200, avoid=False)
     if not result.success:
         raise ScenarioError(
             f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
@@ -89,17 +76,18 @@ def check_start_in_view(scenario, kinematics, q0):
     """Refuse (ScenarioError) a start the camera cannot measure from camera.theta0: the rod's
     lower end and the pipe's upper end must project in front of the true camera and at least
     :data:`VIEW_MARGIN` px inside the image.
-    Analytic pinhole projection of the true poses (the renderer's model, the cell's camera)."""
+    Analytic pinhole projection of the true poses (the renderer's model: the cell's camera, its
+    focal lengths and principal point)."""
     task, camera = scenario.task, scenario.camera
+    params = CellGeometry.of(scenario)
+    (cx, cy), fy = principal_point(params), params.focal_y
     tip_W, _ = kinematics.tip_and_axis_W(q0)
     points = {"the rod's lower end": tip_W, "the pipe's upper end": np.array([0.0, 0.0, task.pipe_top_height])}
     X_WC = camera_pose_in_world(camera.theta0, camera.r, camera.axis_offset, (0.0, 0.0, task.pipe_top_height))
     margin = VIEW_MARGIN
     for name, p_W in points.items():
         x, y, z = points_in_camera_frame(p_W[None, :], X_WC)[0]
-        u, v = (
-            (camera.f * x / z + 0.5 * task.width, camera.f * y / z + 0.5 * task.height) if z > 0 else (np.nan, np.nan)
-        )
+        u, v = (camera.f * x / z + cx, fy * y / z + cy) if z > 0 else (np.nan, np.nan)
         if not (z > 0 and margin <= u <= task.width - margin and margin <= v <= task.height - margin):
             where = f"projects to ({u:.0f}, {v:.0f}) px" if z > 0 else "is behind the camera"
             raise ScenarioError(
@@ -117,7 +105,7 @@ def check_start_free(scenario, cell, diagram):
     context = diagram.CreateDefaultContext()
     query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
     inspector = query.inspector()
-    robot = {plant.GetBodyFrameIdOrThrow(i) for i in plant.GetBodyIndices(cell.arm)}
+    robot = {plant.GetBodyFrameIdOrThrow(body.index()) for body in cell.models.robot_bodies}
     for pair in query.ComputePointPairPenetration():
         frames = {inspector.GetFrameId(pair.id_A), inspector.GetFrameId(pair.id_B)}
         if frames & robot:
@@ -128,8 +116,66 @@ def check_start_free(scenario, cell, diagram):
             )
 
 
+def start_joints(scenario):
+    """(q0, the true kinematics on the controller's model): the arm's joints at the start
+    (:func:`start_configuration`), solved on the cell's models alone before anything is built (a
+    refused draw builds no station), and the start's view checked (:func:`check_start_in_view`)."""
+    limits = scenario.task.joint_limits
+    avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
+    plant, models = control_plant(scenario)
+    kinematics = ArmKinematics(plant, models, (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
+    q0 = start_configuration(kinematics, scenario.task)
+    check_start_in_view(scenario, kinematics, q0)
+    return q0
+
+
+def sensor_wiring(diagram, station, controller):
+    """What feeds the controller in a built cell diagram: [(controller input name, source
+    system name, source output name)], from Drake's ``connection_map`` of ``diagram`` (the
+    controller must read the station's sensor ports only: ``tests/test_station.py``)."""
+    wiring = []
+    for (sink, sink_port), (source, source_port) in diagram.connection_map().items():
+        if sink is controller:
+            wiring.append(
+                (
+                    controller.get_input_port(sink_port).get_name(),
+                    source.get_name(),
+                    source.get_output_port(source_port).get_name(),
+                )
+            )
+    return sorted(wiring)
+
+
+def truth_fed(wiring, allowed=((LABEL_INPUT, "truth.label_image"),)):
+    """The entries of :func:`sensor_wiring` through which ground truth reaches the controller
+    (a ``truth.*`` port), less the ``allowed`` (input, truth port) pairs: the simulation-only
+    label-image measurement."""
+    return [
+        entry
+        for entry in wiring
+        if entry[2].startswith(TRUTH_PREFIX) and (entry[0], entry[2]) not in allowed
+    ]
+
+
+def connect_by_name(builder, source, sink):
+    """Connect each input port of ``sink`` to the output port of ``source`` of the same name
+    (the station's and the controller's ports share their names); returns the names."""
+    names = []
+    for index in range(sink.num_input_ports()):
+        port = sink.get_input_port(index)
+        name = port.get_name()
+        if name == LABEL_INPUT:  # the simulation-only label measurement (see truth_fed)
+            builder.Connect(source.GetOutputPort("truth.label_image"), port)
+        else:
+            builder.Connect(source.GetOutputPort(name), port)
+        names.append(name)
+    return names
+
+
 def build_cell_diagram(scenario, meshcat=None, render_window=True):
-    """Build the cell's closed loop for an InsertionCell scenario.
+    """Build the cell's closed loop for an InsertionCell scenario: the station
+    (:func:`partial_servo.cell.station.build_station`) and its controller
+    (:func:`partial_servo.cell.controller.build_controller`), wired by port name.
 
     Args:
         scenario: a validated :class:`partial_servo.scenario.Scenario` with an InsertionCell.
@@ -140,181 +186,77 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
             RgbdSensor's ``color_image``).
 
     Returns:
-        :class:`partial_servo.diagrams.kinematic.BuiltDiagram` with ``cell`` (the plant and
-        sensor handles), the loggers of :func:`cell_rows`, and ``extras``: ``kinematics``
-        (the true rod kinematics), ``q0`` (the start joints), ``X_WB`` (the arm's base).
+        :class:`partial_servo.diagrams.kinematic.BuiltDiagram` with ``cell`` (the station's
+        handles), ``systems`` (the controller's systems by name, and ``station``, ``controller``:
+        the two diagrams), the loggers of :func:`cell_rows`, and ``extras``: ``kinematics`` (the
+        true rod kinematics on the station's plant), ``q0`` (the start joints), ``X_WB`` (the
+        arm's base), the controller's handles (``controller``).
     """
-    task, camera = scenario.task, scenario.camera
-    period, offset = camera.period, 0.5 * task.plant.time_step
-    # The start's joints and view first, on the arm alone (the cell plant's kinematic chain: the
-    # same joints, to the bit): a refused draw builds no cell.
-    limits = task.joint_limits
-    avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
-    arm_alone = ArmKinematics(*arm_plant(scenario), (0.0, 0.0, task.pipe_top_height), avoidance=avoidance)
-    q0 = start_configuration(arm_alone, task)
-    check_start_in_view(scenario, arm_alone, q0)
+    task = scenario.task
+    period, offset = scenario.camera.period, 0.5 * task.plant.time_step
+    q0 = start_joints(scenario)
     builder = DiagramBuilder()
-    cell = build_cell(builder, scenario, illustrated=meshcat is not None)
-    plant, params = cell.plant, cell.params
-    yaw_error = math.atan2(scenario.calibration.base_to_table_error, task.base_distance)
-    kinematics = ArmKinematics(plant, cell.arm, params.p_WT)
-    believed = ArmKinematics(plant, cell.arm, params.p_WT, yaw_error=yaw_error, avoidance=avoidance)
-    plant.SetDefaultPositions(cell.arm, q0)
-    plant.GetJointByName("table_joint", cell.table).set_default_angle(camera.theta0)
+    station_diagram, cell = build_station(scenario, q0, meshcat=meshcat, render_window=render_window)
+    controller_diagram, controller = build_controller(scenario, labels=(cell.rod_label(), cell.pipe_label()))
+    station = builder.AddNamedSystem("station", station_diagram)
+    control = builder.AddNamedSystem("controller", controller_diagram)
+    connect_by_name(builder, station, control)
+    connect_by_name(builder, control, station)
+    plant = cell.plant
+    kinematics = ArmKinematics(plant, cell.models, cell.params.p_WT)
 
-    fewest = scenario.uses_estimator
-    systems = {
-        "measurement": CrossingPointMeasurement(
-            CrossingPointParameters(
-                rod_label=cell.rod_label(),
-                pipe_label=cell.pipe_label(),
-                center=principal_point(params),
-                focal=camera.f,
-                spacing=task.line_spacing,
-                goal_offset=task.goal_offset_px,
-                alignment=task.alignment,
-                period=period,
-                switch=not fewest,
-                camera=camera,
-                cell_image=camera.cell_image,
-            )
-        ),
-        "arm_motion": ArmMotion(
-            believed,
-            q0,
-            period,
-            offset,
-            task.push_along_rod,
-            scenario.robot,
-            camera.seed,
-            force_guided=task.insertion_control == "force",
-        ),
-        "table_command": TableCommand(
-            camera.theta0,
-            period,
-            offset,
-            sweep_step=0.0 if scenario.policy.name == "static" else camera.step,
-            first_direction=scenario.policy.first_direction,
-        ),
-    }
-    model = cell_estimator_model(scenario) if fewest else None
-    systems.update(loop_systems(scenario, period, offset, model, _cell_estimating_controller))
-    for name, system in systems.items():
-        builder.AddNamedSystem(name, system)
-    measurement, arm_motion, table = systems["measurement"], systems["arm_motion"], systems["table_command"]
-    builder.Connect(cell.sensor.label_image_output_port(), measurement.GetInputPort("label_image"))
-    if camera.cell_image == "colour":  # the colour image, rendered in the rod's and the pipe's window
-        if render_window:
-            colour = add_windowed_camera(builder, cell).GetOutputPort("color_image")
-        else:
-            colour = cell.sensor.color_image_output_port()
-        builder.Connect(colour, measurement.GetInputPort("colour_image"))
-    builder.Connect(table.GetOutputPort("theta"), measurement.GetInputPort("theta"))
-    extra_ports = connect_loop(
-        builder,
-        systems,
-        measurement,
-        table.GetOutputPort("theta"),
-        [arm_motion.GetInputPort("move")],
-        table.GetInputPort("camera_step"),
-        estimator_logs=("estimate", "confident"),
-    )
-    if fewest:  # the estimating controller runs the stages
-        stage = systems["controller"].GetOutputPort("stage")
-    else:  # the measurement's rule switches the stage and sweeps the table
-        stage = measurement.GetOutputPort("stage")
-        builder.Connect(measurement.GetOutputPort("sweep"), table.GetInputPort("sweep"))
-    builder.Connect(stage, arm_motion.GetInputPort("stage"))
-    wrist = builder.AddNamedSystem(
-        "wrist_sensor", WristForceSensor(plant, cell.rod_body, plant.GetJointByName("rod_weld"))
-    )
-    builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
-    systems["wrist_sensor"] = wrist
-    arm_command = arm_motion.GetOutputPort("desired_state")
-    if task.insertion_control == "force":
-        force_rule = builder.AddNamedSystem(
-            "force_guided_insertion",
-            ForceGuidedInsertion(
-                believed,
-                arm_and_table_indices(cell)[0],
-                task.compliance,
-                task.max_force_n,
-                task.insertion_depth,
-                task.goal_offset_px / scenario.controller_parameters().k,
-                plant.num_multibody_states(),
-            ),
-        )
-        builder.Connect(wrist.GetOutputPort("contact_wrench"), force_rule.GetInputPort("contact_wrench"))
-        builder.Connect(arm_motion.GetOutputPort("counters"), force_rule.GetInputPort("arm_counters"))
-        builder.Connect(arm_command, force_rule.GetInputPort("vision_state"))
-        builder.Connect(plant.get_state_output_port(), force_rule.GetInputPort("plant_state"))
-        systems["force_guided_insertion"] = force_rule
-        arm_command = force_rule.GetOutputPort("desired_state")
-    builder.Connect(arm_command, plant.get_desired_state_input_port(cell.arm))
-    builder.Connect(table.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.table))
-    builder.Connect(arm_motion.GetOutputPort("feedforward"), plant.get_actuation_input_port())
-    robot_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(cell.arm)]
     contact = builder.AddNamedSystem(
         "contact_monitor",
         ContactMonitor(
-            [body.index() for body in robot_bodies],
-            [g for body in robot_bodies for g in plant.GetCollisionGeometriesForBody(body)],
+            [body.index() for body in cell.models.robot_bodies],
+            [g for body in cell.models.robot_bodies for g in plant.GetCollisionGeometriesForBody(body)],
             CONTACT_SAMPLE_STEPS * task.plant.time_step,
             period,
             offset,
         ),
     )
-    builder.Connect(plant.get_contact_results_output_port(), contact.GetInputPort("contact_results"))
-    builder.Connect(wrist.GetOutputPort("contact_wrench"), contact.GetInputPort("contact_wrench"))
-    systems["contact_monitor"] = contact
+    builder.Connect(station.GetOutputPort("truth.contact_results"), contact.GetInputPort("contact_results"))
+    builder.Connect(control.GetOutputPort("contact_wrench"), contact.GetInputPort("contact_wrench"))
+    signals = {name: control.GetOutputPort(name) for name in SIGNAL_OUTPUTS if name not in ("renders", "arm_counters")}
+    optional = [name for name in ("estimate", "confident", "law", "compliance_phase") if control.HasOutputPort(name)]
     loggers = add_loggers(
         builder,
         {
-            "plant_state": plant.get_state_output_port(),
-            "theta": table.GetOutputPort("theta"),
-            "image_error": measurement.GetOutputPort("image_error"),
-            "valid": measurement.GetOutputPort("valid"),
-            "stage": stage,
-            "move": systems["controller"].GetOutputPort("move"),
-            "camera_step": systems["policy"].GetOutputPort("camera_step"),
-            "desired_state": arm_motion.GetOutputPort("target"),
+            "plant_state": station.GetOutputPort("truth.plant_state"),
+            "theta": control.GetOutputPort("table.position"),
+            "image_error": signals["image_error"],
+            "valid": signals["valid"],
+            "stage": signals["stage"],
+            "move": signals["move"],
+            "camera_step": signals["camera_step"],
+            "desired_state": signals["arm_target"],
             "contact_force": contact.GetOutputPort("contact_force"),
             "wrist_force": contact.GetOutputPort("wrist_force"),
-            "contact_wrench": wrist.GetOutputPort("contact_wrench"),
-            **(
-                {"compliance_phase": systems["force_guided_insertion"].GetOutputPort("phase")}
-                if "force_guided_insertion" in systems
-                else {}
-            ),
-            **extra_ports,
+            "contact_wrench": signals["contact_wrench"],
+            **{name: control.GetOutputPort(name) for name in optional},
         },
     )
     # The wrist's reading at every plant step (the force figure; cell_rows keeps it in extras).
-    wrist_trace = LogVectorOutput(wrist.GetOutputPort("contact_wrench"), builder, task.plant.time_step)
+    wrist_trace = LogVectorOutput(control.GetOutputPort("contact_wrench"), builder, task.plant.time_step)
     wrist_trace.set_name("log_wrist_trace")
     contact_trace = LogVectorOutput(contact.GetOutputPort("contact_force"), builder, task.plant.time_step)
     contact_trace.set_name("log_contact_trace")
     phase_trace = None
-    if "force_guided_insertion" in systems:
-        phase_trace = LogVectorOutput(
-            systems["force_guided_insertion"].GetOutputPort("phase"), builder, task.plant.time_step
-        )
+    if control.HasOutputPort("compliance_phase"):
+        phase_trace = LogVectorOutput(control.GetOutputPort("compliance_phase"), builder, task.plant.time_step)
         phase_trace.set_name("log_phase_trace")
     if meshcat is not None:
-        # Meshcat only: the LCM half of the visualisation goes to an in-memory bus. The
-        # publishers hold a bare pointer to it: it is kept beside the diagram, in ``extras``.
-        lcm = DrakeLcm("memq://")
-        ApplyVisualizationConfig(task.visualization, builder, meshcat=meshcat, lcm=lcm)
         arrow = builder.AddNamedSystem(
-            "wrist_force_arrow", WristForceArrow(meshcat, cell.rod_body, task.visualization.publish_period)
+            "wrist_force_arrow",
+            WristForceArrow(meshcat, cell.rod_body, kinematics.tip_R, task.visualization.publish_period),
         )
-        builder.Connect(wrist.GetOutputPort("contact_wrench"), arrow.GetInputPort("contact_wrench"))
-        builder.Connect(plant.get_body_poses_output_port(), arrow.GetInputPort("body_poses"))
+        builder.Connect(control.GetOutputPort("contact_wrench"), arrow.GetInputPort("contact_wrench"))
+        builder.Connect(station.GetOutputPort("truth.body_poses"), arrow.GetInputPort("body_poses"))
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)
-    X_WB = plant.GetFrameByName("base", cell.arm).CalcPoseInWorld(plant.CreateDefaultContext())
+    X_WB = cell.models.joints[0].parent_body().EvalPoseInWorld(plant.CreateDefaultContext())
+    systems = {**controller.systems, "station": station, "controller": control, "contact_monitor": contact}
     built = BuiltDiagram(
         diagram=diagram,
         systems=systems,
@@ -325,7 +267,8 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
             "kinematics": kinematics,
             "q0": q0,
             "X_WB": X_WB,
-            "visualization_lcm": lcm if meshcat is not None else None,
+            "controller": controller,
+            "visualization_lcm": getattr(cell, "visualization_lcm", None),
             "wrist_trace_logger": wrist_trace,
             "phase_trace_logger": phase_trace,
             "contact_trace_logger": contact_trace,
@@ -336,13 +279,6 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     if meshcat is not None:
         built.initialized = lambda context: add_meshcat_markers(meshcat, built, scenario)
     return built
-
-
-def _cell_estimating_controller(scenario, model, period, offset):
-    """The cell's estimating controller: it runs the stages (:mod:`partial_servo.cell.estimating`)."""
-    return CellEstimatingController(
-        scenario.controller_parameters(), scenario.controller.lam_estimate, model, scenario.task, period, offset
-    )
 
 
 def meshcat_view(params):

@@ -1,22 +1,27 @@
-"""Force sensing in the robot cell: the contact forces on the robot (what the simulation knows)
-and the wrist's force-torque sensor (what the robot knows).
+"""Force sensing in the robot cell: the wrist's force-torque sensor (the station's
+``wrist.wrench``: what the robot's sensor reads), the environment's wrench on the tool computed
+from it and the measured joints (the controller's, :class:`ToolContactWrench`), and the contact
+forces on the robot (what the simulation knows: :class:`ContactMonitor`, for the outcome).
 
-The wrist sensor is MultibodyPlant's reaction force in the weld ``rod_weld`` between the
-flange (link6, frame E) and the rod (frame R, the weld's child frame: R = E for the straight tool, E
-turned by task.tool_tilt otherwise): Drake's
+The wrist sensor is MultibodyPlant's reaction force in the weld between the flange (frame E) and
+the tool (its body frame R; S the weld's child frame, the sensor's frame: S = R for a tool welded
+by its body frame, R = E turned by task.tool_tilt for the shipped rod): Drake's
 ``reaction_forces`` output holds, per joint, the spatial force F_CJc_Jc that the parent body
-exerts on the child through the joint, at the child's joint frame, expressed in it. For the rod
+exerts on the child through the joint, at the child's joint frame, expressed in it. For the tool
 at rest, Newton-Euler gives::
 
-    F_flange + m g + F_contact = m a_cm ~ 0,        (forces on the rod)
-    M_flange + c x m g + M_contact = 0               (moments about R's origin; c the rod's CoM)
+    F_flange + m g + F_contact = m a_cm ~ 0,        (forces on the tool)
+    M_flange + c x m g + M_contact = 0               (moments about S's origin; c the tool's CoM)
 
-so the environment's wrench on the rod, its weight removed, is (quasi-static: the 20 g rod's
+so the environment's wrench on the tool, its weight removed, is (quasi-static: the 20 g rod's
 inertia m a_cm is not removed; it reads up to about 1.6 N during the alignment's fastest moves,
 and below 0.2 N in the insertion's steady approach)::
 
-    F_contact = -F_flange - m g,     M_contact(R) = -M_flange - c x m g,
-    M_contact(tip) = M_contact(R) - p_tip x F_contact    (p_tip the rod's end from R's origin).
+    F_contact = -F_flange - m g,     M_contact(S) = -M_flange - c x m g,
+    M_contact(tip) = M_contact(S) - p_tip x F_contact    (p_tip the tool's tip from S's origin).
+
+The controller knows m, c and p_tip from its own model of the tool (the station's directives),
+and the sensor's orientation R_WS from the measured joints: nothing of the simulation.
 
 Sign convention: the contact wrench is the force *on the rod* from the pipe (a rod pressed down
 onto the pipe's face feels +F along its upward axis), in W, its moment about the rod's end.
@@ -32,7 +37,6 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from partial_servo.cell.model import ROD_TIP_R
 from partial_servo.maths.float_kernels import cross
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
@@ -53,18 +57,18 @@ MONITOR_FIELDS = (
 )
 
 
-def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R=ROD_TIP_R):
-    """The environment's wrench on the rod from the wrist's reading (see the module's docstring).
+def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R):
+    """The environment's wrench on the tool from the wrist's reading (see the module's docstring).
 
     Args:
-        F_flange_R: (6,) [torque (3) N m, force (3) N] that the flange exerts on the rod, about
-            R's origin, expressed in R (Drake's reaction force of the weld).
-        R_WR: (3, 3) the rod's orientation in W.
-        mass: the rod's mass [kg]; com_R: (3,) its centre of mass in R [m].
-        tip_R: (3,) the rod's end in R [m].
+        F_flange_R: (6,) [torque (3) N m, force (3) N] that the flange exerts on the tool, about
+            the sensor frame S's origin, expressed in S (Drake's reaction force of the weld).
+        R_WR: (3, 3) the sensor frame's orientation in W.
+        mass: the tool's mass [kg]; com_R: (3,) its centre of mass in S [m].
+        tip_R: (3,) the tool's tip in S [m].
 
     Returns:
-        (6,) [moment about the rod's end (3) N m, force (3) N], expressed in W.
+        (6,) [moment about the tool's tip (3) N m, force (3) N], expressed in W.
     """
     F_flange_R = np.asarray(F_flange_R, float)
     weight_R = R_WR.T @ (mass * GRAVITY_W)
@@ -75,52 +79,77 @@ def contact_wrench(F_flange_R, R_WR, mass, com_R, tip_R=ROD_TIP_R):
 
 
 class WristForceSensor(LeafSystem):
-    """The wrist's six-axis force-torque sensor between the flange and the rod.
+    """The wrist's six-axis force-torque sensor between the flange and the tool (the station's).
 
     .. pydrake_system::
 
         name: WristForceSensor
         input_ports:
         - reaction_forces
-        - body_poses
         output_ports:
         - wrench
-        - contact_wrench
 
-    ``wrench`` (6,): the raw reading, [torque, force] that the flange exerts on the rod through
-    the weld, about the flange's origin, in the flange frame E [N m, N] (it includes the rod's
-    weight). ``contact_wrench`` (6,): :func:`contact_wrench`, the pipe's wrench on the rod about
-    its end, in W, weight removed. Both feedthrough of the plant's outputs (which the plant
-    samples at each step: no feedthrough of its inputs).
+    ``wrench`` (6,): the reading, [torque, force] that the flange exerts on the tool through the
+    weld, about the sensor frame S's origin (the weld's child frame), in S [N m, N] (it includes
+    the tool's weight). Feedthrough of the plant's reaction forces (which the plant samples at
+    each step: no feedthrough of its inputs).
 
     Args:
-        plant: the cell's finalised plant; rod_body: the rod's body; weld: the flange-rod weld joint.
+        weld: the flange-tool weld joint.
     """
 
-    def __init__(self, plant, rod_body, weld):
+    def __init__(self, weld):
         super().__init__()
         self.joint = int(weld.index())
-        self.body = int(rod_body.index())
-        self.mass = rod_body.default_mass()
-        self.com_R = np.array(rod_body.default_com())
         self._reaction = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
-        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("wrench", 6, self._wrench, {self._reaction.ticket()})
-        self.DeclareVectorOutputPort(
-            "contact_wrench", 6, self._contact_wrench, {self._reaction.ticket(), self._poses.ticket()}
-        )
-
-    def reading(self, context):
-        """The weld's reaction force (6,) [torque, force] on the rod, in R."""
-        F = self._reaction.Eval(context)[self.joint]
-        return np.concatenate([F.rotational(), F.translational()])
 
     def _wrench(self, context, output):
-        output.SetFromVector(self.reading(context))
+        F = self._reaction.Eval(context)[self.joint]
+        output.SetFromVector(np.concatenate([F.rotational(), F.translational()]))
 
-    def _contact_wrench(self, context, output):
-        R_WR = self._poses.Eval(context)[self.body].rotation().matrix()
-        output.SetFromVector(contact_wrench(self.reading(context), R_WR, self.mass, self.com_R))
+
+class ToolContactWrench(LeafSystem):
+    """The environment's wrench on the tool (:func:`contact_wrench`), from the wrist's reading and
+    the measured joints, on the controller's own model of the arm and the tool.
+
+    .. pydrake_system::
+
+        name: ToolContactWrench
+        input_ports:
+        - wrench
+        - arm_position
+        output_ports:
+        - contact_wrench
+
+    ``contact_wrench`` (6,): [moment about the tool's tip (3) N m, force (3) N] on the tool, in W,
+    its weight removed; feedthrough of both inputs.
+
+    Args:
+        kinematics: the controller's :class:`partial_servo.cell.arm_kinematics.ArmKinematics`
+            (its plant is the controller's, its models name the sensor's weld and the tool).
+    """
+
+    def __init__(self, kinematics):
+        super().__init__()
+        plant, models = kinematics.plant, kinematics.models
+        self.plant, self.position_indices = plant, kinematics.position_indices
+        self.context = plant.CreateDefaultContext()  # scratch: kinematics only, holds no state
+        self.sensor_frame = models.weld.frame_on_child()
+        inertia = plant.CalcSpatialInertia(self.context, self.sensor_frame, [b.index() for b in models.tool_bodies])
+        self.mass, self.com_S = float(inertia.get_mass()), np.array(inertia.get_com())
+        X_SK = models.tip_frame.CalcPose(self.context, self.sensor_frame)  # K in S
+        self.tip_S = np.array(X_SK.translation())
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._position = self.DeclareVectorInputPort("arm_position", kinematics.size)
+        self.DeclareVectorOutputPort("contact_wrench", 6, self._calc)
+
+    def _calc(self, context, output):
+        q = self.plant.GetPositions(self.context)
+        q[self.position_indices] = self._position.Eval(context)
+        self.plant.SetPositions(self.context, q)
+        R_WS = self.sensor_frame.CalcPoseInWorld(self.context).rotation().matrix()
+        output.SetFromVector(contact_wrench(self._wrench.Eval(context), R_WS, self.mass, self.com_S, self.tip_S))
 
 
 def robot_contact_force(contact_results, robot_bodies, robot_geometries):
@@ -157,7 +186,7 @@ class ContactMonitor(LeafSystem):
         - wrist_force
 
     Update (every ``time_step``): f = :func:`robot_contact_force` of the plant's contact
-    results, and s = |force| of the wrist's ``contact_wrench`` (:class:`WristForceSensor`; 0 if
+    results, and s = |force| of the wrist's ``contact_wrench`` (:class:`ToolContactWrench`; 0 if
     unconnected). ``contact_force`` = [the largest f of the current window, the latest f, the
     largest f of the run] [N]; ``wrist_force`` = [the window's largest s, the latest s, the
     run's largest s [N], the window's and the run's largest |moment| about the rod's end [N m]].
@@ -213,7 +242,7 @@ ARROW_PATH = "wrist_force"
 
 
 class WristForceArrow(LeafSystem):
-    """Meshcat: the wrist's sensed contact force (:class:`WristForceSensor`'s ``contact_wrench``)
+    """Meshcat: the wrist's sensed contact force (:class:`ToolContactWrench`'s ``contact_wrench``)
     as a yellow arrow from the rod's end along the force on the rod, :data:`ARROW_SCALE` m per
     newton (20 N: 10 cm), hidden below :data:`ARROW_MIN_FORCE`. Published every ``period``
     (the visualizer's); while Meshcat records, each pose, scale and visibility is also saved in
@@ -227,9 +256,9 @@ class WristForceArrow(LeafSystem):
         - body_poses
     """
 
-    def __init__(self, meshcat, rod_body, period, path=ARROW_PATH):
+    def __init__(self, meshcat, rod_body, tip_R, period, path=ARROW_PATH):
         super().__init__()
-        self.meshcat, self.path, self.body = meshcat, path, int(rod_body.index())
+        self.meshcat, self.path, self.body, self.tip_R = meshcat, path, int(rod_body.index()), np.asarray(tip_R)
         self._wrench = self.DeclareVectorInputPort("contact_wrench", 6)
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareInitializationPublishEvent(self._create)
@@ -255,7 +284,7 @@ class WristForceArrow(LeafSystem):
             self.meshcat.SetProperty(self.path, "visible", False, recording)
             return
         X_WR = self._poses.Eval(context)[self.body]
-        X, length = self.arrow_pose(force, X_WR @ ROD_TIP_R)
+        X, length = self.arrow_pose(force, X_WR @ self.tip_R)
         self.meshcat.SetTransform(self.path, X, recording)
         self.meshcat.SetProperty(self.path, "scale", [1.0, 1.0, length], recording)
         self.meshcat.SetProperty(self.path, "visible", True, recording)

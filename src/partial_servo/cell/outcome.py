@@ -9,7 +9,6 @@ import numpy as np
 
 from partial_servo.cell.compliance import GAVE_UP, IDLE
 from partial_servo.cell.crossing_points import INSERTION
-from partial_servo.cell.model import ARM_JOINTS
 from partial_servo.cell.systems import ArmCounters
 from partial_servo.maths.frames import R_WT
 from partial_servo.maths.redundancy import joint_limit_margins
@@ -62,9 +61,8 @@ def insertion_geometry(task, tip_W, axis_W):
 
 
 def arm_and_table_indices(cell):
-    plant = cell.plant
-    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
-    return arm, plant.GetJointByName("table_joint", cell.table).position_start()
+    """((n,) the arm's joints' indices in the station plant's positions, the table joint's)."""
+    return cell.arm_position_indices(), cell.table_position_index()
 
 
 def jammed_rows(depth, force, stage, jam_force):
@@ -146,7 +144,8 @@ def cell_rows(built, scenario, logs, root_context):
     wrist = logs["wrist_force"]
     phase = logs["compliance_phase"][:, 0].astype(int) if "compliance_phase" in logs else np.zeros(stage.size, int)
     # Settling at the images: the rod's end against where the commanded joints put it.
-    target_tip_W = np.array([kinematics.tip_and_axis_W(q)[0] for q in logs["desired_state"][:, :6]])
+    n = kinematics.size
+    target_tip_W = np.array([kinematics.tip_and_axis_W(q)[0] for q in logs["desired_state"][:, :n]])
     X_BW = built.extras["X_WB"].inverse()
     rows = {
         "pose": np.array([kinematics.task(q) for q in q_arm]),
@@ -182,7 +181,7 @@ def cell_rows(built, scenario, logs, root_context):
     renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
     # The arm's settling to vision's commands: every row but those the force rule commanded.
     vision = phase == IDLE
-    arm_settling = np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1)[vision]
+    arm_settling = np.max(np.abs(q_arm - logs["desired_state"][:, :n]), axis=1)[vision]
     at_depth = depth >= task.insertion_depth
     reached = inserted_rows(task, depth, axis_offset)
     if "compliance_phase" in logs:  # force-guided: its rule giving up, in terms of the sensed force
@@ -224,13 +223,13 @@ def cell_rows(built, scenario, logs, root_context):
         "max_table_settling_error_rad": float(np.max(np.abs(positions[:, table] - logs["theta"][:, 0]))),
         "unsettled_images": int(
             np.sum(
-                (np.max(np.abs(q_arm - logs["desired_state"][:, :6]), axis=1) * vision > SETTLED)
+                (np.max(np.abs(q_arm - logs["desired_state"][:, :n]), axis=1) * vision > SETTLED)
                 | (np.abs(positions[:, table] - logs["theta"][:, 0]) > SETTLED)
             )
         ),
         "ik_failures": int(counters.ik_failures),
         "joint_limit_failures": int(counters.joint_limit_failures),
-        **joint_limit_summary(kinematics, np.concatenate([q_arm, logs["desired_state"][:, :6]])),
+        **joint_limit_summary(kinematics, np.concatenate([q_arm, logs["desired_state"][:, :n]])),
     }
     if summary["unsettled_images"]:
         _logger.warning(
@@ -243,12 +242,12 @@ def cell_rows(built, scenario, logs, root_context):
 
 
 def joint_limit_summary(kinematics, joints):
-    """The run's nearest approach to a joint limit, over the arm's joints ``joints`` (k, 6) (at
+    """The run's nearest approach to a joint limit, over the arm's joints ``joints`` (k, n) (at
     every image, measured and commanded): ``min_joint_limit_margin_rad``, the smallest distance
     of any joint to its nearer limit, and ``nearest_limit_joint``, that joint's name."""
     margins = joint_limit_margins(joints, kinematics.lower, kinematics.upper)
     row, joint = np.unravel_index(int(np.argmin(margins)), margins.shape)
-    return {"min_joint_limit_margin_rad": float(margins[row, joint]), "nearest_limit_joint": ARM_JOINTS[joint]}
+    return {"min_joint_limit_margin_rad": float(margins[row, joint]), "nearest_limit_joint": kinematics.joint_names[joint]}
 
 
 def force_trace(built, root_context):

@@ -191,16 +191,16 @@ class WindowedColourCamera(LeafSystem):
 
 def add_windowed_camera(builder, cell, name="windowed_colour_camera"):
     """Add a :class:`WindowedColourCamera` of the cell's camera (its RgbdSensor's colour camera,
-    mount and scene graph) watching the rod and the pipe (the render copy's perception shapes
-    of the rod body and of the pipe's label) to ``builder``, its query input connected; returns
-    it (connect its ``color_image`` where the sensor's would go)."""
+    mount and scene graph) watching the tool and the part (the render copy's perception shapes
+    of the tool's bodies and of the part's label) to ``builder``, its query input connected;
+    returns it (connect its ``color_image`` where the sensor's would go)."""
     inspector = cell.render_scene_graph.model_inspector()
-    rod_frame = cell.render_plant.GetBodyFrameIdOrThrow(cell.rod_body.index())
+    tool_frames = {cell.render_plant.GetBodyFrameIdOrThrow(body.index()) for body in cell.models.tool_bodies}
     pipe_label = RenderLabel(int(cell.pipe_body.index()))
     watched = [
         geometry
         for geometry in inspector.GetAllGeometryIds(Role.kPerception)
-        if inspector.GetFrameId(geometry) == rod_frame
+        if inspector.GetFrameId(geometry) in tool_frames
         or inspector.GetPerceptionProperties(geometry).GetPropertyOrDefault("label", "id", RenderLabel.kDontCare)
         == pipe_label
     ]
@@ -210,6 +210,7 @@ def add_windowed_camera(builder, cell, name="windowed_colour_camera"):
         cell.sensor.default_parent_frame_id(),
         cell.sensor.default_X_PB(),
         watched,
+        clear_colour=cell.clear_colour(),
     )
     builder.AddNamedSystem(name, camera)
     builder.Connect(cell.render_scene_graph.get_query_output_port(), camera.get_input_port())

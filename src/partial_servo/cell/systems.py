@@ -33,7 +33,6 @@ from partial_servo.cell.crossing_points import (
     next_stage,
     push_along_rod,
 )
-from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, gravity_feedforward
 from partial_servo.maths import imperfect_truth
 
 _logger = logging.getLogger(__name__)
@@ -63,8 +62,8 @@ class CrossingPointParameters:
     """The crossing-point measurement's parameters.
 
     Attributes:
-        rod_label, pipe_label: render labels of the two rods.
-        center: principal point (cx, cy) [px]; focal: f [px].
+        rod_label, pipe_label: render labels of the two rods (the label image's; a simulation's).
+        center: principal point (cx, cy) [px]; focal: fx [px]; aspect: fx / fy.
         spacing: line spacing [px] (paper: 20); goal_offset: alignment goal above the pipe [px].
         alignment: the stage switch (:class:`partial_servo.scenario.Alignment`).
         period: camera period h [s].
@@ -76,8 +75,8 @@ class CrossingPointParameters:
         cell_image: the image measured: ``label`` (the render's label image, a perfect
             segmentation) or ``colour`` (the colour image, with ``camera.image_noise``;
             :mod:`partial_servo.cell.colour_image`).
-        rod_colour, pipe_colour: the two rods' diffuse colours (RGB in [0, 1]; the models'), for
-            ``colour``.
+        rod_colour, pipe_colour: the tool's and the part's diffuse colours (RGB in [0, 1]:
+            ``task.station.tool.colour``, ``part.colour``), for ``colour``.
     """
 
     rod_label: int
@@ -91,8 +90,9 @@ class CrossingPointParameters:
     switch: bool = True
     camera: object = None
     cell_image: str = "label"
-    rod_colour: tuple = ROD_COLOUR
-    pipe_colour: tuple = PIPE_COLOUR
+    rod_colour: tuple = (0.85, 0.10, 0.10)
+    pipe_colour: tuple = (0.15, 0.45, 0.85)
+    aspect: float = 1.0
 
 
 class CrossingPointMeasurement(LeafSystem):
@@ -102,8 +102,7 @@ class CrossingPointMeasurement(LeafSystem):
 
         name: CrossingPointMeasurement
         input_ports:
-        - label_image
-        - colour_image
+        - colour_image (or label_image)
         - theta
         output_ports:
         - image_error
@@ -115,8 +114,10 @@ class CrossingPointMeasurement(LeafSystem):
     ``sweep``: 1 while the alignment stage has a run of aligned images (the final check is in
     progress), for :class:`TableCommand`.
 
-    Update (every period at offset 0): render the image ``params.cell_image`` names (only that
-    port is evaluated; the other may stay unconnected), extract crossing points, segments,
+    The one image input is the image ``params.cell_image`` names: ``colour_image`` (the camera's
+    RGB image) or ``label_image`` (the renderer's label image: a simulation's only).
+
+    Update (every period at offset 0): render that image, extract crossing points, segments,
     endpoints (:func:`partial_servo.cell.crossing_points.measure` of the label image, or
     :func:`partial_servo.cell.colour_image.measure_colour` of the colour image with
     :func:`measured_image`'s noise),
@@ -133,8 +134,10 @@ class CrossingPointMeasurement(LeafSystem):
     def __init__(self, params):
         super().__init__()
         self.params = params
-        self._label_image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
-        self._colour_image = self.DeclareAbstractInputPort("colour_image", AbstractValue.Make(ImageRgba8U()))
+        if params.cell_image == "colour":
+            self._image = self.DeclareAbstractInputPort("colour_image", AbstractValue.Make(ImageRgba8U()))
+        else:
+            self._image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self.DeclareDiscreteState(len(MeasurementState._fields))
         for name, entries in (
@@ -181,19 +184,37 @@ class CrossingPointMeasurement(LeafSystem):
         p = self.params
         if p.cell_image == "colour":
             return measure_colour(
-                image, p.rod_colour, p.pipe_colour, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
+                image,
+                p.rod_colour,
+                p.pipe_colour,
+                stage,
+                p.center,
+                p.focal,
+                p.spacing,
+                p.spacing // 2,
+                p.goal_offset,
+                aspect=p.aspect,
             )
         return measure(
-            image, p.rod_label, p.pipe_label, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset
+            image,
+            p.rod_label,
+            p.pipe_label,
+            stage,
+            p.center,
+            p.focal,
+            p.spacing,
+            p.spacing // 2,
+            p.goal_offset,
+            aspect=p.aspect,
         )
 
     def _update(self, context, discrete_state):
         x = MeasurementState(context.get_discrete_state_vector().CopyToVector())
         image = int(x.renders)
         if self.params.cell_image == "colour":  # renders the one image measured
-            labels, colour = None, self._colour_image.Eval(context).data
+            labels, colour = None, self._image.Eval(context).data
         else:
-            labels, colour = self._label_image.Eval(context).data[:, :, 0], None
+            labels, colour = self._image.Eval(context).data[:, :, 0], None
         measured = self.measured_image(colour, labels, image)
         theta = self._theta.Eval(context)[0]
         run = AlignmentRun(int(x.stage), int(x.aligned_count), x.theta_low, x.theta_high)
@@ -241,11 +262,15 @@ class ArmMotion(LeafSystem):
         input_ports:
         - move
         - stage
+        - arm_position
         output_ports:
         - desired_state
         - target
         - feedforward
         - counters
+
+    Initialisation: the arm's target is its measured joints ``arm_position`` (n,) (the
+    station's ``arm.position_measured``), so the first command holds the arm where it is.
 
     Update (every period at ``offset``, after the image): the move dP (in the insertion stage
     along the rod's axis with ``push_along_rod``,
@@ -256,15 +281,17 @@ class ArmMotion(LeafSystem):
     seeded by the previous one. On a failure (no convergence, a joint limit) the arm holds and
     the failure is counted.
 
-    ``desired_state`` [q (6), v (6)], read by the plant's implicit PD at every plant step: the
-    piecewise-linear joint path through the waypoints, traversed at constant speed in the first
-    ``motion_fraction`` of the period, then the target held. So the rod's end follows the
-    straight line of the move to within the joint-space chord of one waypoint interval, rather
-    than the curve a joint step would make (a 25 mm push stepped at once swung the rod into the
-    pipe's rim). ``target``: [the last waypoint (6), 0 (6)] (state). ``feedforward``: the
-    plant's whole actuation vector [N m], the gravity compensation at the target
-    (:func:`partial_servo.cell.model.gravity_feedforward`): at rest (q = target) the PD needs no
-    error to hold the arm. ``counters``: :data:`ArmCounters`.
+    ``desired_state`` [q (n), v (n)], the station's ``arm.position`` and ``arm.velocity``, read
+    by the joint servos at every plant step: the piecewise-linear joint path through the
+    waypoints, traversed at constant speed in the first ``motion_fraction`` of the period, then
+    the target held. So the rod's end follows the straight line of the move to within the
+    joint-space chord of one waypoint interval, rather than the curve a joint step would make (a
+    25 mm push stepped at once swung the rod into the pipe's rim). ``target``: [the last waypoint
+    (n), 0 (n)] (state). ``feedforward`` (n,): the station's ``arm.torque``, the gravity
+    compensation at the target [N m] (:func:`gravity_torque` on the controller's own model; zero
+    with ``gravity=False``, where the station's driver compensates): at rest (q = target) the PD
+    needs no error to hold the arm (state, updated with the target). ``counters``:
+    :data:`ArmCounters`.
 
     ``force_guided`` (``task.insertion_control: force``): in the insertion stage the arm makes
     only the first move, its dY dropped; the force rule moves the rod from there
@@ -275,12 +302,18 @@ class ArmMotion(LeafSystem):
     (after the push along the rod) as dP (1 + g) + n_j, with
     :class:`partial_servo.systems.LookAndMoveRobot`'s draws (g once per run, n_j per look j; seed
     ``seed``); it holds on a zero move, as that robot does.
+
+    Args:
+        kinematics: the believed :class:`partial_servo.cell.arm_kinematics.ArmKinematics`.
+        q_default: (n,) the target in a context that was not initialised (the arm's home).
+        gravity: send the gravity compensation (``task.station.arm.gravity_compensation:
+            controller``).
     """
 
     def __init__(
         self,
         kinematics,
-        q0,
+        q_default,
         period,
         offset,
         push_along_rod=True,
@@ -288,9 +321,11 @@ class ArmMotion(LeafSystem):
         seed=0,
         motion_fraction=0.5,
         force_guided=False,
+        gravity=True,
     ):
         super().__init__()
-        self.kinematics = kinematics
+        self.kinematics, self.gravity = kinematics, bool(gravity)
+        self.n = n = kinematics.size
         self.push_along_rod, self.force_guided = push_along_rod, force_guided
         self.duration = motion_fraction * period
         self.period, self.offset, self.robot, self.seed = period, offset, robot, int(seed)
@@ -299,39 +334,54 @@ class ArmMotion(LeafSystem):
             self.move_gains = imperfect_truth.systematic_gains(robot.move_error, seed, "robot.move_error", 5)
         self._move = self.DeclareVectorInputPort("move", 5)
         self._stage = self.DeclareVectorInputPort("stage", 1)
-        target = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(6)]))
-        counters = self.DeclareDiscreteState(len(ArmCounters._fields))
-        feedforward = self.DeclareDiscreteState(self.feedforward(q0))
-        # The path: [start time, K, q_start (6), waypoints (MAX_WAYPOINTS x 6)].
-        self._path = self.DeclareDiscreteState(np.concatenate([[-1.0, 1.0], q0, np.tile(q0, MAX_WAYPOINTS)]))
-        self.DeclareVectorOutputPort("desired_state", 12, self._desired, {self.time_ticket(), self.xd_ticket()})
-        self.DeclareStateOutputPort("target", target)
-        self.DeclareStateOutputPort("counters", counters)
-        self.DeclareStateOutputPort("feedforward", feedforward)
+        self._position = self.DeclareVectorInputPort("arm_position", n)
+        q_default = np.asarray(q_default, dtype=float)
+        self._target = self.DeclareDiscreteState(np.concatenate([q_default, np.zeros(n)]))
+        self._counters = self.DeclareDiscreteState(len(ArmCounters._fields))
+        self._feedforward = self.DeclareDiscreteState(self.feedforward(q_default))
+        # The path: [start time, K, q_start (n), waypoints (MAX_WAYPOINTS x n)].
+        self._path = self.DeclareDiscreteState(self.held_path(q_default))
+        self.DeclareVectorOutputPort("desired_state", 2 * n, self._desired, {self.time_ticket(), self.xd_ticket()})
+        self.DeclareStateOutputPort("target", self._target)
+        self.DeclareStateOutputPort("feedforward", self._feedforward)
+        self.DeclareStateOutputPort("counters", self._counters)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
+    def held_path(self, q):
+        """The path that holds the arm at joints q (n,): no start time, one waypoint at q."""
+        return np.concatenate([[-1.0, 1.0], q, np.tile(q, MAX_WAYPOINTS)])
+
     def feedforward(self, q_arm):
-        """The plant's actuation (num_actuators,) that holds the arm at ``q_arm`` [N m]."""
+        """The arm's joint torques (n,) that hold it at ``q_arm`` against gravity [N m], or zeros
+        (``gravity`` False)."""
+        if not self.gravity:
+            return np.zeros(self.n)
         k = self.kinematics
-        q = k.plant.GetPositions(k.context)
-        q[k.position_indices] = q_arm
-        return gravity_feedforward(k.plant, k.context, q)
+        return gravity_torque(k.plant, k.context, k.position_indices, k.velocity_indices, q_arm)
+
+    def _initialize(self, context, discrete_state):
+        q = np.array(self._position.Eval(context))
+        discrete_state.get_mutable_vector(self._target).set_value(np.concatenate([q, np.zeros(self.n)]))
+        discrete_state.get_mutable_vector(self._feedforward).set_value(self.feedforward(q))
+        discrete_state.get_mutable_vector(self._path).set_value(self.held_path(q))
 
     def _desired(self, context, output):
-        # Evaluated at every plant step (the plant's PD reads it): kept lean.
+        # Evaluated at every plant step (the servos read it): kept lean.
+        n = self.n
         path = context.get_discrete_state(self._path).get_value()  # [start, K, q_start, waypoints]
         start, count = path[0], int(path[1])
         progress = (context.get_time() - start) / self.duration if start >= 0.0 else 1.0
         value = output.get_mutable_value()
         if progress >= 1.0:
-            value[:6] = path[2 + 6 * count : 8 + 6 * count]
-            value[6:] = 0.0
+            value[:n] = path[2 + n * count : 2 + n * (count + 1)]
+            value[n:] = 0.0
             return
         progress = max(progress, 0.0) * count
         k = min(int(progress), count - 1)
-        a, b = path[2 + 6 * k : 8 + 6 * k], path[8 + 6 * k : 14 + 6 * k]
-        value[:6] = a + (progress - k) * (b - a)
-        value[6:] = (b - a) * (count / self.duration)
+        a, b = path[2 + n * k : 2 + n * (k + 1)], path[2 + n * (k + 1) : 2 + n * (k + 2)]
+        value[:n] = a + (progress - k) * (b - a)
+        value[n:] = (b - a) * (count / self.duration)
 
     def executed(self, move, j):
         """The move the arm makes of move j: the imperfect truth's dP (1 + g) + n_j (the move
@@ -341,7 +391,7 @@ class ArmMotion(LeafSystem):
         return move * self.move_gains + imperfect_truth.move_noise(self.robot.move_noise, self.seed, j, 5)
 
     def waypoints(self, q_target, move):
-        """The joints of the waypoints of ``move`` from ``q_target`` ((K, 6), None, reason)."""
+        """The joints of the waypoints of ``move`` from ``q_target`` ((K, n), None, reason)."""
         current = self.kinematics.task(q_target)
         count = int(min(MAX_WAYPOINTS, max(1, np.ceil(np.linalg.norm(move[:3]) / WAYPOINT_SPACING))))
         points, seed = [], q_target
@@ -354,10 +404,11 @@ class ArmMotion(LeafSystem):
         return np.array(points), ""
 
     def _update(self, context, discrete_state):
-        q_target = np.array(context.get_discrete_state(0).value()[:6])
-        counters = ArmCounters(context.get_discrete_state(1).CopyToVector())
+        n = self.n
+        q_target = np.array(context.get_discrete_state(self._target).value()[:n])
+        counters = ArmCounters(context.get_discrete_state(self._counters).CopyToVector())
         move = np.array(self._move.Eval(context))
-        path = np.concatenate([[-1.0, 1.0], q_target, np.tile(q_target, MAX_WAYPOINTS)])
+        path = self.held_path(q_target)
         if self.force_guided and self._stage.Eval(context)[0] == INSERTION:
             # The force rule runs the insertion (cell.compliance): of vision's insertion moves
             # only the first is made, without its push (the estimate's last lateral correction).
@@ -371,16 +422,28 @@ class ArmMotion(LeafSystem):
             if points is not None:
                 counters.moves += 1
                 path[0], path[1] = context.get_time(), len(points)
-                path[8 : 8 + 6 * len(points)] = points.reshape(-1)
+                path[2 + n : 2 + n + n * len(points)] = points.reshape(-1)
                 q_target = points[-1]
             else:
                 counters.joint_limit_failures += reason == "joint limit"
                 counters.ik_failures += reason != "joint limit"
                 _logger.info("t = %.2f s: IK step failed (%s); the arm holds", context.get_time(), reason)
-        discrete_state.get_mutable_vector(0).set_value(np.concatenate([q_target, np.zeros(6)]))
-        discrete_state.get_mutable_vector(1).set_value(counters[:])
-        discrete_state.get_mutable_vector(2).set_value(self.feedforward(q_target))
+        discrete_state.get_mutable_vector(self._target).set_value(np.concatenate([q_target, np.zeros(n)]))
+        discrete_state.get_mutable_vector(self._counters).set_value(counters[:])
+        discrete_state.get_mutable_vector(self._feedforward).set_value(self.feedforward(q_target))
         discrete_state.get_mutable_vector(self._path).set_value(path)
+
+
+def gravity_torque(plant, context, position_indices, velocity_indices, q_arm):
+    """The arm's joint torques (n,) [N m] that hold ``plant`` still with its arm at ``q_arm``
+    (the arm's positions at ``position_indices``, the others as ``context``, a scratch context of
+    ``plant``, holds them) against gravity: -tau_g(q) at the arm's ``velocity_indices``, with
+    tau_g Drake's ``CalcGravityGeneralizedForces`` (generalized forces on the right-hand side of
+    M v' + C v = tau_g + B u; one actuator per joint, B = 1 on its dof)."""
+    q = plant.GetPositions(context)
+    q[position_indices] = q_arm
+    plant.SetPositions(context, q)
+    return -plant.CalcGravityGeneralizedForces(context)[velocity_indices]
 
 
 class TableCommand(LeafSystem):
@@ -392,37 +455,43 @@ class TableCommand(LeafSystem):
         input_ports:
         - camera_step
         - sweep
+        - table_position
         output_ports:
-        - desired_state
         - theta
 
-    Update (every period at ``offset``, after the image): theta <- theta + camera_step; while
-    ``sweep`` is 1 (the paper's loop has a run of aligned images: the final check) the step is
-    instead ``sweep_step`` in the direction of the last step, so that the aligned run's views
-    spread over the switch's ``alignment.span`` (the paper's camera rule may turn back and forth
-    near the goal). ``sweep`` unconnected: never. ``desired_state`` = [theta, 0] for the table
-    joint's implicit PD (state output); ``theta`` [rad]. State: [theta, 0], then the direction.
+    Initialisation: theta is the measured table angle ``table_position`` (the station's
+    ``table.position_measured``). Update (every period at ``offset``, after the image): theta <-
+    theta + camera_step; while ``sweep`` is 1 (the paper's loop has a run of aligned images: the
+    final check) the step is instead ``sweep_step`` in the direction of the last step, so that
+    the aligned run's views spread over the switch's ``alignment.span`` (the paper's camera rule
+    may turn back and forth near the goal). ``sweep`` unconnected: never. ``theta`` [rad] (state
+    output): the command (the station's ``table.position``) and the camera angle the loop
+    believes. State: theta, then the direction.
+
+    Args:
+        theta_default: theta in a context that was not initialised [rad].
     """
 
-    def __init__(self, theta0, period, offset, sweep_step=0.0, first_direction=1.0):
+    def __init__(self, theta_default, period, offset, sweep_step=0.0, first_direction=1.0):
         super().__init__()
         self.sweep_step = float(sweep_step)
         self._camera_step = self.DeclareVectorInputPort("camera_step", 1)
         self._sweep = self.DeclareVectorInputPort("sweep", 1)
-        state = self.DeclareDiscreteState(np.array([theta0, 0.0]))
-        self.DeclareDiscreteState(np.array([1.0 if first_direction >= 0 else -1.0]))
-        self.DeclareStateOutputPort("desired_state", state)
-        self.DeclareVectorOutputPort(
-            "theta", 1, lambda c, o: o.set_value(c.get_discrete_state(0).value()[:1]), {self.xd_ticket()}
-        )
+        self._position = self.DeclareVectorInputPort("table_position", 1)
+        self._theta = self.DeclareDiscreteState(np.array([theta_default]))
+        self._direction = self.DeclareDiscreteState(np.array([1.0 if first_direction >= 0 else -1.0]))
+        self.DeclareStateOutputPort("theta", self._theta)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
 
+    def _initialize(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._theta).set_value(self._position.Eval(context))
+
     def _update(self, context, discrete_state):
-        x = np.array(context.get_discrete_state(0).value())
-        direction = context.get_discrete_state(1).value()[0]
+        theta = context.get_discrete_state(self._theta).value()[0]
+        direction = context.get_discrete_state(self._direction).value()[0]
         sweeping = self._sweep.HasValue(context) and self._sweep.Eval(context)[0] > 0.5
         step = direction * self.sweep_step if sweeping else self._camera_step.Eval(context)[0]
-        x[0] += step
-        discrete_state.get_mutable_vector(0).set_value(x)
+        discrete_state.get_mutable_vector(self._theta).set_value([theta + step])
         if step != 0.0:
-            discrete_state.get_mutable_vector(1).set_value([np.sign(step)])
+            discrete_state.get_mutable_vector(self._direction).set_value([np.sign(step)])

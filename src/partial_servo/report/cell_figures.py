@@ -9,7 +9,6 @@ no pyplot state, no backend chosen.
 
 import numpy as np
 
-from partial_servo.cell.model import ARM_JOINTS
 from partial_servo.report.canvas import new_figure, subplots
 from partial_servo.report.plotting import plot_camera_angle, plot_image_error
 
@@ -31,8 +30,7 @@ def render_views(record, steps):
     plant = cell.plant
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    arm_index = np.array([plant.GetJointByName(n, cell.arm).position_start() for n in ARM_JOINTS])
-    table_index = plant.GetJointByName("table_joint", cell.table).position_start()
+    arm_index, table_index = cell.arm_position_indices(), cell.table_position_index()
     sensor_context = cell.sensor.GetMyContextFromRoot(context)
     measurement = built.systems["measurement"]
     q_arm, table_angle, stage = (record.extra[key] for key in ("q_arm", "table_angle", "stage"))

@@ -16,6 +16,7 @@ null is named as unset.
 import copy
 import dataclasses
 import difflib
+import os
 import textwrap
 
 import yaml
@@ -377,20 +378,22 @@ def load_scenario(path, overrides=None):
         ScenarioError: with a one-line message naming the file or override and the problem.
     """
     _, raw = read_yaml(path, "scenario", SCENARIO_NEEDS)
-    return _scenario_of(raw, path, overrides)
+    return _scenario_of(raw, path, overrides, os.path.dirname(os.path.abspath(path)))
 
 
-def load_scenario_text(text, where, overrides=None):
+def load_scenario_text(text, where, overrides=None, folder=None):
     """:func:`load_scenario` of a scenario's YAML text (a campaign's worker gets the base
-    scenario's text, not its file); ``where`` names it in the messages."""
-    return _scenario_of(parse_yaml(text, where, SCENARIO_NEEDS), where, overrides)
+    scenario's text, not its file); ``where`` names it in the messages; ``folder`` is where its
+    relative paths start (the scenario file's folder; default: the working folder)."""
+    return _scenario_of(parse_yaml(text, where, SCENARIO_NEEDS), where, overrides, folder or os.getcwd())
 
 
 SCENARIO_NEEDS = "a scenario needs at least 'task: !Tag {...}' (see diagrams/*.yaml)"
 
 
-def _scenario_of(raw, path, overrides):
-    """The validated Scenario of a scenario file's data ``raw`` (named ``path``) with ``overrides``."""
+def _scenario_of(raw, path, overrides, folder):
+    """The validated Scenario of a scenario file's data ``raw`` (named ``path``) with ``overrides``;
+    a task's relative paths (the cell's model folders) start at ``folder``."""
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys")
     tag = _task_tag(raw, path)
@@ -407,6 +410,9 @@ def _scenario_of(raw, path, overrides):
         _check_keys(override_data, Scenario, "override", task_type)
         _check_applicable(override_data, task_type, "override")
         scenario = _typed_load(override_data, tag, scenario, "override")
+    resolve = getattr(scenario.task, "resolve_paths", None)
+    if resolve is not None:
+        resolve(folder)
     return scenario.validate()
 
 

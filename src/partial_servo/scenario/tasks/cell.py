@@ -13,12 +13,10 @@ from partial_servo.scenario.drake_configs import validate_plant_config
 from partial_servo.scenario.keys import key, parse_range
 from partial_servo.scenario.registry import TaskKind, register_task
 from partial_servo.scenario.tasks.rod import RodGeometry
+from partial_servo.scenario.tasks.station import Station, default_station, station_config_types
 
-# The rod held by the cell's arm (models/arm6.urdf): radius and length [m].
-CELL_ROD_RADIUS = 0.005
 CELL_PLATTER_TOP = 0.02  # [m], models/turntable.urdf
 CELL_MIN_PERIOD = 0.3  # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
-CELL_ROD_LENGTH = 0.10
 
 
 @dataclass
@@ -145,6 +143,7 @@ def cell_config_types():
     from pydrake.multibody.plant import MultibodyPlantConfig
     from pydrake.visualization import VisualizationConfig
 
+    station_config_types()
     fields = InsertionCell.__dataclass_fields__
     for name, kind in (("plant", MultibodyPlantConfig), ("visualization", VisualizationConfig)):
         if fields[name].type is not kind:
@@ -192,9 +191,11 @@ class JointLimits:
 
 @dataclass
 class InsertionCell(RodGeometry):
-    """The robot cell (paper sec. 5): a MultibodyPlant arm (models/arm6.urdf) holding a rod, a
-    hollow tilted pipe on a turntable that carries the camera (a rendered RgbdSensor),
+    """The robot cell (paper sec. 5): a MultibodyPlant arm holding a rod (the tool), a hollow
+    tilted pipe (the part) on a turntable that carries the camera (a rendered RgbdSensor),
     crossing-point measurements, alignment then insertion. The image's focal length is camera.f.
+    The cell's models are ``station`` (:mod:`partial_servo.scenario.tasks.station`; default: the
+    shipped 6-joint cell, models/arm6_station.yaml).
     """
 
     p0: List[float] = key(
@@ -205,13 +206,18 @@ class InsertionCell(RodGeometry):
     )
     pipe_length: float = key(0.12, "The pipe's length.", unit="m", range="(0, inf)")
     rod_length: float = key(
-        CELL_ROD_LENGTH, "The rod's length, fixed by models/arm6.urdf.", unit="m", choices=(CELL_ROD_LENGTH,)
+        0.10,
+        "The tool's length, from its near end to its tip (the rod's image: the estimator's model); "
+        "it must match the tool's model.",
+        unit="m",
+        range="(0, inf)",
     )
+    rod_radius: float = key(0.005, "The tool's radius; it must match the tool's model.", unit="m", range="(0, inf)")
     bore_radius: float = key(
         0.007,
-        f"The pipe's inner radius (the rod's radius is {CELL_ROD_RADIUS} m).",
+        "The pipe's inner radius.",
         unit="m",
-        range=f"({CELL_ROD_RADIUS}, task.outer_radius)",
+        range="(task.rod_radius, task.outer_radius)",
     )
     outer_radius: float = key(0.010, "The pipe's outer radius.", unit="m", range="(task.bore_radius, inf)")
     bore_segments: int = key(
@@ -274,8 +280,9 @@ class InsertionCell(RodGeometry):
     compliance: Compliance = key(factory=Compliance, doc="The force-guided insertion's parameters.")
     tool_tilt: float = key(
         0.0,
-        "The rod's angle to the flange's axis (joint 6), welded turned about the flange's z axis: 0 is "
-        "the straight tool, whose spin is joint 6 alone; a tilted tool's spin moves joint 5 too.",
+        "The tool's angle to the flange's axis: the tool's weld (the `add_weld` directive of "
+        "task.station.tool.body) turned by it about the flange's z axis. 0 is the straight tool, whose "
+        "spin is the last joint alone; a tilted tool's spin moves the wrist's other joints too.",
         unit="rad",
         range="[0, 1]",
     )
@@ -286,16 +293,18 @@ class InsertionCell(RodGeometry):
     visualization: "VisualizationConfig" = key(  # noqa: F821
         factory=_cell_visualization_default, doc="Drake's VisualizationConfig (Meshcat)."
     )
+    station: Station = key(
+        factory=default_station,
+        doc="The cell's models, and the frames and joints the task names in them "
+        "(`partial_servo.scenario.tasks.station`; docs/YOUR_OWN_CELL.md).",
+    )
 
     label = "robot cell"
 
     def validate(self):
         RodGeometry.validate(self)
-        require(
-            self.rod_length == CELL_ROD_LENGTH,
-            f"task.rod_length is fixed by models/arm6.urdf ({CELL_ROD_LENGTH} m) in the robot cell",
-        )
         for name in (
+            "rod_radius",
             "bore_radius",
             "outer_radius",
             "pipe_top_height",
@@ -321,9 +330,11 @@ class InsertionCell(RodGeometry):
             64 <= self.width <= 8192 and 64 <= self.height <= 8192,
             "task.width and task.height must lie in [64, 8192] px",
         )
+        require(self.rod_radius > 0.0, f"task.rod_radius must be positive; got {self.rod_radius}")
         require(
-            CELL_ROD_RADIUS < self.bore_radius < self.outer_radius,
-            f"task.bore_radius must exceed the rod's radius ({CELL_ROD_RADIUS} m) and be below task.outer_radius",
+            self.rod_radius < self.bore_radius < self.outer_radius,
+            f"task.bore_radius must exceed the rod's radius (task.rod_radius = {self.rod_radius} m) and be "
+            "below task.outer_radius",
         )
         tilt = math.atan(math.hypot(self.alpha_d, self.beta_d))
         lowest = self.pipe_top_height - self.pipe_length * math.cos(tilt) - self.outer_radius * math.sin(tilt)
@@ -351,6 +362,7 @@ class InsertionCell(RodGeometry):
         require(0.0 <= self.tool_tilt <= 1.0, f"task.tool_tilt must lie in [0, 1] rad; got {self.tool_tilt}")
         self.joint_limits.validate()
         self.compliance.validate()
+        self.station.validate()
         require(
             max(self.compliance.target_force_n, self.compliance.search_force_n)
             < self.compliance.backoff_fraction * self.max_force_n,
@@ -380,15 +392,20 @@ class InsertionCell(RodGeometry):
     @property
     def clearance(self):
         """Radial clearance between the rod and the bore [m]."""
-        return self.bore_radius - CELL_ROD_RADIUS
+        return self.bore_radius - self.rod_radius
 
     def image_error(self, q, X_WC, camera, noise=None):
         raise TypeError("the robot cell measures rendered images (partial_servo.cell), not a model")
 
     @classmethod
     def resolve_field_types(cls):
-        """Bind Drake's config types of ``plant`` and ``visualization`` (:func:`cell_config_types`)."""
+        """Bind Drake's config types of ``plant``, ``visualization`` and the station's
+        ``directives`` and ``camera`` (:func:`cell_config_types`)."""
         cell_config_types()
+
+    def resolve_paths(self, folder):
+        """Relative ``station.package_map`` folders start at ``folder`` (the scenario file's)."""
+        self.station.resolve_paths(folder)
 
     def float_image_error(self, camera):
         """None: the cell measures rendered images."""
