@@ -27,8 +27,8 @@ import numpy as np
 
 from partial_servo.cell.colour_image import measure_colour, noisy_image
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM, build_cell_diagram
-from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, principal_point
+from partial_servo.cell.diagram import build_cell_diagram
+from partial_servo.cell.model import principal_point
 from partial_servo.scenario import load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -56,9 +56,10 @@ def rendered(port, context):
     return np.array(port.Eval(context).data)
 
 
-def measure_noisy(image, noise, seed, j, stage, center, focal):
-    """The colour measurement of ``image`` with image j's noise of std ``noise`` [grey levels]."""
-    return measure_colour(noisy_image(image, noise, seed, j), ROD_COLOUR, PIPE_COLOUR, stage, center, focal)
+def measure_noisy(image, noise, seed, j, stage, center, focal, colours):
+    """The colour measurement of ``image`` with image j's noise of std ``noise`` [grey levels];
+    ``colours``: the tool's and the part's (task.station)."""
+    return measure_colour(noisy_image(image, noise, seed, j), *colours, stage, center, focal)
 
 
 def main():
@@ -75,6 +76,8 @@ def main():
     plant_context = cell.plant.GetMyMutableContextFromRoot(context)
     sensor_context = cell.sensor.GetMyContextFromRoot(context)
     center, f = principal_point(cell.params), cell.params.f
+    station = scenario.task.station
+    colours, home = (tuple(station.tool.colour), tuple(station.part.colour)), np.array(station.arm.home)
     cell.sensor.color_image_output_port().Eval(sensor_context)  # the first render of a process is slow
     rng = np.random.default_rng(args.seed)
     differences = {(stage, noise): [] for stage in (ALIGNMENT, INSERTION) for noise in (0.0, args.noise)}
@@ -87,12 +90,12 @@ def main():
     }
     skipped = 0
     for j, (stage, P, theta) in enumerate(views(rng, args.views)):
-        result = kinematics.solve(NOMINAL_ARM, scenario.task.goal_pose() + P, max_iterations=200)
+        result = kinematics.solve(home, scenario.task.goal_pose() + P, max_iterations=200)
         if not result.success:
             skipped += 1
             continue
         q = cell.plant.GetPositions(plant_context)
-        q[:6], q[6] = result.q, theta
+        q[cell.arm_position_indices()], q[cell.table_position_index()] = result.q, theta
         cell.plant.SetPositions(plant_context, q)
         image, seconds = timed(rendered, cell.sensor.color_image_output_port(), sensor_context)
         times["render_colour"].append(seconds)
@@ -106,7 +109,7 @@ def main():
             skipped += 1
             continue
         for noise, name in ((0.0, "measure_colour"), (args.noise, "measure_colour_noisy")):
-            colour, seconds = timed(measure_noisy, image, noise, args.seed, j, stage, center, f)
+            colour, seconds = timed(measure_noisy, image, noise, args.seed, j, stage, center, f, colours)
             times[name].append(seconds)
             if not colour.valid:
                 differences[(stage, noise)].append(None)

@@ -1,6 +1,6 @@
 """Benchmark: the default robot-cell insertion (640x480 images) on this machine.
 
-    .venv/bin/python bench/bench_insertion.py [--out out/bench] [--repeats 3] [--set KEY=VALUE ...]
+    .venv/bin/python bench/bench_insertion.py [--scenario FILE] [--out out/bench] [--repeats 3] [--set KEY=VALUE ...]
 
 Runs the cell once with the pipeline (:func:`partial_servo.pipeline.run`) for the total time,
 then splits the wall time per look-and-move step *outside* the systems (they carry no timers):
@@ -33,7 +33,6 @@ import numpy as np
 from partial_servo.cell.crossing_points import INSERTION, push_along_rod
 from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS
 from partial_servo.cell.force_sensing import robot_contact_force
-from partial_servo.cell.model import ARM_JOINTS
 from partial_servo.pipeline import run
 from partial_servo.scenario import load_scenario
 
@@ -52,13 +51,12 @@ def measured_images(record):
     context = built.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     if built.systems["measurement"].params.cell_image == "colour":
-        source = built.diagram.GetSubsystemByName("windowed_colour_camera")
+        source = built.systems["station"].GetSubsystemByName("windowed_colour_camera")
         port = source.GetOutputPort("color_image")
     else:
         source, port = cell.sensor, cell.sensor.label_image_output_port()
     source_context = source.GetMyContextFromRoot(context)
-    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
-    table = plant.GetJointByName("table_joint", cell.table).position_start()
+    arm, table = cell.arm_position_indices(), cell.table_position_index()
     images, seconds = [], 0.0
     for q_arm, angle in zip(record.extra["q_arm"], record.extra["table_angle"]):
         q = plant.GetPositions(plant_context)
@@ -107,7 +105,7 @@ def contact_monitor_seconds(record):
     plant = cell.plant
     context = built.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    arm = np.array([plant.GetJointByName(name, cell.arm).position_start() for name in ARM_JOINTS])
+    arm = cell.arm_position_indices()
     port = plant.get_contact_results_output_port()
     readings = round(record.scenario.camera.period / (CONTACT_SAMPLE_STEPS * record.scenario.task.plant.time_step))
     seconds = 0.0
@@ -144,6 +142,9 @@ def measure(scenario):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--scenario", default=SCENARIO, help="the cell's scenario file (default diagrams/rod_insertion.yaml)"
+    )
     parser.add_argument("--out", default="out/bench", help="folder for bench_insertion.json (default out/bench)")
     parser.add_argument(
         "--repeats", type=int, default=3, help="measure this many times and keep the fastest look (default 3)"
@@ -153,10 +154,10 @@ def main():
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override diagrams/rod_insertion.yaml (repeatable), e.g. task.plant.time_step=0.002",
+        help="override the scenario (repeatable), e.g. task.plant.time_step=0.002",
     )
     args = parser.parse_args()
-    scenario = load_scenario(SCENARIO, args.set)
+    scenario = load_scenario(args.scenario, args.set)
     repeats = [measure(scenario) for _ in range(max(args.repeats, 1))]
     record, per_step = min(repeats, key=lambda item: item[1]["total"])
     timing, summary = record.timing, record.summary
@@ -166,7 +167,7 @@ def main():
     task = scenario.task
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
-        "scenario": "diagrams/rod_insertion.yaml",
+        "scenario": os.path.relpath(args.scenario, os.path.join(HERE, "..")),
         "overrides": args.set,
         "image": [task.width, task.height],
         "inserted": summary["inserted"],

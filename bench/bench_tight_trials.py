@@ -76,7 +76,7 @@ def install_timers():
         (systems.TableCommand, "_update", "controller"),
         (compliance.ForceGuidedInsertion, "_update", "controller"),
         (compliance.ForceGuidedInsertion, "_desired", "controller"),
-        (force_sensing.WristForceSensor, "_contact_wrench", "force_sensing"),
+        (force_sensing.ToolContactWrench, "_calc", "force_sensing"),
         (force_sensing.WristForceSensor, "_wrench", "force_sensing"),
         (force_sensing.ContactMonitor, "_update", "force_sensing"),
     ]

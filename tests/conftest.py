@@ -27,14 +27,33 @@ def scenario_path(name):
 
 
 def pose_cell(built, context, q_arm, theta):
-    """Put the robot cell of ``built`` (a cell BuiltDiagram) at arm joints ``q_arm`` (6,) and
-    table angle ``theta`` in ``context`` (its root context); returns the plant's context."""
-    plant = built.cell.plant
+    """Put the robot cell of ``built`` (a cell BuiltDiagram, or the station's Cell handles) at arm
+    joints ``q_arm`` (n,) and table angle ``theta`` in ``context`` (its root context); returns
+    the plant's context."""
+    cell = getattr(built, "cell", built)
+    plant = cell.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
     q = plant.GetPositions(plant_context)
-    q[:6], q[6] = q_arm, theta
+    q[cell.arm_position_indices()], q[cell.table_position_index()] = q_arm, theta
     plant.SetPositions(plant_context, q)
     return plant_context
+
+
+def home(scenario):
+    """(n,) the arm's home configuration of a cell scenario (``task.station.arm.home``)."""
+    return np.array(scenario.task.station.arm.home, dtype=float)
+
+
+def build_station_alone(scenario, q0=None):
+    """(Cell handles, station Diagram, its context, the true kinematics on its plant, CellGeometry)
+    of a cell scenario's station (:func:`partial_servo.cell.station.build_station`), the arm at
+    ``q0`` (default: home)."""
+    from partial_servo.cell.arm_kinematics import ArmKinematics
+    from partial_servo.cell.station import build_station
+
+    diagram, cell = build_station(scenario, home(scenario) if q0 is None else q0)
+    context = diagram.CreateDefaultContext()
+    return cell, diagram, context, ArmKinematics(cell.plant, cell.models, cell.params.p_WT), cell.params
 
 
 def analytic_uv(X_WC, p_W, params):

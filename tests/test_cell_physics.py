@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer
 
-from conftest import scenario_path
+from conftest import home, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION
-from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS, NOMINAL_ARM
+from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS
 from partial_servo.cell.force_sensing import ContactMonitor
-from partial_servo.cell.model import build_cell, gravity_feedforward
 from partial_servo.cell.outcome import JAM_LOOKS, SETTLED, inserted_rows, insertion_geometry, jammed_rows, pipe_axis_W
-from partial_servo.cell.systems import ArmMotion
+from partial_servo.cell.station import build_station
+from partial_servo.cell.systems import ArmMotion, gravity_torque
 from partial_servo.cli import main
 from partial_servo.maths.frames import R_WT, camera_pose_in_task_frame
 from partial_servo.pipeline import build, run
@@ -22,19 +23,22 @@ from partial_servo.scenario import load_scenario, variant
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
 TASK = SCENARIO.task
+NOMINAL_ARM = home(SCENARIO)
 # Gravity compensation holds the arm to this [rad] with no visual feedback (docs/ROBOT_CELL.md).
 HOLD_TOLERANCE = 1e-4
 
 
 class Plant:
-    """The cell's plant alone, its joints commanded directly (no camera loop): the arm's PD
-    towards q_d with the gravity feed-forward, and the contact monitor."""
+    """The cell's station alone, its command inputs fixed directly (no camera loop, no
+    controller): the arm's PD towards q_d with the gravity feed-forward, and the contact
+    monitor on the station's truth.contact_results."""
 
     def __init__(self, scenario=SCENARIO):
         builder = DiagramBuilder()
-        self.cell = build_cell(builder, scenario)
+        station_diagram, self.cell = build_station(scenario, home(scenario))
+        self.station = builder.AddSystem(station_diagram)
         plant = self.plant = self.cell.plant
-        bodies = [plant.get_body(i) for i in plant.GetBodyIndices(self.cell.arm)]
+        bodies = self.cell.models.robot_bodies
         self.monitor = builder.AddSystem(
             ContactMonitor(
                 [b.index() for b in bodies],
@@ -44,12 +48,13 @@ class Plant:
                 0.0,
             )
         )
-        builder.Connect(plant.get_contact_results_output_port(), self.monitor.get_input_port(0))
+        builder.Connect(self.station.GetOutputPort("truth.contact_results"), self.monitor.get_input_port(0))
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
         self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
-        self.kinematics = ArmKinematics(plant, self.cell.arm, self.cell.params.p_WT)
+        self.station_context = self.station.GetMyMutableContextFromRoot(self.context)
+        self.kinematics = ArmKinematics(plant, self.cell.models, self.cell.params.p_WT)
         self.task = scenario.task
         self.axis_T = R_WT.T @ pipe_axis_W(self.task)
 
@@ -65,13 +70,14 @@ class Plant:
         return result.q
 
     def command(self, q_arm, feedforward=True):
-        plant, cell = self.plant, self.cell
-        plant.get_desired_state_input_port(cell.arm).FixValue(self.plant_context, np.concatenate([q_arm, np.zeros(6)]))
-        plant.get_desired_state_input_port(cell.table).FixValue(self.plant_context, np.zeros(2))
-        q = plant.GetPositions(self.plant_context).copy()
-        q[self.kinematics.position_indices] = q_arm
-        u = gravity_feedforward(plant, self.kinematics.context, q) if feedforward else np.zeros(plant.num_actuators())
-        plant.get_actuation_input_port().FixValue(self.plant_context, u)
+        """The station's command inputs: the arm at rest at q_arm, with the gravity torque there
+        (or none), the table at 0."""
+        station, context, k = self.station, self.station_context, self.kinematics
+        station.GetInputPort("arm.position").FixValue(context, q_arm)
+        station.GetInputPort("arm.velocity").FixValue(context, np.zeros(q_arm.size))
+        torque = gravity_torque(self.plant, k.context, k.position_indices, k.velocity_indices, q_arm)
+        station.GetInputPort("arm.torque").FixValue(context, torque if feedforward else np.zeros(q_arm.size))
+        station.GetInputPort("table.position").FixValue(context, [0.0])
 
     def start(self, q_arm, feedforward=True):
         self.plant.SetPositions(self.plant_context, self.cell.arm, q_arm)
@@ -269,18 +275,25 @@ def image_after_move(time_step, move):
     pipe: (arm joints at the next image, their command, the rod's end there [m])."""
     scenario = variant(SCENARIO, {"task.plant.time_step": time_step}, warn=False)
     builder = DiagramBuilder()
-    cell = build_cell(builder, scenario)
+    start = Plant(scenario)
+    q0 = start.kinematics.solve(
+        NOMINAL_ARM, np.array([0.0, 0.05, 0.0, TASK.alpha_d, TASK.beta_d]), max_iterations=200
+    ).q
+    station_diagram, cell = build_station(scenario, q0)
+    station = builder.AddSystem(station_diagram)
     plant, period = cell.plant, scenario.camera.period
-    kinematics = ArmKinematics(plant, cell.arm, cell.params.p_WT)
-    q0 = kinematics.solve(NOMINAL_ARM, np.array([0.0, 0.05, 0.0, TASK.alpha_d, TASK.beta_d]), max_iterations=200).q
-    plant.SetDefaultPositions(cell.arm, q0)
+    kinematics = ArmKinematics(plant, cell.models, cell.params.p_WT)
     arm = builder.AddSystem(ArmMotion(kinematics, q0, period, 0.5 * time_step))
-    builder.Connect(arm.GetOutputPort("desired_state"), plant.get_desired_state_input_port(cell.arm))
-    builder.Connect(arm.GetOutputPort("feedforward"), plant.get_actuation_input_port())
+    split = builder.AddSystem(Demultiplexer([6, 6]))
+    builder.Connect(arm.GetOutputPort("desired_state"), split.get_input_port())
+    builder.Connect(split.get_output_port(0), station.GetInputPort("arm.position"))
+    builder.Connect(split.get_output_port(1), station.GetInputPort("arm.velocity"))
+    builder.Connect(arm.GetOutputPort("feedforward"), station.GetInputPort("arm.torque"))
+    builder.Connect(station.GetOutputPort("arm.position_measured"), arm.GetInputPort("arm_position"))
     simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
     plant_context, arm_context = plant.GetMyContextFromRoot(context), arm.GetMyContextFromRoot(context)
-    plant.get_desired_state_input_port(cell.table).FixValue(plant_context, np.zeros(2))
+    station.GetInputPort("table.position").FixValue(station.GetMyContextFromRoot(context), [0.0])
     arm.GetInputPort("stage").FixValue(arm_context, [ALIGNMENT])
     arm.GetInputPort("move").FixValue(arm_context, move)
     simulator.AdvanceTo(0.5 * time_step + 1e-9)  # ArmMotion has taken the move
@@ -328,5 +341,5 @@ def test_meshcat_gets_drakes_contact_visualizer():
     from partial_servo.report.meshcat import make_meshcat
 
     built = build(SCENARIO, meshcat=make_meshcat("localhost"))
-    systems = built.diagram.GetSystems()
+    systems = built.systems["station"].GetSystems()  # the visualizers draw the station's plant
     assert any(isinstance(system, ContactVisualizer) for system in systems)

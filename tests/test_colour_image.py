@@ -15,10 +15,16 @@ from partial_servo.cell.colour_image import (
     object_mask,
 )
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, crossing_points, fit_segment, measure
-from partial_servo.cell.diagram import NOMINAL_ARM, build_cell_diagram
-from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, pipe_rotation_W, principal_point
+from partial_servo.cell.diagram import build_cell_diagram
+from partial_servo.cell.model import pipe_rotation_W, principal_point
 from partial_servo.maths import imperfect_truth
 from partial_servo.scenario import ScenarioError, load_scenario
+from partial_servo.scenario.tasks.station import default_station
+
+# The shipped cell's tool and part colours (models/arm6_station.yaml), and its arm's home.
+ROD_COLOUR = tuple(default_station().tool.colour)
+PIPE_COLOUR = tuple(default_station().part.colour)
+NOMINAL_ARM = np.array(default_station().arm.home)
 
 H, W = 120, 160
 BACKGROUND = np.array([204.0, 229.0, 255.0])

@@ -58,13 +58,15 @@ def loader_accepts(path, key, value):
 def test_the_reference_lists_every_path_the_loader_accepts_and_no_other(name, tmp_path):
     """Every leaf of the fully resolved scenario (Drake's yaml_dump_typed of it), set to its own
     value through the real loader: the ones it takes are the reference's paths for this kind;
-    the others are refused as not applying to the task."""
+    the others are refused as not applying to the task. An optional key left unset (null, which
+    the dump leaves out: the cell's ``task.station.camera``) is set to null."""
     kind = task_kinds()[name]
     path = scenario_file(kind, tmp_path)
     data = scenario_as_dict(load_scenario(path))
     assert data["task"].pop("kind") == name
     accepted = set()
-    for key, value in leaves(data):
+    unset = [(key.path, None) for key in reference() if name in key.tasks and key.default == "null"]
+    for key, value in [*leaves(data), *unset]:
         error = loader_accepts(path, key, value)
         if error is None:
             accepted.add(key)

@@ -4,10 +4,9 @@ and the joint-limit avoidance in the IK (task.joint_limits)."""
 import numpy as np
 import pytest
 
-from conftest import scenario_path
+from conftest import home, scenario_path
 from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
-from partial_servo.cell.diagram import NOMINAL_ARM
-from partial_servo.cell.model import arm_plant
+from partial_servo.cell.cell_models import control_plant
 from partial_servo.cli import main
 from partial_servo.maths.redundancy import classical_projector, joint_limit_margins
 from partial_servo.pipeline import run
@@ -23,8 +22,11 @@ def base():
     return load_scenario(scenario_path("rod_insertion.yaml"))
 
 
+NOMINAL_ARM = home(load_scenario(scenario_path("rod_insertion.yaml")))
+
+
 def kinematics(scenario, avoidance=None):
-    return ArmKinematics(*arm_plant(scenario), (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
+    return ArmKinematics(*control_plant(scenario), (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
 
 
 def test_the_straight_tools_spare_freedom_is_joint_6_alone(base):

@@ -8,7 +8,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from conftest import scenario_path
-from partial_servo.cell.model import CellGeometry, _add_pipe
+from partial_servo.cell.model import CellGeometry, _add_pipe, add_anchor_frames
 from partial_servo.scenario import ScenarioError, load_scenario
 
 TOP = 0.3  # the pipe's upper end above the floor [m]; the pipe stands upright here
@@ -34,7 +34,8 @@ def distance_to_wall(**options):
     )
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
-    _add_pipe(plant, params)
+    add_anchor_frames(plant, params)  # the pipe is welded at the station's frame goal
+    _add_pipe(plant, params, (0.15, 0.45, 0.85))
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

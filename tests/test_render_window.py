@@ -9,10 +9,16 @@ from pydrake.math import RigidTransform, RotationMatrix
 from conftest import analytic_uv, pose_cell, scenario_path
 from partial_servo.cell.colour_image import measure_colour, noisy_image
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM, build_cell_diagram
-from partial_servo.cell.model import PIPE_COLOUR, ROD_COLOUR, principal_point
+from partial_servo.cell.diagram import build_cell_diagram
+from partial_servo.cell.model import principal_point
 from partial_servo.cell.render_window import WINDOW_MARGIN, WindowedColourCamera, hull_points, pixel_window
 from partial_servo.scenario import load_scenario
+from partial_servo.scenario.tasks.station import default_station
+
+# The shipped cell's tool and part colours (models/arm6_station.yaml), and its arm's home.
+ROD_COLOUR = tuple(default_station().tool.colour)
+PIPE_COLOUR = tuple(default_station().part.colour)
+NOMINAL_ARM = np.array(default_station().arm.home)
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
 
@@ -56,7 +62,7 @@ def images(rendered, q_arm, theta):
     built, context = rendered
     cell = built.cell
     pose_cell(built, context, q_arm, theta)
-    camera = built.diagram.GetSubsystemByName("windowed_colour_camera")
+    camera = built.systems["station"].GetSubsystemByName("windowed_colour_camera")
     camera_context = camera.GetMyContextFromRoot(context)
     windowed = np.array(camera.GetOutputPort("color_image").Eval(camera_context).data)
     window = camera.window(camera.get_input_port().Eval(camera_context))
@@ -193,7 +199,7 @@ def test_the_loop_measures_the_windowed_image_and_the_whole_one_stays_selectable
     expected = measurement.measure_image(measurement.measured_image(windowed, labels, 0), ALIGNMENT)
     np.testing.assert_allclose(state.get_vector().CopyToVector()[:3], expected.E, atol=1e-12)
     whole = build_cell_diagram(SCENARIO, render_window=False)
-    names = {system.get_name() for system in whole.diagram.GetSystems()}
+    names = {system.get_name() for system in whole.systems["station"].GetSystems()}
     assert "windowed_colour_camera" not in names and "windowed_colour_camera" in {
-        system.get_name() for system in built.diagram.GetSystems()
+        system.get_name() for system in built.systems["station"].GetSystems()
     }

@@ -8,17 +8,11 @@ import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder
 
-from conftest import ROOT, scenario_path
-from partial_servo.cell.arm_kinematics import ArmKinematics
+from conftest import ROOT, build_station_alone, home, pose_cell, scenario_path
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
-from partial_servo.cell.diagram import NOMINAL_ARM
 from partial_servo.cell.model import (
-    ARM_URL,
     MODELS_PACKAGE,
-    CellGeometry,
-    build_cell,
     configure_package_map,
     pipe_rotation_W,
     principal_point,
@@ -32,27 +26,18 @@ from partial_servo.scenario import load_scenario, variant
 
 SCENARIO = load_scenario(scenario_path("rod_insertion.yaml"))
 TASK = SCENARIO.task
+HOME = home(SCENARIO)
+ARM_URL = "package://partial_servo_models/arm6.urdf"
 
 
 @pytest.fixture(scope="module")
 def cell():
-    builder = DiagramBuilder()
-    built = build_cell(builder, SCENARIO)
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    params = CellGeometry.of(SCENARIO)
-    kinematics = ArmKinematics(built.plant, built.arm, params.p_WT)
-    return built, diagram, context, kinematics, params
+    return build_station_alone(SCENARIO)
 
 
 def set_state(cell, q_arm, theta):
     built, diagram, context, kinematics, params = cell
-    plant_context = built.plant.GetMyMutableContextFromRoot(context)
-    q = built.plant.GetPositions(plant_context)
-    q[:6] = q_arm
-    q[6] = theta
-    built.plant.SetPositions(plant_context, q)
-    return plant_context
+    return pose_cell(built, context, q_arm, theta)
 
 
 def test_the_models_load_without_the_drake_models_package(tmp_path):
@@ -90,12 +75,13 @@ def test_the_arm_has_six_joints(cell):
     built = cell[0]
     assert built.plant.num_positions(built.arm) == 6
     assert built.plant.num_actuated_dofs() == 7  # six arm joints and the table
+    assert [joint.name() for joint in built.models.joints] == [f"joint{i}" for i in range(1, 7)]
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.9, -2.3])
 def test_the_camera_on_the_turntable_has_the_pose_of_eq_11(cell, theta):
     built, _, _, _, params = cell
-    plant_context = set_state(cell, NOMINAL_ARM, theta)
+    plant_context = set_state(cell, HOME, theta)
     X_WC = built.plant.EvalBodyPoseInWorld(plant_context, built.camera_body)
     np.testing.assert_allclose(
         X_WC.GetAsMatrix34().reshape(-1),
@@ -110,7 +96,7 @@ def test_the_camera_renders_a_copy_of_the_cell_posed_from_the_plant(cell, theta)
     # copy's bodies sit where the plant's are: the sensor's frame, the rod (its render label).
     built, _, context, _, _ = cell
     assert not built.scene_graph.HasRenderer("vtk") and built.render_scene_graph.HasRenderer("vtk")
-    plant_context = set_state(cell, NOMINAL_ARM + 0.1, theta)
+    plant_context = set_state(cell, HOME + 0.1, theta)
     render_scene_graph = built.render_scene_graph
     query = render_scene_graph.get_query_output_port().Eval(render_scene_graph.GetMyContextFromRoot(context))
     render_plant = built.render_plant
@@ -124,19 +110,19 @@ def test_the_camera_renders_a_copy_of_the_cell_posed_from_the_plant(cell, theta)
 
 def test_task_jacobian_matches_finite_differences_and_ik_reaches_targets(cell):
     kinematics = cell[3]
-    q = NOMINAL_ARM + 0.05
+    q = HOME + 0.05
     J = kinematics.task_jacobian(q)
     h = 1e-6
     fd = np.stack([(kinematics.task(q + h * e) - kinematics.task(q - h * e)) / (2 * h) for e in np.eye(6)], axis=1)
     np.testing.assert_allclose(J, fd, atol=1e-7)
     goal = TASK.goal_pose()
     for target in (goal + [0.02, 0.06, -0.02, 0.1, 0.1], goal + [0.0, 0.0, 0.0, 0.0, 0.0]):
-        result = kinematics.solve(NOMINAL_ARM, target, max_iterations=200)
+        result = kinematics.solve(HOME, target, max_iterations=200)
         assert result.success
         np.testing.assert_allclose(kinematics.task(result.q), target, atol=1e-6)
-    unreachable = kinematics.solve(NOMINAL_ARM, goal + [0.0, 1.5, 0.0, 0.0, 0.0], max_iterations=100)
+    unreachable = kinematics.solve(HOME, goal + [0.0, 1.5, 0.0, 0.0, 0.0], max_iterations=100)
     assert not unreachable.success and unreachable.reason
-    np.testing.assert_array_equal(unreachable.q, NOMINAL_ARM)
+    np.testing.assert_array_equal(unreachable.q, HOME)
 
 
 def analytic_uv(X_WC, p_W, params):
@@ -157,7 +143,7 @@ POSES = [
 @pytest.mark.parametrize("theta, P", POSES)
 def test_rendered_measurements_agree_with_the_analytic_projection(cell, theta, P):
     built, diagram, context, kinematics, params = cell
-    result = kinematics.solve(NOMINAL_ARM, TASK.goal_pose() + np.array(P), max_iterations=200)
+    result = kinematics.solve(HOME, TASK.goal_pose() + np.array(P), max_iterations=200)
     assert result.success
     plant_context = set_state(cell, result.q, theta)
     labels = built.sensor.label_image_output_port().Eval(built.sensor.GetMyContextFromRoot(context)).data[:, :, 0]

@@ -247,9 +247,10 @@ class ForceGuidedInsertion(LeafSystem):
     ``vision_state`` (2n,): :class:`partial_servo.cell.systems.ArmMotion`'s desired state (the
     look-and-move path); ``arm_position`` (n,): the measured joints (the station's
     ``arm.position_measured``); ``contact_wrench`` (6,): the wrench on the rod computed from the
-    wrist's reading (:class:`partial_servo.cell.force_sensing.ToolContactWrench`). Until the arm has made its insertion-stage move (``arm_counters``:
-    ArmMotion's :data:`partial_servo.cell.systems.ArmCounters`, a state, so the start does not
-    depend on when within a look the stage is read) ``desired_state`` passes it through; from
+    wrist's reading (:class:`partial_servo.cell.force_sensing.ToolContactWrench`). Until the arm
+    has made its insertion-stage move (``arm_counters``: ArmMotion's
+    :data:`partial_servo.cell.systems.ArmCounters`, a state, so the start does not depend on
+    when within a look the stage is read) ``desired_state`` passes it through; from
     then on, it is [q_cmd, dq_cmd / period], q_cmd tracking
     s(q_vision) + dP (:func:`commanded_offset`) with one step q += J^T (J J^T + mu^2 I)^-1
     (P_cmd - s(q)) per update. ``phase`` (1,): the rule's phase (:data:`PHASES`); ``offset``

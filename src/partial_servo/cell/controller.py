@@ -31,10 +31,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer
 
 from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
+from partial_servo.cell.cell_models import control_plant
 from partial_servo.cell.compliance import ForceGuidedInsertion
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
 from partial_servo.cell.force_sensing import ToolContactWrench
-from partial_servo.cell.model import CellGeometry, control_plant, principal_point, table_position
+from partial_servo.cell.model import CellGeometry, principal_point, table_position
 from partial_servo.cell.systems import ArmMotion, CrossingPointMeasurement, CrossingPointParameters, TableCommand
 from partial_servo.diagrams.loop import connect_loop, loop_systems
 

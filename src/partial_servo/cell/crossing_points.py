@@ -156,7 +156,17 @@ def to_paper(point_uv, center, aspect=1.0):
 
 
 def measure(
-    labels, rod_label, pipe_label, stage, center, focal, spacing=20, first_line=10, goal_offset=80.0, border=2, aspect=1.0
+    labels,
+    rod_label,
+    pipe_label,
+    stage,
+    center,
+    focal,
+    spacing=20,
+    first_line=10,
+    goal_offset=80.0,
+    border=2,
+    aspect=1.0,
 ):
     """The image error of one label image (H, W) for the given stage.
 

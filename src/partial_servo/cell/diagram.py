@@ -8,7 +8,7 @@ Wiring::
             --> controller (cell.controller: measurement, estimator, controller, policy, motion,
                 force rule)
         arm.position, arm.velocity, table.position <-- controller
-    station truth.contact_results, controller contact_wrench --> ContactMonitor (every plant step)
+    station truth.contact_results, truth.contact_wrench --> ContactMonitor (every plant step)
     loggers: station truth.plant_state; the controller's signals (image_error, move, ...)
 
 The controller reads the station's sensor ports only (:func:`sensor_wiring` lists what feeds
@@ -28,9 +28,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from partial_servo.cell.arm_kinematics import ArmKinematics, JointLimitAvoidance
+from partial_servo.cell.cell_models import control_plant
 from partial_servo.cell.controller import LABEL_INPUT, SIGNAL_OUTPUTS, build_controller
 from partial_servo.cell.force_sensing import ContactMonitor, WristForceArrow
-from partial_servo.cell.model import CellGeometry, control_plant, principal_point, table_position
+from partial_servo.cell.model import CellGeometry, principal_point, table_position
 from partial_servo.cell.outcome import CellStop, cell_rows
 from partial_servo.cell.station import TRUTH_PREFIX, build_station
 from partial_servo.diagrams.loop import BuiltDiagram, add_loggers
@@ -150,11 +151,7 @@ def truth_fed(wiring, allowed=((LABEL_INPUT, "truth.label_image"),)):
     """The entries of :func:`sensor_wiring` through which ground truth reaches the controller
     (a ``truth.*`` port), less the ``allowed`` (input, truth port) pairs: the simulation-only
     label-image measurement."""
-    return [
-        entry
-        for entry in wiring
-        if entry[2].startswith(TRUTH_PREFIX) and (entry[0], entry[2]) not in allowed
-    ]
+    return [entry for entry in wiring if entry[2].startswith(TRUTH_PREFIX) and (entry[0], entry[2]) not in allowed]
 
 
 def connect_by_name(builder, source, sink):
@@ -216,7 +213,8 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
         ),
     )
     builder.Connect(station.GetOutputPort("truth.contact_results"), contact.GetInputPort("contact_results"))
-    builder.Connect(control.GetOutputPort("contact_wrench"), contact.GetInputPort("contact_wrench"))
+    truth_wrench = station.GetOutputPort("truth.contact_wrench")  # read at every plant step
+    builder.Connect(truth_wrench, contact.GetInputPort("contact_wrench"))
     signals = {name: control.GetOutputPort(name) for name in SIGNAL_OUTPUTS if name not in ("renders", "arm_counters")}
     optional = [name for name in ("estimate", "confident", "law", "compliance_phase") if control.HasOutputPort(name)]
     loggers = add_loggers(
@@ -232,12 +230,12 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
             "desired_state": signals["arm_target"],
             "contact_force": contact.GetOutputPort("contact_force"),
             "wrist_force": contact.GetOutputPort("wrist_force"),
-            "contact_wrench": signals["contact_wrench"],
+            "contact_wrench": truth_wrench,
             **{name: control.GetOutputPort(name) for name in optional},
         },
     )
     # The wrist's reading at every plant step (the force figure; cell_rows keeps it in extras).
-    wrist_trace = LogVectorOutput(control.GetOutputPort("contact_wrench"), builder, task.plant.time_step)
+    wrist_trace = LogVectorOutput(truth_wrench, builder, task.plant.time_step)
     wrist_trace.set_name("log_wrist_trace")
     contact_trace = LogVectorOutput(contact.GetOutputPort("contact_force"), builder, task.plant.time_step)
     contact_trace.set_name("log_contact_trace")
@@ -250,7 +248,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
             "wrist_force_arrow",
             WristForceArrow(meshcat, cell.rod_body, kinematics.tip_R, task.visualization.publish_period),
         )
-        builder.Connect(control.GetOutputPort("contact_wrench"), arrow.GetInputPort("contact_wrench"))
+        builder.Connect(truth_wrench, arrow.GetInputPort("contact_wrench"))
         builder.Connect(station.GetOutputPort("truth.body_poses"), arrow.GetInputPort("body_poses"))
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")

@@ -86,27 +86,52 @@ class WristForceSensor(LeafSystem):
         name: WristForceSensor
         input_ports:
         - reaction_forces
+        - body_poses
         output_ports:
         - wrench
+        - contact_wrench
 
-    ``wrench`` (6,): the reading, [torque, force] that the flange exerts on the tool through the
-    weld, about the sensor frame S's origin (the weld's child frame), in S [N m, N] (it includes
-    the tool's weight). Feedthrough of the plant's reaction forces (which the plant samples at
-    each step: no feedthrough of its inputs).
+    ``wrench`` (6,): the reading (the station's ``wrist.wrench``), [torque, force] that the
+    flange exerts on the tool through the weld, about the sensor frame S's origin (the weld's
+    child frame), in S [N m, N] (it includes the tool's weight). ``contact_wrench`` (6,): the
+    ground truth of what :class:`ToolContactWrench` computes from the reading, with the true
+    pose of S (``truth.contact_wrench``: for the outcome, the logs and Meshcat, read at every
+    plant step, where the plant's body poses are at hand). Both feedthrough of the plant's
+    outputs (which the plant samples at each step: no feedthrough of its inputs).
 
     Args:
-        weld: the flange-tool weld joint.
+        plant: the station's finalised plant; models: its :class:`partial_servo.cell.cell_models.CellModels`.
     """
 
-    def __init__(self, weld):
+    def __init__(self, plant, models):
         super().__init__()
+        weld = models.weld
         self.joint = int(weld.index())
+        self.sensor_frame = weld.frame_on_child()
+        self.body = int(self.sensor_frame.body().index())
+        context = plant.CreateDefaultContext()
+        self.X_BS = self.sensor_frame.GetFixedPoseInBodyFrame()
+        inertia = plant.CalcSpatialInertia(context, self.sensor_frame, [b.index() for b in models.tool_bodies])
+        self.mass, self.com_S = float(inertia.get_mass()), np.array(inertia.get_com())
+        self.tip_S = np.array(models.tip_frame.CalcPose(context, self.sensor_frame).translation())
         self._reaction = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("wrench", 6, self._wrench, {self._reaction.ticket()})
+        self.DeclareVectorOutputPort(
+            "contact_wrench", 6, self._contact_wrench, {self._reaction.ticket(), self._poses.ticket()}
+        )
+
+    def reading(self, context):
+        """The weld's reaction force (6,) [torque, force] on the tool, about S, in S."""
+        F = self._reaction.Eval(context)[self.joint]
+        return np.concatenate([F.rotational(), F.translational()])
 
     def _wrench(self, context, output):
-        F = self._reaction.Eval(context)[self.joint]
-        output.SetFromVector(np.concatenate([F.rotational(), F.translational()]))
+        output.SetFromVector(self.reading(context))
+
+    def _contact_wrench(self, context, output):
+        R_WS = (self._poses.Eval(context)[self.body] @ self.X_BS).rotation().matrix()
+        output.SetFromVector(contact_wrench(self.reading(context), R_WS, self.mass, self.com_S, self.tip_S))
 
 
 class ToolContactWrench(LeafSystem):

@@ -247,7 +247,10 @@ def joint_limit_summary(kinematics, joints):
     of any joint to its nearer limit, and ``nearest_limit_joint``, that joint's name."""
     margins = joint_limit_margins(joints, kinematics.lower, kinematics.upper)
     row, joint = np.unravel_index(int(np.argmin(margins)), margins.shape)
-    return {"min_joint_limit_margin_rad": float(margins[row, joint]), "nearest_limit_joint": kinematics.joint_names[joint]}
+    return {
+        "min_joint_limit_margin_rad": float(margins[row, joint]),
+        "nearest_limit_joint": kinematics.joint_names[joint],
+    }
 
 
 def force_trace(built, root_context):

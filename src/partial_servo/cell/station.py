@@ -23,6 +23,8 @@ allowed exception is the simulation-only label-image measurement, ``camera.cell_
     truth.contact_results  the plant's ContactResults
     truth.label_image      the renderer's label image (ImageLabel16I): a perfect segmentation
     truth.body_poses       every body's pose in W
+    truth.contact_wrench   the environment's wrench on the tool, about its tip, in W [N m, N]:
+                           what the controller computes from wrist.wrench, with the true poses
 
 Inside: the MultibodyPlant and its SceneGraph (contact, Meshcat); the camera's own SceneGraph
 with a kinematic copy of the cell (the same models, bodies and render labels, in a plant that is
@@ -58,7 +60,6 @@ from pydrake.geometry import (
     CollisionFilterDeclaration,
     MakeRenderEngineVtk,
     RenderEngineVtkParams,
-    Rgba,
     SceneGraph,
 )
 from pydrake.lcm import DrakeLcm
@@ -71,18 +72,10 @@ from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import RgbdSensor
 
+from partial_servo.cell.camera import camera_config, camera_mount, check_mount
+from partial_servo.cell.cell_models import actuated_joints, add_cell_models, check_mouth, control_plant
 from partial_servo.cell.force_sensing import WristForceSensor
-from partial_servo.cell.model import (
-    CellGeometry,
-    _register_visual,
-    actuated_joints,
-    add_cell_models,
-    camera_config,
-    camera_mount,
-    check_mount,
-    check_mouth,
-    control_plant,
-)
+from partial_servo.cell.model import CellGeometry, _register_visual
 from partial_servo.cell.render_window import add_windowed_camera
 
 _logger = logging.getLogger(__name__)
@@ -176,7 +169,10 @@ def default_gains(plant, models, home):
     plant.SetPositions(context, q)
     M = plant.CalcMassMatrix(context)
     gains = []
-    actuators = {plant.get_joint_actuator(i).joint().index(): plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices()}
+    actuators = {
+        plant.get_joint_actuator(i).joint().index(): plant.get_joint_actuator(i)
+        for i in plant.GetJointActuatorIndices()
+    }
     for joint in models.joints:
         limit = actuators[joint.index()].effort_limit()
         p = limit / DEFAULT_FULL_EFFORT_ERROR if np.isfinite(limit) else DEFAULT_STIFFNESS
@@ -207,7 +203,9 @@ def _add_camera_visuals(plant, models, X_MC):
     """Meshcat's camera: a housing on the camera body, a post and a bar from the mount up to it,
     behind it (outside its view: illustration only)."""
     black = np.array([0.05, 0.05, 0.05, 1.0])
-    _register_visual(plant, models.camera_body, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black)
+    _register_visual(
+        plant, models.camera_body, RigidTransform([0.0, 0.0, -0.04]), Box(0.05, 0.04, 0.05), "camera_housing", black
+    )
     mount = models.mount_frame
     X_BM = mount.GetFixedPoseInBodyFrame()
     p_BC = (X_BM @ X_MC).translation()
@@ -216,7 +214,14 @@ def _add_camera_visuals(plant, models, X_MC):
     post_height = p_BC[2] - 0.03
     grey = np.array([0.3, 0.3, 0.32, 1.0])
     body = mount.body()
-    _register_visual(plant, body, RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]), Box(0.03, 0.03, post_height), "post", grey)
+    _register_visual(
+        plant,
+        body,
+        RigidTransform([post_xy[0], post_xy[1], 0.02 + post_height / 2]),
+        Box(0.03, 0.03, post_height),
+        "post",
+        grey,
+    )
     _register_visual(
         plant,
         body,
@@ -229,7 +234,9 @@ def _add_camera_visuals(plant, models, X_MC):
 
 def _render_engine(config):
     """RenderEngineVtk with the CameraConfig's background (and its renderer_class parameters)."""
-    params = config.renderer_class if isinstance(config.renderer_class, RenderEngineVtkParams) else RenderEngineVtkParams()
+    params = (
+        config.renderer_class if isinstance(config.renderer_class, RenderEngineVtkParams) else RenderEngineVtkParams()
+    )
     if config.background is not None:
         rgba = config.background
         params.default_clear_color = [rgba.r(), rgba.g(), rgba.b()]
@@ -286,10 +293,15 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     render_plant.RegisterAsSourceForSceneGraph(render_scene_graph)
     render_models = add_cell_models(render_plant, scenario, params, camera_copy=True, X_MC=X_MC)
     render_plant.Finalize()
-    same = render_plant.num_positions() == plant.num_positions() and all(
-        render_plant.get_body(BodyIndex(i)).scoped_name().get_full() == plant.get_body(BodyIndex(i)).scoped_name().get_full()
-        for i in range(plant.num_bodies())
-    ) and render_plant.num_bodies() == plant.num_bodies()
+    same = (
+        render_plant.num_positions() == plant.num_positions()
+        and all(
+            render_plant.get_body(BodyIndex(i)).scoped_name().get_full()
+            == plant.get_body(BodyIndex(i)).scoped_name().get_full()
+            for i in range(plant.num_bodies())
+        )
+        and render_plant.num_bodies() == plant.num_bodies()
+    )
     if not same:
         raise RuntimeError("the camera's copy of the cell does not match the plant")  # a programming error
     render_scene_graph.AddRenderer(config.renderer_name, _render_engine(config))
@@ -300,7 +312,10 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     builder.Connect(poses.get_output_port(), render_scene_graph.get_source_pose_port(render_plant.get_source_id()))
     color_camera, depth_camera = config.MakeCameras()
     sensor = RgbdSensor(
-        render_plant.GetBodyFrameIdOrThrow(render_models.camera_body.index()), RigidTransform(), color_camera, depth_camera
+        render_plant.GetBodyFrameIdOrThrow(render_models.camera_body.index()),
+        RigidTransform(),
+        color_camera,
+        depth_camera,
     )
     sensor.set_name("camera_sensor")
     builder.AddSystem(sensor)
@@ -334,7 +349,9 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     if order == list(range(n)):
         builder.Connect(command.get_output_port(), plant.get_desired_state_input_port(models.arm))
     else:  # the desired state in the actuators' order
-        permute = builder.AddNamedSystem("arm_command_order", MatrixGain(_selection(order + [n + k for k in order], 2 * n)))
+        permute = builder.AddNamedSystem(
+            "arm_command_order", MatrixGain(_selection(order + [n + k for k in order], 2 * n))
+        )
         builder.Connect(command.get_output_port(), permute.get_input_port())
         builder.Connect(permute.get_output_port(), plant.get_desired_state_input_port(models.arm))
     table = builder.AddNamedSystem("table_command", MatrixGain(np.array([[1.0], [0.0]])))
@@ -373,15 +390,17 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
         pick = builder.AddNamedSystem(name.replace(".", "_"), MatrixGain(_selection(list(rows), nx)))
         builder.Connect(plant.get_state_output_port(), pick.get_input_port())
         builder.ExportOutput(pick.get_output_port(), name)
-    wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(models.weld))
-    builder.Connect(plant.get_reaction_forces_output_port(), wrist.get_input_port())
-    builder.ExportOutput(wrist.get_output_port(), "wrist.wrench")
+    wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(plant, models))
+    builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
+    builder.ExportOutput(wrist.GetOutputPort("wrench"), "wrist.wrench")
 
     # Ground truth.
     builder.ExportOutput(plant.get_state_output_port(), "truth.plant_state")
     builder.ExportOutput(plant.get_contact_results_output_port(), "truth.contact_results")
     builder.ExportOutput(sensor.label_image_output_port(), "truth.label_image")
     builder.ExportOutput(plant.get_body_poses_output_port(), "truth.body_poses")
+    builder.ExportOutput(wrist.GetOutputPort("contact_wrench"), "truth.contact_wrench")
     if meshcat is not None:
         from pydrake.visualization import ApplyVisualizationConfig
 

@@ -28,11 +28,22 @@ DOT_MARKER = "// written by partial-servo draw"
 
 
 # Drake's Graphviz names: the diagram ("digraph _14", "subgraph cluster14diagram") and its
-# systems ("s15 [...", "s15:y0:e -> s16:u0:w") by their process-wide system ids; SceneGraph's
-# input ports by its source ids ("Source_23_pose"); an edge "sA:yP:e -> sB:uQ:w" per connection.
-_SYSTEM_ID = re.compile(r"^(digraph _|subgraph cluster)(\d+)|^(s)(\d+)(?=[ :])|(-> s)(\d+)(?=:)", re.MULTILINE)
+# systems ("s15 [...", "s15:y0:e -> s16:u0:w") by their process-wide system ids, a nested
+# diagram's exported ports by its id ("subgraph clusters23in", "s23in:0:e -> s16:u0:w");
+# SceneGraph's input ports by its source ids ("Source_23_pose"); an edge per connection.
+_SYSTEM_ID = re.compile(
+    r"^(digraph _|subgraph cluster|subgraph clusters)(\d+)(?=diagram|subsystems|in\b|out\b| )"
+    r"|^(s)(\d+)(?=[ :]|in\b|out\b|in:|out:)|(-> s)(\d+)(?=:|in:|out:)",
+    re.MULTILINE,
+)
 _SOURCE_ID = re.compile(r"\bSource_(\d+)_")
-_EDGE = re.compile(r"^s(\d+):[uy](\d+):[a-z]+ -> s(\d+):[uy](\d+):[a-z]+$")
+_EDGE = re.compile(r"^s(\d+)(in|out)?:[uy]?(\d+):[a-z]+ -> s(\d+)(in|out)?:[uy]?(\d+):[a-z]+( \[[^\]]*\])?;?$")
+
+
+def _edge_key(edge):
+    """An edge line's sort key: (source id, its ports' side, port, destination id, side, port)."""
+    a, a_side, a_port, b, b_side, b_port, _ = _EDGE.match(edge).groups()
+    return (int(a), a_side or "", int(a_port), int(b), b_side or "", int(b_port))
 
 
 def stable_dot(text):
@@ -55,7 +66,7 @@ def stable_dot(text):
         if line is not None and _EDGE.match(line):
             edges.append(line)
             continue
-        lines.extend(sorted(edges, key=lambda edge: tuple(int(n) for n in _EDGE.match(edge).groups())))
+        lines.extend(sorted(edges, key=_edge_key))
         edges = []
         if line is not None:
             lines.append(line)
@@ -98,7 +109,7 @@ def check_draw_paths(out_path, force=False):
             )
 
 
-def draw(scenario, out_path, max_depth=1, force=False):
+def draw(scenario, out_path, max_depth=2, force=False):
     """Write ``out_path`` (.svg or .png) and its .dot source; return the paths written. The
     .dot file begins with :data:`DOT_MARKER`, then :func:`stable_dot` of Drake's description.
 

@@ -71,6 +71,8 @@ def value_text(value):
     if isinstance(value, float):
         return f"{value:.6g}" if math.isfinite(value) else str(value)
     if isinstance(value, (list, tuple)):
+        if value and (hasattr(value[0], "__fields__") or dataclasses.is_dataclass(value[0])):
+            return f"{len(value)} entries (the shipped cell's: models/arm6_station.yaml)"  # a list of blocks
         return "[" + ", ".join(value_text(item) for item in value) + "]"
     if isinstance(value, str):
         return value if value else '""'

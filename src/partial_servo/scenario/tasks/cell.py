@@ -237,7 +237,19 @@ class InsertionCell(RodGeometry):
         "The pipe's upper end above the floor (its lowest point must clear the turntable by 10 mm).",
         unit="m",
     )
-    base_distance: float = key(0.65, "The arm's base from the table's centre.", unit="m", range="(0.3, inf)")
+    base_distance: float = key(
+        0.65,
+        "The arm's base from the table's centre, towards -x: where the station's frame `arm_base` stands.",
+        unit="m",
+        range="(0.3, inf)",
+    )
+    base_yaw: float = key(
+        0.0,
+        "The station's frame `arm_base` turned about the vertical by this angle (0: its x axis towards the "
+        "table's centre).",
+        unit="rad",
+        range="[-pi, pi]",
+    )
     width: int = key(640, "The rendered image's width.", unit="px", range="[64, 8192]")
     height: int = key(480, "The rendered image's height.", unit="px", range="[64, 8192]")
     line_spacing: int = key(20, "The spacing of the crossing-point lines.", unit="px", range="[2, inf)")
@@ -309,6 +321,7 @@ class InsertionCell(RodGeometry):
             "outer_radius",
             "pipe_top_height",
             "base_distance",
+            "base_yaw",
             "goal_offset_px",
             "insertion_depth",
             "jam_force_n",
@@ -351,6 +364,7 @@ class InsertionCell(RodGeometry):
             "task.insertion_depth must lie between 0 and the pipe's length",
         )
         require(self.base_distance > 0.3, "task.base_distance must exceed 0.3 m")
+        require(-math.pi <= self.base_yaw <= math.pi, f"task.base_yaw must lie in [-pi, pi] rad; got {self.base_yaw}")
         require(self.jam_force_n > 0.0, "task.jam_force_n must be positive [N]")
         require(0.0 < self.insertion_push <= 0.1, "task.insertion_push must lie in (0, 0.1] m")
         require(

@@ -55,7 +55,7 @@ def station_config_types():
     from pydrake.systems.sensors import CameraConfig
 
     fields = Station.__dataclass_fields__
-    for name, kind in (("directives", List[ModelDirective]), ("camera", Optional[CameraConfig])):
+    for name, kind in (("directives", List[ModelDirective]), ("camera", Optional[CameraConfig])):  # noqa: UP045
         if fields[name].type != kind:
             fields[name].type = Station.__annotations__[name] = kind
     return ModelDirective, CameraConfig
@@ -71,7 +71,9 @@ class JointGains:
     def validate(self, where):
         finite(f"{where}.p", self.p)
         finite(f"{where}.d", self.d)
-        require(self.p > 0.0 and self.d >= 0.0, f"{where}: p must be positive and d >= 0; got p = {self.p}, d = {self.d}")
+        require(
+            self.p > 0.0 and self.d >= 0.0, f"{where}: p must be positive and d >= 0; got p = {self.p}, d = {self.d}"
+        )
 
 
 @dataclass
@@ -129,7 +131,9 @@ class StationTool:
     """The tool the arm holds (the rod): where it is welded, its controlled end and its axis."""
 
     flange: str = key("", "The arm's flange frame: the tool is welded to its body (the wrist sensor's weld).")
-    body: str = key("", "The tool's body (scoped name, `model::body`): the wrist sensor measures its weld to the flange.")
+    body: str = key(
+        "", "The tool's body (scoped name, `model::body`): the wrist sensor measures its weld to the flange."
+    )
     tip: str = key("", "The tool's tip frame: its origin is the controlled end (the rod's lower end).")
     axis: List[float] = key(
         factory=lambda: [1.0, 0.0, 0.0],
@@ -171,7 +175,9 @@ class StationPart:
     )
 
     def validate(self):
-        require(isinstance(self.generate, bool), f"task.station.part.generate must be true or false; got {self.generate!r}")
+        require(
+            isinstance(self.generate, bool), f"task.station.part.generate must be true or false; got {self.generate!r}"
+        )
         require(bool(self.mouth), "task.station.part.mouth must name the part's mouth frame")
         require(
             not self.generate or self.mouth == GENERATED_PART_MOUTH,
@@ -213,7 +219,7 @@ class Station:
     tool: StationTool = key(factory=StationTool, doc="The tool.")
     part: StationPart = key(factory=StationPart, doc="The part.")
     table: StationTable = key(factory=StationTable, doc="The turntable and the camera's mount.")
-    camera: "Optional[CameraConfig]" = key(  # noqa: F821
+    camera: "CameraConfig | None" = key(  # noqa: F821
         None,
         "Drake's CameraConfig of the cell's camera, in full (focal lengths, principal point, size, clipping, "
         "renderer, background; depth: true exports camera.depth_image); null: the task.width x task.height "
