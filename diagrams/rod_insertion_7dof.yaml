@@ -58,7 +58,7 @@ task: !InsertionCell
       gains: [{p: 2000.0, d: 100.0}, {p: 2000.0, d: 100.0}, {p: 1000.0, d: 40.0}, {p: 1000.0, d: 40.0},
               {p: 300.0, d: 6.0}, {p: 300.0, d: 6.0}, {p: 100.0, d: 1.0}]
       home: [0.06, 0.86, 0.0, 1.72, 0.0, 0.56, 0.0]   # elbow up, the rod pointing down over the pipe
-      gravity_compensation: controller
+      gravity_compensation: driver   # the station's driver holds the arm against gravity at the measured joints
     tool:
       flange: arm7::tool_flange
       body: rod::rod

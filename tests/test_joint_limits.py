@@ -137,3 +137,56 @@ def test_an_ik_solve_stopped_by_a_joint_limit_says_so(base):
     result = arm.solve(NOMINAL_ARM, arm.task(beyond), max_iterations=50)
     assert not result.success and result.reason == "joint limit"
     np.testing.assert_array_equal(result.q, NOMINAL_ARM)  # the seed back, as for any failure
+
+
+SEVEN = load_scenario(scenario_path("rod_insertion_7dof.yaml"))
+TURNED = ["task.base_yaw=2.95", "task.station.arm.home=[-2.893, 0.858, 0.0, 1.722, 0.0, 0.562, 0.0]"]
+
+
+def test_the_seven_joint_arms_null_space_is_the_spin_and_the_elbow():
+    # The 5-D rod task on 7 joints leaves two free directions: joint 7 alone (the rod's spin about
+    # its own axis, on which its end lies) and the elbow's self-motion, which moves the elbow with
+    # the rod's end and direction fixed. At the planar elbow-up posture with the rod pointing down
+    # (the home) the self-motion moves the roll joints 1, 3, 5 only: the pitch joints 2, 4, 6 are
+    # at their extremum over it (docs/ROBOT_CELL.md), so no null-space motion relieves their limits.
+    arm = kinematics(SEVEN)
+    target = np.concatenate([arm.task(home(SEVEN))[:3], [0.0, 0.0]])  # the rod's end at home, pointing down
+    q = arm.solve(home(SEVEN), target, max_iterations=200).q
+    np.testing.assert_allclose(q[[2, 4]], [0.0, 0.0], atol=1e-9)  # planar: no upper-arm or forearm roll
+    J = arm.task_jacobian(q)
+    assert np.linalg.matrix_rank(J, tol=1e-9) == 5 and np.max(np.abs(J[:, 6])) < 1e-12
+    P = classical_projector(J)
+    values, vectors = np.linalg.eigh(P)
+    null = vectors[:, values > 0.5]
+    assert null.shape[1] == 2
+    elbow = null[:, np.argmin(np.abs(null[6]))]  # the null vector without the spin
+    elbow = elbow - (elbow @ np.eye(7)[6]) * np.eye(7)[6]
+    elbow /= np.linalg.norm(elbow)
+    np.testing.assert_allclose(J @ elbow, np.zeros(5), atol=1e-12)
+    assert np.max(np.abs(elbow[[1, 3, 5]])) < 1e-6 and np.min(np.abs(elbow[[0, 2, 4]])) > 0.1
+    # It moves the elbow (joint 4's origin) by a finite amount per radian of it.
+    plant, context = arm.plant, arm.context
+    elbow_frame = plant.GetBodyByName("link4").body_frame()
+
+    def elbow_at(qq):
+        arm.tip_and_axis_W(qq)
+        return elbow_frame.CalcPoseInWorld(context).translation()
+
+    h = 1e-5
+    speed = np.linalg.norm(elbow_at(q + h * elbow) - elbow_at(q - h * elbow)) / (2 * h)
+    assert speed > 0.05  # [m/rad]
+
+
+def test_the_elbow_relieves_joint_1_of_the_turned_seven_joint_arm_with_the_same_rod_pose():
+    turned = load_scenario(scenario_path("rod_insertion_7dof.yaml"), TURNED)
+    target = turned.task.goal_pose() + np.array([0.07, 0.08, 0.01, 0.3, 0.05])
+    plain = kinematics(turned).solve(home(turned), target, max_iterations=300)
+    arm = kinematics(turned, JointLimitAvoidance(activation=0.1, gain=0.5))
+    avoided = arm.solve(plain.q, target, max_iterations=300)
+    assert plain.success and avoided.success
+    margins = joint_limit_margins(plain.q, arm.lower, arm.upper)
+    assert np.argmin(margins) == 0 and margins.min() < 0.05  # joint 1 by its limit
+    after = joint_limit_margins(avoided.q, arm.lower, arm.upper)
+    assert after[0] > 0.5 and after.min() > 0.3
+    np.testing.assert_allclose(arm.task(avoided.q), target, atol=1e-7)  # the same rod pose
+    np.testing.assert_allclose(avoided.q[[3]], plain.q[[3]], atol=1e-6)  # the elbow's angle is the task's

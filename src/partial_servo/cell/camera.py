@@ -5,8 +5,8 @@ Frame letters: W world, M the camera's mount (the turntable's platter), C the ca
 camera frame: +x right, +y down, +z out of the lens). Pixels: Drake's, pixel i covering [i, i + 1).
 """
 
+import copy
 import math
-from dataclasses import replace
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -98,7 +98,7 @@ def camera_config(scenario):
         raise ScenarioError(f"{where}: the principal point ({cx}, {cy}) lies outside the image")
     if not (0.0 < given.clipping_near < given.clipping_far and 0.0 < given.z_near < given.z_far):
         raise ScenarioError(f"{where}: clipping_near < clipping_far and z_near < z_far must be positive")
-    config = replace(given) if hasattr(given, "__dataclass_fields__") else CameraConfig(given)
+    config = copy.deepcopy(given)
     config.focal = CameraConfig.FocalLength(x=focal_x, y=focal_y)
     config.center_x, config.center_y = cx, cy
     config.renderer_name = given.renderer_name if given.renderer_name != "default" else RENDERER

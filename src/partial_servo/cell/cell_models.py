@@ -26,6 +26,11 @@ from partial_servo.scenario import ScenarioError
 
 # The part's mouth frame must stand at the station's frame `goal` to this [m] and [rad].
 MOUTH_TOLERANCE = 1e-6
+# A model's diffuse colour is the scenario's colour when their directions agree to this [rad]
+# (the colour measurement takes a pixel within 0.07 rad of it: cell.colour_image.MAX_ANGLE).
+COLOUR_TOLERANCE = 0.02
+# The tool's cylinder must have task.rod_radius and task.rod_length to this [m].
+SIZE_TOLERANCE = 1e-6
 
 
 def cell_directives(scenario):
@@ -270,3 +275,62 @@ def check_mouth(scenario, plant, models, params):
             f"weld it there (add_weld {{parent: goal, child: {scenario.task.station.part.mouth}}}) or set the task's "
             "geometry to the part's"
         )
+
+
+def _direction_angle(a, b):
+    a, b = np.asarray(a, float)[:3], np.asarray(b, float)[:3]
+    return float(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0)))
+
+
+def check_looks(scenario, scene_graph, plant, models):
+    """The tool's and the part's rendered geometry (the perception shapes of the camera's copy of
+    the cell, in ``scene_graph``, of ``plant``) is what the scenario says: each of their diffuse
+    colours within :data:`COLOUR_TOLERANCE` of ``task.station.tool.colour`` / ``part.colour`` (the
+    colour measurement finds them by these), and a tool drawn as one cylinder of radius
+    ``task.rod_radius`` and length ``task.rod_length``. ScenarioError otherwise, naming the shape."""
+    from pydrake.geometry import Cylinder, RenderLabel, Role
+
+    station, task = scenario.task.station, scenario.task
+    inspector = scene_graph.model_inspector()
+    tool_frames = {plant.GetBodyFrameIdOrThrow(body.index()) for body in models.tool_bodies}
+    part_label = RenderLabel(int(models.part_body.index()))
+    tool_shapes, part_shapes = [], []
+    for geometry in inspector.GetAllGeometryIds(Role.kPerception):
+        properties = inspector.GetPerceptionProperties(geometry)
+        if inspector.GetFrameId(geometry) in tool_frames:
+            tool_shapes.append(geometry)
+        elif properties.GetPropertyOrDefault("label", "id", RenderLabel.kDontCare) == part_label:
+            part_shapes.append(geometry)
+    for what, shapes, colour in (
+        ("tool", tool_shapes, station.tool.colour),
+        ("part", part_shapes, station.part.colour),
+    ):
+        if not shapes:
+            raise ScenarioError(
+                f"task.station.{what}: the camera sees no shape of the {what} (it has no visual geometry)"
+            )
+        if scenario.camera.cell_image != "colour":
+            continue
+        for geometry in shapes:
+            properties = inspector.GetPerceptionProperties(geometry)
+            rgb = None
+            if properties.HasProperty("phong", "diffuse"):
+                diffuse = properties.GetProperty("phong", "diffuse")
+                rgb = (diffuse.r(), diffuse.g(), diffuse.b())
+            if rgb is None or _direction_angle(rgb, colour) > COLOUR_TOLERANCE:
+                raise ScenarioError(
+                    f"task.station.{what}.colour is {list(colour)} but the {what}'s shape {inspector.GetName(geometry)!r} "
+                    f"is drawn in {None if rgb is None else [round(c, 3) for c in rgb]}: the colour measurement finds the "
+                    f"{what} by its colour (set task.station.{what}.colour, or the model's)"
+                )
+    cylinders = [inspector.GetShape(g) for g in tool_shapes if isinstance(inspector.GetShape(g), Cylinder)]
+    if len(cylinders) == 1 and len(tool_shapes) == 1:
+        cylinder = cylinders[0]
+        for name, model, value in (
+            ("rod_radius", cylinder.radius(), task.rod_radius),
+            ("rod_length", cylinder.length(), task.rod_length),
+        ):
+            if abs(model - value) > SIZE_TOLERANCE:
+                raise ScenarioError(
+                    f"task.{name} is {value} m but the tool's cylinder is {model} m: set task.{name}: {model}"
+                )

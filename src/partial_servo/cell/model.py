@@ -172,7 +172,10 @@ def add_anchor_frames(plant, params):
     for name, X in (
         ("goal", goal_pose(params)),
         ("table_axis", RigidTransform(table_position(params))),
-        ("arm_base", RigidTransform(RotationMatrix.MakeZRotation(params.base_yaw), np.asarray(params.base_position, float))),
+        (
+            "arm_base",
+            RigidTransform(RotationMatrix.MakeZRotation(params.base_yaw), np.asarray(params.base_position, float)),
+        ),
     ):
         plant.AddFrame(FixedOffsetFrame(name, world, X))
 

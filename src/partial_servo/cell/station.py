@@ -73,7 +73,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import RgbdSensor
 
 from partial_servo.cell.camera import camera_config, camera_mount, check_mount
-from partial_servo.cell.cell_models import actuated_joints, add_cell_models, check_mouth, control_plant
+from partial_servo.cell.cell_models import actuated_joints, add_cell_models, check_looks, check_mouth, control_plant
 from partial_servo.cell.force_sensing import WristForceSensor
 from partial_servo.cell.model import CellGeometry, _register_visual
 from partial_servo.cell.render_window import add_windowed_camera
@@ -304,6 +304,7 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     )
     if not same:
         raise RuntimeError("the camera's copy of the cell does not match the plant")  # a programming error
+    check_looks(scenario, render_scene_graph, render_plant, render_models)
     render_scene_graph.AddRenderer(config.renderer_name, _render_engine(config))
     poses = builder.AddNamedSystem(
         "render_poses", MultibodyPositionToGeometryPose(render_plant, input_multibody_state=True)
