@@ -80,7 +80,8 @@ def main():
     for k in range(max(args.rounds, 1)):
         for label, checkout in checkouts.items():
             rounds[label].append(probe(checkout, args.repeats, names))
-            print(f"round {k + 1}: {label}: " + ", ".join(f"{n} {1e3 * rounds[label][-1][n]['look_s']:.2f} ms" for n in names))
+            looks = ", ".join(f"{n} {1e3 * rounds[label][-1][n]['look_s']:.2f} ms" for n in names)
+            print(f"round {k + 1}: {label}: {looks}")
     result = {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "method": "CPU seconds (time.process_time) of the simulation per look-and-move step; the fastest of "

@@ -27,6 +27,11 @@ task: !InsertionCell
   insertion_depth: 0.02              # stop 20 mm deep [m]
   push_along_rod: true
   jam_force_n: 2.0
+  compliance:                        # the force-guided insertion (task.insertion_control: force) for this
+    approach_speed: 0.03             # heavier arm: its effective mass along the rod is 4.9 kg (the 6-joint
+    slow_speed: 0.005                # arm's: 1.7 kg) and its stiffness there 7,100 N/m (1,900): slower into
+    insert_speed: 0.01               # contact [m/s], a softer axial admittance [m/(N s)] (docs/ROBOT_CELL.md)
+    axial_admittance: 0.002
   plant:                             # Drake's MultibodyPlantConfig: SAP (lagged) with point contact
     time_step: 0.02
     contact_model: point

@@ -198,9 +198,11 @@ PART_SDF = """<?xml version="1.0"?>
   </model>
 </sdf>
 """
-PIECE = """      <visual name="wall_{k}"><pose>{x} {y} {z} 0 0 {angle}</pose><geometry><box><size>{size}</size></box></geometry>
+PIECE = """      <visual name="wall_{k}"><pose>{x} {y} {z} 0 0 {angle}</pose>
+        <geometry><box><size>{size}</size></box></geometry>
         <material><diffuse>0.15 0.45 0.85 1</diffuse></material></visual>
-      <collision name="wall_{k}"><pose>{x} {y} {z} 0 0 {angle}</pose><geometry><box><size>{size}</size></box></geometry></collision>"""
+      <collision name="wall_{k}"><pose>{x} {y} {z} 0 0 {angle}</pose>
+        <geometry><box><size>{size}</size></box></geometry></collision>"""
 
 
 def own_cell(folder, bore=0.007, outer=0.010, length=0.12, pieces=16):
@@ -246,7 +248,10 @@ def own_cell(folder, bore=0.007, outer=0.010, length=0.12, pieces=16):
             - add_weld: {parent: arm_base, child: my_arm::base, X_PC: {translation: [0.0, 0.0, 0.35]}}
             - add_frame:
                 name: my_arm::flange
-                X_PF: {base_frame: my_arm::segment7, translation: [0.0, 0.0, 0.045], rotation: !Rpy {deg: [0.0, -90.0, 0.0]}}
+                X_PF:
+                  base_frame: my_arm::segment7
+                  translation: [0.0, 0.0, 0.045]
+                  rotation: !Rpy {deg: [0.0, -90.0, 0.0]}
             - add_model: {name: peg, file: package://my_cell/peg.urdf}
             - add_weld: {parent: my_arm::flange, child: peg::peg}
             - add_frame: {name: peg::tip, X_PF: {base_frame: peg::peg, translation: [0.13, 0.0, 0.0]}}
@@ -309,6 +314,22 @@ def scenario_with(tmp_path, old, new, source=CELL_7DOF):
         ("flange: arm7::tool_flange", "flange: arm7::link5", "must be welded to the flange's body 'arm7::link5'"),
         ("package_map: {}", "package_map: {mine: no_such_folder}", "task.station.package_map.mine: the folder"),
         ("model: arm7\n", "model: arm9\n", "task.station.arm.model: the cell has no model instance 'arm9'"),
+        (
+            "    - add_weld: {parent: arm_base, child: pedestal::pedestal}\n",
+            "",
+            "the joint 'pedestal::pedestal' (quaternion_floating) moves the tool but is not one of",
+        ),
+        (
+            "    - add_model: {name: rod, file: package://partial_servo_models/rod.urdf}\n",
+            "    - add_model: {name: rod, file: package://partial_servo_models/rod.urdf}\n"
+            "    - add_model: {name: pipe, file: package://partial_servo_models/pedestal.urdf}\n",
+            "a model is named 'pipe', the name of the pipe the station builds",
+        ),
+        (
+            "joints: [joint1, joint2,",
+            "joints: [joint1, joint1, joint2,",
+            "task.station.arm.joints lists ['joint1'] more than once",
+        ),
         (
             "home: [0.06, 0.86, 0.0, 1.72, 0.0, 0.56, 0.0]",
             "home: [0.06, 0.86, 0.0]",
@@ -407,3 +428,56 @@ def test_a_camera_of_its_own_intrinsics_measures_what_a_square_centred_one_does(
 def test_the_stretched_camera_cell_inserts():
     record = run(variant(SCENARIO, {"task.station.camera": STRETCHED}), progress=False)
     assert record.summary["inserted"] and record.summary["max_axis_offset_mm"] < record.summary["clearance_mm"]
+
+
+def test_a_station_block_in_a_file_inherits_nothing_of_the_shipped_cell(tmp_path):
+    # A user's station block replaces the shipped one whole: a key it leaves out is refused as
+    # unset, not taken from arm6's (whose joint names a user's arm may well share).
+    text = open(CELL_7DOF, encoding="utf-8").read()
+    start, end = text.index("    tool:\n"), text.index("    part:\n")
+    path = tmp_path / "partial.yaml"
+    path.write_text(text[:start] + text[end:])
+    with pytest.raises(ScenarioError, match="task.station.tool.flange must name a frame of the cell"):
+        load_scenario(str(path))
+    # While --set changes one key of the station a file has (the shipped cell's here).
+    assert (
+        load_scenario(CELL, ["task.station.arm.home=[0.1, -0.4, 0.5, 0.0, 1.9, 0.0]"]).task.station.tool.body
+        == "rod::rod"
+    )
+
+
+def test_the_commands_reach_the_joints_in_any_listed_order():
+    # arm.joints listed in another order than the model's actuators: the station's driver puts
+    # each command on its own joint (the plant's desired state and actuation are in the
+    # actuators' order) and arm.position_measured answers in the listed order.
+    order = [3, 1, 2, 6, 4, 5]
+    shipped = SCENARIO.task.station.arm
+    scenario = variant(
+        SCENARIO,
+        {
+            "task.station.arm.joints": [f"joint{i}" for i in order],
+            "task.station.arm.gains": [{"p": shipped.gains[i - 1].p, "d": shipped.gains[i - 1].d} for i in order],
+            "task.station.arm.home": [shipped.home[i - 1] for i in order],
+        },
+    )
+    diagram, cell = build_station(scenario, np.array(scenario.task.station.arm.home))
+    context = diagram.CreateDefaultContext()
+    command = np.arange(1.0, 7.0)  # joint{order[k]} gets k + 1
+    diagram.GetInputPort("arm.position").FixValue(context, command)
+    diagram.GetInputPort("arm.velocity").FixValue(context, 10 * command)
+    diagram.GetInputPort("arm.torque").FixValue(context, 100 * command)
+    diagram.GetInputPort("table.position").FixValue(context, [0.0])
+    plant_context = cell.plant.GetMyContextFromRoot(context)
+    desired = cell.plant.get_desired_state_input_port(cell.arm).Eval(plant_context)
+    by_joint = {f"joint{i}": k + 1.0 for k, i in enumerate(order)}
+    expected = np.array([by_joint[f"joint{i}"] for i in range(1, 7)])  # the actuators' order: a1..a6
+    np.testing.assert_array_equal(desired, np.concatenate([expected, 10 * expected]))
+    actuation = cell.plant.get_actuation_input_port().Eval(plant_context)
+    np.testing.assert_array_equal(actuation, np.concatenate([100 * expected, [0.0]]))
+    np.testing.assert_array_equal(
+        diagram.GetOutputPort("arm.position_measured").Eval(context), scenario.task.station.arm.home
+    )
+    # The gains went to their joints too.
+    for i in order:
+        actuator = cell.plant.GetJointActuatorByName(f"a{i}")
+        assert actuator.get_controller_gains().p == shipped.gains[i - 1].p

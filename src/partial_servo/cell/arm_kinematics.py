@@ -63,7 +63,7 @@ class ArmKinematics:
 
     Args:
         plant: a finalised MultibodyPlant of the cell (the controller's own, or the station's).
-        models: its :class:`partial_servo.cell.model.CellModels` (the arm's joints, in the
+        models: its :class:`partial_servo.cell.cell_models.CellModels` (the arm's joints, in the
             command's order; the tool's tip frame K and axis).
         p_WT: origin of the task frame in W (the pipe top) [m].
         yaw_error: rotation [rad] of the believed task frame about the vertical axis.

@@ -75,6 +75,8 @@ def camera_config(scenario):
             f"{where}'s focal length x is {focal_x:.10g} px but camera.f is {camera.f:.10g} px: camera.f is the "
             f"paper's true focal length (the calibration's); set camera.f: {focal_x:.10g}"
         )
+    if not given.rgb:
+        raise ScenarioError(f"{where}.rgb must stay true: the measurement reads the colour image")
     default = CameraConfig()
     for name in _UNUSED_CAMERA_FIELDS:
         if getattr(given, name) != getattr(default, name):

@@ -23,7 +23,10 @@ from pydrake.multibody.tree import JointIndex, SpatialInertia, UnitInertia
 
 from partial_servo.cell.model import CellGeometry, _add_pipe, add_anchor_frames, configure_package_map, goal_pose
 from partial_servo.scenario import ScenarioError
+from partial_servo.scenario.tasks.station import GENERATED_PART_MODEL
 
+# The camera's body, which the station adds to the turntable's model instance.
+CAMERA_BODY = "camera"
 # The part's mouth frame must stand at the station's frame `goal` to this [m] and [rad].
 MOUTH_TOLERANCE = 1e-6
 # A model's diffuse colour is the scenario's colour when their directions agree to this [rad]
@@ -48,6 +51,10 @@ def cell_directives(scenario):
             f"the tool's body {station.tool.body!r} (found {len(welds)})"
         )
     weld = welds[0].add_weld
+    if weld.X_PC is not None and not weld.X_PC.IsDeterministic():
+        raise ScenarioError(
+            "task.tool_tilt turns the tool's weld: its X_PC must be a fixed transform, not a random one"
+        )
     X_PC = RigidTransform() if weld.X_PC is None else weld.X_PC.GetDeterministicValue()
     weld.X_PC = Transform(RigidTransform(RotationMatrix.MakeZRotation(tilt)) @ X_PC)
     return directives
@@ -60,9 +67,10 @@ def _one_line(error):
 
 @dataclass
 class CellModels:
-    """The names of ``task.station`` resolved in a plant: the arm's model instance and joints,
-    the tool's body, tip frame and sensor weld, the part's body and mouth frame, the table's
-    joint and the camera's mount and body (None until added)."""
+    """The names of ``task.station`` resolved in a plant: the arm's model instance and joints
+    (in the command's order) and its base (the body its chain of joints starts from), the tool's
+    body, tip frame and sensor weld, the part's body and mouth frame, the table's joint and the
+    camera's mount and body (None until added)."""
 
     plant: object
     arm: object
@@ -78,6 +86,7 @@ class CellModels:
     mount_frame: object
     camera_body: object = None
     tool_axis: np.ndarray = None
+    base_body: object = None
 
     @property
     def table(self):
@@ -151,8 +160,11 @@ def resolve_cell(plant, scenario):
             )
     else:
         joints = actuated
-    if not joints:
-        raise ScenarioError(f"task.station.arm.model {station.arm.model!r} has no actuated joints")
+    if len(joints) < 5:
+        raise ScenarioError(
+            f"task.station.arm: the arm {station.arm.model!r} drives {len(joints)} joints; the rod task is 5-D "
+            "(the rod's end and direction): it needs at least 5"
+        )
     for joint in joints:
         if joint.num_positions() != 1 or joint.num_velocities() != 1:
             raise ScenarioError(f"task.station.arm: joint {joint.name()!r} is not a one-degree-of-freedom joint")
@@ -193,6 +205,13 @@ def resolve_cell(plant, scenario):
     if table_joint.type_name() != "revolute":
         raise ScenarioError(f"task.station.table.joint {station.table.joint!r} must be a revolute joint")
     mouth = _frame(plant, station.part.mouth, "task.station.part.mouth") if station.part.generate is False else None
+    children = {joint.child_body().index() for joint in joints}
+    roots = [joint for joint in joints if joint.parent_body().index() not in children]
+    if len(roots) != 1:
+        raise ScenarioError(
+            f"task.station.arm.joints do not form one chain: {[j.name() for j in roots]} each start from a body "
+            "no other arm joint moves"
+        )
     return CellModels(
         plant=plant,
         arm=arm,
@@ -207,6 +226,7 @@ def resolve_cell(plant, scenario):
         table_joint=table_joint,
         mount_frame=_frame(plant, station.table.mount, "task.station.table.mount"),
         tool_axis=np.asarray(station.tool.axis, float) / np.linalg.norm(station.tool.axis),
+        base_body=roots[0].parent_body(),
     )
 
 
@@ -233,13 +253,23 @@ def add_cell_models(plant, scenario, params, parser=None, camera_copy=False, ill
     except Exception as error:  # Drake's message names the file, model or frame
         raise ScenarioError(f"task.station.directives: {_one_line(error)}") from None
     models = resolve_cell(plant, scenario)
+    if station.part.generate and plant.HasModelInstanceNamed(GENERATED_PART_MODEL):
+        raise ScenarioError(
+            f"task.station.directives: a model is named {GENERATED_PART_MODEL!r}, the name of the pipe the station "
+            "builds (task.station.part.generate: true): rename it, or set generate: false to use it as the part"
+        )
+    if X_MC is not None and plant.HasBodyNamed(CAMERA_BODY, models.table):
+        raise ScenarioError(
+            f"task.station.table: the turntable's model has a body named {CAMERA_BODY!r}, the name of the camera body "
+            "the station adds to it: rename it"
+        )
     if station.part.generate:
         models.part_body = _add_pipe(plant, params, station.part.colour, camera_copy, illustrated)
         models.mouth_frame = plant.GetFrameByName("mouth", models.part_body.model_instance())
     if X_MC is not None:
         mount = models.mount_frame
         camera = plant.AddRigidBody(
-            "camera",
+            CAMERA_BODY,
             models.table,
             SpatialInertia(0.2, np.zeros(3), UnitInertia.SolidBox(0.05, 0.05, 0.05)),
         )
@@ -255,7 +285,26 @@ def control_plant(scenario):
     plant = MultibodyPlant(0.0)
     models = add_cell_models(plant, scenario, CellGeometry.of(scenario))
     plant.Finalize()
+    check_chain(plant, models)
     return plant, models
+
+
+def check_chain(plant, models):
+    """Only the arm's joints move the tool: a mobile joint of a finalised ``plant`` that is not
+    one of them (a passive joint, an actuated one left out, a floating base that no directive
+    welds) but moves the tool's body is a ScenarioError naming it (it would get no command, and
+    the controller's model would take it for fixed)."""
+    arm = {joint.index() for joint in models.joints}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() == 0 or index in arm:
+            continue
+        if models.tool_body.index() in plant.GetBodiesKinematicallyAffectedBy([index]):
+            raise ScenarioError(
+                f"the joint {plant.GetModelInstanceName(joint.model_instance()) + '::' + joint.name()!r} "
+                f"({joint.type_name()}) moves the tool but is not one of "
+                "task.station.arm.joints: list it, or weld what it frees (a model left unwelded floats)"
+            )
 
 
 def check_mouth(scenario, plant, models, params):
@@ -317,10 +366,11 @@ def check_looks(scenario, scene_graph, plant, models):
             if properties.HasProperty("phong", "diffuse"):
                 diffuse = properties.GetProperty("phong", "diffuse")
                 rgb = (diffuse.r(), diffuse.g(), diffuse.b())
-            if rgb is None or _direction_angle(rgb, colour) > COLOUR_TOLERANCE:
+            if rgb is None or not _direction_angle(rgb, colour) <= COLOUR_TOLERANCE:  # NaN for black: refused
+                drawn = None if rgb is None else [round(c, 3) for c in rgb]
                 raise ScenarioError(
-                    f"task.station.{what}.colour is {list(colour)} but the {what}'s shape {inspector.GetName(geometry)!r} "
-                    f"is drawn in {None if rgb is None else [round(c, 3) for c in rgb]}: the colour measurement finds the "
+                    f"task.station.{what}.colour is {list(colour)} but the {what}'s shape "
+                    f"{inspector.GetName(geometry)!r} is drawn in {drawn}: the colour measurement finds the "
                     f"{what} by its colour (set task.station.{what}.colour, or the model's)"
                 )
     cylinders = [inspector.GetShape(g) for g in tool_shapes if isinstance(inspector.GetShape(g), Cylinder)]

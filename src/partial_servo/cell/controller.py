@@ -69,10 +69,10 @@ class Controller:
 
 
 def base_distance(plant, models, params):
-    """The arm's base (the first joint's parent body's origin) from the turntable's axis, in the
-    floor's plane [m], on the controller's model of the cell (its calibration)."""
+    """The arm's base (its chain's first body's origin) from the turntable's axis, in the floor's
+    plane [m], on the controller's model of the cell (its calibration)."""
     context = plant.CreateDefaultContext()
-    p_WB = models.joints[0].parent_body().EvalPoseInWorld(context).translation()
+    p_WB = models.base_body.EvalPoseInWorld(context).translation()
     axis = table_position(params)
     return float(math.hypot(p_WB[0] - axis[0], p_WB[1] - axis[1]))
 

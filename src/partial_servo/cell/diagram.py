@@ -7,7 +7,7 @@ Wiring::
         camera.rgb_image, arm.position_measured, table.position_measured, wrist.wrench
             --> controller (cell.controller: measurement, estimator, controller, policy, motion,
                 force rule)
-        arm.position, arm.velocity, table.position <-- controller
+        arm.position, arm.velocity, arm.torque, table.position <-- controller
     station truth.contact_results, truth.contact_wrench --> ContactMonitor (every plant step)
     loggers: station truth.plant_state; the controller's signals (image_error, move, ...)
 
@@ -253,7 +253,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)
-    X_WB = cell.models.joints[0].parent_body().EvalPoseInWorld(plant.CreateDefaultContext())
+    X_WB = cell.models.base_body.EvalPoseInWorld(plant.CreateDefaultContext())
     systems = {**controller.systems, "station": station, "controller": control, "contact_monitor": contact}
     built = BuiltDiagram(
         diagram=diagram,

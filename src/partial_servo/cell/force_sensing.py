@@ -211,7 +211,8 @@ class ContactMonitor(LeafSystem):
         - wrist_force
 
     Update (every ``time_step``): f = :func:`robot_contact_force` of the plant's contact
-    results, and s = |force| of the wrist's ``contact_wrench`` (:class:`ToolContactWrench`; 0 if
+    results, and s = |force| of the wrist's ``contact_wrench`` (the station's ``truth.contact_wrench``,
+    :class:`WristForceSensor`'s, which :class:`ToolContactWrench` computes alike; 0 if
     unconnected). ``contact_force`` = [the largest f of the current window, the latest f, the
     largest f of the run] [N]; ``wrist_force`` = [the window's largest s, the latest s, the
     run's largest s [N], the window's and the run's largest |moment| about the rod's end [N m]].
@@ -267,7 +268,7 @@ ARROW_PATH = "wrist_force"
 
 
 class WristForceArrow(LeafSystem):
-    """Meshcat: the wrist's sensed contact force (:class:`ToolContactWrench`'s ``contact_wrench``)
+    """Meshcat: the wrist's sensed contact force (the station's ``truth.contact_wrench``)
     as a yellow arrow from the rod's end along the force on the rod, :data:`ARROW_SCALE` m per
     newton (20 N: 10 cm), hidden below :data:`ARROW_MIN_FORCE`. Published every ``period``
     (the visualizer's); while Meshcat records, each pose, scale and visibility is also saved in

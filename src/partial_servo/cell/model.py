@@ -1,27 +1,26 @@
-"""The robot cell's models (paper sec. 5), from the scenario's station block
-(:mod:`partial_servo.scenario.tasks.station`): Drake model directives for the arm, the tool, the
-turntable and any other part, the pipe the station builds from the task's geometry, the camera
-body on the turntable, and the names the task gives them resolved into a plant
-(:class:`CellModels`).
+"""The robot cell's geometry (paper sec. 5): where its parts stand (:class:`CellGeometry`, from
+the scenario), the station's world frames the directives weld to (:func:`add_anchor_frames`), the
+pipe the station builds from the task's geometry (:func:`pipe_wall_pieces`, :func:`_add_pipe`),
+the package map of the cell's models (:func:`configure_package_map`). The directives and the
+names the task gives are resolved in :mod:`partial_servo.cell.cell_models`; the camera is
+:mod:`partial_servo.cell.camera`'s.
 
 Frame letters: W world (z up), T task frame (origin at the pipe's upper endpoint, y up; see
-:mod:`partial_servo.maths.frames`), B the arm's base, E the arm's flange, R the tool's body,
-K the tool's tip frame, S the wrist sensor's frame (the child frame of the flange-tool weld),
-M the camera's mount (the turntable's platter), C the camera (Drake's camera frame), P the pipe
-(its mouth frame: origin at the bore's upper end on the axis, z along the axis, up).
+:mod:`partial_servo.maths.frames`), B the arm's base, P the pipe (its mouth frame: origin at the
+bore's upper end on the axis, z along the axis, up).
 
 The three world frames the station adds before the directives (``goal``, ``table_axis``,
-``arm_base``: :func:`add_anchor_frames`) are placed by the task's keys, so that the shipped
-directives (models/arm6_station.yaml) follow ``task.pipe_top_height``, ``camera.axis_offset``
-and ``task.base_distance``.
+``arm_base``) are placed by the task's keys, so that the shipped directives
+(models/arm6_station.yaml) follow ``task.pipe_top_height``, ``camera.axis_offset``,
+``task.base_distance`` and ``task.base_yaw``.
 
-The generated pipe (``task.station.part.generate``): a ring of boxes around a bore
-(:func:`pipe_wall_pieces`), welded at ``goal`` as its own body so that it has its own render
-label, its shapes registered on the world body: anchored geometry is never re-posed, neither by
-the broadphase nor by the renderer, at the plant's rate (on the pipe body, its 16 boxes more than
-doubled the plant's cost per look). Contact: the rod, the distal arm links and the platter carry
-collision geometry from their models; the pipe's wall boxes here, with the same point-contact
-stiffness, dissipation and friction (mu = 0.3) as the models; the bore is free.
+The generated pipe (``task.station.part.generate``): a ring of boxes around a bore, welded at
+``goal`` as its own body so that it has its own render label, its shapes registered on the world
+body: anchored geometry is never re-posed, neither by the broadphase nor by the renderer, at the
+plant's rate (on the pipe body, its 16 boxes more than doubled the plant's cost per look).
+Contact: the rod, the distal arm links and the platter carry collision geometry from their
+models; the pipe's wall boxes here, with the same point-contact stiffness, dissipation and
+friction (mu = 0.3) as the models; the bore is free.
 """
 
 import importlib.resources

@@ -10,7 +10,8 @@ What a real cell gives (the controller reads these only, :mod:`partial_servo.cel
              table.position (1)          the turntable's commanded angle (the camera angle theta) [rad]
     outputs  camera.rgb_image            the camera's colour image (ImageRgba8U)
              camera.depth_image          its depth image (ImageDepth32F), where task.station.camera.depth
-             arm.position_measured (n)   the arm's joints, in the order of task.station.arm.joints [rad]
+             arm.position_measured (n)   the arm's joints, in the order of task.station.arm.joints (an
+                                         empty list: the model's actuators' order) [rad]
              arm.velocity_estimated (n)  their velocities [rad/s]
              table.position_measured (1) the turntable's angle [rad]
              wrist.wrench (6)            the wrist sensor's reading: [torque, force] the flange exerts
@@ -43,9 +44,11 @@ gravity compensation at the measured joints (Drake's ``InverseDynamics`` in
 gravity-compensation mode), the sum clamped by the plant to the models' effort limits; the
 table's PD towards [table.position, 0]. Gravity is on. By default
 (``gravity_compensation: controller``) the controller sends the gravity torque at its target as
-arm.torque, as the cell has always done: the driver's compensation at the measured joints
-changes the transient of every move, which the 0.25 mm cell's contact feels
-(docs/YOUR_OWN_CELL.md).
+arm.torque, as the 6-joint cell has always done (its numbers are those; the driver's
+compensation at the measured joints changes the transient of every move, which the 0.25 mm
+cell's contact feels: 8 looks instead of 9 on its default start, docs/ROBOT_CELL.md). The
+7-joint cell's driver compensates: the controller's torque is held at vision's target, and
+there the force rule's moves of a few centimetres left the heavier arm 0.5 mm off.
 
 A port of the driver's that only has positions (no velocity feed-forward) gets its velocity by
 Drake's ``StateInterpolatorWithDiscreteDerivative``; the controller here sends both.
@@ -103,7 +106,7 @@ class Cell:
     """Handles of the built station: the plant and its scene graph (contact, Meshcat), the
     sensor, the camera's kinematic copy of the plant with its own scene graph
     (``render_plant``, ``render_scene_graph``: the renderer), the resolved names
-    (:class:`partial_servo.cell.model.CellModels`) and the geometry (``params``)."""
+    (:class:`partial_servo.cell.cell_models.CellModels`) and the geometry (``params``)."""
 
     plant: MultibodyPlant
     scene_graph: SceneGraph
@@ -294,13 +297,13 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     render_models = add_cell_models(render_plant, scenario, params, camera_copy=True, X_MC=X_MC)
     render_plant.Finalize()
     same = (
-        render_plant.num_positions() == plant.num_positions()
+        render_plant.num_bodies() == plant.num_bodies()
+        and render_plant.num_positions() == plant.num_positions()
         and all(
             render_plant.get_body(BodyIndex(i)).scoped_name().get_full()
             == plant.get_body(BodyIndex(i)).scoped_name().get_full()
             for i in range(plant.num_bodies())
         )
-        and render_plant.num_bodies() == plant.num_bodies()
     )
     if not same:
         raise RuntimeError("the camera's copy of the cell does not match the plant")  # a programming error
@@ -359,11 +362,14 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     builder.ExportInput(table.get_input_port(), "table.position")
     builder.Connect(table.get_output_port(), plant.get_desired_state_input_port(models.table))
     # arm.torque into the plant's actuation vector (the actuators' order; the table's is 0).
-    actuators = list(plant.GetJointActuatorIndices())
     feedforward = np.zeros((plant.num_actuators(), n))
     for j, joint in enumerate(models.joints):
-        index = next(i for i in actuators if plant.get_joint_actuator(i).joint().index() == joint.index())
-        feedforward[actuators.index(index), j] = 1.0
+        (actuator,) = [
+            plant.get_joint_actuator(i)
+            for i in plant.GetJointActuatorIndices()
+            if plant.get_joint_actuator(i).joint().index() == joint.index()
+        ]
+        feedforward[actuator.input_start(), j] = 1.0  # its entry of the plant's actuation vector
     torque = builder.AddNamedSystem("arm_torque", MatrixGain(feedforward))
     builder.ExportInput(torque.get_input_port(), "arm.torque")
     if station.arm.gravity_compensation == "driver":

@@ -182,30 +182,12 @@ class CrossingPointMeasurement(LeafSystem):
     def measure_image(self, image, stage):
         """The crossing-point measurement in the given stage of :meth:`measured_image`'s image."""
         p = self.params
-        if p.cell_image == "colour":
-            return measure_colour(
-                image,
-                p.rod_colour,
-                p.pipe_colour,
-                stage,
-                p.center,
-                p.focal,
-                p.spacing,
-                p.spacing // 2,
-                p.goal_offset,
-                aspect=p.aspect,
-            )
-        return measure(
-            image,
-            p.rod_label,
-            p.pipe_label,
-            stage,
-            p.center,
-            p.focal,
-            p.spacing,
-            p.spacing // 2,
-            p.goal_offset,
-            aspect=p.aspect,
+        if p.cell_image == "colour":  # the rods found by their colours
+            function, objects = measure_colour, (p.rod_colour, p.pipe_colour)
+        else:  # by their render labels
+            function, objects = measure, (p.rod_label, p.pipe_label)
+        return function(
+            image, *objects, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset, aspect=p.aspect
         )
 
     def _update(self, context, discrete_state):

@@ -401,7 +401,11 @@ def _scenario_of(raw, path, overrides, folder):
     _check_task_kind(raw["task"], tag, path)
     _check_keys(raw, Scenario, path, task_type)
     _check_applicable(raw, task_type, path)
-    scenario = _typed_load(raw, tag, Scenario(task=task_type()), path)
+    # A task may take other defaults for the keys the file gives (the cell: a station block given
+    # replaces the shipped station's whole, so that no key of another arm is inherited).
+    defaults_for = getattr(task_type, "defaults_for", None)
+    task = defaults_for(raw["task"]) if defaults_for is not None else task_type()
+    scenario = _typed_load(raw, tag, Scenario(task=task), path)
     override_data = parse_overrides(overrides)
     if override_data:
         task_override = override_data.get("task")

@@ -417,6 +417,18 @@ class InsertionCell(RodGeometry):
         ``directives`` and ``camera`` (:func:`cell_config_types`)."""
         cell_config_types()
 
+    @classmethod
+    def defaults_for(cls, keys):
+        """The task's defaults under a scenario file whose task gives ``keys``: with a ``station``
+        block the station starts empty (:class:`partial_servo.scenario.tasks.station.Station`),
+        not from the shipped cell, so that a user's cell inherits no name, gain or home of the
+        shipped arm (a key it leaves out is refused as unset); ``--set task.station.*`` still
+        changes one key of the station the file has."""
+        task = cls()
+        if "station" in keys:
+            task.station = Station()
+        return task
+
     def resolve_paths(self, folder):
         """Relative ``station.package_map`` folders start at ``folder`` (the scenario file's)."""
         self.station.resolve_paths(folder)

@@ -116,6 +116,8 @@ class StationArm:
         for i, gains in enumerate(self.gains):
             gains.validate(f"task.station.arm.gains[{i}]")
         finite_list("task.station.arm.home", self.home)
+        duplicates = sorted({name for name in self.joints if self.joints.count(name) > 1})
+        require(not duplicates, f"task.station.arm.joints lists {duplicates} more than once")
         counts = {name: len(value) for name, value in (("gains", self.gains), ("home", self.home)) if value}
         if self.joints:
             counts = {"joints": len(self.joints), **counts}
