@@ -11,7 +11,9 @@ that the machine's drift falls on both alike. Each process runs each scenario ``
 and keeps the fastest look: the simulation's time per look-and-move step, in CPU seconds of the
 process (``time.process_time``: the time the machine gave this process, which a shared
 machine's other load disturbs less than the wall clock). Prints, per scenario, the fastest look
-of each checkout over all rounds and their ratio (this / baseline), and writes them to
+of each checkout over all rounds and their ratio (this / baseline), and the median over the
+rounds of each round's ratio (the two processes of a round ran back to back: a paired
+comparison, robust to the machine's slower spells), and writes them to
 OUT/bench_cell_split.json. Without ``--baseline`` it times this checkout alone.
 """
 
@@ -19,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -94,8 +97,16 @@ def main():
         entry["looks"] = {label: runs[-1][name]["looks"] for label, runs in rounds.items()}
         if "baseline" in entry:
             entry["ratio"] = entry["this"] / entry["baseline"]
+            paired = [a[name]["look_s"] / b[name]["look_s"] for a, b in zip(rounds["this"], rounds["baseline"])]
+            entry["paired_ratios"] = paired
+            entry["median_paired_ratio"] = statistics.median(paired)
         result["scenarios"][name] = entry
-        ratio = f", {100 * (entry['ratio'] - 1):+.1f} %" if "ratio" in entry else ""
+        ratio = (
+            f", {100 * (entry['ratio'] - 1):+.1f} % (median of the rounds' ratios "
+            f"{100 * (entry['median_paired_ratio'] - 1):+.1f} %)"
+            if "ratio" in entry
+            else ""
+        )
         print(
             f"{name}: this {1e3 * entry['this']:.2f} ms a look"
             + (f", baseline {1e3 * entry['baseline']:.2f} ms{ratio}" if "baseline" in entry else "")

@@ -32,6 +32,7 @@ KINDS = {
     "rod_3d_fewest_looks.yaml": RodTask,
     "rod_insertion_fewest_looks.yaml": InsertionCell,
     "rod_insertion_tight.yaml": InsertionCell,
+    "rod_insertion_7dof.yaml": InsertionCell,
     "ibvs_4points.yaml": IbvsPoints,
     "ibvs_2points.yaml": IbvsPoints,
 }
