@@ -481,3 +481,21 @@ def test_the_commands_reach_the_joints_in_any_listed_order():
     for i in order:
         actuator = cell.plant.GetJointActuatorByName(f"a{i}")
         assert actuator.get_controller_gains().p == shipped.gains[i - 1].p
+
+
+def test_a_campaigns_trials_find_the_users_models_from_the_scenarios_folder(tmp_path, monkeypatch):
+    # A campaign ships its base scenario's text to the workers with the folder its relative
+    # paths start from (campaign.trial.ScenarioSource): a worker whose working folder is
+    # elsewhere still finds package_map's models.
+    from partial_servo.campaign.spec import load_campaign
+    from partial_servo.campaign.trial import _base_scenario
+
+    own_cell(tmp_path)
+    (tmp_path / "campaign.yaml").write_text(
+        "scenario: my_cell.yaml\ntrials: 2\nseed: 1\ndistributions:\n"
+        "  camera.theta0: !Uniform {low: -0.2, high: 0.2}\nvariants:\n  only: {}\n"
+    )
+    campaign = load_campaign(str(tmp_path / "campaign.yaml"))
+    monkeypatch.chdir(tmp_path.parent)
+    scenario = _base_scenario(campaign.scenario_source)
+    assert scenario.task.station.package_map == {"my_cell": str(tmp_path / "my_cell")}
