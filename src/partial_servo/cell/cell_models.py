@@ -110,14 +110,29 @@ def actuated_joints(plant, model_instance):
 
 
 def _frame(plant, name, what):
-    """The frame ``name`` (``model::frame``, or a world frame) of ``plant``, or ScenarioError."""
+    """The frame ``name`` (``model::frame``, or a world frame) of ``plant``, or ScenarioError
+    naming the frames its model has (or the models there are)."""
+    model, _, frame = name.rpartition("::")
     try:
-        if "::" in name:
-            model, _, frame = name.rpartition("::")
+        if model:
             return plant.GetFrameByName(frame, plant.GetModelInstanceByName(model))
         return plant.GetFrameByName(name)
     except Exception:
-        raise ScenarioError(f"{what} names the frame {name!r}, which the cell's models lack") from None
+        if model and plant.HasModelInstanceNamed(model):
+            instance = plant.GetModelInstanceByName(model)
+            names = sorted(plant.get_frame(i).name() for i in plant.GetFrameIndices(instance))
+            known = f"the model {model!r} has the frames {', '.join(names)}"
+        else:
+            known = f"the models are {', '.join(_model_names(plant))}"
+        raise ScenarioError(f"{what} names the frame {name!r}, which the cell's models lack ({known})") from None
+
+
+def _model_names(plant):
+    """The names of the plant's model instances but the world's and the default's."""
+    from pydrake.multibody.tree import ModelInstanceIndex
+
+    names = [plant.GetModelInstanceName(ModelInstanceIndex(i)) for i in range(plant.num_model_instances())]
+    return [name for name in names if name not in ("WorldModelInstance", "DefaultModelInstance")]
 
 
 def _tool_subtree(plant, tool_body, weld):

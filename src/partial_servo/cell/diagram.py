@@ -62,9 +62,11 @@ def start_configuration(kinematics, task):
     home = np.asarray(task.station.arm.home or np.zeros(kinematics.size), dtype=float)
     result = kinematics.solve(home, target, max_iterations=200, avoid=False)
     if not result.success:
+        given = "task.station.arm.home" if task.station.arm.home else "task.station.arm.home (empty: all zeros)"
         raise ScenarioError(
-            f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm "
-            f"({result.reason}, residual {result.residual:.3g})"
+            f"the start pose task.p0 = {list(task.p0)} is unreachable for the arm from its home {given} = "
+            f"{[round(float(v), 4) for v in home]} ({result.reason}, residual {result.residual:.3g}): set the home "
+            "to joints that hold the rod over the pipe, pointing down"
         )
     if kinematics.avoidance is not None:
         avoided = kinematics.solve(result.q, target, max_iterations=200)
