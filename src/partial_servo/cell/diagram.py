@@ -120,16 +120,17 @@ def check_start_free(scenario, cell, diagram):
 
 
 def start_joints(scenario):
-    """(q0, the true kinematics on the controller's model): the arm's joints at the start
-    (:func:`start_configuration`), solved on the cell's models alone before anything is built (a
-    refused draw builds no station), and the start's view checked (:func:`check_start_in_view`)."""
+    """(q0, (plant, CellModels)): the arm's joints at the start (:func:`start_configuration`),
+    solved on a plant of the cell's models alone before anything is built (a refused draw builds
+    no station), the start's view checked (:func:`check_start_in_view`); and that plant, which
+    the station uses as its reference (its mount and part checks, its default gains)."""
     limits = scenario.task.joint_limits
     avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
     plant, models = control_plant(scenario)
     kinematics = ArmKinematics(plant, models, (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
     q0 = start_configuration(kinematics, scenario.task)
     check_start_in_view(scenario, kinematics, q0)
-    return q0
+    return q0, (plant, models)
 
 
 def sensor_wiring(diagram, station, controller):
@@ -193,9 +194,11 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     """
     task = scenario.task
     period, offset = scenario.camera.period, 0.5 * task.plant.time_step
-    q0 = start_joints(scenario)
+    q0, reference = start_joints(scenario)
     builder = DiagramBuilder()
-    station_diagram, cell = build_station(scenario, q0, meshcat=meshcat, render_window=render_window)
+    station_diagram, cell = build_station(
+        scenario, q0, meshcat=meshcat, render_window=render_window, reference=reference
+    )
     controller_diagram, controller = build_controller(scenario, labels=(cell.rod_label(), cell.pipe_label()))
     station = builder.AddNamedSystem("station", station_diagram)
     control = builder.AddNamedSystem("controller", controller_diagram)

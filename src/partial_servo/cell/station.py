@@ -253,7 +253,7 @@ def _selection(rows, size):
     return S
 
 
-def build_station(scenario, q0, meshcat=None, render_window=True):
+def build_station(scenario, q0, meshcat=None, render_window=True, reference=None):
     """The station of ``scenario`` (an InsertionCell) as a Diagram with the module's ports.
 
     Args:
@@ -263,6 +263,9 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
         meshcat: a ``Meshcat`` to draw the cell in (``task.visualization``), or None.
         render_window: the colour image rendered in the tool's and the part's window only
             (:mod:`partial_servo.cell.render_window`); False renders it whole.
+        reference: (plant, CellModels) of the cell's models alone, finalised
+            (:func:`partial_servo.cell.cell_models.control_plant`), for the checks of the mount and
+            the part and the default gains; None: made here.
 
     Returns:
         (station Diagram, :class:`Cell`). ScenarioError (one line) for a station the scenario
@@ -272,7 +275,7 @@ def build_station(scenario, q0, meshcat=None, render_window=True):
     task, camera, station = scenario.task, scenario.camera, scenario.task.station
     params = CellGeometry.of(scenario)
     config = camera_config(scenario)
-    reference = control_plant(scenario)
+    reference = reference if reference is not None else control_plant(scenario)
     check_mouth(scenario, *reference, params)
     X_MC = camera_mount(params, check_mount(scenario, *reference, params))
     home = station.arm.home or np.zeros(len(reference[1].joints))

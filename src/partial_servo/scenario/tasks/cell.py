@@ -424,10 +424,7 @@ class InsertionCell(RodGeometry):
         not from the shipped cell, so that a user's cell inherits no name, gain or home of the
         shipped arm (a key it leaves out is refused as unset); ``--set task.station.*`` still
         changes one key of the station the file has."""
-        task = cls()
-        if "station" in keys:
-            task.station = Station()
-        return task
+        return cls(station=Station()) if "station" in keys else cls()
 
     def resolve_paths(self, folder):
         """Relative ``station.package_map`` folders start at ``folder`` (the scenario file's)."""
