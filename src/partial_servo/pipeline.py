@@ -123,6 +123,8 @@ def run(
     """
     if record_html is not None:
         record = record or bool(record_html)
+    if getattr(scenario, "cell", None) is not None and scenario.cell.interface == "lcm":
+        return run_over_lcm(scenario, stop_at_convergence, meshcat, record, progress)
     start = time.perf_counter()
     built = build(scenario, meshcat)
     diagram = built.diagram
@@ -187,17 +189,44 @@ def run(
         meshcat.PublishRecording()
 
     logs = {name: logger.FindLog(context).data().T.copy() for name, logger in built.loggers.items()}
+    timing = {
+        "build_s": built_at - start,
+        "simulation_s": simulated_at - built_at - waited,
+        "simulated_time_s": float(context.get_time()),
+    }
+    return make_record(scenario, built, logs, context, timing, stop_at_convergence)
+
+
+def run_over_lcm(scenario, stop_at_convergence=True, meshcat=None, record=False, progress=False, lcm_events=None):
+    """:func:`run` with ``cell.interface: lcm``: the station and the controller as two Diagrams
+    over LCM in lock step (:func:`partial_servo.cell.lockstep.run`). ``lcm_events``: a list that
+    receives every message on the bus [(utime, channel, bytes)] (``--lcm-log``, ``--ros2-bag``)."""
+    from partial_servo.cell import lockstep
+
+    if meshcat is not None and record:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
+    cell, logs, roots, timing, events = lockstep.run(
+        scenario, stop_at_convergence, meshcat, progress, record_events=lcm_events is not None
+    )
+    if meshcat is not None and record:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    if lcm_events is not None:
+        lcm_events.extend(events)
+    record = make_record(scenario, cell.built, logs, roots, timing, stop_at_convergence)
+    record.built.extras["lcm_cell"] = cell
+    return record
+
+
+def make_record(scenario, built, logs, context, timing, stop_at_convergence):
+    """The :class:`RunRecord` of a run's logs ({name: (rows, width)}) and its root context
+    (or, for the LCM seam, the tuple of the two sides' root contexts)."""
     rows, extra, summary, done_rows = built.rows(logs, context)
     done_at = np.flatnonzero(done_rows)
     finished = done_at.size > 0
     steps = int(done_at[0]) if finished else scenario.stop.max_steps
     count = steps + 1 if finished and stop_at_convergence else rows["pose"].shape[0]
     converged = bool(summary.pop("converged", finished))
-    timing = {
-        "build_s": built_at - start,
-        "simulation_s": simulated_at - built_at - waited,
-        "simulated_time_s": float(context.get_time()),
-    }
     timing["real_time_factor"] = timing["simulated_time_s"] / max(timing["simulation_s"], 1e-12)
     record = RunRecord(
         scenario=scenario,

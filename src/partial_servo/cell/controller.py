@@ -18,7 +18,8 @@ Wiring::
     wrist.wrench, arm.position_measured --> ToolContactWrench --> contact_wrench
         --> ForceGuidedInsertion (task.insertion_control: force) --> arm.position, arm.velocity
 
-Inputs: :data:`SENSOR_INPUTS` (those the scenario uses). Outputs: :data:`COMMAND_OUTPUTS` and,
+Inputs: :data:`SENSOR_INPUTS` (those the scenario uses; with ``cell.interface: lcm`` also
+:data:`CAPTURE_INPUT`, the image's capture time, :mod:`partial_servo.cell.lcm_interface`). Outputs: :data:`COMMAND_OUTPUTS` and,
 for the loggers, :data:`SIGNAL_OUTPUTS` (with the estimator's ``estimate``, ``confident`` and
 ``law`` where it runs, ``compliance_phase`` with the force rule).
 """
@@ -43,6 +44,8 @@ from partial_servo.diagrams.loop import connect_loop, loop_systems
 # measurement, the renderer's label image, fed from the station's truth.label_image).
 SENSOR_INPUTS = ("camera.rgb_image", "arm.position_measured", "table.position_measured", "wrist.wrench")
 LABEL_INPUT = "camera.label_image"
+# With the LCM interface (cell.interface: lcm), the image's capture time [s], its utime.
+CAPTURE_INPUT = "camera.capture_time"
 COMMAND_OUTPUTS = ("arm.position", "arm.velocity", "arm.torque", "table.position")
 SIGNAL_OUTPUTS = (
     "image_error",
@@ -130,6 +133,7 @@ def build_controller(scenario, labels=None):
                 rod_colour=tuple(station.tool.colour),
                 pipe_colour=tuple(station.part.colour),
                 aspect=params.aspect,
+                max_image_age=scenario.cell.max_image_age if scenario.cell.interface == "lcm" else None,
             )
         ),
         "arm_motion": ArmMotion(
@@ -172,6 +176,8 @@ def build_controller(scenario, labels=None):
         builder.ExportInput(measurement.GetInputPort("colour_image"), "camera.rgb_image")
     else:  # the simulation-only label measurement: the station's truth.label_image
         builder.ExportInput(measurement.GetInputPort("label_image"), LABEL_INPUT)
+    if measurement.HasInputPort("capture_time"):
+        builder.ExportInput(measurement.GetInputPort("capture_time"), CAPTURE_INPUT)
     builder.ExportInput(table.GetInputPort("table_position"), "table.position_measured")
     arm_position = builder.ExportInput(arm_motion.GetInputPort("arm_position"), "arm.position_measured")
     builder.ConnectInput(arm_position, wrench.GetInputPort("arm_position"))
@@ -186,7 +192,7 @@ def build_controller(scenario, labels=None):
         theta,
         [arm_motion.GetInputPort("move")],
         table.GetInputPort("camera_step"),
-        estimator_logs=("estimate", "confident"),
+        estimator_logs=("estimate", "confident", "covariance"),
     )
     if fewest:  # the estimating controller runs the stages
         stage = systems["controller"].GetOutputPort("stage")

@@ -192,8 +192,6 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
         true rod kinematics on the station's plant), ``q0`` (the start joints), ``X_WB`` (the
         arm's base), the controller's handles (``controller``).
     """
-    task = scenario.task
-    period, offset = scenario.camera.period, 0.5 * task.plant.time_step
     q0, reference = start_joints(scenario)
     builder = DiagramBuilder()
     station_diagram, cell = build_station(
@@ -204,9 +202,53 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     control = builder.AddNamedSystem("controller", controller_diagram)
     connect_by_name(builder, station, control)
     connect_by_name(builder, control, station)
-    plant = cell.plant
-    kinematics = ArmKinematics(plant, cell.models, cell.params.p_WT)
+    kinematics = ArmKinematics(cell.plant, cell.models, cell.params.p_WT)
+    station_loggers, traces = add_station_observers(builder, scenario, station, cell, kinematics, meshcat)
+    controller_loggers, phase_trace = add_controller_loggers(builder, scenario, control)
+    diagram = builder.Build()
+    diagram.set_name("rod_insertion_cell")
+    check_start_free(scenario, cell, diagram)
+    systems = {**controller.systems, "station": station, "controller": control, "contact_monitor": traces.pop("contact")}
+    return cell_built(
+        scenario, diagram, systems, {**station_loggers, **controller_loggers}, cell, kinematics, q0, controller,
+        {**traces, "phase_trace_logger": phase_trace}, meshcat,
+    )
 
+
+def cell_built(scenario, diagram, systems, loggers, cell, kinematics, q0, controller, traces, meshcat, contexts=None):
+    """The cell's :class:`BuiltDiagram` (``diagram`` None for the two Diagrams of the LCM seam,
+    whose root contexts ``contexts`` gives: {system name or logger: which side}), with the
+    outcome's hooks (:class:`CellStop`, :func:`cell_rows`) and the Meshcat markers."""
+    X_WB = cell.models.base_body.EvalPoseInWorld(cell.plant.CreateDefaultContext())
+    built = BuiltDiagram(
+        diagram=diagram,
+        systems=systems,
+        loggers=loggers,
+        cell=cell,
+        sample_offset=0.5 * scenario.task.plant.time_step,
+        extras={
+            "kinematics": kinematics,
+            "q0": q0,
+            "X_WB": X_WB,
+            "controller": controller,
+            "visualization_lcm": getattr(cell, "visualization_lcm", None),
+            **traces,
+        },
+    )
+    built.done = CellStop(built, scenario)
+    built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
+    if meshcat is not None:
+        built.initialized = lambda context: add_meshcat_markers(meshcat, built, scenario)
+    return built
+
+
+def add_station_observers(builder, scenario, station, cell, kinematics, meshcat=None):
+    """The station's side of the cell's observers in ``builder``: the contact monitor (every
+    plant step), the loggers of the ground truth (plant state, contact and wrist forces) and the
+    wrist's arrow in Meshcat. Returns ({name: logger}, {"contact": the monitor,
+    "wrist_trace_logger", "contact_trace_logger": the per-plant-step traces})."""
+    task, plant = scenario.task, cell.plant
+    period, offset = scenario.camera.period, 0.5 * task.plant.time_step
     contact = builder.AddNamedSystem(
         "contact_monitor",
         ContactMonitor(
@@ -220,23 +262,13 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     builder.Connect(station.GetOutputPort("truth.contact_results"), contact.GetInputPort("contact_results"))
     truth_wrench = station.GetOutputPort("truth.contact_wrench")  # read at every plant step
     builder.Connect(truth_wrench, contact.GetInputPort("contact_wrench"))
-    signals = {name: control.GetOutputPort(name) for name in SIGNAL_OUTPUTS if name not in ("renders", "arm_counters")}
-    optional = [name for name in ("estimate", "confident", "law", "compliance_phase") if control.HasOutputPort(name)]
     loggers = add_loggers(
         builder,
         {
             "plant_state": station.GetOutputPort("truth.plant_state"),
-            "theta": control.GetOutputPort("table.position"),
-            "image_error": signals["image_error"],
-            "valid": signals["valid"],
-            "stage": signals["stage"],
-            "move": signals["move"],
-            "camera_step": signals["camera_step"],
-            "desired_state": signals["arm_target"],
             "contact_force": contact.GetOutputPort("contact_force"),
             "wrist_force": contact.GetOutputPort("wrist_force"),
             "contact_wrench": truth_wrench,
-            **{name: control.GetOutputPort(name) for name in optional},
         },
     )
     # The wrist's reading at every plant step (the force figure; cell_rows keeps it in extras).
@@ -244,10 +276,6 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     wrist_trace.set_name("log_wrist_trace")
     contact_trace = LogVectorOutput(contact.GetOutputPort("contact_force"), builder, task.plant.time_step)
     contact_trace.set_name("log_contact_trace")
-    phase_trace = None
-    if control.HasOutputPort("compliance_phase"):
-        phase_trace = LogVectorOutput(control.GetOutputPort("compliance_phase"), builder, task.plant.time_step)
-        phase_trace.set_name("log_phase_trace")
     if meshcat is not None:
         arrow = builder.AddNamedSystem(
             "wrist_force_arrow",
@@ -255,33 +283,32 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
         )
         builder.Connect(truth_wrench, arrow.GetInputPort("contact_wrench"))
         builder.Connect(station.GetOutputPort("truth.body_poses"), arrow.GetInputPort("body_poses"))
-    diagram = builder.Build()
-    diagram.set_name("rod_insertion_cell")
-    check_start_free(scenario, cell, diagram)
-    X_WB = cell.models.base_body.EvalPoseInWorld(plant.CreateDefaultContext())
-    systems = {**controller.systems, "station": station, "controller": control, "contact_monitor": contact}
-    built = BuiltDiagram(
-        diagram=diagram,
-        systems=systems,
-        loggers=loggers,
-        cell=cell,
-        sample_offset=offset,
-        extras={
-            "kinematics": kinematics,
-            "q0": q0,
-            "X_WB": X_WB,
-            "controller": controller,
-            "visualization_lcm": getattr(cell, "visualization_lcm", None),
-            "wrist_trace_logger": wrist_trace,
-            "phase_trace_logger": phase_trace,
-            "contact_trace_logger": contact_trace,
+    return loggers, {"contact": contact, "wrist_trace_logger": wrist_trace, "contact_trace_logger": contact_trace}
+
+
+def add_controller_loggers(builder, scenario, control):
+    """The controller's loggers in ``builder`` (its commands and signals, sampled at the looks)
+    and the force rule's phase at every plant step (None without one): ({name: logger}, trace)."""
+    signals = {name: control.GetOutputPort(name) for name in SIGNAL_OUTPUTS if name not in ("renders", "arm_counters")}
+    optional = [name for name in ("estimate", "confident", "law", "compliance_phase") if control.HasOutputPort(name)]
+    loggers = add_loggers(
+        builder,
+        {
+            "theta": control.GetOutputPort("table.position"),
+            "image_error": signals["image_error"],
+            "valid": signals["valid"],
+            "stage": signals["stage"],
+            "move": signals["move"],
+            "camera_step": signals["camera_step"],
+            "desired_state": signals["arm_target"],
+            **{name: control.GetOutputPort(name) for name in optional},
         },
     )
-    built.done = CellStop(built, scenario)
-    built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
-    if meshcat is not None:
-        built.initialized = lambda context: add_meshcat_markers(meshcat, built, scenario)
-    return built
+    phase_trace = None
+    if control.HasOutputPort("compliance_phase"):
+        phase_trace = LogVectorOutput(control.GetOutputPort("compliance_phase"), builder, scenario.task.plant.time_step)
+        phase_trace.set_name("log_phase_trace")
+    return loggers, phase_trace
 
 
 def meshcat_view(params):

@@ -177,8 +177,8 @@ def cell_rows(built, scenario, logs, root_context):
         extra["confident"] = logs["confident"][:, 0] > 0.5
         extra["law"] = logs["law"][:, 0].astype(int)
     arm_motion, measurement = built.systems["arm_motion"], built.systems["measurement"]
-    counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(arm_motion.GetMyContextFromRoot(root_context)))
-    renders = measurement.GetOutputPort("renders").Eval(measurement.GetMyContextFromRoot(root_context))[0]
+    counters = ArmCounters(arm_motion.GetOutputPort("counters").Eval(context_of(arm_motion, root_context)))
+    renders = measurement.GetOutputPort("renders").Eval(context_of(measurement, root_context))[0]
     # The arm's settling to vision's commands: every row but those the force rule commanded.
     vision = phase == IDLE
     arm_settling = np.max(np.abs(q_arm - logs["desired_state"][:, :n]), axis=1)[vision]
@@ -257,10 +257,28 @@ def force_trace(built, root_context):
     """The wrist's reading at every plant step: {"t" (k,) [s], "moment" (k, 3) [N m] about the
     rod's end, "force" (k, 3) [N], in W, "contact" (k,) the simulation's contact force on the
     robot [N], "phase" (k,) the force rule's phase (0 without one)}."""
-    log = built.extras["wrist_trace_logger"].FindLog(root_context)
+    log = find_log(built.extras["wrist_trace_logger"], root_context)
     trace = {"t": log.sample_times().copy(), "moment": log.data()[:3].T.copy(), "force": log.data()[3:].T.copy()}
     # The simulation's contact force on the robot (a sum of magnitudes: ContactMonitor's latest).
-    trace["contact"] = built.extras["contact_trace_logger"].FindLog(root_context).data()[1].copy()
+    trace["contact"] = find_log(built.extras["contact_trace_logger"], root_context).data()[1].copy()
     phases = built.extras.get("phase_trace_logger")
-    trace["phase"] = phases.FindLog(root_context).data()[0].copy() if phases is not None else np.zeros(trace["t"].size)
+    trace["phase"] = find_log(phases, root_context).data()[0].copy() if phases is not None else np.zeros(trace["t"].size)
     return trace
+
+
+def context_of(system, root_context):
+    """``system``'s context in ``root_context``: a root Context, or a tuple of them (the two
+    Diagrams of the LCM seam, :mod:`partial_servo.cell.lockstep`), whichever holds it."""
+    if not isinstance(root_context, tuple):
+        return system.GetMyContextFromRoot(root_context)
+    for context in root_context:
+        try:
+            return system.GetMyContextFromRoot(context)
+        except RuntimeError:
+            continue
+    raise ValueError(f"{system.get_name()} is in none of the root contexts")
+
+
+def find_log(logger, root_context):
+    """A VectorLogSink's log in ``root_context`` (a root Context or a tuple: :func:`context_of`)."""
+    return logger.GetLog(context_of(logger, root_context))

@@ -45,7 +45,9 @@ REASONS = [
     "pipe's upper end out of view",
     "rod's end out of view",
     "image lost (camera.dropout_probability)",
+    "image stale or missing (its capture time is further than cell.max_image_age from the look)",
 ]
+LOST, STALE = REASONS[6], REASONS[7]
 
 MeasurementState = namedview(
     "MeasurementState",
@@ -77,6 +79,10 @@ class CrossingPointParameters:
             :mod:`partial_servo.cell.colour_image`).
         rod_colour, pipe_colour: the tool's and the part's diffuse colours (RGB in [0, 1]:
             ``task.station.tool.colour``, ``part.colour``), for ``colour``.
+        max_image_age: with a value [s] (``cell.max_image_age``, the LCM interface), the
+            measurement has a ``capture_time`` input, the image's capture time [s] (its
+            ``utime``); an image captured more than this before or after the look's time is
+            not measured (:data:`STALE`). None: the image is the renderer's, of this instant.
     """
 
     rod_label: int
@@ -93,6 +99,7 @@ class CrossingPointParameters:
     rod_colour: tuple = (0.85, 0.10, 0.10)
     pipe_colour: tuple = (0.15, 0.45, 0.85)
     aspect: float = 1.0
+    max_image_age: float = None
 
 
 class CrossingPointMeasurement(LeafSystem):
@@ -104,6 +111,7 @@ class CrossingPointMeasurement(LeafSystem):
         input_ports:
         - colour_image (or label_image)
         - theta
+        - capture_time (with params.max_image_age)
         output_ports:
         - image_error
         - valid
@@ -139,6 +147,9 @@ class CrossingPointMeasurement(LeafSystem):
         else:
             self._image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._theta = self.DeclareVectorInputPort("theta", 1)
+        self._capture = None
+        if params.max_image_age is not None:
+            self._capture = self.DeclareVectorInputPort("capture_time", 1)
         self.DeclareDiscreteState(len(MeasurementState._fields))
         for name, entries in (
             ("image_error", slice(0, 3)),
@@ -190,9 +201,32 @@ class CrossingPointMeasurement(LeafSystem):
             image, *objects, stage, p.center, p.focal, p.spacing, p.spacing // 2, p.goal_offset, aspect=p.aspect
         )
 
+    def stale(self, context):
+        """Whether the image at the input is not this look's: its capture time more than
+        ``params.max_image_age`` from the look's time (False without a capture time input).
+        Over LCM the station stamps the image of a look at t_k with t_k + h/2: the state its
+        plant's step at t_k reached, which the one Diagram's measurement at t_k reads."""
+        if self._capture is None:
+            return False
+        age = context.get_time() - self._capture.Eval(context)[0]
+        return not abs(age) <= self.params.max_image_age
+
     def _update(self, context, discrete_state):
         x = MeasurementState(context.get_discrete_state_vector().CopyToVector())
         image = int(x.renders)
+        if self.stale(context):  # an image lost on the way, or late: this look measures nothing
+            _logger.warning(
+                "t = %.2f s: the camera's image is stale or missing (captured at t = %.3f s, more than "
+                "cell.max_image_age = %g s from the look): no move",
+                context.get_time(),
+                self._capture.Eval(context)[0],
+                self.params.max_image_age,
+            )
+            x.ix, x.iy, x.i_alpha, x.valid = 0.0, 0.0, 0.0, 0.0
+            x.reason = REASONS.index(STALE)
+            x.renders += 1.0
+            discrete_state.get_mutable_vector().set_value(x[:])
+            return
         if self.params.cell_image == "colour":  # renders the one image measured
             labels, colour = None, self._image.Eval(context).data
         else:
@@ -224,7 +258,7 @@ def corrupted(result, camera, j):
     if camera is None or not result.valid:
         return result
     if imperfect_truth.image_dropped(camera.dropout_probability, camera.seed, j):
-        return CrossingMeasurement(np.zeros(3), False, REASONS[-1], result.rod, result.pipe)
+        return CrossingMeasurement(np.zeros(3), False, LOST, result.rod, result.pipe)
     probability = camera.outlier_probability if camera.outlier_px > 0.0 else 0.0
     outlier = imperfect_truth.image_outlier(probability, camera.outlier_px, camera.seed, j, 2, 2)
     if not outlier.any():

@@ -81,6 +81,8 @@ class TaskKind:
         sweep_rows: ``"module:function"`` of ``(records, row label, caption=None) -> Figure``, a sweep's
             rows of runs (fig5.png).
         meshcat: the diagram can draw in Meshcat (``--meshcat``, ``--record``).
+        lcm: a station and a controller that may talk over LCM (``cell.interface: lcm``,
+            :mod:`partial_servo.cell.lcm_interface`).
         sweep: ``sweep`` may run it (one diagram per value, seconds each).
         twin: the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) and the ``analyse`` study
             cover it (one turntable camera, a weak-perspective Jacobian of :mod:`partial_servo.maths.tasks`).
@@ -98,6 +100,7 @@ class TaskKind:
     sweep_rows: str = "partial_servo.report.plotting:plot_rows"
     figure_renders: int = 0
     meshcat: bool = False
+    lcm: bool = False
     sweep: bool = True
     twin: bool = False
 

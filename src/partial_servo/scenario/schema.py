@@ -24,7 +24,7 @@ from partial_servo.maths.camera_policies import PolicyParameters
 from partial_servo.maths.estimating import EstimatorModel, PoseErrorMeasurement
 from partial_servo.maths.jacobians import ControllerParameters
 from partial_servo.scenario import registry
-from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Robot, Stop
+from partial_servo.scenario.blocks import Calibration, Camera, Cell, Controller, Estimator, Policy, Robot, Stop
 from partial_servo.scenario.checks import require
 from partial_servo.scenario.drake_configs import validate_simulator_config
 
@@ -34,7 +34,8 @@ class Scenario:
     """One run: the task (a tagged variant) and the shared blocks.
 
     The YAML file reads ``task: !RodTask {...}``, then ``camera``, ``robot``, ``controller``,
-    ``calibration``, ``policy``, ``stop`` and ``simulator`` (Drake's SimulatorConfig).
+    ``calibration``, ``policy``, ``stop``, ``cell`` (the robot cell's interface) and ``simulator``
+    (Drake's SimulatorConfig).
     """
 
     task: object = field(default_factory=registry.default_task)
@@ -45,6 +46,7 @@ class Scenario:
     policy: Policy = field(default_factory=Policy)
     estimator: Estimator = field(default_factory=Estimator)
     stop: Stop = field(default_factory=Stop)
+    cell: Cell = field(default_factory=Cell)
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
 
     @property
@@ -154,6 +156,11 @@ class Scenario:
             if name not in skipped:
                 getattr(self, name).validate()
         self.stop.validate()
+        self.cell.validate()
+        require(
+            self.cell.interface == "simulated" or kind.lcm,
+            f"cell.interface: {self.cell.interface} needs the robot cell (an InsertionCell), not a {kind.name}",
+        )
         validate_simulator_config(self.simulator)
         if self.uses_estimator:
             able = [name for name, other in registry.task_kinds().items() if other.estimator]

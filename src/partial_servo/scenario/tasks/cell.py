@@ -482,6 +482,7 @@ register_task(
         figures="partial_servo.report.cell_figures:cell_figures",
         figure_renders=2,  # partial_servo.report.cell_figures.FIGURE_RENDERS
         meshcat=True,
+        lcm=True,
         sweep=False,
     )
 )

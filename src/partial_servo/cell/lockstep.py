@@ -1,0 +1,200 @@
+"""The station and the controller as two Diagrams that talk only over LCM
+(:mod:`partial_servo.cell.lcm_interface`), stepped in lock step by two Simulators
+(``cell.interface: lcm``), and the recording of what crossed the wire.
+
+In the one Diagram the plant's step is an unrestricted update, which Drake makes before the
+discrete updates due at the same instant: the controller's updates of t_k (the image's
+measurement, the force rule) read the state the plant reached in its step at t_k. One plant
+step k (t_k = k h) of the lock step keeps that order::
+
+    (the controller stands at t_k: its commands of t_k published, its updates of t_k due)
+    lcm.HandleSubscriptions          the commands reach the station's subscribers
+    station.AdvanceTo(t_k + 3h/4)    the plant steps at t_k on them; at t_k + h/2 the station
+                                     publishes the sensors of the state it reached (and the
+                                     camera's image when t_k is a look)
+    lcm.HandleSubscriptions          the sensors reach the controller's subscribers, which take
+                                     them in at once (:func:`take_in`)
+    controller.AdvanceTo(t_{k+1})    its updates of t_k, its look's at t_k + h/2, its commands of
+                                     t_{k+1} published (Drake's Simulator handles the publish
+                                     events at the time it stops at and leaves that time's
+                                     updates to the next call)
+
+The station never stops at an instant where it has an event; the controller stops at t_{k+1}
+(and at a look's t_j + h/2, to sample it) with the same floating-point expression as Drake's
+periodic event times (offset + n period). So each side reads at each instant what the one Diagram
+(:func:`partial_servo.cell.diagram.build_cell_diagram`) reads there: the same run, to round-off
+(``tests/test_lcm.py``). The looks are sampled, and the run stopped, as the pipeline's monitor
+does (:func:`partial_servo.pipeline.run`).
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from partial_servo.cell.arm_kinematics import ArmKinematics
+from partial_servo.cell.diagram import (
+    add_controller_loggers,
+    add_station_observers,
+    cell_built,
+    check_start_free,
+    start_joints,
+)
+from partial_servo.cell.lcm_interface import add_controller_side, add_station_side
+
+_logger = logging.getLogger(__name__)
+
+
+@dataclass
+class LcmCell:
+    """The two sides of a cell built for the LCM seam: each its Diagram and :class:`Side`, the
+    bus, and the outcome's :class:`partial_servo.diagrams.loop.BuiltDiagram` over both
+    (``built.diagram`` the station's; its loggers in either)."""
+
+    lcm: object
+    station: object
+    controller: object
+    built: object
+    station_loggers: dict = field(default_factory=dict)
+    controller_loggers: dict = field(default_factory=dict)
+
+
+def build_lcm_cell(scenario, lcm, meshcat=None, render_window=True):
+    """Build the station's and the controller's Diagrams on the bus ``lcm`` (a DrakeLcm), with
+    the cell diagram's loggers and outcome (:func:`partial_servo.cell.diagram.cell_built`)."""
+    q0, reference = start_joints(scenario)
+    station_builder, controller_builder = DiagramBuilder(), DiagramBuilder()
+    station = add_station_side(station_builder, scenario, q0, lcm, meshcat, render_window, reference)
+    cell = station.handles
+    kinematics = ArmKinematics(cell.plant, cell.models, cell.params.p_WT)
+    station_loggers, traces = add_station_observers(station_builder, scenario, station.inner, cell, kinematics, meshcat)
+    controller = add_controller_side(controller_builder, scenario, lcm, labels=(cell.rod_label(), cell.pipe_label()))
+    controller_loggers, phase_trace = add_controller_loggers(controller_builder, scenario, controller.inner)
+    station.diagram = station_builder.Build()
+    station.diagram.set_name("station_lcm")
+    controller.diagram = controller_builder.Build()
+    controller.diagram.set_name("controller_lcm")
+    check_start_free(scenario, cell, station.diagram)
+    systems = {
+        **controller.handles.systems,
+        "station": station.inner,
+        "controller": controller.inner,
+        "contact_monitor": traces.pop("contact"),
+    }
+    built = cell_built(
+        scenario,
+        station.diagram,
+        systems,
+        {**station_loggers, **controller_loggers},
+        cell,
+        kinematics,
+        q0,
+        controller.handles,
+        {**traces, "phase_trace_logger": phase_trace},
+        meshcat,
+    )
+    built.extras["controller_diagram"] = controller.diagram
+    return LcmCell(lcm, station, controller, built, station_loggers, controller_loggers)
+
+
+class Recorder:
+    """Every message on the bus, with the simulated time it was published at: [(utime [us],
+    channel, bytes)] (the LCM log's events; :mod:`partial_servo.cell.recording` writes them)."""
+
+    def __init__(self, lcm):
+        self.events, self.now = [], 0.0
+        lcm.SubscribeAllChannels(self._handle)
+
+    def _handle(self, channel, data):
+        self.events.append((int(round(self.now * 1e6)), channel, bytes(data)))
+
+
+def publish_now(side, context):
+    """Force each LCM publisher of ``side`` to publish now (the station's sensors of the start)."""
+    for publisher in side.publishers.values():
+        publisher.ForcedPublish(publisher.GetMyContextFromRoot(context))
+
+
+def take_in(side, context):
+    """Copy each LCM subscriber's latest received message of ``side`` into ``context`` now
+    (Drake's forced unrestricted update of an LcmSubscriberSystem), so that the events already
+    due at this instant read it (the controller's updates of t_k read the sensors of the
+    station's step at t_k)."""
+    for subscriber in side.subscribers.values():
+        subscriber.ExecuteForcedEvents(subscriber.GetMyMutableContextFromRoot(context))
+
+
+def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record_events=False):
+    """Simulate ``scenario``'s cell as two Diagrams over LCM in lock step (the module's
+    docstring) on ``scenario.cell.lcm_url``; return (LcmCell, logs {name: (rows, width)}, root
+    contexts (station's, controller's), timing dict, recorded events or None)."""
+    start = time.perf_counter()
+    lcm = DrakeLcm(scenario.cell.lcm_url)
+    recorder = Recorder(lcm) if record_events else None
+    cell = build_lcm_cell(scenario, lcm, meshcat)
+    built = cell.built
+    station_sim, controller_sim = Simulator(cell.station.diagram), Simulator(cell.controller.diagram)
+    for simulator in (station_sim, controller_sim):
+        ApplySimulatorConfig(scenario.simulator, simulator)
+    station_context, controller_context = station_sim.get_mutable_context(), controller_sim.get_mutable_context()
+    roots = (station_context, controller_context)
+    h, period = scenario.task.plant.time_step, scenario.camera.period
+    steps_per_look = int(round(period / h))
+    loggers = [(logger, logger.GetMyContextFromRoot(station_context)) for logger in cell.station_loggers.values()]
+    loggers += [(logger, logger.GetMyContextFromRoot(controller_context)) for logger in cell.controller_loggers.values()]
+    names = list(cell.station_loggers) + list(cell.controller_loggers)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=scenario.stop.max_steps, desc="look-and-move (lcm)", unit="look")
+
+    def pump(now):
+        if recorder is not None:
+            recorder.now = now
+        while lcm.HandleSubscriptions(0) > 0:
+            pass
+
+    built_at = time.perf_counter()
+    # The start: the station's sensors of the start state, then the controller's
+    # initialisation (it reads them) and its first command, then the station's initialisation.
+    publish_now(cell.station, station_context)
+    pump(0.0)
+    controller_sim.Initialize()
+    pump(0.0)
+    station_sim.Initialize()
+    if built.initialized is not None:
+        built.initialized(station_context)
+    last_k = scenario.stop.max_steps * steps_per_look
+    for k in range(last_k + 1):
+        t = k * h
+        station_sim.AdvanceTo(t + 0.75 * h)  # the plant's step at t_k; the sensors at t_k + h/2
+        pump(t + 0.5 * h)
+        take_in(cell.controller, controller_context)
+        if k % steps_per_look == 0:  # a look: sample it as the pipeline's monitor does
+            j = k // steps_per_look
+            controller_sim.AdvanceTo(0.5 * h + j * period)  # the look's updates are due then
+            for logger, context in loggers:
+                logger.ForcedPublish(context)
+            if bar is not None:
+                bar.update(j - bar.n)
+            sample = {name: logger.GetLog(context).data()[:, -1] for name, (logger, context) in zip(names, loggers)}
+            if (stop_at_convergence and built.done(sample)) or k == last_k:
+                break
+        controller_sim.AdvanceTo((k + 1) * h)  # the commands of t_{k+1}; its updates then are due
+        pump((k + 1) * h)
+    simulated_at = time.perf_counter()
+    if bar is not None:
+        bar.total = bar.n
+        bar.refresh()
+        bar.close()
+    logs = {name: logger.GetLog(context).data().T.copy() for name, (logger, context) in zip(names, loggers)}
+    timing = {
+        "build_s": built_at - start,
+        "simulation_s": simulated_at - built_at,
+        "simulated_time_s": t + 0.5 * h,  # the last look's sample, as the pipeline's
+    }
+    return cell, logs, roots, timing, (recorder.events if recorder is not None else None)
