@@ -45,6 +45,15 @@ EXAMPLES = {
     ],
     "analyse": ["partial-servo analyse diagrams/rod_3d.yaml --pose -0.04,0.03,0.05,-0.2,0.15 --theta 0.3 --out out/a1"],
     "draw": ["partial-servo draw diagrams/rod_3d.yaml --out diagrams/rod_3d.svg"],
+    "replay": [
+        "partial-servo simulate diagrams/rod_insertion.yaml --lcm-log out/run.lcmlog --ros2-bag out/run_bag",
+        "partial-servo replay diagrams/rod_insertion.yaml out/run.lcmlog --out out/replay",
+        "partial-servo replay diagrams/rod_insertion.yaml out/run_bag --out out/replay_bag",
+    ],
+    "station": ["partial-servo station diagrams/rod_insertion.yaml --lcm 'udpm://239.255.76.67:7667?ttl=0'"],
+    "controller": [
+        "partial-servo controller diagrams/rod_insertion.yaml --lcm 'udpm://239.255.76.67:7667?ttl=0' --out out/c"
+    ],
     "campaign": [
         "partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 50 --out out/quick",
         "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tcp://HOST:8786",
@@ -146,6 +155,14 @@ def _parser():
         sub.add_argument("--version", action="version", version=version, help="show the version and exit")
         return sub
 
+    def lcm_option(sub):
+        sub.add_argument(
+            "--lcm",
+            metavar="URL",
+            help="robot cell: the LCM bus (cell.lcm_url; memq:// in this process, udpm://239.255.76.67:7667?ttl=0 "
+            "on a lab network); sets cell.interface: lcm",
+        )
+
     def common(sub, out_help):
         sub.add_argument("scenario", help="scenario YAML file (diagrams/*.yaml)")
         overrides(sub)
@@ -189,6 +206,19 @@ def _parser():
     )
     simulate.add_argument(
         "--record", metavar="HTML", help="robot cell: write a self-contained Meshcat replay to this file"
+    )
+    lcm_option(simulate)
+    simulate.add_argument(
+        "--lcm-log",
+        metavar="FILE",
+        help="robot cell: run over the LCM seam (cell.interface: lcm) and record every channel as an LCM log "
+        "(lcm-logplayer, lcm-spy and partial-servo replay read it)",
+    )
+    simulate.add_argument(
+        "--ros2-bag",
+        metavar="DIR",
+        help="robot cell: run over the LCM seam and write its messages as a ROS 2 bag (sqlite3), on the topics "
+        "of cell.ros2_topics (partial-servo replay reads it)",
     )
     simulate.add_argument(
         "--no-figures",
@@ -259,6 +289,51 @@ def _parser():
         help="the local cluster's Dask dashboard on 127.0.0.1:8787 (default off; needs "
         "bokeh: pip install 'bokeh>=3.1')",
     )
+    replay = command("replay", "run the cell's controller on a recording's sensor messages, open loop")
+    replay.add_argument("scenario", help="the scenario the recording was made with (diagrams/*.yaml)")
+    replay.add_argument("recording", help="an LCM log (simulate --lcm-log) or a ROS 2 bag folder (--ros2-bag)")
+    overrides(replay)
+    replay.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output folder: replay.csv (replayed and recorded commands, image errors, estimate, covariance), "
+        "replay.png and replay.json",
+    )
+    replay.add_argument("--force", action="store_true", help="let --out replace a folder of another command")
+    replay.add_argument(
+        "--topic",
+        dest="topics",
+        action="append",
+        default=[],
+        metavar="NAME=TOPIC",
+        help="a ROS 2 bag's topic (cell.ros2_topics.NAME: image, arm_joints, table_joints, wrist, arm_command, "
+        "table_command); repeatable",
+    )
+    station = command("station", "the simulated station alone on LCM: a stand-in for a real cell")
+    station.add_argument("scenario", help="scenario YAML file (an InsertionCell)")
+    overrides(station)
+    lcm_option(station)
+    station.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="stop when no command came for this long (wall clock; default 10)",
+    )
+    controller = command("controller", "the cell's controller alone on LCM, against a station or a real cell")
+    controller.add_argument("scenario", help="scenario YAML file (an InsertionCell)")
+    overrides(controller)
+    lcm_option(controller)
+    controller.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="stop when no sensor message came for this long (wall clock; default 10)",
+    )
+    controller.add_argument("--out", metavar="DIR", help="output folder: what it commanded (replay.csv, replay.png)")
+    controller.add_argument("--force", action="store_true", help="let --out replace a folder of another command")
     drawing = command("draw", "draw the scenario's Drake diagram (Graphviz)")
     drawing.add_argument("scenario", help="scenario YAML file")
     overrides(drawing)
@@ -304,6 +379,9 @@ def _commands():
         "analyse": commands.analyse,
         "draw": commands.draw,
         "campaign": commands.campaign,
+        "replay": commands.replay,
+        "station": commands.station,
+        "controller": commands.controller,
     }
 
 
@@ -312,11 +390,15 @@ _BAD_INPUT_ERRORS = (
     ("partial_servo.scenario.checks", "ScenarioError"),
     ("partial_servo.analysis.linearization", "LinearizationError"),
     ("partial_servo.analysis.appendix_a", "AppendixAError"),
+    ("partial_servo.cell.lcm_interface", "InterfaceError"),
 )
 
 
 # The exceptions that are a run that could not finish (exit status 1): a stalled cluster.
-_FAILED_RUN_ERRORS = (("partial_servo.campaign.runner", "CampaignStalled"),)
+_FAILED_RUN_ERRORS = (
+    ("partial_servo.campaign.runner", "CampaignStalled"),
+    ("partial_servo.cell.lockstep", "Silence"),  # partial-servo station / controller: nobody talked
+)
 
 
 def _loaded_errors(names=_BAD_INPUT_ERRORS):

@@ -111,6 +111,17 @@ def channel_table(scenario):
     ]
 
 
+def make_lcm(url):
+    """Drake's LCM bus at ``url`` (``cell.lcm_url``); :class:`InterfaceError` (one line) where
+    LCM cannot open it."""
+    from pydrake.lcm import DrakeLcm
+
+    try:
+        return DrakeLcm(url)
+    except RuntimeError as error:
+        raise InterfaceError(f"cell.lcm_url {url!r}: LCM cannot open it ({' '.join(str(error).split())})") from None
+
+
 def utime(t):
     """Microseconds of the time t [s], rounded (the messages' ``utime``)."""
     return int(round(t * 1e6))

@@ -31,7 +31,6 @@ import logging
 import time
 from dataclasses import dataclass, field
 
-from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -43,7 +42,7 @@ from partial_servo.cell.diagram import (
     check_start_free,
     start_joints,
 )
-from partial_servo.cell.lcm_interface import add_controller_side, add_station_side
+from partial_servo.cell.lcm_interface import add_controller_side, add_station_side, make_lcm
 
 _logger = logging.getLogger(__name__)
 
@@ -132,7 +131,7 @@ def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record
     docstring) on ``scenario.cell.lcm_url``; return (LcmCell, logs {name: (rows, width)}, root
     contexts (station's, controller's), timing dict, recorded events or None)."""
     start = time.perf_counter()
-    lcm = DrakeLcm(scenario.cell.lcm_url)
+    lcm = make_lcm(scenario.cell.lcm_url)
     recorder = Recorder(lcm) if record_events else None
     cell = build_lcm_cell(scenario, lcm, meshcat)
     built = cell.built
@@ -198,3 +197,150 @@ def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record
         "simulated_time_s": t + 0.5 * h,  # the last look's sample, as the pipeline's
     }
     return cell, logs, roots, timing, (recorder.events if recorder is not None else None)
+
+
+class Silence(RuntimeError):
+    """The other side stopped talking (``partial-servo station`` / ``controller``)."""
+
+
+class ChannelWatch:
+    """The latest ``utime`` heard on each of ``channels`` of ``lcm`` (a raw subscription beside
+    the Diagram's subscribers), and waiting for them with a wall-clock timeout."""
+
+    def __init__(self, lcm, channels):
+        from partial_servo.cell.recording import decode
+
+        self.lcm, self.latest = lcm, {channel: None for channel in channels}
+        self.heard = 0
+
+        def handler(data, channel):
+            message = decode(channel, data)
+            stamp = getattr(message, "utime", None)
+            if stamp is None:
+                stamp = message.header.utime if hasattr(message, "header") else message.timestamp
+            self.latest[channel] = int(stamp)
+            self.heard += 1
+
+        for channel in channels:
+            lcm.Subscribe(channel, lambda data, channel=channel: handler(data, channel))
+
+    def wait(self, until, timeout, channels=None, what="a message", on_wait=None):
+        """Handle the bus until every one of ``channels`` (default all) was heard at a time >=
+        ``until`` [us]; :class:`Silence` after ``timeout`` [s] of wall clock without it.
+        ``on_wait``: called about every half second while waiting (e.g. to publish again)."""
+        channels = list(self.latest) if channels is None else channels
+        start = last = time.monotonic()
+        while not all(self.latest[c] is not None and self.latest[c] >= until for c in channels):
+            if time.monotonic() - start > timeout:
+                silent = [c for c in channels if self.latest[c] is None or self.latest[c] < until]
+                raise Silence(f"no {what} on {', '.join(silent)} for {timeout:g} s")
+            self.lcm.HandleSubscriptions(50)
+            if on_wait is not None and time.monotonic() - last > 0.5:
+                on_wait()
+                last = time.monotonic()
+
+
+def _inserted(scenario, cell, kinematics, context):
+    """Whether the rod's end is ``task.insertion_depth`` down the pipe (the station's truth)."""
+    from partial_servo.cell.outcome import insertion_geometry
+
+    q = cell.plant.GetPositions(cell.plant.GetMyContextFromRoot(context))[cell.arm_position_indices()]
+    tip_W, axis_W = kinematics.tip_and_axis_W(q)
+    return insertion_geometry(scenario.task, tip_W, axis_W)[0] >= scenario.task.insertion_depth
+
+
+def run_station(scenario, timeout=10.0, meshcat=None):
+    """``partial-servo station``: the simulated station alone on ``cell.lcm_url``, in step with
+    the commands it receives: it publishes its sensors (the start's again every half second
+    until the controller's first command), then at each plant step waits for the controller's
+    command of that step. It ends after ``stop.max_steps`` looks, once the rod's end is
+    ``task.insertion_depth`` deep, or when no command came for ``timeout`` [s] (:class:`Silence`
+    if none ever came). Returns (steps run, the reason it ended)."""
+    from partial_servo.cell.lcm_interface import ARM_COMMAND, TABLE_COMMAND, add_station_side, utime
+
+    lcm = make_lcm(scenario.cell.lcm_url)
+    q0, reference = start_joints(scenario)
+    builder = DiagramBuilder()
+    side = add_station_side(builder, scenario, q0, lcm, meshcat, True, reference)
+    side.diagram = builder.Build()
+    cell = side.handles
+    check_start_free(scenario, cell, side.diagram)
+    kinematics = ArmKinematics(cell.plant, cell.models, cell.params.p_WT)
+    watch = ChannelWatch(lcm, (ARM_COMMAND, TABLE_COMMAND))
+    simulator = Simulator(side.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    h, period = scenario.task.plant.time_step, scenario.camera.period
+    steps_per_look = int(round(period / h))
+    publish_now(side, context)
+    _logger.info("the station publishes on %s; waiting for the controller's first command", scenario.cell.lcm_url)
+    watch.wait(0, timeout, what="command", on_wait=lambda: publish_now(side, context))
+    simulator.Initialize()
+    last_k = scenario.stop.max_steps * steps_per_look
+    for k in range(last_k + 1):
+        simulator.AdvanceTo(k * h + 0.75 * h)
+        if k % steps_per_look == 0 and _inserted(scenario, cell, kinematics, context):
+            return k, f"the rod's end is {1000 * scenario.task.insertion_depth:g} mm deep"
+        if k == last_k:
+            break
+        try:
+            watch.wait(utime((k + 1) * h), timeout, what=f"command of t = {(k + 1) * h:.2f} s")
+        except Silence as silence:
+            return k, f"the controller stopped talking ({silence})"
+    return last_k, f"stop.max_steps = {scenario.stop.max_steps} looks"
+
+
+def run_controller(scenario, timeout=10.0):
+    """``partial-servo controller``: the controller's side alone on ``cell.lcm_url``, in step
+    with the sensor messages it receives (the station's or a real cell's driver in lock step):
+    it waits for the start's sensors, then at each plant step for the sensors of that step (and
+    the image at a look). It ends after ``stop.max_steps`` looks or, raising :class:`Silence`,
+    when no sensor message came for ``timeout`` [s]; what it commanded is in the returned
+    :class:`partial_servo.cell.replay.ReplayResult` (no recorded commands)."""
+    from partial_servo.cell.lcm_interface import (
+        ARM_COMMAND,
+        ARM_STATUS,
+        CAMERA,
+        SENSOR_CHANNELS,
+        TABLE_COMMAND,
+        TABLE_STATUS,
+        WRIST,
+        add_controller_side,
+        utime,
+    )
+    from partial_servo.cell.replay import collect, render_labels
+
+    lcm = make_lcm(scenario.cell.lcm_url)
+    builder = DiagramBuilder()
+    side = add_controller_side(builder, scenario, lcm, labels=render_labels(scenario))
+    side.diagram = builder.Build()
+    watch = ChannelWatch(lcm, SENSOR_CHANNELS)
+    simulator = Simulator(side.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    h, period = scenario.task.plant.time_step, scenario.camera.period
+    steps_per_look = int(round(period / h))
+    published, now = [], [0.0]
+    for channel in (ARM_COMMAND, TABLE_COMMAND):
+        lcm.Subscribe(channel, lambda data, channel=channel: published.append((now[0], channel, data)))
+    signals = collect(side)
+    _logger.info("the controller listens on %s; waiting for the station's sensors", scenario.cell.lcm_url)
+    ended = f"stop.max_steps = {scenario.stop.max_steps} looks"
+    try:
+        watch.wait(0, timeout, what="sensor message")
+        simulator.Initialize()
+        lcm.HandleSubscriptions(0)
+        signals.sample(context)
+        for k in range(scenario.stop.max_steps * steps_per_look):
+            channels = [ARM_STATUS, TABLE_STATUS, WRIST] + ([CAMERA] if k % steps_per_look == 0 else [])
+            watch.wait(utime(k * h + 0.5 * h), timeout, channels, what=f"sensor message of t = {k * h:.2f} s")
+            take_in(side, context)
+            now[0] = (k + 1) * h
+            simulator.AdvanceTo((k + 1) * h)
+            lcm.HandleSubscriptions(0)
+            signals.sample(context)
+    except Silence as silence:
+        ended = f"the station stopped talking: {silence}"
+        if not published:
+            raise
+    return signals.result(published, {}, side.handles, h), ended

@@ -5,6 +5,7 @@ needs it (a kinematic ``simulate`` loads neither the analysis, nor the robot cel
 Dask, nor matplotlib before it draws)."""
 
 import functools
+import json
 import logging
 import math
 import os
@@ -135,7 +136,11 @@ def simulate(args):
         check_output_folder(args.out, "simulate", force=args.force)
     if args.record:
         check_output_file(args.record, "--record")
-    scenario = load_scenario(args.scenario, args.overrides)
+    if args.lcm_log:
+        check_output_file(args.lcm_log, "--lcm-log")
+    if args.ros2_bag:
+        _check_bag_folder(args.ros2_bag)
+    scenario = load_scenario(args.scenario, args.overrides + _lcm_overrides(args))
     kind = kind_of(scenario.task)
     if (args.meshcat or args.record) and not kind.meshcat:
         able = ", ".join(other.tag for other in task_kinds().values() if other.meshcat)
@@ -149,14 +154,30 @@ def simulate(args):
             _live.info("Meshcat: %s", meshcat.web_url())
         if args.meshcat and args.meshcat_wait != "none":
             before_run = functools.partial(viewer.wait_for_browser, meshcat, _live.info)
-    record = pipeline.run(
-        scenario,
-        meshcat=meshcat,
-        record=meshcat is not None,
-        progress=sys.stderr.isatty() and not args.quiet,
-        realtime=bool(args.meshcat),
-        before_run=before_run,
-    )
+    progress = sys.stderr.isatty() and not args.quiet
+    events = [] if (args.lcm_log or args.ros2_bag) else None
+    if scenario.cell.interface == "lcm":
+        if args.meshcat:
+            raise ScenarioError("--meshcat runs the one Diagram at real time; with cell.interface: lcm use --record")
+        record = pipeline.run_over_lcm(scenario, meshcat=meshcat, record=meshcat is not None, progress=progress, lcm_events=events)
+    else:
+        record = pipeline.run(
+            scenario,
+            meshcat=meshcat,
+            record=meshcat is not None,
+            progress=progress,
+            realtime=bool(args.meshcat),
+            before_run=before_run,
+        )
+    if args.lcm_log:
+        from partial_servo.cell.recording import write_lcm_log
+
+        with staged_file(args.lcm_log) as temp:
+            write_lcm_log(temp, events)
+        _logger.info("wrote the LCM log %s (%d messages)", args.lcm_log, len(events))
+    if args.ros2_bag:
+        _write_bag(args.ros2_bag, events, record)
+        _logger.info("wrote the ROS 2 bag %s", args.ros2_bag)
     replay = meshcat.StaticHtml() if args.record else None
     replay_in_out = _inside(args.record, args.out) if args.record and args.out else None
     if args.record and replay_in_out is None:
@@ -208,6 +229,134 @@ def simulate(args):
         _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
     if args.meshcat:
         viewer.serve(meshcat, _live.info, seconds=args.meshcat_serve)
+
+
+def _lcm_overrides(args):
+    """The scenario keys ``--lcm URL``, ``--lcm-log`` and ``--ros2-bag`` set: the LCM seam
+    (``cell.interface: lcm``) and its bus."""
+    keys = []
+    if getattr(args, "lcm", None) or getattr(args, "lcm_log", None) or getattr(args, "ros2_bag", None):
+        keys.append("cell.interface=lcm")
+    if getattr(args, "lcm", None):
+        keys.append(f"cell.lcm_url={json.dumps(args.lcm)}")
+    return keys
+
+
+def _check_bag_folder(path):
+    """A ROS 2 bag's folder may be written: absent, or an earlier bag (metadata.yaml and .db3/.mcap files)."""
+    from partial_servo.scenario import ScenarioError
+
+    if os.path.isdir(path):
+        names = os.listdir(path)
+        if "metadata.yaml" not in names or any(not n.endswith((".db3", ".mcap", ".yaml")) for n in names):
+            raise ScenarioError(f"--ros2-bag {path}: a folder that is not a ROS 2 bag; it is not replaced")
+    elif os.path.exists(path):
+        raise ScenarioError(f"--ros2-bag {path}: a file, not a folder")
+
+
+def _write_bag(path, events, record):
+    """Write ``events`` as a ROS 2 bag at ``path``, whole: into a temporary sibling, then renamed."""
+    import shutil
+    import tempfile
+
+    from partial_servo.cell.recording import write_ros2_bag
+
+    cell = record.built.cell
+    names = {"arm": [joint.name() for joint in cell.models.joints], "table": [cell.models.table_joint.name()]}
+    target = os.path.realpath(path)
+    parent = os.path.dirname(target)
+    os.makedirs(parent, exist_ok=True)
+    temp = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.tmp-", dir=parent)
+    try:
+        write_ros2_bag(os.path.join(temp, "bag"), events, record.scenario, names)
+        if os.path.isdir(target):
+            shutil.rmtree(target)
+        os.replace(os.path.join(temp, "bag"), target)
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def replay(args):
+    """``partial-servo replay SCENARIO RECORDING --out DIR``: the controller on a recording."""
+    from partial_servo.cell.recording import read_lcm_log, read_ros2_bag
+    from partial_servo.cell.replay import replay as run_replay
+    from partial_servo.cell.replay import write_replay
+    from partial_servo.files.output_folders import check_output_folder, staged_folder
+    from partial_servo.scenario import ScenarioError, load_scenario
+
+    check_output_folder(args.out, "replay", force=args.force)
+    topics = []
+    for item in args.topics:
+        name, _, topic = item.partition("=")
+        if not topic:
+            raise ScenarioError(f"--topic {item!r}: give NAME=TOPIC (e.g. image=/camera/image_raw)")
+        topics.append(f"cell.ros2_topics.{name}={json.dumps(topic)}")
+    scenario = load_scenario(args.scenario, args.overrides + topics + ["cell.interface=lcm"])
+    if not scenario.kind.lcm:
+        raise ScenarioError(f"replay needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
+    if os.path.isdir(args.recording):
+        from partial_servo.cell.cell_models import control_plant
+
+        n = len(control_plant(scenario)[1].joints)
+        events = read_ros2_bag(args.recording, scenario, n)
+        source = f"the ROS 2 bag {args.recording}"
+    else:
+        events = read_lcm_log(args.recording)
+        source = f"the LCM log {args.recording}"
+    result = run_replay(scenario, events, source, progress=sys.stderr.isatty() and not args.quiet)
+    with staged_folder(args.out, "replay", force=args.force) as folder:
+        summary = write_replay(result, folder, scenario)
+    difference = summary["max_abs_difference"]
+    _logger.info(
+        "replayed %d images, %d commands (%d compared with the recording's: largest difference %s) in %.2f s; wrote %s",
+        summary["images"],
+        summary["commands"],
+        summary["commands_compared"],
+        "n/a" if difference is None else f"{difference:.3g}",
+        summary["replay_s"],
+        args.out,
+    )
+
+
+def station(args):
+    """``partial-servo station SCENARIO [--lcm URL]``: the simulated station alone on LCM."""
+    from partial_servo.cell.lockstep import run_station
+    from partial_servo.scenario import ScenarioError, load_scenario
+
+    _check_timeout(args.timeout)
+    scenario = load_scenario(args.scenario, args.overrides + ["cell.interface=lcm"] + _lcm_overrides(args)[1:])
+    if not scenario.kind.lcm:
+        raise ScenarioError(f"station needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
+    steps, why = run_station(scenario, args.timeout)
+    _logger.info("the station stops after %d plant steps: %s", steps, why)
+
+
+def controller(args):
+    """``partial-servo controller SCENARIO [--lcm URL] [--out DIR]``: the controller alone on LCM."""
+    from partial_servo.cell.lockstep import run_controller
+    from partial_servo.cell.replay import write_replay
+    from partial_servo.files.output_folders import check_output_folder, staged_folder
+    from partial_servo.scenario import ScenarioError, load_scenario
+
+    _check_timeout(args.timeout)
+    if args.out:
+        check_output_folder(args.out, "controller", force=args.force)
+    scenario = load_scenario(args.scenario, args.overrides + ["cell.interface=lcm"] + _lcm_overrides(args)[1:])
+    if not scenario.kind.lcm:
+        raise ScenarioError(f"controller needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
+    result, why = run_controller(scenario, args.timeout)
+    _logger.info("the controller stops after %d commands: %s", len(result.t), why)
+    if args.out:
+        with staged_folder(args.out, "controller", force=args.force) as folder:
+            write_replay(result, folder, scenario)
+        _logger.info("wrote %s", args.out)
+
+
+def _check_timeout(value):
+    from partial_servo.scenario import ScenarioError
+
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"--timeout must be a positive number of seconds; got {value}")
 
 
 def _check_live_options(args):

@@ -1,0 +1,331 @@
+"""The controller's side alone on recorded sensor messages (``partial-servo replay``): open loop,
+what it would have commanded, beside what was recorded.
+
+The sensor messages of a recording (an LCM log or a ROS 2 bag, :mod:`partial_servo.cell.recording`)
+are published, in their time order, on a private in-process bus (``memq://``) to the controller's
+side (:func:`partial_servo.cell.lcm_interface.add_controller_side`), stepped as in the lock step
+(:mod:`partial_servo.cell.lockstep`): before its updates of t_k it takes in every sensor message
+recorded up to t_k + h/2. What it publishes on the command channels is kept, and set beside the
+recorded commands of the same ``utime``. A recording of a lock-stepped run is replayed exactly
+(``tests/test_lcm.py``): the controller is a deterministic function of its sensor messages.
+
+Outputs of :func:`write_replay`: ``replay.csv`` (one row per command: its time, the replayed and
+the recorded arm and table commands, their largest difference, and the controller's image error,
+valid flag, stage, estimate and covariance then) and ``replay.png`` (the two side by side).
+"""
+
+import csv
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from partial_servo.cell.lcm_interface import (
+    ARM_COMMAND,
+    ARM_STATUS,
+    CAMERA,
+    SENSOR_CHANNELS,
+    TABLE_COMMAND,
+    TABLE_STATUS,
+    InterfaceError,
+    add_controller_side,
+    check_image_array,
+    image_pixel_format,
+)
+from partial_servo.cell.lockstep import take_in
+from partial_servo.cell.recording import command_events, decode, sensor_events
+
+_logger = logging.getLogger(__name__)
+
+
+@dataclass
+class ReplayResult:
+    """A replay: per command step i (its time ``t[i]`` [s]), the replayed and the recorded
+    commands {"arm_position", "arm_velocity", "arm_torque": (m, n), "table_position": (m, 1)}
+    (NaN where the recording has none), the controller's ``signals`` then {name: (m, width)},
+    and the timing."""
+
+    t: np.ndarray
+    replayed: dict
+    recorded: dict
+    signals: dict
+    joint_names: list
+    timing: dict = field(default_factory=dict)
+    images: int = 0
+
+    def max_difference(self):
+        """The largest |replayed - recorded| over every command the recording holds."""
+        values = [np.nanmax(np.abs(self.replayed[k] - self.recorded[k]), initial=0.0) for k in self.replayed]
+        return float(max(values))
+
+    def compared(self):
+        """How many command steps have a recorded command to compare with."""
+        return int(np.sum(~np.isnan(self.recorded["arm_position"][:, 0])))
+
+
+def command_values(channel, message):
+    """{name: values} of a command message (the arm's lcmt_panda_command, the table's lcmt_iiwa_command)."""
+    if channel == ARM_COMMAND:
+        return {
+            "arm_position": np.array(message.joint_position),
+            "arm_velocity": np.array(message.joint_velocity),
+            "arm_torque": np.array(message.joint_torque),
+        }
+    return {"table_position": np.array(message.joint_position)}
+
+
+def check_recording(scenario, events, n, source):
+    """Refuse (:class:`InterfaceError`, one line) a recording that is not of ``scenario``'s cell:
+    a sensor channel missing, a joint count or an image that is not the scenario's."""
+    channels = {channel for _, channel, _ in events}
+    missing = [channel for channel in SENSOR_CHANNELS if channel not in channels]
+    if missing:
+        raise InterfaceError(
+            f"{source}: not a recording of this cell: no {', '.join(missing)} "
+            f"(it has {', '.join(sorted(channels)) or 'no channel'})"
+        )
+    seen = set()
+    for _, channel, data in events:
+        if channel in seen or channel not in (ARM_STATUS, TABLE_STATUS, CAMERA, ARM_COMMAND, TABLE_COMMAND):
+            continue
+        seen.add(channel)
+        message = decode(channel, data)
+        if channel == CAMERA:
+            check_image_array(message, (scenario.task.width, scenario.task.height), image_pixel_format(scenario))
+            continue
+        count = message.num_joint_position if channel == ARM_COMMAND else message.num_joints
+        expected = n if channel in (ARM_STATUS, ARM_COMMAND) else 1
+        if count != expected:
+            what = "arm" if expected == n else "turntable"
+            raise InterfaceError(
+                f"{source}: {channel} carries {count} joints, but the scenario's {what} has {expected} "
+                "(a recording of another cell?)"
+            )
+
+
+def replay(scenario, events, source="the recording", progress=False):
+    """Run the controller's side of ``scenario`` on the sensor messages of ``events`` [(time
+    [us], channel, bytes)], open loop; return a :class:`ReplayResult`."""
+    start = time.perf_counter()
+    lcm = DrakeLcm("memq://")  # a private bus: nothing leaves the process
+    builder = DiagramBuilder()
+    side = add_controller_side(builder, scenario, lcm, labels=render_labels(scenario))
+    controller = side.handles
+    side.diagram = builder.Build()
+    n = controller.kinematics.size
+    check_recording(scenario, events, n, source)
+    simulator = Simulator(side.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    h = scenario.task.plant.time_step
+    sensors = sensor_events(events)
+    recorded = {}
+    for stamp, channel, data in command_events(events):
+        recorded.setdefault(stamp, {}).update(command_values(channel, decode(channel, data)))
+    published = []
+    now = [0.0]
+    for channel in (ARM_COMMAND, TABLE_COMMAND):
+        lcm.Subscribe(channel, lambda data, channel=channel: published.append((now[0], channel, data)))
+    fed = [0]
+
+    def feed(until):
+        """Publish the sensor messages recorded up to ``until`` [us] and take them in."""
+        while fed[0] < len(sensors) and sensors[fed[0]][0] <= until:
+            _, channel, data = sensors[fed[0]]
+            lcm.Publish(channel, data)
+            fed[0] += 1
+        while lcm.HandleSubscriptions(0) > 0:
+            pass
+
+    def pump(t):
+        now[0] = t
+        while lcm.HandleSubscriptions(0) > 0:
+            pass
+
+    built_at = time.perf_counter()
+    feed(0)
+    simulator.Initialize()
+    pump(0.0)
+    last = sensors[-1][0] if sensors else 0
+    steps = int(math.floor((last * 1e-6) / h + 0.5)) + 1
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc="replay", unit="step")
+    signals = collect(side)
+    signals.sample(context)
+    for k in range(steps):
+        feed(int(round((k + 0.5) * h * 1e6)))
+        take_in(side, context)
+        simulator.AdvanceTo((k + 1) * h)
+        pump((k + 1) * h)
+        signals.sample(context)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    replayed_at = time.perf_counter()
+    result = signals.result(published, recorded, controller, h)
+    result.images = sum(1 for _, channel, _ in sensors if channel == CAMERA)
+    result.timing = {"build_s": built_at - start, "replay_s": replayed_at - built_at}
+    return result
+
+
+def render_labels(scenario):
+    """The label measurement's (tool, part) render labels: their bodies' indices, the same in a
+    plant of the cell's models alone as in the station's (``tests/test_lcm.py``)."""
+    from partial_servo.cell.cell_models import control_plant
+
+    _, models = control_plant(scenario)
+    return int(models.tool_body.index()), int(models.part_body.index())
+
+
+class SignalLog:
+    """The controller's signals at each command step (image error, valid, stage, and the
+    estimator's estimate, covariance and confident flag where it runs), for ``replay.csv``."""
+
+    NAMES = ("image_error", "valid", "stage", "estimate", "covariance", "confident")
+
+    def __init__(self, side):
+        self.side = side
+        self.ports = {name: side.inner.GetOutputPort(name) for name in self.NAMES if side.inner.HasOutputPort(name)}
+        self.rows = {name: [] for name in self.ports}
+
+    def sample(self, root_context):
+        context = self.side.inner.GetMyContextFromRoot(root_context)
+        for name, port in self.ports.items():
+            self.rows[name].append(np.array(port.Eval(context)))
+
+    def result(self, published, recorded, controller, h):
+        """The :class:`ReplayResult` of the commands ``published`` [(t [s], channel, bytes)]
+        beside ``recorded`` {utime: {name: values}}."""
+        del h
+        by_time = {}
+        for t, channel, data in published:
+            by_time.setdefault(int(round(t * 1e6)), {}).update(command_values(channel, decode(channel, data)))
+        stamps = sorted(by_time)
+        n = controller.kinematics.size
+        widths = {"arm_position": n, "arm_velocity": n, "arm_torque": n, "table_position": 1}
+        replayed = {name: np.full((len(stamps), width), np.nan) for name, width in widths.items()}
+        recorded_rows = {name: np.full((len(stamps), width), np.nan) for name, width in widths.items()}
+        for i, stamp in enumerate(stamps):
+            for name, values in by_time[stamp].items():
+                replayed[name][i] = values
+            for name, values in recorded.get(stamp, {}).items():
+                if len(values) == widths[name]:
+                    recorded_rows[name][i] = values
+        rows = {name: np.array(values[: len(stamps)]) for name, values in self.rows.items()}
+        names = [joint.name() for joint in controller.models.joints]
+        return ReplayResult(np.array(stamps) * 1e-6, replayed, recorded_rows, rows, names)
+
+
+def collect(side):
+    """A :class:`SignalLog` of ``side``'s controller."""
+    return SignalLog(side)
+
+
+def write_replay(result, folder, scenario):
+    """Write ``replay.csv`` and ``replay.png`` of ``result`` into ``folder``; returns the summary
+    dict (also ``replay.json``)."""
+    import json
+
+    n = len(result.joint_names)
+    header = ["t"]
+    for side in ("replayed", "recorded"):
+        for name in ("arm_position", "arm_velocity", "arm_torque"):
+            header += [f"{side}_{name}_{j}" for j in result.joint_names]
+        header.append(f"{side}_table_position")
+    header.append("max_abs_difference")
+    signal_columns = []
+    for name, values in result.signals.items():
+        width = values.shape[1] if values.ndim > 1 else 1
+        signal_columns += [(name, i) for i in range(width)]
+    header += [f"{name}_{i}" if _width(result.signals[name]) > 1 else name for name, i in signal_columns]
+    with open(os.path.join(folder, "replay.csv"), "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        for i, t in enumerate(result.t):
+            row = [repr(float(t))]
+            for rows in (result.replayed, result.recorded):
+                for name in ("arm_position", "arm_velocity", "arm_torque", "table_position"):
+                    row += [repr(float(v)) for v in rows[name][i]]
+            difference = max(
+                float(np.nanmax(np.abs(result.replayed[k][i] - result.recorded[k][i]), initial=np.nan))
+                if not np.all(np.isnan(result.recorded[k][i]))
+                else np.nan
+                for k in result.replayed
+            )
+            row.append(repr(difference))
+            for name, j in signal_columns:
+                values = np.atleast_2d(result.signals[name].reshape(len(result.signals[name]), -1))
+                row.append(repr(float(values[i, j])) if i < len(values) else "")
+            writer.writerow(row)
+    summary = {
+        "commands": int(len(result.t)),
+        "commands_compared": result.compared(),
+        "images": result.images,
+        "max_abs_difference": result.max_difference() if result.compared() else None,
+        "joints": n,
+        "replay_s": result.timing.get("replay_s"),
+        "build_s": result.timing.get("build_s"),
+    }
+    with open(os.path.join(folder, "replay.json"), "w") as handle:
+        json.dump(summary, handle, indent=2)
+    figure = plot_replay(result, scenario)
+    figure.savefig(os.path.join(folder, "replay.png"), dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)
+    return summary
+
+
+def _width(values):
+    return values.shape[1] if values.ndim > 1 else 1
+
+
+def plot_replay(result, scenario):
+    """The replayed commands beside the recorded: the arm's joints and the table's angle over
+    time (replayed solid, recorded dashed), and their difference (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    t = result.t
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j, name in enumerate(result.joint_names):
+        colour = colours[j % len(colours)]
+        axes[0].plot(t, result.replayed["arm_position"][:, j], color=colour, lw=1.4, label=f"{name}")
+        axes[0].plot(t, result.recorded["arm_position"][:, j], color=colour, lw=2.5, ls="--", alpha=0.45)
+    axes[0].set_ylabel("arm command [rad]")
+    axes[0].legend(ncol=min(7, len(result.joint_names)), fontsize=7, loc="upper right")
+    axes[0].set_title("replayed (solid) and recorded (dashed) commands")
+    axes[1].plot(t, result.replayed["table_position"][:, 0], color="k", lw=1.4, label="replayed")
+    axes[1].plot(t, result.recorded["table_position"][:, 0], color="tab:orange", lw=2.5, ls="--", alpha=0.6, label="recorded")
+    axes[1].set_ylabel("table command [rad]")
+    axes[1].legend(fontsize=8)
+    difference = np.full(t.size, np.nan)
+    for i in range(t.size):
+        values = [np.abs(result.replayed[k][i] - result.recorded[k][i]) for k in result.replayed]
+        values = np.concatenate(values)
+        if not np.all(np.isnan(values)):
+            difference[i] = np.nanmax(values)
+    floor = 1e-17
+    axes[2].semilogy(t, np.maximum(difference, floor), color="tab:red", lw=1.2)
+    axes[2].set_ylim(floor / 10, max(1.0, np.nanmax(difference, initial=0.0) * 10))
+    axes[2].axhline(1e-9, color="0.5", ls=":", lw=1)
+    axes[2].text(t[0] if t.size else 0.0, 2e-9, "1e-9", color="0.4", fontsize=8)
+    axes[2].set_ylabel("|replayed - recorded|")
+    axes[2].set_xlabel("t [s]")
+    if np.all(np.nan_to_num(difference, nan=0.0) == 0.0):
+        axes[2].text(0.5, 0.3, "identical (plotted at 1e-17)", transform=axes[2].transAxes, ha="center", color="0.3")
+    del scenario
+    return figure
