@@ -4,7 +4,8 @@
 # a fresh venv, then every subcommand run from another working folder, so the models come from
 # the installed package data and nothing from the checkout is importable:
 #   --version; simulate on every diagrams/*.yaml (3 steps); sweep; analyse --quick and --basin;
-#   campaign --trials 2 on diagrams/campaigns/rod_3d_policies.yaml; draw to a .dot.
+#   campaign --trials 2 on diagrams/campaigns/rod_3d_policies.yaml; draw to a .dot; simulate
+#   --lcm-log and --ros2-bag, replay of both, station and controller alone (memq://).
 # PYTHON names the interpreter (default python3). Exits non-zero at the first failure.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -48,5 +49,18 @@ run campaign "$diagrams/campaigns/rod_3d_policies.yaml" --trials 2 --workers 2 -
 need out/campaign/results.csv out/campaign/report.json
 run draw "$diagrams/rod_3d.yaml" --out out/rod_3d.dot
 need out/rod_3d.dot
+# The LCM seam: a recorded run over memq:// and its replay; the station and the controller alone
+# stop (exit 1, one line) when nobody talks on this process's memq:// bus.
+run simulate "$diagrams/rod_insertion.yaml" --set stop.max_steps=3 --lcm-log out/run.lcmlog --ros2-bag out/run_bag
+need out/run.lcmlog out/run_bag/metadata.yaml
+run replay "$diagrams/rod_insertion.yaml" out/run.lcmlog --out out/replay
+need out/replay/replay.csv out/replay/replay.png out/replay/replay.json
+run replay "$diagrams/rod_insertion.yaml" out/run_bag --out out/replay_bag
+need out/replay_bag/replay.csv
+for side in station controller; do
+  if "$ps" --quiet "$side" "$diagrams/rod_insertion.yaml" --timeout 0.2 2>/dev/null; then
+    echo "check-install: $side alone did not stop with exit 1"; exit 1
+  fi
+done
 echo "check-install: the installed wheel ran every subcommand from $tmp/work ($("$tmp/venv/bin/python" -c \
   'import sys, importlib.metadata as m; print("Python %d.%d.%d," % sys.version_info[:3], "drake", m.version("drake"))'))"

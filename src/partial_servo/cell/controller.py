@@ -19,9 +19,10 @@ Wiring::
         --> ForceGuidedInsertion (task.insertion_control: force) --> arm.position, arm.velocity
 
 Inputs: :data:`SENSOR_INPUTS` (those the scenario uses; with ``cell.interface: lcm`` also
-:data:`CAPTURE_INPUT`, the image's capture time, :mod:`partial_servo.cell.lcm_interface`). Outputs: :data:`COMMAND_OUTPUTS` and,
-for the loggers, :data:`SIGNAL_OUTPUTS` (with the estimator's ``estimate``, ``confident`` and
-``law`` where it runs, ``compliance_phase`` with the force rule).
+:data:`CAPTURE_INPUT`, the image's capture time, :mod:`partial_servo.cell.lcm_interface`).
+Outputs: :data:`COMMAND_OUTPUTS` and, for the loggers, :data:`SIGNAL_OUTPUTS` (with the
+estimator's ``estimate``, ``confident``, ``covariance`` and ``law`` where it runs,
+``compliance_phase`` with the force rule).
 """
 
 import math
@@ -97,13 +98,16 @@ def _cell_estimating_controller(scenario, model, period, offset):
     )
 
 
-def build_controller(scenario, labels=None):
+def build_controller(scenario, labels=None, over_lcm=None):
     """The controller of ``scenario`` (an InsertionCell) as a Diagram (see the module's docstring).
 
     Args:
         scenario: a validated :class:`partial_servo.scenario.Scenario`.
         labels: (tool, part) render labels, for the simulation-only label-image measurement
             (``camera.cell_image: label``); unused otherwise.
+        over_lcm: the controller's sensors come over LCM (:mod:`partial_servo.cell.lcm_interface`):
+            the image's capture time is an input (:data:`CAPTURE_INPUT`); None: as
+            ``cell.interface`` says.
 
     Returns:
         (controller Diagram, :class:`Controller`).
@@ -115,6 +119,7 @@ def build_controller(scenario, labels=None):
     believed = believed_kinematics(scenario, plant, models, params)
     home = np.asarray(station.arm.home or np.zeros(believed.size), dtype=float)
     fewest = scenario.uses_estimator
+    over_lcm = scenario.cell.interface == "lcm" if over_lcm is None else bool(over_lcm)
     rod_label, pipe_label = labels if labels is not None else (0, 0)
     systems = {
         "measurement": CrossingPointMeasurement(
@@ -133,7 +138,7 @@ def build_controller(scenario, labels=None):
                 rod_colour=tuple(station.tool.colour),
                 pipe_colour=tuple(station.part.colour),
                 aspect=params.aspect,
-                max_image_age=scenario.cell.max_image_age if scenario.cell.interface == "lcm" else None,
+                max_image_age=scenario.cell.max_image_age if over_lcm else None,
             )
         ),
         "arm_motion": ArmMotion(

@@ -208,17 +208,31 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
     check_start_free(scenario, cell, diagram)
-    systems = {**controller.systems, "station": station, "controller": control, "contact_monitor": traces.pop("contact")}
+    systems = {
+        **controller.systems,
+        "station": station,
+        "controller": control,
+        "contact_monitor": traces.pop("contact"),
+    }
     return cell_built(
-        scenario, diagram, systems, {**station_loggers, **controller_loggers}, cell, kinematics, q0, controller,
-        {**traces, "phase_trace_logger": phase_trace}, meshcat,
+        scenario,
+        diagram,
+        systems,
+        {**station_loggers, **controller_loggers},
+        cell,
+        kinematics,
+        q0,
+        controller,
+        {**traces, "phase_trace_logger": phase_trace},
+        meshcat,
     )
 
 
-def cell_built(scenario, diagram, systems, loggers, cell, kinematics, q0, controller, traces, meshcat, contexts=None):
-    """The cell's :class:`BuiltDiagram` (``diagram`` None for the two Diagrams of the LCM seam,
-    whose root contexts ``contexts`` gives: {system name or logger: which side}), with the
-    outcome's hooks (:class:`CellStop`, :func:`cell_rows`) and the Meshcat markers."""
+def cell_built(scenario, diagram, systems, loggers, cell, kinematics, q0, controller, traces, meshcat):
+    """The cell's :class:`BuiltDiagram` (for the two Diagrams of the LCM seam, ``diagram`` is the
+    station's, and the rows read a tuple of the two root contexts:
+    :func:`partial_servo.cell.outcome.context_of`), with the outcome's hooks (:class:`CellStop`,
+    :func:`cell_rows`) and the Meshcat markers."""
     X_WB = cell.models.base_body.EvalPoseInWorld(cell.plant.CreateDefaultContext())
     built = BuiltDiagram(
         diagram=diagram,

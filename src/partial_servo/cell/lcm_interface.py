@@ -56,7 +56,7 @@ from pydrake.manipulation import (
     PandaCommandSender,
     PandaControlMode,
 )
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.systems.sensors import ImageLabel16I, ImageToLcmImageArrayT, LcmImageArrayToImages, PixelType
@@ -97,17 +97,46 @@ def channel_table(scenario):
     """The channels of ``scenario``'s cell (:class:`Channel` rows), with its joint count, rates
     and image."""
     task, camera = scenario.task, scenario.camera
-    n = len(task.station.arm.joints) if task.station.arm.joints else "n"
+    from partial_servo.cell.cell_models import control_plant
+
+    n = len(task.station.arm.joints) if task.station.arm.joints else len(control_plant(scenario)[1].joints)
     h, period = task.plant.time_step, camera.period
     image = "label16i (the label measurement)" if camera.cell_image == "label" else "rgba8"
     step = f"every {h:g} s (the plant step), at t_k + {h / 2:g} s"
     return [
-        Channel(CAMERA, lcmt_image_array, "station", f"every {period:g} s, at t_j + {h / 2:g} s", f"{task.width}x{task.height} {image}, uncompressed"),
-        Channel(ARM_STATUS, lcmt_iiwa_status, "station", step, f"{n} joints: position_measured [rad], velocity_estimated [rad/s], position_commanded, torque_commanded [N m]"),
+        Channel(
+            CAMERA,
+            lcmt_image_array,
+            "station",
+            f"every {period:g} s, at t_j + {h / 2:g} s",
+            f"{task.width}x{task.height} {image}, uncompressed",
+        ),
+        Channel(
+            ARM_STATUS,
+            lcmt_iiwa_status,
+            "station",
+            step,
+            f"{n} joints: position_measured [rad], velocity_estimated [rad/s], position_commanded, "
+            "torque_commanded [N m]",
+        ),
         Channel(TABLE_STATUS, lcmt_iiwa_status, "station", step, "1 joint: the turntable's angle [rad]"),
-        Channel(WRIST, lcmt_force_torque, "station", step, "the wrist's reading on the tool [N, N m], in the sensor's frame"),
-        Channel(ARM_COMMAND, lcmt_panda_command, "controller", f"every {h:g} s, at t_k", f"{n} joints: position [rad], velocity [rad/s], torque feed-forward [N m]"),
-        Channel(TABLE_COMMAND, lcmt_iiwa_command, "controller", f"every {h:g} s, at t_k", "1 joint: the turntable's angle [rad]"),
+        Channel(
+            WRIST, lcmt_force_torque, "station", step, "the wrist's reading on the tool [N, N m], in the sensor's frame"
+        ),
+        Channel(
+            ARM_COMMAND,
+            lcmt_panda_command,
+            "controller",
+            f"every {h:g} s, at t_k",
+            f"{n} joints: position [rad], velocity [rad/s], torque feed-forward [N m]",
+        ),
+        Channel(
+            TABLE_COMMAND,
+            lcmt_iiwa_command,
+            "controller",
+            f"every {h:g} s, at t_k",
+            "1 joint: the turntable's angle [rad]",
+        ),
     ]
 
 
@@ -210,7 +239,8 @@ def check_image_array(message, size, pixel_format):
     if not images:
         formats = sorted({image.pixel_format for image in message.images})
         raise InterfaceError(
-            f"{CAMERA}: no image of pixel format {pixel_format} (the scenario's camera.cell_image); got formats {formats}"
+            f"{CAMERA}: no image of pixel format {pixel_format} (the scenario's camera.cell_image); "
+            f"got formats {formats}"
         )
     image = images[0]
     if (image.width, image.height) != tuple(size):
@@ -230,8 +260,8 @@ def check_image_array(message, size, pixel_format):
 
 class CommandHold(LeafSystem):
     """The controller's safe stop: its commands pass through while every sensor is fresh; once
-    one is silent or stale for longer than ``timeout`` [s] (its latest message's time against
-    now; the camera's: ``timeout`` past its period), the last command is held (the arm's
+    one is silent or stale for longer than it may be (its latest message's time against now:
+    ``watched``, {channel: seconds}), the last command is held (the arm's
     positions, zero velocity, its last torque; the table's angle) until the end, and said once.
 
     Inputs: ``arm_position``, ``arm_velocity``, ``arm_torque`` (n,), ``table_position`` (1,),
@@ -345,7 +375,9 @@ def add_station_side(builder, scenario, q0, lcm, meshcat=None, render_window=Tru
     Returns a :class:`Side` (its ``diagram`` None: the caller builds)."""
     task, camera = scenario.task, scenario.camera
     h, period = task.plant.time_step, camera.period
-    station_diagram, cell = build_station(scenario, q0, meshcat=meshcat, render_window=render_window, reference=reference)
+    station_diagram, cell = build_station(
+        scenario, q0, meshcat=meshcat, render_window=render_window, reference=reference
+    )
     station = builder.AddNamedSystem("station", station_diagram)
     n = len(cell.models.joints)
     publishers, subscribers = {}, {}
@@ -367,7 +399,9 @@ def add_station_side(builder, scenario, q0, lcm, meshcat=None, render_window=Tru
     for name in ("position", "velocity", "torque"):
         builder.Connect(arm_command.GetOutputPort(name), station.GetInputPort(f"arm.{name}"))
     subscribers[TABLE_COMMAND] = _subscriber(builder, TABLE_COMMAND, lcmt_iiwa_command, lcm, True)
-    table_command = builder.AddNamedSystem("table_command_receiver", IiwaCommandReceiver(1, IiwaControlMode.kPositionOnly))
+    table_command = builder.AddNamedSystem(
+        "table_command_receiver", IiwaCommandReceiver(1, IiwaControlMode.kPositionOnly)
+    )
     builder.Connect(subscribers[TABLE_COMMAND].get_output_port(), table_command.GetInputPort("lcmt_iiwa_command"))
     builder.Connect(station.GetOutputPort("table.position_measured"), table_command.GetInputPort("position_measured"))
     builder.Connect(table_command.GetOutputPort("position"), station.GetInputPort("table.position"))
@@ -401,7 +435,7 @@ def add_controller_side(builder, scenario, lcm, labels=None):
     CommandHold system, in ``Side.handles.systems["command_hold"]``)."""
     task, camera, cell = scenario.task, scenario.camera, scenario.cell
     h, period = task.plant.time_step, camera.period
-    controller_diagram, controller = build_controller(scenario, labels=labels)
+    controller_diagram, controller = build_controller(scenario, labels=labels, over_lcm=True)
     control = builder.AddNamedSystem("controller", controller_diagram)
     n = controller.kinematics.size
     publishers, subscribers = {}, {}
@@ -434,7 +468,7 @@ def add_controller_side(builder, scenario, lcm, labels=None):
     times[WRIST] = wrench.GetOutputPort("time_measured")
 
     watched = {channel: cell.sensor_timeout for channel in times}
-    watched[CAMERA] = cell.sensor_timeout + period
+    watched[CAMERA] = cell.camera_silence(period)
     hold = builder.AddNamedSystem("command_hold", CommandHold(n, h, cell.sensor_timeout, watched))
     for name in ("position", "velocity", "torque"):
         builder.Connect(control.GetOutputPort(f"arm.{name}"), hold.GetInputPort(f"arm_{name}"))

@@ -143,7 +143,9 @@ def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record
     h, period = scenario.task.plant.time_step, scenario.camera.period
     steps_per_look = int(round(period / h))
     loggers = [(logger, logger.GetMyContextFromRoot(station_context)) for logger in cell.station_loggers.values()]
-    loggers += [(logger, logger.GetMyContextFromRoot(controller_context)) for logger in cell.controller_loggers.values()]
+    loggers += [
+        (logger, logger.GetMyContextFromRoot(controller_context)) for logger in cell.controller_loggers.values()
+    ]
     names = list(cell.station_loggers) + list(cell.controller_loggers)
     bar = None
     if progress:

@@ -262,7 +262,9 @@ def force_trace(built, root_context):
     # The simulation's contact force on the robot (a sum of magnitudes: ContactMonitor's latest).
     trace["contact"] = find_log(built.extras["contact_trace_logger"], root_context).data()[1].copy()
     phases = built.extras.get("phase_trace_logger")
-    trace["phase"] = find_log(phases, root_context).data()[0].copy() if phases is not None else np.zeros(trace["t"].size)
+    trace["phase"] = (
+        find_log(phases, root_context).data()[0].copy() if phases is not None else np.zeros(trace["t"].size)
+    )
     return trace
 
 

@@ -111,7 +111,9 @@ def _typestore():
 
 def _stamp(types, utime):
     Header, Time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
-    return lambda frame: Header(stamp=Time(sec=int(utime // 1_000_000), nanosec=int(utime % 1_000_000) * 1000), frame_id=frame)
+    return lambda frame: Header(
+        stamp=Time(sec=int(utime // 1_000_000), nanosec=int(utime % 1_000_000) * 1000), frame_id=frame
+    )
 
 
 def _utime(header):
@@ -215,8 +217,12 @@ def from_ros(channel, message, topic, n):
     """The LCM message (bytes) of ``channel`` for the ROS 2 ``message`` read from ``topic``."""
     utime = _utime(message.header)
     if channel == CAMERA:
-        encodings = {"rgba8": (lcmt_image.PIXEL_FORMAT_RGBA, 4), "rgb8": (lcmt_image.PIXEL_FORMAT_RGBA, 3),
-                     "16SC1": (lcmt_image.PIXEL_FORMAT_LABEL, 2), "mono16": (lcmt_image.PIXEL_FORMAT_LABEL, 2)}
+        encodings = {
+            "rgba8": (lcmt_image.PIXEL_FORMAT_RGBA, 4),
+            "rgb8": (lcmt_image.PIXEL_FORMAT_RGBA, 3),
+            "16SC1": (lcmt_image.PIXEL_FORMAT_LABEL, 2),
+            "mono16": (lcmt_image.PIXEL_FORMAT_LABEL, 2),
+        }
         if message.encoding not in encodings:
             raise InterfaceError(f"{topic}: image encoding {message.encoding!r}; read are {', '.join(encodings)}")
         pixel_format, size = encodings[message.encoding]
@@ -291,7 +297,11 @@ def read_ros2_bag(path, scenario, n):
     try:
         with Reader(path) as reader:
             wanted = [c for c in reader.connections if c.topic in channels]
-            missing = sorted(set(channels) - {c.topic for c in reader.connections} - {topics_of(scenario)[c] for c in COMMAND_CHANNELS})
+            missing = sorted(
+                set(channels)
+                - {c.topic for c in reader.connections}
+                - {topics_of(scenario)[c] for c in COMMAND_CHANNELS}
+            )
             if missing:
                 raise InterfaceError(
                     f"{path}: the bag has no topic {', '.join(missing)} (cell.ros2_topics; it has "

@@ -309,7 +309,9 @@ def plot_replay(result, scenario):
     axes[0].legend(ncol=min(7, len(result.joint_names)), fontsize=7, loc="upper right")
     axes[0].set_title("replayed (solid) and recorded (dashed) commands")
     axes[1].plot(t, result.replayed["table_position"][:, 0], color="k", lw=1.4, label="replayed")
-    axes[1].plot(t, result.recorded["table_position"][:, 0], color="tab:orange", lw=2.5, ls="--", alpha=0.6, label="recorded")
+    axes[1].plot(
+        t, result.recorded["table_position"][:, 0], color="tab:orange", lw=2.5, ls="--", alpha=0.6, label="recorded"
+    )
     axes[1].set_ylabel("table command [rad]")
     axes[1].legend(fontsize=8)
     difference = np.full(t.size, np.nan)

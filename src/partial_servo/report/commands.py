@@ -159,7 +159,9 @@ def simulate(args):
     if scenario.cell.interface == "lcm":
         if args.meshcat:
             raise ScenarioError("--meshcat runs the one Diagram at real time; with cell.interface: lcm use --record")
-        record = pipeline.run_over_lcm(scenario, meshcat=meshcat, record=meshcat is not None, progress=progress, lcm_events=events)
+        record = pipeline.run_over_lcm(
+            scenario, meshcat=meshcat, record=meshcat is not None, progress=progress, lcm_events=events
+        )
     else:
         record = pipeline.run(
             scenario,

@@ -511,12 +511,19 @@ class Ros2Topics:
     ``geometry_msgs/WrenchStamped`` (docs/HARDWARE.md)."""
 
     image: str = key("/camera/image_raw", "The camera's images (`sensor_msgs/Image`, rgba8 or rgb8; mono16 labels).")
-    arm_joints: str = key("/arm/joint_states", "The arm's measured joints (`sensor_msgs/JointState`: position, velocity).")
-    table_joints: str = key("/table/joint_states", "The turntable's measured angle (`sensor_msgs/JointState`, one joint).")
-    wrist: str = key("/wrist/wrench", "The wrist's force-torque reading (`geometry_msgs/WrenchStamped`, in the sensor's frame).")
+    arm_joints: str = key(
+        "/arm/joint_states", "The arm's measured joints (`sensor_msgs/JointState`: position, velocity)."
+    )
+    table_joints: str = key(
+        "/table/joint_states", "The turntable's measured angle (`sensor_msgs/JointState`, one joint)."
+    )
+    wrist: str = key(
+        "/wrist/wrench", "The wrist's force-torque reading (`geometry_msgs/WrenchStamped`, in the sensor's frame)."
+    )
     arm_command: str = key(
         "/arm/joint_command",
-        "The arm's commands (`sensor_msgs/JointState`: position, velocity feed-forward, torque feed-forward as effort).",
+        "The arm's commands (`sensor_msgs/JointState`: position, velocity feed-forward, and the torque "
+        "feed-forward as effort).",
     )
     table_command: str = key("/table/joint_command", "The turntable's commanded angle (`sensor_msgs/JointState`).")
 
@@ -527,7 +534,10 @@ class Ros2Topics:
                 isinstance(topic, str) and topic.startswith("/") and " " not in topic,
                 f"cell.ros2_topics.{name} must be a ROS 2 topic name starting with '/'; got {topic!r}",
             )
-        topics = [getattr(self, name) for name in ("image", "arm_joints", "table_joints", "wrist", "arm_command", "table_command")]
+        topics = [
+            getattr(self, name)
+            for name in ("image", "arm_joints", "table_joints", "wrist", "arm_command", "table_command")
+        ]
         require(len(set(topics)) == len(topics), f"cell.ros2_topics must name six different topics; got {topics}")
 
 
@@ -551,9 +561,16 @@ class Cell:
     sensor_timeout: float = key(
         0.1,
         "A sensor channel (the arm's or the table's joints, the wrist) silent or stale for longer than this stops "
-        "the arm safely: the last command is held, and the run ends with one line (the camera: this past its period).",
+        "the arm safely: the last command is held, and said in one line (the camera: `camera_timeout`).",
         unit="s",
         range="(0, 10]",
+    )
+    camera_timeout: float = key(
+        0.0,
+        "The camera silent (no image of the current look) for longer than this stops the arm as `sensor_timeout` "
+        "does; 0: two and a half camera periods (one image may be lost or late: that look makes no move).",
+        unit="s",
+        range="[0, 100]",
     )
     max_image_age: float = key(
         0.05,
@@ -582,4 +599,12 @@ class Cell:
             value = getattr(self, name)
             finite(f"cell.{name}", value)
             require(0.0 < value <= 10.0, f"cell.{name} must lie in (0, 10]; got {value}")
+        finite("cell.camera_timeout", self.camera_timeout)
+        require(
+            0.0 <= self.camera_timeout <= 100.0, f"cell.camera_timeout must lie in [0, 100]; got {self.camera_timeout}"
+        )
         self.ros2_topics.validate()
+
+    def camera_silence(self, period):
+        """The camera's allowed silence [s] (``camera_timeout``, or 2.5 camera periods)."""
+        return self.camera_timeout if self.camera_timeout > 0.0 else 2.5 * period

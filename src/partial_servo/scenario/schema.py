@@ -158,6 +158,11 @@ class Scenario:
         self.stop.validate()
         self.cell.validate()
         require(
+            self.cell.camera_timeout == 0.0 or self.cell.camera_timeout > self.camera.period,
+            f"cell.camera_timeout ({self.cell.camera_timeout} s) must exceed camera.period ({self.camera.period} s), "
+            "or be 0 (two and a half periods)",
+        )
+        require(
             self.cell.interface == "simulated" or kind.lcm,
             f"cell.interface: {self.cell.interface} needs the robot cell (an InsertionCell), not a {kind.name}",
         )
