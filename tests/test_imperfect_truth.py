@@ -14,7 +14,7 @@ from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.analysis.study import analyse
 from partial_servo.campaign.spec import load_campaign
 from partial_servo.cell.crossing_points import CrossingMeasurement
-from partial_servo.cell.systems import REASONS, corrupted
+from partial_servo.cell.systems import LOST, corrupted
 from partial_servo.cli import main
 from partial_servo.maths import imperfect_truth
 from partial_servo.maths.frames import camera_pose_in_world
@@ -257,7 +257,7 @@ def test_the_cell_loses_images_and_corrupts_its_measured_rod_point():
     assert moved.valid and moved.E[2] == 0.1
     assert np.linalg.norm(moved.E[:2] - measured.E[:2]) == pytest.approx(30.0)
     lost = corrupted(measured, Camera(dropout_probability=0.999, seed=1), 7)
-    assert not lost.valid and lost.reason == REASONS[-1] and not lost.E.any()
+    assert not lost.valid and lost.reason == LOST and not lost.E.any()
     assert corrupted(measured, None, 7) is measured
 
 

@@ -26,9 +26,10 @@ from partial_servo.cell.lcm_interface import (
     channel_table,
 )
 from partial_servo.cell.recording import read_lcm_log, read_ros2_bag, write_lcm_log, write_ros2_bag
-from partial_servo.cell.replay import render_labels, replay, write_replay
+from partial_servo.cell.replay import render_labels, replay
 from partial_servo.cli import main
 from partial_servo.pipeline import run, run_over_lcm
+from partial_servo.report.replay_outputs import write_replay
 from partial_servo.scenario import ScenarioError, load_scenario
 
 CELLS = ["rod_insertion.yaml", "rod_insertion_fewest_looks.yaml", "rod_insertion_tight.yaml"]
@@ -220,7 +221,7 @@ def test_a_malformed_url_is_one_line(url, capsys, tmp_path):
     assert main(["simulate", FEWEST, "--lcm", url]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "cell.lcm_url" in error[0]
-    with pytest.raises(ScenarioError, match="cell.interface: lcm needs the robot cell"):
+    with pytest.raises(ScenarioError, match="cell does not apply to a RodTask"):
         load_scenario(scenario_path("rod_3d.yaml"), ["cell.interface=lcm"])
 
 

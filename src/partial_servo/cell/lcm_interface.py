@@ -34,7 +34,7 @@ stop: a sensor silent for longer than ``cell.sensor_timeout`` and the last comma
 """
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from drake import (
@@ -343,7 +343,7 @@ class Side:
     handles: object
     publishers: dict
     subscribers: dict
-    builder: object = None
+    taken: dict = field(default_factory=dict)  # {channel: the message count taken in (lockstep.take_in)}
 
 
 def _publisher(builder, channel, message, lcm, period, offset, cpp):

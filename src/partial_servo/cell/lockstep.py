@@ -118,12 +118,17 @@ def publish_now(side, context):
 
 
 def take_in(side, context):
-    """Copy each LCM subscriber's latest received message of ``side`` into ``context`` now
+    """Copy each LCM subscriber of ``side`` that received a new message into ``context`` now
     (Drake's forced unrestricted update of an LcmSubscriberSystem), so that the events already
     due at this instant read it (the controller's updates of t_k read the sensors of the
-    station's step at t_k)."""
-    for subscriber in side.subscribers.values():
-        subscriber.ExecuteForcedEvents(subscriber.GetMyMutableContextFromRoot(context))
+    station's step at t_k). A subscriber with nothing new is left alone (copying a Python
+    message again would deep-copy it: a whole image)."""
+    counts = side.taken
+    for channel, subscriber in side.subscribers.items():
+        received = subscriber.WaitForMessage(-1)  # its count now (-1: never blocks)
+        if counts.get(channel) != received:
+            subscriber.ExecuteForcedEvents(subscriber.GetMyMutableContextFromRoot(context))
+            counts[channel] = received
 
 
 def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record_events=False):

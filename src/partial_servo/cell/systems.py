@@ -79,10 +79,8 @@ class CrossingPointParameters:
             :mod:`partial_servo.cell.colour_image`).
         rod_colour, pipe_colour: the tool's and the part's diffuse colours (RGB in [0, 1]:
             ``task.station.tool.colour``, ``part.colour``), for ``colour``.
-        max_image_age: with a value [s] (``cell.max_image_age``, the LCM interface), the
-            measurement has a ``capture_time`` input, the image's capture time [s] (its
-            ``utime``); an image captured more than this before or after the look's time is
-            not measured (:data:`STALE`). None: the image is the renderer's, of this instant.
+        max_image_age: over LCM, ``cell.max_image_age`` [s]: a ``capture_time`` input (the
+            image's ``utime``), and an image further from the look is not measured (:meth:`stale`).
     """
 
     rod_label: int
@@ -147,9 +145,7 @@ class CrossingPointMeasurement(LeafSystem):
         else:
             self._image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._theta = self.DeclareVectorInputPort("theta", 1)
-        self._capture = None
-        if params.max_image_age is not None:
-            self._capture = self.DeclareVectorInputPort("capture_time", 1)
+        self._capture = self.DeclareVectorInputPort("capture_time", 1) if params.max_image_age is not None else None
         self.DeclareDiscreteState(len(MeasurementState._fields))
         for name, entries in (
             ("image_error", slice(0, 3)),
@@ -202,41 +198,32 @@ class CrossingPointMeasurement(LeafSystem):
         )
 
     def stale(self, context):
-        """Whether the image at the input is not this look's: its capture time more than
-        ``params.max_image_age`` from the look's time (False without a capture time input).
-        Over LCM the station stamps the image of a look at t_k with t_k + h/2: the state its
-        plant's step at t_k reached, which the one Diagram's measurement at t_k reads."""
+        """Whether the input's image is not this look's (one warning): captured more than
+        ``params.max_image_age`` from the look's time (the look at t_k reads the image stamped
+        t_k + h/2, of the plant's step at t_k). False without a capture time input."""
         if self._capture is None:
             return False
-        age = context.get_time() - self._capture.Eval(context)[0]
-        return not abs(age) <= self.params.max_image_age
+        captured = self._capture.Eval(context)[0]
+        if abs(context.get_time() - captured) <= self.params.max_image_age:
+            return False
+        warning = "t = %.2f s: the camera's image is stale or missing (captured at t = %.3f s, more than %s)"
+        _logger.warning(warning, context.get_time(), captured, f"cell.max_image_age = {self.params.max_image_age:g} s")
+        return True
 
     def _update(self, context, discrete_state):
         x = MeasurementState(context.get_discrete_state_vector().CopyToVector())
         image = int(x.renders)
-        if self.stale(context):  # an image lost on the way, or late: this look measures nothing
-            _logger.warning(
-                "t = %.2f s: the camera's image is stale or missing (captured at t = %.3f s, more than "
-                "cell.max_image_age = %g s from the look): no move",
-                context.get_time(),
-                self._capture.Eval(context)[0],
-                self.params.max_image_age,
-            )
-            x.ix, x.iy, x.i_alpha, x.valid = 0.0, 0.0, 0.0, 0.0
-            x.reason = REASONS.index(STALE)
-            x.renders += 1.0
-            discrete_state.get_mutable_vector().set_value(x[:])
-            return
-        if self.params.cell_image == "colour":  # renders the one image measured
-            labels, colour = None, self._image.Eval(context).data
-        else:
-            labels, colour = self._image.Eval(context).data[:, :, 0], None
-        measured = self.measured_image(colour, labels, image)
         theta = self._theta.Eval(context)[0]
         run = AlignmentRun(int(x.stage), int(x.aligned_count), x.theta_low, x.theta_high)
-        result = corrupted(self.measure_image(measured, run.stage), self.params.camera, image)
+        if self.stale(context):  # lost on the way or late: this look measures nothing, as a lost image
+            measured, result = None, CrossingMeasurement(np.zeros(3), False, STALE, None, None)
+        else:
+            data = self._image.Eval(context).data  # renders the one image measured
+            colour, labels = (data, None) if self.params.cell_image == "colour" else (None, data[:, :, 0])
+            measured = self.measured_image(colour, labels, image)
+            result = corrupted(self.measure_image(measured, run.stage), self.params.camera, image)
         after = next_stage(run, result.E, result.valid, theta, self.params.alignment) if self.params.switch else run
-        if after.stage != run.stage:
+        if after.stage != run.stage and measured is not None:
             _logger.info("t = %.2f s: aligned, insertion starts", context.get_time())
             result = corrupted(self.measure_image(measured, after.stage), self.params.camera, image)
         if not result.valid:

@@ -282,8 +282,8 @@ def replay(args):
     """``partial-servo replay SCENARIO RECORDING --out DIR``: the controller on a recording."""
     from partial_servo.cell.recording import read_lcm_log, read_ros2_bag
     from partial_servo.cell.replay import replay as run_replay
-    from partial_servo.cell.replay import write_replay
     from partial_servo.files.output_folders import check_output_folder, staged_folder
+    from partial_servo.report.replay_outputs import write_replay
     from partial_servo.scenario import ScenarioError, load_scenario
 
     check_output_folder(args.out, "replay", force=args.force)
@@ -336,8 +336,8 @@ def station(args):
 def controller(args):
     """``partial-servo controller SCENARIO [--lcm URL] [--out DIR]``: the controller alone on LCM."""
     from partial_servo.cell.lockstep import run_controller
-    from partial_servo.cell.replay import write_replay
     from partial_servo.files.output_folders import check_output_folder, staged_folder
+    from partial_servo.report.replay_outputs import write_replay
     from partial_servo.scenario import ScenarioError, load_scenario
 
     _check_timeout(args.timeout)

@@ -24,7 +24,8 @@ from partial_servo.maths.camera_policies import PolicyParameters
 from partial_servo.maths.estimating import EstimatorModel, PoseErrorMeasurement
 from partial_servo.maths.jacobians import ControllerParameters
 from partial_servo.scenario import registry
-from partial_servo.scenario.blocks import Calibration, Camera, Cell, Controller, Estimator, Policy, Robot, Stop
+from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Robot, Stop
+from partial_servo.scenario.cell_interface import Cell
 from partial_servo.scenario.checks import require
 from partial_servo.scenario.drake_configs import validate_simulator_config
 
@@ -156,16 +157,13 @@ class Scenario:
             if name not in skipped:
                 getattr(self, name).validate()
         self.stop.validate()
-        self.cell.validate()
-        require(
-            self.cell.camera_timeout == 0.0 or self.cell.camera_timeout > self.camera.period,
-            f"cell.camera_timeout ({self.cell.camera_timeout} s) must exceed camera.period ({self.camera.period} s), "
-            "or be 0 (two and a half periods)",
-        )
-        require(
-            self.cell.interface == "simulated" or kind.lcm,
-            f"cell.interface: {self.cell.interface} needs the robot cell (an InsertionCell), not a {kind.name}",
-        )
+        if "cell" not in skipped:
+            self.cell.validate()
+            require(
+                self.cell.camera_timeout == 0.0 or self.cell.camera_timeout > self.camera.period,
+                f"cell.camera_timeout ({self.cell.camera_timeout} s) must exceed camera.period "
+                f"({self.camera.period} s), or be 0 (two and a half periods)",
+            )
         validate_simulator_config(self.simulator)
         if self.uses_estimator:
             able = [name for name, other in registry.task_kinds().items() if other.estimator]

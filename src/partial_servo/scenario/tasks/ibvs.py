@@ -212,6 +212,7 @@ register_task(
         on_circle=False,
         own_gain_check=True,
         not_applicable={
+            "cell": "it is the robot cell's interface (a station and a controller over LCM)",
             "camera.theta0": f"{_FREE} (its start is task.desired_pose + task.p0)",
             "camera.step": f"{_FREE} (the controller commands its velocity)",
             "camera.r": f"{_FREE} (no turntable)",

@@ -78,6 +78,7 @@ register_task(
         estimator=True,
         twin=True,
         not_applicable={
+            "cell": "it is the robot cell's interface (a station and a controller over LCM)",
             "stop.angle_tolerance_deg": "the point task has no angle",
             "policy.switch_period": "the point task has one subtask",
             "calibration.base_to_table_error": "it applies only to the robot cell",

@@ -138,6 +138,7 @@ register_task(
         estimator=True,
         twin=True,
         not_applicable={
+            "cell": "it is the robot cell's interface (a station and a controller over LCM)",
             "calibration.base_to_table_error": "it applies only to the robot cell",
             "camera.image_noise": "it applies only to the robot cell",
             "camera.cell_image": "it applies only to the robot cell",

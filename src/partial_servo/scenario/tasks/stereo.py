@@ -138,6 +138,7 @@ register_task(
         diagram="partial_servo.diagrams.stereo:build_stereo_diagram",
         turntable=False,
         not_applicable={
+            "cell": "it is the robot cell's interface (a station and a controller over LCM)",
             "camera.theta0": _FIXED,
             "camera.step": _FIXED,
             "camera.axis_offset": _FIXED,
