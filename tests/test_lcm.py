@@ -267,3 +267,13 @@ def test_the_channel_table_names_the_messages_and_the_arms_joints():
     assert table[CAMERA].message.__name__ == "lcmt_image_array"
     assert "6 joints" in table[ARM_STATUS].content
     assert copy.copy(table[CAMERA]).source == "station"
+
+
+def test_the_hardware_page_lists_the_channel_table():
+    with open(os.path.join(ROOT, "docs", "HARDWARE.md"), encoding="utf-8") as handle:
+        rows = [line for line in handle if line.startswith("| `PARTIAL_SERVO_")]
+    documented = {
+        row.split("|")[1].strip(" `"): (row.split("|")[2].strip(" `"), row.split("|")[3].strip()) for row in rows
+    }
+    table = channel_table(load_scenario(FEWEST))
+    assert documented == {row.name: (row.message.__name__, row.source) for row in table}

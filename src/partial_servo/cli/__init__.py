@@ -217,7 +217,3 @@ def main(argv=None):
         return EXIT_INTERRUPTED
     finally:
         _CtrlC.uninstall(installed)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
