@@ -301,53 +301,26 @@ def run_controller(scenario, timeout=10.0):
     """``partial-servo controller``: the controller's side alone on ``cell.lcm_url``, in step
     with the sensor messages it receives (the station's or a real cell's driver in lock step):
     it waits for the start's sensors, then at each plant step for the sensors of that step (and
-    the image at a look). It ends after ``stop.max_steps`` looks or, raising :class:`Silence`,
-    when no sensor message came for ``timeout`` [s]; what it commanded is in the returned
-    :class:`partial_servo.cell.replay.ReplayResult` (no recorded commands)."""
-    from partial_servo.cell.lcm_interface import (
-        ARM_COMMAND,
-        ARM_STATUS,
-        CAMERA,
-        SENSOR_CHANNELS,
-        TABLE_COMMAND,
-        TABLE_STATUS,
-        WRIST,
-        add_controller_side,
-        utime,
-    )
-    from partial_servo.cell.replay import collect, render_labels
+    the image at a look). It ends after ``stop.max_steps`` looks, or when no sensor message came
+    for ``timeout`` [s] (:class:`Silence` if none ever came). Returns (what it commanded: a
+    :class:`partial_servo.cell.replay.ReplayResult` with no recorded commands, why it ended)."""
+    from partial_servo.cell.lcm_interface import ARM_STATUS, CAMERA, SENSOR_CHANNELS, TABLE_STATUS, WRIST, utime
+    from partial_servo.cell.replay import ControllerSide
 
     lcm = make_lcm(scenario.cell.lcm_url)
-    builder = DiagramBuilder()
-    side = add_controller_side(builder, scenario, lcm, labels=render_labels(scenario))
-    side.diagram = builder.Build()
+    controller = ControllerSide(scenario, lcm)
     watch = ChannelWatch(lcm, SENSOR_CHANNELS)
-    simulator = Simulator(side.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    context = simulator.get_mutable_context()
-    h, period = scenario.task.plant.time_step, scenario.camera.period
-    steps_per_look = int(round(period / h))
-    published, now = [], [0.0]
-    for channel in (ARM_COMMAND, TABLE_COMMAND):
-        lcm.Subscribe(channel, lambda data, channel=channel: published.append((now[0], channel, data)))
-    signals = collect(side)
+    h, steps_per_look = controller.h, int(round(scenario.camera.period / controller.h))
     _logger.info("the controller listens on %s; waiting for the station's sensors", scenario.cell.lcm_url)
+    watch.wait(0, timeout, what="sensor message")
+    controller.start()
     ended = f"stop.max_steps = {scenario.stop.max_steps} looks"
-    try:
-        watch.wait(0, timeout, what="sensor message")
-        simulator.Initialize()
-        lcm.HandleSubscriptions(0)
-        signals.sample(context)
-        for k in range(scenario.stop.max_steps * steps_per_look):
-            channels = [ARM_STATUS, TABLE_STATUS, WRIST] + ([CAMERA] if k % steps_per_look == 0 else [])
+    for k in range(scenario.stop.max_steps * steps_per_look):
+        channels = [ARM_STATUS, TABLE_STATUS, WRIST] + ([CAMERA] if k % steps_per_look == 0 else [])
+        try:
             watch.wait(utime(k * h + 0.5 * h), timeout, channels, what=f"sensor message of t = {k * h:.2f} s")
-            take_in(side, context)
-            now[0] = (k + 1) * h
-            simulator.AdvanceTo((k + 1) * h)
-            lcm.HandleSubscriptions(0)
-            signals.sample(context)
-    except Silence as silence:
-        ended = f"the station stopped talking: {silence}"
-        if not published:
-            raise
-    return signals.result(published, {}, side.handles, h), ended
+        except Silence as silence:
+            ended = f"the station stopped talking: {silence}"
+            break
+        controller.step(k)
+    return controller.result(), ended

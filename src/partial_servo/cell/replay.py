@@ -108,70 +108,92 @@ def check_recording(scenario, events, n, source):
             )
 
 
+class ControllerSide:
+    """The controller's side alone on the bus ``lcm`` (a DrakeLcm), stepped as in the lock step
+    (:mod:`partial_servo.cell.lockstep`), keeping what it publishes on the command channels and
+    its signals at each command: for :func:`replay` (its sensors from a recording) and
+    ``partial-servo controller`` (from a station or a real cell). The caller brings the sensor
+    messages onto the bus before :meth:`start` and before each :meth:`step`."""
+
+    def __init__(self, scenario, lcm):
+        builder = DiagramBuilder()
+        self.side = add_controller_side(builder, scenario, lcm, labels=render_labels(scenario))
+        self.side.diagram = builder.Build()
+        self.lcm, self.h = lcm, scenario.task.plant.time_step
+        self.n = self.side.handles.kinematics.size
+        self.simulator = Simulator(self.side.diagram)
+        ApplySimulatorConfig(scenario.simulator, self.simulator)
+        self.context = self.simulator.get_mutable_context()
+        self.published, self.now = [], 0.0
+        for channel in (ARM_COMMAND, TABLE_COMMAND):
+            lcm.Subscribe(channel, lambda data, channel=channel: self.published.append((self.now, channel, data)))
+        self.signals = SignalLog(self.side)
+
+    def pump(self):
+        while self.lcm.HandleSubscriptions(0) > 0:
+            pass
+
+    def start(self):
+        """Initialise on the start's sensors (received by now): the first command, at t = 0."""
+        self.pump()
+        self.simulator.Initialize()
+        self.pump()
+        self.signals.sample(self.context)
+
+    def step(self, k):
+        """Take in the sensors of the plant's step at t_k, then advance to t_{k+1} (its command)."""
+        self.pump()
+        take_in(self.side, self.context)
+        self.now = (k + 1) * self.h
+        self.simulator.AdvanceTo((k + 1) * self.h)
+        self.pump()
+        self.signals.sample(self.context)
+
+    def result(self, recorded=None):
+        """The :class:`ReplayResult` of the commands published so far (beside ``recorded``)."""
+        return self.signals.result(self.published, recorded or {}, self.side.handles)
+
+
 def replay(scenario, events, source="the recording", progress=False):
     """Run the controller's side of ``scenario`` on the sensor messages of ``events`` [(time
     [us], channel, bytes)], open loop; return a :class:`ReplayResult`."""
     start = time.perf_counter()
     lcm = DrakeLcm("memq://")  # a private bus: nothing leaves the process
-    builder = DiagramBuilder()
-    side = add_controller_side(builder, scenario, lcm, labels=render_labels(scenario))
-    controller = side.handles
-    side.diagram = builder.Build()
-    n = controller.kinematics.size
-    check_recording(scenario, events, n, source)
-    simulator = Simulator(side.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    context = simulator.get_mutable_context()
+    controller = ControllerSide(scenario, lcm)
+    check_recording(scenario, events, controller.n, source)
     h = scenario.task.plant.time_step
     sensors = sensor_events(events)
     recorded = {}
     for stamp, channel, data in command_events(events):
         recorded.setdefault(stamp, {}).update(command_values(channel, decode(channel, data)))
-    published = []
-    now = [0.0]
-    for channel in (ARM_COMMAND, TABLE_COMMAND):
-        lcm.Subscribe(channel, lambda data, channel=channel: published.append((now[0], channel, data)))
-    fed = [0]
+    fed = 0
 
     def feed(until):
-        """Publish the sensor messages recorded up to ``until`` [us] and take them in."""
-        while fed[0] < len(sensors) and sensors[fed[0]][0] <= until:
-            _, channel, data = sensors[fed[0]]
+        """Publish the sensor messages recorded up to ``until`` [us]."""
+        nonlocal fed
+        while fed < len(sensors) and sensors[fed][0] <= until:
+            _, channel, data = sensors[fed]
             lcm.Publish(channel, data)
-            fed[0] += 1
-        while lcm.HandleSubscriptions(0) > 0:
-            pass
-
-    def pump(t):
-        now[0] = t
-        while lcm.HandleSubscriptions(0) > 0:
-            pass
+            fed += 1
 
     built_at = time.perf_counter()
     feed(0)
-    simulator.Initialize()
-    pump(0.0)
-    last = sensors[-1][0] if sensors else 0
-    steps = int(math.floor((last * 1e-6) / h + 0.5)) + 1
+    controller.start()
+    steps = int(math.floor((sensors[-1][0] * 1e-6) / h + 0.5)) + 1
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc="replay", unit="step")
-    signals = collect(side)
-    signals.sample(context)
     for k in range(steps):
         feed(int(round((k + 0.5) * h * 1e6)))
-        take_in(side, context)
-        simulator.AdvanceTo((k + 1) * h)
-        pump((k + 1) * h)
-        signals.sample(context)
+        controller.step(k)
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
     replayed_at = time.perf_counter()
-    result = signals.result(published, recorded, controller, h)
+    result = controller.result(recorded)
     result.images = sum(1 for _, channel, _ in sensors if channel == CAMERA)
     result.timing = {"build_s": built_at - start, "replay_s": replayed_at - built_at}
     return result
@@ -202,10 +224,9 @@ class SignalLog:
         for name, port in self.ports.items():
             self.rows[name].append(np.array(port.Eval(context)))
 
-    def result(self, published, recorded, controller, h):
+    def result(self, published, recorded, controller):
         """The :class:`ReplayResult` of the commands ``published`` [(t [s], channel, bytes)]
         beside ``recorded`` {utime: {name: values}}."""
-        del h
         by_time = {}
         for t, channel, data in published:
             by_time.setdefault(int(round(t * 1e6)), {}).update(command_values(channel, decode(channel, data)))

@@ -41,8 +41,9 @@ POSE_ORDER = """pose order (--pose and task.p0): --pose X,Y,Z,dalpha,dbeta for t
 (the stereo pair and the robot cell use the rod's); the IBVS task's task.p0: tx,ty,tz,tux,tuy,tuz
 (the camera's translation [m], then its rotation as theta-u [rad])."""
 
-EXIT_STATUS = """exit status: 0 done; 2 a bad scenario, option or output path; 1 an output could not be
-written, or a campaign's cluster stalled; 130 interrupted (Ctrl-C). An output folder is replaced
+EXIT_STATUS = """exit status: 0 done; 2 a bad scenario, option, recording or output path; 1 an output
+could not be written, a campaign's cluster stalled, or a station or controller alone heard nobody;
+130 interrupted (Ctrl-C). An output folder is replaced
 whole when the run completes, and only if it holds nothing but an earlier run of the same command
 (its manifest.json lists every file); --force lets another command's folder be replaced."""
 
@@ -287,27 +288,24 @@ def _parser():
         help="a ROS 2 bag's topic (cell.ros2_topics.NAME: image, arm_joints, table_joints, wrist, arm_command, "
         "table_command); repeatable",
     )
-    station = command("station", "the simulated station alone on LCM: a stand-in for a real cell")
-    station.add_argument("scenario", help="scenario YAML file (an InsertionCell)")
-    overrides(station)
-    lcm_option(station)
-    station.add_argument(
-        "--timeout",
-        type=float,
-        default=10.0,
-        metavar="SECONDS",
-        help="stop when no command came for this long (wall clock; default 10)",
-    )
-    controller = command("controller", "the cell's controller alone on LCM, against a station or a real cell")
-    controller.add_argument("scenario", help="scenario YAML file (an InsertionCell)")
-    overrides(controller)
-    lcm_option(controller)
-    controller.add_argument(
-        "--timeout",
-        type=float,
-        default=10.0,
-        metavar="SECONDS",
-        help="stop when no sensor message came for this long (wall clock; default 10)",
+
+    def side_alone(name, help_text, silence):
+        sub = command(name, help_text)
+        sub.add_argument("scenario", help="scenario YAML file (an InsertionCell)")
+        overrides(sub)
+        lcm_option(sub)
+        sub.add_argument(
+            "--timeout",
+            type=float,
+            default=10.0,
+            metavar="SECONDS",
+            help=f"stop when no {silence} came for this long (wall clock; default 10)",
+        )
+        return sub
+
+    side_alone("station", "the simulated station alone on LCM: a stand-in for a real cell", "command")
+    controller = side_alone(
+        "controller", "the cell's controller alone on LCM, against a station or a real cell", "sensor message"
     )
     controller.add_argument("--out", metavar="DIR", help="output folder: what it commanded (replay.csv, replay.png)")
     controller.add_argument("--force", action="store_true", help="let --out replace a folder of another command")
