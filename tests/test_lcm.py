@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from drake import lcmt_image_array
+from drake import lcmt_iiwa_status, lcmt_image_array
 
 from conftest import ROOT, scenario_path
 from partial_servo.cell.diagram import build_cell_diagram
@@ -25,7 +25,14 @@ from partial_servo.cell.lcm_interface import (
     InterfaceError,
     channel_table,
 )
-from partial_servo.cell.recording import read_lcm_log, read_ros2_bag, write_lcm_log, write_ros2_bag
+from partial_servo.cell.recording import (
+    joint_names,
+    read_lcm_log,
+    read_ros2_bag,
+    shift_times,
+    write_lcm_log,
+    write_ros2_bag,
+)
 from partial_servo.cell.replay import render_labels, replay
 from partial_servo.cli import main
 from partial_servo.pipeline import run, run_over_lcm
@@ -79,9 +86,7 @@ def recorded(tmp_path_factory):
     folder = tmp_path_factory.mktemp("recorded")
     log, bag = folder / "run.lcmlog", folder / "run_bag"
     write_lcm_log(log, events)
-    cell = record.built.cell
-    names = {"arm": [j.name() for j in cell.models.joints], "table": [cell.models.table_joint.name()]}
-    write_ros2_bag(bag, events, scenario, names)
+    write_ros2_bag(bag, events, scenario, joint_names(record.built.cell.models))
     return scenario, record, events, log, bag
 
 
@@ -98,7 +103,7 @@ def test_every_channel_is_recorded_in_the_log(recorded):
 def test_a_replay_reproduces_the_recorded_commands_from_the_log_and_the_bag(recorded, tmp_path):
     scenario, _, events, log, bag = recorded
     from_log = replay(scenario, read_lcm_log(log))
-    from_bag = replay(scenario, read_ros2_bag(bag, scenario, 6))
+    from_bag = replay(scenario, read_ros2_bag(bag, scenario, joint_names(recorded[1].built.cell.models)))
     assert from_log.compared() > 100
     assert from_log.max_difference() <= 1e-9 and from_bag.max_difference() <= 1e-9
     for name in from_log.replayed:
@@ -277,3 +282,35 @@ def test_the_hardware_page_lists_the_channel_table():
     }
     table = channel_table(load_scenario(FEWEST))
     assert documented == {row.name: (row.message.__name__, row.source) for row in table}
+
+
+def test_a_recording_on_a_real_cells_clock_replays_from_zero(recorded):
+    # A lab's log carries microseconds since 1970: the replay starts the controller at its first sensor.
+    scenario, _, events, _, _ = recorded
+    epoch = 1_766_534_400_000_000  # 2025-12-24, in microseconds
+    result = replay(scenario, shift_times(events, epoch))
+    assert result.compared() > 100 and result.max_difference() <= 1e-9
+
+
+def test_a_bags_joints_are_put_in_the_scenarios_order_by_name(recorded):
+    from partial_servo.cell.recording import from_ros
+
+    scenario, record, _, _, _ = recorded
+    names = joint_names(record.built.cell.models)
+    from rosbags.typesys import Stores, get_typestore
+
+    types = get_typestore(Stores.ROS2_HUMBLE).types
+    header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="")
+    arm = names["arm"]
+    message = types["sensor_msgs/msg/JointState"](
+        header=header,
+        name=list(reversed(arm)),
+        position=np.arange(len(arm), dtype=float)[::-1].copy(),
+        velocity=np.zeros(len(arm)),
+        effort=np.zeros(len(arm)),
+    )
+    status = lcmt_iiwa_status.decode(from_ros(ARM_STATUS, message, "/arm/joint_states", names))
+    assert list(status.joint_position_measured) == list(range(len(arm))) and status.utime == 1_000_000
+    message.name = ["elbow"] * len(arm)
+    with pytest.raises(InterfaceError, match="but the scenario's arm has"):
+        from_ros(ARM_STATUS, message, "/arm/joint_states", names)

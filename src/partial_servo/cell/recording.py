@@ -205,16 +205,26 @@ def write_ros2_bag(path, events, scenario, names):
             writer.write(connections[channel], int(stamp) * 1000, store.serialize_cdr(message, kind))
 
 
-def _joint_state(message, count, topic, what):
-    if len(message.name) != count or len(message.position) != count:
+def _joint_order(message, joints, topic, what):
+    """The indices that put ``message``'s (a JointState) entries in the order of ``joints``
+    (the scenario's names): by name where it names them all, else as they come."""
+    names = list(message.name)
+    if len(message.position) != len(joints):
         raise InterfaceError(
-            f"{topic}: {len(message.position)} joints ({', '.join(message.name) or 'no names'}), but the "
-            f"scenario's {what} has {count}"
+            f"{topic}: {len(message.position)} joints ({', '.join(names) or 'no names'}), but the "
+            f"scenario's {what} has {len(joints)} ({', '.join(joints)})"
         )
+    if names and sorted(names) == sorted(joints):
+        return [names.index(joint) for joint in joints]
+    if names and names != list(joints):
+        raise InterfaceError(f"{topic}: joints {', '.join(names)}, but the scenario's {what} has {', '.join(joints)}")
+    return list(range(len(joints)))
 
 
-def from_ros(channel, message, topic, n):
-    """The LCM message (bytes) of ``channel`` for the ROS 2 ``message`` read from ``topic``."""
+def from_ros(channel, message, topic, names):
+    """The LCM message (bytes) of ``channel`` for the ROS 2 ``message`` read from ``topic``;
+    ``names``: {"arm": the arm's joint names, "table": [the table joint's]} (a JointState's
+    entries are put in their order)."""
     utime = _utime(message.header)
     if channel == CAMERA:
         encodings = {
@@ -253,14 +263,19 @@ def from_ros(channel, message, topic, n):
         f, t = message.wrench.force, message.wrench.torque
         m.fx, m.fy, m.fz, m.tx, m.ty, m.tz = (float(v) for v in (f.x, f.y, f.z, t.x, t.y, t.z))
         return m.encode()
-    count = n if channel in (ARM_STATUS, ARM_COMMAND) else 1
-    _joint_state(message, count, topic, "arm" if count == n else "turntable")
-    position = [float(v) for v in message.position]
+    joints = names["arm"] if channel in (ARM_STATUS, ARM_COMMAND) else names["table"]
+    order = _joint_order(message, joints, topic, "arm" if joints is names["arm"] else "turntable")
+    count = len(joints)
+
+    def ordered(values, fill=0.0):
+        values = [float(v) for v in values]
+        return [values[i] for i in order] if len(values) == count else [fill] * count
+
+    position = ordered(message.position)
     if channel in (ARM_STATUS, TABLE_STATUS):
         m = lcmt_iiwa_status()
         m.utime, m.num_joints = utime, count
-        velocity = [float(v) for v in message.velocity] if len(message.velocity) == count else [0.0] * count
-        effort = [float(v) for v in message.effort] if len(message.effort) == count else [0.0] * count
+        velocity, effort = ordered(message.velocity), ordered(message.effort)
         m.joint_position_measured, m.joint_velocity_estimated = position, velocity
         m.joint_position_commanded, m.joint_position_ipo = position, [0.0] * count
         m.joint_torque_measured, m.joint_torque_commanded = [0.0] * count, effort
@@ -271,8 +286,7 @@ def from_ros(channel, message, topic, n):
         m.utime = utime
         m.num_joint_position = m.num_joint_velocity = m.num_joint_torque = count
         m.joint_position = position
-        m.joint_velocity = [float(v) for v in message.velocity]
-        m.joint_torque = [float(v) for v in message.effort]
+        m.joint_velocity, m.joint_torque = ordered(message.velocity), ordered(message.effort)
         m.control_mode_expected = ARM_CONTROL_MODE
         return m.encode()
     m = lcmt_iiwa_command()  # TABLE_COMMAND
@@ -281,11 +295,12 @@ def from_ros(channel, message, topic, n):
     return m.encode()
 
 
-def read_ros2_bag(path, scenario, n):
+def read_ros2_bag(path, scenario, names):
     """The events [(time [us], channel, bytes)] of the ROS 2 bag at ``path`` (a folder), its
-    topics named by ``cell.ros2_topics``, converted to the interface's LCM messages; ``n``: the
-    arm's joints. :class:`InterfaceError` for a folder that is not a bag, or one without the
-    scenario's topics."""
+    topics named by ``cell.ros2_topics``, converted to the interface's LCM messages; ``names``:
+    {"arm": the arm's joint names, "table": [the table joint's]} (:func:`joint_names`).
+    :class:`InterfaceError` for a folder that is not a bag, or one without the scenario's
+    topics."""
     from rosbags.rosbag2 import Reader, ReaderError
 
     path = os.fspath(path)
@@ -310,10 +325,38 @@ def read_ros2_bag(path, scenario, n):
             for connection, stamp, raw in reader.messages(connections=wanted):
                 message = store.deserialize_cdr(raw, connection.msgtype)
                 channel = channels[connection.topic]
-                events.append((int(stamp) // 1000, channel, from_ros(channel, message, connection.topic, n)))
+                events.append((int(stamp) // 1000, channel, from_ros(channel, message, connection.topic, names)))
     except ReaderError as error:
         raise InterfaceError(f"{path}: not a readable ROS 2 bag ({error})") from None
     return events
+
+
+def joint_names(models):
+    """{"arm": the arm's joint names, "table": [the table joint's]} of a CellModels."""
+    return {"arm": [joint.name() for joint in models.joints], "table": [models.table_joint.name()]}
+
+
+def shift_times(events, offset):
+    """``events`` with every time moved by ``offset`` [us]: the log's and each message's own
+    (``utime``, an image array's and its images' ``header.utime``, ``timestamp``). A recording
+    on a real cell's clock (microseconds since 1970) is replayed from t = 0 so."""
+    if offset == 0:
+        return list(events)
+    shifted = []
+    for stamp, channel, data in events:
+        message = decode(channel, data) if channel in MESSAGES else None
+        if message is None:
+            continue
+        if channel == CAMERA:
+            message.header.utime += offset
+            for image in message.images:
+                image.header.utime += offset
+        elif channel == WRIST:
+            message.timestamp += offset
+        else:
+            message.utime += offset
+        shifted.append((stamp + offset, channel, message.encode()))
+    return shifted
 
 
 def sensor_events(events):

@@ -38,7 +38,7 @@ from partial_servo.cell.lcm_interface import (
     image_pixel_format,
 )
 from partial_servo.cell.lockstep import take_in
-from partial_servo.cell.recording import command_events, decode, sensor_events
+from partial_servo.cell.recording import command_events, decode, sensor_events, shift_times
 
 _logger = logging.getLogger(__name__)
 
@@ -162,6 +162,10 @@ def replay(scenario, events, source="the recording", progress=False):
     controller = ControllerSide(scenario, lcm)
     check_recording(scenario, events, controller.n, source)
     h = scenario.task.plant.time_step
+    start_time = min(stamp for stamp, channel, _ in events if channel in SENSOR_CHANNELS)
+    if start_time != 0:  # a real cell's clock: replayed from its first sensor message
+        _logger.info("%s starts at t = %.6f s: replayed from t = 0", source, start_time * 1e-6)
+        events = shift_times(events, -start_time)
     sensors = sensor_events(events)
     recorded = {}
     for stamp, channel, data in command_events(events):

@@ -261,10 +261,9 @@ def _write_bag(path, events, record):
     import shutil
     import tempfile
 
-    from partial_servo.cell.recording import write_ros2_bag
+    from partial_servo.cell.recording import joint_names, write_ros2_bag
 
-    cell = record.built.cell
-    names = {"arm": [joint.name() for joint in cell.models.joints], "table": [cell.models.table_joint.name()]}
+    names = joint_names(record.built.cell.models)
     target = os.path.realpath(path)
     parent = os.path.dirname(target)
     os.makedirs(parent, exist_ok=True)
@@ -298,9 +297,9 @@ def replay(args):
         raise ScenarioError(f"replay needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
     if os.path.isdir(args.recording):
         from partial_servo.cell.cell_models import control_plant
+        from partial_servo.cell.recording import joint_names
 
-        n = len(control_plant(scenario)[1].joints)
-        events = read_ros2_bag(args.recording, scenario, n)
+        events = read_ros2_bag(args.recording, scenario, joint_names(control_plant(scenario)[1]))
         source = f"the ROS 2 bag {args.recording}"
     else:
         events = read_lcm_log(args.recording)
