@@ -58,8 +58,10 @@ need out/replay/replay.csv out/replay/replay.png out/replay/replay.json
 run replay "$diagrams/rod_insertion.yaml" out/run_bag --out out/replay_bag
 need out/replay_bag/replay.csv
 for side in station controller; do
-  if "$ps" --quiet "$side" "$diagrams/rod_insertion.yaml" --timeout 0.2 2>/dev/null; then
-    echo "check-install: $side alone did not stop with exit 1"; exit 1
+  status=0
+  "$ps" --quiet "$side" "$diagrams/rod_insertion.yaml" --timeout 0.2 2>"$tmp/side.err" || status=$?
+  if [[ $status != 1 || $(wc -l <"$tmp/side.err") != 1 ]] || ! grep -q '^partial-servo: error: no ' "$tmp/side.err"; then
+    echo "check-install: $side alone did not stop with exit 1 and one line:"; cat "$tmp/side.err"; exit 1
   fi
 done
 echo "check-install: the installed wheel ran every subcommand from $tmp/work ($("$tmp/venv/bin/python" -c \

@@ -53,13 +53,10 @@ def test_two_diagrams_over_lcm_give_the_one_diagrams_run(name):
     one = run(load_scenario(scenario_path(name)))
     two = run(load_scenario(scenario_path(name), ["cell.interface=lcm"]))
     assert two.built.extras["lcm_cell"].lcm is not None  # it did run over LCM
-    (steps, insertion, offset, depth), (steps2, insertion2, offset2, depth2) = outcome(one), outcome(two)
-    assert (steps, insertion) == (steps2, insertion2)
-    assert offset2 == pytest.approx(offset, abs=1e-6)  # mm: 1e-9 m
-    assert depth2 == pytest.approx(depth, abs=1e-6)
+    assert outcome(one) == outcome(two)  # looks, insertion step, axis offset, depth: bit for bit
     for key in ("q_arm", "depth", "axis_offset"):
-        assert np.max(np.abs(one.extra[key] - two.extra[key])) <= 1e-9
-    assert np.max(np.abs(one.image_error - two.image_error)) <= 1e-9
+        assert np.array_equal(one.extra[key], two.extra[key]), key
+    assert np.array_equal(one.image_error, two.image_error)
     assert one.summary["inserted"] and two.summary["inserted"]
 
 
@@ -104,7 +101,7 @@ def test_a_replay_reproduces_the_recorded_commands_from_the_log_and_the_bag(reco
     scenario, _, events, log, bag = recorded
     from_log = replay(scenario, read_lcm_log(log))
     from_bag = replay(scenario, read_ros2_bag(bag, scenario, joint_names(recorded[1].built.cell.models)))
-    assert from_log.compared() > 100
+    assert from_log.compared() > 100 and from_bag.compared() == from_log.compared()
     assert from_log.max_difference() <= 1e-9 and from_bag.max_difference() <= 1e-9
     for name in from_log.replayed:
         assert np.array_equal(from_log.replayed[name], from_bag.replayed[name])
@@ -143,13 +140,18 @@ def test_a_dropped_image_makes_that_look_measure_nothing(recorded, caplog):
 
 def test_images_lost_for_longer_than_the_cameras_timeout_hold_the_arm(recorded, caplog):
     scenario, _, events, _, _ = recorded
-    after = 1.0  # every image after this is lost: 2.5 periods later the arm holds
-    lost = _events_without(events, lambda e: not (e[1] == CAMERA and e[0] > after * 1e6))
+    lost = (0.9e6, 2.0e6)  # the images of 1.2 and 1.6 s are lost; those of 2.0 and 2.4 s come again
+    kept = _events_without(events, lambda e: not (e[1] == CAMERA and lost[0] < e[0] <= lost[1]))
     with caplog.at_level(logging.WARNING):
-        result = replay(scenario, lost)
+        result = replay(scenario, kept)
     assert "PARTIAL_SERVO_CAMERA is silent" in caplog.text
     held = result.t > 0.801 + scenario.cell.camera_silence(scenario.camera.period) + 0.01
-    assert held.sum() > 10 and np.all(result.replayed["arm_velocity"][held] == 0.0)
+    assert result.t[held][-1] > lost[1] * 1e-6 + 0.3  # held on past the images' return
+    q = result.replayed["arm_position"]
+    assert np.all(q[held] == q[held][0]) and np.all(result.replayed["arm_velocity"][held] == 0.0)
+    # Not held, the same images would have moved the arm after they came back.
+    back = result.t > lost[1] * 1e-6 + 0.1
+    assert np.ptp(replay(scenario, events).replayed["arm_position"][back], axis=0).max() > 1e-6
 
 
 def test_a_late_image_is_not_taken_for_the_current_look(recorded, caplog):
@@ -256,12 +258,14 @@ def test_a_side_alone_stops_with_one_line_when_nobody_talks(command, capsys):
 
 def test_no_test_or_ci_step_sends_to_a_multicast_group():
     multicast = "udpm" + "://"
-    places = [os.path.join(ROOT, "tests", name) for name in os.listdir(os.path.join(ROOT, "tests"))]
-    places += [os.path.join(ROOT, ".ci", "run"), os.path.join(ROOT, "Makefile")]
+    places = [os.path.join(ROOT, ".ci", "run"), os.path.join(ROOT, "Makefile")]
+    for folder in ("tests", "notebooks", "diagrams"):
+        for where, _, names in os.walk(os.path.join(ROOT, folder)):
+            places += [os.path.join(where, name) for name in names if name.endswith((".py", ".sh", ".ipynb", ".yaml"))]
+    assert len(places) > 50
     for path in places:
-        if os.path.isfile(path) and path.endswith((".py", "run", "Makefile", ".sh")):
-            with open(path) as handle:
-                assert multicast not in handle.read(), path
+        with open(path, encoding="utf-8") as handle:
+            assert multicast not in handle.read(), path
     assert load_scenario(FEWEST).cell.lcm_url == "memq://"
 
 
@@ -314,3 +318,39 @@ def test_a_bags_joints_are_put_in_the_scenarios_order_by_name(recorded):
     message.name = ["elbow"] * len(arm)
     with pytest.raises(InterfaceError, match="but the scenario's arm has"):
         from_ros(ARM_STATUS, message, "/arm/joint_states", names)
+
+
+def test_a_free_running_recording_starts_from_every_sensors_first_message(recorded):
+    # On a free-running cell the channels start apart: the arm's status here comes 1.5 ms late.
+    scenario, _, events, _, _ = recorded
+    late = [e for e in events if not (e[1] == ARM_STATUS and e[0] == 0)]
+    result = replay(scenario, shift_times(late, 1_766_534_400_000_000))
+    first, recorded_first = result.replayed["arm_position"][0], result.recorded["arm_position"][0]
+    assert np.max(np.abs(first - recorded_first)) < 1e-3  # the arm's start, not zeros
+    assert np.max(np.abs(first)) > 0.1
+
+
+def test_the_lock_step_needs_a_whole_number_of_plant_steps_a_look():
+    with pytest.raises(ScenarioError, match="must be a whole number of task.plant.time_step"):
+        load_scenario(FEWEST, ["cell.interface=lcm", "camera.period=0.4011"])
+    load_scenario(FEWEST, ["camera.period=0.4011"])  # the one Diagram does not mind
+
+
+def test_a_recording_inside_out_is_refused_before_the_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["simulate", FEWEST, "--out", str(out), "--lcm-log", str(out / "run.lcmlog")]) == 2
+    assert "outside --out" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_bag_image_whose_data_does_not_fit_its_header_is_one_line(recorded):
+    from rosbags.typesys import Stores, get_typestore
+
+    from partial_servo.cell.recording import from_ros
+
+    types = get_typestore(Stores.ROS2_HUMBLE).types
+    header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="")
+    image = types["sensor_msgs/msg/Image"](
+        header=header, height=4, width=4, encoding="rgba8", is_bigendian=0, step=16, data=np.zeros(40, np.uint8)
+    )
+    with pytest.raises(InterfaceError, match="does not fit its header"):
+        from_ros(CAMERA, image, "/camera/image_raw", joint_names(recorded[1].built.cell.models))

@@ -197,7 +197,8 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     station_diagram, cell = build_station(
         scenario, q0, meshcat=meshcat, render_window=render_window, reference=reference
     )
-    controller_diagram, controller = build_controller(scenario, labels=(cell.rod_label(), cell.pipe_label()))
+    labels = (cell.rod_label(), cell.pipe_label())
+    controller_diagram, controller = build_controller(scenario, labels=labels, over_lcm=False)
     station = builder.AddNamedSystem("station", station_diagram)
     control = builder.AddNamedSystem("controller", controller_diagram)
     connect_by_name(builder, station, control)

@@ -250,7 +250,13 @@ def check_image_array(message, size, pixel_format):
         )
     if image.compression_method != lcmt_image.COMPRESSION_METHOD_NOT_COMPRESSED:
         raise InterfaceError(f"{CAMERA}: compressed images are not read (the interface sends them uncompressed)")
-    if image.bigendian or image.row_stride * image.height != image.size or len(image.data) != image.size:
+    pixel_bytes = 2 if pixel_format == lcmt_image.PIXEL_FORMAT_LABEL else 4
+    if (
+        image.bigendian
+        or image.row_stride != image.width * pixel_bytes
+        or image.row_stride * image.height != image.size
+        or len(image.data) != image.size
+    ):
         raise InterfaceError(
             f"{CAMERA}: an image whose data does not fit its header (row_stride {image.row_stride}, "
             f"size {image.size}, {len(image.data)} bytes, bigendian {image.bigendian})"
@@ -269,9 +275,9 @@ class CommandHold(LeafSystem):
     ``stopped`` (1,). Update: every ``period`` (the plant step) at 0, so the first held command
     is the step after the one that found the silence."""
 
-    def __init__(self, n, period, timeout, watched):
+    def __init__(self, n, period, watched):
         super().__init__()
-        self.n, self.timeout = n, float(timeout)
+        self.n = n
         self.watched = dict(watched)  # {channel: its allowed age [s]}
         self._commands = [
             self.DeclareVectorInputPort(name, size)
@@ -317,19 +323,16 @@ class CommandHold(LeafSystem):
         silent = self.silent(context)
         if not silent:
             return
-        n = self.n
         q, _, torque, table = (port.Eval(context) for port in self._commands)
         discrete_state.get_mutable_vector(self._held).set_value(np.concatenate([[1.0], q, torque, table]))
         channel, age = silent[0]
-        age_text = "never heard" if not np.isfinite(age) else f"silent for {age:.3f} s"
         _logger.warning(
-            "t = %.2f s: %s is %s (more than %g s): the arm and the table hold their last command",
+            "t = %.2f s: %s is silent for %.3f s (more than %g s): the arm and the table hold their last command",
             context.get_time(),
             channel,
-            age_text,
+            age,
             self.watched[channel],
         )
-        del n
 
 
 @dataclass
@@ -469,7 +472,7 @@ def add_controller_side(builder, scenario, lcm, labels=None):
 
     watched = {channel: cell.sensor_timeout for channel in times}
     watched[CAMERA] = cell.camera_silence(period)
-    hold = builder.AddNamedSystem("command_hold", CommandHold(n, h, cell.sensor_timeout, watched))
+    hold = builder.AddNamedSystem("command_hold", CommandHold(n, h, watched))
     for name in ("position", "velocity", "torque"):
         builder.Connect(control.GetOutputPort(f"arm.{name}"), hold.GetInputPort(f"arm_{name}"))
     builder.Connect(control.GetOutputPort("table.position"), hold.GetInputPort("table_position"))

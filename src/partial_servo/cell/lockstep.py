@@ -31,6 +31,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -100,15 +101,20 @@ def build_lcm_cell(scenario, lcm, meshcat=None, render_window=True):
 
 
 class Recorder:
-    """Every message on the bus, with the simulated time it was published at: [(utime [us],
-    channel, bytes)] (the LCM log's events; :mod:`partial_servo.cell.recording` writes them)."""
+    """Every message on the bus, with the simulated time it was published at: ``events``
+    [(utime [us], channel, bytes)] (the LCM log's events; :mod:`partial_servo.cell.recording`
+    writes them) where ``record``, and each also published on ``mirror`` (a DrakeLcm: a lab
+    network's bus, for lcm-spy) where given."""
 
-    def __init__(self, lcm):
-        self.events, self.now = [], 0.0
+    def __init__(self, lcm, record=True, mirror=None):
+        self.events, self.now, self.record, self.mirror = [], 0.0, record, mirror
         lcm.SubscribeAllChannels(self._handle)
 
     def _handle(self, channel, data):
-        self.events.append((int(round(self.now * 1e6)), channel, bytes(data)))
+        if self.record:
+            self.events.append((int(round(self.now * 1e6)), channel, bytes(data)))
+        if self.mirror is not None:
+            self.mirror.Publish(channel, data, self.now)
 
 
 def publish_now(side, context):
@@ -133,11 +139,17 @@ def take_in(side, context):
 
 def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record_events=False):
     """Simulate ``scenario``'s cell as two Diagrams over LCM in lock step (the module's
-    docstring) on ``scenario.cell.lcm_url``; return (LcmCell, logs {name: (rows, width)}, root
-    contexts (station's, controller's), timing dict, recorded events or None)."""
+    docstring); return (LcmCell, logs {name: (rows, width)}, root contexts (station's,
+    controller's), timing dict, recorded events or None).
+
+    The two exchange on a private ``memq://`` bus: in one process, a multicast bus would add
+    nothing but lost fragments of the images and other processes' messages. Where
+    ``cell.lcm_url`` names another bus, every message is also published there as it passes (a
+    lab's lcm-spy can watch the run)."""
     start = time.perf_counter()
-    lcm = make_lcm(scenario.cell.lcm_url)
-    recorder = Recorder(lcm) if record_events else None
+    lcm = DrakeLcm("memq://")
+    mirror = None if scenario.cell.lcm_url.startswith("memq://") else make_lcm(scenario.cell.lcm_url)
+    recorder = Recorder(lcm, record_events, mirror) if (record_events or mirror is not None) else None
     cell = build_lcm_cell(scenario, lcm, meshcat)
     built = cell.built
     station_sim, controller_sim = Simulator(cell.station.diagram), Simulator(cell.controller.diagram)
@@ -203,7 +215,11 @@ def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record
         "simulation_s": simulated_at - built_at,
         "simulated_time_s": t + 0.5 * h,  # the last look's sample, as the pipeline's
     }
-    return cell, logs, roots, timing, (recorder.events if recorder is not None else None)
+    return cell, logs, roots, timing, (recorder.events if record_events else None)
+
+
+# partial-servo controller: how long a look waits for its image once the joints are in [s].
+IMAGE_WAIT = 1.0
 
 
 class Silence(RuntimeError):
@@ -293,7 +309,8 @@ def run_station(scenario, timeout=10.0, meshcat=None):
         try:
             watch.wait(utime((k + 1) * h), timeout, what=f"command of t = {(k + 1) * h:.2f} s")
         except Silence as silence:
-            return k, f"the controller stopped talking ({silence})"
+            _logger.warning("the station stops: the controller stopped talking (%s)", silence)
+            return k, "the controller stopped talking"
     return last_k, f"stop.max_steps = {scenario.stop.max_steps} looks"
 
 
@@ -316,11 +333,17 @@ def run_controller(scenario, timeout=10.0):
     controller.start()
     ended = f"stop.max_steps = {scenario.stop.max_steps} looks"
     for k in range(scenario.stop.max_steps * steps_per_look):
-        channels = [ARM_STATUS, TABLE_STATUS, WRIST] + ([CAMERA] if k % steps_per_look == 0 else [])
+        until = utime(k * h + 0.5 * h)
         try:
-            watch.wait(utime(k * h + 0.5 * h), timeout, channels, what=f"sensor message of t = {k * h:.2f} s")
+            watch.wait(until, timeout, [ARM_STATUS, TABLE_STATUS, WRIST], what=f"sensor message of t = {k * h:.2f} s")
         except Silence as silence:
-            ended = f"the station stopped talking: {silence}"
+            _logger.warning("the controller stops: the station stopped talking (%s)", silence)
+            ended = "the station stopped talking"
             break
+        if k % steps_per_look == 0:  # a look's image: a lost one costs that look, not the run
+            try:
+                watch.wait(until, min(timeout, IMAGE_WAIT), [CAMERA], what="image")
+            except Silence:
+                pass  # the measurement finds the image stale: no move this look
         controller.step(k)
     return controller.result(), ended

@@ -18,6 +18,7 @@ a bag replays through the same controller side as a log. Times: a message's head
 """
 
 import os
+import struct
 
 import numpy as np
 from drake import (
@@ -99,7 +100,7 @@ def decode(channel, data):
     """The LCM message of ``channel`` in ``data`` (:data:`MESSAGES`)."""
     try:
         return MESSAGES[channel].decode(data)
-    except ValueError as error:
+    except (ValueError, struct.error, IndexError) as error:
         raise InterfaceError(f"{channel}: a message that is not a {MESSAGES[channel].__name__} ({error})") from None
 
 
@@ -174,6 +175,17 @@ def to_ros(types, channel, message, names):
     )
 
 
+# The ROS 2 message type of each channel's topic.
+ROS_TYPES = {
+    CAMERA: "sensor_msgs/msg/Image",
+    ARM_STATUS: "sensor_msgs/msg/JointState",
+    TABLE_STATUS: "sensor_msgs/msg/JointState",
+    WRIST: "geometry_msgs/msg/WrenchStamped",
+    ARM_COMMAND: "sensor_msgs/msg/JointState",
+    TABLE_COMMAND: "sensor_msgs/msg/JointState",
+}
+
+
 def topics_of(scenario):
     """{LCM channel: ROS 2 topic} of ``scenario``'s ``cell.ros2_topics``."""
     t = scenario.cell.ros2_topics
@@ -236,7 +248,13 @@ def from_ros(channel, message, topic, names):
         if message.encoding not in encodings:
             raise InterfaceError(f"{topic}: image encoding {message.encoding!r}; read are {', '.join(encodings)}")
         pixel_format, size = encodings[message.encoding]
-        data = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)[:, : message.width * size]
+        data = np.asarray(message.data, dtype=np.uint8)
+        if message.step < message.width * size or data.size != message.height * message.step:
+            raise InterfaceError(
+                f"{topic}: an image whose data ({data.size} bytes) does not fit its header "
+                f"({message.width}x{message.height}, step {message.step}, {message.encoding})"
+            )
+        data = data.reshape(message.height, message.step)[:, : message.width * size]
         if message.encoding == "rgb8":  # add an opaque alpha
             rgb = data.reshape(message.height, message.width, 3)
             data = np.concatenate([rgb, np.full(rgb.shape[:2] + (1,), 255, np.uint8)], axis=2)
@@ -322,8 +340,17 @@ def read_ros2_bag(path, scenario, names):
                     f"{path}: the bag has no topic {', '.join(missing)} (cell.ros2_topics; it has "
                     f"{', '.join(sorted(c.topic for c in reader.connections)) or 'none'})"
                 )
+            for connection in wanted:
+                expected = ROS_TYPES[channels[connection.topic]]
+                if connection.msgtype != expected:
+                    raise InterfaceError(
+                        f"{path}: the topic {connection.topic} holds {connection.msgtype}, not {expected}"
+                    )
             for connection, stamp, raw in reader.messages(connections=wanted):
-                message = store.deserialize_cdr(raw, connection.msgtype)
+                try:
+                    message = store.deserialize_cdr(raw, connection.msgtype)
+                except Exception as error:  # rosbags raises its own and struct's errors
+                    raise InterfaceError(f"{path}: a message on {connection.topic} cannot be read ({error})") from None
                 channel = channels[connection.topic]
                 events.append((int(stamp) // 1000, channel, from_ros(channel, message, connection.topic, names)))
     except ReaderError as error:

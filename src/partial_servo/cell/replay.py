@@ -167,9 +167,10 @@ def replay(scenario, events, source="the recording", progress=False):
         _logger.info("%s starts at t = %.6f s: replayed from t = 0", source, start_time * 1e-6)
         events = shift_times(events, -start_time)
     sensors = sensor_events(events)
-    recorded = {}
-    for stamp, channel, data in command_events(events):
-        recorded.setdefault(stamp, {}).update(command_values(channel, decode(channel, data)))
+    recorded = {}  # by the commands' own utime (a real recording's receive times are not theirs)
+    for _, channel, data in command_events(events):
+        message = decode(channel, data)
+        recorded.setdefault(int(message.utime), {}).update(command_values(channel, message))
     fed = 0
 
     def feed(until):
@@ -181,7 +182,11 @@ def replay(scenario, events, source="the recording", progress=False):
             fed += 1
 
     built_at = time.perf_counter()
-    feed(0)
+    # The start: every sensor's first message (a free-running cell's channels start apart).
+    firsts = {}
+    for stamp, channel, _ in sensors:
+        firsts.setdefault(channel, stamp)
+    feed(max(firsts.values()))
     controller.start()
     steps = int(math.floor((sensors[-1][0] * 1e-6) / h + 0.5)) + 1
     bar = None
@@ -232,8 +237,9 @@ class SignalLog:
         """The :class:`ReplayResult` of the commands ``published`` [(t [s], channel, bytes)]
         beside ``recorded`` {utime: {name: values}}."""
         by_time = {}
-        for t, channel, data in published:
-            by_time.setdefault(int(round(t * 1e6)), {}).update(command_values(channel, decode(channel, data)))
+        for _, channel, data in published:
+            message = decode(channel, data)
+            by_time.setdefault(int(message.utime), {}).update(command_values(channel, message))
         stamps = sorted(by_time)
         n = controller.kinematics.size
         widths = {"arm_position": n, "arm_velocity": n, "arm_torque": n, "table_position": 1}

@@ -136,6 +136,11 @@ def simulate(args):
         check_output_folder(args.out, "simulate", force=args.force)
     if args.record:
         check_output_file(args.record, "--record")
+    for option, path in (("--lcm-log", args.lcm_log), ("--ros2-bag", args.ros2_bag)):
+        if path and args.out and _inside(path, args.out) is not None:
+            raise ScenarioError(
+                f"{option} {path}: give a path outside --out {args.out} (that folder is replaced whole)"
+            )
     if args.lcm_log:
         check_output_file(args.lcm_log, "--lcm-log")
     if args.ros2_bag:
@@ -254,6 +259,11 @@ def _check_bag_folder(path):
             raise ScenarioError(f"--ros2-bag {path}: a folder that is not a ROS 2 bag; it is not replaced")
     elif os.path.exists(path):
         raise ScenarioError(f"--ros2-bag {path}: a file, not a folder")
+    parent = os.path.dirname(os.path.realpath(path))
+    while not os.path.isdir(parent):
+        parent = os.path.dirname(parent)
+    if not os.access(parent, os.W_OK):
+        raise ScenarioError(f"--ros2-bag {path}: {parent} cannot be written")
 
 
 def _write_bag(path, events, record):
@@ -270,8 +280,8 @@ def _write_bag(path, events, record):
     temp = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.tmp-", dir=parent)
     try:
         write_ros2_bag(os.path.join(temp, "bag"), events, record.scenario, names)
-        if os.path.isdir(target):
-            shutil.rmtree(target)
+        if os.path.isdir(target):  # the earlier bag moved aside, the new one renamed in
+            os.replace(target, os.path.join(temp, "earlier"))
         os.replace(os.path.join(temp, "bag"), target)
     finally:
         shutil.rmtree(temp, ignore_errors=True)

@@ -34,12 +34,8 @@ def write_replay(result, folder, scenario):
             for rows in (result.replayed, result.recorded):
                 for name in ("arm_position", "arm_velocity", "arm_torque", "table_position"):
                     row += [repr(float(v)) for v in rows[name][i]]
-            difference = max(
-                float(np.nanmax(np.abs(result.replayed[k][i] - result.recorded[k][i]), initial=np.nan))
-                if not np.all(np.isnan(result.recorded[k][i]))
-                else np.nan
-                for k in result.replayed
-            )
+            values = np.concatenate([np.abs(result.replayed[k][i] - result.recorded[k][i]) for k in result.replayed])
+            difference = float(np.nanmax(values)) if not np.all(np.isnan(values)) else float("nan")
             row.append(repr(difference))
             for name, j in signal_columns:
                 values = np.atleast_2d(result.signals[name].reshape(len(result.signals[name]), -1))

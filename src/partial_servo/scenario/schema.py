@@ -159,6 +159,13 @@ class Scenario:
         self.stop.validate()
         if "cell" not in skipped:
             self.cell.validate()
+            steps = self.camera.period / self.task.plant.time_step
+            require(
+                self.cell.interface == "simulated" or abs(steps - round(steps)) < 1e-9 * steps,
+                f"cell.interface: lcm steps the two Diagrams a plant step at a time: camera.period "
+                f"({self.camera.period} s) must be a whole number of task.plant.time_step "
+                f"({self.task.plant.time_step} s)",
+            )
             require(
                 self.cell.camera_timeout == 0.0 or self.cell.camera_timeout > self.camera.period,
                 f"cell.camera_timeout ({self.cell.camera_timeout} s) must exceed camera.period "
