@@ -137,8 +137,8 @@ def _parser():
         sub.add_argument(
             "--lcm",
             metavar="URL",
-            help="robot cell: the LCM bus (cell.lcm_url; memq:// in this process, udpm://239.255.76.67:7667?ttl=0 "
-            "on a lab network); sets cell.interface: lcm",
+            help="robot cell: the LCM bus (cell.lcm_url: memq:// in this process, udpm://239.255.76.67:7667?ttl=0 "
+            "on a lab network; simulate mirrors its messages onto it); sets cell.interface: lcm",
         )
 
     def common(sub, out_help):

@@ -68,8 +68,9 @@ class Cell:
     )
     lcm_url: str = key(
         "memq://",
-        "The LCM bus (`--lcm`): `memq://` in this process; `udpm://239.255.76.67:7667?ttl=0` on a lab network "
-        "(never in tests: these machines must not send to a multicast group).",
+        "The LCM bus (`--lcm`) of `partial-servo station` and `controller`; `simulate` mirrors its run's messages "
+        "onto it (its own lock step runs on a private `memq://`). `udpm://239.255.76.67:7667?ttl=0` on a lab "
+        "network: never in tests, these machines must not send to a multicast group.",
     )
     sensor_timeout: float = key(
         0.1,
