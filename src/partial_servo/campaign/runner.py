@@ -35,6 +35,7 @@ replaces a campaign's folder only with ``--force``.
 """
 
 import csv
+import gc
 import hashlib
 import io
 import json
@@ -211,7 +212,12 @@ def make_client(scheduler=None, workers=None, dashboard=False):
         try:
             return Client(scheduler, timeout="20s"), None
         except (OSError, TimeoutError, ValueError, TypeError) as error:
-            raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(error).split())}") from None
+            message = " ".join(str(error).split())
+        # The half-made Client is collected now, with nothing of distributed's running: left to
+        # a later garbage collection, its __del__ closed its loop inside another cluster's start
+        # and deadlocked there (distributed 2026.11.0, seen once in the suite on Python 3.11).
+        gc.collect()
+        raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {message}")
     count = workers or os.cpu_count() or 1
     with dask.config.set(LOCAL_WORKER_CONFIG):
         cluster = LocalCluster(
