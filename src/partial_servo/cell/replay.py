@@ -11,7 +11,8 @@ recorded commands of the same ``utime``. A recording of a lock-stepped run is re
 
 Outputs (:func:`partial_servo.report.replay_outputs.write_replay`): ``replay.csv`` (one row per
 command: its time, the replayed and the recorded arm and table commands, their largest
-difference, and the controller's image error, valid flag, stage, estimate and covariance then)
+difference, and the controller's image error, valid flag, stage, and estimate and covariance
+where the estimator runs)
 and ``replay.png`` (the two side by side).
 """
 

@@ -275,7 +275,8 @@ def _parser():
         "--out",
         required=True,
         metavar="DIR",
-        help="output folder: replay.csv (replayed and recorded commands, image errors, estimate, covariance), "
+        help="output folder: replay.csv (replayed and recorded commands, image errors; the estimate and covariance "
+        "where the estimating controller runs), "
         "replay.png and replay.json",
     )
     replay.add_argument("--force", action="store_true", help="let --out replace a folder of another command")
