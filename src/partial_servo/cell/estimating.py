@@ -32,13 +32,14 @@ from functools import partial
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, AlignmentRun, next_stage
 from partial_servo.maths.estimating import PoseErrorMeasurement
 from partial_servo.maths.measurement_derivatives import rod_linearization
 from partial_servo.maths.projection import rod_image_error
 from partial_servo.maths.tasks import ROD_3D
+from partial_servo.systems.caching import declare_cache_entry
 from partial_servo.systems.estimating import ESTIMATE_LAW, PUSH_LAW, SEED_LAW
 
 # Pushes beyond the planned distance [m of dY per look], and the planned overshoot [m].
@@ -159,12 +160,11 @@ class CellEstimatingController(LeafSystem):
         self._confident = self.DeclareVectorInputPort("confident", 1)
         self.DeclareDiscreteState(np.array([ALIGNMENT, 0.0, 0.0, 0.0, 0.0, 0.0]))
         # decide() once per image: its three outputs and the update read the one decision.
-        self._decision = self.DeclareCacheEntry(
+        self._decision = declare_cache_entry(
+            self,
             "move, state and law",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None, 0.0)),
-                calc=lambda c, value: value.set_value(self.decide(c)),
-            ),
+            lambda: AbstractValue.Make((None, None, 0.0)),
+            self._calc_decision,
             {self.all_input_ports_ticket(), self.xd_ticket()},
         )
         ticket = {self._decision.ticket()}
@@ -172,6 +172,9 @@ class CellEstimatingController(LeafSystem):
         self.DeclareVectorOutputPort("stage", 1, lambda c, o: o.set_value([self._decision.Eval(c)[1].stage]), ticket)
         self.DeclareVectorOutputPort("law", 1, lambda c, o: o.set_value([self._decision.Eval(c)[2]]), ticket)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+
+    def _calc_decision(self, context, value):
+        value.set_value(self.decide(context))
 
     def decide(self, context):
         """(move (5,), the state after image j (ControllerState), law) for the image at hand."""

@@ -17,11 +17,12 @@ import sys
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths import estimating
 from partial_servo.maths.scalar import values_of
+from partial_servo.systems.caching import declare_cache_entry
 
 # The law of each move, as the estimating controllers log it (their ``law`` output): the paper's
 # law, a move on the multi-view estimate, and (the robot cell's alone) an insertion push made
@@ -81,10 +82,8 @@ def MultiViewEstimator_(T):
             noise0 = estimating.initial_noise(model, 1)
             self.DeclareDiscreteState(np.concatenate([x0[0], sigma0[0].reshape(-1), [0.0], noise0[0]]))
             image = {self.xd_ticket(), self._image_error.ticket(), self._valid.ticket(), self._theta.ticket()}
-            self._posterior = self.DeclareCacheEntry(
-                "posterior of this image",
-                ValueProducer(allocate=lambda: AbstractValue.Make({}), calc=self._calc_posterior),
-                image,
+            self._posterior = declare_cache_entry(
+                self, "posterior of this image", lambda: AbstractValue.Make({}), self._calc_posterior, image
             )
             after = {self._posterior.ticket()}
             outputs = {
@@ -203,9 +202,11 @@ def EstimatingController_(T):
             self._valid = self.DeclareVectorInputPort("valid", 1)
             self._estimate = self.DeclareVectorInputPort("estimate", task.pose_size)
             self._confident = self.DeclareVectorInputPort("confident", 1)
-            self._decision = self.DeclareCacheEntry(
+            self._decision = declare_cache_entry(
+                self,
                 "move and law",
-                ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)), calc=self._calc),
+                lambda: AbstractValue.Make((None, 0.0)),
+                self._calc,
                 {self.all_input_ports_ticket()},
             )
             self.DeclareVectorOutputPort(

@@ -5,10 +5,11 @@ import sys
 
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths.frames import POSE_VECTOR_SIZE
+from partial_servo.systems.caching import declare_cache_entry
 
 
 def float_image_error(task, camera):
@@ -60,9 +61,11 @@ def ImageMeasurement_(T):
             self._float_image_error = float_image_error(task, camera) if T is float else None
             calc = self._calc_measurement if self._float_image_error is None else self._calc_measurement_float
             # Both outputs come from one projection, computed once per context.
-            self._measurement_cache = self.DeclareCacheEntry(
+            self._measurement_cache = declare_cache_entry(
+                self,
                 "image measurement (E, valid)",
-                ValueProducer(allocate=lambda: AbstractValue.Make((None, False)), calc=calc),
+                lambda: AbstractValue.Make((None, False)),
+                calc,
                 {self.all_input_ports_ticket()},
             )
             self.DeclareVectorOutputPort(

@@ -6,11 +6,12 @@ import sys
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths.frames import POSE_VECTOR_SIZE
 from partial_servo.maths.ibvs import INTERACTIONS, TWIST_SIZE, interaction_matrix, project_points
+from partial_servo.systems.caching import declare_cache_entry
 
 
 @TemplateSystem.define("PointFeatureMeasurement_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
@@ -55,9 +56,11 @@ def PointFeatureMeasurement_(T):
             n = self.p_WP.shape[0]
             self._X_WC = self.DeclareVectorInputPort("X_WC", POSE_VECTOR_SIZE)
             # Every output comes from one projection, computed once per context.
-            self._cache = self.DeclareCacheEntry(
+            self._cache = declare_cache_entry(
+                self,
                 "point features (s, Z, E, L, valid)",
-                ValueProducer(allocate=lambda: AbstractValue.Make((None,) * 5), calc=self._calc_features),
+                lambda: AbstractValue.Make((None,) * 5),
+                self._calc_features,
                 {self.all_input_ports_ticket()},
             )
             ticket = {self._cache.ticket()}
