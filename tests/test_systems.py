@@ -4,6 +4,7 @@ each scalar-converted (AutoDiffXd) system evaluated against its float original."
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.systems.framework import PortDataType
 
 from partial_servo.maths.camera_policies import PolicyParameters, camera_step
 from partial_servo.maths.frames import camera_pose_in_world
@@ -230,6 +231,8 @@ def test_the_autodiff_system_computes_what_the_float_one_does(name):
     assert system.num_output_ports() == converted.num_output_ports() > 0
     checked = 0
     for index in range(system.num_output_ports()):
+        if system.get_output_port(index).get_data_type() != PortDataType.kVectorValued:
+            continue  # ImageMeasurement's measurement: the (E, valid) its vector outputs read
         expected = np.asarray(system.get_output_port(index).Eval(context), dtype=float)
         actual = _values(converted.get_output_port(index).Eval(ad_context))
         np.testing.assert_allclose(

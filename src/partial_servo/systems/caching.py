@@ -33,10 +33,17 @@ class CacheHandle:
         return self._ticket
 
 
+def weakly(method):
+    """``method`` (a bound method) as a function that holds its object weakly: for the
+    callbacks Drake's C++ keeps (a ``ValueProducer``'s, a ``DeclareAbstractOutputPort``'s),
+    which would otherwise keep the system alive (a vector output port's callback does not)."""
+    ref = weakref.WeakMethod(method)
+    return lambda *args: ref()(*args)
+
+
 def declare_cache_entry(system, description, allocate, calc, prerequisites):
     """``system.DeclareCacheEntry(description, ValueProducer(allocate, calc), prerequisites)``
     with ``calc``, a bound method of ``system`` ``(context, value) -> None``, held weakly;
     returns a :class:`CacheHandle`. ``allocate`` must not refer to ``system``."""
-    method = weakref.WeakMethod(calc)
-    producer = ValueProducer(allocate=allocate, calc=lambda context, value: method()(context, value))
+    producer = ValueProducer(allocate=allocate, calc=weakly(calc))
     return CacheHandle(system, system.DeclareCacheEntry(description, producer, prerequisites))

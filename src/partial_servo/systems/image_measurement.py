@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths.frames import POSE_VECTOR_SIZE
-from partial_servo.systems.caching import declare_cache_entry
+from partial_servo.systems.caching import weakly
 
 
 def float_image_error(task, camera):
@@ -36,6 +36,10 @@ def ImageMeasurement_(T):
             output_ports:
             - image_error
             - valid
+            - measurement
+
+        ``measurement``: the abstract (E, valid) that the other two read, computed once per
+        context (an output port rather than a cache entry: :mod:`partial_servo.systems.caching`).
 
         Output: E (paper eq. 8 for the rod, eq. 3's ix for the point) under the camera's model
         (``camera.measurement``: ``weak`` or ``perspective``), with ``pixel_noise`` [px] added to
@@ -60,18 +64,16 @@ def ImageMeasurement_(T):
             self._pixel_noise = self.DeclareVectorInputPort("pixel_noise", maths.noise_size)
             self._float_image_error = float_image_error(task, camera) if T is float else None
             calc = self._calc_measurement if self._float_image_error is None else self._calc_measurement_float
-            # Both outputs come from one projection, computed once per context.
-            self._measurement_cache = declare_cache_entry(
-                self,
-                "image measurement (E, valid)",
-                lambda: AbstractValue.Make((None, False)),
-                calc,
-                {self.all_input_ports_ticket()},
+            # Both outputs come from one projection, computed once per context: an output port,
+            # cached by Drake as a cache entry is, and one that lets the system be freed
+            # (systems/caching.py).
+            self._measurement_cache = self.DeclareAbstractOutputPort(
+                "measurement", lambda: AbstractValue.Make((None, False)), weakly(calc), {self.all_input_ports_ticket()}
             )
             self.DeclareVectorOutputPort(
-                "image_error", maths.error_size, self._calc_error, {self._measurement_cache.ticket()}
+                "image_error", maths.error_size, self._calc_error, {self.all_input_ports_ticket()}
             )
-            self.DeclareVectorOutputPort("valid", 1, self._calc_valid, {self._measurement_cache.ticket()})
+            self.DeclareVectorOutputPort("valid", 1, self._calc_valid, {self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.task, other.camera, converter=converter)
