@@ -123,7 +123,7 @@ def run(
     """
     if record_html is not None:
         record = record or bool(record_html)
-    if getattr(scenario, "cell", None) is not None and scenario.cell.interface == "lcm":
+    if scenario.cell.interface == "lcm":
         return run_over_lcm(scenario, stop_at_convergence, meshcat, record, progress)
     start = time.perf_counter()
     built = build(scenario, meshcat)

@@ -238,11 +238,11 @@ def simulate(args):
         viewer.serve(meshcat, _live.info, seconds=args.meshcat_serve)
 
 
-def _lcm_overrides(args):
+def _lcm_overrides(args, lcm=False):
     """The scenario keys ``--lcm URL``, ``--lcm-log`` and ``--ros2-bag`` set: the LCM seam
-    (``cell.interface: lcm``) and its bus."""
+    (``cell.interface: lcm``; always with ``lcm``: station, controller) and its bus."""
     keys = []
-    if getattr(args, "lcm", None) or getattr(args, "lcm_log", None) or getattr(args, "ros2_bag", None):
+    if lcm or getattr(args, "lcm", None) or getattr(args, "lcm_log", None) or getattr(args, "ros2_bag", None):
         keys.append("cell.interface=lcm")
     if getattr(args, "lcm", None):
         keys.append(f"cell.lcm_url={json.dumps(args.lcm)}")
@@ -335,7 +335,7 @@ def station(args):
     from partial_servo.scenario import ScenarioError, load_scenario
 
     _check_timeout(args.timeout)
-    scenario = load_scenario(args.scenario, args.overrides + ["cell.interface=lcm"] + _lcm_overrides(args)[1:])
+    scenario = load_scenario(args.scenario, args.overrides + _lcm_overrides(args, lcm=True))
     if not scenario.kind.lcm:
         raise ScenarioError(f"station needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
     steps, why = run_station(scenario, args.timeout)
@@ -352,7 +352,7 @@ def controller(args):
     _check_timeout(args.timeout)
     if args.out:
         check_output_folder(args.out, "controller", force=args.force)
-    scenario = load_scenario(args.scenario, args.overrides + ["cell.interface=lcm"] + _lcm_overrides(args)[1:])
+    scenario = load_scenario(args.scenario, args.overrides + _lcm_overrides(args, lcm=True))
     if not scenario.kind.lcm:
         raise ScenarioError(f"controller needs the robot cell (an InsertionCell), not a {scenario.kind.name}")
     result, why = run_controller(scenario, args.timeout)
