@@ -7,14 +7,27 @@ from pydrake.geometry import Role
 
 from conftest import analytic_uv, pose_cell, scenario_path
 from partial_servo.cell.colour_image import (
+    NoisyImage,
     colour_crossing_points,
     covered_mask,
     fit_colour_segment,
+    gather,
+    longest_runs,
     measure_colour,
     noisy_image,
     object_mask,
+    run_edges,
+    runs_edges,
 )
-from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, crossing_points, fit_segment, measure
+from partial_servo.cell.crossing_points import (
+    ALIGNMENT,
+    INSERTION,
+    crossing_points,
+    fit_segment,
+    longest_run_centres,
+    measure,
+    median,
+)
 from partial_servo.cell.diagram import build_cell_diagram
 from partial_servo.cell.model import pipe_rotation_W, principal_point
 from partial_servo.maths import imperfect_truth
@@ -119,6 +132,50 @@ def test_a_partly_hidden_rod_is_measured_on_its_visible_part():
     assert colour.rod.points[:, 0].min() == label.rod.points[:, 0].min() == 70.5
     np.testing.assert_allclose(colour.rod.points[:, 1], 0.5 * (70.3 + 81.8), atol=0.02)
     np.testing.assert_allclose(colour.E, label.E, atol=0.6)
+
+
+def test_the_lazy_noisy_image_is_the_noisy_image_where_it_is_read():
+    image = band_image(40.3, 52.8)
+    whole = noisy_image(image, 2.0, 7, 3)
+    lazy = NoisyImage(image, 2.0, 7, 3)
+    assert lazy.shape == whole.shape and lazy.ndim == 3
+    np.testing.assert_array_equal(np.asarray(lazy), whole)
+    rows = np.array([5, 17, 90])
+    np.testing.assert_array_equal(lazy[rows, :, :3], whole[rows])
+    np.testing.assert_array_equal(lazy[10:40, 30:60], whole[10:40, 30:60])
+    flat = np.array([[0, 161, W * H - 1], [W * 7 + 3, 5, 6]])
+    np.testing.assert_array_equal(lazy.gather(flat), whole[flat // W, flat % W])
+    np.testing.assert_array_equal(gather(image, flat), image[flat // W, flat % W, :3])
+    np.testing.assert_array_equal(gather(image[..., :3], flat), image[flat // W, flat % W, :3])  # not contiguous
+    # The uniforms drawn as raw 64-bit outputs are numpy's bounded 16-bit integers of the stream.
+    uniform, table = imperfect_truth.image_noise_draws(2.0, 7, 3, (H, W, 3))
+    reference = np.random.default_rng([7, imperfect_truth.STREAMS["camera.image_noise"], 0, 3])
+    np.testing.assert_array_equal(uniform, reference.integers(0, 2**16, (H, W, 3), dtype=np.uint16))
+    np.testing.assert_array_equal(table[uniform], imperfect_truth.image_noise(2.0, 7, 3, (H, W, 3)))
+    # The measurement reads the same numbers from either.
+    a = measure_colour(whole, ROD_COLOUR, PIPE_COLOUR, ALIGNMENT, (80.0, 60.0), 500.0)
+    b = measure_colour(lazy, ROD_COLOUR, PIPE_COLOUR, ALIGNMENT, (80.0, 60.0), 500.0)
+    assert a.reason == b.reason
+    np.testing.assert_array_equal(a.E, b.E)
+
+
+def test_the_vectorised_runs_and_edges_are_the_per_line_ones():
+    rng = np.random.default_rng(4)
+    lines = rng.integers(0, 256, (30, 50, 3)).astype(np.float32)
+    mask = rng.random((30, 50)) < 0.5
+    mask[3] = False  # a line without a run
+    mask[4] = [True, True, False] * 16 + [True, True]  # equal runs: the leftmost
+    line, start, end = longest_runs(mask)
+    assert 3 not in line and list(line) == sorted(line)
+    for i, s, e in zip(line, start, end):
+        centre, length = longest_run_centres(mask[i])
+        assert (0.5 * (s + e), float(e - s)) == (centre, length)
+    assert (start[line == 4][0], end[line == 4][0]) == (0, 2)
+    left, right = runs_edges(lines, line, start, end)
+    for i, s, e, low, high in zip(line, start, end, left, right):
+        assert (low, high) == run_edges(lines[i], int(s), int(e))  # the same floats, not only close
+    values = rng.random(12)
+    assert median(values) == np.median(values) and median(values[:7]) == np.median(values[:7])
 
 
 def test_the_noise_of_image_j_depends_only_on_the_seed_and_j():

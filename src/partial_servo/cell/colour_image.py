@@ -82,15 +82,34 @@ def covered_mask(rgb, pure, min_contrast=MIN_CONTRAST):
     on its other side is at least 0.5. The renderer samples pixel centres and smooths by at
     most half a pixel, so this is the label image's silhouette (a pixel whose centre is on the
     object) to within the blended pixels that it misjudges. ``rgb`` (H, W, 3+) [grey levels].
-    Only the pixels around the silhouette are read."""
+    Only the pixels around the silhouette are read (:func:`grown_silhouette` of its box)."""
     covered = pure.copy()
-    rows, cols = np.flatnonzero(pure.any(axis=1)), np.flatnonzero(pure.any(axis=0))
+    rows, cols = np.nonzero(pure)
     if rows.size == 0:
         return covered
-    # The silhouette's box with a pixel around it (where the added pixels and their sides are).
-    top, left = max(rows[0] - 2, 0), max(cols[0] - 2, 0)
-    box = (slice(top, rows[-1] + 3), slice(left, cols[-1] + 3))
-    image, pure, grown = np.asarray(rgb)[box], pure[box], covered[box]
+    top, bottom, left, right = silhouette_box(rows, cols, pure.shape)
+    box = (slice(top, bottom), slice(left, right))
+    covered[box] = grown_silhouette(_pixels(rgb)[box], pure[box], min_contrast)
+    return covered
+
+
+def silhouette_box(rows, cols, shape, margin=2):
+    """(top, bottom, left, right): the box [top, bottom) x [left, right) of the pixels (rows,
+    cols) (each (n,) int, n > 0) with ``margin`` pixels around them, within an image of
+    ``shape`` (H, W, ...): where :func:`grown_silhouette` adds pixels and reads their sides."""
+    return (
+        max(int(rows.min()) - margin, 0),
+        min(int(rows.max()) + margin + 1, shape[0]),
+        max(int(cols.min()) - margin, 0),
+        min(int(cols.max()) + margin + 1, shape[1]),
+    )
+
+
+def grown_silhouette(image, pure, min_contrast=MIN_CONTRAST):
+    """(h, w) bool: :func:`covered_mask`'s rule inside one box: the ``pure`` pixels (h, w) and
+    their half-covered neighbours, from the box's pixels ``image`` (h, w, 3+) [grey levels]
+    (:func:`silhouette_box` of the pure pixels, so that every pixel read is in it)."""
+    grown = pure.copy()
     height, width = pure.shape
     for axis, step in ((0, 1), (0, -1), (1, 1), (1, -1)):
         # pixel x, its pure neighbour x + step, the pixel x - step on its other side
@@ -111,13 +130,21 @@ def covered_mask(rgb, pure, min_contrast=MIN_CONTRAST):
         t = np.einsum("nk,nk->n", mixed - outside, difference) / np.maximum(squared, 1e-6)
         add = (squared >= min_contrast * min_contrast) & (t >= 0.5)
         grown[rows[add], cols[add]] = True
-    return covered
+    return grown
 
 
 def band_mask(rgb, colour, slope, offset, half_width):
     """(H, W) bool: :func:`object_mask` of the pixels of ``rgb`` (H, W, 3+) within ``half_width``
     [px] (along the row) of the line u = slope v + offset, False elsewhere: the mask where a rod
-    whose line is known can be, without classifying the whole image."""
+    whose line is known can be, without classifying the whole image (:func:`band_pixels`)."""
+    rows, cols = band_pixels(rgb, colour, slope, offset, half_width)
+    mask = np.zeros(np.shape(rgb)[:2], dtype=bool)
+    mask[rows, cols] = True
+    return mask
+
+
+def band_pixels(rgb, colour, slope, offset, half_width):
+    """(rows, cols), each (n,) int: the pixels of :func:`band_mask`, which only these are read for."""
     height, width = np.shape(rgb)[:2]
     v = np.arange(height) + 0.5
     low = np.floor(slope * v + offset - half_width).astype(int)
@@ -125,10 +152,8 @@ def band_mask(rgb, colour, slope, offset, half_width):
     inside = (cols >= 0) & (cols < width)
     cols = np.clip(cols, 0, width - 1)
     rows = np.broadcast_to(np.arange(height)[:, None], cols.shape)
-    pure = object_mask(np.asarray(rgb)[rows, cols, :3], colour) & inside  # each row a run of columns
-    mask = np.zeros((height, width), dtype=bool)
-    mask[rows[pure], cols[pure]] = True
-    return mask
+    pure = object_mask(gather(rgb, rows * width + cols), colour) & inside  # each row a run of columns
+    return rows[pure], cols[pure]
 
 
 def coverage(mixed, inside, outside, min_contrast=MIN_CONTRAST):
@@ -158,29 +183,64 @@ def run_edges(row, start, end, window=EDGE_WINDOW):
     return left, right
 
 
+def coverages(mixed, inside, outside, min_contrast=MIN_CONTRAST):
+    """(n,) float: :func:`coverage` of n pixels at once (colours (n, 3) float32 [grey levels]).
+    The same numbers: whole grey levels make each dot product an exact integer in float32, and
+    t is that integer's float32 quotient, clipped, as :func:`coverage` computes it."""
+    difference = inside - outside
+    squared = np.einsum("nk,nk->n", difference, difference)
+    t = np.clip(np.einsum("nk,nk->n", mixed - outside, difference) / np.maximum(squared, 1.0), 0.0, 1.0)
+    return np.where(squared.astype(np.float64) < min_contrast * min_contrast, 0.0, t.astype(np.float64))
+
+
+def runs_edges(lines, line, start, end, window=EDGE_WINDOW):
+    """(left, right), each (n,) [px]: :func:`run_edges` of n runs at once, run i the pixels
+    [start[i], end[i]) of row ``line[i]`` of ``lines`` (m, W, 3) float32 [grey levels]."""
+    width = lines.shape[1]
+    left, right = start.astype(np.float64), end.astype(np.float64)
+    for side, has_room, edge in ((-1, start - window - 1 >= 0, start), (1, end + window < width, end - 1)):
+        line_k, edge_k = line[has_room], edge[has_room]
+        inside, outside = lines[line_k, edge_k], lines[line_k, edge_k + side * (window + 1)]
+        extension = np.zeros(line_k.size)
+        for k in range(window, 0, -1) if side < 0 else range(1, window + 1):  # pixels in run_edges' order
+            extension = extension + coverages(lines[line_k, edge_k + side * k], inside, outside)
+        if side < 0:
+            left[has_room] -= extension
+        else:
+            right[has_room] += extension
+    return left, right
+
+
+def longest_runs(mask):
+    """(line, start, end), each (n,) int: the first longest run of True [start, end) of each row
+    of ``mask`` (m, W) bool that has one, rows in order."""
+    padded = np.zeros((mask.shape[0], mask.shape[1] + 2), dtype=np.int8)
+    padded[:, 1:-1] = mask
+    changes = np.diff(padded, axis=1)
+    line, start = np.nonzero(changes == 1)
+    end = np.nonzero(changes == -1)[1]
+    order = np.lexsort((start, start - end, line))  # by row, the longest first, then the leftmost
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = line[order][1:] != line[order][:-1]
+    chosen = order[first]
+    return line[chosen], start[chosen], end[chosen]
+
+
 def colour_crossing_points(rgb, colour, spacing=20, first_line=10, min_run=MIN_RUN):
     """Crossing points (n, 2) as (v, u) and run widths (n,) [px] of the object of ``colour`` (RGB
     in [0, 1]) in ``rgb`` (H, W, 3+) [grey levels], on the pixel rows first_line + k spacing
     (centres v = row + 0.5): on each, the longest run of :func:`object_mask` (runs of fewer
     than ``min_run`` pixels ignored), its edges located by :func:`run_edges`; the crossing
-    point is the middle of the two edges. Only those rows are read."""
+    point is the middle of the two edges. Only those rows are read (all of them at once:
+    :func:`longest_runs`, :func:`runs_edges`)."""
     rows = np.arange(first_line, np.shape(rgb)[0], spacing)
-    lines = np.asarray(rgb)[rows, :, :3].astype(np.float32)
-    mask = object_mask(lines, colour)
-    points, lengths = [], []
-    for line, row_mask, row in zip(lines, mask, rows):
-        if not row_mask.any():
-            continue
-        padded = np.concatenate([[False], row_mask, [False]])
-        changes = np.flatnonzero(np.diff(padded.astype(np.int8)))
-        starts, ends = changes[0::2], changes[1::2]
-        k = int(np.argmax(ends - starts))
-        if ends[k] - starts[k] < min_run:
-            continue
-        left, right = run_edges(line, int(starts[k]), int(ends[k]))
-        points.append((row + 0.5, 0.5 * (left + right)))
-        lengths.append(right - left)
-    return np.array(points).reshape(-1, 2), np.array(lengths)
+    lines = _pixels(rgb)[rows, :, :3].astype(np.float32)
+    line, start, end = longest_runs(object_mask(lines, colour))
+    long_enough = end - start >= min_run
+    line, start, end = line[long_enough], start[long_enough], end[long_enough]
+    left, right = runs_edges(lines, line, start, end)
+    points = np.stack([rows[line] + 0.5, 0.5 * (left + right)], axis=1)
+    return points.reshape(-1, 2), right - left
 
 
 # The band around a rod's first line whose pixels give its extent: the half run width plus this [px].
@@ -200,8 +260,13 @@ def fit_colour_segment(rgb, colour, spacing=20, first_line=10, min_points=2):
         return None
     slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
     half = 0.5 * float(np.max(lengths)) * np.hypot(1.0, slope) + BAND_MARGIN
-    mask = covered_mask(rgb, band_mask(rgb, colour, slope, offset, half))
-    return fit_segment(mask, spacing, first_line, min_points, crossings=(points, lengths))
+    rows, cols = band_pixels(rgb, colour, slope, offset, half)
+    # covered_mask of the band's mask, in the box of its pixels (the same pixels, fewer to visit)
+    top, bottom, left, right = silhouette_box(rows, cols, np.shape(rgb))
+    pure = np.zeros((bottom - top, right - left), dtype=bool)
+    pure[rows - top, cols - left] = True
+    mask = grown_silhouette(_pixels(rgb)[top:bottom, left:right], pure)
+    return fit_segment(mask, spacing, first_line, min_points, crossings=(points, lengths), origin=(top, left))
 
 
 def measure_colour(
@@ -225,11 +290,70 @@ def noisy_image(rgba, std, seed, j, camera=0):
     (H, W, 3+) uint8: Gaussian noise of std ``std`` [grey levels] added to each colour channel,
     rounded and clipped to [0, 255] (the rounded noise
     :func:`partial_servo.maths.imperfect_truth.image_noise` of image j, seed ``seed``, added to
-    the whole grey levels); the image's RGB as it is for ``std`` 0."""
-    rgb = np.asarray(rgba)[..., :3]
+    the whole grey levels); the image's RGB as it is for ``std`` 0. The whole image:
+    :class:`NoisyImage` gives the same pixels where they are read."""
     if std == 0.0:
-        return rgb
-    noisy = imperfect_truth.image_noise(std, seed, j, rgb.shape, camera)
-    noisy += rgb
-    np.clip(noisy, 0, 255, out=noisy)
-    return noisy.astype(np.uint8)
+        return np.asarray(rgba)[..., :3]
+    return np.asarray(NoisyImage(rgba, std, seed, j, camera))
+
+
+class NoisyImage:
+    """:func:`noisy_image` of ``rgba`` with the noise added only to the pixels read.
+
+    ``image[key]`` is ``noisy_image(rgba, std, seed, j, camera)[key]`` (uint8), for any numpy
+    index ``key`` of an (H, W, 3) array, and :meth:`gather` the pixels of flat indices;
+    ``np.asarray(image)`` is the whole noisy image. The crossing-point measurement reads the
+    scan lines and a band around each rod, about a sixth of a 640 x 480 image, so the noise is
+    drawn (its 16-bit uniforms, which :func:`partial_servo.maths.imperfect_truth.image_noise_draws`
+    makes cheaply for the whole image) and turned into grey levels only there: the same image,
+    several times cheaper than :func:`noisy_image` (docs/PERFORMANCE.md, "The cell's image
+    within its render"). ``rgba`` (H, W, 3+) uint8; ``std`` > 0.
+
+    Attributes:
+        shape: (H, W, 3); ndim: 3.
+    """
+
+    ndim = 3
+
+    def __init__(self, rgba, std, seed, j, camera=0):
+        self._rgba = np.ascontiguousarray(rgba)
+        self._rgb = self._rgba[..., :3]
+        self.shape = self._rgb.shape
+        self._uniform, self._table = imperfect_truth.image_noise_draws(std, seed, j, self.shape, camera)
+
+    def __getitem__(self, key):
+        return self._noisy(self._uniform[key], self._rgb[key])
+
+    def gather(self, flat):
+        """(flat.shape + (3,)) uint8: the pixels of flat indices ``flat`` (row H + column)."""
+        height, width = self.shape[:2]
+        uniform = np.take(self._uniform.reshape(height * width, 3), flat, axis=0)
+        return self._noisy(uniform, np.take(self._rgba.reshape(height * width, -1), flat, axis=0)[..., :3])
+
+    def _noisy(self, uniform, rgb):
+        noisy = self._table[uniform]  # int16 grey-level offsets
+        noisy += rgb
+        np.clip(noisy, 0, 255, out=noisy)
+        return noisy.astype(np.uint8)
+
+    def __array__(self, dtype=None, copy=None):
+        image = self[...]
+        return image if dtype is None else image.astype(dtype)
+
+
+def _pixels(rgb):
+    """An image to index: a :class:`NoisyImage` as it is (its pixels made where read), else an array."""
+    return rgb if isinstance(rgb, NoisyImage) else np.asarray(rgb)
+
+
+def gather(rgb, flat):
+    """(flat.shape + (3,)) uint8: the RGB of the pixels of flat indices ``flat`` (row W +
+    column) of an image (H, W, 3+) or :class:`NoisyImage`: ``rgb[flat // W, flat % W, :3]``,
+    by ``np.take`` of whole pixels (several times faster than that fancy index)."""
+    if isinstance(rgb, NoisyImage):
+        return rgb.gather(flat)
+    image = np.asarray(rgb)
+    height, width = image.shape[:2]
+    if not image.flags.c_contiguous:
+        return image[flat // width, flat % width, :3]
+    return np.take(image.reshape(height * width, -1), flat, axis=0)[..., :3]

@@ -113,7 +113,7 @@ def crossing_points(mask, spacing=20, first_line=10, min_run=MIN_RUN):
     return np.array(points).reshape(-1, 2), np.array(lengths)
 
 
-def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
+def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None, origin=(0, 0)):
     """The :class:`Segment` of a rod's mask, or None with fewer than ``min_points`` crossings.
 
     Crossing points whose run is shorter than 0.85 of the median (lines through an end cap) are
@@ -121,12 +121,15 @@ def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
     of the mask's pixels within R + 2 px of the fitted line, so stray pixels elsewhere do not
     move the endpoints. ``crossings``: (points (n, 2) as (v, u), run lengths (n,)) [px] found
     otherwise (the colour image's sub-pixel ones, :mod:`partial_servo.cell.colour_image`), or
-    None: :func:`crossing_points` of the mask."""
+    None: :func:`crossing_points` of the mask. ``origin``: the image's (row, column) of
+    ``mask[0, 0]`` when ``mask`` is a box of the image (with ``crossings`` only)."""
+    if crossings is None and tuple(origin) != (0, 0):
+        raise ValueError("fit_segment: a mask that is a box of the image needs its crossings")
     points, lengths = crossing_points(mask, spacing, first_line) if crossings is None else crossings
     if points.shape[0] < min_points:
         return None
     # A line through an end cap cuts a short run whose centre is off the axis: drop it.
-    full = lengths >= 0.85 * np.median(lengths)
+    full = lengths >= 0.85 * median(lengths)
     if full.sum() >= min_points:
         points, lengths = points[full], lengths[full]
     slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
@@ -134,8 +137,9 @@ def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
     if keep.sum() >= min_points and not keep.all():
         points, lengths = points[keep], lengths[keep]
         slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
-    radius = 0.5 * float(np.median(lengths)) * np.cos(np.arctan(slope))
+    radius = 0.5 * float(median(lengths)) * np.cos(np.arctan(slope))
     ys, xs = np.nonzero(mask)
+    ys, xs = ys + origin[0], xs + origin[1]
     near = np.abs(xs + 0.5 - (slope * (ys + 0.5) + offset)) <= radius / np.cos(np.arctan(slope)) + 2.0
     rows = ys[near]
     return Segment(
@@ -146,6 +150,14 @@ def fit_segment(mask, spacing=20, first_line=10, min_points=2, crossings=None):
         first_row=int(rows.min()),
         last_row=int(rows.max()),
     )
+
+
+def median(values):
+    """``np.median`` of a short 1-D array (the same number: the middle one, or the mean of the
+    two middle ones), without its general machinery (ten times its cost on a dozen values)."""
+    ordered = np.sort(values)
+    middle = ordered.size // 2
+    return ordered[middle] if ordered.size % 2 else (ordered[middle - 1] + ordered[middle]) / 2.0
 
 
 def to_paper(point_uv, center, aspect=1.0):

@@ -23,7 +23,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I, ImageRgba8U
 
-from partial_servo.cell.colour_image import measure_colour, noisy_image
+from partial_servo.cell.colour_image import NoisyImage, measure_colour
 from partial_servo.cell.crossing_points import (
     ALIGNMENT,
     INSERTION,
@@ -161,30 +161,25 @@ class CrossingPointMeasurement(LeafSystem):
                 ),
                 {self.xd_ticket()},
             )
-        self.DeclareVectorOutputPort(
-            "sweep",
-            1,
-            lambda context, output: output.set_value(
-                [
-                    float(
-                        context.get_discrete_state_vector().value()[4] == ALIGNMENT
-                        and context.get_discrete_state_vector().value()[5] >= 1
-                    )
-                ]
-            ),
-            {self.xd_ticket()},
-        )
+        self.DeclareVectorOutputPort("sweep", 1, self._sweep, {self.xd_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+
+    @staticmethod
+    def _sweep(context, output):
+        x = context.get_discrete_state_vector().value()
+        output.set_value([float(x[4] == ALIGNMENT and x[5] >= 1)])
 
     def measured_image(self, colour, labels, j):
         """What image j's measurement reads: the label image (H, W) as it is, or the colour image
-        (H, W, 3) uint8 with ``camera.image_noise`` (:func:`partial_servo.cell.colour_image.noisy_image`)."""
+        (H, W, 3+) uint8 with ``camera.image_noise``: a :class:`partial_servo.cell.colour_image.NoisyImage`
+        (the noise made only where the measurement reads; ``np.asarray`` of it is
+        :func:`partial_servo.cell.colour_image.noisy_image`)."""
+        camera = self.params.camera
         if self.params.cell_image == "label":
             return labels
-        camera = self.params.camera
-        return noisy_image(
-            colour, 0.0 if camera is None else camera.image_noise, 0 if camera is None else camera.seed, j
-        )
+        if camera is None or camera.image_noise == 0.0:
+            return np.asarray(colour)
+        return NoisyImage(colour, camera.image_noise, camera.seed, j)
 
     def measure_image(self, image, stage):
         """The crossing-point measurement in the given stage of :meth:`measured_image`'s image."""

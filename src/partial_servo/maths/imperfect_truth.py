@@ -30,6 +30,7 @@ Functions return float arrays (the draws are numbers, never AutoDiffXd).
 
 import functools
 import math
+import sys
 
 import numpy as np
 
@@ -111,11 +112,31 @@ def image_noise(std, seed, j, shape, camera=0):
     image is x plus the rounded noise K = rint(std Z), drawn here directly, by its inverse CDF
     from 16-bit uniform integers (:func:`_rounded_normal_table`; each P(K = k) exact to 2**-16),
     several times cheaper than drawing std Z in floating point and rounding
-    (docs/PERFORMANCE.md, "The tight cell's campaign")."""
+    (docs/PERFORMANCE.md, "The tight cell's campaign"). :func:`image_noise_draws` gives the
+    same numbers as (uniforms, table), for a caller that needs only some of them."""
     if std == 0.0:
         return np.zeros(shape, dtype=np.int16)
-    uniform = _generator(seed, "camera.image_noise", camera, j).integers(0, 2**_NOISE_BITS, shape, dtype=np.uint16)
-    return np.take(_rounded_normal_table(float(std)), uniform)
+    uniform, table = image_noise_draws(std, seed, j, shape, camera)
+    return np.take(table, uniform)
+
+
+def image_noise_draws(std, seed, j, shape, camera=0):
+    """(uniform, table): :func:`image_noise`'s draws before the inverse CDF, so that
+    ``table[uniform[key]]`` is ``image_noise(std, seed, j, shape, camera)[key]`` for any index
+    ``key``; ``uniform`` (``shape`` uint16), ``table`` (2**16,) int16 (``std`` > 0).
+
+    The uniforms are ``Generator.integers(0, 2**16, shape, dtype=uint16)`` of the image's stream.
+    For the full 16-bit range numpy's bounded integers take each 64-bit output of PCG64 as four
+    16-bit numbers, lowest bits first; on a little-endian machine that is ``random_raw``'s
+    outputs viewed as uint16, which skips the per-number loop (about 2x cheaper; tested equal
+    in tests/test_colour_image.py). A big-endian machine draws through ``integers``."""
+    generator = _generator(seed, "camera.image_noise", camera, j)
+    size = math.prod(shape)
+    if sys.byteorder == "little" and size % 4 == 0:
+        uniform = generator.bit_generator.random_raw(size // 4).view(np.uint16).reshape(shape)
+    else:
+        uniform = generator.integers(0, 2**_NOISE_BITS, shape, dtype=np.uint16)
+    return uniform, _rounded_normal_table(float(std))
 
 
 def image_outlier(probability, px, seed, j, noise_size, point_size, camera=0):

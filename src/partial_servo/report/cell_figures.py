@@ -42,7 +42,7 @@ def render_views(record, steps):
         plant.SetPositions(plant_context, q)
         color = np.array(cell.sensor.color_image_output_port().Eval(sensor_context).data[:, :, :3])
         labels = np.array(cell.sensor.label_image_output_port().Eval(sensor_context).data[:, :, 0])
-        image = measurement.measured_image(color, labels, j)  # what the loop measured at row j
+        image = np.asarray(measurement.measured_image(color, labels, j))  # what the loop measured at row j
         views.append(
             (j, image if image.ndim == 3 else color, measurement.measure_image(image, int(stage[j])), int(stage[j]))
         )
