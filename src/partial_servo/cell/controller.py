@@ -98,7 +98,7 @@ def _cell_estimating_controller(scenario, model, period, offset):
     )
 
 
-def build_controller(scenario, labels=None, over_lcm=None):
+def build_controller(scenario, labels=None, over_lcm=None, model=None):
     """The controller of ``scenario`` (an InsertionCell) as a Diagram (see the module's docstring).
 
     Args:
@@ -108,6 +108,9 @@ def build_controller(scenario, labels=None, over_lcm=None):
         over_lcm: the controller's sensors come over LCM (:mod:`partial_servo.cell.lcm_interface`):
             the image's capture time is an input (:data:`CAPTURE_INPUT`); None: as
             ``cell.interface`` says.
+        model: (plant, CellModels), the robot's own model that the controller knows:
+            :func:`partial_servo.cell.cell_models.control_plant` of the scenario, or None to
+            build it (the one Diagram passes the one its start was solved on, built once).
 
     Returns:
         (controller Diagram, :class:`Controller`).
@@ -115,7 +118,7 @@ def build_controller(scenario, labels=None, over_lcm=None):
     task, camera, station = scenario.task, scenario.camera, scenario.task.station
     period, offset = camera.period, 0.5 * task.plant.time_step
     params = CellGeometry.of(scenario)
-    plant, models = control_plant(scenario)
+    plant, models = control_plant(scenario) if model is None else model
     believed = believed_kinematics(scenario, plant, models, params)
     home = np.asarray(station.arm.home or np.zeros(believed.size), dtype=float)
     fewest = scenario.uses_estimator

@@ -198,7 +198,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
         scenario, q0, meshcat=meshcat, render_window=render_window, reference=reference
     )
     labels = (cell.rod_label(), cell.pipe_label())
-    controller_diagram, controller = build_controller(scenario, labels=labels, over_lcm=False)
+    controller_diagram, controller = build_controller(scenario, labels=labels, over_lcm=False, model=reference)
     station = builder.AddNamedSystem("station", station_diagram)
     control = builder.AddNamedSystem("controller", controller_diagram)
     connect_by_name(builder, station, control)
