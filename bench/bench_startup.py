@@ -12,7 +12,8 @@ a change in the machine's load touches them all alike; min and median of ``--rep
 - ``baseline``: ``import numpy, pydrake.systems.framework, pydrake.systems.analysis``: the
   pydrake modules a kinematic simulate needs (the issue's "import pydrake and numpy alone";
   the target: simulate <= 2 x this);
-- ``baseline_all``: ``import numpy, pydrake.all`` (every pydrake module; for reference);
+- ``baseline_all``: ``import numpy, pydrake.all`` (every pydrake module; issue 34's target:
+  simulate, figures included, <= 2 x this);
 - ``simulate``: the console script ``partial-servo simulate SCENARIO --out TMP`` (as a user runs it);
 - ``simulate_no_figures``: the same with ``--no-figures`` (summary.json and trajectory.csv);
 - ``simulate_long``: the same with ``--set policy.name=static``: 2,000 steps that never converge
@@ -178,6 +179,7 @@ def main():
         for base in ("baseline", "baseline_all"):
             ratios[f"{name} / {base}"] = {key: results[name][key] / results[base][key] for key in ("min_s", "median_s")}
     target = ratios["simulate / baseline"]["median_s"]
+    target_all = ratios["simulate / baseline_all"]["median_s"]
     for long, default in (("simulate_long", "simulate"), ("simulate_long_before", "simulate_before")):
         if long in results:
             ratios[f"{long} / {default}"] = {
@@ -201,6 +203,12 @@ def main():
             "measured_median_ratio": target,
             "met": target <= TARGET_RATIO,
         },
+        "target_pydrake_all": {
+            "ratio": TARGET_RATIO,
+            "against": "baseline_all",
+            "measured_median_ratio": target_all,
+            "met": target_all <= TARGET_RATIO,
+        },
         "long_run_target": {
             "ratio": TARGET_RATIO,
             "against": "simulate",
@@ -221,6 +229,10 @@ def main():
     print(
         f"target: simulate <= {TARGET_RATIO:g} x baseline ({BASELINE!r}): "
         f"{'met' if report['target']['met'] else 'NOT met'} ({target:.2f} x, medians)"
+    )
+    print(
+        f"target (issue 34): simulate <= {TARGET_RATIO:g} x baseline_all ({BASELINE_ALL!r}): "
+        f"{'met' if report['target_pydrake_all']['met'] else 'NOT met'} ({target_all:.2f} x, medians)"
     )
     print(
         f"target: a 2,000-step static run <= {TARGET_RATIO:g} x the default simulate: "

@@ -127,3 +127,33 @@ def test_a_fresh_cell_task_has_drakes_configs():
         assert isinstance(task.plant, MultibodyPlantConfig) and task.plant.discrete_contact_approximation == "lagged"
     """)
     assert "pydrake.multibody.plant" in names
+
+
+def test_the_template_module_lookup_is_pydrakes_answer_without_the_stack_records():
+    import inspect
+
+    from pydrake.common import cpp_template
+    from pydrake.systems import scalar_conversion
+
+    from partial_servo.systems import template_lookup
+
+    assert template_lookup.install()  # the package installs it on import; again is a no-op
+    assert cpp_template._get_module_from_stack is template_lookup._module_from_stack
+    assert scalar_conversion._get_module_from_stack is template_lookup._module_from_stack
+
+    def pydrakes(frame=2):  # pydrake's own definition
+        return inspect.getmodule(inspect.stack()[frame][0])
+
+    def called_from_here(lookup):
+        def made_by_a_template():
+            return lookup()
+
+        return made_by_a_template()
+
+    assert called_from_here(pydrakes) is called_from_here(template_lookup._module_from_stack)
+    assert called_from_here(template_lookup._module_from_stack) is sys.modules[__name__]
+    # A system class made with it: its scalar-conversion methods scoped as pydrake scopes them.
+    from partial_servo.systems import JacobianController_
+
+    assert JacobianController_[float].ToScalarType._scope is scalar_conversion
+    assert JacobianController_[float].__module__ == "partial_servo.systems.jacobian_controller"

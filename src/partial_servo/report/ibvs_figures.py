@@ -6,7 +6,7 @@ import numpy as np
 from matplotlib.patches import Rectangle
 
 from partial_servo.maths.ibvs import camera_pose_vector
-from partial_servo.report.canvas import new_figure, subplots
+from partial_servo.report.canvas import new_figure, plain_log_labels, subplots
 from partial_servo.report.plotting import hit_max_steps, max_steps_label
 
 
@@ -64,6 +64,7 @@ def plot_feature_error(record):
     for ax in (ax_error, ax_norm):
         ax.grid(True, which="both", alpha=0.3)
     ax_norm.legend(fontsize=8)
+    plain_log_labels(ax_norm)
     fig.tight_layout()
     return fig
 
@@ -183,6 +184,7 @@ def plot_point_feature_rows(records, row_label, caption=None):
         for ax in row[:2]:
             ax.set_xlabel("step j")
             ax.grid(True, which="both", alpha=0.3)
+        plain_log_labels(row[0])
         row[2].set_xlabel("u [px]")
     axes[0, 0].set_title("feature error norm")
     axes[0, 1].set_title("camera velocity")

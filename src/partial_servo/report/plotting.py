@@ -14,8 +14,7 @@ never from its name. The figures are ``Figure`` objects on their own Agg canvas
 
 import numpy as np
 
-from partial_servo.report.canvas import new_figure, subplots
-from partial_servo.systems.estimating import SEED_LAW
+from partial_servo.report.canvas import new_figure, plain_log_labels, subplots
 
 UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
 
@@ -203,6 +202,7 @@ def plot_subtask_errors(record):
     for ax in (ax_position, ax_slope):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+        plain_log_labels(ax)
     fig.tight_layout()
     return fig
 
@@ -302,6 +302,8 @@ def plot_estimate(record):
     )
     law = record.extra.get("law")
     if law is not None:
+        from partial_servo.systems.estimating import SEED_LAW  # (the Drake systems: imported where they drew)
+
         moved = np.asarray(law) != SEED_LAW  # on the estimate (the cell's insertion pushes too)
         spread.semilogy(
             record.step[moved],
@@ -326,6 +328,7 @@ def plot_estimate(record):
     spread.xaxis.set_major_locator(MaxNLocator(integer=True))
     spread.legend(fontsize=7)
     spread.grid(True, which="both", alpha=0.3)
+    plain_log_labels(spread)
     fig.tight_layout()
     return fig
 

@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from partial_servo.report.canvas import save_png, subplots
+from partial_servo.report.canvas import plain_log_labels, save_png, subplots
 
 
 def write_replay(result, folder, scenario):
@@ -91,6 +91,7 @@ def plot_replay(result):
     floor = 1e-17
     axes[2].semilogy(t, np.maximum(difference, floor), color="tab:red", lw=1.2)
     axes[2].set_ylim(floor / 10, max(1.0, np.nanmax(difference, initial=0.0) * 10))
+    plain_log_labels(axes[2])
     axes[2].axhline(1e-9, color="0.5", ls=":", lw=1)
     axes[2].text(t[0] if t.size else 0.0, 2e-9, "1e-9", color="0.4", fontsize=8)
     axes[2].set_ylabel("|replayed - recorded|")

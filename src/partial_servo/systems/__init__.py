@@ -3,11 +3,16 @@
 camera and the point-feature measurement are image-based visual servoing's). The robot cell's
 double-only systems are in :mod:`partial_servo.cell.systems`.
 
-The names below are imported on first use (PEP 562): each TemplateSystem costs a few
-milliseconds to define (pydrake inspects the call stack), and a run needs only its own.
+The names below are imported on first use (PEP 562): a run needs only its own systems. Their
+classes are made with pydrake's module lookup of :mod:`partial_servo.systems.template_lookup`
+(the same answer without reading the source of every frame on the stack).
 """
 
 import importlib
+
+from partial_servo.systems import template_lookup
+
+template_lookup.install()
 
 _MODULE_OF = {
     "CameraPolicy": "camera_policy",
