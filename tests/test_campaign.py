@@ -16,6 +16,7 @@ import pytest
 from conftest import RESULTS_TABLE_TAIL, ROOT, scenario_path
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import TABLE, read_table, run_campaign, run_trial
+from partial_servo.campaign.throughput import read_timing
 from partial_servo.cli import main
 from partial_servo.report.campaign_report import campaign_report, mcnemar_exact, wilson_interval, write_campaign_report
 from partial_servo.scenario import ScenarioError
@@ -59,7 +60,14 @@ def uninterrupted(tmp_path_factory):
 
 def test_a_20_trial_campaign_on_a_local_cluster_of_2_workers(uninterrupted):
     campaign, out, counts = uninterrupted
+    throughput = counts.pop("throughput")
     assert counts == {"ran": 40, "skipped": 0, "total": 40}
+    # The session's throughput, in timing.json and in report.json (issue 34).
+    assert throughput["workers"] == 2 and throughput["runs"] == 40
+    assert throughput["span_s"] > 0 and 0.0 < throughput["busy_fraction"] <= 1.0
+    assert throughput["runs_per_s"] == pytest.approx(40 / throughput["span_s"])
+    assert throughput["runs_per_s_per_worker"] == pytest.approx(throughput["runs_per_s"] / 2)
+    assert read_timing(str(out)) == [throughput]
     rows, header = read_table(os.path.join(out, TABLE))
     assert header[:2] == ["trial", "variant"] and len(rows) == 40
     assert [(int(r["trial"]), r["variant"]) for r in rows] == [(t, v) for t in range(20) for v in ("lam03", "lam05")]
@@ -68,6 +76,8 @@ def test_a_20_trial_campaign_on_a_local_cluster_of_2_workers(uninterrupted):
     report = write_campaign_report(campaign, str(out))
     for name in ("report.md", "report.json", "looks_cdf.png", "by_parameter.png", "failures.png"):
         assert (out / name).stat().st_size > 200
+    assert report["throughput"]["sessions"] == [throughput] and report["throughput"]["latest"] == throughput
+    assert "runs per second" in (out / "report.md").read_text()
     stats = report["variants"]["lam03"]
     assert stats["trials"] == 20 and stats["successes"] == 20 and stats["crashes"] == 0
     assert stats["looks_over_floor"] >= 1.0  # the paper's law needs more looks than the floor
@@ -136,7 +146,8 @@ def test_a_larger_trial_count_adds_trials_with_the_same_draws(uninterrupted, tmp
     folder = str(tmp_path / "grown")
     run_campaign(load_campaign(campaign.path, trials=8), folder, workers=2, progress=False)
     counts = run_campaign(load_campaign(campaign.path, trials=20), folder, workers=2, progress=False)
-    assert counts == {"ran": 24, "skipped": 16, "total": 40}
+    assert {k: counts[k] for k in ("ran", "skipped", "total")} == {"ran": 24, "skipped": 16, "total": 40}
+    assert counts["throughput"]["runs"] == 24 and len(read_timing(folder)) == 2  # one session each
     assert table_without_wall_time(folder) == table_without_wall_time(out)
 
 

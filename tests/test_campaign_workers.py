@@ -70,7 +70,7 @@ def test_trial_processes_are_replaced_after_their_trials(tmp_path, monkeypatch):
     counts = run_campaign(
         campaign, str(out), workers=1, progress=False, trial_function=process_recording_trial, trials_per_process=3
     )
-    assert counts == {"ran": 18, "skipped": 0, "total": 18}
+    assert {k: counts[k] for k in ("ran", "skipped", "total")} == {"ran": 18, "skipped": 0, "total": 18}
     rows, _ = read_table(os.path.join(out, TABLE))
     assert len(rows) == 18 and all(row["status"] == "ok" for row in rows)
     processes = [tuple(map(int, (marks / name).read_text().split())) for name in os.listdir(marks)]

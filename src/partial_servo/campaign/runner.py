@@ -43,6 +43,7 @@ import logging
 import os
 import time
 
+from partial_servo.campaign.throughput import append_timing, session_throughput
 from partial_servo.campaign.trial import LATER_COLUMNS, OUTCOME_COLUMNS, run_trial
 from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
 from partial_servo.files.output_folders import add_to_manifest, read_manifest
@@ -295,7 +296,9 @@ def run_campaign(
             processing a task (all paused, lost, idle) before :class:`CampaignStalled`.
 
     Returns:
-        {"ran": runs made now, "skipped": runs found finished, "total": all runs}.
+        {"ran": runs made now, "skipped": runs found finished, "total": all runs,
+        "throughput": this session's :func:`partial_servo.campaign.throughput.session_throughput`
+        (None when nothing ran)}; the throughput is appended to ``out``/timing.json too.
 
     Raises:
         CampaignStalled: one line naming the cluster's state; every finished row is kept
@@ -343,7 +346,7 @@ def _run_campaign(
         (trial, name) for trial in range(campaign.trials) for name in campaign.variants if (trial, name) not in finished
     ]
     total = campaign.trials * len(campaign.variants)
-    ran = 0
+    ran, throughput = 0, None
     if not todo and own and scheduler:
         client.close()
     if todo:
@@ -368,8 +371,11 @@ def _run_campaign(
                     pure=False,
                 )
             futures = dict(zip(submitted, todo))
+            workers_now = len(client.scheduler_info()["workers"])
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
-                ran = _collect(campaign, client, futures, table, bar, stall_seconds, out)
+                ran, times = _collect(campaign, client, futures, table, bar, stall_seconds, out)
+            throughput = session_throughput(workers_now, ran, *times)
+            append_timing(out, throughput)
         except BaseException:
             logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet teardown after Ctrl-C
             client.cancel(list(futures))
@@ -382,16 +388,18 @@ def _run_campaign(
                     cluster.close()
     if len(finished) + ran >= total:
         _sort_table(campaign, out)
-    return {"ran": ran, "skipped": len(finished), "total": total}
+    return {"ran": ran, "skipped": len(finished), "total": total, "throughput": throughput}
 
 
 def _collect(campaign, client, futures, table, bar, stall_seconds, out):
-    """Append each finished run's row to ``table`` as it comes; return the runs written.
+    """Append each finished run's row to ``table`` as it comes; return (the runs written,
+    (their summed ``wall_s``, the first run's start, the last one's finish)).
     Watches the cluster while nothing finishes (:func:`stall_reason`)."""
     from dask.distributed import KilledWorker, as_completed
 
     names = columns(campaign)
     ran = failures = warned = 0
+    busy, first_start, last_finish = 0.0, None, None
     synced = checked = time.monotonic()
     stalled_since = None
     pending = as_completed(futures)
@@ -437,6 +445,10 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
                 warned += 1
                 if warned <= WARNINGS_SHOWN:
                     _logger.warning("trial %d, variant %s: %s", trial, name, row["warnings"])
+            if "started_at" in row and "finished_at" in row:  # (a crash row made here has no times)
+                busy += float(row.get("wall_s") or 0.0)
+                first_start = row["started_at"] if first_start is None else min(first_start, row["started_at"])
+                last_finish = row["finished_at"] if last_finish is None else max(last_finish, row["finished_at"])
             table.write(_line(row, names))
             table.flush()  # in the kernel: a killed process loses no row
             if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
@@ -455,4 +467,4 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
             warned - WARNINGS_SHOWN,
             os.path.join(out, TABLE),
         )
-    return ran
+    return ran, (busy, first_start, last_finish)

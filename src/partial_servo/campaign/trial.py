@@ -142,6 +142,8 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
         ``final_position_error``: the summary's ``final_position_error_m`` where the task
         reports one (the robot cell: from the insertion goal), else the task's position or
         distance error [m]. ``floor``: :func:`trial_floor` (blank where the run did not run).
+        Also ``started_at`` and ``finished_at`` (UNIX time [s], not columns): the session's
+        throughput (:func:`partial_servo.campaign.throughput.session_throughput`).
     """
     import numpy as np
 
@@ -150,7 +152,7 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     from partial_servo.scenario.registry import load_plugins
 
     start = time.perf_counter()
-    row = {"trial": trial, "variant": variant_name, "status": "ok", "error": ""}
+    row = {"trial": trial, "variant": variant_name, "status": "ok", "error": "", "started_at": time.time()}
     # The plugins' and the base scenario's own warnings are not this trial's: the client logged
     # them when it loaded the campaign, and a worker (which loads them once) would otherwise give
     # them to its first trial only, so that the column would depend on the scheduling.
@@ -198,4 +200,5 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
                 row.update(status="nan", error="a result is not finite")
     row["warnings"] = WARNINGS_SEPARATOR.join(warned.messages)
     row["wall_s"] = time.perf_counter() - start
+    row["finished_at"] = time.time()
     return row

@@ -13,7 +13,9 @@ min, p5 and median over the runs, the runs that came within NEAR_LIMIT_RAD of a 
 variants, on the trials both ran: how many both / only the first / only the second solved,
 the difference of success rates, McNemar's exact two-sided p-value on the discordant pairs,
 and the median and mean of the paired difference of looks where both converged. ``failures``:
-every failed run (not converged, crash, NaN) with a one-line reproducer.
+every failed run (not converged, crash, NaN) with a one-line reproducer. ``throughput``: the
+folder's sessions (``timing.json``, :func:`partial_servo.campaign.throughput.session_throughput`:
+workers, runs, runs per second, per worker, the workers' busy fraction) and the ``latest``.
 
 Figures: ``looks_cdf.png`` (the empirical distribution of looks per variant),
 ``joint_limits.png`` (the robot cell only: each run's smallest distance of a joint to its limit,
@@ -35,6 +37,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from partial_servo.campaign.runner import TABLE, read_table
+from partial_servo.campaign.throughput import read_timing
 from partial_servo.files.output_folders import add_to_manifest, staged_file
 from partial_servo.report.canvas import new_figure, save_png, subplots
 
@@ -191,6 +194,7 @@ def campaign_report(campaign, out):
         "variants": {name: variant_statistics(by_variant[name]) for name in names},
         "paired": [paired_statistics(by_variant, a, b) for i, a in enumerate(names) for b in names[i + 1 :]],
         "failures": failures,
+        "throughput": {"sessions": (sessions := read_timing(out)), "latest": sessions[-1] if sessions else None},
     }
 
 
@@ -250,6 +254,15 @@ def _markdown(report):
                 f"| {p['first']} | {p['second']} | {p['both_succeeded']} | {p['only_first']} | "
                 f"{p['only_second']} | {p['mcnemar_p']:.3g} | {median} |"
             )
+    latest = (report.get("throughput") or {}).get("latest")
+    if latest and latest.get("runs_per_s"):
+        lines += [
+            "",
+            f"Throughput (the latest session): {latest['runs']} runs on {latest['workers']} workers at "
+            f"{latest['runs_per_s']:.3g} runs per second ({latest['runs_per_s_per_worker']:.3g} per worker), "
+            f"the workers busy {100 * latest['busy_fraction']:.0f} % of the {latest['span_s']:.1f} s from the "
+            "first run's start to the last one's end (timing.json).",
+        ]
     lines += ["", f"## Failures ({len(report['failures'])})", ""]
     for f in report["failures"][:50]:
         why = f" ({f['error']})" if f["error"] else ""
