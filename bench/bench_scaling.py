@@ -2,7 +2,7 @@
 (issue 34: 2 workers at least 1.8 x one process), on the robot cell and on the kinematic rod.
 
     .venv/bin/python bench/bench_scaling.py [--campaign diagrams/campaigns/insertion_tight.yaml]
-        [--trials 12] [--variant no_chamfer] [--workers 1,2] [--out out/bench]
+        [--trials 12] [--variant no_chamfer] [--workers 1,2] [--repeats 1] [--out out/bench]
 
 Runs the campaign's first ``--trials`` trials of each ``--variant`` (default: all of the file's)
 three ways: in this process, one run after another (:func:`partial_servo.campaign.trial.run_trial`,
@@ -13,9 +13,12 @@ is the session's (:func:`partial_servo.campaign.throughput.session_throughput`):
 span from the first run's start to the last one's finish, so the cluster's start and the trial
 processes' imports (a few seconds, once per campaign) are not in it; ``wall_s`` is the whole call.
 
+``--repeats`` rounds, each of all three; the ratios are taken within a round (this machine's
+speed drifts by 10-30 % from minute to minute) and their median is the result.
+
 Prints, and writes to OUT/bench_scaling.json: runs per second in process and on each cluster,
-per worker, the workers' busy fraction, and the ratios to one process and to one worker. The
-machine is shared: numbers from a loaded machine are not comparable.
+per worker, the workers' busy fraction, and the ratios to one process and to one worker, per
+round and their medians. The machine is shared: numbers from a loaded machine are not comparable.
 """
 
 import argparse
@@ -23,6 +26,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import tempfile
 import time
 
@@ -65,6 +69,7 @@ def main():
         "--variant", action="append", help="a variant to run (repeatable; default: every variant of the file)"
     )
     parser.add_argument("--workers", default="1,2", help="the cluster sizes, comma-separated (default 1,2)")
+    parser.add_argument("--repeats", type=int, default=1, help="rounds of all three (default 1)")
     parser.add_argument("--out", default=os.path.join("out", "bench"), help="folder of bench_scaling.json")
     args = parser.parse_args()
     from partial_servo.campaign import load_campaign
@@ -76,33 +81,44 @@ def main():
             parser.error(f"--variant {', '.join(unknown)}: the campaign's variants are {', '.join(campaign.variants)}")
         campaign.variants = {name: campaign.variants[name] for name in args.variant}
     runs = [(trial, name) for trial in range(campaign.trials) for name in campaign.variants]
-    rate_here, seconds_here = in_process(campaign, runs)
+    sizes = [int(w) for w in args.workers.split(",")]
     print(f"{len(runs)} runs of {os.path.basename(args.campaign)} ({', '.join(campaign.variants)})")
-    print(f"  in process: {rate_here:.3f} runs/s ({seconds_here:.1f} s)")
-    clusters = {}
-    for workers in [int(w) for w in args.workers.split(",")]:
-        result = on_cluster(campaign, workers)
-        session = result["throughput"]
-        clusters[workers] = {**session, "wall_s": result["wall_s"]}
-        print(
-            f"  {workers} worker{'s' * (workers > 1)}: {session['runs_per_s']:.3f} runs/s "
-            f"({session['runs_per_s_per_worker']:.3f} per worker, busy {100 * session['busy_fraction']:.0f} %), "
-            f"{session['runs_per_s'] / rate_here:.2f} x one process; the call {result['wall_s']:.1f} s"
-        )
+    rounds = []
+    for repeat in range(args.repeats):
+        rate_here, seconds_here = in_process(campaign, runs)
+        print(f"round {repeat + 1}: in process {rate_here:.3f} runs/s ({seconds_here:.1f} s)")
+        clusters = {}
+        for workers in sizes:
+            result = on_cluster(campaign, workers)
+            session = result["throughput"]
+            clusters[workers] = {
+                **session,
+                "wall_s": result["wall_s"],
+                "over_one_process": session["runs_per_s"] / rate_here,
+            }
+            print(
+                f"  {workers} worker{'s' * (workers > 1)}: {session['runs_per_s']:.3f} runs/s "
+                f"({session['runs_per_s_per_worker']:.3f} per worker, busy {100 * session['busy_fraction']:.0f} %), "
+                f"{session['runs_per_s'] / rate_here:.2f} x one process; the call {result['wall_s']:.1f} s"
+            )
+        rounds.append({"in_process": {"runs_per_s": rate_here, "seconds": seconds_here}, "clusters": clusters})
+    medians = {w: statistics.median(r["clusters"][w]["over_one_process"] for r in rounds) for w in sizes}
     report = {
         "machine": f"{platform.node()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "load_average": list(os.getloadavg()),
         "campaign": os.path.relpath(args.campaign),
         "variants": list(campaign.variants),
         "runs": len(runs),
-        "in_process": {"runs_per_s": rate_here, "seconds": seconds_here},
-        "clusters": clusters,
-        "ratios_to_one_process": {w: c["runs_per_s"] / rate_here for w, c in clusters.items()},
+        "rounds": rounds,
+        "median_over_one_process": medians,
         "target": "2 workers >= 1.8 x one process",
     }
-    if 1 in clusters and 2 in clusters:
-        report["two_workers_over_one"] = clusters[2]["runs_per_s"] / clusters[1]["runs_per_s"]
-        print(f"  2 workers / 1 worker: {report['two_workers_over_one']:.2f}")
+    print("median over the rounds, x one process: " + ", ".join(f"{w} workers {m:.2f}" for w, m in medians.items()))
+    if 1 in medians and 2 in medians:
+        report["median_two_workers_over_one"] = statistics.median(
+            r["clusters"][2]["runs_per_s"] / r["clusters"][1]["runs_per_s"] for r in rounds
+        )
+        print(f"  2 workers / 1 worker: {report['median_two_workers_over_one']:.2f}")
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "bench_scaling.json")
     with open(path, "w", encoding="utf-8") as stream:

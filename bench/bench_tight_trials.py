@@ -11,8 +11,10 @@ the diagrams are built; the package itself carries no timers):
 - ``build``: the diagram's construction (the pipeline's ``build_s``);
 - ``render``: the measurement's update less its measurement (the RgbdSensor renders when the
   update evaluates its image);
-- ``image_noise``: ``camera.image_noise`` drawn and added; ``crossing_points``: the crossing-point
-  measurement of the image;
+- ``image_noise``: ``camera.image_noise``'s draw (its 16-bit uniforms for the whole image:
+  :class:`partial_servo.cell.colour_image.NoisyImage`); ``crossing_points``: the crossing-point
+  measurement of the image, which turns the draws into grey levels where it reads pixels (the
+  noise's addition is there since issue 34);
 - ``estimator``: the multi-view estimator's update and posterior, the active camera policy;
 - ``controller``: the cell's estimating controller, ArmMotion (its IK), the turntable command,
   the force-guided insertion (its rule and differential IK);

@@ -43,8 +43,8 @@ import logging
 import os
 import time
 
-from partial_servo.campaign.throughput import append_timing, session_throughput
-from partial_servo.campaign.trial import LATER_COLUMNS, OUTCOME_COLUMNS, run_trial
+from partial_servo.campaign.throughput import append_timing, chunk_size, session_throughput
+from partial_servo.campaign.trial import LATER_COLUMNS, OUTCOME_COLUMNS, crash_row, run_trial, run_trials
 from partial_servo.campaign.worker import TRIAL_EXECUTOR, TRIALS_PER_PROCESS, TrialProcesses
 from partial_servo.files.output_folders import add_to_manifest, read_manifest
 from partial_servo.scenario import ScenarioError
@@ -278,6 +278,7 @@ def run_campaign(
     client=None,
     trials_per_process=TRIALS_PER_PROCESS,
     stall_seconds=STALL_SECONDS,
+    runs_per_task=None,
 ):
     """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
 
@@ -294,6 +295,9 @@ def run_campaign(
             memory stays bounded whatever Drake leaks: :mod:`partial_servo.campaign.worker`).
         stall_seconds: how long the cluster may make no progress with no running worker
             processing a task (all paused, lost, idle) before :class:`CampaignStalled`.
+        runs_per_task: runs in one Dask task (:func:`partial_servo.campaign.trial.run_trials`),
+            or None for :func:`chunk_size`'s; a trial process then runs ``trials_per_process``
+            // runs_per_task tasks.
 
     Returns:
         {"ran": runs made now, "skipped": runs found finished, "total": all runs,
@@ -319,13 +323,24 @@ def run_campaign(
             progress,
             trial_function,
             client,
-            TrialProcesses(trials_per_process),
+            trials_per_process,
             stall_seconds,
+            runs_per_task,
         )
 
 
 def _run_campaign(
-    campaign, out, scheduler, workers, dashboard, progress, trial_function, client, plugin, stall_seconds
+    campaign,
+    out,
+    scheduler,
+    workers,
+    dashboard,
+    progress,
+    trial_function,
+    client,
+    trials_per_process,
+    stall_seconds,
+    runs_per_task,
 ):
     import dask
     from tqdm import tqdm
@@ -357,20 +372,21 @@ def _run_campaign(
         futures = {}
         bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
-            client.register_plugin(plugin)
+            size = runs_per_task or chunk_size(len(todo), len(client.scheduler_info()["workers"]) or 1)
+            client.register_plugin(TrialProcesses(max(1, trials_per_process // size)))
             tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
+            chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
             with dask.annotate(executor=TRIAL_EXECUTOR):  # one graph: 40,000 single submits take minutes
                 submitted = client.map(
-                    trial_function,
-                    [campaign.scenario_source] * len(todo),
-                    [trial for trial, _ in todo],
-                    [name for _, name in todo],
-                    [campaign.overrides(trial, name) for trial, name in todo],
-                    [plugins] * len(todo),
-                    key=[f"trial-{trial}-{name}-{tag}" for trial, name in todo],
+                    run_trials,
+                    [trial_function] * len(chunks),
+                    [campaign.scenario_source] * len(chunks),
+                    [[(trial, name, campaign.overrides(trial, name)) for trial, name in chunk] for chunk in chunks],
+                    [plugins] * len(chunks),
+                    key=[f"runs-{chunk[0][0]}-{chunk[0][1]}-{len(chunk)}-{tag}" for chunk in chunks],
                     pure=False,
                 )
-            futures = dict(zip(submitted, todo))
+            futures = dict(zip(submitted, chunks))
             workers_now = len(client.scheduler_info()["workers"])
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
                 ran, times = _collect(campaign, client, futures, table, bar, stall_seconds, out)
@@ -421,43 +437,26 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
             continue
         stalled_since, checked = None, time.monotonic()
         for future in batch:
-            trial, name = futures[future]
+            runs = futures[future]
             try:
-                row = future.result()
+                rows = future.result()
             except Exception as error:
-                # The task erred (the trial function raised, or its worker was lost too often:
-                # KilledWorker): a crash row. Anything else (a lost scheduler, a cancelled task)
-                # is the engine's: it propagates, and the trial stays unfinished, to run again on
-                # resume.
+                # The task erred (its worker was lost too often: KilledWorker; or a trial function
+                # raised outside run_trials' guard): a crash row for each of its runs. Anything
+                # else (a lost scheduler, a cancelled task) is the engine's: it propagates, and the
+                # runs stay unfinished, to run again on resume.
                 if future.status != "error" and not isinstance(error, KilledWorker):
                     raise
-                row = {
-                    "trial": trial,
-                    "variant": name,
-                    "status": "crash",
-                    "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
-                }
-            # The drawn paths' columns hold what the run used: a variant's own value where it
-            # sets a drawn path (robustness.yaml's camera.pixel_noise), else the draw.
-            used = campaign.overrides(trial, name)
-            row.update({path: used[path] for path in campaign.distributions})
-            if row.get("warnings"):
-                warned += 1
-                if warned <= WARNINGS_SHOWN:
-                    _logger.warning("trial %d, variant %s: %s", trial, name, row["warnings"])
-            if "started_at" in row and "finished_at" in row:  # (a crash row made here has no times)
-                busy += float(row.get("wall_s") or 0.0)
-                first_start = row["started_at"] if first_start is None else min(first_start, row["started_at"])
-                last_finish = row["finished_at"] if last_finish is None else max(last_finish, row["finished_at"])
-            table.write(_line(row, names))
-            table.flush()  # in the kernel: a killed process loses no row
+                rows = [crash_row(trial, name, error) for trial, name in runs]
+            for row in rows:
+                ran, failures, warned = _write_row(campaign, row, table, names, ran, failures, warned, bar)
+                if "started_at" in row and "finished_at" in row:  # (a crash row made here has no times)
+                    busy += float(row.get("wall_s") or 0.0)
+                    first_start = row["started_at"] if first_start is None else min(first_start, row["started_at"])
+                    last_finish = row["finished_at"] if last_finish is None else max(last_finish, row["finished_at"])
             if time.monotonic() - synced > 1.0:  # on the disk: at most a second lost to a power cut
                 os.fsync(table.fileno())
                 synced = time.monotonic()
-            ran += 1
-            failures += row.get("status") != "ok" or not row.get("converged")
-            bar.update(1)
-            bar.set_postfix(failures=failures)
             future.release()
     os.fsync(table.fileno())
     if warned > WARNINGS_SHOWN:
@@ -468,3 +467,23 @@ def _collect(campaign, client, futures, table, bar, stall_seconds, out):
             os.path.join(out, TABLE),
         )
     return ran, (busy, first_start, last_finish)
+
+
+def _write_row(campaign, row, table, names, ran, failures, warned, bar):
+    """Append one run's row to the table (its drawn columns as the run used them); returns the
+    counts (ran, failures, warned) after it."""
+    trial, name = row["trial"], row["variant"]
+    # The drawn paths' columns hold what the run used: a variant's own value where it sets a
+    # drawn path (robustness.yaml's camera.pixel_noise), else the draw.
+    used = campaign.overrides(trial, name)
+    row.update({path: used[path] for path in campaign.distributions})
+    if row.get("warnings"):
+        warned += 1
+        if warned <= WARNINGS_SHOWN:
+            _logger.warning("trial %d, variant %s: %s", trial, name, row["warnings"])
+    table.write(_line(row, names))
+    table.flush()  # in the kernel: a killed process loses no row
+    failures += row.get("status") != "ok" or not row.get("converged")
+    bar.update(1)
+    bar.set_postfix(failures=failures)
+    return ran + 1, failures, warned

@@ -1,4 +1,5 @@
-"""A campaign session's throughput: runs per second, per worker, and how busy the workers were
+"""A campaign session's throughput: runs per second, per worker, and how busy the workers were;
+and how many runs a Dask task makes (:func:`chunk_size`)
 (issue 34: two workers should give twice one's throughput; docs/PERFORMANCE.md, "Campaigns that
 scale with their workers"). The runner appends each session's numbers to the folder's
 ``timing.json``; the report (``report.json``: ``throughput``) reads them back."""
@@ -9,6 +10,9 @@ import os
 from partial_servo.files.output_folders import staged_file
 
 TIMING = "timing.json"  # each session's throughput (session_throughput), for report.json
+# Tasks of several runs (chunk_size): at least this many tasks a worker, at most so many runs a task.
+TASKS_PER_WORKER = 20
+MAX_RUNS_PER_TASK = 16
 
 
 def session_throughput(workers, runs, busy_s, first_started_at, last_finished_at):
@@ -52,3 +56,12 @@ def read_timing(out):
     except (OSError, ValueError, AttributeError):
         return []
     return [session for session in sessions if isinstance(session, dict)]
+
+
+def chunk_size(runs, workers):
+    """Runs per Dask task: as many as leaves at least :data:`TASKS_PER_WORKER` tasks a worker,
+    at most :data:`MAX_RUNS_PER_TASK`, at least 1. Each task costs the engine a few milliseconds
+    on the scheduler, the worker and the client, and on a machine whose cores run the trials too
+    that came to a tenth of a 2-worker campaign of 30 ms runs (docs/PERFORMANCE.md, "Campaigns
+    that scale with their workers"); a few dozen tasks a worker keep the end balanced."""
+    return max(1, min(MAX_RUNS_PER_TASK, runs // (TASKS_PER_WORKER * max(1, workers))))

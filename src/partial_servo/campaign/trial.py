@@ -202,3 +202,28 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     row["wall_s"] = time.perf_counter() - start
     row["finished_at"] = time.time()
     return row
+
+
+def run_trials(trial_function, scenario_text, runs, plugins=()):
+    """Several runs of a campaign in one Dask task (the runner's chunks): the rows of
+    ``trial_function(scenario_text, trial, variant, overrides, plugins)`` for each (trial,
+    variant, overrides) of ``runs``, in order. A run that raises gives its crash row (as a task
+    that raises did when a task was one run) and the next runs still run."""
+    rows = []
+    for trial, variant_name, overrides in runs:
+        try:
+            rows.append(trial_function(scenario_text, trial, variant_name, overrides, plugins))
+        except Exception as error:
+            rows.append(crash_row(trial, variant_name, error))
+    return rows
+
+
+def crash_row(trial, variant_name, error):
+    """The row of a run that raised ``error`` (or whose task erred): status crash, the error
+    in one line."""
+    return {
+        "trial": trial,
+        "variant": variant_name,
+        "status": "crash",
+        "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
+    }

@@ -73,6 +73,21 @@ def _end_the_worker_if_the_child_died(future):
         os._exit(TRIAL_PROCESS_DIED)
 
 
+def _default_malloc_for_children():
+    """The trial processes start with glibc's own malloc trimming: a Nanny starts its worker with
+    ``MALLOC_TRIM_THRESHOLD_=65536`` (Dask's ``distributed.nanny.pre-spawn-environ``, so that a
+    worker's freed memory goes back to the system and its memory limit sees it), and a child
+    inherits it; with it a run returns and refetches its memory from the kernel at every turn,
+    about 8 % of a kinematic run here (docs/PERFORMANCE.md, "Campaigns that scale with their
+    workers"). The children are bounded by their recycling instead. Only Dask's own value is
+    removed (one a user set otherwise stays); its thread limits (OMP, MKL, OpenBLAS: 1) stay."""
+    import dask
+
+    dask_value = (dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {}).get("MALLOC_TRIM_THRESHOLD_")
+    if dask_value is not None and os.environ.get("MALLOC_TRIM_THRESHOLD_") == str(dask_value):
+        del os.environ["MALLOC_TRIM_THRESHOLD_"]
+
+
 class TrialProcessPool(concurrent.futures.ProcessPoolExecutor):
     """A ProcessPoolExecutor of spawned children, each replaced after ``trials_per_process``
     tasks; a child that dies ends this (worker) process, before the task's outcome is reported.
@@ -117,6 +132,7 @@ class TrialProcesses(WorkerPlugin):
             )
             worker.executors[TRIAL_EXECUTOR] = worker.executors["default"]
             return
+        _default_malloc_for_children()
         self._pool = TrialProcessPool(worker.state.nthreads, self.trials_per_process)
         worker.executors[TRIAL_EXECUTOR] = self._pool
 
