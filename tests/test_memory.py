@@ -33,16 +33,80 @@ needs_freeing_drake = pytest.mark.skipif(
 )
 
 
+def collect():
+    """Full collections until nothing more is freed: a diagram whose handles (a plant's bodies and
+    frames) keep their plant through pybind11's keep-alive, which the collector does not see, is
+    freed one layer a collection (three for the robot cell)."""
+    while gc.collect():
+        pass
+
+
 @needs_freeing_drake
-# The IBVS diagram and the robot cell are not freed yet (docs/PERFORMANCE.md, "Diagrams that are
-# not freed"): this holds the ones that are.
-@pytest.mark.parametrize("name", ["rod_3d.yaml", "point_2d.yaml", "rod_3d_fewest_looks.yaml", "stereo_occluded.yaml"])
+# The IBVS diagram is not freed yet (docs/PERFORMANCE.md, "Diagrams that are not freed"): this
+# holds the ones that are.
+@pytest.mark.parametrize(
+    "name",
+    ["rod_3d.yaml", "point_2d.yaml", "rod_3d_fewest_looks.yaml", "stereo_occluded.yaml", "rod_insertion_tight.yaml"],
+)
 def test_a_dropped_build_is_freed(name):
     built = pipeline.build(load_scenario(scenario_path(name)))
     refs = [weakref.ref(built.diagram)] + [weakref.ref(system) for system in built.systems.values()]
     del built
-    gc.collect()
+    collect()
     assert [ref for ref in refs if ref() is not None] == []
+
+
+def _malloc_in_use():
+    """Bytes the C heap has handed out (glibc's mallinfo2), or None where there is none."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [
+            (name, ctypes.c_size_t)
+            for name in (
+                "arena",
+                "ordblks",
+                "smblks",
+                "hblks",
+                "hblkhd",
+                "usmblks",
+                "fsmblks",
+                "uordblks",
+                "fordblks",
+                "keepcost",
+            )
+        ]
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+    except (OSError, AttributeError):
+        return None
+    info = libc.mallinfo2()
+    return info.uordblks + info.hblkhd
+
+
+@needs_freeing_drake
+@pytest.mark.skipif(_malloc_in_use() is None, reason="needs glibc's mallinfo2")
+@pytest.mark.parametrize("name, builds", [("rod_3d.yaml", 200), ("rod_insertion_tight.yaml", 40)])
+def test_200_builds_grow_the_heap_by_at_most_10_kB_each(name, builds):
+    import tracemalloc
+
+    scenario = load_scenario(scenario_path(name))
+    for _ in range(20):  # the heap's own first growth (its high-water mark), not a leak
+        pipeline.build(scenario)
+    collect()
+    tracemalloc.start()
+    before, traced = _malloc_in_use(), tracemalloc.get_traced_memory()[0]
+    for _ in range(builds):
+        pipeline.build(scenario)
+    collect()
+    c_heap, python = _malloc_in_use() - before, tracemalloc.get_traced_memory()[0] - traced
+    tracemalloc.stop()
+    # What the builds leave behind: the C heap's bytes in use (Drake's C++ and pybind11) and
+    # Python's traced allocations; before the fixes of systems/caching.py, 877 kB a build of
+    # rod_3d.yaml, and 14 MB a build of the robot cell before its systems kept copies.
+    assert c_heap < builds * 10_000 and python < builds * 10_000, (c_heap / builds, python / builds)
 
 
 @needs_freeing_drake
@@ -50,5 +114,5 @@ def test_a_run_is_freed_too():
     record = pipeline.run(load_scenario(scenario_path("rod_3d.yaml"), ["stop.max_steps=5"]))
     diagram = weakref.ref(record.built.diagram)
     del record
-    gc.collect()
+    collect()
     assert diagram() is None

@@ -234,7 +234,8 @@ def cell_built(scenario, diagram, systems, loggers, cell, kinematics, q0, contro
     station's, and the rows read a tuple of the two root contexts:
     :func:`partial_servo.cell.outcome.context_of`), with the outcome's hooks (:class:`CellStop`,
     :func:`cell_rows`) and the Meshcat markers."""
-    X_WB = cell.models.base_body.EvalPoseInWorld(cell.plant.CreateDefaultContext())
+    # A copy: the pose a body returns keeps the body, its plant and the diagram alive.
+    X_WB = RigidTransform(cell.models.base_body.EvalPoseInWorld(cell.plant.CreateDefaultContext()))
     built = BuiltDiagram(
         diagram=diagram,
         systems=systems,

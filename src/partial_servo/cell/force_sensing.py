@@ -107,13 +107,13 @@ class WristForceSensor(LeafSystem):
         super().__init__()
         weld = models.weld
         self.joint = int(weld.index())
-        self.sensor_frame = weld.frame_on_child()
-        self.body = int(self.sensor_frame.body().index())
+        sensor_frame = weld.frame_on_child()  # (not kept: a frame keeps its plant, and the diagram, alive)
+        self.body = int(sensor_frame.body().index())
         context = plant.CreateDefaultContext()
-        self.X_BS = self.sensor_frame.GetFixedPoseInBodyFrame()
-        inertia = plant.CalcSpatialInertia(context, self.sensor_frame, [b.index() for b in models.tool_bodies])
+        self.X_BS = RigidTransform(sensor_frame.GetFixedPoseInBodyFrame())
+        inertia = plant.CalcSpatialInertia(context, sensor_frame, [b.index() for b in models.tool_bodies])
         self.mass, self.com_S = float(inertia.get_mass()), np.array(inertia.get_com())
-        self.tip_S = np.array(models.tip_frame.CalcPose(context, self.sensor_frame).translation())
+        self.tip_S = np.array(models.tip_frame.CalcPose(context, sensor_frame).translation())
         self._reaction = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("wrench", 6, self._wrench, {self._reaction.ticket()})
@@ -181,8 +181,8 @@ def robot_contact_force(contact_results, robot_bodies, robot_geometries):
     """The sum of the magnitudes of the contact forces [N] on the robot (the arm's bodies and
     the rod), from a plant's ``ContactResults``: point pairs whose body A or B is in
     ``robot_bodies`` (body indices), and hydroelastic surfaces one of whose geometries is in
-    ``robot_geometries`` (GeometryIds). A sum of magnitudes, not the net force: a rod pinched
-    on two sides of the bore counts both."""
+    ``robot_geometries`` (the GeometryIds' integer values, ``GeometryId.get_value()``). A sum of
+    magnitudes, not the net force: a rod pinched on two sides of the bore counts both."""
     total = 0.0
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
@@ -191,7 +191,7 @@ def robot_contact_force(contact_results, robot_bodies, robot_geometries):
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
-        if surface.id_M() in robot_geometries or surface.id_N() in robot_geometries:
+        if surface.id_M().get_value() in robot_geometries or surface.id_N().get_value() in robot_geometries:
             total += float(np.linalg.norm(info.F_Ac_W().translational()))
     return total
 
@@ -223,7 +223,10 @@ class ContactMonitor(LeafSystem):
     def __init__(self, robot_bodies, robot_geometries, time_step, period, offset):
         super().__init__()
         self.robot_bodies = frozenset(robot_bodies)
-        self.robot_geometries = frozenset(robot_geometries)
+        # The ids' values: the GeometryIds a plant returns keep the plant (and its diagram) alive.
+        self.robot_geometries = frozenset(
+            int(g) if isinstance(g, int) else int(g.get_value()) for g in robot_geometries
+        )
         self.period, self.offset = period, offset
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._wrist = self.DeclareVectorInputPort("contact_wrench", 6)

@@ -63,6 +63,7 @@ from pydrake.systems.sensors import ImageLabel16I, ImageToLcmImageArrayT, LcmIma
 
 from partial_servo.cell.controller import CAPTURE_INPUT, LABEL_INPUT, build_controller
 from partial_servo.cell.station import build_station
+from partial_servo.systems.caching import weakly
 
 _logger = logging.getLogger(__name__)
 
@@ -164,7 +165,9 @@ class WrenchSender(LeafSystem):
     def __init__(self):
         super().__init__()
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
-        self.DeclareAbstractOutputPort("lcmt_force_torque", lambda: AbstractValue.Make(lcmt_force_torque()), self._calc)
+        self.DeclareAbstractOutputPort(  # (weakly: a bound method here would keep the diagram alive)
+            "lcmt_force_torque", lambda: AbstractValue.Make(lcmt_force_torque()), weakly(self._calc)
+        )
 
     def _calc(self, context, output):
         tx, ty, tz, fx, fy, fz = (float(v) for v in self._wrench.Eval(context))
@@ -210,8 +213,9 @@ class ImageStamp(LeafSystem):
         self.DeclareVectorOutputPort("capture_time", 1, lambda c, o: o.SetFromVector([self.capture_time(c, -np.inf)]))
         self.DeclareVectorOutputPort("time_measured", 1, lambda c, o: o.SetFromVector([self.capture_time(c, 0.0)]))
         if self.pixel_format == lcmt_image.PIXEL_FORMAT_LABEL:
+            size = self.size
             self.DeclareAbstractOutputPort(
-                "label_image", lambda: AbstractValue.Make(ImageLabel16I(*self.size)), self._label_image
+                "label_image", lambda: AbstractValue.Make(ImageLabel16I(*size)), weakly(self._label_image)
             )
 
     def capture_time(self, context, none):

@@ -27,6 +27,7 @@ Pixels: u right, v down, pixel i covering [i, i + 1) (Drake's camera frame: +x r
 +z out of the lens).
 """
 
+import copy
 import math
 
 import numpy as np
@@ -42,8 +43,11 @@ from pydrake.geometry import (
     RenderLabel,
     Role,
 )
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U
+
+from partial_servo.systems.caching import weakly
 
 # Pixels of margin around the watched shapes' projections (the measurement reads up to 3 beyond
 # an object's run, the renderer's edge smoothing spreads over 1 to 2).
@@ -141,7 +145,9 @@ class WindowedColourCamera(LeafSystem):
     def __init__(self, scene_graph, camera, parent_frame, X_PB, watched, clear_colour=None, margin=WINDOW_MARGIN):
         super().__init__()
         inspector = scene_graph.model_inspector()
-        self.camera, self.parent_frame, self.X_PB, self.margin = camera, parent_frame, X_PB, int(margin)
+        # Copies: the sensor's own camera and pose would keep the sensor, and the diagram, alive.
+        self.camera, self.parent_frame, self.X_PB = copy.copy(camera), parent_frame, RigidTransform(X_PB)
+        self.margin = int(margin)
         intrinsics = camera.core().intrinsics()
         self.size = (intrinsics.width(), intrinsics.height())
         self.focal = (intrinsics.focal_x(), intrinsics.focal_y())
@@ -162,8 +168,11 @@ class WindowedColourCamera(LeafSystem):
         self.clear = np.append(np.rint(255.0 * np.asarray(rgb, dtype=float)[:3]), 255).astype(np.uint8)
         self._query = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
         width, height = self.size
-        self.DeclareAbstractOutputPort(
-            "color_image", lambda: AbstractValue.Make(ImageRgba8U(width, height)), self._calc, {self._query.ticket()}
+        self.DeclareAbstractOutputPort(  # (weakly: a bound method here would keep the diagram alive)
+            "color_image",
+            lambda: AbstractValue.Make(ImageRgba8U(width, height)),
+            weakly(self._calc),
+            {self._query.ticket()},
         )
 
     def window(self, query):
