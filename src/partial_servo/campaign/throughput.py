@@ -7,7 +7,7 @@ scale with their workers"). The runner appends each session's numbers to the fol
 import json
 import os
 
-from partial_servo.files.output_folders import staged_file
+from partial_servo.files.output_folders import add_to_manifest, staged_file
 
 TIMING = "timing.json"  # each session's throughput (session_throughput), for report.json
 # Tasks of several runs (chunk_size): at least this many tasks a worker, at most so many runs a task.
@@ -46,6 +46,7 @@ def append_timing(out, throughput):
     with staged_file(path) as temp:
         with open(temp, "w", encoding="utf-8") as stream:
             json.dump({"sessions": sessions + [throughput]}, stream, indent=2)
+    add_to_manifest(out, "campaign", [TIMING])
 
 
 def read_timing(out):
