@@ -3,6 +3,9 @@ through Drake's C++ that Python's collector cannot see (systems/caching.py). Mem
 the growth per build is bench/bench_build_memory.py's."""
 
 import gc
+import json
+import subprocess
+import sys
 import weakref
 
 import pytest
@@ -56,57 +59,68 @@ def test_a_dropped_build_is_freed(name):
     assert [ref for ref in refs if ref() is not None] == []
 
 
-def _malloc_in_use():
-    """Bytes the C heap has handed out (glibc's mallinfo2), or None where there is none."""
-    import ctypes
+# The measurement, in a fresh interpreter: pytest keeps every log record a build makes (its
+# captured output), which is not the build's.
+GROWTH = """
+import gc, json, sys, tracemalloc, ctypes
+from partial_servo import pipeline
+from partial_servo.scenario import load_scenario
 
-    class MallInfo2(ctypes.Structure):
-        _fields_ = [
-            (name, ctypes.c_size_t)
-            for name in (
-                "arena",
-                "ordblks",
-                "smblks",
-                "hblks",
-                "hblkhd",
-                "usmblks",
-                "fsmblks",
-                "uordblks",
-                "fordblks",
-                "keepcost",
-            )
-        ]
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                               "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
 
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallinfo2.restype = MallInfo2
-    except (OSError, AttributeError):
-        return None
+libc = ctypes.CDLL("libc.so.6")
+libc.mallinfo2.restype = MallInfo2
+
+def in_use():
     info = libc.mallinfo2()
     return info.uordblks + info.hblkhd
 
+def collect():
+    while gc.collect():
+        pass
+
+scenario, builds = load_scenario(sys.argv[1]), int(sys.argv[2])
+for _ in range(20):  # the heap's own first growth (its high-water mark), not a leak
+    pipeline.build(scenario)
+collect()
+tracemalloc.start()
+before, traced = in_use(), tracemalloc.get_traced_memory()[0]
+for _ in range(builds):
+    pipeline.build(scenario)
+collect()
+print(json.dumps({"c_heap": in_use() - before, "python": tracemalloc.get_traced_memory()[0] - traced}))
+"""
+
+
+def _has_mallinfo2():
+    import ctypes
+
+    try:
+        return hasattr(ctypes.CDLL("libc.so.6"), "mallinfo2")
+    except OSError:
+        return False
+
 
 @needs_freeing_drake
-@pytest.mark.skipif(_malloc_in_use() is None, reason="needs glibc's mallinfo2")
+@pytest.mark.skipif(not _has_mallinfo2(), reason="needs glibc's mallinfo2")
 @pytest.mark.parametrize("name, builds", [("rod_3d.yaml", 200), ("rod_insertion_tight.yaml", 40)])
 def test_200_builds_grow_the_heap_by_at_most_10_kB_each(name, builds):
-    import tracemalloc
-
-    scenario = load_scenario(scenario_path(name))
-    for _ in range(20):  # the heap's own first growth (its high-water mark), not a leak
-        pipeline.build(scenario)
-    collect()
-    tracemalloc.start()
-    before, traced = _malloc_in_use(), tracemalloc.get_traced_memory()[0]
-    for _ in range(builds):
-        pipeline.build(scenario)
-    collect()
-    c_heap, python = _malloc_in_use() - before, tracemalloc.get_traced_memory()[0] - traced
-    tracemalloc.stop()
-    # What the builds leave behind: the C heap's bytes in use (Drake's C++ and pybind11) and
-    # Python's traced allocations; before the fixes of systems/caching.py, 877 kB a build of
-    # rod_3d.yaml, and 14 MB a build of the robot cell before its systems kept copies.
-    assert c_heap < builds * 10_000 and python < builds * 10_000, (c_heap / builds, python / builds)
+    done = subprocess.run(
+        [sys.executable, "-c", GROWTH, scenario_path(name), str(builds)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    growth = json.loads(done.stdout.strip().splitlines()[-1])
+    # What the builds leave behind: the C heap's bytes in use (glibc's mallinfo2: Drake's C++ and
+    # pybind11) and Python's traced allocations; before the fixes of systems/caching.py, 877 kB a
+    # build of rod_3d.yaml, and 14 MB a build of the robot cell before its systems kept copies.
+    assert growth["c_heap"] < builds * 10_000 and growth["python"] < builds * 10_000, {
+        k: v / builds for k, v in growth.items()
+    }
 
 
 @needs_freeing_drake

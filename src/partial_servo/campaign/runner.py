@@ -393,7 +393,10 @@ def _run_campaign(
             throughput = session_throughput(workers_now, ran, *times)
             append_timing(out, throughput)
         except BaseException:
-            logging.getLogger("distributed").setLevel(logging.CRITICAL)  # quiet teardown after Ctrl-C
+            # A quiet teardown after Ctrl-C: distributed's sync() may log, through tornado's
+            # application logger, a NameError of its own cancel (seen 1 time in 3 here).
+            for name in ("distributed", "tornado", "asyncio"):
+                logging.getLogger(name).setLevel(logging.CRITICAL)
             client.cancel(list(futures))
             raise
         finally:
