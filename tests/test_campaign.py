@@ -16,7 +16,8 @@ import pytest
 from conftest import RESULTS_TABLE_TAIL, ROOT, scenario_path
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import TABLE, read_table, run_campaign, run_trial
-from partial_servo.campaign.throughput import read_timing
+from partial_servo.campaign.throughput import chunk_size, read_timing
+from partial_servo.campaign.trial import run_trials
 from partial_servo.cli import main
 from partial_servo.report.campaign_report import campaign_report, mcnemar_exact, wilson_interval, write_campaign_report
 from partial_servo.scenario import ScenarioError
@@ -165,13 +166,16 @@ def killing_and_raising_trial(scenario_text, trial, variant_name, overrides, plu
     return run_trial(scenario_text, trial, variant_name, overrides)
 
 
-def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path, monkeypatch):
+@pytest.mark.parametrize("runs_per_task", [None, 3])  # one run a task (chunk_size's for 16), and tasks of 3
+def test_a_killed_worker_is_retried_and_a_trial_that_raises_is_recorded(tmp_path, monkeypatch, runs_per_task):
     marks = tmp_path / "marks"
     marks.mkdir()
     monkeypatch.setenv("CAMPAIGN_TEST_MARKS", str(marks))
     campaign = load_campaign(write_campaign(tmp_path, trials=8))
     out = str(tmp_path / "out")
-    run_campaign(campaign, out, workers=2, progress=False, trial_function=killing_and_raising_trial)
+    run_campaign(
+        campaign, out, workers=2, progress=False, trial_function=killing_and_raising_trial, runs_per_task=runs_per_task
+    )
     rows = {(int(r["trial"]), r["variant"]): r for r in read_table(os.path.join(out, TABLE))[0]}
     assert len(rows) == 16
     assert rows[(3, "lam03")]["status"] == "ok" and rows[(3, "lam03")]["converged"] == "1"
@@ -448,3 +452,24 @@ def test_a_variant_that_sets_a_drawn_path_shows_its_own_value_in_the_column(tmp_
         expected = 0.1 if row["variant"] == "own" else drawn
         assert float(row["calibration.r_error"]) == pytest.approx(expected)
     assert {row["variant"] for row in rows} == {"drawn", "own"}
+
+
+def test_runs_go_in_tasks_of_up_to_16_with_20_tasks_a_worker_at_least():
+    assert chunk_size(40, 2) == 1 and chunk_size(16, 2) == 1 and chunk_size(0, 1) == 1
+    assert chunk_size(400, 2) == 10 and chunk_size(2000, 2) == 16 and chunk_size(40_000, 2) == 16
+    assert chunk_size(2000, 0) == 16  # no worker known yet: as one
+
+
+def test_a_task_of_several_runs_records_a_run_that_raises_and_runs_the_next():
+    def trial_function(source, trial, name, overrides, plugins):
+        if trial == 1:
+            raise ValueError("trial 1\nfails")
+        return {"trial": trial, "variant": name, "status": "ok", "seen": overrides["x"]}
+
+    rows = run_trials(trial_function, "scenario", [(0, "a", {"x": 1}), (1, "a", {"x": 2}), (2, "b", {"x": 3})])
+    assert [(row["trial"], row["variant"], row["status"]) for row in rows] == [
+        (0, "a", "ok"),
+        (1, "a", "crash"),
+        (2, "b", "ok"),
+    ]
+    assert rows[1]["error"] == "ValueError: trial 1 fails" and rows[2]["seen"] == 3
