@@ -182,3 +182,15 @@ def test_the_command_line_reports_a_stall_with_one_line_and_exit_1(tmp_path, mon
     assert err == [
         "partial-servo: error: campaign stalled: the cluster has no workers (lost, or none joined), for 30 s"
     ]
+
+
+def test_trial_processes_start_without_dasks_malloc_trim_threshold(monkeypatch):
+    from partial_servo.campaign.worker import _default_malloc_for_children
+
+    dasks = str(dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"])
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", dasks)  # as a Nanny starts its worker
+    _default_malloc_for_children()
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "1048576")  # a user's own value stays
+    _default_malloc_for_children()
+    assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "1048576"

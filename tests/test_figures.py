@@ -147,3 +147,25 @@ def test_estimate_puts_metres_and_slopes_on_their_own_axes(name, panels):
     fig.canvas.draw()
     steps = fig.axes[-1].get_xticks()
     assert np.all(steps == np.round(steps))
+
+
+def test_log_axes_are_labelled_in_plain_text_without_mathtext():
+    from partial_servo.report.canvas import _power_of_ten, plain_log_labels, subplots
+
+    assert (
+        _power_of_ten(1e-3) == "10\u207b\u00b3"
+        and _power_of_ten(100.0) == "10\u00b2"
+        and _power_of_ten(1.0) == "10\u2070"
+    )
+    assert _power_of_ten(0.002) == "0.002" and _power_of_ten(0.0) == ""
+    fig, (wide, narrow) = subplots(2, 1)
+    wide.semilogy([0, 1], [1e-6, 1.0])  # six decades: no minor ticks
+    narrow.semilogy([0, 1], [2e-3, 5e-3])  # within one decade: its minor ticks labelled
+    for ax in (wide, narrow):
+        plain_log_labels(ax)
+    fig.canvas.draw()
+    labels = [t.get_text() for ax in (wide, narrow) for t in ax.get_yticklabels(which="both") if t.get_text()]
+    assert labels and not any("$" in text for text in labels)
+    assert "10\u207b\u2076" in [t.get_text() for t in wide.get_yticklabels()]
+    assert wide.yaxis.get_minorticklocs().size == 0
+    assert {"0.002", "0.003", "0.004", "0.005"} <= {t.get_text() for t in narrow.get_yticklabels(which="minor")}
