@@ -372,7 +372,8 @@ def _run_campaign(
         futures = {}
         bar = tqdm(total=total, initial=total - len(todo), desc="campaign", unit="run", disable=not progress)
         try:
-            size = runs_per_task or chunk_size(len(todo), len(client.scheduler_info()["workers"]) or 1)
+            workers_now = len(client.scheduler_info()["workers"])
+            size = runs_per_task or chunk_size(len(todo), workers_now)
             client.register_plugin(TrialProcesses(max(1, trials_per_process // size)))
             tag = hashlib.sha256(f"{campaign.fingerprint}{time.time()}".encode()).hexdigest()[:10]
             chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
@@ -387,7 +388,6 @@ def _run_campaign(
                     pure=False,
                 )
             futures = dict(zip(submitted, chunks))
-            workers_now = len(client.scheduler_info()["workers"])
             with open(os.path.join(out, TABLE), "a", encoding="utf-8", newline="") as table:
                 ran, times = _collect(campaign, client, futures, table, bar, stall_seconds, out)
             throughput = session_throughput(workers_now, ran, *times)

@@ -172,7 +172,7 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
         except ScenarioError as error:
             row.update(status="refused", error=" ".join(str(error).split()))
         except Exception as error:  # a trial that raises is recorded, not retried
-            row.update(status="crash", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
+            row.update(crash_row(trial, variant_name, error))
         else:
             errors = {
                 name: float(np.asarray(values)[min(record.steps, len(values) - 1)])

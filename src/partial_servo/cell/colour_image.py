@@ -87,10 +87,19 @@ def covered_mask(rgb, pure, min_contrast=MIN_CONTRAST):
     rows, cols = np.nonzero(pure)
     if rows.size == 0:
         return covered
-    top, bottom, left, right = silhouette_box(rows, cols, pure.shape)
-    box = (slice(top, bottom), slice(left, right))
-    covered[box] = grown_silhouette(_pixels(rgb)[box], pure[box], min_contrast)
+    grown, (top, left) = covered_box(rgb, rows, cols, pure.shape, min_contrast)
+    covered[top : top + grown.shape[0], left : left + grown.shape[1]] = grown
     return covered
+
+
+def covered_box(rgb, rows, cols, shape, min_contrast=MIN_CONTRAST):
+    """(mask (h, w) bool, (top, left)): :func:`covered_mask` of the pure pixels (rows, cols) (each
+    (n,) int, n > 0) of an image of ``shape``, in the :func:`silhouette_box` of those pixels (the
+    only place it can differ from False), and that box's corner in the image."""
+    top, bottom, left, right = silhouette_box(rows, cols, shape)
+    pure = np.zeros((bottom - top, right - left), dtype=bool)
+    pure[rows - top, cols - left] = True
+    return grown_silhouette(_pixels(rgb)[top:bottom, left:right], pure, min_contrast), (top, left)
 
 
 def silhouette_box(rows, cols, shape, margin=2):
@@ -261,12 +270,8 @@ def fit_colour_segment(rgb, colour, spacing=20, first_line=10, min_points=2):
     slope, offset = np.polyfit(points[:, 0], points[:, 1], 1)
     half = 0.5 * float(np.max(lengths)) * np.hypot(1.0, slope) + BAND_MARGIN
     rows, cols = band_pixels(rgb, colour, slope, offset, half)
-    # covered_mask of the band's mask, in the box of its pixels (the same pixels, fewer to visit)
-    top, bottom, left, right = silhouette_box(rows, cols, np.shape(rgb))
-    pure = np.zeros((bottom - top, right - left), dtype=bool)
-    pure[rows - top, cols - left] = True
-    mask = grown_silhouette(_pixels(rgb)[top:bottom, left:right], pure)
-    return fit_segment(mask, spacing, first_line, min_points, crossings=(points, lengths), origin=(top, left))
+    mask, origin = covered_box(rgb, rows, cols, np.shape(rgb))  # covered_mask of the band, in its box
+    return fit_segment(mask, spacing, first_line, min_points, crossings=(points, lengths), origin=origin)
 
 
 def measure_colour(
@@ -306,8 +311,8 @@ class NoisyImage:
     scan lines and a band around each rod, about a sixth of a 640 x 480 image, so the noise is
     drawn (its 16-bit uniforms, which :func:`partial_servo.maths.imperfect_truth.image_noise_draws`
     makes cheaply for the whole image) and turned into grey levels only there: the same image,
-    several times cheaper than :func:`noisy_image` (docs/PERFORMANCE.md, "The cell's image
-    within its render"). ``rgba`` (H, W, 3+) uint8; ``std`` > 0.
+    several times cheaper than :func:`noisy_image` (docs/PERFORMANCE.md, "Speed to the limit",
+    "The cell's image"). ``rgba`` (H, W, 3+) uint8; ``std`` > 0.
 
     Attributes:
         shape: (H, W, 3); ndim: 3.
@@ -325,7 +330,7 @@ class NoisyImage:
         return self._noisy(self._uniform[key], self._rgb[key])
 
     def gather(self, flat):
-        """(flat.shape + (3,)) uint8: the pixels of flat indices ``flat`` (row H + column)."""
+        """(flat.shape + (3,)) uint8: the pixels of flat indices ``flat`` (row W + column)."""
         height, width = self.shape[:2]
         uniform = np.take(self._uniform.reshape(height * width, 3), flat, axis=0)
         return self._noisy(uniform, np.take(self._rgba.reshape(height * width, -1), flat, axis=0)[..., :3])

@@ -170,6 +170,7 @@ def campaign_report(campaign, out):
     rows = [r for r in rows if int(r["trial"]) < campaign.trials]
     by_variant = {name: [r for r in rows if r["variant"] == name] for name in campaign.variants}
     names = list(campaign.variants)
+    sessions = read_timing(out)
     failures = []
     for r in rows:
         if r["status"] in ("crash", "nan") or (r["status"] == "ok" and not _flag(r["converged"])):
@@ -194,7 +195,7 @@ def campaign_report(campaign, out):
         "variants": {name: variant_statistics(by_variant[name]) for name in names},
         "paired": [paired_statistics(by_variant, a, b) for i, a in enumerate(names) for b in names[i + 1 :]],
         "failures": failures,
-        "throughput": {"sessions": (sessions := read_timing(out)), "latest": sessions[-1] if sessions else None},
+        "throughput": {"sessions": sessions, "latest": sessions[-1] if sessions else None},
     }
 
 

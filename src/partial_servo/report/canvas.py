@@ -16,7 +16,7 @@ import math
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import PlaceHolderLayoutEngine
-from matplotlib.ticker import FuncFormatter, NullLocator
+from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
 # The pixel density of every PNG the package writes.
 DPI = 110
@@ -70,7 +70,7 @@ def plain_log_labels(ax):
         if decades > MINOR_DECADES:
             axis.set_minor_locator(NullLocator())
         else:  # minor labels only where the axis may hold no decade
-            axis.set_minor_formatter(FuncFormatter(_power_of_ten if decades < 1.0 else lambda value, position: ""))
+            axis.set_minor_formatter(FuncFormatter(_power_of_ten) if decades < 1.0 else NullFormatter())
 
 
 def save_png(figure, path, dpi=DPI):
