@@ -35,6 +35,7 @@ replaces a campaign's folder only with ``--force``.
 """
 
 import csv
+import functools
 import gc
 import hashlib
 import io
@@ -267,6 +268,21 @@ _CHECK_SECONDS = 2.0
 _POLL_SECONDS = 0.2
 
 
+def _in_local_worker_config(function):
+    """``function`` called with :data:`LOCAL_WORKER_CONFIG` set (the local cluster's Dask
+    configuration, which its processes read as they start)."""
+
+    @functools.wraps(function)
+    def configured(*args, **kwargs):
+        import dask
+
+        with dask.config.set(LOCAL_WORKER_CONFIG):
+            return function(*args, **kwargs)
+
+    return configured
+
+
+@_in_local_worker_config
 def run_campaign(
     campaign,
     out,
@@ -311,37 +327,6 @@ def run_campaign(
     Ctrl-C (KeyboardInterrupt) cancels the tasks and stops the workers; every finished row
     is kept, and it propagates.
     """
-    import dask
-
-    with dask.config.set(LOCAL_WORKER_CONFIG):
-        return _run_campaign(
-            campaign,
-            out,
-            scheduler,
-            workers,
-            dashboard,
-            progress,
-            trial_function,
-            client,
-            trials_per_process,
-            stall_seconds,
-            runs_per_task,
-        )
-
-
-def _run_campaign(
-    campaign,
-    out,
-    scheduler,
-    workers,
-    dashboard,
-    progress,
-    trial_function,
-    client,
-    trials_per_process,
-    stall_seconds,
-    runs_per_task,
-):
     import dask
     from tqdm import tqdm
 
