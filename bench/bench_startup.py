@@ -71,9 +71,10 @@ outputs.write_run(record, out, stage=False, draw_figures=False)
 t.append(time.perf_counter())
 with outputs.drawing():  # as write_run draws (the cyclic collector paused)
     import partial_servo.report.plotting  # noqa: F401  (matplotlib's Figure and Agg canvas)
+    from partial_servo.report.figure_writer import write_figures
     t.append(time.perf_counter())
-    for stem, figure in outputs.figures(record).items():
-        outputs.save_figure(figure, os.path.join(out, stem + ".png"))
+    makers, lazy = outputs.figure_makers(record)
+    write_figures(makers, out, processes=2 if lazy else 1)
 t.append(time.perf_counter())
 names = ["import numpy + pydrake (baseline)", "import partial_servo (cli, pipeline, outputs, scenario)",
          "load the scenario", "simulate (build + run)", "summary.json + trajectory.csv",

@@ -169,3 +169,99 @@ def test_log_axes_are_labelled_in_plain_text_without_mathtext():
     assert "10\u207b\u2076" in [t.get_text() for t in wide.get_yticklabels()]
     assert wide.yaxis.get_minorticklocs().size == 0
     assert {"0.002", "0.003", "0.004", "0.005"} <= {t.get_text() for t in narrow.get_yticklabels(which="minor")}
+
+
+# The fork tests run in a fresh interpreter: the test runner's own threads (tqdm's monitor, a
+# Dask loop of an earlier test) rule the fork out in this one (figure_writer.can_fork).
+_FORKED = r"""
+import json, os, sys
+import numpy as np
+from partial_servo.report.canvas import subplots
+from partial_servo.report.figure_writer import can_fork, write_figures
+
+out, processes, fail_in_child = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+parent = os.getpid()
+
+def make(stem, k):
+    if fail_in_child and os.getpid() != parent:
+        os._exit(fail_in_child)
+    with open(os.path.join(out, stem + ".pid"), "w") as stream:
+        stream.write(str(os.getpid()))
+    fig, ax = subplots(figsize=(3, 2))
+    ax.plot(np.arange(20.0), np.sin(np.arange(20.0) * k))
+    ax.set_title(stem)
+    return fig
+
+makers = {f"figure_{k}": (lambda stem=f"figure_{k}", k=k: make(stem, k)) for k in range(4)}
+paths = write_figures(makers, out, processes=processes)
+print(json.dumps({"can_fork": can_fork(), "parent": parent, "paths": [os.path.basename(p) for p in paths]}))
+"""
+
+
+def _write_in_a_fresh_interpreter(out, processes, fail_in_child=0):
+    """Four small figures written by ``write_figures`` in a new interpreter; each maker notes
+    the process that made it (``<stem>.pid``) and, with ``fail_in_child``, a forked process
+    leaves at once with that status. Returns the script's report (can_fork, parent, paths)."""
+    import subprocess
+    import sys
+
+    out.mkdir()
+    done = subprocess.run(
+        [sys.executable, "-c", _FORKED, str(out), str(processes), str(fail_in_child)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    report = json.loads(done.stdout)
+    if not report["can_fork"]:
+        pytest.skip(f"a fresh interpreter cannot fork the figure writer here ({os.cpu_count()} CPUs)")
+    return report
+
+
+def _pids(folder):
+    return {int((folder / f"figure_{k}.pid").read_text()) for k in range(4)}
+
+
+def test_figures_drawn_in_two_processes_are_the_files_drawn_in_one(tmp_path):
+    one = _write_in_a_fresh_interpreter(tmp_path / "one", processes=1)
+    two = _write_in_a_fresh_interpreter(tmp_path / "two", processes=2)
+    assert two["paths"] == [f"figure_{k}.png" for k in range(4)]
+    for k in range(4):
+        assert (tmp_path / "one" / f"figure_{k}.png").read_bytes() == (tmp_path / "two" / f"figure_{k}.png").read_bytes()
+    assert _pids(tmp_path / "one") == {one["parent"]}
+    pids = _pids(tmp_path / "two")
+    assert len(pids) == 2 and two["parent"] in pids  # both processes drew
+    assert not list((tmp_path / "two").glob("*.part"))
+
+
+def test_figures_a_failed_child_took_are_drawn_by_this_process(tmp_path):
+    report = _write_in_a_fresh_interpreter(tmp_path / "out", processes=2, fail_in_child=3)
+    for k in range(4):
+        assert (tmp_path / "out" / f"figure_{k}.png").stat().st_size > 0
+    assert _pids(tmp_path / "out") == {report["parent"]}
+    assert not list((tmp_path / "out").glob("*.part"))
+
+
+def test_a_figure_that_fails_raises_here_and_leaves_no_part_file(tmp_path):
+    from partial_servo.report.figure_writer import write_figures
+
+    def broken():
+        raise ValueError("no data to draw")
+
+    from partial_servo.report.canvas import subplots
+
+    makers = {"fine": lambda: subplots(figsize=(3, 2))[0], "broken": broken}
+    with pytest.raises(ValueError, match="no data to draw"):
+        write_figures(makers, str(tmp_path), processes=2)
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_the_kinematic_run_figures_are_made_only_when_called():
+    from partial_servo.report.outputs import figure_makers, figures
+
+    record = run(load_scenario(scenario_path("rod_3d.yaml")))
+    makers, lazy = figure_makers(record)
+    assert lazy and list(makers) == ["image_error", "camera_angle", "path", "subtask_errors"]
+    assert all(callable(make) for make in makers.values())
+    made = figures(record)
+    assert list(made) == list(makers) and all(hasattr(fig, "savefig") for fig in made.values())

@@ -202,10 +202,19 @@ def save_figure(fig, path):
     save_png(fig, path)
 
 
+def figure_makers(record):
+    """The run's figures {file stem: zero-argument callable that makes the Figure}, from its
+    task kind's ``figures`` (the cell's Figs. 9-11, which render more images; the IBVS run's;
+    the kinematic runs', which are made only when called), and whether they were all made only
+    when called (then they may be drawn in two processes)."""
+    made = resolve(record.scenario.kind.figures)(record)
+    lazy = all(callable(value) for value in made.values())
+    return {stem: value if callable(value) else (lambda figure=value: figure) for stem, value in made.items()}, lazy
+
+
 def figures(record):
-    """The run's figures {file stem: Figure}, drawn by its task kind's ``figures`` (the cell's
-    Figs. 9-11, which render more images; the IBVS run's; the kinematic runs')."""
-    return resolve(record.scenario.kind.figures)(record)
+    """The run's figures {file stem: Figure} (:func:`figure_makers`, each made)."""
+    return {stem: make() for stem, make in figure_makers(record)[0].items()}
 
 
 def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
@@ -224,9 +233,11 @@ def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
     os.makedirs(out_dir, exist_ok=True)
     renders = 0
     if draw_figures:
-        with drawing():
-            for stem, fig in figures(record).items():
-                save_figure(fig, os.path.join(out_dir, f"{stem}.png"))
+        from partial_servo.report.figure_writer import write_figures
+
+        makers, lazy = figure_makers(record)
+        with drawing():  # two processes only for figures not yet made (the kinematic runs')
+            write_figures(makers, out_dir, processes=2 if lazy else 1)
         renders = record.scenario.kind.figure_renders
     summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:

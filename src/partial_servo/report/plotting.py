@@ -12,6 +12,8 @@ never from its name. The figures are ``Figure`` objects on their own Agg canvas
 (:mod:`partial_servo.report.canvas`): no pyplot state, no backend chosen.
 """
 
+import functools
+
 import numpy as np
 
 from partial_servo.report.canvas import new_figure, plain_log_labels, subplots
@@ -231,22 +233,26 @@ def plot_availability(record):
 def run_figures(record):
     """The figures of one kinematic run: {file stem: Figure} (the robot cell's are
     :func:`partial_servo.report.cell_figures.cell_figures`)."""
+    return {stem: make() for stem, make in run_figure_makers(record).items()}
+
+
+def run_figure_makers(record):
+    """:func:`run_figures`, each figure made when called: {file stem: zero-argument callable
+    returning a Figure} (the kinematic task kinds' ``figures`` hook: the command line draws them
+    on two cores, :func:`partial_servo.report.figure_writer.write_figures`)."""
     scenario = record.scenario
     maths = scenario.task.maths
-    figures = {"image_error": plot_image_error(record)}
+    makers = {"image_error": plot_image_error}
     if scenario.moving_camera:
-        figures["camera_angle"] = plot_camera_angle(record)
+        makers["camera_angle"] = plot_camera_angle
     else:
-        figures["availability"] = plot_availability(record)
-    if maths.position_size == 2:
-        figures["path"] = plot_path_2d(record)
-    else:
-        figures["path"] = plot_path_3d(record)
+        makers["availability"] = plot_availability
+    makers["path"] = plot_path_2d if maths.position_size == 2 else plot_path_3d
     if len(maths.subtasks) > 1:
-        figures["subtask_errors"] = plot_subtask_errors(record)
+        makers["subtask_errors"] = plot_subtask_errors
     if "covariance_trace" in record.extra:
-        figures["estimate"] = plot_estimate(record)
-    return figures
+        makers["estimate"] = plot_estimate
+    return {stem: functools.partial(plot, record) for stem, plot in makers.items()}
 
 
 def plot_estimate(record):

@@ -76,7 +76,9 @@ class TaskKind:
             a named block is not validated.
         validate: ``(scenario, check_gain, warn) -> None``: the task's checks across blocks.
         figures: ``"module:function"`` of ``record -> {file stem: Figure}`` (default: the
-            kinematic run's figures); ``figure_renders``: how many views the figures render (the
+            kinematic run's figures); a value may instead be a zero-argument callable that
+            makes the Figure, so that the command line may draw them in two processes
+            (:func:`partial_servo.report.figure_writer.write_figures`); ``figure_renders``: how many views the figures render (the
             summary's ``figure_renders``; 0: no such entry).
         sweep_rows: ``"module:function"`` of ``(records, row label, caption=None) -> Figure``, a sweep's
             rows of runs (fig5.png).
@@ -96,7 +98,7 @@ class TaskKind:
     own_gain_check: bool = False
     not_applicable: dict = field(default_factory=dict)
     validate: Callable = None
-    figures: str = "partial_servo.report.plotting:run_figures"
+    figures: str = "partial_servo.report.plotting:run_figure_makers"
     sweep_rows: str = "partial_servo.report.plotting:plot_rows"
     figure_renders: int = 0
     meshcat: bool = False
