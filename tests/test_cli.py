@@ -134,7 +134,7 @@ def test_sweep_comma_values_of_a_nested_key(tmp_path):
             ["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
             "unknown key 'lam'; it is now 'controller.lam'",
         ),
-        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "need a task that draws in Meshcat"),
+        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "only a task that draws in Meshcat can"),
         (
             ["simulate", scenario_path("rod_insertion.yaml"), "--meshcat-wait", "none"],
             "--meshcat-wait goes with --meshcat",
@@ -290,3 +290,58 @@ def test_simulate_no_figures_writes_the_summary_and_trajectory_only(tmp_path):
     assert main(["simulate", scenario_path("rod_3d.yaml"), "--out", str(out), "--no-figures"]) == 0
     assert sorted(os.listdir(out)) == ["manifest.json", "summary.json", "trajectory.csv"]
     assert json.loads((out / "summary.json").read_text())["converged"] is True
+
+
+@pytest.mark.parametrize(
+    "kind_file, line",
+    [
+        ("rod_3d.yaml", "final position error"),
+        ("point_2d.yaml", "final distance to the goal"),
+        ("stereo_occluded.yaml", "final position error"),
+        ("ibvs_4points.yaml", "final camera pose error"),
+    ],
+)
+def test_each_task_kind_logs_its_own_summary_line(kind_file, line, caplog):
+    """The line after the common one comes from the task kind's ``summary_line`` hook, not from
+    sniffing the summary's keys."""
+    import logging
+
+    from partial_servo.scenario import kind_of
+
+    with caplog.at_level(logging.INFO, logger="partial_servo"):
+        assert main(["simulate", scenario_path(kind_file), "--set", "stop.max_steps=30"]) == 0
+    kind = kind_of(load_scenario(scenario_path(kind_file)).task)
+    assert kind.summary_line.startswith("partial_servo.report.summary_lines:")
+    assert any(record.getMessage().startswith(line) for record in caplog.records)
+
+
+def test_the_cell_line_gives_the_clearance_and_what_counts_as_inserted():
+    """Issue 35's defect: the tight cell's log said ``clearance 0.3 mm`` (its summary 0.25 mm)
+    and did not say why an offset above the clearance is inserted."""
+    from partial_servo.report.summary_lines import insertion_line
+    from partial_servo.scenario import kind_of
+
+    summary = {
+        "inserted": True,
+        "insertion_step": 5,
+        "insertion_depth_mm": 22.6,
+        "max_axis_offset_mm": 0.2527,
+        "clearance_mm": 0.25,
+        "inserted_axis_offset_limit_mm": 0.55,
+        "renders": 10,
+        "real_time_factor": 5.4,
+    }
+    line = insertion_line(summary)
+    assert "max axis offset 0.253 mm (clearance 0.25 mm; inserted counts up to 0.55 mm" in line
+    assert "polygonal bore" in line
+    kind = kind_of(load_scenario(scenario_path("rod_insertion_tight.yaml")).task)
+    assert kind.summary_line.endswith(":insertion_line") and kind.renders() == 2
+
+
+def test_one_meshcat_refusal_for_the_command_line_and_the_pipeline():
+    from partial_servo.pipeline import build
+    from partial_servo.scenario import ScenarioError
+
+    scenario = load_scenario(scenario_path("rod_3d.yaml"))
+    with pytest.raises(ScenarioError, match=r"a Meshcat to draw in: only a task that draws in Meshcat can \(!InsertionCell\), not !RodTask"):
+        build(scenario, meshcat=object())

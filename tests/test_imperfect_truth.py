@@ -371,3 +371,20 @@ def test_the_logged_look_is_the_one_the_move_was_made_from(name):
     if name.startswith("stereo"):
         other = record.built.diagram.GetSubsystemByName("noise_1")
         assert not np.array_equal(other.noise(3), system.noise(3))  # the cameras draw apart
+
+
+def test_the_estimating_run_keeps_the_commanded_angle_and_the_jacobians_read_it():
+    """Issue 35's defect: with the estimator on, the estimator's columns replaced the extra
+    columns and ``theta_commanded`` was lost, so ``controller_jacobians`` used the true angle."""
+    from partial_servo.pipeline import controller_jacobians
+
+    scenario = load(scenario_path("rod_3d_fewest_looks.yaml"), ["camera.step_error=0.05", "camera.seed=3"], steps=12)
+    record = run(scenario, stop_at_convergence=False)
+    assert "theta_commanded" in record.extra and "covariance_trace" in record.extra
+    commanded = record.extra["theta_commanded"]
+    assert np.max(np.abs(commanded - record.theta[:, 0])) > 1e-3
+    law = scenario.controller_parameters()
+    jacobians = controller_jacobians(record)
+    valid = record.valid[:, 0]
+    for j in np.flatnonzero(valid[: len(jacobians)])[:5]:
+        np.testing.assert_array_equal(jacobians[j], law.task.weak_jacobian(commanded[j], law.k))

@@ -90,8 +90,8 @@ def build(scenario, meshcat=None):
     {name: vector} -> bool, for the monitor) and ``rows`` (logs, root context -> the record's
     rows) are the task's. ``meshcat``: a task that draws in Meshcat (the robot cell)."""
     kind = kind_of(scenario.task)
-    if meshcat is not None and not kind.meshcat:
-        raise ValueError(f"Meshcat needs a task that draws in it (the robot cell), not a {kind.name}")
+    if meshcat is not None:
+        kind.require_meshcat("a Meshcat to draw in")
     return kind.build(scenario, meshcat)
 
 

@@ -215,6 +215,7 @@ def cell_rows(built, scenario, logs, root_context):
         "final_pipe_top_distance_m": float(np.linalg.norm(tip_W[-1] - np.array([0.0, 0.0, task.pipe_top_height]))),
         "max_axis_offset_mm": 1000.0 * float(np.max(axis_offset[inside], initial=0.0)),
         "clearance_mm": 1000.0 * task.clearance,
+        "inserted_axis_offset_limit_mm": 1000.0 * (task.clearance + BORE_TOLERANCE),
         "insertion_depth_mm": 1000.0 * float(depth[-1]),
         "renders": int(renders),
         "max_settling_error_rad": float(np.max(arm_settling, initial=0.0)),

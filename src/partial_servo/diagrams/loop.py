@@ -219,7 +219,7 @@ def kinematic_rows(scenario, logs):
         extra["theta_commanded"] = logs["theta_commanded"][:, 0]
     if "estimate" in logs:  # the multi-view estimator's columns
         labels = scenario.task.maths.pose_labels
-        extra = {f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)}
+        extra.update({f"Phat_{label}": logs["estimate"][:, i] for i, label in enumerate(labels)})
         for name in ("covariance_trace", "innovation"):
             extra[name] = logs[name][:, 0]
         extra["consistent"] = logs["consistent"][:, 0] > 0.5

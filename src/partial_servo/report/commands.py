@@ -129,7 +129,8 @@ def simulate(args):
     from partial_servo import pipeline
     from partial_servo.files.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
     from partial_servo.report.outputs import summarise, write_run
-    from partial_servo.scenario import ScenarioError, kind_of, load_scenario, task_kinds
+    from partial_servo.scenario import ScenarioError, kind_of, load_scenario
+    from partial_servo.scenario.registry import resolve
 
     _check_live_options(args)
     if args.out:
@@ -147,9 +148,8 @@ def simulate(args):
         _check_bag_folder(args.ros2_bag)
     scenario = load_scenario(args.scenario, args.overrides + _lcm_overrides(args))
     kind = kind_of(scenario.task)
-    if (args.meshcat or args.record) and not kind.meshcat:
-        able = ", ".join(other.tag for other in task_kinds().values() if other.meshcat)
-        raise ScenarioError(f"--meshcat and --record need a task that draws in Meshcat ({able}), not {kind.tag}")
+    if args.meshcat or args.record:
+        kind.require_meshcat("--meshcat and --record")
     meshcat = viewer = before_run = None
     if args.meshcat or args.record:
         from partial_servo.report import meshcat as viewer  # Drake's geometry: the cell's alone
@@ -208,30 +208,8 @@ def simulate(args):
         summary["travel"],
         summary["wall_time_s"],
     )
-    if "inserted" in summary:
-        _logger.info(
-            "inserted: %s (insertion started at step %s), depth %.1f mm, max axis offset %.2f mm "
-            "(clearance %.1f mm), %d renders, real-time factor %.1f",
-            summary["inserted"],
-            summary["insertion_step"],
-            summary["insertion_depth_mm"],
-            summary["max_axis_offset_mm"],
-            summary["clearance_mm"],
-            summary["renders"],
-            summary["real_time_factor"],
-        )
-    elif "final_translation_error_m" in summary:
-        _logger.info(
-            "final camera pose error %.3g mm, %.3g mrad",
-            1000 * summary["final_translation_error_m"],
-            1000 * summary["final_rotation_error_rad"],
-        )
-    elif "final_position_error_m" in summary:
-        _logger.info(
-            "final position error %.3g mm, angle error %.3g deg",
-            1000 * summary["final_position_error_m"],
-            summary["final_angle_error_deg"],
-        )
+    if record.scenario.kind.summary_line:
+        _logger.info("%s", resolve(record.scenario.kind.summary_line)(summary))
     if not args.out:
         _logger.info("nothing written: give --out DIR to write summary.json, trajectory.csv and the figures")
     if args.meshcat:

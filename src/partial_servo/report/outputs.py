@@ -238,7 +238,7 @@ def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
         makers, lazy = figure_makers(record)
         with drawing():  # two processes only for figures not yet made (the kinematic runs')
             write_figures(makers, out_dir, processes=2 if lazy else 1)
-        renders = record.scenario.kind.figure_renders
+        renders = record.scenario.kind.renders()
     summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:
         json.dump(summary, stream, indent=2)

@@ -80,6 +80,8 @@ class TaskKind:
             makes the Figure, so that the command line may draw them in two processes
             (:func:`partial_servo.report.figure_writer.write_figures`); ``figure_renders``: how many views the figures render (the
             summary's ``figure_renders``; 0: no such entry).
+        summary_line: ``"module:function"`` of ``summary -> str``, the line the command line
+            logs after the common one (:mod:`partial_servo.report.summary_lines`; None: none).
         sweep_rows: ``"module:function"`` of ``(records, row label, caption=None) -> Figure``, a sweep's
             rows of runs (fig5.png).
         meshcat: the diagram can draw in Meshcat (``--meshcat``, ``--record``).
@@ -100,7 +102,8 @@ class TaskKind:
     validate: Callable = None
     figures: str = "partial_servo.report.plotting:run_figure_makers"
     sweep_rows: str = "partial_servo.report.plotting:plot_rows"
-    figure_renders: int = 0
+    summary_line: str | None = None
+    figure_renders: int | str = 0
     meshcat: bool = False
     lcm: bool = False
     sweep: bool = True
@@ -113,6 +116,18 @@ class TaskKind:
     @property
     def tag(self):
         return f"!{self.name}"
+
+    def renders(self) -> int:
+        """How many views the figures render (:attr:`figure_renders`, resolved)."""
+        value = self.figure_renders
+        return int(resolve(value) if isinstance(value, str) else value)
+
+    def require_meshcat(self, what: str = "Meshcat") -> None:
+        """Raise a :class:`ScenarioError` unless this kind draws in Meshcat (:attr:`meshcat`);
+        ``what`` names what asked for it (``"--meshcat and --record"``)."""
+        if not self.meshcat:
+            able = ", ".join(other.tag for other in _TASKS.values() if other.meshcat)
+            raise ScenarioError(f"{what}: only a task that draws in Meshcat can ({able}), not {self.tag}")
 
     def build(self, scenario, meshcat=None):
         """The task's diagram of ``scenario`` (``meshcat`` only where :attr:`meshcat`)."""

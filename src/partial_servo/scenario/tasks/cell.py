@@ -480,7 +480,8 @@ register_task(
         },
         validate=check_cell,
         figures="partial_servo.report.cell_figures:cell_figures",
-        figure_renders=2,  # partial_servo.report.cell_figures.FIGURE_RENDERS
+        figure_renders="partial_servo.report.cell_figures:FIGURE_RENDERS",
+        summary_line="partial_servo.report.summary_lines:insertion_line",
         meshcat=True,
         lcm=True,
         sweep=False,

@@ -208,6 +208,7 @@ register_task(
     TaskKind(
         block=IbvsPoints,
         diagram="partial_servo.diagrams.ibvs:build_ibvs_diagram",
+        summary_line="partial_servo.report.summary_lines:camera_pose_line",
         turntable=False,
         on_circle=False,
         own_gain_check=True,

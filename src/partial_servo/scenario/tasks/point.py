@@ -75,6 +75,7 @@ register_task(
     TaskKind(
         block=PointTask,
         diagram="partial_servo.diagrams.kinematic:build_kinematic_diagram",
+        summary_line="partial_servo.report.summary_lines:distance_line",
         estimator=True,
         twin=True,
         not_applicable={

@@ -135,6 +135,7 @@ register_task(
     TaskKind(
         block=RodTask,
         diagram="partial_servo.diagrams.kinematic:build_kinematic_diagram",
+        summary_line="partial_servo.report.summary_lines:position_line",
         estimator=True,
         twin=True,
         not_applicable={

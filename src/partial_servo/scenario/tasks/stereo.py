@@ -136,6 +136,7 @@ register_task(
     TaskKind(
         block=StereoRods,
         diagram="partial_servo.diagrams.stereo:build_stereo_diagram",
+        summary_line="partial_servo.report.summary_lines:position_line",
         turntable=False,
         not_applicable={
             "cell": "it is the robot cell's interface (a station and a controller over LCM)",
