@@ -186,9 +186,23 @@ def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
         text=True,
     )
     assert done.returncode == 2
-    assert done.stderr.strip() == (
+    assert done.stderr.strip().startswith(
         "partial-servo: error: plugin 'no_such_plugin' could not be imported: "
-        "ModuleNotFoundError: No module named 'no_such_plugin'"
+        "ModuleNotFoundError: No module named 'no_such_plugin' (the module is looked for on sys.path"
+    )
+    assert "PYTHONPATH=FOLDER partial-servo --plugin no_such_plugin" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    # A path where a module name belongs (issue 35): the hint names the module and its folder.
+    done = subprocess.run(
+        [sys.executable, "-m", "partial_servo.cli", "--plugin", "plugins/mine.py", "simulate", ROD],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "partial-servo: error: plugin 'plugins/mine.py': give a module name, not a file: put its folder "
+        "on PYTHONPATH and name the module (PYTHONPATH=plugins partial-servo --plugin mine ...)"
     )
 
 

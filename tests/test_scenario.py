@@ -67,6 +67,13 @@ def _get(scenario, path):
     return node
 
 
+def test_a_missing_scenario_file_gets_the_nearest_name():
+    with pytest.raises(ScenarioError, match=r"No such file or directory; did you mean '.*rod_3d.yaml'\?"):
+        load_scenario(os.path.join(DIAGRAMS, "rod3d.yaml"))
+    with pytest.raises(ScenarioError, match=r"No such file or directory$"):
+        load_scenario(os.path.join(DIAGRAMS, "no_such_folder", "rod3d.yaml"))
+
+
 def test_every_file_has_its_task_kind():
     assert {os.path.basename(f) for f in FILES} == set(KINDS)
     for path in FILES:
@@ -187,7 +194,9 @@ BAD_OVERRIDES = [
     (["lam=0.5"], "it is now 'controller.lam'"),
     (["camera_step=0.1"], "it is now 'camera.step'"),
     (["p0=[1, 2]"], "it is now 'task.p0'"),
-    (["task.p0=[1, 2]"], "task.p0 must have 5 entries"),
+    (["task.p0=[1, 2]"], r"task.p0 must have 5 entries \(X, Y, Z, dalpha, dbeta\); got 2"),
+    (["lambda=0.3"], "unknown key 'lambda'; did you mean 'controller.lam'"),
+    (["camera.axis_offset=[1]"], r"camera.axis_offset must have 2 entries \(x, z\)"),
     (["calibration.r_error=-1"], "calibration.r_error must be > -1"),
     (["policy.first_direction=0.5"], "policy.first_direction must be"),
     (["policy.switch_period=0"], "policy.switch_period"),

@@ -157,7 +157,7 @@ class Camera:
             f"(got {self.cell_image!r})",
         )
         require(self.seed is not None and 0 <= self.seed < 2**32, f"camera.seed must lie in [0, 2^32); got {self.seed}")
-        finite_list("camera.axis_offset", self.axis_offset, 2)
+        finite_list("camera.axis_offset", self.axis_offset, 2, ("x", "z"))
         require(self.period > 0.0, f"camera.period must be positive; got {self.period}")
         require(0.0 <= self.step_error < 1.0, f"camera.step_error must lie in [0, 1); got {self.step_error}")
         require(

@@ -20,10 +20,13 @@ def finite(name, value):
     require(value is not None and math.isfinite(value), f"{name} must be a finite number (got {value})")
 
 
-def finite_list(name, values, size=None):
+def finite_list(name, values, size=None, order=None):
+    """``values`` set, of ``size`` entries when given (``order``: their names, said in the error),
+    all finite numbers."""
     require(values is not None, f"{name} must be set")
     if size is not None:
-        require(len(values) == size, f"{name} must have {size} entries; got {len(values)}")
+        named = f" ({', '.join(order)})" if order else ""
+        require(len(values) == size, f"{name} must have {size} entries{named}; got {len(values)}")
     require(all(v is not None and math.isfinite(v) for v in values), f"{name} must hold finite numbers")
 
 

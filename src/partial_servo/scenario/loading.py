@@ -130,7 +130,19 @@ def read_text(path, kind):
     except UnicodeDecodeError:
         raise ScenarioError(f"{path}: not a text (UTF-8) file; a {kind} is a YAML file") from None
     except OSError as error:
-        raise ScenarioError(f"cannot read {kind} file {path}: {error.strerror}") from None
+        raise ScenarioError(f"cannot read {kind} file {path}: {error.strerror}{_nearest_file(path)}") from None
+
+
+def _nearest_file(path):
+    """``; did you mean 'FOLDER/NAME.yaml'?`` for a missing file whose folder holds a YAML file
+    of a near name (``rod3d.yaml``: ``rod_3d.yaml``), else ``""``."""
+    folder, name = os.path.split(path)
+    try:
+        names = [other for other in os.listdir(folder or ".") if other.endswith((".yaml", ".yml"))]
+    except OSError:
+        return ""
+    close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    return f"; did you mean {os.path.join(folder, close[0])!r}?" if close and close[0] != name else ""
 
 
 def read_yaml(path, kind, needs):
@@ -242,6 +254,12 @@ def _suggest(path, valid):
         return f"; it is now {renamed!r}"
     close = difflib.get_close_matches(path, valid, n=1, cutoff=0.6)
     close = close or [p for p in valid if p.split(".")[-1] == leaf][:1]
+    if not close:  # a leaf's near name anywhere (``lambda``: ``controller.lam``)
+        leaves = {}
+        for other in valid:
+            leaves.setdefault(other.split(".")[-1], other)
+        near = difflib.get_close_matches(leaf, list(leaves), n=1, cutoff=0.6)
+        close = [leaves[near[0]]] if near else []
     return f"; did you mean {close[0]!r}?" if close else ""
 
 

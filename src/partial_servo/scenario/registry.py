@@ -238,11 +238,25 @@ def load_plugins(modules):
         module = module.partition(":")[0]
         if module in _PLUGINS:
             continue
+        if module.endswith(".py") or os.sep in module or "/" in module:
+            folder, name = os.path.split(module[:-3] if module.endswith(".py") else module)
+            raise ScenarioError(
+                f"plugin {module!r}: give a module name, not a file: put its folder on PYTHONPATH and name "
+                f"the module (PYTHONPATH={folder or '.'} partial-servo --plugin {name} ...)"
+            )
         try:
             importlib.import_module(module)
         except Exception as error:  # a plugin's own error too (a bad registration, a syntax error)
+            hint = ""
+            if isinstance(error, ModuleNotFoundError) and error.name == module.split(".")[0]:
+                hint = (
+                    f" (the module is looked for on sys.path, which does not hold the current folder for the "
+                    f"console script: PYTHONPATH=FOLDER partial-servo --plugin {module} ..., FOLDER holding "
+                    f"{module.split('.')[0]}.py or its package)"
+                )
             raise ScenarioError(
                 f"plugin {module!r} could not be imported: {type(error).__name__}: {' '.join(str(error).split())}"
+                + hint
             ) from None
         _PLUGINS.append(module)
     return list(_PLUGINS)

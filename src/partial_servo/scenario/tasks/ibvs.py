@@ -17,6 +17,9 @@ from partial_servo.scenario.registry import TaskKind, register_task
 _logger = logging.getLogger("partial_servo.scenario")
 
 
+# The order of a ViSP pose vector (task.desired_pose, task.p0).
+_POSE_ORDER = ("tx", "ty", "tz", "tux", "tuy", "tuz")
+
 @dataclass
 class IbvsPoints:
     """Image-based visual servoing of point features with a free-flying eye-in-hand camera
@@ -102,8 +105,8 @@ class IbvsPoints:
             len({tuple(point) for point in self.points}) == len(self.points),
             "task.points must be distinct (a repeated point repeats its rows of L)",
         )
-        finite_list("task.desired_pose", self.desired_pose, 6)
-        finite_list("task.p0", self.p0, 6)
+        finite_list("task.desired_pose", self.desired_pose, 6, _POSE_ORDER)
+        finite_list("task.p0", self.p0, 6, _POSE_ORDER)
         require(
             self.interaction in ibvs.INTERACTIONS,
             f"task.interaction must be one of {', '.join(ibvs.INTERACTIONS)}; got {self.interaction!r}",
@@ -118,7 +121,7 @@ class IbvsPoints:
         require(
             isinstance(self.smooth_start, bool), f"task.smooth_start must be true or false; got {self.smooth_start!r}"
         )
-        finite_list("task.principal_point", self.principal_point, 2)
+        finite_list("task.principal_point", self.principal_point, 2, ("u0", "v0"))
         require(
             self.image_size is not None
             and len(self.image_size) == 2

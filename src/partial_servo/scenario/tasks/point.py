@@ -28,7 +28,7 @@ class PointTask:
     unmeasurable = "the point is behind the camera"
 
     def validate(self):
-        finite_list("task.p0", self.p0, self.maths.pose_size)
+        finite_list("task.p0", self.p0, self.maths.pose_size, self.maths.pose_labels)
 
     def goal_pose(self):
         """Absolute pose of the goal in T: the origin."""

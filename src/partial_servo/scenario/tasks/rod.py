@@ -52,7 +52,7 @@ class RodGeometry:
     unmeasurable = "a point of the rods is behind the camera, or a rod is horizontal in the image"
 
     def validate(self):
-        finite_list("task.p0", self.p0, self.maths.pose_size)
+        finite_list("task.p0", self.p0, self.maths.pose_size, self.maths.pose_labels)
         finite("task.alpha_d", self.alpha_d)
         finite("task.beta_d", self.beta_d)
         finite("task.rod_length", self.rod_length)

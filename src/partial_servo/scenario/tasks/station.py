@@ -150,7 +150,7 @@ class StationTool:
     def validate(self):
         for name in ("flange", "body", "tip"):
             require(bool(getattr(self, name)), f"task.station.tool.{name} must name a frame of the cell")
-        finite_list("task.station.tool.axis", self.axis, 3)
+        finite_list("task.station.tool.axis", self.axis, 3, ("x", "y", "z"))
         require(math.hypot(*self.axis) > 1e-9, "task.station.tool.axis must not be zero")
         check_colour("task.station.tool.colour", self.colour)
 
