@@ -134,7 +134,10 @@ def test_sweep_comma_values_of_a_nested_key(tmp_path):
             ["simulate", scenario_path("point_2d.yaml"), "--set", "lam=0.2"],
             "unknown key 'lam'; it is now 'controller.lam'",
         ),
-        (["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"], "only a task that draws in Meshcat can"),
+        (
+            ["simulate", scenario_path("point_2d.yaml"), "--record", "replay.html"],
+            "only a task that draws in Meshcat can",
+        ),
         (
             ["simulate", scenario_path("rod_insertion.yaml"), "--meshcat-wait", "none"],
             "--meshcat-wait goes with --meshcat",
@@ -169,7 +172,7 @@ def test_console_script_reports_errors_without_a_traceback():
     )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
-    assert "camera.r (camera radius) must be positive" in result.stderr
+    assert "camera.r must lie in (0, 1000]; got -2" in result.stderr
 
 
 def test_draw_writes_the_diagram_description(tmp_path):
@@ -343,5 +346,8 @@ def test_one_meshcat_refusal_for_the_command_line_and_the_pipeline():
     from partial_servo.scenario import ScenarioError
 
     scenario = load_scenario(scenario_path("rod_3d.yaml"))
-    with pytest.raises(ScenarioError, match=r"a Meshcat to draw in: only a task that draws in Meshcat can \(!InsertionCell\), not !RodTask"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"a Meshcat to draw in: only a task that draws in Meshcat can \(!InsertionCell\), not !RodTask",
+    ):
         build(scenario, meshcat=object())

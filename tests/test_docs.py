@@ -18,7 +18,7 @@ import pytest
 
 from conftest import DIAGRAMS, ROOT
 from partial_servo.scenario import ScenarioError, load_scenario, scenario_as_dict, task_kinds
-from partial_servo.scenario.keys import parse_range
+from partial_servo.scenario.keys import parse_bounds, parse_range
 from partial_servo.scenario.loading import accepted_paths
 from partial_servo.scenario.reference import _choices, field_info, keys_of, markdown, reference
 from partial_servo.scenario.schema import Scenario
@@ -86,6 +86,61 @@ def test_every_key_is_described_and_typed():
         assert key.tasks, key
         if key.allowed and key.allowed[0] in "([":
             assert parse_range(key.allowed) is not None or "task." in key.allowed, key
+
+
+NUMERIC_TYPES = ("float", "int", "list of float", "list of int", "list of lists of float", "float or null")
+
+
+def test_every_number_has_a_finite_physical_range():
+    """Issue 35: a value such as 1e308 must be refused by its range, not run into an overflow or a
+    silent failure; so every number a scenario holds has a finite interval, or one that names
+    another key (``(task.rod_radius, task.outer_radius)``), or a set of allowed values."""
+    open_ended = []
+    for key in reference():
+        if key.type not in NUMERIC_TYPES or key.path == "task.occlusion.pattern":  # rows of 0/1, checked
+            continue
+        interval = re.search(r"[\[(][^\[\]()]*,[^\[\]()]*[\])]", key.allowed or "")
+        bounds = parse_bounds(interval.group(0)) if interval else None
+        if bounds is None:
+            if not (key.allowed and ("camera." in key.allowed or "`" in key.allowed)):
+                open_ended.append((key.path, key.allowed))
+        elif all(bound is None for bound in bounds[:2]):  # both bounds name other keys: theirs are finite
+            continue
+        elif any(bound is not None and math.isinf(bound) for bound in bounds[:2]):
+            open_ended.append((key.path, key.allowed))
+    assert not open_ended, open_ended
+
+
+SWEPT_FILES = ("rod_3d.yaml", "point_2d_fewest_looks.yaml", "rod_insertion.yaml", "ibvs_4points.yaml")
+
+
+@pytest.mark.parametrize("name", SWEPT_FILES)
+def test_absurd_numbers_for_every_path_are_refused_in_one_line(name):
+    """The issue's sweep: 1e308 and -1e308 (and a list of them, where the key is a list) for
+    every numeric ``--set`` path of four scenario files are each refused by the loader, in one
+    line naming the key, before anything runs."""
+    path = os.path.join(DIAGRAMS, name)
+    scenario = load_scenario(path)
+    kind = scenario.kind
+    checked = 0
+    for key in keys_of(kind):
+        if key.type not in NUMERIC_TYPES:
+            continue
+        node = scenario
+        for part in key.path.split("."):
+            node = getattr(node, part)
+        for huge in (1e308, -1e308):
+            if isinstance(node, list):
+                value = [[huge] * len(row) if isinstance(row, list) else huge for row in node] or [huge]
+            else:
+                value = huge
+            error = loader_accepts(path, key.path, value)
+            if error is None and key.allowed.startswith("`"):  # a set of allowed values
+                continue
+            assert error is not None, (name, key.path, value)
+            assert "\n" not in error and (key.path in error or key.path.rpartition(".")[2] in error), (key.path, error)
+            checked += 1
+    assert checked >= 40
 
 
 def _blocks(schema, seen):

@@ -372,7 +372,7 @@ def test_negative_sweep_values_are_read(values, tmp_path):
         (["sweep", POINT, "--param", "controller.lam", "--values", "0.1,nan"], "finite"),
         (["sweep", POINT, "--param", "controller.lam", "--values", "0.9:0.1:0.1"], "need start <= stop and step > 0"),
         (["simulate", POINT, "--set", "camera.seed=-1"], "camera.seed must lie in [0, 2^32)"),
-        (["simulate", CELL, "--set", "task.width=100000"], "task.width and task.height must lie in [64, 8192]"),
+        (["simulate", CELL, "--set", "task.width=100000"], "task.width must lie in [64, 8192]; got 100000"),
         (["simulate", POINT, "--set", "calibration=null"], "'calibration' must be a mapping"),
         (["simulate", POINT, "--set", "task.p0=null"], "task.p0 must be set"),
         (["analyse", ROD, "--theta", "nan"], "--theta must be a finite number"),

@@ -227,7 +227,9 @@ def test_figures_drawn_in_two_processes_are_the_files_drawn_in_one(tmp_path):
     two = _write_in_a_fresh_interpreter(tmp_path / "two", processes=2)
     assert two["paths"] == [f"figure_{k}.png" for k in range(4)]
     for k in range(4):
-        assert (tmp_path / "one" / f"figure_{k}.png").read_bytes() == (tmp_path / "two" / f"figure_{k}.png").read_bytes()
+        assert (tmp_path / "one" / f"figure_{k}.png").read_bytes() == (
+            tmp_path / "two" / f"figure_{k}.png"
+        ).read_bytes()
     assert _pids(tmp_path / "one") == {one["parent"]}
     pids = _pids(tmp_path / "two")
     assert len(pids) == 2 and two["parent"] in pids  # both processes drew

@@ -3,6 +3,7 @@
 
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -201,11 +202,23 @@ def test_the_smooth_start_function():
     [
         ("point_2d.yaml", "controller.gain=fast", "controller.gain must be one of constant, adaptive"),
         ("point_2d.yaml", "controller.gain_at_zero=2.5", r"controller.gain_at_zero must lie in \(0, 2\)"),
-        ("point_2d.yaml", "controller.gain_at_infinity=0", "controller.gain_at_infinity must be positive"),
+        (
+            "point_2d.yaml",
+            "controller.gain_at_infinity=0",
+            re.escape("controller.gain_at_infinity must lie in (0, 2); got 0.0"),
+        ),
         ("point_2d.yaml", "controller.slope_at_zero=-1", "controller.slope_at_zero must have the sign of"),
         ("ibvs_4points.yaml", "controller.gain_at_zero=60", r"controller.gain_at_zero \* camera.period"),
-        ("ibvs_4points.yaml", "task.max_linear_velocity=-1", "task.max_linear_velocity must be a finite number"),
-        ("ibvs_4points.yaml", "task.smooth_start_rate=0", "task.smooth_start_rate must be positive"),
+        (
+            "ibvs_4points.yaml",
+            "task.max_linear_velocity=-1",
+            re.escape("task.max_linear_velocity must lie in [0, 100]; got -1.0"),
+        ),
+        (
+            "ibvs_4points.yaml",
+            "task.smooth_start_rate=0",
+            re.escape("task.smooth_start_rate must lie in (0, 1e4]; got 0"),
+        ),
     ],
 )
 def test_bad_gain_and_shaping_keys_are_one_clear_line(scenario, override, message):

@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -451,8 +452,11 @@ def test_the_documented_gain_range_is_the_checked_one():
         ("task.points=[[0, 0]]", "task.points\\[0\\] must have 3 entries"),
         ("task.points=[]", "task.points must list between 1 and 1000 points"),
         ("task.p0=[0, 0, -0.75, 0, 0, 0]", "task.p0 .*a point is behind the camera"),
-        ("task.desired_pose=[0, 0, 0.75, 0, 0, .inf]", "task.desired_pose must hold finite numbers"),
-        ("task.image_size=[0, 480]", "task.image_size must be two whole numbers"),
+        (
+            "task.desired_pose=[0, 0, 0.75, 0, 0, .inf]",
+            re.escape("task.desired_pose must be a finite number and lie in [-100, 100] (each entry); got inf"),
+        ),
+        ("task.image_size=[0, 480]", re.escape("task.image_size must lie in [16, 16384] (each entry); got 0")),
         ("controller.lam=50", "controller.lam \\* camera.period .* must lie in \\(0, 2\\)"),
         ("controller.lam=-1", "controller.lam must be positive"),
         ("camera.theta0=0.3", "camera.theta0 does not apply to an IbvsPoints scenario"),

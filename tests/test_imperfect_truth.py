@@ -278,10 +278,10 @@ def test_the_cells_arm_executes_the_move_with_the_robot_errors():
     [
         ("robot.move_error=1.0", "robot.move_error must lie in [0, 1)"),
         ("robot.move_error=-0.1", "robot.move_error must lie in [0, 1)"),
-        ("robot.move_noise=-0.001", "robot.move_noise must be >= 0"),
+        ("robot.move_noise=-0.001", "robot.move_noise must lie in [0, 10]"),
         ("camera.step_error=1.5", "camera.step_error must lie in [0, 1)"),
         ("camera.outlier_probability=1.01", "camera.outlier_probability must lie in [0, 1]"),
-        ("camera.outlier_px=-1", "camera.outlier_px must be >= 0"),
+        ("camera.outlier_px=-1", "camera.outlier_px must lie in [0, 1e5]"),
         ("camera.dropout_probability=1.0", "camera.dropout_probability must lie in [0, 1)"),
         ("robot.move_noise=.nan", "robot.move_noise must be a finite number"),
     ],

@@ -4,6 +4,7 @@ tagged task keep the file's other task fields, bad input gives one clear error."
 import glob
 import logging
 import os
+import re
 
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
@@ -184,8 +185,8 @@ BAD_OVERRIDES = [
     (["controller.lam=2.0"], "controller.lam must lie in \\(0, 2\\)"),
     (["controller.lam=0"], "controller.lam must lie in \\(0, 2\\)"),
     (["controller.lam=abc"], "key 'controller.lam'"),
-    (["camera.r=0"], "camera.r \\(camera radius\\) must be positive"),
-    (["camera.f=-5"], "camera.f \\(focal length\\) must be positive"),
+    (["camera.r=0"], r"camera.r must lie in \(0, 1000\]; got 0"),
+    (["camera.f=-5"], r"camera.f must lie in \(0, 1e6\]; got -5"),
     (["policy.name=spiral"], "policy.name must be one of"),
     (["camera.measurement=orthographic"], "camera.measurement must be one of"),
     (["unknown_key=1"], "unknown key 'unknown_key'"),
@@ -197,7 +198,7 @@ BAD_OVERRIDES = [
     (["task.p0=[1, 2]"], r"task.p0 must have 5 entries \(X, Y, Z, dalpha, dbeta\); got 2"),
     (["lambda=0.3"], "unknown key 'lambda'; did you mean 'controller.lam'"),
     (["camera.axis_offset=[1]"], r"camera.axis_offset must have 2 entries \(x, z\)"),
-    (["calibration.r_error=-1"], "calibration.r_error must be > -1"),
+    (["calibration.r_error=-1"], r"calibration.r_error must lie in \(-1, 10\]"),
     (["policy.first_direction=0.5"], "policy.first_direction must be"),
     (["policy.switch_period=0"], "policy.switch_period"),
     (["policy.first_subtask=wrist"], "policy.first_subtask"),
@@ -210,9 +211,9 @@ BAD_OVERRIDES = [
     (["controller.lam"], "not KEY=VALUE"),
     (["task.plant.time_step=0.001"], "unknown key 'task.plant'"),
     (["simulator.integration_scheme=foo"], "simulator.integration_scheme must be one of"),
-    (["simulator.target_realtime_rate=-1"], "target_realtime_rate must be >= 0"),
+    (["simulator.target_realtime_rate=-1"], r"simulator.target_realtime_rate must lie in \[0, 1e6\]"),
     (["controller.name=magic"], "controller.name must be one of"),
-    (["estimator.pixel_noise=0"], "estimator.pixel_noise must be positive"),
+    (["estimator.pixel_noise=0"], r"estimator.pixel_noise must lie in \(0, 1000\]"),
 ]
 
 
@@ -253,15 +254,15 @@ def test_keys_a_task_does_not_use_are_refused(name, override, message):
     [
         ("task.plant.contact_model=foo", "task.plant.contact_model must be one of"),
         ("task.plant.discrete_contact_approximation=foo", "discrete_contact_approximation must be one of"),
-        ("task.plant.penetration_allowance=-1", "must be positive"),
+        ("task.plant.penetration_allowance=-1", "task.plant.penetration_allowance must lie in (0, 1]"),
         ("task.plant.stiction_tolerance=.nan", "finite"),
-        ("task.plant.sap_near_rigid_threshold=-1", "must be >= 0"),
-        ("task.visualization.publish_period=0", "publish_period must be positive"),
+        ("task.plant.sap_near_rigid_threshold=-1", "task.plant.sap_near_rigid_threshold must lie in [0, 100]"),
+        ("task.visualization.publish_period=0", "task.visualization.publish_period must lie in (0, 3600]"),
         ("task.visualization.lcm_bus=foo", "lcm_bus must stay 'default'"),
     ],
 )
 def test_the_cells_drake_configs_are_checked_before_drake_sees_them(override, message):
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
         load_scenario(scenario_path("rod_insertion.yaml"), [override])
 
 

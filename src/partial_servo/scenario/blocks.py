@@ -43,22 +43,24 @@ class Camera:
     """The true camera(s): on a turntable about the goal, or the stereo pair's fixed cameras
     (the free-flying IBVS camera uses ``f`` and ``period`` only)."""
 
-    theta0: float = key(0.0, "The turntable camera's initial angle theta on its circle (paper eq. 11).", unit="rad")
+    theta0: float = key(
+        0.0, "The turntable camera's initial angle theta on its circle (paper eq. 11).", unit="rad", range="[-2pi, 2pi]"
+    )
     step: float = key(
         0.2,
         "The camera step per look: how far the camera policy turns the camera between images.",
         unit="rad",
         range="[0, pi)",
     )
-    r: float = key(0.35, "The radius of the camera's circle about the goal.", unit="m", range="(0, inf)")
-    f: float = key(600.0, "The focal length.", unit="px", range="(0, inf)")
+    r: float = key(0.35, "The radius of the camera's circle about the goal.", unit="m", range="(0, 1000]")
+    f: float = key(600.0, "The focal length.", unit="px", range="(0, 1e6]")
     measurement: str = key(
         "weak",
         "The true camera model: `weak` perspective (the paper's model) or full `perspective`.",
         choices=MEASUREMENT_MODELS,
     )
     pixel_noise: float = key(
-        0.0, "The standard deviation of the Gaussian image noise (seed: `camera.seed`).", unit="px", range="[0, inf)"
+        0.0, "The standard deviation of the Gaussian image noise (seed: `camera.seed`).", unit="px", range="[0, 1000]"
     )
     image_noise: float = key(
         0.0,
@@ -85,13 +87,14 @@ class Camera:
         factory=lambda: [0.0, 0.0],
         doc="The turntable's axis (x, z) in the task frame: 0 puts it through the goal.",
         unit="m",
+        range="[-1000, 1000]",
     )
     period: float = key(
         1.0,
         "One look-and-move step, the camera's rate (the IBVS task's sampling time dt; the robot "
         "cell needs at least 0.3 s and 20 plant steps).",
         unit="s",
-        range="(0, inf)",
+        range="(0, 3600]",
     )
     step_error: float = key(
         0.0,
@@ -112,7 +115,7 @@ class Camera:
         "How far an outlier's image point is off, in a uniformly random direction (the point task's "
         "image line: left or right).",
         unit="px",
-        range="[0, inf)",
+        range="[0, 1e5]",
     )
     dropout_probability: float = key(
         0.0,
@@ -195,7 +198,7 @@ class Robot:
         "The standard deviation of the Gaussian noise added to each executed move, per component "
         "(the rod's slopes get the same number); a zero move is not made, so it gets none.",
         unit="m",
-        range="[0, inf)",
+        range="[0, 10]",
     )
 
     def validate(self):
@@ -261,7 +264,7 @@ class Controller:
         "The adaptive gain's l0' = -d lam / dx at x = 0 (ViSP's slope_at_zero): how fast it moves from "
         "l0 towards linf; of the sign of l0 - linf (negative for a gain that rises away from the goal), "
         "else lam(x) turns negative.",
-        range="(-inf, inf)",
+        range="[-1e4, 1e4]",
     )
 
     def adaptive_gain(self):
@@ -304,16 +307,17 @@ class Calibration:
     cell also the measured distance from the arm's base to the table."""
 
     r_error: float = key(
-        0.0, "The relative error of the believed camera radius: r_hat = r (1 + r_error).", range="(-1, inf)"
+        0.0, "The relative error of the believed camera radius: r_hat = r (1 + r_error).", range="(-1, 10]"
     )
     f_error: float = key(
-        0.0, "The relative error of the believed focal length: f_hat = f (1 + f_error).", range="(-1, inf)"
+        0.0, "The relative error of the believed focal length: f_hat = f (1 + f_error).", range="(-1, 10]"
     )
     base_to_table_error: float = key(
         0.0,
         "The robot cell only: the lateral error of the measured base-to-table distance; it turns "
         "the believed task frame by atan(error / task.base_distance).",
         unit="m",
+        range="[-0.5, 0.5]",
     )
 
     def validate(self):
@@ -345,7 +349,7 @@ class Policy:
         choices=lambda: policy_names() + ("active",),
     )
     first_direction: float = key(1.0, "The direction of the first camera step, +1 or -1.", choices=(1.0, -1.0))
-    switch_period: int = key(10, "Time sharing: the steps between switches of the target subtask.", range="[1, inf)")
+    switch_period: int = key(10, "Time sharing: the steps between switches of the target subtask.", range="[1, 1e6]")
     first_subtask: str = key(
         "endpoint",
         "Time sharing's first target subtask (the rod: `endpoint` or `slope`).",
@@ -382,26 +386,26 @@ class Estimator:
     estimating`` and ``policy.name: active``."""
 
     model: str = key("perspective", "The estimator's measurement model.", choices=ESTIMATOR_MODELS)
-    pixel_noise: float = key(0.5, "The image noise the estimator assumes (one sigma).", unit="px", range="(0, inf)")
+    pixel_noise: float = key(0.5, "The image noise the estimator assumes (one sigma).", unit="px", range="(0, 1000]")
     prior_position_std: float = key(
-        0.1, "The estimator's prior on the position entries of P (one sigma).", unit="m", range="(0, inf)"
+        0.1, "The estimator's prior on the position entries of P (one sigma).", unit="m", range="(0, 1000]"
     )
-    prior_slope_std: float = key(0.5, "The estimator's prior on the slope entries of P (one sigma).", range="(0, inf)")
+    prior_slope_std: float = key(0.5, "The estimator's prior on the slope entries of P (one sigma).", range="(0, 1000]")
     calibration_std: float = key(
-        0.2, "The estimator's prior on the relative errors of r and f (one sigma).", range="(0, inf)"
+        0.2, "The estimator's prior on the relative errors of r and f (one sigma).", range="(0, 10]"
     )
     move_noise: float = key(
         0.02,
         "A move dP is executed to within move_noise |dP| + move_noise_abs (the relative part).",
-        range="[0, inf)",
+        range="[0, 10]",
     )
-    move_noise_abs: float = key(1e-4, "The absolute part of the move's noise.", unit="m", range="[0, inf)")
+    move_noise_abs: float = key(1e-4, "The absolute part of the move's noise.", unit="m", range="[0, 1]")
     gate_probability: float = key(0.999, "The chi^2 probability of the innovation test.", choices=GATE_PROBABILITIES)
     confident_std: float = key(
         10.0,
         "The estimate moves the robot once every direction of P is known to within this many stop "
         "tolerances (one sigma).",
-        range="(0, inf)",
+        range="(0, 1e6]",
     )
     iterations: int = key(5, "Gauss-Newton iterations per image.", range="[1, 50]")
     learn_noise: bool = key(
@@ -412,14 +416,14 @@ class Estimator:
     noise_prior_weight: float = key(
         2.0,
         "How much the guess `pixel_noise` weighs against the images, in image coordinates (each rod image has 3).",
-        range="(0, inf)",
+        range="(0, 1e6]",
     )
     robust_dof: float = key(
         5.0,
         "The degrees of freedom nu of the Student-t image noise: an image the innovation test "
         "rejects, and no move explains, is fused with a small weight instead of believed; 0: "
         "Gaussian noise, a rejected image inflates the prior (the earlier gate).",
-        range="0 or [1, inf)",
+        range="0 or [1, 1000]",
     )
 
     def validate(self):
@@ -461,8 +465,8 @@ class Estimator:
             f"estimator.noise_prior_weight must be positive; got {self.noise_prior_weight}",
         )
         require(
-            self.robust_dof == 0.0 or self.robust_dof >= 1.0,
-            f"estimator.robust_dof must be 0 (Gaussian) or at least 1; got {self.robust_dof}",
+            self.robust_dof == 0.0 or 1.0 <= self.robust_dof <= 1000.0,
+            f"estimator.robust_dof must be 0 (Gaussian) or in [1, 1000]; got {self.robust_dof}",
         )
 
 
@@ -475,7 +479,7 @@ class Stop:
         "The position tolerance: the point's distance, the rod's end from the pipe's, in m; the IBVS "
         "task's image error |E| in normalised image units.",
         unit="m",
-        range="(0, inf)",
+        range="(0, 1000]",
     )
     angle_tolerance_deg: float = key(
         1.0,

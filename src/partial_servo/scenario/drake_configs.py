@@ -22,13 +22,13 @@ DRAKE_KEYS = {
             "matters only to a task with continuous states.",
             "choices": lambda: tuple(GetIntegrationSchemes()),
         },
-        "max_step_size": {"doc": "The integrator's largest step.", "unit": "s", "range": "(0, inf)"},
-        "accuracy": {"doc": "The integrator's target accuracy (with error control).", "range": "(0, inf)"},
+        "max_step_size": {"doc": "The integrator's largest step.", "unit": "s", "range": "(0, 3600]"},
+        "accuracy": {"doc": "The integrator's target accuracy (with error control).", "range": "(0, 1]"},
         "use_error_control": {"doc": "Whether the integrator controls its error (a variable step)."},
         "start_time": {"doc": "Must be 0: step j is at time j camera.period.", "unit": "s", "choices": (0.0,)},
         "target_realtime_rate": {
             "doc": "Pace the simulation at this multiple of real time; 0: as fast as possible.",
-            "range": "[0, inf)",
+            "range": "[0, 1e6]",
         },
         "publish_every_time_step": {
             "doc": "Drake 1.51 only; must be false: the pipeline samples its loggers once per look.",
@@ -39,11 +39,11 @@ DRAKE_KEYS = {
         "time_step": {
             "doc": "The plant's discrete step; a look (camera.period) must hold at least 20 of them.",
             "unit": "s",
-            "range": "(0, inf)",
+            "range": "(0, 1]",
         },
-        "penetration_allowance": {"unit": "m", "range": "(0, inf)"},
-        "stiction_tolerance": {"unit": "m/s", "range": "(0, inf)"},
-        "sap_near_rigid_threshold": {"range": "[0, inf)"},
+        "penetration_allowance": {"unit": "m", "range": "(0, 1]"},
+        "stiction_tolerance": {"unit": "m/s", "range": "(0, 10]"},
+        "sap_near_rigid_threshold": {"range": "[0, 100]"},
         "contact_model": {
             "doc": "The contact model: the cell's arm links and platter have point-contact shapes only, "
             "so `point` or `hydroelastic_with_fallback` (the rod and the pipe hydroelastic).",
@@ -59,9 +59,11 @@ DRAKE_KEYS = {
             "choices": CONTACT_SURFACES,
         },
     },
-    "Rgba": {"rgba": {"doc": "The colour as (r, g, b) or (r, g, b, a), each in [0, 1]."}},
+    "Rgba": {"rgba": {"doc": "The colour as (r, g, b) or (r, g, b, a), each in [0, 1].", "range": "[0, 1]"}},
     "VisualizationConfig": {
-        "publish_period": {"unit": "s", "range": "(0, inf)"},
+        "publish_period": {"unit": "s", "range": "(0, 3600]"},
+        "initial_proximity_alpha": {"range": "[0, 1]"},
+        "mouse_interaction_stiffness": {"unit": "1/s^2", "range": "(0, 1e6]"},
         "lcm_bus": {
             "doc": "Must stay `default`: the cell's visualization publishes to Meshcat only.",
             "choices": ("default",),

@@ -7,9 +7,14 @@ documentation site) reads it; the blocks' ``validate`` methods enforce the range
 ``tests/test_docs.py`` checks that a value just outside every range written here is refused by
 the loader with a message naming the key, so the two cannot drift apart.
 
-A range is an interval in the usual notation, ``(0, 2)``, ``[0, pi)``, ``(0, inf)``, whose
-bounds are numbers, ``pi``, ``inf`` or ``2^32`` (:func:`parse_range`); any other text (a range
-that depends on another key) is shown as written and not checked by the test.
+A range is an interval in the usual notation, ``(0, 2)``, ``[0, pi)``, ``[-2pi, 2pi]``, whose
+bounds are numbers, ``pi``, ``2pi``, ``inf`` or ``2^32`` (:func:`parse_range`); for a list of
+numbers it is the range of each entry. Every number a scenario holds has a finite, physical
+range (``tests/test_docs.py``): a value far outside what the task can mean (``1e308``) is refused
+by the loader in one line rather than run into an overflow or a silent failure. Any other text
+(a range that depends on another key) is shown as written and not checked by the test.
+:func:`check_ranges` checks every declared interval of a loaded scenario, after the blocks' own
+checks.
 """
 
 import math
@@ -45,14 +50,27 @@ def _bound(text):
     text = text.lstrip("+-")
     if text == "inf":
         return sign * math.inf
-    if text == "pi":
-        return sign * math.pi
+    if text.endswith("pi"):  # pi, 2pi
+        factor = text[:-2] or "1"
+        try:
+            return sign * float(factor) * math.pi
+        except ValueError:
+            return None
     if text == "2^32":
         return sign * 2.0**32
     try:
         return sign * float(text)
     except ValueError:
         return None
+
+
+def parse_bounds(text):
+    """``(low, high, low_closed, high_closed)`` of an interval whose bounds may name other keys
+    (``(task.bore_radius, 1]``): such a bound is None; None for text that is no interval."""
+    match = _INTERVAL.match(text or "")
+    if not match:
+        return None
+    return _bound(match.group(2)), _bound(match.group(3)), match.group(1) == "[", match.group(4) == "]"
 
 
 def parse_range(text):
@@ -65,3 +83,23 @@ def parse_range(text):
     if low is None or high is None:
         return None
     return low, high, match.group(1) == "[", match.group(4) == "]"
+
+
+def inside(value, bounds):
+    """Whether the number ``value`` lies in ``bounds`` (:func:`parse_bounds`' tuple; a bound that
+    is None, naming another key, is the checks' own)."""
+    low, high, low_closed, high_closed = bounds
+    above = low is None or (value >= low if low_closed else value > low)
+    below = high is None or (value <= high if high_closed else value < high)
+    return above and below and not math.isnan(value)
+
+
+def numbers_of(value):
+    """The numbers of a key's value: itself, or the entries of a list (of lists) of numbers."""
+    if isinstance(value, bool):
+        return []
+    if isinstance(value, (int, float)):
+        return [value]
+    if isinstance(value, (list, tuple)):
+        return [number for entry in value for number in numbers_of(entry)]
+    return []

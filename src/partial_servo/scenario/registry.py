@@ -78,8 +78,10 @@ class TaskKind:
         figures: ``"module:function"`` of ``record -> {file stem: Figure}`` (default: the
             kinematic run's figures); a value may instead be a zero-argument callable that
             makes the Figure, so that the command line may draw them in two processes
-            (:func:`partial_servo.report.figure_writer.write_figures`); ``figure_renders``: how many views the figures render (the
-            summary's ``figure_renders``; 0: no such entry).
+            (:func:`partial_servo.report.figure_writer.write_figures`).
+        figure_renders: how many views the figures render (the summary's ``figure_renders``; 0:
+            no such entry), a number or the ``"module:NAME"`` of one beside the figures
+            (:meth:`renders`).
         summary_line: ``"module:function"`` of ``summary -> str``, the line the command line
             logs after the common one (:mod:`partial_servo.report.summary_lines`; None: none).
         sweep_rows: ``"module:function"`` of ``(records, row label, caption=None) -> Figure``, a sweep's

@@ -17,6 +17,10 @@ from partial_servo.scenario.tasks.station import Station, default_station, stati
 
 CELL_PLATTER_TOP = 0.02  # [m], models/turntable.urdf
 CELL_MIN_PERIOD = 0.3  # [s]: the arm and the table settle within it (docs/ROBOT_CELL.md)
+# The longest look the cell simulates: 10 s, at most 5,000 plant steps (about 5 s of computing a
+# look at 1 ms steps; the shipped files take 20 to 200).
+CELL_MAX_PERIOD = 10.0  # [s]
+CELL_MAX_PLANT_STEPS = 5000
 
 
 @dataclass
@@ -26,10 +30,10 @@ class Alignment:
     paper's loop sweeps the camera on while such a run lasts; with the estimating controller the
     estimate must agree, see :mod:`partial_servo.cell.estimating`)."""
 
-    px: float = key(1.5, "The largest |ix| of an aligned image.", unit="px", range="(0, inf)")
-    slope: float = key(0.01, "The largest |i_alpha| (the image slope error) of an aligned image.", range="(0, inf)")
-    steps: int = key(6, "The consecutive aligned images that start the insertion.", range="[1, inf)")
-    span: float = key(1.6, "The camera angles of those images must span this much.", unit="rad", range="[0, inf)")
+    px: float = key(1.5, "The largest |ix| of an aligned image.", unit="px", range="(0, 1e4]")
+    slope: float = key(0.01, "The largest |i_alpha| (the image slope error) of an aligned image.", range="(0, 100]")
+    steps: int = key(6, "The consecutive aligned images that start the insertion.", range="[1, 1000]")
+    span: float = key(1.6, "The camera angles of those images must span this much.", unit="rad", range="[0, 2pi]")
 
     def validate(self):
         for name in ("px", "slope", "span"):
@@ -51,13 +55,13 @@ class Compliance:
         0.02, "The force loop's period (a multiple of task.plant.time_step).", unit="s", range="(0, 0.1]"
     )
     contact_force_n: float = key(
-        1.5, "A sensed force above this ends the approach: contact.", unit="N", range="(0, inf)"
+        1.5, "A sensed force above this ends the approach: contact.", unit="N", range="(0, 1000]"
     )
     target_force_n: float = key(
-        5.0, "The axial force the insertion presses with in the bore.", unit="N", range="(0, inf)"
+        5.0, "The axial force the insertion presses with in the bore.", unit="N", range="(0, 1000]"
     )
     search_force_n: float = key(
-        2.0, "The axial force it presses with on the pipe's face (the search).", unit="N", range="(0, inf)"
+        2.0, "The axial force it presses with on the pipe's face (the search).", unit="N", range="(0, 1000]"
     )
     backoff_fraction: float = key(0.75, "Above this fraction of task.max_force_n the arm backs off.", range="(0, 1]")
     approach_speed: float = key(
@@ -68,20 +72,20 @@ class Compliance:
         0.005,
         "The approach slows this far before the expected contact (the hover's height above the pipe).",
         unit="m",
-        range="[0, inf)",
+        range="[0, 0.5]",
     )
     insert_speed: float = key(0.03, "The fastest descent in contact.", unit="m/s", range="(0, 0.2]")
     axial_admittance: float = key(
-        0.005, "Descent speed per newton below the target force.", unit="m/(N s)", range="(0, inf)"
+        0.005, "Descent speed per newton below the target force.", unit="m/(N s)", range="(0, 1]"
     )
     lateral_admittance: float = key(
-        0.002, "Lateral speed of the command per newton of sensed lateral force.", unit="m/(N s)", range="[0, inf)"
+        0.002, "Lateral speed of the command per newton of sensed lateral force.", unit="m/(N s)", range="[0, 1]"
     )
     tilt_admittance: float = key(
         0.5,
         "Rotation speed of the command about the rod's end per newton metre of sensed moment there (in the bore).",
         unit="rad/(N m s)",
-        range="[0, inf)",
+        range="[0, 100]",
     )
     max_tilt: float = key(0.02, "The tilt compliance's largest change of each slope (alpha, beta).", range="[0, 0.2]")
     search_speed: float = key(
@@ -93,21 +97,21 @@ class Compliance:
     search_radius: float = key(
         0.003, "The search's farthest slide: beyond it the search gives up.", unit="m", range="(0, 0.02]"
     )
-    dwell: float = key(0.1, "Time in contact before the search starts.", unit="s", range="[0, inf)")
+    dwell: float = key(0.1, "Time in contact before the search starts.", unit="s", range="[0, 60]")
     entry_drop: float = key(
         0.001,
         "The rod is in the bore once it has gone this much deeper than where it first touched.",
         unit="m",
-        range="(0, inf)",
+        range="(0, 0.1]",
     )
     catch_drop: float = key(
         0.00005,
         "The search waits while the rod is this much deeper than where it first touched (it caught the edge).",
         unit="m",
-        range="(0, inf)",
+        range="(0, 0.1]",
     )
     give_up_time: float = key(
-        6.0, "The insertion gives up this long after the rod first touched the pipe.", unit="s", range="(0, inf)"
+        6.0, "The insertion gives up this long after the rod first touched the pipe.", unit="s", range="(0, 600]"
     )
     backoff_distance: float = key(0.001, "How far each back-off retracts.", unit="m", range="(0, 0.02]")
     max_backoffs: int = key(5, "Back-offs before the insertion gives up.", range="[0, 100]")
@@ -203,23 +207,24 @@ class InsertionCell(RodGeometry):
         doc="The initial pose error P = (X, Y, Z, alpha - alpha_d, beta - beta_d): the rod's lower end "
         "from the pipe's top [m] and the slope errors of its direction.",
         unit="m (slopes: 1)",
+        range="[-1000, 1000]",
     )
-    pipe_length: float = key(0.12, "The pipe's length.", unit="m", range="(0, inf)")
+    pipe_length: float = key(0.12, "The pipe's length.", unit="m", range="(0, 10]")
     rod_length: float = key(
         0.10,
         "The tool's length, from its near end to its tip (the rod's image: the estimator's model); "
         "it must match the tool's model.",
         unit="m",
-        range="(0, inf)",
+        range="(0, 10]",
     )
-    rod_radius: float = key(0.005, "The tool's radius; it must match the tool's model.", unit="m", range="(0, inf)")
+    rod_radius: float = key(0.005, "The tool's radius; it must match the tool's model.", unit="m", range="(0, 1]")
     bore_radius: float = key(
         0.007,
         "The pipe's inner radius.",
         unit="m",
         range="(task.rod_radius, task.outer_radius)",
     )
-    outer_radius: float = key(0.010, "The pipe's outer radius.", unit="m", range="(task.bore_radius, inf)")
+    outer_radius: float = key(0.010, "The pipe's outer radius.", unit="m", range="(task.bore_radius, 1]")
     bore_segments: int = key(
         16,
         "The wall pieces around the bore: a regular polygon of inradius bore_radius, whose corners stand "
@@ -236,12 +241,13 @@ class InsertionCell(RodGeometry):
         0.30,
         "The pipe's upper end above the floor (its lowest point must clear the turntable by 10 mm).",
         unit="m",
+        range="[0, 3]",
     )
     base_distance: float = key(
         0.65,
         "The arm's base from the table's centre, towards -x: where the station's frame `arm_base` stands.",
         unit="m",
-        range="(0.3, inf)",
+        range="(0.3, 5]",
     )
     base_yaw: float = key(
         0.0,
@@ -252,9 +258,9 @@ class InsertionCell(RodGeometry):
     )
     width: int = key(640, "The rendered image's width.", unit="px", range="[64, 8192]")
     height: int = key(480, "The rendered image's height.", unit="px", range="[64, 8192]")
-    line_spacing: int = key(20, "The spacing of the crossing-point lines.", unit="px", range="[2, inf)")
+    line_spacing: int = key(20, "The spacing of the crossing-point lines.", unit="px", range="[2, 1000]")
     goal_offset_px: float = key(
-        80.0, "The alignment goal's height above the pipe's upper end in the image.", unit="px", range="(0, inf)"
+        80.0, "The alignment goal's height above the pipe's upper end in the image.", unit="px", range="(0, 1e4]"
     )
     alignment: Alignment = key(factory=Alignment, doc="When the alignment stage ends and the insertion begins.")
     insertion_depth: float = key(
@@ -266,7 +272,7 @@ class InsertionCell(RodGeometry):
         "above this is jammed (the run stops; `cell.outcome.jammed_rows`); the force-guided insertion is "
         "jammed when its rule gives up.",
         unit="N",
-        range="(0, inf)",
+        range="(0, 1000]",
     )
     insertion_push: float = key(
         0.025,
@@ -287,7 +293,7 @@ class InsertionCell(RodGeometry):
         "The force limit: the force-guided insertion backs off before the sensed wrist force reaches it; "
         "the summary's `force_limit_exceeded` reports a run whose wrist force went above it.",
         unit="N",
-        range="(0, inf)",
+        range="(0, 1e4]",
     )
     compliance: Compliance = key(factory=Compliance, doc="The force-guided insertion's parameters.")
     tool_tilt: float = key(
@@ -464,6 +470,13 @@ def check_cell(scenario, check_gain, warn):
         camera.period >= CELL_MIN_PERIOD,
         f"camera.period must be at least {CELL_MIN_PERIOD} s in the robot cell: the arm and the "
         "table settle to their commands within it (docs/ROBOT_CELL.md)",
+    )
+    steps = camera.period / task.plant.time_step
+    require(
+        camera.period <= CELL_MAX_PERIOD and steps <= CELL_MAX_PLANT_STEPS,
+        f"camera.period must be at most {CELL_MAX_PERIOD:g} s and {CELL_MAX_PLANT_STEPS} plant steps in the robot "
+        f"cell (a look simulates the whole period); got {camera.period:g} s, {steps:.0f} steps of "
+        f"task.plant.time_step",
     )
 
 

@@ -20,6 +20,7 @@ _logger = logging.getLogger("partial_servo.scenario")
 # The order of a ViSP pose vector (task.desired_pose, task.p0).
 _POSE_ORDER = ("tx", "ty", "tz", "tux", "tuy", "tuz")
 
+
 @dataclass
 class IbvsPoints:
     """Image-based visual servoing of point features with a free-flying eye-in-hand camera
@@ -37,18 +38,21 @@ class IbvsPoints:
         doc="The object's points (x, y, z) in its frame O, 1 to 1000 distinct points (four for ViSP's "
         "square; two give the partial-information variant, rank 4 of 6).",
         unit="m",
+        range="[-100, 100]",
     )
     desired_pose: List[float] = key(
         factory=lambda: [0.0, 0.0, 0.75, 0.0, 0.0, 0.0],
         doc="The desired camera pose cdMo as ViSP's pose vector (tx, ty, tz, tux, tuy, tuz): a "
         "translation [m] and a theta-u rotation vector [rad].",
         unit="m, rad",
+        range="[-100, 100]",
     )
     p0: List[float] = key(
         factory=lambda: [0.15, -0.1, 0.25, 10 * math.pi / 180, -10 * math.pi / 180, 50 * math.pi / 180],
         doc="The initial pose error in the same order (tx, ty, tz, tux, tuy, tuz): the initial cMo is "
         "desired_pose + p0, entry by entry.",
         unit="m, rad",
+        range="[-1000, 1000]",
     )
     interaction: str = key(
         "current",
@@ -57,23 +61,29 @@ class IbvsPoints:
         choices=ibvs.INTERACTIONS,
     )
     principal_point: List[float] = key(
-        factory=lambda: [320.0, 240.0], doc="(u0, v0) of the pixel figures (the focal length is camera.f).", unit="px"
+        factory=lambda: [320.0, 240.0],
+        doc="(u0, v0) of the pixel figures (the focal length is camera.f).",
+        unit="px",
+        range="[-1e5, 1e5]",
     )
     image_size: List[int] = key(
-        factory=lambda: [640, 480], doc="(width, height) of the pixel figures, each in [16, 16384].", unit="px"
+        factory=lambda: [640, 480],
+        doc="(width, height) of the pixel figures, each in [16, 16384].",
+        unit="px",
+        range="[16, 16384]",
     )
     max_linear_velocity: float = key(
         0.0,
         "The camera's velocity limit on each linear component (0: none). A command over a limit is "
         "scaled down whole, keeping its direction (ViSP's vpRobot::saturateVelocities; Corke's vmax).",
         unit="m/s",
-        range="[0, inf)",
+        range="[0, 100]",
     )
     max_angular_velocity: float = key(
         0.0,
         "The limit on each angular component, as task.max_linear_velocity (0: none).",
         unit="rad/s",
-        range="[0, inf)",
+        range="[0, 100]",
     )
     smooth_start: bool = key(
         False,
@@ -84,7 +94,7 @@ class IbvsPoints:
         DEFAULT_SMOOTH_START_RATE,
         "The smooth start's mu (ViSP's vpServo::setMu): the command's rise has time constant 1 / mu.",
         unit="1/s",
-        range="(0, inf)",
+        range="(0, 1e4]",
     )
 
     label = "IBVS task"

@@ -21,6 +21,7 @@ class PointTask:
         factory=lambda: [7.0, 7.0],
         doc="The initial pose error P = (X, Z), the point's position from the goal (the paper: (7, 7)).",
         unit="m",
+        range="[-1000, 1000]",
     )
 
     maths = POINT_2D

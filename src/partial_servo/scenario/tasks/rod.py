@@ -41,11 +41,12 @@ class RodGeometry:
         factory=lambda: [0.05, 0.10, -0.06, 0.3, -0.2],
         doc=ROD_P0_DOC,
         unit="m (slopes: 1)",
+        range="[-1000, 1000]",
     )
-    alpha_d: float = key(0.2, "The pipe's direction (alpha_d, 1, beta_d): its x slope.")
-    beta_d: float = key(-0.1, "The pipe's direction (alpha_d, 1, beta_d): its z slope.")
-    rod_length: float = key(0.1, "The rod's length.", unit="m", range="(0, inf)")
-    pipe_length: float = key(0.1, "The pipe's length.", unit="m", range="(0, inf)")
+    alpha_d: float = key(0.2, "The pipe's direction (alpha_d, 1, beta_d): its x slope.", range="[-5, 5]")
+    beta_d: float = key(-0.1, "The pipe's direction (alpha_d, 1, beta_d): its z slope.", range="[-5, 5]")
+    rod_length: float = key(0.1, "The rod's length.", unit="m", range="(0, 10]")
+    pipe_length: float = key(0.1, "The pipe's length.", unit="m", range="(0, 10]")
 
     maths = ROD_3D
     label = "rod task"

@@ -65,8 +65,8 @@ def station_config_types():
 class JointGains:
     """One joint's position servo: the plant's implicit PD, u = p (q_d - q) + d (v_d - v)."""
 
-    p: float = key(100.0, "The proportional gain.", unit="N m/rad (N/m: a prismatic joint)", range="(0, inf)")
-    d: float = key(10.0, "The derivative gain.", unit="N m s/rad (N s/m)", range="[0, inf)")
+    p: float = key(100.0, "The proportional gain.", unit="N m/rad (N/m: a prismatic joint)", range="(0, 1e6]")
+    d: float = key(10.0, "The derivative gain.", unit="N m s/rad (N s/m)", range="[0, 1e6]")
 
     def validate(self, where):
         finite(f"{where}.p", self.p)
@@ -97,6 +97,7 @@ class StationArm:
         doc="The arm's home configuration (one value per joint): the seed from which the start pose is solved; "
         "empty: all zeros.",
         unit="rad (m: a prismatic joint)",
+        range="[-100, 100]",
     )
     gravity_compensation: str = key(
         "controller",
@@ -140,11 +141,13 @@ class StationTool:
     axis: List[float] = key(
         factory=lambda: [1.0, 0.0, 0.0],
         doc="The tool's axis in the tip frame, from its near end towards the tip (need not be unit).",
+        range="[-1000, 1000]",
     )
     colour: List[float] = key(
         factory=lambda: [0.85, 0.10, 0.10],
         doc="The tool's diffuse colour (RGB in [0, 1]): the colour-image measurement finds the tool by it "
         "(the model's own must match).",
+        range="[0, 1]",
     )
 
     def validate(self):
@@ -174,6 +177,7 @@ class StationPart:
         factory=lambda: [0.15, 0.45, 0.85],
         doc="The part's diffuse colour (RGB in [0, 1]): the colour-image measurement finds the part by it "
         "(a generated pipe is painted so).",
+        range="[0, 1]",
     )
 
     def validate(self):

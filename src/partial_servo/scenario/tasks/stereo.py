@@ -29,7 +29,7 @@ class Occlusion:
         "empty: random occlusions.",
     )
     seed: int = key(
-        0, "The seed of the random occlusions (step j's draw depends only on the seed and j).", range="[0, inf)"
+        0, "The seed of the random occlusions (step j's draw depends only on the seed and j).", range="[0, 2^32)"
     )
 
     def validate(self, camera_count):
@@ -62,6 +62,7 @@ class StereoRods(RodGeometry):
         factory=lambda: [0.0, 1.2],
         doc="The angle theta of each fixed camera (at least one) on the circle of radius camera.r.",
         unit="rad",
+        range="[-2pi, 2pi]",
     )
     occlusion: Occlusion = key(factory=Occlusion, doc="Which cameras are available at each step.")
 
