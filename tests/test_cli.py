@@ -351,3 +351,28 @@ def test_one_meshcat_refusal_for_the_command_line_and_the_pipeline():
         match=r"a Meshcat to draw in: only a task that draws in Meshcat can \(!InsertionCell\), not !RodTask",
     ):
         build(scenario, meshcat=object())
+
+
+def test_keys_lists_the_paths_of_a_scenario_with_its_values(capsys):
+    from partial_servo.scenario import kind_of
+    from partial_servo.scenario.reference import keys_of
+
+    path = scenario_path("rod_3d.yaml")
+    assert main(["keys", path, "--set", "controller.lam=0.2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"# {path}: !RodTask,") and lines[1].split() == [
+        "path",
+        "value",
+        "default",
+        "unit",
+        "allowed",
+    ]
+    rows = {line.split()[0]: line.split() for line in lines[2:]}
+    expected = {key.path for key in keys_of(kind_of(load_scenario(path).task))}
+    assert set(rows) == expected
+    assert rows["controller.lam"][1:3] == ["0.2", "0.3"]  # the file's value with the override, the default
+    assert rows["camera.r"][1:] == ["0.35", "0.35", "m", "(0,", "1000]"]
+    assert main(["keys"]) == 0
+    assert "task.insertion_depth" in capsys.readouterr().out  # every kind's keys
+    assert main(["keys", path, "--set", "lambda=1"]) == 2
+    assert "did you mean 'controller.lam'" in capsys.readouterr().err

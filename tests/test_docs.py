@@ -232,8 +232,8 @@ def test_each_allowed_value_is_accepted_and_another_is_refused(tmp_path):
     assert checked >= 15
 
 
-def test_the_readme_table_names_only_real_paths():
-    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as stream:
+def test_the_contract_table_names_only_real_paths():
+    with open(os.path.join(ROOT, "docs", "USING.md"), encoding="utf-8") as stream:
         text = stream.read()
     section = text[text.index("## The scenario contract") :]
     section = section[: section.index("\n## ", 1)]
@@ -261,3 +261,70 @@ def test_the_site_builds_without_a_warning(tmp_path):
     notebooks = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
     assert notebooks and all((out / "_generated" / "notebooks" / f"{n}.html").exists() for n in notebooks)
     assert (out / "api" / "scenario.html").exists() and (out / "readme.html").exists()
+
+
+def _console_blocks(text):
+    """[(command, [expected output lines])] of the ``console`` blocks of a Markdown text."""
+    runs = []
+    for block in re.findall(r"```console\n(.*?)```", text, re.DOTALL):
+        for line in block.splitlines():
+            if line.startswith("$ "):
+                runs.append((line[2:], []))
+            elif runs:
+                runs[-1][1].append(line)
+    return runs
+
+
+# What differs from machine to machine in a run's log: its wall times.
+_TIMES = [
+    (re.compile(r"\d+\.\d+ s simulation"), "T s simulation"),
+    (re.compile(r"real-time factor \d+\.\d+"), "real-time factor R"),
+]
+
+
+def _masked(line):
+    for pattern, text in _TIMES:
+        line = pattern.sub(text, line)
+    return line
+
+
+def test_the_readme_is_one_page_and_its_quickstart_prints_what_it_shows(tmp_path):
+    """Issue 35: a README of at most 200 lines whose quickstart output is what the commands print
+    (the wall times masked), run as a newcomer runs them from the checkout."""
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as stream:
+        text = stream.read()
+    assert len(text.splitlines()) <= 200
+    assert text.splitlines()[3:5] == [
+        "make demo    # creates .venv; runs every task on its default scenario into out/",
+        "make test    # creates .venv; runs the test suite (CI: .ci/run)",
+    ]
+    runs = _console_blocks(text)
+    assert len(runs) >= 2
+    for command, expected in runs:
+        words = command.split()
+        assert words[0] == ".venv/bin/partial-servo"
+        out_at = words.index("--out")
+        words[out_at + 1] = str(tmp_path / words[out_at + 1])
+        done = subprocess.run(
+            [sys.executable, "-m", "partial_servo.cli", *words[1:]], cwd=ROOT, capture_output=True, text=True
+        )
+        assert done.returncode == 0, done.stderr
+        printed = [line.replace(str(tmp_path) + "/", "") for line in done.stderr.splitlines()]
+        assert [_masked(line) for line in printed] == [_masked(line) for line in expected], command
+
+
+def test_the_readme_and_the_guides_link_to_each_other_and_not_by_code_text():
+    """Links, not code text, between the README and the guides (the site resolves them)."""
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as stream:
+        readme = stream.read()
+    assert not re.findall(r"`docs/[A-Z_]+\.md`", readme)
+    guides = sorted(glob.glob(os.path.join(ROOT, "docs", "[A-Z]*.md")))
+    for guide in guides:
+        name = os.path.basename(guide)
+        assert f"](docs/{name})" in readme, name  # every guide is linked from the README
+        with open(guide, encoding="utf-8") as stream:
+            text = stream.read()
+        prose = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+        assert not re.findall(r"`docs/[A-Z_]+\.md`", prose), name
+    for target in re.findall(r"\]\((docs/[^)#]+)", readme):
+        assert os.path.exists(os.path.join(ROOT, target)), target

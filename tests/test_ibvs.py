@@ -429,8 +429,8 @@ def test_simulate_writes_the_ibvs_outputs(tmp_path):
 
 
 def test_the_documented_gain_range_is_the_checked_one():
-    # README's contract: lam in (0, 2), and for IBVS, a gain [1/s], lam x camera.period in (0, 2).
-    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    # The scenario contract (docs/USING.md): lam in (0, 2), and for IBVS, a gain [1/s], lam x camera.period in (0, 2).
+    readme = open(os.path.join(ROOT, "docs", "USING.md"), encoding="utf-8").read()
     row = next(line for line in readme.splitlines() if line.startswith("| `controller.lam` |"))
     assert "in (0, 2)" in row and "IBVS" in row and "`controller.lam` x `camera.period` in (0, 2)" in row
     ibvs_file, point_file = scenario_path("ibvs_4points.yaml"), scenario_path("point_2d.yaml")

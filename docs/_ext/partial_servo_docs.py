@@ -4,6 +4,8 @@ Before the pages are read (``builder-inited``) it writes, into ``docs/_generated
 
 - ``scenario_reference.md``: :func:`partial_servo.scenario.reference.markdown`, every ``--set``
   path the loader accepts, generated from the code at each build so that it cannot drift;
+- ``outputs_reference.md``: :func:`partial_servo.report.outputs_reference.markdown`, every key
+  of ``summary.json`` and column of ``trajectory.csv`` and ``results.csv``;
 - ``notebooks/*.ipynb``: copies of ``notebooks/*.ipynb`` (Sphinx reads only its source folder),
   every notebook there, so that a new one joins the site by itself.
 
@@ -43,10 +45,12 @@ def _write(path, data):
 
 
 def generate(app=None):
-    """Write the scenario reference and copy the notebooks into docs/_generated/."""
+    """Write the scenario and outputs references and copy the notebooks into docs/_generated/."""
+    from partial_servo.report import outputs_reference
     from partial_servo.scenario import reference
 
     _write(GENERATED / "scenario_reference.md", reference.markdown().encode("utf-8"))
+    _write(GENERATED / "outputs_reference.md", outputs_reference.markdown().encode("utf-8"))
     notebooks = GENERATED / "notebooks"
     sources = sorted((ROOT / "notebooks").glob("*.ipynb"))
     for source in sources:

@@ -39,8 +39,10 @@ _logger = logging.getLogger("partial_servo")
 
 def _commands():
     from partial_servo.report import commands
+    from partial_servo.report.keys_listing import keys
 
     return {
+        "keys": keys,
         "simulate": commands.simulate,
         "sweep": commands.sweep,
         "analyse": commands.analyse,

@@ -13,6 +13,7 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MESHCAT_WAIT = ("browser", "none")
 
 EXAMPLES = {
+    "keys": ["partial-servo keys diagrams/rod_3d.yaml", "partial-servo keys diagrams/rod_3d.yaml --set controller.lam=0.2"],
     "simulate": [
         "partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
         "partial-servo simulate diagrams/point_2d.yaml --set controller.lam=0.2 --set 'task.p0=[3, -2]'",
@@ -152,6 +153,12 @@ def _parser():
             "partial-servo command (a sweep's given to simulate); a folder holding files "
             "partial-servo did not write is never replaced",
         )
+
+    keys = command("keys", "list the --set paths a scenario accepts: its values, defaults, units and ranges")
+    keys.add_argument(
+        "scenario", nargs="?", help="scenario YAML file (diagrams/*.yaml); without it, every kind of task's keys"
+    )
+    overrides(keys)
 
     simulate = command("simulate", "simulate one scenario, write summary, trajectory and figures")
     common(
