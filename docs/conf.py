@@ -4,6 +4,7 @@ reference by autodoc and napoleon (Google-style docstrings), the furo theme; the
 ``docs/_ext/partial_servo_docs.py`` writes the scenario reference and copies the notebooks into
 ``docs/_generated/`` (git-ignored) before the pages are read."""
 
+import os
 import pathlib
 import sys
 
@@ -36,10 +37,14 @@ highlight_language = "none"  # unlabelled blocks are shell commands and file lay
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
 
-# The notebooks are committed without outputs and rendered as they are, not executed: executing
-# them takes about 100 s on 2 cores (short mode), more than the docs build may add to CI's time.
-# The test suite executes them (tests/test_notebooks.py); make notebooks opens them.
-nb_execution_mode = "off"
+# The notebooks are committed without outputs and executed at each build, in their short mode
+# (PARTIAL_SERVO_SHORT=1, as tests/test_notebooks.py runs them), so that the site shows their
+# figures: about 100 s on 2 cores. A cell that raises fails the build.
+os.environ.setdefault("PARTIAL_SERVO_SHORT", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+nb_execution_mode = "force"
+nb_execution_timeout = 600
+nb_execution_raise_on_error = True
 
 # autodoc: members in source order; Google-style sections (Args, Returns, Attributes) only.
 autodoc_member_order = "bysource"
@@ -47,3 +52,6 @@ autodoc_typehints = "none"
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 napoleon_use_ivar = True
+
+# The extension's CSS: the systems' pictures (their ports).
+html_static_path = ["_static"]

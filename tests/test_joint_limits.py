@@ -93,7 +93,7 @@ def test_the_straight_tool_with_the_avoidance_is_the_same_run(base):
 @pytest.mark.parametrize(
     "override, message",
     [
-        ("task.tool_tilt=1.5", "task.tool_tilt must lie in \\[0, 1\\] rad"),
+        ("task.tool_tilt=1.5", "task.tool_tilt must lie in \\[0, 1\\]; got 1.5"),
         ("task.joint_limits.activation=0.5", "task.joint_limits.activation must lie in \\(0, 0.5\\)"),
         ("task.joint_limits.gain=0", "task.joint_limits.gain must lie in \\(0, 1\\]"),
         ("task.joint_limits.avoid=3", "task.joint_limits.avoid"),

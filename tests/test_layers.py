@@ -93,4 +93,4 @@ def test_the_cells_figure_renders_are_the_figures_own_count():
     from partial_servo.report.cell_figures import FIGURE_RENDERS
     from partial_servo.scenario import task_kinds
 
-    assert task_kinds()["InsertionCell"].figure_renders == FIGURE_RENDERS
+    assert task_kinds()["InsertionCell"].renders() == FIGURE_RENDERS

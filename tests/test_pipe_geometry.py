@@ -103,8 +103,8 @@ def test_the_tight_file_has_a_quarter_millimetre_of_clearance_and_a_fine_bore():
         ("task.chamfer=-0.001", "task.chamfer must lie in"),
         ("task.chamfer=0.003", "task.chamfer must lie in"),
         ("task.chamfer=nan", "task.chamfer"),
-        ("task.bore_segments=4", "task.bore_segments must be an integer in [8, 256]"),
-        ("task.bore_segments=1000", "task.bore_segments must be an integer in [8, 256]"),
+        ("task.bore_segments=4", "task.bore_segments must lie in [8, 256]; got 4"),
+        ("task.bore_segments=1000", "task.bore_segments must lie in [8, 256]; got 1000"),
     ],
 )
 def test_bad_geometry_is_refused_with_its_key(override, message):

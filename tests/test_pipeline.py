@@ -44,7 +44,7 @@ def test_the_monitor_stops_at_the_first_converged_row_and_the_logs_agree():
 
 
 def test_build_refuses_meshcat_for_a_kinematic_task():
-    with pytest.raises(ValueError, match="robot cell"):
+    with pytest.raises(ValueError, match=r"only a task that draws in Meshcat can \(!InsertionCell\)"):
         build(load_scenario(scenario_path("rod_3d.yaml")), meshcat=object())
 
 

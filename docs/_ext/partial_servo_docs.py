@@ -142,8 +142,36 @@ def construct_signature(app, what, name, obj, options, signature, return_annotat
     return str(inspect.Signature(parameters)), return_annotation
 
 
+def system_block_html(spec):
+    """Drake's picture of a system as HTML: a box with its name, the input ports on its left
+    with arrows into it, the output ports on its right with arrows out (``spec``: the YAML of
+    Drake's ``.. pydrake_system::``: name, input_ports, output_ports)."""
+    import html
+
+    def ports(names, arrow_after):
+        cells = "".join(
+            f'<tr><td class="ps-port ps-{"in" if arrow_after else "out"}">'
+            + (f"{html.escape(str(n))}&nbsp;&#8594;" if arrow_after else f"&#8594;&nbsp;{html.escape(str(n))}")
+            + "</td></tr>"
+            for n in names
+        )
+        return f'<table class="ps-ports">{cells}</table>'
+
+    name = html.escape(str(spec.get("name", "")))
+    return (
+        '<table class="pydrake-system"><tr>'
+        f'<td class="ps-side">{ports(spec.get("input_ports") or [], True)}</td>'
+        f'<td class="ps-name">{name}</td>'
+        f'<td class="ps-side">{ports(spec.get("output_ports") or [], False)}</td>'
+        "</tr></table>"
+    )
+
+
+
+
 class PydrakeSystem(Directive):
-    """Drake's ``.. pydrake_system::`` (a YAML of the system's name and ports), as text."""
+    """Drake's ``.. pydrake_system::`` (a YAML of the system's name and ports), drawn as Drake's
+    documentation draws a system (:func:`system_block_html`); as a line of text in other builders."""
 
     has_content = True
 
@@ -154,11 +182,16 @@ class PydrakeSystem(Directive):
             for key, title in (("input_ports", "Inputs"), ("output_ports", "Outputs"))
             if spec.get(key)
         ]
-        return [nodes.paragraph(text=" ".join(text) or spec.get("name", ""))]
+        from sphinx import addnodes
+
+        other = addnodes.only(expr="not html")
+        other += nodes.paragraph(text=" ".join(text) or spec.get("name", ""))
+        return [nodes.raw("", system_block_html(spec), format="html"), other]
 
 
 def setup(app):
     app.connect("builder-inited", generate)
+    app.add_css_file("pydrake_system.css")  # docs/_static/: the systems' pictures
     app.connect("builder-inited", name_drake_systems)
     app.connect("autodoc-process-docstring", block_keys)
     app.connect("autodoc-process-docstring", escape_bars)

@@ -13,7 +13,10 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MESHCAT_WAIT = ("browser", "none")
 
 EXAMPLES = {
-    "keys": ["partial-servo keys diagrams/rod_3d.yaml", "partial-servo keys diagrams/rod_3d.yaml --set controller.lam=0.2"],
+    "keys": [
+        "partial-servo keys diagrams/rod_3d.yaml",
+        "partial-servo keys diagrams/rod_3d.yaml --set controller.lam=0.2",
+    ],
     "simulate": [
         "partial-servo simulate diagrams/rod_3d.yaml --out out/rod_3d",
         "partial-servo simulate diagrams/point_2d.yaml --set controller.lam=0.2 --set 'task.p0=[3, -2]'",

@@ -39,7 +39,9 @@ def keys(args):
     widths = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
     lines = []
     if scenario is not None:
-        lines.append(f"# {args.scenario}: {scenario.kind.tag}, {len(rows)} keys (their meaning: the scenario reference)")
+        lines.append(
+            f"# {args.scenario}: {scenario.kind.tag}, {len(rows)} keys (their meaning: the scenario reference)"
+        )
     lines += ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in table]
     try:
         sys.stdout.write("\n".join(lines) + "\n")

@@ -34,7 +34,11 @@ class Output:
 
     def matches(self, written: str) -> bool:
         """Whether the written key or column ``written`` is this one (``<label>``, ``<i>``)."""
-        pattern = re.escape(self.name).replace(re.escape("<label>"), r"[A-Za-z_][A-Za-z_0-9]*?").replace(re.escape("<i>"), r"\d+")
+        pattern = (
+            re.escape(self.name)
+            .replace(re.escape("<label>"), r"[A-Za-z_][A-Za-z_0-9]*?")
+            .replace(re.escape("<i>"), r"\d+")
+        )
         return re.fullmatch(pattern, written) is not None
 
 
@@ -139,7 +143,9 @@ SUMMARY = [
     Output("final_pipe_top_distance_m", "m", CELL, "The rod's end from the centre of the pipe's upper end."),
     Output("renders", "images", CELL, "The camera's renders the loop took (one a look)."),
     Output("figure_renders", "images", CELL, "The extra renders the figures took (0 with --no-figures)."),
-    Output("max_settling_error_rad", "rad", CELL, "The largest arm joint error from its command when an image was taken."),
+    Output(
+        "max_settling_error_rad", "rad", CELL, "The largest arm joint error from its command when an image was taken."
+    ),
     Output("max_settling_error_mm", "mm", CELL, "The largest distance of the rod's end from its target at an image."),
     Output("max_table_settling_error_rad", "rad", CELL, "The largest turntable error from its command."),
     Output("unsettled_images", "images", CELL, "Images taken before the arm and the table had settled."),
@@ -241,20 +247,23 @@ def _table(outputs):
 
 def markdown() -> str:
     """The outputs reference as a Markdown page."""
-    return "\n\n".join(
-        [
-            "# Outputs reference",
-            "Every key of `summary.json`, every column of `trajectory.csv` and of a campaign's "
-            "`results.csv`, generated from `partial_servo.report.outputs_reference` and checked "
-            "against what runs write (`tests/test_outputs_reference.py`). `scenario` in "
-            "`summary.json` is the resolved scenario (the [scenario reference](scenario_reference.md)). "
-            "`<label>`: one of the task's labels (error: `ix`, `iy`, `i_alpha`; pose: `X`, `Y`, `Z`, "
-            "`dalpha`, `dbeta`; IBVS: `x1`, ..., `tx`, ...); `<i>`: a camera's or a feature's number from 1.",
-            "## summary.json",
-            _table(SUMMARY),
-            "## trajectory.csv (one row per step)",
-            _table(TRAJECTORY),
-            "## results.csv (a campaign: one row per trial and variant)",
-            _table(RESULTS),
-        ]
-    ) + "\n"
+    return (
+        "\n\n".join(
+            [
+                "# Outputs reference",
+                "Every key of `summary.json`, every column of `trajectory.csv` and of a campaign's "
+                "`results.csv`, generated from `partial_servo.report.outputs_reference` and checked "
+                "against what runs write (`tests/test_outputs_reference.py`). `scenario` in "
+                "`summary.json` is the resolved scenario (the [scenario reference](scenario_reference.md)). "
+                "`<label>`: one of the task's labels (error: `ix`, `iy`, `i_alpha`; pose: `X`, `Y`, `Z`, "
+                "`dalpha`, `dbeta`; IBVS: `x1`, ..., `tx`, ...); `<i>`: a camera's or a feature's number from 1.",
+                "## summary.json",
+                _table(SUMMARY),
+                "## trajectory.csv (one row per step)",
+                _table(TRAJECTORY),
+                "## results.csv (a campaign: one row per trial and variant)",
+                _table(RESULTS),
+            ]
+        )
+        + "\n"
+    )

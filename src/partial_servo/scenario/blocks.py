@@ -1,12 +1,11 @@
 """The blocks every task shares: ``camera``, ``robot``, ``controller``, ``calibration``,
 ``policy``, ``estimator`` and ``stop`` (the scenario's sections besides ``task`` and
-``simulator``).
-
-The imperfect truth (``robot.*``; ``camera.step_error``, ``camera.outlier_*``,
+``simulator``). The imperfect truth (``robot.*``; ``camera.step_error``, ``camera.outlier_*``,
 ``camera.dropout_probability``) is off by default; its draws are
 :mod:`partial_servo.maths.imperfect_truth`'s, from ``camera.seed``.
 
-Each block checks its own ranges (``validate``); the checks across blocks are
+Every key's declared range is checked first (:mod:`partial_servo.scenario.ranges`); each block
+checks what else it needs (``validate``); the checks across blocks are
 :meth:`partial_servo.scenario.schema.Scenario.validate`'s and the task kind's
 (:mod:`partial_servo.scenario.registry`). SI units: metres, radians, seconds; focal lengths and
 image errors in pixels.
@@ -202,10 +201,7 @@ class Robot:
     )
 
     def validate(self):
-        finite("robot.move_error", self.move_error)
-        finite("robot.move_noise", self.move_noise)
-        require(0.0 <= self.move_error < 1.0, f"robot.move_error must lie in [0, 1); got {self.move_error}")
-        require(self.move_noise >= 0.0, f"robot.move_noise must be >= 0; got {self.move_noise}")
+        """Nothing beyond the keys' declared ranges (:mod:`partial_servo.scenario.ranges`)."""
 
     @property
     def imperfect(self):
@@ -392,7 +388,7 @@ class Estimator:
     )
     prior_slope_std: float = key(0.5, "The estimator's prior on the slope entries of P (one sigma).", range="(0, 1000]")
     calibration_std: float = key(
-        0.2, "The estimator's prior on the relative errors of r and f (one sigma).", range="(0, 10]"
+        0.2, "The estimator's prior on the relative errors of r and f (one sigma).", range="(0, 1e6]"
     )
     move_noise: float = key(
         0.02,

@@ -16,17 +16,14 @@ null is named as unset.
 import copy
 import dataclasses
 import difflib
-import math
 import os
 import textwrap
 
-import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 from partial_servo.scenario.checks import ScenarioError
-from partial_servo.scenario.drake_configs import DRAKE_KEYS
-from partial_servo.scenario.keys import inside, numbers_of, parse_bounds
+from partial_servo.scenario.ranges import validated
 from partial_servo.scenario.registry import kind_of, task_kinds
 from partial_servo.scenario.schema import Scenario
 
@@ -386,52 +383,6 @@ def _check_task_kind(task, tag, path):
     )
 
 
-def _declared_range(schema, name, task):
-    """The range text of a field of a block (its ``key``'s, a callable given the task) or of
-    Drake's config (:data:`partial_servo.scenario.drake_configs.DRAKE_KEYS`); "" where none."""
-    if dataclasses.is_dataclass(schema):
-        declared = {f.name: f.metadata for f in dataclasses.fields(schema)}[name].get("range") or ""
-    else:
-        declared = DRAKE_KEYS.get(schema.__name__, {}).get(name, {}).get("range", "")
-    return declared(task) if callable(declared) else declared
-
-
-def check_ranges(scenario, check_gain=True):
-    """Every number of ``scenario`` inside its key's declared interval (for a list, each entry;
-    :mod:`partial_servo.scenario.keys`): a :class:`ScenarioError` naming the key otherwise.
-    ``check_gain=False`` leaves ``controller.lam`` to the caller (a study of gains past 2)."""
-    for path, (schema, name, _) in accepted_paths(type(scenario.task)).items():
-        if path == "controller.lam" and not check_gain:
-            continue
-        text = _declared_range(schema, name, scenario.task)
-        bounds = parse_bounds(text)
-        if bounds is None:
-            continue
-        node = scenario
-        for part in path.split("."):
-            node = getattr(node, part, None)
-        for value in numbers_of(node):
-            if not inside(value, bounds):
-                each = " (each entry)" if isinstance(node, (list, tuple)) else ""
-                finite = "" if math.isfinite(value) else " be a finite number and"
-                raise ScenarioError(f"{path} must{finite} lie in {text}{each}; got {value!r}")
-    return scenario
-
-
-def _validated(scenario, **options):
-    """Every value inside its declared range (:func:`check_ranges`), then the blocks' own checks
-    (``scenario.validate(**options)``), which may so assume each value physical: a value far out
-    of its range (``1e308``) is named by its range, not by an overflow, an unmeasurable start or a
-    traceback in a check."""
-    check_ranges(scenario, options.get("check_gain", True))
-    try:
-        return scenario.validate(**options)
-    except ScenarioError:
-        raise
-    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as error:
-        raise ScenarioError(f"the scenario could not be checked: {type(error).__name__}: {error}") from None
-
-
 def load_scenario(path, overrides=None):
     """Load a scenario file, apply ``KEY=VALUE`` overrides, validate.
 
@@ -485,7 +436,7 @@ def _scenario_of(raw, path, overrides, folder):
     resolve = getattr(scenario.task, "resolve_paths", None)
     if resolve is not None:
         resolve(folder)
-    return _validated(scenario)
+    return validated(scenario, accepted_paths(type(scenario.task)))
 
 
 def variant(scenario, changes, check_gain=True, warn=True):
@@ -499,14 +450,15 @@ def variant(scenario, changes, check_gain=True, warn=True):
     purpose, the static camera of the cycle study). The original is not changed.
     """
     if not changes:
-        return _validated(copy.deepcopy(scenario), check_gain=check_gain, warn=warn)
+        return validated(copy.deepcopy(scenario), accepted_paths(type(scenario.task)), check_gain=check_gain, warn=warn)
     data = {}
     for path, value in changes.items():
         _merge(data, _nested(path, _plain(value)))
     tag = kind_of(scenario.task).tag
     _check_keys(data, Scenario, "variant", type(scenario.task))
     _check_applicable(data, type(scenario.task), "variant")
-    return _validated(_typed_load(data, tag, copy.deepcopy(scenario), "variant"), check_gain=check_gain, warn=warn)
+    changed = _typed_load(data, tag, copy.deepcopy(scenario), "variant")
+    return validated(changed, accepted_paths(type(changed.task)), check_gain=check_gain, warn=warn)
 
 
 def scenario_as_dict(scenario):

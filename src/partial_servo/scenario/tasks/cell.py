@@ -10,7 +10,7 @@ from typing import List
 
 from partial_servo.scenario.checks import finite, require
 from partial_servo.scenario.drake_configs import validate_plant_config
-from partial_servo.scenario.keys import key, parse_range
+from partial_servo.scenario.keys import key
 from partial_servo.scenario.registry import TaskKind, register_task
 from partial_servo.scenario.tasks.rod import RodGeometry
 from partial_servo.scenario.tasks.station import Station, default_station, station_config_types
@@ -117,14 +117,7 @@ class Compliance:
     max_backoffs: int = key(5, "Back-offs before the insertion gives up.", range="[0, 100]")
 
     def validate(self):
-        for name in self.__dataclass_fields__:
-            finite(f"task.compliance.{name}", getattr(self, name))
-        # Each key's declared range (the reference's), checked from its declaration.
-        for name, declared in self.__dataclass_fields__.items():
-            low, high, low_closed, high_closed = parse_range(declared.metadata["range"])
-            value = getattr(self, name)
-            inside = (value >= low if low_closed else value > low) and (value <= high if high_closed else value < high)
-            require(inside, f"task.compliance.{name} must lie in {declared.metadata['range']}; got {value!r}")
+        # Each key's declared range is the loader's (scenario/ranges.py); what else holds:
         require(
             isinstance(self.max_backoffs, int),
             f"task.compliance.max_backoffs must be an integer; got {self.max_backoffs!r}",
