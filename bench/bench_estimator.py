@@ -8,8 +8,8 @@ Routes, each timed in its own interpreter, interleaved round-robin over the repe
 change in the machine's load touches them alike:
 
 - ``closed``: this source (closed-form derivatives on floats, Gauss-Newton stopping early);
-- ``autodiff``: this source with ``estimating.CLOSED_FORM = False`` and ``GAUSS_NEWTON_TOLERANCE
-  = -1`` (the AutoDiffXd route on floats, every iteration: the estimator's numbers before);
+- ``autodiff``: this source with ``estimator.derivatives: autodiff`` (the AutoDiffXd route on
+  floats, every Gauss-Newton iteration: the estimator's numbers before);
 - ``before`` (with ``--before-src DIR``): another copy of the package's ``src`` with
   ``PYTHONPATH=DIR`` (e.g. ``git archive 218c0c6 src | tar -x -C /tmp/before``).
 
@@ -144,14 +144,12 @@ def maths_steps(calls):
 
 def worker(route, steps, starts, seed):
     """One route's measurements (this interpreter's package: PYTHONPATH decides)."""
-    from partial_servo.maths import estimating, gauss_newton
     from partial_servo.pipeline import run
     from partial_servo.scenario import load_scenario, variant
 
-    if route == "autodiff":
-        estimating.CLOSED_FORM = False
-        gauss_newton.GAUSS_NEWTON_TOLERANCE = -1.0
     rod = load_scenario(ROD)
+    if route == "autodiff":  # the AutoDiffXd route on floats, every Gauss-Newton iteration
+        rod = variant(rod, {"estimator.derivatives": "autodiff"})
     regimes = {
         "converged": [(variant(rod, {"stop.max_steps": steps}), False)],
         "looks": [(variant(rod, {**start, "stop.max_steps": 60}), True) for start in looks_starts(starts, seed)],

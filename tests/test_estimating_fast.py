@@ -13,9 +13,10 @@ from conftest import scenario_path
 from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.cell.estimating import CellAlignmentModel
 from partial_servo.maths import estimating as mv
-from partial_servo.maths import gauss_newton
+from partial_servo.maths import estimator_model
+from partial_servo.maths.batched_algebra import solve
 from partial_servo.pipeline import run
-from partial_servo.scenario import load_scenario
+from partial_servo.scenario import load_scenario, variant
 from partial_servo.scenario.tasks.rod import RodTask
 
 ROD = scenario_path("rod_3d_fewest_looks.yaml")
@@ -114,12 +115,10 @@ def test_linearize_measurement_dispatches_on_the_scalar_type_and_the_task(monkey
     model = load_scenario(ROD, MISCALIBRATED).estimator_model()
     x, theta = random_states(model, rng, 20)
     closed = mv.linearize_measurement(model, x, theta)
-    monkeypatch.setattr(mv, "CLOSED_FORM", False)
-    general = mv.linearize_measurement(model, x, theta)
+    general = mv.linearize_measurement(replace(model, derivatives="autodiff"), x, theta)
     for actual, expected, what in zip(closed[:3], general[:3], "hHR"):
         assert_close(actual[closed[3]], expected[closed[3]], what)
     np.testing.assert_array_equal(closed[3], general[3])
-    monkeypatch.setattr(mv, "CLOSED_FORM", True)
     # AutoDiffXd x: the general route, h carrying x's derivatives, H the closed form's values.
     seeded = InitializeAutoDiff(x[0])[:, 0][None]
     h, H, R, valid = mv.linearize_measurement(model, seeded, theta[:1])
@@ -149,8 +148,8 @@ def test_a_task_that_measures_its_own_way_takes_the_autodiff_route(rng):
 def test_one_by_one_solves_are_divisions():
     A = np.array([[[2.0]], [[0.0]], [[-4.0]]])
     B = np.array([[[3.0, 1.0]], [[5.0, 2.0]], [[2.0, 8.0]]])
-    np.testing.assert_array_equal(mv._solve(A, B), [[[1.5, 0.5]], [[0.0, 0.0]], [[-0.5, -2.0]]])
-    np.testing.assert_allclose(mv._solve(A[[0, 2]], B[[0, 2]]), np.linalg.solve(A[[0, 2]], B[[0, 2]]), rtol=1e-15)
+    np.testing.assert_array_equal(solve(A, B), [[[1.5, 0.5]], [[0.0, 0.0]], [[-0.5, -2.0]]])
+    np.testing.assert_allclose(solve(A[[0, 2]], B[[0, 2]]), np.linalg.solve(A[[0, 2]], B[[0, 2]]), rtol=1e-15)
 
 
 def update_inputs(scenario, monkeypatch):
@@ -179,12 +178,12 @@ def test_gauss_newton_stops_early_at_the_five_iteration_result(path, sets, monke
         count["linearizations"] += 1
         return linearize(*args)
 
-    monkeypatch.setattr(mv, "linearize_measurement", counted)
+    monkeypatch.setattr(mv, "linearize_measurement", counted)  # the update's first
+    monkeypatch.setattr(estimator_model, "linearize_measurement", counted)  # the Gauss-Newton iterations'
     early = [mv.update(*args) for args in inputs]
     stopped = count["linearizations"]
-    monkeypatch.setattr(gauss_newton, "GAUSS_NEWTON_TOLERANCE", -1.0)
     count["linearizations"] = 0
-    full = [mv.update(*args) for args in inputs]
+    full = [mv.update(replace(args[0], gauss_newton_tolerance=-1.0), *args[1:]) for args in inputs]
     assert stopped <= count["linearizations"]
     if not sets:  # once the estimate has converged an exact image starts next to its solution
         assert stopped < count["linearizations"] - len(inputs) / 2
@@ -225,11 +224,10 @@ def test_the_next_view_is_the_direct_forms_choice(rng):
         assert one[0][0] == step[i] and one[1][0] == pytest.approx(score[i], rel=1e-12)
 
 
-def reference_route(monkeypatch):
+def reference_route(scenario):
     """The AutoDiffXd route on floats with every Gauss-Newton iteration (the code before the
-    closed forms, but for the order of a few operations)."""
-    monkeypatch.setattr(mv, "CLOSED_FORM", False)
-    monkeypatch.setattr(gauss_newton, "GAUSS_NEWTON_TOLERANCE", -1.0)
+    closed forms, but for the order of a few operations): ``estimator.derivatives: autodiff``."""
+    return variant(scenario, {"estimator.derivatives": "autodiff"})
 
 
 RUNS = [
@@ -244,8 +242,7 @@ RUNS = [
 def test_a_run_takes_the_same_looks_as_on_the_autodiff_route(path, sets, monkeypatch):
     scenario = load_scenario(path, [*sets, "stop.max_steps=12"])
     fast = run(scenario, stop_at_convergence=False)
-    reference_route(monkeypatch)
-    reference = run(scenario, stop_at_convergence=False)
+    reference = run(reference_route(scenario), stop_at_convergence=False)
     assert fast.steps == reference.steps and fast.converged
     for key in ("camera_step", "valid"):
         np.testing.assert_array_equal(getattr(fast, key), getattr(reference, key), err_msg=key)
@@ -263,8 +260,7 @@ def test_the_numpy_twin_takes_the_same_looks_as_on_the_autodiff_route(monkeypatc
     rng = np.random.default_rng(11)
     p0 = np.concatenate([rng.uniform(-0.08, 0.08, (12, 3)), rng.uniform(-0.3, 0.3, (12, 2))], axis=1)
     fast = run_batch(scenario, p0=p0, steps=10, record=True)
-    reference_route(monkeypatch)
-    reference = run_batch(scenario, p0=p0, steps=10, record=True)
+    reference = run_batch(reference_route(scenario), p0=p0, steps=10, record=True)
     np.testing.assert_array_equal(fast.steps, reference.steps)
     assert np.all(fast.steps >= 0)
     for key in ("camera_step", "law", "consistent", "confident", "valid"):

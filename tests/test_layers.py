@@ -94,3 +94,81 @@ def test_the_cells_figure_renders_are_the_figures_own_count():
     from partial_servo.scenario import task_kinds
 
     assert task_kinds()["InsertionCell"].renders() == FIGURE_RENDERS
+
+
+def _module_name(path):
+    """'maths.estimating' of src/partial_servo/maths/estimating.py ('systems' of its __init__)."""
+    parts = path.relative_to(SOURCE).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def module_graph():
+    """{module: the package modules it imports, anywhere in it}: ``from partial_servo.maths import
+    estimating`` names the module maths.estimating; a package's ``__init__`` (which re-exports
+    its modules' names) is left out, as are imports of it."""
+    names = {_module_name(path) for path in MODULES if path.name != "__init__.py"}
+    graph = {}
+    for path in MODULES:
+        if path.name == "__init__.py":
+            continue
+        own = _module_name(path)
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("partial_servo"):
+                base = node.module[len("partial_servo.") :] if "." in node.module else ""
+                found.add(base)
+                found.update(f"{base}.{alias.name}".strip(".") for alias in node.names)
+            elif isinstance(node, ast.Import):
+                found.update(a.name[len("partial_servo.") :] for a in node.names if a.name.startswith("partial_servo."))
+        graph[own] = sorted(found & names - {own})
+    return graph
+
+
+def import_loops(graph):
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on_stack, loops = {}, {}, [], set(), []
+
+    def visit(node):
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for other in graph.get(node, ()):
+            if other not in index:
+                visit(other)
+                low[node] = min(low[node], low[other])
+            elif other in on_stack:
+                low[node] = min(low[node], index[other])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                loops.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return loops
+
+
+def test_import_loops_are_found():
+    assert import_loops({"a": ["b"], "b": ["c"], "c": ["a"], "d": ["a"]}) == [["a", "b", "c"]]
+    assert import_loops({"a": ["b"], "b": []}) == []
+
+
+def test_no_two_modules_of_one_layer_import_each_other_in_a_loop():
+    """Issue 35: the maths layer had a circle (estimating, gauss_newton, next_view); no layer may.
+    Function-local imports count: a loop deferred to call time is still a loop."""
+    graph = module_graph()
+    for layer in range(len(LAYERS)):
+        inside = {
+            m: [o for o in imports if layer_of(o) == layer] for m, imports in graph.items() if layer_of(m) == layer
+        }
+        assert import_loops(inside) == [], LAYERS[layer][0]
+    assert (
+        "maths.estimator_model" in graph["maths.gauss_newton"] and "maths.estimating" not in graph["maths.gauss_newton"]
+    )

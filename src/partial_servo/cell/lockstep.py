@@ -312,38 +312,3 @@ def run_station(scenario, timeout=10.0, meshcat=None):
             _logger.warning("the station stops: the controller stopped talking (%s)", silence)
             return k, "the controller stopped talking"
     return last_k, f"stop.max_steps = {scenario.stop.max_steps} looks"
-
-
-def run_controller(scenario, timeout=10.0):
-    """``partial-servo controller``: the controller's side alone on ``cell.lcm_url``, in step
-    with the sensor messages it receives (the station's or a real cell's driver in lock step):
-    it waits for the start's sensors, then at each plant step for the sensors of that step (and
-    the image at a look). It ends after ``stop.max_steps`` looks, or when no sensor message came
-    for ``timeout`` [s] (:class:`Silence` if none ever came). Returns (what it commanded: a
-    :class:`partial_servo.cell.replay.ReplayResult` with no recorded commands, why it ended)."""
-    from partial_servo.cell.lcm_interface import ARM_STATUS, CAMERA, SENSOR_CHANNELS, TABLE_STATUS, WRIST, utime
-    from partial_servo.cell.replay import ControllerSide
-
-    lcm = make_lcm(scenario.cell.lcm_url)
-    controller = ControllerSide(scenario, lcm)
-    watch = ChannelWatch(lcm, SENSOR_CHANNELS)
-    h, steps_per_look = controller.h, int(round(scenario.camera.period / controller.h))
-    _logger.info("the controller listens on %s; waiting for the station's sensors", scenario.cell.lcm_url)
-    watch.wait(0, timeout, what="sensor message")
-    controller.start()
-    ended = f"stop.max_steps = {scenario.stop.max_steps} looks"
-    for k in range(scenario.stop.max_steps * steps_per_look):
-        until = utime(k * h + 0.5 * h)
-        try:
-            watch.wait(until, timeout, [ARM_STATUS, TABLE_STATUS, WRIST], what=f"sensor message of t = {k * h:.2f} s")
-        except Silence as silence:
-            _logger.warning("the controller stops: the station stopped talking (%s)", silence)
-            ended = "the station stopped talking"
-            break
-        if k % steps_per_look == 0:  # a look's image: a lost one costs that look, not the run
-            try:
-                watch.wait(until, min(timeout, IMAGE_WAIT), [CAMERA], what="image")
-            except Silence:
-                pass  # the measurement finds the image stale: no move this look
-        controller.step(k)
-    return controller.result(), ended

@@ -37,8 +37,9 @@ from partial_servo.cell.lcm_interface import (
     add_controller_side,
     check_image_array,
     image_pixel_format,
+    make_lcm,
 )
-from partial_servo.cell.lockstep import take_in
+from partial_servo.cell.lockstep import IMAGE_WAIT, ChannelWatch, Silence, take_in
 from partial_servo.cell.recording import command_events, decode, sensor_events, shift_times
 
 _logger = logging.getLogger(__name__)
@@ -260,3 +261,37 @@ class SignalLog:
 def collect(side):
     """A :class:`SignalLog` of ``side``'s controller."""
     return SignalLog(side)
+
+
+def run_controller(scenario, timeout=10.0):
+    """``partial-servo controller``: the controller's side alone on ``cell.lcm_url``, in step
+    with the sensor messages it receives (the station's or a real cell's driver in lock step):
+    it waits for the start's sensors, then at each plant step for the sensors of that step (and
+    the image at a look). It ends after ``stop.max_steps`` looks, or when no sensor message came
+    for ``timeout`` [s] (:class:`Silence` if none ever came). Returns (what it commanded: a
+    :class:`partial_servo.cell.replay.ReplayResult` with no recorded commands, why it ended)."""
+    from partial_servo.cell.lcm_interface import WRIST, utime
+
+    lcm = make_lcm(scenario.cell.lcm_url)
+    controller = ControllerSide(scenario, lcm)
+    watch = ChannelWatch(lcm, SENSOR_CHANNELS)
+    h, steps_per_look = controller.h, int(round(scenario.camera.period / controller.h))
+    _logger.info("the controller listens on %s; waiting for the station's sensors", scenario.cell.lcm_url)
+    watch.wait(0, timeout, what="sensor message")
+    controller.start()
+    ended = f"stop.max_steps = {scenario.stop.max_steps} looks"
+    for k in range(scenario.stop.max_steps * steps_per_look):
+        until = utime(k * h + 0.5 * h)
+        try:
+            watch.wait(until, timeout, [ARM_STATUS, TABLE_STATUS, WRIST], what=f"sensor message of t = {k * h:.2f} s")
+        except Silence as silence:
+            _logger.warning("the controller stops: the station stopped talking (%s)", silence)
+            ended = "the station stopped talking"
+            break
+        if k % steps_per_look == 0:  # a look's image: a lost one costs that look, not the run
+            try:
+                watch.wait(until, min(timeout, IMAGE_WAIT), [CAMERA], what="image")
+            except Silence:
+                pass  # the measurement finds the image stale: no move this look
+        controller.step(k)
+    return controller.result(), ended

@@ -28,18 +28,40 @@ H Sigma^- H^T + R, on every image; an image that disagrees is a move error, an o
 noise than believed or a stale prior (docs/MATHEMATICS.md), and the image noise is learnt from
 the innovations (:mod:`partial_servo.maths.noise_belief`).
 
-The confidence and the next view are :mod:`partial_servo.maths.next_view` (re-exported here).
+The model (what the estimator believes, its measurement and motion models) is
+:mod:`partial_servo.maths.estimator_model`, the Gauss-Newton iterations
+:mod:`partial_servo.maths.gauss_newton`, the confidence and the next view
+:mod:`partial_servo.maths.next_view`; their public names are re-exported here. None of them
+imports this module, and none keeps state of its own: the derivative route and the
+Gauss-Newton tolerance are fields of the model (``derivatives``, ``gauss_newton_tolerance``), and
+so are the linearisations it keeps for the next look (``linearizations``).
 """
 
-from dataclasses import dataclass
-from types import SimpleNamespace
-
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-from pydrake.math import inv
 
 from partial_servo.maths import gauss_newton
-from partial_servo.maths.frames import camera_pose_in_world
+from partial_servo.maths.batched_algebra import all_finite, solve
+from partial_servo.maths.estimator_model import (  # noqa: F401  (the model's names, here where the estimator's users find them)
+    CALIBRATION_LIMIT,
+    MAX_PRIOR_MULTIPLE,
+    EstimatorModel,
+    PoseErrorMeasurement,
+    bound_calibration,
+    bound_covariance,
+    closed_form_measurement,
+    linearize_measurement,
+    predict,
+    predict_measurement,
+)
+from partial_servo.maths.next_view import (  # noqa: F401  (the confidence and the next view, in their own module)
+    candidate_steps,
+    choose_camera_step,
+    is_confident,
+    is_lost,
+    lost_looks,
+    pose_spread,
+    tolerance_weights,
+)
 from partial_servo.maths.noise_belief import (  # noqa: F401  (initial_noise, noise_variance: used through this module)
     MIN_VARIANCE,
     NOISE_FIELDS,
@@ -49,13 +71,10 @@ from partial_servo.maths.noise_belief import (  # noqa: F401  (initial_noise, no
     student_weight,
     unit_covariance,
 )
-from partial_servo.maths.scalar import is_autodiff, values_of
+from partial_servo.maths.scalar import values_of
 
 # chi^2 quantiles for m = 1, 2, 3 degrees of freedom at the probabilities we offer.
 CHI2 = {0.99: (6.635, 9.210, 11.345), 0.999: (10.828, 13.816, 16.266), 0.9999: (15.137, 18.421, 21.108)}
-# The estimator believes the calibration to within a factor e^CALIBRATION_LIMIT (2) of its
-# belief: rho and phi are kept in [-log 2, log 2] (a diverging estimate cannot overflow exp).
-CALIBRATION_LIMIT = float(np.log(2.0))
 # An inconsistent image inflates the prior by d^2 / gate, at most by this factor; and the
 # covariance of P never grows beyond this many times the prior's (inflations do not compound).
 MAX_INFLATION = 100.0
@@ -63,111 +82,10 @@ MAX_INFLATION = 100.0
 # this (the noise's standard deviation at most 3 times the belief per rescale); further off, the
 # prior is stale (:func:`update`).
 MAX_RESCALE = 9.0
-MAX_PRIOR_MULTIPLE = 10.0
-# The closed-form measurement derivatives on floats (:func:`linearize_measurement`); False runs
-# the AutoDiffXd route on floats as well (tests and bench/bench_estimator.py compare the two).
-CLOSED_FORM = True
 
 # Every function below works on float arrays (batched: a leading axis N) and on AutoDiffXd
 # object arrays (a batch of one, for Drake's linearisation of the diagram); the discrete
 # decisions (validity, the innovation gate, confidence, the next view) are made on values.
-
-
-def _solve(A, B):
-    """A^-1 B for batches (N, k, k) and (N, k, l): numpy on floats (one image row, k = 1: a
-    division), pydrake.math.inv on AutoDiffXd."""
-    if is_autodiff(A) or is_autodiff(B):
-        return np.stack([inv(np.asarray(A[i], dtype=object)) @ B[i] for i in range(len(A))])
-    if A.shape[-1] == 1:  # a division; 0 where A is singular (the pseudo-inverse's answer)
-        return np.divide(B, A, out=np.zeros(np.broadcast_shapes(A.shape, B.shape)), where=A != 0.0)
-    try:
-        return np.linalg.solve(A, B)
-    except np.linalg.LinAlgError:  # a singular entry: its least-squares solution
-        return np.linalg.pinv(A) @ B
-
-
-def _finite(a):
-    """(N,) whether every entry of each batch element is finite."""
-    values = values_of(a)
-    return np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
-
-
-def _bound_calibration(model, x):
-    """x with rho and phi kept within +-CALIBRATION_LIMIT (on values; works on AutoDiffXd)."""
-    p = model.pose_size
-    x = x.copy()
-    if x.dtype != object:  # the same bound, without the AutoDiffXd-safe where
-        x[:, p:] = np.minimum(np.maximum(x[:, p:], -CALIBRATION_LIMIT), CALIBRATION_LIMIT)
-        return x
-    values = values_of(x[:, p:])
-    x[:, p:] = np.where(np.abs(values) > CALIBRATION_LIMIT, np.sign(values) * CALIBRATION_LIMIT, x[:, p:])
-    return x
-
-
-def _matvec(M, v):
-    """(N, i, j) @ (N, j) -> (N, i)."""
-    return (M @ v[:, :, None])[:, :, 0]
-
-
-@dataclass(frozen=True)
-class EstimatorModel:
-    """What the estimator believes.
-
-    Args:
-        measure: the measurement function ``(P (N, p), X_WC (N, 12), camera, noise) -> (E (N, m),
-            valid (N,))`` of the pose error P (``camera``: ``f`` [px], ``measurement``);
-            :class:`PoseErrorMeasurement` of a task's ``image_error``.
-        pose_size, error_size, noise_size: p, m and the pixel-noise entries of one image;
-        position_size: the leading entries of P that are a position [m] (the rest slopes).
-        model: the projection of the estimator's measurement model, "perspective" or "weak".
-        r_hat, f_hat: the believed camera radius [m] and focal length [px] (the prior means).
-        pixel_noise: believed image noise sigma [px] (> 0).
-        prior_std: (p,) prior standard deviation of each component of P.
-        calibration_std: prior sigma of rho and phi (relative errors of r and f).
-        move_noise: (a, b): a move dP is executed to within a |dP| + b per component.
-        gate: the chi^2 probability of the consistency test (0.99, 0.999 or 0.9999).
-        iterations: Gauss-Newton iterations of each update.
-        learn_noise: learn the image noise's variance s online (variational Bayes, an
-            inverse-gamma IG(alpha, beta) on s); ``pixel_noise`` is then its initial guess.
-        noise_prior_weight: the guess's weight, in image coordinates (alpha_0 = weight / 2).
-        robust_dof: nu of the Student-t image noise (each image's covariance s R~ / lambda_j,
-            lambda_j ~ Gamma(nu / 2, nu / 2): a gross error is down-weighted, not fused); 0 for
-            Gaussian image noise.
-    """
-
-    measure: object
-    pose_size: int
-    error_size: int
-    noise_size: int
-    position_size: int
-    model: str
-    r_hat: float
-    f_hat: float
-    pixel_noise: float
-    prior_std: tuple
-    calibration_std: float
-    move_noise: tuple
-    gate: float = 0.999
-    iterations: int = 5
-    learn_noise: bool = False
-    noise_prior_weight: float = 2.0
-    robust_dof: float = 0.0
-
-    @property
-    def size(self):
-        return self.pose_size + 2
-
-
-@dataclass(frozen=True)
-class PoseErrorMeasurement:
-    """The measurement function of :class:`EstimatorModel` from a task's ``image_error`` of the
-    absolute pose: ``image_error(goal + P, X_WC, camera, noise)``. ``task``: anything with
-    ``goal_pose()`` and ``image_error(q, X_WC, camera, noise)``."""
-
-    task: object
-
-    def __call__(self, P, X_WC, camera, noise=None):
-        return self.task.image_error(self.task.goal_pose() + P, X_WC, camera, noise)
 
 
 def initial_belief(model, count):
@@ -177,106 +95,10 @@ def initial_belief(model, count):
     return x, np.broadcast_to(np.diag(variances), (count, model.size, model.size)).copy()
 
 
-def predict_measurement(model, x, theta, noise=None):
-    """(E (N, m), valid (N,)): the image error the state x (N, n) would give at theta (N,), with
-    pixel noise (N, noise_size) on the moving object's image points if given."""
-    x = np.atleast_2d(x)
-    p = model.pose_size
-    r = model.r_hat * np.exp(x[:, p])
-    f = model.f_hat * np.exp(x[:, p + 1])
-    X_WC = camera_pose_in_world(np.asarray(theta), r)
-    camera = SimpleNamespace(f=f[:, None], measurement=model.model)
-    return model.measure(x[:, :p], X_WC, camera, noise)
-
-
-def closed_form_measurement(model):
-    """The closed form of the model's measurement and its derivatives, ``(x, theta, r_hat,
-    f_hat, model, gram=False) -> (h, H, G, valid[, G G^T])``
-    (:mod:`partial_servo.maths.measurement_derivatives`), from its task's
-    ``linearized_image_error()``; None for a measurement without one (a user's)."""
-    measure = model.measure
-    if not CLOSED_FORM or type(measure) is not PoseErrorMeasurement:
-        return None
-    form = getattr(measure.task, "linearized_image_error", None)
-    return None if form is None else form()
-
-
-_VARIANCE_FLOORS = {}
-# The last linearisations of a batch of one on floats ({(id(model), x, theta): (model,
-# result)}, oldest first). The active policy linearises the next image's prior at both
-# candidate angles; the next update starts from the chosen one, the same floats: it is reused
-# (one linearisation of about eight a look). The arrays returned are read-only: callers share them.
-RECENT_LINEARIZATIONS = 4
-_RECENT_LINEARIZATIONS = {}
-
-
-def _image_covariance(model, G, gram=None):
-    """R = sigma^2 G G^T + MIN_VARIANCE I (N, m, m) of G (N, m, k), or of ``gram`` = G G^T."""
-    m = G.shape[1]
-    floor = _VARIANCE_FLOORS.get(m)
-    if floor is None:
-        floor = _VARIANCE_FLOORS[m] = MIN_VARIANCE * np.eye(m)
-    return (G @ G.transpose(0, 2, 1) if gram is None else gram) * model.pixel_noise**2 + floor
-
-
-def linearize_measurement(model, x, theta):
-    """(h (N, m), H (N, m, n), R (N, m, m), valid (N,)) of the image at theta for the state x.
-
-    H = dh/dx and G = dh/dv, v the pixel noise on the moving object's image points (the rod's two
-    endpoints, the point); R = sigma^2 G G^T is then the image error's covariance for iid noise
-    of the believed sigma on every image coordinate, correlations included (the lower endpoint's
-    noise moves both ix and the slope of eq. 7). On floats, with a task that has them
-    (:func:`closed_form_measurement`), h, H and G are the closed forms of
-    :mod:`partial_servo.maths.measurement_derivatives`; otherwise H and G are the automatic
-    derivatives (pydrake's AutoDiffXd) of the same projection code, taken together, equal to the
-    closed forms to round-off (``tests/test_estimating_fast.py``).
-
-    When x itself is AutoDiffXd (Drake's linearisation of a diagram that holds the estimator), h
-    carries x's derivatives and H, R are evaluated at the values and held constant: at the
-    linearisation's operating point the innovation is zero, so their derivatives do not enter
-    the mean's linearisation (only the covariance's, which the mean does not depend on there).
-    """
-    if not (isinstance(x, np.ndarray) and x.ndim == 2):
-        x = np.atleast_2d(x)
-    count, n = x.shape
-    if x.dtype != object:
-        closed_form = closed_form_measurement(model)
-        if closed_form is not None:
-            theta = np.asarray(theta, dtype=float)
-            if theta.shape != (count,):
-                theta = np.broadcast_to(theta, (count,))
-            if count == 1:  # the diagram's batch of one: the last few linearisations are kept
-                key = (id(model), x.tobytes(), theta.tobytes())
-                hit = _RECENT_LINEARIZATIONS.get(key)
-                if hit is not None and hit[0] is model:
-                    return hit[1]
-            h, H, G, valid, gram = closed_form(x, theta, model.r_hat, model.f_hat, model.model, gram=True)
-            result = h, H, _image_covariance(model, G, gram), valid
-            if count == 1:
-                for array in result:
-                    array.flags.writeable = False  # shared with the next caller of these floats
-                if len(_RECENT_LINEARIZATIONS) >= RECENT_LINEARIZATIONS:
-                    del _RECENT_LINEARIZATIONS[next(iter(_RECENT_LINEARIZATIONS))]
-                _RECENT_LINEARIZATIONS[key] = (model, result)
-            return result
-    m, k = model.error_size, model.noise_size
-    theta = np.broadcast_to(np.asarray(theta), (count,))
-    values, angles = values_of(x), values_of(theta)
-    H, G = np.zeros((count, m, n)), np.zeros((count, m, k))
-    for i in range(count):
-        seeded = InitializeAutoDiff(np.concatenate([values[i], np.zeros(k)]))[:, 0]
-        E, valid = predict_measurement(model, seeded[None, :n], angles[i : i + 1], seeded[None, n:])
-        if valid[0]:
-            gradient = ExtractGradient(E[0])
-            H[i], G[i] = gradient[:, :n], gradient[:, n:]
-    h, valid = predict_measurement(model, x, theta)
-    return h, H, _image_covariance(model, G), np.asarray(valid)
-
-
 def _mahalanobis(S, nu):
     """(N,) nu^T S^-1 nu on values."""
     S, nu = values_of(S), values_of(nu)
-    return np.sum(nu * _solve(S, nu[:, :, None])[:, :, 0], axis=1)
+    return np.sum(nu * solve(S, nu[:, :, None])[:, :, 0], axis=1)
 
 
 def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
@@ -384,21 +206,21 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
     )
     unit = unit_covariance(model, R)
     R = image_covariance()
-    K = np.swapaxes(_solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
+    K = np.swapaxes(solve(H @ sigma @ np.swapaxes(H, 1, 2) + R, H @ sigma), 1, 2)
     I_KH = np.eye(n) - K @ H
     posterior = I_KH @ sigma @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)  # Joseph form
-    use = fused & ok & _finite(x) & _finite(posterior)
+    use = fused & ok & all_finite(x) & all_finite(posterior)
     noise_after = noise.copy()
     # The noise belief takes every image that agreed, by its innovation's score in s: with S = A
     # + s R~ and B = S^-1 s R~, q_2 = nu^T B S^-1 nu has E[q_2] = m w + (s* / s - 1) m w_2 for the
     # true variance s* (w = tr(B) / m, w_2 = tr(B^2) / m), so the image says s* = s (1 + (q_2 -
     # m w) / (m w_2)), worth its Fisher information on s, m w_2 / 2 (almost none for the first
     # views, which the state absorbs whole): the efficient estimate of one image.
-    shares = values_of(_solve(S0, s[:, None, None] * unit))  # S^-1 s R~, (N, m, m)
+    shares = values_of(solve(S0, s[:, None, None] * unit))  # S^-1 s R~, (N, m, m)
     share = np.trace(shares, axis1=1, axis2=2) / m
     share2 = np.einsum("nij,nji->n", shares, shares) / m
     nu_values = values_of(nu)
-    weighted = values_of(_solve(S0, nu[:, :, None]))[:, :, 0]  # S^-1 nu
+    weighted = values_of(solve(S0, nu[:, :, None]))[:, :, 0]  # S^-1 nu
     q2 = np.einsum("ni,nij,nj->n", nu_values, shares, weighted)  # nu^T S^-1 s R~ S^-1 nu
     learns = use & ~inconsistent
     alpha = 0.5 * model.noise_prior_weight + m  # a rescaled noise: worth the two images that set it
@@ -431,57 +253,3 @@ def update(model, x_prior, sigma_prior, E, theta, valid, noise=None):
         "noise": noise_after,
         "noise_px": np.sqrt(noise_variance(model, noise_after)),
     }
-
-
-def bound_covariance(model, sigma):
-    """sigma, scaled down where the trace of its P block exceeds MAX_PRIOR_MULTIPLE times the
-    prior's (a uniform scale keeps it positive definite)."""
-    p = model.pose_size
-    prior = tuple(model.prior_std)
-    limit = _PRIOR_TRACES.get(prior)
-    if limit is None:
-        limit = _PRIOR_TRACES[prior] = MAX_PRIOR_MULTIPLE * float(np.sum(np.square(prior)))
-    trace = np.trace(values_of(sigma)[:, :p, :p], axis1=1, axis2=2)
-    if not (trace > limit).any():  # the common case, without the scale's arithmetic
-        return sigma * 1.0
-    scale = np.where(trace > limit, limit / np.maximum(trace, 1e-300), 1.0)
-    return sigma * scale[:, None, None]
-
-
-# MAX_PRIOR_MULTIPLE times the prior's trace of P, by prior_std.
-_PRIOR_TRACES = {}
-
-
-def predict(model, x, sigma, move, noise=None):
-    """The prior of the next image after the commanded move dP (N, p) (process noise Q =
-    diag((a |dP| + b)^2) where a move is made; none for a zero command: the robot holds still,
-    and what the last image fixed stays fixed); with ``noise`` (:func:`initial_noise`) also that
-    belief, Q's diagonal added to its moves since the last image that agreed: (x, sigma, noise)."""
-    move = np.atleast_2d(np.asarray(move))
-    p = model.pose_size
-    x_next = x.copy()
-    x_next[:, :p] = x[:, :p] + move
-    a, b = model.move_noise
-    # |dP| on values: the process noise is a model of the execution, not differentiated.
-    magnitude = np.abs(values_of(move))
-    q = np.zeros(x.shape)
-    q[:, :p] = np.where(np.any(magnitude > 0.0, axis=1)[:, None], np.square(a * magnitude + b), 0.0)
-    sigma_next = bound_covariance(model, sigma + q[:, :, None] * np.eye(model.size))
-    if noise is None:
-        return x_next, sigma_next
-    noise = np.array(noise, dtype=float)
-    noise[:, NOISE_FIELDS:] += q[:, :p]
-    return x_next, sigma_next, noise
-
-
-# The confidence and the next view, in their own module; here too, where the estimator's users
-# have always found them.
-from partial_servo.maths.next_view import (  # noqa: E402, F401
-    candidate_steps,
-    choose_camera_step,
-    is_confident,
-    is_lost,
-    lost_looks,
-    pose_spread,
-    tolerance_weights,
-)

@@ -5,19 +5,19 @@ leading axis N, floats or AutoDiffXd).
 The first images are far from the prior's mean, where one linearisation of the measurement is
 poor: the update iterates x <- x_prior + K (E - h(x) - H (x_prior - x)) with (h, H, R)
 linearised at the last x (Bell and Cathey 1993: the iterated EKF is Gauss-Newton on the prior
-and the image). The measurement, its linearisation and the batched linear algebra are the
-estimator's (:mod:`partial_servo.maths.estimating`, looked up at call time).
+and the image). The measurement and its linearisation are the estimator's model's
+(:mod:`partial_servo.maths.estimator_model`), the batched linear algebra
+:mod:`partial_servo.maths.batched_algebra`'s; on floats the iterations stop at the model's
+``gauss_newton_tolerance``.
 """
 
 import numpy as np
 
-from partial_servo.maths import estimating
+from partial_servo.maths import estimator_model
+from partial_servo.maths.batched_algebra import all_finite, matvec, solve
 
 # A step that leaves the measurable region is halved back at most this many times.
 BACKTRACKS = 8
-# On floats, a sample's iterations stop once its iterate moved by at most this much in every
-# entry (m, slopes, log r, log f): the iterations left would move it by round-off.
-GAUSS_NEWTON_TOLERANCE = 1e-12
 
 
 def iterate(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
@@ -36,7 +36,7 @@ def iterate(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
     iterate, at most BACKTRACKS times; a sample that is not fused, not measurable at x, or
     whose step stays undefined keeps its x. The linearisation that checks a step is the next
     iteration's, and after the last one it is the posterior's (so each iterate is linearised
-    once). On floats a sample stops once its iterate moved by at most GAUSS_NEWTON_TOLERANCE in
+    once). On floats a sample stops once its iterate moved by at most model.gauss_newton_tolerance in
     every entry, or did not move (it would not move again); on AutoDiffXd every iteration runs.
     A batch of one on floats keeps this bookkeeping in Python bools (:func:`_iterate_one`).
     """
@@ -50,14 +50,14 @@ def iterate(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
         if floats and settled.all():
             break
         step = step_from(model, x_prior, sigma, E, x, h, H, R if scale is None else scale[:, None, None] * R)
-        at_step = estimating.linearize_measurement(model, step, theta)
-        good = at_step[3] & estimating._finite(step)
+        at_step = estimator_model.linearize_measurement(model, step, theta)
+        good = at_step[3] & all_finite(step)
         for _ in range(BACKTRACKS):
             if (good | settled).all():
                 break
             step = np.where(good[:, None], step, 0.5 * (step + x))
-            at_step = estimating.linearize_measurement(model, step, theta)
-            good = at_step[3] & estimating._finite(step)
+            at_step = estimator_model.linearize_measurement(model, step, theta)
+            good = at_step[3] & all_finite(step)
         moved = good & ~settled
         if moved.all():
             x_next, (h, H, R, ok) = step, at_step
@@ -68,7 +68,7 @@ def iterate(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
             R = np.where(moved[:, None, None], at_step[2], R)
             ok = np.where(moved, at_step[3], ok)
         if floats:
-            settled = ~moved | (np.abs(x_next - x).max(axis=1) <= GAUSS_NEWTON_TOLERANCE)
+            settled = ~moved | (np.abs(x_next - x).max(axis=1) <= model.gauss_newton_tolerance)
         x = x_next
     return x, (h, H, R, ok)
 
@@ -81,19 +81,19 @@ def _iterate_one(model, x_prior, sigma, E, theta, fused, linearization, scale=No
         return x, linearization
     for _ in range(model.iterations):
         step = step_from(model, x_prior, sigma, E, x, h, H, R if scale is None else scale[:, None, None] * R)
-        at_step = estimating.linearize_measurement(model, step, theta)
+        at_step = estimator_model.linearize_measurement(model, step, theta)
         good = at_step[3][0] and np.isfinite(step).all()
         for _ in range(BACKTRACKS):
             if good:
                 break
             step = 0.5 * (step + x)
-            at_step = estimating.linearize_measurement(model, step, theta)
+            at_step = estimator_model.linearize_measurement(model, step, theta)
             good = at_step[3][0] and np.isfinite(step).all()
         if not good:
             break  # the step stays undefined: x stands, and would again
         moved = float(np.abs(step - x).max())
         x, (h, H, R, ok) = step, at_step
-        if moved <= GAUSS_NEWTON_TOLERANCE:
+        if moved <= model.gauss_newton_tolerance:
             break
     return x, (h, H, R, ok)
 
@@ -102,6 +102,6 @@ def step_from(model, x_prior, sigma, E, x, h, H, R):
     """(N, n) x_prior + K (E - h - H (x_prior - x)), K = Sigma H^T S^-1, S = H Sigma H^T + R,
     as (H Sigma)^T (S^-1 residual) (one right-hand side), rho and phi bounded."""
     HS = H @ sigma
-    residual = (E - h - estimating._matvec(H, x_prior - x))[:, :, None]
-    weights = estimating._solve(HS @ H.transpose(0, 2, 1) + R, residual)
-    return estimating._bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])
+    residual = (E - h - matvec(H, x_prior - x))[:, :, None]
+    weights = solve(HS @ H.transpose(0, 2, 1) + R, residual)
+    return estimator_model.bound_calibration(model, x_prior + (HS.transpose(0, 2, 1) @ weights)[:, :, 0])

@@ -1,5 +1,6 @@
-"""The estimate's confidence and the next view of the active camera policy (with
-:mod:`partial_servo.maths.estimating`; batched numpy, a leading axis N).
+"""The estimate's confidence and the next view of the active camera policy (the
+estimator's, :mod:`partial_servo.maths.estimating`, on its model's measurement,
+:mod:`partial_servo.maths.estimator_model`; batched numpy, a leading axis N).
 
 Next view (:func:`choose_camera_step`): a full camera step either way, the one whose predicted
 posterior covariance of P, in units of the stop tolerances, has the smallest largest eigenvalue
@@ -17,6 +18,8 @@ image difference, which is what makes ``paper`` and ``time_sharing`` chatter.
 
 import numpy as np
 
+from partial_servo.maths.batched_algebra import solve
+from partial_servo.maths.estimator_model import linearize_measurement, predict
 from partial_servo.maths.scalar import values_of
 
 
@@ -99,14 +102,12 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
         (step (N,), score (N,) the chosen candidate's spread). A choice, made on values.
     """
     x, sigma, move = values_of(x), values_of(sigma), values_of(move)
-    from partial_servo.maths import estimating  # which re-exports this module's names
-
-    x_next, sigma_next = estimating.predict(model, x, sigma, move)
+    x_next, sigma_next = predict(model, x, sigma, move)
     count, p = x.shape[0], model.pose_size
     candidates = candidate_steps(camera_step, np.broadcast_to(np.asarray(direction, dtype=float), (count,)))  # (N, 2)
     theta = np.asarray(theta, dtype=float)
     # One linearisation per candidate, each batched over N (a batch of one runs on floats).
-    linearizations = [estimating.linearize_measurement(model, x_next, theta + step) for step in candidates.T]
+    linearizations = [linearize_measurement(model, x_next, theta + step) for step in candidates.T]
     H = np.stack([lin[1] for lin in linearizations], axis=1)  # (N, c, m, n)
     R = np.stack([lin[2] for lin in linearizations], axis=1)
     ok = np.stack([lin[3] for lin in linearizations], axis=1)  # (N, c)
@@ -115,7 +116,7 @@ def choose_camera_step(model, x, sigma, move, theta, camera_step, direction, wei
     S = HS @ np.swapaxes(H, -1, -2) + R
     B = HS[..., :p]
     m = S.shape[-1]
-    reduction = np.swapaxes(B, -1, -2) @ estimating._solve(S.reshape(-1, m, m), B.reshape(-1, m, p)).reshape(B.shape)
+    reduction = np.swapaxes(B, -1, -2) @ solve(S.reshape(-1, m, m), B.reshape(-1, m, p)).reshape(B.shape)
     posterior = sigma_next[:, None, :p, :p] - reduction
     score = _largest_eigenvalue(posterior * np.multiply.outer(weights, weights))  # pose_spread, (N, c)
     score = np.where(ok, score, np.inf)

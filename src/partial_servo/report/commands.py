@@ -322,7 +322,7 @@ def station(args):
 
 def controller(args):
     """``partial-servo controller SCENARIO [--lcm URL] [--out DIR]``: the controller alone on LCM."""
-    from partial_servo.cell.lockstep import run_controller
+    from partial_servo.cell.replay import run_controller
     from partial_servo.files.output_folders import check_output_folder, staged_folder
     from partial_servo.report.replay_outputs import write_replay
     from partial_servo.scenario import ScenarioError, load_scenario

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pydrake.systems.analysis import SimulatorConfig
 
 from partial_servo.maths.camera_policies import PolicyParameters
-from partial_servo.maths.estimating import EstimatorModel, PoseErrorMeasurement
+from partial_servo.maths.estimator_model import GAUSS_NEWTON_TOLERANCE, EstimatorModel, PoseErrorMeasurement
 from partial_servo.maths.jacobians import ControllerParameters
 from partial_servo.scenario import registry
 from partial_servo.scenario.blocks import Calibration, Camera, Controller, Estimator, Policy, Robot, Stop
@@ -101,6 +101,9 @@ class Scenario:
             learn_noise=block.learn_noise,
             noise_prior_weight=block.noise_prior_weight,
             robust_dof=block.robust_dof,
+            derivatives=block.derivatives,
+            # the reference route (autodiff) makes every Gauss-Newton iteration, as before the closed forms
+            gauss_newton_tolerance=-1.0 if block.derivatives == "autodiff" else GAUSS_NEWTON_TOLERANCE,
         )
 
     def controller_parameters(self):
