@@ -57,10 +57,12 @@ venv: $(STAMP)
 venv-oldest:
 	$(MAKE) .venv-oldest/.installed $(OLDEST)
 
-# ruff: the lint rules and the format of [tool.ruff] in pyproject.toml.
+# ruff: the lint rules and the format of [tool.ruff] in pyproject.toml; mypy: the types of the
+# modules [tool.mypy] names (the public API's hints).
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/ruff format --check src tests bench
+	$(BIN)/mypy
 
 format: $(STAMP)
 	$(BIN)/ruff check --fix src tests bench

@@ -347,3 +347,19 @@ def test_a_bad_scenario_text_is_refused_naming_where_it_came_from():
         load_scenario_text("task: [", "the base")
     with pytest.raises(ScenarioError, match="^the base: expected a mapping"):
         load_scenario_text("- 1\n", "the base")
+
+
+def test_every_registered_task_block_is_a_task_block():
+    """The task block's interface is a typing.Protocol (registry.TaskBlock), not prose."""
+    from partial_servo.scenario.registry import TaskBlock, task_kinds
+
+    for name, kind in task_kinds().items():
+        block = kind.block()
+        assert isinstance(block, TaskBlock), name
+        assert len(block.goal_pose()) == block.maths.pose_size == len(block.initial_pose())
+
+    class NotATask:
+        def validate(self):
+            pass
+
+    assert not isinstance(NotATask(), TaskBlock)

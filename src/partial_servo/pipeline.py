@@ -14,12 +14,17 @@ import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from partial_servo.scenario import kind_of
+
+if TYPE_CHECKING:  # for the annotations only: the diagrams sit above this module's imports
+    from partial_servo.diagrams.loop import BuiltDiagram
+    from partial_servo.scenario.schema import Scenario
 
 # The diagram factories are imported by build() for the task that runs (the robot cell's load
 # Drake's multibody, geometry and visualization modules: most of a kinematic run's start-up
@@ -48,7 +53,7 @@ class RunRecord:
     ``built``: the diagram that ran (the cell's figures render views with it).
     """
 
-    scenario: object
+    scenario: "Scenario"
     step: np.ndarray
     pose: np.ndarray
     pose_error: np.ndarray
@@ -62,28 +67,30 @@ class RunRecord:
     timing: dict
     extra: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
-    built: object = None
+    built: "BuiltDiagram | None" = None
 
     @property
-    def wall_time_s(self):
+    def wall_time_s(self) -> float:
         return self.timing["simulation_s"]
 
     @property
-    def travel(self):
+    def travel(self) -> float:
         """Distance travelled by the controlled point until convergence [m] (paper Fig. 4a); a
         task that defines ``travel(poses)`` measures it itself (the IBVS camera's centre)."""
-        own = getattr(self.scenario.task, "travel", None)
+        task: Any = self.scenario.task
+        own = getattr(task, "travel", None)
         if own is not None:
             return own(self.pose[: self.steps + 1])
-        moves = self.move[: self.steps, : self.scenario.task.maths.position_size]
+        moves = self.move[: self.steps, : int(task.maths.position_size)]
         return float(np.sum(np.linalg.norm(moves, axis=1)))
 
-    def errors(self):
+    def errors(self) -> dict[str, np.ndarray]:
         """The task's named true errors of every row (distance, or position and angle)."""
-        return self.scenario.task.errors(self.pose)
+        task: Any = self.scenario.task
+        return task.errors(self.pose)
 
 
-def build(scenario, meshcat=None):
+def build(scenario: "Scenario", meshcat: Any = None) -> "BuiltDiagram":
     """The diagram of ``scenario``, made by its task kind's factory
     (:meth:`partial_servo.scenario.registry.TaskKind.build`); returns a
     :class:`partial_servo.diagrams.loop.BuiltDiagram` whose ``done`` (the latest logged sample
@@ -96,15 +103,15 @@ def build(scenario, meshcat=None):
 
 
 def run(
-    scenario,
-    stop_at_convergence=True,
-    meshcat=None,
-    record=False,
-    progress=False,
-    realtime=False,
-    before_run=None,
-    record_html=None,
-):
+    scenario: "Scenario",
+    stop_at_convergence: bool = True,
+    meshcat: Any = None,
+    record: bool = False,
+    progress: bool = False,
+    realtime: bool = False,
+    before_run: Callable[[], object] | None = None,
+    record_html: object = None,
+) -> RunRecord:
     """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
 
     Args:
@@ -197,7 +204,14 @@ def run(
     return make_record(scenario, built, logs, context, timing, stop_at_convergence)
 
 
-def run_over_lcm(scenario, stop_at_convergence=True, meshcat=None, record=False, progress=False, lcm_events=None):
+def run_over_lcm(
+    scenario: "Scenario",
+    stop_at_convergence: bool = True,
+    meshcat: Any = None,
+    record: bool = False,
+    progress: bool = False,
+    lcm_events: Any = None,
+) -> RunRecord:
     """:func:`run` with ``cell.interface: lcm``: the station and the controller as two Diagrams
     over LCM in lock step (:func:`partial_servo.cell.lockstep.run`). ``lcm_events``: a list that
     receives every message on the bus [(utime, channel, bytes)] (``--lcm-log``, ``--ros2-bag``)."""
@@ -213,9 +227,9 @@ def run_over_lcm(scenario, stop_at_convergence=True, meshcat=None, record=False,
         meshcat.PublishRecording()
     if lcm_events is not None:
         lcm_events.extend(events)
-    record = make_record(scenario, cell.built, logs, roots, timing, stop_at_convergence)
-    record.built.extras["lcm_cell"] = cell
-    return record
+    result = make_record(scenario, cell.built, logs, roots, timing, stop_at_convergence)
+    result.built.extras["lcm_cell"] = cell
+    return result
 
 
 def make_record(scenario, built, logs, context, timing, stop_at_convergence):
@@ -255,7 +269,7 @@ def make_record(scenario, built, logs, context, timing, stop_at_convergence):
     return record
 
 
-def controller_jacobians(record):
+def controller_jacobians(record: RunRecord) -> list[np.ndarray]:
     """The controller's weak-perspective Jacobians J_j of the moves made (steps 0..steps-1),
     stacked over the views measured at each step; a (0, p) array where none was. For Theorem
     1's spanning check. A run that logged the Jacobians its controller was fed

@@ -21,6 +21,7 @@ corruption and the loggers.
 """
 
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 from pydrake.systems.framework import TriggerType
@@ -43,15 +44,15 @@ class BuiltDiagram:
     entries, done rows) are the task's, set by its factory; ``initialized`` (root context ->
     None), where set, runs after ``Simulator.Initialize`` (the cell's Meshcat markers)."""
 
-    diagram: object
+    diagram: Any
     systems: dict
     loggers: dict
-    cell: object = None
+    cell: Any = None
     extras: dict = field(default_factory=dict)
     sample_offset: float = 0.0
-    done: object = None
-    rows: object = None
-    initialized: object = None
+    done: Callable[[dict], bool] | None = None
+    rows: Callable[..., tuple] | None = None
+    initialized: Callable[[Any], None] | None = None
 
 
 def add_pixel_noise(builder, name, scenario, camera_index=0):

@@ -28,17 +28,17 @@ run these (on float, on AutoDiffXd, vectorised over samples: write it with numpy
 """
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
 from partial_servo.maths.estimation import estimate_unobserved
 
 POLICIES = ("paper", "time_sharing", "fixed_rotation", "static")  # the built-in rules
-_USER_RULES = {}  # name -> rule, registered by users (register_policy)
+_USER_RULES: dict[str, Callable] = {}  # name -> rule, registered by users (register_policy)
 
 
-def register_policy(name, rule):
+def register_policy(name: str, rule: Callable) -> Callable:
     """Register a camera policy ``rule`` under ``name`` (a value of ``policy.name``).
 
     ``rule(params, task, step_index, has_previous, previous_direction, E_prev, E_now,

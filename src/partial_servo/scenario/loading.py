@@ -18,6 +18,7 @@ import dataclasses
 import difflib
 import os
 import textwrap
+from typing import Any
 
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
@@ -28,7 +29,7 @@ from partial_servo.scenario.registry import kind_of, task_kinds
 from partial_servo.scenario.schema import Scenario
 
 
-def tags():
+def tags() -> dict[str, type]:
     """{YAML tag: task block} of every registered kind of task."""
     return {kind.tag: kind.block for kind in task_kinds().values()}
 
@@ -70,7 +71,7 @@ RENAMED = {
 }
 
 
-def one_line(error):
+def one_line(error: BaseException) -> str:
     return " ".join(str(error).split())
 
 
@@ -123,7 +124,7 @@ def _plain(value):
     return value
 
 
-def read_text(path, kind):
+def read_text(path: str | os.PathLike, kind: str) -> str:
     """The text of a YAML ``kind`` file ("scenario", "campaign"); ScenarioError if unreadable."""
     try:
         with open(path, encoding="utf-8") as stream:
@@ -182,9 +183,9 @@ def _merge(into, data):
             into[key] = value
 
 
-def parse_overrides(overrides):
+def parse_overrides(overrides: list[str] | None) -> dict[str, Any]:
     """["a.b=1", "task.p0=[7,7]"] -> nested dict; VALUE parsed as YAML."""
-    data = {}
+    data: dict[str, Any] = {}
     for item in overrides or []:
         key, sep, text = item.partition("=")
         key = key.strip()
@@ -220,7 +221,7 @@ def _valid_paths(schema, prefix=""):
     return paths
 
 
-def accepted_paths(task_type):
+def accepted_paths(task_type: type) -> dict[str, tuple]:
     """Every key that a scenario of the task ``task_type`` (its block class) accepts, in a file
     or as ``--set PATH=VALUE``: {dotted path: (schema, field name, type)} of each leaf (a key
     whose value is not a block of keys), in the schema's order.
@@ -383,7 +384,7 @@ def _check_task_kind(task, tag, path):
     )
 
 
-def load_scenario(path, overrides=None):
+def load_scenario(path: str | os.PathLike, overrides: list[str] | None = None) -> Scenario:
     """Load a scenario file, apply ``KEY=VALUE`` overrides, validate.
 
     Args:
@@ -400,7 +401,9 @@ def load_scenario(path, overrides=None):
     return _scenario_of(raw, path, overrides, os.path.dirname(os.path.abspath(path)))
 
 
-def load_scenario_text(text, where, overrides=None, folder=None):
+def load_scenario_text(
+    text: str, where: str, overrides: list[str] | None = None, folder: str | None = None
+) -> Scenario:
     """:func:`load_scenario` of a scenario's YAML text (a campaign's worker gets the base
     scenario's text, not its file); ``where`` names it in the messages; ``folder`` is where its
     relative paths start (the scenario file's folder; default: the working folder)."""
@@ -439,7 +442,7 @@ def _scenario_of(raw, path, overrides, folder):
     return validated(scenario, accepted_paths(type(scenario.task)))
 
 
-def variant(scenario, changes, check_gain=True, warn=True):
+def variant(scenario: Scenario, changes: dict[str, Any], check_gain: bool = True, warn: bool = True) -> Scenario:
     """A validated copy of ``scenario`` with ``changes`` {dotted path: value} applied.
 
     The analysis makes its variants with this (another lam, camera angle, start, calibration):
@@ -451,7 +454,7 @@ def variant(scenario, changes, check_gain=True, warn=True):
     """
     if not changes:
         return validated(copy.deepcopy(scenario), accepted_paths(type(scenario.task)), check_gain=check_gain, warn=warn)
-    data = {}
+    data: dict[str, Any] = {}
     for path, value in changes.items():
         _merge(data, _nested(path, _plain(value)))
     tag = kind_of(scenario.task).tag
@@ -461,7 +464,7 @@ def variant(scenario, changes, check_gain=True, warn=True):
     return validated(changed, accepted_paths(type(changed.task)), check_gain=check_gain, warn=warn)
 
 
-def scenario_as_dict(scenario):
+def scenario_as_dict(scenario: Scenario) -> dict[str, Any]:
     """Plain-JSON dictionary of the fully resolved scenario (the task's kind under ``task.kind``)."""
     _resolve_field_types(type(scenario.task))
     data = yaml_load(data=yaml_dump_typed(scenario))

@@ -27,7 +27,9 @@ import logging
 import os
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Callable
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
 
 from partial_servo.scenario.checks import ScenarioError
 
@@ -48,7 +50,41 @@ BUILTIN_TASK_MODULES = (
 DEFAULT_TASK = "RodTask"  # the task of a Scenario() made without one
 
 
-def resolve(reference):
+@runtime_checkable
+class TaskBlock(Protocol):
+    """What a kind of task's scenario block provides (:attr:`TaskKind.block` makes one): a
+    dataclass whose fields are its keys (:func:`partial_servo.scenario.keys.key`) and these.
+
+    Tasks on the camera's circle (:attr:`TaskKind.on_circle`) also provide ``image_error(q,
+    X_WC, camera, noise=None) -> (E (N, m), valid (N,))`` and ``unmeasurable``; a task may
+    provide ``travel(poses) -> float`` (its own path length) and ``linearized_image_error()``
+    (closed-form derivatives for the estimator).
+    """
+
+    @property
+    def maths(self) -> Any:
+        """The task as data (:class:`partial_servo.maths.tasks.Task`: sizes, labels, the
+        weak-perspective Jacobian, subtasks)."""
+
+    @property
+    def label(self) -> str:
+        """A short name for logs and figures."""
+
+    def validate(self) -> None:
+        """Raise :class:`ScenarioError` for a value the task cannot take (one line)."""
+
+    def goal_pose(self) -> np.ndarray:
+        """(p,) the goal's absolute pose."""
+
+    def initial_pose(self) -> np.ndarray:
+        """(p,) the start's absolute pose (the goal plus ``p0``)."""
+
+    def errors(self, q: np.ndarray) -> dict:
+        """{name: (n,) values} of the task's true errors along poses q (n, p) (summary.json's
+        ``final_*``)."""
+
+
+def resolve(reference: str | Callable) -> Any:
     """The object a ``"module:attribute"`` reference names (a callable passes through)."""
     if callable(reference):
         return reference
@@ -61,10 +97,10 @@ class TaskKind:
     """One kind of task.
 
     Attributes:
-        block: the scenario block, a dataclass with ``validate()``, ``maths`` (a
-            :class:`partial_servo.maths.tasks.Task`: sizes, labels, weak-perspective Jacobian),
-            ``goal_pose()``, ``initial_pose()``, ``errors(q)``, ``label`` and, for tasks on the
-            camera's circle, ``image_error`` and ``unmeasurable``. Its class name is the tag.
+        block: the scenario block, a dataclass that is a :class:`TaskBlock` (``validate()``,
+            ``maths``, ``goal_pose()``, ``initial_pose()``, ``errors(q)``, ``label`` and, for
+            tasks on the camera's circle, ``image_error`` and ``unmeasurable``). Its class name
+            is the tag.
         diagram: ``"module:function"`` of the factory ``(scenario[, meshcat]) -> BuiltDiagram``.
         turntable: one camera on the turntable, moved by the camera policy (``camera.step``,
             ``policy`` apply).
@@ -94,14 +130,14 @@ class TaskKind:
             cover it (one turntable camera, a weak-perspective Jacobian of :mod:`partial_servo.maths.tasks`).
     """
 
-    block: type
+    block: type[TaskBlock]
     diagram: str
     turntable: bool = True
     on_circle: bool = True
     estimator: bool = False
     own_gain_check: bool = False
     not_applicable: dict = field(default_factory=dict)
-    validate: Callable = None
+    validate: Callable | None = None
     figures: str = "partial_servo.report.plotting:run_figure_makers"
     sweep_rows: str = "partial_servo.report.plotting:plot_rows"
     summary_line: str | None = None
@@ -112,11 +148,11 @@ class TaskKind:
     twin: bool = False
 
     @property
-    def name(self):
+    def name(self) -> str:
         return self.block.__name__
 
     @property
-    def tag(self):
+    def tag(self) -> str:
         return f"!{self.name}"
 
     def renders(self) -> int:
@@ -131,7 +167,7 @@ class TaskKind:
             able = ", ".join(other.tag for other in _TASKS.values() if other.meshcat)
             raise ScenarioError(f"{what}: only a task that draws in Meshcat can ({able}), not {self.tag}")
 
-    def build(self, scenario, meshcat=None):
+    def build(self, scenario: Any, meshcat: Any = None) -> Any:
         """The task's diagram of ``scenario`` (``meshcat`` only where :attr:`meshcat`)."""
         factory = resolve(self.diagram)
         return factory(scenario, meshcat) if self.meshcat else factory(scenario)
@@ -151,29 +187,29 @@ class ControllerKind:
     """
 
     name: str
-    system: object = None
+    system: Callable | str | None = None
     estimating: bool = False
     description: str = ""
 
 
-_TASKS = {}
-_CONTROLLERS = {
+_TASKS: dict[str, "TaskKind"] = {}
+_CONTROLLERS: dict[str, ControllerKind] = {
     "jacobian": ControllerKind("jacobian", description="the paper's dP = -lam pinv(J) E (eq. 2)"),
     "estimating": ControllerKind(
         "estimating", estimating=True, description="dP = -lam_estimate P_hat on the multi-view estimate"
     ),
 }
-_PLUGINS = []  # module names imported as plugins, in order
-_LISTENERS = []
+_PLUGINS: list[str] = []  # module names imported as plugins, in order
+_LISTENERS: list[Callable[[], None]] = []
 _state = {"builtin": False, "loaded": False, "loading": False}
 
 
-def on_task_change(listener):
+def on_task_change(listener: Callable[[], None]) -> None:
     """Call ``listener()`` whenever the registered kinds of task change (the scenario's union)."""
     _LISTENERS.append(listener)
 
 
-def register_task(kind):
+def register_task(kind: TaskKind) -> TaskKind:
     """Register a :class:`TaskKind` (its tag must be new); returns it."""
     if not isinstance(kind, TaskKind):
         raise TypeError(f"register_task takes a TaskKind, not {type(kind).__name__}")
@@ -185,7 +221,9 @@ def register_task(kind):
     return kind
 
 
-def register_controller(name, system, estimating=False, description=""):
+def register_controller(
+    name: str, system: Callable | str, estimating: bool = False, description: str = ""
+) -> ControllerKind:
     """Register a controller under ``name`` (a value of ``controller.name``): ``system`` is a
     ``"module:function"`` or a callable ``(scenario, period, offset) -> LeafSystem`` with the
     Jacobian controller's ports. Returns its :class:`ControllerKind`."""
@@ -198,7 +236,7 @@ def register_controller(name, system, estimating=False, description=""):
     return kind
 
 
-def load_builtin_tasks():
+def load_builtin_tasks() -> None:
     """Import the package's task modules (each registers its kind); one that cannot be imported
     is left out (logged). Called when the scenario package is imported."""
     if _state["builtin"]:
@@ -232,7 +270,7 @@ def _configured_plugins():
     return names
 
 
-def load_plugins(modules):
+def load_plugins(modules: list[str]) -> list[str]:
     """Import each plugin module (it registers its tasks, controllers and policies); a module
     that cannot be imported, or raises while it registers, is a :class:`ScenarioError` naming it.
     An entry point's ``module:attribute`` imports the module (the attribute is not used)."""
@@ -279,7 +317,7 @@ def _defining_modules():
     return modules
 
 
-def loaded_plugins():
+def loaded_plugins() -> list[str]:
     """The modules a campaign's workers must import to know what this process registered: the
     plugins imported so far and the modules that define the users' registrations. A
     registration made in ``__main__`` (a script) is a ScenarioError: workers cannot import it."""
@@ -294,18 +332,18 @@ def loaded_plugins():
     return modules
 
 
-def registered_tasks():
+def registered_tasks() -> dict[str, TaskKind]:
     """{tag name: TaskKind} registered so far (no plugin is loaded: the scenario's union)."""
     return dict(_TASKS)
 
 
-def task_kinds():
+def task_kinds() -> dict[str, TaskKind]:
     """{tag name: TaskKind} of every registered kind of task."""
     _ensure_loaded()
     return dict(_TASKS)
 
 
-def kind_of(task):
+def kind_of(task: object) -> TaskKind:
     """The :class:`TaskKind` of a task block (or of its class)."""
     _ensure_loaded()
     block = task if isinstance(task, type) else type(task)
@@ -315,14 +353,14 @@ def kind_of(task):
     return kind
 
 
-def default_task():
+def default_task() -> TaskBlock:
     """A task block of the default kind (:data:`DEFAULT_TASK`, else the first registered)."""
     kinds = task_kinds()
     kind = kinds.get(DEFAULT_TASK) or next(iter(kinds.values()))
     return kind.block()
 
 
-def controllers():
+def controllers() -> dict[str, ControllerKind]:
     """{name: ControllerKind} of every value ``controller.name`` may take."""
     _ensure_loaded()
     return dict(_CONTROLLERS)
