@@ -27,7 +27,6 @@ import argparse
 import json
 import logging
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -35,6 +34,7 @@ import time
 import tracemalloc
 
 import numpy as np
+from benchkit import write_result
 
 from partial_servo.analysis.numpy_loop import run_batch
 from partial_servo.scenario import load_scenario
@@ -210,8 +210,6 @@ def main():
     general_small, fast_small, fast_large = best["general 10k"], best["fast 10k"], best["fast 1M"]
     general_large = best.get("general 1M")
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
-        f"numpy {np.__version__}",
         "scenario": "diagrams/rod_3d.yaml" + (f", pixel_noise {args.pixel_noise}" if args.pixel_noise else ""),
         "time_per_trial_step": "time of one run_batch / (N * steps) [us], best of the repeats; one process",
         "batch_10k": dict(general=general_small, fast=fast_small, **ratios(general_small, fast_small)),
@@ -249,9 +247,7 @@ def main():
             f"({entry['maxrss_before_mib']:.0f} before the run: imports and p0), "
             f"tracemalloc peak {entry['tracemalloc_peak_mib']:.0f} MiB"
         )
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_batch.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, "bench_batch.json", result)
 
 
 if __name__ == "__main__":

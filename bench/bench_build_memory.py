@@ -25,6 +25,8 @@ import platform
 import sys
 import weakref
 
+from benchkit import write_result
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -190,11 +192,7 @@ def main(argv=None):
             **growth(build, args.builds * 10),
         }
     print(json.dumps(results, indent=2))
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_build_memory.json")
-    with open(path, "w") as handle:
-        json.dump(results, handle, indent=2)
-    print(f"wrote {path}")
+    write_result(args.out, "bench_build_memory.json", results)
     return 0
 
 

@@ -15,12 +15,12 @@ in a real campaign). Prints, and writes to OUT/bench_campaign.json:
 """
 
 import argparse
-import json
 import os
-import platform
 import shutil
 import tempfile
 import time
+
+from benchkit import write_result
 
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import TABLE, make_client, read_table, run_campaign, run_trial
@@ -75,7 +75,6 @@ def main():
     mean_trial = own_2 / runs
     overhead = (2.0 * wall_2 - own_2) / runs
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "campaign": "diagrams/campaigns/rod_3d_policies.yaml",
         "runs": runs,
         "in_process_s": serial,
@@ -97,9 +96,7 @@ def main():
         f"of a run's {1000 * mean_trial:.1f} ms (target <= 10 %)"
     )
     print(f"  throughput 2 workers / 1 worker: {wall_1 / wall_2:.2f} (target >= 1.7)")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_campaign.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    return write_result(args.out, "bench_campaign.json", result)
 
 
 if __name__ == "__main__":

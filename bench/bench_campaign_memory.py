@@ -16,7 +16,6 @@ samples once a second, with psutil, the resident memory of every process below i
 
 import argparse
 import importlib.metadata
-import json
 import os
 import platform
 import shutil
@@ -26,6 +25,7 @@ import tempfile
 import time
 
 import psutil
+from benchkit import write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CAMPAIGN = os.path.join(HERE, "..", "diagrams", "campaigns", "rod_3d_policies.yaml")
@@ -148,13 +148,10 @@ def main():
         "trial_processes": len(trial_processes),
         "python": platform.python_version(),
         "drake": importlib.metadata.version("drake"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
     }
     for key, value in result.items():
         print(f"{key}: {value:.1f}" if isinstance(value, float) else f"{key}: {value}")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_campaign_memory.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, "bench_campaign_memory.json", result)
     return 0 if process.returncode == 0 and rows == 4 * args.trials else 1
 
 

@@ -20,11 +20,12 @@ OUT/bench_cell_split.json. Without ``--baseline`` it times this checkout alone.
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import tempfile
+
+from benchkit import write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -86,7 +87,6 @@ def main():
             looks = ", ".join(f"{n} {1e3 * rounds[label][-1][n]['look_s']:.2f} ms" for n in names)
             print(f"round {k + 1}: {label}: {looks}")
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "method": "CPU seconds (time.process_time) of the simulation per look-and-move step; the fastest of "
         f"{args.repeats} runs per process, then the fastest over {args.rounds} alternating rounds",
         "baseline": args.baseline,
@@ -111,11 +111,7 @@ def main():
             f"{name}: this {1e3 * entry['this']:.2f} ms a look"
             + (f", baseline {1e3 * entry['baseline']:.2f} ms{ratio}" if "baseline" in entry else "")
         )
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_cell_split.json")
-    with open(path, "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
-    print(f"written to {path}")
+    write_result(args.out, "bench_cell_split.json", result)
 
 
 if __name__ == "__main__":

@@ -18,12 +18,11 @@ simulation's wall time per look, and every failure with its --set reproducer.
 """
 
 import argparse
-import json
 import os
-import platform
 import time
 
 import numpy as np
+from benchkit import add_set_option, uniform_starts, write_result
 from tqdm import tqdm
 
 from partial_servo.pipeline import run
@@ -37,14 +36,9 @@ def draws(scenario, rng):
     """An endless stream of override dicts around ``scenario``'s own start."""
     p0 = np.asarray(scenario.task.p0, float)
     while True:
-        start = p0 + np.concatenate([rng.uniform(-0.04, 0.04, 3), rng.uniform(-0.3, 0.3, 2)])
-        yield {
-            "task.p0": [float(v) for v in start],
-            "camera.theta0": float(rng.uniform(-3.0, 3.0)),
-            "calibration.r_error": float(rng.uniform(-0.1, 0.1)),
-            "calibration.f_error": float(rng.uniform(-0.1, 0.1)),
-            "calibration.base_to_table_error": float(rng.uniform(-0.02, 0.02)),
-        }
+        (start,) = uniform_starts(rng, 1, position=0.04, slope=0.3, theta=3.0, calibration=0.1)
+        start["task.p0"] = [float(v) for v in p0 + np.asarray(start["task.p0"])]
+        yield {**start, "calibration.base_to_table_error": float(rng.uniform(-0.02, 0.02))}
 
 
 def reproducer(path, overrides, base_sets=()):
@@ -60,13 +54,7 @@ def main():
     )
     parser.add_argument("--starts", type=int, default=60, help="how many accepted starts to run (default 60)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the draws (default 2026)")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override the scenario file's values (repeatable), e.g. task.plant.time_step=0.002",
-    )
+    add_set_option(parser, "task.plant.time_step=0.002")
     parser.add_argument("--out", default="out/bench", help="folder for cell_starts_<name>.json (default out/bench)")
     args = parser.parse_args()
     base = load_scenario(args.scenario, args.set)
@@ -108,7 +96,6 @@ def main():
             bar.set_postfix(failed=sum(not r["inserted"] for r in runs))
     looks = np.array([r["looks"] for r in runs if r["inserted"]])
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "scenario": os.path.relpath(args.scenario),
         "overrides": args.set,
         "time_step_s": base.task.plant.time_step,
@@ -160,12 +147,10 @@ def main():
             f"  {'inserted' if failure['inserted'] else 'FAILED'} offset {failure['max_axis_offset_mm']:.2f} mm: "
             f"{failure['reproducer']}"
         )
-    os.makedirs(args.out, exist_ok=True)
     name = os.path.splitext(os.path.basename(args.scenario))[0]
     if args.set:
         name += "_" + "_".join(item.replace("=", "-").replace(".", "_").replace("/", "_") for item in args.set)
-    with open(os.path.join(args.out, f"cell_starts_{name}.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, f"cell_starts_{name}.json", result)
 
 
 if __name__ == "__main__":

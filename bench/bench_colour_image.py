@@ -24,6 +24,7 @@ import platform
 import time
 
 import numpy as np
+from benchkit import write_result
 
 from partial_servo.cell.colour_image import measure_colour, noisy_image
 from partial_servo.cell.crossing_points import ALIGNMENT, INSERTION, measure
@@ -120,7 +121,6 @@ def main():
             )
             differences[(stage, noise)].append([*np.abs(colour.E - label.E), lines])
     report = {
-        "machine": platform.platform(),
         "processor": platform.processor() or platform.machine(),
         "views_per_stage": args.views,
         "skipped": skipped,
@@ -140,12 +140,8 @@ def main():
                 for statistic, function in (("mean", np.mean), ("max", np.max))
             },
         }
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_colour_image.json")
-    with open(path, "w", encoding="utf-8") as stream:
-        json.dump(report, stream, indent=2)
+    write_result(args.out, "bench_colour_image.json", report)
     print(json.dumps(report, indent=2))
-    print(f"written to {path}")
 
 
 if __name__ == "__main__":

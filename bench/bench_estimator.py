@@ -38,14 +38,13 @@ Prints median and p95 [ms] per step and writes OUT/estimator.json.
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
-from fingerprint import source_fingerprint
+from benchkit import uniform_starts, write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROD = os.path.join(HERE, "..", "diagrams", "rod_3d_fewest_looks.yaml")
@@ -57,14 +56,7 @@ def looks_starts(count, seed):
     """bench_looks.py's default set: ``count`` {dotted path: value} random starts."""
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     return [
-        {
-            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3), rng.uniform(-0.4, 0.4, 2)])],
-            "camera.theta0": float(rng.uniform(-1.0, 1.0)),
-            "calibration.r_error": float(rng.uniform(-0.15, 0.15)),
-            "calibration.f_error": float(rng.uniform(-0.15, 0.15)),
-            "camera.pixel_noise": 0.5,
-            "camera.seed": int(rng.integers(0, 2**31 - 1)),
-        }
+        {**uniform_starts(rng, 1)[0], "camera.pixel_noise": 0.5, "camera.seed": int(rng.integers(0, 2**31 - 1))}
         for _ in range(count)
     ]
 
@@ -267,9 +259,7 @@ def main():
     wall = time.perf_counter() - began
     print(f"wall time {wall:.1f} s; load average {os.getloadavg()}")
     output = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "load_average_at_end": os.getloadavg(),
-        "source": source_fingerprint(root),
         "before_src": routes.get("before"),
         "scenario": "diagrams/rod_3d_fewest_looks.yaml",
         "steps": args.steps,
@@ -281,9 +271,7 @@ def main():
         "twin_batched_ms_per_run_look": batched,
         "wall_time_s": wall,
     }
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "estimator.json"), "w", encoding="utf-8") as stream:
-        json.dump(output, stream, indent=2)
+    write_result(args.out, "estimator.json", output)
 
 
 if __name__ == "__main__":

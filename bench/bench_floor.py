@@ -11,11 +11,11 @@ process, which computes the goal's interpolation table, is timed apart). Writes 
 """
 
 import argparse
-import json
 import os
 import time
 
 import numpy as np
+from benchkit import uniform_starts, write_result
 
 from partial_servo.analysis import floor
 from partial_servo.scenario import ScenarioError, load_scenario, variant
@@ -28,18 +28,22 @@ def draw_starts(scenario, rng, trials):
     """``trials`` random starts {dotted path: value} that the scenario accepts."""
     starts = []
     while len(starts) < trials:
-        start = {
-            "task.p0": [float(v) for v in np.concatenate([rng.uniform(-0.08, 0.08, 3), rng.uniform(-0.4, 0.4, 2)])],
-            "camera.theta0": float(rng.uniform(-1.0, 1.0)),
-            "calibration.r_error": float(rng.uniform(-0.15, 0.15)),
-            "calibration.f_error": float(rng.uniform(-0.15, 0.15)),
-        }
+        (start,) = uniform_starts(rng, 1)
         try:
             variant(scenario, start, warn=False)
         except ScenarioError:
             continue
         starts.append(start)
     return starts
+
+
+def row_line(noise, row):
+    """One noise level's line of the printed table."""
+    return (
+        f"{noise:g} px: floor median {row['median']:g} (p10 {row['p10']:g}, p90 {row['p90']:g}, "
+        f"min {row['min']:g}, max {row['max']:g}; {row['unreached']} not reached); "
+        f"{row['ms_median']:.1f} ms a floor (max {row['ms_max']:.1f})"
+    )
 
 
 def main():
@@ -76,14 +80,8 @@ def main():
             "ms_max": 1e3 * float(np.max(times)),
         }
         result[f"{noise:g}px"] = row
-        print(
-            f"{noise:g} px: floor median {row['median']:g} (p10 {row['p10']:g}, p90 {row['p90']:g}, "
-            f"min {row['min']:g}, max {row['max']:g}; {row['unreached']} not reached); "
-            f"{row['ms_median']:.1f} ms a floor (max {row['ms_max']:.1f})"
-        )
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "floor.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+        print(row_line(noise, row))
+    return write_result(args.out, "floor.json", result)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import platform
 import subprocess
 import time
 
+from benchkit import write_result
 from pydrake.systems.analysis import Simulator
 
 from partial_servo.diagrams.ibvs import build_ibvs_diagram
@@ -105,7 +106,6 @@ def main():
     numpy, numpy_steps = numpy_seconds_per_step(scenario, args.repeats)
     visp = visp_seconds_per_step(args.repeats)
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "processor": cpu_model(),
         "scenario": "diagrams/ibvs_4points.yaml",
         "diagram_seconds_per_step": diagram,
@@ -131,9 +131,7 @@ def main():
         print(f"{'ViSP ' + visp[2] + ' (C++ peer)':27s}: {1e6 * visp[0]:9.1f} us/step ({visp[1]} steps)")
     else:
         print("ViSP peer not built (sh bench/peers/build.sh): left out")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_ibvs.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, "bench_ibvs.json", result)
 
 
 if __name__ == "__main__":

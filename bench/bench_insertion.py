@@ -23,12 +23,11 @@ ratio over them in ``look_over_render_and_crossing_median``).
 """
 
 import argparse
-import json
 import os
-import platform
 import time
 
 import numpy as np
+from benchkit import add_set_option, write_result
 
 from partial_servo.cell.crossing_points import INSERTION, push_along_rod
 from partial_servo.cell.diagram import CONTACT_SAMPLE_STEPS
@@ -149,13 +148,7 @@ def main():
     parser.add_argument(
         "--repeats", type=int, default=3, help="measure this many times and keep the fastest look (default 3)"
     )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override the scenario (repeatable), e.g. task.plant.time_step=0.002",
-    )
+    add_set_option(parser, "task.plant.time_step=0.002")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario, args.set)
     repeats = [measure(scenario) for _ in range(max(args.repeats, 1))]
@@ -166,7 +159,6 @@ def main():
     ratio = look / (render + crossing)
     task = scenario.task
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "scenario": os.path.relpath(args.scenario, os.path.join(HERE, "..")),
         "overrides": args.set,
         "image": [task.width, task.height],
@@ -229,9 +221,7 @@ def main():
         f"measurement {1000 * crossing:.2f} ms); median ratio over the repeats "
         f"{result['look_over_render_and_crossing_median']:.2f}"
     )
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_insertion.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    return write_result(args.out, "bench_insertion.json", result)
 
 
 if __name__ == "__main__":

@@ -20,12 +20,11 @@ loop end at the same pose, and writes everything to OUT/bench_kinematic.json.
 """
 
 import argparse
-import json
 import os
-import platform
 import time
 
 import numpy as np
+from benchkit import write_result
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
@@ -234,7 +233,6 @@ def main():
     replica_rate = replica_steps_per_second(args.steps, args.repeats)
     batch_rate, converged = batch_steps_per_second(scenario, args.batch, args.batch_steps, args.repeats)
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "scenario": "diagrams/rod_3d.yaml",
         "diagram_steps_per_second": diagram_rate,
         "diagram_us_per_step": 1e6 / diagram_rate,
@@ -272,9 +270,7 @@ def main():
         f"{100 * converged:.1f}% converged in {args.batch_steps} steps)"
     )
     print(f"ratio batch / diagram : {batch_rate / diagram_rate:10.1f}")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_kinematic.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, "bench_kinematic.json", result)
 
 
 if __name__ == "__main__":

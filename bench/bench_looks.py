@@ -36,13 +36,11 @@ set).
 """
 
 import argparse
-import json
 import os
-import platform
 import time
 
 import numpy as np
-from fingerprint import source_fingerprint
+from benchkit import add_set_option, source_fingerprint, uniform_starts, write_result
 from tqdm import tqdm
 
 from partial_servo.analysis.floor import information_floor
@@ -102,16 +100,9 @@ def draw_starts(scenario, rng, trials, spec, pairs, max_steps):
     pair's variant."""
     starts, redrawn = [], 0
     while len(starts) < trials:
+        (drawn,) = uniform_starts(rng, 1, spec["position"], spec["slope"], spec["theta"], spec["calibration"])
         start = {
-            "task.p0": [
-                float(v)
-                for v in np.concatenate(
-                    [rng.uniform(-spec["position"], spec["position"], 3), rng.uniform(-spec["slope"], spec["slope"], 2)]
-                )
-            ],
-            "camera.theta0": float(rng.uniform(-spec["theta"], spec["theta"])),
-            "calibration.r_error": float(rng.uniform(-spec["calibration"], spec["calibration"])),
-            "calibration.f_error": float(rng.uniform(-spec["calibration"], spec["calibration"])),
+            **drawn,
             "camera.pixel_noise": spec["noise"],
             "camera.seed": int(rng.integers(0, 2**31 - 1)),
             **spec.get("knobs", {}),
@@ -278,13 +269,7 @@ def main():
         default=",".join(pair_name(p) for p in DEFAULT_PAIRS),
         help="comma-separated controller/policy pairs, or 'all' (default estimating/active,jacobian/time_sharing)",
     )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a scenario key set in every run (VALUE is YAML), e.g. controller.gain=adaptive; repeatable",
-    )
+    add_set_option(parser, "controller.gain=adaptive")
     args = parser.parse_args()
     pairs = ALL_PAIRS if args.pairs == "all" else [tuple(name.split("/")) for name in args.pairs.split(",")]
     chosen = args.sets.split(",")
@@ -383,7 +368,6 @@ def main():
     print(f"wall time {wall:.1f} s")
 
     result = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "source": source,
         "scenario": "diagrams/rod_3d_fewest_looks.yaml",
         "point_scenario": "diagrams/point_2d_fewest_looks.yaml",
@@ -401,9 +385,7 @@ def main():
         "targets": targets,
         "wall_time_s": wall,
     }
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "looks.json"), "w", encoding="utf-8") as stream:
-        json.dump(result, stream, indent=2)
+    write_result(args.out, "looks.json", result)
     plot_cdf(sets, os.path.join(args.out, "looks_cdf.png"), args.max_steps)
 
 

@@ -19,12 +19,12 @@ target: under 2) and LCM / one Diagram, and writes them to OUT/bench_replay.json
 """
 
 import argparse
-import json
 import logging
 import os
-import platform
 import sys
 import time
+
+from benchkit import write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -70,15 +70,10 @@ def main(argv=None):
         "lcm_over_one_diagram": min(seam) / min(one),
         "replay_max_difference": difference,
         "repeats": args.repeats,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
     }
     for key, value in results.items():
         print(f"{key:>26}: {value:.4g}" if isinstance(value, float) else f"{key:>26}: {value}")
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_replay.json")
-    with open(path, "w") as handle:
-        json.dump(results, handle, indent=2)
-    print(f"wrote {path}")
+    write_result(args.out, "bench_replay.json", results)
     return 0
 
 

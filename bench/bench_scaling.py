@@ -22,13 +22,13 @@ round and their medians. The machine is shared: numbers from a loaded machine ar
 """
 
 import argparse
-import json
 import os
-import platform
 import shutil
 import statistics
 import tempfile
 import time
+
+from benchkit import write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CAMPAIGN = os.path.join(HERE, "..", "diagrams", "campaigns", "insertion_tight.yaml")
@@ -104,7 +104,6 @@ def main():
         rounds.append({"in_process": {"runs_per_s": rate_here, "seconds": seconds_here}, "clusters": clusters})
     medians = {w: statistics.median(r["clusters"][w]["over_one_process"] for r in rounds) for w in sizes}
     report = {
-        "machine": f"{platform.node()}, {os.cpu_count()} cores, python {platform.python_version()}",
         "load_average": list(os.getloadavg()),
         "campaign": os.path.relpath(args.campaign),
         "variants": list(campaign.variants),
@@ -119,11 +118,7 @@ def main():
             r["clusters"][2]["runs_per_s"] / r["clusters"][1]["runs_per_s"] for r in rounds
         )
         print(f"  2 workers / 1 worker: {report['median_two_workers_over_one']:.2f}")
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_scaling.json")
-    with open(path, "w", encoding="utf-8") as stream:
-        json.dump(report, stream, indent=2)
-    print(f"wrote {path}")
+    write_result(args.out, "bench_scaling.json", report)
 
 
 if __name__ == "__main__":

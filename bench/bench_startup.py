@@ -42,6 +42,8 @@ import sys
 import tempfile
 import time
 
+from benchkit import write_result
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 SCENARIO = os.path.join("diagrams", "rod_3d.yaml")
@@ -191,7 +193,6 @@ def main():
         "scenario": args.scenario,
         "repeats": args.repeats,
         "python": platform.python_version(),
-        "machine": platform.machine(),
         "cpus": os.cpu_count(),
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "commands": {name: " ".join(command) for name, command in commands.items()},
@@ -245,11 +246,7 @@ def main():
     print("largest top-level imports of the simulate (-X importtime, cumulative):")
     for row in tops:
         print(f"  {row['module']:58s} {row['cumulative_ms']:7.1f} ms")
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_startup.json")
-    with open(path, "w", encoding="utf-8") as stream:
-        json.dump(report, stream, indent=2)
-    print(f"wrote {path}")
+    write_result(args.out, "bench_startup.json", report)
 
 
 if __name__ == "__main__":

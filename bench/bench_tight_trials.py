@@ -30,12 +30,11 @@ import argparse
 import collections
 import contextlib
 import functools
-import json
 import os
-import platform
 import time
 
 import numpy as np
+from benchkit import write_result
 
 from partial_servo.campaign.spec import load_campaign
 from partial_servo.pipeline import run
@@ -164,24 +163,8 @@ def main():
             f"  {k:16s} {means[k]:.3f}   (median {medians[k]:.3f}; "
             f"{1000 * means[k] * len(rows) / images:.1f} ms per image)"
         )
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "bench_tight_trials.json")
-    with open(path, "w", encoding="utf-8") as stream:
-        json.dump(
-            {
-                "machine": platform.node(),
-                "python": platform.python_version(),
-                "variant": args.variant,
-                "runs": len(rows),
-                "images": images,
-                "mean_s": means,
-                "median_s": medians,
-                "rows": rows,
-            },
-            stream,
-            indent=2,
-        )
-    print(f"wrote {path}")
+    result = {"variant": args.variant, "runs": len(rows), "images": images, "mean_s": means, "median_s": medians}
+    write_result(args.out, "bench_tight_trials.json", {**result, "rows": rows})
 
 
 if __name__ == "__main__":

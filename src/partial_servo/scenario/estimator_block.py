@@ -71,6 +71,10 @@ class Estimator:
 
     def validate(self):
         require(
+            self.derivatives in DERIVATIVES,
+            f"estimator.derivatives must be one of {', '.join(DERIVATIVES)}; got {self.derivatives!r}",
+        )
+        require(
             self.model in ESTIMATOR_MODELS,
             f"estimator.model must be one of {', '.join(ESTIMATOR_MODELS)}; got {self.model!r}",
         )
