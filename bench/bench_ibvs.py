@@ -9,13 +9,13 @@ Prints the numbers and writes them to OUT/bench_ibvs.json.
 """
 
 import argparse
+import functools
 import json
 import os
 import platform
 import subprocess
-import time
 
-from benchkit import write_result
+from benchkit import best_of, write_result
 from pydrake.systems.analysis import Simulator
 
 from partial_servo.diagrams.ibvs import build_ibvs_diagram
@@ -32,32 +32,26 @@ def diagram_seconds_per_step(scenario, steps, repeats):
     """Best s/step of Simulator.AdvanceTo over ``steps`` periods of the IBVS diagram (no monitor,
     no logging: the loggers are forced-publish only)."""
     best = float("inf")
-    for _ in range(repeats):
+    for _ in range(repeats):  # the build and Initialize outside the timing
         simulator = Simulator(build_ibvs_diagram(scenario, log=False).diagram)
         simulator.Initialize()
-        start = time.perf_counter()
-        simulator.AdvanceTo(steps * scenario.camera.period)
-        best = min(best, (time.perf_counter() - start) / steps)
+        advance = functools.partial(simulator.AdvanceTo, steps * scenario.camera.period)
+        best = min(best, best_of(1, advance)[0] / steps)
     return best
 
 
 def pipeline_seconds_per_step(scenario, repeats):
     """Best s/step of pipeline.run to convergence (the monitor samples every logger each period)."""
-    best, steps = float("inf"), 0
-    for _ in range(repeats):
-        record = run(scenario)
-        steps = record.step.size
-        best = min(best, record.wall_time_s / steps)
-    return best, steps
+    records = [run(scenario) for _ in range(repeats)]  # the pipeline times its own simulation
+    return min(record.wall_time_s / record.step.size for record in records), records[-1].step.size
 
 
 def numpy_seconds_per_step(scenario, repeats):
     """Best s/step of the numpy twin (:func:`partial_servo.maths.ibvs.servo_loop`) to convergence."""
     task = scenario.task
-    best, steps = float("inf"), 0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = ibvs.servo_loop(
+
+    def one():
+        return ibvs.servo_loop(
             task.object_points(),
             task.initial_pose(),
             task.goal_pose(),
@@ -68,9 +62,9 @@ def numpy_seconds_per_step(scenario, repeats):
             scenario.stop.max_steps,
             scenario.controller.rank_tolerance,
         )
-        steps = result["steps"] + 1
-        best = min(best, (time.perf_counter() - start) / steps)
-    return best, steps
+
+    fastest, _, result = best_of(repeats, one)
+    return fastest / (result["steps"] + 1), result["steps"] + 1
 
 
 def visp_seconds_per_step(repeats):

@@ -24,7 +24,7 @@ import os
 import time
 
 import numpy as np
-from benchkit import write_result
+from benchkit import best_of, write_result
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
@@ -144,12 +144,7 @@ def replica_steps_per_second(steps, repeats):
 
 def plain_loop_steps_per_second(scenario, steps, repeats):
     """Steps/s of the numpy twin (:func:`run_batch`) on the scenario's one start."""
-    best = 0.0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run_batch(scenario, steps=steps)
-        best = max(best, steps / (time.perf_counter() - start))
-    return best
+    return steps / best_of(repeats, lambda: run_batch(scenario, steps=steps))[0]
 
 
 def kernel_loop(scenario, steps):
@@ -193,24 +188,16 @@ def kernel_loop(scenario, steps):
 
 def kernel_loop_steps_per_second(scenario, steps, repeats):
     """Steps/s of :func:`kernel_loop`, and its final pose."""
-    best = 0.0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        pose = kernel_loop(scenario, steps)
-        best = max(best, steps / (time.perf_counter() - start))
-    return best, pose
+    fastest, _, pose = best_of(repeats, lambda: kernel_loop(scenario, steps))
+    return steps / fastest, pose
 
 
 def batch_steps_per_second(scenario, batch, steps, repeats, seed=0):
     """Sum over the batch of steps/s for ``batch`` random initial poses around the scenario's."""
     rng = np.random.default_rng(seed)
     p0 = np.asarray(scenario.task.p0) * rng.uniform(-1.0, 1.0, (batch, scenario.task.maths.pose_size))
-    best = 0.0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = run_batch(scenario, p0=p0, steps=steps)
-        best = max(best, batch * steps / (time.perf_counter() - start))
-    return best, float(np.mean(result.steps >= 0))
+    fastest, _, result = best_of(repeats, lambda: run_batch(scenario, p0=p0, steps=steps))
+    return batch * steps / fastest, float(np.mean(result.steps >= 0))
 
 
 def main():

@@ -8,7 +8,7 @@ repeated timings, and the random starts the estimator's benchmarks draw.
   (``src/`` may be edited while a benchmark runs).
 - :func:`write_result`: the result dictionary as JSON in ``--out``, with the machine and the
   source added (``machine``, ``source``), written whole (a temporary file renamed into place).
-- :func:`best_of`: the fastest of ``repeats`` timings of a callable, and all of them.
+- :func:`best_of`: the fastest of ``repeats`` timings of a callable, all of them, its value.
 - :func:`uniform_starts`: the ``--set`` overrides of random starts of the rod task (the pose
   error, the camera angle, the calibration errors), one distribution for every script.
 """
@@ -99,15 +99,15 @@ def add_set_option(parser, example="controller.gain=adaptive"):
     )
 
 
-def best_of(repeats, measure, clock=time.perf_counter):
-    """(the least, every one) of ``repeats`` measurements: ``measure()`` returns a number (a time
-    it took, a rate's inverse), or None to be timed by ``clock`` around the call."""
-    values = []
+def best_of(repeats, call, clock=time.perf_counter):
+    """(the least seconds, every one, the last value returned) of ``repeats`` calls of ``call()``
+    timed by ``clock`` (wall time; ``time.process_time`` for CPU time)."""
+    times, value = [], None
     for _ in range(max(1, repeats)):
         start = clock()
-        value = measure()
-        values.append(clock() - start if value is None else value)
-    return min(values), values
+        value = call()
+        times.append(clock() - start)
+    return min(times), times, value
 
 
 # The rod task's random starts of the estimator's benchmarks (bench_floor, bench_estimator,
