@@ -199,8 +199,9 @@ def stall_reason(state):
     return f"no worker is running (statuses: {', '.join(statuses)})"
 
 
-def make_client(scheduler=None, workers=None, dashboard=False):
-    """(client, cluster or None): a Client of the cluster at ``scheduler``, or of a new
+def make_client(scheduler=None, workers=None, dashboard=False, security=None):
+    """(client, cluster or None): a Client of the cluster at ``scheduler`` (with ``security``, a
+    :class:`distributed.security.Security` for ``tls://``: :mod:`partial_servo.campaign.security`), or of a new
     LocalCluster with ``workers`` processes (default: one per core), one thread each, bound
     to 127.0.0.1, its dashboard on 127.0.0.1:8787 only if ``dashboard`` (else the scheduler's
     HTTP endpoint on a free port of 127.0.0.1). The local workers are not daemon processes, so
@@ -212,7 +213,7 @@ def make_client(scheduler=None, workers=None, dashboard=False):
         logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler:
         try:
-            return Client(scheduler, timeout="20s"), None
+            return Client(scheduler, timeout="20s", security=security), None
         except (OSError, TimeoutError, ValueError, TypeError) as error:
             message = " ".join(str(error).split())
         # The half-made Client is collected now, with nothing of distributed's running: left to
@@ -295,13 +296,14 @@ def run_campaign(
     trials_per_process=TRIALS_PER_PROCESS,
     stall_seconds=STALL_SECONDS,
     runs_per_task=None,
+    security=None,
 ):
     """Run every (trial, variant) of ``campaign`` not yet in ``out``/results.csv.
 
     Args:
         campaign: :class:`partial_servo.campaign.spec.Campaign`.
         out: the campaign folder (created, or resumed).
-        scheduler, workers, dashboard: see :func:`make_client`.
+        scheduler, workers, dashboard, security: see :func:`make_client`.
         progress: a progress bar (trials done, failures so far, the time left).
         trial_function: the task (tests substitute one that fails on purpose); same signature
             and row as :func:`run_trial` (its last argument the plugin modules); importable by
@@ -335,7 +337,7 @@ def run_campaign(
     plugins = loaded_plugins()  # the workers import what this process registered
     own = client is None
     if own and scheduler:  # connect before the folder is made: a wrong address leaves nothing
-        client, cluster = make_client(scheduler, workers, dashboard)
+        client, cluster = make_client(scheduler, workers, dashboard, security)
     try:
         finished = _prepare_folder(campaign, out)
     except BaseException:
@@ -351,7 +353,7 @@ def run_campaign(
         client.close()
     if todo:
         if own and not scheduler:
-            client, cluster = make_client(scheduler, workers, dashboard)
+            client, cluster = make_client(scheduler, workers, dashboard, security)
         elif own:
             cluster = None
         futures = {}

@@ -37,7 +37,8 @@ EXAMPLES = {
     ],
     "campaign": [
         "partial-servo campaign diagrams/campaigns/rod_3d_policies.yaml --trials 50 --out out/quick",
-        "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tcp://HOST:8786",
+        "partial-servo campaign diagrams/campaigns/insertion.yaml --out out/cells --scheduler tls://HOST:8786 "
+        "--tls-ca ca.pem --tls-cert member.pem --tls-key member.key",
     ],
 }
 
@@ -269,8 +270,17 @@ def _parser():
     )
     campaign.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     campaign.add_argument(
-        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://HOST:8786) instead of a local cluster"
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler instead of a local cluster: tls://HOST:8786 (the cluster's certificates: "
+        "--tls-* or Dask's configuration) or tcp://HOST:8786 (anyone who reaches it can run code: warned)",
     )
+    for option, what in (
+        ("--tls-ca", "the cluster's certificate authority (PEM)"),
+        ("--tls-cert", "this client's certificate, signed by it (PEM)"),
+        ("--tls-key", "this client's private key (PEM)"),
+    ):
+        campaign.add_argument(option, metavar="FILE", help=f"with --scheduler tls://...: {what}")
     campaign.add_argument(
         "--dashboard",
         action="store_true",

@@ -406,6 +406,16 @@ def campaign(args):
         raise ScenarioError("--workers applies to the local cluster; with --scheduler the cluster has its own")
     if args.scheduler and args.dashboard:
         raise ScenarioError("--dashboard applies to the local cluster; a remote scheduler serves its own")
+    tls = (args.tls_ca, args.tls_cert, args.tls_key)
+    if any(tls) and not args.scheduler:
+        raise ScenarioError(
+            "--tls-ca, --tls-cert and --tls-key apply to --scheduler tls://...; the local cluster is on 127.0.0.1"
+        )
+    security = None
+    if args.scheduler:
+        from partial_servo.campaign.security import client_security
+
+        security = client_security(args.scheduler, *tls)
     if not (os.path.isdir(args.out) and os.listdir(args.out)):  # else the runner checks it is this campaign's
         check_output_folder(args.out, "campaign")
     campaign = load_campaign(args.campaign, trials=args.trials)
@@ -416,6 +426,7 @@ def campaign(args):
         workers=args.workers,
         dashboard=args.dashboard,
         progress=not args.quiet,
+        security=security,
     )
     report = write_campaign_report(campaign, args.out)
     _logger.info("%d runs made, %d found finished, of %d", counts["ran"], counts["skipped"], counts["total"])
