@@ -18,7 +18,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from partial_servo.maths.camera_policies import register_policy
-from partial_servo.maths.estimation import estimate_unobserved
+from partial_servo.maths.unobserved import estimate_unobserved
 from partial_servo.maths.jacobians import pinv
 from partial_servo.scenario import register_controller
 

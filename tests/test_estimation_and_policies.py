@@ -6,8 +6,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from partial_servo.maths.camera_policies import PolicyParameters, active_subtask, camera_step, check_policy
-from partial_servo.maths.estimation import error_from_components, estimate_unobserved
 from partial_servo.maths.tasks import POINT_2D, ROD_3D
+from partial_servo.maths.unobserved import error_from_components, estimate_unobserved
 
 
 def components(P, theta):

@@ -8,12 +8,12 @@ from pydrake.systems.analysis import Simulator_
 from partial_servo.diagrams.kinematic import build_kinematic_diagram
 from partial_servo.maths import float_kernels
 from partial_servo.maths.camera_policies import POLICIES, PolicyParameters, camera_step
-from partial_servo.maths.estimation import estimate_unobserved
 from partial_servo.maths.frames import camera_pose_in_world
 from partial_servo.maths.ibvs import point_feature_task
 from partial_servo.maths.jacobians import controller_step
 from partial_servo.maths.projection import point_image_error, rod_image_error
 from partial_servo.maths.tasks import POINT_2D, ROD_3D
+from partial_servo.maths.unobserved import estimate_unobserved
 from partial_servo.scenario import load_scenario
 
 RNG_SEED = 20261215

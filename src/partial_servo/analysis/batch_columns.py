@@ -38,7 +38,7 @@ row norms |J_i| (k, k, 1 or k) do not depend on theta.
 
 Camera policy (:func:`partial_servo.maths.camera_policies.camera_step`): only the subtask that is the
 target at step j is evaluated (the target is the same for every sample at a given step), with
-the estimate of paper eq. 5 (:func:`partial_servo.maths.estimation.estimate_unobserved`) written out
+the estimate of paper eq. 5 (:func:`partial_servo.maths.unobserved.estimate_unobserved`) written out
 on the columns; the turn D = theta - theta_prev since the last valid image enters through
 sin D = s c' - c s', cos D = c c' + s s' (c', s' of theta_prev, kept from that image), which
 saves two of the four sines and cosines per sample and step.
@@ -62,8 +62,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from partial_servo.maths.camera_policies import active_subtask
-from partial_servo.maths.estimation import MIN_SIN_CAMERA_TURN
 from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
+from partial_servo.maths.unobserved import MIN_SIN_CAMERA_TURN
 
 # The scratch columns of one chunk's step (Workspace): floats, then booleans.
 FLOAT_BUFFERS = (

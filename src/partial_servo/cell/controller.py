@@ -121,7 +121,7 @@ def build_controller(scenario, labels=None, over_lcm=None, model=None):
     plant, models = control_plant(scenario) if model is None else model
     believed = believed_kinematics(scenario, plant, models, params)
     home = np.asarray(station.arm.home or np.zeros(believed.size), dtype=float)
-    fewest = scenario.uses_estimator
+    estimating = scenario.uses_estimator
     over_lcm = scenario.cell.interface == "lcm" if over_lcm is None else bool(over_lcm)
     rod_label, pipe_label = labels if labels is not None else (0, 0)
     systems = {
@@ -135,7 +135,7 @@ def build_controller(scenario, labels=None, over_lcm=None, model=None):
                 goal_offset=task.goal_offset_px,
                 alignment=task.alignment,
                 period=period,
-                switch=not fewest,
+                switch=not estimating,
                 camera=camera,
                 cell_image=camera.cell_image,
                 rod_colour=tuple(station.tool.colour),
@@ -164,7 +164,7 @@ def build_controller(scenario, labels=None, over_lcm=None, model=None):
         ),
         "tool_wrench": ToolContactWrench(believed),
     }
-    model = cell_estimator_model(scenario) if fewest else None
+    model = cell_estimator_model(scenario) if estimating else None
     systems.update(loop_systems(scenario, period, offset, model, _cell_estimating_controller))
     if task.insertion_control == "force":
         systems["force_guided_insertion"] = ForceGuidedInsertion(
@@ -181,7 +181,7 @@ def build_controller(scenario, labels=None, over_lcm=None, model=None):
     wrench = systems["tool_wrench"]
 
     if camera.cell_image == "colour":
-        builder.ExportInput(measurement.GetInputPort("colour_image"), "camera.rgb_image")
+        builder.ExportInput(measurement.GetInputPort("color_image"), "camera.rgb_image")
     else:  # the simulation-only label measurement: the station's truth.label_image
         builder.ExportInput(measurement.GetInputPort("label_image"), LABEL_INPUT)
     if measurement.HasInputPort("capture_time"):
@@ -202,7 +202,7 @@ def build_controller(scenario, labels=None, over_lcm=None, model=None):
         table.GetInputPort("camera_step"),
         estimator_logs=("estimate", "confident", "covariance"),
     )
-    if fewest:  # the estimating controller runs the stages
+    if estimating:  # the estimating controller runs the stages
         stage = systems["controller"].GetOutputPort("stage")
     else:  # the measurement's rule switches the stage and sweeps the table
         stage = measurement.GetOutputPort("stage")

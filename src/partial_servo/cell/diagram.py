@@ -186,7 +186,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
             RgbdSensor's ``color_image``).
 
     Returns:
-        :class:`partial_servo.diagrams.kinematic.BuiltDiagram` with ``cell`` (the station's
+        :class:`partial_servo.diagrams.loop.BuiltDiagram` with ``cell`` (the station's
         handles), ``systems`` (the controller's systems by name, and ``station``, ``controller``:
         the two diagrams), the loggers of :func:`cell_rows`, and ``extras``: ``kinematics`` (the
         true rod kinematics on the station's plant), ``q0`` (the start joints), ``X_WB`` (the

@@ -107,7 +107,7 @@ class CrossingPointMeasurement(LeafSystem):
 
         name: CrossingPointMeasurement
         input_ports:
-        - colour_image (or label_image)
+        - color_image (or label_image)
         - theta
         - capture_time (with params.max_image_age)
         output_ports:
@@ -120,7 +120,7 @@ class CrossingPointMeasurement(LeafSystem):
     ``sweep``: 1 while the alignment stage has a run of aligned images (the final check is in
     progress), for :class:`TableCommand`.
 
-    The one image input is the image ``params.cell_image`` names: ``colour_image`` (the camera's
+    The one image input is the image ``params.cell_image`` names: ``color_image`` (the camera's
     RGB image) or ``label_image`` (the renderer's label image: a simulation's only).
 
     Update (every period at offset 0): render that image, extract crossing points, segments,
@@ -141,7 +141,7 @@ class CrossingPointMeasurement(LeafSystem):
         super().__init__()
         self.params = params
         if params.cell_image == "colour":
-            self._image = self.DeclareAbstractInputPort("colour_image", AbstractValue.Make(ImageRgba8U()))
+            self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
         else:
             self._image = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._theta = self.DeclareVectorInputPort("theta", 1)

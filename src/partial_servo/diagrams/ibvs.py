@@ -49,7 +49,7 @@ def build_ibvs_diagram(scenario, log=True):
         log: add ``VectorLogSink``s (``LogVectorOutput``) sampled every period for LOGGED_PORTS.
 
     Returns:
-        :class:`partial_servo.diagrams.kinematic.BuiltDiagram`; systems named camera,
+        :class:`partial_servo.diagrams.loop.BuiltDiagram`; systems named camera,
         measurement, controller.
     """
     task, camera = scenario.task, scenario.camera

@@ -40,7 +40,7 @@ def build_stereo_diagram(scenario, log=True):
     """Build the diagram of a StereoRods scenario.
 
     Returns:
-        :class:`partial_servo.diagrams.kinematic.BuiltDiagram`; loggers pose, image_error
+        :class:`partial_servo.diagrams.loop.BuiltDiagram`; loggers pose, image_error
         (all views), valid (per camera, after occlusion), move.
     """
     task, camera = scenario.task, scenario.camera

@@ -5,7 +5,7 @@ direction is chosen:
 
 - ``paper`` (paper sec. 4.1.3): first step ``first_direction * camera_step``; then
   ``camera_step * sign(cX_j * cZ_j)`` for the endpoint subtask, cX_j = E/k, cZ_j from two
-  consecutive images (:mod:`partial_servo.maths.estimation`).
+  consecutive images (:mod:`partial_servo.maths.unobserved`).
 - ``time_sharing`` (paper sec. 4.2.3): the same rule, applied to the subtask that is the current
   target; the target alternates between the endpoint subtask (its ideal angle puts the (X, Z)
   error perpendicular to the optical axis) and the slope subtask (same for the angle pair) every
@@ -32,7 +32,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from partial_servo.maths.estimation import estimate_unobserved
+from partial_servo.maths.unobserved import estimate_unobserved
 
 POLICIES = ("paper", "time_sharing", "fixed_rotation", "static")  # the built-in rules
 _USER_RULES: dict[str, Callable] = {}  # name -> rule, registered by users (register_policy)

@@ -39,8 +39,8 @@ import numpy as np
 
 from partial_servo.maths.camera_policies import camera_step as general_camera_step
 from partial_servo.maths.camera_policies import user_rule
-from partial_servo.maths.estimation import MIN_SIN_CAMERA_TURN
 from partial_servo.maths.projection import MIN_DEPTH, MIN_SLOPE_DENOMINATOR
+from partial_servo.maths.unobserved import MIN_SIN_CAMERA_TURN
 
 
 def sign(x):
@@ -191,7 +191,7 @@ def rod_weak_move(E, theta, k, lam, rank_tolerance):
 
 
 def estimate_unobserved(observed_prev, observed_now, theta_prev, theta_now, move_x, move_z):
-    """:func:`partial_servo.maths.estimation.estimate_unobserved` of one sample: (cz_now, valid)."""
+    """:func:`partial_servo.maths.unobserved.estimate_unobserved` of one sample: (cz_now, valid)."""
     turn = theta_now - theta_prev
     sin_turn, cos_turn = math.sin(turn), math.cos(turn)
     if not abs(sin_turn) > MIN_SIN_CAMERA_TURN:
