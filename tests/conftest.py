@@ -13,6 +13,8 @@ RESULTS_TABLE_TAIL = [
     "force_limit_exceeded",
     "joint_limit_failures",
     "min_joint_limit_margin_rad",
+    "max_net_contact_force_n",
+    "max_single_contact_force_n",
     "warnings",
 ]
 

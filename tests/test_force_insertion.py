@@ -263,3 +263,75 @@ def test_meshcat_shows_the_wrists_force_as_an_arrow(rim_start):
     assert length == pytest.approx(10.0 * ARROW_SCALE)
     np.testing.assert_allclose(X.translation(), [0.1, 0.2, 0.3 + 0.5 * length])
     np.testing.assert_allclose(X.rotation().matrix()[:, 2], [0.0, 0.0, 1.0], atol=1e-12)
+
+
+class _Info:
+    """A stand-in of Drake's PointPairContactInfo: the force on body B, in W."""
+
+    def __init__(self, a, b, force):
+        self.a, self.b, self.force = a, b, np.asarray(force, dtype=float)
+
+    def bodyA_index(self):
+        return self.a
+
+    def bodyB_index(self):
+        return self.b
+
+    def contact_force(self):
+        return self.force
+
+
+class _Results:
+    def __init__(self, infos):
+        self.infos = infos
+
+    def num_point_pair_contacts(self):
+        return len(self.infos)
+
+    def point_pair_contact_info(self, i):
+        return self.infos[i]
+
+    def num_hydroelastic_contacts(self):
+        return 0
+
+
+def test_the_contact_forces_on_the_robot_are_a_sum_a_net_force_and_a_largest_one():
+    """Issue 35: max_contact_force_n was a sum of magnitudes only. Two pieces of the bore push
+    the rod (body 1, the robot's) from opposite sides and one from below; a contact within the
+    robot (1 on 2) counts in neither the net force nor against the world."""
+    from partial_servo.cell.force_sensing import robot_contact_forces
+
+    results = _Results(
+        [
+            _Info(0, 1, [3.0, 0.0, 0.0]),  # the world's piece (A) on the rod (B): +f
+            _Info(1, 0, [3.0, 0.0, 0.0]),  # the rod as A: the force on it is -f
+            _Info(0, 1, [0.0, 0.0, 4.0]),
+            _Info(1, 2, [0.0, 9.0, 0.0]),  # the robot on itself
+            _Info(0, 5, [7.0, 7.0, 7.0]),  # not the robot's
+        ]
+    )
+    total, net, largest = robot_contact_forces(results, {1, 2}, set())
+    assert total == pytest.approx(3.0 + 3.0 + 4.0 + 9.0)
+    np.testing.assert_allclose(net, [0.0, 0.0, 4.0])
+    assert largest == pytest.approx(9.0)
+
+
+def test_a_chamfered_insertion_reports_the_net_force_the_wrist_senses_and_the_largest_contact():
+    """The sum of magnitudes of a touch of the chamfer's overlapping pieces is several times any
+    force; the net contact force agrees with the wrist's reading within its inertia error, and
+    the largest single contact is below both (campaign trial 0 of insertion_tight.yaml)."""
+    from partial_servo.campaign import load_campaign
+    from partial_servo.scenario import variant
+
+    campaign = load_campaign(scenario_path("campaigns/insertion_tight.yaml"))
+    scenario = variant(load_scenario(TIGHT), campaign.overrides(0, "chamfer"))
+    record = run(scenario)
+    summary = record.summary
+    assert summary["inserted"] and summary["contact_steps"] > 0
+    net, wrist, total = summary["max_net_contact_force_n"], summary["max_wrist_force_n"], summary["max_contact_force_n"]
+    assert total > 3.0 * net > 0.0  # the sum counts each touching piece
+    assert abs(wrist - net) < 0.1 * net and summary["max_wrist_net_difference_n"] < 0.5
+    assert 0.0 < summary["max_single_contact_force_n"] < net
+    for column in ("net_contact_force_n", "largest_contact_force_n"):
+        assert record.extra[column].shape == (record.step.size,)
+    assert np.max(record.extra["net_contact_force_n"]) == pytest.approx(net)

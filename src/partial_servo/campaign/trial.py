@@ -40,11 +40,13 @@ OUTCOME_COLUMNS = [
     "force_limit_exceeded",
     "joint_limit_failures",
     "min_joint_limit_margin_rad",
+    "max_net_contact_force_n",
+    "max_single_contact_force_n",
     "warnings",
 ]
 # The columns added since the first version, in the order they came: ``warnings``, ``floor``,
 # then the robot cell's wrist force and force limit (issue 21), its joint-limit failures and
-# nearest approach to a joint limit (issue 22).
+# nearest approach to a joint limit (issue 22), its net and largest single contact force (issue 35).
 LATER_COLUMNS = (
     "warnings",
     "floor",
@@ -52,6 +54,8 @@ LATER_COLUMNS = (
     "force_limit_exceeded",
     "joint_limit_failures",
     "min_joint_limit_margin_rad",
+    "max_net_contact_force_n",
+    "max_single_contact_force_n",
 )
 # status: ok (it ran; converged or not), refused (the scenario refused the draw: ScenarioError),
 # crash (anything else raised, or the worker was lost too often), nan (a result was not finite).
@@ -193,6 +197,8 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
                 force_limit_exceeded=_finite_or_blank(summary.get("force_limit_exceeded")),
                 joint_limit_failures=_finite_or_blank(summary.get("joint_limit_failures")),
                 min_joint_limit_margin_rad=_finite_or_blank(summary.get("min_joint_limit_margin_rad")),
+                max_net_contact_force_n=_finite_or_blank(summary.get("max_net_contact_force_n")),
+                max_single_contact_force_n=_finite_or_blank(summary.get("max_single_contact_force_n")),
             )
             row["floor"] = trial_floor(scenario)
             numbers = [v for k, v in row.items() if isinstance(v, float)]

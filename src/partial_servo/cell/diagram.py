@@ -262,7 +262,7 @@ def add_station_observers(builder, scenario, station, cell, kinematics, meshcat=
     """The station's side of the cell's observers in ``builder``: the contact monitor (every
     plant step), the loggers of the ground truth (plant state, contact and wrist forces) and the
     wrist's arrow in Meshcat. Returns ({name: logger}, {"contact": the monitor,
-    "wrist_trace_logger", "contact_trace_logger": the per-plant-step traces})."""
+    "wrist_trace_logger", "contact_trace_logger", "net_trace_logger": the per-plant-step traces})."""
     task, plant = scenario.task, cell.plant
     period, offset = scenario.camera.period, 0.5 * task.plant.time_step
     contact = builder.AddNamedSystem(
@@ -284,6 +284,7 @@ def add_station_observers(builder, scenario, station, cell, kinematics, meshcat=
             "plant_state": station.GetOutputPort("truth.plant_state"),
             "contact_force": contact.GetOutputPort("contact_force"),
             "wrist_force": contact.GetOutputPort("wrist_force"),
+            "net_contact_force": contact.GetOutputPort("net_contact_force"),
             "contact_wrench": truth_wrench,
         },
     )
@@ -292,6 +293,8 @@ def add_station_observers(builder, scenario, station, cell, kinematics, meshcat=
     wrist_trace.set_name("log_wrist_trace")
     contact_trace = LogVectorOutput(contact.GetOutputPort("contact_force"), builder, task.plant.time_step)
     contact_trace.set_name("log_contact_trace")
+    net_trace = LogVectorOutput(contact.GetOutputPort("net_contact_force"), builder, task.plant.time_step)
+    net_trace.set_name("log_net_contact_trace")
     if meshcat is not None:
         arrow = builder.AddNamedSystem(
             "wrist_force_arrow",
@@ -299,7 +302,8 @@ def add_station_observers(builder, scenario, station, cell, kinematics, meshcat=
         )
         builder.Connect(truth_wrench, arrow.GetInputPort("contact_wrench"))
         builder.Connect(station.GetOutputPort("truth.body_poses"), arrow.GetInputPort("body_poses"))
-    return loggers, {"contact": contact, "wrist_trace_logger": wrist_trace, "contact_trace_logger": contact_trace}
+    traces = {"wrist_trace_logger": wrist_trace, "contact_trace_logger": contact_trace, "net_trace_logger": net_trace}
+    return loggers, {"contact": contact, **traces}
 
 
 def add_controller_loggers(builder, scenario, control):

@@ -54,6 +54,12 @@ MONITOR_FIELDS = (
     "wrist_run_max",
     "torque_period_max",
     "torque_run_max",
+    "net_period_max",
+    "net_latest",
+    "net_run_max",
+    "single_period_max",
+    "single_run_max",
+    "wrist_minus_net_run_max",
 )
 
 
@@ -177,23 +183,37 @@ class ToolContactWrench(LeafSystem):
         output.SetFromVector(contact_wrench(self._wrench.Eval(context), R_WS, self.mass, self.com_S, self.tip_S))
 
 
-def robot_contact_force(contact_results, robot_bodies, robot_geometries):
-    """The sum of the magnitudes of the contact forces [N] on the robot (the arm's bodies and
-    the rod), from a plant's ``ContactResults``: point pairs whose body A or B is in
-    ``robot_bodies`` (body indices), and hydroelastic surfaces one of whose geometries is in
-    ``robot_geometries`` (the GeometryIds' integer values, ``GeometryId.get_value()``). A sum of
-    magnitudes, not the net force: a rod pinched on two sides of the bore counts both."""
-    total = 0.0
+def robot_contact_forces(contact_results, robot_bodies, robot_geometries):
+    """(the sum of the contact forces' magnitudes, the net force (3,) in W, the largest single
+    contact force) [N] on the robot (the arm's bodies and the rod) from the rest of the world,
+    from a plant's ``ContactResults``: point pairs whose body A or B is in ``robot_bodies`` (body
+    indices; Drake's ``contact_force()`` acts on B), and hydroelastic surfaces one of whose
+    geometries is in ``robot_geometries`` (the GeometryIds' integer values; ``F_Ac_W`` acts on
+    the body of M). The net force is what the wrist senses (less the tool's inertia and weight);
+    the sum of magnitudes is not a force: one touch of a polygonal bore's overlapping pieces, or a
+    rod pinched on two sides, counts each contact (a contact within the robot counts in the sum
+    and the largest, not in the net)."""
+    total, largest, net = 0.0, 0.0, np.zeros(3)
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
-        if info.bodyA_index() in robot_bodies or info.bodyB_index() in robot_bodies:
-            total += float(np.linalg.norm(info.contact_force()))
+        on_a, on_b = info.bodyA_index() in robot_bodies, info.bodyB_index() in robot_bodies
+        if on_a or on_b:
+            force = np.asarray(info.contact_force())
+            magnitude = float(np.linalg.norm(force))
+            total, largest = total + magnitude, max(largest, magnitude)
+            if on_a != on_b:
+                net += force if on_b else -force
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
-        if surface.id_M().get_value() in robot_geometries or surface.id_N().get_value() in robot_geometries:
-            total += float(np.linalg.norm(info.F_Ac_W().translational()))
-    return total
+        on_m, on_n = surface.id_M().get_value() in robot_geometries, surface.id_N().get_value() in robot_geometries
+        if on_m or on_n:
+            force = np.asarray(info.F_Ac_W().translational())
+            magnitude = float(np.linalg.norm(force))
+            total, largest = total + magnitude, max(largest, magnitude)
+            if on_m != on_n:
+                net += force if on_m else -force
+    return total, net, largest
 
 
 class ContactMonitor(LeafSystem):
@@ -209,13 +229,19 @@ class ContactMonitor(LeafSystem):
         output_ports:
         - contact_force
         - wrist_force
+        - net_contact_force
 
-    Update (every ``time_step``): f = :func:`robot_contact_force` of the plant's contact
-    results, and s = |force| of the wrist's ``contact_wrench`` (the station's ``truth.contact_wrench``,
+    Update (every ``time_step``): from :func:`robot_contact_forces` of the plant's contact
+    results, f the sum of the magnitudes, g = |net force| and c the largest single contact; s =
+    |force| of the wrist's ``contact_wrench`` (the station's ``truth.contact_wrench``,
     :class:`WristForceSensor`'s, which :class:`ToolContactWrench` computes alike; 0 if
     unconnected). ``contact_force`` = [the largest f of the current window, the latest f, the
     largest f of the run] [N]; ``wrist_force`` = [the window's largest s, the latest s, the
-    run's largest s [N], the window's and the run's largest |moment| about the rod's end [N m]].
+    run's largest s [N], the window's and the run's largest |moment| about the rod's end [N m]];
+    ``net_contact_force`` = [the window's largest g, the latest g, the run's largest g, the
+    window's and the run's largest c, the run's largest |s - g| (how the wrist agrees with the
+    net force: its inertia error, and a contact on the arm's links, which the wrist does not
+    see)] [N].
     Window j holds the plant steps in (t_{j-1} + d, t_j + d] (d = ``offset``, the pipeline's
     sampling instant): the motion that led to image j, so row j of the logs holds it. State: :data:`MONITOR_FIELDS`.
     """
@@ -231,7 +257,11 @@ class ContactMonitor(LeafSystem):
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._wrist = self.DeclareVectorInputPort("contact_wrench", 6)
         self.DeclareDiscreteState(len(MONITOR_FIELDS))
-        for name, entries in (("contact_force", [0, 1, 3]), ("wrist_force", [4, 5, 6, 7, 8])):
+        for name, entries in (
+            ("contact_force", [0, 1, 3]),
+            ("wrist_force", [4, 5, 6, 7, 8]),
+            ("net_contact_force", [9, 10, 11, 12, 13, 14]),
+        ):
             self.DeclareVectorOutputPort(
                 name,
                 len(entries),
@@ -246,21 +276,24 @@ class ContactMonitor(LeafSystem):
         # Runs at every plant step: kept lean (no namedview, no copies; the update's
         # discrete_state arrives holding the current state, written in place).
         results = self._results.Eval(context)
-        force = (
-            robot_contact_force(results, self.robot_bodies, self.robot_geometries)
-            if results.num_point_pair_contacts() or results.num_hydroelastic_contacts()
-            else 0.0
-        )
+        if results.num_point_pair_contacts() or results.num_hydroelastic_contacts():
+            force, net_force, single = robot_contact_forces(results, self.robot_bodies, self.robot_geometries)
+            net = float(np.linalg.norm(net_force))
+        else:
+            force = net = single = 0.0
         wrench = self._wrist.Eval(context) if self._wrist.HasValue(context) else np.zeros(6)
         wrist, torque = float(np.linalg.norm(wrench[3:])), float(np.linalg.norm(wrench[:3]))
         x = discrete_state.get_mutable_vector().get_mutable_value()  # MONITOR_FIELDS, in place
         window = math.ceil((context.get_time() - self.offset) / self.period)
         if window != x[2]:
-            x[2], x[0], x[4], x[7] = window, 0.0, 0.0, 0.0
-        x[1], x[5] = force, wrist
+            x[2], x[0], x[4], x[7], x[9], x[12] = window, 0.0, 0.0, 0.0, 0.0, 0.0
+        x[1], x[5], x[10] = force, wrist, net
         x[0], x[3] = max(x[0], force), max(x[3], force)
         x[4], x[6] = max(x[4], wrist), max(x[6], wrist)
         x[7], x[8] = max(x[7], torque), max(x[8], torque)
+        x[9], x[11] = max(x[9], net), max(x[11], net)
+        x[12], x[13] = max(x[12], single), max(x[13], single)
+        x[14] = max(x[14], abs(wrist - net))
 
 
 # Meshcat's wrist arrow: its length per newton [m/N], its radius [m], and the smallest force drawn [N].

@@ -123,8 +123,9 @@ def cell_rows(built, scenario, logs, root_context):
 
     Returns:
         (rows: pose (n, 5), theta (n, 1), image_error, valid (n, 1), move, camera_step; extra:
-        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg, contact_force_n,
-        wrist_force_n, wrist_torque_nm (each look's largest), compliance_phase (force-guided),
+        stage, q_arm, table_angle, tip_W, tip_B, depth, axis_offset, angle_deg, contact_force_n
+        (the sum of magnitudes), net_contact_force_n, largest_contact_force_n, wrist_force_n,
+        wrist_torque_nm (each look's largest), compliance_phase (force-guided),
         the estimate's columns; summary dict; done rows). Also keeps the wrist's reading at every
         plant step in ``built.extras["wrist_trace"]`` (:func:`force_trace`).
     """
@@ -165,6 +166,8 @@ def cell_rows(built, scenario, logs, root_context):
         "axis_offset": axis_offset,
         "angle_deg": angle_deg,
         "contact_force_n": force,
+        "net_contact_force_n": logs["net_contact_force"][:, 0],
+        "largest_contact_force_n": logs["net_contact_force"][:, 3],
         "wrist_force_n": wrist[:, 0],
         "wrist_torque_nm": wrist[:, 3],
     }
@@ -202,6 +205,9 @@ def cell_rows(built, scenario, logs, root_context):
         "jammed": bool(np.any(jammed)),
         "first_contact_step": int(touched[0]) if touched.size else None,
         "max_contact_force_n": float(logs["contact_force"][-1, 2]),
+        "max_net_contact_force_n": float(logs["net_contact_force"][-1, 2]),
+        "max_single_contact_force_n": float(logs["net_contact_force"][-1, 4]),
+        "max_wrist_net_difference_n": float(logs["net_contact_force"][-1, 5]),
         "max_wrist_force_n": float(wrist[-1, 2]),
         "max_wrist_torque_nm": float(wrist[-1, 4]),
         "max_force_n": task.max_force_n,
@@ -256,12 +262,14 @@ def joint_limit_summary(kinematics, joints):
 
 def force_trace(built, root_context):
     """The wrist's reading at every plant step: {"t" (k,) [s], "moment" (k, 3) [N m] about the
-    rod's end, "force" (k, 3) [N], in W, "contact" (k,) the simulation's contact force on the
-    robot [N], "phase" (k,) the force rule's phase (0 without one)}."""
+    rod's end, "force" (k, 3) [N], in W, "contact" (k,) the sum of the simulation's contact forces'
+    magnitudes on the robot [N], "net" (k,) the magnitude of their net force [N], "phase" (k,)
+    the force rule's phase (0 without one)}."""
     log = find_log(built.extras["wrist_trace_logger"], root_context)
     trace = {"t": log.sample_times().copy(), "moment": log.data()[:3].T.copy(), "force": log.data()[3:].T.copy()}
-    # The simulation's contact force on the robot (a sum of magnitudes: ContactMonitor's latest).
+    # The simulation's contact force on the robot: the sum of magnitudes and |net force| (ContactMonitor's latest).
     trace["contact"] = find_log(built.extras["contact_trace_logger"], root_context).data()[1].copy()
+    trace["net"] = find_log(built.extras["net_trace_logger"], root_context).data()[1].copy()
     phases = built.extras.get("phase_trace_logger")
     trace["phase"] = (
         find_log(phases, root_context).data()[0].copy() if phases is not None else np.zeros(trace["t"].size)

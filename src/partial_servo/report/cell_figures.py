@@ -181,7 +181,8 @@ def plot_image_errors(record):
 def plot_wrist_force(record):
     """The wrist's force-torque sensor over the run (every plant step; ``built.extras
     ["wrist_trace"]``, :func:`partial_servo.cell.outcome.force_trace`): the sensed contact
-    force |F| and the simulation's contact force on the robot (a sum of magnitudes) [N], the
+    force |F|, the simulation's net contact force on the robot and the sum of its contacts'
+    magnitudes (not a force: each touching piece counts) [N], the
     force limit and the back-off level; the force rule's phases shaded; below, the moment about
     the rod's end |M| [N m]. The camera's images are the grey ticks."""
     from partial_servo.cell.compliance import PHASES
@@ -190,8 +191,11 @@ def plot_wrist_force(record):
     trace = record.built.extras["wrist_trace"]
     t, sensed = trace["t"], np.linalg.norm(trace["force"], axis=1)
     fig, (top, bottom) = subplots(2, 1, figsize=(7.5, 5.2), sharex=True, gridspec_kw={"height_ratios": (2.2, 1.0)})
-    top.plot(t, trace["contact"], color="0.6", linewidth=1.0, label="contact force on the robot (simulation)")
-    top.plot(t, sensed, color="C3", linewidth=1.4, label="|F| sensed at the wrist")
+    top.plot(
+        t, trace["contact"], color="0.75", linewidth=0.9, label="sum of the contact forces' magnitudes (simulation)"
+    )
+    top.plot(t, trace["net"], color="0.3", linewidth=1.0, label="|net contact force| on the robot (simulation)")
+    top.plot(t, sensed, color="C3", linewidth=1.4, linestyle="--", label="|F| sensed at the wrist")
     top.axhline(task.max_force_n, color="k", linestyle="--", linewidth=1.0, label=f"limit {task.max_force_n:g} N")
     if task.insertion_control == "force":
         backoff = task.compliance.backoff_fraction * task.max_force_n
@@ -215,9 +219,10 @@ def plot_wrist_force(record):
     top.set_ylabel("force [N]")
     top.legend(fontsize=7, loc="upper left")
     summary = record.summary
+    net, single = summary.get("max_net_contact_force_n", 0.0), summary.get("max_single_contact_force_n", 0.0)
     top.set_title(
         f"wrist force-torque sensor ({task.insertion_control} insertion): max |F| "
-        f"{summary.get('max_wrist_force_n', 0.0):.1f} N, "
+        f"{summary.get('max_wrist_force_n', 0.0):.1f} N (net contact {net:.1f} N, largest single {single:.1f} N), "
         f"{'inserted' if summary.get('inserted') else 'not inserted'}"
         + (", over the limit" if summary.get("force_limit_exceeded") else ""),
         fontsize=9,

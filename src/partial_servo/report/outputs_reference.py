@@ -136,6 +136,21 @@ SUMMARY = [
         "The largest, over the run, of the sum of the contact force magnitudes over the robot's contact "
         "pairs (not a net force: a touch of several overlapping pieces counts each).",
     ),
+    Output(
+        "max_net_contact_force_n",
+        "N",
+        CELL,
+        "The largest magnitude of the net contact force on the robot (what the wrist senses, less the tool's "
+        "inertia), over every plant step.",
+    ),
+    Output("max_single_contact_force_n", "N", CELL, "The largest force of one contact on the robot."),
+    Output(
+        "max_wrist_net_difference_n",
+        "N",
+        CELL,
+        "The largest | |wrist F| - |net contact force| | over the plant steps: the wrist's inertia error (and "
+        "contacts on the arm's links, which it does not see).",
+    ),
     Output("max_wrist_force_n", "N", CELL, "The largest |F| the wrist's force-torque sensor read."),
     Output("max_wrist_torque_nm", "N m", CELL, "The largest |M| about the rod's end the wrist's sensor read."),
     Output("max_force_n", "N", CELL, "`task.max_force_n`, the force limit."),
@@ -179,7 +194,9 @@ TRAJECTORY = [
     Output("depth_m", "m", CELL, "The rod's end below the pipe's upper end."),
     Output("axis_offset_m", "m", CELL, "The offset of the rod's axis from the pipe's."),
     Output("angle_deg", "deg", CELL, "The angle between the rod's axis and the pipe's."),
-    Output("contact_force_n", "N", CELL, "As max_contact_force_n, at step j."),
+    Output("contact_force_n", "N", CELL, "As max_contact_force_n, the look's largest."),
+    Output("net_contact_force_n", "N", CELL, "The look's largest |net contact force| on the robot."),
+    Output("largest_contact_force_n", "N", CELL, "The look's largest single contact force on the robot."),
     Output("wrist_force_n", "N", CELL, "The wrist sensor's |F| at step j."),
     Output("wrist_torque_nm", "N m", CELL, "The wrist sensor's |M| at step j."),
     Output("compliance_phase", "", f"{CELL}, force-guided insertion", "The force rule's phase at step j."),
@@ -215,6 +232,8 @@ RESULTS = [
     Output("force_limit_exceeded", "0/1", CELL, "As summary.json's."),
     Output("joint_limit_failures", "", CELL, "As summary.json's."),
     Output("min_joint_limit_margin_rad", "rad", CELL, "As summary.json's."),
+    Output("max_net_contact_force_n", "N", CELL, "As summary.json's."),
+    Output("max_single_contact_force_n", "N", CELL, "As summary.json's."),
     Output("warnings", "", ALL, "The run's own warnings, joined by ` | `."),
 ]
 
