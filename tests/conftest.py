@@ -24,6 +24,25 @@ def rng():
     return np.random.default_rng(12345)
 
 
+# A small campaign of the point task: seeded draws of the gain, two variants.
+POINT_CAMPAIGN = """scenario: {scenario}
+trials: {trials}
+seed: 7
+distributions:
+  controller.lam: !Uniform {{low: 0.2, high: 0.6}}
+variants:
+  a: {{}}
+  b: {{policy.first_direction: -1.0}}
+"""
+
+
+def point_campaign_file(folder, trials):
+    """The path of :data:`POINT_CAMPAIGN` with ``trials`` trials, written into ``folder``."""
+    path = folder / "campaign.yaml"
+    path.write_text(POINT_CAMPAIGN.format(scenario=scenario_path("point_2d.yaml"), trials=trials))
+    return path
+
+
 def scenario_path(name):
     return os.path.join(DIAGRAMS, name)
 

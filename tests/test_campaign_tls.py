@@ -13,21 +13,12 @@ pytest.importorskip("cryptography", reason="Security.temporary() needs cryptogra
 from dask.distributed import Client, LocalCluster  # noqa: E402
 from distributed.security import Security  # noqa: E402
 
-from conftest import scenario_path  # noqa: E402
+from conftest import point_campaign_file  # noqa: E402
 from partial_servo.campaign import load_campaign  # noqa: E402
 from partial_servo.campaign.runner import run_campaign  # noqa: E402
 from partial_servo.campaign.security import client_security  # noqa: E402
 from partial_servo.cli import main  # noqa: E402
 from partial_servo.scenario import ScenarioError  # noqa: E402
-
-CAMPAIGN = """scenario: {scenario}
-trials: {trials}
-seed: 7
-distributions:
-  controller.lam: !Uniform {{low: 0.2, high: 0.6}}
-variants:
-  a: {{}}
-"""
 
 
 @pytest.fixture(scope="module")
@@ -46,12 +37,6 @@ def tls_cluster():
         yield cluster.scheduler_address, security
 
 
-def write_campaign(folder, trials=2):
-    path = folder / "campaign.yaml"
-    path.write_text(CAMPAIGN.format(scenario=scenario_path("point_2d.yaml"), trials=trials))
-    return path
-
-
 def test_a_client_without_the_clusters_certificate_is_refused(tls_cluster):
     address, _ = tls_cluster
     assert address.startswith("tls://127.0.0.1:")
@@ -63,12 +48,12 @@ def test_a_client_without_the_clusters_certificate_is_refused(tls_cluster):
 
 def test_a_campaign_with_the_certificate_runs(tls_cluster, tmp_path):
     address, security = tls_cluster
-    campaign = load_campaign(str(write_campaign(tmp_path)))
+    campaign = load_campaign(str(point_campaign_file(tmp_path, 2)))
     counts = run_campaign(campaign, str(tmp_path / "out"), scheduler=address, security=security, progress=False)
-    assert counts["ran"] == 2 and counts["total"] == 2
+    assert counts["ran"] == 4 and counts["total"] == 4  # 2 trials x 2 variants
     with open(tmp_path / "out" / "results.csv", newline="") as stream:
         rows = list(csv.DictReader(stream))
-    assert [row["status"] for row in rows] == ["ok", "ok"]
+    assert [row["status"] for row in rows] == ["ok"] * 4
 
 
 def test_the_command_line_takes_the_certificate_files(tls_cluster, tmp_path, capsys):
@@ -82,7 +67,7 @@ def test_the_command_line_takes_the_certificate_files(tls_cluster, tmp_path, cap
         path = tmp_path / f"{option[6:]}.pem"
         path.write_text(pem)
         files[option] = str(path)
-    path = write_campaign(tmp_path)
+    path = point_campaign_file(tmp_path, 2)
     tls = [item for pair in files.items() for item in pair]
     assert main(["-q", "campaign", str(path), "--scheduler", address, *tls, "--out", str(tmp_path / "cli")]) == 0
     assert (tmp_path / "cli" / "results.csv").exists()

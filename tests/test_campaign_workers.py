@@ -12,7 +12,7 @@ import dask
 import pytest
 from dask.distributed import Client, LocalCluster
 
-from conftest import scenario_path
+from conftest import point_campaign_file
 from partial_servo.campaign import load_campaign
 from partial_servo.campaign.runner import (
     LOCAL_WORKER_CONFIG,
@@ -27,21 +27,9 @@ from partial_servo.cli import main
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
-CAMPAIGN = """scenario: {scenario}
-trials: {trials}
-seed: 7
-distributions:
-  controller.lam: !Uniform {{low: 0.2, high: 0.6}}
-variants:
-  a: {{}}
-  b: {{policy.first_direction: -1.0}}
-"""
-
 
 def write_campaign(folder, trials):
-    path = folder / "campaign.yaml"
-    path.write_text(CAMPAIGN.format(scenario=scenario_path("point_2d.yaml"), trials=trials))
-    return load_campaign(str(path))
+    return load_campaign(str(point_campaign_file(folder, trials)))
 
 
 def process_recording_trial(scenario_text, trial, variant_name, overrides, plugins=()):
@@ -175,8 +163,7 @@ def test_the_command_line_reports_a_stall_with_one_line_and_exit_1(tmp_path, mon
         raise CampaignStalled("campaign stalled: the cluster has no workers (lost, or none joined), for 30 s")
 
     monkeypatch.setattr(runner, "run_campaign", stalled)
-    path = tmp_path / "c.yaml"
-    path.write_text(CAMPAIGN.format(scenario=scenario_path("point_2d.yaml"), trials=2))
+    path = point_campaign_file(tmp_path, 2)
     assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [

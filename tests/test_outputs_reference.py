@@ -43,22 +43,15 @@ def written(tmp_path_factory):
     return out
 
 
-def test_every_summary_key_a_run_writes_is_described_and_every_described_one_is_written(written):
+@pytest.mark.parametrize("table, index", [("SUMMARY", 0), ("TRAJECTORY", 1)], ids=["summary.json", "trajectory.csv"])
+def test_every_key_or_column_a_run_writes_is_described_and_every_described_one_is_written(written, table, index):
+    outputs = getattr(ref, table)
     undescribed = {
-        (name, key) for name, (keys, _) in written.items() for key in keys if not ref.described(ref.SUMMARY, key)
+        (name, key) for name, keys in written.items() for key in keys[index] if not ref.described(outputs, key)
     }
     assert not undescribed
-    every = {key for keys, _ in written.values() for key in keys}
-    assert not [output.name for output in ref.SUMMARY if not any(output.matches(key) for key in every)]
-
-
-def test_every_trajectory_column_a_run_writes_is_described_and_every_described_one_is_written(written):
-    undescribed = {
-        (name, c) for name, (_, header) in written.items() for c in header if not ref.described(ref.TRAJECTORY, c)
-    }
-    assert not undescribed
-    every = {column for _, header in written.values() for column in header}
-    assert not [output.name for output in ref.TRAJECTORY if not any(output.matches(c) for c in every)]
+    every = {key for keys in written.values() for key in keys[index]}
+    assert not [output.name for output in outputs if not any(output.matches(key) for key in every)]
 
 
 def test_every_results_column_is_described():
