@@ -221,7 +221,7 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
     with caplog.at_level(logging.WARNING):
         run_campaign(campaign, out, workers=1, progress=False, trial_function=settling_warning_trial)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-7:] == RESULTS_TABLE_TAIL
+    assert header[-len(RESULTS_TABLE_TAIL) :] == RESULTS_TABLE_TAIL
     warned = {(int(r["trial"]), r["variant"]): r["warnings"] for r in rows if r["warnings"]}
     assert warned == {
         (t, v): f"{t} images were taken before the arm had settled" for t in (1, 3) for v in ("lam03", "lam05")
@@ -238,19 +238,29 @@ def test_a_trials_warning_names_the_trial_and_is_in_its_row(tmp_path, caplog, ca
 
 WRIST = ("max_wrist_force_n", "force_limit_exceeded")
 JOINTS = ("joint_limit_failures", "min_joint_limit_margin_rad")
+CONTACTS = ("max_net_contact_force_n", "max_single_contact_force_n")
 
 
 @pytest.mark.parametrize(
     "later",
     [
-        ("warnings", "floor", *WRIST, *JOINTS),
-        ("floor", *WRIST, *JOINTS),
-        (*WRIST, *JOINTS),
-        (*WRIST[1:], *JOINTS),
-        JOINTS,
-        JOINTS[1:],
+        ("warnings", "floor", *WRIST, *JOINTS, *CONTACTS),
+        ("floor", *WRIST, *JOINTS, *CONTACTS),
+        (*WRIST, *JOINTS, *CONTACTS),
+        (*WRIST[1:], *JOINTS, *CONTACTS),
+        (*JOINTS, *CONTACTS),
+        (*JOINTS[1:], *CONTACTS),
+        CONTACTS,
     ],
-    ids=["no-warnings-no-floor", "no-floor", "no-wrist-force", "no-force-limit", "no-joint-limits", "no-margin"],
+    ids=[
+        "no-warnings-no-floor",
+        "no-floor",
+        "no-wrist-force",
+        "no-force-limit",
+        "no-joint-limits",
+        "no-margin",
+        "no-contact-forces",
+    ],
 )
 def test_a_folder_of_an_earlier_version_without_the_later_columns_resumes(tmp_path, later):
     import json

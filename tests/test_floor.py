@@ -206,7 +206,7 @@ def test_a_campaigns_table_has_each_trials_floor_and_its_report_the_looks_over_f
     out = str(tmp_path / "out")
     run_campaign(campaign, out, workers=1, progress=False)
     rows, header = read_table(os.path.join(out, TABLE))
-    assert header[-7:] == RESULTS_TABLE_TAIL
+    assert header[-len(RESULTS_TABLE_TAIL) :] == RESULTS_TABLE_TAIL
     for row in rows:
         trial = variant(campaign.base, campaign.overrides(int(row["trial"]), row["variant"]), warn=False)
         assert row["status"] == "ok" and int(row["floor"]) == floor.information_floor(trial).looks
