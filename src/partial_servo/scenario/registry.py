@@ -56,9 +56,10 @@ class TaskBlock(Protocol):
     dataclass whose fields are its keys (:func:`partial_servo.scenario.keys.key`) and these.
 
     Tasks on the camera's circle (:attr:`TaskKind.on_circle`) also provide ``image_error(q,
-    X_WC, camera, noise=None) -> (E (N, m), valid (N,))`` and ``unmeasurable``; a task may
-    provide ``travel(poses) -> float`` (its own path length) and ``linearized_image_error()``
-    (closed-form derivatives for the estimator).
+    X_WC, camera, noise=None) -> (E (N, m), valid (N,))`` and ``unmeasurable``; the kinematic
+    ones ``converged(q, stop)`` (the diagram's ``done`` otherwise); a task may provide
+    ``travel(poses) -> float`` (its own path length), ``float_image_error(camera)`` (the float
+    path) and ``linearized_image_error()`` (closed-form derivatives for the estimator).
     """
 
     @property
