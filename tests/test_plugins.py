@@ -170,21 +170,17 @@ def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
     header = rows[0].split(",")
     statuses = [dict(zip(header, row.split(",")))["status"] for row in rows[1:]]
     assert len(statuses) == 4 and set(statuses) == {"ok"}
+
     # Without the plugin the names are unknown: one line, exit 2.
-    done = subprocess.run(
-        [sys.executable, "-m", "partial_servo.cli", "simulate", ROD, "--set", "controller.name=half_gain"],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
+    def cli(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "partial_servo.cli", *args], env=env, capture_output=True, text=True
+        )
+
+    done = cli("simulate", ROD, "--set", "controller.name=half_gain")
     assert done.returncode == 2 and "controller.name must be one of jacobian, estimating;" in done.stderr
     # A plugin that cannot be imported: one line, exit 2.
-    done = subprocess.run(
-        [sys.executable, "-m", "partial_servo.cli", "--plugin", "no_such_plugin", "simulate", ROD],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
+    done = cli("--plugin", "no_such_plugin", "simulate", ROD)
     assert done.returncode == 2
     assert done.stderr.strip().startswith(
         "partial-servo: error: plugin 'no_such_plugin' could not be imported: "
@@ -193,12 +189,7 @@ def test_the_command_line_and_a_campaign_load_the_plugin(tmp_path):
     assert "PYTHONPATH=FOLDER partial-servo --plugin no_such_plugin" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     # A path where a module name belongs (issue 35): the hint names the module and its folder.
-    done = subprocess.run(
-        [sys.executable, "-m", "partial_servo.cli", "--plugin", "plugins/mine.py", "simulate", ROD],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
+    done = cli("--plugin", "plugins/mine.py", "simulate", ROD)
     assert done.returncode == 2
     assert done.stderr.strip() == (
         "partial-servo: error: plugin 'plugins/mine.py': give a module name, not a file: put its folder "
