@@ -198,7 +198,7 @@ print(json.dumps({"can_fork": can_fork(), "parent": parent, "paths": [os.path.ba
 """
 
 
-def _write_in_a_fresh_interpreter(out, processes, fail_in_child=0):
+def _write_in_a_fresh_interpreter(out, processes, fail_in_child=0, stale=False):
     """Four small figures written by ``write_figures`` in a new interpreter; each maker notes
     the process that made it (``<stem>.pid``) and, with ``fail_in_child``, a forked process
     leaves at once with that status. Returns the script's report (can_fork, parent, paths)."""
@@ -206,6 +206,9 @@ def _write_in_a_fresh_interpreter(out, processes, fail_in_child=0):
     import sys
 
     out.mkdir()
+    if stale:  # an earlier run's files in the folder
+        for k in range(4):
+            (out / f"figure_{k}.png").write_bytes(b"stale")
     done = subprocess.run(
         [sys.executable, "-c", _FORKED, str(out), str(processes), str(fail_in_child)],
         capture_output=True,
@@ -242,6 +245,13 @@ def test_figures_a_failed_child_took_are_drawn_by_this_process(tmp_path):
         assert (tmp_path / "out" / f"figure_{k}.png").stat().st_size > 0
     assert _pids(tmp_path / "out") == {report["parent"]}
     assert not list((tmp_path / "out").glob("*.part"))
+
+
+def test_an_earlier_runs_files_are_not_taken_for_the_failed_childs(tmp_path):
+    report = _write_in_a_fresh_interpreter(tmp_path / "out", processes=2, fail_in_child=3, stale=True)
+    for k in range(4):
+        assert (tmp_path / "out" / f"figure_{k}.png").read_bytes() != b"stale"
+    assert _pids(tmp_path / "out") == {report["parent"]}
 
 
 def test_a_figure_that_fails_raises_here_and_leaves_no_part_file(tmp_path):

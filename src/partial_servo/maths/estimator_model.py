@@ -101,7 +101,7 @@ class EstimatorModel:
             iterate moves by more than this (:mod:`partial_servo.maths.gauss_newton`); below 0:
             every one of ``iterations``.
         linearizations: the last few linearisations of a batch of one on floats
-            (:class:`RecentLinearizations`; not compared).
+            (:class:`RecentLinearizations`; this model's own, not an argument, not compared).
     """
 
     measure: object
@@ -123,7 +123,11 @@ class EstimatorModel:
     robust_dof: float = 0.0
     derivatives: str = "closed_form"
     gauss_newton_tolerance: float = GAUSS_NEWTON_TOLERANCE
-    linearizations: RecentLinearizations = field(default_factory=RecentLinearizations, compare=False, repr=False)
+    # Each model its own (init=False: dataclasses.replace makes a new one, so a model replaced
+    # with another pixel_noise or camera model never reads this one's linearisations).
+    linearizations: RecentLinearizations = field(
+        default_factory=RecentLinearizations, init=False, compare=False, repr=False
+    )
 
     def __post_init__(self):
         if self.derivatives not in DERIVATIVES:

@@ -36,8 +36,9 @@ def iterate(model, x_prior, sigma, E, theta, fused, linearization, scale=None):
     iterate, at most BACKTRACKS times; a sample that is not fused, not measurable at x, or
     whose step stays undefined keeps its x. The linearisation that checks a step is the next
     iteration's, and after the last one it is the posterior's (so each iterate is linearised
-    once). On floats a sample stops once its iterate moved by at most model.gauss_newton_tolerance in
-    every entry, or did not move (it would not move again); on AutoDiffXd every iteration runs.
+    once). On floats a sample stops once its iterate moved by at most the model's
+    ``gauss_newton_tolerance`` in every entry (m, slopes, log r, log f), or did not move (it
+    would not move again); on AutoDiffXd every iteration runs.
     A batch of one on floats keeps this bookkeeping in Python bools (:func:`_iterate_one`).
     """
     floats = x_prior.dtype != object and sigma.dtype != object and E.dtype != object

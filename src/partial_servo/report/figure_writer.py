@@ -81,6 +81,9 @@ def write_figures(makers: Mapping[str, Callable], out_dir: str, processes: int =
         for make, path in zip(calls, paths):
             _draw(make, path)
         return paths
+    for path in paths:  # a file left there by an earlier run would read as drawn by the child
+        if os.path.exists(path):
+            os.remove(path)
     read_fd, write_fd = os.pipe()
     try:
         os.write(write_fd, bytes(range(len(stems))))

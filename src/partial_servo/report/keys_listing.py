@@ -9,17 +9,14 @@ import sys
 def key_rows(scenario=None) -> list:
     """[(path, value, default, unit, allowed)] of every key of ``scenario``'s kind of task (its
     own values), or of every registered kind (``scenario`` None: value = default)."""
-    from partial_servo.scenario.reference import keys_of, reference, value_text
+    from partial_servo.scenario.reference import keys_of, reference, value_at, value_text
 
     if scenario is None:
         return [(key.path, key.default, key.default, key.unit, key.allowed) for key in reference()]
-    rows = []
-    for key in keys_of(scenario.kind):
-        node = scenario
-        for part in key.path.split("."):
-            node = getattr(node, part)
-        rows.append((key.path, value_text(node), key.default, key.unit, key.allowed))
-    return rows
+    return [
+        (key.path, value_text(value_at(scenario, key.path)), key.default, key.unit, key.allowed)
+        for key in keys_of(scenario.kind)
+    ]
 
 
 def _shorten(text, width):

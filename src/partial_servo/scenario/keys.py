@@ -3,7 +3,8 @@ allowed values.
 
 Each field of a scenario block is made with :func:`key`, which stores that documentation in the
 field's metadata. The scenario reference (:mod:`partial_servo.scenario.reference`, a page of the
-documentation site) reads it; the blocks' ``validate`` methods enforce the ranges, and
+documentation site) reads it; the loader enforces every interval written here
+(:mod:`partial_servo.scenario.ranges`, before the blocks' own ``validate`` checks), and
 ``tests/test_docs.py`` checks that a value just outside every range written here is refused by
 the loader with a message naming the key, so the two cannot drift apart.
 
@@ -12,11 +13,11 @@ bounds are numbers, ``pi``, ``2pi``, ``inf`` or ``2^32`` (:func:`parse_range`); 
 numbers it is the range of each entry. Every number a scenario holds has a finite, physical
 range (``tests/test_docs.py``): a value far outside what the task can mean (``1e308``) is refused
 by the loader in one line rather than run into an overflow or a silent failure. Any other text
-(a range that depends on another key) is shown as written and not checked by the test.
-:func:`check_ranges` checks every declared interval of a loaded scenario, after the blocks' own
-checks.
+(a range that depends on another key) is shown as written and not checked by the test; an
+interval with one bound that names a key has its numeric bound checked (:func:`parse_bounds`).
 """
 
+import functools
 import math
 import re
 from dataclasses import MISSING, field
@@ -64,6 +65,7 @@ def _bound(text):
         return None
 
 
+@functools.lru_cache(maxsize=512)
 def parse_bounds(text):
     """``(low, high, low_closed, high_closed)`` of an interval whose bounds may name other keys
     (``(task.bore_radius, 1]``): such a bound is None; None for text that is no interval."""
@@ -76,13 +78,8 @@ def parse_bounds(text):
 def parse_range(text):
     """``(low, high, low_closed, high_closed)`` of an interval such as ``[0, pi)``; None for text
     that is not an interval of numbers (a range that names another key)."""
-    match = _INTERVAL.match(text or "")
-    if not match:
-        return None
-    low, high = _bound(match.group(2)), _bound(match.group(3))
-    if low is None or high is None:
-        return None
-    return low, high, match.group(1) == "[", match.group(4) == "]"
+    bounds = parse_bounds(text)
+    return None if bounds is None or None in bounds[:2] else bounds
 
 
 def inside(value, bounds):

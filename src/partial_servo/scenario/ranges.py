@@ -19,7 +19,7 @@ def _declared_range(schema, name, task):
     """The range text of a field of a block (its ``key``'s, a callable given the task) or of
     Drake's config (:data:`partial_servo.scenario.drake_configs.DRAKE_KEYS`); "" where none."""
     if dataclasses.is_dataclass(schema):
-        declared = {f.name: f.metadata for f in dataclasses.fields(schema)}[name].get("range") or ""
+        declared = schema.__dataclass_fields__[name].metadata.get("range") or ""
     else:
         declared = DRAKE_KEYS.get(schema.__name__, {}).get(name, {}).get("range", "")
     return declared(task) if callable(declared) else declared

@@ -115,7 +115,8 @@ def allowed_text(info, task):
     return ", ".join(f"`{value_text(value)}`" for value in _choices(info["choices"], task))
 
 
-def _default(scenario, path):
+def value_at(scenario, path):
+    """The value at a dotted path (``camera.theta0``) of ``scenario``."""
     value = scenario
     for part in path.split("."):
         value = getattr(value, part)
@@ -133,7 +134,7 @@ def keys_of(kind):
             Key(
                 path=path,
                 type=type_name(field_type),
-                default=value_text(_default(scenario, path)),
+                default=value_text(value_at(scenario, path)),
                 allowed=allowed_text(info, task),
                 unit=info["unit"],
                 doc=info["doc"],
