@@ -18,6 +18,7 @@ from partial_servo.campaign.runner import (
     LOCAL_WORKER_CONFIG,
     TABLE,
     CampaignStalled,
+    cluster_state,
     read_table,
     run_campaign,
     stall_reason,
@@ -151,6 +152,12 @@ def test_paused_workers_are_reported_within_a_minute(tmp_path):
         ) as cluster,
         Client(cluster) as client,
     ):
+        # The worker pauses at its memory monitor's first tick: wait for it, so that the trials
+        # cannot finish on a worker not yet paused (a race seen once on Python 3.11).
+        while time.monotonic() - start < 30 and not any(
+            status == "paused" for status, _ in client.run_on_scheduler(cluster_state).values()
+        ):
+            time.sleep(0.05)
         with pytest.raises(CampaignStalled, match="paused"):
             run_campaign(campaign, str(tmp_path / "out"), progress=False, client=client, stall_seconds=3.0)
     assert time.monotonic() - start < 60
