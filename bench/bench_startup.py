@@ -25,9 +25,11 @@ a change in the machine's load touches them all alike; min and median of ``--rep
 
 Then a phase breakdown of one run in a fresh interpreter (medians over the repeats): the
 baseline imports, the package's modules, loading the scenario, the simulation (build and run),
-summary and trajectory, the figure modules' import (matplotlib), drawing and writing the figures;
-and the largest cumulative entries of ``python -X importtime`` of the simulate. Prints the
-times and the ratios, writes OUT/bench_startup.json.
+summary and trajectory, the figure modules' import (matplotlib), drawing and writing the figures,
+one after another in one process (the command itself imports matplotlib in its figure process
+while it simulates: :class:`partial_servo.report.figure_writer.FigureProcess`, so its wall time
+is less than their sum); and the largest cumulative entries of ``python -X importtime`` of the
+simulate's own process. Prints the times and the ratios, writes OUT/bench_startup.json.
 """
 
 import argparse

@@ -277,3 +277,101 @@ def test_the_kinematic_run_figures_are_made_only_when_called():
     assert all(callable(make) for make in makers.values())
     made = figures(record)
     assert list(made) == list(makers) and all(hasattr(fig, "savefig") for fig in made.values())
+
+
+# The figure process of `simulate` (figure_writer.FigureProcess), in a fresh interpreter as above:
+# started before the run, it draws the run's figures from the record's plain-data view.
+_EARLY = r"""
+import json, os, sys
+from partial_servo.report.figure_writer import FIGURE_VIEWS, FigureProcess, can_fork
+
+out, scenario, hook = sys.argv[1], sys.argv[2], sys.argv[3]
+if hook:  # a hook the process fails on, drawn from the kinematic view
+    FIGURE_VIEWS[hook] = FIGURE_VIEWS["partial_servo.report.plotting:run_figure_makers"]
+figures = FigureProcess.start()
+if figures is None:
+    print(json.dumps({"can_fork": can_fork()}))
+    sys.exit(0)
+pid = figures.pid
+from partial_servo.pipeline import run
+from partial_servo.scenario import load_scenario
+
+record = run(load_scenario(scenario))
+hook = hook or record.scenario.kind.figures
+paths = figures.draw(hook, record, out)
+figures.close()
+try:
+    os.kill(pid, 0)
+    alive = True
+except ProcessLookupError:
+    alive = False
+matplotlib_here = "matplotlib.figure" in sys.modules
+from partial_servo.report.figure_writer import write_figures
+from partial_servo.report.outputs import figure_makers
+
+here = os.path.join(out, "here")
+os.mkdir(here)
+write_figures(figure_makers(record)[0], here, processes=1)
+print(json.dumps({"can_fork": True, "paths": paths and [os.path.basename(p) for p in paths],
+                  "alive": alive, "matplotlib_here": matplotlib_here}))
+"""
+
+
+def _early(tmp_path, scenario, hook=""):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", _EARLY, str(tmp_path), scenario_path(scenario), hook],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    report = json.loads(done.stdout.splitlines()[-1])
+    if not report["can_fork"]:
+        pytest.skip(f"a fresh interpreter cannot fork the figure process here ({os.cpu_count()} CPUs)")
+    return report
+
+
+@pytest.mark.parametrize("scenario", ["rod_3d.yaml", "point_2d.yaml", "stereo_occluded.yaml", "rod_3d_fewest_looks.yaml"])
+def test_the_figure_process_draws_the_files_this_process_draws(tmp_path, scenario):
+    report = _early(tmp_path, scenario)
+    assert report["paths"], "the figure process did not draw"
+    assert not report["matplotlib_here"]  # drawn there, from the view alone
+    assert not report["alive"]
+    here = sorted(p.name for p in (tmp_path / "here").glob("*.png"))
+    assert sorted(report["paths"]) == here
+    for name in here:
+        assert (tmp_path / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_a_figure_process_that_fails_draws_nothing_and_is_gone(tmp_path):
+    # A hook the process cannot resolve: it leaves with 1, draw() says so (the caller draws).
+    report = _early(tmp_path, "rod_3d.yaml", hook="partial_servo.report.figure_view:no_such_hook")
+    assert report["paths"] is None and not report["alive"]
+    assert not list(tmp_path.glob("*.png")) and not list(tmp_path.glob("*.part"))
+
+
+def test_the_figure_view_pickles_without_pydrake(tmp_path):
+    import pickle
+    import subprocess
+    import sys
+
+    from partial_servo.report.figure_view import figure_view
+
+    record = run(load_scenario(scenario_path("rod_3d_fewest_looks.yaml")))
+    (tmp_path / "view.pkl").write_bytes(pickle.dumps(figure_view(record)))
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import pickle, sys; view = pickle.load(open(sys.argv[1], 'rb')); "
+            "print(view.scenario.task.maths.pose_labels, 'pydrake' in sys.modules, 'partial_servo.maths' in sys.modules)",
+            str(tmp_path / "view.pkl"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stdout.split(") ")[1].split() == ["False", "False"]

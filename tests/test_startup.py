@@ -75,11 +75,18 @@ def test_a_kinematic_simulate_draws_without_pyplot_or_the_cells_modules(tmp_path
     out = tmp_path / "rod"
     names = loaded_after(f"""
         from partial_servo.cli import main
+        from partial_servo.report.figure_writer import can_fork
+        if can_fork():  # noted for the test: the figures are drawn in the figure process
+            import sys
+            sys.modules["__figure_process__"] = sys
         assert main(["-q", "simulate", {scenario_path("rod_3d.yaml")!r}, "--out", {str(out)!r}]) == 0
     """)
-    assert "matplotlib.figure" in names and "matplotlib.backends.backend_agg" in names
-    drawing = ("matplotlib", "PIL", "partial_servo.report.plotting")
-    assert offending(names, tuple(p for p in NOT_FOR_A_KINEMATIC_RUN if p not in drawing)) == []
+    if "__figure_process__" in names:  # drawn by the figure process (figure_writer.FigureProcess)
+        assert offending(names) == []
+    else:  # no fork here: drawn in this process, on Agg
+        assert "matplotlib.backends.backend_agg" in names
+        drawing = ("matplotlib", "PIL", "partial_servo.report.plotting")
+        assert offending(names, tuple(p for p in NOT_FOR_A_KINEMATIC_RUN if p not in drawing)) == []
     assert "matplotlib.pyplot" not in names
     for stem in ("image_error", "camera_angle", "path", "subtask_errors"):
         assert (out / f"{stem}.png").stat().st_size > 10_000

@@ -125,6 +125,19 @@ def _write_text(path, text):
 
 
 def simulate(args):
+    # The figures' process first: it imports matplotlib while this one imports Drake and simulates.
+    from partial_servo.report.figure_writer import FigureProcess
+
+    early = args.out and not args.no_figures and not (args.meshcat or args.record)
+    figures = FigureProcess.start() if early else None
+    try:
+        return _simulate(args, figures)
+    finally:
+        if figures is not None:
+            figures.close()
+
+
+def _simulate(args, figures):
     # defer heavy imports
     from partial_servo import pipeline
     from partial_servo.files.output_folders import check_output_file, check_output_folder, staged_file, staged_folder
@@ -148,6 +161,9 @@ def simulate(args):
         _check_bag_folder(args.ros2_bag)
     scenario = load_scenario(args.scenario, args.overrides + _lcm_overrides(args))
     kind = kind_of(scenario.task)
+    if figures is not None and not figures.draws(kind.figures):
+        figures.close()  # the cell's figures render with its diagram: drawn here
+        figures = None
     if args.meshcat or args.record:
         kind.require_meshcat("--meshcat and --record")
     meshcat = viewer = before_run = None
@@ -193,7 +209,9 @@ def simulate(args):
         _logger.info("wrote the Meshcat replay %s", args.record)
     if args.out:
         with staged_folder(args.out, "simulate", force=args.force) as folder:
-            summary = write_run(record, folder, stage=False, draw_figures=not args.no_figures)
+            summary = write_run(
+                record, folder, stage=False, draw_figures=not args.no_figures, figure_process=figures
+            )
             if replay_in_out is not None:
                 _write_text(os.path.join(folder, replay_in_out), replay)
         _logger.info("wrote %s", args.out)

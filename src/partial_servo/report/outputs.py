@@ -217,17 +217,21 @@ def figures(record):
     return {stem: make() for stem, make in figure_makers(record)[0].items()}
 
 
-def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
+def write_run(record, out_dir, stage=True, draw_figures=True, force=False, figure_process=None):
     """Write summary.json, trajectory.csv and the run's figures into out_dir; return the summary.
 
     The folder is written whole, with its manifest, and replaces only an earlier ``simulate``
     folder (another command's with ``force``; :func:`partial_servo.files.output_folders.staged_folder`);
     ``stage=False``: write straight into ``out_dir`` (the caller stages it, e.g. to add the
     Meshcat replay); ``draw_figures=False``: no figure (the command line's ``--no-figures``; the
-    cell's summary then says 0 ``figure_renders``)."""
+    cell's summary then says 0 ``figure_renders``). ``figure_process``: a started
+    :class:`partial_servo.report.figure_writer.FigureProcess` that draws the figures where it
+    can (else, and where it fails, they are drawn here)."""
     if stage:
         with staged_folder(out_dir, "simulate", force=force) as folder:
-            summary = write_run(record, folder, stage=False, draw_figures=draw_figures)
+            summary = write_run(
+                record, folder, stage=False, draw_figures=draw_figures, figure_process=figure_process
+            )
         _logger.info("wrote %s", out_dir)
         return summary
     os.makedirs(out_dir, exist_ok=True)
@@ -235,9 +239,14 @@ def write_run(record, out_dir, stage=True, draw_figures=True, force=False):
     if draw_figures:
         from partial_servo.report.figure_writer import write_figures
 
-        makers, lazy = figure_makers(record)
-        with drawing():  # two processes only for figures not yet made (the kinematic runs')
-            write_figures(makers, out_dir, processes=2 if lazy else 1)
+        hook = record.scenario.kind.figures
+        drawn = None
+        if figure_process is not None and figure_process.draws(hook):
+            drawn = figure_process.draw(hook, record, out_dir)
+        if drawn is None:
+            makers, lazy = figure_makers(record)
+            with drawing():  # two processes only for figures not yet made (the kinematic runs')
+                write_figures(makers, out_dir, processes=2 if lazy else 1)
         renders = record.scenario.kind.renders()
     summary = summarise(record, figure_renders=renders)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as stream:

@@ -17,6 +17,7 @@ import functools
 import numpy as np
 
 from partial_servo.report.canvas import new_figure, plain_log_labels, subplots
+from partial_servo.report.figure_view import figure_view
 
 UNITS = {"ix": "ix [px]", "iy": "iy [px]", "i_alpha": "i_alpha - i_alpha_d"}
 
@@ -239,7 +240,10 @@ def run_figures(record):
 def run_figure_makers(record):
     """:func:`run_figures`, each figure made when called: {file stem: zero-argument callable
     returning a Figure} (the kinematic task kinds' ``figures`` hook: the command line draws them
-    on two cores, :func:`partial_servo.report.figure_writer.write_figures`)."""
+    on two cores, :func:`partial_servo.report.figure_writer.write_figures`). Each is drawn from
+    the record's :func:`partial_servo.report.figure_view.figure_view` (``record`` may be one),
+    so a process that has the view alone draws the same figures."""
+    record = figure_view(record)
     scenario = record.scenario
     maths = scenario.task.maths
     makers = {"image_error": plot_image_error}
