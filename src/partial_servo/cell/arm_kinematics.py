@@ -132,12 +132,12 @@ class ArmKinematics:
     def _jacobian(self, axis_W):
         """d s / d q_arm at the scratch context's positions (rod axis ``axis_W`` there)."""
         world = self.plant.world_frame()
-        J_v = self.plant.CalcJacobianTranslationalVelocity(
+        # One spatial velocity Jacobian of the tip point: angular (3 rows, the same for every
+        # point of the rod) over the tip's translational velocity (3 rows).
+        J = self.plant.CalcJacobianSpatialVelocity(
             self.context, JacobianWrtVariable.kV, self.rod_frame, self.tip_R, world, world
         )[:, self.velocity_indices]
-        J_w = self.plant.CalcJacobianSpatialVelocity(
-            self.context, JacobianWrtVariable.kV, self.rod_frame, np.zeros(3), world, world
-        )[:3, self.velocity_indices]
+        J_w, J_v = J[:3], J[3:]
         up_W = -axis_W
         (w0, w1, w2), (u0, u1, u2) = J_w, up_W  # w x d for each joint (3, n); np.cross costs more
         d_up_W = np.array([w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0])

@@ -100,13 +100,20 @@ def check_start_in_view(scenario, kinematics, q0):
             )
 
 
-def check_start_free(scenario, cell, diagram):
+def check_start_free(scenario, cell, diagram=None):
     """Refuse (ScenarioError) a start whose rod or arm already penetrates the pipe or the
-    table: SceneGraph's point-pair penetration query in the built diagram's default context
-    (the arm at the start joints)."""
-    plant = cell.plant
-    context = diagram.CreateDefaultContext()
-    query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
+    table: SceneGraph's point-pair penetration query at the plant's default positions (the arm
+    at the start joints), in contexts of the station's plant and its scene graph alone, fed
+    the plant's geometry poses. (Not in a context of the whole diagram: that would clone the
+    camera's renderer and allocate its images, 40 ms a trial, and a proximity query leaves the
+    scene graph's engine in another state than the simulation's first step finds it.)
+    ``diagram``: unused (the cell's diagram, kept for callers)."""
+    plant, scene_graph = cell.plant, cell.scene_graph
+    plant_context = plant.CreateDefaultContext()
+    scene_context = scene_graph.CreateDefaultContext()
+    poses = plant.get_geometry_pose_output_port().Eval(plant_context)
+    scene_graph.get_source_pose_port(plant.get_source_id()).FixValue(scene_context, poses)
+    query = scene_graph.get_query_output_port().Eval(scene_context)
     inspector = query.inspector()
     robot = {plant.GetBodyFrameIdOrThrow(body.index()) for body in cell.models.robot_bodies}
     for pair in query.ComputePointPairPenetration():

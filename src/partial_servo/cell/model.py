@@ -39,7 +39,7 @@ from pydrake.geometry import (
     Rgba,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import CoulombFriction
+from pydrake.multibody.plant import ContactModel, CoulombFriction
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia, UnitInertia
 
 from partial_servo.cell.camera import camera_config, principal_point_of
@@ -272,7 +272,10 @@ def _add_pipe(plant, params, colour, camera_copy=False, illustrated=True):
     AddContactMaterial(
         dissipation=CONTACT_DISSIPATION, point_stiffness=CONTACT_STIFFNESS, friction=FRICTION, properties=proximity
     )
-    AddRigidHydroelasticProperties(properties=proximity)
+    if plant.get_contact_model() != ContactModel.kPoint:  # hydroelastic contact reads it
+        # (Each rigid hydroelastic box costs the scene graph's first context about 0.12 ms:
+        # 12 ms a build for the tight pipe's 96 pieces, 35 ms with the chamfer's 288.)
+        AddRigidHydroelasticProperties(properties=proximity)
     world = plant.world_body()
     for name, X_PBox, size in pipe_wall_pieces(camera_pipe_params(params) if camera_copy else params):
         X = X_WPipe @ X_PBox

@@ -48,6 +48,14 @@ def _cpus():
         return os.cpu_count() or 1
 
 
+def _os_threads():
+    """The threads of this process, native ones included (Linux: /proc/self/task)."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
 def can_fork():
     """Whether :func:`write_figures` may draw in a forked process here (the module's note)."""
     return sys.platform.startswith("linux") and hasattr(os, "fork") and _cpus() > 1 and threading.active_count() == 1
@@ -185,7 +193,8 @@ class FigureProcess:
     this process (tests/test_figures.py).
 
     Safety: it is forked only where :func:`can_fork` (Linux, more than one CPU, no other Python
-    thread), in its own process group and deaf to SIGINT (the command reports an interrupt, and
+    thread) and this process has no native thread either (a command's start, before numpy and
+    pydrake: CPython's own criterion for a safe fork), in its own process group and deaf to SIGINT (the command reports an interrupt, and
     :meth:`close` stops the process and its helper). Every file it writes appears whole (a
     rename); :meth:`draw` returns None where it did not write them all, and the caller then draws
     them itself (an error in a figure is raised there, as without this process).
@@ -208,8 +217,10 @@ class FigureProcess:
 
     @classmethod
     def start(cls, modules=MODULES):
-        """Fork the figure process (it imports ``modules``); None where :func:`can_fork` is false."""
-        if not can_fork():
+        """Fork the figure process (it imports ``modules``); None where :func:`can_fork` is false
+        or this process runs a thread of any kind (a native one too: numpy's OpenBLAS pool,
+        Drake's renderer), as at a command's start, before those imports."""
+        if not can_fork() or _os_threads() != 1:
             return None
         job_read, job_write = os.pipe()
         result_read, result_write = os.pipe()
