@@ -23,6 +23,9 @@ the diagrams are built; the package itself carries no timers):
 - ``outcome``: the run's record from its logs (after the simulation).
 
 Prints the medians per trial and the totals, and writes them to OUT/bench_tight_trials.json.
+With ``--floor``, also the floor of what Drake itself costs a look: the first trial's station
+alone (its plant, no controller, no render, the arm held at its start) stepped through 13
+looks, and the build of its diagram; each against the render.
 The machine is shared: numbers from a loaded machine are not comparable.
 """
 
@@ -108,12 +111,41 @@ def split(record, seconds):
     return parts
 
 
+def plant_floor(scenario, looks=13, repeats=5):
+    """Median seconds a look of the station alone: its plant stepped through ``looks`` periods
+    with the arm held at the start joints and the table at camera.theta0 (no contact), nothing
+    else evaluated (no controller, no render, no Python system)."""
+    from pydrake.systems.analysis import Simulator
+
+    from partial_servo.cell.diagram import start_joints
+    from partial_servo.cell.station import build_station
+
+    seconds = []
+    for _ in range(repeats):
+        q0, reference = start_joints(scenario)
+        station, _cell = build_station(scenario, q0, reference=reference)
+        context = station.CreateDefaultContext()
+        station.GetInputPort("arm.position").FixValue(context, q0)
+        station.GetInputPort("arm.velocity").FixValue(context, np.zeros(len(q0)))
+        station.GetInputPort("arm.torque").FixValue(context, np.zeros(len(q0)))
+        station.GetInputPort("table.position").FixValue(context, [scenario.camera.theta0])
+        simulator = Simulator(station, context)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(looks * scenario.camera.period)
+        seconds.append((time.perf_counter() - start) / looks)
+    return float(np.median(seconds))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=20, help="the campaign's first TRIALS draws (default 20)")
     parser.add_argument("--variant", default="chamfer", help="the campaign's variant to run (default chamfer)")
     parser.add_argument("--campaign", default=CAMPAIGN, help="the campaign file (default insertion_tight.yaml)")
     parser.add_argument("--out", default=os.path.join("out", "bench"), help="folder of bench_tight_trials.json")
+    parser.add_argument(
+        "--floor", action="store_true", help="also time the station's plant alone (Drake's own cost of a look)"
+    )
     args = parser.parse_args()
     install_timers()
     campaign = load_campaign(args.campaign, trials=args.trials)
@@ -163,7 +195,26 @@ def main():
             f"  {k:16s} {means[k]:.3f}   (median {medians[k]:.3f}; "
             f"{1000 * means[k] * len(rows) / images:.1f} ms per image)"
         )
-    result = {"variant": args.variant, "runs": len(rows), "images": images, "mean_s": means, "median_s": medians}
+    per_image = {k: means[k] * len(rows) / images for k in keys}
+    non_render = sum(per_image[k] for k in keys if k not in ("wall_s", "render"))
+    print(f"  all but the render / the render: {non_render / per_image['render']:.2f} (per image, means)")
+    result = {
+        "variant": args.variant,
+        "runs": len(rows),
+        "images": images,
+        "mean_s": means,
+        "median_s": medians,
+        "per_image_s": per_image,
+        "all_but_render_over_render": non_render / per_image["render"],
+    }
+    if args.floor:
+        scenario = variant(campaign.base, campaign.overrides(rows[0]["trial"], args.variant), warn=False)
+        floor = plant_floor(scenario)
+        print(
+            f"  floor: the station's plant alone {1000 * floor:.1f} ms a look "
+            f"({floor / per_image['render']:.2f} x the render); the build {1000 * per_image['build']:.1f} ms an image"
+        )
+        result["plant_alone_per_look_s"] = floor
     write_result(args.out, "bench_tight_trials.json", {**result, "rows": rows})
 
 
