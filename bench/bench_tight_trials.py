@@ -4,11 +4,13 @@ machine, one process, with the wall time of each trial split by where it goes.
     .venv/bin/python bench/bench_tight_trials.py [--trials 20] [--variant chamfer] [--out out/bench]
 
 Runs the campaign's first ``--trials`` draws of one variant as its workers do
-(:func:`partial_servo.campaign.trial.run_trial`'s scenario, :func:`partial_servo.pipeline.run`),
+(:func:`partial_servo.campaign.trial.run_trial`'s scenario, :func:`partial_servo.pipeline.run`
+reusing the previous trial's diagram, :class:`partial_servo.pipeline.DiagramReuse`; ``--no-reuse``:
+a diagram built for each trial),
 with timers wrapped around the systems' Python callbacks (installed on their classes before
 the diagrams are built; the package itself carries no timers):
 
-- ``build``: the diagram's construction (the pipeline's ``build_s``);
+- ``build``: the diagram's construction, or its retargeting and reset (the pipeline's ``build_s``);
 - ``render``: the measurement's update less its measurement (the RgbdSensor renders when the
   update evaluates its image);
 - ``image_noise``: ``camera.image_noise``'s draw (its 16-bit uniforms for the whole image:
@@ -40,7 +42,8 @@ import numpy as np
 from benchkit import write_result
 
 from partial_servo.campaign.spec import load_campaign
-from partial_servo.pipeline import run
+from partial_servo.campaign.trial import reuse_key
+from partial_servo.pipeline import DiagramReuse, run
 from partial_servo.scenario import ScenarioError, variant
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -146,17 +149,23 @@ def main():
     parser.add_argument(
         "--floor", action="store_true", help="also time the station's plant alone (Drake's own cost of a look)"
     )
+    parser.add_argument(
+        "--no-reuse", action="store_true", help="build a diagram for each trial (the workers reuse the previous one)"
+    )
     args = parser.parse_args()
     install_timers()
     campaign = load_campaign(args.campaign, trials=args.trials)
+    reuse = None if args.no_reuse else DiagramReuse()
     rows = []
     for trial in range(args.trials):
         SECONDS.clear()
         started = time.perf_counter()
         try:
-            scenario = variant(campaign.base, campaign.overrides(trial, args.variant), warn=False)
+            overrides = campaign.overrides(trial, args.variant)
+            scenario = variant(campaign.base, overrides, warn=False)
+            keyed = None if reuse is None else reuse.keyed(reuse_key(args.campaign, (), overrides, scenario))
             with contextlib.redirect_stderr(open(os.devnull, "w")):
-                record = run(scenario, progress=False)
+                record = run(scenario, progress=False, reuse=keyed)
         except ScenarioError:
             continue  # refused draws cost no run
         wall = time.perf_counter() - started
@@ -200,6 +209,7 @@ def main():
     print(f"  all but the render / the render: {non_render / per_image['render']:.2f} (per image, means)")
     result = {
         "variant": args.variant,
+        "reuse": reuse is not None,
         "runs": len(rows),
         "images": images,
         "mean_s": means,

@@ -186,9 +186,11 @@ def test_the_default_insertion_succeeds(insertion):
     # The baseline of diagrams/rod_insertion.yaml (contact physics, gravity, the camera's sweep;
     # the plant's 20 ms step; the colour image measured, without noise, rendered in the rod's and
     # the pipe's window: the whole image gave angle 0.0141 deg, the same steps, offset and depth to
-    # 1e-3). The label image's is test_the_label_image_baseline_is_unchanged's.
+    # 1e-3; each run renders with an engine registered afresh, Cell.fresh_renderer: the first
+    # clone of the model's engine gave angle 0.0200 deg, the rest the same to 1e-3). The label
+    # image's is test_the_label_image_baseline_is_unchanged's.
     assert record.steps == 46 and record.step.size == 47 and s["insertion_step"] == 37
-    assert s["final_angle_error_deg"] == pytest.approx(0.0200, abs=1e-3)
+    assert s["final_angle_error_deg"] == pytest.approx(0.0137, abs=1e-3)
     assert s["max_axis_offset_mm"] == pytest.approx(0.2005, abs=1e-3)
     assert s["insertion_depth_mm"] == pytest.approx(24.5830, abs=1e-3)
 

@@ -102,6 +102,64 @@ def build(scenario: "Scenario", meshcat: Any = None) -> "BuiltDiagram":
     return kind.build(scenario, meshcat)
 
 
+class DiagramReuse:
+    """One built diagram (and its Simulator) kept for the next run of the same key, for a caller
+    that knows its runs differ only in their task kind's ``resettable`` keys (a campaign's trial
+    process: :func:`partial_servo.campaign.trial.run_trial` keys it by the base scenario and the
+    overrides other than those). :func:`run` then sets the new values in the kept diagram
+    (the kind's ``retarget``, e.g. :func:`partial_servo.cell.retarget.retarget_cell`) and starts
+    from its default context again, instead of building: the same trajectories. A kind without
+    ``retarget``, another key, or a diagram the retarget refuses: built anew (and kept)."""
+
+    def __init__(self):
+        self.key = None
+        self._kept = None  # (key, built, simulator)
+
+    def keyed(self, key):
+        """This object, for a run of ``key`` (any hashable value; None: no reuse)."""
+        self.key = key
+        return self
+
+    def take(self, scenario, build_diagram):
+        """(built, simulator, reused): the kept diagram retargeted to ``scenario`` where it can
+        be, else ``build_diagram()`` and a new Simulator (kept where the kind can retarget)."""
+        kind = kind_of(scenario.task)
+        kept, self._kept = self._kept, None
+        if kept is not None and self.key is not None and kept[0] == self.key and kind.retarget:
+            from partial_servo.scenario.registry import resolve
+
+            from partial_servo.scenario import ScenarioError
+
+            _, built, simulator = kept
+            try:
+                retargeted = resolve(kind.retarget)(built, scenario)
+            except ScenarioError:
+                self._kept = kept  # a refused draw leaves the diagram as it was
+                raise
+            if retargeted:
+                self._kept = kept
+                return built, simulator, True
+        built = build_diagram()
+        simulator = Simulator(built.diagram)
+        if kind.retarget and self.key is not None:
+            self._kept = (self.key, built, simulator)
+        return built, simulator, False
+
+
+def _restart(built, simulator):
+    """Put a reused diagram's context back to its defaults at t = 0, its logs emptied."""
+    from pydrake.systems.primitives import VectorLogSink
+
+    context = simulator.get_mutable_context()
+    context.SetTime(0.0)
+    built.diagram.SetDefaultContext(context)
+    for system in built.diagram.GetSystems():
+        if isinstance(system, VectorLogSink):
+            system.FindMutableLog(context).Clear()
+    if built.restart is not None:
+        built.restart(context)
+
+
 def run(
     scenario: "Scenario",
     stop_at_convergence: bool = True,
@@ -111,6 +169,7 @@ def run(
     realtime: bool = False,
     before_run: Callable[[], object] | None = None,
     record_html: object = None,
+    reuse: DiagramReuse | None = None,
 ) -> RunRecord:
     """Simulate ``scenario`` with Drake's Simulator; return its :class:`RunRecord`.
 
@@ -127,15 +186,27 @@ def run(
             the start), before the first step: e.g. wait for a browser. Its time is not part of
             the timing, nor of the real-time pacing.
         record_html: the earlier name of ``record`` (kept for callers of version 0.1.0).
+        reuse: a :class:`DiagramReuse` (with its key) whose kept diagram this run may reuse and
+            keep (not with ``meshcat``). The record's ``built`` is then that diagram, which the
+            next run of the key retargets.
     """
     if record_html is not None:
         record = record or bool(record_html)
     if scenario.cell.interface == "lcm":
         return run_over_lcm(scenario, stop_at_convergence, meshcat, record, progress)
     start = time.perf_counter()
-    built = build(scenario, meshcat)
+    if reuse is not None and meshcat is None:
+        built, simulator, reused = reuse.take(scenario, lambda: build(scenario))
+        if reused:
+            _restart(built, simulator)
+        elif built.restart is not None:
+            built.restart(simulator.get_mutable_context())
+    else:
+        built = build(scenario, meshcat)
+        simulator = Simulator(built.diagram)
+        if built.restart is not None:
+            built.restart(simulator.get_mutable_context())
     diagram = built.diagram
-    simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     if realtime:
         simulator.set_target_realtime_rate(1.0)

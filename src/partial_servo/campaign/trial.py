@@ -87,6 +87,27 @@ def _base_scenario(source):
     return load_scenario_text(source.text, "the campaign's base scenario", folder=source.folder or None)
 
 
+@functools.lru_cache(maxsize=1)
+def _diagram_reuse():
+    """This trial process's :class:`partial_servo.pipeline.DiagramReuse` (one kept diagram)."""
+    from partial_servo.pipeline import DiagramReuse
+
+    return DiagramReuse()
+
+
+def reuse_key(source, plugins, overrides, scenario):
+    """The key under which a trial may reuse the diagram of an earlier one: its base scenario's
+    source, the plugins and the overrides other than the task kind's ``resettable`` keys (a
+    variant's own); None for a kind that cannot reuse one."""
+    from partial_servo.scenario import kind_of
+
+    resettable = kind_of(scenario.task).resettable
+    if not resettable:
+        return None
+    rest = tuple(sorted((path, repr(value)) for path, value in overrides.items() if path not in resettable))
+    return (source, tuple(plugins), rest)
+
+
 def _finite_or_blank(value):
     if value is None:
         return ""
@@ -135,7 +156,8 @@ def trial_floor(scenario):
 def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
     """One run of the campaign (a Dask task): the base scenario (its text, or a
     :class:`ScenarioSource`) with ``overrides``, simulated
-    by :func:`partial_servo.pipeline.run`, after importing the client's ``plugins``
+    by :func:`partial_servo.pipeline.run` (in the diagram of this process's previous trial where
+    only the kind's resettable keys differ: :func:`reuse_key`), after importing the client's ``plugins``
     (:func:`partial_servo.scenario.registry.loaded_plugins`). Never raises: a refused draw or
     an error is returned in the row (``status``, ``error``); the run's warnings are in
     ``warnings`` (blank when none).
@@ -172,7 +194,8 @@ def run_trial(scenario_text, trial, variant_name, overrides, plugins=()):
             if failure is not None:
                 raise failure
             scenario = variant(base, overrides, warn=False)
-            record = run(scenario, progress=False)
+            key = reuse_key(scenario_text, plugins, overrides, scenario)
+            record = run(scenario, progress=False, reuse=_diagram_reuse().keyed(key))
         except ScenarioError as error:
             row.update(status="refused", error=" ".join(str(error).split()))
         except Exception as error:  # a trial that raises is recorded, not retried

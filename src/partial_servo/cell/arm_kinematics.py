@@ -82,9 +82,7 @@ class ArmKinematics:
         self.rod_frame = models.tip_frame.body().body_frame()
         self.tip_R = np.array(X_RK.translation())
         self.axis_R = X_RK.rotation().matrix() @ models.tool_axis
-        c, s = np.cos(yaw_error), np.sin(yaw_error)
-        R_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        self.R_WT = R_yaw @ R_WT
+        self.set_yaw_error(yaw_error)
         self.p_WT = np.asarray(p_WT, dtype=float)
         joints = models.joints
         self.joint_names = tuple(j.name() for j in joints)
@@ -93,6 +91,14 @@ class ArmKinematics:
         self.velocity_indices = np.array([j.velocity_start() for j in joints])
         self.lower = np.array([j.position_lower_limits()[0] for j in joints])
         self.upper = np.array([j.position_upper_limits()[0] for j in joints])
+
+    def set_yaw_error(self, yaw_error):
+        """Turn the believed task frame by ``yaw_error`` [rad] about the vertical axis (from the
+        true one, :data:`partial_servo.maths.frames.R_WT`): R_z(yaw_error) R_WT (a diagram reused for another trial's
+        calibration: :mod:`partial_servo.cell.retarget`)."""
+        c, s = np.cos(yaw_error), np.sin(yaw_error)
+        R_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self.R_WT = R_yaw @ R_WT
 
     def _set(self, q_arm):
         q = self.plant.GetPositions(self.context)

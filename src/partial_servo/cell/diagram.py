@@ -100,16 +100,21 @@ def check_start_in_view(scenario, kinematics, q0):
             )
 
 
-def check_start_free(scenario, cell, diagram=None):
+def check_start_free(scenario, cell, diagram=None, start=None):
     """Refuse (ScenarioError) a start whose rod or arm already penetrates the pipe or the
     table: SceneGraph's point-pair penetration query at the plant's default positions (the arm
-    at the start joints), in contexts of the station's plant and its scene graph alone, fed
-    the plant's geometry poses. (Not in a context of the whole diagram: that would clone the
-    camera's renderer and allocate its images, 40 ms a trial, and a proximity query leaves the
-    scene graph's engine in another state than the simulation's first step finds it.)
-    ``diagram``: unused (the cell's diagram, kept for callers)."""
+    at the start joints), or at ``start`` = (q0 (n,), theta0) where given, in contexts of the
+    station's plant and its scene graph alone, fed the plant's geometry poses. (Not in a
+    context of the whole diagram: that would clone the camera's renderer and allocate its
+    images, about 16 ms a trial; docs/PERFORMANCE.md.) ``diagram``: unused (the cell's
+    diagram, kept for callers)."""
     plant, scene_graph = cell.plant, cell.scene_graph
     plant_context = plant.CreateDefaultContext()
+    if start is not None:
+        q = plant.GetPositions(plant_context)
+        q[cell.arm_position_indices()] = start[0]
+        q[cell.table_position_index()] = start[1]
+        plant.SetPositions(plant_context, q)
     scene_context = scene_graph.CreateDefaultContext()
     poses = plant.get_geometry_pose_output_port().Eval(plant_context)
     scene_graph.get_source_pose_port(plant.get_source_id()).FixValue(scene_context, poses)
@@ -131,13 +136,20 @@ def start_joints(scenario):
     solved on a plant of the cell's models alone before anything is built (a refused draw builds
     no station), the start's view checked (:func:`check_start_in_view`); and that plant, which
     the station uses as its reference (its mount and part checks, its default gains)."""
-    limits = scenario.task.joint_limits
-    avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
     plant, models = control_plant(scenario)
-    kinematics = ArmKinematics(plant, models, (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
+    kinematics = start_kinematics(scenario, plant, models)
     q0 = start_configuration(kinematics, scenario.task)
     check_start_in_view(scenario, kinematics, q0)
     return q0, (plant, models)
+
+
+def start_kinematics(scenario, plant, models):
+    """The :class:`ArmKinematics` the start is solved with: on the cell's models alone (``plant``,
+    ``models``: :func:`partial_servo.cell.cell_models.control_plant`), the true task frame, the
+    joint-limit avoidance where ``task.joint_limits.avoid``."""
+    limits = scenario.task.joint_limits
+    avoidance = JointLimitAvoidance(limits.activation, limits.gain) if limits.avoid else None
+    return ArmKinematics(plant, models, (0.0, 0.0, scenario.task.pipe_top_height), avoidance=avoidance)
 
 
 def sensor_wiring(diagram, station, controller):
@@ -260,6 +272,7 @@ def cell_built(scenario, diagram, systems, loggers, cell, kinematics, q0, contro
     )
     built.done = CellStop(built, scenario)
     built.rows = lambda logs, context: cell_rows(built, scenario, logs, context)
+    built.restart = cell.fresh_renderer  # every run renders with an engine of its own
     if meshcat is not None:
         built.initialized = lambda context: add_meshcat_markers(meshcat, built, scenario)
     return built

@@ -115,17 +115,24 @@ class WristForceSensor(LeafSystem):
         self.joint = int(weld.index())
         sensor_frame = weld.frame_on_child()  # (not kept: a frame keeps its plant, and the diagram, alive)
         self.body = int(sensor_frame.body().index())
-        context = plant.CreateDefaultContext()
         self.X_BS = RigidTransform(sensor_frame.GetFixedPoseInBodyFrame())
-        inertia = plant.CalcSpatialInertia(context, sensor_frame, [b.index() for b in models.tool_bodies])
-        self.mass, self.com_S = float(inertia.get_mass()), np.array(inertia.get_com())
-        self.tip_S = np.array(models.tip_frame.CalcPose(context, sensor_frame).translation())
+        self.set_tool(plant, models)
         self._reaction = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("wrench", 6, self._wrench, {self._reaction.ticket()})
         self.DeclareVectorOutputPort(
             "contact_wrench", 6, self._contact_wrench, {self._reaction.ticket(), self._poses.ticket()}
         )
+
+    def set_tool(self, plant, models):
+        """The tool's mass, centre of mass and tip in S, from ``plant`` at its default positions
+        (as built; again where a reused diagram's defaults change,
+        :mod:`partial_servo.cell.retarget`: they agree to round-off only)."""
+        context = plant.CreateDefaultContext()
+        sensor_frame = models.weld.frame_on_child()
+        inertia = plant.CalcSpatialInertia(context, sensor_frame, [b.index() for b in models.tool_bodies])
+        self.mass, self.com_S = float(inertia.get_mass()), np.array(inertia.get_com())
+        self.tip_S = np.array(models.tip_frame.CalcPose(context, sensor_frame).translation())
 
     def reading(self, context):
         """The weld's reaction force (6,) [torque, force] on the tool, about S, in S."""

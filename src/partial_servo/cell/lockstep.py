@@ -156,6 +156,7 @@ def run(scenario, stop_at_convergence=True, meshcat=None, progress=False, record
     for simulator in (station_sim, controller_sim):
         ApplySimulatorConfig(scenario.simulator, simulator)
     station_context, controller_context = station_sim.get_mutable_context(), controller_sim.get_mutable_context()
+    built.cell.fresh_renderer(station_context)  # as the one Diagram's run (Cell.fresh_renderer)
     roots = (station_context, controller_context)
     h, period = scenario.task.plant.time_step, scenario.camera.period
     steps_per_look = int(round(period / h))
@@ -293,6 +294,7 @@ def run_station(scenario, timeout=10.0, meshcat=None):
     simulator = Simulator(side.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
+    cell.fresh_renderer(context)  # as the one Diagram's run (Cell.fresh_renderer)
     h, period = scenario.task.plant.time_step, scenario.camera.period
     steps_per_look = int(round(period / h))
     publish_now(side, context)

@@ -160,6 +160,22 @@ class Cell:
         rgba = self.camera_config.background
         return (rgba.r(), rgba.g(), rgba.b())
 
+    def fresh_renderer(self, root_context):
+        """Give the camera's scene graph in ``root_context`` (the diagram's that holds the
+        station) a new RenderEngineVtk of the camera's parameters, the cell's shapes registered
+        in it afresh, in place of the clone the context was made with.
+
+        Why: the engine's images of one scene differ at a handful of edge pixels with the
+        engine's provenance (the first clone of the model's engine, a later clone, one
+        registered afresh: up to 103 grey levels at one pixel; docs/PERFORMANCE.md). Each run
+        starts with an engine registered afresh, so that a run's images do not depend on how its
+        context was made: a diagram built for it, or one reused from another trial
+        (:mod:`partial_servo.cell.retarget`)."""
+        name = self.camera_config.renderer_name
+        context = self.render_scene_graph.GetMyMutableContextFromRoot(root_context)
+        self.render_scene_graph.RemoveRenderer(context, name)
+        self.render_scene_graph.AddRenderer(context, name, _render_engine(self.camera_config))
+
 
 def default_gains(plant, models, home):
     """Each arm joint's servo gains where the scenario gives none: p = effort limit /

@@ -53,6 +53,7 @@ class BuiltDiagram:
     done: Callable[[dict], bool] | None = None
     rows: Callable[..., tuple] | None = None
     initialized: Callable[[Any], None] | None = None
+    restart: Callable[[Any], None] | None = None
 
 
 def add_pixel_noise(builder, name, scenario, camera_index=0):

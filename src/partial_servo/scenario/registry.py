@@ -129,6 +129,11 @@ class TaskKind:
         sweep: ``sweep`` may run it (one diagram per value, seconds each).
         twin: the numpy twin (:mod:`partial_servo.analysis.numpy_loop`) and the ``analyse`` study
             cover it (one turntable camera, a weak-perspective Jacobian of :mod:`partial_servo.maths.tasks`).
+        retarget: ``"module:function"`` of ``(built, scenario) -> bool``, which sets in a built
+            diagram the :attr:`resettable` keys of another scenario (else the same), so that a
+            campaign's trial process reuses one diagram (:class:`partial_servo.pipeline.DiagramReuse`);
+            None: every run builds its own.
+        resettable: the ``--set`` paths :attr:`retarget` sets anew.
     """
 
     block: type[TaskBlock]
@@ -147,6 +152,8 @@ class TaskKind:
     lcm: bool = False
     sweep: bool = True
     twin: bool = False
+    retarget: str | None = None
+    resettable: tuple = ()
 
     @property
     def name(self) -> str:

@@ -473,6 +473,16 @@ def check_cell(scenario, check_gain, warn):
     )
 
 
+# The keys a built cell takes anew for another trial (partial_servo.cell.retarget): the cell
+# campaigns' per-trial draws.
+RESETTABLE = (
+    "task.p0",
+    "camera.theta0",
+    "calibration.r_error",
+    "calibration.f_error",
+    "calibration.base_to_table_error",
+)
+
 register_task(
     TaskKind(
         block=InsertionCell,
@@ -491,5 +501,7 @@ register_task(
         meshcat=True,
         lcm=True,
         sweep=False,
+        retarget="partial_servo.cell.retarget:retarget_cell",
+        resettable=RESETTABLE,
     )
 )
