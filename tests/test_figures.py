@@ -333,7 +333,9 @@ def _early(tmp_path, scenario, hook=""):
     return report
 
 
-@pytest.mark.parametrize("scenario", ["rod_3d.yaml", "point_2d.yaml", "stereo_occluded.yaml", "rod_3d_fewest_looks.yaml"])
+@pytest.mark.parametrize(
+    "scenario", ["rod_3d.yaml", "point_2d.yaml", "stereo_occluded.yaml", "rod_3d_fewest_looks.yaml"]
+)
 def test_the_figure_process_draws_the_files_this_process_draws(tmp_path, scenario):
     report = _early(tmp_path, scenario)
     assert report["paths"], "the figure process did not draw"
@@ -367,7 +369,8 @@ def test_the_figure_view_pickles_without_pydrake(tmp_path):
             sys.executable,
             "-c",
             "import pickle, sys; view = pickle.load(open(sys.argv[1], 'rb')); "
-            "print(view.scenario.task.maths.pose_labels, 'pydrake' in sys.modules, 'partial_servo.maths' in sys.modules)",
+            "print(view.scenario.task.maths.pose_labels, 'pydrake' in sys.modules, "
+            "'partial_servo.maths' in sys.modules)",
             str(tmp_path / "view.pkl"),
         ],
         capture_output=True,

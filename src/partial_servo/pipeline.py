@@ -103,17 +103,20 @@ def build(scenario: "Scenario", meshcat: Any = None) -> "BuiltDiagram":
 
 
 class DiagramReuse:
-    """One built diagram (and its Simulator) kept for the next run of the same key, for a caller
-    that knows its runs differ only in their task kind's ``resettable`` keys (a campaign's trial
-    process: :func:`partial_servo.campaign.trial.run_trial` keys it by the base scenario and the
-    overrides other than those). :func:`run` then sets the new values in the kept diagram
-    (the kind's ``retarget``, e.g. :func:`partial_servo.cell.retarget.retarget_cell`) and starts
-    from its default context again, instead of building: the same trajectories. A kind without
-    ``retarget``, another key, or a diagram the retarget refuses: built anew (and kept)."""
+    """Built diagrams (and their Simulators) kept for the next runs of the same key, for a caller
+    that knows its runs of one key differ only in their task kind's ``resettable`` keys (a
+    campaign's trial process: :func:`partial_servo.campaign.trial.run_trial` keys them by the
+    base scenario and the overrides other than those: one key per variant). :func:`run` then
+    sets the new values in a kept diagram (the kind's ``retarget``, e.g.
+    :func:`partial_servo.cell.retarget.retarget_cell`) and starts from its default context
+    again, instead of building: the same trajectories. A kind without ``retarget``, a new key,
+    or a diagram the retarget refuses: built anew (and kept). At most ``capacity`` diagrams are
+    kept, the least recently used dropped first (a campaign runs its variants in turn)."""
 
-    def __init__(self):
+    def __init__(self, capacity=4):
         self.key = None
-        self._kept = None  # (key, built, simulator)
+        self.capacity = int(capacity)
+        self._kept = {}  # key -> (built, simulator), the least recently used first
 
     def keyed(self, key):
         """This object, for a run of ``key`` (any hashable value; None: no reuse)."""
@@ -121,28 +124,31 @@ class DiagramReuse:
         return self
 
     def take(self, scenario, build_diagram):
-        """(built, simulator, reused): the kept diagram retargeted to ``scenario`` where it can
-        be, else ``build_diagram()`` and a new Simulator (kept where the kind can retarget)."""
+        """(built, simulator, reused): the diagram kept for this key retargeted to ``scenario``
+        where it can be, else ``build_diagram()`` and a new Simulator (kept where the kind can
+        retarget)."""
         kind = kind_of(scenario.task)
-        kept, self._kept = self._kept, None
-        if kept is not None and self.key is not None and kept[0] == self.key and kind.retarget:
+        key = self.key
+        kept = self._kept.pop(key, None) if key is not None else None
+        if kept is not None and kind.retarget:
+            from partial_servo.scenario import ScenarioError
             from partial_servo.scenario.registry import resolve
 
-            from partial_servo.scenario import ScenarioError
-
-            _, built, simulator = kept
+            built, simulator = kept
             try:
                 retargeted = resolve(kind.retarget)(built, scenario)
             except ScenarioError:
-                self._kept = kept  # a refused draw leaves the diagram as it was
+                self._kept[key] = kept  # a refused draw leaves the diagram as it was
                 raise
             if retargeted:
-                self._kept = kept
+                self._kept[key] = kept
                 return built, simulator, True
         built = build_diagram()
         simulator = Simulator(built.diagram)
-        if kind.retarget and self.key is not None:
-            self._kept = (self.key, built, simulator)
+        if kind.retarget and key is not None:
+            self._kept[key] = (built, simulator)
+            while len(self._kept) > self.capacity:
+                del self._kept[next(iter(self._kept))]
         return built, simulator, False
 
 

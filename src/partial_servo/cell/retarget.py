@@ -48,10 +48,9 @@ from partial_servo.cell.diagram import (
     start_kinematics,
 )
 from partial_servo.cell.estimating import CellEstimatingController, cell_estimator_model
-from partial_servo.cell.outcome import CellStop
 from partial_servo.cell.force_sensing import ToolContactWrench
+from partial_servo.cell.outcome import CellStop
 from partial_servo.cell.systems import ArmMotion, CrossingPointMeasurement, TableCommand
-
 
 
 def _loop_classes():
@@ -102,7 +101,9 @@ def retarget_cell(built, scenario):
     # The controller's beliefs.
     believed = controller.kinematics
     believed.set_yaw_error(
-        math.atan2(scenario.calibration.base_to_table_error, base_distance(controller.plant, controller.models, cell.params))
+        math.atan2(
+            scenario.calibration.base_to_table_error, base_distance(controller.plant, controller.models, cell.params)
+        )
     )
     _retarget_loop(systems, scenario, estimator_class, active_class, policy_class, jacobian_class)
     # The outcome's hooks.

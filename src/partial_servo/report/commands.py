@@ -209,9 +209,7 @@ def _simulate(args, figures):
         _logger.info("wrote the Meshcat replay %s", args.record)
     if args.out:
         with staged_folder(args.out, "simulate", force=args.force) as folder:
-            summary = write_run(
-                record, folder, stage=False, draw_figures=not args.no_figures, figure_process=figures
-            )
+            summary = write_run(record, folder, stage=False, draw_figures=not args.no_figures, figure_process=figures)
             if replay_in_out is not None:
                 _write_text(os.path.join(folder, replay_in_out), replay)
         _logger.info("wrote %s", args.out)

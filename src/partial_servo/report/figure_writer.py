@@ -194,10 +194,11 @@ class FigureProcess:
 
     Safety: it is forked only where :func:`can_fork` (Linux, more than one CPU, no other Python
     thread) and this process has no native thread either (a command's start, before numpy and
-    pydrake: CPython's own criterion for a safe fork), in its own process group and deaf to SIGINT (the command reports an interrupt, and
-    :meth:`close` stops the process and its helper). Every file it writes appears whole (a
-    rename); :meth:`draw` returns None where it did not write them all, and the caller then draws
-    them itself (an error in a figure is raised there, as without this process).
+    pydrake: CPython's own criterion for a safe fork), in its own process group and deaf to
+    SIGINT (the command reports an interrupt, and :meth:`close` stops the process and its
+    helper). Every file it writes appears whole (a rename); :meth:`draw` returns None where it
+    did not write them all, and the caller then draws them itself (an error in a figure is
+    raised there, as without this process).
 
     Use::
 

@@ -229,9 +229,7 @@ def write_run(record, out_dir, stage=True, draw_figures=True, force=False, figur
     can (else, and where it fails, they are drawn here)."""
     if stage:
         with staged_folder(out_dir, "simulate", force=force) as folder:
-            summary = write_run(
-                record, folder, stage=False, draw_figures=draw_figures, figure_process=figure_process
-            )
+            summary = write_run(record, folder, stage=False, draw_figures=draw_figures, figure_process=figure_process)
         _logger.info("wrote %s", out_dir)
         return summary
     os.makedirs(out_dir, exist_ok=True)
