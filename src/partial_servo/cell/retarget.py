@@ -4,7 +4,7 @@ A cell's build costs more than a tenth of a trial (docs/PERFORMANCE.md, "The flo
 of it Drake's own work: parsing the models into two plants, registering the pipe's pieces,
 finalising, the scene graph's first context, the renderer's clone. A campaign's trials of one
 variant differ only in the numbers it draws, and the cell campaigns draw the same five
-(:data:`partial_servo.scenario.tasks.cell.RESETTABLE`, the cell's ``TaskKind.resettable``).
+(the cell's ``TaskKind.resettable``, in :mod:`partial_servo.scenario.tasks.cell`).
 :func:`retarget_cell` sets those of a new scenario in a diagram built for another, where they
 live:
 
