@@ -87,12 +87,19 @@ def _base_scenario(source):
     return load_scenario_text(source.text, "the campaign's base scenario", folder=source.folder or None)
 
 
-@functools.lru_cache(maxsize=1)
-def _diagram_reuse():
-    """This trial process's :class:`partial_servo.pipeline.DiagramReuse` (one kept diagram)."""
-    from partial_servo.pipeline import DiagramReuse
+_REUSE = threading.local()
 
-    return DiagramReuse()
+
+def _diagram_reuse():
+    """This thread's :class:`partial_servo.pipeline.DiagramReuse`: a trial process runs one
+    trial at a time, but a daemon worker runs its trials in its own threads, and a kept diagram
+    must serve one run at a time."""
+    reuse = getattr(_REUSE, "reuse", None)
+    if reuse is None:
+        from partial_servo.pipeline import DiagramReuse
+
+        reuse = _REUSE.reuse = DiagramReuse()
+    return reuse
 
 
 def reuse_key(source, plugins, overrides, scenario):

@@ -165,6 +165,13 @@ def _serve(job_fd, result_fd, modules):
     try:
         os.setpgid(0, 0)  # its own group: the caller stops it and its helper together
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # an interrupt is the caller's to report
+        # No terminal: a background group that writes to one may be stopped (stty tostop); the
+        # caller redraws, and so reports, whatever fails here.
+        devnull = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):
+            os.dup2(devnull, fd)
+        if devnull > 2:
+            os.close(devnull)
         for name in modules:
             importlib.import_module(name)
         payload = _read_all(job_fd)
@@ -250,18 +257,22 @@ class FigureProcess:
         if self.pid is None:
             return None
         try:
-            data = _resolve(FIGURE_VIEWS[hook])(record)
-            _write_all(self._job, pickle.dumps((hook, data, out_dir), protocol=pickle.HIGHEST_PROTOCOL))
-        except (OSError, pickle.PicklingError, TypeError, AttributeError):
-            pass  # a process that died, or a record that does not pickle: drawn here
-        finally:
-            os.close(self._job)
-            self._job = None
-        stems = [stem for stem in _read_all(self._result).decode().split("\n") if stem]
-        os.close(self._result)
-        self._result = None
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = None
+            try:
+                data = _resolve(FIGURE_VIEWS[hook])(record)
+                _write_all(self._job, pickle.dumps((hook, data, out_dir), protocol=pickle.HIGHEST_PROTOCOL))
+            except Exception:  # a process that died, or a record that does not pickle: drawn here
+                pass
+            finally:
+                os.close(self._job)
+                self._job = None
+            stems = [stem for stem in _read_all(self._result).decode().split("\n") if stem]
+            os.close(self._result)
+            self._result = None
+            _, status = os.waitpid(self.pid, 0)
+            self.pid = None
+        except BaseException:  # an interrupt: stop it before the caller removes its folder
+            self.close()
+            raise
         for leftover in glob.glob(os.path.join(glob.escape(out_dir), "*.png.*.part")):
             os.remove(leftover)
         paths = [os.path.join(out_dir, f"{stem}.png") for stem in stems]
