@@ -162,8 +162,6 @@ def _restart(built, simulator):
     for system in built.diagram.GetSystems():
         if isinstance(system, VectorLogSink):
             system.FindMutableLog(context).Clear()
-    if built.restart is not None:
-        built.restart(context)
 
 
 def run(
@@ -205,13 +203,11 @@ def run(
         built, simulator, reused = reuse.take(scenario, lambda: build(scenario))
         if reused:
             _restart(built, simulator)
-        elif built.restart is not None:
-            built.restart(simulator.get_mutable_context())
     else:
         built = build(scenario, meshcat)
         simulator = Simulator(built.diagram)
-        if built.restart is not None:
-            built.restart(simulator.get_mutable_context())
+    if built.restart is not None:  # the task's own start of every run (the cell's fresh renderer)
+        built.restart(simulator.get_mutable_context())
     diagram = built.diagram
     ApplySimulatorConfig(scenario.simulator, simulator)
     if realtime:

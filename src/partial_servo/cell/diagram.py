@@ -100,14 +100,13 @@ def check_start_in_view(scenario, kinematics, q0):
             )
 
 
-def check_start_free(scenario, cell, diagram=None, start=None):
+def check_start_free(scenario, cell, start=None):
     """Refuse (ScenarioError) a start whose rod or arm already penetrates the pipe or the
     table: SceneGraph's point-pair penetration query at the plant's default positions (the arm
     at the start joints), or at ``start`` = (q0 (n,), theta0) where given, in contexts of the
     station's plant and its scene graph alone, fed the plant's geometry poses. (Not in a
     context of the whole diagram: that would clone the camera's renderer and allocate its
-    images, about 16 ms a trial; docs/PERFORMANCE.md.) ``diagram``: unused (the cell's
-    diagram, kept for callers)."""
+    images, about 16 ms a trial; docs/PERFORMANCE.md.)"""
     plant, scene_graph = cell.plant, cell.scene_graph
     plant_context = plant.CreateDefaultContext()
     if start is not None:
@@ -227,7 +226,7 @@ def build_cell_diagram(scenario, meshcat=None, render_window=True):
     controller_loggers, phase_trace = add_controller_loggers(builder, scenario, control)
     diagram = builder.Build()
     diagram.set_name("rod_insertion_cell")
-    check_start_free(scenario, cell, diagram)
+    check_start_free(scenario, cell)
     systems = {
         **controller.systems,
         "station": station,

@@ -77,7 +77,7 @@ def build_lcm_cell(scenario, lcm, meshcat=None, render_window=True):
     station.diagram.set_name("station_lcm")
     controller.diagram = controller_builder.Build()
     controller.diagram.set_name("controller_lcm")
-    check_start_free(scenario, cell, station.diagram)
+    check_start_free(scenario, cell)
     systems = {
         **controller.handles.systems,
         "station": station.inner,
@@ -288,7 +288,7 @@ def run_station(scenario, timeout=10.0, meshcat=None):
     side = add_station_side(builder, scenario, q0, lcm, meshcat, True, reference)
     side.diagram = builder.Build()
     cell = side.handles
-    check_start_free(scenario, cell, side.diagram)
+    check_start_free(scenario, cell)
     kinematics = ArmKinematics(cell.plant, cell.models, cell.params.p_WT)
     watch = ChannelWatch(lcm, (ARM_COMMAND, TABLE_COMMAND))
     simulator = Simulator(side.diagram)

@@ -42,7 +42,9 @@ class BuiltDiagram:
     t_j + ``sample_offset`` of every period; ``done`` (the latest logged sample {name: vector}
     -> bool) and ``rows`` (logs, root context -> the record's rows, extra columns, summary
     entries, done rows) are the task's, set by its factory; ``initialized`` (root context ->
-    None), where set, runs after ``Simulator.Initialize`` (the cell's Meshcat markers)."""
+    None), where set, runs after ``Simulator.Initialize`` (the cell's Meshcat markers);
+    ``restart`` (root context -> None), where set, runs before every run's initialisation, in a
+    new context or a reused one (the cell's fresh renderer: ``Cell.fresh_renderer``)."""
 
     diagram: Any
     systems: dict
